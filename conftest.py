@@ -1,0 +1,66 @@
+"""Repository-wide pytest setup: DDS isolation of every test run.
+
+This file sits at the pytest rootdir, so it applies to every test directory of the repo
+(tests/, src/caster_sim/test, src/caster_bench/test). tests/conftest.py adds helpers for the
+cross-package tests only.
+
+At session start a free ROS_DOMAIN_ID is reserved with domain_coordinator (it holds a local
+TCP port 32768+id for as long as the run lasts, so two concurrent runs on one machine never
+pick the same id), and ROS_DOMAIN_ID plus ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST are put into
+os.environ before any test module (and so rclpy) is imported: nodes in this run, and every
+subprocess started with its environment, only discover each other.
+"""
+
+import os
+
+from domain_coordinator import domain_id  # pure Python; does not import rclpy
+import pytest
+
+_reservation = None  # the entered domain_id() context manager, released at session end
+
+
+def pytest_configure(config):
+    global _reservation
+    if _reservation is not None:  # configured twice (e.g. pytester): keep the first id
+        return
+    reservation = domain_id()
+    os.environ['ROS_DOMAIN_ID'] = str(reservation.__enter__())
+    _reservation = reservation
+    # Jazzy's way to keep discovery on this host; ROS_LOCALHOST_ONLY is deprecated and
+    # ROS_STATIC_PEERS would add remote peers, so neither may leak in from the shell.
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ.pop('ROS_LOCALHOST_ONLY', None)
+    os.environ.pop('ROS_STATIC_PEERS', None)
+
+
+def pytest_unconfigure(config):
+    global _reservation
+    if _reservation is not None:
+        _reservation.__exit__(None, None, None)
+        _reservation = None
+
+
+def pytest_report_header(config):
+    return (f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')} "
+            f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')}")
+
+
+@pytest.fixture(scope='session')
+def ros_domain_id():
+    """The ROS_DOMAIN_ID reserved for this test run (int)."""
+    return int(os.environ['ROS_DOMAIN_ID'])
+
+
+@pytest.fixture
+def ros_env():
+    """Environment for subprocesses (nodes, CLI runs): a fresh copy of os.environ per test.
+
+    It carries this run's ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, and
+    PYTHONUNBUFFERED=1 so a child's output arrives line by line (and is not lost if it is
+    killed). Use as ``subprocess.Popen(cmd, env=ros_env)``; mutating it is fine.
+    """
+    env = os.environ.copy()
+    env['ROS_DOMAIN_ID'] = os.environ['ROS_DOMAIN_ID']
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['PYTHONUNBUFFERED'] = '1'
+    return env

@@ -1,0 +1,279 @@
+"""Per-hit analysis of a recorded bench run (a rosbag2 MCAP bag).
+
+For every pendulum hit (``/pendulum/hit``, ``std_msgs/msg/Float64MultiArray``
+``[t_start_s, duration_s, peak_N]``, simulated time) the analysis gives: the roller speed
+at the hit (``/treadmill/speed``), the detector's verdict (its ``shimmy_detector`` status
+on ``/diagnostics`` for that hit, else the first ``/shimmy/detected`` after the hit), and,
+from the raw lateral acceleration samples (``linear_acceleration.y`` of ``/caster/imu``,
+times from the header stamps), the amplitude, the dominant frequency, the envelope growth
+or decay rate and the paper's ten-second criterion recomputed with
+:func:`caster_sim.shimmy.judge` -- the same code the detector runs, so the two verdicts
+must agree; :attr:`HitAnalysis.agree` is False when they do not.
+
+Times: hits, Imu stamps and verdict times are simulated seconds; messages without a stamp
+(speed, Bool verdict) are placed by their receive (log) time, which the Imu stream maps to
+simulated time (each Imu message has both).
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from caster_sim.shimmy import (DURATION_S, THRESHOLD_MPS2, WINDOW_S, amplitude,
+                               dominant_frequency, envelope_rate, judge)
+
+IMU_TOPIC = "/caster/imu"
+HIT_TOPIC = "/pendulum/hit"
+SPEED_TOPIC = "/treadmill/speed"
+VERDICT_TOPIC = "/shimmy/detected"
+DIAGNOSTICS_TOPIC = "/diagnostics"
+DETECTOR_STATUS = "shimmy_detector"
+
+
+def imu_stamp_accel(data: bytes) -> tuple[float, float]:
+    """(header stamp [s], linear_acceleration.y) straight from the CDR of a sensor_msgs/Imu.
+
+    Layout after the 4-byte encapsulation header: stamp (int32 sec, uint32 nanosec),
+    frame_id (uint32 length incl. NUL + bytes), then 8-aligned doubles: orientation (4),
+    its covariance (9), angular_velocity (3), its covariance (9), linear_acceleration (3).
+    """
+    e = "<" if data[1] == 1 else ">"
+    sec, nsec, flen = struct.unpack_from(e + "iII", data, 4)
+    rel = 12 + flen                      # offset relative to the CDR body
+    rel = (rel + 7) & ~7
+    ay = struct.unpack_from(e + "d", data, 4 + rel + 8 * (4 + 9 + 3 + 9) + 8)[0]
+    return sec + nsec * 1e-9, ay
+
+
+@dataclass
+class Hit:
+    t_start: float       # s, simulated
+    duration: float      # s
+    peak: float          # N, signed along +y
+    log_time: int        # ns
+
+
+@dataclass
+class DetectorStatus:
+    log_time: int
+    state: str
+    t_hit: float | None
+    verdict_time: float | None
+    amplitude: float | None
+    frequency: float | None
+    roller_speed: float | None
+
+
+@dataclass
+class Recording:
+    """The series of a bag the analysis needs."""
+
+    imu_t: np.ndarray            # s, simulated (header stamps), sorted
+    imu_a: np.ndarray            # m/s^2, lateral
+    imu_log: np.ndarray          # ns, receive time
+    hits: list[Hit]
+    speed: list[tuple[int, float]]          # (log ns, m/s)
+    verdicts: list[tuple[int, bool]]        # (log ns, shimmy)
+    statuses: list[DetectorStatus]
+    imu_topic: str = IMU_TOPIC
+
+    def sim_to_log(self, t: float) -> float:
+        if self.imu_t.size < 2:
+            return math.nan
+        return float(np.interp(t, self.imu_t, self.imu_log.astype(float)))
+
+    def log_to_sim(self, ns: float) -> float:
+        if self.imu_t.size < 2:
+            return math.nan
+        return float(np.interp(ns, self.imu_log.astype(float), self.imu_t))
+
+
+def _float(v):
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        return None
+    return x if math.isfinite(x) else None
+
+
+def load(bag_path: str, imu_topic: str = IMU_TOPIC, hit_topic: str = HIT_TOPIC,
+         speed_topic: str = SPEED_TOPIC, verdict_topic: str = VERDICT_TOPIC,
+         diagnostics_topic: str = DIAGNOSTICS_TOPIC, detector_status: str = DETECTOR_STATUS
+         ) -> Recording:
+    from rosbags.typesys import Stores, get_typestore
+
+    from ..bag.reader import Bag
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    bag = Bag(bag_path)
+    t_list, a_list, log_list = [], [], []
+    hits: list[Hit] = []
+    speed, verdicts, statuses = [], [], []
+    topics = [imu_topic, hit_topic, speed_topic, verdict_topic, diagnostics_topic]
+    for m in bag.messages(topics):
+        if m.topic == imu_topic:
+            t, a = imu_stamp_accel(m.data)
+            t_list.append(t)
+            a_list.append(a)
+            log_list.append(m.log_time)
+        elif m.topic == hit_topic:
+            d = list(ts.deserialize_cdr(m.data, m.type).data)
+            if len(d) >= 3:
+                hits.append(Hit(float(d[0]), float(d[1]), float(d[2]), m.log_time))
+        elif m.topic == speed_topic:
+            speed.append((m.log_time, float(ts.deserialize_cdr(m.data, m.type).data)))
+        elif m.topic == verdict_topic:
+            verdicts.append((m.log_time, bool(ts.deserialize_cdr(m.data, m.type).data)))
+        elif m.topic == diagnostics_topic:
+            arr = ts.deserialize_cdr(m.data, m.type)
+            for st in arr.status:
+                if st.name.lstrip("/") != detector_status:
+                    continue
+                v = {kv.key: kv.value for kv in st.values}
+                statuses.append(DetectorStatus(
+                    m.log_time, v.get("state", ""), _float(v.get("t_hit_s")),
+                    _float(v.get("verdict_time_s")), _float(v.get("amplitude_mps2")),
+                    _float(v.get("frequency_hz")), _float(v.get("roller_speed_mps"))))
+    t = np.asarray(t_list, dtype=float)
+    a = np.asarray(a_list, dtype=float)
+    lg = np.asarray(log_list, dtype=np.int64)
+    order = np.argsort(t, kind="stable")
+    t, a, lg = t[order], a[order], lg[order]
+    if t.size:
+        keep = np.concatenate([[True], np.diff(t) > 0])   # drop duplicate stamps
+        t, a, lg = t[keep], a[keep], lg[keep]
+    hits.sort(key=lambda h: h.t_start)
+    uniq: list[Hit] = []
+    for h in hits:
+        if not uniq or abs(h.t_start - uniq[-1].t_start) > 1e-9:
+            uniq.append(h)
+    speed.sort()
+    verdicts.sort()
+    statuses.sort(key=lambda s: s.log_time)
+    return Recording(t, a, lg, uniq, speed, verdicts, statuses, imu_topic)
+
+
+@dataclass
+class HitAnalysis:
+    index: int
+    t_hit_s: float
+    pulse_duration_s: float
+    pulse_peak_N: float
+    roller_speed_mps: float | None
+    detector_shimmy: bool | None          # None: no verdict for this hit in the bag
+    detector_source: str | None           # "diagnostics" or "/shimmy/detected"
+    detector_verdict_time_s: float | None
+    recomputed_shimmy: bool | None        # None: the record ends (or a new hit) first
+    recomputed_verdict_time_s: float | None
+    agree: bool | None
+    amplitude_mps2: float                 # criterion's amplitude at its verdict (last window)
+    peak_amplitude_mps2: float            # half peak-to-peak over the whole response
+    frequency_hz: float                   # dominant frequency of the response
+    envelope_rate_per_s: float            # + growth, - decay
+    samples: int
+    imu_missing: int                      # samples missing in the response (stamp gaps)
+    t_end_s: float                        # end of the analysed response
+    threshold_mps2: float
+    duration_s: float
+    window_s: float
+    notes: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        for k, v in d.items():
+            if isinstance(v, float) and not math.isfinite(v):
+                d[k] = None
+        return d
+
+
+def _missing(t: np.ndarray) -> int:
+    if t.size < 3:
+        return 0
+    d = np.diff(t)
+    med = float(np.median(d))
+    if med <= 0:
+        return 0
+    big = d[d > 1.5 * med]
+    return int(np.sum(np.round(big / med) - 1))
+
+
+def analyze(rec: Recording, threshold: float = THRESHOLD_MPS2, duration: float = DURATION_S,
+            window: float = WINDOW_S) -> list[HitAnalysis]:
+    out = []
+    t, a = rec.imu_t, rec.imu_a
+    for i, hit in enumerate(rec.hits):
+        t_next = rec.hits[i + 1].t_start if i + 1 < len(rec.hits) else math.inf
+        notes: list[str] = []
+        # the hit and the next one in receive time (for the unstamped messages)
+        log_hit = rec.sim_to_log(hit.t_start) if t.size >= 2 and t[0] <= hit.t_start <= t[-1] \
+            else float(hit.log_time)
+        log_next = (rec.sim_to_log(t_next) if math.isfinite(t_next) and t.size >= 2
+                    and t_next <= t[-1] else math.inf)
+        # roller speed: the last value received before the hit (else the first after)
+        before = [v for lg, v in rec.speed if lg <= log_hit]
+        after = [v for lg, v in rec.speed if lg > log_hit]
+        speed = before[-1] if before else (after[0] if after else None)
+        if speed is None:
+            notes.append("no roller speed in the bag")
+        # detector's verdict
+        det, src, det_t = None, None, None
+        for st in rec.statuses:
+            if (st.t_hit is not None and abs(st.t_hit - hit.t_start) < 1e-6
+                    and st.state in ("shimmy", "decayed")):
+                det, src, det_t = st.state == "shimmy", "diagnostics", st.verdict_time
+                break
+        bools = [v for lg, v in rec.verdicts if log_hit < lg <= log_next]
+        if det is None and bools:
+            det, src = bools[0], VERDICT_TOPIC
+        elif det is not None and bools and bools[0] != det:
+            notes.append(f"{VERDICT_TOPIC} said {bools[0]} but the diagnostics said {det}")
+        if det is None:
+            notes.append("no detector verdict for this hit in the bag")
+        # the response in the raw samples
+        sel = (t >= hit.t_start - 1.0) & (t < t_next)
+        ts_, as_ = t[sel], a[sel]
+        verdict = judge(ts_, as_, hit.t_start, threshold, duration, window) \
+            if ts_.size > 1 and ts_[-1] >= hit.t_start else None
+        if verdict is None:
+            notes.append("the record (or the next hit) ends before the criterion's verdict")
+        t_end = verdict.t_verdict if verdict is not None else (
+            float(ts_[-1]) if ts_.size else hit.t_start)
+        resp = (ts_ >= hit.t_start + hit.duration) & (ts_ <= t_end)
+        tr, ar = ts_[resp], as_[resp]
+        post = ts_ >= hit.t_start
+        missing = _missing(ts_[post & (ts_ <= t_end)])
+        if missing:
+            notes.append(f"{missing} Imu samples missing in the response: the recomputed "
+                         "verdict may be off")
+        rec_shimmy = verdict.shimmy if verdict is not None else None
+        agree = None if (det is None or rec_shimmy is None) else (det == rec_shimmy)
+        out.append(HitAnalysis(
+            index=i + 1, t_hit_s=hit.t_start, pulse_duration_s=hit.duration,
+            pulse_peak_N=hit.peak, roller_speed_mps=speed, detector_shimmy=det,
+            detector_source=src, detector_verdict_time_s=det_t,
+            recomputed_shimmy=rec_shimmy,
+            recomputed_verdict_time_s=verdict.t_verdict if verdict is not None else None,
+            agree=agree,
+            amplitude_mps2=verdict.amplitude if verdict is not None else math.nan,
+            peak_amplitude_mps2=amplitude(ar),
+            frequency_hz=dominant_frequency(tr, ar),
+            envelope_rate_per_s=envelope_rate(tr, ar),
+            samples=int(tr.size), imu_missing=missing, t_end_s=t_end,
+            threshold_mps2=threshold, duration_s=duration, window_s=window, notes=notes))
+    return out
+
+
+def response(rec: Recording, hit: HitAnalysis, before: float = 0.2):
+    """(t - t_hit [s], lateral acceleration) of one hit, for plots."""
+    sel = (rec.imu_t >= hit.t_hit_s - before) & (rec.imu_t <= hit.t_end_s)
+    return rec.imu_t[sel] - hit.t_hit_s, rec.imu_a[sel]
+
+
+def analyze_bag(bag_path: str, threshold: float = THRESHOLD_MPS2,
+                duration: float = DURATION_S, window: float = WINDOW_S, **topics):
+    rec = load(bag_path, **topics)
+    return rec, analyze(rec, threshold, duration, window)

@@ -1,0 +1,82 @@
+"""Plots of recorded hits: lateral acceleration against time (like Figs. 10 to 12 of the
+paper, one figure per hit) and the amplitude spectra of the responses."""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+from .hits import HitAnalysis, Recording, response
+
+
+def _verdict_text(h: HitAnalysis) -> str:
+    def word(v):
+        return "n/a" if v is None else ("shimmy" if v else "no shimmy")
+    s = f"detector: {word(h.detector_shimmy)}, recomputed: {word(h.recomputed_shimmy)}"
+    if h.agree is False:
+        s += "  (DISAGREE)"
+    return s
+
+
+def plot_hits(rec: Recording, hits: list[HitAnalysis], out_dir: str) -> list[str]:
+    """Write ``hit_NN.png`` per hit and ``spectrum.png``; returns the paths."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    os.makedirs(out_dir, exist_ok=True)
+    paths = []
+    for h in hits:
+        t, a = response(rec, h)
+        fig, ax = plt.subplots(figsize=(8, 3.6))
+        ax.plot(t, a, lw=0.7, color="tab:blue", label="lateral acceleration")
+        ax.axhline(h.threshold_mps2, color="gray", ls=":", lw=0.8)
+        ax.axhline(-h.threshold_mps2, color="gray", ls=":", lw=0.8,
+                   label=f"±{h.threshold_mps2:g} m/s² (threshold)")
+        ax.axvline(h.duration_s, color="tab:red", ls="--", lw=0.8,
+                   label=f"{h.duration_s:g} s after the hit")
+        if h.recomputed_verdict_time_s is not None:
+            ax.axvline(h.recomputed_verdict_time_s - h.t_hit_s, color="k", lw=0.8,
+                       label="verdict")
+        speed = "n/a" if h.roller_speed_mps is None else f"{h.roller_speed_mps:.2f} m/s"
+        freq = "n/a" if not math.isfinite(h.frequency_hz) else f"{h.frequency_hz:.1f} Hz"
+        ax.set_title(f"hit {h.index} at t={h.t_hit_s:.3f} s, roller {speed}, {freq}\n"
+                     + _verdict_text(h), fontsize=9)
+        ax.set_xlabel("time after the hit [s]")
+        ax.set_ylabel("lateral acceleration [m/s²]")
+        ax.grid(True, lw=0.3)
+        ax.legend(fontsize=7, loc="upper right")
+        fig.tight_layout()
+        path = os.path.join(out_dir, f"hit_{h.index:02d}.png")
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    for h in hits:
+        t, a = response(rec, h, before=0.0)
+        sel = t >= h.pulse_duration_s
+        t, a = t[sel], a[sel]
+        if t.size < 16:
+            continue
+        dt = float(np.median(np.diff(t)))
+        x = (a - a.mean()) * np.hanning(a.size)
+        spec = 2.0 * np.abs(np.fft.rfft(x)) / np.sum(np.hanning(a.size))
+        f = np.fft.rfftfreq(a.size, dt)
+        ax.semilogy(f, np.maximum(spec, 1e-9), lw=0.8, label=f"hit {h.index} (t={h.t_hit_s:.2f} s)")
+    ax.set_xlim(0, 100)
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel("amplitude [m/s²]")
+    ax.set_title("lateral acceleration spectrum of each hit's response (Hann window)",
+                 fontsize=9)
+    ax.grid(True, which="both", lw=0.3)
+    if hits:
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    path = os.path.join(out_dir, "spectrum.png")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    paths.append(path)
+    return paths

@@ -1,0 +1,57 @@
+"""`caster-bench fire`: fire the pendulum of the running bench and print its answer.
+
+Calls /pendulum/fire (std_srvs/srv/Trigger) on the bench of this ROS_DOMAIN_ID. Exit code 0
+when the pendulum fired (the answer names the simulated time of the hit), 1 when it
+refused (still swinging: the answer says when it can fire again), 3 when no pendulum
+answered within the timeout. With ``--wait-verdict`` it then waits for the detector's
+verdict on that hit and prints it too.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from caster_sim.physics.params import ParamSpec
+
+EXIT_REFUSED = 1
+EXIT_NO_PENDULUM = 3
+_TIMEOUT = ParamSpec('s', 'timeout', 0.0, 3600.0, low_open=True)
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        'fire', help='fire the pendulum of the running bench (/pendulum/fire)',
+        description=__doc__.split('\n\n', 1)[1],
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument('--timeout', type=float, default=10.0, metavar='S',
+                   help='wall seconds to wait for /pendulum/fire (default 10)')
+    p.add_argument('--wait-verdict', action='store_true',
+                   help="then wait for /shimmy_detector's verdict on this hit and print it")
+    p.add_argument('--verdict-timeout', type=float, default=120.0, metavar='S',
+                   help='wall seconds to wait for the verdict (default 120)')
+    p.set_defaults(func=fire)
+
+
+def fire(args) -> int:
+    _TIMEOUT.check('timeout', args.timeout)
+    _TIMEOUT.check('verdict_timeout', args.verdict_timeout)
+    from ..bench.client import BenchClient, BenchError, BenchTimeout, T_HIT_PATTERN
+    with BenchClient(use_sim_time=False) as client:
+        try:
+            success, message = client.call_fire(args.timeout)
+        except BenchTimeout as exc:
+            print(f'caster-bench fire: no pendulum: {exc}', flush=True)
+            return EXIT_NO_PENDULUM
+        print(message, flush=True)
+        if not success:
+            return EXIT_REFUSED
+        if args.wait_verdict:
+            m = T_HIT_PATTERN.search(message)
+            t_hit = float(m.group(1)) if m else None
+            try:
+                verdict = client.wait_verdict(t_hit, args.verdict_timeout)
+            except BenchError as exc:
+                print(f'caster-bench fire: {exc}', flush=True)
+                return 1
+            print('verdict: ' + verdict.describe(), flush=True)
+    return 0

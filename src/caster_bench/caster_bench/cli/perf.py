@@ -1,0 +1,129 @@
+"""`caster-bench perf`: speed and accuracy of the physics core against scipy, side by side.
+
+For each Table II case at `--speed-factor` times its linear critical speed (a shimmying
+run), one 12 s run with the default pendulum hit and 1 kHz output is timed on one core:
+
+- ``rtf``: simulated seconds per wall second, median over the cases;
+- ``speedup_vs_solve_ivp``: wall time of ``solve_ivp(method='Radau', rtol=1e-6)`` on the
+  same equations and scenario over ours, median over the baseline cases;
+- ``max_rel_error``: largest relative error of the amplitude and the frequency of the
+  lateral acceleration over the last second against a tight ``solve_ivp`` solution.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import statistics
+import time
+
+import numba
+import numpy as np
+import scipy
+
+from caster_sim import shimmy
+from caster_sim.physics.params import SPEED_MAX_MPS, CasterParams
+from caster_sim.physics.scipy_solver import solve_with_scipy
+from caster_sim.physics.simulate import H_MAX_DEFAULT, simulate
+from caster_sim.physics.stability import critical_speed
+
+from ._common import print_json
+
+DURATION_S = 12.0
+REFERENCE = {"method": "Radau", "rtol": 1e-10, "max_step": 1e-3}
+BASELINE = {"method": "Radau", "rtol": 1e-6}
+
+
+def register(sub) -> None:
+    p = sub.add_parser("perf", help="benchmark the physics core against scipy solve_ivp",
+                       description=__doc__.split("\n\n")[0])
+    p.add_argument("--cases", default="1,2,3,4,5,6,7", help="cases timed for rtf")
+    p.add_argument("--baseline-cases", default="1,4,7",
+                   help="cases also run with solve_ivp (slow: about 10 s each for the "
+                        "baseline and 20 s to 3 min for the tight reference)")
+    p.add_argument("--speed-factor", type=float, default=1.5,
+                   help="speed as a multiple of each case's critical speed (1.5)")
+    p.add_argument("--repeats", type=int, default=5, help="timed repeats per case (5)")
+    p.add_argument("--json", action="store_true", help="print the figures as JSON")
+    p.set_defaults(func=run)
+
+
+def _cases(text: str) -> list[int]:
+    from ._common import case_arg
+    return [case_arg(c.strip()) for c in text.split(",") if c.strip()]
+
+
+def _metrics(traj) -> tuple[float, float]:
+    last = traj.t > traj.t[-1] - 1.0
+    a = traj.a_lateral[last]
+    return shimmy.amplitude(a), shimmy.dominant_frequency(traj.t[last], a)
+
+
+def _timed(fn, repeats: int):
+    """Best wall time of ``repeats`` calls (the least disturbed by the rest of the machine)."""
+    best, result = float("inf"), None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        result = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, result
+
+
+def run(args) -> int:
+    cases = _cases(args.cases)
+    base_cases = _cases(args.baseline_cases)
+    rows = {}
+    simulate(CasterParams.from_case(1), 1.0, 0.1)  # compile (or load the cache) untimed
+    for case in sorted(set(cases) | set(base_cases)):
+        params = CasterParams.from_case(case)
+        v = min(args.speed_factor * critical_speed(params).speed, SPEED_MAX_MPS)
+        wall, traj = _timed(lambda: simulate(params, v, DURATION_S), max(1, args.repeats))
+        amp, freq = _metrics(traj)
+        rows[case] = {"case": case, "speed_mps": v, "wall_s": wall, "rtf": DURATION_S / wall,
+                      "amplitude_mps2": amp, "frequency_hz": freq}
+        if case in base_cases:
+            wall_b, _ = _timed(lambda: solve_with_scipy(params, v, DURATION_S, **BASELINE), 1)
+            ref = solve_with_scipy(params, v, DURATION_S, **REFERENCE)
+            amp_r, freq_r = _metrics(ref)
+            rows[case].update({
+                "solve_ivp_wall_s": wall_b, "speedup_vs_solve_ivp": wall_b / wall,
+                "reference_amplitude_mps2": amp_r, "reference_frequency_hz": freq_r,
+                "rel_error_amplitude": abs(amp / amp_r - 1.0),
+                "rel_error_frequency": abs(freq / freq_r - 1.0)})
+        if not args.json:
+            print(f"case {case}: v = {v:.3f} m/s, rtf {rows[case]['rtf']:.0f}", flush=True)
+    result = {
+        "rtf": statistics.median(rows[c]["rtf"] for c in cases),
+        "speedup_vs_solve_ivp": statistics.median(
+            rows[c]["speedup_vs_solve_ivp"] for c in base_cases),
+        "max_rel_error": max(max(rows[c]["rel_error_amplitude"], rows[c]["rel_error_frequency"])
+                             for c in base_cases),
+        "targets": {"rtf": ">= 1000", "speedup_vs_solve_ivp": ">= 100",
+                    "max_rel_error": "< 0.005"},
+        "scenario": {"duration_s": DURATION_S, "output_rate_hz": 1000.0,
+                     "h_max_s": H_MAX_DEFAULT, "speed_factor": args.speed_factor,
+                     "pulse": "half-sine 20 N, 10 ms, t = 0.5 s", "baseline": BASELINE,
+                     "reference": REFERENCE},
+        "machine": {"cpu": _cpu_name(), "cores": os.cpu_count(),
+                    "python": platform.python_version(), "numpy": np.__version__,
+                    "scipy": scipy.__version__, "numba": numba.__version__},
+        "cases": [rows[c] for c in sorted(rows)],
+    }
+    if args.json:
+        print_json(result)
+    else:
+        print(f"rtf {result['rtf']:.0f} (target >= 1000), speedup vs solve_ivp "
+              f"{result['speedup_vs_solve_ivp']:.0f} (>= 100), max rel. error "
+              f"{100 * result['max_rel_error']:.3f} % (< 0.5 %)")
+    return 0
+
+
+def _cpu_name() -> str:
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"

@@ -1,0 +1,71 @@
+"""`caster-bench simulate`: one offline run of the physics core with a pendulum hit."""
+
+from __future__ import annotations
+
+from caster_sim import shimmy
+from caster_sim.physics.inputs import HalfSinePulse
+from caster_sim.physics.params import ParamSpec, check_speed
+from caster_sim.physics.simulate import simulate
+
+from ._common import add_case, add_set, finite_or_none, params_for, parse_set, print_json
+
+_DURATION = ParamSpec("s", "simulated time", 0.0, 3600.0, low_open=True)
+_THRESHOLD = ParamSpec("m/s^2", "amplitude threshold", 0.0, 1.0e4, low_open=True)
+
+
+def register(sub) -> None:
+    p = sub.add_parser("simulate", help="one offline run with the default pendulum hit",
+                       description="Simulate the caster on the treadmill (no ROS), hit it "
+                       "with the pendulum and apply the paper's ten-second criterion.")
+    add_case(p, required=True)
+    p.add_argument("--speed", type=float, required=True, help="roller speed [m/s], 0.05 to 15")
+    p.add_argument("--duration", type=float, default=12.0, help="simulated time [s] (12)")
+    p.add_argument("--peak", type=float, default=20.0, help="pendulum peak force [N] (20)")
+    p.add_argument("--pulse-duration", type=float, default=0.010,
+                   help="half-sine pulse length [s] (0.010)")
+    p.add_argument("--hit-time", type=float, default=0.5, help="time of the hit [s] (0.5)")
+    p.add_argument("--threshold", type=float, default=shimmy.THRESHOLD_MPS2,
+                   help="amplitude below which the vibration is over [m/s^2] (1.0)")
+    add_set(p)
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument("--plot", metavar="FILE.png", help="write lateral acceleration vs time")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    speed = check_speed(args.speed)
+    duration = _DURATION.check("duration", args.duration)
+    threshold = _THRESHOLD.check("threshold", args.threshold)
+    params = params_for(args.case, parse_set(args.set))
+    pulse = HalfSinePulse(t_start=args.hit_time, peak=args.peak, duration=args.pulse_duration)
+    traj = simulate(params, speed, duration, pulses=[pulse])
+    a = traj.a_lateral
+    last = traj.t > traj.t[-1] - 1.0
+    verdict = shimmy.judge(traj.t, a, pulse.t_start, threshold=threshold)
+    result = {
+        "case": args.case,
+        "speed_mps": speed,
+        "shimmy": None if verdict is None else verdict.shimmy,
+        "amplitude_mps2": shimmy.amplitude(a[last]),
+        "frequency_hz": finite_or_none(shimmy.dominant_frequency(traj.t[last], a[last])),
+        "verdict_time_s": None if verdict is None else verdict.t_verdict,
+    }
+    if args.plot:
+        state = {None: "no verdict (run too short)", True: "shimmy", False: "decayed"}
+        plot = __import__("caster_bench.plots", fromlist=["x"]).plot_lateral_acceleration
+        plot(traj.t, a, args.plot, f"Case {args.case}, v = {speed:g} m/s (simulation)",
+             t_hit=pulse.t_start, threshold=threshold, note=state[result["shimmy"]])
+    if args.json:
+        print_json(result)
+    else:
+        verdict_text = {None: "no verdict: the run ends before ten seconds after the hit",
+                        True: "SHIMMY (vibration continued ten seconds after the hit)",
+                        False: f"no shimmy (decayed at t = {result['verdict_time_s']:.3f} s)"
+                        if verdict else ""}[result["shimmy"]]
+        print(f"case {args.case}, v = {speed:g} m/s: {verdict_text}")
+        f = result["frequency_hz"]
+        print(f"  amplitude over the last second: {result['amplitude_mps2']:.3f} m/s^2, "
+              f"frequency: {'-' if f is None else f'{f:.2f} Hz'}")
+        if args.plot:
+            print(f"  plot: {args.plot}")
+    return 0

@@ -1,0 +1,38 @@
+"""Figures in the style of the paper: lateral acceleration against time (Figs. 10 to 12)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only; no display on a bench machine
+import matplotlib.pyplot as plt  # noqa: E402
+
+
+def plot_lateral_acceleration(t, a, path, title: str, t_hit: float | None = None,
+                              threshold: float | None = None, note: str = "") -> Path:
+    """Lateral acceleration at the swivel axis [m/s^2] against time [s], as a PNG."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(figsize=(8, 3.2), dpi=120)
+    ax.plot(t, a, lw=0.6, color="tab:blue")
+    if t_hit is not None:
+        ax.axvline(t_hit, color="tab:red", lw=0.8, ls="--", label="pendulum hit")
+        ax.axvspan(t_hit, t_hit + 10.0, color="tab:orange", alpha=0.08,
+                   label="ten seconds after the hit")
+    if threshold is not None:
+        for s in (1, -1):
+            ax.axhline(s * threshold, color="gray", lw=0.6, ls=":")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("lateral acceleration [m/s²]")
+    ax.set_title(title)
+    if note:
+        ax.text(0.99, 0.03, note, transform=ax.transAxes, ha="right", va="bottom", fontsize=8)
+    if t_hit is not None:
+        ax.legend(loc="upper right", fontsize=7)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path

@@ -1,0 +1,51 @@
+"""The caster shimmy bench on a full ROS 2 install: ``ros2 launch caster_bench bench.launch.py``.
+
+Starts exactly what ``caster-bench run`` starts, from the same definition
+(:func:`caster_bench.bench.definition.bench_nodes`): the simulator (publishing /clock at
+``real_time_factor``), the treadmill, the pendulum and the shimmy detector, each with the
+parameter files defaults.yaml and case<N>.yaml of share/caster_sim/config and
+``use_sim_time`` for all but the simulator. Then drive it as usual::
+
+    ros2 launch caster_bench bench.launch.py case:=1 real_time_factor:=1.0
+    ros2 param set /treadmill speed 2.5
+    ros2 service call /pendulum/fire std_srvs/srv/Trigger
+    ros2 topic echo /shimmy/detected
+
+Launch arguments: ``case`` (1 to 7, default 1), ``real_time_factor`` (default 1.0),
+``speed`` (roller speed set point at start, m/s, default 0.0).
+"""
+
+from ament_index_python.packages import get_package_share_directory
+from caster_bench.bench.definition import bench_nodes, CONFIG_PACKAGE
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+import os
+
+
+def _bench(context):
+    case = int(LaunchConfiguration('case').perform(context))
+    real_time_factor = float(LaunchConfiguration('real_time_factor').perform(context))
+    speed = float(LaunchConfiguration('speed').perform(context))
+    config_dir = os.path.join(get_package_share_directory(CONFIG_PACKAGE), 'config')
+    actions = []
+    for proc in bench_nodes(case, real_time_factor, config_dir=config_dir):
+        overrides = dict(proc.parameters)
+        if proc.name == 'treadmill':
+            overrides['speed'] = speed
+        actions.append(Node(package=proc.package, executable=proc.executable, name=proc.name,
+                            parameters=[*proc.params_files, overrides], output='screen'))
+    return actions
+
+
+def generate_launch_description():
+    return LaunchDescription([
+        DeclareLaunchArgument('case', default_value='1',
+                              description='Table II case preset (1 to 7)'),
+        DeclareLaunchArgument('real_time_factor', default_value='1.0',
+                              description='simulated seconds per wall second'),
+        DeclareLaunchArgument('speed', default_value='0.0',
+                              description='roller speed set point at start [m/s]'),
+        OpaqueFunction(function=_bench),
+    ])

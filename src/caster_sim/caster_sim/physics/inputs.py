@@ -1,0 +1,80 @@
+"""Inputs of the caster model: roller speed, the pendulum's force pulses, swivel torque."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .params import ParameterError, ParamSpec
+
+PULSE_SPECS = {
+    "t_start": ParamSpec("s", "time the pendulum's force starts", 0.0, 1.0e7),
+    "duration": ParamSpec("s", "length of the half-sine force pulse", 0.0, 1.0, low_open=True),
+    "peak": ParamSpec("N", "peak lateral force at A (sign = direction along +y)",
+                      -1.0e4, 1.0e4),
+}
+
+
+@dataclass(frozen=True)
+class HalfSinePulse:
+    """Lateral force at the swivel axis A: peak sin(pi (t - t_start)/duration) [N].
+
+    The default is the bench's pendulum hit: 20 N peak, 10 ms long, at t = 0.5 s, +y.
+    """
+
+    t_start: float = 0.5
+    peak: float = 20.0
+    duration: float = 0.010
+
+    def __post_init__(self) -> None:
+        for name, spec in PULSE_SPECS.items():
+            object.__setattr__(self, name, spec.check(name, getattr(self, name)))
+
+    @property
+    def t_end(self) -> float:
+        return self.t_start + self.duration
+
+    @property
+    def impulse(self) -> float:
+        """Time integral of the force [N s]: 2 peak duration / pi."""
+        return 2.0 * self.peak * self.duration / math.pi
+
+
+@dataclass(frozen=True)
+class Profile:
+    """A piecewise-linear function of time given by knots (held constant outside)."""
+
+    t: tuple[float, ...]
+    value: tuple[float, ...]
+
+    @classmethod
+    def constant(cls, value: float) -> "Profile":
+        return cls((0.0,), (float(value),))
+
+    @classmethod
+    def of(cls, x) -> "Profile":
+        """A Profile from a number, a Profile, or a pair of sequences (times, values)."""
+        if isinstance(x, Profile):
+            return x
+        if np.ndim(x) == 0:
+            return cls.constant(float(x))
+        t, v = x
+        return cls(tuple(float(a) for a in t), tuple(float(b) for b in v))
+
+    def __post_init__(self) -> None:
+        if len(self.t) != len(self.value) or not self.t:
+            raise ParameterError(
+                f"a profile needs as many times as values and at least one: got {len(self.t)} "
+                f"times and {len(self.value)} values")
+        if not all(math.isfinite(a) for a in self.t + self.value):
+            raise ParameterError(f"a profile holds a non-finite knot: {self.t}, {self.value}")
+        if any(b <= a for a, b in zip(self.t, self.t[1:])):
+            raise ParameterError(f"profile times must increase strictly: {self.t}")
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.asarray(self.t, dtype=np.float64), np.asarray(self.value, dtype=np.float64)
+
+    def __call__(self, t):
+        return np.interp(t, self.t, self.value)

@@ -1,0 +1,163 @@
+"""Equations of motion of the caster on the roller treadmill: the paper's eqs. (1) to (4).
+
+The state is ``z = [y_A, theta, y_A_dot, theta_dot]`` (m, rad, m/s, rad/s): the lateral
+deflection of the swivel axis A and the yaw angle of the caster, in the treadmill frame
+(REP-103: x along the running direction, y to the left, z up, theta counter-clockwise seen
+from above). The cart holds A in x while the roller surface runs backwards at speed v, so
+relative to the road A moves forward at v; ``F_ax`` is the constraint force that holds it
+(docs/model.md derives it). These functions are compiled with numba and know nothing of
+ROS; :mod:`caster_sim.physics.integrator` integrates them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .params import CasterParams
+
+# Layout of the packed parameter vector used by the compiled code.
+(P_M, P_I, P_RA, P_E, P_W, P_KAY, P_CA, P_MUR, P_MUTH, P_LN, P_K, P_MUS, P_EPSW,
+ P_EPSV) = range(14)
+N_PARAMS = 14
+
+# Layout of the per-sample outputs returned by :func:`outputs`.
+(O_YDD, O_THDD, O_BETA, O_FC, O_FAX, O_FAY) = range(6)
+N_OUT = 6
+
+
+def pack(params: CasterParams) -> np.ndarray:
+    """The parameter vector for the compiled model (order of the P_* indices)."""
+    p = params
+    return np.array([p.m_C, p.I_C, p.r_a, p.eccentric_length, p.W, p.K_Ay, p.c_A, p.mu_R,
+                     p.mu_theta, p.l_N, p.K, p.mu_S, p.eps_omega, p.eps_v], dtype=np.float64)
+
+
+# How the cornering force is evaluated: the model itself (clipped, eq. (3)), or one of
+# its smooth branches: rolling (F_C = K beta) or sliding (F_C = +-F_Cmax). The integrator
+# follows the branch the wheel is on and locates the switches between them.
+SAT_CLIP, SAT_ROLL, SAT_POS, SAT_NEG = 0, 1, 2, 3
+
+
+@njit(cache=True, nogil=True)
+def sgn_eps(x, eps):
+    """Regularised sign tanh(x/eps); exactly +-1 beyond 20 eps, where tanh rounds to 1."""
+    y = x / eps
+    if y > 20.0:
+        return 1.0
+    if y < -20.0:
+        return -1.0
+    return math.tanh(y)
+
+
+@njit(cache=True, nogil=True)
+def outputs(z, v, F_d, T, p, out, mode=SAT_CLIP):
+    """Accelerations and forces at state ``z``.
+
+    Args:
+        z: state [y_A, theta, y_A_dot, theta_dot].
+        v: roller speed [m/s] (the road moves at -v in the treadmill frame).
+        F_d: lateral disturbance force at A, +y [N] (the pendulum).
+        T: external torque about the swivel axis, +z [N m] (zero on the paper's rig).
+        p: packed parameters (see :func:`pack`).
+        out: array of N_OUT filled with y_A_ddot [m/s^2], theta_ddot [rad/s^2],
+            beta [rad], F_C [N], F_ax [N], F_ay [N].
+        mode: SAT_CLIP (the model, eq. (3)), or one of its branches: SAT_ROLL
+            (F_C = K beta), SAT_POS (F_C = +F_Cmax), SAT_NEG (F_C = -F_Cmax).
+    """
+    m = p[P_M]
+    r_a = p[P_RA]
+    e = p[P_E]
+    r_p = e - r_a
+    W = p[P_W]
+    y_A, th, yd_A, om = z[0], z[1], z[2], z[3]
+    s = math.sin(th)
+    c = math.cos(th)
+
+    # Velocities relative to the road surface (the road moves at -v along x).
+    xd_C = v + r_a * s * om
+    yd_C = yd_A - r_a * c * om
+    xd_P = v + e * s * om            # eq. (2): x_P_dot = x_C_dot + r_p sin(theta) theta_dot
+    yd_P = yd_A - e * c * om         # eq. (2): y_P_dot = y_C_dot - r_p cos(theta) theta_dot
+
+    # Slip angle, eq. (2): tan(beta + theta) = y_P_dot / x_P_dot, written in wheel axes.
+    # The rolling speed is regularised by eps_v so beta stays defined at standstill.
+    u = c * xd_P + s * yd_P          # along the wheel heading
+    w = -s * xd_P + c * yd_P         # across the wheel
+    eps_v = p[P_EPSV]
+    q = math.sqrt(u * u + eps_v * eps_v)
+    beta = math.atan2(w, q)
+    rho = math.sqrt(w * w + q * q)
+    sin_b = w / rho
+    cos_b = q / rho
+
+    # Cornering force, eq. (3): F_C = K beta, saturated at F_Cmax = mu_S W.
+    F_max = p[P_MUS] * W
+    F_C = p[P_K] * beta
+    if mode == SAT_POS:
+        F_C = F_max
+    elif mode == SAT_NEG:
+        F_C = -F_max
+    elif mode == SAT_CLIP:
+        if F_C > F_max:
+            F_C = F_max
+        elif F_C < -F_max:
+            F_C = -F_max
+    # Eq. (1) applies F_C perpendicular to the contact velocity: components
+    # (sin(beta+theta), -cos(beta+theta)), i.e. F_C sin(beta) along the heading and
+    # -F_C cos(beta) across it; u/q keeps that true for a wheel rolling backwards.
+    F_long = F_C * sin_b * u / q
+    F_lat = -F_C * cos_b
+    F_Px = c * F_long - s * F_lat
+    F_Py = s * F_long + c * F_lat
+
+    # Rolling friction as in eq. (1), with sgn regularised by tanh(./eps_v).
+    R = p[P_MUR] * W
+    F_x = F_Px - sgn_eps(xd_C, eps_v) * R * c
+    F_y = F_Py - sgn_eps(yd_C, eps_v) * R * s
+
+    # Lateral support of A, eq. (4), plus the pendulum's force at A.
+    F_ay = -p[P_KAY] * y_A + F_d
+
+    # Yaw, eq. (1) with F_ax eliminated through the constraint x_A = const:
+    #   F_ax = m r_a (cos(theta) theta_dot^2 + sin(theta) theta_ddot) - F_x.
+    M_fric = -sgn_eps(om, p[P_EPSW]) * p[P_MUTH] * W * p[P_LN]
+    M = (r_a * c * F_ay - r_a * s * (m * r_a * c * om * om - F_x)
+         + r_p * F_C * cos_b - p[P_CA] * om + M_fric + T)
+    thdd = M / (p[P_I] + m * r_a * r_a * s * s)
+    F_ax = m * r_a * (c * om * om + s * thdd) - F_x
+    # Lateral, eq. (1): m y_C_ddot = F_ay + F_y with y_C = y_A - r_a sin(theta).
+    ydd = (F_ay + F_y) / m - r_a * s * om * om + r_a * c * thdd
+
+    out[O_YDD] = ydd
+    out[O_THDD] = thdd
+    out[O_BETA] = beta
+    out[O_FC] = F_C
+    out[O_FAX] = F_ax
+    out[O_FAY] = F_ay
+
+
+@njit(cache=True, nogil=True)
+def slip_force_ratio(z, v, p):
+    """K beta / F_Cmax at state z: |.| >= 1 where the cornering force saturates, eq. (3)."""
+    e = p[P_E]
+    s = math.sin(z[1])
+    c = math.cos(z[1])
+    xd_P = v + e * s * z[3]
+    yd_P = z[2] - e * c * z[3]
+    u = c * xd_P + s * yd_P
+    w = -s * xd_P + c * yd_P
+    q = math.sqrt(u * u + p[P_EPSV] * p[P_EPSV])
+    return p[P_K] * math.atan2(w, q) / (p[P_MUS] * p[P_W])
+
+
+@njit(cache=True, nogil=True)
+def rhs(z, v, F_d, T, p, dz, work, mode=SAT_CLIP):
+    """dz = f(z): the first-order form of eq. (1); ``work`` is scratch of length N_OUT."""
+    outputs(z, v, F_d, T, p, work, mode)
+    dz[0] = z[2]
+    dz[1] = z[3]
+    dz[2] = work[O_YDD]
+    dz[3] = work[O_THDD]

@@ -1,0 +1,235 @@
+"""Running the caster model: an incremental :class:`Simulator` and one-shot :func:`simulate`.
+
+The problem (parameters, inputs) is kept apart from the solver
+(:mod:`caster_sim.physics.integrator`), as in scipy's ``integrate._ivp``. Both entry
+points produce a :class:`Trajectory`: one row per output sample.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Iterable
+
+import numpy as np
+
+from . import integrator
+from .inputs import HalfSinePulse, Profile
+from .model import N_OUT, O_BETA, O_FAX, O_FAY, O_FC, O_THDD, O_YDD, pack
+from .params import CasterParams, ParameterError, ParamSpec, SPEED_MAX_MPS
+
+DT_OUT_DEFAULT = 1.0e-3   # 1 kHz, the accelerometer's rate
+H_MAX_DEFAULT = 2.0e-3    # largest internal step; convergence is shown in the tests
+
+_SPEED = ParamSpec("m/s", "roller speed", 0.0, SPEED_MAX_MPS)
+_DT = ParamSpec("s", "output interval", 1.0e-5, 1.0, low_open=True)
+_H = ParamSpec("s", "largest internal step", 1.0e-6, 1.0e-2, low_open=True)
+
+
+class SimulationDiverged(RuntimeError):
+    """The state stopped being finite or the Newton iteration failed; reset to go on."""
+
+
+@dataclass
+class Trajectory:
+    """Samples of one run, all arrays of the same length (SI units, treadmill frame).
+
+    t [s]; y_A [m] lateral deflection of A; theta [rad] yaw; y_A_dot [m/s];
+    theta_dot [rad/s]; y_A_ddot [m/s^2] lateral acceleration of A (treadmill frame);
+    theta_ddot [rad/s^2]; beta [rad] slip angle, eq. (2); F_C [N] cornering force,
+    eq. (3); F_ax [N] force of the cart holding A; F_ay [N] lateral force on A, eq. (4)
+    plus the pendulum; speed [m/s] roller speed.
+    """
+
+    t: np.ndarray
+    y_A: np.ndarray
+    theta: np.ndarray
+    y_A_dot: np.ndarray
+    theta_dot: np.ndarray
+    y_A_ddot: np.ndarray
+    theta_ddot: np.ndarray
+    beta: np.ndarray
+    F_C: np.ndarray
+    F_ax: np.ndarray
+    F_ay: np.ndarray
+    speed: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    @property
+    def a_treadmill(self) -> np.ndarray:
+        """Acceleration of A in the treadmill frame, (N, 2) [m/s^2].
+
+        The cart holds A in x, so the x component is zero on the treadmill.
+        """
+        return np.column_stack([np.zeros_like(self.t), self.y_A_ddot])
+
+    @property
+    def a_caster(self) -> np.ndarray:
+        """Acceleration of A in the caster frame (x along the wheel heading), (N, 2)."""
+        s, c = np.sin(self.theta), np.cos(self.theta)
+        return np.column_stack([s * self.y_A_ddot, c * self.y_A_ddot])
+
+    @property
+    def a_lateral(self) -> np.ndarray:
+        """Lateral acceleration the swivel-axis accelerometer reads [m/s^2]."""
+        return np.cos(self.theta) * self.y_A_ddot
+
+    @classmethod
+    def concatenate(cls, parts: Iterable["Trajectory"]) -> "Trajectory":
+        parts = list(parts)
+        return cls(**{f.name: np.concatenate([getattr(p, f.name) for p in parts])
+                      for f in fields(cls)})
+
+    @classmethod
+    def _from_raw(cls, t, z, o, speed) -> "Trajectory":
+        return cls(t=t, y_A=z[:, 0], theta=z[:, 1], y_A_dot=z[:, 2], theta_dot=z[:, 3],
+                   y_A_ddot=o[:, O_YDD], theta_ddot=o[:, O_THDD], beta=o[:, O_BETA],
+                   F_C=o[:, O_FC], F_ax=o[:, O_FAX], F_ay=o[:, O_FAY], speed=speed)
+
+
+def _check_profile(profile: Profile, spec: ParamSpec, name: str) -> None:
+    for value in profile.value:
+        spec.check(name, value)
+
+
+class Simulator:
+    """The caster model advanced step by step, with inputs that change between calls.
+
+    Used by the ROS node: each :meth:`advance` call integrates ``n`` output samples with
+    the roller speed ramping linearly from ``v_start`` to ``v_end``; force pulses are
+    scheduled ahead with :meth:`schedule_pulse` and act at their exact time and shape.
+    """
+
+    def __init__(self, params: CasterParams, dt_out: float = DT_OUT_DEFAULT,
+                 h_max: float = H_MAX_DEFAULT, t0: float = 0.0, z0=None):
+        self.dt_out = _DT.check("dt_out", dt_out)
+        self.h_max = _H.check("h_max", h_max)
+        self.params = params
+        self.torque = 0.0
+        self._pulses: list[HalfSinePulse] = []
+        self.reset(t0, z0)
+
+    @property
+    def params(self) -> CasterParams:
+        return self._params
+
+    @params.setter
+    def params(self, params: CasterParams) -> None:
+        """New parameters take effect from the current time on."""
+        if not isinstance(params, CasterParams):
+            raise TypeError(f"params must be CasterParams, not {type(params).__name__}")
+        self._params = params
+        self._p = pack(params)
+
+    def reset(self, t0: float | None = None, z0=None) -> None:
+        """Back to straight running (or ``z0``) at ``t0`` (default: now); clears a failure."""
+        self.t = float(self.t if t0 is None else t0)
+        z = np.zeros(4) if z0 is None else np.asarray(z0, dtype=np.float64).copy()
+        if z.shape != (4,) or not np.all(np.isfinite(z)):
+            raise ParameterError(f"initial state must be 4 finite numbers, got {z0!r}")
+        self.z = z
+        self.failure: str | None = None
+
+    @property
+    def state(self) -> np.ndarray:
+        """[y_A, theta, y_A_dot, theta_dot] at time :attr:`t`."""
+        return self.z.copy()
+
+    def schedule_pulse(self, pulse: HalfSinePulse) -> None:
+        """Apply ``pulse`` at its own start time, which must not lie in the past."""
+        if pulse.t_start < self.t - 1e-12:
+            raise ParameterError(
+                f"pulse t_start={pulse.t_start:.6f} s lies before the simulated time "
+                f"{self.t:.6f} s")
+        self._pulses.append(pulse)
+
+    @property
+    def pending_pulses(self) -> tuple[HalfSinePulse, ...]:
+        return tuple(self._pulses)
+
+    def advance(self, n: int, v_start: float, v_end: float | None = None) -> Trajectory:
+        """Integrate ``n`` samples (dt_out apart); the speed ramps v_start -> v_end [m/s]."""
+        if self.failure:
+            raise SimulationDiverged(self.failure)
+        n = int(n)
+        if n < 0:
+            raise ParameterError(f"n={n} samples must not be negative")
+        v_end = v_start if v_end is None else v_end
+        _SPEED.check("v_start", v_start)
+        _SPEED.check("v_end", v_end)
+        t_end = self.t + n * self.dt_out
+        speed = Profile((self.t, t_end), (float(v_start), float(v_end))) if n else \
+            Profile.constant(v_start)
+        active = [p for p in self._pulses if p.t_end > self.t and p.t_start < t_end]
+        traj, n_done = _run(self._p, self.z, self.t, self.dt_out, n, self.h_max, speed,
+                            Profile.constant(self.torque), active)
+        if n_done < n:
+            self.failure = _divergence_message(self.t + n_done * self.dt_out, traj)
+        else:
+            self.t = t_end
+            self.z = np.array([traj.y_A[-1], traj.theta[-1], traj.y_A_dot[-1],
+                               traj.theta_dot[-1]]) if n else self.z
+        self._pulses = [p for p in self._pulses if p.t_end > self.t]
+        return traj
+
+
+def _divergence_message(t: float, traj: Trajectory) -> str:
+    return (f"integration stopped at t={t:.6f} s: the state is no longer finite or the "
+            f"implicit step did not converge (last good sample: "
+            f"{'none' if not len(traj) else f't={traj.t[-1]:.6f} s'})")
+
+
+def _run(p, z0, t0, dt_out, n, h_max, speed: Profile, torque: Profile,
+         pulses: list[HalfSinePulse]) -> tuple[Trajectory, int]:
+    st, sv = speed.arrays()
+    tt, tv = torque.arrays()
+    pt = np.array([q.t_start for q in pulses], dtype=np.float64)
+    pd = np.array([q.duration for q in pulses], dtype=np.float64)
+    pp = np.array([q.peak for q in pulses], dtype=np.float64)
+    breaks = np.unique(np.concatenate([pt, pt + pd, st, tt]))
+    out_t = np.empty(n)
+    out_z = np.empty((n, 4))
+    out_o = np.empty((n, N_OUT))
+    stats = np.zeros(6, dtype=np.int64)
+    k = integrator.integrate(np.asarray(z0, dtype=np.float64), float(t0), float(dt_out), n,
+                             float(h_max), p, st, sv, tt, tv, pt, pd, pp, breaks,
+                             out_t, out_z, out_o, stats)
+    t = out_t[:k]
+    return Trajectory._from_raw(t, out_z[:k], out_o[:k], speed(t)), k
+
+
+def simulate(params: CasterParams, speed, duration: float = 12.0,
+             pulses: Iterable[HalfSinePulse] | None = None, torque=0.0,
+             dt_out: float = DT_OUT_DEFAULT, h_max: float = H_MAX_DEFAULT,
+             z0=None) -> Trajectory:
+    """One offline run from straight running at t = 0.
+
+    Args:
+        params: caster parameters.
+        speed: roller speed [m/s]: a number, a :class:`Profile`, or (times, speeds).
+        duration: simulated time [s]; samples at dt_out, 2 dt_out, ... duration.
+        pulses: lateral force pulses at A; default one :class:`HalfSinePulse` (20 N,
+            10 ms at 0.5 s). Pass ``[]`` for none.
+        torque: external torque about the swivel axis [N m]: number or profile.
+        dt_out: output interval [s]; h_max: largest internal step [s].
+        z0: initial [y_A, theta, y_A_dot, theta_dot]; default zero.
+
+    Raises:
+        ParameterError: a value out of its range (the message names value and limit).
+        SimulationDiverged: the integration failed; the samples before are lost.
+    """
+    speed_p = Profile.of(speed)
+    _check_profile(speed_p, _SPEED, "speed")
+    torque_p = Profile.of(torque)
+    duration = ParamSpec("s", "duration", 0.0, 1.0e6, low_open=True).check("duration", duration)
+    dt_out = _DT.check("dt_out", dt_out)
+    h_max = _H.check("h_max", h_max)
+    n = int(math.floor(duration / dt_out + 1e-9))
+    pulses = [HalfSinePulse()] if pulses is None else list(pulses)
+    z = np.zeros(4) if z0 is None else np.asarray(z0, dtype=np.float64)
+    traj, k = _run(pack(params), z, 0.0, dt_out, n, h_max, speed_p, torque_p, pulses)
+    if k < n:
+        raise SimulationDiverged(_divergence_message(k * dt_out, traj))
+    return traj

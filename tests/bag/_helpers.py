@@ -1,0 +1,181 @@
+"""Helpers of the recorder/bag tests (``from tests.bag._helpers import ...``).
+
+The recorder is started as its own process, resolved through the ament index the way
+``ros2 run caster_bench recorder_node`` resolves it (``<prefix>/lib/caster_bench/
+recorder_node``) once the workspace is built; before that, from the source tree with
+``python -m caster_bench.nodes.recorder_node``. The repository conftest has put this run's
+ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST into os.environ.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+SRC = Path(__file__).resolve().parents[2] / "src"
+_SRC_PATHS = [str(SRC / "caster_sim"), str(SRC / "caster_bench")]
+
+try:   # the workspace is built and sourced: use it; else the source tree
+    import caster_bench  # noqa: F401
+    _ADD_SRC = False
+except ImportError:
+    sys.path[:0] = _SRC_PATHS
+    _ADD_SRC = True
+
+
+def recorder_command() -> list[str]:
+    try:
+        from ament_index_python.packages import get_package_prefix
+        exe = Path(get_package_prefix("caster_bench")) / "lib" / "caster_bench" / "recorder_node"
+        if exe.is_file() and os.access(exe, os.X_OK):
+            return [str(exe)]
+    except Exception:  # noqa: BLE001 - not built yet: run from the source tree
+        pass
+    return [sys.executable, "-m", "caster_bench.nodes.recorder_node"]
+
+
+def caster_bench_command() -> list[str]:
+    return [sys.executable, "-m", "caster_bench.cli.main"]
+
+
+def child_env() -> dict[str, str]:
+    env = dict(os.environ)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env["PYTHONUNBUFFERED"] = "1"
+    if _ADD_SRC:
+        old = env.get("PYTHONPATH", "")
+        env["PYTHONPATH"] = os.pathsep.join(_SRC_PATHS + ([old] if old else []))
+    return env
+
+
+class Recorder:
+    """A recorder process; stdout+stderr collected in ``lines``."""
+
+    def __init__(self, *params: str, preexec_fn=None):
+        args = []
+        for p in params:
+            args += ["-p", p]
+        self.cmd = recorder_command() + ["--ros-args", *args]
+        self.proc = subprocess.Popen(self.cmd, env=child_env(), stdout=subprocess.PIPE,
+                                     stderr=subprocess.STDOUT, text=True, bufsize=1,
+                                     start_new_session=True, preexec_fn=preexec_fn)
+        self.lines: list[str] = []
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self):
+        for line in self.proc.stdout:
+            self.lines.append(line.rstrip("\n"))
+
+    @property
+    def output(self) -> str:
+        return "\n".join(self.lines)
+
+    def wait_for(self, text: str, timeout: float = 20.0) -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if any(text in ln for ln in self.lines):
+                return True
+            if self.proc.poll() is not None:
+                self._reader.join(timeout=2.0)
+                return any(text in ln for ln in self.lines)
+            time.sleep(0.05)
+        return False
+
+    def send(self, sig) -> None:
+        if self.proc.poll() is None:
+            os.kill(self.proc.pid, sig)
+
+    def stop(self, sig=signal.SIGINT, timeout: float = 20.0) -> int:
+        self.send(sig)
+        try:
+            rc = self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            rc = self.proc.wait()
+        self._reader.join(timeout=2.0)
+        return rc
+
+    def wait(self, timeout: float = 20.0) -> int:
+        rc = self.proc.wait(timeout=timeout)
+        self._reader.join(timeout=2.0)
+        return rc
+
+
+def wait_until(cond, timeout: float = 15.0, period: float = 0.02) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(period)
+    return bool(cond())
+
+
+def run_cli(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
+    return subprocess.run(caster_bench_command() + list(args), env=child_env(),
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def assert_matches_typestore(text: str, type_name: str, typestore=None) -> None:
+    """Every type defined in the ros2msg ``text`` has the Jazzy typestore's fields and
+    constants (parsed with rosbags' own .msg parser)."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+    ts = typestore or get_typestore(Stores.ROS2_JAZZY)
+    parsed = get_types_from_msg(text, type_name)
+    assert type_name in parsed, f"{type_name} not defined by its schema"
+    for name, (consts, fields) in parsed.items():
+        want_consts, want_fields = ts.fielddefs[name]
+        assert fields == want_fields, f"{name}: fields differ from the Jazzy typestore"
+        assert sorted(consts) == sorted(want_consts), f"{name}: constants differ"
+
+
+def paced(n: int, rate_hz: float):
+    """Yield 0..n-1 at ``rate_hz`` (wall clock, catching up after a stall)."""
+    t0 = time.perf_counter()
+    i = 0
+    while i < n:
+        due = int((time.perf_counter() - t0) * rate_hz) + 1
+        while i < min(due, n):
+            yield i
+            i += 1
+        if i < n:
+            time.sleep(0.0003)
+
+
+def make_imu(index: int, period_s: float = 1e-3, ay: float = 0.0):
+    """An Imu sample of the bench's kind with stamp ``index * period_s``."""
+    from sensor_msgs.msg import Imu
+    m = Imu()
+    ns = int(round(index * period_s * 1e9))
+    m.header.stamp.sec, m.header.stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+    m.header.frame_id = "swivel_link"
+    m.orientation_covariance[0] = -1.0
+    m.linear_acceleration.y = float(ay)
+    m.linear_acceleration.z = 9.80665
+    return m
+
+
+def imu_stamps_ns(bag_dir, topic="/caster/imu"):
+    """Header stamps [ns] of every Imu message in a bag (read with rosbags)."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    out = []
+    with AnyReader([Path(bag_dir)], default_typestore=ts) as r:
+        conns = [c for c in r.connections if c.topic == topic]
+        for c, _t, raw in r.messages(connections=conns):
+            h = r.deserialize(raw, c.msgtype).header.stamp
+            out.append(h.sec * 1_000_000_000 + h.nanosec)
+    return out
+
+
+def custom_loss(bag_dir) -> dict:
+    import json
+
+    from caster_bench.bag import metadata as md
+    return json.loads(md.read(str(bag_dir))["custom_data"]["caster_bench.loss"])
