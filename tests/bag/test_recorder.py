@@ -15,6 +15,8 @@ import json
 import math
 import os
 import signal
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -26,7 +28,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from caster_bench.bag import metadata as md
-from tests.bag._helpers import (Recorder, assert_matches_typestore, custom_loss,
+from tests.bag._helpers import (Recorder, assert_matches_typestore, child_env, custom_loss,
                                 imu_stamps_ns, make_imu, paced, run_cli, wait_until)
 
 TS = get_typestore(Stores.ROS2_JAZZY)
@@ -34,6 +36,29 @@ N_IMU = 15000            # 15 s of simulated time at 1 kHz
 RATE_WALL = 4000.0       # published at 4 kHz: real-time factor 4
 HITS = (1.0, 13.0)       # t_start of the two hits [s, simulated]
 SPEED = 1.5
+
+# A topic that appears while the recording runs, from a node of its own whose participant
+# is there before the Imu stream starts. (A publisher created inside the process that
+# streams the kHz Imu, or a new participant discovered in the middle of the stream, made
+# Fast DDS drop a few samples of the stream now and then -- seen by the recorder and
+# reported as loss, but not what this test is about; the load test covers losses.)
+LATE_PUBLISHER = """
+import sys, time, rclpy
+from std_msgs.msg import String
+rclpy.init()
+node = rclpy.create_node('late_node')
+print('ready', flush=True)
+sys.stdin.readline()             # the test says when
+pub = node.create_publisher(String, '/late/topic', 10)
+end = time.monotonic() + 20
+while pub.get_subscription_count() < 1 and time.monotonic() < end:
+    time.sleep(0.01)
+for i in range(20):
+    pub.publish(String(data=f'late {i}'))
+    time.sleep(0.01)
+time.sleep(0.5)
+print('published', i + 1, flush=True)
+"""
 
 
 def lateral(t: float) -> float:
@@ -59,7 +84,7 @@ def run(ros_node, tmp_path_factory):
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Imu
-    from std_msgs.msg import Bool, Float64, Float64MultiArray, String
+    from std_msgs.msg import Bool, Float64, Float64MultiArray
 
     out = tmp_path_factory.mktemp("rec")
     node = ros_node
@@ -80,7 +105,10 @@ def run(ros_node, tmp_path_factory):
                 f"recorder did not subscribe {p.topic_name}\n{rec.output}"
         sent = {"/caster/imu": 0, "/pendulum/hit": 0, "/treadmill/speed": 0,
                 "/shimmy/detected": 1, "/diagnostics": 0, "/late/topic": 0}
-        late_pub = None
+        late = subprocess.Popen([sys.executable, "-c", LATE_PUBLISHER], env=child_env(),
+                                stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        assert late.stdout.readline().strip() == "ready"
+        time.sleep(1.0)   # its participant discovered before the stream starts
         t_wall0 = time.time_ns()
         for i in paced(N_IMU, RATE_WALL):
             t = i * 1e-3
@@ -103,21 +131,20 @@ def run(ros_node, tmp_path_factory):
                 diag_pub.publish(detector_status("decayed", HITS[1], 13.65))
                 sent["/shimmy/detected"] += 1
                 sent["/diagnostics"] += 1
-            if i == int(os.environ.get('LATE_AT', 5000)):   # a topic that appears while recording
-                late_pub = node.create_publisher(String, "/late/topic", 10)
-            if late_pub is not None and sent["/late/topic"] < 20 \
-                    and late_pub.get_subscription_count() >= 1 and i % 100 == 0:
-                late_pub.publish(String(data=f"late {i}"))
-                sent["/late/topic"] += 1
+            if i == 5000:   # a topic that appears while recording, from another node
+                late.stdin.write("go\n")
+                late.stdin.flush()
         t_wall1 = time.time_ns()
+        late_out = late.communicate(timeout=30)[0]
+        assert "published 20" in late_out, late_out
+        sent["/late/topic"] = 20
         time.sleep(0.3)
         rc = rec.stop(signal.SIGINT)
     finally:
         if rec.proc.poll() is None:
             rec.stop(signal.SIGKILL)
-    for p in (imu_pub, hit_pub, speed_pub, diag_pub, verdict_pub, late_pub):
-        if p is not None:
-            node.destroy_publisher(p)
+    for p in (imu_pub, hit_pub, speed_pub, diag_pub, verdict_pub):
+        node.destroy_publisher(p)
     return {"bag": out / "run", "rc": rc, "sent": sent, "rec": rec,
             "window": (t_wall0, t_wall1), "out": out}
 
@@ -145,9 +172,19 @@ def test_sigint_finishes_the_bag(run):
 def test_counts_match_what_was_published_and_metadata(run):
     counts, detector_statuses = rosbags_counts(run["bag"])
     sent = run["sent"]
+    loss = custom_loss(run["bag"])
+    # The Imu stream (publisher depth 1000, as the bench's) must be complete. A shallow
+    # writer (depth 10 here) can lose a sample for good when the middleware drops one
+    # (seen rarely, when other endpoints are discovered mid-stream): then the recorder
+    # must have said so (sequence numbers).
+    assert counts.get("/caster/imu") == sent["/caster/imu"], loss["/caster/imu"]
     for topic, n in sent.items():
-        if topic != "/diagnostics":
-            assert counts.get(topic) == n, f"{topic}: {counts.get(topic)} in the bag, {n} sent"
+        if topic in ("/diagnostics", "/caster/imu"):
+            continue
+        lost = loss[topic]["lost_by_sequence"]
+        assert counts.get(topic, 0) + lost == n, f"{topic}: {counts.get(topic)} in the " \
+            f"bag + {lost} reported lost != {n} sent"
+        assert lost <= max(1, n // 20), f"{topic}: {lost} of {n} lost"
     assert detector_statuses == sent["/diagnostics"]
     assert sent["/late/topic"] == 20
     meta = md.read(str(run["bag"]))
@@ -155,11 +192,12 @@ def test_counts_match_what_was_published_and_metadata(run):
                for t in meta["topics_with_message_count"]}
     assert {k: v for k, v in in_meta.items() if v} == counts
     assert meta["message_count"] == sum(counts.values())
-    # the recorder saw no loss, and said so
-    loss = custom_loss(run["bag"])
+    # the recorder saw no Imu loss, and said so
     assert loss["/caster/imu"]["imu_stamps"]["missing"] == 0
     assert loss["/caster/imu"]["lost_by_sequence"] == 0
     assert meta["custom_data"]["caster_bench.imu_missing"] == "0"
+    assert str(sum(v["lost_by_sequence"] for v in loss.values())) == \
+        meta["custom_data"]["caster_bench.lost_by_sequence"]
     stamps = np.array(imu_stamps_ns(run["bag"]))
     assert np.array_equal(stamps, np.arange(N_IMU) * 1_000_000)
 

@@ -52,8 +52,11 @@ from rclpy.serialization import deserialize_message
 STARTUP_TIMEOUT_S = 60.0    # a first start after a fresh build compiles the numba code
 STOP_TIMEOUT_S = 15.0
 
-# Like the Imu publisher: reliable, deep enough to absorb bursts of a kHz stream.
-SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+# Reliable, and deep: a KEEP_LAST reader silently drops the oldest samples when it lags
+# behind by `depth` messages, and a test process on a loaded 2-core machine can stall for
+# a good fraction of a second. 10,000 samples = 3.3 s of the Imu at real_time_factor 3, so
+# a gap in the received stamps means the publisher did not send the sample.
+SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                         reliability=ReliabilityPolicy.RELIABLE)
 
 
@@ -146,7 +149,10 @@ class NodeProcess:
 
     def __exit__(self, exc_type, exc, tb) -> None:
         rc = self.stop()
-        if exc_type is None and self.check_exit:
+        if exc_type is not None:
+            # the test failed inside the block: show what the node said (pytest prints it)
+            print(f'--- output of {self.name} (exit code {rc}) ---\n{self.output}')
+        elif self.check_exit:
             self.assert_clean_exit(rc)
 
     @property
@@ -270,9 +276,21 @@ class TopicRecorder:
         wait_until(lambda: self.count >= n, timeout,
                    f'{n} messages on {self.topic} (got {self.count})')
 
+    def wait_for_last(self, predicate: Callable[[Any], bool], timeout: float = 10.0,
+                      what: str = '') -> Any:
+        """Wait until the latest message satisfies ``predicate`` (deserializes only that
+        one: the cheap way to wait on a kHz stream, e.g. for a stamp)."""
+        def check():
+            m = self.last()
+            return (m,) if m is not None and predicate(m) else None
+        return wait_until(check, timeout, what or f'the latest message on {self.topic}')[0]
+
     def wait_for(self, predicate: Callable[[Any], bool], timeout: float = 10.0,
                  what: str = '') -> Any:
-        """Wait for a message (received from now on or already) satisfying ``predicate``."""
+        """Wait for a message (received from now on or already) satisfying ``predicate``.
+
+        Every message is tested (and deserialized) once: for kHz streams prefer
+        :meth:`wait_for_count` or :meth:`wait_for_last`."""
         checked = [0]
 
         def find():
@@ -326,10 +344,17 @@ class RosHelper:
             self._publishers[topic] = self.node.create_publisher(msg_type, topic, qos)
         return self._publishers[topic]
 
-    def publish(self, topic: str, msg, qos=10) -> None:
-        self.publisher(topic, type(msg), qos).publish(msg)
+    def publish(self, topic: str, msg, qos=10, matched: int = 1,
+                timeout: float = 10.0) -> None:
+        """Publish ``msg`` once at least ``matched`` subscriptions are matched to the
+        publisher (a message from a publisher that discovery has not yet matched is lost)."""
+        pub = self.publisher(topic, type(msg), qos)
+        wait_until(lambda: pub.get_subscription_count() >= matched, timeout,
+                   f'{matched} subscription(s) matched on {topic}')
+        pub.publish(msg)
 
     def wait_for_subscribers(self, topic: str, n: int = 1, timeout: float = 10.0) -> None:
+        """Wait until the graph shows ``n`` subscriptions on ``topic`` (any node)."""
         wait_until(lambda: self.node.count_subscribers(topic) >= n, timeout,
                    f'{n} subscriber(s) on {topic}')
 

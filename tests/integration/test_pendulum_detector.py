@@ -256,7 +256,7 @@ def test_detector_gives_the_papers_verdict_for_every_hit(detector):
     # decayed early: the envelope 10 exp(-t/0.2) falls below 1 m/s^2 after 0.46 s
     assert 0.4 < float(decayed['verdict_time_s']) - hits[0] < 0.8, decayed
     # shimmy exactly ten simulated seconds after the hit (to one 1 ms sample)
-    assert 10.0 <= float(shimmy['verdict_time_s']) - hits[1] <= 10.0 + 1.5 * DT, shimmy
+    assert 10.0 - 1e-9 <= float(shimmy['verdict_time_s']) - hits[1] <= 10.0 + 1.5 * DT, shimmy
     assert float(shimmy['amplitude_mps2']) == pytest.approx(5.0, rel=0.01)
     assert float(shimmy['frequency_hz']) == pytest.approx(F_HZ, rel=0.01)
 

@@ -12,6 +12,7 @@ not taken from ``caster_sim.physics.params``; ``test_params.py`` checks that the
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -127,16 +128,21 @@ def linear_matrix(p: dict, v: float) -> np.ndarray:
     Small angles and rates, no saturation, no Coulomb moment, no y rolling friction
     (docs/model.md, "Linear stability"); the x rolling friction gives F_x = -mu_R W:
 
-        F_C   = K ((y_A_dot - e theta_dot)/v - theta)
+        F_C   = K ((y_A_dot - e theta_dot) - v theta) / q,   q = sqrt(v^2 + eps_v^2)
         I_C theta_ddot = -r_a K_Ay y_A - r_a mu_R W theta + r_p F_C - c_A theta_dot
         m_C y_A_ddot   = -K_Ay y_A - F_C + m_C r_a theta_ddot
+
+    docs/model.md writes F_C = K ((y_A_dot - e theta_dot)/v - theta), i.e. q = v; the
+    exact derivative of beta = atan2(w, q) has q (a relative difference (eps_v/v)^2 / 2,
+    2e-4 at 0.05 m/s), and that is what is used here.
     """
     m, I_C, r_a, e = p["m_C"], p["I_C"], p["r_a"], p["eccentric_length"]
     r_p = e - r_a
     K, KA, cA = p["K"], p["K_Ay"], p["c_A"]
-    muRW = p["mu_R"] * p["W"]
+    q = math.sqrt(v * v + p["eps_v"] ** 2)
+    muRW = p["mu_R"] * p["W"] * math.tanh(v / p["eps_v"])
     # F_C = a_yd * y_A_dot + a_th * theta + a_thd * theta_dot
-    a_yd, a_th, a_thd = K / v, -K, -K * e / v
+    a_yd, a_th, a_thd = K / q, -K * v / q, -K * e / q
     # theta_ddot row: coefficients of [y_A, theta, y_A_dot, theta_dot]
     th_row = np.array([-r_a * KA, -r_a * muRW + r_p * a_th, r_p * a_yd, r_p * a_thd - cA]) / I_C
     y_row = np.array([-KA, -a_th, -a_yd, -a_thd]) / m + r_a * th_row
@@ -176,6 +182,15 @@ def critical_speed(p: dict, v_lo: float = 0.05, v_hi: float = 15.0, n: int = 300
                         xtol=1e-12, rtol=1e-12)
             return vc, abs(leading_eigenvalue(p, vc).imag) / (2.0 * math.pi)
     return None
+
+
+@functools.lru_cache(maxsize=None)
+def reference_critical_speed(case: int, **overrides) -> float:
+    """Critical speed [m/s] of Table II ``case`` (cached), from :func:`critical_speed`."""
+    result = critical_speed(case_params(case, **overrides))
+    if result is None:
+        raise ValueError(f"reference: case {case} has no critical speed in 0.05..15 m/s")
+    return result[0]
 
 
 def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1e-3,

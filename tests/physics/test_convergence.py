@@ -23,14 +23,13 @@ from caster_sim.physics.params import CasterParams
 from caster_sim.physics.simulate import simulate
 
 from tests.physics import reference_model as rm
-from tests.physics.conftest import reference_critical_speed
 
 TOL = 1e-3
 H_MAX = (2e-3, 1e-3, 5e-4)
 
 
 def _v(case, factor):
-    return round(factor * reference_critical_speed(case), 4)
+    return round(factor * rm.reference_critical_speed(case), 4)
 
 
 SHIMMY = [(1, 1.4), (7, 1.4), (7, None)]  # None: 15 m/s

@@ -31,7 +31,6 @@ from caster_sim.physics.simulate import simulate
 from caster_sim.shimmy import judge
 
 from tests.physics import reference_model as rm
-from tests.physics.conftest import reference_critical_speed
 
 CASES = tuple(range(1, 8))
 FACTOR = 1.5
@@ -44,7 +43,7 @@ def _e(case):
 
 @functools.lru_cache(maxsize=None)
 def _shimmy_measures(case):
-    v = FACTOR * reference_critical_speed(case)
+    v = FACTOR * rm.reference_critical_speed(case)
     tr = simulate(CasterParams.from_case(case), v)
     verdict = judge(tr.t, tr.a_lateral, T_HIT)
     assert verdict is not None and verdict.shimmy, f"case {case} at {v:.3f} m/s must shimmy"
@@ -102,7 +101,7 @@ def test_critical_speed_grows_faster_than_linearly():
 
 
 def test_reference_critical_speed_grows_faster_than_linearly():
-    v = [reference_critical_speed(c) for c in CASES]
+    v = [rm.reference_critical_speed(c) for c in CASES]
     assert _increasing(v) and _faster_than_linear(v), v
 
 
@@ -116,7 +115,7 @@ def _shimmies(params, v):
 def _occurrence_speed(case, rel=2e-3):
     """Bisection for the smallest speed with the paper's ten-second shimmy (geometric)."""
     params = CasterParams.from_case(case)
-    vc = reference_critical_speed(case)
+    vc = rm.reference_critical_speed(case)
     lo, hi = 0.7 * vc, 1.3 * vc
     assert not _shimmies(params, lo) and _shimmies(params, hi), case
     while hi / lo - 1.0 > rel:

@@ -25,9 +25,9 @@ import pytest
 from caster_sim.physics.inputs import HalfSinePulse
 from caster_sim.physics.params import CasterParams
 from caster_sim.physics.simulate import simulate
+from caster_sim.shimmy import dominant_frequency, envelope_rate
 
 from tests.physics import reference_model as rm
-from tests.physics.conftest import reference_critical_speed
 
 FRICTION_OFF = {"mu_theta": 0.0, "mu_R": 0.0}
 SPEEDS = (0.3, 1.0, 3.0, 10.0)
@@ -40,12 +40,13 @@ def stability():
 
 
 def _assert_matrix_close(A, B, rtol):
-    """Entry by entry, relative to the largest entry of the same row (rows mix units)."""
+    """Entry by entry, relative to the entry (plus 1e-12 of the row's largest entry, for
+    the exact zeros)."""
     A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
     assert A.shape == B.shape == (4, 4)
     scale = np.abs(B).max(axis=1, keepdims=True)
-    err = np.abs(A - B) / scale
-    assert err.max() <= rtol, f"max row-relative error {err.max():.3g}\n{A}\n{B}"
+    err = np.abs(A - B) / (np.abs(B) + 1e-12 * scale)
+    assert err.max() <= rtol, f"max relative error {err.max():.3g}\n{A}\n{B}"
 
 
 @pytest.mark.parametrize("case", [1, 4, 7])
@@ -54,7 +55,7 @@ def test_reference_linearisation_is_its_jacobian(case, friction):
     over = FRICTION_OFF if friction == "off" else {"mu_theta": 0.0}
     p = rm.case_params(case, **over)
     for v in SPEEDS:
-        _assert_matrix_close(rm.linear_matrix(p, v), rm.jacobian_fd(p, v), 1e-5)
+        _assert_matrix_close(rm.linear_matrix(p, v), rm.jacobian_fd(p, v), 1e-7)
 
 
 def test_reference_jacobian_sees_the_friction():
@@ -70,7 +71,7 @@ def test_linear_matrix_friction_off(stability, case):
     params = CasterParams.from_case(case, **FRICTION_OFF)
     p = rm.case_params(case, **FRICTION_OFF)
     for v in SPEEDS:
-        _assert_matrix_close(stability.linear_matrix(params, v), rm.jacobian_fd(p, v), 1e-5)
+        _assert_matrix_close(stability.linear_matrix(params, v), rm.jacobian_fd(p, v), 1e-7)
 
 
 @pytest.mark.parametrize("case", [1, 4, 7])
@@ -79,7 +80,20 @@ def test_linear_matrix_default_friction(stability, case):
     params = CasterParams.from_case(case)
     p = rm.case_params(case, mu_theta=0.0)
     for v in SPEEDS:
-        _assert_matrix_close(stability.linear_matrix(params, v), rm.jacobian_fd(p, v), 1e-5)
+        _assert_matrix_close(stability.linear_matrix(params, v), rm.jacobian_fd(p, v), 1e-7)
+
+
+@pytest.mark.parametrize("case", [1, 7])
+def test_linear_matrix_rolling_friction_term(stability, case):
+    """The x rolling friction's share, -r_a mu_R W / I_C in d(theta_ddot)/d(theta), is 1e-5
+    of that entry: check it by difference, where it is not drowned by the cornering term."""
+    p = CasterParams.from_case(case)
+    d = stability.linear_matrix(p, 2.0) - stability.linear_matrix(p.replace(mu_R=0.0), 2.0)
+    share = -p.r_a * p.mu_R * p.W / p.I_C
+    assert d[3, 1] == pytest.approx(share, rel=1e-6)
+    assert d[2, 1] == pytest.approx(p.r_a * share, rel=1e-6)
+    d[3, 1] = d[2, 1] = 0.0
+    assert np.abs(d).max() <= 1e-9
 
 
 @pytest.mark.parametrize("case", [1, 7])
@@ -89,12 +103,10 @@ def test_eigenvalues(stability, case):
     lam = np.asarray(stability.eigenvalues(params, speeds))
     assert lam.shape == (4, 4) and np.iscomplexobj(lam)
     for row, v in zip(lam, speeds):
-        # the exact Jacobian of the reference RHS (docs/model.md's hand linearisation writes
-        # 1/v for 1/q, q = sqrt(v^2 + eps_v^2): 2e-4 off in the fast mode at 0.05 m/s)
-        ref = np.linalg.eigvals(rm.jacobian_fd(rm.case_params(case, mu_theta=0.0), v))
+        ref = np.linalg.eigvals(rm.linear_matrix(rm.case_params(case), v))
         # match each reference eigenvalue to the nearest one (any order is allowed)
         for r in ref:
-            assert np.min(np.abs(row - r)) <= 1e-5 * abs(r), (v, row, ref)
+            assert np.min(np.abs(row - r)) <= 1e-7 * abs(r), (v, row, ref)
 
 
 @pytest.mark.parametrize("case", range(1, 8))
@@ -120,15 +132,16 @@ def test_critical_speed_none_when_always_stable(stability):
 SMALL = [(case, k) for case in (1, 4, 7) for k in (0.9, 1.1)]
 
 
-def _small_run(case, k):
-    v = k * reference_critical_speed(case, **FRICTION_OFF)
+def _small_run(case, k, keep=False):
+    v = k * rm.reference_critical_speed(case, **FRICTION_OFF)
     params = CasterParams.from_case(case, **FRICTION_OFF)
     tr = simulate(params, v, duration=8.0, pulses=[HalfSinePulse(0.5, 1.0e-3, 0.010)])
     # linear regime: the cornering force stays far from its saturation mu_S W = 19.6 N
     assert np.abs(tr.F_C).max() < 0.1 * params.F_Cmax
     w = tr.t > 1.5
-    return v, rm.peak_growth_rate(tr.t[w], tr.a_lateral[w]), \
-        rm.upcrossing_frequency(tr.t[w], tr.a_lateral[w])
+    out = (v, rm.peak_growth_rate(tr.t[w], tr.a_lateral[w]),
+           rm.upcrossing_frequency(tr.t[w], tr.a_lateral[w]))
+    return out + (tr,) if keep else out
 
 
 def _check(sigma, freq, lam):
@@ -145,6 +158,12 @@ def test_small_amplitude_matches_reference_eigenvalue(case, k):
 
 @pytest.mark.parametrize("case,k", SMALL)
 def test_small_amplitude_matches_stability_eigenvalue(stability, case, k):
-    v, sigma, freq = _small_run(case, k)
-    lam = np.linalg.eigvals(stability.linear_matrix(CasterParams.from_case(case, **FRICTION_OFF), v))
-    _check(sigma, freq, complex(lam[np.argmax(lam.real)]))
+    """Also with the bench's own measures, shimmy.envelope_rate and dominant_frequency."""
+    v, sigma, freq, tr = _small_run(case, k, keep=True)
+    params = CasterParams.from_case(case, **FRICTION_OFF)
+    lam = np.linalg.eigvals(stability.linear_matrix(params, v))
+    lead = complex(lam[np.argmax(lam.real)])
+    _check(sigma, freq, lead)
+    w = tr.t > 1.5
+    _check(envelope_rate(tr.t[w], tr.a_lateral[w]),
+           dominant_frequency(tr.t[w], tr.a_lateral[w]), lead)

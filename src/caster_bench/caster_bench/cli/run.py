@@ -4,10 +4,11 @@ The nodes of :data:`caster_bench.bench.definition.BENCH_NODES` (the simulator, t
 pendulum and detector) start as separate processes, resolved from the ament index as
 ``ros2 run`` does, each with ``--params-file`` defaults.yaml and the case file from
 share/caster_sim/config. The simulator publishes /clock at the real-time factor; every other
-node runs on that simulated time. Then the speed is set on /treadmill (a parameter call),
-the pendulum fires at the given simulated times, and each verdict of /shimmy_detector is
-printed. At the end of ``--duration`` (simulated seconds), on Ctrl-C (SIGINT) or SIGTERM,
-all nodes are stopped (SIGINT, then SIGTERM/SIGKILL after a timeout) and the exit code is 0;
+node runs on that simulated time. Once every node answers (the scenario's time zero), the
+speed is set on /treadmill (a parameter call), the pendulum fires at the given simulated
+times after that, and each verdict of /shimmy_detector is printed. At the end of
+``--duration`` (simulated seconds after time zero), on Ctrl-C (SIGINT) or SIGTERM, all nodes
+are stopped (SIGINT, then SIGTERM/SIGKILL after a timeout) and the exit code is 0;
 it is 1 if a node died or the bench did not come up.
 """
 
@@ -41,10 +42,13 @@ def register(subparsers) -> None:
     p.add_argument('--real-time-factor', type=float, default=1.0, metavar='F',
                    help='simulated seconds per wall second (default 1.0)')
     p.add_argument('--duration', type=float, default=None, metavar='S',
-                   help='stop after S simulated seconds (default: run until Ctrl-C)')
+                   help='stop S simulated seconds after the bench is ready (default: run '
+                   'until Ctrl-C)')
     p.add_argument('--fire-at', type=float, nargs='+', default=[], metavar='T',
-                   help='fire the pendulum at these simulated times [s] (the simulator '
-                   'starts at 0; a fire refused while the pendulum re-arms is reported)')
+                   help='fire the pendulum T simulated seconds after the bench is ready '
+                   '(the speed is set then; the roller ramps at the treadmill\'s '
+                   'acceleration, 2 m/s^2 by default); a fire refused while the pendulum '
+                   're-arms is reported')
     p.add_argument('--log-dir', default=None, metavar='DIR',
                    help="write each node's output to DIR/<node>.log (default: this terminal)")
     p.add_argument('--ready-timeout', type=float, default=60.0, metavar='S',
@@ -131,12 +135,13 @@ def _scenario(args, bench, client, stop) -> int:
                  + ', '.join(client.missing()))
             return 1
         time.sleep(0.05)
-    _say(f'bench ready at t={client.now():.3f} s (simulated)')
+    t0 = client.now()
+    _say(f'bench ready at t={t0:.3f} s (simulated): the scenario starts')
     if args.speed is not None:
         client.set_speed(args.speed)
         _say(f'treadmill speed set to {args.speed:g} m/s')
-    fires = sorted(args.fire_at)
-    end = math.inf if args.duration is None else args.duration
+    fires = [t0 + t for t in sorted(args.fire_at)]
+    end = math.inf if args.duration is None else t0 + args.duration
     while not stop.is_set():
         bench.check()
         now = client.now()

@@ -243,7 +243,14 @@ class DetectorNode(Node):
                 self._rebuild(dt)
         steps = np.diff(t, prepend=t[0] if self._t_last is None else self._t_last)
         gaps = np.rint(steps / self._dt) - 1.0
-        self._lost += int(gaps[gaps > 0].sum())
+        lost = int(gaps[gaps > 0].sum())
+        if lost:
+            self._lost += lost
+            i = int(np.argmax(gaps > 0))
+            self.get_logger().warning(
+                f'{lost} Imu samples lost (first gap after t={t[i] - steps[i]:.6f} s; '
+                f'{self._lost} in all): the detector fell behind or the stream skipped',
+                throttle_duration_sec=1.0)
         self._received += t.size
         self._t_last = float(t[-1])
         n_keep = int(round(HISTORY_S / self._dt)) + 1

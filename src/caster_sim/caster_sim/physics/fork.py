@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .params import ParamSpec
+from .params import ParameterError, ParamSpec
 
 FORK_SPECS = {
     "height": ParamSpec("m", "fork height H from the arm to the wheel axle (test caster: "
@@ -56,11 +56,13 @@ class ForkGeometry:
 
     def __post_init__(self) -> None:
         for name, spec in FORK_SPECS.items():
-            value = spec.check(name, getattr(self, name))
-            object.__setattr__(self, name, int(value) if name == "n_legs" else value)
+            object.__setattr__(self, name, spec.check(name, getattr(self, name)))
+        if self.n_legs not in (1.0, 2.0):
+            raise ParameterError(f"n_legs={self.n_legs:g} must be 1 or 2")
+        object.__setattr__(self, "n_legs", int(self.n_legs))
         if self.arm_thickness > self.arm_width:
-            raise ValueError(f"arm_thickness={self.arm_thickness:g} m must not exceed "
-                             f"arm_width={self.arm_width:g} m")
+            raise ParameterError(f"arm_thickness={self.arm_thickness:g} m must not exceed "
+                                 f"arm_width={self.arm_width:g} m")
 
     @property
     def K_A_P1(self) -> float:

@@ -54,14 +54,29 @@ class Profile:
         return cls((0.0,), (float(value),))
 
     @classmethod
-    def of(cls, x) -> "Profile":
-        """A Profile from a number, a Profile, or a pair of sequences (times, values)."""
+    def of(cls, x, name: str = "profile", spec: ParamSpec | None = None) -> "Profile":
+        """A Profile from a number, a Profile, or a pair of sequences (times, values).
+
+        With ``spec`` every value is checked against it; errors name ``name``.
+        """
         if isinstance(x, Profile):
-            return x
-        if np.ndim(x) == 0:
-            return cls.constant(float(x))
-        t, v = x
-        return cls(tuple(float(a) for a in t), tuple(float(b) for b in v))
+            profile = x
+        elif np.ndim(x) == 0:
+            profile = cls.constant(spec.check(name, x) if spec else float(x))
+        else:
+            try:
+                t, v = x
+                values = [spec.check(name, b) if spec else float(b) for b in v]
+                profile = cls(tuple(float(a) for a in t), tuple(values))
+            except (TypeError, ValueError) as exc:
+                if isinstance(exc, ParameterError):
+                    raise
+                raise ParameterError(f"{name} must be a number or (times, values), "
+                                     f"got {x!r}") from None
+        if spec is not None:
+            for value in profile.value:
+                spec.check(name, value)
+        return profile
 
     def __post_init__(self) -> None:
         if len(self.t) != len(self.value) or not self.t:

@@ -41,12 +41,17 @@ class ParamSpec:
         too_low = x <= self.low if self.low_open else x < self.low
         if too_low or x > self.high:
             raise ParameterError(
-                f"{name}={x:g} {self.unit} is outside the allowed range {self.range_text()}")
+                f"{name}={x:g}{self._unit_suffix} is outside the allowed range "
+                f"{self.range_text()}")
         return x
 
     def range_text(self) -> str:
         left = "(" if self.low_open else "["
-        return f"{left}{self.low:g}, {self.high:g}] {self.unit}"
+        return f"{left}{self.low:g}, {self.high:g}]{self._unit_suffix}"
+
+    @property
+    def _unit_suffix(self) -> str:
+        return "" if self.unit == "1" else f" {self.unit}"
 
 
 # Ranges are physical plausibility limits for a hand-cart caster, wide on purpose:
@@ -182,7 +187,7 @@ class CasterParams:
 
 def _case_values(case) -> dict:
     try:
-        n = int(case)
+        n = None if isinstance(case, bool) else int(case)
     except (TypeError, ValueError):
         n = None
     if n is None or n != case or n not in TABLE_II:

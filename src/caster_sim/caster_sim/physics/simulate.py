@@ -24,6 +24,7 @@ H_MAX_DEFAULT = 2.0e-3    # largest internal step; convergence is shown in the t
 _SPEED = ParamSpec("m/s", "roller speed", 0.0, SPEED_MAX_MPS)
 _DT = ParamSpec("s", "output interval", 1.0e-5, 1.0, low_open=True)
 _H = ParamSpec("s", "largest internal step", 1.0e-6, 1.0e-2, low_open=True)
+_TORQUE = ParamSpec("N*m", "external torque about the swivel axis", -1.0e3, 1.0e3)
 
 
 class SimulationDiverged(RuntimeError):
@@ -89,9 +90,19 @@ class Trajectory:
                    F_C=o[:, O_FC], F_ax=o[:, O_FAX], F_ay=o[:, O_FAY], speed=speed)
 
 
-def _check_profile(profile: Profile, spec: ParamSpec, name: str) -> None:
-    for value in profile.value:
-        spec.check(name, value)
+def _initial_state(z0) -> np.ndarray:
+    """[y_A, theta, y_A_dot, theta_dot] from z0 (None: straight running), validated."""
+    if z0 is None:
+        return np.zeros(4)
+    try:
+        z = np.array(z0, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        z = np.empty(0)
+    if z.shape != (4,) or not np.all(np.isfinite(z)):
+        raise ParameterError(
+            f"z0={z0!r} must be 4 finite numbers [y_A m, theta rad, y_A_dot m/s, "
+            "theta_dot rad/s]")
+    return z
 
 
 class Simulator:
@@ -126,10 +137,7 @@ class Simulator:
     def reset(self, t0: float | None = None, z0=None) -> None:
         """Back to straight running (or ``z0``) at ``t0`` (default: now); clears a failure."""
         self.t = float(self.t if t0 is None else t0)
-        z = np.zeros(4) if z0 is None else np.asarray(z0, dtype=np.float64).copy()
-        if z.shape != (4,) or not np.all(np.isfinite(z)):
-            raise ParameterError(f"initial state must be 4 finite numbers, got {z0!r}")
-        self.z = z
+        self.z = _initial_state(z0)
         self.failure: str | None = None
 
     @property
@@ -220,15 +228,14 @@ def simulate(params: CasterParams, speed, duration: float = 12.0,
         ParameterError: a value out of its range (the message names value and limit).
         SimulationDiverged: the integration failed; the samples before are lost.
     """
-    speed_p = Profile.of(speed)
-    _check_profile(speed_p, _SPEED, "speed")
-    torque_p = Profile.of(torque)
+    speed_p = Profile.of(speed, "speed", _SPEED)
+    torque_p = Profile.of(torque, "torque", _TORQUE)
     duration = ParamSpec("s", "duration", 0.0, 1.0e6, low_open=True).check("duration", duration)
     dt_out = _DT.check("dt_out", dt_out)
     h_max = _H.check("h_max", h_max)
     n = int(math.floor(duration / dt_out + 1e-9))
     pulses = [HalfSinePulse()] if pulses is None else list(pulses)
-    z = np.zeros(4) if z0 is None else np.asarray(z0, dtype=np.float64)
+    z = _initial_state(z0)
     traj, k = _run(pack(params), z, 0.0, dt_out, n, h_max, speed_p, torque_p, pulses)
     if k < n:
         raise SimulationDiverged(_divergence_message(k * dt_out, traj))

@@ -1,0 +1,83 @@
+"""The analysis on bags written without DDS: CDR fast path, disagreement, missing data."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+from rclpy.serialization import serialize_message
+from rosbags.typesys import Stores, get_typestore
+
+from caster_bench.analysis.hits import analyze_bag, imu_stamp_accel
+from caster_bench.bag.writer import BagWriter
+from tests.bag._helpers import make_imu, run_cli
+
+TS = get_typestore(Stores.ROS2_JAZZY)
+
+
+@pytest.mark.parametrize("frame", ["", "a", "swivel_link", "x" * 8, "y" * 13])
+def test_imu_fast_path_matches_typestore(frame):
+    m = make_imu(123456, ay=-3.25)
+    m.header.frame_id = frame
+    data = serialize_message(m)
+    ref = TS.deserialize_cdr(data, "sensor_msgs/msg/Imu")
+    t, ay = imu_stamp_accel(data)
+    assert t == pytest.approx(ref.header.stamp.sec + ref.header.stamp.nanosec * 1e-9)
+    assert ay == ref.linear_acceleration.y == -3.25
+
+
+def synthetic_bag(path, verdict: bool | None, n=12500, with_speed=True):
+    """1 kHz Imu, a sustained 20 Hz 1.5 m/s^2 sine after a hit at t=1 s."""
+    from std_msgs.msg import Bool, Float64, Float64MultiArray
+    w = BagWriter(str(path))
+    ti = w.add_topic("/caster/imu", "sensor_msgs/msg/Imu")
+    th = w.add_topic("/pendulum/hit", "std_msgs/msg/Float64MultiArray")
+    ts = w.add_topic("/treadmill/speed", "std_msgs/msg/Float64")
+    tv = w.add_topic("/shimmy/detected", "std_msgs/msg/Bool")
+    t0 = 1_800_000_000_000_000_000
+    for i in range(n):
+        t = i * 1e-3
+        log = t0 + i * 500_000                   # recorded at a real-time factor of 2
+        ay = 1.5 * math.sin(2 * math.pi * 20.0 * (t - 1.0)) if t >= 1.0 else 0.0
+        w.write(ti, log, serialize_message(make_imu(i, ay=ay)), log)
+        if i == 900:
+            w.write(th, log, serialize_message(Float64MultiArray(data=[1.0, 0.01, 20.0])), log)
+        if with_speed and i % 100 == 0:
+            w.write(ts, log, serialize_message(Float64(data=2.5)), log)
+        if verdict is not None and i == 11100:
+            w.write(tv, log, serialize_message(Bool(data=verdict)), log)
+    w.close()
+
+
+def test_agreement_and_values(tmp_path):
+    synthetic_bag(tmp_path / "ok", verdict=True)
+    rec, hits = analyze_bag(str(tmp_path / "ok"))
+    (h,) = hits
+    assert h.detector_shimmy is True and h.detector_source == "/shimmy/detected"
+    assert h.recomputed_shimmy is True and h.agree is True
+    assert h.roller_speed_mps == 2.5
+    assert h.amplitude_mps2 == pytest.approx(1.5, rel=0.01)
+    assert h.frequency_hz == pytest.approx(20.0, rel=0.002)
+    assert rec.log_to_sim(rec.sim_to_log(5.0)) == pytest.approx(5.0)
+
+
+def test_disagreement_is_loud(tmp_path):
+    synthetic_bag(tmp_path / "bad", verdict=False)     # the detector got it wrong
+    r = run_cli("analyze", str(tmp_path / "bad"), "--json")
+    assert r.returncode == 1
+    assert "DISAGREEMENT at hit 1" in r.stderr
+    (h,) = [json.loads(line) for line in r.stdout.splitlines()]
+    assert h["agree"] is False and h["detector_shimmy"] is False and h["recomputed_shimmy"]
+
+
+def test_missing_verdict_and_short_record(tmp_path):
+    synthetic_bag(tmp_path / "short", verdict=None, n=6000, with_speed=False)
+    r = run_cli("analyze", str(tmp_path / "short"))
+    assert r.returncode == 0, r.stderr
+    assert "no detector verdict" in r.stdout and "ends before the criterion's verdict" in r.stdout
+    assert "no roller speed" in r.stdout
+    r = run_cli("analyze", str(tmp_path / "short"), "--threshold", "-1")
+    assert r.returncode == 2 and "threshold" in r.stderr
+    r = run_cli("analyze", str(tmp_path / "nothing"))
+    assert r.returncode == 2

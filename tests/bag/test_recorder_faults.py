@@ -1,0 +1,148 @@
+"""The recorder process when things go wrong: SIGKILL, bad output paths, a full disk."""
+
+from __future__ import annotations
+
+import os
+import resource
+import signal
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+
+from caster_bench.bag import metadata as md
+from caster_bench.bag.reader import Bag
+from tests.bag._helpers import custom_loss, imu_stamps_ns, make_imu, paced, run_cli, wait_until
+
+TS = get_typestore(Stores.ROS2_JAZZY)
+
+
+def imu_publisher(node):
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import Imu
+    return node.create_publisher(Imu, "/caster/imu", QoSProfile(
+        depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+
+
+def test_sigkill_loses_at_most_the_last_flush_and_recover_repairs(ros_node, start_recorder,
+                                                                   tmp_path):
+    rec = start_recorder(f"output_dir:={tmp_path}", "bag_name:=killed",
+                         "topics:=[/caster/imu]")
+    assert rec.wait_for("recording to", 30), rec.output
+    pub = imu_publisher(ros_node)
+    try:
+        assert wait_until(lambda: pub.get_subscription_count() >= 1, 20), rec.output
+        kill_at = 2700          # 2.7 s into the 1 kHz stream
+        for i in paced(3000, 1000.0):
+            pub.publish(make_imu(i))
+            if i == kill_at:
+                t_kill = time.time_ns()
+                rec.send(signal.SIGKILL)
+    finally:
+        ros_node.destroy_publisher(pub)
+    assert rec.wait(10) == -signal.SIGKILL
+    bag = tmp_path / "killed"
+    assert sorted(os.listdir(bag)) == ["killed_0.mcap", "metadata.yaml"]
+    meta = md.read(str(bag))   # the last checkpoint
+    assert meta["custom_data"]["caster_bench.status"] == "recording"
+
+    # readable as it is, by a streaming reader with CRC checks
+    b = Bag(str(bag))
+    msgs = list(b.messages())
+    assert str(bag / "killed_0.mcap") in b.incomplete
+    stamps = np.array([TS.deserialize_cdr(m.data, m.type).header.stamp.nanosec // 1_000_000
+                       + 1000 * TS.deserialize_cdr(m.data, m.type).header.stamp.sec
+                       for m in msgs])
+    assert stamps.size and np.array_equal(stamps, np.arange(stamps.size)), "not a prefix"
+    lost = kill_at + 1 - stamps.size
+    lost_s = (t_kill - msgs[-1].log_time) / 1e9
+    print(f"\nSIGKILL: {lost} of {kill_at + 1} Imu samples lost ({lost / 1000:.3f} s of data; "
+          f"last recorded message received {lost_s:.3f} s before the kill)")
+    assert 0 <= lost <= 1000 and lost_s <= 1.0, (lost, lost_s)
+    info = run_cli("info", str(bag))
+    assert info.returncode == 0 and "has no summary" in info.stdout, info.stdout
+
+    r = run_cli("recover", str(bag))
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert f"recovered {bag / 'killed_0.mcap'}: {stamps.size} messages" in r.stdout
+    meta = md.read(str(bag))
+    assert meta["custom_data"]["caster_bench.status"] == "recovered"
+    assert meta["message_count"] == stamps.size
+    assert "/caster/imu" in custom_loss(bag)            # the recorder's counts are kept
+    with AnyReader([bag], default_typestore=TS) as rd:  # now a proper bag for rosbags
+        assert {c.topic: c.msgcount for c in rd.connections} == {"/caster/imu": stamps.size}
+    assert imu_stamps_ns(bag) == [int(s) * 1_000_000 for s in stamps]
+    assert run_cli("info", str(bag)).stdout.count("has no summary") == 0
+
+
+@pytest.mark.parametrize("case", ["exists", "missing", "unwritable", "bad_param"])
+def test_bad_output_is_a_clear_error(case, start_recorder, tmp_path):
+    params = [f"output_dir:={tmp_path}", "bag_name:=b"]
+    if case == "exists":
+        (tmp_path / "b").mkdir()
+        (tmp_path / "b" / "keep.txt").write_text("precious")
+        expect = "already exists"
+    elif case == "missing":
+        params[0] = f"output_dir:={tmp_path / 'no' / 'such'}"
+        expect = "does not exist"
+    elif case == "unwritable":
+        ro = Path("/sys") if os.geteuid() == 0 else tmp_path / "ro"
+        if ro != Path("/sys"):
+            ro.mkdir()
+            ro.chmod(0o555)
+        params[0] = f"output_dir:={ro}"
+        expect = "not writable" if os.geteuid() != 0 else "cannot create bag directory"
+    else:
+        params.append("max_bag_size:=100")
+        expect = "max_bag_size=100"
+    rec = start_recorder(*params)
+    assert rec.wait(30) == 2, rec.output
+    assert expect in rec.output, rec.output
+    assert "Traceback" not in rec.output
+    if case == "exists":
+        assert os.listdir(tmp_path / "b") == ["keep.txt"]
+        assert (tmp_path / "b" / "keep.txt").read_text() == "precious"
+    if case != "exists":
+        assert not (tmp_path / "b").exists()
+
+
+def _small_file_limit():
+    resource.setrlimit(resource.RLIMIT_FSIZE, (300_000, 300_000))
+
+
+def test_full_disk_stops_with_a_clear_error_and_keeps_the_data(ros_node, start_recorder,
+                                                               tmp_path):
+    """A file size limit stands in for a full disk: writes fail with EFBIG as with ENOSPC."""
+    rec = start_recorder(f"output_dir:={tmp_path}", "bag_name:=full", "compression:=none",
+                         "topics:=[/caster/imu]", preexec_fn=_small_file_limit)
+    assert rec.wait_for("recording to", 30), rec.output
+    pub = imu_publisher(ros_node)
+    try:
+        assert wait_until(lambda: pub.get_subscription_count() >= 1, 20), rec.output
+        for i in paced(8000, 2000.0):
+            pub.publish(make_imu(i))
+            if rec.proc.poll() is not None:
+                break
+    finally:
+        ros_node.destroy_publisher(pub)
+    assert rec.wait(20) == 1, rec.output
+    assert "File too large" in rec.output and "caster-bench recover" in rec.output, rec.output
+    bag = tmp_path / "full"
+    meta = md.read(str(bag))
+    assert meta["custom_data"]["caster_bench.status"] == "failed"
+    assert os.path.getsize(bag / "full_0.mcap") <= 300_000
+    kept = meta["message_count"]
+    assert kept > 100
+    # what was flushed before the failure reads without error
+    b = Bag(str(bag))
+    assert sum(1 for _ in b.messages()) == kept
+    assert "CRC" not in b.incomplete[str(bag / "full_0.mcap")]
+    out = tmp_path / "elsewhere"
+    r = run_cli("recover", str(bag), "-o", str(out))
+    assert r.returncode == 0, r.stdout + r.stderr
+    stamps = imu_stamps_ns(out)
+    assert len(stamps) == kept and stamps == sorted(stamps)
+    assert run_cli("recover", str(bag), "-o", str(out)).returncode == 2   # never overwritten

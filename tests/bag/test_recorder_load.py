@@ -1,0 +1,90 @@
+"""Load: an Imu stream at 10 kHz, ten times the bench's rate, for three seconds.
+
+Whatever the recorder loses must be reported, never silent: the test knows every stamp it
+published (and leaves out a block of 100 on purpose), counts what is in the bag, and
+checks that the recorder's own loss counts (stamp gaps, sequence gaps; metadata.yaml,
+/diagnostics, log) account for every sample missing inside the recorded span. The bag is
+also split by duration on the way (max_bag_duration 1 s) and read back as one.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import time
+
+import numpy as np
+
+from caster_bench.bag import metadata as md
+from tests.bag._helpers import custom_loss, imu_stamps_ns, make_imu, paced, wait_until
+
+RATE = 10_000.0
+N = 30_000
+SKIP = range(12_000, 12_100)      # never published: a gap the recorder must see
+
+
+def test_load_losses_are_counted_and_reported(ros_node, start_recorder, tmp_path):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import Imu
+
+    statuses = []
+    diag_sub = ros_node.create_subscription(
+        DiagnosticArray, "/diagnostics",
+        lambda m: statuses.extend(s for s in m.status if s.name == "mcap_recorder"), 50)
+    rec = start_recorder(f"output_dir:={tmp_path}", "bag_name:=load", "max_bag_duration:=1.0",
+                         "diagnostics_period:=0.25")
+    assert rec.wait_for("recording to", 30), rec.output
+    pub = ros_node.create_publisher(Imu, "/caster/imu", QoSProfile(
+        depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    try:
+        assert wait_until(lambda: pub.get_subscription_count() >= 1, 20), rec.output
+        t0 = time.perf_counter()
+        published = 0
+        for i in paced(N, RATE):
+            if i in SKIP:
+                continue
+            pub.publish(make_imu(i, period_s=1e-4))
+            published += 1
+        wall = time.perf_counter() - t0
+        time.sleep(1.0)       # let the diagnostics of the end arrive
+        assert rec.stop(signal.SIGINT) == 0, rec.output
+    finally:
+        ros_node.destroy_publisher(pub)
+        ros_node.destroy_subscription(diag_sub)
+
+    bag = tmp_path / "load"
+    meta = md.read(str(bag))
+    files = meta["relative_file_paths"]
+    assert len(files) >= 2 and sorted(os.listdir(bag)) == sorted(files + ["metadata.yaml"])
+    stamps = np.array(imu_stamps_ns(bag)) // 100_000          # back to the publish index
+    assert np.all(np.diff(stamps) > 0), "duplicated or reordered samples"
+    first, last = int(stamps[0]), int(stamps[-1])
+    in_span = last - first + 1 - stamps.size                   # missing inside the span
+    skipped = len([i for i in SKIP if first < i < last])
+    loss = custom_loss(bag)["/caster/imu"]
+    print(f"\nload: {published} Imu published at {published / wall:.0f}/s; {stamps.size} in "
+          f"the bag ({len(files)} files); missing inside the recorded span: {in_span} "
+          f"({skipped} left out on purpose); before the first: {first}, after the last: "
+          f"{N - 1 - last}; recorder reports: {loss['imu_stamps']['missing']} by stamps, "
+          f"{loss['lost_by_sequence']} by sequence numbers")
+    assert skipped == len(SKIP)
+    # every sample missing inside the span is reported, exactly
+    assert loss["imu_stamps"]["missing"] == in_span
+    assert loss["lost_by_sequence"] == in_span - skipped       # left out: not a DDS loss
+    assert int(meta["custom_data"]["caster_bench.imu_missing"]) == in_span
+    # nothing is lost unseen at the ends either (subscribed before the first, drained at SIGINT)
+    assert first == 0 and last == N - 1
+    assert stamps.size + in_span == N
+    in_meta = {t["topic_metadata"]["name"]: t["message_count"]
+               for t in meta["topics_with_message_count"]}
+    assert in_meta["/caster/imu"] == stamps.size == loss["received"]
+    # ... and said on /diagnostics and in the log
+    warn = [s for s in statuses if s.level in (1, b"\x01") and "LOST" in s.message]
+    assert warn, [s.message for s in statuses]
+    values = {kv.key: kv.value for kv in warn[-1].values}
+    assert int(values["imu_missing /caster/imu"]) >= len(SKIP)
+    assert "Imu samples missing" in rec.output
+    assert f"lost: {in_span} Imu samples (stamps)" in rec.output
+    assert json.loads(meta["custom_data"]["caster_bench.received"])["/caster/imu"] == stamps.size

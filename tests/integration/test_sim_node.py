@@ -1,0 +1,284 @@
+"""/caster_sim on real DDS: the real `sim_node` executable, driven and checked with rclpy.
+
+Every test starts the executable resolved through the ament index exactly as
+`ros2 run caster_sim sim_node` does (tests/integration/_harness.py), on this run's isolated
+ROS_DOMAIN_ID, and stops it with SIGINT expecting a clean exit. Nothing is mocked: the
+Imu stream, /clock, the parameter services and the hit response are observed as any ROS
+node would observe them. real_time_factor 3 keeps the tests fast and is also the factor
+at which no Imu sample may be lost.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+from ament_index_python.packages import get_package_prefix, get_package_share_directory
+import numpy as np
+import pytest
+from rcl_interfaces.srv import DescribeParameters
+from diagnostic_msgs.msg import DiagnosticArray
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
+from std_srvs.srv import Trigger
+
+from caster_sim.physics.inputs import HalfSinePulse
+from caster_sim.physics.params import GRAVITY_MPS2, CasterParams, TABLE_II
+from caster_sim.physics.simulate import Simulator, Trajectory, simulate
+from tests.integration._harness import NodeProcess, RosHelper, STARTUP_TIMEOUT_S, wait_until
+
+RTF = 3.0
+RATE = 1000
+DT_NS = 1_000_000_000 // RATE
+NODE = '/caster_sim'
+
+
+def stamp_ns(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def start_sim(ros_env, **params) -> NodeProcess:
+    return NodeProcess('caster_sim', 'sim_node', env=ros_env,
+                       params={'real_time_factor': RTF, **params})
+
+
+def diag_values(arr: DiagnosticArray, name: str = 'caster_sim'):
+    for st in arr.status:
+        if st.name == name:
+            return st, {kv.key: kv.value for kv in st.values}
+    return None, {}
+
+
+def contiguous(stamps: list[int]) -> None:
+    """Strictly increasing, exactly one sample period apart: nothing lost, nothing doubled."""
+    d = np.diff(np.asarray(stamps, dtype=np.int64))
+    assert d.size and (d > 0).all(), 'stamps not strictly increasing'
+    bad = np.nonzero(np.abs(d - DT_NS) > 1)[0]
+    assert not bad.size, (f'{bad.size} gaps in the Imu stream, first at stamp '
+                          f'{stamps[bad[0]]} ns: step {d[bad[0]]} ns instead of {DT_NS} ns')
+    assert len(stamps) == (stamps[-1] - stamps[0] + DT_NS // 2) // DT_NS + 1
+
+
+def test_process_is_the_ament_index_executable(ros_env):
+    """The started process is <prefix of caster_sim>/lib/caster_sim/sim_node (`ros2 run`),
+    and it is the real node: /caster_sim appears in the ROS graph."""
+    expected = os.path.join(get_package_prefix('caster_sim'), 'lib', 'caster_sim', 'sim_node')
+    with start_sim(ros_env) as sim, RosHelper('test_resolve') as ros:
+        assert sim.path == expected
+        with open(f'/proc/{sim.proc.pid}/cmdline', 'rb') as f:
+            argv = f.read().split(b'\0')
+        assert expected.encode() in argv, argv
+        wait_until(lambda: 'caster_sim' in ros.node.get_node_names(), STARTUP_TIMEOUT_S,
+                   'node /caster_sim in the graph')
+
+
+def test_imu_stream_rate_frame_rep145_and_no_loss(ros_env):
+    with start_sim(ros_env) as sim, RosHelper('test_imu') as ros:
+        imu = ros.record('/caster/imu', Imu)
+        clock = ros.record('/clock', Clock, qos=10, raw=False)
+        state = ros.record('/caster/state', JointState, qos=100)
+        diag = ros.record('/diagnostics', DiagnosticArray, qos=10, raw=False)
+        imu.wait_for_count(1, STARTUP_TIMEOUT_S)
+        imu.wait_for_count(3 * RATE + 200, timeout=20.0)     # > 3 simulated seconds
+        items = imu.items()
+        msgs = [m for _, m in items]
+        stamps = [stamp_ns(m) for m in msgs]
+
+        # no sample lost or repeated at real_time_factor 3, stamps 1/imu_rate_hz apart
+        contiguous(stamps)
+        # count per simulated second == imu_rate_hz (every whole second in the record)
+        secs = np.asarray(stamps) // 1_000_000_000
+        whole = [s for s in np.unique(secs)[1:-1]]
+        assert whole, 'the record holds no whole simulated second'
+        for s in whole:
+            assert (secs == s).sum() == RATE, f'{(secs == s).sum()} samples in second {s}'
+        # paced at real_time_factor: simulated span over wall span of arrival
+        wall = items[-1][0] - items[0][0]
+        rtf = (stamps[-1] - stamps[0]) * 1e-9 / wall
+        assert 0.75 * RTF < rtf < 1.25 * RTF, f'paced at {rtf:.2f}, not {RTF}'
+
+        # frame and REP-145 fields; at rest (speed 0, no hit) only gravity, on +z
+        for m in msgs:
+            assert m.header.frame_id == 'swivel_link'
+            assert m.orientation_covariance[0] == -1.0
+        m = msgs[-1]
+        assert list(m.orientation_covariance[1:]) == [0.0] * 8
+        assert list(m.linear_acceleration_covariance) == [0.0] * 9     # unknown (no noise)
+        assert list(m.angular_velocity_covariance) == [0.0] * 9
+        assert all((x.linear_acceleration.x, x.linear_acceleration.y, x.linear_acceleration.z)
+                   == (0.0, 0.0, GRAVITY_MPS2) for x in msgs)
+        assert all((x.angular_velocity.x, x.angular_velocity.y, x.angular_velocity.z)
+                   == (0.0, 0.0, 0.0) for x in msgs)
+
+        # /clock advances, and each value is the time of a published sample (end of a chunk)
+        clocks = [c.clock.sec * 1_000_000_000 + c.clock.nanosec for c in clock.messages()]
+        assert len(clocks) > 10 and all(b >= a for a, b in zip(clocks, clocks[1:]))
+        assert clocks[-1] - clocks[0] > 1_000_000_000
+        inside = [c for c in clocks if stamps[0] <= c <= stamps[-1]]
+        assert inside and set(inside) <= set(stamps)
+
+        # /caster/state: at state_rate_hz (100) on multiples of 10 ms, contract layout
+        st = state.messages()
+        assert len(st) > 100
+        st_ns = np.array([stamp_ns(s) for s in st])
+        assert (np.diff(st_ns) == 10_000_000).all()
+        assert (st_ns % 10_000_000 == 0).all()
+        assert list(st[-1].name) == ['theta', 'y_A', 'beta', 'x_A']
+        assert math.isnan(st[-1].velocity[2]) and st[-1].velocity[3] == 0.0
+
+        # routine diagnostics: running, OK
+        arr = diag.wait_for(lambda a: diag_values(a)[0] is not None, timeout=5.0)
+        status, values = diag_values(arr)
+        assert status.level == b'\x00', status
+        assert values['state'] == 'running' and float(values['real_time_factor']) == RTF
+    assert 'Traceback' not in sim.output
+
+
+def test_parameters_validated_and_applied(ros_env):
+    """Startup: a case file plus an explicit r_a (explicit wins); run time: bad values
+    rejected with a reason naming the value, nothing changed; good values applied."""
+    case4 = os.path.join(get_package_share_directory('caster_sim'), 'config', 'case4.yaml')
+    e4, r4, i4 = TABLE_II[4]
+    with NodeProcess('caster_sim', 'sim_node', env=ros_env, params_files=[case4],
+                     params={'real_time_factor': RTF, 'r_a': 0.012}) as sim, \
+            RosHelper('test_params') as ros:
+        names = ['case', 'eccentric_length', 'r_a', 'I_C', 'm_C', 'K_Ay']
+        ros.wait_for_service(DescribeParameters, f'{NODE}/describe_parameters')
+        before = ros.get_parameters(NODE, names)
+        assert before == {'case': 4, 'eccentric_length': e4, 'r_a': 0.012, 'I_C': i4,
+                          'm_C': 0.709, 'K_Ay': 32400.0}
+
+        bad = [('m_C', math.nan, 'nan'), ('m_C', -1.0, '-1'), ('m_C', 0.0, 'm_C=0'),
+               ('r_a', 0.04, '0.04'), ('r_a', 0.04, 'eccentric'), ('case', 8, '8'),
+               ('imu_rate_hz', 0, '0'), ('state_rate_hz', 5000, '5000'),
+               ('real_time_factor', 0.0, '0')]
+        for name, value, must_say in bad:
+            r = ros.set_parameter(NODE, name, value)
+            assert not r.successful, f'{name}={value} was accepted'
+            assert must_say in r.reason and name in r.reason, (name, value, r.reason)
+        assert ros.get_parameters(NODE, names) == before
+
+        # descriptors: unit in the description, range from SPECS
+        d = ros.call(DescribeParameters, f'{NODE}/describe_parameters',
+                     DescribeParameters.Request(names=['K_Ay', 'case'])).descriptors
+        assert '[N/m]' in d[0].description and d[0].floating_point_range[0].to_value == 1e9
+        assert (d[1].integer_range[0].from_value, d[1].integer_range[0].to_value) == (1, 7)
+
+        # good values: accepted, visible, and in effect (the simulator's case on /diagnostics)
+        assert ros.set_parameter(NODE, 'm_C', 0.8).successful
+        assert ros.set_parameter(NODE, 'W', 60).successful      # an integer, as ros2 param set
+        assert ros.get_parameters(NODE, ['m_C', 'W']) == {'m_C': 0.8, 'W': 60.0}
+        diag = ros.record('/diagnostics', DiagnosticArray, qos=10, raw=False)
+        r = ros.set_parameter(NODE, 'case', 7)
+        assert r.successful, r.reason
+        e7, r7, i7 = TABLE_II[7]
+        assert ros.get_parameters(NODE, ['case', 'eccentric_length', 'r_a', 'I_C']) == \
+            {'case': 7, 'eccentric_length': e7, 'r_a': r7, 'I_C': i7}
+        diag.wait_for(lambda a: diag_values(a)[1].get('case') == '7', timeout=5.0,
+                      what='/diagnostics reporting case 7')
+    assert 'parameters changed: case=7' in sim.output
+
+
+def test_bad_startup_parameter_stops_the_node(ros_env):
+    proc = NodeProcess('caster_sim', 'sim_node', env=ros_env, params={'r_a': 0.05},
+                       check_exit=False).start()
+    rc = proc.wait_exit()
+    assert rc == 2, proc.output
+    assert 'r_a=0.05' in proc.output and 'eccentric_length=0.02' in proc.output
+    assert 'Traceback' not in proc.output
+
+
+def hit_message(t_start: float, duration: float, peak: float) -> Float64MultiArray:
+    msg = Float64MultiArray(data=[t_start, duration, peak])
+    msg.layout.dim = [MultiArrayDimension(label='t_start_s,duration_s,peak_N', size=3,
+                                          stride=3)]
+    return msg
+
+
+def test_hit_response_starts_exactly_at_t_start_and_matches_offline_physics(ros_env):
+    """A hit on /pendulum/hit acts from its exact t_start (off the sample grid here), and
+    the published response is the physics core's: the offline Simulator advanced in the
+    same chunks (the chunk ends are the /clock values), and close to a
+    one-shot simulate() with the same pulse."""
+    speed, peak, duration = 1.0, 20.0, 0.010
+    with start_sim(ros_env) as sim, RosHelper('test_hit') as ros:
+        imu = ros.record('/caster/imu', Imu)
+        clock = ros.record('/clock', Clock, qos=100, raw=False)
+        state = ros.record('/caster/state', JointState, qos=100)
+        diag = ros.record('/diagnostics', DiagnosticArray, qos=10, raw=False)
+        imu.wait_for_count(1, STARTUP_TIMEOUT_S)
+        ros.publish('/treadmill/speed', Float64(data=-1.0))       # rejected, logged
+        ros.publish('/treadmill/speed', Float64(data=speed))
+        s = state.wait_for(lambda m: m.velocity[3] == speed, timeout=10.0,
+                           what='the roller speed reaching the simulator')
+        t_speed = stamp_ns(s) * 1e-9
+        # off the sample grid on purpose: 0.4 of a sample after a sample time
+        t_start = math.floor(t_speed) + 1.5 + 0.4 / RATE
+        ros.publish('/pendulum/hit', hit_message(t_start, duration, peak))
+        t_end = t_start + 0.6
+        imu.wait_for_last(lambda m: stamp_ns(m) * 1e-9 >= t_end, timeout=10.0,
+                          what=f'Imu samples up to t={t_end:.3f} s')
+        msgs = imu.messages()
+        stamps = np.array([stamp_ns(m) for m in msgs])
+        contiguous(list(stamps))
+        t = stamps * 1e-9
+        acc = np.array([[m.linear_acceleration.x, m.linear_acceleration.y] for m in msgs])
+
+        # nothing before t_start; the first sample after t_start already responds
+        before = t < t_start
+        assert before.sum() > RATE // 2 and (acc[before] == 0.0).all()
+        first = int(np.argmax(~before))
+        assert t[first] - t_start == pytest.approx(0.6 / RATE, abs=1e-9)
+        assert acc[first, 1] != 0.0 and abs(acc[first:first + 20, 1]).max() > 1.0
+
+        # replay offline: same Simulator, same chunks, from a chunk end before the hit
+        # (the state is exactly zero there: nothing but the hit moves the caster sideways)
+        ends = np.array([c.clock.sec * 1_000_000_000 + c.clock.nanosec
+                         for c in clock.messages()])
+        ends = ends[ends <= stamps[-1]]
+        k0 = int(np.nonzero(ends < t_start * 1e9)[0][-1])
+        assert ends[k0] * 1e-9 > t_speed + 0.1
+        sim_off = Simulator(CasterParams(), t0=ends[k0] * 1e-9)
+        sim_off.schedule_pulse(HalfSinePulse(t_start=t_start, peak=peak, duration=duration))
+        parts = [sim_off.advance(int(round((b - a) / DT_NS)), speed, speed)
+                 for a, b in zip(ends[k0:], ends[k0 + 1:])]
+        replay = Trajectory.concatenate(parts)
+        i0 = int(np.searchsorted(stamps, ends[k0])) + 1
+        mine = acc[i0:i0 + len(replay)]
+        assert len(mine) == len(replay) > 400
+        np.testing.assert_array_equal(np.rint(replay.t * 1e9).astype(np.int64),
+                                      stamps[i0:i0 + len(replay)])
+        # equal up to the Newton tolerance: the node's chunk start times are sums of
+        # sample periods, the replay's come from integer nanoseconds (1e-16 s apart)
+        np.testing.assert_allclose(mine, replay.a_caster, rtol=1e-6,
+                                   atol=1e-6 * abs(replay.a_caster).max())
+
+        # and the one-shot simulate() from t = 0 with the same pulse agrees over the first
+        # 50 ms of the response (later the physics core's result depends on where its steps
+        # break, and the chunk ends are breakpoints: see the report on the integrator)
+        ref = simulate(CasterParams(), speed=speed, duration=round(t[-1], 6),
+                       pulses=[HalfSinePulse(t_start=t_start, peak=peak, duration=duration)])
+        ref_ns = np.rint(ref.t * 1e9).astype(np.int64)
+        idx = np.searchsorted(ref_ns, stamps)
+        assert (ref_ns[idx] == stamps).all()
+        early = (t < t_start + 0.05)
+        scale = abs(ref.a_caster[idx][early]).max()
+        np.testing.assert_allclose(acc[early], ref.a_caster[idx][early], rtol=0,
+                                   atol=0.01 * scale)
+
+        # a hit already in the simulated past: applied now, with a warning on /diagnostics
+        ros.publish('/pendulum/hit', hit_message(0.5, duration, peak))
+        arr = diag.wait_for(lambda a: diag_values(a)[1].get('late_hits') == '1', timeout=5.0,
+                            what='/diagnostics reporting the late hit')
+        status, values = diag_values(arr)
+        assert status.level == b'\x01' and 'late hit' in status.message
+        sim.wait_for_output(r'late hit: t_start=0\.500000 s', timeout=5.0)
+
+        # reset: back to straight running, the stream goes on without a gap in time
+        r = ros.call(Trigger, f'{NODE}/reset')
+        assert r.success and 'reset' in r.message
+        n = imu.count
+        imu.wait_for_count(n + 500, timeout=10.0)
+        contiguous([stamp_ns(m) for m in imu.messages()])
+    assert 'ignored roller speed -1.0 m/s' in sim.output
