@@ -244,7 +244,7 @@ def test_mcap_layout_schemas_qos_and_times(run):
 def test_info_lists_topics_and_counts(run):
     r = run_cli("info", str(run["bag"]))
     assert r.returncode == 0, r.stdout + r.stderr
-    assert f"Topic: /caster/imu" in r.stdout and f"Count: {N_IMU} " in r.stdout
+    assert "Topic: /caster/imu" in r.stdout and f"Count: {N_IMU} " in r.stdout
     assert "Type: sensor_msgs/msg/Imu" in r.stdout
     assert "Storage id:        mcap" in r.stdout and "Recorder losses:   0 Imu" in r.stdout
     js = json.loads(run_cli("info", str(run["bag"]), "--json").stdout)

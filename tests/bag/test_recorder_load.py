@@ -15,6 +15,7 @@ import signal
 import time
 
 import numpy as np
+import pytest
 
 from caster_bench.bag import metadata as md
 from tests.bag._helpers import custom_loss, imu_stamps_ns, make_imu, paced, wait_until
@@ -24,7 +25,9 @@ N = 30_000
 SKIP = range(12_000, 12_100)      # never published: a gap the recorder must see
 
 
-def test_load_losses_are_counted_and_reported(ros_node, start_recorder, tmp_path):
+@pytest.mark.parametrize("queue_depth", [5000, 1], ids=["default_queue", "queue_of_1"])
+def test_load_losses_are_counted_and_reported(queue_depth, ros_node, start_recorder, tmp_path):
+    """queue_of_1: a recorder whose subscriptions keep one message loses for sure."""
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Imu
@@ -34,7 +37,7 @@ def test_load_losses_are_counted_and_reported(ros_node, start_recorder, tmp_path
         DiagnosticArray, "/diagnostics",
         lambda m: statuses.extend(s for s in m.status if s.name == "mcap_recorder"), 50)
     rec = start_recorder(f"output_dir:={tmp_path}", "bag_name:=load", "max_bag_duration:=1.0",
-                         "diagnostics_period:=0.25")
+                         "diagnostics_period:=0.25", f"queue_depth:={queue_depth}")
     assert rec.wait_for("recording to", 30), rec.output
     pub = ros_node.create_publisher(Imu, "/caster/imu", QoSProfile(
         depth=1000, reliability=ReliabilityPolicy.RELIABLE))
@@ -49,13 +52,15 @@ def test_load_losses_are_counted_and_reported(ros_node, start_recorder, tmp_path
             published += 1
         wall = time.perf_counter() - t0
         time.sleep(1.0)       # let the diagnostics of the end arrive
-        assert rec.stop(signal.SIGINT) == 0, rec.output
+        # SIGTERM finishes the bag as SIGINT does
+        assert rec.stop(signal.SIGTERM if queue_depth == 1 else signal.SIGINT) == 0, rec.output
     finally:
         ros_node.destroy_publisher(pub)
         ros_node.destroy_subscription(diag_sub)
 
     bag = tmp_path / "load"
     meta = md.read(str(bag))
+    assert meta["custom_data"]["caster_bench.status"] == "finished"
     files = meta["relative_file_paths"]
     assert len(files) >= 2 and sorted(os.listdir(bag)) == sorted(files + ["metadata.yaml"])
     stamps = np.array(imu_stamps_ns(bag)) // 100_000          # back to the publish index
@@ -64,16 +69,19 @@ def test_load_losses_are_counted_and_reported(ros_node, start_recorder, tmp_path
     in_span = last - first + 1 - stamps.size                   # missing inside the span
     skipped = len([i for i in SKIP if first < i < last])
     loss = custom_loss(bag)["/caster/imu"]
-    print(f"\nload: {published} Imu published at {published / wall:.0f}/s; {stamps.size} in "
+    print(f"\nload (queue_depth {queue_depth}): {published} Imu published at {published / wall:.0f}/s; {stamps.size} in "
           f"the bag ({len(files)} files); missing inside the recorded span: {in_span} "
           f"({skipped} left out on purpose); before the first: {first}, after the last: "
           f"{N - 1 - last}; recorder reports: {loss['imu_stamps']['missing']} by stamps, "
           f"{loss['lost_by_sequence']} by sequence numbers")
-    assert skipped == len(SKIP)
+    assert skipped == len(SKIP) or queue_depth == 1
     # every sample missing inside the span is reported, exactly
     assert loss["imu_stamps"]["missing"] == in_span
     assert loss["lost_by_sequence"] == in_span - skipped       # left out: not a DDS loss
     assert int(meta["custom_data"]["caster_bench.imu_missing"]) == in_span
+    if queue_depth == 1:
+        assert in_span > skipped, "a queue of 1 at 10 kHz lost nothing?"
+        return
     # nothing is lost unseen at the ends either (subscribed before the first, drained at SIGINT)
     assert first == 0 and last == N - 1
     assert stamps.size + in_span == N

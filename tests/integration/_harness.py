@@ -272,6 +272,12 @@ class TopicRecorder:
         m = self._items[-1][1]
         return deserialize_message(m, self.msg_type) if self.raw else m
 
+    def wait_for_publishers(self, n: int = 1, timeout: float = STARTUP_TIMEOUT_S) -> None:
+        """Wait until ``n`` publishers are matched to this subscription (messages sent
+        before discovery matched them are not received)."""
+        wait_until(lambda: self._sub.get_publisher_count() >= n, timeout,
+                   f'{n} publisher(s) matched on {self.topic}')
+
     def wait_for_count(self, n: int, timeout: float = 10.0) -> None:
         wait_until(lambda: self.count >= n, timeout,
                    f'{n} messages on {self.topic} (got {self.count})')

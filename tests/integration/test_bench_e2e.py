@@ -34,11 +34,12 @@ from caster_bench.bench.definition import BENCH_NODES, bench_nodes
 from caster_bench.bench.processes import command_line, config_dir
 from tests.integration._harness import RosHelper, wait_until
 
-# The highest factor this 2-core machine sustained with no lost Imu sample while other work
-# ran on it (measured: 3 and 5 lost none, 8 lost a few); 4 keeps a margin.
-RTF = 4.0
+# The real-time factor: alone on this 2-core machine the bench kept 5 with no lost Imu
+# sample (8 lost a few), but with other work running (load average ~4) 4 lost a couple of
+# samples now and then; 3 keeps the margin.
+RTF = 3.0
 # Simulated seconds between the fire call and the hit. The contract's default (0.1 s) is
-# two of the simulator's 50 ms chunks at this factor; on a loaded machine a stalled
+# three of the simulator's 30 ms chunks at this factor; on a loaded machine a stalled
 # simulator can overtake that (it then applies the hit late and says so): 0.5 s of margin.
 LEAD_S = 0.5
 BELOW, ABOVE = 0.3, 3.0          # m/s, case 1: occurrence speed ~2.05 m/s

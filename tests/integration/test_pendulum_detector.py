@@ -86,17 +86,21 @@ def set_sim_time(ros: RosHelper, t: float) -> None:
 
 def test_pendulum_fires_once_per_swing_with_the_configured_pulse(pendulum):
     node, ros = pendulum
-    hits = ros.record('/pendulum/hit', Float64MultiArray, qos=HIT_QOS, raw=False)
-    ros.wait_for_publishers('/pendulum/hit')
-
     refused = ros.call(Trigger, '/pendulum/fire')
     assert not refused.success and 'no simulated time' in refused.message, refused.message
 
     set_sim_time(ros, 5.0)
+    unheard = ros.call(Trigger, '/pendulum/fire')
+    assert not unheard.success and 'nobody subscribes' in unheard.message, unheard.message
+
+    hits = ros.record('/pendulum/hit', Float64MultiArray, qos=HIT_QOS, raw=False)
+    ros.wait_for_publishers('/pendulum/hit')
+    time.sleep(0.2)                     # the pendulum's side of the match, too
     first = ros.call(Trigger, '/pendulum/fire')
     assert first.success, first.message
     assert 't_hit=5.100000' in first.message and 'simulated time' in first.message, \
         first.message
+    assert 'announced to 1 subscriber(s)' in first.message, first.message
     hits.wait_for_count(1)
     msg = hits.messages()[0]
     assert list(msg.data) == pytest.approx([5.1, 0.010, 20.0], abs=1e-9)

@@ -282,3 +282,42 @@ def test_hit_response_starts_exactly_at_t_start_and_matches_offline_physics(ros_
         imu.wait_for_count(n + 500, timeout=10.0)
         contiguous([stamp_ns(m) for m in imu.messages()])
     assert 'ignored roller speed -1.0 m/s' in sim.output
+
+
+def test_noise_is_seeded_and_reported_in_the_covariances(ros_env):
+    """accel/gyro noise std > 0: covariance diagonals = std^2, the noise has that std, and
+    two nodes with the same seed publish the same noise on the same samples (two nodes at
+    once, the second one remapped)."""
+    noise = {'accel_noise_std': 0.1, 'gyro_noise_std': 0.01, 'noise_seed': 42,
+             'real_time_factor': 1.0}
+    other = ['-r', '__node:=caster_sim_b', '-r', '/caster/imu:=/b/imu', '-r', '/clock:=/b/clock',
+             '-r', '/caster/state:=/b/state', '-r', '/diagnostics:=/b/diagnostics']
+    with NodeProcess('caster_sim', 'sim_node', env=ros_env, params=noise), \
+            NodeProcess('caster_sim', 'sim_node', env=ros_env, params=noise, args=other), \
+            RosHelper('test_noise') as ros:
+        a, b = ros.record('/caster/imu', Imu), ros.record('/b/imu', Imu)
+        a.wait_for_count(1, STARTUP_TIMEOUT_S)
+        b.wait_for_count(1, STARTUP_TIMEOUT_S)
+        a.wait_for_count(a.count + 1500, timeout=10.0)
+        b.wait_for_count(b.count + 1500, timeout=10.0)
+        runs = []
+        for rec in (a, b):
+            msgs = rec.messages()
+            contiguous([stamp_ns(m) for m in msgs])
+            runs.append({stamp_ns(m): m for m in msgs})
+        m = msgs[-1]
+        assert list(m.linear_acceleration_covariance) == pytest.approx(
+            [0.01, 0, 0, 0, 0.01, 0, 0, 0, 0.01], abs=1e-15)
+        assert list(m.angular_velocity_covariance) == pytest.approx(
+            [1e-4, 0, 0, 0, 1e-4, 0, 0, 0, 1e-4], abs=1e-15)
+        acc = np.array([[x.linear_acceleration.x, x.linear_acceleration.y,
+                         x.linear_acceleration.z - GRAVITY_MPS2] for x in msgs])
+        gyro = np.array([[x.angular_velocity.x, x.angular_velocity.y, x.angular_velocity.z]
+                         for x in msgs])
+        assert acc.std(axis=0) == pytest.approx([0.1] * 3, rel=0.15)
+        assert gyro.std(axis=0) == pytest.approx([0.01] * 3, rel=0.15)
+        common = sorted(set(runs[0]) & set(runs[1]))
+        assert len(common) > 500
+        for k in common:
+            assert runs[0][k].linear_acceleration == runs[1][k].linear_acceleration
+            assert runs[0][k].angular_velocity == runs[1][k].angular_velocity

@@ -41,8 +41,17 @@ class SimClock:
         n = self.speed.count
         self.t_ns += STEP_NS
         msg = Clock(clock=Time(sec=self.t_ns // 10**9, nanosec=self.t_ns % 10**9))
-        self.ros.publish('/clock', msg, qos=10)
-        self.speed.wait_for_count(n + 1, timeout=5.0)
+        # /clock is best effort for its subscribers (rclpy's TimeSource): a message can be
+        # lost, e.g. the first ones before discovery completed on the node's side. Sending
+        # the same time again is harmless (no time jump, no extra tick).
+        for _ in range(25):
+            self.ros.publish('/clock', msg, qos=10)
+            try:
+                self.speed.wait_for_count(n + 1, timeout=0.2)
+                break
+            except AssertionError:
+                continue
+        self.speed.wait_for_count(n + 1, timeout=0.1)
         v = self.speed.messages(self.speed.count - 1)[0].data
         self.samples.append((self.t_ns * 1e-9, v))
         return v
@@ -75,7 +84,7 @@ def test_speed_ramps_at_bounded_acceleration_and_bad_set_points_are_rejected(ros
     with start_treadmill(ros_env, max_speed=5.0) as tm, RosHelper('test_treadmill') as ros:
         ros.wait_for_service(DescribeParameters, f'{NODE}/describe_parameters')
         clock = SimClock(ros)
-        ros.wait_for_subscribers('/clock')
+        clock.speed.wait_for_publishers()
         assert clock.tick() == 0.0                 # at rest, set point 0
 
         # set point 2.5 m/s, as `ros2 param set /treadmill speed 2.5`

@@ -30,8 +30,9 @@ def plot_hits(rec: Recording, hits: list[HitAnalysis], out_dir: str) -> list[str
     paths = []
     for h in hits:
         t, a = response(rec, h)
-        fig, ax = plt.subplots(figsize=(8, 3.6))
-        ax.plot(t, a, lw=0.7, color="tab:blue", label="lateral acceleration")
+        fig, (ax, zoom) = plt.subplots(2, 1, figsize=(8, 5.6),
+                                       gridspec_kw={"height_ratios": [3, 2]})
+        ax.plot(t, a, lw=0.5, color="tab:blue", label="lateral acceleration")
         ax.axhline(h.threshold_mps2, color="gray", ls=":", lw=0.8)
         ax.axhline(-h.threshold_mps2, color="gray", ls=":", lw=0.8,
                    label=f"±{h.threshold_mps2:g} m/s² (threshold)")
@@ -48,6 +49,11 @@ def plot_hits(rec: Recording, hits: list[HitAnalysis], out_dir: str) -> list[str
         ax.set_ylabel("lateral acceleration [m/s²]")
         ax.grid(True, lw=0.3)
         ax.legend(fontsize=7, loc="upper right")
+        sel = t <= 0.5
+        zoom.plot(t[sel], a[sel], lw=0.8, color="tab:blue", marker=".", ms=1.5)
+        zoom.set_xlabel("time after the hit [s] (first 0.5 s)")
+        zoom.set_ylabel("[m/s²]")
+        zoom.grid(True, lw=0.3)
         fig.tight_layout()
         path = os.path.join(out_dir, f"hit_{h.index:02d}.png")
         fig.savefig(path, dpi=110)

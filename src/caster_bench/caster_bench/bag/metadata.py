@@ -153,14 +153,19 @@ def serialized_for_mcap(document: Mapping[str, Any]) -> str:
     return dump(document["rosbag2_bagfile_information"])
 
 
-def write(bag_dir: str, document: Mapping[str, Any]) -> str:
-    """Write ``<bag_dir>/metadata.yaml`` atomically (temporary file, fsync, rename)."""
+def write(bag_dir: str, document: Mapping[str, Any], fsync: bool = True) -> str:
+    """Write ``<bag_dir>/metadata.yaml`` atomically (temporary file, [fsync,] rename).
+
+    The rename alone is atomic for a process that dies; ``fsync`` also covers a machine
+    that does (the recorder's periodic checkpoints skip it, to never stall).
+    """
     path = os.path.join(bag_dir, METADATA_FILE)
     tmp = path + ".tmp"
     with open(tmp, "w", encoding="utf-8") as f:
         f.write(dump(document))
         f.flush()
-        os.fsync(f.fileno())
+        if fsync:
+            os.fsync(f.fileno())
     os.replace(tmp, path)
     return path
 

@@ -272,7 +272,7 @@ class BagWriter:
     def checkpoint(self) -> None:
         """Rewrite metadata.yaml (atomically) with what is flushed so far."""
         try:
-            md.write(self.bag_dir, self.document(flushed_only=True))
+            md.write(self.bag_dir, self.document(flushed_only=True), fsync=False)
         except OSError as exc:
             raise self._failed(exc) from None
 

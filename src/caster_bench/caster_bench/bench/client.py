@@ -58,6 +58,20 @@ TREADMILL_NODE = 'treadmill'
 T_HIT_PATTERN = re.compile(r't_hit=([-+]?[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)')
 T_READY_PATTERN = re.compile(r't_ready=([-+]?[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)')
 SAME_HIT_S = 1e-5        # the response prints t_hit to the microsecond
+IMU_TOPIC = '/caster/imu'
+# The connections a hit needs (docs/interfaces.md): (topic, 'pub' or 'sub', node name).
+# /pendulum/hit is volatile: a hit published before the simulator and the detector have
+# matched the pendulum is lost for them, so wait_ready() waits for the whole graph.
+REQUIRED_ENDPOINTS: tuple[tuple[str, str, str], ...] = (
+    (HIT_TOPIC, 'pub', 'pendulum'),
+    (HIT_TOPIC, 'sub', 'caster_sim'),
+    (HIT_TOPIC, 'sub', DETECTOR_STATUS),
+    (IMU_TOPIC, 'pub', 'caster_sim'),
+    (IMU_TOPIC, 'sub', DETECTOR_STATUS),
+    (SPEED_TOPIC, 'pub', TREADMILL_NODE),
+    (SPEED_TOPIC, 'sub', 'caster_sim'),
+    (SPEED_TOPIC, 'sub', DETECTOR_STATUS),
+)
 
 _POLL_S = 0.01
 
@@ -168,11 +182,15 @@ class BenchClient:
         use_sim_time: measure :meth:`now` on ``/clock`` (the bench's simulated time).
         domain_id: ROS domain (default: ``ROS_DOMAIN_ID`` of the environment).
         on_verdict: called (from the spin thread) with every new :class:`Verdict`.
+        required_endpoints: (topic, 'pub'/'sub', node) that :meth:`wait_ready` waits for
+            (default :data:`REQUIRED_ENDPOINTS`, the whole bench).
     """
 
     def __init__(self, node_name: str | None = None, *, use_sim_time: bool = True,
                  domain_id: int | None = None,
-                 on_verdict: Callable[[Verdict], None] | None = None):
+                 on_verdict: Callable[[Verdict], None] | None = None,
+                 required_endpoints=REQUIRED_ENDPOINTS):
+        self._required_endpoints = tuple(required_endpoints)
         self._context = Context()
         rclpy.init(context=self._context, domain_id=domain_id)
         self._cond = threading.Condition()
@@ -329,6 +347,15 @@ class BenchClient:
     def missing(self) -> list[str]:
         """What is not up yet for a usable bench (empty list: ready)."""
         out = []
+        graph = {}
+        for topic, kind, node in self._required_endpoints:
+            if (topic, kind) not in graph:
+                infos = (self.node.get_publishers_info_by_topic(topic) if kind == 'pub'
+                         else self.node.get_subscriptions_info_by_topic(topic))
+                graph[topic, kind] = {i.node_name for i in infos}
+            if node not in graph[topic, kind]:
+                out.append(f'/{node} {"publishing" if kind == "pub" else "subscribing"} '
+                           f'{topic}')
         if not self._fire_client.service_is_ready():
             out.append(f'service {FIRE_SERVICE}')
         if not self._param_client(TREADMILL_NODE, SetParameters).service_is_ready():

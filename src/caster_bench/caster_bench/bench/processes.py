@@ -71,14 +71,16 @@ def command_line(node: NodeProcess) -> list[str]:
 
 
 _PR_SET_PDEATHSIG = 1
+try:  # resolved here, not in the child: between fork and exec only the call itself runs
+    _prctl = ctypes.CDLL(None, use_errno=True).prctl if sys.platform.startswith('linux') \
+        else None
+except (OSError, AttributeError):
+    _prctl = None
 
 
 def _child_setup() -> None:  # runs in the child between fork and exec
-    if sys.platform.startswith('linux'):
-        try:
-            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM))
-        except (OSError, AttributeError):
-            pass
+    if _prctl is not None:
+        _prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM))
 
 
 class RunningNode:

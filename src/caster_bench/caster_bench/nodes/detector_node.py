@@ -281,8 +281,14 @@ class DetectorNode(Node):
         self.get_logger().info(self._status_text())
         self._publish_status()
 
+    def _state(self) -> str:
+        """idle (no hit yet), watching (a hit without verdict), or the last verdict."""
+        if self._verdict is not None:
+            return SHIMMY if self._verdict.shimmy else DECAYED
+        return WATCHING if self._t_hit is not None else IDLE
+
     def _status_text(self) -> str:
-        state = self._crit.state if self._crit is not None else IDLE
+        state = self._state()
         v = self._verdict
         if state == SHIMMY and v is not None:
             text = (f'shimmy: the vibration continued {v.t_verdict - v.t_hit:.3f} s after the '
@@ -303,8 +309,7 @@ class DetectorNode(Node):
 
     def _publish_status(self, superseded: float | None = None) -> None:
         crit = self._crit
-        state = crit.state if crit is not None else (WATCHING if self._t_hit is not None
-                                                     and self._verdict is None else IDLE)
+        state = self._state()
         v = self._verdict
         if v is not None:
             amplitude, frequency, t_verdict = v.amplitude, v.frequency, v.t_verdict

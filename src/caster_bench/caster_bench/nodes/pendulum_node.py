@@ -8,7 +8,9 @@ half-sine pulse of ``peak_force`` [N] lasting ``duration`` [s] along ``direction
   call (node clock: simulated time with ``use_sim_time``), answers with that time
   (``t_hit=<seconds>`` in the message) and announces it on ``/pendulum/hit``. While the
   pendulum still swings (``rearm_time`` after the last hit) a fire is refused with
-  ``success: false`` and a message saying when it can fire again.
+  ``success: false`` and a message saying when it can fire again (``t_ready=<seconds>``);
+  also before the first /clock (with ``use_sim_time``) and while nobody subscribes the
+  hits (they would act on nothing).
 - topic ``/pendulum/hit`` (std_msgs/msg/Float64MultiArray): data = [t_start_s, duration_s,
   peak_N] with the peak signed along +y (docs/interfaces.md).
 """
@@ -112,6 +114,13 @@ class PendulumNode(Node):
                 f'in {t_ready - now:.3f} s; rearm_time={rearm:g} s)')
             self.get_logger().info(response.message)
             return response
+        listeners = self._hit_pub.get_subscription_count()
+        if listeners == 0:
+            response.success = False
+            response.message = (f'refused: nobody subscribes {HIT_TOPIC}, the hit would act '
+                                'on nothing (is the simulator running?)')
+            self.get_logger().info(response.message)
+            return response
         t_hit = now + self._value('lead_time')
         duration = self._value('duration')
         peak = math.copysign(self._value('peak_force'), self._value('direction'))
@@ -120,7 +129,8 @@ class PendulumNode(Node):
         self._hits += 1
         response.success = True
         response.message = (f'hit {self._hits} at t_hit={t_hit:.6f} s (simulated time): '
-                            f'half-sine {peak:+g} N along y for {duration:g} s')
+                            f'half-sine {peak:+g} N along y for {duration:g} s, announced '
+                            f'to {listeners} subscriber(s) of {HIT_TOPIC}')
         self.get_logger().info(response.message)
         return response
 

@@ -21,9 +21,10 @@ time); MCAP sequence = the publisher's ``publication_sequence_number``.
 
 Losses are counted, never silent: per topic, gaps in the publication sequence numbers
 (while the topic has exactly one publisher), and for every ``sensor_msgs/msg/Imu`` topic
-gaps in the header stamps (spacing more than 1.5 times the median spacing: that many
-samples missing). Both go to the log, to ``/diagnostics`` (status ``mcap_recorder``) and to
-``custom_data`` of ``metadata.yaml``. Samples lost after the last one received cannot be
+gaps in the header stamps (a spacing of more than 1.5 sample periods, the period being a
+low quantile of the spacings: round(spacing / period) - 1 samples missing). Both go to
+the log, to ``/diagnostics`` (status ``mcap_recorder``) and to ``custom_data`` of
+``metadata.yaml``. Samples lost after the last one received cannot be
 seen from the data and are not counted.
 
 Durability: the open chunk is closed and handed to the OS every ``flush_period`` (and
@@ -69,7 +70,7 @@ class StampGaps:
     def __init__(self):
         self.pending: list[int] = []   # stamps [ns] since the last analysis (hot path appends)
         self.last: int | None = None
-        self.expected: float | None = None   # median spacing [ns]
+        self.expected: float | None = None   # sample period [ns]
         self.samples = 0
         self.missing = 0
         self.gaps = 0
@@ -90,8 +91,14 @@ class StampGaps:
         if not d.size:
             return []
         pos = d[d > 0]
-        if pos.size >= 20 or (self.expected is None and pos.size >= 3):
-            self.expected = float(np.median(pos))
+        if pos.size >= 3:
+            # the sample period: a low quantile of the spacings, so that it stays right
+            # even when most samples of a batch are lost (a median would not)
+            q = float(np.quantile(pos, 0.05)) if pos.size >= 20 else float(pos.min())
+            if (self.expected is None or q < 0.75 * self.expected
+                    or abs(q - self.expected) <= 0.25 * self.expected
+                    or (pos.size >= 50 and q > 1.5 * self.expected)):   # rate changed
+                self.expected = q
         self.backwards += int(np.count_nonzero(d <= 0))
         if self.expected is None:
             return []
@@ -120,7 +127,8 @@ class _Sub:
     """One recorded topic (owned by the recording thread)."""
 
     __slots__ = ("name", "type", "msg_class", "handle", "topic_id", "count", "last_seq",
-                 "lost_seq", "first_seq", "single_publisher", "imu", "qos")
+                 "lost_seq", "first_seq", "single_publisher", "imu", "qos", "seq_gaps",
+                 "publishers")
 
     def __init__(self, name, type_name, msg_class, topic_id, qos):
         self.name = name
@@ -130,9 +138,11 @@ class _Sub:
         self.topic_id = topic_id
         self.count = 0
         self.last_seq = 0
-        self.lost_seq = 0
+        self.lost_seq = 0            # committed: seen while the topic had one publisher
+        self.seq_gaps: list[int] = []   # pending, committed or dropped by the graph poll
         self.first_seq = None
         self.single_publisher = True
+        self.publishers: tuple = ()  # endpoint GIDs at the last graph poll
         self.imu = StampGaps() if type_name == IMU_TYPE else None
         self.qos = qos
 
@@ -312,6 +322,12 @@ def _lazy_node_class():
         def _discover(self):
             if self.failed.is_set():
                 return
+            try:
+                self._discover_once()
+            except Exception as exc:  # noqa: BLE001 - a graph query failed: try again later
+                self.get_logger().warn(f"graph poll failed: {type(exc).__name__}: {exc}")
+
+        def _discover_once(self):
             new = []
             for name, types in self.get_topic_names_and_types():
                 if name in self._known:
@@ -357,6 +373,7 @@ def _lazy_node_class():
                 if not type_hash.startswith("RIHS01_"):
                     type_hash = self._defs.type_hash(type_name)
                 sub = _Sub(name, type_name, cls, -1, qos)
+                sub.publishers = tuple(sorted(bytes(i.endpoint_gid) for i in infos))
                 sub.single_publisher = len(infos) == 1
                 self._known[name] = sub
                 new.append((sub, offered, type_hash, schema_text))
@@ -366,16 +383,25 @@ def _lazy_node_class():
                 self._wake.trigger_guard_condition()
 
         def _update_publishers(self, sub: _Sub):
-            n = self.count_publishers(sub.name)
-            single = n == 1
-            if single != sub.single_publisher:
-                sub.single_publisher = single
-                sub.last_seq = 0
-                if n > 1:
-                    infos = self.get_publishers_info_by_topic(sub.name)
-                    offered = [md.qos_to_dict(i.qos_profile) for i in infos]
-                    with self._pending_lock:
-                        self._pending.append((sub, offered, None, None))
+            """Commit or drop the sequence gaps seen since the last poll.
+
+            The message info has no publisher id, so sequence numbers only mean something
+            while exactly one publisher (the same one) was there from one poll to the next;
+            otherwise the interleaved numbers of several publishers would look like gaps.
+            """
+            infos = self.get_publishers_info_by_topic(sub.name)
+            gids = tuple(sorted(bytes(i.endpoint_gid) for i in infos))
+            gaps, sub.seq_gaps = sub.seq_gaps, []
+            steady = len(gids) == 1 and gids == sub.publishers
+            if steady:
+                sub.lost_seq += sum(gaps)
+            if gids != sub.publishers:
+                new = [md.qos_to_dict(i.qos_profile) for i in infos]
+                with self._pending_lock:
+                    self._pending.append((sub, new, None, None))
+                sub.last_seq = 0   # start over with the new set of publishers
+            sub.publishers = gids
+            sub.single_publisher = len(gids) == 1
 
         # -- recording thread ------------------------------------------------------------
         def _apply_pending(self):
@@ -424,7 +450,7 @@ def _lazy_node_class():
                         if sub.first_seq is None and single:
                             sub.first_seq = seq
                     elif seq > last + 1 and single:
-                        sub.lost_seq += seq - last - 1
+                        sub.seq_gaps.append(seq - last - 1)
                 last = seq
                 if stamps is not None:
                     if data[1] == 1:
@@ -569,6 +595,11 @@ def _lazy_node_class():
             except Exception:  # noqa: BLE001
                 pass
             self._thread.join(timeout=30.0)
+            for sub in list(self._subs):     # the sequence gaps since the last poll
+                try:
+                    self._update_publishers(sub)
+                except Exception:  # noqa: BLE001 - graph gone: leave them uncommitted
+                    pass
             log = self.get_logger()
             if self.writer.failed:
                 log.error(f"bag {self.bag_dir} is incomplete: {self.writer.error}")

@@ -138,8 +138,9 @@ class Decl:
 
     ``default`` may be a callable ``default(values)`` of the values declared before it
     (e.g. a preset picked by an earlier parameter); an override from the command line or a
-    parameter file still wins over it. ``check(name, value)`` raises ``ValueError`` with a message naming the value and the
-    limit (``ParamSpec.check`` has exactly that signature).
+    parameter file still wins over it. ``check(name, value)`` raises ``ValueError`` with a
+    message naming the value and the limit (``ParamSpec.check`` has exactly that
+    signature).
     """
 
     name: str

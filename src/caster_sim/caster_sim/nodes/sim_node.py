@@ -261,7 +261,8 @@ def _declarations() -> list[Decl]:
             'its square is the covariance diagonal', 'rad/s', 0.0, 10.0),
             finite_check(0.0, 10.0, unit='rad/s')),
         Decl('noise_seed', 0, int_descriptor(
-            'seed of the noise generator (same seed, same noise)', '1', 0, 2**31 - 1)),
+            'seed of the noise generators (same seed, same noise on every sample; a change '
+            'restarts them)', '1', 0, 2**31 - 1)),
     ]
     return decls
 
@@ -375,8 +376,12 @@ class CasterSimNode(Node):
     def _set_noise(self, v: Mapping[str, Any], reseed: bool = True) -> None:
         self._accel_std = float(v['accel_noise_std'])
         self._gyro_std = float(v['gyro_noise_std'])
-        if reseed or not hasattr(self, '_rng'):
-            self._rng = np.random.default_rng(int(v['noise_seed']))
+        if reseed or not hasattr(self, '_rng_acc'):
+            # one stream per sensor, drawn in sample order: the noise of a sample depends
+            # on the seed and the sample's index only, not on how the pacing chunked them
+            seed = int(v['noise_seed'])
+            self._rng_acc = np.random.default_rng([seed, 0])
+            self._rng_gyro = np.random.default_rng([seed, 1])
         self._imu_tpl = imu_template(self._accel_std ** 2, self._gyro_std ** 2)
 
     # -- inputs -------------------------------------------------------------------------
@@ -492,9 +497,9 @@ class CasterSimNode(Node):
         gyro = np.zeros((good, 3))
         gyro[:, 2] = traj.theta_dot
         if self._accel_std > 0.0:
-            acc += self._rng.standard_normal((good, 3)) * self._accel_std
+            acc += self._rng_acc.standard_normal((good, 3)) * self._accel_std
         if self._gyro_std > 0.0:
-            gyro += self._rng.standard_normal((good, 3)) * self._gyro_std
+            gyro += self._rng_gyro.standard_normal((good, 3)) * self._gyro_std
         rows = self._imu_tpl.encode(good, stamp=_stamps(traj.t), acc=acc, gyro=gyro)
         publish = self._imu_pub.publish
         for row in rows:
@@ -580,7 +585,8 @@ def main(args=None) -> int:
     try:
         try:
             node = CasterSimNode()
-        except (InvalidParameterValueException, InvalidParameterTypeException, ParameterError) as e:
+        except (InvalidParameterValueException, InvalidParameterTypeException,
+                ParameterError) as e:
             # A bad value from --params-file / -p: say which and stop (the node never ran).
             print(f'{NODE_NAME}: invalid parameter: {e}', file=sys.stderr)
             return 2

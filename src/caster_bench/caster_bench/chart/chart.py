@@ -1,0 +1,321 @@
+"""The design chart: eccentric length x speed, where the caster shimmies and where not.
+
+:func:`compute_chart` runs the sweep (every design at every speed, hit by the pendulum from
+straight running), refines each design's occurrence speed, sweeps down for the bistable
+band and adds the linear critical speed (:func:`caster_sim.physics.stability.
+critical_speed`). :func:`write_outputs` writes the data (``chart_points.csv``: every point;
+``chart_designs.csv``: one row per design; ``chart.json``: both plus the inputs) and the
+plot (``chart.png``: one panel per combination of the --param values).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from caster_sim import shimmy
+from caster_sim.physics.stability import critical_speed
+
+from .designs import PEAK, Design, DesignGrid, Pulse
+from .occurrence import down_sweep, hit_size_bands, refine_occurrence
+from .sweep import PointTask, SweepEngine
+
+DEFAULT_RESOLUTION = 0.01     # m/s
+EXPECT_DECAY_BELOW = 0.95     # of the linear critical speed: try the short run first
+
+
+@dataclass
+class ChartResult:
+    grid: DesignGrid
+    points: list[list[dict]]              # [design][speed] result records
+    designs: list[dict]                   # one summary row per design
+    hit_bands: list[dict] = field(default_factory=list)
+    inputs: dict = field(default_factory=dict)
+    timing: dict = field(default_factory=dict)
+    stats: dict = field(default_factory=dict)
+
+    def summary(self) -> dict:
+        return {"inputs": self.inputs, "designs": self.designs,
+                "hit_size_bistability": self.hit_bands, "stats": self.stats,
+                "timing_s": self.timing}
+
+
+def _task_factory(designs: list[Design], pulse: Pulse, duration: float, threshold: float,
+                  crit: list[float | None]):
+    def hit(d: int, v: float) -> PointTask:
+        vc = crit[d]
+        return PointTask.make(designs[d].params, v, peak=designs[d].peak,
+                              t_hit=pulse.t_start, pulse_duration=pulse.duration,
+                              duration=duration, threshold=threshold,
+                              expect_decay=vc is None or v < EXPECT_DECAY_BELOW * vc)
+
+    def carried(d: int, v: float, z0) -> PointTask:
+        return PointTask.make(designs[d].params, v, peak=None, z0=z0, duration=duration,
+                              threshold=threshold)
+    return hit, carried
+
+
+def compute_chart(grid: DesignGrid, engine: SweepEngine, pulse: Pulse = Pulse(),
+                  duration: float = 12.0, threshold: float = shimmy.THRESHOLD_MPS2,
+                  resolution: float = DEFAULT_RESOLUTION, bistability: bool = True
+                  ) -> ChartResult:
+    """The chart's data: grid verdicts, occurrence and critical speeds, bistable bands."""
+    if duration < pulse.t_start + shimmy.DURATION_S + shimmy.WINDOW_S:
+        from caster_sim.physics.params import ParameterError
+        raise ParameterError(
+            f"duration={duration:g} s is too short for the ten-second criterion: it needs "
+            f"at least {pulse.t_start + shimmy.DURATION_S + shimmy.WINDOW_S:g} s (the hit at "
+            f"{pulse.t_start:g} s + {shimmy.DURATION_S:g} s + one {shimmy.WINDOW_S:g} s "
+            "window)")
+    timing = {}
+    t0 = time.perf_counter()
+    designs, speeds = grid.designs, grid.speeds
+    crit_pts = [critical_speed(d.params) for d in designs]
+    crit = [None if h is None else h.speed for h in crit_pts]
+    timing["linear_s"] = time.perf_counter() - t0
+    hit, carried = _task_factory(designs, pulse, duration, threshold, crit)
+
+    t1 = time.perf_counter()
+    tasks = [hit(d, v) for d in range(len(designs)) for v in speeds]
+    flat = engine.run(tasks, phase="grid")
+    n = len(speeds)
+    points = [flat[d * n:(d + 1) * n] for d in range(len(designs))]
+    timing["grid_s"] = time.perf_counter() - t1
+
+    t2 = time.perf_counter()
+    occ = refine_occurrence(engine, speeds, points, hit, resolution)
+    timing["refine_s"] = time.perf_counter() - t2
+    t3 = time.perf_counter()
+    pers = down_sweep(engine, speeds, points, occ, carried, resolution) if bistability else None
+    timing["bistability_s"] = time.perf_counter() - t3
+
+    rows = []
+    for d, design in enumerate(designs):
+        o, h = occ[d], crit_pts[d]
+        p = pers[d] if pers is not None else None
+        row = {
+            "design": d,
+            "eccentric_length_m": design.eccentric_length,
+            "case": design.case,
+            "mass_properties": design.source,
+            "r_a_m": design.params.r_a,
+            "I_C_kgm2": design.params.I_C,
+            **{name: value for name, value in design.varied},
+            "peak_n": design.peak,
+            "critical_speed_mps": None if h is None else float(h.speed),
+            "critical_frequency_hz": None if h is None else float(h.frequency_hz),
+            "occurrence_speed_mps": o.speed,
+            "no_shimmy_below_mps": o.below,
+            "occurrence_below_grid": o.below_grid,
+            "occurrence_frequency_hz": None if o.result is None else o.result.get(
+                "frequency_hz"),
+            "shimmy_speeds": sum(1 for r in points[d] if r.get("shimmy") is True),
+            "persists_down_to_mps": None if p is None else p.speed,
+            "persistence_dies_at_mps": None if p is None else p.dies_at,
+            "persists_at_grid_bottom": None if p is None else p.at_grid_bottom,
+        }
+        band = None
+        if p is not None and p.speed is not None and o.speed is not None \
+                and p.speed < o.speed - 1e-12:
+            band = [p.speed, o.speed]   # [lowest persisting, occurrence speed)
+        row["bistable_band_mps"] = band
+        rows.append(row)
+
+    bands = []
+    if any(name == PEAK for name, _ in grid.axes):
+        groups: dict[tuple, dict[float, list[dict]]] = {}
+        for d, design in enumerate(designs):
+            key = (design.eccentric_length,) + tuple(
+                (nm, v) for nm, v in design.varied if nm != PEAK)
+            groups.setdefault(key, {})[design.peak] = points[d]
+        for key, by_peak in groups.items():
+            for r in hit_size_bands(speeds, by_peak):
+                bands.append({"eccentric_length_m": key[0], **dict(key[1:]), **r})
+
+    stats = {ph: vars(s).copy() for ph, s in engine.stats.items()}
+    inputs = {
+        "eccentric_lengths_m": sorted({d.eccentric_length for d in designs}),
+        "speeds_mps": speeds,
+        "params": {name: values for name, values in grid.axes},
+        "base_params": designs[0].params.as_dict() if designs else {},
+        "pulse": {"t_start_s": pulse.t_start, "duration_s": pulse.duration},
+        "duration_s": duration, "threshold_mps2": threshold,
+        "criterion_s": shimmy.DURATION_S, "window_s": shimmy.WINDOW_S,
+        "resolution_mps": resolution, "bistability": bistability,
+        "interpolated": sorted({d.eccentric_length for d in designs if d.case is None}),
+        "note": "r_a and I_C between Table II cases are interpolated linearly in Table II",
+    }
+    timing["total_s"] = time.perf_counter() - t0
+    return ChartResult(grid=grid, points=points, designs=rows, hit_bands=bands,
+                       inputs=inputs, timing=timing, stats=stats)
+
+
+# ------------------------------------------------------------------------------ outputs
+
+def _cell(x):
+    if x is None:
+        return ""
+    if isinstance(x, bool):
+        return "true" if x else "false"
+    if isinstance(x, float):
+        return "" if not math.isfinite(x) else repr(x)
+    if isinstance(x, (list, tuple)):
+        return ";".join(_cell(v) for v in x)
+    return str(x)
+
+
+def point_rows(result: ChartResult) -> list[dict]:
+    out = []
+    for d, design in enumerate(result.grid.designs):
+        for v, r in zip(result.grid.speeds, result.points[d]):
+            out.append({
+                "design": d, "eccentric_length_m": design.eccentric_length,
+                **{name: value for name, value in design.varied},
+                "peak_n": design.peak, "speed_mps": v, "shimmy": r.get("shimmy"),
+                "verdict_time_s": r.get("t_verdict"),
+                "amplitude_mps2": r.get("amplitude_mps2"),
+                "frequency_hz": r.get("frequency_hz"),
+            })
+    return out
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    cols: list[str] = []
+    for r in rows:
+        for k in r:
+            if k not in cols:
+                cols.append(k)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    with open(tmp, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(cols)
+        for r in rows:
+            w.writerow([_cell(r.get(c)) for c in cols])
+    tmp.replace(path)
+
+
+def _json_safe(x):
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {str(k): _json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_safe(v) for v in x]
+    return x
+
+
+def write_outputs(result: ChartResult, out_dir, plot: bool = True) -> dict[str, str]:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    files = {"points_csv": out / "chart_points.csv", "designs_csv": out / "chart_designs.csv",
+             "json": out / "chart.json"}
+    _write_csv(files["points_csv"], point_rows(result))
+    _write_csv(files["designs_csv"], result.designs)
+    doc = _json_safe({**result.summary(), "points": point_rows(result)})
+    tmp = files["json"].with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n")
+    tmp.replace(files["json"])
+    if plot:
+        files["plot"] = plot_chart(result, out / "chart.png")
+    return {k: str(v) for k, v in files.items()}
+
+
+def plot_chart(result: ChartResult, path) -> Path:
+    """Eccentric length [mm] x speed [m/s]: shimmy cells shaded, the linear critical
+    speed, the occurrence speed and the bistable band; one panel per --param combination."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    from matplotlib.patches import Patch
+
+    from caster_sim.physics.params import CasterParams
+
+    from .designs import E_MAX, E_MIN, mass_properties
+
+    path = Path(path)
+    grid = result.grid
+    groups: dict[tuple, list[int]] = {}
+    for d, design in enumerate(grid.designs):
+        groups.setdefault(design.group, []).append(d)
+    n = len(groups)
+    cols = min(n, 3)
+    rows = int(math.ceil(n / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 4.2 * rows), dpi=110,
+                             squeeze=False)
+    speeds = np.asarray(grid.speeds)
+    # Speed cell edges: midway between grid speeds (geometric midpoints).
+    if len(speeds) > 1:
+        mids = np.sqrt(speeds[:-1] * speeds[1:])
+        v_edges = np.concatenate([[speeds[0] ** 2 / mids[0]], mids, [speeds[-1] ** 2 / mids[-1]]])
+    else:
+        v_edges = np.array([speeds[0] * 0.95, speeds[0] * 1.05])
+    for ax, (group, idx) in zip(axes.flat, groups.items()):
+        e = np.array([grid.designs[d].eccentric_length for d in idx]) * 1000
+        if len(e) > 1:
+            em = 0.5 * (e[:-1] + e[1:])
+            e_edges = np.concatenate([[e[0] - (em[0] - e[0])], em, [e[-1] + (e[-1] - em[-1])]])
+        else:
+            e_edges = np.array([e[0] - 2.5, e[0] + 2.5])
+        shim = np.array([[1.0 if r.get("shimmy") is True else 0.0 for r in result.points[d]]
+                         for d in idx])
+        ax.pcolormesh(e_edges, v_edges, shim.T, cmap=matplotlib.colors.ListedColormap(
+            ["#ffffff", "#f4a582"]), vmin=0, vmax=1, shading="flat")
+        rws = [result.designs[d] for d in idx]
+        # Linear critical speed: a smooth curve through Table II (interpolated) when the
+        # designs are pure Table II designs, else at the designs only.
+        base = grid.designs[idx[0]]
+        if base.source.startswith(("Table II", "r_a, I_C interpolated")):
+            e_fine = np.linspace(max(E_MIN, e[0] / 1000), min(E_MAX, e[-1] / 1000), 41)
+            vc_fine = []
+            for ee in e_fine:
+                r_a, I_C, _ = mass_properties(ee)
+                pp = base.params.as_dict() | {"eccentric_length": ee, "r_a": r_a, "I_C": I_C}
+                h = critical_speed(CasterParams(**pp, case=None))
+                vc_fine.append(np.nan if h is None else h.speed)
+            ax.plot(e_fine * 1000, vc_fine, color="tab:blue", lw=1.4,
+                    label="linear critical speed")
+        else:
+            ax.plot(e, [np.nan if r["critical_speed_mps"] is None else r["critical_speed_mps"]
+                        for r in rws], color="tab:blue", lw=1.4, label="linear critical speed")
+        vo = [np.nan if r["occurrence_speed_mps"] is None else r["occurrence_speed_mps"]
+              for r in rws]
+        ax.plot(e, vo, "o-", color="tab:red", ms=4, lw=1.2,
+                label=f"occurrence speed ({grid.designs[idx[0]].peak:g} N hit)")
+        if len(e) <= 12:
+            for ee, v in zip(e, vo):
+                if np.isfinite(v):
+                    ax.annotate(f"{v:.2f}", (ee, v), textcoords="offset points",
+                                xytext=(-4, 6), ha="right", fontsize=6.5, color="tab:red")
+        for ee, r in zip(e, rws):
+            b = r.get("bistable_band_mps")
+            if b:
+                ax.plot([ee, ee], b, color="tab:purple", lw=6, alpha=0.7,
+                        solid_capstyle="butt")
+                ax.plot([ee], [b[0]], marker="_", ms=10, mew=2, color="tab:purple")
+        ax.set_xlim(e_edges[0], e_edges[-1])
+        ax.set_yscale("log")
+        ax.set_ylim(v_edges[0], v_edges[-1])
+        ax.set_xlabel("eccentric length r_a + r_p [mm]")
+        ax.set_ylabel("roller speed [m/s]")
+        title = ", ".join(f"{nm}={v:g}" for nm, v in group) or "Table III parameters"
+        ax.set_title(title, fontsize=9)
+        ax.grid(alpha=0.3, which="both")
+        handles, _ = ax.get_legend_handles_labels()
+        handles += [Patch(color="#f4a582", label="shimmy (vibration > 10 s after the hit)"),
+                    Patch(color="tab:purple", alpha=0.7,
+                          label="bistable: no shimmy after the hit, but a shimmy\n"
+                                "once started persists (speed swept down)")]
+        ax.legend(handles=handles, fontsize=6.5, loc="lower right", framealpha=0.9)
+    for ax in list(axes.flat)[n:]:
+        ax.set_visible(False)
+    fig.suptitle("Design chart: shimmy of the caster (Ioi et al. model)", fontsize=10)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path

@@ -1,0 +1,192 @@
+"""`caster-bench chart`: the design chart the paper asks for (eccentric length x speed).
+
+Offline, with the physics core: every design (the eccentric lengths times every
+combination of the --param values) at every speed is simulated with the pendulum's hit and
+judged by the paper's ten-second criterion; per design the occurrence speed is refined by
+bisection, the linear critical speed added, and the bistable band found by sweeping the
+speed down with the state carried over. Writes chart.png, chart_points.csv,
+chart_designs.csv and chart.json. Work goes to local processes (one per core) or to a Dask
+cluster (--scheduler); results are cached, so a re-run is instant and an interrupted one
+resumes.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+from caster_sim import shimmy
+from caster_sim.physics.params import TABLE_II, ParameterError, ParamSpec
+
+from ._common import finite_or_none, print_json
+
+DEFAULT_SPEEDS = "0.2:10:60"
+_DURATION = ParamSpec("s", "simulated time per run", 0.0, 3600.0, low_open=True)
+_THRESHOLD = ParamSpec("m/s^2", "amplitude threshold", 0.0, 1.0e4, low_open=True)
+_WORKERS = ParamSpec("", "worker processes", 1, 1024)
+
+
+def register(sub) -> None:
+    from caster_bench.chart.designs import PARAM_NAMES
+    p = sub.add_parser("chart", help="design chart: where the caster shimmies (e x speed)",
+                       description=__doc__.split("\n\n")[1].replace("\n", " "))
+    p.add_argument("--param", action="append", default=[], metavar="NAME=v1,v2,...",
+                   help="a chart axis: values of a physical parameter (SI units) or of the "
+                        f"pendulum's peak force 'peak' [N]; names: {', '.join(PARAM_NAMES)}. "
+                        "One value = an override for every design. Repeat for more axes.")
+    p.add_argument("--eccentric-lengths", default=None, metavar="E1,E2,...|START:STOP:N",
+                   help="eccentric lengths r_a + r_p [m], 0.020 to 0.050 (default: the seven "
+                        "Table II cases); between cases r_a and I_C are interpolated linearly "
+                        "in Table II")
+    p.add_argument("--speeds", default=DEFAULT_SPEEDS, metavar="V1,V2,...|START:STOP:N",
+                   help="roller speeds [m/s], increasing, 0.05 to 15; START:STOP:N = N speeds "
+                        f"spaced geometrically (default {DEFAULT_SPEEDS})")
+    p.add_argument("--resolution", type=float, default=0.01,
+                   help="occurrence and persistence speeds are refined to this [m/s] (0.01)")
+    p.add_argument("--duration", type=float, default=12.0, help="simulated time per run [s] (12)")
+    p.add_argument("--threshold", type=float, default=shimmy.THRESHOLD_MPS2,
+                   help="amplitude below which the vibration is over [m/s^2] (1.0)")
+    p.add_argument("--no-bistability", action="store_true",
+                   help="skip the down-sweep that finds the bistable band")
+    p.add_argument("--out", default="out/chart", metavar="DIR",
+                   help="where the plot and the data go (out/chart)")
+    p.add_argument("--no-plot", action="store_true", help="write the data only")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on this Dask cluster (e.g. tcp://host:8786) instead of local "
+                        "processes")
+    p.add_argument("--workers", type=int, default=None,
+                   help=f"local worker processes (default: one per core, {os.cpu_count()})")
+    p.add_argument("--no-cache", action="store_true", help="compute every point again")
+    p.add_argument("--cache-dir", default=None,
+                   help="cache directory (default $XDG_CACHE_HOME/caster-bench/chart)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument("--bench", action="store_true",
+                   help="time the chart (cache off) against a plain simulate() loop over the "
+                        "same points, in the same run")
+    p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
+    p.set_defaults(func=run)
+
+
+def _grid(args):
+    from caster_bench.chart.designs import build_grid, parse_param, parse_range
+    axes, base = [], {}
+    for item in args.param:
+        name, values = parse_param(item)
+        if len(values) == 1:
+            if name in base or any(n == name for n, _ in axes):
+                raise ParameterError(f"--param {name} given more than once")
+            base[name] = values[0]
+        else:
+            if name in base:
+                raise ParameterError(f"--param {name} given more than once")
+            axes.append((name, values))
+    if args.eccentric_lengths is None:
+        es = [TABLE_II[c][0] for c in sorted(TABLE_II)]
+    else:
+        es = parse_range(args.eccentric_lengths, "--eccentric-lengths", geometric=False)
+    speeds = parse_range(args.speeds, "--speeds", geometric=True)
+    return build_grid(es, speeds, axes, base=base)
+
+
+def _executor(args):
+    from caster_bench.chart.sweep import DaskExecutor, ProcessExecutor, SerialExecutor
+    if args.scheduler:
+        try:
+            return DaskExecutor(args.scheduler)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise ParameterError(f"--scheduler {args.scheduler!r}: cannot reach the Dask "
+                                 f"scheduler there ({exc})") from None
+    workers = None if args.workers is None else int(_WORKERS.check("workers", args.workers))
+    if workers == 1:
+        return SerialExecutor()
+    return ProcessExecutor(workers)
+
+
+def run(args) -> int:
+    from caster_bench.chart.cache import ResultCache, default_cache_dir
+    from caster_bench.chart.chart import compute_chart, write_outputs
+    from caster_bench.chart.designs import check_resolution
+    from caster_bench.chart.sweep import Progress, SweepEngine, SweepInterrupted
+
+    duration = _DURATION.check("duration", args.duration)
+    threshold = _THRESHOLD.check("threshold", args.threshold)
+    resolution = check_resolution(args.resolution)
+    grid = _grid(args)
+    use_cache = not (args.no_cache or args.bench)
+    cache = ResultCache(args.cache_dir or default_cache_dir()) if use_cache else None
+    executor = _executor(args)
+    progress = Progress(enabled=not args.quiet)
+    engine = SweepEngine(executor, cache=cache, progress=progress)
+    kw = dict(duration=duration, threshold=threshold, resolution=resolution,
+              bistability=not args.no_bistability)
+    if not args.quiet:
+        print(f"chart: {len(grid.designs)} designs x {len(grid.speeds)} speeds = "
+              f"{grid.n_points} points on {executor.workers} {executor.name} worker(s)"
+              + (f", cache {cache.directory} ({len(cache)} points stored)" if cache else ""),
+              file=sys.stderr)
+    try:
+        if args.bench:
+            from caster_bench.chart.bench import run_bench
+            result, figures = run_bench(grid, engine, **kw)
+        else:
+            result = compute_chart(grid, engine, **kw)
+            figures = None
+    except SweepInterrupted as exc:
+        print(f"caster-bench chart: {exc}", file=sys.stderr)
+        return 130 if isinstance(exc.cause, KeyboardInterrupt) else 1
+    finally:
+        engine.close()
+    files = write_outputs(result, args.out, plot=not args.no_plot)
+    if args.json:
+        if figures is not None:
+            print_json({**figures, "files": files})
+        else:
+            print_json({"designs": _clean(result.designs),
+                        "hit_size_bistability": _clean(result.hit_bands),
+                        "stats": result.stats, "files": files,
+                        "note": result.inputs["note"]})
+        return 0
+    if figures is not None:
+        _print_bench(figures)
+    _print_table(result)
+    for k, v in files.items():
+        print(f"  {k}: {v}")
+    return 0
+
+
+def _clean(x):
+    if isinstance(x, dict):
+        return {k: _clean(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_clean(v) for v in x]
+    return finite_or_none(x)
+
+
+def _fmt(v, spec=".3f"):
+    return "-" if v is None else format(v, spec)
+
+
+def _print_table(result) -> None:
+    names = [n for n, _ in result.grid.axes]
+    head = f"{'e [mm]':>7} " + "".join(f"{n:>10} " for n in names)
+    print(head + f"{'v_crit':>8} {'v_occ':>8} {'bistable from':>14}  source")
+    for r in result.designs:
+        vals = "".join(f"{r.get(n, float('nan')):>10g} " for n in names)
+        band = r["bistable_band_mps"]
+        occ = r["occurrence_speed_mps"]
+        occ_s = "none" if occ is None else (("<=" if r["occurrence_below_grid"] else "")
+                                            + f"{occ:.3f}")
+        print(f"{1000 * r['eccentric_length_m']:>7.2f} {vals}{_fmt(r['critical_speed_mps']):>8} "
+              f"{occ_s:>8} {(_fmt(band[0]) if band else '-'):>14}  {r['mass_properties']}")
+    print("speeds in m/s; v_occ: lowest speed at which the vibration after the "
+          f"{result.grid.designs[0].peak:g} N hit continues > 10 s (resolution "
+          f"{result.inputs['resolution_mps']:g} m/s); bistable from: the lowest speed down to "
+          "which a shimmy once started persists (sweeping the speed down)")
+
+
+def _print_bench(f: dict) -> None:
+    print(f"bench: {f['points']} points ({f['grid_points']} on the grid) x {f['run_s']:g} s = "
+          f"{f['simulated_s']:g} simulated s ({f['integrated_s']:.0f} s integrated)")
+    print(f"  chart {f['wall_s']:.2f} s on {f['workers']} {f['executor']} worker(s); "
+          f"plain simulate() loop {f['baseline_wall_s']:.2f} s; ratio {f['speedup']:.2f}; "
+          f"verdicts agree: {f['verdicts_agree']}")

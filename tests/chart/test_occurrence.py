@@ -1,0 +1,113 @@
+"""The chart's numbers against the physics API used directly (simulate + judge, stability).
+
+* Occurrence speed of Table II cases 1 and 7: the chart (coarse grid + bisection) agrees
+  with a direct scan done here, speed by speed with ``simulate()`` and ``judge()``.
+* Every grid verdict of the chart is the verdict of a plain 12 s ``simulate()`` +
+  ``judge()`` (this covers the points decided early, after a short look).
+* The linear critical speed column is ``stability.critical_speed``, exactly.
+* The bistable band is real: inside it the standard 20 N hit decays while a 200 N hit
+  leaves a shimmy.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from caster_sim.physics.inputs import HalfSinePulse
+from caster_sim.physics.params import CasterParams
+from caster_sim.physics.simulate import simulate
+from caster_sim.physics.stability import critical_speed
+from caster_sim.shimmy import judge
+
+from tests.chart.conftest import RESOLUTION, SPEEDS
+
+T_HIT = 0.5
+
+
+def shimmies(params, v, peak=20.0) -> bool:
+    tr = simulate(params, v, 12.0, pulses=[HalfSinePulse(t_start=T_HIT, peak=peak)])
+    verdict = judge(tr.t, tr.a_lateral, T_HIT)
+    assert verdict is not None
+    return verdict.shimmy
+
+
+def direct_scan(params, step):
+    """First grid speed with shimmy, then a linear scan upwards from the one before."""
+    coarse = [shimmies(params, v) for v in SPEEDS]
+    i = coarse.index(True)
+    assert i > 0, "the test grid must start below the occurrence speed"
+    v = SPEEDS[i - 1]
+    last_without = v
+    while True:
+        v = round(v + step, 10)
+        if v >= SPEEDS[i] or shimmies(params, v):
+            return coarse, last_without, min(v, SPEEDS[i])
+        last_without = v
+
+
+@pytest.mark.parametrize("design, case", [(0, 1), (1, 7)])
+def test_occurrence_speed_agrees_with_a_direct_scan(chart_1_7, design, case):
+    params = CasterParams.from_case(case)
+    coarse, without, first = direct_scan(params, RESOLUTION)
+    row = chart_1_7.designs[design]
+    assert row["case"] == case
+    # The grid verdicts, one by one, are those of simulate() + judge().
+    assert [r["shimmy"] for r in chart_1_7.points[design]] == coarse
+    v_occ, below = row["occurrence_speed_mps"], row["no_shimmy_below_mps"]
+    assert v_occ - below <= RESOLUTION * (1 + 1e-9)
+    # Both brackets hold the same onset: they overlap, so the speeds agree to 2 steps.
+    assert below < first and without < v_occ, (below, v_occ, without, first)
+    assert abs(v_occ - first) <= 2 * RESOLUTION
+    # And the chart's own bracket ends, checked directly.
+    assert shimmies(params, v_occ) and not shimmies(params, below)
+
+
+def test_occurrence_speeds_are_where_the_paper_puts_them(chart_1_7):
+    """Near the linear critical speed (0.69 and 6.45 m/s) and above it (friction)."""
+    r1, r7 = chart_1_7.designs
+    assert 0.69 < r1["occurrence_speed_mps"] < 0.75
+    assert 6.45 < r7["occurrence_speed_mps"] < 6.7
+
+
+@pytest.mark.parametrize("design, case", [(0, 1), (1, 7)])
+def test_linear_critical_speed_column_is_stability_critical_speed(chart_1_7, design, case):
+    row = chart_1_7.designs[design]
+    hopf = critical_speed(CasterParams.from_case(case))
+    assert row["critical_speed_mps"] == hopf.speed
+    assert row["critical_frequency_hz"] == hopf.frequency_hz
+
+
+@pytest.mark.parametrize("design, case", [(0, 1), (1, 7)])
+def test_bistable_band_small_hit_decays_large_hit_shimmies(chart_1_7, design, case):
+    row = chart_1_7.designs[design]
+    band = row["bistable_band_mps"]
+    assert band is not None, row
+    lo, hi = band
+    assert lo < hi == row["occurrence_speed_mps"]
+    assert row["persistence_dies_at_mps"] < lo
+    v = 0.5 * (lo + hi)
+    params = CasterParams.from_case(case)
+    assert not shimmies(params, v, peak=20.0)
+    assert shimmies(params, v, peak=200.0)
+
+
+def test_points_table_and_summary_are_consistent(chart_1_7, tmp_path):
+    from caster_bench.chart.chart import write_outputs
+    import csv
+    import json
+    files = write_outputs(chart_1_7, tmp_path, plot=True)
+    doc = json.loads(open(files["json"]).read())
+    assert len(doc["points"]) == 2 * len(SPEEDS)
+    assert [d["occurrence_speed_mps"] for d in doc["designs"]] == [
+        r["occurrence_speed_mps"] for r in chart_1_7.designs]
+    with open(files["designs_csv"]) as f:
+        rows = list(csv.DictReader(f))
+    assert math.isclose(float(rows[1]["critical_speed_mps"]),
+                        chart_1_7.designs[1]["critical_speed_mps"], rel_tol=0, abs_tol=0)
+    with open(files["points_csv"]) as f:
+        pts = list(csv.DictReader(f))
+    assert [p["shimmy"] == "true" for p in pts[:len(SPEEDS)]] == [
+        r["shimmy"] for r in chart_1_7.points[0]]
+    assert open(files["plot"], "rb").read(8) == b"\x89PNG\r\n\x1a\n"
