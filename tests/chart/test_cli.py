@@ -85,7 +85,8 @@ def test_chart_json_and_files(capsys, tmp_path):
         "--param", "mu_theta=0.00128,0.01", "--resolution", "0.05", "--out", str(tmp_path),
         "--cache-dir", str(tmp_path / "cache"), "--json", "--quiet", "--workers", "2")
     again = json.loads(out)
-    assert all(s["simulated"] == 0 for s in again["stats"].values())
+    assert all(s["simulated"] == 0 for s in again["stats"]["points"].values())
+    assert again["stats"]["points"]["grid"]["cached"] == 16
     assert again["designs"] == doc["designs"]
 
 

@@ -94,9 +94,14 @@ def test_pendulum_fires_once_per_swing_with_the_configured_pulse(pendulum):
     assert not unheard.success and 'nobody subscribes' in unheard.message, unheard.message
 
     hits = ros.record('/pendulum/hit', Float64MultiArray, qos=HIT_QOS, raw=False)
+    status = ros.record('/diagnostics', DiagnosticArray, qos=10, raw=False)
     ros.wait_for_publishers('/pendulum/hit')
-    time.sleep(0.2)                     # the pendulum's side of the match, too
-    first = ros.call(Trigger, '/pendulum/fire')
+    ros.wait_for_publishers('/diagnostics')
+
+    def fire_once_heard():              # until the pendulum's side has matched us, too
+        r = ros.call(Trigger, '/pendulum/fire')
+        return r if r.success or 'nobody subscribes' not in r.message else None
+    first = wait_until(fire_once_heard, 10, 'the pendulum to match the hit subscription')
     assert first.success, first.message
     assert 't_hit=5.100000' in first.message and 'simulated time' in first.message, \
         first.message
@@ -106,6 +111,10 @@ def test_pendulum_fires_once_per_swing_with_the_configured_pulse(pendulum):
     assert list(msg.data) == pytest.approx([5.1, 0.010, 20.0], abs=1e-9)
     assert [(d.label, d.size, d.stride) for d in msg.layout.dim] == \
         [('t_start_s,duration_s,peak_N', 3, 3)]
+    swinging = status.wait_for(lambda m: any(st.name == 'pendulum' for st in m.status))
+    values = {kv.key: kv.value for kv in swinging.status[0].values}
+    assert (values['armed'], values['hits'], values['hit_subscribers']) == ('false', '1', '1')
+    assert float(values['t_ready_s']) == pytest.approx(8.1, abs=1e-9), values
 
     again = ros.call(Trigger, '/pendulum/fire')
     assert not again.success
@@ -218,12 +227,15 @@ def detector(ros_env):
         diags = ros.record('/diagnostics', DiagnosticArray, qos=QoSProfile(
             depth=1000, reliability=ReliabilityPolicy.RELIABLE), raw=False)
         detected = ros.record('/shimmy/detected', Bool, qos=LATCHED, raw=False)
-        ros.publisher('/caster/imu', Imu, IMU_QOS)
-        ros.publisher('/pendulum/hit', Float64MultiArray, HIT_QOS)
-        ros.publisher('/treadmill/speed', Float64, 10)
-        for topic in ('/caster/imu', '/pendulum/hit', '/treadmill/speed', '/clock'):
-            ros.wait_for_subscribers(topic, timeout=30)
+        pubs = [ros.publisher('/caster/imu', Imu, IMU_QOS),
+                ros.publisher('/pendulum/hit', Float64MultiArray, HIT_QOS),
+                ros.publisher('/treadmill/speed', Float64, 10),
+                ros.publisher('/clock', Clock, 10)]
+        # matched on the writers' side: what a message needs to reach the detector
+        wait_until(lambda: all(p.get_subscription_count() >= 1 for p in pubs), 30,
+                   'the detector to match the test publishers')
         ros.wait_for_publishers('/shimmy/detected', timeout=30)
+        ros.wait_for_publishers('/diagnostics', timeout=30)
         yield node, ros, diags, detected
 
 
@@ -240,8 +252,13 @@ def test_detector_gives_the_papers_verdict_for_every_hit(detector):
             if v and v['state'] in ('shimmy', 'decayed'):
                 out.setdefault(float(v['t_hit_s']), v)
         return out
-    got = wait_until(lambda: (lambda v: v if len(v) == 2 else None)(verdicts()), 20,
-                     'verdicts for both hits on /diagnostics')
+    try:
+        got = wait_until(lambda: (lambda v: v if len(v) == 2 else None)(verdicts()), 20,
+                         'verdicts for both hits on /diagnostics')
+    except AssertionError as e:
+        last = diags.last()
+        raise AssertionError(f'{e}: got {verdicts()}; last status '
+                             f'{detector_values(last) if last else None}\n{node.output}')
 
     # The same criterion, offline, on the same samples (up to the next hit for the first).
     sel = t < hits[1]

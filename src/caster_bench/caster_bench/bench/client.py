@@ -53,6 +53,7 @@ SPEED_TOPIC = '/treadmill/speed'
 DETECTED_TOPIC = '/shimmy/detected'
 DIAGNOSTICS_TOPIC = '/diagnostics'
 DETECTOR_STATUS = 'shimmy_detector'
+PENDULUM_STATUS = 'pendulum'
 TREADMILL_NODE = 'treadmill'
 # The pendulum's answer says "t_hit=<seconds>" (caster_bench.nodes.pendulum_node).
 T_HIT_PATTERN = re.compile(r't_hit=([-+]?[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)')
@@ -137,7 +138,7 @@ class Verdict:
 
 @dataclass(frozen=True)
 class DetectorStatus:
-    """The last /diagnostics status of /shimmy_detector."""
+    """A /diagnostics status of a bench node (level, message, values by key)."""
 
     level: int
     message: str
@@ -152,6 +153,10 @@ class DetectorStatus:
             return float(self.values[key])
         except (KeyError, ValueError):
             return math.nan
+
+
+def _level(level) -> int:
+    return int.from_bytes(level, 'little') if isinstance(level, bytes) else int(level)
 
 
 def _verdict_of(values: Mapping[str, str]) -> Verdict | None:
@@ -198,6 +203,7 @@ class BenchClient:
         self._verdict_order: list[Verdict] = []
         self._superseded: list[float] = []
         self._status: DetectorStatus | None = None
+        self._pendulum: DetectorStatus | None = None
         self._detected: list[bool] = []
         self._hits: list[tuple[float, float, float]] = []
         self._speed = math.nan
@@ -257,12 +263,13 @@ class BenchClient:
         new = []
         with self._cond:
             for st in msg.status:
+                if st.name == PENDULUM_STATUS:
+                    self._pendulum = DetectorStatus(_level(st.level), st.message,
+                                                    {kv.key: kv.value for kv in st.values})
                 if st.name != DETECTOR_STATUS:
                     continue
                 values = {kv.key: kv.value for kv in st.values}
-                self._status = DetectorStatus(int.from_bytes(st.level, 'little')
-                                              if isinstance(st.level, bytes) else int(st.level),
-                                              st.message, values)
+                self._status = DetectorStatus(_level(st.level), st.message, values)
                 v = _verdict_of(values)
                 if v is not None and self._find(v.t_hit) is None:
                     self._verdicts[v.t_hit] = v
@@ -326,8 +333,14 @@ class BenchClient:
             return list(self._hits)
 
     def detector_status(self) -> DetectorStatus | None:
+        """The last /diagnostics status of /shimmy_detector (None before any)."""
         with self._cond:
             return self._status
+
+    def pendulum_status(self) -> DetectorStatus | None:
+        """The last /diagnostics status of /pendulum (None before any)."""
+        with self._cond:
+            return self._pendulum
 
     # ---- waiting ------------------------------------------------------------------------
     def _wait(self, predicate: Callable[[], Any], timeout: float,
@@ -364,6 +377,15 @@ class BenchClient:
             out.append('/clock')
         if self.detector_status() is None:
             out.append(f'/diagnostics of /{DETECTOR_STATUS}')
+        # The pendulum's own count of matched hit subscriptions: the graph seen here can
+        # be complete before the pendulum has matched them (then a hit would be lost).
+        pendulum = self.pendulum_status()
+        wanted = len(self.node.get_subscriptions_info_by_topic(HIT_TOPIC))
+        if pendulum is None:
+            out.append(f'/diagnostics of /{PENDULUM_STATUS}')
+        elif pendulum.number('hit_subscribers') < wanted:
+            out.append(f'/{PENDULUM_STATUS} matched with all {wanted} subscriptions of '
+                       f'{HIT_TOPIC} (has {pendulum.values.get("hit_subscribers")})')
         if math.isnan(self.roller_speed):
             out.append(SPEED_TOPIC)
         return out

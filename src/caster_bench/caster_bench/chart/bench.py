@@ -77,8 +77,7 @@ def run_bench(grid, engine, **chart_kw) -> tuple[ChartResult, dict]:
     duration = _duration(runs)
     for name, st in engine.stats.items():
         ph = phases.setdefault(name, {"points": 0, "baseline_wall_s": 0.0})
-        ph.update(wall_s=st.wall_s, integrated_s=st.integrated_s,
-                  simulated_s=ph["points"] * duration)
+        ph.update(integrated_s=st.integrated_s, simulated_s=ph["points"] * duration)
     n = len(runs)
     grid_pts = len(grid.designs) * len(grid.speeds)
     figures = {
@@ -93,8 +92,9 @@ def run_bench(grid, engine, **chart_kw) -> tuple[ChartResult, dict]:
         "speedup": baseline / wall if wall > 0 else None,
         "cpu_s": cpu if engine.executor.name != "dask" else None,
         "baseline_cpu_s": baseline_cpu,
-        "grid_wall_s": engine.stats["grid"].wall_s if "grid" in engine.stats else None,
+        "grid_wall_s": engine.wall.get("grid"),
         "grid_baseline_wall_s": phases.get("grid", {}).get("baseline_wall_s"),
+        "batch_wall_s": dict(engine.wall),
         "executor": engine.executor.name, "workers": engine.executor.workers,
         "phases": phases,
         "verdicts_agree": mismatches == 0, "mismatched_points": mismatches,

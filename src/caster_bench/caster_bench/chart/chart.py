@@ -21,7 +21,7 @@ from caster_sim import shimmy
 from caster_sim.physics.stability import critical_speed
 
 from .designs import PEAK, Design, DesignGrid, Pulse
-from .occurrence import down_sweep, hit_size_bands, refine_occurrence
+from .occurrence import DownSweep, OccurrenceSearch, hit_size_bands, run_searches
 from .sweep import PointTask, SweepEngine
 
 DEFAULT_RESOLUTION = 0.01     # m/s
@@ -87,11 +87,11 @@ def compute_chart(grid: DesignGrid, engine: SweepEngine, pulse: Pulse = Pulse(),
     timing["grid_s"] = time.perf_counter() - t1
 
     t2 = time.perf_counter()
-    occ = refine_occurrence(engine, speeds, points, hit, resolution)
-    timing["refine_s"] = time.perf_counter() - t2
-    t3 = time.perf_counter()
-    pers = down_sweep(engine, speeds, points, occ, carried, resolution) if bistability else None
-    timing["bistability_s"] = time.perf_counter() - t3
+    search = OccurrenceSearch(speeds, points, hit, resolution)
+    sweep = DownSweep(speeds, points, carried, resolution) if bistability else None
+    run_searches(engine, [search] + ([sweep] if sweep else []))
+    occ, pers = search.out, (sweep.out if sweep else None)
+    timing["refine_and_bistability_s"] = time.perf_counter() - t2
 
     rows = []
     for d, design in enumerate(designs):
@@ -117,6 +117,7 @@ def compute_chart(grid: DesignGrid, engine: SweepEngine, pulse: Pulse = Pulse(),
             "persists_down_to_mps": None if p is None else p.speed,
             "persistence_dies_at_mps": None if p is None else p.dies_at,
             "persists_at_grid_bottom": None if p is None else p.at_grid_bottom,
+            "down_sweep_from_mps": None if p is None else p.start,
         }
         band = None
         if p is not None and p.speed is not None and o.speed is not None \
@@ -136,7 +137,8 @@ def compute_chart(grid: DesignGrid, engine: SweepEngine, pulse: Pulse = Pulse(),
             for r in hit_size_bands(speeds, by_peak):
                 bands.append({"eccentric_length_m": key[0], **dict(key[1:]), **r})
 
-    stats = {ph: vars(s).copy() for ph, s in engine.stats.items()}
+    stats = {"points": {ph: vars(s).copy() for ph, s in engine.stats.items()},
+             "wall_s": dict(engine.wall)}
     inputs = {
         "eccentric_lengths_m": sorted({d.eccentric_length for d in designs}),
         "speeds_mps": speeds,

@@ -372,7 +372,6 @@ class SweepStats:
     cached: int = 0          # read from the cache
     simulated: int = 0       # computed now
     integrated_s: float = 0.0
-    wall_s: float = 0.0
 
 
 class SweepEngine:
@@ -388,6 +387,7 @@ class SweepEngine:
         self.chunks_per_worker = chunks_per_worker
         self.min_chunk, self.max_chunk = min_chunk, max_chunk
         self.stats: dict[str, SweepStats] = {}
+        self.wall: dict[str, float] = {}     # wall time per batch label
         self.tasks_run: list[tuple[str, PointTask]] = []   # (phase, point) computed, in order
         self.results_by_key: dict[str, dict] = {}   # every result this engine returned
 
@@ -415,49 +415,62 @@ class SweepEngine:
             i += size
         return chunks
 
-    def run(self, tasks: list[PointTask], phase: str = "points") -> list[dict]:
-        """Results of ``tasks`` (same order); cached points are read, the rest computed."""
+    def run(self, tasks: list[PointTask], phase="points") -> list[dict]:
+        """Results of ``tasks`` (same order); cached points are read, the rest computed.
+
+        ``phase`` labels the points for the statistics: one name, or one per task (a batch
+        that mixes searches); the wall time goes to the batch's label ``a+b``.
+        """
         t0 = time.perf_counter()
-        st = self.stats.setdefault(phase, SweepStats())
+        phases = [phase] * len(tasks) if isinstance(phase, str) else list(phase)
+        label = "+".join(dict.fromkeys(phases)) or (phase if isinstance(phase, str) else "")
         keys = [t.key() for t in tasks]
         results: dict[str, dict] = {}
         todo: dict[str, PointTask] = {}
-        for k, t in zip(keys, tasks):
+        todo_phase: dict[str, str] = {}
+        seen = set()
+        for k, t, ph in zip(keys, tasks, phases):
+            st = self.stats.setdefault(ph, SweepStats())
+            if k in seen:
+                continue
+            seen.add(k)
+            st.points += 1
             hit = self.cache.get(k) if self.cache is not None else None
             if hit is not None:
                 results[k] = hit
-            elif k not in todo:
-                todo[k] = t
-        st.points += len(set(keys))
-        st.cached += len(results)
+                st.cached += 1
+            else:
+                todo[k], todo_phase[k] = t, ph
         chunks = self._chunks(list(todo.items()))
         if todo:
-            self.progress.extend(phase, len(todo))
+            self.progress.extend(label, len(todo))
+        computed = 0
         try:
             for _, out in self.executor.run(self.evaluator, chunks):
                 if self.cache is not None:
                     self.cache.put_many(out)
                 for k, r in out:
                     results[k] = r
+                    st = self.stats[todo_phase[k]]
                     st.simulated += 1
                     st.integrated_s += r.get("integrated_s", 0.0)
-                    self.tasks_run.append((phase, todo[k]))
+                    self.tasks_run.append((todo_phase[k], todo[k]))
+                    computed += 1
                 self.progress.add(len(out))
         except BaseException as exc:
             self.progress.close()
-            done = sum(1 for k in keys if k in results)
+            done = sum(1 for k in seen if k in results)
             kill = isinstance(exc, KeyboardInterrupt)
             if kill:
                 self.executor.close(kill=True)
             what = "interrupted" if kill else f"stopped by an error in a worker ({exc!r})"
-            kept = (f"; the {st.simulated} points computed so far are in the cache "
+            kept = (f"; the {computed} points computed in it so far are in the cache "
                     f"({self.cache.directory}): run the same command again to resume"
                     if self.cache is not None else "; no cache (--no-cache): nothing kept")
-            raise SweepInterrupted(f"sweep {what} in phase {phase!r} after {done} of "
-                                   f"{len(set(keys))} points{kept}", done, len(set(keys)),
-                                   exc) from exc
+            raise SweepInterrupted(f"sweep {what} in phase {label!r} after {done} of "
+                                   f"{len(seen)} points{kept}", done, len(seen), exc) from exc
         finally:
-            st.wall_s += time.perf_counter() - t0
+            self.wall[label] = self.wall.get(label, 0.0) + time.perf_counter() - t0
         self.results_by_key.update(results)
         return [results[k] for k in keys]
 

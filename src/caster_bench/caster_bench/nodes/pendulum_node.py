@@ -13,6 +13,8 @@ half-sine pulse of ``peak_force`` [N] lasting ``duration`` [s] along ``direction
   hits (they would act on nothing).
 - topic ``/pendulum/hit`` (std_msgs/msg/Float64MultiArray): data = [t_start_s, duration_s,
   peak_N] with the peak signed along +y (docs/interfaces.md).
+- ``/diagnostics``: status ``pendulum`` (armed or swinging, t_ready_s, hit_subscribers, the
+  pulse) once per second of the node's clock and after every fire.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from __future__ import annotations
 import math
 import sys
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import rclpy
 from rclpy.exceptions import (InvalidParameterTypeException,
                               InvalidParameterValueException)
@@ -37,6 +40,8 @@ NODE_NAME = 'pendulum'
 FIRE_SERVICE = '/pendulum/fire'
 HIT_TOPIC = '/pendulum/hit'
 HIT_LABEL = 't_start_s,duration_s,peak_N'
+DIAGNOSTICS_TOPIC = '/diagnostics'
+STATUS_PERIOD_S = 1.0     # node clock (simulated time with use_sim_time)
 HIT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.VOLATILE)
@@ -86,7 +91,9 @@ class PendulumNode(Node):
         self._last_hit: float | None = None
         self._hits = 0
         self._hit_pub = self.create_publisher(Float64MultiArray, HIT_TOPIC, HIT_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self._fire_srv = self.create_service(Trigger, FIRE_SERVICE, self._on_fire)
+        self._timer = self.create_timer(STATUS_PERIOD_S, self._publish_status)
         self.get_logger().info(
             f'ready: {FIRE_SERVICE} fires {self._value("peak_force"):g} N for '
             f'{self._value("duration"):g} s along {self._value("direction"):+d} y')
@@ -132,7 +139,40 @@ class PendulumNode(Node):
                             f'half-sine {peak:+g} N along y for {duration:g} s, announced '
                             f'to {listeners} subscriber(s) of {HIT_TOPIC}')
         self.get_logger().info(response.message)
+        self._publish_status()
         return response
+
+    def _publish_status(self) -> None:
+        """Status ``pendulum`` on /diagnostics: armed or swinging, and who hears the hits.
+
+        ``hit_subscribers`` is the number of subscriptions /pendulum/hit is matched with on
+        this side (the ones a hit reaches): a client waits for it before its first fire.
+        """
+        now = self._now()
+        t_ready = (self._last_hit + self._value('rearm_time')) if self._last_hit is not None \
+            else now
+        armed = now >= t_ready and now > 0.0
+        listeners = self._hit_pub.get_subscription_count()
+        values = {
+            'armed': 'true' if armed else 'false',
+            't_ready_s': repr(float(t_ready)),
+            'last_hit_s': repr(float(self._last_hit)) if self._last_hit is not None else 'nan',
+            'hits': str(self._hits),
+            'hit_subscribers': str(listeners),
+            'peak_force_N': repr(float(self._value('peak_force'))),
+            'duration_s': repr(float(self._value('duration'))),
+            'direction': str(self._value('direction')),
+            'lead_time_s': repr(float(self._value('lead_time'))),
+            'rearm_time_s': repr(float(self._value('rearm_time'))),
+        }
+        level = DiagnosticStatus.OK if listeners else DiagnosticStatus.WARN
+        message = ('armed' if armed else f'swinging until t={t_ready:.6f} s') + (
+            '' if listeners else f'; nobody subscribes {HIT_TOPIC}')
+        msg = DiagnosticArray(status=[DiagnosticStatus(
+            level=level, name=NODE_NAME, message=message, hardware_id='caster_bench',
+            values=[KeyValue(key=k, value=v) for k, v in values.items()])])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(msg)
 
 
 def main(args=None) -> int:

@@ -10,10 +10,14 @@ publisher offers it, as rosbag2 does), keep-last ``queue_depth``.
 Hot path. The subscriptions are raw (CDR bytes, no deserialization) and are *not* served
 by an rclpy executor: one dedicated thread waits on them with an rcl wait set and, for
 each ready subscription, takes every queued message (``take_message`` gives the bytes and
-the message info) and appends it to the open MCAP chunk. That is about 10 µs of Python per
-message, against a few hundred for an executor callback, and is what lets one process
-keep up with several thousand messages per second. The node's own timers and parameter
-services run in a ``SingleThreadedExecutor`` in the main thread.
+the message info) and appends it to the open MCAP chunk. Measured on a 2-core machine:
+about 25 % of a core for 10 kHz of Imu (some 20 µs of CPU per message, middleware
+included), where a raw subscription spun by an executor topped out at 3 to 5 kHz. The
+node's own timers and parameter services run in a ``SingleThreadedExecutor`` in the main
+thread. (rclpy 7.1.6 has no public way to add a subscription to a wait set of one's own,
+so the recording subscriptions are ``rclpy_implementation.Subscription`` objects created
+on the node's handle, like ``Node.create_subscription`` does, without registering them
+with the executor.)
 
 Times: MCAP log time = ``received_timestamp`` of the message info (the middleware's
 receive time, system clock, ns); publish time = ``source_timestamp`` (the sender's publish
