@@ -17,7 +17,7 @@
     c_A: 0.0139                 # viscous coefficient about the swivel axis [N m s/rad], Table III
     mu_R: 0.00784               # rolling friction coefficient [-], Table III
     mu_theta: 0.00128           # Coulomb friction coefficient about the swivel axis [-], Table III
-    l_N: 1.0                    # lever of the swivel friction moment N_W = W l_N [m] (docs/model.md)
+    l_N: 0.015                  # friction radius of the swivel bearing, N_W = W l_N [m] (docs/model.md)
     K: 34400.0                  # cornering power [N/rad], Table III
     mu_S: 0.34                  # friction coefficient, F_Cmax = mu_S W [-], Table III
     eps_omega: 0.001            # width of the regularised sgn(theta_dot) [rad/s] (docs/model.md)

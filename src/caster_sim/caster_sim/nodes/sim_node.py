@@ -250,6 +250,10 @@ def _declarations() -> list[Decl]:
         Decl('real_time_factor', 1.0, float_descriptor(
             'simulated seconds per wall-clock second (1.0 = real time)', '1', 0.0, 100.0,
             low_open=True), finite_check(0.0, 100.0, low_open=True)),
+        Decl('wait_for_subscribers', 0, int_descriptor(
+            'hold the simulation at its start until /caster/imu has this many subscribers '
+            '(the bench sets it so that its detector and recorder miss no sample)',
+            '1', 0, 100)),
         Decl('publish_clock', True, bool_descriptor(
             'publish simulated time on /clock (for use_sim_time in the other nodes)')),
         Decl('accel_noise_std', 0.0, float_descriptor(
@@ -338,6 +342,7 @@ class CasterSimNode(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._wall_last = time.monotonic()
         self._budget = 0.0                          # samples owed to the pacing (fractional)
+        self._waiting_for = int(v['wait_for_subscribers'])
         if self._publish_clock:
             self._publish_clock_msg(self._sim.t)
         self._timer = self.create_timer(TICK_S, self._tick, clock=steady)
@@ -441,7 +446,7 @@ class CasterSimNode(Node):
     # -- pacing and publishing ----------------------------------------------------------
     def _tick(self) -> None:
         wall = time.monotonic()
-        if self._failure is not None:
+        if self._failure is not None or self._holding():
             self._wall_last = wall
             return
         per_tick = self._rtf * self._rate * TICK_S
@@ -479,6 +484,16 @@ class CasterSimNode(Node):
                     f'falling behind real_time_factor {self._rtf:g}: {self._lag_s:.3f} s '
                     'of wall time late; catching up (no sample is skipped)')
             self._publish_diagnostics()
+
+    def _holding(self) -> bool:
+        """True while the start waits for wait_for_subscribers Imu subscribers."""
+        if self._waiting_for <= 0:
+            return False
+        if self._imu_pub.get_subscription_count() < self._waiting_for:
+            return True
+        self.get_logger().info(f'{self._waiting_for} subscriber(s) on {IMU_TOPIC}: starting')
+        self._waiting_for = 0
+        return False
 
     def _publish_chunk(self, traj) -> int:
         """Publish Imu (and state) for the finite prefix of ``traj``; returns its length."""
