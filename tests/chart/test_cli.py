@@ -45,6 +45,7 @@ def run_main(capsys, *args):
     (["--duration", "5"], "duration=5 s is too short for the ten-second criterion"),
     (["--resolution", "0"], "resolution=0 m/s is outside the allowed range"),
     (["--threshold", "-1"], "threshold=-1"),
+    (["--scheduler", "nonsense"], "--scheduler 'nonsense': cannot reach the Dask scheduler"),
 ])
 def test_bad_input_exits_2_naming_the_value(capsys, tmp_path, args, needle):
     code, out, err = run_main(capsys, *args, "--out", str(tmp_path), "--no-cache", "--quiet")

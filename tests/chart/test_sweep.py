@@ -10,7 +10,6 @@ from tests.chart import _helpers  # noqa: F401
 from caster_bench.chart.designs import build_grid, mass_properties
 from caster_bench.chart.occurrence import hit_size_bands
 from caster_bench.chart.sweep import PointTask, SweepEngine, _SHORT_MARGIN_S, evaluate_point
-from caster_sim.physics.inputs import HalfSinePulse
 from caster_sim.physics.params import TABLE_II, CasterParams, ParameterError
 from caster_sim.physics.simulate import simulate
 from caster_sim.shimmy import judge
@@ -74,8 +73,14 @@ def test_grid_is_eccentric_lengths_times_params():
 
 def test_hit_size_bands():
     dec, shim = {"shimmy": False}, {"shimmy": True}
-    rows = hit_size_bands([1.0, 2.0, 3.0], {5.0: [dec, dec, shim], 200.0: [dec, shim, shim]})
-    assert rows == [{"speed_mps": 2.0, "decays_at_peak_n": 5.0, "shimmies_at_peak_n": 200.0}]
+    info = hit_size_bands([1.0, 2.0, 3.0], {5.0: [dec, dec, shim], 200.0: [dec, shim, shim]},
+                          {5.0: 2.6, 200.0: 1.7})
+    assert info["grid_speeds"] == [{"speed_mps": 2.0, "decays_at_peak_n": 5.0,
+                                    "shimmies_at_peak_n": 200.0}]
+    assert info["band"] == {"from_mps": 1.7, "to_mps": 2.6, "large_peak_n": 200.0,
+                            "small_peak_n": 5.0}
+    none = hit_size_bands([1.0], {5.0: [dec], 200.0: [dec]}, {5.0: None, 200.0: None})
+    assert none["band"] is None
 
 
 def test_chunks_cover_every_point_once():

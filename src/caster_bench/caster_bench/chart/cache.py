@@ -12,8 +12,9 @@ Storage: one directory with one JSON-lines file ``points.jsonl``, one line ``{"k
 ``write`` on the file opened with ``O_APPEND`` and then flushed to disk (``fsync``): a chunk
 is either recorded whole or, if the process dies in the middle of that one call, leaves a
 torn last line, which the reader skips (two sweeps sharing the directory append whole
-chunks, never interleaved ones: Linux serialises ``write`` calls on one file). So an interrupted sweep keeps every chunk that
-finished, and the next run with the same inputs only computes the rest.
+chunks, never interleaved ones: Linux serialises ``write`` calls on one file). So an
+interrupted sweep keeps every chunk that finished, and the next run with the same inputs
+only computes the rest.
 """
 
 from __future__ import annotations

@@ -128,14 +128,15 @@ def compute_chart(grid: DesignGrid, engine: SweepEngine, pulse: Pulse = Pulse(),
 
     bands = []
     if any(name == PEAK for name, _ in grid.axes):
-        groups: dict[tuple, dict[float, list[dict]]] = {}
+        groups: dict[tuple, dict[float, int]] = {}
         for d, design in enumerate(designs):
             key = (design.eccentric_length,) + tuple(
                 (nm, v) for nm, v in design.varied if nm != PEAK)
-            groups.setdefault(key, {})[design.peak] = points[d]
+            groups.setdefault(key, {})[design.peak] = d
         for key, by_peak in groups.items():
-            for r in hit_size_bands(speeds, by_peak):
-                bands.append({"eccentric_length_m": key[0], **dict(key[1:]), **r})
+            info = hit_size_bands(speeds, {pk: points[d] for pk, d in by_peak.items()},
+                                  {pk: occ[d].speed for pk, d in by_peak.items()})
+            bands.append({"eccentric_length_m": key[0], **dict(key[1:]), **info})
 
     stats = {"points": {ph: vars(s).copy() for ph, s in engine.stats.items()},
              "wall_s": dict(engine.wall)}
@@ -143,7 +144,7 @@ def compute_chart(grid: DesignGrid, engine: SweepEngine, pulse: Pulse = Pulse(),
         "eccentric_lengths_m": sorted({d.eccentric_length for d in designs}),
         "speeds_mps": speeds,
         "params": {name: values for name, values in grid.axes},
-        "base_params": designs[0].params.as_dict() if designs else {},
+        "overrides": dict(grid.base),
         "pulse": {"t_start_s": pulse.t_start, "duration_s": pulse.duration},
         "duration_s": duration, "threshold_mps2": threshold,
         "criterion_s": shimmy.DURATION_S, "window_s": shimmy.WINDOW_S,
@@ -304,7 +305,8 @@ def plot_chart(result: ChartResult, path) -> Path:
         ax.set_ylim(v_edges[0], v_edges[-1])
         ax.set_xlabel("eccentric length r_a + r_p [mm]")
         ax.set_ylabel("roller speed [m/s]")
-        title = ", ".join(f"{nm}={v:g}" for nm, v in group) or "Table III parameters"
+        fixed = [f"{nm}={v:g}" for nm, v in grid.base.items()]
+        title = ", ".join([f"{nm}={v:g}" for nm, v in group] + fixed) or "Table III parameters"
         ax.set_title(title, fontsize=9)
         ax.grid(alpha=0.3, which="both")
         handles, _ = ax.get_legend_handles_labels()

@@ -32,9 +32,10 @@ _RA_TABLE = np.array([TABLE_II[c][1] for c in sorted(TABLE_II)])
 _IC_TABLE = np.array([TABLE_II[c][2] for c in sorted(TABLE_II)])
 E_MIN, E_MAX = float(_E_TABLE[0]), float(_E_TABLE[-1])
 
-# Memory one point of the grid takes in this process (its task, its result record, its row
-# of the output tables), measured with tracemalloc on a 7 x 60 chart: about 2.3 kB; the
-# limit below uses 4 kB to be safe.
+# Memory one point of the grid takes in this process: its task, its result record (about
+# 1 kB with the end state, kept by the cache too) and its rows of the output tables; the
+# peak during a 7 x 60 chart, measured with tracemalloc, is 1.4 kB per point on top of the
+# result records. 4 kB per point is the bound used to refuse a grid.
 BYTES_PER_POINT = 4096
 MAX_MEMORY_FRACTION = 0.5   # of the memory available when the chart starts
 
@@ -233,6 +234,7 @@ class DesignGrid:
     designs: list[Design]
     speeds: list[float]
     axes: list[tuple[str, list[float]]] = field(default_factory=list)
+    base: dict[str, float] = field(default_factory=dict)   # single-valued overrides
 
     @property
     def n_points(self) -> int:
@@ -280,7 +282,8 @@ def build_grid(eccentric_lengths, speeds, params: list[tuple[str, list[float]]] 
             designs.append(Design(params=p, peak=float(peak),
                                   varied=tuple((n, float(v)) for n, v in zip(names, combo)),
                                   source=source, index=len(designs)))
-    return DesignGrid(designs=designs, speeds=speeds, axes=[(n, list(v)) for n, v in params])
+    return DesignGrid(designs=designs, speeds=speeds, axes=[(n, list(v)) for n, v in params],
+                      base=base)
 
 
 _RES = ParamSpec("m/s", "resolution of the occurrence speed", 1.0e-4, 1.0)

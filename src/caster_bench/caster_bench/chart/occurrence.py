@@ -161,15 +161,18 @@ def run_searches(engine: SweepEngine, searches: list) -> None:
             s.feed(d, v, r)
 
 
-def hit_size_bands(speeds: list[float], results_by_peak: dict[float, list[dict]]) -> list[dict]:
-    """Speeds where a smaller hit decays but a larger one shimmies (one design group).
+def hit_size_bands(speeds: list[float], results_by_peak: dict[float, list[dict]],
+                   occurrence_by_peak: dict[float, float | None]) -> dict:
+    """Where a smaller hit decays but a larger one shimmies, for one design group.
 
-    ``results_by_peak[peak][i]`` is the point at ``speeds[i]`` hit with that peak force.
-    Returns one entry per bistable speed: the speed, the largest peak that decayed below
-    the smallest that shimmied.
+    ``results_by_peak[peak][i]`` is the point at ``speeds[i]`` hit with that peak force,
+    ``occurrence_by_peak[peak]`` the refined occurrence speed for that hit. Returns the
+    band between the lowest occurrence speed (of the hit that starts shimmy soonest) and
+    the occurrence speed of the smallest hit, and the grid speeds where the verdicts show
+    it (a smaller hit decayed, a larger one shimmied).
     """
     peaks = sorted(results_by_peak, key=abs)
-    rows = []
+    grid_rows = []
     for i, v in enumerate(speeds):
         verdicts = [(p, results_by_peak[p][i].get("shimmy") is True) for p in peaks]
         shim = [p for p, s in verdicts if s]
@@ -177,6 +180,17 @@ def hit_size_bands(speeds: list[float], results_by_peak: dict[float, list[dict]]
             continue
         small_decay = [p for p, s in verdicts if not s and abs(p) < abs(shim[0])]
         if small_decay:
-            rows.append({"speed_mps": v, "decays_at_peak_n": small_decay[-1],
-                         "shimmies_at_peak_n": shim[0]})
-    return rows
+            grid_rows.append({"speed_mps": v, "decays_at_peak_n": small_decay[-1],
+                              "shimmies_at_peak_n": shim[0]})
+    occ = {p: occurrence_by_peak.get(p) for p in peaks}
+    small = occ[peaks[0]]
+    known = [(v, p) for p, v in occ.items() if v is not None]
+    band = None
+    if known:
+        lo, p_lo = min(known)
+        hi = small if small is not None else None
+        if hi is None or lo < hi:
+            band = {"from_mps": lo, "to_mps": hi, "large_peak_n": p_lo,
+                    "small_peak_n": peaks[0]}
+    return {"occurrence_by_peak": {str(p): v for p, v in occ.items()}, "band": band,
+            "grid_speeds": grid_rows}

@@ -29,8 +29,6 @@ import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 
-import numpy as np
-
 from caster_sim import shimmy
 from caster_sim.physics.inputs import HalfSinePulse
 from caster_sim.physics.params import CasterParams
@@ -478,7 +476,3 @@ class SweepEngine:
         self.progress.close()
         self.executor.close()
 
-
-def end_state(result: dict) -> np.ndarray | None:
-    z = result.get("z_end")
-    return None if z is None else np.asarray(z, dtype=float)

@@ -55,7 +55,8 @@ def register(sub) -> None:
                    help="run on this Dask cluster (e.g. tcp://host:8786) instead of local "
                         "processes")
     p.add_argument("--workers", type=int, default=None,
-                   help=f"local worker processes (default: one per core, {os.cpu_count()})")
+                   help=f"local worker processes (default: one per core, {os.cpu_count()}; "
+                        "with --scheduler the cluster's workers are used)")
     p.add_argument("--no-cache", action="store_true", help="compute every point again")
     p.add_argument("--cache-dir", default=None,
                    help="cache directory (default $XDG_CACHE_HOME/caster-bench/chart)")
@@ -134,6 +135,13 @@ def run(args) -> int:
     except SweepInterrupted as exc:
         print(f"caster-bench chart: {exc}", file=sys.stderr)
         return 130 if isinstance(exc.cause, KeyboardInterrupt) else 1
+    except KeyboardInterrupt:   # between two batches of points
+        engine.executor.close(kill=True)
+        kept = (f"the points computed so far are in the cache ({cache.directory}): run the "
+                "same command again to resume" if cache else "no cache (--no-cache): nothing "
+                "kept")
+        print(f"caster-bench chart: interrupted; {kept}", file=sys.stderr)
+        return 130
     finally:
         engine.close()
     files = write_outputs(result, args.out, plot=not args.no_plot)
@@ -178,10 +186,19 @@ def _print_table(result) -> None:
                                             + f"{occ:.3f}")
         print(f"{1000 * r['eccentric_length_m']:>7.2f} {vals}{_fmt(r['critical_speed_mps']):>8} "
               f"{occ_s:>8} {(_fmt(band[0]) if band else '-'):>14}  {r['mass_properties']}")
-    print("speeds in m/s; v_occ: lowest speed at which the vibration after the "
-          f"{result.grid.designs[0].peak:g} N hit continues > 10 s (resolution "
+    hit = "hit (peak force in N)" if "peak" in names else \
+        f"{result.grid.designs[0].peak:g} N hit"
+    print(f"speeds in m/s; v_occ: lowest speed at which the vibration after the {hit} "
+          "continues > 10 s (resolution "
           f"{result.inputs['resolution_mps']:g} m/s); bistable from: the lowest speed down to "
           "which a shimmy once started persists (sweeping the speed down)")
+    for b in result.hit_bands:
+        band = b["band"]
+        if band:
+            to = "-" if band["to_mps"] is None else f"{band['to_mps']:.3f}"
+            print(f"hit size, e = {1000 * b['eccentric_length_m']:g} mm: from "
+                  f"{band['from_mps']:.3f} to {to} m/s a {band['small_peak_n']:g} N hit decays "
+                  f"but a {band['large_peak_n']:g} N hit shimmies")
 
 
 def _print_bench(f: dict) -> None:
