@@ -34,10 +34,11 @@ from caster_bench.bench.definition import BENCH_NODES, bench_nodes
 from caster_bench.bench.processes import command_line, config_dir
 from tests.integration._harness import RosHelper, wait_until
 
-# The real-time factor: alone on this 2-core machine the bench kept 5 with no lost Imu
-# sample (8 lost a few), but with other work running (load average ~4) 4 lost a couple of
-# samples now and then; 3 keeps the margin.
-RTF = 3.0
+# The real-time factor. On this 2-core machine the bench alone kept up to 10 with no lost
+# Imu sample while the load average was ~2.5, but with more work running (load ~4-6) 8 lost
+# a few samples and 4 lost a couple now and then; 3 keeps a margin. CASTER_BENCH_TEST_RTF
+# overrides it (e.g. on a quiet or bigger machine).
+RTF = float(os.environ.get('CASTER_BENCH_TEST_RTF', '3.0'))
 # Simulated seconds between the fire call and the hit. The contract's default (0.1 s) is
 # three of the simulator's 30 ms chunks at this factor; on a loaded machine a stalled
 # simulator can overtake that (it then applies the hit late and says so): 0.5 s of margin.

@@ -6,7 +6,8 @@ background thread. It only uses the bench's public interfaces (docs/interfaces.m
 
 - parameters through the nodes' ``set_parameters`` services (``ros2 param set``):
   :meth:`set_parameters`, :meth:`set_speed`;
-- ``/treadmill/speed``: :attr:`roller_speed`, :meth:`wait_speed_settled`;
+- ``/treadmill/speed`` and the roller speed in ``/caster/state``: :attr:`roller_speed`,
+  :attr:`sim_speed`, :meth:`wait_speed_settled`;
 - ``/pendulum/fire``: :meth:`fire` (the simulated time of the hit), :meth:`call_fire`;
 - ``/diagnostics`` and ``/shimmy/detected`` of ``/shimmy_detector``: :meth:`wait_verdict`,
   :attr:`verdicts`, :meth:`detector_status`;
@@ -42,6 +43,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
@@ -60,6 +62,7 @@ T_HIT_PATTERN = re.compile(r't_hit=([-+]?[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)')
 T_READY_PATTERN = re.compile(r't_ready=([-+]?[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)')
 SAME_HIT_S = 1e-5        # the response prints t_hit to the microsecond
 IMU_TOPIC = '/caster/imu'
+STATE_TOPIC = '/caster/state'     # velocity[3]: the roller speed the simulator runs at
 # The connections a hit needs (docs/interfaces.md): (topic, 'pub' or 'sub', node name).
 # /pendulum/hit is volatile: a hit published before the simulator and the detector have
 # matched the pendulum is lost for them, so wait_ready() waits for the whole graph.
@@ -137,7 +140,7 @@ class Verdict:
 
 
 @dataclass(frozen=True)
-class DetectorStatus:
+class NodeStatus:
     """A /diagnostics status of a bench node (level, message, values by key)."""
 
     level: int
@@ -202,11 +205,12 @@ class BenchClient:
         self._verdicts: dict[float, Verdict] = {}
         self._verdict_order: list[Verdict] = []
         self._superseded: list[float] = []
-        self._status: DetectorStatus | None = None
-        self._pendulum: DetectorStatus | None = None
+        self._status: NodeStatus | None = None
+        self._pendulum: NodeStatus | None = None
         self._detected: list[bool] = []
         self._hits: list[tuple[float, float, float]] = []
         self._speed = math.nan
+        self._sim_speed = math.nan
         self._on_verdict = on_verdict
         self._param_clients: dict[tuple[str, type], Any] = {}
         try:
@@ -222,6 +226,7 @@ class BenchClient:
                 durability=DurabilityPolicy.TRANSIENT_LOCAL))
             n.create_subscription(Float64, SPEED_TOPIC, self._on_speed, QoSProfile(
                 depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+            n.create_subscription(JointState, STATE_TOPIC, self._on_state, 10)
             n.create_subscription(Float64MultiArray, HIT_TOPIC, self._on_hit, QoSProfile(
                 depth=10, reliability=ReliabilityPolicy.RELIABLE,
                 history=HistoryPolicy.KEEP_LAST))
@@ -264,12 +269,12 @@ class BenchClient:
         with self._cond:
             for st in msg.status:
                 if st.name == PENDULUM_STATUS:
-                    self._pendulum = DetectorStatus(_level(st.level), st.message,
+                    self._pendulum = NodeStatus(_level(st.level), st.message,
                                                     {kv.key: kv.value for kv in st.values})
                 if st.name != DETECTOR_STATUS:
                     continue
                 values = {kv.key: kv.value for kv in st.values}
-                self._status = DetectorStatus(_level(st.level), st.message, values)
+                self._status = NodeStatus(_level(st.level), st.message, values)
                 v = _verdict_of(values)
                 if v is not None and self._find(v.t_hit) is None:
                     self._verdicts[v.t_hit] = v
@@ -291,6 +296,12 @@ class BenchClient:
         with self._cond:
             self._speed = float(msg.data)
             self._cond.notify_all()
+
+    def _on_state(self, msg: JointState) -> None:
+        if len(msg.velocity) >= 4:
+            with self._cond:
+                self._sim_speed = float(msg.velocity[3])
+                self._cond.notify_all()
 
     def _on_hit(self, msg: Float64MultiArray) -> None:
         with self._cond:
@@ -315,6 +326,12 @@ class BenchClient:
             return self._speed
 
     @property
+    def sim_speed(self) -> float:
+        """The roller speed the simulator last ran at (/caster/state), m/s; nan before."""
+        with self._cond:
+            return self._sim_speed
+
+    @property
     def verdicts(self) -> list[Verdict]:
         """Every verdict seen so far, in order."""
         with self._cond:
@@ -332,12 +349,12 @@ class BenchClient:
         with self._cond:
             return list(self._hits)
 
-    def detector_status(self) -> DetectorStatus | None:
+    def detector_status(self) -> NodeStatus | None:
         """The last /diagnostics status of /shimmy_detector (None before any)."""
         with self._cond:
             return self._status
 
-    def pendulum_status(self) -> DetectorStatus | None:
+    def pendulum_status(self) -> NodeStatus | None:
         """The last /diagnostics status of /pendulum (None before any)."""
         with self._cond:
             return self._pendulum
@@ -375,8 +392,13 @@ class BenchClient:
             out.append(f'service /{TREADMILL_NODE}/set_parameters')
         if self.node.get_parameter('use_sim_time').value and self.now() <= 0.0:
             out.append('/clock')
-        if self.detector_status() is None:
+        detector = self.detector_status()
+        if detector is None:
             out.append(f'/diagnostics of /{DETECTOR_STATUS}')
+        elif math.isnan(detector.number('roller_speed_mps')):
+            out.append(f'/{DETECTOR_STATUS} hearing {SPEED_TOPIC}')
+        if math.isnan(self.sim_speed):
+            out.append(STATE_TOPIC)
         # The pendulum's own count of matched hit subscriptions: the graph seen here can
         # be complete before the pendulum has matched them (then a hit would be lost).
         pendulum = self.pendulum_status()
@@ -391,7 +413,14 @@ class BenchClient:
         return out
 
     def wait_ready(self, timeout: float = 30.0) -> None:
-        """Wait until the pendulum, treadmill, clock and detector all answer."""
+        """Wait until every node answers and hears what it needs (:meth:`missing`).
+
+        That is: the services of /pendulum and /treadmill, /clock, a status of /pendulum
+        matched with every subscription of /pendulum/hit, a status of /shimmy_detector that
+        hears /treadmill/speed, /caster/state, and the topics of :data:`REQUIRED_ENDPOINTS`
+        in the graph. Discovery on a busy machine can take seconds, and a volatile hit
+        published before it is complete is lost for whoever was not matched yet.
+        """
         deadline = time.monotonic() + timeout
         while True:
             missing = self.missing()
@@ -460,11 +489,18 @@ class BenchClient:
 
     def wait_speed_settled(self, speed: float, tol: float = 0.01, timeout: float = 60.0
                            ) -> float:
-        """Wait until /treadmill/speed is within ``tol`` [m/s] of ``speed``; return it."""
+        """Wait until the roller runs at ``speed`` within ``tol`` [m/s]; return its speed.
+
+        Both the treadmill (/treadmill/speed) and the simulator (the roller speed in
+        /caster/state) must report it, so a verdict after this is for that speed.
+        """
         def settled():
-            return self._speed if abs(self._speed - speed) <= tol else None
-        return self._wait(settled, timeout, lambda: f'roller speed {speed:g} +- {tol:g} m/s '
-                          f'(last {self._speed:g} m/s)')
+            if abs(self._speed - speed) <= tol and abs(self._sim_speed - speed) <= tol:
+                return self._speed
+            return None
+        return self._wait(settled, timeout, lambda: (
+            f'roller speed {speed:g} +- {tol:g} m/s (treadmill {self._speed:g} m/s, '
+            f'simulator {self._sim_speed:g} m/s)'))
 
     # ---- the pendulum and the verdicts -------------------------------------------------
     def call_fire(self, timeout: float = 10.0) -> tuple[bool, str]:

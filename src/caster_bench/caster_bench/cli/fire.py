@@ -3,7 +3,7 @@
 Calls /pendulum/fire (std_srvs/srv/Trigger) on the bench of this ROS_DOMAIN_ID. Exit code 0
 when the pendulum fired (the answer names the simulated time of the hit), 1 when it
 refused (still swinging: the answer says when it can fire again), 3 when no pendulum
-answered within the timeout. With ``--wait-verdict`` it then waits for the detector's
+answered within the timeout. With --wait-verdict it then waits for the detector's
 verdict on that hit and prints it too.
 """
 

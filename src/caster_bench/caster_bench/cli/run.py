@@ -1,15 +1,15 @@
 """`caster-bench run`: start the whole bench, run a scenario, stop everything cleanly.
 
-The nodes of :data:`caster_bench.bench.definition.BENCH_NODES` (the simulator, treadmill,
-pendulum and detector) start as separate processes, resolved from the ament index as
-``ros2 run`` does, each with ``--params-file`` defaults.yaml and the case file from
+The nodes of the bench (caster_bench.bench.definition.BENCH_NODES: the simulator, the
+treadmill, the pendulum and the detector) start as separate processes, resolved from the
+ament index as `ros2 run` does, each with --params-file defaults.yaml and the case file from
 share/caster_sim/config. The simulator publishes /clock at the real-time factor; every other
-node runs on that simulated time. Once every node answers (the scenario's time zero), the
-speed is set on /treadmill (a parameter call), the pendulum fires at the given simulated
-times after that, and each verdict of /shimmy_detector is printed. At the end of
-``--duration`` (simulated seconds after time zero), on Ctrl-C (SIGINT) or SIGTERM, all nodes
-are stopped (SIGINT, then SIGTERM/SIGKILL after a timeout) and the exit code is 0;
-it is 1 if a node died or the bench did not come up.
+node runs on that simulated time. Once every node answers and hears the others (the
+scenario's time zero), the speed is set on /treadmill (a parameter call), the pendulum fires
+at the given simulated times after that, and each verdict of /shimmy_detector is printed.
+At the end of --duration (simulated seconds after time zero), on Ctrl-C (SIGINT) or
+SIGTERM, all nodes are stopped (SIGINT, then SIGTERM/SIGKILL after a timeout) and the exit
+code is 0; it is 1 if a node died or the bench did not come up.
 """
 
 from __future__ import annotations

@@ -96,7 +96,10 @@ def imu_stamp_and_lateral(buf: bytes) -> tuple[float, float]:
     e = '<' if buf[1] == 1 else '>'
     sec, nsec, n = struct.unpack_from(e + 'iII', buf, 4)
     pos = (12 + n + 7) & ~7
-    return sec + nsec * 1e-9, struct.unpack_from(e + 'd', buf, 4 + pos + 208)[0]
+    lateral = struct.unpack_from(e + 'd', buf, 4 + pos + 208)[0]
+    # the same arithmetic as caster_bench.analysis.hits.imu_stamp_accel: same times, same
+    # verdicts when a recording is judged again offline
+    return sec + nsec * 1e-9, lateral
 
 
 def _fmt(x: float) -> str:
@@ -115,6 +118,7 @@ class DetectorNode(Node):
         self._hist_t = np.empty(0)          # last HISTORY_S of fed samples
         self._hist_a = np.empty(0)
         self._t_last: float | None = None
+        self._t_first: float | None = None
         self._received = 0
         self._lost = 0
         self._lost_reported = 0
@@ -252,6 +256,8 @@ class DetectorNode(Node):
                 f'{self._lost} in all): the detector fell behind or the stream skipped',
                 throttle_duration_sec=1.0)
         self._received += t.size
+        if self._t_first is None:
+            self._t_first = float(t[0])
         self._t_last = float(t[-1])
         n_keep = int(round(HISTORY_S / self._dt)) + 1
         self._hist_t = np.concatenate([self._hist_t, t])[-n_keep:]
@@ -266,6 +272,7 @@ class DetectorNode(Node):
                 f', the watch of the hit at t={self._t_hit:.6f} s abandoned'
                 if self._t_hit is not None and self._verdict is None else ''))
         self._t_last = None
+        self._t_first = None
         self._hist_t = np.empty(0)
         self._hist_a = np.empty(0)
         if self._t_hit is not None and self._verdict is None:
@@ -327,6 +334,8 @@ class DetectorNode(Node):
             'imu_lost': str(self._lost),
             'imu_received': str(self._received),
             'imu_interval_s': _fmt(self._dt if self._dt is not None else math.nan),
+            'first_imu_stamp_s': _fmt(self._t_first if self._t_first is not None
+                                      else math.nan),
             'last_imu_stamp_s': _fmt(self._t_last if self._t_last is not None else math.nan),
             'hits': str(self._hits),
             'verdicts': str(self._verdicts),

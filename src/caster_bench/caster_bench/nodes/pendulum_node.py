@@ -128,7 +128,9 @@ class PendulumNode(Node):
                                 'on nothing (is the simulator running?)')
             self.get_logger().info(response.message)
             return response
-        t_hit = now + self._value('lead_time')
+        # in whole nanoseconds, like the stamps: t_hit is the double nearest to its decimal
+        t_hit = (self.get_clock().now().nanoseconds
+                 + round(self._value('lead_time') * 1e9)) / 1e9
         duration = self._value('duration')
         peak = math.copysign(self._value('peak_force'), self._value('direction'))
         self._hit_pub.publish(hit_message(t_hit, duration, peak))

@@ -60,7 +60,8 @@ ATOL = np.array([1e-9, 1e-7, 1e-6, 1e-4])
 RTOL = 1e-7
 NEWTON_MAXITER = 6
 EVENT_BISECTIONS = 14
-TRANSIENT_STEPS = 2.0
+TRANSIENT_STEPS = 2.0   # first step after a switch into rolling, in units of m_C v / K
+STEP_GROWTH = 3.0       # growth of the step after a switch into rolling, back to h_max
 MAX_GRAZES = 4
 MAX_HALVINGS = 30
 
@@ -448,7 +449,7 @@ def integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torqu
                 continue
         halvings = 0
         stats[0] += 1
-        h_cur = min(2.0 * h_cur, h_max)
+        h_cur = min(STEP_GROWTH * h_cur, h_max)
         t_new = t_stop if (not cut and t + h > t_stop - tiny) else t + h
         while k < n_out:
             t_k = t0 + (k + 1) * dt_out

@@ -1,0 +1,83 @@
+"""`caster-bench occurrence`: the paper's occurrence-speed experiment on the ROS bench."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from caster_sim.physics.params import ParameterError
+
+from ._common import cases_arg, print_json
+
+
+def register(sub) -> None:
+    from caster_bench.occurrence import DEFAULT_SPEEDS, RESOLUTION_MPS
+    p = sub.add_parser("occurrence", help="occurrence speed of shimmy, measured on the ROS bench",
+                       description="Start the bench (nodes on DDS), step the treadmill through "
+                       "speeds, hit the caster at each once the roller has settled, and refine "
+                       "the lowest speed with shimmy by bisection. One bag per case.")
+    p.add_argument("--case", default="1", help="Table II case 1 to 7, or 'all' (default 1)")
+    p.add_argument("--speeds", default=None, metavar="V1,V2,...",
+                   help="increasing roller speeds to step through [m/s] (default 0.25 to 8 "
+                        f"in steps of 0.25: {len(DEFAULT_SPEEDS)} speeds)")
+    p.add_argument("--resolution", type=float, default=RESOLUTION_MPS,
+                   help=f"resolution of the refined occurrence speed [m/s] ({RESOLUTION_MPS})")
+    p.add_argument("--real-time-factor", type=float, default=3.0,
+                   help="pace of the simulation (default 3: ten simulated seconds in 3.3 s)")
+    p.add_argument("--out", default="out/occurrence", help="directory of bags, data and plots")
+    p.add_argument("--no-record", action="store_true", help="do not record bags")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object per case (case, eccentric_length_m, "
+                        "occurrence_speed_mps, critical_speed_mps, bag)")
+    p.set_defaults(func=run)
+
+
+def _speeds(text):
+    from caster_bench.occurrence import DEFAULT_SPEEDS, check_speeds
+    if text is None:
+        return DEFAULT_SPEEDS
+    try:
+        values = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise ParameterError(f"--speeds {text!r} is not a comma-separated list of numbers")
+    return check_speeds(values)
+
+
+def run(args) -> int:
+    from caster_bench.bench.definition import check_scenario
+    from caster_bench.occurrence import _RES, run_case, write_outputs
+
+    cases = cases_arg(None if args.case == "all" else args.case)
+    speeds = _speeds(args.speeds)
+    resolution = _RES.check("resolution", args.resolution)
+    try:
+        check_scenario(cases[0], args.real_time_factor)
+    except ValueError as exc:
+        raise ParameterError(str(exc)) from None
+    out = Path(args.out)
+    log = (lambda s: print(s, file=sys.stderr, flush=True)) if args.json else print
+    results = []
+    for case in cases:
+        r = run_case(case, speeds, resolution, out, args.real_time_factor,
+                     record=not args.no_record, log=log)
+        occ = r.occurrence_speed_mps
+        log(f"case {case}: occurrence speed "
+            + (f"{occ:.3f} m/s (no shimmy at {r.no_shimmy_below_mps:.3f} m/s)"
+               if occ is not None and r.no_shimmy_below_mps is not None else
+               f"{occ:.3f} m/s (the lowest speed tried)" if occ is not None else
+               f"none up to {speeds[-1]:g} m/s")
+            + f"; linear critical speed {r.critical_speed_mps:.3f} m/s"
+            + (f"; bag {r.bag}" if r.bag else ""))
+        results.append(r)
+    files = write_outputs(results, out)
+    if args.json:
+        print_json([{"case": r.case, "eccentric_length_m": r.eccentric_length_m,
+                     "occurrence_speed_mps": r.occurrence_speed_mps,
+                     "critical_speed_mps": r.critical_speed_mps, "bag": r.bag,
+                     "no_shimmy_below_mps": r.no_shimmy_below_mps,
+                     "resolution_mps": r.resolution_mps,
+                     "trials": [vars(t) for t in r.trials]} for r in results])
+    else:
+        for k, v in files.items():
+            print(f"  {k}: {v}")
+    return 0

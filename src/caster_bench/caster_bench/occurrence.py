@@ -1,0 +1,227 @@
+"""The paper's occurrence-speed experiment, run on the ROS bench.
+
+Ioi et al., Sec. IV-B: the running machine steps through speeds; at each, once the roller
+has settled, the pendulum hits the caster and the vibration is watched; shimmy is a
+vibration that goes on for more than ten seconds after the hit, and the lowest speed
+with shimmy is the occurrence speed. Here the nodes do it on DDS: ``/treadmill`` sets the
+speed, ``/caster_sim/reset`` puts the caster back to straight running before each hit
+(as the operator steadies the caster on the rig), ``/pendulum/fire`` hits it and
+``/shimmy_detector`` gives the verdict. The speeds are tried upwards until the first
+shimmy; the bracket [last speed without, first with] is then narrowed by bisection with
+the same search the design chart uses (:class:`caster_bench.chart.occurrence.
+OccurrenceSearch`). Everything is recorded, one bag per case.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from caster_sim.physics.params import TABLE_II, CasterParams, ParameterError, ParamSpec
+from caster_sim.physics.stability import critical_speed
+
+from .chart.occurrence import OccurrenceSearch
+
+RESOLUTION_MPS = 0.02       # default resolution of the refined occurrence speed
+SETTLE_S = 0.3              # simulated time between the reset and the hit
+DEFAULT_SPEEDS = [round(0.25 * k, 2) for k in range(1, 33)]   # 0.25 to 8 m/s
+_RES = ParamSpec("m/s", "resolution of the occurrence speed", 1.0e-3, 1.0)
+
+
+@dataclass
+class Trial:
+    """One hit at one speed: the detector's verdict and what it measured."""
+
+    speed_mps: float
+    t_hit_s: float
+    shimmy: bool
+    verdict_time_s: float
+    amplitude_mps2: float
+    frequency_hz: float
+    imu_lost: int
+
+
+@dataclass
+class CaseResult:
+    case: int
+    eccentric_length_m: float
+    occurrence_speed_mps: float | None
+    no_shimmy_below_mps: float | None
+    critical_speed_mps: float | None
+    resolution_mps: float
+    bag: str | None
+    trials: list[Trial] = field(default_factory=list)
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        d["trials"] = [asdict(t) for t in self.trials]
+        return d
+
+
+def check_speeds(speeds) -> list[float]:
+    """A non-empty, strictly increasing list of speeds within 0.05 to 15 m/s."""
+    from caster_sim.physics.params import check_speed
+    speeds = [check_speed(v) for v in speeds]
+    if not speeds:
+        raise ParameterError("the speed list is empty; give at least one speed")
+    bad = [(a, b) for a, b in zip(speeds, speeds[1:]) if b <= a]
+    if bad:
+        raise ParameterError(f"speeds must increase strictly: {bad[0][1]:g} m/s follows "
+                             f"{bad[0][0]:g} m/s")
+    return speeds
+
+
+def search_occurrence(trial: Callable[[float], Trial], speeds: list[float],
+                      resolution: float = RESOLUTION_MPS,
+                      log: Callable[[str], None] = lambda s: None):
+    """Lowest speed with shimmy: upwards through ``speeds``, then bisection.
+
+    Returns (occurrence speed or None, highest speed known without shimmy, trials).
+    """
+    resolution = _RES.check("resolution", resolution)
+    trials: list[Trial] = []
+
+    def run(v: float) -> dict:
+        t = trial(v)
+        trials.append(t)
+        log(f"  {v:.3f} m/s: {'SHIMMY' if t.shimmy else 'no shimmy'} "
+            f"(amplitude {t.amplitude_mps2:.3g} m/s^2, {t.frequency_hz:.3g} Hz)")
+        return {"shimmy": t.shimmy}
+
+    grid = []
+    for v in speeds:
+        grid.append(run(v))
+        if grid[-1]["shimmy"]:
+            break
+    search = OccurrenceSearch(speeds[:len(grid)], [grid], lambda d, v: v, resolution)
+    while True:
+        points = search.next_points()
+        if not points:
+            break
+        for d, v, _ in points:
+            search.feed(d, v, run(v))
+    occ = search.out[0]
+    return occ.speed, occ.below, trials
+
+
+def bench_trial(client, settle_tol: float = 0.005, verdict_timeout: float = 120.0):
+    """The trial function for :func:`search_occurrence` on a running bench."""
+    from .bench.client import FireRefused
+
+    def trial(v: float) -> Trial:
+        client.set_speed(v)
+        client.wait_speed_settled(v, tol=settle_tol, timeout=60.0)
+        client.reset_caster()
+        client.wait_sim_time(client.now() + SETTLE_S, timeout=60.0)
+        while True:
+            try:
+                t_hit = client.fire()
+                break
+            except FireRefused as exc:     # the pendulum still swings from the last hit
+                if exc.t_ready is None:
+                    raise
+                client.wait_sim_time(exc.t_ready + 1e-3, timeout=60.0)
+        verdict = client.wait_verdict(t_hit, timeout=verdict_timeout)
+        return Trial(v, t_hit, verdict.shimmy, verdict.t_verdict, verdict.amplitude,
+                     verdict.frequency, verdict.imu_lost)
+    return trial
+
+
+def run_case(case: int, speeds: list[float], resolution: float, out_dir: Path,
+             real_time_factor: float, record: bool = True,
+             log: Callable[[str], None] = print) -> CaseResult:
+    """Start the bench for ``case``, search its occurrence speed, stop the bench."""
+    from .bench.client import BenchClient
+    from .bench.definition import bench_nodes
+    from .bench.processes import Bench, config_dir
+
+    params = CasterParams.from_case(case)
+    hopf = critical_speed(params)
+    stamp = time.strftime("%Y%m%d_%H%M%S")
+    bag_name = f"occurrence_case{case}_{stamp}"
+    nodes = bench_nodes(case, real_time_factor, config_dir=config_dir(), record=record,
+                        output_dir=str(out_dir), bag_name=bag_name)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    log(f"case {case} (eccentric length {1000 * params.eccentric_length:.0f} mm): "
+        f"bench at real-time factor {real_time_factor:g}"
+        + (f", recording {out_dir / bag_name}" if record else ""))
+    with Bench(nodes, log_dir=out_dir / f"{bag_name}_logs"), BenchClient() as client:
+        client.wait_ready(timeout=120.0)
+        occ, below, trials = search_occurrence(bench_trial(client), speeds, resolution, log)
+    return CaseResult(case, params.eccentric_length, occ, below,
+                      None if hopf is None else hopf.speed, resolution,
+                      str(out_dir / bag_name) if record else None, trials)
+
+
+def write_outputs(results: list[CaseResult], out_dir: Path) -> dict[str, str]:
+    """Fig. 13 as data (JSON, CSV) and plot, and Figs. 10-12 from the bags."""
+    import csv
+    import json
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    files = {"json": str(out_dir / "occurrence.json"), "csv": str(out_dir / "occurrence.csv"),
+             "plot": str(out_dir / "fig13_occurrence_speed.png")}
+    Path(files["json"]).write_text(json.dumps([r.as_dict() for r in results], indent=2))
+    with open(files["csv"], "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["case", "eccentric_length_m", "occurrence_speed_mps",
+                    "no_shimmy_below_mps", "critical_speed_mps", "resolution_mps", "bag"])
+        for r in results:
+            w.writerow([r.case, r.eccentric_length_m, _cell(r.occurrence_speed_mps),
+                        _cell(r.no_shimmy_below_mps), _cell(r.critical_speed_mps),
+                        r.resolution_mps, r.bag or ""])
+    _plot_fig13(results, Path(files["plot"]))
+    for r in results:
+        if r.case in (1, 4, 7) and r.bag and r.occurrence_speed_mps is not None:
+            path = _plot_from_bag(r, out_dir)
+            if path:
+                files[f"fig_case{r.case}"] = path
+    return files
+
+
+def _cell(x):
+    return "" if x is None or (isinstance(x, float) and not math.isfinite(x)) else repr(x)
+
+
+def _plot_fig13(results: list[CaseResult], path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    e = [1000 * r.eccentric_length_m for r in results]
+    fig, ax = plt.subplots(figsize=(6, 4), dpi=120)
+    ax.plot(e, [r.critical_speed_mps or math.nan for r in results], "k--",
+            label="linear critical speed")
+    ax.plot(e, [r.occurrence_speed_mps or math.nan for r in results], "o-", color="tab:blue",
+            label="occurrence speed on the ROS bench")
+    ax.set_xlabel("eccentric length [mm]")
+    ax.set_ylabel("speed [m/s]")
+    ax.set_title("Occurrence speed of shimmy (cf. Fig. 13)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def _plot_from_bag(r: CaseResult, out_dir: Path) -> str | None:
+    """Lateral acceleration of the lowest-speed shimmy hit, read back from the bag."""
+    from .analysis.hits import analyze_bag, response
+    from .plots import plot_lateral_acceleration
+
+    shim = [t for t in r.trials if t.shimmy]
+    if not shim:
+        return None
+    target = min(shim, key=lambda t: t.speed_mps)
+    rec, hits = analyze_bag(r.bag)
+    for hit in hits:
+        if abs(hit.t_hit_s - target.t_hit_s) < 1e-3:
+            t, a = response(rec, hit, before=0.5)
+            path = out_dir / f"fig_case{r.case}_{target.speed_mps:.3f}mps.png"
+            plot_lateral_acceleration(t, a, path, f"Case {r.case}, v = {target.speed_mps:.3f} "
+                                      "m/s (ROS bench, read from the bag)", t_hit=0.0,
+                                      threshold=hit.threshold_mps2)
+            return str(path)
+    return None
