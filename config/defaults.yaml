@@ -43,7 +43,7 @@
     duration: 0.010             # length of the pulse [s]
     direction: 1                # +1 = +y, -1 = -y
     rearm_time: 3.0             # a fire is refused this long after a hit [s]
-    lead_time: 0.1              # simulated time between the fire call and the hit [s]
+    lead_time: 0.5              # simulated time between the fire call and the hit [s]
 
 /shimmy_detector:
   ros__parameters:

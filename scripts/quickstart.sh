@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# README command 1: set up (idempotent), then run the main job: simulate case 1, plot it,
-# and print the stability summary as JSON.
+# README command 1: set up (idempotent), then run the main job: the paper's occurrence-speed
+# experiment for case 1 on the ROS bench, with its verdicts, bag and plots.
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -8,11 +8,15 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 # shellcheck source=scripts/env.sh
 source "$ROOT/scripts/env.sh" --with-workspace
 cd "$ROOT"   # relative output paths (out/...) land in the checkout
+# The bench's nodes find each other on this machine only, unless the caller says otherwise.
+export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 
 # ---- the main job: the one place to change what the quick start runs --------------------
 main_job() {
-    caster-bench simulate --case 1 --speed 2.0 --plot out/quickstart_case1.png
-    caster-bench stability --json
+    # The paper's occurrence-speed experiment for case 1 on the ROS bench (nodes on DDS):
+    # prints the verdict of every hit and the occurrence speed; writes the bag, Fig. 13's
+    # data and plot, and the lateral acceleration of the first shimmy read from the bag.
+    caster-bench occurrence --case 1 --out out/occurrence
 }
 # ------------------------------------------------------------------------------------------
 

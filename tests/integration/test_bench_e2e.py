@@ -4,7 +4,7 @@ The bench is started the way a user starts it (``caster-bench run``, resolved on
 the colcon install) and driven from outside through its public interfaces only, with
 :class:`caster_bench.bench.client.BenchClient`: the roller speed by a parameter call on
 /treadmill, the pendulum by a call of /pendulum/fire, the verdicts from /shimmy_detector's
-/diagnostics and /shimmy/detected. Case 1 (Table II) has its occurrence speed near 2.05 m/s
+/diagnostics and /shimmy/detected. Case 1 (Table II) has its occurrence speed near 0.71 m/s
 in this model: 0.3 m/s is well below it (the vibration decays at once), 3.0 m/s well above
 it (shimmy, flagged ten simulated seconds after the hit).
 
@@ -30,7 +30,7 @@ import pytest
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from caster_bench.bench.client import BenchClient
-from caster_bench.bench.definition import BENCH_NODES, bench_nodes
+from caster_bench.bench.definition import BENCH_NODES, RECORDER, bench_nodes
 from caster_bench.bench.processes import command_line, config_dir
 from tests.integration._harness import RosHelper, wait_until
 
@@ -43,7 +43,7 @@ RTF = float(os.environ.get('CASTER_BENCH_TEST_RTF', '3.0'))
 # three of the simulator's 30 ms chunks at this factor; on a loaded machine a stalled
 # simulator can overtake that (it then applies the hit late and says so): 0.5 s of margin.
 LEAD_S = 0.5
-BELOW, ABOVE = 0.3, 3.0          # m/s, case 1: occurrence speed ~2.05 m/s
+BELOW, ABOVE = 0.3, 3.0          # m/s, case 1: occurrence speed ~0.71 m/s
 SAMPLE_S = 1e-3
 READY_S = 120.0                  # wall seconds for four processes to come up on a busy box
 
@@ -92,7 +92,7 @@ def finish(proc: subprocess.Popen, sig: int | None, timeout: float = 60.0) -> tu
 
 def test_case1_no_shimmy_below_and_shimmy_above_the_occurrence_speed(ros_env, tmp_path):
     run = start_run(ros_env, '--case', '1', '--real-time-factor', str(RTF),
-                    '--log-dir', str(tmp_path))
+                    '--log-dir', str(tmp_path), '--no-record')
     nodes = []
     try:
         with BenchClient() as bench, RosHelper('test_bench_e2e') as ros:
@@ -102,7 +102,7 @@ def test_case1_no_shimmy_below_and_shimmy_above_the_occurrence_speed(ros_env, tm
 
             # `caster-bench run` started exactly the definition's processes
             procs = children(run.pid)
-            expected = bench_nodes(1, RTF, config_dir=config_dir())
+            expected = bench_nodes(1, RTF, config_dir=config_dir(), without=[RECORDER])
             assert sorted(argv[1:] for argv in procs.values()) == \
                 sorted(command_line(n) for n in expected), procs
             nodes = list(procs)
@@ -166,9 +166,10 @@ def test_case1_no_shimmy_below_and_shimmy_above_the_occurrence_speed(ros_env, tm
         assert 'Traceback' not in log, log
 
 
-def test_run_scenario_ends_by_itself_and_prints_the_verdict(ros_env):
+def test_run_scenario_ends_by_itself_and_prints_the_verdict(ros_env, tmp_path):
     run = start_run(ros_env, '--case', '1', '--speed', str(BELOW), '--real-time-factor',
-                    str(RTF), '--fire-at', '1.5', '--duration', '3.5')
+                    str(RTF), '--fire-at', '1.5', '--duration', '3.5', '--bag-dir',
+                    str(tmp_path))
     rc, out = finish(run, None, timeout=READY_S + 60)
     assert rc == 0, out
     assert 'treadmill speed set to 0.3 m/s' in out, out
@@ -178,10 +179,13 @@ def test_run_scenario_ends_by_itself_and_prints_the_verdict(ros_env):
     stopped = re.search(r'stopped (.*)', out).group(1)
     assert sorted(re.findall(r'/(\w+) \(', stopped)) == sorted(n.name for n in BENCH_NODES)
     assert '/pendulum (0)' in stopped and '/shimmy_detector (0)' in stopped, out
+    # recorded by default, and the run says where
+    bag = re.search(r'bag: (\S+)', out).group(1)
+    assert Path(bag).parent == tmp_path and (Path(bag) / 'metadata.yaml').is_file(), out
 
 
-def test_run_stops_every_node_on_sigterm(ros_env):
-    run = start_run(ros_env, '--real-time-factor', str(RTF))
+def test_run_stops_every_node_on_sigterm(ros_env, tmp_path):
+    run = start_run(ros_env, '--real-time-factor', str(RTF), '--bag-dir', str(tmp_path))
     try:
         wait_until(lambda: len(children(run.pid)) == len(BENCH_NODES), READY_S,
                    'the bench processes')
@@ -273,8 +277,15 @@ def test_launch_file_starts_what_caster_bench_run_starts():
 
 
 def test_bench_definition_is_the_four_nodes_with_their_parameter_files():
-    procs = bench_nodes(3, 2.5, config_dir=config_dir())
-    assert [(p.package, p.executable, p.name) for p in procs][:4] == [
+    # The recorder comes first and the simulator waits for it and the detector.
+    full = bench_nodes(3, 2.5, config_dir=config_dir(), output_dir='/tmp/x', bag_name='b')
+    assert (full[0].executable, full[0].name, full[0].params_files) == (
+        'recorder_node', RECORDER, ())
+    assert full[0].parameters == {'output_dir': '/tmp/x', 'bag_name': 'b',
+                                  'use_sim_time': False}
+    assert full[1].name == 'caster_sim' and full[1].parameters['wait_for_subscribers'] == 2
+    procs = bench_nodes(3, 2.5, config_dir=config_dir(), without=[RECORDER])
+    assert [(p.package, p.executable, p.name) for p in procs] == [
         ('caster_sim', 'sim_node', 'caster_sim'),
         ('caster_bench', 'treadmill_node', 'treadmill'),
         ('caster_bench', 'pendulum_node', 'pendulum'),
@@ -284,7 +295,8 @@ def test_bench_definition_is_the_four_nodes_with_their_parameter_files():
         assert p.params_files == (str(share / 'defaults.yaml'), str(share / 'case3.yaml'))
         assert all(Path(f).is_file() for f in p.params_files)
         assert p.parameters['use_sim_time'] is (p.name != 'caster_sim')
-    assert procs[0].parameters == {'case': 3, 'real_time_factor': 2.5, 'use_sim_time': False}
+    assert procs[0].parameters == {'case': 3, 'real_time_factor': 2.5,
+                                   'wait_for_subscribers': 1, 'use_sim_time': False}
     with pytest.raises(ValueError, match='case=8'):
         bench_nodes(8, 1.0, config_dir=str(share))
     cmd = command_line(procs[2])

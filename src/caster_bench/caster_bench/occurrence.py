@@ -135,16 +135,17 @@ def run_case(case: int, speeds: list[float], resolution: float, out_dir: Path,
              log: Callable[[str], None] = print) -> CaseResult:
     """Start the bench for ``case``, search its occurrence speed, stop the bench."""
     from .bench.client import BenchClient
-    from .bench.definition import bench_nodes
+    from .bench.definition import RECORDER, bench_nodes
     from .bench.processes import Bench, config_dir
 
     params = CasterParams.from_case(case)
     hopf = critical_speed(params)
     stamp = time.strftime("%Y%m%d_%H%M%S")
     bag_name = f"occurrence_case{case}_{stamp}"
-    nodes = bench_nodes(case, real_time_factor, config_dir=config_dir(), record=record,
-                        output_dir=str(out_dir), bag_name=bag_name)
     out_dir.mkdir(parents=True, exist_ok=True)
+    nodes = bench_nodes(case, real_time_factor, config_dir=config_dir(),
+                        without=() if record else (RECORDER,), output_dir=str(out_dir),
+                        bag_name=bag_name)
     log(f"case {case} (eccentric length {1000 * params.eccentric_length:.0f} mm): "
         f"bench at real-time factor {real_time_factor:g}"
         + (f", recording {out_dir / bag_name}" if record else ""))

@@ -137,6 +137,7 @@ class ShimmyCriterion:
         self.duration = float(duration)
         self.window = float(window)
         self._n_win = max(1, int(round(window / dt)))
+        self._half_dt = 0.5 * float(dt)
         self._n_keep = max(self._n_win, int(round(max(history, window) / dt)))
         self._t = np.empty(0)
         self._a = np.empty(0)
@@ -174,9 +175,11 @@ class ShimmyCriterion:
         self.amplitude = float(amp[-1])
         if self.state != WATCHING:
             return []
-        judged = t >= self.t_hit + self.window
+        # Half a sample of slack: stamps are sums of floats, and t_hit + 10 s must count as
+        # reached at the sample stamped there.
+        judged = t >= self.t_hit + self.window - self._half_dt
         low = np.nonzero(judged & (amp < self.threshold))[0]
-        done = np.nonzero(judged & (t >= self.t_hit + self.duration))[0]
+        done = np.nonzero(judged & (t >= self.t_hit + self.duration - self._half_dt))[0]
         i_low = low[0] if low.size else t.size
         i_done = done[0] if done.size else t.size
         if i_low == t.size and i_done == t.size:

@@ -2,7 +2,7 @@
 
 :class:`BenchClient` owns one node in a private rclpy Context (no signal handlers are
 installed, so the caller keeps its own Ctrl-C handling), spun by an executor in a
-background thread. It only uses the bench's public interfaces (docs/interfaces.md):
+background thread. It only uses the bench's public interfaces (README.md, "ROS interfaces"):
 
 - parameters through the nodes' ``set_parameters`` services (``ros2 param set``):
   :meth:`set_parameters`, :meth:`set_speed`;
@@ -50,6 +50,7 @@ from std_srvs.srv import Trigger
 from .processes import BenchError
 
 FIRE_SERVICE = '/pendulum/fire'
+RESET_SERVICE = '/caster_sim/reset'
 HIT_TOPIC = '/pendulum/hit'
 SPEED_TOPIC = '/treadmill/speed'
 DETECTED_TOPIC = '/shimmy/detected'
@@ -63,7 +64,7 @@ T_READY_PATTERN = re.compile(r't_ready=([-+]?[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?
 SAME_HIT_S = 1e-5        # the response prints t_hit to the microsecond
 IMU_TOPIC = '/caster/imu'
 STATE_TOPIC = '/caster/state'     # velocity[3]: the roller speed the simulator runs at
-# The connections a hit needs (docs/interfaces.md): (topic, 'pub' or 'sub', node name).
+# The connections a hit needs (README.md, "ROS interfaces"): (topic, 'pub' or 'sub', node name).
 # /pendulum/hit is volatile: a hit published before the simulator and the detector have
 # matched the pendulum is lost for them, so wait_ready() waits for the whole graph.
 REQUIRED_ENDPOINTS: tuple[tuple[str, str, str], ...] = (
@@ -231,6 +232,7 @@ class BenchClient:
                 depth=10, reliability=ReliabilityPolicy.RELIABLE,
                 history=HistoryPolicy.KEEP_LAST))
             self._fire_client = n.create_client(Trigger, FIRE_SERVICE)
+            self._reset_client = n.create_client(Trigger, RESET_SERVICE)
             self._executor = SingleThreadedExecutor(context=self._context)
             self._executor.add_node(n)
         except BaseException:
@@ -503,6 +505,13 @@ class BenchClient:
             f'simulator {self._sim_speed:g} m/s)'))
 
     # ---- the pendulum and the verdicts -------------------------------------------------
+    def reset_caster(self, timeout: float = 10.0) -> None:
+        """Put the caster back to straight running (/caster_sim/reset), as the operator
+        steadies it by hand between two runs of the paper's experiment."""
+        response = self._call(self._reset_client, Trigger.Request(), timeout)
+        if not response.success:
+            raise BenchError(f'{RESET_SERVICE} refused: {response.message}')
+
     def call_fire(self, timeout: float = 10.0) -> tuple[bool, str]:
         """Call /pendulum/fire: (success, message) as the pendulum answered."""
         response = self._call(self._fire_client, Trigger.Request(), timeout)

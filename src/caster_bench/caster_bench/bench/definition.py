@@ -40,6 +40,9 @@ class BenchNode:
     scenario_parameters: names of the scenario values (see :func:`bench_nodes`) this node
         receives as ``-p name:=value``.
     optional: may be left out with ``bench_nodes(without=[name])``.
+    imu_subscriber: subscribes /caster/imu; the simulator holds its start until every
+        such node of the bench has subscribed (``wait_for_subscribers``), so none of them
+        misses a sample.
     """
 
     package: str
@@ -49,15 +52,25 @@ class BenchNode:
     params_files: bool = True
     scenario_parameters: tuple[str, ...] = ()
     optional: bool = False
+    imu_subscriber: bool = False
+
+
+# What a bench records unless told otherwise: bags go to bags/ below the working directory.
+DEFAULT_BAG_DIR = 'bags'
+RECORDER = 'mcap_recorder'
 
 
 # The bench, in start order. The simulator publishes /clock; the other nodes follow it.
 BENCH_NODES: list[BenchNode] = [
+    # First, so it subscribes before anything is published (the simulator waits for it).
+    BenchNode('caster_bench', 'recorder_node', RECORDER, use_sim_time=False,
+              params_files=False, scenario_parameters=('output_dir', 'bag_name'),
+              optional=True, imu_subscriber=True),
     BenchNode('caster_sim', 'sim_node', 'caster_sim', use_sim_time=False,
-              scenario_parameters=('case', 'real_time_factor')),
+              scenario_parameters=('case', 'real_time_factor', 'wait_for_subscribers')),
     BenchNode('caster_bench', 'treadmill_node', 'treadmill'),
     BenchNode('caster_bench', 'pendulum_node', 'pendulum'),
-    BenchNode('caster_bench', 'detector_node', 'shimmy_detector'),
+    BenchNode('caster_bench', 'detector_node', 'shimmy_detector', imu_subscriber=True),
 ]
 
 
@@ -101,7 +114,8 @@ def check_scenario(case: int, real_time_factor: float) -> None:
 
 
 def bench_nodes(case: int = 1, real_time_factor: float = 1.0, *, config_dir: str,
-                without: Iterable[str] = (), nodes: Iterable[BenchNode] | None = None
+                without: Iterable[str] = (), nodes: Iterable[BenchNode] | None = None,
+                output_dir: str = DEFAULT_BAG_DIR, bag_name: str = ''
                 ) -> list[NodeProcess]:
     """The bench's processes for one scenario, in start order.
 
@@ -111,15 +125,19 @@ def bench_nodes(case: int = 1, real_time_factor: float = 1.0, *, config_dir: str
         config_dir: directory of the parameter files (share/caster_sim/config).
         without: names of optional nodes to leave out.
         nodes: the bench definition (default :data:`BENCH_NODES`).
+        output_dir, bag_name: where the recorder writes its bag (empty name: timestamped).
     """
     check_scenario(case, float(real_time_factor))
-    scenario = {'case': int(case), 'real_time_factor': float(real_time_factor)}
     without = set(without)
     nodes = list(BENCH_NODES if nodes is None else nodes)
     unknown = without - {n.name for n in nodes if n.optional}
     if unknown:
         raise ValueError(f'cannot leave out {", ".join(sorted(unknown))}: optional nodes are '
                          f'{", ".join(n.name for n in nodes if n.optional) or "none"}')
+    scenario = {'case': int(case), 'real_time_factor': float(real_time_factor),
+                'output_dir': str(output_dir), 'bag_name': str(bag_name),
+                'wait_for_subscribers': sum(1 for n in nodes
+                                            if n.imu_subscriber and n.name not in without)}
     files = tuple(os.path.join(config_dir, f) for f in (DEFAULTS_FILE, case_file(case)))
     out = []
     for node in nodes:

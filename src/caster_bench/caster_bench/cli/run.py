@@ -16,7 +16,9 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import signal
+import sys
 import threading
 import time
 
@@ -49,6 +51,10 @@ def register(subparsers) -> None:
                    '(the speed is set then; the roller ramps at the treadmill\'s '
                    'acceleration, 2 m/s^2 by default); a fire refused while the pendulum '
                    're-arms is reported')
+    p.add_argument('--bag-dir', default='bags', metavar='DIR',
+                   help='directory of the recording (default bags/; created if missing)')
+    p.add_argument('--no-record', action='store_true',
+                   help='do not record (same as --without mcap_recorder)')
     p.add_argument('--log-dir', default=None, metavar='DIR',
                    help="write each node's output to DIR/<node>.log (default: this terminal)")
     p.add_argument('--ready-timeout', type=float, default=60.0, metavar='S',
@@ -56,6 +62,11 @@ def register(subparsers) -> None:
     if optional:
         p.add_argument('--without', action='append', default=[], choices=optional,
                        help='leave out an optional node')
+    p.add_argument('--bench', action='store_true',
+                   help='benchmark the bench: defaults --case 1 --speed 2 --real-time-factor 3 '
+                   '--duration 30 --fire-at 1, recorder on; then report the real-time factor '
+                   'reached and the Imu samples lost by the detector and in the bag')
+    p.add_argument('--json', action='store_true', help='with --bench: print the figures as JSON')
     p.set_defaults(func=run)
 
 
@@ -75,26 +86,48 @@ def _check(args) -> None:
         'ready_timeout', args.ready_timeout)
 
 
+_SAY_STREAM = [None]    # stdout, or stderr when --json keeps stdout for the JSON
+
+
 def _say(text: str) -> None:
-    print(f'caster-bench run: {text}', flush=True)
+    print(f'caster-bench run: {text}', flush=True, file=_SAY_STREAM[0] or sys.stdout)
 
 
 def run(args) -> int:
+    _SAY_STREAM[0] = sys.stderr if args.json else None
+    if args.bench:
+        args.speed = 2.0 if args.speed is None else args.speed
+        args.duration = 30.0 if args.duration is None else args.duration
+        args.fire_at = args.fire_at or [1.0]
+        if args.real_time_factor == 1.0:
+            args.real_time_factor = 3.0
     _check(args)
-    from ..bench.definition import bench_nodes
+    from ..bench.definition import RECORDER, bench_nodes
     from ..bench.processes import Bench, BenchError, config_dir
 
     stop = threading.Event()
     received = []
+    timing: dict = {}
 
     def on_signal(signum, frame):
         if not stop.is_set():
             received.append(signal.Signals(signum).name)
         stop.set()
 
+    without = set(getattr(args, 'without', []))
+    if args.no_record:
+        without.add(RECORDER)
+    bag = None
+    if RECORDER not in without:
+        os.makedirs(args.bag_dir, exist_ok=True)
+        bag = os.path.join(os.path.abspath(args.bag_dir),
+                           time.strftime(f'bench_case{args.case}_%Y%m%d_%H%M%S'))
+        if os.path.exists(bag):
+            raise ParameterError(f'bag {bag} exists already; it is never overwritten')
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     nodes = bench_nodes(args.case, args.real_time_factor, config_dir=config_dir(),
-                        without=getattr(args, 'without', []))
+                        without=without, output_dir=os.path.dirname(bag or '.'),
+                        bag_name=os.path.basename(bag or ''))
     bench = Bench(nodes, log_dir=args.log_dir)
     client = None
     code = 0
@@ -102,9 +135,14 @@ def run(args) -> int:
         _say(f'case {args.case}, real-time factor {args.real_time_factor:g}: starting '
              + ', '.join(f'{n.package}/{n.executable} (/{n.name})' for n in nodes))
         bench.start()
+        if bag:
+            _say(f'recording to {bag}')
         from ..bench.client import BenchClient
         client = BenchClient(on_verdict=lambda v: _say('verdict: ' + v.describe()))
-        code = _scenario(args, bench, client, stop)
+        code = _scenario(args, bench, client, stop, timing)
+        status = client.detector_status()
+        if status is not None:
+            timing['detector_imu_lost'] = status.number('imu_lost')
     except BenchError as exc:      # also the client's errors (same class)
         _say(f'error: {exc}')
         code = 1
@@ -120,10 +158,45 @@ def run(args) -> int:
             code = 1
         for s, h in old.items():
             signal.signal(s, h)
+        if bag:
+            _say(f'bag: {bag}' if os.path.isdir(bag) else f'no bag was written at {bag}')
+    if args.bench and code == 0:
+        return _report_bench(args, timing, bag)
     return code
 
 
-def _scenario(args, bench, client, stop) -> int:
+def _report_bench(args, timing: dict, bag: str | None) -> int:
+    """Real-time factor reached, and Imu samples lost by the detector and in the bag."""
+    from ..analysis.hits import load
+    from ._common import print_json
+
+    wall = timing['wall_end'] - timing['wall_ready']
+    sim = timing['sim_end'] - timing['sim_ready']
+    out = {'real_time_factor': sim / wall if wall > 0 else None,
+           'target_real_time_factor': args.real_time_factor,
+           'simulated_s': sim, 'wall_s': wall,
+           'detector_imu_lost': timing.get('detector_imu_lost')}
+    if bag and os.path.isdir(bag):
+        t = load(bag).imu_t
+        dt = 1e-3      # imu_rate_hz of the defaults
+        # The simulator starts once the recorder and detector subscribed: every sample from
+        # t = dt to the last one must be in the bag.
+        expected = int(round(t[-1] / dt)) if t.size else 0
+        out.update({'bag': bag, 'imu_in_bag': int(t.size), 'imu_expected': expected,
+                    'imu_lost': expected - int(t.size),
+                    'imu_duplicates': int(t.size - len(set((t / dt).round().astype(int))))})
+    else:
+        out.update({'bag': None, 'imu_lost': out['detector_imu_lost']})
+    if args.json:
+        print_json(out)
+    else:
+        _say(f"benchmark: real-time factor {out['real_time_factor']:.2f} "
+             f"(target {args.real_time_factor:g}), Imu lost: {out['imu_lost']} in the bag, "
+             f"{out['detector_imu_lost']} by the detector")
+    return 0 if out['imu_lost'] == 0 else 1
+
+
+def _scenario(args, bench, client, stop, timing) -> int:
     from ..bench.client import FireRefused
     deadline = time.monotonic() + args.ready_timeout
     while client.missing():
@@ -136,6 +209,7 @@ def _scenario(args, bench, client, stop) -> int:
             return 1
         time.sleep(0.05)
     t0 = client.now()
+    timing.update(wall_ready=time.monotonic(), sim_ready=t0)
     _say(f'bench ready at t={t0:.3f} s (simulated): the scenario starts')
     if args.speed is not None:
         client.set_speed(args.speed)
@@ -146,6 +220,7 @@ def _scenario(args, bench, client, stop) -> int:
         bench.check()
         now = client.now()
         if now >= end:
+            timing.update(wall_end=time.monotonic(), sim_end=now)
             _say(f'scenario over at t={now:.3f} s (simulated)')
             break
         if fires and now >= fires[0]:

@@ -53,7 +53,7 @@ DETECTED_TOPIC = '/shimmy/detected'
 DIAGNOSTICS_TOPIC = '/diagnostics'
 HARDWARE_ID = 'caster_bench'
 
-# The publisher keeps 1000 (docs/interfaces.md); a deeper reader queue absorbs a burst of
+# The publisher keeps 10000 (README.md, "ROS interfaces"); a deeper reader queue absorbs a burst of
 # several wall seconds at high real-time factors before anything is dropped.
 IMU_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                      reliability=ReliabilityPolicy.RELIABLE)

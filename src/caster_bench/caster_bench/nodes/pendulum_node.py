@@ -12,7 +12,7 @@ half-sine pulse of ``peak_force`` [N] lasting ``duration`` [s] along ``direction
   also before the first /clock (with ``use_sim_time``) and while nobody subscribes the
   hits (they would act on nothing).
 - topic ``/pendulum/hit`` (std_msgs/msg/Float64MultiArray): data = [t_start_s, duration_s,
-  peak_N] with the peak signed along +y (docs/interfaces.md).
+  peak_N] with the peak signed along +y (README.md, "ROS interfaces").
 - ``/diagnostics``: status ``pendulum`` (armed or swinging, t_ready_s, hit_subscribers, the
   pulse) once per second of the node's clock and after every fire.
 """
@@ -55,7 +55,7 @@ FLOAT_PARAMS: dict[str, tuple[float, ParamSpec]] = {
                                   0.0, 1.0, low_open=True)),
     'rearm_time': (3.0, ParamSpec('s', 'time after a hit during which a fire is refused '
                                   '(the pendulum still swings)', 0.0, 3600.0)),
-    'lead_time': (0.1, ParamSpec('s', 'simulated time between the fire call and the hit '
+    'lead_time': (0.5, ParamSpec('s', 'simulated time between the fire call and the hit '
                                  '(lets the hit reach the simulator before it is due)',
                                  0.0, 60.0)),
 }

@@ -1,7 +1,7 @@
 """Node ``/caster_sim`` (``ros2 run caster_sim sim_node``): the caster model on ROS 2.
 
 A thin adapter over :class:`caster_sim.physics.simulate.Simulator` (all physics lives in
-:mod:`caster_sim.physics`); docs/interfaces.md is the contract:
+:mod:`caster_sim.physics`); README.md, "ROS interfaces", is the contract:
 
 * paces the simulation against the wall clock at ``real_time_factor``: a steady timer
   advances it by ``real_time_factor`` x the elapsed wall time, in whole samples (the rest
@@ -79,7 +79,9 @@ LAG_WARN_S = 0.1       # wall-clock lag behind the pacing that counts as falling
 LATE_HIT_WARN_S = 5.0  # wall time /diagnostics stays WARN after a late hit
 MIN_CHUNK_CAP = 200    # a catch-up chunk holds at most max(this, 2 ticks' worth) samples
 
-IMU_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+# 10 s of samples at 1 kHz: a briefly starved reader catches up by re-send instead of
+# losing samples for good.
+IMU_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                      reliability=ReliabilityPolicy.RELIABLE)
 PHYSICAL = tuple(SPECS)
 PRESET_NAMES = ('eccentric_length', 'r_a', 'I_C')
