@@ -22,7 +22,6 @@ from pathlib import Path
 import re
 import signal
 import subprocess
-import time
 
 from ament_index_python.packages import get_package_share_directory
 from diagnostic_msgs.msg import DiagnosticArray

@@ -20,7 +20,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from caster_sim.physics.params import TABLE_II, CasterParams, ParameterError, ParamSpec
+from caster_sim.physics.params import CasterParams, ParameterError, ParamSpec
 from caster_sim.physics.stability import critical_speed
 
 from .chart.occurrence import OccurrenceSearch

@@ -18,11 +18,11 @@ simulated time (each Imu message has both).
 from __future__ import annotations
 
 import math
-import struct
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from ..cdr import imu_stamp_accel
 from caster_sim.shimmy import (DURATION_S, THRESHOLD_MPS2, WINDOW_S, amplitude,
                                dominant_frequency, envelope_rate, judge)
 
@@ -32,21 +32,6 @@ SPEED_TOPIC = "/treadmill/speed"
 VERDICT_TOPIC = "/shimmy/detected"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 DETECTOR_STATUS = "shimmy_detector"
-
-
-def imu_stamp_accel(data: bytes) -> tuple[float, float]:
-    """(header stamp [s], linear_acceleration.y) straight from the CDR of a sensor_msgs/Imu.
-
-    Layout after the 4-byte encapsulation header: stamp (int32 sec, uint32 nanosec),
-    frame_id (uint32 length incl. NUL + bytes), then 8-aligned doubles: orientation (4),
-    its covariance (9), angular_velocity (3), its covariance (9), linear_acceleration (3).
-    """
-    e = "<" if data[1] == 1 else ">"
-    sec, nsec, flen = struct.unpack_from(e + "iII", data, 4)
-    rel = 12 + flen                      # offset relative to the CDR body
-    rel = (rel + 7) & ~7
-    ay = struct.unpack_from(e + "d", data, 4 + rel + 8 * (4 + 9 + 3 + 9) + 8)[0]
-    return sec + nsec * 1e-9, ay
 
 
 @dataclass

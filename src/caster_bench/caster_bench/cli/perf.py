@@ -12,8 +12,6 @@ run), one 12 s run with the default pendulum hit and 1 kHz output is timed on on
 
 from __future__ import annotations
 
-import os
-import platform
 import statistics
 import time
 
@@ -27,6 +25,7 @@ from caster_sim.physics.scipy_solver import solve_with_scipy
 from caster_sim.physics.simulate import H_MAX_DEFAULT, simulate
 from caster_sim.physics.stability import critical_speed
 
+from ..chart.bench import machine
 from ._common import print_json
 
 DURATION_S = 12.0
@@ -104,9 +103,8 @@ def run(args) -> int:
                      "h_max_s": H_MAX_DEFAULT, "speed_factor": args.speed_factor,
                      "pulse": "half-sine 20 N, 10 ms, t = 0.5 s", "baseline": BASELINE,
                      "reference": REFERENCE},
-        "machine": {"cpu": _cpu_name(), "cores": os.cpu_count(),
-                    "python": platform.python_version(), "numpy": np.__version__,
-                    "scipy": scipy.__version__, "numba": numba.__version__},
+        "machine": {**machine(), "numpy": np.__version__, "scipy": scipy.__version__,
+                    "numba": numba.__version__},
         "cases": [rows[c] for c in sorted(rows)],
     }
     if args.json:
@@ -117,13 +115,3 @@ def run(args) -> int:
               f"{100 * result['max_rel_error']:.3f} % (< 0.5 %)")
     return 0
 
-
-def _cpu_name() -> str:
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"

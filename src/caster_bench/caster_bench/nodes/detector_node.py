@@ -25,15 +25,9 @@ superseded hit is reported on ``/diagnostics`` (``superseded_hit_s``) and gets n
 from __future__ import annotations
 
 import math
-import struct
-import sys
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
-import rclpy
-from rclpy.exceptions import (InvalidParameterTypeException,
-                              InvalidParameterValueException)
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu
@@ -43,6 +37,9 @@ from caster_sim.nodes.ros_params import Decl, spec_descriptor, ValidatedParamete
 from caster_sim.physics.params import ParameterError, ParamSpec
 from caster_sim.shimmy import (DECAYED, DURATION_S, IDLE, SHIMMY, THRESHOLD_MPS2, WATCHING,
                                WINDOW_S, ShimmyCriterion)
+from caster_sim.nodes.spin import run_node
+
+from caster_bench.cdr import imu_stamp_accel
 
 NODE_NAME = 'shimmy_detector'
 STATUS_NAME = 'shimmy_detector'
@@ -83,23 +80,6 @@ PARAMS: dict[str, tuple[float, ParamSpec]] = {
 HISTORY_S = 1.0          # samples kept for the frequency estimate (and a criterion rebuild)
 N_DT_ESTIMATE = 20       # samples used to measure the Imu interval
 PERIODIC_S = 1.0         # periodic diagnostics, node clock (simulated with use_sim_time)
-
-
-def imu_stamp_and_lateral(buf: bytes) -> tuple[float, float]:
-    """(header.stamp [s], linear_acceleration.y [m/s^2]) from a CDR-encoded Imu.
-
-    Layout (XCDR1, little or big endian after the 4-byte encapsulation header): stamp
-    int32 sec + uint32 nanosec, frame_id uint32 length + bytes, then (8-aligned)
-    orientation 4 doubles, orientation_covariance 9, angular_velocity 3,
-    angular_velocity_covariance 9, linear_acceleration x, y, z.
-    """
-    e = '<' if buf[1] == 1 else '>'
-    sec, nsec, n = struct.unpack_from(e + 'iII', buf, 4)
-    pos = (12 + n + 7) & ~7
-    lateral = struct.unpack_from(e + 'd', buf, 4 + pos + 208)[0]
-    # the same arithmetic as caster_bench.analysis.hits.imu_stamp_accel: same times, same
-    # verdicts when a recording is judged again offline
-    return sec + nsec * 1e-9, lateral
 
 
 def _fmt(x: float) -> str:
@@ -206,7 +186,7 @@ class DetectorNode(Node):
         # One executor round trip per message cannot keep up with several thousand per
         # second in Python: take everything already queued right here.
         tb, ab = self._t_buf, self._a_buf
-        t, a = imu_stamp_and_lateral(raw)
+        t, a = imu_stamp_accel(raw)
         tb.append(t)
         ab.append(a)
         handle = self._imu_sub.handle
@@ -215,7 +195,7 @@ class DetectorNode(Node):
                 taken = handle.take_message(Imu, True)
                 if taken is None:
                     break
-                t, a = imu_stamp_and_lateral(taken[0])
+                t, a = imu_stamp_accel(taken[0])
                 tb.append(t)
                 ab.append(a)
         self._flush()
@@ -363,31 +343,7 @@ class DetectorNode(Node):
 
 def main(args=None) -> int:
     """Entry point (``ros2 run``): spin until Ctrl-C or shutdown; 2 on a bad parameter."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        try:
-            node = DetectorNode()
-        except (InvalidParameterValueException, InvalidParameterTypeException,
-                ValueError) as e:
-            # A bad value from --params-file / -p: say which and stop (the node never ran).
-            print(f'{NODE_NAME}: invalid parameter: {e}', file=sys.stderr)
-            return 2
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:
-        # Under load a SIGINT can end the context while the executor takes a message, and
-        # rclpy then raises from inside spin (ros/joint_state_publisher#117): that is the
-        # requested shutdown, not a failure. While the context is still up, it is a bug.
-        if rclpy.ok():
-            raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
-
+    return run_node(DetectorNode, NODE_NAME, args)
 
 if __name__ == '__main__':
     raise SystemExit(main())

@@ -20,13 +20,8 @@ half-sine pulse of ``peak_force`` [N] lasting ``duration`` [s] along ``direction
 from __future__ import annotations
 
 import math
-import sys
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-import rclpy
-from rclpy.exceptions import (InvalidParameterTypeException,
-                              InvalidParameterValueException)
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
@@ -35,6 +30,7 @@ from std_srvs.srv import Trigger
 from caster_sim.nodes.ros_params import (Decl, ValidatedParameters, int_descriptor,
                                          spec_descriptor)
 from caster_sim.physics.params import ParameterError, ParamSpec
+from caster_sim.nodes.spin import run_node
 
 NODE_NAME = 'pendulum'
 FIRE_SERVICE = '/pendulum/fire'
@@ -179,31 +175,7 @@ class PendulumNode(Node):
 
 def main(args=None) -> int:
     """Entry point (``ros2 run``): spin until Ctrl-C or shutdown; 2 on a bad parameter."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        try:
-            node = PendulumNode()
-        except (InvalidParameterValueException, InvalidParameterTypeException,
-                ValueError) as e:
-            # A bad value from --params-file / -p: say which and stop (the node never ran).
-            print(f'{NODE_NAME}: invalid parameter: {e}', file=sys.stderr)
-            return 2
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:
-        # Under load a SIGINT can end the context while the executor takes a message, and
-        # rclpy then raises from inside spin (ros/joint_state_publisher#117): that is the
-        # requested shutdown, not a failure. While the context is still up, it is a bug.
-        if rclpy.ok():
-            raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
-
+    return run_node(PendulumNode, NODE_NAME, args)
 
 if __name__ == '__main__':
     raise SystemExit(main())

@@ -14,19 +14,15 @@ are rejected with a reason naming the value and the limit; the node keeps its ol
 
 from __future__ import annotations
 
-import sys
 from typing import Any, Mapping
 
-import rclpy
-from rclpy.exceptions import (InvalidParameterTypeException,
-                              InvalidParameterValueException)
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from std_msgs.msg import Float64
 
 from caster_sim.nodes.ros_params import (Decl, ValidatedParameters, finite_check,
                                          float_descriptor)
 from caster_sim.physics.params import SPEED_MAX_MPS
+from caster_sim.nodes.spin import run_node
 
 NODE_NAME = 'treadmill'
 SPEED_TOPIC = '/treadmill/speed'
@@ -107,24 +103,7 @@ class TreadmillNode(Node):
 
 def main(args=None) -> int:
     """Entry point (``ros2 run``): spin until Ctrl-C or shutdown; 2 on a bad parameter."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        try:
-            node = TreadmillNode()
-        except (InvalidParameterValueException, InvalidParameterTypeException, ValueError) as e:
-            # A bad value from --params-file / -p: say which and stop (the node never ran).
-            print(f'{NODE_NAME}: invalid parameter: {e}', file=sys.stderr)
-            return 2
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
-
+    return run_node(TreadmillNode, NODE_NAME, args)
 
 if __name__ == '__main__':
     raise SystemExit(main())

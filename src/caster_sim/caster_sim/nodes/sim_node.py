@@ -37,18 +37,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 import time
 from typing import Any, Mapping
 
 import numpy as np
-import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import (InvalidParameterTypeException,
-                              InvalidParameterValueException)
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
@@ -64,6 +59,7 @@ from caster_sim.physics.simulate import SimulationDiverged, Simulator, Trajector
 from caster_sim.nodes.ros_params import (Decl, ValidatedParameters, bool_descriptor,
                                          finite_check, float_descriptor, int_descriptor,
                                          spec_descriptor)
+from caster_sim.nodes.spin import run_node
 
 NODE_NAME = 'caster_sim'
 IMU_TOPIC = '/caster/imu'
@@ -597,25 +593,7 @@ def _stamp(t: float) -> Time:
 
 def main(args=None) -> int:
     """Entry point (``ros2 run``): spin until Ctrl-C or shutdown; 2 on a bad parameter."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        try:
-            node = CasterSimNode()
-        except (InvalidParameterValueException, InvalidParameterTypeException,
-                ParameterError) as e:
-            # A bad value from --params-file / -p: say which and stop (the node never ran).
-            print(f'{NODE_NAME}: invalid parameter: {e}', file=sys.stderr)
-            return 2
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
-
+    return run_node(CasterSimNode, NODE_NAME, args)
 
 if __name__ == '__main__':
     raise SystemExit(main())
