@@ -69,7 +69,9 @@ def assert_rejected(ros: RosHelper, node: str, name: str, value, *fragments: str
 
 @pytest.fixture
 def pendulum(ros_env):
-    with NodeProcess('caster_bench', 'pendulum_node', params={'use_sim_time': True},
+    # lead_time 0.1 s (not the default 0.5 s): the numbers below are written for it
+    with NodeProcess('caster_bench', 'pendulum_node',
+                     params={'use_sim_time': True, 'lead_time': 0.1},
                      env=ros_env) as node, RosHelper('test_pendulum') as ros:
         ros.wait_for_service(Trigger, '/pendulum/fire')
         wait_until(lambda: ros.node.count_subscribers('/clock') >= 1, 30,

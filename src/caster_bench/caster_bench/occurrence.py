@@ -56,9 +56,16 @@ class CaseResult:
     trials: list[Trial] = field(default_factory=list)
 
     def as_dict(self) -> dict:
-        d = asdict(self)
-        d["trials"] = [asdict(t) for t in self.trials]
-        return d
+        """As JSON can hold it: a frequency that could not be measured is null."""
+        return _finite(asdict(self))
+
+
+def _finite(x):
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_finite(v) for v in x]
+    return None if isinstance(x, float) and not math.isfinite(x) else x
 
 
 def check_speeds(speeds) -> list[float]:
@@ -165,7 +172,8 @@ def write_outputs(results: list[CaseResult], out_dir: Path) -> dict[str, str]:
     out_dir.mkdir(parents=True, exist_ok=True)
     files = {"json": str(out_dir / "occurrence.json"), "csv": str(out_dir / "occurrence.csv"),
              "plot": str(out_dir / "fig13_occurrence_speed.png")}
-    Path(files["json"]).write_text(json.dumps([r.as_dict() for r in results], indent=2))
+    Path(files["json"]).write_text(json.dumps([r.as_dict() for r in results], indent=2,
+                                              allow_nan=False))
     with open(files["csv"], "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["case", "eccentric_length_m", "occurrence_speed_mps",

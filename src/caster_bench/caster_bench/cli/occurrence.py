@@ -71,12 +71,7 @@ def run(args) -> int:
         results.append(r)
     files = write_outputs(results, out)
     if args.json:
-        print_json([{"case": r.case, "eccentric_length_m": r.eccentric_length_m,
-                     "occurrence_speed_mps": r.occurrence_speed_mps,
-                     "critical_speed_mps": r.critical_speed_mps, "bag": r.bag,
-                     "no_shimmy_below_mps": r.no_shimmy_below_mps,
-                     "resolution_mps": r.resolution_mps,
-                     "trials": [vars(t) for t in r.trials]} for r in results])
+        print_json([r.as_dict() for r in results])
     else:
         for k, v in files.items():
             print(f"  {k}: {v}")

@@ -80,6 +80,10 @@ class StampGaps:
         self.gaps = 0
         self.backwards = 0
         self.events: list[tuple[float, float, int]] = []   # (after_s, before_s, missing)
+        # Every spacing seen [ns] -> how often: the loss is counted again from it with the
+        # latest period, so an early period estimate (from a batch where most samples were
+        # lost) cannot bias the count.
+        self.spacings: dict[int, int] = {}
 
     def analyze(self) -> list[tuple[float, float, int]]:
         """Digest the pending stamps; returns the new gap events."""
@@ -95,25 +99,23 @@ class StampGaps:
         if not d.size:
             return []
         pos = d[d > 0]
-        if pos.size >= 3:
-            # the sample period: a low quantile of the spacings, so that it stays right
-            # even when most samples of a batch are lost (a median would not)
-            q = float(np.quantile(pos, 0.05)) if pos.size >= 20 else float(pos.min())
-            if (self.expected is None or q < 0.75 * self.expected
-                    or abs(q - self.expected) <= 0.25 * self.expected
-                    or (pos.size >= 50 and q > 1.5 * self.expected)):   # rate changed
-                self.expected = q
+        values, counts = np.unique(pos, return_counts=True)
+        for v, c in zip(values.tolist(), counts.tolist()):
+            self.spacings[v] = self.spacings.get(v, 0) + c
         self.backwards += int(np.count_nonzero(d <= 0))
-        if self.expected is None:
+        if not self.spacings:
             return []
-        big = np.nonzero(d > 1.5 * self.expected)[0]
+        # The sample period: the shortest spacing seen (two samples in a row kept once is
+        # enough), so it stays right even when most samples are lost.
+        self.expected = float(min(self.spacings))
+        sp = np.fromiter(self.spacings, dtype=np.float64)
+        cnt = np.fromiter(self.spacings.values(), dtype=np.int64)
+        lost = np.where(sp > 1.5 * self.expected, np.rint(sp / self.expected) - 1, 0)
+        self.missing = int(np.sum(lost * cnt))
+        self.gaps = int(np.sum(cnt[lost > 0]))
         new = []
-        for i in big:
+        for i in np.nonzero(d > 1.5 * self.expected)[0]:
             n = int(round(d[i] / self.expected)) - 1
-            if n <= 0:
-                continue
-            self.missing += n
-            self.gaps += 1
             ev = (st[i] * 1e-9, st[i + 1] * 1e-9, n)
             new.append(ev)
             if len(self.events) < self.MAX_EVENTS:
