@@ -56,23 +56,24 @@ P = np.array([[13.0 / 3.0 + 7.0 * _S6 / 3.0, -23.0 / 3.0 - 22.0 * _S6 / 3.0, 10.
 # ATOL + RTOL |z|: the sizes below which y_A [m], theta [rad], y_A_dot [m/s] and
 # theta_dot [rad/s] differences are immaterial (shimmy moves y_A by about 1 mm).
 NEWTON_TOL = 0.03
-ATOL = np.array([1e-9, 1e-7, 1e-6, 1e-4])
-RTOL = 1e-7
+ATOL = np.array([1e-8, 1e-6, 1e-5, 1e-3])
+RTOL = 1e-6
 NEWTON_MAXITER = 6
 EVENT_BISECTIONS = 14
-TRANSIENT_STEPS = 2.0   # first step after a switch into rolling, in units of m_C v / K
+TRANSIENT_STEPS = 5.0   # first step after a switch into rolling, in units of m_C v / K
 STEP_GROWTH = 3.0       # growth of the step after a switch into rolling, back to h_max
 MAX_GRAZES = 4
+LU_SLOTS = 6
 MAX_HALVINGS = 30
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline='always')
 def pwl(ts, vs, t):
     """Piecewise-linear interpolation of (ts, vs) at t, held constant outside."""
     n = ts.shape[0]
     if n == 0:
         return 0.0
-    if t <= ts[0]:
+    if n == 1 or t <= ts[0]:
         return vs[0]
     if t >= ts[n - 1]:
         return vs[n - 1]
@@ -88,15 +89,20 @@ def pwl(ts, vs, t):
     return vs[lo] + f * (vs[hi] - vs[lo])
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline='always')
 def pulse_force(t0, dur, peak, t):
     """Sum of half-sine pulses peak*sin(pi (t - t0)/dur) on [t0, t0 + dur] [N]."""
     f = 0.0
     for i in range(t0.shape[0]):
-        x = (t - t0[i]) / dur[i]
-        if 0.0 < x < 1.0:
-            f += peak[i] * math.sin(math.pi * x)
+        if t0[i] < t < t0[i] + dur[i]:
+            f += peak[i] * math.sin(math.pi * (t - t0[i]) / dur[i])
     return f
+
+
+@njit(cache=True, nogil=True, inline='always')
+def _mag(x):
+    """|re| + |im|: as good as the modulus for choosing a pivot, and no square root."""
+    return abs(x.real) + abs(x.imag)
 
 
 @njit(cache=True, nogil=True)
@@ -104,10 +110,11 @@ def _lu(a, piv, n):
     """In-place LU with partial pivoting; False if singular."""
     for k in range(n):
         imax = k
-        amax = abs(a[k, k])
+        amax = _mag(a[k, k])
         for i in range(k + 1, n):
-            if abs(a[i, k]) > amax:
-                amax = abs(a[i, k])
+            m = _mag(a[i, k])
+            if m > amax:
+                amax = m
                 imax = i
         if amax == 0.0:
             return False
@@ -147,7 +154,7 @@ def _lu_solve(a, piv, b, n):
 
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline='always')
 def _inputs_at(t, speed_t, speed_v, torque_t, torque_v, pulse_t0, pulse_dur, pulse_peak):
     return (pwl(speed_t, speed_v, t), pulse_force(pulse_t0, pulse_dur, pulse_peak, t),
             pwl(torque_t, torque_v, t))
@@ -245,7 +252,7 @@ def _branch(r):
     return SAT_ROLL
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline='always')
 def _leaves(mode, r):
     """True where the wheel has left branch ``mode`` (r = K beta / F_Cmax)."""
     if mode == SAT_ROLL:
@@ -268,7 +275,7 @@ def _load_branch(mode, J_branch, have_branch, J):
     return False
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline='always')
 def _poly(z, Q, x, out):
     for i in range(4):
         out[i] = z[i] + x * (Q[i, 0] + x * (Q[i, 1] + x * Q[i, 2]))
@@ -348,6 +355,13 @@ def integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torqu
     # The Jacobian of each branch, kept for the next time the wheel is on it.
     J_branch = np.empty((4, 4, 4))
     have_branch = np.zeros(4, dtype=np.bool_)
+    # Factorisations per branch and step size (valid for the branch's kept Jacobian).
+    lu_h = np.full((4, LU_SLOTS), -1.0)
+    lu_r = np.empty((4, LU_SLOTS, 4, 4))
+    lu_c = np.empty((4, LU_SLOTS, 4, 4), dtype=np.complex128)
+    lu_pr = np.empty((4, LU_SLOTS, 4), dtype=np.int64)
+    lu_pc = np.empty((4, LU_SLOTS, 4), dtype=np.int64)
+    lu_next = np.zeros(4, dtype=np.int64)
     need_jac = True
     jac_current = False
     h_lu = -1.0
@@ -396,13 +410,33 @@ def integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torqu
                 for j in range(4):
                     J_branch[mode, i, j] = J[i, j]
             have_branch[mode] = True
+            for slot in range(LU_SLOTS):
+                lu_h[mode, slot] = -1.0      # factorisations of the old Jacobian
             need_jac = False
             jac_current = True
             h_lu = -1.0
         if h != h_lu:
-            if not _factor(J, h, LUr, pivr, LUc, pivc):
-                return k
-            stats[3] += 1
+            # The steps after each switch repeat the same sizes: keep their factorisations.
+            slot = -1
+            for q in range(LU_SLOTS):
+                if lu_h[mode, q] == h:
+                    slot = q
+            if slot >= 0:
+                LUr[:, :] = lu_r[mode, slot]
+                LUc[:, :] = lu_c[mode, slot]
+                pivr[:] = lu_pr[mode, slot]
+                pivc[:] = lu_pc[mode, slot]
+            else:
+                if not _factor(J, h, LUr, pivr, LUc, pivc):
+                    return k
+                stats[3] += 1
+                slot = lu_next[mode]
+                lu_next[mode] = (slot + 1) % LU_SLOTS
+                lu_h[mode, slot] = h
+                lu_r[mode, slot] = LUr
+                lu_c[mode, slot] = LUc
+                lu_pr[mode, slot] = pivr
+                lu_pc[mode, slot] = pivc
             h_lu = h
         for s in range(3):
             vin[s], fin[s], tin[s] = _inputs_at(t + cs[s] * h, speed_t, speed_v, torque_t,

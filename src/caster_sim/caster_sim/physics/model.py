@@ -18,10 +18,11 @@ from numba import njit
 
 from .params import CasterParams
 
-# Layout of the packed parameter vector used by the compiled code.
+# Layout of the packed parameter vector used by the compiled code: the parameters, then
+# products and reciprocals the right-hand side would otherwise recompute at every call.
 (P_M, P_I, P_RA, P_E, P_W, P_KAY, P_CA, P_MUR, P_MUTH, P_LN, P_K, P_MUS, P_EPSW,
- P_EPSV) = range(14)
-N_PARAMS = 14
+ P_EPSV, P_INV_M, P_INV_EPSW, P_INV_EPSV, P_FMAX, P_K_FMAX, P_ROLL_R, P_COUL) = range(21)
+N_PARAMS = 21
 
 # Layout of the per-sample outputs returned by :func:`outputs`.
 (O_YDD, O_THDD, O_BETA, O_FC, O_FAX, O_FAY) = range(6)
@@ -32,7 +33,9 @@ def pack(params: CasterParams) -> np.ndarray:
     """The parameter vector for the compiled model (order of the P_* indices)."""
     p = params
     return np.array([p.m_C, p.I_C, p.r_a, p.eccentric_length, p.W, p.K_Ay, p.c_A, p.mu_R,
-                     p.mu_theta, p.l_N, p.K, p.mu_S, p.eps_omega, p.eps_v], dtype=np.float64)
+                     p.mu_theta, p.l_N, p.K, p.mu_S, p.eps_omega, p.eps_v,
+                     1.0 / p.m_C, 1.0 / p.eps_omega, 1.0 / p.eps_v, p.F_Cmax,
+                     p.K / p.F_Cmax, p.mu_R * p.W, p.mu_theta * p.N_W], dtype=np.float64)
 
 
 # How the cornering force is evaluated: the model itself (clipped, eq. (3)), or one of
@@ -41,10 +44,11 @@ def pack(params: CasterParams) -> np.ndarray:
 SAT_CLIP, SAT_ROLL, SAT_POS, SAT_NEG = 0, 1, 2, 3
 
 
-@njit(cache=True, nogil=True)
-def sgn_eps(x, eps):
-    """Regularised sign tanh(x/eps); exactly +-1 beyond 20 eps, where tanh rounds to 1."""
-    y = x / eps
+@njit(cache=True, nogil=True, inline='always')
+def sgn_eps(x, inv_eps):
+    """Regularised sign tanh(x/eps) (given 1/eps); exactly +-1 beyond 20 eps, where tanh
+    rounds to 1."""
+    y = x * inv_eps
     if y > 20.0:
         return 1.0
     if y < -20.0:
@@ -53,7 +57,7 @@ def sgn_eps(x, eps):
 
 
 @njit(cache=True, nogil=True)
-def outputs(z, v, F_d, T, p, out, mode=SAT_CLIP):
+def outputs(z, v, F_d, T, p, out, mode=SAT_CLIP, full=True):
     """Accelerations and forces at state ``z``.
 
     Args:
@@ -66,12 +70,12 @@ def outputs(z, v, F_d, T, p, out, mode=SAT_CLIP):
             beta [rad], F_C [N], F_ax [N], F_ay [N].
         mode: SAT_CLIP (the model, eq. (3)), or one of its branches: SAT_ROLL
             (F_C = K beta), SAT_POS (F_C = +F_Cmax), SAT_NEG (F_C = -F_Cmax).
+        full: False skips what only the outputs need (beta on a sliding branch is nan).
     """
     m = p[P_M]
     r_a = p[P_RA]
     e = p[P_E]
     r_p = e - r_a
-    W = p[P_W]
     y_A, th, yd_A, om = z[0], z[1], z[2], z[3]
     s = math.sin(th)
     c = math.cos(th)
@@ -88,48 +92,51 @@ def outputs(z, v, F_d, T, p, out, mode=SAT_CLIP):
     w = -s * xd_P + c * yd_P         # across the wheel
     eps_v = p[P_EPSV]
     q = math.sqrt(u * u + eps_v * eps_v)
-    beta = math.atan2(w, q)
-    rho = math.sqrt(w * w + q * q)
-    sin_b = w / rho
-    cos_b = q / rho
+    inv_q = 1.0 / q
+    inv_rho = 1.0 / math.sqrt(w * w + q * q)
+    sin_b = w * inv_rho
+    cos_b = q * inv_rho
 
-    # Cornering force, eq. (3): F_C = K beta, saturated at F_Cmax = mu_S W.
-    F_max = p[P_MUS] * W
-    F_C = p[P_K] * beta
+    # Cornering force, eq. (3): F_C = K beta, saturated at F_Cmax = mu_S W. On a sliding
+    # branch F_C is constant and beta itself is needed only as an output.
+    F_max = p[P_FMAX]
+    beta = math.atan2(w, q) if (full or mode == SAT_ROLL or mode == SAT_CLIP) else math.nan
     if mode == SAT_POS:
         F_C = F_max
     elif mode == SAT_NEG:
         F_C = -F_max
-    elif mode == SAT_CLIP:
-        if F_C > F_max:
-            F_C = F_max
-        elif F_C < -F_max:
-            F_C = -F_max
+    else:
+        F_C = p[P_K] * beta
+        if mode == SAT_CLIP:
+            if F_C > F_max:
+                F_C = F_max
+            elif F_C < -F_max:
+                F_C = -F_max
     # Eq. (1) applies F_C perpendicular to the contact velocity: components
     # (sin(beta+theta), -cos(beta+theta)), i.e. F_C sin(beta) along the heading and
     # -F_C cos(beta) across it; u/q keeps that true for a wheel rolling backwards.
-    F_long = F_C * sin_b * u / q
+    F_long = F_C * sin_b * u * inv_q
     F_lat = -F_C * cos_b
     F_Px = c * F_long - s * F_lat
     F_Py = s * F_long + c * F_lat
 
     # Rolling friction as in eq. (1), with sgn regularised by tanh(./eps_v).
-    R = p[P_MUR] * W
-    F_x = F_Px - sgn_eps(xd_C, eps_v) * R * c
-    F_y = F_Py - sgn_eps(yd_C, eps_v) * R * s
+    R = p[P_ROLL_R]
+    F_x = F_Px - sgn_eps(xd_C, p[P_INV_EPSV]) * R * c
+    F_y = F_Py - sgn_eps(yd_C, p[P_INV_EPSV]) * R * s
 
     # Lateral support of A, eq. (4), plus the pendulum's force at A.
     F_ay = -p[P_KAY] * y_A + F_d
 
     # Yaw, eq. (1) with F_ax eliminated through the constraint x_A = const:
     #   F_ax = m r_a (cos(theta) theta_dot^2 + sin(theta) theta_ddot) - F_x.
-    M_fric = -sgn_eps(om, p[P_EPSW]) * p[P_MUTH] * W * p[P_LN]
+    M_fric = -sgn_eps(om, p[P_INV_EPSW]) * p[P_COUL]
     M = (r_a * c * F_ay - r_a * s * (m * r_a * c * om * om - F_x)
          + r_p * F_C * cos_b - p[P_CA] * om + M_fric + T)
     thdd = M / (p[P_I] + m * r_a * r_a * s * s)
     F_ax = m * r_a * (c * om * om + s * thdd) - F_x
     # Lateral, eq. (1): m y_C_ddot = F_ay + F_y with y_C = y_A - r_a sin(theta).
-    ydd = (F_ay + F_y) / m - r_a * s * om * om + r_a * c * thdd
+    ydd = (F_ay + F_y) * p[P_INV_M] - r_a * s * om * om + r_a * c * thdd
 
     out[O_YDD] = ydd
     out[O_THDD] = thdd
@@ -139,7 +146,7 @@ def outputs(z, v, F_d, T, p, out, mode=SAT_CLIP):
     out[O_FAY] = F_ay
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline='always')
 def slip_force_ratio(z, v, p):
     """K beta / F_Cmax at state z: |.| >= 1 where the cornering force saturates, eq. (3)."""
     e = p[P_E]
@@ -150,13 +157,13 @@ def slip_force_ratio(z, v, p):
     u = c * xd_P + s * yd_P
     w = -s * xd_P + c * yd_P
     q = math.sqrt(u * u + p[P_EPSV] * p[P_EPSV])
-    return p[P_K] * math.atan2(w, q) / (p[P_MUS] * p[P_W])
+    return p[P_K_FMAX] * math.atan2(w, q)
 
 
 @njit(cache=True, nogil=True)
 def rhs(z, v, F_d, T, p, dz, work, mode=SAT_CLIP):
     """dz = f(z): the first-order form of eq. (1); ``work`` is scratch of length N_OUT."""
-    outputs(z, v, F_d, T, p, work, mode)
+    outputs(z, v, F_d, T, p, work, mode, False)
     dz[0] = z[2]
     dz[1] = z[3]
     dz[2] = work[O_YDD]
