@@ -63,7 +63,7 @@ def register(subparsers) -> None:
         p.add_argument('--without', action='append', default=[], choices=optional,
                        help='leave out an optional node')
     p.add_argument('--bench', action='store_true',
-                   help='benchmark the bench: defaults --case 1 --speed 2 --real-time-factor 3 '
+                   help='benchmark the bench: defaults --case 1 --speed 2 --real-time-factor 4 '
                    '--duration 30 --fire-at 1, recorder on; then report the real-time factor '
                    'reached and the Imu samples lost by the detector and in the bag')
     p.add_argument('--json', action='store_true', help='with --bench: print the figures as JSON')
@@ -100,7 +100,7 @@ def run(args) -> int:
         args.duration = 30.0 if args.duration is None else args.duration
         args.fire_at = args.fire_at or [1.0]
         if args.real_time_factor == 1.0:
-            args.real_time_factor = 3.0
+            args.real_time_factor = 4.0
     _check(args)
     from ..bench.definition import RECORDER, bench_nodes
     from ..bench.processes import Bench, BenchError, config_dir
@@ -128,7 +128,8 @@ def run(args) -> int:
     nodes = bench_nodes(args.case, args.real_time_factor, config_dir=config_dir(),
                         without=without, output_dir=os.path.dirname(bag or '.'),
                         bag_name=os.path.basename(bag or ''))
-    bench = Bench(nodes, log_dir=args.log_dir)
+    # With --json, stdout carries the JSON only: the nodes' output goes to stderr.
+    bench = Bench(nodes, log_dir=args.log_dir, output=sys.stderr if args.json else None)
     client = None
     code = 0
     try:
