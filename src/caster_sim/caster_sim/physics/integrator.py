@@ -56,11 +56,11 @@ P = np.array([[13.0 / 3.0 + 7.0 * _S6 / 3.0, -23.0 / 3.0 - 22.0 * _S6 / 3.0, 10.
 # ATOL + RTOL |z|: the sizes below which y_A [m], theta [rad], y_A_dot [m/s] and
 # theta_dot [rad/s] differences are immaterial (shimmy moves y_A by about 1 mm).
 NEWTON_TOL = 0.03
-ATOL = np.array([1e-8, 1e-6, 1e-5, 1e-3])
-RTOL = 1e-6
+ATOL = np.array([1e-9, 1e-7, 1e-6, 1e-4])
+RTOL = 1e-7
 NEWTON_MAXITER = 6
 EVENT_BISECTIONS = 14
-TRANSIENT_STEPS = 5.0   # first step after a switch into rolling, in units of m_C v / K
+TRANSIENT_STEPS = 2.0   # first step after a switch into rolling, in units of m_C v / K
 STEP_GROWTH = 3.0       # growth of the step after a switch into rolling, back to h_max
 MAX_GRAZES = 4
 LU_SLOTS = 6

@@ -19,7 +19,7 @@ from .model import N_OUT, O_BETA, O_FAX, O_FAY, O_FC, O_THDD, O_YDD, pack
 from .params import CasterParams, ParameterError, ParamSpec, SPEED_MAX_MPS
 
 DT_OUT_DEFAULT = 1.0e-3   # 1 kHz, the accelerometer's rate
-H_MAX_DEFAULT = 3.0e-3    # largest internal step; convergence is shown in the tests
+H_MAX_DEFAULT = 2.0e-3    # largest internal step; convergence is shown in the tests
 
 _SPEED = ParamSpec("m/s", "roller speed", 0.0, SPEED_MAX_MPS)
 _DT = ParamSpec("s", "output interval", 1.0e-5, 1.0, low_open=True)
