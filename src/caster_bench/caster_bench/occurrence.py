@@ -196,23 +196,11 @@ def _cell(x):
 
 
 def _plot_fig13(results: list[CaseResult], path: Path) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    e = [1000 * r.eccentric_length_m for r in results]
-    fig, ax = plt.subplots(figsize=(6, 4), dpi=120)
-    ax.plot(e, [r.critical_speed_mps or math.nan for r in results], "k--",
-            label="linear critical speed")
-    ax.plot(e, [r.occurrence_speed_mps or math.nan for r in results], "o-", color="tab:blue",
-            label="occurrence speed on the ROS bench")
-    ax.set_xlabel("eccentric length [mm]")
-    ax.set_ylabel("speed [m/s]")
-    ax.set_title("Occurrence speed of shimmy (cf. Fig. 13)")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    from .plots import plot_occurrence_speeds
+    plot_occurrence_speeds([r.eccentric_length_m for r in results],
+                           [r.critical_speed_mps for r in results],
+                           [("occurrence speed on the ROS bench",
+                             [r.occurrence_speed_mps for r in results], "o-b")], path)
 
 
 def _plot_from_bag(r: CaseResult, out_dir: Path) -> str | None:

@@ -36,3 +36,26 @@ def plot_lateral_acceleration(t, a, path, title: str, t_hit: float | None = None
     fig.savefig(path)
     plt.close(fig)
     return path
+
+
+def plot_occurrence_speeds(eccentric_lengths_m, critical_mps, series, path) -> Path:
+    """The paper's Fig. 13: occurrence speed against eccentric length, with the linear
+    critical speed. ``series``: (label, speeds [m/s] or None, matplotlib format) each."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    e = [1000.0 * x for x in eccentric_lengths_m]
+    fig, ax = plt.subplots(figsize=(6, 4), dpi=120)
+    ax.plot(e, [float("nan") if v is None else v for v in critical_mps], "k--",
+            label="linear critical speed")
+    for label, speeds, fmt in series:
+        ax.plot(e, [float("nan") if v is None else v for v in speeds], fmt, ms=7,
+                mfc="none" if fmt.startswith("s") else None, label=label)
+    ax.set_xlabel("eccentric length [mm]")
+    ax.set_ylabel("speed [m/s]")
+    ax.set_title("Occurrence speed of shimmy (cf. the paper's Fig. 13)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path

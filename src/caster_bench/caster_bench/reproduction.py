@@ -23,7 +23,7 @@ from caster_sim.physics.stability import critical_speed
 from .chart.chart import compute_chart
 from .chart.designs import build_grid, parse_range
 from .chart.sweep import SweepEngine
-from .plots import plot_lateral_acceleration
+from .plots import plot_lateral_acceleration, plot_occurrence_speeds
 
 SPEEDS = "0.2:10:60"        # the chart's default grid
 COMMON_SPEED = 7.0          # m/s: every case shimmies there (case 7 starts at 6.5 m/s)
@@ -122,25 +122,15 @@ def build_report(engine: SweepEngine, bench: list[dict] | None = None,
 
 
 def _plot_fig13(rep: Report, path: Path) -> str:
-    import matplotlib.pyplot as plt
-    e = [1000 * c["eccentric_length_m"] for c in rep.cases]
-    fig, ax = plt.subplots(figsize=(6, 4), dpi=120)
-    ax.plot(e, [c["critical_speed_mps"] for c in rep.cases], "k--", label="linear critical speed")
-    ax.plot(e, [c["occurrence_speed_mps"] or np.nan for c in rep.cases], "o-", color="tab:red",
-            label="occurrence speed, simulation (20 N hit)")
+    series = [("occurrence speed, simulation (20 N hit)",
+               [c["occurrence_speed_mps"] for c in rep.cases], "o-r")]
     if rep.bench:
         bench = {b["case"]: b for b in rep.bench}
-        ax.plot(e, [(bench.get(c["case"]) or {}).get("occurrence_speed_mps") or np.nan
-                    for c in rep.cases], "s", color="tab:blue", ms=7, mfc="none",
-                label="occurrence speed, ROS bench")
-    ax.set_xlabel("eccentric length [mm]")
-    ax.set_ylabel("speed [m/s]")
-    ax.set_title("Occurrence speed of shimmy (cf. the paper's Fig. 13)")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+        series.append(("occurrence speed, ROS bench",
+                       [(bench.get(c["case"]) or {}).get("occurrence_speed_mps")
+                        for c in rep.cases], "sb"))
+    plot_occurrence_speeds([c["eccentric_length_m"] for c in rep.cases],
+                           [c["critical_speed_mps"] for c in rep.cases], series, path)
     return path.name
 
 
