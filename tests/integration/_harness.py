@@ -190,7 +190,7 @@ class NodeProcess:
     def assert_clean_exit(self, rc: Optional[int] = None) -> None:
         rc = self.returncode if rc is None else rc
         assert rc == 0, f'{self.name} exited with {rc}\n{self.output}'
-        assert 'Traceback' not in self.output, f'{self.name} raised:\n{self.output}'
+        assert not tracebacks(self.output), f'{self.name} raised:\n{self.output}'
 
     # output
     @property
@@ -218,6 +218,22 @@ class NodeProcess:
 
 
 # --- the test's own node -------------------------------------------------------------------
+
+# rclpy 7.1.6 can print this when the interpreter ends while the executor builds a Task: the
+# half-built Task's Future.__del__ reads an attribute that was never set. It is printed by
+# Python's "Exception ignored" hook after the node has shut down cleanly, and says nothing
+# about the node; every other traceback does.
+_RCLPY_TASK_DEL = re.compile(
+    r"Exception ignored in: <function Future\.__del__ at 0x[0-9a-f]+>\n"
+    r"Traceback \(most recent call last\):\n"
+    r"(?:  .*\n)+?"
+    r"AttributeError: 'Task' object has no attribute '_exception'\n?")
+
+
+def tracebacks(output: str) -> bool:
+    """True if ``output`` holds a traceback other than rclpy's benign Task.__del__ one."""
+    return 'Traceback' in _RCLPY_TASK_DEL.sub('', output)
+
 
 def wait_until(predicate: Callable[[], Any], timeout: float, what: str,
                interval: float = 0.01) -> Any:

@@ -31,7 +31,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from caster_bench.bench.client import BenchClient
 from caster_bench.bench.definition import BENCH_NODES, RECORDER, bench_nodes
 from caster_bench.bench.processes import command_line, config_dir
-from tests.integration._harness import RosHelper, wait_until
+from tests.integration._harness import RosHelper, wait_until, tracebacks
 
 # The real-time factor. On this 2-core machine the bench alone kept up to 10 with no lost
 # Imu sample while the load average was ~2.5, but with more work running (load ~4-6) 8 lost
@@ -158,11 +158,11 @@ def test_case1_no_shimmy_below_and_shimmy_above_the_occurrence_speed(ros_env, tm
     assert rc == 0, out
     assert 'no shimmy' in out and 'SHIMMY' in out, out   # the verdicts, printed
     assert 'SIGINT: stopping the bench' in out, out
-    assert 'Traceback' not in out, out
+    assert not tracebacks(out), out
     assert not [p for p in nodes if alive(p)], f'nodes left running: {nodes}\n{out}'
     for name in ('pendulum', 'shimmy_detector'):
         log = (tmp_path / f'{name}.log').read_text()
-        assert 'Traceback' not in log, log
+        assert not tracebacks(log), log
 
 
 def test_run_scenario_ends_by_itself_and_prints_the_verdict(ros_env, tmp_path):

@@ -7,7 +7,7 @@ import os
 
 from caster_bench.bench.client import BenchClient, FireRefused
 from caster_bench.bench.processes import config_dir
-from tests.integration._harness import NodeProcess, wait_until
+from tests.integration._harness import NodeProcess, wait_until, tracebacks
 
 RTF = float(os.environ.get('CASTER_BENCH_TEST_RTF', '3.0'))
 READY_S = 120.0
@@ -79,4 +79,4 @@ def test_any_start_order_and_restarts_while_the_simulator_runs(ros_env):
             if p.running:
                 p.stop()
     for p in procs:
-        assert 'Traceback' not in p.output, p.output
+        assert not tracebacks(p.output), p.output

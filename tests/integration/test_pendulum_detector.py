@@ -23,7 +23,7 @@ from std_msgs.msg import Bool, Float64, Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 
 from caster_sim.shimmy import judge
-from tests.integration._harness import NodeProcess, RosHelper, wait_until
+from tests.integration._harness import NodeProcess, RosHelper, wait_until, tracebacks
 
 HIT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                      reliability=ReliabilityPolicy.RELIABLE,
@@ -158,7 +158,7 @@ def test_pendulum_refuses_to_start_on_a_bad_parameter_file(ros_env, tmp_path):
     rc = node.wait_exit(60)
     assert rc == 2, node.output
     assert 'peak_force' in node.output and '-20' in node.output, node.output
-    assert 'Traceback' not in node.output, node.output
+    assert not tracebacks(node.output), node.output
 
 
 # --- /shimmy_detector ------------------------------------------------------------------------

@@ -26,7 +26,7 @@ from std_srvs.srv import Trigger
 from caster_sim.physics.inputs import HalfSinePulse
 from caster_sim.physics.params import GRAVITY_MPS2, CasterParams, TABLE_II
 from caster_sim.physics.simulate import Simulator, Trajectory, simulate
-from tests.integration._harness import NodeProcess, RosHelper, STARTUP_TIMEOUT_S, wait_until
+from tests.integration._harness import NodeProcess, RosHelper, STARTUP_TIMEOUT_S, wait_until, tracebacks
 
 RTF = 3.0
 RATE = 1000
@@ -132,7 +132,7 @@ def test_imu_stream_rate_frame_rep145_and_no_loss(ros_env):
         status, values = diag_values(arr)
         assert status.level == b'\x00', status
         assert values['state'] == 'running' and float(values['real_time_factor']) == RTF
-    assert 'Traceback' not in sim.output
+    assert not tracebacks(sim.output), sim.output
 
 
 def test_parameters_validated_and_applied(ros_env):
@@ -186,7 +186,7 @@ def test_bad_startup_parameter_stops_the_node(ros_env):
     rc = proc.wait_exit()
     assert rc == 2, proc.output
     assert 'r_a=0.05' in proc.output and 'eccentric_length=0.02' in proc.output
-    assert 'Traceback' not in proc.output
+    assert not tracebacks(proc.output), proc.output
 
 
 def hit_message(t_start: float, duration: float, peak: float) -> Float64MultiArray:
