@@ -161,6 +161,13 @@ def _f(x, fmt="{:.2f}", none="-"):
     return none if x is None or (isinstance(x, float) and not math.isfinite(x)) else fmt.format(x)
 
 
+def _study(rep: Report, name: str, case: int, key: str, fmt: str, value_fmt: str = "{:g}",
+           none: str = "-") -> str:
+    """One sensitivity study's figure for one case, e.g. "35.21 Hz at K_Ay = 32400 N/m"."""
+    return ", ".join(f"{_f(r[key], fmt, none)} at {name} = {value_fmt.format(r[name])}"
+                     for r in rep.sensitivity.get(name, []) if r["case"] == case)
+
+
 def _monotone(values) -> str:
     v = [x for x in values if x is not None]
     inc = all(b > a for a, b in zip(v, v[1:]))
@@ -229,24 +236,17 @@ def render(rep: Report, command: str) -> str:
         f"{_f(ratio, '{:.1f}')} times for 2.5 times the length; second differences "
         f"{'all positive (convex)' if second is not None and np.all(second > 0) else 'not all positive'} "
         f"| {'yes' if second is not None and np.all(second > 0) else 'partly'} |")
-    ks = rep.sensitivity.get("K_Ay", [])
     add(f"| The simulated frequency is higher than the measured one because the estimated "
         f"K_Ay is a little too large | frequency at the critical speed, case 4: "
-        + ", ".join(f"{_f(r['critical_frequency_hz'])} Hz at K_Ay = {r['K_Ay']:.0f} N/m"
-                    for r in ks if r["case"] == 4)
+        + _study(rep, "K_Ay", 4, "critical_frequency_hz", "{:.2f} Hz", "{:.0f} N/m")
         + " | yes: a softer fork gives a lower frequency |")
-    ms = rep.sensitivity.get("mu_S", [])
     add(f"| The amplitude depends on the force saturation F_Cmax | amplitude at "
         f"{COMMON_SPEED:g} m/s, case 4: "
-        + ", ".join(f"{_f(r['amplitude_at_common_mps2'], '{:.0f}')} m/s² at mu_S = {r['mu_S']:g}"
-                    for r in ms if r["case"] == 4)
+        + _study(rep, "mu_S", 4, "amplitude_at_common_mps2", "{:.0f} m/s²")
         + "; the linear critical speed does not depend on F_Cmax | yes |")
-    mt = rep.sensitivity.get("mu_theta", [])
     add(f"| Shimmy appears or disappears with the friction about the swivel axis; the case-7 "
         f"disagreement is put down to a changed friction | occurrence speed, case 7: "
-        + ", ".join(f"{_f(r['occurrence_speed_mps'], '{:.2f} m/s', 'none up to 10 m/s')} at "
-                    f"mu_theta = {r['mu_theta']:g}"
-                    for r in mt if r["case"] == 7)
+        + _study(rep, "mu_theta", 7, "occurrence_speed_mps", "{:.2f} m/s", none="none up to 10 m/s")
         + "; see the friction section | yes, for a larger friction than Table III's |")
     add("")
     for name, title in (("K_Ay", "Role of the fork stiffness K_Ay (eq. (4), (5))"),
