@@ -23,7 +23,8 @@ import math
 import numpy as np
 from numba import njit
 
-from .model import N_OUT, P_K, P_M, SAT_CLIP, SAT_NEG, SAT_POS, SAT_ROLL, outputs, rhs, slip_force_ratio
+from .model import (N_OUT, P_K, P_M, SAT_CLIP, SAT_NEG, SAT_POS, SAT_ROLL, leaves_branch, outputs,
+                    rhs, slip_force_ratio)
 
 _S6 = math.sqrt(6.0)
 C1 = (4.0 - _S6) / 10.0
@@ -60,10 +61,9 @@ ATOL = np.array([1e-9, 1e-7, 1e-6, 1e-4])
 RTOL = 1e-7
 NEWTON_MAXITER = 6
 EVENT_BISECTIONS = 14
-TRANSIENT_STEPS = 2.0   # first step after a switch into rolling, in units of m_C v / K
+TRANSIENT_STEPS = 2.0
 STEP_GROWTH = 3.0       # growth of the step after a switch into rolling, back to h_max
 MAX_GRAZES = 4
-LU_SLOTS = 6
 MAX_HALVINGS = 30
 
 
@@ -100,58 +100,42 @@ def pulse_force(t0, dur, peak, t):
 
 
 @njit(cache=True, nogil=True, inline='always')
-def _mag(x):
-    """|re| + |im|: as good as the modulus for choosing a pivot, and no square root."""
-    return abs(x.real) + abs(x.imag)
+def _factor(J, g, M):
+    """Factor g I - J for the Newton solves, g = mu / h (real or complex); False if singular.
 
-
-@njit(cache=True, nogil=True)
-def _lu(a, piv, n):
-    """In-place LU with partial pivoting; False if singular."""
-    for k in range(n):
-        imax = k
-        amax = _mag(a[k, k])
-        for i in range(k + 1, n):
-            m = _mag(a[i, k])
-            if m > amax:
-                amax = m
-                imax = i
-        if amax == 0.0:
-            return False
-        piv[k] = imax
-        if imax != k:
-            for j in range(n):
-                tmp = a[k, j]
-                a[k, j] = a[imax, j]
-                a[imax, j] = tmp
-        inv = 1.0 / a[k, k]
-        for i in range(k + 1, n):
-            a[i, k] *= inv
-            f = a[i, k]
-            if f != 0.0:
-                for j in range(k + 1, n):
-                    a[i, j] -= f * a[k, j]
+    The first two rows of the right-hand side are dz[0:2] = z[2:4], so the first two rows
+    of J are [0 I]: the velocity unknowns follow from the positions (x[2:4] = g x[0:2] -
+    b[0:2]) and only the 2 x 2 Schur complement (g^2 - g J_v - J_p, with J_p and J_v the
+    position and velocity blocks of the accelerations) is left. ``M`` gets its inverse.
+    """
+    m00 = g * g - g * J[2, 2] - J[2, 0]
+    m01 = -J[2, 1] - g * J[2, 3]
+    m10 = -J[3, 0] - g * J[3, 2]
+    m11 = g * g - g * J[3, 3] - J[3, 1]
+    det = m00 * m11 - m01 * m10
+    if not (abs(det) > 0.0 and math.isfinite(abs(det))):
+        return False
+    inv = 1.0 / det
+    M[0, 0] = m11 * inv
+    M[0, 1] = -m01 * inv
+    M[1, 0] = -m10 * inv
+    M[1, 1] = m00 * inv
     return True
 
 
-@njit(cache=True, nogil=True)
-def _lu_solve(a, piv, b, n):
-    for k in range(n):
-        if piv[k] != k:
-            tmp = b[k]
-            b[k] = b[piv[k]]
-            b[piv[k]] = tmp
-    for i in range(n):
-        s = b[i]
-        for j in range(i):
-            s -= a[i, j] * b[j]
-        b[i] = s
-    for i in range(n - 1, -1, -1):
-        s = b[i]
-        for j in range(i + 1, n):
-            s -= a[i, j] * b[j]
-        b[i] = s / a[i, i]
-
+@njit(cache=True, nogil=True, inline='always')
+def _solve(J, g, M, b):
+    """Overwrite b with the solution x of (g I - J) x = b (M from :func:`_factor`)."""
+    b0 = b[0]
+    b1 = b[1]
+    r2 = b[2] + (g - J[2, 2]) * b0 - J[2, 3] * b1
+    r3 = b[3] - J[3, 2] * b0 + (g - J[3, 3]) * b1
+    x0 = M[0, 0] * r2 + M[0, 1] * r3
+    x1 = M[1, 0] * r2 + M[1, 1] * r3
+    b[0] = x0
+    b[1] = x1
+    b[2] = g * x0 - b0
+    b[3] = g * x1 - b1
 
 
 @njit(cache=True, nogil=True, inline='always')
@@ -174,22 +158,9 @@ def _jacobian(z, v, F_d, T_ext, p, J, f0, zp, fp, work, mode):
             J[i, j] = (fp[i] - f0[i]) / dj
 
 
-@njit(cache=True, nogil=True)
-def _factor(J, h, LUr, pivr, LUc, pivc):
-    mr = MU_REAL / h
-    mc = MU_COMPLEX / h
-    for i in range(4):
-        for j in range(4):
-            LUr[i, j] = -J[i, j]
-            LUc[i, j] = -J[i, j]
-        LUr[i, i] += mr
-        LUc[i, i] += mc
-    return _lu(LUr, pivr, 4) and _lu(LUc, pivc, 4)
-
-
-@njit(cache=True, nogil=True)
-def _collocation(z, h, sc, vin, fin, tin, p, Z, W, LUr, pivr, LUc, pivc, F, Y, f, work,
-                 br, bc, mode, faccon):
+@njit(cache=True, nogil=True, inline='always')
+def _collocation(z, h, sc, vin, fin, tin, p, Z, W, J, Mr, Mc, F, Y, f, work, br, bc, mode,
+                 faccon):
     """Solve the collocation system for the stage increments Z (3 x 4, in: guess).
 
     Returns (converged, iterations, rate) as scipy's solve_collocation_system; like
@@ -217,8 +188,8 @@ def _collocation(z, h, sc, vin, fin, tin, p, Z, W, LUr, pivr, LUc, pivc, F, Y, f
             bc[i] = (complex(TI[1, 0] * F[0, i] + TI[1, 1] * F[1, i] + TI[1, 2] * F[2, i],
                              TI[2, 0] * F[0, i] + TI[2, 1] * F[1, i] + TI[2, 2] * F[2, i])
                      - mc * complex(W[1, i], W[2, i]))
-        _lu_solve(LUr, pivr, br, 4)
-        _lu_solve(LUc, pivc, bc, 4)
+        _solve(J, mr, Mr, br)
+        _solve(J, mc, Mc, bc)
         acc = 0.0
         for i in range(4):
             acc += (br[i] / sc[i]) ** 2 + (bc[i].real / sc[i]) ** 2 + (bc[i].imag / sc[i]) ** 2
@@ -252,18 +223,6 @@ def _branch(r):
     return SAT_ROLL
 
 
-@njit(cache=True, nogil=True, inline='always')
-def _leaves(mode, r):
-    """True where the wheel has left branch ``mode`` (r = K beta / F_Cmax)."""
-    if mode == SAT_ROLL:
-        return abs(r) >= 1.0
-    if mode == SAT_POS:
-        return r < 1.0
-    if mode == SAT_NEG:
-        return r > -1.0
-    return False
-
-
 @njit(cache=True, nogil=True)
 def _load_branch(mode, J_branch, have_branch, J):
     """Load the kept Jacobian of branch ``mode`` into J; True if there is none yet."""
@@ -281,7 +240,7 @@ def _poly(z, Q, x, out):
         out[i] = z[i] + x * (Q[i, 0] + x * (Q[i, 1] + x * Q[i, 2]))
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline='always')
 def _find_switch(z, Q, t, h, mode, p, speed_t, speed_v, Y):
     """Fraction x in (0, 1] of the step where the wheel leaves its branch, or 2.0.
 
@@ -291,12 +250,12 @@ def _find_switch(z, Q, t, h, mode, p, speed_t, speed_v, Y):
     lo = 0.0
     for x in (C1, C2, 1.0):
         _poly(z, Q, x, Y)
-        if _leaves(mode, slip_force_ratio(Y, pwl(speed_t, speed_v, t + x * h), p)):
+        if leaves_branch(Y, pwl(speed_t, speed_v, t + x * h), p, mode):
             hi = x
             for _ in range(EVENT_BISECTIONS):
                 mid = 0.5 * (lo + hi)
                 _poly(z, Q, mid, Y)
-                if _leaves(mode, slip_force_ratio(Y, pwl(speed_t, speed_v, t + mid * h), p)):
+                if leaves_branch(Y, pwl(speed_t, speed_v, t + mid * h), p, mode):
                     hi = mid
                 else:
                     lo = mid
@@ -328,10 +287,8 @@ def integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torqu
     t = t0
     t_final = t0 + n_out * dt_out
     J = np.empty((4, 4))
-    LUr = np.empty((4, 4))
-    LUc = np.empty((4, 4), dtype=np.complex128)
-    pivr = np.empty(4, dtype=np.int64)
-    pivc = np.empty(4, dtype=np.int64)
+    Mr = np.empty((2, 2))
+    Mc = np.empty((2, 2), dtype=np.complex128)
     Z = np.zeros((3, 4))
     W = np.empty((3, 4))
     F = np.empty((3, 4))
@@ -355,13 +312,6 @@ def integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torqu
     # The Jacobian of each branch, kept for the next time the wheel is on it.
     J_branch = np.empty((4, 4, 4))
     have_branch = np.zeros(4, dtype=np.bool_)
-    # Factorisations per branch and step size (valid for the branch's kept Jacobian).
-    lu_h = np.full((4, LU_SLOTS), -1.0)
-    lu_r = np.empty((4, LU_SLOTS, 4, 4))
-    lu_c = np.empty((4, LU_SLOTS, 4, 4), dtype=np.complex128)
-    lu_pr = np.empty((4, LU_SLOTS, 4), dtype=np.int64)
-    lu_pc = np.empty((4, LU_SLOTS, 4), dtype=np.int64)
-    lu_next = np.zeros(4, dtype=np.int64)
     need_jac = True
     jac_current = False
     h_lu = -1.0
@@ -410,41 +360,21 @@ def integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torqu
                 for j in range(4):
                     J_branch[mode, i, j] = J[i, j]
             have_branch[mode] = True
-            for slot in range(LU_SLOTS):
-                lu_h[mode, slot] = -1.0      # factorisations of the old Jacobian
             need_jac = False
             jac_current = True
             h_lu = -1.0
         if h != h_lu:
-            # The steps after each switch repeat the same sizes: keep their factorisations.
-            slot = -1
-            for q in range(LU_SLOTS):
-                if lu_h[mode, q] == h:
-                    slot = q
-            if slot >= 0:
-                LUr[:, :] = lu_r[mode, slot]
-                LUc[:, :] = lu_c[mode, slot]
-                pivr[:] = lu_pr[mode, slot]
-                pivc[:] = lu_pc[mode, slot]
-            else:
-                if not _factor(J, h, LUr, pivr, LUc, pivc):
-                    return k
-                stats[3] += 1
-                slot = lu_next[mode]
-                lu_next[mode] = (slot + 1) % LU_SLOTS
-                lu_h[mode, slot] = h
-                lu_r[mode, slot] = LUr
-                lu_c[mode, slot] = LUc
-                lu_pr[mode, slot] = pivr
-                lu_pc[mode, slot] = pivc
+            if not (_factor(J, MU_REAL / h, Mr) and _factor(J, MU_COMPLEX / h, Mc)):
+                return k
+            stats[3] += 1
             h_lu = h
         for s in range(3):
             vin[s], fin[s], tin[s] = _inputs_at(t + cs[s] * h, speed_t, speed_v, torque_t,
                                                 torque_v, pulse_t0, pulse_dur, pulse_peak)
         for i in range(4):
             sc[i] = ATOL[i] + RTOL * abs(z[i])
-        ok, n_iter, rate = _collocation(z, h, sc, vin, fin, tin, p, Z, W, LUr, pivr, LUc,
-                                        pivc, F, Y, f, work, br, bc, mode, faccon)
+        ok, n_iter, rate = _collocation(z, h, sc, vin, fin, tin, p, Z, W, J, Mr, Mc, F, Y, f,
+                                        work, br, bc, mode, faccon)
         stats[1] += n_iter
         if rate >= 0.0:
             faccon = rate / (1.0 - rate) if rate < 1.0 else 1.0

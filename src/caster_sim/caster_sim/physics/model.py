@@ -21,8 +21,9 @@ from .params import CasterParams
 # Layout of the packed parameter vector used by the compiled code: the parameters, then
 # products and reciprocals the right-hand side would otherwise recompute at every call.
 (P_M, P_I, P_RA, P_E, P_W, P_KAY, P_CA, P_MUR, P_MUTH, P_LN, P_K, P_MUS, P_EPSW,
- P_EPSV, P_INV_M, P_INV_EPSW, P_INV_EPSV, P_FMAX, P_K_FMAX, P_ROLL_R, P_COUL) = range(21)
-N_PARAMS = 21
+ P_EPSV, P_INV_M, P_INV_EPSW, P_INV_EPSV, P_FMAX, P_K_FMAX, P_ROLL_R, P_COUL,
+ P_TAN_BMAX) = range(22)
+N_PARAMS = 22
 
 # Layout of the per-sample outputs returned by :func:`outputs`.
 (O_YDD, O_THDD, O_BETA, O_FC, O_FAX, O_FAY) = range(6)
@@ -35,7 +36,10 @@ def pack(params: CasterParams) -> np.ndarray:
     return np.array([p.m_C, p.I_C, p.r_a, p.eccentric_length, p.W, p.K_Ay, p.c_A, p.mu_R,
                      p.mu_theta, p.l_N, p.K, p.mu_S, p.eps_omega, p.eps_v,
                      1.0 / p.m_C, 1.0 / p.eps_omega, 1.0 / p.eps_v, p.F_Cmax,
-                     p.K / p.F_Cmax, p.mu_R * p.W, p.mu_theta * p.N_W], dtype=np.float64)
+                     p.K / p.F_Cmax, p.mu_R * p.W, p.mu_theta * p.N_W,
+                     # tan of the slip angle where F_C saturates (beyond pi/2: never)
+                     math.tan(min(p.F_Cmax / p.K, 0.5 * math.pi * (1.0 - 1e-12)))],
+                    dtype=np.float64)
 
 
 # How the cornering force is evaluated: the model itself (clipped, eq. (3)), or one of
@@ -56,7 +60,7 @@ def sgn_eps(x, inv_eps):
     return math.tanh(y)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline='always')
 def outputs(z, v, F_d, T, p, out, mode=SAT_CLIP, full=True):
     """Accelerations and forces at state ``z``.
 
@@ -160,7 +164,32 @@ def slip_force_ratio(z, v, p):
     return p[P_K_FMAX] * math.atan2(w, q)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline='always')
+def leaves_branch(z, v, p, mode):
+    """True where the wheel at state z is off saturation branch ``mode`` of eq. (3).
+
+    The same test as |K beta| >= F_Cmax on :func:`slip_force_ratio`, written as
+    |w| >= tan(F_Cmax / K) q (beta = atan2(w, q) with q > 0 is monotonic in w / q): the
+    integrator asks it many times per step, and this form needs no atan2 or square root.
+    """
+    e = p[P_E]
+    s = math.sin(z[1])
+    c = math.cos(z[1])
+    xd_P = v + e * s * z[3]
+    yd_P = z[2] - e * c * z[3]
+    u = c * xd_P + s * yd_P
+    w = -s * xd_P + c * yd_P
+    tq2 = p[P_TAN_BMAX] * p[P_TAN_BMAX] * (u * u + p[P_EPSV] * p[P_EPSV])
+    if mode == SAT_ROLL:
+        return w * w >= tq2
+    if mode == SAT_POS:
+        return w <= 0.0 or w * w < tq2
+    if mode == SAT_NEG:
+        return w >= 0.0 or w * w < tq2
+    return False
+
+
+@njit(cache=True, nogil=True, inline='always')
 def rhs(z, v, F_d, T, p, dz, work, mode=SAT_CLIP):
     """dz = f(z): the first-order form of eq. (1); ``work`` is scratch of length N_OUT."""
     outputs(z, v, F_d, T, p, work, mode, False)
