@@ -11,17 +11,22 @@ them, so the step grid, and the result, do not depend on the output rate.
 
 The collocation system is solved as scipy's ``Radau`` does (Hairer & Wanner, Solving ODEs
 II, IV.8): simplified Newton in the eigenbasis of the Butcher matrix, one real and one
-complex 4x4 factorisation, the Jacobian kept across steps while Newton converges fast and
+complex linear system per iteration (each reduced to 2 x 2 by the second-order structure
+of the equations), the Jacobian kept across steps while Newton converges fast and
 refreshed when it does not (the saturation of F_C switches the stiffness on and off); a
 step that still fails is halved.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
+from pathlib import Path
 
 import numpy as np
 from numba import njit
+from numba.core.caching import Cache
+from numba.core.registry import CPUDispatcher as Dispatcher
 
 from .model import (N_OUT, P_K, P_M, SAT_CLIP, SAT_NEG, SAT_POS, SAT_ROLL, leaves_branch, outputs,
                     rhs, slip_force_ratio)
@@ -282,39 +287,46 @@ def integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torqu
     and the integration goes on with the other branch. Each step is then smooth: Newton
     converges with one Jacobian and the order of the method is kept.
     """
-    z = z0.copy()
-    z_old = z0.copy()
+    return _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torque_v,
+                      pulse_t0, pulse_dur, pulse_peak, breaks, out_t, out_z, out_o, stats,
+                      _workspace())
+
+
+@njit(cache=True, nogil=True)
+def _workspace():
+    """Scratch arrays of :func:`_integrate` (in the order it unpacks them)."""
+    return (np.empty(4), np.empty(4),                      # z, z_old
+            np.empty((4, 4)), np.empty((4, 4, 4)),         # J, J_branch
+            np.zeros(4, dtype=np.bool_),                   # have_branch
+            np.empty((2, 2)), np.empty((2, 2), dtype=np.complex128),  # Mr, Mc
+            np.zeros((3, 4)), np.empty((3, 4)), np.empty((3, 4)),     # Z, W, F
+            np.zeros((4, 3)), np.zeros((4, 3)),            # Q, Q_prev
+            np.empty((7, 4)), np.empty(4, dtype=np.complex128),       # 4-vectors, bc
+            np.empty(N_OUT), np.empty((3, 3)))             # work, stage inputs
+
+
+# Compiled without numba's reference counting (``_nrt=False``): the caller allocates every
+# array, and the atomic increments and decrements of the arrays handed to the inlined
+# helpers took about 60 % of the run time (perf: NRT_incref and NRT_decref).
+@njit(cache=True, nogil=True, _nrt=False)
+def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torque_v,
+               pulse_t0, pulse_dur, pulse_peak, breaks, out_t, out_z, out_o, stats, ws):
+    # J_branch: the Jacobian of each branch, kept for the next time the wheel is on it.
+    (z, z_old, J, J_branch, have_branch, Mr, Mc, Z, W, F, Q, Q_prev, vec, bc, work,
+     inp) = ws
+    Y, f, zp, fp, zi, sc, br = vec[0], vec[1], vec[2], vec[3], vec[4], vec[5], vec[6]
+    vin, fin, tin = inp[0], inp[1], inp[2]
+    for i in range(4):
+        z[i] = z0[i]
+        z_old[i] = z0[i]
     t = t0
     t_final = t0 + n_out * dt_out
-    J = np.empty((4, 4))
-    Mr = np.empty((2, 2))
-    Mc = np.empty((2, 2), dtype=np.complex128)
-    Z = np.zeros((3, 4))
-    W = np.empty((3, 4))
-    F = np.empty((3, 4))
-    Q = np.zeros((4, 3))
-    Q_prev = np.zeros((4, 3))
-    Y = np.empty(4)
-    f = np.empty(4)
-    zp = np.empty(4)
-    fp = np.empty(4)
-    zi = np.empty(4)
-    sc = np.empty(4)
-    br = np.empty(4)
-    bc = np.empty(4, dtype=np.complex128)
-    work = np.empty(N_OUT)
-    vin = np.empty(3)
-    fin = np.empty(3)
-    tin = np.empty(3)
     cs = (C1, C2, 1.0)
 
     mode = _branch(slip_force_ratio(z, pwl(speed_t, speed_v, t0), p))
-    # The Jacobian of each branch, kept for the next time the wheel is on it.
-    J_branch = np.empty((4, 4, 4))
-    have_branch = np.zeros(4, dtype=np.bool_)
     need_jac = True
     jac_current = False
-    h_lu = -1.0
+    h_factored = -1.0
     have_poly = False
     t_old = t0
     h_old = 1.0
@@ -362,12 +374,12 @@ def integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torqu
             have_branch[mode] = True
             need_jac = False
             jac_current = True
-            h_lu = -1.0
-        if h != h_lu:
+            h_factored = -1.0
+        if h != h_factored:
             if not (_factor(J, MU_REAL / h, Mr) and _factor(J, MU_COMPLEX / h, Mc)):
                 return k
             stats[3] += 1
-            h_lu = h
+            h_factored = h
         for s in range(3):
             vin[s], fin[s], tin[s] = _inputs_at(t + cs[s] * h, speed_t, speed_v, torque_t,
                                                 torque_v, pulse_t0, pulse_dur, pulse_peak)
@@ -459,7 +471,7 @@ def integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torqu
                 h_cur = min(h_max, max(TRANSIENT_STEPS * p[P_M] * vin[2] / p[P_K],
                                        1e-3 * h_max))
             need_jac = _load_branch(mode, J_branch, have_branch, J)
-            h_lu = -1.0
+            h_factored = -1.0
             cut = False
             grazes = 0
         elif mode == SAT_CLIP:
@@ -467,3 +479,29 @@ def integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torqu
             need_jac = True
             grazes = 0
     return k
+
+
+def _drop_cache_of_changed_model() -> None:
+    """Forget the compiled integrator when model.py changed since it was cached.
+
+    numba checks a cached function against its own source file only, but the integrator
+    has the model's equations compiled into it: without this, an edited model.py would
+    keep running the old equations from the cache.
+    """
+    here = Path(__file__).resolve().parent
+    digest = hashlib.sha256(b"".join((here / name).read_bytes()
+                                     for name in ("model.py", "integrator.py"))).hexdigest()
+    caches = [d._cache for d in globals().values()
+              if isinstance(d, Dispatcher) and isinstance(d._cache, Cache)]
+    try:
+        stamp = Path(caches[0].cache_path) / "integrator.sources.sha256"
+        if stamp.is_file() and stamp.read_text() == digest:
+            return
+        for cache in caches:
+            cache.flush()
+        stamp.write_text(digest)
+    except OSError:
+        pass  # no writable cache directory: numba then compiles every time anyway
+
+
+_drop_cache_of_changed_model()
