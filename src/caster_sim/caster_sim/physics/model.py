@@ -61,6 +61,18 @@ def sgn_eps(x, inv_eps):
 
 
 @njit(cache=True, nogil=True, inline='always')
+def contact_velocity(s, c, z, v, e):
+    """Velocity of the contact point P over the road in wheel axes, eq. (2) [m/s].
+
+    Returns (u, w): along the wheel heading and across it, for sin/cos of theta ``s``,
+    ``c`` and the eccentric length ``e``.
+    """
+    xd_P = v + e * s * z[3]          # eq. (2): x_P_dot = x_C_dot + r_p sin(theta) theta_dot
+    yd_P = z[2] - e * c * z[3]       # eq. (2): y_P_dot = y_C_dot - r_p cos(theta) theta_dot
+    return c * xd_P + s * yd_P, -s * xd_P + c * yd_P
+
+
+@njit(cache=True, nogil=True, inline='always')
 def outputs(z, v, F_d, T, p, out, mode=SAT_CLIP, full=True):
     """Accelerations and forces at state ``z``.
 
@@ -87,13 +99,10 @@ def outputs(z, v, F_d, T, p, out, mode=SAT_CLIP, full=True):
     # Velocities relative to the road surface (the road moves at -v along x).
     xd_C = v + r_a * s * om
     yd_C = yd_A - r_a * c * om
-    xd_P = v + e * s * om            # eq. (2): x_P_dot = x_C_dot + r_p sin(theta) theta_dot
-    yd_P = yd_A - e * c * om         # eq. (2): y_P_dot = y_C_dot - r_p cos(theta) theta_dot
 
     # Slip angle, eq. (2): tan(beta + theta) = y_P_dot / x_P_dot, written in wheel axes.
     # The rolling speed is regularised by eps_v so beta stays defined at standstill.
-    u = c * xd_P + s * yd_P          # along the wheel heading
-    w = -s * xd_P + c * yd_P         # across the wheel
+    u, w = contact_velocity(s, c, z, v, e)
     eps_v = p[P_EPSV]
     q = math.sqrt(u * u + eps_v * eps_v)
     inv_q = 1.0 / q
@@ -153,13 +162,7 @@ def outputs(z, v, F_d, T, p, out, mode=SAT_CLIP, full=True):
 @njit(cache=True, nogil=True, inline='always')
 def slip_force_ratio(z, v, p):
     """K beta / F_Cmax at state z: |.| >= 1 where the cornering force saturates, eq. (3)."""
-    e = p[P_E]
-    s = math.sin(z[1])
-    c = math.cos(z[1])
-    xd_P = v + e * s * z[3]
-    yd_P = z[2] - e * c * z[3]
-    u = c * xd_P + s * yd_P
-    w = -s * xd_P + c * yd_P
+    u, w = contact_velocity(math.sin(z[1]), math.cos(z[1]), z, v, p[P_E])
     q = math.sqrt(u * u + p[P_EPSV] * p[P_EPSV])
     return p[P_K_FMAX] * math.atan2(w, q)
 
@@ -172,13 +175,7 @@ def leaves_branch(z, v, p, mode):
     |w| >= tan(F_Cmax / K) q (beta = atan2(w, q) with q > 0 is monotonic in w / q): the
     integrator asks it many times per step, and this form needs no atan2 or square root.
     """
-    e = p[P_E]
-    s = math.sin(z[1])
-    c = math.cos(z[1])
-    xd_P = v + e * s * z[3]
-    yd_P = z[2] - e * c * z[3]
-    u = c * xd_P + s * yd_P
-    w = -s * xd_P + c * yd_P
+    u, w = contact_velocity(math.sin(z[1]), math.cos(z[1]), z, v, p[P_E])
     tq2 = p[P_TAN_BMAX] * p[P_TAN_BMAX] * (u * u + p[P_EPSV] * p[P_EPSV])
     if mode == SAT_ROLL:
         return w * w >= tq2
