@@ -66,7 +66,7 @@ ATOL = np.array([1e-9, 1e-7, 1e-6, 1e-4])
 RTOL = 1e-7
 NEWTON_MAXITER = 6
 EVENT_BISECTIONS = 14
-TRANSIENT_STEPS = 2.0
+TRANSIENT_STEPS = 2.0   # first step after a switch into rolling, in units of m_C v / K
 STEP_GROWTH = 3.0       # growth of the step after a switch into rolling, back to h_max
 MAX_GRAZES = 4
 MAX_HALVINGS = 30
@@ -492,7 +492,8 @@ def _drop_cache_of_changed_model() -> None:
     digest = hashlib.sha256(b"".join((here / name).read_bytes()
                                      for name in ("model.py", "integrator.py"))).hexdigest()
     caches = [d._cache for d in globals().values()
-              if isinstance(d, Dispatcher) and isinstance(d._cache, Cache)]
+              if isinstance(d, Dispatcher) and d.py_func.__module__ == __name__
+              and isinstance(d._cache, Cache)]
     try:
         stamp = Path(caches[0].cache_path) / "integrator.sources.sha256"
         if stamp.is_file() and stamp.read_text() == digest:
