@@ -73,13 +73,19 @@ def test_process_is_the_ament_index_executable(ros_env):
                    'node /caster_sim in the graph')
 
 
+def _record_outputs(ros, clock_depth):
+    """Record the simulator's four output topics; returns once the first Imu arrived."""
+    imu = ros.record('/caster/imu', Imu)
+    clock = ros.record('/clock', Clock, qos=clock_depth, raw=False)
+    state = ros.record('/caster/state', JointState, qos=100)
+    diag = ros.record('/diagnostics', DiagnosticArray, qos=10, raw=False)
+    imu.wait_for_count(1, STARTUP_TIMEOUT_S)
+    return imu, clock, state, diag
+
+
 def test_imu_stream_rate_frame_rep145_and_no_loss(ros_env):
     with start_sim(ros_env) as sim, RosHelper('test_imu') as ros:
-        imu = ros.record('/caster/imu', Imu)
-        clock = ros.record('/clock', Clock, qos=10, raw=False)
-        state = ros.record('/caster/state', JointState, qos=100)
-        diag = ros.record('/diagnostics', DiagnosticArray, qos=10, raw=False)
-        imu.wait_for_count(1, STARTUP_TIMEOUT_S)
+        imu, clock, state, diag = _record_outputs(ros, clock_depth=10)
         imu.wait_for_count(3 * RATE + 200, timeout=20.0)     # > 3 simulated seconds
         items = imu.items()
         msgs = [m for _, m in items]
@@ -203,11 +209,7 @@ def test_hit_response_starts_exactly_at_t_start_and_matches_offline_physics(ros_
     one-shot simulate() with the same pulse."""
     speed, peak, duration = 1.0, 20.0, 0.010
     with start_sim(ros_env) as sim, RosHelper('test_hit') as ros:
-        imu = ros.record('/caster/imu', Imu)
-        clock = ros.record('/clock', Clock, qos=100, raw=False)
-        state = ros.record('/caster/state', JointState, qos=100)
-        diag = ros.record('/diagnostics', DiagnosticArray, qos=10, raw=False)
-        imu.wait_for_count(1, STARTUP_TIMEOUT_S)
+        imu, clock, state, diag = _record_outputs(ros, clock_depth=100)
         ros.publish('/treadmill/speed', Float64(data=-1.0))       # rejected, logged
         ros.publish('/treadmill/speed', Float64(data=speed))
         s = state.wait_for(lambda m: m.velocity[3] == speed, timeout=10.0,

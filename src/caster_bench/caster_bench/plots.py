@@ -10,11 +10,19 @@ matplotlib.use("Agg")  # files only; no display on a bench machine
 import matplotlib.pyplot as plt  # noqa: E402
 
 
+def save_figure(fig, path, dpi=None) -> Path:
+    """Lay out ``fig``, write it to ``path`` (creating the folder) and close it."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
+
+
 def plot_lateral_acceleration(t, a, path, title: str, t_hit: float | None = None,
                               threshold: float | None = None, note: str = "") -> Path:
     """Lateral acceleration at the swivel axis [m/s^2] against time [s], as a PNG."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     fig, ax = plt.subplots(figsize=(8, 3.2), dpi=120)
     ax.plot(t, a, lw=0.6, color="tab:blue")
     if t_hit is not None:
@@ -32,17 +40,12 @@ def plot_lateral_acceleration(t, a, path, title: str, t_hit: float | None = None
     if t_hit is not None:
         ax.legend(loc="upper right", fontsize=7)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def plot_occurrence_speeds(eccentric_lengths_m, critical_mps, series, path) -> Path:
     """The paper's Fig. 13: occurrence speed against eccentric length, with the linear
     critical speed. ``series``: (label, speeds [m/s] or None, matplotlib format) each."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     e = [1000.0 * x for x in eccentric_lengths_m]
     fig, ax = plt.subplots(figsize=(6, 4), dpi=120)
     ax.plot(e, [float("nan") if v is None else v for v in critical_mps], "k--",
@@ -55,7 +58,4 @@ def plot_occurrence_speeds(eccentric_lengths_m, critical_mps, series, path) -> P
     ax.set_title("Occurrence speed of shimmy (cf. the paper's Fig. 13)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)

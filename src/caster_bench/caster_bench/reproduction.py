@@ -23,7 +23,7 @@ from caster_sim.physics.stability import critical_speed
 from .chart.chart import compute_chart
 from .chart.designs import build_grid, parse_range
 from .chart.sweep import SweepEngine
-from .plots import plot_lateral_acceleration, plot_occurrence_speeds
+from .plots import plot_lateral_acceleration, plot_occurrence_speeds, plt, save_figure
 
 SPEEDS = "0.2:10:60"        # the chart's default grid
 COMMON_SPEED = 7.0          # m/s: every case shimmies there (case 7 starts at 6.5 m/s)
@@ -135,7 +135,6 @@ def _plot_fig13(rep: Report, path: Path) -> str:
 
 
 def _plot_trends(rep: Report, path: Path) -> str:
-    import matplotlib.pyplot as plt
     e = [1000 * c["eccentric_length_m"] for c in rep.cases]
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.4), dpi=120)
     for key, label, style in (("common", f"at {COMMON_SPEED:g} m/s", "o-"),
@@ -151,10 +150,7 @@ def _plot_trends(rep: Report, path: Path) -> str:
         ax.set_xlabel("eccentric length [mm]")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path.name
+    return save_figure(fig, path).name
 
 
 def _f(x, fmt="{:.2f}", none="-"):

@@ -22,9 +22,8 @@ def _verdict_text(h: HitAnalysis) -> str:
 
 def plot_hits(rec: Recording, hits: list[HitAnalysis], out_dir: str) -> list[str]:
     """Write ``hit_NN.png`` per hit and ``spectrum.png``; returns the paths."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    # matplotlib (slow to import) only when plotting; ..plots selects the Agg backend
+    from ..plots import plt, save_figure
 
     os.makedirs(out_dir, exist_ok=True)
     paths = []
@@ -54,11 +53,8 @@ def plot_hits(rec: Recording, hits: list[HitAnalysis], out_dir: str) -> list[str
         zoom.set_xlabel("time after the hit [s] (first 0.5 s)")
         zoom.set_ylabel("[m/s²]")
         zoom.grid(True, lw=0.3)
-        fig.tight_layout()
-        path = os.path.join(out_dir, f"hit_{h.index:02d}.png")
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        paths.append(path)
+        paths.append(str(save_figure(fig, os.path.join(out_dir, f"hit_{h.index:02d}.png"),
+                                     dpi=110)))
 
     fig, ax = plt.subplots(figsize=(8, 3.6))
     for h in hits:
@@ -80,9 +76,5 @@ def plot_hits(rec: Recording, hits: list[HitAnalysis], out_dir: str) -> list[str
     ax.grid(True, which="both", lw=0.3)
     if hits:
         ax.legend(fontsize=7)
-    fig.tight_layout()
-    path = os.path.join(out_dir, "spectrum.png")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    paths.append(path)
+    paths.append(str(save_figure(fig, os.path.join(out_dir, "spectrum.png"), dpi=110)))
     return paths

@@ -230,14 +230,12 @@ def write_outputs(result: ChartResult, out_dir, plot: bool = True) -> dict[str, 
 def plot_chart(result: ChartResult, path) -> Path:
     """Eccentric length [mm] x speed [m/s]: shimmy cells shaded, the linear critical
     speed, the occurrence speed and the bistable band; one panel per --param combination."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     import numpy as np
     from matplotlib.patches import Patch
 
     from caster_sim.physics.params import CasterParams
 
+    from ..plots import plt, save_figure  # selects the Agg backend
     from .designs import E_MAX, E_MIN, mass_properties
 
     path = Path(path)
@@ -318,8 +316,4 @@ def plot_chart(result: ChartResult, path) -> Path:
     for ax in list(axes.flat)[n:]:
         ax.set_visible(False)
     fig.suptitle("Design chart: shimmy of the caster (Ioi et al. model)", fontsize=10)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
