@@ -76,7 +76,22 @@ def pendulum(ros_env):
         ros.wait_for_service(Trigger, '/pendulum/fire')
         wait_until(lambda: ros.node.count_subscribers('/clock') >= 1, 30,
                    'the pendulum to subscribe /clock')
+        _first_exchange(ros)
         yield node, ros
+
+
+def _first_exchange(ros: RosHelper, attempts: int = 3) -> None:
+    """One answered call before the test's own: right after discovery the server's reply
+    writer may not have matched our reply reader yet, and DDS then drops the answer (a
+    known race of ROS 2 services, seen once in CI under load). Before any /clock the
+    pendulum refuses to fire, so asking again changes nothing."""
+    for _ in range(attempts):
+        try:
+            ros.call(Trigger, '/pendulum/fire', timeout=5.0)
+            return
+        except AssertionError:
+            continue
+    raise AssertionError(f'/pendulum/fire never answered in {attempts} calls')
 
 
 def set_sim_time(ros: RosHelper, t: float) -> None:

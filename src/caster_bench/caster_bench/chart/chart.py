@@ -231,6 +231,7 @@ def plot_chart(result: ChartResult, path) -> Path:
     """Eccentric length [mm] x speed [m/s]: shimmy cells shaded, the linear critical
     speed, the occurrence speed and the bistable band; one panel per --param combination."""
     import numpy as np
+    from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
 
     from caster_sim.physics.params import CasterParams
@@ -264,7 +265,7 @@ def plot_chart(result: ChartResult, path) -> Path:
             e_edges = np.array([e[0] - 2.5, e[0] + 2.5])
         shim = np.array([[1.0 if r.get("shimmy") is True else 0.0 for r in result.points[d]]
                          for d in idx])
-        ax.pcolormesh(e_edges, v_edges, shim.T, cmap=matplotlib.colors.ListedColormap(
+        ax.pcolormesh(e_edges, v_edges, shim.T, cmap=ListedColormap(
             ["#ffffff", "#f4a582"]), vmin=0, vmax=1, shading="flat")
         rws = [result.designs[d] for d in idx]
         # Linear critical speed: a smooth curve through Table II (interpolated) when the
