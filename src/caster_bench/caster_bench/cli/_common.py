@@ -1,58 +1,224 @@
-"""Argument helpers shared by the sub-commands."""
+"""Argument types and checks shared by the sub-commands.
+
+Every command-line value is checked here, by an argparse ``type=`` function, so a bad
+value stops the command while its arguments are parsed: before any node, simulation or
+file is started. :class:`Parser` prints it as one line naming the value and the limit and
+exits with code 2. Physical limits are the physics core's own (SPECS, PULSE_SPECS,
+SPEED_SPEC); none is written here.
+"""
 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
+import os
+import re
 import sys
+from pathlib import Path
 
-from caster_sim.physics.params import SPECS, TABLE_II, CasterParams, ParameterError
+from caster_sim.physics.params import SPECS, TABLE_II, CasterParams, ParameterError, ParamSpec
+
+# argparse takes only '-1' and '-.5' for negative numbers; '-1e3', '-inf' and '-nan' would
+# read as unknown options ("expected one argument") instead of being checked as values.
+_NEGATIVE_NUMBER = re.compile(r'^-(\d+\.?\d*|\.\d+)(e[-+]?\d+)?$|^-(inf|infinity|nan)$',
+                              re.IGNORECASE)
 
 
-def add_case(parser: argparse.ArgumentParser, required: bool = False, allow_all: bool = False):
-    help_ = "Table II case 1 to 7" + (" or 'all'" if allow_all else "")
-    parser.add_argument("--case", required=required, default=None, help=help_,
-                        type=(lambda s: s) if allow_all else case_arg)
+class Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: ``PROG: error: MESSAGE`` on stderr, exit code 2."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NEGATIVE_NUMBER
+
+    def error(self, message: str):
+        self.exit(2, f'{self.prog}: error: {one_line(message)}\n')
 
 
-def case_arg(text: str) -> int:
+def one_line(message) -> str:
+    """``message`` as one line (an error is one line on stderr)."""
+    return ' '.join(str(message).split())
+
+
+def argument_type(check):
+    """An argparse type from ``check(text)``: its ParameterError becomes the error line."""
+    @functools.wraps(check)
+    def parse(text: str):
+        try:
+            return check(text)
+        except ParameterError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+    return parse
+
+
+def to_float(name: str, text: str, limit: str) -> float:
+    """``text`` as a float, or a ParameterError naming it and the allowed ``limit``."""
+    try:
+        return float(text)
+    except ValueError:
+        raise ParameterError(f'{name}={text!r} is not a number; allowed {limit}') from None
+
+
+def number(name: str, spec: ParamSpec, whole: bool = False):
+    """An argparse type: a number inside ``spec``'s range (``whole``: an integer)."""
+    def check(text: str):
+        if not whole:
+            return spec.check(name, to_float(name, text, f'range {spec.range_text()}'))
+        try:
+            n = int(text)
+        except ValueError:
+            raise ParameterError(f'{name}={text!r} is not a whole number; allowed range '
+                                 f'{spec.range_text()}') from None
+        return int(spec.check(name, n))
+    return argument_type(check)
+
+
+def case_arg(text) -> int:
+    """A Table II case number, 1 to 7."""
     try:
         n = int(text)
     except ValueError:
         n = None
     if n not in TABLE_II:
-        raise argparse.ArgumentTypeError(f"case={text!r} is not a Table II case; allowed 1 to 7")
+        raise ParameterError(f'case={text!r} is not a Table II case; allowed '
+                             f'{min(TABLE_II)} to {max(TABLE_II)}')
     return n
+
+
+def _case_or_all(text: str):
+    return 'all' if text == 'all' else case_arg(text)
+
+
+def case_list(text: str) -> list[int]:
+    """'1,4,7' -> [1, 4, 7]: at least one Table II case."""
+    cases = [case_arg(c.strip()) for c in text.split(',') if c.strip()]
+    if not cases:
+        raise ParameterError(f'cases={text!r} names no case; give cases 1 to 7 as 1,2,...')
+    return cases
+
+
+def add_case(parser: argparse.ArgumentParser, required: bool = False, allow_all: bool = False,
+             default=None):
+    help_ = 'Table II case 1 to 7' + (" or 'all'" if allow_all else '') + (
+        '' if default is None else f' (default {default})')
+    parser.add_argument('--case', required=required, default=default, help=help_,
+                        type=argument_type(_case_or_all if allow_all else case_arg))
 
 
 def cases_arg(value) -> list[int]:
     """None or 'all' -> every case; otherwise the one case."""
-    if value is None or value == "all":
+    if value is None or value == 'all':
         return sorted(TABLE_II)
-    return [case_arg(str(value))]
+    return [case_arg(value)]
+
+
+def override(item: str) -> tuple[str, float]:
+    """'NAME=VALUE' -> (NAME, VALUE): a physical parameter of SPECS inside its range."""
+    name, sep, value = item.partition('=')
+    if not sep:
+        raise ParameterError(f'--set {item!r} must be NAME=VALUE')
+    if name not in SPECS:
+        raise ParameterError(f'unknown parameter {name!r} in --set {item!r}; '
+                             f'known: {", ".join(SPECS)}')
+    spec = SPECS[name]
+    return name, spec.check(name, to_float(name, value, f'range {spec.range_text()}'))
 
 
 def add_set(parser: argparse.ArgumentParser) -> None:
-    names = ", ".join(SPECS)
-    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                        help=f"override a physical parameter (SI units); names: {names}")
+    names = ', '.join(SPECS)
+    parser.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                        type=argument_type(override),
+                        help=f'override a physical parameter (SI units); names: {names}')
 
 
-def parse_set(items: list[str]) -> dict[str, float]:
-    out = {}
-    for item in items:
-        name, sep, value = item.partition("=")
-        if not sep:
-            raise ParameterError(f"--set {item!r} must be NAME=VALUE")
-        if name not in SPECS:
-            raise ParameterError(f"unknown parameter {name!r}; known: {', '.join(SPECS)}")
-        out[name] = SPECS[name].check(name, value)
-    return out
+def parse_set(items) -> dict[str, float]:
+    """The --set values (pairs from :func:`add_set`, or 'NAME=VALUE' texts) by name."""
+    return dict(override(i) if isinstance(i, str) else i for i in items)
 
 
 def params_for(case: int, overrides: dict[str, float]) -> CasterParams:
     return CasterParams.from_case(case, **overrides)
+
+
+def _existing_ancestor(path: Path) -> Path:
+    path = path.absolute()
+    while not path.exists() and path != path.parent:
+        path = path.parent
+    return path
+
+
+def _writable_place(text: str, path: Path) -> None:
+    """Refuse ``path`` if no file or folder can be made there (a file above it, read-only)."""
+    base = _existing_ancestor(path)
+    if not base.is_dir():
+        raise ParameterError(f'{text!r} lies below the file {str(base)!r}, not a folder')
+    if not os.access(base, os.W_OK | os.X_OK):
+        raise ParameterError(f'{text!r}: the folder {str(base)!r} is not writable')
+
+
+def _path(text: str) -> Path:
+    if not text or '\0' in text:
+        raise ParameterError(f'{text!r} is not a path')
+    return Path(text)
+
+
+@argument_type
+def output_dir(text: str) -> Path:
+    """An argparse type: a folder that exists and is writable, or can be made."""
+    path = _path(text)
+    if path.exists() and not path.is_dir():
+        raise ParameterError(f'{text!r} is a file, not a folder; it is never overwritten')
+    _writable_place(text, path)
+    return path
+
+
+def output_file(own_mark: str | None = None):
+    """An argparse type: a new file, never one that exists already.
+
+    With ``own_mark``, an existing file whose start holds that text (the command's own
+    earlier output, e.g. a generated report) may be replaced; any other file is refused.
+    """
+    def check(text: str) -> Path:
+        path = _path(text)
+        if path.is_dir():
+            raise ParameterError(f'{text!r} is a folder, not a file')
+        if path.exists() and not (own_mark and _starts_with(path, own_mark)):
+            raise ParameterError(f'{text!r} exists already and is never overwritten; '
+                                 'give a new name or remove it')
+        _writable_place(text, path.parent)
+        return path
+    return argument_type(check)
+
+
+def _starts_with(path: Path, mark: str) -> bool:
+    try:
+        with open(path, 'rb') as f:
+            return mark.encode() in f.read(4096)
+    except OSError:
+        return False
+
+
+@argument_type
+def input_file(text: str) -> Path:
+    """An argparse type: a readable regular file."""
+    path = _path(text)
+    if not path.exists():
+        raise ParameterError(f'{text!r}: no such file')
+    if not path.is_file():
+        raise ParameterError(f'{text!r} is not a file')
+    if not os.access(path, os.R_OK):
+        raise ParameterError(f'{text!r} is not readable')
+    return path
+
+
+def refuse_existing(option: str, paths) -> None:
+    """A ParameterError if one of ``paths`` (what a command would write) exists already."""
+    for path in paths:
+        if os.path.lexists(path):
+            raise ParameterError(f'{option}: {str(path)!r} exists already and is never '
+                                 'overwritten; give another folder or remove it')
 
 
 def finite_or_none(x):
@@ -61,4 +227,4 @@ def finite_or_none(x):
 
 def print_json(obj) -> None:
     json.dump(obj, sys.stdout, indent=2, allow_nan=False)
-    sys.stdout.write("\n")
+    sys.stdout.write('\n')

@@ -18,7 +18,7 @@ import sys
 from caster_sim import shimmy
 from caster_sim.physics.params import TABLE_II, ParameterError, ParamSpec
 
-from ._common import finite_or_none, print_json
+from ._common import argument_type, finite_or_none, number, output_dir, print_json
 
 DEFAULT_SPEEDS = "0.2:10:60"
 _DURATION = ParamSpec("s", "simulated time per run", 0.0, 3600.0, low_open=True)
@@ -27,38 +27,45 @@ _WORKERS = ParamSpec("", "worker processes", 1, 1024)
 
 
 def register(sub) -> None:
-    from caster_bench.chart.designs import PARAM_NAMES
+    from caster_bench.chart.designs import _RES, PARAM_NAMES
     p = sub.add_parser("chart", help="design chart: where the caster shimmies (e x speed)",
                        description=__doc__.split("\n\n")[1].replace("\n", " "))
     p.add_argument("--param", action="append", default=[], metavar="NAME=v1,v2,...",
+                   type=argument_type(_param),
                    help="a chart axis: values of a physical parameter (SI units) or of the "
                         f"pendulum's peak force 'peak' [N]; names: {', '.join(PARAM_NAMES)}. "
                         "One value = an override for every design. Repeat for more axes.")
     p.add_argument("--eccentric-lengths", default=None, metavar="E1,E2,...|START:STOP:N",
+                   type=argument_type(_eccentric_lengths),
                    help="eccentric lengths r_a + r_p [m], 0.020 to 0.050 (default: the seven "
                         "Table II cases); between cases r_a and I_C are interpolated linearly "
                         "in Table II")
     p.add_argument("--speeds", default=DEFAULT_SPEEDS, metavar="V1,V2,...|START:STOP:N",
+                   type=argument_type(_speeds),
                    help="roller speeds [m/s], increasing, 0.05 to 15; START:STOP:N = N speeds "
                         f"spaced geometrically (default {DEFAULT_SPEEDS})")
-    p.add_argument("--resolution", type=float, default=0.01,
-                   help="occurrence and persistence speeds are refined to this [m/s] (0.01)")
-    p.add_argument("--duration", type=float, default=12.0, help="simulated time per run [s] (12)")
-    p.add_argument("--threshold", type=float, default=shimmy.THRESHOLD_MPS2,
+    p.add_argument("--resolution", type=number("resolution", _RES), default=0.01,
+                   help="occurrence and persistence speeds are refined to this [m/s], "
+                        f"{_RES.range_text()} (0.01)")
+    p.add_argument("--duration", type=number("duration", _DURATION), default=12.0,
+                   help="simulated time per run [s] (12)")
+    p.add_argument("--threshold", type=number("threshold", _THRESHOLD),
+                   default=shimmy.THRESHOLD_MPS2,
                    help="amplitude below which the vibration is over [m/s^2] (1.0)")
     p.add_argument("--no-bistability", action="store_true",
                    help="skip the down-sweep that finds the bistable band")
-    p.add_argument("--out", default="out/chart", metavar="DIR",
-                   help="where the plot and the data go (out/chart)")
+    p.add_argument("--out", default="out/chart", metavar="DIR", type=output_dir,
+                   help="where the plot and the data go (out/chart; the chart files of an "
+                        "earlier run there are replaced)")
     p.add_argument("--no-plot", action="store_true", help="write the data only")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="run on this Dask cluster (e.g. tcp://host:8786) instead of local "
                         "processes")
-    p.add_argument("--workers", type=int, default=None,
+    p.add_argument("--workers", type=number("workers", _WORKERS, whole=True), default=None,
                    help=f"local worker processes (default: one per core, {os.cpu_count()}; "
                         "with --scheduler the cluster's workers are used)")
     p.add_argument("--no-cache", action="store_true", help="compute every point again")
-    p.add_argument("--cache-dir", default=None,
+    p.add_argument("--cache-dir", default=None, type=output_dir,
                    help="cache directory (default $XDG_CACHE_HOME/caster-bench/chart)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--bench", action="store_true",
@@ -68,11 +75,25 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+def _param(item: str):
+    from caster_bench.chart.designs import parse_param
+    return parse_param(item)
+
+
+def _eccentric_lengths(text: str) -> list[float]:
+    from caster_bench.chart.designs import parse_range
+    return parse_range(text, "--eccentric-lengths", geometric=False)
+
+
+def _speeds(text: str) -> list[float]:
+    from caster_bench.chart.designs import check_speeds, parse_range
+    return check_speeds(parse_range(text, "--speeds", geometric=True))
+
+
 def _grid(args):
-    from caster_bench.chart.designs import build_grid, parse_param, parse_range
+    from caster_bench.chart.designs import build_grid
     axes, base = [], {}
-    for item in args.param:
-        name, values = parse_param(item)
+    for name, values in args.param:
         if len(values) == 1:
             if name in base or any(n == name for n, _ in axes):
                 raise ParameterError(f"--param {name} given more than once")
@@ -84,9 +105,8 @@ def _grid(args):
     if args.eccentric_lengths is None:
         es = [TABLE_II[c][0] for c in sorted(TABLE_II)]
     else:
-        es = parse_range(args.eccentric_lengths, "--eccentric-lengths", geometric=False)
-    speeds = parse_range(args.speeds, "--speeds", geometric=True)
-    return build_grid(es, speeds, axes, base=base)
+        es = args.eccentric_lengths
+    return build_grid(es, args.speeds, axes, base=base)
 
 
 def _executor(args):
@@ -97,21 +117,17 @@ def _executor(args):
         except (OSError, TimeoutError, ValueError) as exc:
             raise ParameterError(f"--scheduler {args.scheduler!r}: cannot reach the Dask "
                                  f"scheduler there ({exc})") from None
-    workers = None if args.workers is None else int(_WORKERS.check("workers", args.workers))
-    if workers == 1:
+    if args.workers == 1:
         return SerialExecutor()
-    return ProcessExecutor(workers)
+    return ProcessExecutor(args.workers)
 
 
 def run(args) -> int:
     from caster_bench.chart.cache import ResultCache, default_cache_dir
     from caster_bench.chart.chart import compute_chart, write_outputs
-    from caster_bench.chart.designs import check_resolution
     from caster_bench.chart.sweep import Progress, SweepEngine, SweepInterrupted
 
-    duration = _DURATION.check("duration", args.duration)
-    threshold = _THRESHOLD.check("threshold", args.threshold)
-    resolution = check_resolution(args.resolution)
+    duration, threshold, resolution = args.duration, args.threshold, args.resolution
     grid = _grid(args)
     use_cache = not (args.no_cache or args.bench)
     cache = ResultCache(args.cache_dir or default_cache_dir()) if use_cache else None

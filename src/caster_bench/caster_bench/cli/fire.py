@@ -13,6 +13,8 @@ import argparse
 
 from caster_sim.physics.params import ParamSpec
 
+from ._common import number
+
 EXIT_REFUSED = 1
 EXIT_NO_PENDULUM = 3
 _TIMEOUT = ParamSpec('s', 'timeout', 0.0, 3600.0, low_open=True)
@@ -23,18 +25,16 @@ def register(subparsers) -> None:
         'fire', help='fire the pendulum of the running bench (/pendulum/fire)',
         description=__doc__.split('\n\n', 1)[1],
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument('--timeout', type=float, default=10.0, metavar='S',
+    p.add_argument('--timeout', type=number('timeout', _TIMEOUT), default=10.0, metavar='S',
                    help='wall seconds to wait for /pendulum/fire (default 10)')
     p.add_argument('--wait-verdict', action='store_true',
                    help="then wait for /shimmy_detector's verdict on this hit and print it")
-    p.add_argument('--verdict-timeout', type=float, default=120.0, metavar='S',
+    p.add_argument('--verdict-timeout', type=number('verdict_timeout', _TIMEOUT), default=120.0, metavar='S',
                    help='wall seconds to wait for the verdict (default 120)')
     p.set_defaults(func=fire)
 
 
 def fire(args) -> int:
-    _TIMEOUT.check('timeout', args.timeout)
-    _TIMEOUT.check('verdict_timeout', args.verdict_timeout)
     from ..bench.client import BenchClient, BenchError, BenchTimeout, T_HIT_PATTERN
     with BenchClient(use_sim_time=False) as client:
         try:

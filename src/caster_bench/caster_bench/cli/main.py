@@ -2,8 +2,10 @@
 
 Every module of this package that defines ``register(subparsers)`` adds one sub-command;
 ``register`` creates the sub-parser and sets ``func`` (called with the parsed arguments,
-returns the exit code). Bad input exits with status 2 and a message naming the value
-and its allowed range.
+returns the exit code). Bad input exits with status 2 and one line naming the value and
+its allowed range: values are checked while the arguments are parsed (the types of
+``_common``); a ParameterError a command raises later (a limit between two values) ends the
+same way. Any other exception is a bug and keeps its traceback.
 """
 
 from __future__ import annotations
@@ -16,29 +18,33 @@ import sys
 from caster_sim.physics.params import ParameterError
 
 from .. import cli as _cli_pkg
+from ._common import Parser, one_line
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser of every sub-command, or of ``command`` alone when there is one by that name
+    (a command then starts without importing the others: numba, scipy, rclpy)."""
+    parser = Parser(
         prog="caster-bench",
         description="Virtual test bench for the shimmy of wheeled casters (Ioi et al.).")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for info in sorted(pkgutil.iter_modules(_cli_pkg.__path__), key=lambda m: m.name):
-        if info.name.startswith("_") or info.name == "main":
-            continue
-        module = importlib.import_module(f"{_cli_pkg.__name__}.{info.name}")
+    names = sorted(m.name for m in pkgutil.iter_modules(_cli_pkg.__path__)
+                   if not m.name.startswith("_") and m.name != "main")
+    for name in [command] if command in names else names:
+        module = importlib.import_module(f"{_cli_pkg.__name__}.{name}")
         if hasattr(module, "register"):
             module.register(sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(next((a for a in argv if not a.startswith("-")), None))
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except ParameterError as exc:
-        parser.exit(2, f"caster-bench {args.command}: error: {exc}\n")
+    except (ParameterError, argparse.ArgumentTypeError) as exc:
+        parser.exit(2, f"caster-bench {args.command}: error: {one_line(exc)}\n")
     except KeyboardInterrupt:
         return 130
 

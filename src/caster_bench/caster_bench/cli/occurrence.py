@@ -3,28 +3,32 @@
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
-from caster_sim.physics.params import ParameterError
+from caster_sim.physics.params import SPEED_SPEC
 
-from ._common import cases_arg, print_json
+from ._common import add_case, argument_type, cases_arg, number, output_dir, print_json, to_float
 
 
 def register(sub) -> None:
-    from caster_bench.occurrence import DEFAULT_SPEEDS, RESOLUTION_MPS
+    from caster_bench.occurrence import _RES, DEFAULT_SPEEDS, RESOLUTION_MPS
+    from .run import real_time_factor
     p = sub.add_parser("occurrence", help="occurrence speed of shimmy, measured on the ROS bench",
                        description="Start the bench (nodes on DDS), step the treadmill through "
                        "speeds, hit the caster at each once the roller has settled, and refine "
                        "the lowest speed with shimmy by bisection. One bag per case.")
-    p.add_argument("--case", default="1", help="Table II case 1 to 7, or 'all' (default 1)")
-    p.add_argument("--speeds", default=None, metavar="V1,V2,...",
+    add_case(p, allow_all=True, default=1)
+    p.add_argument("--speeds", default=DEFAULT_SPEEDS, type=argument_type(_speeds),
+                   metavar="V1,V2,...",
                    help="increasing roller speeds to step through [m/s] (default 0.25 to 8 "
                         f"in steps of 0.25: {len(DEFAULT_SPEEDS)} speeds)")
-    p.add_argument("--resolution", type=float, default=RESOLUTION_MPS,
-                   help=f"resolution of the refined occurrence speed [m/s] ({RESOLUTION_MPS})")
-    p.add_argument("--real-time-factor", type=float, default=3.0,
+    p.add_argument("--resolution", type=number("resolution", _RES), default=RESOLUTION_MPS,
+                   help=f"resolution of the refined occurrence speed [m/s], "
+                        f"{_RES.range_text()} ({RESOLUTION_MPS})")
+    p.add_argument("--real-time-factor", type=real_time_factor, default=3.0,
                    help="pace of the simulation (default 3: ten simulated seconds in 3.3 s)")
-    p.add_argument("--out", default="out/occurrence", help="directory of bags, data and plots")
+    p.add_argument("--out", default="out/occurrence", type=output_dir,
+                   help="directory of bags, data and plots (occurrence.json, .csv and the "
+                        "plots of an earlier run there are replaced; bags get new names)")
     p.add_argument("--no-record", action="store_true", help="do not record bags")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object per case (case, eccentric_length_m, "
@@ -32,29 +36,17 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _speeds(text):
-    from caster_bench.occurrence import DEFAULT_SPEEDS, check_speeds
-    if text is None:
-        return DEFAULT_SPEEDS
-    try:
-        values = [float(x) for x in text.split(",") if x.strip()]
-    except ValueError:
-        raise ParameterError(f"--speeds {text!r} is not a comma-separated list of numbers")
-    return check_speeds(values)
+def _speeds(text: str) -> list[float]:
+    from caster_bench.occurrence import check_speeds
+    limit = f"range {SPEED_SPEC.range_text()}"
+    return check_speeds([to_float("speed", x, limit) for x in text.split(",") if x.strip()])
 
 
 def run(args) -> int:
-    from caster_bench.bench.definition import check_scenario
-    from caster_bench.occurrence import _RES, run_case, write_outputs
+    from caster_bench.occurrence import run_case, write_outputs
 
-    cases = cases_arg(None if args.case == "all" else args.case)
-    speeds = _speeds(args.speeds)
-    resolution = _RES.check("resolution", args.resolution)
-    try:
-        check_scenario(cases[0], args.real_time_factor)
-    except ValueError as exc:
-        raise ParameterError(str(exc)) from None
-    out = Path(args.out)
+    cases = cases_arg(args.case)
+    speeds, resolution, out = args.speeds, args.resolution, args.out
     log = (lambda s: print(s, file=sys.stderr, flush=True)) if args.json else print
     results = []
     for case in cases:

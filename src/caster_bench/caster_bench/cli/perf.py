@@ -20,36 +20,38 @@ import numpy as np
 import scipy
 
 from caster_sim import shimmy
-from caster_sim.physics.params import SPEED_MAX_MPS, CasterParams
+from caster_sim.physics.params import SPEED_MAX_MPS, CasterParams, ParamSpec
 from caster_sim.physics.scipy_solver import solve_with_scipy
 from caster_sim.physics.simulate import H_MAX_DEFAULT, simulate
 from caster_sim.physics.stability import critical_speed
 
 from ..chart.bench import machine
-from ._common import print_json
+from ._common import argument_type, case_list, number, print_json
 
 DURATION_S = 12.0
 REFERENCE = {"method": "Radau", "rtol": 1e-10, "max_step": 1e-3}
 BASELINE = {"method": "Radau", "rtol": 1e-6}
+# 0.1 x the lowest critical speed (case 1, 0.69 m/s) stays above the model's 0.05 m/s; the
+# speed is capped at its 15 m/s.
+_SPEED_FACTOR = ParamSpec("1", "multiple of the critical speed", 0.1, 20.0)
+_REPEATS = ParamSpec("1", "timed repeats", 1, 1000)
 
 
 def register(sub) -> None:
     p = sub.add_parser("perf", help="benchmark the physics core against scipy solve_ivp",
                        description=__doc__.split("\n\n")[0])
-    p.add_argument("--cases", default="1,2,3,4,5,6,7", help="cases timed for rtf")
-    p.add_argument("--baseline-cases", default="1,4,7",
+    p.add_argument("--cases", default="1,2,3,4,5,6,7", type=argument_type(case_list),
+                   help="cases timed for rtf")
+    p.add_argument("--baseline-cases", default="1,4,7", type=argument_type(case_list),
                    help="cases also run with solve_ivp (slow: about 10 s each for the "
                         "baseline and 20 s to 3 min for the tight reference)")
-    p.add_argument("--speed-factor", type=float, default=1.5,
-                   help="speed as a multiple of each case's critical speed (1.5)")
-    p.add_argument("--repeats", type=int, default=5, help="timed repeats per case (5)")
+    p.add_argument("--speed-factor", type=number("speed_factor", _SPEED_FACTOR), default=1.5,
+                   help="speed as a multiple of each case's critical speed (1.5); the speed "
+                        "is capped at the model's 15 m/s")
+    p.add_argument("--repeats", type=number("repeats", _REPEATS, whole=True), default=5,
+                   help="timed repeats per case (5)")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.set_defaults(func=run)
-
-
-def _cases(text: str) -> list[int]:
-    from ._common import case_arg
-    return [case_arg(c.strip()) for c in text.split(",") if c.strip()]
 
 
 def _metrics(traj) -> tuple[float, float]:
@@ -69,14 +71,13 @@ def _timed(fn, repeats: int):
 
 
 def run(args) -> int:
-    cases = _cases(args.cases)
-    base_cases = _cases(args.baseline_cases)
+    cases, base_cases = args.cases, args.baseline_cases
     rows = {}
     simulate(CasterParams.from_case(1), 1.0, 0.1)  # compile (or load the cache) untimed
     for case in sorted(set(cases) | set(base_cases)):
         params = CasterParams.from_case(case)
         v = min(args.speed_factor * critical_speed(params).speed, SPEED_MAX_MPS)
-        wall, traj = _timed(lambda: simulate(params, v, DURATION_S), max(1, args.repeats))
+        wall, traj = _timed(lambda: simulate(params, v, DURATION_S), args.repeats)
         amp, freq = _metrics(traj)
         rows[case] = {"case": case, "speed_mps": v, "wall_s": wall, "rtf": DURATION_S / wall,
                       "amplitude_mps2": amp, "frequency_hz": freq}

@@ -24,10 +24,27 @@ import time
 
 from caster_sim.physics.params import ParameterError, ParamSpec, SPEED_MAX_MPS
 
-_CASE_HELP = 'Table II case preset, 1 to 7 (default 1)'
+from ._common import add_case, argument_type, number, output_dir, refuse_existing
+
 _DURATION = ParamSpec('s', 'scenario duration (simulated)', 0.0, 1.0e6, low_open=True)
 _FIRE_AT = ParamSpec('s', 'simulated time of a fire', 0.0, 1.0e6)
 _SPEED = ParamSpec('m/s', 'roller speed set point', 0.0, SPEED_MAX_MPS)
+_READY_TIMEOUT = ParamSpec('s', 'ready timeout', 0.0, 3600.0, low_open=True)
+
+
+@argument_type
+def real_time_factor(text: str) -> float:
+    """An argparse type: the pace of the bench's simulation, inside the bench's own limit."""
+    from ..bench.definition import check_scenario
+    try:
+        x = float(text)
+    except ValueError:
+        x = text                 # not a number: check_scenario names it with the limit
+    try:
+        check_scenario(1, x)     # case 1 always passes: only the factor is checked here
+    except ValueError as exc:
+        raise ParameterError(str(exc)) from None
+    return x
 
 
 def register(subparsers) -> None:
@@ -37,27 +54,30 @@ def register(subparsers) -> None:
         'run', help='start the bench (simulator, treadmill, pendulum, detector) and run a '
         'scenario', description=__doc__.split('\n\n', 1)[1],
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument('--case', type=int, default=1, help=_CASE_HELP)
-    p.add_argument('--speed', type=float, default=None, metavar='V',
-                   help='roller speed set point [m/s], 0 to 15 (default: the treadmill '
-                   'default, 0)')
-    p.add_argument('--real-time-factor', type=float, default=1.0, metavar='F',
+    add_case(p, default=1)
+    p.add_argument('--speed', type=number('speed', _SPEED), default=None, metavar='V',
+                   help=f'roller speed set point [m/s], {_SPEED.range_text()} (default: the '
+                   'treadmill default, 0)')
+    p.add_argument('--real-time-factor', type=real_time_factor, default=1.0, metavar='F',
                    help='simulated seconds per wall second (default 1.0)')
-    p.add_argument('--duration', type=float, default=None, metavar='S',
-                   help='stop S simulated seconds after the bench is ready (default: run '
-                   'until Ctrl-C)')
-    p.add_argument('--fire-at', type=float, nargs='+', default=[], metavar='T',
+    p.add_argument('--duration', type=number('duration', _DURATION), default=None,
+                   metavar='S', help='stop S simulated seconds after the bench is ready '
+                   '(default: run until Ctrl-C)')
+    p.add_argument('--fire-at', type=number('fire_at', _FIRE_AT), nargs='+', default=[],
+                   metavar='T',
                    help='fire the pendulum T simulated seconds after the bench is ready '
                    '(the speed is set then; the roller ramps at the treadmill\'s '
                    'acceleration, 2 m/s^2 by default); a fire refused while the pendulum '
                    're-arms is reported')
-    p.add_argument('--bag-dir', default='bags', metavar='DIR',
+    p.add_argument('--bag-dir', default='bags', metavar='DIR', type=output_dir,
                    help='directory of the recording (default bags/; created if missing)')
     p.add_argument('--no-record', action='store_true',
                    help='do not record (same as --without mcap_recorder)')
-    p.add_argument('--log-dir', default=None, metavar='DIR',
-                   help="write each node's output to DIR/<node>.log (default: this terminal)")
-    p.add_argument('--ready-timeout', type=float, default=60.0, metavar='S',
+    p.add_argument('--log-dir', default=None, metavar='DIR', type=output_dir,
+                   help="write each node's output to DIR/<node>.log (default: this terminal); "
+                   'refused if one of these logs exists already')
+    p.add_argument('--ready-timeout', type=number('ready_timeout', _READY_TIMEOUT),
+                   default=60.0, metavar='S',
                    help='wall seconds to wait for the nodes to come up (default 60)')
     if optional:
         p.add_argument('--without', action='append', default=[], choices=optional,
@@ -68,22 +88,6 @@ def register(subparsers) -> None:
                    'reached and the Imu samples lost by the detector and in the bag')
     p.add_argument('--json', action='store_true', help='with --bench: print the figures as JSON')
     p.set_defaults(func=run)
-
-
-def _check(args) -> None:
-    if not 1 <= args.case <= 7:
-        raise ParameterError(f'case={args.case} is not a Table II case; allowed cases 1 to 7')
-    if args.speed is not None:
-        _SPEED.check('speed', args.speed)
-    rtf = args.real_time_factor
-    if not (math.isfinite(rtf) and 0.0 < rtf <= 100.0):
-        raise ParameterError(f'real_time_factor={rtf:g} is outside the allowed range (0, 100]')
-    if args.duration is not None:
-        _DURATION.check('duration', args.duration)
-    for t in args.fire_at:
-        _FIRE_AT.check('fire_at', t)
-    ParamSpec('s', 'ready timeout', 0.0, 3600.0, low_open=True).check(
-        'ready_timeout', args.ready_timeout)
 
 
 _SAY_STREAM = [None]    # stdout, or stderr when --json keeps stdout for the JSON
@@ -101,7 +105,6 @@ def run(args) -> int:
         args.fire_at = args.fire_at or [1.0]
         if args.real_time_factor == 1.0:
             args.real_time_factor = 4.0
-    _check(args)
     from ..bench.definition import RECORDER, bench_nodes
     from ..bench.processes import Bench, BenchError, config_dir
 
@@ -119,15 +122,17 @@ def run(args) -> int:
         without.add(RECORDER)
     bag = None
     if RECORDER not in without:
-        os.makedirs(args.bag_dir, exist_ok=True)
         bag = os.path.join(os.path.abspath(args.bag_dir),
                            time.strftime(f'bench_case{args.case}_%Y%m%d_%H%M%S'))
-        if os.path.exists(bag):
-            raise ParameterError(f'bag {bag} exists already; it is never overwritten')
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        refuse_existing('--bag-dir', [bag])
     nodes = bench_nodes(args.case, args.real_time_factor, config_dir=config_dir(),
                         without=without, output_dir=os.path.dirname(bag or '.'),
                         bag_name=os.path.basename(bag or ''))
+    if args.log_dir is not None:
+        refuse_existing('--log-dir', [args.log_dir / f'{n.name}.log' for n in nodes])
+    if bag:
+        os.makedirs(args.bag_dir, exist_ok=True)
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     # With --json, stdout carries the JSON only: the nodes' output goes to stderr.
     bench = Bench(nodes, log_dir=args.log_dir, output=sys.stderr if args.json else None)
     client = None

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from caster_sim import shimmy
-from caster_sim.physics.inputs import HalfSinePulse
-from caster_sim.physics.params import ParamSpec, check_speed
-from caster_sim.physics.simulate import simulate
+from caster_sim.physics.inputs import PULSE_SPECS
+from caster_sim.physics.params import SPEED_SPEC, ParamSpec
+from caster_sim.shimmy import THRESHOLD_MPS2
 
-from ._common import add_case, add_set, finite_or_none, params_for, parse_set, print_json
+from ._common import (add_case, add_set, finite_or_none, number, output_file, params_for,
+                      parse_set, print_json)
 
 _DURATION = ParamSpec("s", "simulated time", 0.0, 3600.0, low_open=True)
 _THRESHOLD = ParamSpec("m/s^2", "amplitude threshold", 0.0, 1.0e4, low_open=True)
@@ -18,24 +18,32 @@ def register(sub) -> None:
                        description="Simulate the caster on the treadmill (no ROS), hit it "
                        "with the pendulum and apply the paper's ten-second criterion.")
     add_case(p, required=True)
-    p.add_argument("--speed", type=float, required=True, help="roller speed [m/s], 0.05 to 15")
-    p.add_argument("--duration", type=float, default=12.0, help="simulated time [s] (12)")
-    p.add_argument("--peak", type=float, default=20.0, help="pendulum peak force [N] (20)")
-    p.add_argument("--pulse-duration", type=float, default=0.010,
-                   help="half-sine pulse length [s] (0.010)")
-    p.add_argument("--hit-time", type=float, default=0.5, help="time of the hit [s] (0.5)")
-    p.add_argument("--threshold", type=float, default=shimmy.THRESHOLD_MPS2,
+    p.add_argument("--speed", type=number("speed", SPEED_SPEC), required=True,
+                   help=f"roller speed [m/s], {SPEED_SPEC.range_text()}")
+    p.add_argument("--duration", type=number("duration", _DURATION), default=12.0,
+                   help="simulated time [s] (12)")
+    p.add_argument("--peak", type=number("peak", PULSE_SPECS["peak"]), default=20.0,
+                   help="pendulum peak force [N] (20)")
+    p.add_argument("--pulse-duration", type=number("pulse_duration", PULSE_SPECS["duration"]),
+                   default=0.010, help="half-sine pulse length [s] (0.010)")
+    p.add_argument("--hit-time", type=number("hit_time", PULSE_SPECS["t_start"]), default=0.5,
+                   help="time of the hit [s] (0.5)")
+    p.add_argument("--threshold", type=number("threshold", _THRESHOLD), default=THRESHOLD_MPS2,
                    help="amplitude below which the vibration is over [m/s^2] (1.0)")
     add_set(p)
     p.add_argument("--json", action="store_true", help="print the result as JSON")
-    p.add_argument("--plot", metavar="FILE.png", help="write lateral acceleration vs time")
+    p.add_argument("--plot", metavar="FILE.png", type=output_file(),
+                   help="write lateral acceleration vs time (a new file: an existing one is "
+                        "never overwritten)")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    speed = check_speed(args.speed)
-    duration = _DURATION.check("duration", args.duration)
-    threshold = _THRESHOLD.check("threshold", args.threshold)
+    from caster_sim import shimmy
+    from caster_sim.physics.inputs import HalfSinePulse
+    from caster_sim.physics.simulate import simulate
+
+    speed, duration, threshold = args.speed, args.duration, args.threshold
     params = params_for(args.case, parse_set(args.set))
     pulse = HalfSinePulse(t_start=args.hit_time, peak=args.peak, duration=args.pulse_duration)
     traj = simulate(params, speed, duration, pulses=[pulse])

@@ -196,6 +196,9 @@ def _case_values(case) -> dict:
     return {"eccentric_length": e, "r_a": r_a, "I_C": I_C, "case": n}
 
 
+SPEED_SPEC = ParamSpec("m/s", "roller speed", SPEED_MIN_MPS, SPEED_MAX_MPS)
+
+
 def check_speed(v: float, name: str = "speed") -> float:
     """Validate a roller speed [m/s] against the model's validated range 0.05 to 15 m/s."""
-    return ParamSpec("m/s", "roller speed", SPEED_MIN_MPS, SPEED_MAX_MPS).check(name, v)
+    return SPEED_SPEC.check(name, v)
