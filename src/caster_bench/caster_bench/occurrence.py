@@ -21,9 +21,6 @@ from pathlib import Path
 from typing import Callable
 
 from caster_sim.physics.params import CasterParams, ParameterError, ParamSpec
-from caster_sim.physics.stability import critical_speed
-
-from .chart.occurrence import OccurrenceSearch
 
 RESOLUTION_MPS = 0.02       # default resolution of the refined occurrence speed
 SETTLE_S = 0.3              # simulated time between the reset and the hit
@@ -88,6 +85,7 @@ def search_occurrence(trial: Callable[[float], Trial], speeds: list[float],
 
     Returns (occurrence speed or None, highest speed known without shimmy, trials).
     """
+    from .chart.occurrence import OccurrenceSearch    # numba: imported once it is needed
     resolution = _RES.check("resolution", resolution)
     trials: list[Trial] = []
 
@@ -141,6 +139,8 @@ def run_case(case: int, speeds: list[float], resolution: float, out_dir: Path,
              real_time_factor: float, record: bool = True,
              log: Callable[[str], None] = print) -> CaseResult:
     """Start the bench for ``case``, search its occurrence speed, stop the bench."""
+    from caster_sim.physics.stability import critical_speed
+
     from .bench.client import BenchClient
     from .bench.definition import RECORDER, bench_nodes
     from .bench.processes import Bench, config_dir

@@ -59,11 +59,8 @@ def _task_factory(designs: list[Design], pulse: Pulse, duration: float, threshol
     return hit, carried
 
 
-def compute_chart(grid: DesignGrid, engine: SweepEngine, pulse: Pulse = Pulse(),
-                  duration: float = 12.0, threshold: float = shimmy.THRESHOLD_MPS2,
-                  resolution: float = DEFAULT_RESOLUTION, bistability: bool = True
-                  ) -> ChartResult:
-    """The chart's data: grid verdicts, occurrence and critical speeds, bistable bands."""
+def check_duration(duration: float, pulse: Pulse = Pulse()) -> float:
+    """``duration`` [s], or a ParameterError if a run that long cannot give a verdict."""
     if duration < pulse.t_start + shimmy.DURATION_S + shimmy.WINDOW_S:
         from caster_sim.physics.params import ParameterError
         raise ParameterError(
@@ -71,6 +68,15 @@ def compute_chart(grid: DesignGrid, engine: SweepEngine, pulse: Pulse = Pulse(),
             f"at least {pulse.t_start + shimmy.DURATION_S + shimmy.WINDOW_S:g} s (the hit at "
             f"{pulse.t_start:g} s + {shimmy.DURATION_S:g} s + one {shimmy.WINDOW_S:g} s "
             "window)")
+    return duration
+
+
+def compute_chart(grid: DesignGrid, engine: SweepEngine, pulse: Pulse = Pulse(),
+                  duration: float = 12.0, threshold: float = shimmy.THRESHOLD_MPS2,
+                  resolution: float = DEFAULT_RESOLUTION, bistability: bool = True
+                  ) -> ChartResult:
+    """The chart's data: grid verdicts, occurrence and critical speeds, bistable bands."""
+    check_duration(duration, pulse)
     timing = {}
     t0 = time.perf_counter()
     designs, speeds = grid.designs, grid.speeds

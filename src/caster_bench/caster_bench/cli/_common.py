@@ -82,7 +82,8 @@ def case_arg(text) -> int:
     except ValueError:
         n = None
     if n not in TABLE_II:
-        raise ParameterError(f'case={text!r} is not a Table II case; allowed '
+        shown = repr(text) if n is None else n
+        raise ParameterError(f'case={shown} is not a Table II case; allowed '
                              f'{min(TABLE_II)} to {max(TABLE_II)}')
     return n
 

@@ -47,7 +47,7 @@ def register(sub) -> None:
     p.add_argument("--resolution", type=number("resolution", _RES), default=0.01,
                    help="occurrence and persistence speeds are refined to this [m/s], "
                         f"{_RES.range_text()} (0.01)")
-    p.add_argument("--duration", type=number("duration", _DURATION), default=12.0,
+    p.add_argument("--duration", type=argument_type(_duration), default=12.0,
                    help="simulated time per run [s] (12)")
     p.add_argument("--threshold", type=number("threshold", _THRESHOLD),
                    default=shimmy.THRESHOLD_MPS2,
@@ -73,6 +73,11 @@ def register(sub) -> None:
                         "same points, in the same run")
     p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=run)
+
+
+def _duration(text: str) -> float:
+    from caster_bench.chart.chart import check_duration
+    return check_duration(number("duration", _DURATION)(text))
 
 
 def _param(item: str):

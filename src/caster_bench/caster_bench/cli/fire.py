@@ -29,12 +29,15 @@ def register(subparsers) -> None:
                    help='wall seconds to wait for /pendulum/fire (default 10)')
     p.add_argument('--wait-verdict', action='store_true',
                    help="then wait for /shimmy_detector's verdict on this hit and print it")
-    p.add_argument('--verdict-timeout', type=number('verdict_timeout', _TIMEOUT), default=120.0, metavar='S',
+    p.add_argument('--verdict-timeout', type=number('verdict_timeout', _TIMEOUT), default=120.0,
+                   metavar='S',
                    help='wall seconds to wait for the verdict (default 120)')
     p.set_defaults(func=fire)
 
 
 def fire(args) -> int:
+    _TIMEOUT.check('timeout', args.timeout)
+    _TIMEOUT.check('verdict_timeout', args.verdict_timeout)
     from ..bench.client import BenchClient, BenchError, BenchTimeout, T_HIT_PATTERN
     with BenchClient(use_sim_time=False) as client:
         try:

@@ -105,6 +105,10 @@ def run(args) -> int:
         args.fire_at = args.fire_at or [1.0]
         if args.real_time_factor == 1.0:
             args.real_time_factor = 4.0
+    late = [t for t in args.fire_at if args.duration is not None and not t < args.duration]
+    if late:
+        raise ParameterError(f'fire_at={late[0]:g} s is not inside the scenario: it must be '
+                             f'below duration={args.duration:g} s')
     from ..bench.definition import RECORDER, bench_nodes
     from ..bench.processes import Bench, BenchError, config_dir
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from caster_sim.physics.inputs import PULSE_SPECS
-from caster_sim.physics.params import SPEED_SPEC, ParamSpec
+from caster_sim.physics.params import SPEED_SPEC, ParameterError, ParamSpec
 from caster_sim.shimmy import THRESHOLD_MPS2
 
 from ._common import (add_case, add_set, finite_or_none, number, output_file, params_for,
@@ -44,6 +44,9 @@ def run(args) -> int:
     from caster_sim.physics.simulate import simulate
 
     speed, duration, threshold = args.speed, args.duration, args.threshold
+    if not args.hit_time < duration:
+        raise ParameterError(f"hit_time={args.hit_time:g} s is not inside the run: it must be "
+                             f"below duration={duration:g} s")
     params = params_for(args.case, parse_set(args.set))
     pulse = HalfSinePulse(t_start=args.hit_time, peak=args.peak, duration=args.pulse_duration)
     traj = simulate(params, speed, duration, pulses=[pulse])

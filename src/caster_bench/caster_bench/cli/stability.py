@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from caster_sim.physics.stability import critical_speed
-
 from ._common import add_case, add_set, cases_arg, params_for, parse_set, print_json
 
 
@@ -19,6 +17,8 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    from caster_sim.physics.stability import critical_speed
+
     overrides = parse_set(args.set)
     rows = []
     for case in cases_arg(args.case):

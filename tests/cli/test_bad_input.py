@@ -1,0 +1,239 @@
+"""Every kind of bad input to `caster-bench` and to the nodes: one line, exit 2, nothing lost.
+
+Each row runs the installed `caster-bench` as a user does (a subprocess in a scratch folder,
+with the test run's DDS isolation) and checks: exit code 2, exactly one line on stderr and
+it names the offending value, no traceback, and no file of the folder created, changed or
+removed (hashes before and after). The node rows start each executable as `ros2 run` does
+with one bad `--ros-args -p` value: exit code 2 and one line naming the value and the limit.
+
+"Unwritable" as root: a folder made immutable with `chattr +i` (root may write into any
+folder whatever its mode, but not into an immutable one); as another user `chmod 555`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from tests.integration._harness import executable
+
+# (kind, arguments, text the error line must hold: the offending value)
+ROWS = [
+    # --- Table II cases
+    ('case', ['stability', '--case', '9'], "case=9"),
+    ('case', ['stability', '--case', '0'], "case=0"),
+    ('case', ['stability', '--case', 'x'], "case='x'"),
+    ('case', ['stability', '--case', '1.5'], "case='1.5'"),
+    ('case', ['occurrence', '--case', '9'], "case=9"),
+    ('case', ['occurrence', '--case', 'none'], "case='none'"),
+    ('case', ['simulate', '--case', '8', '--speed', '1'], "case=8"),
+    ('case', ['run', '--case', '-1'], "case=-1"),
+    ('case', ['perf', '--cases', '1,9'], "case=9"),
+    # --- numbers: NaN, inf, negative, zero, out of range, not a number, not whole
+    ('number', ['simulate', '--case', '1', '--speed', 'nan'], 'speed=nan'),
+    ('number', ['simulate', '--case', '1', '--speed', '-inf'], 'speed=-inf'),
+    ('number', ['simulate', '--case', '1', '--speed', '-1e3'], 'speed=-1000'),
+    ('number', ['simulate', '--case', '1', '--speed', '0'], 'speed=0'),
+    ('number', ['simulate', '--case', '1', '--speed', '16'], 'speed=16'),
+    ('number', ['simulate', '--case', '1', '--speed', 'fast'], "speed='fast'"),
+    ('number', ['simulate', '--case', '1', '--speed', '1', '--duration', '0'], 'duration=0'),
+    ('number', ['simulate', '--case', '1', '--speed', '1', '--duration', 'inf'],
+     'duration=inf'),
+    ('number', ['simulate', '--case', '1', '--speed', '1', '--peak', '1e5'], 'peak=100000'),
+    ('number', ['simulate', '--case', '1', '--speed', '1', '--pulse-duration', '0'],
+     'pulse_duration=0'),
+    ('number', ['simulate', '--case', '1', '--speed', '1', '--hit-time', '-0.5'],
+     'hit_time=-0.5'),
+    ('number', ['simulate', '--case', '1', '--speed', '1', '--threshold', 'nan'],
+     'threshold=nan'),
+    ('number', ['occurrence', '--resolution', '0'], 'resolution=0'),
+    ('number', ['occurrence', '--real-time-factor', '0'], 'real_time_factor=0'),
+    ('number', ['occurrence', '--real-time-factor', 'inf'], 'real_time_factor=inf'),
+    ('number', ['run', '--speed', '-1'], 'speed=-1'),
+    ('number', ['run', '--speed', '15.5'], 'speed=15.5'),
+    ('number', ['run', '--real-time-factor', '101'], 'real_time_factor=101'),
+    ('number', ['run', '--real-time-factor', 'x'], "real_time_factor='x'"),
+    ('number', ['run', '--duration', 'nan'], 'duration=nan'),
+    ('number', ['run', '--fire-at', '1', '-2'], 'fire_at=-2'),
+    ('number', ['run', '--ready-timeout', '0'], 'ready_timeout=0'),
+    ('number', ['chart', '--resolution', 'nan'], 'resolution=nan'),
+    ('number', ['chart', '--duration', '-1'], 'duration=-1'),
+    ('number', ['chart', '--threshold', '0'], 'threshold=0'),
+    ('number', ['chart', '--workers', '0'], 'workers=0'),
+    ('number', ['chart', '--workers', '2.5'], "workers='2.5'"),
+    ('number', ['perf', '--speed-factor', 'nan'], 'speed_factor=nan'),
+    ('number', ['perf', '--repeats', '0'], 'repeats=0'),
+    ('number', ['fire', '--timeout', '0'], 'timeout=0'),
+    ('number', ['fire', '--verdict-timeout', '-inf'], 'verdict_timeout=-inf'),
+    # --- lists and ranges (V1,V2,... and START:STOP:N)
+    ('list', ['occurrence', '--speeds', '0.5,x'], "speed='x'"),
+    ('list', ['occurrence', '--speeds', '2,1'], '1 m/s follows 2 m/s'),
+    ('list', ['occurrence', '--speeds', '0.5,20'], 'speed=20'),
+    ('list', ['occurrence', '--speeds', ''], 'the speed list is empty'),
+    ('list', ['chart', '--speeds', '2:1:5'], "'2:1:5'"),
+    ('list', ['chart', '--speeds', '0:1:5'], "'0:1:5'"),
+    ('list', ['chart', '--speeds', '1:2:x'], "'1:2:x'"),
+    ('list', ['chart', '--speeds', '1:2'], "'1:2'"),
+    ('list', ['chart', '--speeds', '0.5,,1'], "'0.5,,1'"),
+    ('list', ['chart', '--eccentric-lengths', '0.01,0.02'], 'eccentric length 0.01'),
+    ('list', ['chart', '--eccentric-lengths', '0.03,0.02'], '0.02 follows 0.03'),
+    # --- NAME=VALUE overrides
+    ('set', ['stability', '--set', 'foo=1'], "'foo'"),
+    ('set', ['stability', '--set', 'm_C=nan'], 'm_C=nan'),
+    ('set', ['stability', '--set', 'm_C=-1'], 'm_C=-1'),
+    ('set', ['stability', '--set', 'm_C=heavy'], "m_C='heavy'"),
+    ('set', ['stability', '--set', 'm_C'], "'m_C'"),
+    ('set', ['stability', '--set', 'r_a=0.3'], 'r_a=0.3'),
+    ('set', ['simulate', '--case', '1', '--speed', '1', '--set', 'K=0'], 'K=0'),
+    ('set', ['chart', '--param', 'foo=1,2'], "'foo'"),
+    ('set', ['chart', '--param', 'c_A=-1,0.01'], 'c_A=-1'),
+    ('set', ['chart', '--param', 'mu_theta=0.01,abc'], "'abc'"),
+    ('set', ['chart', '--param', 'peak=inf'], 'peak=inf'),
+    # --- values that contradict each other
+    ('cross', ['simulate', '--case', '1', '--speed', '1', '--duration', '1', '--hit-time', '2'],
+     'hit_time=2'),
+    ('cross', ['run', '--duration', '5', '--fire-at', '1', '6'], 'fire_at=6'),
+    ('cross', ['chart', '--duration', '5'], 'duration=5'),
+    # --- choices and missing arguments
+    ('usage', ['run', '--without', 'foo'], "'foo'"),
+    ('usage', ['simulate', '--case', '1'], '--speed'),
+    ('usage', ['run', '--fire-at'], '--fire-at'),
+    ('usage', ['nosuchcommand'], "'nosuchcommand'"),
+    # --- output paths: a file in place of a folder, below a file, unwritable, existing
+    ('output', ['run', '--bag-dir', '{file}'], "'{file}'"),
+    ('output', ['run', '--bag-dir', '{file}/bags'], "'{file}/bags'"),
+    ('output', ['run', '--bag-dir', '{ro}/bags'], "'{ro}/bags'"),
+    ('output', ['run', '--no-record', '--log-dir', '{file}'], "'{file}'"),
+    ('output', ['run', '--no-record', '--log-dir', '{ro}'], "'{ro}'"),
+    ('output', ['run', '--no-record', '--log-dir', '{logs}'], 'caster_sim.log'),
+    ('output', ['occurrence', '--out', '{file}'], "'{file}'"),
+    ('output', ['occurrence', '--out', '{ro}/occ'], "'{ro}/occ'"),
+    ('output', ['chart', '--out', '{file}/chart'], "'{file}/chart'"),
+    ('output', ['chart', '--out', '{ro}'], "'{ro}'"),
+    ('output', ['chart', '--cache-dir', '{file}'], "'{file}'"),
+    ('output', ['simulate', '--case', '1', '--speed', '1', '--plot', '{file}/a.png'],
+     "'{file}/a.png'"),
+    ('output', ['simulate', '--case', '1', '--speed', '1', '--plot', '{ro}/a.png'],
+     "'{ro}/a.png'"),
+    ('output', ['simulate', '--case', '1', '--speed', '1', '--plot', '{plot}'], "'{plot}'"),
+    ('output', ['simulate', '--case', '1', '--speed', '1', '--plot', '{dir}'], "'{dir}'"),
+    ('output', ['report', '--out', '{notes}'], "'{notes}'"),
+    ('output', ['report', '--out', '{dir}'], "'{dir}'"),
+    ('output', ['report', '--out', '{ro}/report.md'], "'{ro}/report.md'"),
+    ('output', ['report', '--out', '{file}/report.md'], "'{file}/report.md'"),
+    # --- input files: missing, a folder, garbage, the wrong JSON
+    ('input', ['report', '--bench-json', '{missing}'], "'{missing}'"),
+    ('input', ['report', '--bench-json', '{dir}'], "'{dir}'"),
+    ('input', ['report', '--bench-json', '{garbage}'], "'{garbage}'"),
+    ('input', ['report', '--bench-json', '{notlist}'], "'{notlist}'"),
+    ('input', ['report', '--bench-json', '{ints}'], "'{ints}'"),
+]
+
+# (package, executable, bad parameter, value and limit the one line must name)
+NODE_ROWS = [
+    ('caster_sim', 'sim_node', 'm_C:=-1.0', ('-1.0', '100.0')),
+    ('caster_sim', 'sim_node', 'real_time_factor:=.nan', ('nan', '100.0')),
+    ('caster_bench', 'treadmill_node', 'speed:=99.0', ('99.0', '15.0')),
+    ('caster_bench', 'pendulum_node', 'peak_force:=.nan', ('nan', '10000.0')),
+    ('caster_bench', 'detector_node', 'window:=-1.0', ('-1.0', '10.0')),
+    ('caster_bench', 'detector_node', 'threshold:=abc', ('abc', 'DOUBLE')),
+    ('caster_bench', 'recorder_node', 'flush_period:=0.0', ('0.0', '0.01')),
+    ('caster_bench', 'recorder_node', 'flush_period:=.nan', ('nan', '0.01')),
+    ('caster_bench', 'recorder_node', 'queue_depth:=0', ('0', 'Min: 1')),
+]
+
+
+def _unwritable(folder: Path) -> bool:
+    """Make ``folder`` unwritable (also for root); False if this system cannot."""
+    if os.geteuid() == 0:
+        if subprocess.run(['chattr', '+i', str(folder)], capture_output=True).returncode:
+            return False
+    else:
+        folder.chmod(0o555)
+    probe = folder / 'probe'
+    try:
+        probe.touch()
+    except OSError:
+        return True
+    probe.unlink()
+    return False
+
+
+@pytest.fixture(scope='module')
+def scratch(tmp_path_factory):
+    """A folder with the files the rows point at, and what stands for each placeholder."""
+    root = tmp_path_factory.mktemp('bad_input')
+    (root / 'a_file').write_text('a user file, not a folder\n')
+    (root / 'plot.png').write_bytes(b'\x89PNG a plot the user keeps')
+    (root / 'notes.md').write_text('# my own notes, not a generated report\n')
+    (root / 'logs').mkdir()
+    (root / 'logs' / 'caster_sim.log').write_text('the log of an earlier run\n')
+    (root / 'empty_dir').mkdir()
+    (root / 'garbage.json').write_bytes(bytes(range(256)))
+    (root / 'notlist.json').write_text('{"case": 1}')
+    (root / 'ints.json').write_text('[1, 2]')
+    ro = root / 'read_only'
+    ro.mkdir()
+    places = {'file': 'a_file', 'plot': 'plot.png', 'notes': 'notes.md', 'logs': 'logs',
+              'dir': 'empty_dir', 'garbage': 'garbage.json', 'notlist': 'notlist.json',
+              'ints': 'ints.json', 'missing': 'no_such.json',
+              'ro': 'read_only' if _unwritable(ro) else None}
+    yield root, places
+    if os.geteuid() == 0:
+        subprocess.run(['chattr', '-i', str(ro)], check=False)
+    ro.chmod(0o755)
+
+
+def _snapshot(root: Path) -> dict[str, str]:
+    """Every entry below ``root``: a file's sha256, 'dir' for a folder."""
+    out = {}
+    for path in sorted(root.rglob('*')):
+        rel = str(path.relative_to(root))
+        out[rel] = 'dir' if path.is_dir() else hashlib.sha256(path.read_bytes()).hexdigest()
+    return out
+
+
+def _fill(text: str, places: dict) -> str:
+    for key, value in places.items():
+        if '{' + key + '}' in text:
+            if value is None:
+                pytest.skip(f'cannot make an unwritable folder here for {{{key}}}')
+            text = text.replace('{' + key + '}', value)
+    return text
+
+
+@pytest.mark.parametrize('kind, args, needle', ROWS,
+                         ids=[f'{k}:{" ".join(a)}' for k, a, _ in ROWS])
+def test_bad_input_one_line_exit_2_nothing_lost(scratch, ros_env, kind, args, needle):
+    root, places = scratch
+    args = [_fill(a, places) for a in args]
+    needle = _fill(needle, places)
+    env = dict(ros_env, XDG_CACHE_HOME=str(root / 'cache'))   # a cache would show up too
+    before = _snapshot(root)
+    r = subprocess.run(['caster-bench', *args], cwd=root, env=env, capture_output=True,
+                       text=True, timeout=120)
+    lines = r.stderr.splitlines()
+    assert r.returncode == 2, (r.returncode, r.stdout, r.stderr)
+    assert 'Traceback' not in r.stderr + r.stdout, r.stderr
+    assert len(lines) == 1, r.stderr
+    assert lines[0].startswith('caster-bench') and 'error:' in lines[0], lines[0]
+    assert needle in lines[0], lines[0]
+    assert _snapshot(root) == before      # nothing written, changed or removed
+
+
+@pytest.mark.parametrize('package, name, param, named', NODE_ROWS,
+                         ids=[f'{n}:{p}' for _, n, p, _ in NODE_ROWS])
+def test_node_bad_parameter_one_line_exit_2(ros_env, package, name, param, named):
+    r = subprocess.run([executable(package, name), '--ros-args', '-p', param], env=ros_env,
+                       capture_output=True, text=True, timeout=60)
+    out = r.stdout + r.stderr
+    lines = [line for line in out.splitlines() if line.strip()]
+    assert r.returncode == 2, (r.returncode, out)
+    assert 'Traceback' not in out, out
+    assert len(lines) == 1, out
+    for text in named:
+        assert text in lines[0], lines[0]
