@@ -88,6 +88,7 @@ ROWS = [
     ('set', ['stability', '--set', 'm_C=heavy'], "m_C='heavy'"),
     ('set', ['stability', '--set', 'm_C'], "'m_C'"),
     ('set', ['stability', '--set', 'r_a=0.3'], 'r_a=0.3'),
+    ('set', ['stability', '--set', 'm_C=1', '--set', 'm_C=2'], 'm_C given twice'),
     ('set', ['simulate', '--case', '1', '--speed', '1', '--set', 'K=0'], 'K=0'),
     ('set', ['chart', '--param', 'foo=1,2'], "'foo'"),
     ('set', ['chart', '--param', 'c_A=-1,0.01'], 'c_A=-1'),
@@ -121,6 +122,9 @@ ROWS = [
      "'{ro}/a.png'"),
     ('output', ['simulate', '--case', '1', '--speed', '1', '--plot', '{plot}'], "'{plot}'"),
     ('output', ['simulate', '--case', '1', '--speed', '1', '--plot', '{dir}'], "'{dir}'"),
+    ('output', ['simulate', '--case', '1', '--speed', '1', '--plot', 'a.xyz'], "'a.xyz'"),
+    ('output', ['simulate', '--case', '1', '--speed', '1', '--plot', 'plot'], "'plot'"),
+    ('output', ['chart', '--out', ''], "''"),
     ('output', ['report', '--out', '{notes}'], "'{notes}'"),
     ('output', ['report', '--out', '{dir}'], "'{dir}'"),
     ('output', ['report', '--out', '{ro}/report.md'], "'{ro}/report.md'"),
@@ -145,6 +149,19 @@ NODE_ROWS = [
     ('caster_bench', 'recorder_node', 'flush_period:=.nan', ('nan', '0.01')),
     ('caster_bench', 'recorder_node', 'queue_depth:=0', ('0', 'Min: 1')),
 ]
+
+
+@pytest.mark.xfail(strict=True, reason='rclpy.init raises RCLError on a params file rcl cannot '
+                   'parse; spin.run_node (owned by the nodes work) lets it out as a traceback')
+def test_node_garbage_params_file_one_line_exit_2(ros_env, tmp_path):
+    garbage = tmp_path / 'garbage.yaml'
+    garbage.write_text('/**: [ros__parameters\n')
+    r = subprocess.run([executable('caster_sim', 'sim_node'), '--ros-args', '--params-file',
+                        str(garbage)], env=ros_env, capture_output=True, text=True, timeout=60)
+    out = r.stdout + r.stderr
+    assert r.returncode == 2 and 'Traceback' not in out, out
+    assert [line for line in out.splitlines() if line.strip()] == [out.strip()], out
+    assert str(garbage) in out, out
 
 
 def _unwritable(folder: Path) -> bool:

@@ -136,7 +136,13 @@ def add_set(parser: argparse.ArgumentParser) -> None:
 
 def parse_set(items) -> dict[str, float]:
     """The --set values (pairs from :func:`add_set`, or 'NAME=VALUE' texts) by name."""
-    return dict(override(i) if isinstance(i, str) else i for i in items)
+    out: dict[str, float] = {}
+    for name, value in (override(i) if isinstance(i, str) else i for i in items):
+        if name in out:
+            raise ParameterError(f'--set {name} given twice ({out[name]:g} and {value:g}); '
+                                 'give it once')
+        out[name] = value
+    return out
 
 
 def params_for(case: int, overrides: dict[str, float]) -> CasterParams:
@@ -175,14 +181,21 @@ def output_dir(text: str) -> Path:
     return path
 
 
-def output_file(own_mark: str | None = None):
+PLOT_SUFFIXES = ('.png', '.pdf', '.svg')
+
+
+def output_file(own_mark: str | None = None, suffixes: tuple[str, ...] = ()):
     """An argparse type: a new file, never one that exists already.
 
     With ``own_mark``, an existing file whose start holds that text (the command's own
     earlier output, e.g. a generated report) may be replaced; any other file is refused.
+    With ``suffixes``, the name must end in one of them (the file written is that name).
     """
     def check(text: str) -> Path:
         path = _path(text)
+        if suffixes and path.suffix.lower() not in suffixes:
+            raise ParameterError(f'{text!r}: the file name must end in '
+                                 f'{", ".join(suffixes)}')
         if path.is_dir():
             raise ParameterError(f'{text!r} is a folder, not a file')
         if path.exists() and not (own_mark and _starts_with(path, own_mark)):

@@ -6,8 +6,8 @@ from caster_sim.physics.inputs import PULSE_SPECS
 from caster_sim.physics.params import SPEED_SPEC, ParameterError, ParamSpec
 from caster_sim.shimmy import THRESHOLD_MPS2
 
-from ._common import (add_case, add_set, finite_or_none, number, output_file, params_for,
-                      parse_set, print_json)
+from ._common import (PLOT_SUFFIXES, add_case, add_set, finite_or_none, number, output_file,
+                      params_for, parse_set, print_json)
 
 _DURATION = ParamSpec("s", "simulated time", 0.0, 3600.0, low_open=True)
 _THRESHOLD = ParamSpec("m/s^2", "amplitude threshold", 0.0, 1.0e4, low_open=True)
@@ -32,7 +32,7 @@ def register(sub) -> None:
                    help="amplitude below which the vibration is over [m/s^2] (1.0)")
     add_set(p)
     p.add_argument("--json", action="store_true", help="print the result as JSON")
-    p.add_argument("--plot", metavar="FILE.png", type=output_file(),
+    p.add_argument("--plot", metavar="FILE.png", type=output_file(suffixes=PLOT_SUFFIXES),
                    help="write lateral acceleration vs time (a new file: an existing one is "
                         "never overwritten)")
     p.set_defaults(func=run)
