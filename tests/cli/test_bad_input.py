@@ -248,6 +248,19 @@ def test_bad_input_one_line_exit_2_nothing_lost(scratch, ros_env, kind, args, ne
     assert _snapshot(root) == before      # nothing written, changed or removed
 
 
+def test_cache_folder_below_a_file_one_line_exit_2(scratch, ros_env):
+    """The cache folder from $XDG_CACHE_HOME is checked like a --cache-dir."""
+    root, places = scratch
+    env = dict(ros_env, XDG_CACHE_HOME=str(root / places['file']))
+    before = _snapshot(root)
+    r = subprocess.run(['caster-bench', 'chart', '--eccentric-lengths', '0.02', '--speeds',
+                        '0.5,1', '--quiet', '--out', 'chart'], cwd=root, env=env,
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and 'Traceback' not in r.stderr, r.stderr
+    assert r.stderr.count('\n') == 1 and places['file'] in r.stderr, r.stderr
+    assert _snapshot(root) == before
+
+
 @pytest.mark.parametrize('package, name, param, named', NODE_ROWS,
                          ids=[f'{n}:{p}' for _, n, p, _ in NODE_ROWS])
 def test_node_bad_parameter_one_line_exit_2(ros_env, package, name, param, named):

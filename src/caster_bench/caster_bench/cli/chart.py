@@ -135,7 +135,8 @@ def run(args) -> int:
     duration, threshold, resolution = args.duration, args.threshold, args.resolution
     grid = _grid(args)
     use_cache = not (args.no_cache or args.bench)
-    cache = ResultCache(args.cache_dir or default_cache_dir()) if use_cache else None
+    cache = ResultCache(args.cache_dir or output_dir(str(default_cache_dir()))) \
+        if use_cache else None
     executor = _executor(args)
     progress = Progress(enabled=not args.quiet)
     engine = SweepEngine(executor, cache=cache, progress=progress)

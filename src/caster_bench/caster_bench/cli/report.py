@@ -49,8 +49,9 @@ def run(args) -> int:
 
     out = args.out
     figures = output_dir(str(out.parent / "figures"))
+    cache = output_dir(str(default_cache_dir()))      # $XDG_CACHE_HOME may be anything
     figures.mkdir(parents=True, exist_ok=True)
-    engine = SweepEngine(ProcessExecutor(), cache=ResultCache(default_cache_dir()),
+    engine = SweepEngine(ProcessExecutor(), cache=ResultCache(cache),
                          progress=Progress(enabled=not args.quiet))
     try:
         rep = build_report(engine, args.bench_json and args.bench_json[1], figures)
