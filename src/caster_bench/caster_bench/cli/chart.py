@@ -15,7 +15,6 @@ from __future__ import annotations
 import os
 import sys
 
-from caster_sim import shimmy
 from caster_sim.physics.params import TABLE_II, ParameterError, ParamSpec
 
 from ._common import argument_type, finite_or_none, number, output_dir, print_json
@@ -49,9 +48,9 @@ def register(sub) -> None:
                         f"{_RES.range_text()} (0.01)")
     p.add_argument("--duration", type=argument_type(_duration), default=12.0,
                    help="simulated time per run [s] (12)")
-    p.add_argument("--threshold", type=number("threshold", _THRESHOLD),
-                   default=shimmy.THRESHOLD_MPS2,
-                   help="amplitude below which the vibration is over [m/s^2] (1.0)")
+    p.add_argument("--threshold", type=number("threshold", _THRESHOLD), default=None,
+                   help="amplitude below which the vibration is over [m/s^2] (default: the "
+                        "detector's, 1.0)")
     p.add_argument("--no-bistability", action="store_true",
                    help="skip the down-sweep that finds the bistable band")
     p.add_argument("--out", default="out/chart", metavar="DIR", type=output_dir,
@@ -132,7 +131,10 @@ def run(args) -> int:
     from caster_bench.chart.chart import compute_chart, write_outputs
     from caster_bench.chart.sweep import Progress, SweepEngine, SweepInterrupted
 
-    duration, threshold, resolution = args.duration, args.threshold, args.resolution
+    from caster_sim.shimmy import THRESHOLD_MPS2
+
+    duration, resolution = args.duration, args.resolution
+    threshold = THRESHOLD_MPS2 if args.threshold is None else args.threshold
     grid = _grid(args)
     use_cache = not (args.no_cache or args.bench)
     cache = ResultCache(args.cache_dir or output_dir(str(default_cache_dir()))) \

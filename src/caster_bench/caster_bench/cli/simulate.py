@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from caster_sim.physics.inputs import PULSE_SPECS
 from caster_sim.physics.params import SPEED_SPEC, ParameterError, ParamSpec
-from caster_sim.shimmy import THRESHOLD_MPS2
 
 from ._common import (PLOT_SUFFIXES, add_case, add_set, finite_or_none, number, output_file,
                       params_for, parse_set, print_json)
@@ -28,8 +27,9 @@ def register(sub) -> None:
                    default=0.010, help="half-sine pulse length [s] (0.010)")
     p.add_argument("--hit-time", type=number("hit_time", PULSE_SPECS["t_start"]), default=0.5,
                    help="time of the hit [s] (0.5)")
-    p.add_argument("--threshold", type=number("threshold", _THRESHOLD), default=THRESHOLD_MPS2,
-                   help="amplitude below which the vibration is over [m/s^2] (1.0)")
+    p.add_argument("--threshold", type=number("threshold", _THRESHOLD), default=None,
+                   help="amplitude below which the vibration is over [m/s^2] (default: the "
+                        "detector's, 1.0)")
     add_set(p)
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--plot", metavar="FILE.png", type=output_file(suffixes=PLOT_SUFFIXES),
@@ -43,7 +43,8 @@ def run(args) -> int:
     from caster_sim.physics.inputs import HalfSinePulse
     from caster_sim.physics.simulate import simulate
 
-    speed, duration, threshold = args.speed, args.duration, args.threshold
+    speed, duration = args.speed, args.duration
+    threshold = shimmy.THRESHOLD_MPS2 if args.threshold is None else args.threshold
     if not args.hit_time < duration:
         raise ParameterError(f"hit_time={args.hit_time:g} s is not inside the run: it must be "
                              f"below duration={duration:g} s")
