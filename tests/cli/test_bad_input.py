@@ -99,6 +99,8 @@ ROWS = [
      'hit_time=2'),
     ('cross', ['run', '--duration', '5', '--fire-at', '1', '6'], 'fire_at=6'),
     ('cross', ['chart', '--duration', '5'], 'duration=5'),
+    ('usage', ['chart', '--eccentric-lengths', '0.02', '--scheduler', 'nonsense'],
+     "'nonsense'"),
     # --- choices and missing arguments
     ('usage', ['run', '--without', 'foo'], "'foo'"),
     ('usage', ['simulate', '--case', '1'], '--speed'),

@@ -130,16 +130,15 @@ def run(args) -> int:
     from caster_bench.chart.cache import ResultCache, default_cache_dir
     from caster_bench.chart.chart import compute_chart, write_outputs
     from caster_bench.chart.sweep import Progress, SweepEngine, SweepInterrupted
-
     from caster_sim.shimmy import THRESHOLD_MPS2
 
     duration, resolution = args.duration, args.resolution
     threshold = THRESHOLD_MPS2 if args.threshold is None else args.threshold
     grid = _grid(args)
     use_cache = not (args.no_cache or args.bench)
-    cache = ResultCache(args.cache_dir or output_dir(str(default_cache_dir()))) \
-        if use_cache else None
-    executor = _executor(args)
+    cache_dir = args.cache_dir or output_dir(str(default_cache_dir())) if use_cache else None
+    executor = _executor(args)      # a bad --scheduler is refused before the cache is made
+    cache = ResultCache(cache_dir) if use_cache else None
     progress = Progress(enabled=not args.quiet)
     engine = SweepEngine(executor, cache=cache, progress=progress)
     kw = dict(duration=duration, threshold=threshold, resolution=resolution,
