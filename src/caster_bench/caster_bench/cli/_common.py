@@ -96,12 +96,14 @@ def case_list(text: str) -> list[int]:
     """'1,4,7' -> [1, 4, 7]: at least one Table II case."""
     cases = [case_arg(c.strip()) for c in text.split(',') if c.strip()]
     if not cases:
-        raise ParameterError(f'cases={text!r} names no case; give cases 1 to 7 as 1,2,...')
+        raise ParameterError(f'cases={text!r} names no case; give Table II cases '
+                             f'{min(TABLE_II)} to {max(TABLE_II)} as 1,2,...')
     return cases
 
 
 def add_case(parser: argparse.ArgumentParser, required: bool = False, allow_all: bool = False,
              default=None):
+    """Add --case: a Table II case (or 'all' with ``allow_all``), checked while parsing."""
     help_ = 'Table II case 1 to 7' + (" or 'all'" if allow_all else '') + (
         '' if default is None else f' (default {default})')
     parser.add_argument('--case', required=required, default=default, help=help_,
@@ -128,6 +130,7 @@ def override(item: str) -> tuple[str, float]:
 
 
 def add_set(parser: argparse.ArgumentParser) -> None:
+    """Add --set NAME=VALUE (repeatable): each pair checked by :func:`override`."""
     names = ', '.join(SPECS)
     parser.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                         type=argument_type(override),
@@ -146,6 +149,7 @@ def parse_set(items) -> dict[str, float]:
 
 
 def params_for(case: int, overrides: dict[str, float]) -> CasterParams:
+    """The Table II preset ``case`` with the --set overrides (checked together)."""
     return CasterParams.from_case(case, **overrides)
 
 
@@ -236,9 +240,11 @@ def refuse_existing(option: str, paths) -> None:
 
 
 def finite_or_none(x):
+    """``x``, or None for NaN and infinities (JSON has neither)."""
     return None if x is None or (isinstance(x, float) and not math.isfinite(x)) else x
 
 
 def print_json(obj) -> None:
+    """``obj`` on stdout as indented JSON (NaN refused)."""
     json.dump(obj, sys.stdout, indent=2, allow_nan=False)
     sys.stdout.write('\n')
