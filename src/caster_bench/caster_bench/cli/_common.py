@@ -16,6 +16,7 @@ import math
 import os
 import re
 import sys
+import tempfile
 from pathlib import Path
 
 from caster_sim.physics.params import SPECS, TABLE_II, CasterParams, ParameterError, ParamSpec
@@ -208,6 +209,19 @@ def output_file(own_mark: str | None = None, suffixes: tuple[str, ...] = ()):
         _writable_place(text, path.parent)
         return path
     return argument_type(check)
+
+
+def replace_whole(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` whole or not at all: a new file in the same folder, renamed
+    over ``path`` once complete (never a half-written file, never another file touched)."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f'.{path.name}.', suffix='.tmp')
+    try:
+        with os.fdopen(fd, 'w') as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
 
 
 def _starts_with(path: Path, mark: str) -> bool:

@@ -7,7 +7,8 @@ import sys
 
 from caster_sim.physics.params import ParameterError
 
-from ._common import argument_type, input_file, one_line, output_dir, output_file
+from ._common import (argument_type, input_file, one_line, output_dir, output_file,
+                      replace_whole)
 
 # The line every generated report carries (caster_bench.reproduction.render): a file without
 # it is not this command's and is never overwritten.
@@ -59,8 +60,6 @@ def run(args) -> int:
         engine.close()
     command = "caster-bench report" + (f" --bench-json {args.bench_json[0]}"
                                        if args.bench_json else "")
-    tmp = out.with_name(out.name + ".tmp")
-    tmp.write_text(render(rep, command))
-    tmp.replace(out)            # whole or not at all: never a half-written report
+    replace_whole(out, render(rep, command))
     print(f"wrote {out} and {len(rep.figures)} figures in {figures}", file=sys.stderr)
     return 0
