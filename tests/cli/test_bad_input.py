@@ -4,7 +4,8 @@ Each row runs the installed `caster-bench` as a user does (a subprocess in a scr
 with the test run's DDS isolation) and checks: exit code 2, exactly one line on stderr and
 it names the offending value, no traceback, and no file of the folder created, changed or
 removed (hashes before and after). The node rows start each executable as `ros2 run` does
-with one bad `--ros-args -p` value: exit code 2 and one line naming the value and the limit.
+with a bad `--ros-args -p` value: exit code 2, one line naming the value and the limit, and
+nothing written either.
 
 "Unwritable" as root: a folder made immutable with `chattr +i` (root may write into any
 folder whatever its mode, but not into an immutable one); as another user `chmod 555`.
@@ -142,17 +143,23 @@ ROWS = [
     ('input', ['report', '--bench-json', '{ints}'], "'{ints}'"),
 ]
 
-# (package, executable, bad parameter, value and limit the one line must name)
+# (package, executable, --ros-args, what the one line must name: value and limit)
 NODE_ROWS = [
-    ('caster_sim', 'sim_node', 'm_C:=-1.0', ('-1.0', '100.0')),
-    ('caster_sim', 'sim_node', 'real_time_factor:=.nan', ('nan', '100.0')),
-    ('caster_bench', 'treadmill_node', 'speed:=99.0', ('99.0', '15.0')),
-    ('caster_bench', 'pendulum_node', 'peak_force:=.nan', ('nan', '10000.0')),
-    ('caster_bench', 'detector_node', 'window:=-1.0', ('-1.0', '10.0')),
-    ('caster_bench', 'detector_node', 'threshold:=abc', ('abc', 'DOUBLE')),
-    ('caster_bench', 'recorder_node', 'flush_period:=0.0', ('0.0', '0.01')),
-    ('caster_bench', 'recorder_node', 'flush_period:=.nan', ('nan', '0.01')),
-    ('caster_bench', 'recorder_node', 'queue_depth:=0', ('0', 'Min: 1')),
+    ('caster_sim', 'sim_node', ['-p', 'm_C:=-1.0'], ('-1.0', '100.0')),
+    ('caster_sim', 'sim_node', ['-p', 'real_time_factor:=.nan'], ('nan', '100.0')),
+    ('caster_sim', 'sim_node', ['--params-file', '{badparams}'], ('-1.0', '100.0')),
+    ('caster_bench', 'treadmill_node', ['-p', 'speed:=99.0'], ('99.0', '15.0')),
+    ('caster_bench', 'pendulum_node', ['-p', 'peak_force:=.nan'], ('nan', '10000.0')),
+    ('caster_bench', 'detector_node', ['-p', 'window:=-1.0'], ('-1.0', '10.0')),
+    ('caster_bench', 'detector_node', ['-p', 'threshold:=abc'], ('abc', 'DOUBLE')),
+    ('caster_bench', 'recorder_node', ['-p', 'flush_period:=0.0'], ('0.0', '0.01')),
+    ('caster_bench', 'recorder_node', ['-p', 'flush_period:=.nan'], ('nan', '0.01')),
+    ('caster_bench', 'recorder_node', ['-p', 'queue_depth:=0'], ('0', 'Min: 1')),
+    ('caster_bench', 'recorder_node', ['-p', 'output_dir:={file}'],
+     ("'{file}'", 'not a directory')),
+    ('caster_bench', 'recorder_node', ['-p', 'output_dir:={ro}'], ("'{ro}'", 'not writable')),
+    ('caster_bench', 'recorder_node', ['-p', 'output_dir:=.', '-p', 'bag_name:={dir}'],
+     ('{dir}', 'never overwritten')),
 ]
 
 
@@ -200,12 +207,13 @@ def scratch(tmp_path_factory):
     (root / 'garbage.json').write_bytes(bytes(range(256)))
     (root / 'notlist.json').write_text('{"case": 1}')
     (root / 'ints.json').write_text('[1, 2]')
+    (root / 'bad_params.yaml').write_text('/**:\n  ros__parameters:\n    m_C: -1.0\n')
     ro = root / 'read_only'
     ro.mkdir()
     places = {'file': 'a_file', 'plot': 'plot.png', 'notes': 'notes.md', 'own': 'report.md',
               'logs': 'logs',
               'dir': 'empty_dir', 'garbage': 'garbage.json', 'notlist': 'notlist.json',
-              'ints': 'ints.json', 'missing': 'no_such.json',
+              'ints': 'ints.json', 'missing': 'no_such.json', 'badparams': 'bad_params.yaml',
               'ro': 'read_only' if _unwritable(ro) else None}
     yield root, places
     if os.geteuid() == 0:
@@ -263,15 +271,19 @@ def test_cache_folder_below_a_file_one_line_exit_2(scratch, ros_env):
     assert _snapshot(root) == before
 
 
-@pytest.mark.parametrize('package, name, param, named', NODE_ROWS,
-                         ids=[f'{n}:{p}' for _, n, p, _ in NODE_ROWS])
-def test_node_bad_parameter_one_line_exit_2(ros_env, package, name, param, named):
-    r = subprocess.run([executable(package, name), '--ros-args', '-p', param], env=ros_env,
-                       capture_output=True, text=True, timeout=60)
+@pytest.mark.parametrize('package, name, ros_args, named', NODE_ROWS,
+                         ids=[f'{n}:{" ".join(a)}' for _, n, a, _ in NODE_ROWS])
+def test_node_bad_parameter_one_line_exit_2(scratch, ros_env, package, name, ros_args, named):
+    root, places = scratch
+    args = [_fill(a, places) for a in ros_args]
+    before = _snapshot(root)
+    r = subprocess.run([executable(package, name), '--ros-args', *args], cwd=root,
+                       env=ros_env, capture_output=True, text=True, timeout=60)
     out = r.stdout + r.stderr
     lines = [line for line in out.splitlines() if line.strip()]
     assert r.returncode == 2, (r.returncode, out)
     assert 'Traceback' not in out, out
     assert len(lines) == 1, out
     for text in named:
-        assert text in lines[0], lines[0]
+        assert _fill(text, places) in lines[0], lines[0]
+    assert _snapshot(root) == before
