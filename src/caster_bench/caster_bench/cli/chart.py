@@ -75,8 +75,9 @@ def register(sub) -> None:
 
 
 def _duration(text: str) -> float:
-    from caster_bench.chart.chart import check_duration
-    return check_duration(number("duration", _DURATION)(text))
+    duration = number("duration", _DURATION)(text)
+    from caster_bench.chart.chart import check_duration     # numba: only for a valid number
+    return check_duration(duration)
 
 
 def _param(item: str):
