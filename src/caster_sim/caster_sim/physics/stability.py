@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
+from .hopf import linear_rows
 from .params import SPEED_MAX_MPS, SPEED_MIN_MPS, CasterParams
 
 _SCAN_POINTS = 240  # geometric speed grid used to bracket the crossings
@@ -27,16 +28,7 @@ _SCAN_POINTS = 240  # geometric speed grid used to bracket the crossings
 
 def linear_matrix(params: CasterParams, v: float) -> np.ndarray:
     """A(v), the 4 x 4 state matrix of straight running at roller speed v [m/s]."""
-    p = params
-    m, I, r_a, e, r_p = p.m_C, p.I_C, p.r_a, p.eccentric_length, p.r_p
-    q = math.hypot(v, p.eps_v)
-    k = p.K / q
-    # x rolling friction is -mu_R W sgn(x_C_dot); it makes F_ax = mu_R W at equilibrium.
-    pull = p.mu_R * p.W * math.tanh(v / p.eps_v)
-    # Coefficients of F_C = k (y_A_dot - e theta_dot - v theta) on [y_A, theta, yd, thd].
-    fc = np.array([0.0, -k * v, k, -k * e])
-    thdd = (np.array([-r_a * p.K_Ay, -r_a * pull, 0.0, -p.c_A]) + r_p * fc) / I
-    ydd = (np.array([-p.K_Ay, 0.0, 0.0, 0.0]) - fc) / m + r_a * thdd
+    ydd, thdd = linear_rows(params.as_dict(), v)
     A = np.zeros((4, 4))
     A[0, 2] = 1.0
     A[1, 3] = 1.0
