@@ -1,0 +1,230 @@
+"""Inverse design questions: which values of a variable are safe up to a speed, and up to
+which speed a design is safe, by three criteria side by side.
+
+- **linear**: straight running is linearly stable at every speed up to V (the Hopf speed
+  of :mod:`caster_sim.physics.hopf` is above V, or there is none up to 15 m/s).
+- **hit**: the paper's criterion: after the 20 N pendulum hit at V the lateral vibration
+  does not go on for ten seconds (:func:`caster_sim.shimmy.judge` on a
+  :func:`caster_sim.physics.simulate.simulate` run, through the chart's sweep engine).
+  As in the paper's experiment the speed limit is the occurrence speed (the chart's
+  occurrence search); a variable's safe range is judged at V itself (a design whose
+  occurrence speed is below V shimmies at V too, as every design of the chart does).
+- **persistent**: no stable limit cycle at V (a shimmy once started, by any disturbance,
+  would go on), from ``caster_sim.physics.cycle.has_stable_cycle(params, speed) -> bool``.
+  Until that module is installed the criterion says plainly that it is not available.
+
+Every criterion goes through :func:`find_intervals`: a grid of the variable, then
+bisection of every bracket where the verdict changes. A reported interval ends on a value
+judged safe; the value beyond it (within the tolerance) was judged unsafe.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from caster_sim import shimmy
+from caster_sim.physics import hopf
+from caster_sim.physics.design import Design
+from caster_sim.physics.params import SPEED_MAX_MPS, SPEED_MIN_MPS
+
+from .chart import EXPECT_DECAY_BELOW
+from .designs import Pulse
+from .occurrence import OccurrenceSearch, run_searches
+from .sweep import PointTask, SweepEngine
+
+PEAK_N = 20.0
+DURATION_S = 12.0
+HIT_GRID_SPEEDS = 40    # geometric speed grid of the occurrence search, 0.05 to 15 m/s
+NOT_AVAILABLE = ('persistence criterion not available yet: it needs '
+                 'caster_sim.physics.cycle.has_stable_cycle(params, speed), which is not '
+                 'installed')
+
+
+def persistence_test() -> Callable | None:
+    """``has_stable_cycle(params, speed) -> bool`` if the limit-cycle module exists."""
+    try:
+        from caster_sim.physics.cycle import has_stable_cycle
+    except ImportError:
+        return None
+    return has_stable_cycle
+
+
+@dataclass
+class Intervals:
+    """Safe intervals of one criterion and the work it took."""
+
+    safe: list[list[float]]
+    evaluations: int
+    tolerance: float
+
+
+def find_intervals(lo: float, hi: float, n: int, tol: float,
+                   judge: Callable[[np.ndarray], np.ndarray]) -> Intervals:
+    """Where ``judge`` (values -> safe booleans, in one batch) holds on [lo, hi].
+
+    ``n`` grid values, then every bracket whose verdict changes is halved, all brackets in
+    one batch per round, until it is at most ``tol`` wide. Each interval is reported from
+    a safe value to a safe value.
+    """
+    xs = np.linspace(lo, hi, n)
+    safe = np.asarray(judge(xs), dtype=bool)
+    count = n
+    # brackets (a, b): a and b the grid neighbours with different verdicts
+    flips = np.nonzero(safe[:-1] != safe[1:])[0]
+    a, b = xs[flips].copy(), xs[flips + 1].copy()
+    sa = safe[flips].copy()
+    while a.size and np.any(b - a > tol):
+        mid = 0.5 * (a + b)
+        s = np.asarray(judge(mid), dtype=bool)
+        count += mid.size
+        a, b = np.where(s == sa, mid, a), np.where(s == sa, b, mid)
+    # safe-side value of every flip, in order along x
+    edges = np.where(sa, a, b)
+    out, start = [], (lo if safe[0] else None)
+    for i, edge in zip(flips, edges):
+        if safe[i]:
+            out.append([float(start), float(edge)])
+            start = None
+        else:
+            start = edge
+    if start is not None:
+        out.append([float(start), float(hi)])
+    return Intervals(out, count, tol)
+
+
+def hit_task(params, v: float, v_crit: float | None, pulse: Pulse = Pulse()) -> PointTask:
+    """The paper's trial at speed v: the 20 N hit, judged over ten seconds."""
+    return PointTask.make(params, v, peak=PEAK_N, t_hit=pulse.t_start,
+                          pulse_duration=pulse.duration, duration=DURATION_S,
+                          threshold=shimmy.THRESHOLD_MPS2,
+                          expect_decay=v_crit is None or v < EXPECT_DECAY_BELOW * v_crit)
+
+
+def _crit(design: Design, name: str, xs) -> np.ndarray:
+    return hopf.critical_speeds(design.arrays(**{name: np.asarray(xs, dtype=float)}))
+
+
+def _none(x):
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
+@dataclass
+class VaryResult:
+    """The answer of ``design --vary``."""
+
+    parameter: str
+    unit: str
+    range: tuple[float, float]
+    max_speed_mps: float
+    safe_linear: list
+    safe_hit: list
+    safe_persistent: list | None
+    limits: dict = field(default_factory=dict)       # 'lo'/'hi' -> criterion -> speed
+    notes: list = field(default_factory=list)
+    work: dict = field(default_factory=dict)
+
+    def as_json(self) -> dict:
+        return {'parameter': self.parameter, 'unit': self.unit, 'range': list(self.range),
+                'max_speed_mps': self.max_speed_mps, 'safe_linear': self.safe_linear,
+                'safe_hit': self.safe_hit, 'safe_persistent': self.safe_persistent,
+                'speed_limit_at_lo_mps': self.limits.get('lo'),
+                'speed_limit_at_hi_mps': self.limits.get('hi'),
+                'notes': self.notes, 'work': self.work}
+
+
+def safe_linear(design: Design, name: str, lo: float, hi: float, V: float,
+                n: int = 401) -> Intervals:
+    """Values of ``name`` whose Hopf speed is above V (or absent): all in arrays."""
+    def judge(xs):
+        vc = _crit(design, name, xs)
+        return np.isnan(vc) | (vc > V)
+    return find_intervals(lo, hi, n, 1e-9 * (hi - lo), judge)
+
+
+def safe_hit(design: Design, name: str, lo: float, hi: float, V: float, engine: SweepEngine,
+             resolution: float) -> Intervals:
+    """Values of ``name`` where the 20 N hit at V decays within the ten seconds."""
+    def judge(xs):
+        vcs = _crit(design, name, xs)
+        tasks = [hit_task(design.caster(**{name: float(x)}), V, _none(vc))
+                 for x, vc in zip(xs, vcs)]
+        return [r.get('shimmy') is False for r in engine.run(tasks, phase='hit')]
+    n = int(round(1.0 / resolution)) + 1
+    return find_intervals(lo, hi, min(n, 101), resolution * (hi - lo), judge)
+
+
+def safe_persistent(design: Design, name: str, lo: float, hi: float, V: float,
+                    resolution: float, test: Callable) -> Intervals:
+    """Values of ``name`` with no stable limit cycle at V."""
+    def judge(xs):
+        return [not test(design.caster(**{name: float(x)}), V) for x in xs]
+    n = int(round(1.0 / resolution)) + 1
+    return find_intervals(lo, hi, min(n, 101), resolution * (hi - lo), judge)
+
+
+def occurrence_speeds(designs: list, engine: SweepEngine, resolution: float = 0.01) -> list:
+    """The chart's occurrence search for each CasterParams: the lowest speed at which the
+    20 N hit is followed by more than ten seconds of vibration (Occurrence records)."""
+    speeds = [float(v) for v in np.geomspace(SPEED_MIN_MPS, SPEED_MAX_MPS, HIT_GRID_SPEEDS)]
+    crit = [_none(float(hopf.critical_speeds(p.as_dict()))) for p in designs]
+
+    def make(d, v):
+        return hit_task(designs[d], v, crit[d])
+    tasks = [make(d, v) for d in range(len(designs)) for v in speeds]
+    flat = engine.run(tasks, phase='occurrence grid')
+    n = len(speeds)
+    search = OccurrenceSearch(speeds, [flat[i * n:(i + 1) * n] for i in range(len(designs))],
+                              make, resolution)
+    run_searches(engine, [search])
+    return search.out
+
+
+def persistence_speed(params, test: Callable, resolution: float = 0.01) -> float | None:
+    """Lowest speed [m/s] with a stable limit cycle (None: none up to 15 m/s)."""
+    def judge(vs):
+        return [not test(params, float(v)) for v in vs]
+    iv = find_intervals(SPEED_MIN_MPS, SPEED_MAX_MPS, 31, resolution, judge)
+    if not iv.safe or iv.safe[0][0] > SPEED_MIN_MPS:
+        return SPEED_MIN_MPS
+    first = iv.safe[0][1]
+    return None if first >= SPEED_MAX_MPS else first
+
+
+def vary(design: Design, name: str, lo: float, hi: float, V: float, engine: SweepEngine,
+         resolution: float = 0.01, linear_only: bool = False) -> VaryResult:
+    """``design --vary``: the safe values of ``name`` up to speed V by the three criteria."""
+    from caster_sim.physics.design import variable
+    lin = safe_linear(design, name, lo, hi, V)
+    res = VaryResult(parameter=name, unit=variable(name).spec.unit, range=(lo, hi),
+                     max_speed_mps=V, safe_linear=lin.safe, safe_hit=[],
+                     safe_persistent=None)
+    res.work['linear_evaluations'] = lin.evaluations
+    vc = _crit(design, name, [lo, hi])
+    res.limits = {k: {'linear': _none(v)} for k, v in zip(('lo', 'hi'), vc)}
+    res.notes += design.extrapolations(**{name: lo}) + design.extrapolations(**{name: hi})
+    if linear_only:
+        res.safe_hit = None
+        return res
+    hit = safe_hit(design, name, lo, hi, V, engine, resolution)
+    res.safe_hit = hit.safe
+    res.work['hit_runs'] = hit.evaluations
+    occ = occurrence_speeds([design.caster(**{name: lo}), design.caster(**{name: hi})],
+                            engine)
+    for k, o in zip(('lo', 'hi'), occ):
+        res.limits[k]['hit'] = o.speed
+    test = persistence_test()
+    if test is None:
+        res.notes.append(NOT_AVAILABLE)
+        for k in res.limits:
+            res.limits[k]['persistent'] = None
+    else:
+        per = safe_persistent(design, name, lo, hi, V, resolution, test)
+        res.safe_persistent = per.safe
+        res.work['persistence_tests'] = per.evaluations
+        for k, x in (('lo', lo), ('hi', hi)):
+            res.limits[k]['persistent'] = persistence_speed(design.caster(**{name: x}), test)
+    return res

@@ -1,0 +1,268 @@
+"""`caster-bench design`: inverse questions for any caster, by three criteria side by side.
+
+`--max-speed V --vary NAME=LO:HI`: the values of NAME (everything else fixed) where the
+caster does not shimmy up to V, by linear stability, by the paper's criterion (20 N hit, ten
+seconds) and by persistence (no stable limit cycle). `--safe-speed`: the highest safe speed
+by each criterion and the parameter changes that raise the linear one most (sensitivities).
+A design is a Table II case (--case), a sim_node parameter file (--params), plus --set.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from caster_sim.physics.params import ParameterError, ParamSpec
+
+from ._common import print_json
+
+_RESOLUTION = ParamSpec('1', 'resolution as a fraction of the range', 1e-4, 0.2)
+DEFAULT_SENSITIVITY = ('e', 'H', 'm_C', 'I_C', 'r_a', 'eccentric_length', 'W', 'K_Ay', 'c_A',
+                       'mu_R', 'K')
+
+
+def register(sub) -> None:
+    from caster_sim.physics.design import VARIABLES
+    p = sub.add_parser('design', help='inverse design questions: safe ranges and safe speed',
+                       description=__doc__.split('\n\n')[1].replace('\n', ' '))
+    q = p.add_mutually_exclusive_group(required=True)
+    q.add_argument('--vary', metavar='NAME=LO:HI',
+                   help=f'the design variable to vary; names: {", ".join(VARIABLES)}')
+    q.add_argument('--safe-speed', action='store_true',
+                   help='the highest safe speed by each criterion and its sensitivities')
+    p.add_argument('--max-speed', type=float, default=None, metavar='V',
+                   help='with --vary: the speed [m/s] the caster must be safe up to')
+    src = p.add_mutually_exclusive_group()
+    src.add_argument('--case', default=None, help='Table II case 1 to 7 (default 1)')
+    src.add_argument('--params', default=None, metavar='FILE',
+                     help='a sim_node parameter file (/**: ros__parameters:, as config/*.yaml)')
+    p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                   help='set a design variable (SI units): a CasterParams name, e or H')
+    p.add_argument('--mass-table', default=None, metavar='CSV',
+                   help='your own mass properties for e: columns eccentric_length, r_a, I_C '
+                        '(default: the fit of Table II)')
+    p.add_argument('--sensitivity', default=','.join(DEFAULT_SENSITIVITY), metavar='N1,N2',
+                   help='with --safe-speed: the variables to rank (default %(default)s)')
+    p.add_argument('--resolution', type=float, default=0.01,
+                   help='safe-range edges of the nonlinear criteria to this fraction of the '
+                        'range (0.01)')
+    p.add_argument('--linear-only', action='store_true',
+                   help='the linear criterion only (no simulation)')
+    p.add_argument('--workers', type=int, default=None,
+                   help='local worker processes for the simulations (default one per core)')
+    p.add_argument('--scheduler', default=None, metavar='ADDRESS',
+                   help='run the simulations on this Dask cluster')
+    p.add_argument('--json', action='store_true', help='print the answer as JSON')
+    p.add_argument('--plot', default=None, metavar='DIR', help='write a plot into DIR')
+    p.set_defaults(func=run, no_cache=True)
+
+
+def parse_span(text: str, what: str, allow_speed: bool = False):
+    """'NAME=LO:HI' -> (Variable, lo, hi), both ends checked against the variable's range."""
+    from caster_sim.physics.design import variable
+    name, sep, span = text.partition('=')
+    lo_s, sep2, hi_s = span.partition(':')
+    if not sep or not sep2:
+        raise ParameterError(f'{what} {text!r} must be NAME=LO:HI')
+    var = variable(name.strip(), allow_speed=allow_speed)
+    lo, hi = var.check(lo_s), var.check(hi_s)
+    if not hi > lo:
+        raise ParameterError(f'{what} {text!r}: HI={hi:g} must be above LO={lo:g}')
+    return var, lo, hi
+
+
+def load_design(args):
+    """The design of --case / --params, --set and --mass-table."""
+    from caster_sim.physics.design import Design, TEST_CASTER, load_mass_table, \
+        load_params_file, variable
+    from caster_sim.physics.params import CasterParams
+    from ._common import case_arg
+    if args.params:
+        params = load_params_file(args.params)
+    else:
+        try:
+            params = CasterParams.from_case(1 if args.case is None else case_arg(args.case))
+        except Exception as exc:   # argparse.ArgumentTypeError from case_arg
+            raise ParameterError(str(exc)) from None
+    mass = load_mass_table(args.mass_table) if args.mass_table else TEST_CASTER
+    values = {}
+    for item in args.set:
+        name, sep, value = item.partition('=')
+        if not sep:
+            raise ParameterError(f'--set {item!r} must be NAME=VALUE')
+        values[name.strip()] = variable(name.strip()).check(value)
+    design = Design(params, mass=mass)
+    return design.with_values(**values) if values else design
+
+
+def _engine(args):
+    from caster_bench.chart.sweep import SweepEngine
+    from .chart import _executor
+    return SweepEngine(_executor(args))
+
+
+def run(args) -> int:
+    from caster_sim.physics.params import check_speed
+    resolution = _RESOLUTION.check('resolution', args.resolution)
+    design = load_design(args)
+    if args.safe_speed:
+        if args.max_speed is not None:
+            raise ParameterError('--max-speed goes with --vary, not with --safe-speed')
+        return _safe_speed(args, design)
+    if args.max_speed is None:
+        raise ParameterError('--vary needs --max-speed V [m/s]')
+    V = check_speed(args.max_speed, 'max-speed')
+    var, lo, hi = parse_span(args.vary, '--vary')
+    for x in (lo, hi):
+        design.caster(**{var.name: x})   # both ends must make a valid caster
+    from caster_bench.chart.inverse import vary
+    engine = None if args.linear_only else _engine(args)
+    try:
+        res = vary(design, var.name, lo, hi, V, engine, resolution, args.linear_only)
+    finally:
+        if engine is not None:
+            engine.close()
+    out = res.as_json()
+    if args.plot:
+        out['plot'] = str(_plot_vary(design, res, Path(args.plot)))
+    if args.json:
+        print_json(out)
+        return 0
+    u = res.unit
+    print(f'design: {var.name} from {lo:g} to {hi:g} {u}, safe up to {V:g} m/s')
+    rows = [('linear stability', res.safe_linear),
+            ("paper's criterion (20 N hit, 10 s)", res.safe_hit),
+            ('persistence (no stable limit cycle)', res.safe_persistent)]
+    for label, iv in rows:
+        text = ('not computed' if iv is None else
+                'nowhere' if not iv else ', '.join(f'[{a:.6g}, {b:.6g}]' for a, b in iv))
+        print(f'  {label:<38} {text}')
+    for k, x in (('lo', lo), ('hi', hi)):
+        lim = res.limits[k]
+        print(f'  speed limit at {var.name}={x:g}: ' + ', '.join(
+            f'{c} {_fmt(lim.get(c))}' for c in ('linear', 'hit', 'persistent')))
+    for n in res.notes:
+        print(f'  note: {n}')
+    if 'plot' in out:
+        print(f'  plot: {out["plot"]}')
+    return 0
+
+
+def _fmt(v):
+    return '-' if v is None else f'{v:.4g} m/s'
+
+
+def _safe_speed(args, design) -> int:
+    from caster_bench.chart.inverse import (NOT_AVAILABLE, occurrence_speeds,
+                                            persistence_speed, persistence_test)
+    from caster_sim.physics import hopf
+    from caster_sim.physics.design import critical_speed, sensitivities, variable
+    names = [n.strip() for n in args.sensitivity.split(',') if n.strip()]
+    for n in names:
+        variable(n)
+    params = design.caster()
+    vc = critical_speed(design)
+    out = {'design': params.as_dict(), 'derived': dict(design.derived),
+           'safe_speed_linear_mps': vc,
+           'frequency_hz': None if vc is None else float(hopf.frequencies(params.as_dict(),
+                                                                          vc)),
+           'notes': design.extrapolations()}
+    if not args.linear_only:
+        engine = _engine(args)
+        try:
+            o = occurrence_speeds([params], engine)[0]
+        finally:
+            engine.close()
+        out['safe_speed_hit_mps'] = o.below
+        out['occurrence_speed_mps'] = o.speed
+        test = persistence_test()
+        if test is None:
+            out['safe_speed_persistent_mps'] = None
+            out['notes'].append(NOT_AVAILABLE)
+        else:
+            out['safe_speed_persistent_mps'] = persistence_speed(params, test)
+    if vc is None or vc <= 0.05:
+        out['sensitivities'] = []
+        out['notes'].append('no Hopf crossing inside 0.05 to 15 m/s: no sensitivity')
+    else:
+        sens = sensitivities(design, names, vc)
+        out['sensitivities'] = [
+            {'name': s.name, 'value': s.value, 'unit': s.unit, 'dv_crit_dx': s.dv_dx,
+             'dv_crit_dx_unit': f'm/s per {s.unit}' if s.unit != '1' else 'm/s',
+             'elasticity': None if not math.isfinite(s.elasticity) else s.elasticity}
+            for s in sens]
+        best = next((s for s in sens if math.isfinite(s.elasticity) and s.elasticity != 0),
+                    None)
+        if best is not None:
+            out['best'] = {'name': best.name, 'direction': 'raise' if best.dv_dx > 0
+                           else 'lower', 'percent_v_crit_per_percent': abs(best.elasticity)}
+    if args.plot and out['sensitivities']:
+        out['plot'] = str(_plot_sensitivity(out, Path(args.plot)))
+    if args.json:
+        print_json(out)
+        return 0
+    print(f'safe speed: linear {_fmt(vc)}' + (
+        '' if args.linear_only else
+        f", paper's criterion {_fmt(out['safe_speed_hit_mps'])} (shimmy from "
+        f"{_fmt(out['occurrence_speed_mps'])}), persistence "
+        f"{_fmt(out['safe_speed_persistent_mps'])}"))
+    if out['sensitivities']:
+        print(f"{'variable':>18} {'value':>12} {'d v_crit / dx':>14} {'unit':<20} "
+              f"{'% per %':>8}")
+        for s in out['sensitivities']:
+            el = '-' if s['elasticity'] is None else f"{s['elasticity']:+.3f}"
+            print(f"{s['name']:>18} {s['value']:>12.6g} {s['dv_crit_dx']:>14.5g} "
+                  f"{s['dv_crit_dx_unit']:<20} {el:>8}")
+    if 'best' in out:
+        b = out['best']
+        print(f"most effective: {b['direction']} {b['name']}: v_crit changes "
+              f"{b['percent_v_crit_per_percent']:.3g} % per % of {b['name']}")
+    for n in out['notes']:
+        print(f'note: {n}')
+    if 'plot' in out:
+        print(f"plot: {out['plot']}")
+    return 0
+
+
+def _plot_vary(design, res, out_dir: Path) -> Path:
+    import numpy as np
+
+    from caster_sim.physics import hopf
+
+    from ..plots import plt, save_figure
+    name = res.parameter
+    lo, hi = res.range
+    xs = np.linspace(lo, hi, 400)
+    vc = hopf.critical_speeds(design.arrays(**{name: xs}))
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=110)
+    ax.plot(xs, vc, color='tab:blue', lw=1.5, label='linear critical speed')
+    ax.axhline(res.max_speed_mps, color='k', lw=1, ls='--', label='required speed')
+    for k, (label, iv, y) in enumerate((('linear', res.safe_linear, 0.06),
+                                        ("paper's criterion", res.safe_hit, 0.04),
+                                        ('persistence', res.safe_persistent, 0.02))):
+        for a, b in iv or []:
+            ax.axvspan(a, b, ymin=y - 0.015, ymax=y + 0.015, color=f'C{k + 2}', alpha=0.8,
+                       label=f'safe: {label}')
+    handles, labels = ax.get_legend_handles_labels()
+    uniq = dict(zip(labels, handles))
+    ax.legend(uniq.values(), uniq.keys(), fontsize=7)
+    ax.set_yscale('log')
+    ax.set_xlabel(f'{name} [{res.unit}]')
+    ax.set_ylabel('speed [m/s]')
+    ax.grid(alpha=0.3, which='both')
+    ax.set_title(f'safe values of {name} up to {res.max_speed_mps:g} m/s', fontsize=9)
+    return save_figure(fig, out_dir / 'design_vary.png')
+
+
+def _plot_sensitivity(out: dict, out_dir: Path) -> Path:
+    from ..plots import plt, save_figure
+    rows = [s for s in out['sensitivities'] if s['elasticity'] is not None][::-1]
+    fig, ax = plt.subplots(figsize=(6.0, 0.35 * len(rows) + 1.2), dpi=110)
+    ax.barh([s['name'] for s in rows], [s['elasticity'] for s in rows],
+            color=['tab:green' if s['elasticity'] > 0 else 'tab:red' for s in rows])
+    ax.axvline(0, color='k', lw=0.8)
+    ax.set_xlabel('% change of the linear critical speed per % change of the variable')
+    ax.set_title(f"sensitivities at v_crit = {out['safe_speed_linear_mps']:.3g} m/s",
+                 fontsize=9)
+    return save_figure(fig, out_dir / 'design_sensitivity.png')
+
