@@ -63,15 +63,17 @@ class Intervals:
 
 
 def find_intervals(lo: float, hi: float, n: int, tol: float,
-                   judge: Callable[[np.ndarray], np.ndarray]) -> Intervals:
+                   judge: Callable[[np.ndarray], np.ndarray],
+                   judge_grid: Callable | None = None) -> Intervals:
     """Where ``judge`` (values -> safe booleans, in one batch) holds on [lo, hi].
 
-    ``n`` grid values, then every bracket whose verdict changes is halved, all brackets in
-    one batch per round, until it is at most ``tol`` wide. Each interval is reported from
+    ``n`` grid values (judged by ``judge_grid`` if given: the same verdict, computed in a
+    way that suits a grid), then every bracket whose verdict changes is halved, all brackets
+    in one batch per round, until it is at most ``tol`` wide. Each interval is reported from
     a safe value to a safe value.
     """
     xs = np.linspace(lo, hi, n)
-    safe = np.asarray(judge(xs), dtype=bool)
+    safe = np.asarray((judge_grid or judge)(xs), dtype=bool)
     count = n
     # brackets (a, b): a and b the grid neighbours with different verdicts
     flips = np.nonzero(safe[:-1] != safe[1:])[0]
@@ -138,11 +140,15 @@ class VaryResult:
 
 def safe_linear(design: Design, name: str, lo: float, hi: float, V: float,
                 n: int = 401) -> Intervals:
-    """Values of ``name`` whose Hopf speed is above V (or absent): all in arrays."""
-    def judge(xs):
-        vc = _crit(design, name, xs)
+    """Values of ``name`` whose Hopf speed is above V (or absent): the grid's critical
+    speeds by continuation, the brackets by the stability scan up to V."""
+    def grid(xs):
+        vc = hopf.critical_speed_map(design.arrays(**{name: xs[:, None]}))[0][:, 0]
         return np.isnan(vc) | (vc > V)
-    return find_intervals(lo, hi, n, 1e-9 * (hi - lo), judge)
+
+    def judge(xs):
+        return hopf.stable_up_to(design.arrays(**{name: xs}), V)
+    return find_intervals(lo, hi, n, 1e-9 * (hi - lo), judge, grid)
 
 
 def safe_hit(design: Design, name: str, lo: float, hi: float, V: float, engine: SweepEngine,

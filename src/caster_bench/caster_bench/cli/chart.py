@@ -65,6 +65,8 @@ def register(sub) -> None:
                    help="time the chart (cache off) against a plain simulate() loop over the "
                         "same points, in the same run")
     p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
+    from ._chart_map import add_arguments
+    add_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -109,6 +111,9 @@ def run(args) -> int:
     from caster_bench.chart.designs import check_resolution
     from caster_bench.chart.sweep import Progress, SweepEngine, SweepInterrupted
 
+    if args.x or args.y:
+        from ._chart_map import run_map
+        return run_map(args)
     duration = _DURATION.check("duration", args.duration)
     threshold = _THRESHOLD.check("threshold", args.threshold)
     resolution = check_resolution(args.resolution)

@@ -126,6 +126,18 @@ def critical_speeds(p: Mapping, v_min: float = SPEED_MIN_MPS,
     return _scan(flat, v_min, v_max).reshape(shape)
 
 
+def stable_up_to(p: Mapping, v_top: float, v_min: float = SPEED_MIN_MPS,
+                 v_max: float = SPEED_MAX_MPS) -> np.ndarray:
+    """Is straight running stable at every speed up to ``v_top``, by the scan of
+    :func:`critical_speeds` (its grid speeds up to v_top, and v_top itself)? The same
+    verdict as ``critical_speeds(p) > v_top`` (or nan), without locating the crossing."""
+    flat, shape = _broadcast(p)
+    grid = np.geomspace(v_min, v_max, SCAN_POINTS)
+    speeds = np.append(grid[grid < v_top], v_top)
+    ok = _stable({k: a[:, None] for k, a in flat.items()}, speeds[None, :]).all(axis=1)
+    return ok.reshape(shape)
+
+
 def _delta(p, v):
     return hurwitz(p, v)[1]
 

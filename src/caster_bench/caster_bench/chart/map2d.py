@@ -1,0 +1,184 @@
+"""Two-parameter map (``chart --x NAME=LO:HI --y NAME=LO:HI``): critical speed and shimmy
+boundaries over any two design variables, the speed among them or not.
+
+- Two design variables: the linear critical speed on an n x n grid by continuation of the
+  Hopf crossing over both parameters (:func:`caster_sim.physics.hopf.critical_speed_map`),
+  drawn as contours. With ``speed`` V given, the linear boundary is the contour v_crit = V
+  and the nonlinear boundaries at V are found by bisection along y at sample columns x
+  (:func:`caster_bench.chart.inverse.find_intervals`): the paper's criterion (20 N hit, ten
+  seconds) and persistence (no stable limit cycle).
+- One variable and ``speed``: the linear boundary is the Hopf curve v_crit(x) (the crossing
+  solved at every x); along it, at sample values of x, the occurrence speed by the chart's
+  bisection (paper's criterion) and the lowest speed of a stable limit cycle. Between that
+  speed and the critical speed straight running is stable but a shimmy once started goes on:
+  the bistable band.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from caster_sim.physics import hopf
+from caster_sim.physics.design import SPEED, Design
+
+from . import inverse
+
+
+@dataclass
+class Axis:
+    name: str
+    unit: str
+    lo: float
+    hi: float
+    n: int
+
+    @property
+    def values(self) -> np.ndarray:
+        return np.linspace(self.lo, self.hi, self.n)
+
+    def as_json(self) -> dict:
+        return {'name': self.name, 'unit': self.unit, 'lo': self.lo, 'hi': self.hi,
+                'n': self.n}
+
+
+@dataclass
+class MapResult:
+    x: Axis
+    y: Axis
+    speed_axis: bool
+    critical_speed: np.ndarray            # (n_x, n_y) or (n_x,) with the speed axis
+    level: float | None = None            # the speed V of the boundaries (no speed axis)
+    hit: list = field(default_factory=list)          # boundary points (x, y) or (x, v_occ)
+    persistent: list | None = None
+    bistable: list | None = None                     # (x, v_lo, v_hi) bands
+    notes: list = field(default_factory=list)
+    stats: dict = field(default_factory=dict)
+
+    def as_json(self) -> dict:
+        vc = np.where(np.isnan(self.critical_speed), None, self.critical_speed).tolist()
+        return {'x': self.x.as_json(), 'y': self.y.as_json(), 'speed_axis': self.speed_axis,
+                'speed_mps': self.level, 'critical_speed_mps': vc,
+                'hit_boundary': self.hit, 'persistence_boundary': self.persistent,
+                'bistable': self.bistable, 'notes': self.notes, 'stats': self.stats}
+
+
+def linear_map(design: Design, x: Axis, y: Axis) -> tuple[np.ndarray, dict]:
+    """Critical speed [m/s] of every (x, y) design, by continuation (nan: none to 15 m/s)."""
+    p = design.arrays(**{x.name: x.values[:, None], y.name: y.values[None, :]})
+    return hopf.critical_speed_map(p)
+
+
+def compute_map(design: Design, x: Axis, y: Axis, engine=None, speed: float | None = None,
+                samples: int = 7, resolution: float = 0.01) -> MapResult:
+    """The map; the nonlinear boundaries (``samples`` columns) need an engine."""
+    if x.name == SPEED:
+        raise ValueError('the speed goes on the y axis')
+    speed_axis = y.name == SPEED
+    if speed_axis:
+        vc = hopf.critical_speeds(design.arrays(**{x.name: x.values}))
+        res = MapResult(x, y, True, vc, stats={'linear_points': x.n})
+    else:
+        vc, stats = linear_map(design, x, y)
+        res = MapResult(x, y, False, vc, level=speed, stats=stats)
+    test = inverse.persistence_test()
+    if test is None:
+        res.notes.append(inverse.NOT_AVAILABLE)
+    if engine is None or samples <= 0 or (not speed_axis and speed is None):
+        return res
+    xs = np.linspace(x.lo, x.hi, samples)
+    if speed_axis:
+        designs = [design.caster(**{x.name: float(v)}) for v in xs]
+        occ = inverse.occurrence_speeds(designs, engine)
+        res.hit = [[float(a), o.speed] for a, o in zip(xs, occ)]
+        if test is not None:
+            per = [inverse.persistence_speed(p, test) for p in designs]
+            res.persistent = [[float(a), s] for a, s in zip(xs, per)]
+            crit = hopf.critical_speeds(design.arrays(**{x.name: xs}))
+            res.bistable = [[float(a), s, None if math.isnan(c) else float(c)]
+                            for a, s, c in zip(xs, per, crit)
+                            if s is not None and (math.isnan(c) or s < c)]
+        return res
+    for a in xs:
+        col = design.with_values(**{x.name: float(a)})
+        iv = inverse.safe_hit(col, y.name, y.lo, y.hi, speed, engine, resolution)
+        res.hit += [[float(a), e] for e in _edges(iv.safe, y)]
+        if test is not None:
+            pv = inverse.safe_persistent(col, y.name, y.lo, y.hi, speed, resolution, test)
+            res.persistent = (res.persistent or []) + [[float(a), e]
+                                                       for e in _edges(pv.safe, y)]
+    return res
+
+
+def _edges(intervals, y: Axis) -> list[float]:
+    """The inner ends of safe intervals: where the verdict changes inside the range."""
+    out = []
+    for a, b in intervals:
+        out += [v for v in (a, b) if y.lo < v < y.hi]
+    return out
+
+
+def write_map(res: MapResult, out_dir, plot: bool = True) -> dict[str, str]:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    files = {'json': out / 'map.json'}
+    tmp = files['json'].with_suffix('.json.tmp')
+    tmp.write_text(json.dumps(res.as_json(), allow_nan=False) + '\n')
+    tmp.replace(files['json'])
+    if plot:
+        files['plot'] = plot_map(res, out / 'map.png')
+    return {k: str(v) for k, v in files.items()}
+
+
+def plot_map(res: MapResult, path) -> Path:
+    """Contours of the critical speed (two variables) or the Hopf curve (with speed)."""
+    from matplotlib.colors import LogNorm
+
+    from ..plots import plt, save_figure
+    fig, ax = plt.subplots(figsize=(6.6, 4.8), dpi=110)
+    xs = res.x.values
+    if res.speed_axis:
+        vc = res.critical_speed
+        ax.fill_between(xs, np.where(np.isnan(vc), res.y.hi, vc), res.y.hi,
+                        color='#f4a582', alpha=0.6, label='linearly unstable')
+        ax.plot(xs, vc, color='tab:blue', lw=1.5, label='linear critical speed (Hopf)')
+        if res.hit:
+            pts = [(a, v) for a, v in res.hit if v is not None]
+            if pts:
+                ax.plot(*zip(*pts), 'o-', color='tab:red', ms=4, lw=1,
+                        label="occurrence speed (20 N hit, 10 s)")
+        for a, lo, hi in res.bistable or []:
+            ax.plot([a, a], [lo, hi if hi is not None else res.y.hi], color='tab:purple',
+                    lw=5, alpha=0.7)
+        ax.set_ylim(res.y.lo, res.y.hi)
+        ax.set_ylabel('roller speed [m/s]')
+    else:
+        ys = res.y.values
+        vc = np.ma.masked_invalid(res.critical_speed.T)
+        lo, hi = max(np.nanmin(res.critical_speed), 0.05), np.nanmax(res.critical_speed)
+        if not np.isfinite(lo) or not hi > lo:
+            lo, hi = 0.05, 15.0
+        levels = np.geomspace(lo, hi, 14)
+        cf = ax.contourf(xs, ys, vc, levels=levels, norm=LogNorm(lo, hi), cmap='viridis')
+        fig.colorbar(cf, ax=ax, label='linear critical speed [m/s]', format='%.3g')
+        cs = ax.contour(xs, ys, vc, levels=levels[1:-1:2], colors='w', linewidths=0.6)
+        ax.clabel(cs, fmt='%.2g', fontsize=6)
+        if np.isnan(res.critical_speed).any():
+            ax.contourf(xs, ys, np.isnan(res.critical_speed.T).astype(float), levels=[0.5, 2],
+                        colors=['#dddddd'])
+        if res.level is not None:
+            ax.contour(xs, ys, vc, levels=[res.level], colors='tab:red', linewidths=1.8)
+            ax.plot([], [], color='tab:red', label=f'linear boundary at {res.level:g} m/s')
+            if res.hit:
+                ax.plot(*zip(*res.hit), 'o', color='tab:orange', ms=4,
+                        label=f"paper's criterion boundary at {res.level:g} m/s")
+        ax.set_ylabel(f'{res.y.name} [{res.y.unit}]')
+    ax.set_xlabel(f'{res.x.name} [{res.x.unit}]')
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7, loc='best', framealpha=0.9)
+    ax.set_title('critical speed map (linear: Hopf continuation)', fontsize=9)
+    return save_figure(fig, path)

@@ -1,0 +1,111 @@
+"""`caster-bench chart --x ... --y ... --bench`: the map's linear part against brute force.
+
+Side by side in one run, on the same designs: the map by continuation of the Hopf crossing
+(:func:`caster_bench.chart.map2d.linear_map`), the vectorised full speed scan of every design
+(:func:`caster_sim.physics.hopf.critical_speeds`), and the brute-force loop a user would
+write: :func:`caster_sim.physics.stability.critical_speed` (eigenvalues on a 240-speed scan,
+then brentq) at every design. The loop runs on every ``stride``-th design of both axes and
+its time is scaled to the full grid (it is the same work at every design); its answers
+are compared with the map's at those designs. ``design --vary``'s linear answer is timed
+the same way (the safe values of x at the median critical speed of the map's first row).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from caster_sim.physics import hopf
+from caster_sim.physics.stability import critical_speed
+
+from .bench import machine
+from .inverse import find_intervals, safe_linear
+from .map2d import linear_map
+
+BRUTE_POINTS = 20   # per axis
+
+
+def _best(fn, repeat: int = 3):
+    best, out = float('inf'), None
+    for _ in range(repeat):
+        t = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t)
+    return best, out
+
+
+def _brute(design, names_values):
+    """stability.critical_speed for each design of a list of {name: value} dicts."""
+    out = []
+    for vals in names_values:
+        h = critical_speed(design.caster(**vals))
+        out.append(np.nan if h is None else h.speed)
+    return np.array(out)
+
+
+def bench_map(design, x, y) -> dict:
+    load = round(__import__('os').getloadavg()[0], 2)
+    fig = {'x': x.as_json(), 'y': y.as_json(), 'machine': machine(), 'load_before': load}
+    xs = x.values
+    stride_x = max(1, x.n // BRUTE_POINTS)
+    if y.name == 'speed':
+        t_map, vc = _best(lambda: hopf.critical_speeds(design.arrays(**{x.name: xs})))
+        sub = [{x.name: float(v)} for v in xs[::stride_x]]
+        ref = vc[::stride_x]
+        n_total = x.n
+    else:
+        ys = y.values
+        t_map, (vc, stats) = _best(lambda: linear_map(design, x, y))
+        fig['continuation'] = stats
+        stride_y = max(1, y.n // BRUTE_POINTS)
+        t_scan, vs = _best(lambda: hopf.critical_speeds(design.arrays(
+            **{x.name: xs[:, None], y.name: ys[None, :]})), repeat=1)
+        fig['scan_wall_s'] = t_scan
+        fig['scan_ratio'] = t_scan / t_map
+        fig['scan_max_rel_diff'] = float(np.nanmax(np.abs(vc / vs - 1)))
+        sub = [{x.name: float(a), y.name: float(b)} for a in xs[::stride_x]
+               for b in ys[::stride_y]]
+        ref = vc[::stride_x, ::stride_y].ravel()
+        n_total = x.n * y.n
+    t0 = time.perf_counter()
+    brute = _brute(design, sub)
+    t_brute = (time.perf_counter() - t0) / len(sub) * n_total
+    fig.update(points=n_total, map_wall_s=t_map, brute_points_run=len(sub),
+               brute_wall_s_scaled=t_brute, brute_ratio=t_brute / t_map,
+               brute_same_stable_set=bool(np.array_equal(np.isnan(brute), np.isnan(ref))),
+               brute_max_rel_diff=float(np.nanmax(np.abs(ref / brute - 1)))
+               if np.isfinite(brute).any() else None)
+    # design --vary, linear answer: safe values of x at the median critical speed
+    row = vc if vc.ndim == 1 else vc[:, 0]
+    V = float(np.nanmedian(row)) if np.isfinite(row).any() else 1.0
+    t_vary, iv = _best(lambda: safe_linear(design, x.name, x.lo, x.hi, V))
+
+    def brute_judge(vals):
+        v = _brute(design, [{x.name: float(a)} for a in vals])
+        return np.isnan(v) | (v > V)
+    t0 = time.perf_counter()
+    iv_brute = find_intervals(x.lo, x.hi, 401, 1e-9 * (x.hi - x.lo), brute_judge)
+    t_vary_brute = time.perf_counter() - t0
+    fig['vary'] = {'max_speed_mps': V, 'wall_s': t_vary, 'evaluations': iv.evaluations,
+                   'brute_wall_s': t_vary_brute, 'ratio': t_vary_brute / t_vary,
+                   'safe_linear': iv.safe, 'brute_safe_linear': iv_brute.safe}
+    return fig
+
+
+def print_bench(f: dict) -> None:
+    print(f"map {f['x']['name']} x {f['y']['name']}: {f['points']} designs")
+    print(f"  continuation {f['map_wall_s']:.3f} s; brute-force loop (stability."
+          f"critical_speed, {f['brute_points_run']} run, scaled) {f['brute_wall_s_scaled']:.1f}"
+          f" s; ratio {f['brute_ratio']:.0f}; same stable set {f['brute_same_stable_set']}, "
+          f"max rel. diff {f['brute_max_rel_diff']:.1e}")
+    if 'scan_wall_s' in f:
+        print(f"  vectorised full scan {f['scan_wall_s']:.2f} s (ratio {f['scan_ratio']:.1f}),"
+              f" max rel. diff {f['scan_max_rel_diff']:.1e}; work {f['continuation']}")
+    v = f['vary']
+    print(f"  design --vary {f['x']['name']} at {v['max_speed_mps']:.3g} m/s, linear: "
+          f"{v['wall_s'] * 1000:.1f} ms ({v['evaluations']} designs); brute-force "
+          f"{v['brute_wall_s']:.2f} s; ratio {v['ratio']:.0f}; same answer "
+          f"{np.allclose(v['safe_linear'], v['brute_safe_linear'], rtol=1e-6)}")
+    print(f"  machine: {f['machine']['cpu']}, {f['machine']['cores']} cores, load "
+          f"{f['load_before']}")

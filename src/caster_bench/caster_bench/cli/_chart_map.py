@@ -1,0 +1,90 @@
+"""`caster-bench chart --x NAME=LO:HI --y NAME=LO:HI`: the two-parameter map.
+
+The axes are any design variables of :mod:`caster_sim.physics.design` (``speed`` may be one
+of them); the design is a case, a parameter file and --set as for ``caster-bench design``.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from caster_sim.physics.params import ParameterError, ParamSpec, check_speed
+
+from ._common import print_json
+
+_POINTS = ParamSpec('1', 'grid points per axis', 2, 2000)
+_SAMPLES = ParamSpec('1', 'sample columns of the nonlinear boundaries', 0, 200)
+
+
+def add_arguments(p) -> None:
+    """The map's options of `caster-bench chart`."""
+    p.add_argument('--x', default=None, metavar='NAME=LO:HI',
+                   help='map mode: the x axis, a design variable (see caster-bench design)')
+    p.add_argument('--y', default=None, metavar='NAME=LO:HI',
+                   help="map mode: the y axis, a design variable or 'speed' [m/s]")
+    p.add_argument('--points', type=int, default=200, help='map mode: grid points per axis')
+    p.add_argument('--speed', type=float, default=None, metavar='V',
+                   help='map mode without a speed axis: the speed of the boundaries [m/s]')
+    p.add_argument('--samples', type=int, default=7,
+                   help='map mode: columns where the nonlinear boundaries are bisected (7; 0 '
+                        'for the linear map only)')
+    p.add_argument('--case', default=None, help='map mode: Table II case 1 to 7 (default 1)')
+    p.add_argument('--params', default=None, metavar='FILE',
+                   help='map mode: a sim_node parameter file')
+    p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                   help='map mode: set a design variable')
+    p.add_argument('--mass-table', default=None, metavar='CSV',
+                   help='map mode: your own mass properties for e')
+
+
+def run_map(args) -> int:
+    from caster_bench.chart.map2d import Axis, compute_map, write_map
+    from caster_bench.chart.sweep import SweepEngine
+
+    from .chart import _executor
+    from .design import load_design, parse_span
+    if not (args.x and args.y):
+        raise ParameterError('a map needs both --x NAME=LO:HI and --y NAME=LO:HI')
+    if args.case is not None and args.params is not None:
+        raise ParameterError('--case and --params: give one design, not both')
+    n = int(_POINTS.check('points', args.points))
+    samples = int(_SAMPLES.check('samples', args.samples))
+    design = load_design(args)
+    xv, xlo, xhi = parse_span(args.x, '--x', allow_speed=True)
+    yv, ylo, yhi = parse_span(args.y, '--y', allow_speed=True)
+    if xv.name == yv.name:
+        raise ParameterError(f'--x and --y are both {xv.name}: give two different variables')
+    if xv.name == 'speed':
+        (xv, xlo, xhi), (yv, ylo, yhi) = (yv, ylo, yhi), (xv, xlo, xhi)
+    for v in (xlo, xhi):
+        for w in ((ylo, yhi) if yv.name != 'speed' else (None,)):
+            design.caster(**{xv.name: v, **({yv.name: w} if w is not None else {})})
+    speed = None if args.speed is None else check_speed(args.speed, 'speed')
+    x, y = Axis(xv.name, xv.spec.unit, xlo, xhi, n), Axis(yv.name, yv.spec.unit, ylo, yhi, n)
+    if args.bench:
+        from caster_bench.chart.map_bench import bench_map, print_bench
+        figures = bench_map(design, x, y)
+        print_json(figures) if args.json else print_bench(figures)
+        return 0
+    engine = SweepEngine(_executor(args)) if samples and (speed or yv.name == 'speed') \
+        else None
+    try:
+        res = compute_map(design, x, y, engine, speed, samples)
+    finally:
+        if engine is not None:
+            engine.close()
+    files = write_map(res, args.out, plot=not args.no_plot)
+    summary = {'x': x.as_json(), 'y': y.as_json(), 'speed_mps': speed,
+               'hit_boundary': res.hit, 'persistence_boundary': res.persistent,
+               'bistable': res.bistable, 'notes': res.notes, 'stats': res.stats,
+               'files': files}
+    if args.json:
+        print_json(summary)
+        return 0
+    print(f'map: {x.name} x {y.name}, {n} points per axis; linear map: {res.stats}',
+          file=sys.stderr)
+    for k, v in files.items():
+        print(f'  {k}: {v}')
+    for note in res.notes:
+        print(f'  note: {note}')
+    return 0
