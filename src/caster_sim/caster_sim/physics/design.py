@@ -37,12 +37,13 @@ SPEED = 'speed'
 class MassModel:
     """r_a(e) [m] and I_C(e) [kg m^2] from a table of (e, r_a, I_C) rows, e in m.
 
-    r_a: the monotone cubic (PCHIP) through the rows, so every row is reproduced exactly;
-    beyond the rows a straight line with the least-squares slope of all rows (the pivot
-    moves along a rigid arm: r_a grows linearly, 0.63 m/m for Table II). I_C: the
-    least-squares parabola through the rows (parallel-axis theorem: the moving pivot part
-    adds m d^2), which reproduces Table II's seven rows within 0.01 %. Outside the rows'
-    range the values are extrapolations (:meth:`extrapolated`).
+    Between the rows: the monotone cubic (PCHIP) through them, so every row is reproduced
+    exactly and the curve is smooth (C1) in between. Beyond the rows the trends of all rows
+    by least squares, joined to the end row: r_a a straight line (the pivot moves along a
+    rigid arm: r_a grows linearly, 0.63 m/m for Table II), I_C a parabola (parallel-axis
+    theorem: the moving pivot part adds m d^2; the least-squares parabola alone is within
+    0.01 % of Table II's seven rows). Values beyond the rows are extrapolations
+    (:meth:`extrapolated`).
     """
 
     rows: tuple[tuple[float, float, float], ...]
@@ -62,26 +63,31 @@ class MassModel:
         for name, col in (('eccentric_length', e), ('r_a', r_a), ('I_C', I_C)):
             for x in col:
                 SPECS[name].check(name, x)
-        self._fit.update(e=e, pchip=PchipInterpolator(e, r_a), slope=np.polyfit(e, r_a, 1)[0],
-                         ic=np.polyfit(e, I_C, 2), r_a=r_a)
+        self._fit.update(e=e, r_a=(PchipInterpolator(e, r_a), r_a,
+                                   lambda x: np.polyval(np.polyfit(e, r_a, 1), x)),
+                         I_C=(PchipInterpolator(e, I_C), I_C,
+                              lambda x: np.polyval(np.polyfit(e, I_C, 2), x)))
 
     @property
     def span(self) -> tuple[float, float]:
         e = self._fit['e']
         return float(e[0]), float(e[-1])
 
-    def r_a(self, e):
-        """Distance A to C [m] at eccentric length e [m] (class doc)."""
-        f = self._fit
+    def _value(self, which: str, e):
+        inside, rows, trend = self._fit[which]
         lo, hi = self.span
         e = np.asarray(e, dtype=float)
-        inside = f['pchip'](np.clip(e, lo, hi))
-        return np.where(e < lo, f['r_a'][0] + f['slope'] * (e - lo),
-                        np.where(e > hi, f['r_a'][-1] + f['slope'] * (e - hi), inside))
+        below = rows[0] + trend(e) - trend(lo)
+        above = rows[-1] + trend(e) - trend(hi)
+        return np.where(e < lo, below, np.where(e > hi, above, inside(np.clip(e, lo, hi))))
+
+    def r_a(self, e):
+        """Distance A to C [m] at eccentric length e [m] (class doc)."""
+        return self._value('r_a', e)
 
     def I_C(self, e):
         """Yaw inertia about C [kg m^2] at eccentric length e [m] (class doc)."""
-        return np.polyval(self._fit['ic'], np.asarray(e, dtype=float))
+        return self._value('I_C', e)
 
     def extrapolated(self, e: float) -> bool:
         lo, hi = self.span
