@@ -17,7 +17,8 @@ _SAMPLES = ParamSpec('1', 'sample columns of the nonlinear boundaries', 0, 200)
 
 
 def add_arguments(p) -> None:
-    """The map's options of `caster-bench chart`."""
+    """The map's options of `caster-bench chart` (the design as for `caster-bench design`)."""
+    from .design import add_design_arguments
     p.add_argument('--x', default=None, metavar='NAME=LO:HI',
                    help='map mode: the x axis, a design variable (see caster-bench design)')
     p.add_argument('--y', default=None, metavar='NAME=LO:HI',
@@ -28,13 +29,7 @@ def add_arguments(p) -> None:
     p.add_argument('--samples', type=int, default=7,
                    help='map mode: columns where the nonlinear boundaries are bisected (7; 0 '
                         'for the linear map only)')
-    p.add_argument('--case', default=None, help='map mode: Table II case 1 to 7 (default 1)')
-    p.add_argument('--params', default=None, metavar='FILE',
-                   help='map mode: a sim_node parameter file')
-    p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
-                   help='map mode: set a design variable')
-    p.add_argument('--mass-table', default=None, metavar='CSV',
-                   help='map mode: your own mass properties for e')
+    add_design_arguments(p)
 
 
 def run_map(args) -> int:
@@ -45,8 +40,6 @@ def run_map(args) -> int:
     from .design import load_design, parse_span
     if not (args.x and args.y):
         raise ParameterError('a map needs both --x NAME=LO:HI and --y NAME=LO:HI')
-    if args.case is not None and args.params is not None:
-        raise ParameterError('--case and --params: give one design, not both')
     n = int(_POINTS.check('points', args.points))
     samples = int(_SAMPLES.check('samples', args.samples))
     design = load_design(args)

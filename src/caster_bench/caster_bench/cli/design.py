@@ -32,15 +32,7 @@ def register(sub) -> None:
                    help='the highest safe speed by each criterion and its sensitivities')
     p.add_argument('--max-speed', type=float, default=None, metavar='V',
                    help='with --vary: the speed [m/s] the caster must be safe up to')
-    src = p.add_mutually_exclusive_group()
-    src.add_argument('--case', default=None, help='Table II case 1 to 7 (default 1)')
-    src.add_argument('--params', default=None, metavar='FILE',
-                     help='a sim_node parameter file (/**: ros__parameters:, as config/*.yaml)')
-    p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
-                   help='set a design variable (SI units): a CasterParams name, e or H')
-    p.add_argument('--mass-table', default=None, metavar='CSV',
-                   help='your own mass properties for e: columns eccentric_length, r_a, I_C '
-                        '(default: the fit of Table II)')
+    add_design_arguments(p)
     p.add_argument('--sensitivity', default=','.join(DEFAULT_SENSITIVITY), metavar='N1,N2',
                    help='with --safe-speed: the variables to rank (default %(default)s)')
     p.add_argument('--resolution', type=float, default=0.01,
@@ -55,6 +47,18 @@ def register(sub) -> None:
     p.add_argument('--json', action='store_true', help='print the answer as JSON')
     p.add_argument('--plot', default=None, metavar='DIR', help='write a plot into DIR')
     p.set_defaults(func=run, no_cache=True)
+
+
+def add_design_arguments(p) -> None:
+    """--case / --params, --set, --mass-table: the design (see :func:`load_design`)."""
+    p.add_argument('--case', default=None, help='Table II case 1 to 7 (default 1)')
+    p.add_argument('--params', default=None, metavar='FILE',
+                   help='a sim_node parameter file (/**: ros__parameters:, as config/*.yaml)')
+    p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                   help='set a design variable (SI units): a CasterParams name, e or H')
+    p.add_argument('--mass-table', default=None, metavar='CSV',
+                   help='your own mass properties for e: columns eccentric_length, r_a, I_C '
+                        '(default: the fit of Table II)')
 
 
 def parse_span(text: str, what: str, allow_speed: bool = False):
@@ -77,6 +81,8 @@ def load_design(args):
         load_params_file, variable
     from caster_sim.physics.params import CasterParams
     from ._common import case_arg
+    if args.case is not None and args.params is not None:
+        raise ParameterError('--case and --params: give one design, not both')
     if args.params:
         params = load_params_file(args.params)
     else:
