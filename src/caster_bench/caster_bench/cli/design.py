@@ -19,6 +19,7 @@ from ._common import print_json
 _RESOLUTION = ParamSpec('1', 'resolution as a fraction of the range', 1e-4, 0.2)
 DEFAULT_SENSITIVITY = ('e', 'H', 'm_C', 'I_C', 'r_a', 'eccentric_length', 'W', 'K_Ay', 'c_A',
                        'mu_R', 'K')
+_DEFAULT_SET = ','.join(DEFAULT_SENSITIVITY)
 
 
 def register(sub) -> None:
@@ -33,7 +34,7 @@ def register(sub) -> None:
     p.add_argument('--max-speed', type=float, default=None, metavar='V',
                    help='with --vary: the speed [m/s] the caster must be safe up to')
     add_design_arguments(p)
-    p.add_argument('--sensitivity', default=','.join(DEFAULT_SENSITIVITY), metavar='N1,N2',
+    p.add_argument('--sensitivity', default=_DEFAULT_SET, metavar='N1,N2',
                    help='with --safe-speed: the variables to rank (default %(default)s)')
     p.add_argument('--resolution', type=float, default=0.01,
                    help='safe-range edges of the nonlinear criteria to this fraction of the '
@@ -166,6 +167,12 @@ def _safe_speed(args, design) -> int:
     names = [n.strip() for n in args.sensitivity.split(',') if n.strip()]
     for n in names:
         variable(n)
+    if args.sensitivity == _DEFAULT_SET:
+        # e follows the mass fit: only where the design is on it, and not beside its own
+        # parameters when e itself was set
+        drop = ({'r_a', 'I_C', 'eccentric_length'} if 'e' in design.given else set()) | (
+            set() if design.on_mass_fit() else {'e'})
+        names = [n for n in names if n not in drop]
     params = design.caster()
     vc = critical_speed(design)
     out = {'design': params.as_dict(), 'derived': dict(design.derived),
@@ -247,7 +254,7 @@ def _plot_vary(design, res, out_dir: Path) -> Path:
                                         ("paper's criterion", res.safe_hit, 0.04),
                                         ('persistence', res.safe_persistent, 0.02))):
         for a, b in iv or []:
-            ax.axvspan(a, b, ymin=y - 0.015, ymax=y + 0.015, color=f'C{k + 2}', alpha=0.8,
+            ax.axvspan(a, b, ymin=y - 0.008, ymax=y + 0.008, color=f'C{k + 2}', alpha=0.8,
                        label=f'safe: {label}')
     handles, labels = ax.get_legend_handles_labels()
     uniq = dict(zip(labels, handles))

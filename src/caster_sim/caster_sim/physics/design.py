@@ -169,6 +169,22 @@ def fork_ratio(H, e):
     return k(H) / k(FORK_HEIGHT_TABLE_II)
 
 
+# What a derived variable sets: giving it together with one of these would be ambiguous.
+SETS = {'e': ('eccentric_length', 'r_a', 'I_C')}
+
+
+def check_independent(names) -> None:
+    """A ParameterError if the variables ``names`` set the same parameter twice."""
+    names = set(names)
+    for d, sets in SETS.items():
+        clash = [n for n in sets if n in names]
+        if d in names and clash:
+            raise ParameterError(
+                f'{d} sets {", ".join(sets)} through the mass-property fit, so it cannot go '
+                f'with {", ".join(clash)}; use eccentric_length to move the contact point with '
+                'r_a and I_C held')
+
+
 @dataclass(frozen=True)
 class Design:
     """A caster design: base parameters (K_Ay at 150 mm), derived values, mass model."""
@@ -176,6 +192,7 @@ class Design:
     params: CasterParams
     derived: tuple[tuple[str, float], ...] = ()       # fixed values of e and H
     mass: MassModel = TEST_CASTER
+    given: tuple[str, ...] = ()                       # every variable set so far
 
     def value(self, name: str) -> float:
         """The current value of a design variable."""
@@ -191,16 +208,19 @@ class Design:
     def with_values(self, **values) -> 'Design':
         """A copy with some variables set (derived ones kept as values)."""
         checked = {n: variable(n).check(v) for n, v in values.items()}
+        given = tuple(sorted(set(self.given) | set(checked)))
+        check_independent(given)
         raw = {n: v for n, v in checked.items() if n in SPECS}
         derived = dict(self.derived) | {n: v for n, v in checked.items() if n not in SPECS}
         out = Design(self.params.replace(**raw) if raw else self.params,
-                     tuple(sorted(derived.items())), self.mass)
+                     tuple(sorted(derived.items())), self.mass, given)
         out.caster()   # validate now
         return out
 
     def arrays(self, **vary) -> dict:
         """The physical parameters with some variables set to floats or arrays (broadcast):
         raw parameters first, then e (r_a, I_C from the mass model), then H (K_Ay)."""
+        check_independent(set(self.given) | set(vary))
         p = dict(self.params.as_dict())
         vals = dict(self.derived) | vary
         for n, x in vals.items():
@@ -224,6 +244,13 @@ class Design:
 
     def _case(self, values) -> int | None:
         return self.params.case if not (dict(self.derived) | values) else None
+
+    def on_mass_fit(self) -> bool:
+        """Do r_a and I_C equal the mass model's at the design's eccentric length?"""
+        p = self.caster()
+        e = p.eccentric_length
+        return bool(np.isclose(self.mass.r_a(e), p.r_a, rtol=1e-9)
+                    and np.isclose(self.mass.I_C(e), p.I_C, rtol=1e-9))
 
     def extrapolations(self, **values) -> list[str]:
         """What of this design lies outside the models' tested ranges, in words."""
