@@ -13,8 +13,9 @@ which speed a design is safe, by three criteria side by side.
   would go on), from ``caster_sim.physics.cycle.has_stable_cycle(params, speed) -> bool``.
   Until that module is installed the criterion says plainly that it is not available.
 
-Every criterion goes through :func:`find_intervals`: a grid of the variable, then
-bisection of every bracket where the verdict changes. A reported interval ends on a value
+Every criterion goes through :func:`find_intervals`: a grid of the variable (the simulated
+ones COARSE_FRACTION of the range apart: a safe or unsafe stretch narrower than that can be
+missed), then bisection of every bracket where the verdict changes. A reported interval ends on a value
 judged safe; the value beyond it (within the tolerance) was judged unsafe.
 """
 
@@ -36,6 +37,7 @@ from .designs import Pulse
 from .occurrence import OccurrenceSearch, run_searches
 from .sweep import PointTask, SweepEngine
 
+COARSE_FRACTION = 0.05  # grid spacing of the simulated criteria before the bisection
 PEAK_N = 20.0
 DURATION_S = 12.0
 HIT_GRID_SPEEDS = 40    # geometric speed grid of the occurrence search, 0.05 to 15 m/s
@@ -159,8 +161,12 @@ def safe_hit(design: Design, name: str, lo: float, hi: float, V: float, engine: 
         tasks = [hit_task(design.caster(**{name: float(x)}), V, _none(vc))
                  for x, vc in zip(xs, vcs)]
         return [r.get('shimmy') is False for r in engine.run(tasks, phase='hit')]
-    n = int(round(1.0 / resolution)) + 1
-    return find_intervals(lo, hi, min(n, 101), resolution * (hi - lo), judge)
+    return find_intervals(lo, hi, _coarse(resolution), resolution * (hi - lo), judge)
+
+
+def _coarse(resolution: float) -> int:
+    """Grid values of a simulated criterion: COARSE_FRACTION apart (or finer)."""
+    return int(math.ceil(1.0 / max(resolution, COARSE_FRACTION))) + 1
 
 
 def safe_persistent(design: Design, name: str, lo: float, hi: float, V: float,
@@ -168,8 +174,7 @@ def safe_persistent(design: Design, name: str, lo: float, hi: float, V: float,
     """Values of ``name`` with no stable limit cycle at V."""
     def judge(xs):
         return [not test(design.caster(**{name: float(x)}), V) for x in xs]
-    n = int(round(1.0 / resolution)) + 1
-    return find_intervals(lo, hi, min(n, 101), resolution * (hi - lo), judge)
+    return find_intervals(lo, hi, _coarse(resolution), resolution * (hi - lo), judge)
 
 
 def occurrence_speeds(designs: list, engine: SweepEngine, resolution: float = 0.01) -> list:

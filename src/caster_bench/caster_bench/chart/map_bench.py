@@ -20,7 +20,7 @@ from caster_sim.physics import hopf
 from caster_sim.physics.stability import critical_speed
 
 from .bench import machine
-from .inverse import find_intervals, safe_linear
+from .inverse import _crit, _none, find_intervals, hit_task, safe_linear, vary
 from .map2d import linear_map
 
 BRUTE_POINTS = 20   # per axis
@@ -109,3 +109,49 @@ def print_bench(f: dict) -> None:
           f"{np.allclose(v['safe_linear'], v['brute_safe_linear'], rtol=1e-6)}")
     print(f"  machine: {f['machine']['cpu']}, {f['machine']['cores']} cores, load "
           f"{f['load_before']}")
+
+
+def bench_vary(design, name: str, lo: float, hi: float, V: float, engine,
+               resolution: float) -> dict:
+    """``design --vary`` (all criteria) against the brute-force grid: every value of the
+    variable at the resolution simulated (hit) and stability.critical_speed'd (linear)."""
+    t0 = time.perf_counter()
+    res = vary(design, name, lo, hi, V, engine, resolution)
+    wall = time.perf_counter() - t0
+    xs = np.linspace(lo, hi, int(round(1.0 / resolution)) + 1)
+    t0 = time.perf_counter()
+    lin = _brute(design, [{name: float(x)} for x in xs])
+    t_lin = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    vcs = _crit(design, name, xs)
+    runs = engine.run([hit_task(design.caster(**{name: float(x)}), V, _none(vc))
+                       for x, vc in zip(xs, vcs)], phase='brute hit')
+    t_hit = time.perf_counter() - t0
+    safe = np.array([r.get('shimmy') is False for r in runs])
+    inside = np.zeros(xs.size, dtype=bool)
+    for a, b in res.safe_hit:
+        inside |= (xs >= a - 1e-12) & (xs <= b + 1e-12)
+    # brute verdicts disagreeing with the answer: only within one resolution of an edge
+    edges = [e for iv in res.safe_hit for e in iv]
+    far = [abs(x - min(edges, key=lambda e: abs(e - x))) > resolution * (hi - lo)
+           if edges else True for x in xs]
+    wrong = int(np.sum((safe != inside) & np.array(far)))
+    return {'answer': res.as_json(), 'wall_s': wall, 'brute_hit_runs': int(xs.size),
+            'brute_hit_wall_s': t_hit, 'brute_linear_wall_s': t_lin,
+            'ratio': (t_hit + t_lin) / wall, 'brute_disagreements_off_edges': wrong,
+            'brute_linear_safe_points': int(np.sum(np.isnan(lin) | (lin > V))),
+            'workers': engine.executor.workers, 'executor': engine.executor.name,
+            'machine': machine()}
+
+
+def print_vary_bench(f: dict) -> None:
+    a = f['answer']
+    print(f"design --vary {a['parameter']} up to {a['max_speed_mps']:g} m/s, all criteria: "
+          f"{f['wall_s']:.2f} s on {f['workers']} {f['executor']} worker(s) "
+          f"({a['work']})")
+    print(f"  brute-force grid ({f['brute_hit_runs']} values): hit {f['brute_hit_wall_s']:.2f} "
+          f"s + linear {f['brute_linear_wall_s']:.2f} s; ratio {f['ratio']:.1f}; brute "
+          f"verdicts off the answer (beyond one resolution of an edge): "
+          f"{f['brute_disagreements_off_edges']}")
+    print(f"  machine: {f['machine']['cpu']}, {f['machine']['cores']} cores, load "
+          f"{f['machine']['load_average_1min']}")

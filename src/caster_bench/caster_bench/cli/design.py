@@ -45,6 +45,8 @@ def register(sub) -> None:
                    help='local worker processes for the simulations (default one per core)')
     p.add_argument('--scheduler', default=None, metavar='ADDRESS',
                    help='run the simulations on this Dask cluster')
+    p.add_argument('--bench', action='store_true',
+                   help='with --vary: time the answer against the brute-force grid')
     p.add_argument('--json', action='store_true', help='print the answer as JSON')
     p.add_argument('--plot', default=None, metavar='DIR', help='write a plot into DIR')
     p.set_defaults(func=run, no_cache=True)
@@ -124,6 +126,14 @@ def run(args) -> int:
         design.caster(**{var.name: x})   # both ends must make a valid caster
     from caster_bench.chart.inverse import vary
     engine = None if args.linear_only else _engine(args)
+    if args.bench and engine is not None:
+        from caster_bench.chart.map_bench import bench_vary, print_vary_bench
+        try:
+            figures = bench_vary(design, var.name, lo, hi, V, engine, resolution)
+        finally:
+            engine.close()
+        print_json(figures) if args.json else print_vary_bench(figures)
+        return 0
     try:
         res = vary(design, var.name, lo, hi, V, engine, resolution, args.linear_only)
     finally:
