@@ -133,3 +133,20 @@ def test_bad_input_one_line_exit_2(capsys, args, needle):
     assert code == 2
     assert needle in err, err
     assert len(err.strip().splitlines()) == 1 and 'Traceback' not in err
+
+
+def test_persistence_edges_agree_with_the_cycle_module(capsys):
+    cycle = pytest.importorskip('caster_sim.physics.cycle')
+    from caster_bench.chart.inverse import persistence_test
+    test = persistence_test()
+    assert test is not None and (hasattr(cycle, 'has_stable_cycle')
+                                 or hasattr(cycle, 'find_cycle'))
+    code, out, err = run_main(capsys, 'design', '--case', '4', '--safe-speed', '--workers',
+                              '1', '--json')
+    assert code == 0, err
+    res = json.loads(out)
+    p = CasterParams.from_case(4)
+    assert res['persistence_speed_mps'] - res['safe_speed_persistent_mps'] <= 0.01 + 1e-9
+    assert test(p, res['safe_speed_persistent_mps']) is False
+    assert test(p, res['persistence_speed_mps']) is not False
+    assert not any('not available yet' in n for n in res['notes'])

@@ -41,18 +41,27 @@ COARSE_FRACTION = 0.05  # grid spacing of the simulated criteria before the bise
 PEAK_N = 20.0
 DURATION_S = 12.0
 HIT_GRID_SPEEDS = 40    # geometric speed grid of the occurrence search, 0.05 to 15 m/s
-NOT_AVAILABLE = ('persistence criterion not available yet: it needs '
-                 'caster_sim.physics.cycle.has_stable_cycle(params, speed), which is not '
-                 'installed')
+NOT_AVAILABLE = ('persistence criterion not available yet: it needs the limit-cycle module '
+                 'caster_sim.physics.cycle, which is not installed')
 
 
 def persistence_test() -> Callable | None:
-    """``has_stable_cycle(params, speed) -> bool`` if the limit-cycle module exists."""
+    """``(params, speed) -> bool | None`` (None: undecided) if the limit-cycle module
+    exists: its ``has_stable_cycle(params, speed) -> bool``, or else the verdict of its
+    ``find_cycle(params, speed)`` (``.exists``; kind 'undecided' gives None)."""
     try:
-        from caster_sim.physics.cycle import has_stable_cycle
+        from caster_sim.physics import cycle
     except ImportError:
         return None
-    return has_stable_cycle
+    if hasattr(cycle, 'has_stable_cycle'):
+        return cycle.has_stable_cycle
+    if not hasattr(cycle, 'find_cycle'):
+        return None
+
+    def test(params, speed):
+        found = cycle.find_cycle(params, speed)
+        return None if found.kind == 'undecided' else bool(found.exists)
+    return test
 
 
 @dataclass
@@ -62,6 +71,7 @@ class Intervals:
     safe: list[list[float]]
     evaluations: int
     tolerance: float
+    undecided: list = field(default_factory=list)   # values the criterion left open
 
 
 def find_intervals(lo: float, hi: float, n: int, tol: float,
@@ -171,10 +181,20 @@ def _coarse(resolution: float) -> int:
 
 def safe_persistent(design: Design, name: str, lo: float, hi: float, V: float,
                     resolution: float, test: Callable) -> Intervals:
-    """Values of ``name`` with no stable limit cycle at V."""
+    """Values of ``name`` with no stable limit cycle at V (undecided counts as unsafe)."""
+    undecided = []
+
     def judge(xs):
-        return [not test(design.caster(**{name: float(x)}), V) for x in xs]
-    return find_intervals(lo, hi, _coarse(resolution), resolution * (hi - lo), judge)
+        out = []
+        for x in xs:
+            r = test(design.caster(**{name: float(x)}), V)
+            if r is None:
+                undecided.append(float(x))
+            out.append(r is False)
+        return out
+    iv = find_intervals(lo, hi, _coarse(resolution), resolution * (hi - lo), judge)
+    iv.undecided = sorted(undecided)
+    return iv
 
 
 def occurrence_speeds(designs: list, engine: SweepEngine, resolution: float = 0.01) -> list:
@@ -194,15 +214,28 @@ def occurrence_speeds(designs: list, engine: SweepEngine, resolution: float = 0.
     return search.out
 
 
-def persistence_speed(params, test: Callable, resolution: float = 0.01) -> float | None:
-    """Lowest speed [m/s] with a stable limit cycle (None: none up to 15 m/s)."""
-    def judge(vs):
-        return [not test(params, float(v)) for v in vs]
-    iv = find_intervals(SPEED_MIN_MPS, SPEED_MAX_MPS, 31, resolution, judge)
-    if not iv.safe or iv.safe[0][0] > SPEED_MIN_MPS:
-        return SPEED_MIN_MPS
-    first = iv.safe[0][1]
-    return None if first >= SPEED_MAX_MPS else first
+def persistence_speed(params, test: Callable, resolution: float = 0.01):
+    """(onset, below, undecided): the lowest speed [m/s] found with a stable limit cycle
+    (None: none up to 15 m/s), the highest speed below it found without one (None: none
+    tested), the speeds where the test was undecided. A geometric grid of 31 speeds, then bisection between
+    the highest speed without a cycle below the first with one; an undecided speed inside
+    the bracket is taken as the top (no speed above it is claimed safe)."""
+    speeds = [float(v) for v in np.geomspace(SPEED_MIN_MPS, SPEED_MAX_MPS, 31)]
+    verdicts = [test(params, v) for v in speeds]
+    undecided = [v for v, r in zip(speeds, verdicts) if r is None]
+    first = next((i for i, r in enumerate(verdicts) if r is not False), None)
+    if first is None:
+        return None, speeds[-1], undecided
+    if first == 0:
+        return speeds[0], None, undecided
+    a, b = speeds[first - 1], speeds[first]
+    while b - a > resolution:
+        mid = 0.5 * (a + b)
+        r = test(params, mid)
+        if r is None:
+            undecided.append(mid)
+        a, b = (mid, b) if r is False else (a, mid)
+    return b, a, sorted(undecided)
 
 
 def vary(design: Design, name: str, lo: float, hi: float, V: float, engine: SweepEngine,
@@ -236,6 +269,13 @@ def vary(design: Design, name: str, lo: float, hi: float, V: float, engine: Swee
         per = safe_persistent(design, name, lo, hi, V, resolution, test)
         res.safe_persistent = per.safe
         res.work['persistence_tests'] = per.evaluations
+        if per.undecided:
+            res.notes.append(f'persistence undecided (taken as unsafe) at {name} = '
+                             + ', '.join(f'{x:g}' for x in per.undecided))
         for k, x in (('lo', lo), ('hi', hi)):
-            res.limits[k]['persistent'] = persistence_speed(design.caster(**{name: x}), test)
+            v, _, open_ = persistence_speed(design.caster(**{name: x}), test)
+            res.limits[k]['persistent'] = v
+            if open_:
+                res.notes.append(f'persistence at {name}={x:g} undecided at speeds '
+                                 + ', '.join(f'{u:.3g}' for u in open_) + ' m/s')
     return res

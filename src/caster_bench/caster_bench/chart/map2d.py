@@ -96,7 +96,7 @@ def compute_map(design: Design, x: Axis, y: Axis, engine=None, speed: float | No
         occ = inverse.occurrence_speeds(designs, engine)
         res.hit = [[float(a), o.speed] for a, o in zip(xs, occ)]
         if test is not None:
-            per = [inverse.persistence_speed(p, test) for p in designs]
+            per = [inverse.persistence_speed(p, test)[0] for p in designs]
             res.persistent = [[float(a), s] for a, s in zip(xs, per)]
             crit = hopf.critical_speeds(design.arrays(**{x.name: xs}))
             res.bistable = [[float(a), s, None if math.isnan(c) else float(c)]
@@ -151,6 +151,10 @@ def plot_map(res: MapResult, path) -> Path:
             if pts:
                 ax.plot(*zip(*pts), 'o-', color='tab:red', ms=4, lw=1,
                         label="occurrence speed (20 N hit, 10 s)")
+        pts = [(a, v) for a, v in res.persistent or [] if v is not None]
+        if pts:
+            ax.plot(*zip(*pts), 's--', color='tab:purple', ms=3, lw=1,
+                    label='lowest speed of a stable limit cycle')
         for a, lo, hi in res.bistable or []:
             ax.plot([a, a], [lo, hi if hi is not None else res.y.hi], color='tab:purple',
                     lw=5, alpha=0.7)
@@ -176,6 +180,9 @@ def plot_map(res: MapResult, path) -> Path:
             if res.hit:
                 ax.plot(*zip(*res.hit), 'o', color='tab:orange', ms=4,
                         label=f"paper's criterion boundary at {res.level:g} m/s")
+            if res.persistent:
+                ax.plot(*zip(*res.persistent), 's', color='tab:purple', ms=3,
+                        label=f'persistence boundary at {res.level:g} m/s')
         ax.set_ylabel(f'{res.y.name} [{res.y.unit}]')
     ax.set_xlabel(f'{res.x.name} [{res.x.unit}]')
     if ax.get_legend_handles_labels()[0]:

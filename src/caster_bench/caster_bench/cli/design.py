@@ -200,10 +200,15 @@ def _safe_speed(args, design) -> int:
         out['occurrence_speed_mps'] = o.speed
         test = persistence_test()
         if test is None:
-            out['safe_speed_persistent_mps'] = None
+            out['safe_speed_persistent_mps'] = out['persistence_speed_mps'] = None
             out['notes'].append(NOT_AVAILABLE)
         else:
-            out['safe_speed_persistent_mps'] = persistence_speed(params, test)
+            onset, below, open_ = persistence_speed(params, test)
+            out['safe_speed_persistent_mps'] = below
+            out['persistence_speed_mps'] = onset
+            if open_:
+                out['notes'].append('persistence undecided at speeds '
+                                    + ', '.join(f'{u:.3g}' for u in open_) + ' m/s')
     if vc is None or vc <= 0.05:
         out['sensitivities'] = []
         out['notes'].append('no Hopf crossing inside 0.05 to 15 m/s: no sensitivity')
@@ -228,7 +233,8 @@ def _safe_speed(args, design) -> int:
         '' if args.linear_only else
         f", paper's criterion {_fmt(out['safe_speed_hit_mps'])} (shimmy from "
         f"{_fmt(out['occurrence_speed_mps'])}), persistence "
-        f"{_fmt(out['safe_speed_persistent_mps'])}"))
+        f"{_fmt(out['safe_speed_persistent_mps'])} (stable limit cycle from "
+        f"{_fmt(out.get('persistence_speed_mps'))})"))
     if out['sensitivities']:
         print(f"{'variable':>18} {'value':>12} {'d v_crit / dx':>14} {'unit':<20} "
               f"{'% per %':>8}")
