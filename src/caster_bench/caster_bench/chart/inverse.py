@@ -15,8 +15,8 @@ which speed a design is safe, by three criteria side by side.
 
 Every criterion goes through :func:`find_intervals`: a grid of the variable (the simulated
 ones COARSE_FRACTION of the range apart: a safe or unsafe stretch narrower than that can be
-missed), then bisection of every bracket where the verdict changes. A reported interval ends on a value
-judged safe; the value beyond it (within the tolerance) was judged unsafe.
+missed), then bisection of every bracket where the verdict changes. A reported interval
+ends on a value judged safe; the value beyond it (within the tolerance) was judged unsafe.
 """
 
 from __future__ import annotations
@@ -217,9 +217,9 @@ def occurrence_speeds(designs: list, engine: SweepEngine, resolution: float = 0.
 def persistence_speed(params, test: Callable, resolution: float = 0.01):
     """(onset, below, undecided): the lowest speed [m/s] found with a stable limit cycle
     (None: none up to 15 m/s), the highest speed below it found without one (None: none
-    tested), the speeds where the test was undecided. A geometric grid of 31 speeds, then bisection between
-    the highest speed without a cycle below the first with one; an undecided speed inside
-    the bracket is taken as the top (no speed above it is claimed safe)."""
+    tested), the speeds where the test was undecided. A geometric grid of 31 speeds, then
+    bisection between the highest speed without a cycle and the first with one (or
+    undecided: no speed above an undecided one is claimed safe)."""
     speeds = [float(v) for v in np.geomspace(SPEED_MIN_MPS, SPEED_MAX_MPS, 31)]
     verdicts = [test(params, v) for v in speeds]
     undecided = [v for v, r in zip(speeds, verdicts) if r is None]
