@@ -27,3 +27,11 @@ def test_nowhere_and_everywhere():
     assert find_intervals(0.0, 1.0, 11, 1e-3, lambda xs: np.zeros(len(xs), bool)).safe == []
     assert find_intervals(2.0, 3.0, 11, 1e-3, lambda xs: np.ones(len(xs), bool)).safe == [
         [2.0, 3.0]]
+
+
+def test_interval_difference():
+    from caster_bench.chart.map2d import _minus
+    assert _minus([[0.2, 1.0]], [[0.5, 1.0]]) == [[0.2, 0.5]]
+    assert _minus([[0.0, 1.0]], [[0.2, 0.3], [0.6, 0.7]]) == [[0.0, 0.2], [0.3, 0.6],
+                                                              [0.7, 1.0]]
+    assert _minus([[0.2, 0.4]], [[0.0, 1.0]]) == []

@@ -88,6 +88,8 @@ def compute_map(design: Design, x: Axis, y: Axis, engine=None, speed: float | No
     test = inverse.persistence_test()
     if test is None:
         res.notes.append(inverse.NOT_AVAILABLE)
+    if not speed_axis and speed is None and samples > 0:
+        res.notes.append('the nonlinear boundaries of a map without a speed axis need --speed')
     if engine is None or samples <= 0 or (not speed_axis and speed is None):
         return res
     xs = np.linspace(x.lo, x.hi, samples)
@@ -111,7 +113,25 @@ def compute_map(design: Design, x: Axis, y: Axis, engine=None, speed: float | No
             pv = inverse.safe_persistent(col, y.name, y.lo, y.hi, speed, resolution, test)
             res.persistent = (res.persistent or []) + [[float(a), e]
                                                        for e in _edges(pv.safe, y)]
+            lin = inverse.safe_linear(col, y.name, y.lo, y.hi, speed)
+            res.bistable = (res.bistable or []) + [
+                [float(a), lo, hi] for lo, hi in _minus(lin.safe, pv.safe)]
     return res
+
+
+def _minus(a: list, b: list) -> list:
+    """The parts of the intervals ``a`` outside every interval of ``b``."""
+    out = []
+    for lo, hi in a:
+        cuts = [(max(lo, c), min(hi, d)) for c, d in b if c < hi and d > lo]
+        start = lo
+        for c, d in sorted(cuts):
+            if c > start:
+                out.append([start, c])
+            start = max(start, d)
+        if start < hi:
+            out.append([start, hi])
+    return out
 
 
 def _edges(intervals, y: Axis) -> list[float]:
@@ -183,6 +203,8 @@ def plot_map(res: MapResult, path) -> Path:
             if res.persistent:
                 ax.plot(*zip(*res.persistent), 's', color='tab:purple', ms=3,
                         label=f'persistence boundary at {res.level:g} m/s')
+            for a, lo, hi in res.bistable or []:
+                ax.plot([a, a], [lo, hi], color='tab:purple', lw=4, alpha=0.6)
         ax.set_ylabel(f'{res.y.name} [{res.y.unit}]')
     ax.set_xlabel(f'{res.x.name} [{res.x.unit}]')
     if ax.get_legend_handles_labels()[0]:
