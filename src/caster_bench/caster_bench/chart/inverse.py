@@ -48,7 +48,9 @@ NOT_AVAILABLE = ('persistence criterion not available yet: it needs the limit-cy
 def persistence_test() -> Callable | None:
     """``(params, speed) -> bool | None`` (None: undecided) if the limit-cycle module
     exists: its ``has_stable_cycle(params, speed) -> bool``, or else the verdict of its
-    ``find_cycle(params, speed)`` (``.exists``; kind 'undecided' gives None)."""
+    ``find_cycle(params, speed)``: True for the kinds in its PERSISTENT (a stable or an
+    irregular persistent shimmy), False for 'none' (the developed shimmy decays), None for
+    anything else (undecided)."""
     try:
         from caster_sim.physics import cycle
     except ImportError:
@@ -57,11 +59,29 @@ def persistence_test() -> Callable | None:
         return cycle.has_stable_cycle
     if not hasattr(cycle, 'find_cycle'):
         return None
+    persists = getattr(cycle, 'PERSISTENT', ('stable',))
 
     def test(params, speed):
-        found = cycle.find_cycle(params, speed)
-        return None if found.kind == 'undecided' else bool(found.exists)
+        kind = cycle.find_cycle(params, speed).kind
+        return True if kind in persists else False if kind == 'none' else None
     return test
+
+
+def _persistence_chunk(chunk: list) -> list:
+    """A worker's job: the persistence test of each (params, speed) of the chunk."""
+    test = persistence_test()
+    return [test(p, v) for p, v in chunk]
+
+
+def persistence_verdicts(pairs: list, engine: SweepEngine | None) -> list:
+    """The persistence test (True, False or None: undecided) of every (params, speed),
+    one per chunk on the engine's workers (in this process without an engine)."""
+    if engine is None:
+        return _persistence_chunk(pairs)
+    out = [None] * len(pairs)
+    for i, res in engine.executor.run(_persistence_chunk, [[pair] for pair in pairs]):
+        out[i] = res[0]
+    return out
 
 
 @dataclass
@@ -180,18 +200,15 @@ def _coarse(resolution: float) -> int:
 
 
 def safe_persistent(design: Design, name: str, lo: float, hi: float, V: float,
-                    resolution: float, test: Callable) -> Intervals:
+                    resolution: float, engine: SweepEngine | None) -> Intervals:
     """Values of ``name`` with no stable limit cycle at V (undecided counts as unsafe)."""
     undecided = []
 
     def judge(xs):
-        out = []
-        for x in xs:
-            r = test(design.caster(**{name: float(x)}), V)
-            if r is None:
-                undecided.append(float(x))
-            out.append(r is False)
-        return out
+        rs = persistence_verdicts([(design.caster(**{name: float(x)}), V) for x in xs],
+                                  engine)
+        undecided.extend(float(x) for x, r in zip(xs, rs) if r is None)
+        return [r is False for r in rs]
     iv = find_intervals(lo, hi, _coarse(resolution), resolution * (hi - lo), judge)
     iv.undecided = sorted(undecided)
     return iv
@@ -214,14 +231,14 @@ def occurrence_speeds(designs: list, engine: SweepEngine, resolution: float = 0.
     return search.out
 
 
-def persistence_speed(params, test: Callable, resolution: float = 0.01):
+def persistence_speed(params, engine: SweepEngine | None, resolution: float = 0.01):
     """(onset, below, undecided): the lowest speed [m/s] found with a stable limit cycle
     (None: none up to 15 m/s), the highest speed below it found without one (None: none
     tested), the speeds where the test was undecided. A geometric grid of 31 speeds, then
     bisection between the highest speed without a cycle and the first with one (or
     undecided: no speed above an undecided one is claimed safe)."""
     speeds = [float(v) for v in np.geomspace(SPEED_MIN_MPS, SPEED_MAX_MPS, 31)]
-    verdicts = [test(params, v) for v in speeds]
+    verdicts = persistence_verdicts([(params, v) for v in speeds], engine)
     undecided = [v for v, r in zip(speeds, verdicts) if r is None]
     first = next((i for i, r in enumerate(verdicts) if r is not False), None)
     if first is None:
@@ -231,7 +248,7 @@ def persistence_speed(params, test: Callable, resolution: float = 0.01):
     a, b = speeds[first - 1], speeds[first]
     while b - a > resolution:
         mid = 0.5 * (a + b)
-        r = test(params, mid)
+        r, = persistence_verdicts([(params, mid)], engine)
         if r is None:
             undecided.append(mid)
         a, b = (mid, b) if r is False else (a, mid)
@@ -260,20 +277,19 @@ def vary(design: Design, name: str, lo: float, hi: float, V: float, engine: Swee
                             engine)
     for k, o in zip(('lo', 'hi'), occ):
         res.limits[k]['hit'] = o.speed
-    test = persistence_test()
-    if test is None:
+    if persistence_test() is None:
         res.notes.append(NOT_AVAILABLE)
         for k in res.limits:
             res.limits[k]['persistent'] = None
     else:
-        per = safe_persistent(design, name, lo, hi, V, resolution, test)
+        per = safe_persistent(design, name, lo, hi, V, resolution, engine)
         res.safe_persistent = per.safe
         res.work['persistence_tests'] = per.evaluations
         if per.undecided:
             res.notes.append(f'persistence undecided (taken as unsafe) at {name} = '
                              + ', '.join(f'{x:g}' for x in per.undecided))
         for k, x in (('lo', lo), ('hi', hi)):
-            v, _, open_ = persistence_speed(design.caster(**{name: x}), test)
+            v, _, open_ = persistence_speed(design.caster(**{name: x}), engine)
             res.limits[k]['persistent'] = v
             if open_:
                 res.notes.append(f'persistence at {name}={x:g} undecided at speeds '

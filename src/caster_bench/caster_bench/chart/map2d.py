@@ -98,7 +98,7 @@ def compute_map(design: Design, x: Axis, y: Axis, engine=None, speed: float | No
         occ = inverse.occurrence_speeds(designs, engine)
         res.hit = [[float(a), o.speed] for a, o in zip(xs, occ)]
         if test is not None:
-            per = [inverse.persistence_speed(p, test)[0] for p in designs]
+            per = [inverse.persistence_speed(p, engine)[0] for p in designs]
             res.persistent = [[float(a), s] for a, s in zip(xs, per)]
             crit = hopf.critical_speeds(design.arrays(**{x.name: xs}))
             res.bistable = [[float(a), s, None if math.isnan(c) else float(c)]
@@ -110,7 +110,7 @@ def compute_map(design: Design, x: Axis, y: Axis, engine=None, speed: float | No
         iv = inverse.safe_hit(col, y.name, y.lo, y.hi, speed, engine, resolution)
         res.hit += [[float(a), e] for e in _edges(iv.safe, y)]
         if test is not None:
-            pv = inverse.safe_persistent(col, y.name, y.lo, y.hi, speed, resolution, test)
+            pv = inverse.safe_persistent(col, y.name, y.lo, y.hi, speed, resolution, engine)
             res.persistent = (res.persistent or []) + [[float(a), e]
                                                        for e in _edges(pv.safe, y)]
             lin = inverse.safe_linear(col, y.name, y.lo, y.hi, speed)

@@ -194,16 +194,17 @@ def _safe_speed(args, design) -> int:
         engine = _engine(args)
         try:
             o = occurrence_speeds([params], engine)[0]
+            available = persistence_test() is not None
+            if available:
+                onset, below, open_ = persistence_speed(params, engine)
         finally:
             engine.close()
         out['safe_speed_hit_mps'] = o.below
         out['occurrence_speed_mps'] = o.speed
-        test = persistence_test()
-        if test is None:
+        if not available:
             out['safe_speed_persistent_mps'] = out['persistence_speed_mps'] = None
             out['notes'].append(NOT_AVAILABLE)
         else:
-            onset, below, open_ = persistence_speed(params, test)
             out['safe_speed_persistent_mps'] = below
             out['persistence_speed_mps'] = onset
             if open_:
