@@ -49,7 +49,7 @@ def register(sub) -> None:
                    help='with --vary: time the answer against the brute-force grid')
     p.add_argument('--json', action='store_true', help='print the answer as JSON')
     p.add_argument('--plot', default=None, metavar='DIR', help='write a plot into DIR')
-    p.set_defaults(func=run, no_cache=True)
+    p.set_defaults(func=run)
 
 
 def add_design_arguments(p) -> None:
