@@ -147,9 +147,10 @@ def _newton(p: dict, v0: np.ndarray, v_min: float, v_max: float):
     v = v0.copy()
     ok = np.ones(v.shape, dtype=bool)
     for _ in range(_NEWTON_STEPS):
-        h = 1e-6 * v
+        # a forward difference: the slope only sets the rate of convergence, not the root
+        h = 1e-7 * v
         d0 = _delta(p, v)
-        slope = (_delta(p, v + h) - _delta(p, v - h)) / (2.0 * h)
+        slope = (_delta(p, v + h) - d0) / h
         with np.errstate(divide='ignore', invalid='ignore'):
             step = d0 / slope
         v_new = v - step
