@@ -71,6 +71,8 @@ def register(sub) -> None:
                    help="time the chart (cache off) against a plain simulate() loop over the "
                         "same points, in the same run")
     p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
+    from ._chart_map import add_arguments
+    add_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -133,6 +135,9 @@ def run(args) -> int:
     from caster_bench.chart.sweep import Progress, SweepEngine, SweepInterrupted
     from caster_sim.shimmy import THRESHOLD_MPS2
 
+    if args.x or args.y:
+        from ._chart_map import run_map
+        return run_map(args)
     duration, resolution = args.duration, args.resolution
     threshold = THRESHOLD_MPS2 if args.threshold is None else args.threshold
     grid = _grid(args)
