@@ -179,3 +179,57 @@ def custom_loss(bag_dir) -> dict:
 
     from caster_bench.bag import metadata as md
     return json.loads(md.read(str(bag_dir))["custom_data"]["caster_bench.loss"])
+
+
+QOS = {"history": "keep_last", "depth": 1000, "reliability": "reliable",
+       "durability": "volatile", "deadline": {"sec": 9223372036, "nsec": 854775807},
+       "lifespan": {"sec": 9223372036, "nsec": 854775807}, "liveliness": "automatic",
+       "liveliness_lease_duration": {"sec": 9223372036, "nsec": 854775807},
+       "avoid_ros_namespace_conventions": False}
+
+
+
+def imu(i):
+    """The i-th Imu sample of write_bag (1 kHz stamps)."""
+    from sensor_msgs.msg import Imu
+    m = Imu()
+    m.header.stamp.sec, m.header.stamp.nanosec = i // 1000, (i % 1000) * 1_000_000
+    m.header.frame_id = "swivel_link"
+    m.orientation_covariance[0] = -1.0          # numpy array fields
+    m.linear_acceleration.y = 0.001 * i
+    m.linear_acceleration.z = 9.80665
+    return m
+
+
+def write_bag(path, n_imu=3000, **kw):
+    """A finished bag of Imu, hits and verdicts with the project's writer; counts per topic."""
+    from std_msgs.msg import Bool, Float64MultiArray
+
+    from caster_bench.bag.writer import BagWriter
+    w = BagWriter(str(path), **kw)
+    t_imu = w.add_topic("/caster/imu", "sensor_msgs/msg/Imu", [QOS])
+    t_hit = w.add_topic("/pendulum/hit", "std_msgs/msg/Float64MultiArray", [QOS])
+    t_b = w.add_topic("/shimmy/detected", "std_msgs/msg/Bool",
+                      [dict(QOS, durability="transient_local", depth=1)])
+    t0 = 1_700_000_000_000_000_000
+    counts = {"/caster/imu": 0, "/pendulum/hit": 0, "/shimmy/detected": 0}
+    for i in range(n_imu):
+        log = t0 + i * 1_000_000
+        w.write(t_imu, log, _ser(imu(i)), log - 50_000, i + 1)
+        counts["/caster/imu"] += 1
+        if i % 1000 == 10:
+            w.write(t_hit, log, _ser(Float64MultiArray(data=[i / 1000, 0.01, 20.0])),
+                    log, 0)
+            counts["/pendulum/hit"] += 1
+        if i % 1000 == 500:
+            w.write(t_b, log, _ser(Bool(data=bool(i % 2000))), log, 0)
+            counts["/shimmy/detected"] += 1
+        if i % 200 == 199:
+            w.flush()
+    w.close()
+    return counts
+
+
+def _ser(msg) -> bytes:
+    from rclpy.serialization import serialize_message
+    return serialize_message(msg)

@@ -10,60 +10,16 @@ import numpy as np
 import pytest
 import yaml
 from mcap.reader import NonSeekingReader, make_reader
-from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from caster_bench.bag import metadata as md
-from caster_bench.bag.reader import Bag, bag_files
-from caster_bench.bag.recover import recover
+from caster_bench.bag.reader import Bag, mcap_files
 from caster_bench.bag.writer import BagExistsError, BagWriteError, BagWriter
 
-from tests.bag._helpers import child_env, run_cli
+from tests.bag._helpers import QOS, child_env, run_cli, write_bag
 
 TS = get_typestore(Stores.ROS2_JAZZY)
-QOS = {"history": "keep_last", "depth": 1000, "reliability": "reliable",
-       "durability": "volatile", "deadline": {"sec": 9223372036, "nsec": 854775807},
-       "lifespan": {"sec": 9223372036, "nsec": 854775807}, "liveliness": "automatic",
-       "liveliness_lease_duration": {"sec": 9223372036, "nsec": 854775807},
-       "avoid_ros_namespace_conventions": False}
-
-
-def imu(i):
-    from sensor_msgs.msg import Imu
-    m = Imu()
-    m.header.stamp.sec, m.header.stamp.nanosec = i // 1000, (i % 1000) * 1_000_000
-    m.header.frame_id = "swivel_link"
-    m.orientation_covariance[0] = -1.0          # numpy array fields
-    m.linear_acceleration.y = 0.001 * i
-    m.linear_acceleration.z = 9.80665
-    return m
-
-
-def write_bag(path, n_imu=3000, **kw):
-    from std_msgs.msg import Bool, Float64MultiArray
-    w = BagWriter(str(path), **kw)
-    t_imu = w.add_topic("/caster/imu", "sensor_msgs/msg/Imu", [QOS])
-    t_hit = w.add_topic("/pendulum/hit", "std_msgs/msg/Float64MultiArray", [QOS])
-    t_b = w.add_topic("/shimmy/detected", "std_msgs/msg/Bool",
-                      [dict(QOS, durability="transient_local", depth=1)])
-    t0 = 1_700_000_000_000_000_000
-    counts = {"/caster/imu": 0, "/pendulum/hit": 0, "/shimmy/detected": 0}
-    for i in range(n_imu):
-        log = t0 + i * 1_000_000
-        w.write(t_imu, log, serialize_message(imu(i)), log - 50_000, i + 1)
-        counts["/caster/imu"] += 1
-        if i % 1000 == 10:
-            w.write(t_hit, log, serialize_message(Float64MultiArray(data=[i / 1000, 0.01, 20.0])),
-                    log, 0)
-            counts["/pendulum/hit"] += 1
-        if i % 1000 == 500:
-            w.write(t_b, log, serialize_message(Bool(data=bool(i % 2000))), log, 0)
-            counts["/shimmy/detected"] += 1
-        if i % 200 == 199:
-            w.flush()
-    w.close()
-    return counts
 
 
 def read_with_rosbags(path):
@@ -119,7 +75,7 @@ def test_bag_reads_back_with_rosbags_and_mcap_crc(tmp_path):
 def test_split_by_duration(tmp_path):
     bag = tmp_path / "split"
     written = write_bag(bag, n_imu=3500, max_duration_ns=1_000_000_000)
-    files = bag_files(str(bag))
+    files = mcap_files(str(bag))
     # the split is checked at every flush (here every 0.2 s of log time): files of 1.2 s
     assert [os.path.basename(f) for f in files] == [f"split_{i}.mcap" for i in range(3)]
     meta = md.read(str(bag))
@@ -139,44 +95,6 @@ def test_existing_bag_is_never_overwritten(tmp_path):
     assert os.listdir(bag) == ["precious.txt"]
     with pytest.raises(BagWriteError, match="does not exist"):
         BagWriter(str(tmp_path / "no" / "such" / "b"))
-
-
-def test_recover_a_truncated_file(tmp_path):
-    """Cut a finished file in the middle of a chunk: recover keeps every complete chunk."""
-    src = tmp_path / "full"
-    write_bag(src, n_imu=3000)
-    data = (src / "full_0.mcap").read_bytes()
-    killed = tmp_path / "killed"
-    killed.mkdir()
-    cut = int(len(data) * 0.6)
-    (killed / "killed_0.mcap").write_bytes(data[:cut])
-    # what a streaming reader gets out of the cut file, independently of recover()
-    expect = 0
-    with open(killed / "killed_0.mcap", "rb") as f:
-        try:
-            for _ in NonSeekingReader(f, validate_crcs=True).iter_messages(log_time_order=False):
-                expect += 1
-        except Exception:  # noqa: BLE001 - the cut end (EndOfFile, struct.error)
-            pass
-    assert 0 < expect < 3000
-    report = recover(str(killed))
-    assert report.messages == expect and report.files[0].rewritten
-    meta = md.read(str(killed))
-    assert meta["custom_data"]["caster_bench.status"] == "recovered"
-    assert meta["message_count"] == expect
-    counts, _ = read_with_rosbags(killed)
-    assert sum(counts.values()) == expect
-    # the Imu stamps that survived are a contiguous prefix
-    b = Bag(str(killed))
-    stamps = [TS.deserialize_cdr(m.data, m.type).header.stamp.nanosec
-              for m in b.messages(["/caster/imu"])]
-    assert len(stamps) == counts["/caster/imu"]
-    # a second recover leaves the now complete file alone
-    again = recover(str(killed))
-    assert not again.files[0].rewritten and again.messages == expect
-    r = run_cli("info", str(killed))
-    assert r.returncode == 0, r.stdout + r.stderr
-    assert f"Messages:          {expect}" in r.stdout and "/caster/imu" in r.stdout
 
 
 FULL_DISK = textwrap.dedent("""

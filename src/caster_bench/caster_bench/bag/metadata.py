@@ -179,8 +179,11 @@ def read(bag_dir: str) -> dict[str, Any]:
     except FileNotFoundError:
         raise MetadataError(f"{bag_dir}: no {METADATA_FILE} (not a rosbag2 bag directory, "
                             "or a recording that was killed: try `caster-bench recover`)") from None
-    except yaml.YAMLError as exc:
-        raise MetadataError(f"{path}: not valid YAML: {exc}") from None
+    except (yaml.YAMLError, UnicodeDecodeError, ValueError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise MetadataError(f"{path}: not valid YAML ({first})") from None
+    except OSError as exc:
+        raise MetadataError(f"{path}: cannot be read ({exc.strerror})") from None
     info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
     if not isinstance(info, dict):
         raise MetadataError(f"{path}: no rosbag2_bagfile_information")

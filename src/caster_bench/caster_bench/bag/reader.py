@@ -1,24 +1,31 @@
-"""Reading rosbag2 MCAP bags: finished ones and ones whose writer was killed.
+"""Reading rosbag2 MCAP bags, finished, unfinished or damaged.
 
-A finished file (with summary) is read through its index with CRC checks; a file without
-summary (killed writer, full disk) is read linearly up to its last complete, CRC-valid
-record, and :attr:`Bag.incomplete` says which files ended early and why.
+Every file is read with the damage-tolerant scanner (:mod:`.scan`): all CRCs checked,
+damaged chunks skipped, the rest kept, whatever the magic or the end of the file looks
+like. :attr:`Bag.health` holds what each file's scan found and :meth:`Bag.problems`
+lists, one line each, everything wrong with the bag (its files and its metadata.yaml).
+
+A bag is a directory with ``.mcap`` files (any names: a renamed or copied bag is still a
+bag; the order is that of metadata.yaml where it lists them, else by the number at the
+end of the name) or one ``.mcap`` file. Input that is no bag at all raises
+:class:`BagInputError` with a one-line reason.
 """
 
 from __future__ import annotations
 
 import os
-import struct
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Iterable, Iterator
 
-from mcap.exceptions import McapError
-from mcap.reader import SeekingReader
-from mcap.records import Channel, Message, Schema
-from mcap.stream_reader import CRCValidationError, StreamReader
+from mcap.records import Message
 
 from . import metadata as md
+from .scan import MAGIC, FileHealth, Scanner
+
+
+class BagInputError(ValueError):
+    """The path is not a bag (missing, not MCAP, no .mcap files): a one-line reason."""
 
 
 @dataclass(frozen=True)
@@ -36,61 +43,29 @@ class TopicSummary:
     name: str
     type: str
     count: int = 0
-    qos: str = ""
-    type_hash: str = ""
+    qos: str = ''
+    type_hash: str = ''
 
 
-@dataclass
-class FileScan:
-    """What one MCAP file holds (a linear scan when it has no summary)."""
-
-    path: str
-    has_summary: bool
-    schemas: dict[int, Schema] = field(default_factory=dict)
-    channels: dict[int, Channel] = field(default_factory=dict)
-    counts: dict[int, int] = field(default_factory=dict)
-    start: int = 0
-    end: int = 0
-    error: str | None = None     # why a linear scan stopped before the end
+def _natural(name: str):
+    m = re.search(r'(\d+)\.mcap$', name)
+    return (int(m.group(1)) if m else -1, name)
 
 
-def is_bag_file(name: str, bag_name: str) -> int | None:
-    m = re.fullmatch(re.escape(bag_name) + r"_(\d+)\.mcap", name)
-    return int(m.group(1)) if m else None
+def mcap_files(bag_dir: str, listed: Iterable[str] = ()) -> list[str]:
+    """Every ``.mcap`` file of ``bag_dir``: those ``listed`` (metadata.yaml) first, in
+    that order, then the others by the number at the end of their name."""
+    present = sorted((e for e in os.listdir(bag_dir) if e.endswith('.mcap')
+                      and os.path.isfile(os.path.join(bag_dir, e))), key=_natural)
+    first = [r for r in listed if r in present]
+    return [os.path.join(bag_dir, e) for e in first + [e for e in present if e not in first]]
 
 
-def bag_files(bag_dir: str) -> list[str]:
-    """``<bag>_N.mcap`` in ``bag_dir``, by N (what ``ros2 bag reindex`` finds)."""
-    name = os.path.basename(os.path.abspath(bag_dir))
-    found = []
-    for entry in os.listdir(bag_dir):
-        n = is_bag_file(entry, name)
-        if n is not None:
-            found.append((n, entry))
-    return [os.path.join(bag_dir, e) for _, e in sorted(found)]
-
-
-def iter_file_records(path: str, scan: FileScan | None = None) -> Iterator:
-    """Every record of an MCAP file in file order, chunks opened, CRCs checked.
-
-    Stops quietly at a truncated or corrupt end (the reason goes to ``scan.error``).
-    """
-    with open(path, "rb") as f:
-        reader = StreamReader(f, validate_crcs=True)
-        try:
-            yield from reader.records
-        except (McapError, CRCValidationError, ValueError, EOFError, OSError,
-                struct.error) as exc:
-            if scan is not None:
-                scan.error = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
-
-
-def has_summary(path: str) -> bool:
+def _is_mcap(path: str) -> bool:
     try:
-        with open(path, "rb") as f:
-            reader = SeekingReader(f, validate_crcs=True)
-            return reader.get_summary() is not None
-    except (McapError, ValueError, OSError, EOFError):
+        with open(path, 'rb') as f:
+            return f.read(8) == MAGIC
+    except OSError:
         return False
 
 
@@ -98,112 +73,141 @@ class Bag:
     """A bag directory (or one ``.mcap`` file) opened for reading."""
 
     def __init__(self, path: str):
-        path = os.path.abspath(path)
-        if os.path.isdir(path):
-            self.dir = path
-            try:
-                self.metadata = md.read(path)
-            except md.MetadataError:
-                self.metadata = None
-            rel = (self.metadata or {}).get("relative_file_paths") or []
-            files = [os.path.join(path, r) for r in rel if os.path.exists(os.path.join(path, r))]
-            if not files:
-                files = bag_files(path)
-            if not files:
-                raise FileNotFoundError(f"{path}: no <bag>_N.mcap files and no metadata.yaml")
-        elif os.path.isfile(path):
-            self.dir = os.path.dirname(path)
-            self.metadata = None
-            files = [path]
+        self.path = os.path.abspath(path)
+        self.metadata: dict | None = None
+        self.metadata_error: str | None = None
+        self.health: dict[str, FileHealth] = {}
+        self._topics: dict[str, TopicSummary] | None = None
+        self._range = (0, 0)
+        if os.path.isdir(self.path):
+            self.dir = self.path
+            meta_path = os.path.join(self.path, md.METADATA_FILE)
+            if os.path.exists(meta_path):
+                try:
+                    self.metadata = md.read(self.path)
+                except md.MetadataError as exc:
+                    self.metadata_error = str(exc)
+            else:
+                self.metadata_error = f'no {md.METADATA_FILE}'
+            listed = (self.metadata or {}).get('relative_file_paths')
+            listed = listed if isinstance(listed, list) else []
+            self.files = mcap_files(self.path, [r for r in listed if isinstance(r, str)])
+            if not self.files:
+                why = f' ({self.metadata_error})' if self.metadata_error and \
+                    self.metadata_error != f'no {md.METADATA_FILE}' else ''
+                raise BagInputError(f'{path}: no .mcap files in this directory, not a bag'
+                                    + why)
+        elif os.path.isfile(self.path):
+            if not (self.path.endswith('.mcap') or _is_mcap(self.path)):
+                raise BagInputError(f'{path}: not an MCAP file (no .mcap name, no MCAP magic) '
+                                    'and not a bag directory')
+            self.dir = os.path.dirname(self.path)
+            self.files = [self.path]
+        elif os.path.exists(self.path):
+            raise BagInputError(f'{path}: not a bag directory or .mcap file')
         else:
-            raise FileNotFoundError(f"{path}: no such bag directory or file")
-        self.files = files
-        self.incomplete: dict[str, str] = {}
+            raise BagInputError(f'{path}: no such bag directory or file')
 
     # -- messages ------------------------------------------------------------------------
     def messages(self, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
-        """Every message, file by file, in file order (= receive order within a file)."""
+        """Every readable message, file by file, in file order (receive order per topic)."""
         wanted = set(topics) if topics is not None else None
         for path in self.files:
-            if has_summary(path):
-                with open(path, "rb") as f:
-                    reader = SeekingReader(f, validate_crcs=True)
-                    for schema, channel, msg in reader.iter_messages(
-                            topics=list(wanted) if wanted is not None else None,
-                            log_time_order=False):
-                        yield BagMessage(channel.topic, schema.name if schema else "",
-                                         msg.log_time, msg.publish_time, msg.sequence, msg.data)
+            for rec, ch, sc in self._file_records(path):
+                if isinstance(rec, Message) and (wanted is None or ch.topic in wanted):
+                    yield BagMessage(ch.topic, sc.name if sc else '', rec.log_time,
+                                     rec.publish_time, rec.sequence, rec.data)
+
+    def _file_records(self, path: str):
+        s = Scanner(path)
+        for rec in s.records():
+            if isinstance(rec, Message):
+                ch = s.channels[rec.channel_id]
+                yield rec, ch, s.schemas.get(ch.schema_id)
             else:
-                scan = FileScan(path, False)
-                channels: dict[int, Channel] = {}
-                schemas: dict[int, Schema] = {}
-                for rec in iter_file_records(path, scan):
-                    if isinstance(rec, Message):
-                        ch = channels.get(rec.channel_id)
-                        if ch is None or (wanted is not None and ch.topic not in wanted):
-                            continue
-                        sc = schemas.get(ch.schema_id)
-                        yield BagMessage(ch.topic, sc.name if sc else "", rec.log_time,
-                                         rec.publish_time, rec.sequence, rec.data)
-                    elif isinstance(rec, Channel):
-                        channels[rec.id] = rec
-                    elif isinstance(rec, Schema):
-                        schemas[rec.id] = rec
-                self.incomplete[path] = scan.error or "no summary (writer did not finish)"
+                yield rec, None, None
+        self.health[path] = s.health
 
     # -- summary -------------------------------------------------------------------------
-    def scan_file(self, path: str) -> FileScan:
-        """Schemas, channels, per-channel counts and time range of one file."""
-        if has_summary(path):
-            with open(path, "rb") as f:
-                s = SeekingReader(f, validate_crcs=True).get_summary()
-            scan = FileScan(path, True, dict(s.schemas), dict(s.channels))
-            if s.statistics is not None:
-                scan.counts = dict(s.statistics.channel_message_counts)
-                scan.start = s.statistics.message_start_time
-                scan.end = s.statistics.message_end_time
-            return scan
-        scan = FileScan(path, False)
-        first = True
-        for rec in iter_file_records(path, scan):
-            if isinstance(rec, Message):
-                scan.counts[rec.channel_id] = scan.counts.get(rec.channel_id, 0) + 1
-                if first:
-                    scan.start = scan.end = rec.log_time
-                    first = False
-                else:
-                    scan.start = min(scan.start, rec.log_time)
-                    scan.end = max(scan.end, rec.log_time)
-            elif isinstance(rec, Channel):
-                scan.channels[rec.id] = rec
-            elif isinstance(rec, Schema):
-                scan.schemas[rec.id] = rec
-        if scan.error is None:
-            scan.error = "no summary (writer did not finish)"
-        self.incomplete[path] = scan.error
-        return scan
+    def scan(self) -> 'Bag':
+        """Read every file once: per-topic counts, time range, health (cached)."""
+        if self._topics is not None:
+            return self
+        topics: dict[str, TopicSummary] = {}
+        start = end = None
+        for path in self.files:
+            for rec, ch, sc in self._file_records(path):
+                if not isinstance(rec, Message):
+                    continue
+                t = topics.get(ch.topic)
+                if t is None:
+                    t = topics[ch.topic] = TopicSummary(
+                        ch.topic, sc.name if sc else '',
+                        0, ch.metadata.get('offered_qos_profiles', ''),
+                        ch.metadata.get('topic_type_hash', ''))
+                t.count += 1
+                lt = rec.log_time
+                start = lt if start is None or lt < start else start
+                end = lt if end is None or lt > end else end
+        self._topics = topics
+        self._range = (start or 0, end or 0)
+        return self
 
     def topics(self) -> dict[str, TopicSummary]:
         """Per topic: type, message count (from the files themselves), QoS, type hash."""
-        out: dict[str, TopicSummary] = {}
-        for path in self.files:
-            scan = self.scan_file(path)
-            for cid, ch in scan.channels.items():
-                sc = scan.schemas.get(ch.schema_id)
-                t = out.setdefault(ch.topic, TopicSummary(
-                    ch.topic, sc.name if sc else "", 0, ch.metadata.get("offered_qos_profiles", ""),
-                    ch.metadata.get("topic_type_hash", "")))
-                t.count += scan.counts.get(cid, 0)
-        return out
+        return self.scan()._topics
 
     def time_range(self) -> tuple[int, int]:
-        starts, ends = [], []
+        return self.scan()._range
+
+    @property
+    def message_count(self) -> int:
+        return sum(t.count for t in self.topics().values())
+
+    @property
+    def unusable(self) -> bool:
+        """No file holds a readable MCAP structure (empty, garbage)."""
+        self.scan()
+        return all(h.messages == 0 and h.damaged for h in self.health.values())
+
+    def problems(self) -> list[str]:
+        """Everything wrong with the bag, one line each (empty: nothing found)."""
+        self.scan()
+        out = []
         for path in self.files:
-            scan = self.scan_file(path)
-            if scan.counts:
-                starts.append(scan.start)
-                ends.append(scan.end)
-        return (min(starts), max(ends)) if starts else (0, 0)
+            h = self.health[path]
+            name = os.path.basename(path)
+            for d in h.damage:
+                out.append(f'{name}: {d}')
+        if os.path.isdir(self.path):
+            out += self._metadata_problems()
+        return out
+
+    def _metadata_problems(self) -> list[str]:
+        if self.metadata is None:
+            return [f'{md.METADATA_FILE}: {self.metadata_error}']
+        out = []
+        listed = self.metadata.get('relative_file_paths')
+        listed = [r for r in listed if isinstance(r, str)] if isinstance(listed, list) else []
+        names = [os.path.basename(f) for f in self.files]
+        for r in listed:
+            if r not in names:
+                out.append(f'{md.METADATA_FILE} lists {r}, which is not in the directory')
+        for n in names:
+            if n not in listed:
+                out.append(f'{n} is not listed in {md.METADATA_FILE}')
+        counts = {}
+        entries = self.metadata.get('topics_with_message_count')
+        for t in entries if isinstance(entries, list) else []:
+            try:
+                counts[t['topic_metadata']['name']] = int(t['message_count'])
+            except (KeyError, TypeError, ValueError):
+                out.append(f'{md.METADATA_FILE}: a topic entry is malformed')
+        for name, t in self.topics().items():
+            if counts.get(name) != t.count:
+                out.append(f'{name}: {t.count} messages in the files, {counts.get(name)} in '
+                           f'{md.METADATA_FILE}')
+        return out
 
 
 def open_bag(path: str) -> Bag:

@@ -1,14 +1,15 @@
-"""Make a proper bag out of one whose writer was killed (or ran out of disk).
+"""Save what is readable of a damaged or unfinished bag into a new bag; never touch the old.
 
-Every ``<bag>_N.mcap`` without summary is read linearly up to its last complete,
-CRC-valid record and rewritten with ``mcap.writer.Writer`` (same schemas, channels,
-messages, log and publish times, sequence numbers) into a temporary file that then
-replaces it atomically; files that are already complete are left alone. Finally
-``metadata.yaml`` is rebuilt from the files, keeping the ``custom_data`` of the recorder's
-last checkpoint (counts of gaps and the like) and adding ``caster_bench.status: recovered``.
-
-With ``output`` the recovered bag is written to a new directory instead (``<out>/<out>_N.mcap``)
-and the original stays untouched: the way to go when its disk is full.
+The input is only read. Every ``.mcap`` file of the bag directory (whatever its names:
+renamed and copied bags work) is scanned with the damage-tolerant scanner
+(:mod:`.scan`): past a bad magic, around damaged chunks (CRC), up to a cut-off end. A
+file without damage is copied byte for byte; any other is rewritten with
+``mcap.writer.Writer`` (same schemas, channels, messages, log and publish times,
+sequence numbers) with summary and index. The new bag goes to ``<bag>.recovered/`` next
+to the old one (or ``output``), which must not exist; it is assembled in
+``<output>.partial/`` and renamed when complete. Its ``metadata.yaml`` is rebuilt from
+the data, keeping the ``custom_data`` of the old one when that is readable (the
+recorder's loss counts) and saying where the bag came from.
 """
 
 from __future__ import annotations
@@ -17,164 +18,199 @@ import os
 import shutil
 from dataclasses import dataclass, field
 
-from mcap.records import Channel, Message, Metadata, Schema
+from mcap.records import Channel, Message, Schema
 from mcap.writer import CompressionType, Writer
 
 from . import metadata as md
-from .reader import Bag, FileScan, bag_files, has_summary, iter_file_records
+from .reader import Bag, BagInputError
+from .scan import FileHealth, Scanner
 from .writer import STATUS_KEY, _library, file_name
+
+SUFFIX = '.recovered'
 
 
 @dataclass
 class RecoveredFile:
+    source: str
     path: str
-    rewritten: bool
-    messages: int
-    stopped_because: str | None = None
+    copied: bool                  # byte for byte (no damage found)
+    health: FileHealth
+    counts: dict[str, int] = field(default_factory=dict)   # messages kept per topic
+    start: int = 0
+    end: int = 0
+
+    @property
+    def messages(self) -> int:
+        return sum(self.counts.values())
 
 
 @dataclass
 class RecoverReport:
+    source: str
     bag_dir: str
     files: list[RecoveredFile] = field(default_factory=list)
+    unreadable: list[FileHealth] = field(default_factory=list)   # nothing saved from them
+    metadata_note: str = ''
 
     @property
     def messages(self) -> int:
         return sum(f.messages for f in self.files)
 
+    def per_topic(self) -> dict[str, int]:
+        out: dict[str, int] = {}
+        for f in self.files:
+            for t, n in f.counts.items():
+                out[t] = out.get(t, 0) + n
+        return out
 
-def _rewrite(src: str, dst: str) -> tuple[FileScan, str | None]:
-    """Copy every readable record of ``src`` into a finished MCAP file ``dst``."""
-    scan = FileScan(src, False)
+    @property
+    def bytes_written(self) -> int:
+        return sum(os.path.getsize(f.path) for f in self.files)
+
+
+class RecoverError(BagInputError):
+    """The bag cannot be recovered as asked (one-line reason)."""
+
+
+def _rewrite(src: str, dst: str, rf: RecoveredFile, topics: dict) -> None:
+    """Every readable record of ``src`` into a finished MCAP file ``dst``."""
+    s = Scanner(src)
     schema_map: dict[int, int] = {}
     channel_map: dict[int, int] = {}
-    first = True
-    with open(dst, "xb") as out:
+    with open(dst, 'xb') as out:
         w = Writer(out, chunk_size=1024 * 1024, compression=CompressionType.ZSTD,
                    enable_data_crcs=True)
-        w.start(profile="ros2", library=_library() + " (recovered)")
-        for rec in iter_file_records(src, scan):
+        w.start(profile='ros2', library=_library() + ' (recovered)')
+        for rec in s.records():
             if isinstance(rec, Schema):
-                if rec.id not in schema_map:
-                    schema_map[rec.id] = w.register_schema(rec.name, rec.encoding, rec.data)
-                    scan.schemas[schema_map[rec.id]] = rec
+                schema_map[rec.id] = w.register_schema(rec.name, rec.encoding, rec.data)
             elif isinstance(rec, Channel):
-                if rec.id not in channel_map:
-                    cid = w.register_channel(rec.topic, rec.message_encoding,
-                                             schema_map.get(rec.schema_id, 0), dict(rec.metadata))
-                    channel_map[rec.id] = cid
-                    scan.channels[cid] = Channel(cid, rec.topic, rec.message_encoding,
-                                                 dict(rec.metadata), schema_map.get(rec.schema_id, 0))
+                channel_map[rec.id] = w.register_channel(
+                    rec.topic, rec.message_encoding, schema_map.get(rec.schema_id, 0),
+                    dict(rec.metadata))
+                _topic(topics, rec, s.schemas.get(rec.schema_id))
             elif isinstance(rec, Message):
-                cid = channel_map.get(rec.channel_id)
-                if cid is None:
+                ch = s.channels[rec.channel_id]
+                if rec.channel_id not in channel_map:
                     continue
-                w.add_message(cid, rec.log_time, rec.data, rec.publish_time, rec.sequence)
-                scan.counts[cid] = scan.counts.get(cid, 0) + 1
-                if first:
-                    scan.start = scan.end = rec.log_time
-                    first = False
-                else:
-                    scan.start = min(scan.start, rec.log_time)
-                    scan.end = max(scan.end, rec.log_time)
-            elif isinstance(rec, Metadata) and rec.name == "rosbag2":
-                pass   # rewritten below with the recovered counts
-        stopped = scan.error
-        w.add_metadata("rosbag2", {"serialized_metadata": md.serialized_for_mcap(
-            _file_document(os.path.basename(dst).removesuffix(".recovering"), scan))})
+                w.add_message(channel_map[rec.channel_id], rec.log_time, rec.data,
+                              rec.publish_time, rec.sequence)
+                _count(rf, ch.topic, rec.log_time)
         w.finish()
         out.flush()
         os.fsync(out.fileno())
-    return scan, stopped
+    rf.health = s.health
 
 
-def _file_document(name: str, scan: FileScan) -> dict:
-    topics = {}
-    for cid, ch in scan.channels.items():
-        sc = scan.schemas.get(ch.schema_id)
-        t = topics.setdefault(ch.topic, md.topic_entry(
-            ch.topic, sc.name if sc else "",
-            md.parse_qos_yaml(ch.metadata.get("offered_qos_profiles", "")),
-            ch.metadata.get("topic_type_hash", ""), 0))
-        t["message_count"] += scan.counts.get(cid, 0)
-    n = sum(scan.counts.values())
-    return md.bag_metadata([md.file_entry(name, scan.start, scan.end, n)], list(topics.values()),
-                           {STATUS_KEY: "recovered"})
+def _topic(topics: dict, ch: Channel, sc: Schema | None) -> None:
+    if ch.topic not in topics:
+        topics[ch.topic] = (sc.name if sc else '',
+                            md.parse_qos_yaml(ch.metadata.get('offered_qos_profiles', '')),
+                            ch.metadata.get('topic_type_hash', ''))
+
+
+def _count(rf: RecoveredFile, topic: str, log_time: int) -> None:
+    rf.counts[topic] = rf.counts.get(topic, 0) + 1
+    if rf.messages == 1:
+        rf.start = rf.end = log_time
+    else:
+        rf.start, rf.end = min(rf.start, log_time), max(rf.end, log_time)
+
+
+def default_output(bag_dir: str) -> str:
+    return os.path.abspath(bag_dir).rstrip(os.sep) + SUFFIX
 
 
 def recover(bag_dir: str, output: str | None = None) -> RecoverReport:
-    bag_dir = os.path.abspath(bag_dir)
-    if not os.path.isdir(bag_dir):
-        raise FileNotFoundError(f"{bag_dir}: not a bag directory")
-    try:
-        old = md.read(bag_dir)
-    except md.MetadataError:
-        old = None
-    files = bag_files(bag_dir)
-    if not files:
-        raise FileNotFoundError(f"{bag_dir}: no {os.path.basename(bag_dir)}_N.mcap files")
-
-    if output is not None:
-        target = os.path.abspath(output)
-        os.mkdir(target)   # FileExistsError: never overwritten
-    else:
-        target = bag_dir
+    """Write the readable content of ``bag_dir`` into the new bag ``output``."""
+    src_dir = os.path.abspath(bag_dir)
+    if not os.path.isdir(src_dir):
+        if os.path.exists(src_dir):
+            raise RecoverError(f'{bag_dir}: not a directory (recover takes a bag directory)')
+        raise RecoverError(f'{bag_dir}: no such bag directory')
+    bag = Bag(src_dir)             # BagInputError: no .mcap files
+    target = os.path.abspath(output) if output else default_output(src_dir)
+    if target == src_dir or target.startswith(src_dir + os.sep):
+        raise RecoverError(f'output {target} lies inside the bag {src_dir}; choose another')
+    partial = target + '.partial'
+    for p in (target, partial):
+        if os.path.exists(p):
+            raise RecoverError(f'{p} exists already; it is never overwritten (remove it or '
+                               'give another output with -o)')
+    parent = os.path.dirname(target)
+    if not os.path.isdir(parent) or not os.access(parent, os.W_OK | os.X_OK):
+        raise RecoverError(f'cannot write the recovered bag into {parent} (missing or not '
+                           'writable); give another output with -o')
     name = os.path.basename(target)
-    report = RecoverReport(target)
-    scans: list[tuple[str, FileScan]] = []
-    reader = Bag(bag_dir)
-    for i, src in enumerate(files):
-        dst_name = file_name(name, i) if output is not None else os.path.basename(src)
-        dst = os.path.join(target, dst_name)
-        if has_summary(src):
-            if output is not None:
+    report = RecoverReport(src_dir, target)
+    topics: dict[str, tuple] = {}
+    os.mkdir(partial)
+    try:
+        for src in bag.files:
+            i = len(report.files)
+            dst = os.path.join(partial, file_name(name, i))
+            rf = RecoveredFile(src, os.path.join(target, file_name(name, i)), False,
+                               FileHealth(src))
+            # one scan to learn whether the file is intact (and to count it)
+            s = Scanner(src)
+            for rec in s.records():
+                if isinstance(rec, Message):
+                    _count(rf, s.channels[rec.channel_id].topic, rec.log_time)
+                elif isinstance(rec, Channel):
+                    _topic(topics, rec, s.schemas.get(rec.schema_id))
+            rf.health = s.health
+            if not s.health.damaged:
+                rf.copied = True
                 shutil.copyfile(src, dst)
-            scan = reader.scan_file(src)
-            report.files.append(RecoveredFile(dst, False, sum(scan.counts.values())))
-        else:
-            tmp = dst + ".recovering"
-            if os.path.exists(tmp):
-                os.remove(tmp)
-            try:
-                scan, stopped = _rewrite(src, tmp)
-                os.replace(tmp, dst)
-            except BaseException:
-                if os.path.exists(tmp):
-                    os.remove(tmp)
-                raise
-            report.files.append(RecoveredFile(dst, True, sum(scan.counts.values()), stopped))
-        scans.append((dst_name, scan))
-
-    # metadata.yaml from what the files hold
-    old_qos = {}
-    old_hash = {}
-    for t in (old or {}).get("topics_with_message_count", []) or []:
-        tm = t.get("topic_metadata", {})
-        old_qos[tm.get("name")] = tm.get("offered_qos_profiles")
-        old_hash[tm.get("name")] = tm.get("type_description_hash")
-    topics: dict[str, dict] = {}
-    order: list[str] = []
-    file_entries = []
-    for dst_name, scan in scans:
-        n = 0
-        for cid, ch in scan.channels.items():
-            sc = scan.schemas.get(ch.schema_id)
-            if ch.topic not in topics:
-                qos = old_qos.get(ch.topic)
-                if not isinstance(qos, list):
-                    qos = md.parse_qos_yaml(ch.metadata.get("offered_qos_profiles", ""))
-                topics[ch.topic] = md.topic_entry(
-                    ch.topic, sc.name if sc else "", qos,
-                    ch.metadata.get("topic_type_hash") or old_hash.get(ch.topic) or "", 0)
-                order.append(ch.topic)
-            c = scan.counts.get(cid, 0)
-            topics[ch.topic]["message_count"] += c
-            n += c
-        file_entries.append(md.file_entry(dst_name, scan.start, scan.end, n))
-    custom = dict((old or {}).get("custom_data") or {})
-    custom[STATUS_KEY] = "recovered"
-    custom["caster_bench.recovered_files"] = ", ".join(
-        os.path.basename(f.path) for f in report.files if f.rewritten) or "none"
-    doc = md.bag_metadata(file_entries, [topics[t] for t in order], custom)
-    md.write(target, doc)
+            elif s.health.messages or s.channels:
+                rf.counts, rf.start, rf.end = {}, 0, 0
+                _rewrite(src, dst, rf, topics)
+            else:
+                report.unreadable.append(s.health)   # nothing readable: no file for it
+                continue
+            report.files.append(rf)
+        if not report.files:
+            raise RecoverError(f'{bag_dir}: nothing readable ('
+                               + '; '.join(f'{os.path.basename(h.path)}: {h.summary()}'
+                                           for h in report.unreadable) + '); nothing written')
+        _write_metadata(bag, report, topics, partial)
+        os.rename(partial, target)
+    except BaseException:
+        shutil.rmtree(partial, ignore_errors=True)   # ours, never complete: the input stays
+        raise
     return report
+
+
+def _write_metadata(bag: Bag, report: RecoverReport, topics: dict, out_dir: str) -> None:
+    old = bag.metadata
+    if old is None:
+        report.metadata_note = (f'{md.METADATA_FILE} rebuilt from the data (the original: '
+                                f'{bag.metadata_error})')
+    else:
+        report.metadata_note = (f'{md.METADATA_FILE} rebuilt from the data (custom_data '
+                                'kept from the original)')
+    old_topics = {}
+    entries = (old or {}).get('topics_with_message_count')
+    for t in entries if isinstance(entries, list) else []:
+        tm = t.get('topic_metadata', {}) if isinstance(t, dict) else {}
+        if isinstance(tm, dict) and isinstance(tm.get('name'), str):
+            old_topics[tm['name']] = tm
+    per_topic = report.per_topic()
+    entries = []
+    for topic, (type_name, qos, type_hash) in topics.items():
+        prev = old_topics.get(topic, {})
+        if not qos and isinstance(prev.get('offered_qos_profiles'), list):
+            qos = prev['offered_qos_profiles']
+        entries.append(md.topic_entry(topic, type_name or str(prev.get('type', '')), qos,
+                                      type_hash or str(prev.get('type_description_hash', '')),
+                                      per_topic.get(topic, 0)))
+    files = [md.file_entry(os.path.basename(f.path), f.start, f.end, f.messages)
+             for f in report.files]
+    custom = old.get('custom_data') if isinstance(old, dict) else None
+    custom = dict(custom) if isinstance(custom, dict) else {}
+    custom[STATUS_KEY] = 'recovered'
+    custom['caster_bench.recovered_from'] = report.source
+    custom['caster_bench.recovery'] = '; '.join(
+        f'{os.path.basename(f.source)}: ' + ('copied' if f.copied else f.health.summary())
+        for f in report.files) or 'nothing readable'
+    md.write(out_dir, md.bag_metadata(files, entries, custom))

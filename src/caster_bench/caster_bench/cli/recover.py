@@ -1,46 +1,65 @@
-"""`caster-bench recover BAG`: make a proper bag out of one whose recorder was killed.
+"""`caster-bench recover BAG`: save what is readable of a damaged or unfinished bag.
 
-Every <bag>_N.mcap without summary is read up to its last complete record and rewritten
-(atomically) with its summary and index; metadata.yaml is rebuilt from what the files
-hold, keeping the recorder's loss counts. Files that are already complete are left as they
-are. With ``-o OUT`` the recovered bag goes to the new directory OUT and BAG stays
-untouched (e.g. when BAG's disk is full). Exit code 0; 2 when BAG is not a bag or OUT
-exists.
+BAG is only read, never changed. Every .mcap file of the directory (any names: renamed
+or copied bags work) is read past a bad magic, around damaged chunks (their CRC fails:
+they are skipped, the others kept) and up to a cut-off end; the readable messages go to
+a new bag, BAG.recovered/ next to BAG (or -o OUT), which must not exist. Files without
+damage are copied as they are. metadata.yaml is rebuilt from the data (missing or
+unreadable ones too), keeping the recorder's loss counts when the old one is readable.
+Prints per file what was saved and skipped, and per topic the messages saved.
+Exit code 0; 2 when BAG is not a bag directory, holds nothing readable, or OUT exists.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "recover", help="rewrite a killed recording into a proper bag (summary, metadata.yaml)",
-        description=__doc__.split("\n\n", 1)[1],
+        'recover', help='save the readable part of a damaged or unfinished bag into a new '
+        'bag (BAG.recovered/)', description=__doc__.split('\n\n', 1)[1],
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("bag", metavar="BAG", help="bag directory")
-    p.add_argument("-o", "--output", metavar="OUT", default=None,
-                   help="write the recovered bag to this new directory instead of in place")
+    p.add_argument('bag', metavar='BAG', help='bag directory (only read)')
+    p.add_argument('-o', '--output', metavar='OUT', default=None,
+                   help='the new bag directory (default: BAG.recovered next to BAG); '
+                   'must not exist')
     p.set_defaults(func=recover)
 
 
+def _say(text: str) -> None:
+    print(text, flush=True)
+
+
 def recover(args) -> int:
+    from ..bag.reader import BagInputError
     from ..bag.recover import recover as _recover
     try:
         report = _recover(args.bag, args.output)
-    except FileExistsError as exc:
-        print(f"caster-bench recover: error: {exc.filename or args.output} exists "
-              "(never overwritten)", flush=True)
+    except BagInputError as exc:
+        print(f'caster-bench recover: error: {exc}', flush=True)
         return 2
-    except (FileNotFoundError, NotADirectoryError) as exc:
-        print(f"caster-bench recover: error: {exc}", flush=True)
+    except OSError as exc:
+        print(f'caster-bench recover: error: {exc.filename or args.bag}: {exc.strerror} '
+              '(the input bag is unchanged)', flush=True)
         return 2
+    for h in report.unreadable:
+        _say(f'nothing readable in {h.path}: {h.summary()}')
     for f in report.files:
-        if f.rewritten:
-            why = f" (read up to: {f.stopped_because})" if f.stopped_because else ""
-            print(f"recovered {f.path}: {f.messages} messages{why}", flush=True)
-        else:
-            print(f"complete  {f.path}: {f.messages} messages", flush=True)
-    print(f"bag {report.bag_dir}: {report.messages} messages, metadata.yaml rewritten",
-          flush=True)
+        h = f.health
+        if f.copied:
+            _say(f'copied    {os.path.basename(f.source)} -> {f.path}: {f.messages} messages '
+                 '(no damage found)')
+            continue
+        _say(f'recovered {os.path.basename(f.source)} -> {f.path}: {f.messages} messages; '
+             f'{h.chunks_bad} of {h.chunks} chunks skipped as damaged, '
+             f'{h.skipped_bytes} bytes skipped')
+        for d in h.damage:
+            _say(f'  {d}')
+    for topic, n in sorted(report.per_topic().items()):
+        _say(f'  {topic}: {n} messages saved')
+    _say(report.metadata_note)
+    _say(f'bag {report.bag_dir}: {report.messages} messages in {len(report.files)} file(s), '
+         f'{report.bytes_written} bytes; {args.bag} is unchanged')
     return 0
