@@ -181,9 +181,9 @@ def test_info_and_analyze_report_damage(kind, code, text, original, tmp_path):
     assert ('caster-bench recover' in r.stdout) == (code != 0)
     a = run_cli('analyze', str(bag))
     assert 'Traceback' not in a.stdout + a.stderr
-    assert a.returncode == code, a.stdout + a.stderr
-    if code:
-        assert 'DAMAGED' in a.stderr and text in a.stderr
+    # undamaged: the synthetic verdicts disagree with the samples (exit 1, not damage)
+    assert a.returncode == (code or 1), a.stdout + a.stderr
+    assert ('DAMAGED' in a.stderr) == bool(code) and text in a.stderr
 
 
 def _empty_mcap(tmp_path):

@@ -1,14 +1,22 @@
 """Per-hit analysis of a recorded bench run (a rosbag2 MCAP bag).
 
-For every pendulum hit (``/pendulum/hit``, ``std_msgs/msg/Float64MultiArray``
-``[t_start_s, duration_s, peak_N]``, simulated time) the analysis gives: the roller speed
-at the hit (``/treadmill/speed``), the detector's verdict (its ``shimmy_detector`` status
-on ``/diagnostics`` for that hit, else the first ``/shimmy/detected`` after the hit), and,
-from the raw lateral acceleration samples (``linear_acceleration.y`` of ``/caster/imu``,
-times from the header stamps), the amplitude, the dominant frequency, the envelope growth
-or decay rate and the paper's ten-second criterion recomputed with
-:func:`caster_sim.shimmy.judge` -- the same code the detector runs, so the two verdicts
-must agree; :attr:`HitAnalysis.agree` is False when they do not.
+The hits are those the simulator applied: its acknowledgements on ``/caster_sim/hit_ack``
+(``std_msgs/msg/Float64MultiArray`` ``[hit_id, status, t_applied_s, duration_s, peak_N,
+t_requested_s]``, status applied or applied late; rejected hits are listed, not analysed).
+A bag without that topic falls back to the announced hits on ``/pendulum/hit``
+(``[t_start_s, duration_s, peak_N, ...]``), and says so. For every hit the analysis gives:
+the roller speed at the hit (``/treadmill/speed``), the detector's verdict (its
+``shimmy_detector`` status on ``/diagnostics`` for that hit, else the first
+``/shimmy/detected`` after the hit), and, from the raw lateral acceleration samples
+(``linear_acceleration.y`` of ``/caster/imu``, times from the header stamps), the
+amplitude, the dominant frequency, the envelope growth or decay rate and the paper's
+ten-second criterion recomputed with :func:`caster_sim.shimmy.judge` -- the same code the
+detector runs, so the two verdicts must agree; :attr:`HitAnalysis.agree` is False when
+they do not.
+
+The Imu samples missing from the bag are counted by :mod:`caster_bench.sample_loss` (the
+one count of the bench: sequence numbers, checked at the end against the last ``/clock``);
+the damage the reader found in the files is in :attr:`Recording.damage`.
 
 Times: hits, Imu stamps and verdict times are simulated seconds; messages without a stamp
 (speed, Bool verdict) are placed by their receive (log) time, which the Imu stream maps to
@@ -23,15 +31,20 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from ..cdr import imu_stamp_accel
+from .. import sample_loss
 from caster_sim.shimmy import (DURATION_S, THRESHOLD_MPS2, WINDOW_S, amplitude,
                                dominant_frequency, envelope_rate, judge)
 
 IMU_TOPIC = "/caster/imu"
 HIT_TOPIC = "/pendulum/hit"
+HIT_ACK_TOPIC = "/caster_sim/hit_ack"
+CLOCK_TOPIC = "/clock"
 SPEED_TOPIC = "/treadmill/speed"
 VERDICT_TOPIC = "/shimmy/detected"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 DETECTOR_STATUS = "shimmy_detector"
+# Status codes of the simulator's acknowledgement that mean the hit was applied.
+_ACK_APPLIED = {0: "applied", 1: "applied late"}
 
 
 @dataclass
@@ -65,6 +78,11 @@ class Recording:
     verdicts: list[tuple[int, bool]]        # (log ns, shimmy)
     statuses: list[DetectorStatus]
     imu_topic: str = IMU_TOPIC
+    imu_seq: np.ndarray | None = None          # publication sequence numbers, as imu_t
+    imu_loss: sample_loss.Loss | None = None   # samples missing from the bag
+    hit_source: str = HIT_ACK_TOPIC            # where the hits come from
+    rejected: list[str] = field(default_factory=list)   # hits the simulator did not apply
+    damage: list[str] = field(default_factory=list)     # what the reader found wrong
 
     def sim_to_log(self, t: float) -> float:
         if self.imu_t.size < 2:
@@ -85,30 +103,59 @@ def _float(v):
     return x if math.isfinite(x) else None
 
 
+def acked_hit(values, log_time: int) -> tuple[Hit | None, str]:
+    """The applied hit of one acknowledgement ``[hit_id, status, t_applied_s, duration_s,
+    peak_N, t_requested_s]``, or (None, why it was not applied)."""
+    if len(values) < 6:
+        return None, f"malformed acknowledgement {list(values)}"
+    hit_id, status, t_applied, duration, peak, t_req = (float(x) for x in values[:6])
+    if int(status) in _ACK_APPLIED and math.isfinite(t_applied):
+        return Hit(t_applied, duration, peak, log_time), _ACK_APPLIED[int(status)]
+    return None, (f"hit {hit_id:.0f} requested at t={t_req:.6f} s was not applied "
+                  f"(status {int(status)})")
+
+
 def load(bag_path: str, imu_topic: str = IMU_TOPIC, hit_topic: str = HIT_TOPIC,
          speed_topic: str = SPEED_TOPIC, verdict_topic: str = VERDICT_TOPIC,
          diagnostics_topic: str = DIAGNOSTICS_TOPIC, detector_status: str = DETECTOR_STATUS
          ) -> Recording:
+    """The series of ``bag_path``; BagInputError (one line) when it is not a bag."""
     from rosbags.typesys import Stores, get_typestore
 
-    from ..bag.reader import Bag
+    from ..bag.reader import Bag, BagInputError
 
     ts = get_typestore(Stores.ROS2_JAZZY)
     bag = Bag(bag_path)
-    t_list, a_list, log_list = [], [], []
-    hits: list[Hit] = []
+    if bag.unusable:
+        raise BagInputError(f"{bag_path}: nothing readable ("
+                            + "; ".join(bag.problems()[:3]) + ")")
+    t_list, a_list, log_list, seq_list = [], [], [], []
+    announced: list[Hit] = []
+    acked: list[Hit] = []
+    rejected: list[str] = []
+    has_ack = has_clock = False
+    last_clock = None
     speed, verdicts, statuses = [], [], []
-    topics = [imu_topic, hit_topic, speed_topic, verdict_topic, diagnostics_topic]
+    topics = [imu_topic, hit_topic, HIT_ACK_TOPIC, CLOCK_TOPIC, speed_topic, verdict_topic,
+              diagnostics_topic]
     for m in bag.messages(topics):
         if m.topic == imu_topic:
             t, a = imu_stamp_accel(m.data)
             t_list.append(t)
             a_list.append(a)
             log_list.append(m.log_time)
+            seq_list.append(m.sequence)
+        elif m.topic == CLOCK_TOPIC:
+            has_clock = True
+            last_clock = sample_loss.clock_stamp_ns(m.data)
+        elif m.topic == HIT_ACK_TOPIC:
+            has_ack = True
+            hit, why = acked_hit(list(ts.deserialize_cdr(m.data, m.type).data), m.log_time)
+            (acked.append(hit) if hit is not None else rejected.append(why))
         elif m.topic == hit_topic:
             d = list(ts.deserialize_cdr(m.data, m.type).data)
             if len(d) >= 3:
-                hits.append(Hit(float(d[0]), float(d[1]), float(d[2]), m.log_time))
+                announced.append(Hit(float(d[0]), float(d[1]), float(d[2]), m.log_time))
         elif m.topic == speed_topic:
             speed.append((m.log_time, float(ts.deserialize_cdr(m.data, m.type).data)))
         elif m.topic == verdict_topic:
@@ -124,13 +171,18 @@ def load(bag_path: str, imu_topic: str = IMU_TOPIC, hit_topic: str = HIT_TOPIC,
                     _float(v.get("verdict_time_s")), _float(v.get("amplitude_mps2")),
                     _float(v.get("frequency_hz")), _float(v.get("roller_speed_mps"))))
     t = np.asarray(t_list, dtype=float)
+    stamps_ns = np.rint(t * 1e9).astype(np.int64)
+    loss = sample_loss.count(seq_list, stamps_ns, last_clock, clock_known=has_clock) \
+        if t.size else None
     a = np.asarray(a_list, dtype=float)
     lg = np.asarray(log_list, dtype=np.int64)
+    sq = np.asarray(seq_list, dtype=np.int64)
     order = np.argsort(t, kind="stable")
-    t, a, lg = t[order], a[order], lg[order]
+    t, a, lg, sq = t[order], a[order], lg[order], sq[order]
     if t.size:
         keep = np.concatenate([[True], np.diff(t) > 0])   # drop duplicate stamps
-        t, a, lg = t[keep], a[keep], lg[keep]
+        t, a, lg, sq = t[keep], a[keep], lg[keep], sq[keep]
+    hits = acked if has_ack else announced
     hits.sort(key=lambda h: h.t_start)
     uniq: list[Hit] = []
     for h in hits:
@@ -139,7 +191,8 @@ def load(bag_path: str, imu_topic: str = IMU_TOPIC, hit_topic: str = HIT_TOPIC,
     speed.sort()
     verdicts.sort()
     statuses.sort(key=lambda s: s.log_time)
-    return Recording(t, a, lg, uniq, speed, verdicts, statuses, imu_topic)
+    return Recording(t, a, lg, uniq, speed, verdicts, statuses, imu_topic, sq, loss,
+                     HIT_ACK_TOPIC if has_ack else hit_topic, rejected, bag.problems())
 
 
 @dataclass
@@ -160,7 +213,7 @@ class HitAnalysis:
     frequency_hz: float                   # dominant frequency of the response
     envelope_rate_per_s: float            # + growth, - decay
     samples: int
-    imu_missing: int                      # samples missing in the response (stamp gaps)
+    imu_missing: int                      # samples missing in the response (sample_loss)
     t_end_s: float                        # end of the analysed response
     threshold_mps2: float
     duration_s: float
@@ -175,15 +228,13 @@ class HitAnalysis:
         return d
 
 
-def _missing(t: np.ndarray) -> int:
-    if t.size < 3:
+def _missing(rec: Recording, sel: np.ndarray) -> int:
+    """Samples missing between the first and the last selected one (sample_loss)."""
+    t = rec.imu_t[sel]
+    if t.size < 2:
         return 0
-    d = np.diff(t)
-    med = float(np.median(d))
-    if med <= 0:
-        return 0
-    big = d[d > 1.5 * med]
-    return int(np.sum(np.round(big / med) - 1))
+    seq = rec.imu_seq[sel] if rec.imu_seq is not None else np.zeros(t.size)
+    return sample_loss.count(seq, np.rint(t * 1e9).astype(np.int64)).in_gaps
 
 
 def analyze(rec: Recording, threshold: float = THRESHOLD_MPS2, duration: float = DURATION_S,
@@ -229,8 +280,7 @@ def analyze(rec: Recording, threshold: float = THRESHOLD_MPS2, duration: float =
             float(ts_[-1]) if ts_.size else hit.t_start)
         resp = (ts_ >= hit.t_start + hit.duration) & (ts_ <= t_end)
         tr, ar = ts_[resp], as_[resp]
-        post = ts_ >= hit.t_start
-        missing = _missing(ts_[post & (ts_ <= t_end)])
+        missing = _missing(rec, sel & (t >= hit.t_start) & (t <= t_end))
         if missing:
             notes.append(f"{missing} Imu samples missing in the response: the recomputed "
                          "verdict may be off")

@@ -7,7 +7,14 @@ decay (-) rate, and the paper's ten-second criterion recomputed with caster_sim.
 The recomputed verdict must agree with the detector's: a disagreement is printed on
 stderr and the exit code is 1. ``--json`` prints one JSON object per hit, one per line;
 ``--plot DIR`` writes hit_NN.png (lateral acceleration against time, one per hit) and
-spectrum.png. Exit code 0; 1 on a disagreement; 2 on bad input.
+spectrum.png. The hits are those the simulator acknowledged as applied
+(/caster_sim/hit_ack); a bag without acknowledgements falls back to the announced hits
+(/pendulum/hit) and says so. The Imu samples missing from the bag are counted by
+sequence number and checked at the end against the last /clock ("0 lost" only when every
+sample the simulator published is there). Damage in the files (bad magic, damaged chunks,
+a cut-off end, metadata.yaml) is printed on stderr as DAMAGED: the analysis covers what
+is readable. Exit code 0; 1 on a disagreement; 3 when the bag is damaged; 2 on bad
+input (not a bag, nothing readable, no Imu samples).
 """
 
 from __future__ import annotations
@@ -18,6 +25,8 @@ import math
 import sys
 
 from caster_sim.physics.params import ParamSpec
+
+from .info import DAMAGED
 from caster_sim.shimmy import DURATION_S, THRESHOLD_MPS2, WINDOW_S
 
 _POSITIVE = {
@@ -57,14 +66,26 @@ def _fmt(v, spec="{:.3f}"):
 def analyze(args) -> int:
     for name, spec in _POSITIVE.items():
         spec.check(name, getattr(args, name))
-    from ..analysis.hits import analyze_bag
-    from ..bag.metadata import MetadataError
+    from ..analysis.hits import HIT_ACK_TOPIC, analyze_bag
+    from ..bag.reader import BagInputError
     try:
         rec, hits = analyze_bag(args.bag, args.threshold, args.duration, args.window,
                                 imu_topic=args.imu_topic)
-    except (FileNotFoundError, MetadataError, NotADirectoryError) as exc:
+    except BagInputError as exc:
         print(f"caster-bench analyze: error: {exc}", file=sys.stderr, flush=True)
         return 2
+    if not rec.imu_t.size:
+        print(f"caster-bench analyze: error: {args.bag}: no {args.imu_topic} samples in the "
+              "bag, nothing to analyze", file=sys.stderr, flush=True)
+        return 2
+    out = sys.stderr if args.json else sys.stdout
+    print(f"Imu samples: {rec.imu_loss.describe()}", file=out, flush=True)
+    if rec.hit_source != HIT_ACK_TOPIC:
+        print(f"note: no {HIT_ACK_TOPIC} in the bag: the hits are the announced ones on "
+              f"{rec.hit_source} (whether the simulator applied them is not recorded)",
+              file=out, flush=True)
+    for why in rec.rejected:
+        print(f"note: not analysed: {why}", file=out, flush=True)
     if args.json:
         for h in hits:
             print(json.dumps(h.to_dict()), flush=True)
@@ -94,4 +115,8 @@ def analyze(args) -> int:
         print(f"caster-bench analyze: DISAGREEMENT at hit {h.index} (t={h.t_hit_s:.4f} s): "
               f"detector says {_fmt(h.detector_shimmy)}, the criterion recomputed from the "
               f"raw Imu samples says {_fmt(h.recomputed_shimmy)}", file=sys.stderr, flush=True)
+    for p in rec.damage:
+        print(f"caster-bench analyze: DAMAGED: {p}", file=sys.stderr, flush=True)
+    if rec.damage:
+        return DAMAGED
     return 1 if bad else 0
