@@ -81,3 +81,65 @@ def test_missing_verdict_and_short_record(tmp_path):
     assert r.returncode == 2 and "threshold" in r.stderr
     r = run_cli("analyze", str(tmp_path / "nothing"))
     assert r.returncode == 2
+
+
+def acked_bag(path, acks, clock_at=None, skip=()):
+    """1 kHz Imu with sequence numbers (a sample index i has sequence i + 1), announced
+    hits at t=1 s and t=5 s, the simulator's acknowledgements ``acks`` (status per hit,
+    None: no ack topic) and /clock up to ``clock_at`` [s]."""
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64MultiArray
+    w = BagWriter(str(path))
+    ti = w.add_topic("/caster/imu", "sensor_msgs/msg/Imu")
+    th = w.add_topic("/pendulum/hit", "std_msgs/msg/Float64MultiArray")
+    ta = w.add_topic("/caster_sim/hit_ack", "std_msgs/msg/Float64MultiArray") \
+        if acks is not None else None
+    tc = w.add_topic("/clock", "rosgraph_msgs/msg/Clock")
+    t0 = 1_800_000_000_000_000_000
+    n = 8000
+    for i in range(n):
+        log = t0 + i * 1_000_000
+        if i not in skip:
+            w.write(ti, log, serialize_message(make_imu(i)), log, i + 1)
+        for k, t_hit in enumerate((1.0, 5.0)):
+            if i == int(t_hit * 1000) - 100:
+                w.write(th, log, serialize_message(Float64MultiArray(
+                    data=[t_hit, 0.01, 20.0, 100.0 + k])), log)
+                if ta is not None:
+                    status = acks[k]
+                    applied = t_hit if status in (0, 1) else math.nan
+                    w.write(ta, log, serialize_message(Float64MultiArray(
+                        data=[100.0 + k, status, applied, 0.01, 20.0, t_hit])), log)
+        if i % 10 == 9 and clock_at is not None and i * 1e-3 <= clock_at:
+            c = Clock()
+            ns = int(round(i * 1e6))
+            c.clock.sec, c.clock.nanosec = ns // 10**9, ns % 10**9
+            w.write(tc, log, serialize_message(c), log)
+    w.close()
+
+
+def test_only_hits_the_simulator_applied_are_analysed(tmp_path):
+    acked_bag(tmp_path / "b", acks=[0, 3], clock_at=8.0)
+    r = run_cli("analyze", str(tmp_path / "b"), "--json")
+    hits = [json.loads(line) for line in r.stdout.splitlines()]
+    assert [h["t_hit_s"] for h in hits] == [1.0]
+    assert "not analysed: hit 101 requested at t=5.000000 s was not applied (status 3)" \
+        in r.stderr
+    assert "Imu samples: 0 lost (counted by sequence numbers)" in r.stderr
+
+
+def test_without_acks_the_announced_hits_are_used_and_that_is_said(tmp_path):
+    acked_bag(tmp_path / "b", acks=None)
+    r = run_cli("analyze", str(tmp_path / "b"))
+    assert "hit 1: t=1.0000 s" in r.stdout and "hit 2: t=5.0000 s" in r.stdout
+    assert "no /caster_sim/hit_ack in the bag" in r.stdout
+    # no /clock after the last sample: completeness unknown, never "0 lost"
+    assert "completeness unknown" in r.stdout and "0 lost" not in r.stdout
+
+
+def test_loss_line_counts_start_gaps_and_tail(tmp_path):
+    skip = set(range(0, 40)) | {3000, 3001} | set(range(7990, 8000))
+    acked_bag(tmp_path / "b", acks=[0, 1], clock_at=8.0, skip=skip)
+    r = run_cli("analyze", str(tmp_path / "b"))
+    assert ("Imu samples: 52 lost (40 before the first received, 2 in 1 gap(s), 10 after "
+            "the last received; counted by sequence numbers)") in r.stdout, r.stdout

@@ -94,6 +94,7 @@ def test_tail_cases():
     assert sl.tail(10 * MS, MS, 15 * MS) == (5, '5 sample(s) up to the last /clock')
     assert sl.tail(10 * MS, MS, 10 * MS)[0] == 0
     assert sl.tail(10 * MS, MS, 9 * MS)[0] is None       # clock older than the sample
+    assert sl.tail(10 * MS, MS, 10 * MS - 1)[0] == 0     # within rounding of the sample
     assert sl.tail(10 * MS, MS, None)[0] is None
     assert sl.tail(10 * MS, None, 12 * MS)[0] is None
 
@@ -123,12 +124,14 @@ def test_duplicates_are_not_losses():
     assert loss.total == 0 and loss.duplicates == 1
 
 
-def test_clock_stamp_ns_decodes_cdr():
+def test_stamp_ns_decodes_clock_and_imu():
     from rclpy.serialization import serialize_message
     from rosgraph_msgs.msg import Clock
     m = Clock()
     m.clock.sec, m.clock.nanosec = 12, 345
-    assert sl.clock_stamp_ns(serialize_message(m)) == 12_000_000_345
+    assert sl.stamp_ns(serialize_message(m)) == 12_000_000_345
+    from tests.bag._helpers import make_imu
+    assert sl.stamp_ns(serialize_message(make_imu(1234))) == 1_234_000_000
 
 
 @pytest.mark.parametrize('rate', [10, 1000, 10000])

@@ -214,10 +214,10 @@ def tail(last_stamp_ns: int | None, period_ns: int | None, last_clock_ns: int | 
         return None, 'the samples carry no stamp to compare with /clock'
     if not clock_known or last_clock_ns is None:
         return None, 'cannot be known (no /clock to compare with)'
-    if last_clock_ns < last_stamp_ns:
+    if last_clock_ns < last_stamp_ns - (period_ns or 2) // 2:
         return None, ('cannot be known (the last /clock is older than the last sample: the '
                       'record ends in the middle of a simulator step)')
-    if last_clock_ns == last_stamp_ns:
+    if last_clock_ns <= last_stamp_ns:
         return 0, 'the last sample is the one of the last /clock'
     if not period_ns:
         return None, 'cannot be known (no sample period to count with)'
@@ -279,7 +279,9 @@ def count(seq, stamps_ns, last_clock_ns: int | None = None, clock_known: bool = 
     return count_by_stamps(stamps_ns, last_clock_ns, clock_known)
 
 
-def clock_stamp_ns(data: bytes) -> int:
-    """The time [ns] of a CDR-encoded rosgraph_msgs/Clock (int32 sec, uint32 nanosec)."""
+def stamp_ns(data: bytes) -> int:
+    """The leading time [ns] of a CDR message: ``header.stamp`` of a stamped message
+    (sensor_msgs/Imu), ``clock`` of rosgraph_msgs/Clock (int32 sec, uint32 nanosec after
+    the 4-byte encapsulation header)."""
     sec, nsec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
     return sec * 1_000_000_000 + nsec

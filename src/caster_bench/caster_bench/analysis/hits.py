@@ -129,7 +129,7 @@ def load(bag_path: str, imu_topic: str = IMU_TOPIC, hit_topic: str = HIT_TOPIC,
     if bag.unusable:
         raise BagInputError(f"{bag_path}: nothing readable ("
                             + "; ".join(bag.problems()[:3]) + ")")
-    t_list, a_list, log_list, seq_list = [], [], [], []
+    t_list, a_list, log_list, seq_list, ns_list = [], [], [], [], []
     announced: list[Hit] = []
     acked: list[Hit] = []
     rejected: list[str] = []
@@ -141,13 +141,14 @@ def load(bag_path: str, imu_topic: str = IMU_TOPIC, hit_topic: str = HIT_TOPIC,
     for m in bag.messages(topics):
         if m.topic == imu_topic:
             t, a = imu_stamp_accel(m.data)
+            ns_list.append(sample_loss.stamp_ns(m.data))
             t_list.append(t)
             a_list.append(a)
             log_list.append(m.log_time)
             seq_list.append(m.sequence)
         elif m.topic == CLOCK_TOPIC:
             has_clock = True
-            last_clock = sample_loss.clock_stamp_ns(m.data)
+            last_clock = sample_loss.stamp_ns(m.data)
         elif m.topic == HIT_ACK_TOPIC:
             has_ack = True
             hit, why = acked_hit(list(ts.deserialize_cdr(m.data, m.type).data), m.log_time)
@@ -171,8 +172,7 @@ def load(bag_path: str, imu_topic: str = IMU_TOPIC, hit_topic: str = HIT_TOPIC,
                     _float(v.get("verdict_time_s")), _float(v.get("amplitude_mps2")),
                     _float(v.get("frequency_hz")), _float(v.get("roller_speed_mps"))))
     t = np.asarray(t_list, dtype=float)
-    stamps_ns = np.rint(t * 1e9).astype(np.int64)
-    loss = sample_loss.count(seq_list, stamps_ns, last_clock, clock_known=has_clock) \
+    loss = sample_loss.count(seq_list, ns_list, last_clock, clock_known=has_clock) \
         if t.size else None
     a = np.asarray(a_list, dtype=float)
     lg = np.asarray(log_list, dtype=np.int64)
