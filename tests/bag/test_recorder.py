@@ -181,7 +181,7 @@ def test_counts_match_what_was_published_and_metadata(run):
     for topic, n in sent.items():
         if topic in ("/diagnostics", "/caster/imu"):
             continue
-        lost = loss[topic]["lost_by_sequence"]
+        lost = loss[topic]["lost_at_least"]
         assert counts.get(topic, 0) + lost == n, f"{topic}: {counts.get(topic)} in the " \
             f"bag + {lost} reported lost != {n} sent"
         assert lost <= max(1, n // 20), f"{topic}: {lost} of {n} lost"
@@ -192,11 +192,12 @@ def test_counts_match_what_was_published_and_metadata(run):
                for t in meta["topics_with_message_count"]}
     assert {k: v for k, v in in_meta.items() if v} == counts
     assert meta["message_count"] == sum(counts.values())
-    # the recorder saw no Imu loss, and said so
-    assert loss["/caster/imu"]["imu_stamps"]["missing"] == 0
-    assert loss["/caster/imu"]["lost_by_sequence"] == 0
+    # the recorder saw no Imu loss, and said so; without /clock it cannot vouch for the end
+    imu = loss["/caster/imu"]
+    assert (imu["at_start"], imu["in_gaps"], imu["at_end"], imu["lost"]) == (0, 0, None, None)
     assert meta["custom_data"]["caster_bench.imu_missing"] == "0"
-    assert str(sum(v["lost_by_sequence"] for v in loss.values())) == \
+    assert "completeness unknown" in meta["custom_data"]["caster_bench.imu_loss"]
+    assert str(sum(v["lost_at_least"] for v in loss.values())) == \
         meta["custom_data"]["caster_bench.lost_by_sequence"]
     stamps = np.array(imu_stamps_ns(run["bag"]))
     assert np.array_equal(stamps, np.arange(N_IMU) * 1_000_000)
@@ -246,10 +247,11 @@ def test_info_lists_topics_and_counts(run):
     assert r.returncode == 0, r.stdout + r.stderr
     assert "Topic: /caster/imu" in r.stdout and f"Count: {N_IMU} " in r.stdout
     assert "Type: sensor_msgs/msg/Imu" in r.stdout
-    assert "Storage id:        mcap" in r.stdout and "Recorder losses:   0 Imu" in r.stdout
+    assert "Storage id:        mcap" in r.stdout
+    assert "Recorder losses:   /caster/imu: no gap seen" in r.stdout
     js = json.loads(run_cli("info", str(run["bag"]), "--json").stdout)
     assert {t["name"]: t["count"] for t in js["topics"]}["/late/topic"] == 20
-    assert not js["incomplete_files"] and not js["count_mismatch"]
+    assert not js["damage"]
     bad = run_cli("info", str(run["out"] / "nope"))
     assert bad.returncode == 2 and "no such bag" in bad.stdout
 

@@ -52,7 +52,7 @@ def test_sigkill_loses_at_most_the_last_flush_and_recover_repairs(ros_node, star
     # readable as it is, by a streaming reader with CRC checks
     b = Bag(str(bag))
     msgs = list(b.messages())
-    assert str(bag / "killed_0.mcap") in b.incomplete
+    assert not b.health[str(bag / "killed_0.mcap")].finished
     stamps = np.array([TS.deserialize_cdr(m.data, m.type).header.stamp.nanosec // 1_000_000
                        + 1000 * TS.deserialize_cdr(m.data, m.type).header.stamp.sec
                        for m in msgs])
@@ -63,19 +63,22 @@ def test_sigkill_loses_at_most_the_last_flush_and_recover_repairs(ros_node, star
           f"last recorded message received {lost_s:.3f} s before the kill)")
     assert 0 <= lost <= 1000 and lost_s <= 1.0, (lost, lost_s)
     info = run_cli("info", str(bag))
-    assert info.returncode == 0 and "has no summary" in info.stdout, info.stdout
+    assert info.returncode == 3 and "the writer did not finish" in info.stdout, info.stdout
+    assert "caster-bench recover" in info.stdout
 
     r = run_cli("recover", str(bag))
     assert r.returncode == 0, r.stdout + r.stderr
-    assert f"recovered {bag / 'killed_0.mcap'}: {stamps.size} messages" in r.stdout
-    meta = md.read(str(bag))
+    out = Path(str(bag) + ".recovered")
+    assert f"recovered killed_0.mcap -> {out / 'killed.recovered_0.mcap'}: {stamps.size} " \
+        "messages" in r.stdout
+    meta = md.read(str(out))
     assert meta["custom_data"]["caster_bench.status"] == "recovered"
     assert meta["message_count"] == stamps.size
-    assert "/caster/imu" in custom_loss(bag)            # the recorder's counts are kept
-    with AnyReader([bag], default_typestore=TS) as rd:  # now a proper bag for rosbags
+    assert "/caster/imu" in custom_loss(out)            # the recorder's counts are kept
+    with AnyReader([out], default_typestore=TS) as rd:  # now a proper bag for rosbags
         assert {c.topic: c.msgcount for c in rd.connections} == {"/caster/imu": stamps.size}
-    assert imu_stamps_ns(bag) == [int(s) * 1_000_000 for s in stamps]
-    assert run_cli("info", str(bag)).stdout.count("has no summary") == 0
+    assert imu_stamps_ns(out) == [int(s) * 1_000_000 for s in stamps]
+    assert run_cli("info", str(out)).returncode == 0
 
 
 @pytest.mark.parametrize("case", ["exists", "missing", "unwritable", "bad_param"])
@@ -142,7 +145,7 @@ def test_full_disk_stops_with_a_clear_error_and_keeps_the_data(ros_node, start_r
     # what was flushed before the failure reads without error
     b = Bag(str(bag))
     assert sum(1 for _ in b.messages()) == kept
-    assert "CRC" not in b.incomplete[str(bag / "full_0.mcap")]
+    assert not any("CRC" in str(d) for d in b.health[str(bag / "full_0.mcap")].damage)
     out = tmp_path / "elsewhere"
     r = run_cli("recover", str(bag), "-o", str(out))
     assert r.returncode == 0, r.stdout + r.stderr

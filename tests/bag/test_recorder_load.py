@@ -1,9 +1,9 @@
 """Load: an Imu stream at 10 kHz, ten times the bench's rate, for three seconds.
 
 Whatever the recorder loses must be reported, never silent: the test knows every stamp it
-published (and leaves out a block of 100 on purpose), counts what is in the bag, and
-checks that the recorder's own loss counts (stamp gaps, sequence gaps; metadata.yaml,
-/diagnostics, log) account for every sample missing inside the recorded span. The bag is
+published (and never publishes a block of 100, which is no loss), counts what is in the
+bag, and checks that the recorder's own loss counts (sequence numbers; metadata.yaml,
+/diagnostics, log) account for every published sample missing from the bag. The bag is
 also split by duration on the way (max_bag_duration 1 s) and read back as one.
 """
 
@@ -69,18 +69,25 @@ def test_load_losses_are_counted_and_reported(queue_depth, ros_node, start_recor
     in_span = last - first + 1 - stamps.size                   # missing inside the span
     skipped = len([i for i in SKIP if first < i < last])
     loss = custom_loss(bag)["/caster/imu"]
-    print(f"\nload (queue_depth {queue_depth}): {published} Imu published at {published / wall:.0f}/s; {stamps.size} in "
-          f"the bag ({len(files)} files); missing inside the recorded span: {in_span} "
-          f"({skipped} left out on purpose); before the first: {first}, after the last: "
-          f"{N - 1 - last}; recorder reports: {loss['imu_stamps']['missing']} by stamps, "
-          f"{loss['lost_by_sequence']} by sequence numbers")
+    print(f"\nload (queue_depth {queue_depth}): {published} Imu published at "
+          f"{published / wall:.0f}/s; {stamps.size} in the bag ({len(files)} files); missing "
+          f"inside the recorded span: {in_span} ({skipped} never published on purpose); "
+          f"before the first: {first}, after the last: {N - 1 - last}; recorder reports: "
+          f"{loss['at_start']} before the first, {loss['in_gaps']} in gaps")
     assert skipped == len(SKIP) or queue_depth == 1
-    # every sample missing inside the span is reported, exactly
-    assert loss["imu_stamps"]["missing"] == in_span
-    assert loss["lost_by_sequence"] == in_span - skipped       # left out: not a DDS loss
-    assert int(meta["custom_data"]["caster_bench.imu_missing"]) == in_span
+    # every sample published and missing inside the span is reported, exactly; those never
+    # published (the skipped block) are not losses: the sequence numbers go on
+    assert loss["in_gaps"] == in_span - skipped
+    assert loss["at_start"] == first - len([i for i in SKIP if i < first])
+    assert int(meta["custom_data"]["caster_bench.imu_missing"]) == \
+        loss["at_start"] + loss["in_gaps"]
     if queue_depth == 1:
         assert in_span > skipped, "a queue of 1 at 10 kHz lost nothing?"
+        warn = [s for s in statuses if s.level in (1, b"\x01") and "LOST" in s.message]
+        assert warn, [s.message for s in statuses]
+        values = {kv.key: kv.value for kv in warn[-1].values}
+        assert int(values["missing /caster/imu"]) > 0
+        assert "messages missing (sequence numbers" in rec.output
         return
     # nothing is lost unseen at the ends either (subscribed before the first, drained at SIGINT)
     assert first == 0 and last == N - 1
@@ -89,10 +96,7 @@ def test_load_losses_are_counted_and_reported(queue_depth, ros_node, start_recor
                for t in meta["topics_with_message_count"]}
     assert in_meta["/caster/imu"] == stamps.size == loss["received"]
     # ... and said on /diagnostics and in the log
-    warn = [s for s in statuses if s.level in (1, b"\x01") and "LOST" in s.message]
-    assert warn, [s.message for s in statuses]
-    values = {kv.key: kv.value for kv in warn[-1].values}
-    assert int(values["imu_missing /caster/imu"]) >= len(SKIP)
-    assert "Imu samples missing" in rec.output
-    assert f"lost: {in_span} Imu samples (stamps)" in rec.output
+    ok = [s for s in statuses if "no Imu sample missing" in s.message]
+    assert (loss["in_gaps"] == 0) == (len(ok) == len(statuses)), [s.message for s in statuses]
+    assert "bag finished" in rec.output and "Imu: /caster/imu: " in rec.output
     assert json.loads(meta["custom_data"]["caster_bench.received"])["/caster/imu"] == stamps.size

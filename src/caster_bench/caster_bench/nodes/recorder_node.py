@@ -23,27 +23,30 @@ Times: MCAP log time = ``received_timestamp`` of the message info (the middlewar
 receive time, system clock, ns); publish time = ``source_timestamp`` (the sender's publish
 time); MCAP sequence = the publisher's ``publication_sequence_number``.
 
-Losses are counted, never silent: per topic, gaps in the publication sequence numbers
-(while the topic has exactly one publisher), and for every ``sensor_msgs/msg/Imu`` topic
-gaps in the header stamps (a spacing of more than 1.5 sample periods, the period being a
-low quantile of the spacings: round(spacing / period) - 1 samples missing). Both go to
-the log, to ``/diagnostics`` (status ``mcap_recorder``) and to ``custom_data`` of
-``metadata.yaml``. Samples lost after the last one received cannot be
-seen from the data and are not counted.
+Losses are counted, never silent, by :mod:`caster_bench.sample_loss` (the bench's one
+count): per topic from the publication sequence numbers -- what each publisher sent
+before the recorder subscribed, the gaps, a publisher that restarts -- and for every
+``sensor_msgs/msg/Imu`` topic also the samples after the last one received, up to the
+simulator's last ``/clock`` (when ``/clock`` is recorded; otherwise the end is said to be
+unknown). The totals are computed once per flush and go to the log, to ``/diagnostics``
+(status ``mcap_recorder``) and to ``custom_data`` of ``metadata.yaml``.
 
 Durability: the open chunk is closed and handed to the OS every ``flush_period`` (and
 whenever it reaches ``chunk_size``), ``metadata.yaml`` is rewritten every
 ``checkpoint_period``; a SIGKILL loses at most the last ``flush_period`` of data.
 SIGINT / SIGTERM finish the bag (summary, final ``metadata.yaml``) and exit 0.
-Exit status 2: bad parameter or output path (existing bag, unwritable directory);
-1: a write failed while recording (the bag keeps what was flushed before).
+Timers (graph poll, diagnostics) run on the steady clock, whatever ``use_sim_time`` says:
+topics are found and reported at once, also before any ``/clock`` and after the
+simulator stopped.
+Exit status 2: bad parameter (one line naming the value and the limit) or output path
+(existing bag, unwritable directory); 1: a write failed while recording (the bag keeps
+what was flushed before).
 """
 
 from __future__ import annotations
 
 import importlib
 import json
-import math
 import os
 import signal
 import struct
@@ -51,9 +54,11 @@ import sys
 import threading
 import time
 
-import numpy as np
+from caster_bench import sample_loss
 
 IMU_TYPE = "sensor_msgs/msg/Imu"
+CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
+CLOCK_TOPIC = "/clock"
 NODE_NAME = "mcap_recorder"
 
 
@@ -66,75 +71,11 @@ def default_bag_name() -> str:
     return time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S")
 
 
-class StampGaps:
-    """Gaps in the header stamps of one Imu stream (batched, numpy)."""
-
-    MAX_EVENTS = 50
-
-    def __init__(self):
-        self.pending: list[int] = []   # stamps [ns] since the last analysis (hot path appends)
-        self.last: int | None = None
-        self.expected: float | None = None   # sample period [ns]
-        self.samples = 0
-        self.missing = 0
-        self.gaps = 0
-        self.backwards = 0
-        self.events: list[tuple[float, float, int]] = []   # (after_s, before_s, missing)
-        # Every spacing seen [ns] -> how often: the loss is counted again from it with the
-        # latest period, so an early period estimate (from a batch where most samples were
-        # lost) cannot bias the count.
-        self.spacings: dict[int, int] = {}
-
-    def analyze(self) -> list[tuple[float, float, int]]:
-        """Digest the pending stamps; returns the new gap events."""
-        if not self.pending:
-            return []
-        st = np.asarray(self.pending, dtype=np.int64)
-        self.pending = []
-        if self.last is not None:
-            st = np.concatenate([[self.last], st])
-        self.samples += st.size - (1 if self.last is not None else 0)
-        self.last = int(st[-1])
-        d = np.diff(st)
-        if not d.size:
-            return []
-        pos = d[d > 0]
-        values, counts = np.unique(pos, return_counts=True)
-        for v, c in zip(values.tolist(), counts.tolist()):
-            self.spacings[v] = self.spacings.get(v, 0) + c
-        self.backwards += int(np.count_nonzero(d <= 0))
-        if not self.spacings:
-            return []
-        # The sample period: the shortest spacing seen (two samples in a row kept once is
-        # enough), so it stays right even when most samples are lost.
-        self.expected = float(min(self.spacings))
-        sp = np.fromiter(self.spacings, dtype=np.float64)
-        cnt = np.fromiter(self.spacings.values(), dtype=np.int64)
-        lost = np.where(sp > 1.5 * self.expected, np.rint(sp / self.expected) - 1, 0)
-        self.missing = int(np.sum(lost * cnt))
-        self.gaps = int(np.sum(cnt[lost > 0]))
-        new = []
-        for i in np.nonzero(d > 1.5 * self.expected)[0]:
-            n = int(round(d[i] / self.expected)) - 1
-            ev = (st[i] * 1e-9, st[i + 1] * 1e-9, n)
-            new.append(ev)
-            if len(self.events) < self.MAX_EVENTS:
-                self.events.append(ev)
-        return new
-
-    def as_dict(self) -> dict:
-        return {"samples": self.samples, "missing": self.missing, "gaps": self.gaps,
-                "non_monotonic": self.backwards,
-                "expected_period_s": (self.expected * 1e-9) if self.expected else None,
-                "first_gaps": [[round(a, 6), round(b, 6), n] for a, b, n in self.events]}
-
-
 class _Sub:
     """One recorded topic (owned by the recording thread)."""
 
-    __slots__ = ("name", "type", "msg_class", "handle", "topic_id", "count", "last_seq",
-                 "lost_seq", "first_seq", "single_publisher", "imu", "qos", "seq_gaps",
-                 "publishers")
+    __slots__ = ("name", "type", "msg_class", "handle", "topic_id", "count", "qos",
+                 "publishers", "max_publishers", "counter", "seqs", "stamps")
 
     def __init__(self, name, type_name, msg_class, topic_id, qos):
         self.name = name
@@ -143,13 +84,12 @@ class _Sub:
         self.handle = None
         self.topic_id = topic_id
         self.count = 0
-        self.last_seq = 0
-        self.lost_seq = 0            # committed: seen while the topic had one publisher
-        self.seq_gaps: list[int] = []   # pending, committed or dropped by the graph poll
-        self.first_seq = None
-        self.single_publisher = True
         self.publishers: tuple = ()  # endpoint GIDs at the last graph poll
-        self.imu = StampGaps() if type_name == IMU_TYPE else None
+        self.max_publishers = 0
+        self.counter = sample_loss.SequenceCounter()
+        self.seqs: list[int] = []    # since the last count (hot path appends)
+        # header stamps [ns] (Imu: samples; Clock: the simulator's time), else None
+        self.stamps: list[int] | None = [] if type_name in (IMU_TYPE, CLOCK_TYPE) else None
         self.qos = qos
 
 
@@ -176,9 +116,12 @@ def main(argv=None):  # noqa: C901 - one place for the node's life cycle
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    from rclpy.exceptions import (InvalidParameterTypeException,
+                                  InvalidParameterValueException)
     try:
         node = RecorderNode()
-    except ConfigError as exc:
+    except (ConfigError, InvalidParameterValueException, InvalidParameterTypeException,
+            ValueError) as exc:
         print(f"{NODE_NAME}: error: {exc}", file=sys.stderr, flush=True)
         rclpy.try_shutdown()
         return 2
@@ -198,13 +141,16 @@ def main(argv=None):  # noqa: C901 - one place for the node's life cycle
 
 def _lazy_node_class():
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-    from rcl_interfaces.msg import (FloatingPointRange, IntegerRange,
-                                    ParameterDescriptor)
+    from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+    from rclpy.clock import Clock, ClockType
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
     from rclpy.node import Node
     from rclpy.parameter import Parameter
     from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
                            ReliabilityPolicy)
+
+    from caster_sim.nodes.ros_params import (Decl, ValidatedParameters, bool_descriptor,
+                                             finite_check, float_descriptor, int_descriptor)
 
     from caster_bench.bag import metadata as md
     from caster_bench.bag.schema import MessageDefinitions, SchemaError
@@ -223,6 +169,8 @@ def _lazy_node_class():
             self._pending_lock = threading.Lock()
             self._write_error: str | None = None
             self._started = time.time()
+            self._last_clock: int | None = None   # ns, the last /clock recorded
+            self._losses = self._totals()
             try:
                 self.writer = BagWriter(
                     bag_dir, chunk_size=self._chunk_size, compression=self._compression,
@@ -239,8 +187,10 @@ def _lazy_node_class():
             self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
             self._thread.start()
             self._discover()
-            self.create_timer(self._discovery_period, self._discover)
-            self.create_timer(self._diag_period, self._publish_diagnostics)
+            # steady: the graph poll and the status must not wait for (or stop with) /clock
+            steady = Clock(clock_type=ClockType.STEADY_TIME)
+            self.create_timer(self._discovery_period, self._discover, clock=steady)
+            self.create_timer(self._diag_period, self._publish_diagnostics, clock=steady)
             self.get_logger().info(
                 f"recording to {self.bag_dir} ("
                 + ("all topics" if not self._topics else ", ".join(sorted(self._topics)))
@@ -249,60 +199,74 @@ def _lazy_node_class():
 
         # -- parameters ------------------------------------------------------------------
         def _declare(self):
-            def p(name, default, desc, **kw):
-                d = ParameterDescriptor(description=desc, read_only=True, **kw)
-                return self.declare_parameter(name, default, d).value
+            def fd(desc, unit, low, high, low_open=False):
+                return float_descriptor(desc, unit, low, high, low_open=low_open,
+                                        read_only=True)
 
-            topics = p("topics", Parameter.Type.STRING_ARRAY,
-                       "topics to record (fully qualified); empty: every topic, also those "
-                       "that appear later")
+            def idesc(desc, unit, low, high):
+                return int_descriptor(desc, unit, low, high, read_only=True)
+
+            def sdesc(desc, array=False):
+                return ParameterDescriptor(
+                    type=(ParameterType.PARAMETER_STRING_ARRAY if array
+                          else ParameterType.PARAMETER_STRING), description=desc,
+                    read_only=True)
+
+            # no default value can say "empty string array": declared by type, unchecked
+            topics = self.declare_parameter("topics", Parameter.Type.STRING_ARRAY, sdesc(
+                "topics to record (fully qualified); empty: every topic, also those that "
+                "appear later", array=True)).value
+            decls = [
+                Decl("output_dir", ".", sdesc("directory in which the bag directory is "
+                                              "created (must exist and be writable)")),
+                Decl("bag_name", "", sdesc("name of the bag directory (never overwritten); "
+                                           "empty: rosbag2_YYYY_MM_DD-HH_MM_SS")),
+                Decl("max_bag_duration", 0.0, fd(
+                    "split into <bag>_N.mcap files of this much recorded time (0: no split)",
+                    "s", 0.0, 1e9), check=finite_check(0.0, 1e9, unit="s")),
+                Decl("max_bag_size", 0, idesc("split into files of about this size (0: no "
+                                              "split; at least 65536 otherwise)", "bytes",
+                                              0, 2**62)),
+                Decl("chunk_size", 64 * 1024, idesc("MCAP chunk size", "bytes", 1024, 2**30)),
+                Decl("compression", "zstd", sdesc("chunk compression: zstd, lz4, none")),
+                Decl("flush_period", 0.5, fd(
+                    "the open chunk is handed to the OS at least this often (what a SIGKILL "
+                    "can lose)", "s", 0.01, 60.0), check=finite_check(0.01, 60.0, unit="s")),
+                Decl("checkpoint_period", 2.0, fd(
+                    "metadata.yaml is rewritten this often", "s", 0.1, 3600.0),
+                    check=finite_check(0.1, 3600.0, unit="s")),
+                Decl("discovery_period", 0.2, fd(
+                    "how often the graph is polled for new topics (steady clock)", "s",
+                    0.01, 60.0), check=finite_check(0.01, 60.0, unit="s")),
+                Decl("diagnostics_period", 1.0, fd(
+                    "period of the mcap_recorder status on /diagnostics (steady clock)",
+                    "s", 0.05, 3600.0), check=finite_check(0.05, 3600.0, unit="s")),
+                Decl("queue_depth", 5000, idesc("keep-last depth of every recording "
+                                                "subscription (absorbs bursts)", "messages",
+                                                1, 1000000)),
+                Decl("include_hidden_topics", False, bool_descriptor(
+                    "also record topics whose name has a part starting with '_'",
+                    read_only=True)),
+            ]
+            v = ValidatedParameters(self, decls).values
             self._topics = {t if t.startswith("/") else "/" + t for t in (topics or []) if t}
-            self._output_dir = p("output_dir", ".", "directory in which the bag directory is "
-                                 "created (must exist and be writable)")
-            self._bag_name = p("bag_name", "", "name of the bag directory (never overwritten); "
-                               "empty: rosbag2_YYYY_MM_DD-HH_MM_SS") or default_bag_name()
-            self._max_duration = p("max_bag_duration", 0.0,
-                                   "s; split into <bag>_N.mcap files of this much recorded "
-                                   "time (0: no split)",
-                                   floating_point_range=[FloatingPointRange(
-                                       from_value=0.0, to_value=1e9)])
-            self._max_size = p("max_bag_size", 0, "bytes; split into files of about this size "
-                               "(0: no split; at least 65536 otherwise)",
-                               integer_range=[IntegerRange(from_value=0, to_value=2**62)])
-            self._chunk_size = p("chunk_size", 64 * 1024, "bytes; MCAP chunk size",
-                                 integer_range=[IntegerRange(from_value=1024, to_value=2**30)])
-            self._compression = p("compression", "zstd", "chunk compression: zstd, lz4, none")
-            self._flush_period = p("flush_period", 0.5, "s; the open chunk is handed to the OS "
-                                   "at least this often (what a SIGKILL can lose)",
-                                   floating_point_range=[FloatingPointRange(
-                                       from_value=0.01, to_value=60.0)])
-            self._checkpoint_period = p("checkpoint_period", 2.0,
-                                        "s; metadata.yaml is rewritten this often",
-                                        floating_point_range=[FloatingPointRange(
-                                            from_value=0.1, to_value=3600.0)])
-            self._discovery_period = p("discovery_period", 0.2,
-                                       "s; how often the graph is polled for new topics",
-                                       floating_point_range=[FloatingPointRange(
-                                           from_value=0.01, to_value=60.0)])
-            self._diag_period = p("diagnostics_period", 1.0,
-                                  "s; period of the mcap_recorder status on /diagnostics",
-                                  floating_point_range=[FloatingPointRange(
-                                      from_value=0.05, to_value=3600.0)])
-            self._queue_depth = p("queue_depth", 5000, "keep-last depth of every recording "
-                                  "subscription (absorbs bursts)",
-                                  integer_range=[IntegerRange(from_value=1, to_value=1000000)])
-            self._hidden = p("include_hidden_topics", False, "also record topics whose name "
-                             "has a part starting with '_'")
+            self._output_dir = v["output_dir"]
+            self._bag_name = v["bag_name"] or default_bag_name()
+            self._max_duration = v["max_bag_duration"]
+            self._max_size = v["max_bag_size"]
+            self._chunk_size = v["chunk_size"]
+            self._compression = v["compression"]
+            self._flush_period = v["flush_period"]
+            self._checkpoint_period = v["checkpoint_period"]
+            self._discovery_period = v["discovery_period"]
+            self._diag_period = v["diagnostics_period"]
+            self._queue_depth = v["queue_depth"]
+            self._hidden = v["include_hidden_topics"]
             checks = [
                 (self._compression in ("zstd", "lz4", "none"),
                  f"compression={self._compression!r} must be one of zstd, lz4, none"),
-                (math.isfinite(self._max_duration) and self._max_duration >= 0.0,
-                 f"max_bag_duration={self._max_duration} s must be >= 0"),
                 (self._max_size == 0 or self._max_size >= 65536,
                  f"max_bag_size={self._max_size} bytes must be 0 or >= 65536"),
-                (self._chunk_size >= 1024, f"chunk_size={self._chunk_size} must be >= 1024"),
-                (self._flush_period > 0.0, f"flush_period={self._flush_period} must be > 0"),
-                (self._queue_depth >= 1, f"queue_depth={self._queue_depth} must be >= 1"),
                 ("/" not in self._bag_name and self._bag_name not in (".", ".."),
                  f"bag_name={self._bag_name!r} must be a plain directory name"),
             ]
@@ -380,7 +344,7 @@ def _lazy_node_class():
                     type_hash = self._defs.type_hash(type_name)
                 sub = _Sub(name, type_name, cls, -1, qos)
                 sub.publishers = tuple(sorted(bytes(i.endpoint_gid) for i in infos))
-                sub.single_publisher = len(infos) == 1
+                sub.max_publishers = len(infos)
                 self._known[name] = sub
                 new.append((sub, offered, type_hash, schema_text))
             if new:
@@ -389,25 +353,15 @@ def _lazy_node_class():
                 self._wake.trigger_guard_condition()
 
         def _update_publishers(self, sub: _Sub):
-            """Commit or drop the sequence gaps seen since the last poll.
-
-            The message info has no publisher id, so sequence numbers only mean something
-            while exactly one publisher (the same one) was there from one poll to the next;
-            otherwise the interleaved numbers of several publishers would look like gaps.
-            """
+            """A new set of publishers: their QoS goes into metadata.yaml."""
             infos = self.get_publishers_info_by_topic(sub.name)
             gids = tuple(sorted(bytes(i.endpoint_gid) for i in infos))
-            gaps, sub.seq_gaps = sub.seq_gaps, []
-            steady = len(gids) == 1 and gids == sub.publishers
-            if steady:
-                sub.lost_seq += sum(gaps)
             if gids != sub.publishers:
                 new = [md.qos_to_dict(i.qos_profile) for i in infos]
                 with self._pending_lock:
                     self._pending.append((sub, new, None, None))
-                sub.last_seq = 0   # start over with the new set of publishers
             sub.publishers = gids
-            sub.single_publisher = len(gids) == 1
+            sub.max_publishers = max(sub.max_publishers, len(gids))
 
         # -- recording thread ------------------------------------------------------------
         def _apply_pending(self):
@@ -438,10 +392,9 @@ def _lazy_node_class():
             cls = sub.msg_class
             write = self.writer.write
             tid = sub.topic_id
-            stamps = sub.imu.pending if sub.imu is not None else None
+            seqs = sub.seqs
+            stamps = sub.stamps
             unpack = struct.unpack_from
-            last = sub.last_seq
-            single = sub.single_publisher
             n = 0
             while n < limit:
                 r = take(cls, True)
@@ -451,21 +404,11 @@ def _lazy_node_class():
                 seq = info["publication_sequence_number"] or 0
                 log_time = info["received_timestamp"] or time.time_ns()
                 write(tid, log_time, data, info["source_timestamp"] or log_time, seq)
-                if seq != last + 1:
-                    if last == 0:
-                        if sub.first_seq is None and single:
-                            sub.first_seq = seq
-                    elif seq > last + 1 and single:
-                        sub.seq_gaps.append(seq - last - 1)
-                last = seq
-                if stamps is not None:
-                    if data[1] == 1:
-                        s, ns = unpack("<iI", data, 4)
-                    else:
-                        s, ns = unpack(">iI", data, 4)
+                seqs.append(seq)
+                if stamps is not None:   # the leading Time (sample_loss.stamp_ns), inlined
+                    s, ns = unpack("<iI" if data[1] == 1 else ">iI", data, 4)
                     stamps.append(s * 1_000_000_000 + ns)
                 n += 1
-            sub.last_seq = last
             sub.count += n
             return n
 
@@ -503,7 +446,7 @@ def _lazy_node_class():
                 for _ in range(100):
                     if not sum(self._drain(s, 100000) for s in self._subs):
                         break
-                self._analyze_stamps()
+                self._count_losses()
             except BagError as exc:
                 self._write_error = str(exc)
                 self.get_logger().error(f"recording stopped: {exc}")
@@ -514,79 +457,98 @@ def _lazy_node_class():
                 self.failed.set()
 
         def _periodic(self, checkpoint: bool):
-            self._analyze_stamps()
+            self._count_losses()
             if self.writer.flush():
                 self.get_logger().info(f"split: now writing {self.writer.current_file}")
             if checkpoint:
                 self.writer.checkpoint()
 
-        def _analyze_stamps(self):
-            for s in self._subs:
-                if s.imu is None:
+        def _count_losses(self):
+            """Feed what was taken since the last count to each topic's counter (the
+            recording thread); the totals are then computed once, for every report."""
+            for s in list(self._subs):
+                if not s.seqs:
                     continue
-                new = s.imu.analyze()
+                seqs, s.seqs = s.seqs, []
+                stamps = None
+                if s.stamps is not None:
+                    stamps, s.stamps = s.stamps, []
+                if s.type == CLOCK_TYPE:
+                    if s.name == CLOCK_TOPIC:
+                        self._last_clock = stamps[-1]
+                    stamps = None      # a clock may repeat a time: not a sample stream
+                new = s.counter.feed(seqs, stamps)
                 if new:
-                    missing = sum(n for _, _, n in new)
                     self.get_logger().warn(
-                        f"{s.name}: {missing} Imu samples missing in {len(new)} gap(s) of the "
-                        f"header stamps (first after t={new[0][0]:.6f} s); "
-                        f"{s.imu.missing} missing in total")
+                        f"{s.name}: {new} messages missing (sequence numbers: "
+                        f"{s.counter.at_start} before the first of each publisher, "
+                        f"{s.counter.in_gaps} in gaps so far)")
+            self._losses = self._totals()
+
+        def _totals(self) -> dict:
+            subs = list(self._subs)
+            clock_known = any(s.name == CLOCK_TOPIC for s in subs)
+            per = {}
+            for s in subs:
+                if s.type == IMU_TYPE:
+                    per[s.name] = s.counter.report(self._last_clock, clock_known)
+                else:
+                    per[s.name] = s.counter.report(None, False)
+            imu = {s.name: per[s.name] for s in subs if s.type == IMU_TYPE}
+            return {
+                "per_topic": per,
+                "imu": imu,
+                "imu_text": "; ".join(f"{n}: {loss.describe()}" for n, loss in imu.items())
+                            or "no Imu topic recorded",
+                # live: the samples known missing (the end settles only at the finish)
+                "imu_missing": sum(loss.known for loss in imu.values()),
+                "imu_so_far": sum((loss.at_start or 0) + loss.in_gaps for loss in imu.values()),
+                "other_missing": sum(loss.known for n, loss in per.items() if n not in imu),
+                "publishers": {s.name: s.max_publishers for s in subs},
+            }
 
         # -- reporting -------------------------------------------------------------------
-        def _loss(self) -> dict:
-            out = {}
-            for s in list(self._subs):
-                entry = {"received": s.count, "lost_by_sequence": s.lost_seq}
-                if s.first_seq and s.first_seq > 1:
-                    entry["published_before_subscription"] = s.first_seq - 1
-                if s.imu is not None:
-                    entry["imu_stamps"] = s.imu.as_dict()
-                out[s.name] = entry
-            return out
-
         def _custom_data(self) -> dict[str, str]:
-            loss = self._loss()
-            imu_missing = sum(e["imu_stamps"]["missing"] for e in loss.values()
-                              if "imu_stamps" in e)
-            seq_lost = sum(e["lost_by_sequence"] for e in loss.values())
+            t = self._losses
+            per = t["per_topic"]
+            detail = {n: dict(loss.as_dict(), publishers_seen=t["publishers"].get(n, 0))
+                      for n, loss in per.items()}
             data = {
                 "caster_bench.recorder": NODE_NAME,
-                "caster_bench.received": json.dumps({k: v["received"] for k, v in loss.items()},
+                "caster_bench.received": json.dumps({n: loss.received
+                                                     for n, loss in per.items()},
                                                     sort_keys=True),
-                "caster_bench.lost_by_sequence": str(seq_lost),
-                "caster_bench.imu_missing": str(imu_missing),
-                "caster_bench.loss": json.dumps(loss, sort_keys=True),
+                "caster_bench.imu_loss": t["imu_text"],
+                "caster_bench.imu_missing": str(t["imu_missing"]),
+                "caster_bench.lost_by_sequence": str(t["imu_missing"] + t["other_missing"]),
+                "caster_bench.loss": json.dumps(detail, sort_keys=True),
             }
             if self._write_error:
                 data["caster_bench.error"] = self._write_error
             return data
 
         def _publish_diagnostics(self):
-            loss = self._loss()
-            imu_missing = sum(e["imu_stamps"]["missing"] for e in loss.values()
-                              if "imu_stamps" in e)
-            seq_lost = sum(e["lost_by_sequence"] for e in loss.values())
+            t = self._losses
+            per = t["per_topic"]
             st = DiagnosticStatus(name=NODE_NAME, hardware_id=self.get_fully_qualified_name())
             if self.failed.is_set() or self.writer.failed:
                 st.level = DiagnosticStatus.ERROR
                 st.message = f"not recording: {self._write_error or self.writer.error}"
-            elif imu_missing or seq_lost:
+            elif t["imu_so_far"]:
                 st.level = DiagnosticStatus.WARN
-                st.message = (f"recording, LOST: {imu_missing} Imu samples (stamps), "
-                              f"{seq_lost} messages (sequence numbers)")
+                st.message = f"recording, LOST: {t['imu_text']}"
             else:
                 st.level = DiagnosticStatus.OK
-                st.message = "recording, no loss seen"
+                st.message = "recording, no Imu sample missing so far"
             values = [("bag", self.bag_dir), ("file", self.writer.current_file),
-                      ("messages", str(sum(v["received"] for v in loss.values()))),
+                      ("messages", str(sum(loss.received for loss in per.values()))),
                       ("bytes", str(self.writer.bytes_written)),
-                      ("imu_missing", str(imu_missing)), ("lost_by_sequence", str(seq_lost))]
-            for name, e in sorted(loss.items()):
-                values.append((f"received {name}", str(e["received"])))
-                if e["lost_by_sequence"]:
-                    values.append((f"lost_by_sequence {name}", str(e["lost_by_sequence"])))
-                if "imu_stamps" in e:
-                    values.append((f"imu_missing {name}", str(e["imu_stamps"]["missing"])))
+                      ("imu_missing", str(t["imu_so_far"])),
+                      ("other_missing", str(t["other_missing"]))]
+            for name, loss in sorted(per.items()):
+                values.append((f"received {name}", str(loss.received)))
+                if loss.known:
+                    values.append((f"missing {name}", str(loss.known)))
             st.values = [KeyValue(key=k, value=v) for k, v in values]
             arr = DiagnosticArray(status=[st])
             arr.header.stamp = self.get_clock().now().to_msg()
@@ -601,11 +563,7 @@ def _lazy_node_class():
             except Exception:  # noqa: BLE001
                 pass
             self._thread.join(timeout=30.0)
-            for sub in list(self._subs):     # the sequence gaps since the last poll
-                try:
-                    self._update_publishers(sub)
-                except Exception:  # noqa: BLE001 - graph gone: leave them uncommitted
-                    pass
+            self._losses = self._totals()
             log = self.get_logger()
             if self.writer.failed:
                 log.error(f"bag {self.bag_dir} is incomplete: {self.writer.error}")
@@ -620,16 +578,14 @@ def _lazy_node_class():
             if self._write_error:
                 print(f"{NODE_NAME}: error: {self._write_error}", file=sys.stderr, flush=True)
                 return 1
-            loss = self._loss()
-            total = sum(v["received"] for v in loss.values())
-            imu_missing = sum(e["imu_stamps"]["missing"] for e in loss.values()
-                              if "imu_stamps" in e)
-            seq_lost = sum(e["lost_by_sequence"] for e in loss.values())
-            msg = (f"bag finished: {self.bag_dir}, {total} messages on {len(loss)} topics; "
-                   f"lost: {imu_missing} Imu samples (stamps), {seq_lost} messages "
-                   f"(sequence numbers)")
-            (log.warn if imu_missing or seq_lost else log.info)(msg)
-            print(f"{NODE_NAME}: {msg}", flush=True)
+            t = self._losses
+            total = sum(loss.received for loss in t["per_topic"].values())
+            msg = (f"bag finished: {self.bag_dir}, {total} messages on "
+                   f"{len(t['per_topic'])} topics; Imu: {t['imu_text']}; other topics: "
+                   f"{t['other_missing']} messages missing (published before the recorder "
+                   "subscribed, or lost)")
+            imu_complete = all(loss.total == 0 for loss in t["imu"].values())
+            (log.info if imu_complete else log.warn)(msg)
             for s in self._subs:
                 if s.handle is not None:
                     s.handle.destroy_when_not_in_use()
