@@ -1,0 +1,69 @@
+"""A recorder started after the simulator (real sim_node, real DDS): the loss it reports is
+every sample missing from the bag, counted independently with rosbags.
+
+The simulator publishes sample k at the stamp k * dt (k = 1, 2, ...) and, after each chunk,
+/clock = the stamp of its last published sample. So the samples it published up to its
+last /clock are k = 1 .. last_clock / dt, and those not in the bag are missing -- before
+the recorder started, in gaps, and after the last one received.
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+from pathlib import Path
+
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+
+from caster_bench.bag import metadata as md
+from tests.bag._helpers import custom_loss
+from tests.integration._harness import NodeProcess
+
+TS = get_typestore(Stores.ROS2_JAZZY)
+DT_NS = 1_000_000          # imu_rate_hz 1000 (the default)
+
+
+def stamps_and_clock(bag):
+    imu, clock = [], []
+    with AnyReader([Path(bag)], default_typestore=TS) as r:
+        for c, _t, raw in r.messages():
+            m = r.deserialize(raw, c.msgtype)
+            if c.topic == '/caster/imu':
+                imu.append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)
+            elif c.topic == '/clock':
+                clock.append(m.clock.sec * 10**9 + m.clock.nanosec)
+    return imu, clock
+
+
+def test_late_recorder_reports_every_missing_sample(start_recorder, tmp_path, ros_env):
+    # a real-time factor of 5 for 3 s: 15,000 samples before the recorder, more than a
+    # transient-local history of 10 s would keep
+    with NodeProcess('caster_sim', 'sim_node', params={'real_time_factor': 5.0},
+                     env=ros_env) as sim:
+        sim.wait_for_output(r'caster_sim: case')
+        time.sleep(3.0)
+        rec = start_recorder(f'output_dir:={tmp_path}', 'bag_name:=late',
+                             'topics:=[/caster/imu, /clock]')
+        assert rec.wait_for('recording /caster/imu', 30), rec.output
+        time.sleep(3.0)
+    # the simulator has stopped: its last /clock is the stamp of its last sample
+    time.sleep(0.5)
+    assert rec.stop(signal.SIGINT) == 0, rec.output
+    bag = tmp_path / 'late'
+    imu, clock = stamps_and_clock(bag)
+    assert imu and clock and all(s % DT_NS == 0 for s in imu)
+    published = max(clock) // DT_NS
+    assert clock[-1] == max(clock) and max(imu) <= clock[-1]
+    missing = published - len(set(imu))
+    loss = custom_loss(bag)['/caster/imu']
+    print(f'\nlate recorder: the simulator published {published} samples, the bag holds '
+          f'{len(set(imu))}, {missing} missing (counted from the stamps); the recorder '
+          f"reports {loss['lost']} ({loss['at_start']} before its first, {loss['in_gaps']} "
+          f"in gaps, {loss['at_end']} after its last)")
+    assert missing > 0
+    assert loss['lost'] == missing, loss
+    assert loss['at_start'] == min(imu) // DT_NS - 1
+    text = md.read(str(bag))['custom_data']['caster_bench.imu_loss']
+    assert text.startswith(f'/caster/imu: {missing} lost'), text
+    assert f'Imu: /caster/imu: {missing} lost' in rec.output
