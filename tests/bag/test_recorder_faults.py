@@ -152,3 +152,26 @@ def test_full_disk_stops_with_a_clear_error_and_keeps_the_data(ros_node, start_r
     stamps = imu_stamps_ns(out)
     assert len(stamps) == kept and stamps == sorted(stamps)
     assert run_cli("recover", str(bag), "-o", str(out)).returncode == 2   # never overwritten
+
+
+# Every bad parameter: one line naming the value and the limit, exit 2, nothing written.
+BAD_PARAMS = [
+    ("flush_period:=0.0", "flush_period"), ("flush_period:=.nan", "flush_period"),
+    ("flush_period:=-1.0", "flush_period"), ("queue_depth:=0", "queue_depth"),
+    ("queue_depth:=abc", "queue_depth"), ("chunk_size:=10", "chunk_size"),
+    ("compression:=gzip", "compression='gzip'"), ("max_bag_size:=100", "max_bag_size=100"),
+    ("max_bag_duration:=-5.0", "max_bag_duration"), ("max_bag_duration:=.inf", "max_bag_duration"),
+    ("checkpoint_period:=0.0", "checkpoint_period"), ("discovery_period:=1e9", "discovery_period"),
+    ("diagnostics_period:=.nan", "diagnostics_period"), ("bag_name:=a/b", "bag_name='a/b'"),
+    ("include_hidden_topics:=7", "include_hidden_topics"), ("topics:=5", "topics"),
+]
+
+
+@pytest.mark.parametrize("param,named", BAD_PARAMS, ids=[p for p, _ in BAD_PARAMS])
+def test_bad_parameter_is_one_line_exit_2(param, named, start_recorder, tmp_path):
+    rec = start_recorder(f"output_dir:={tmp_path}", "bag_name:=b", param)
+    assert rec.wait(30) == 2, rec.output
+    lines = [ln for ln in rec.lines if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("mcap_recorder: error: "), rec.output
+    assert named in lines[0] and "Traceback" not in rec.output
+    assert os.listdir(tmp_path) == []

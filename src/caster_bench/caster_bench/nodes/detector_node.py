@@ -8,8 +8,9 @@ feeds it:
 - ``/caster/imu`` (sensor_msgs/msg/Imu): ``linear_acceleration.y`` stamped with
   ``header.stamp`` (simulated time), so the ten seconds are simulated seconds at any
   real-time factor. Received raw (CDR bytes) and drained in a tight loop: at a real-time
-  factor of 5 this is 5,000 messages per second. Gaps in the stamps are counted as lost
-  samples and reported (``imu_lost``).
+  factor of 5 this is 5,000 messages per second. Lost samples are counted from the
+  publication sequence numbers by :mod:`caster_bench.sample_loss` (the bench's one count:
+  those published before this node subscribed, gaps, restarts) and reported (``imu_lost``).
 - ``/pendulum/hit`` (std_msgs/msg/Float64MultiArray, [t_start_s, duration_s, peak_N]): starts
   the watch at t_start.
 - ``/treadmill/speed`` (std_msgs/msg/Float64): the roller speed, reported with the verdicts.
@@ -40,6 +41,7 @@ from caster_sim.shimmy import (DECAYED, DURATION_S, IDLE, SHIMMY, THRESHOLD_MPS2
 from caster_sim.nodes.spin import run_node
 
 from caster_bench.cdr import imu_stamp_accel
+from caster_bench.sample_loss import SequenceCounter, stamp_ns
 
 NODE_NAME = 'shimmy_detector'
 STATUS_NAME = 'shimmy_detector'
@@ -95,6 +97,9 @@ class DetectorNode(Node):
         self._dt: float | None = None
         self._t_buf: list[float] = []      # drained, not yet fed
         self._a_buf: list[float] = []
+        self._seq_buf: list[int] = []       # publication sequence numbers, not yet counted
+        self._ns_buf: list[int] = []        # their stamps [ns]
+        self._loss = SequenceCounter()
         self._hist_t = np.empty(0)          # last HISTORY_S of fed samples
         self._hist_a = np.empty(0)
         self._t_last: float | None = None
@@ -182,13 +187,15 @@ class DetectorNode(Node):
             self.get_logger().info(f'hit at t={t_hit:.6f} s: watching')
         self._publish_status(superseded=superseded)
 
-    def _on_imu(self, raw: bytes) -> None:
+    def _on_imu(self, raw: bytes, info) -> None:
         # One executor round trip per message cannot keep up with several thousand per
         # second in Python: take everything already queued right here.
-        tb, ab = self._t_buf, self._a_buf
+        tb, ab, sb, nb = self._t_buf, self._a_buf, self._seq_buf, self._ns_buf
         t, a = imu_stamp_accel(raw)
         tb.append(t)
         ab.append(a)
+        sb.append(info['publication_sequence_number'] or 0)
+        nb.append(stamp_ns(raw))
         handle = self._imu_sub.handle
         with handle:
             while len(tb) < 20000:
@@ -198,10 +205,22 @@ class DetectorNode(Node):
                 t, a = imu_stamp_accel(taken[0])
                 tb.append(t)
                 ab.append(a)
+                sb.append(taken[1]['publication_sequence_number'] or 0)
+                nb.append(stamp_ns(taken[0]))
         self._flush()
 
     def _flush(self) -> None:
         """Feed the drained samples to the criterion; publish any verdict."""
+        if self._seq_buf:
+            lost = self._loss.feed(self._seq_buf, self._ns_buf)
+            self._seq_buf, self._ns_buf = [], []
+            self._lost = self._loss.lost
+            if lost:
+                self.get_logger().warning(
+                    f'{lost} Imu samples lost ({self._lost} in all, by sequence numbers: '
+                    f'{self._loss.at_start} before the first of each publisher, '
+                    f'{self._loss.in_gaps} in gaps): the detector fell behind or started late',
+                    throttle_duration_sec=1.0)
         if not self._t_buf:
             return
         t = np.asarray(self._t_buf)
@@ -225,16 +244,6 @@ class DetectorNode(Node):
             if abs(dt - self._dt) > 0.05 * self._dt:
                 self.get_logger().info(f'Imu interval changed: {self._dt:g} s -> {dt:g} s')
                 self._rebuild(dt)
-        steps = np.diff(t, prepend=t[0] if self._t_last is None else self._t_last)
-        gaps = np.rint(steps / self._dt) - 1.0
-        lost = int(gaps[gaps > 0].sum())
-        if lost:
-            self._lost += lost
-            i = int(np.argmax(gaps > 0))
-            self.get_logger().warning(
-                f'{lost} Imu samples lost (first gap after t={t[i] - steps[i]:.6f} s; '
-                f'{self._lost} in all): the detector fell behind or the stream skipped',
-                throttle_duration_sec=1.0)
         self._received += t.size
         if self._t_first is None:
             self._t_first = float(t[0])
