@@ -305,14 +305,16 @@ def test_detector_gives_the_papers_verdict_for_every_hit(detector):
     late.wait_for_count(1)
     assert late.messages()[0].data is True
 
-    # the periodic status (1 Hz of simulated time) counts the 5 samples left out at 13.6 s
+    # the periodic status (1 Hz of simulated time) after the end of the stream
     publish_clock(ros, 16.0)
     last = wait_until(lambda: next((v for v in map(detector_values, reversed(diags.messages()))
                                     if v and float(v['last_imu_stamp_s']) >= 14.5 - 1e-9),
                                    None), 10, 'a status after the end of the stream')
-    assert last['imu_lost'] == '5', last
     # every sample from the first one the detector got (discovery may cost the first few)
     first = float(last['first_imu_stamp_s'])
+    # by sequence numbers: the 5 never published are no loss, those published before the
+    # detector's first sample are
+    assert int(last['imu_lost']) == int((keep & (t < first - 1e-9)).sum()), last
     assert first < 0.5, last
     assert int(last['imu_received']) == int((keep & (t >= first - 1e-9)).sum()), last
     periodic = [v for v in map(detector_values, diags.messages()) if v]

@@ -126,6 +126,11 @@ class SequenceCounter:
         self.first_gaps: list[tuple[int, int]] = []
 
     @property
+    def last_stamp(self) -> int | None:
+        """Stamp [ns] of the last sample received (None: none, or fed without stamps)."""
+        return None if self._last is None else self._last.last_stamp
+
+    @property
     def lost(self) -> int:
         """Samples known missing so far (start of every publisher + gaps)."""
         return self.at_start + self.in_gaps

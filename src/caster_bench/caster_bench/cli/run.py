@@ -167,7 +167,11 @@ def run(args) -> int:
 
 
 def _report_bench(args, timing: dict, bag: str | None) -> int:
-    """Real-time factor reached, and Imu samples lost by the detector and in the bag."""
+    """Real-time factor reached, and Imu samples lost by the detector and in the bag.
+
+    Exit 1 unless the bag holds every sample the simulator published (also when that
+    cannot be known).
+    """
     from ..analysis.hits import load
     from ._common import print_json
 
@@ -178,22 +182,21 @@ def _report_bench(args, timing: dict, bag: str | None) -> int:
            'simulated_s': sim, 'wall_s': wall,
            'detector_imu_lost': timing.get('detector_imu_lost')}
     if bag and os.path.isdir(bag):
-        t = load(bag).imu_t
-        dt = 1e-3      # imu_rate_hz of the defaults
-        # The simulator starts once the recorder and detector subscribed: every sample from
-        # t = dt to the last one must be in the bag.
-        expected = int(round(t[-1] / dt)) if t.size else 0
-        out.update({'bag': bag, 'imu_in_bag': int(t.size), 'imu_expected': expected,
-                    'imu_lost': expected - int(t.size),
-                    'imu_duplicates': int(t.size - len(set((t / dt).round().astype(int))))})
+        # The bench's one count (sample_loss): sequence numbers, the end against /clock.
+        loss = load(bag).imu_loss
+        out.update({'bag': bag, 'imu_in_bag': loss.received if loss else 0,
+                    'imu_lost': loss.total if loss else None,
+                    'imu_lost_at_least': loss.known if loss else None,
+                    'imu_loss': loss.describe() if loss else 'no Imu samples in the bag'})
     else:
-        out.update({'bag': None, 'imu_lost': out['detector_imu_lost']})
+        out.update({'bag': None, 'imu_lost': out['detector_imu_lost'],
+                    'imu_loss': 'no bag: counted by the detector only'})
     if args.json:
         print_json(out)
     else:
         _say(f"benchmark: real-time factor {out['real_time_factor']:.2f} "
-             f"(target {args.real_time_factor:g}), Imu lost: {out['imu_lost']} in the bag, "
-             f"{out['detector_imu_lost']} by the detector")
+             f"(target {args.real_time_factor:g}); Imu in the bag: {out['imu_loss']}; "
+             f"{out['detector_imu_lost']} lost by the detector")
     return 0 if out['imu_lost'] == 0 else 1
 
 

@@ -60,6 +60,7 @@ IMU_TYPE = "sensor_msgs/msg/Imu"
 CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
 CLOCK_TOPIC = "/clock"
 NODE_NAME = "mcap_recorder"
+END_WAIT_S = 0.5       # at the stop, wall s to wait for the /clock of the last samples
 
 
 class ConfigError(ValueError):
@@ -443,10 +444,16 @@ def _lazy_node_class():
                 # stopping: take what is still queued, then finish the bag
                 if self._pending:
                     self._apply_pending()
-                for _ in range(100):
-                    if not sum(self._drain(s, 100000) for s in self._subs):
+                # The simulator publishes each chunk's samples, then its /clock: a stop
+                # between the two would leave the end unknown, so wait briefly for it.
+                deadline = time.monotonic() + END_WAIT_S
+                while True:
+                    n = sum(self._drain(s, 100000) for s in self._subs)
+                    self._count_losses()
+                    if not n and (self._clock_covers() or time.monotonic() > deadline):
                         break
-                self._count_losses()
+                    if not n:
+                        time.sleep(0.01)
             except BagError as exc:
                 self._write_error = str(exc)
                 self.get_logger().error(f"recording stopped: {exc}")
@@ -484,6 +491,14 @@ def _lazy_node_class():
                         f"{s.counter.at_start} before the first of each publisher, "
                         f"{s.counter.in_gaps} in gaps so far)")
             self._losses = self._totals()
+
+        def _clock_covers(self) -> bool:
+            """True when no /clock is recorded or it has reached every Imu sample."""
+            if not any(s.name == CLOCK_TOPIC for s in self._subs):
+                return True
+            last = [s.counter.last_stamp for s in self._subs if s.type == IMU_TYPE]
+            return self._last_clock is not None and all(
+                t is None or t <= self._last_clock for t in last)
 
         def _totals(self) -> dict:
             subs = list(self._subs)
