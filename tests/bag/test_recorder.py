@@ -197,8 +197,11 @@ def test_counts_match_what_was_published_and_metadata(run):
     assert (imu["at_start"], imu["in_gaps"], imu["at_end"], imu["lost"]) == (0, 0, None, None)
     assert meta["custom_data"]["caster_bench.imu_missing"] == "0"
     assert "completeness unknown" in meta["custom_data"]["caster_bench.imu_loss"]
-    assert str(sum(v["lost_at_least"] for v in loss.values())) == \
-        meta["custom_data"]["caster_bench.lost_by_sequence"]
+    # topics with several publishers at once (/diagnostics: the test's and the recorder's
+    # own) are not in the exact total
+    assert loss["/diagnostics"]["publishers_seen"] >= 2
+    assert str(sum(v["lost_at_least"] for v in loss.values() if v["publishers_seen"] <= 1)) \
+        == meta["custom_data"]["caster_bench.lost_by_sequence"]
     stamps = np.array(imu_stamps_ns(run["bag"]))
     assert np.array_equal(stamps, np.arange(N_IMU) * 1_000_000)
 
@@ -248,7 +251,8 @@ def test_info_lists_topics_and_counts(run):
     assert "Topic: /caster/imu" in r.stdout and f"Count: {N_IMU} " in r.stdout
     assert "Type: sensor_msgs/msg/Imu" in r.stdout
     assert "Storage id:        mcap" in r.stdout
-    assert "Recorder losses:   /caster/imu: no gap seen" in r.stdout
+    assert "Imu in the bag:    /caster/imu: no gap seen" in r.stdout
+    assert "Recorder said:     /caster/imu: no gap seen" in r.stdout
     js = json.loads(run_cli("info", str(run["bag"]), "--json").stdout)
     assert {t["name"]: t["count"] for t in js["topics"]}["/late/topic"] == 20
     assert not js["damage"]

@@ -129,8 +129,12 @@ class Bag:
         self.health[path] = s.health
 
     # -- summary -------------------------------------------------------------------------
-    def scan(self) -> 'Bag':
-        """Read every file once: per-topic counts, time range, health (cached)."""
+    def scan(self, on_message=None) -> 'Bag':
+        """Read every file once: per-topic counts, time range, health (cached).
+
+        ``on_message(message, channel, schema)`` sees every readable message on the way
+        (only on the first, reading call).
+        """
         if self._topics is not None:
             return self
         topics: dict[str, TopicSummary] = {}
@@ -139,6 +143,8 @@ class Bag:
             for rec, ch, sc in self._file_records(path):
                 if not isinstance(rec, Message):
                     continue
+                if on_message is not None:
+                    on_message(rec, ch, sc)
                 t = topics.get(ch.topic)
                 if t is None:
                     t = topics[ch.topic] = TopicSummary(

@@ -275,8 +275,9 @@ class Scanner:
                 elif op == DATA_END:
                     data_end_seen = True
                     crc = _U32.unpack_from(buf, a)[0] if n >= 4 else 0
-                    if crc and zlib.crc32(buf[:p]) != crc and h.magic_ok and not h.damage:
-                        self._damage(p, 'data section CRC mismatch (damage outside chunks)')
+                    if crc and zlib.crc32(buf[:p]) != crc:
+                        self._damage(p, 'data section CRC mismatch (the damage listed '
+                                     'before, or bytes changed outside the chunks)')
                 elif op == FOOTER:
                     self._footer(buf, p, a, b)
                     p = b

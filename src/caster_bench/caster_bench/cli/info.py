@@ -2,7 +2,9 @@
 
 Prints the files, size, duration, start and end, message count and, per topic, type,
 count and serialization format. Every file is read whole with every CRC checked: counts
-come from the data itself. Damage is listed one line each (bad magic, damaged chunks,
+come from the data itself, and so do the Imu samples missing from the bag
+(caster_bench.sample_loss: sequence numbers, the end against the last /clock); what the
+recorder said about its losses is shown next to it. Damage is listed one line each (bad magic, damaged chunks,
 a cut-off or unfinished file, an empty file, metadata.yaml missing, unreadable or
 disagreeing with the files), with a hint to run `caster-bench recover` when that would
 save a cleaner bag. ``--json`` prints the same as one object.
@@ -43,8 +45,27 @@ def _when(ns: int) -> str:
     return f'{t:%b %d %Y %H:%M:%S}.{int(ns % 10**9):09d} ({ns / 1e9:.9f})'
 
 
+IMU_TYPE = 'sensor_msgs/msg/Imu'
+CLOCK_TOPIC = '/clock'
+
+
 def describe(bag) -> dict:
     """Everything `info` prints, from an opened :class:`caster_bench.bag.reader.Bag`."""
+    from .. import sample_loss
+    imu: dict[str, tuple[list, list]] = {}
+    clock: list[int] = []
+
+    def collect(m, ch, sc):
+        if sc is not None and sc.name == IMU_TYPE:
+            seq, st = imu.setdefault(ch.topic, ([], []))
+            seq.append(m.sequence)
+            st.append(sample_loss.stamp_ns(m.data))
+        elif ch.topic == CLOCK_TOPIC:
+            clock.append(sample_loss.stamp_ns(m.data))
+
+    bag.scan(collect)
+    losses = {t: sample_loss.count(seq, st, clock[-1] if clock else None, bool(clock))
+              for t, (seq, st) in imu.items()}
     topics = bag.topics()
     start, end = bag.time_range()
     meta = bag.metadata or {}
@@ -66,6 +87,8 @@ def describe(bag) -> dict:
         'chunks': sum(h.chunks for h in bag.health.values()),
         'chunks_damaged': sum(h.chunks_bad for h in bag.health.values()),
         'recover_would_help': bool(problems) and not bag.unusable,
+        'imu_loss': {t: loss.as_dict() for t, loss in losses.items()},
+        'imu_loss_text': {t: loss.describe() for t, loss in losses.items()},
         'custom_data': custom,
     }
 
@@ -104,9 +127,11 @@ def info(args) -> int:
                      f"Count: {t['count']} | Serialization Format: cdr")
     if d['status']:
         lines.append(f"Recording status:  {d['status']}")
-    imu = d['custom_data'].get('caster_bench.imu_loss')
-    if imu:
-        lines.append(f'Recorder losses:   {imu}')
+    for topic, text in d['imu_loss_text'].items():
+        lines.append(f'Imu in the bag:    {topic}: {text}')
+    said = d['custom_data'].get('caster_bench.imu_loss')
+    if said:
+        lines.append(f'Recorder said:     {said}')
     for p in d['damage']:
         lines.append(f'DAMAGE: {p}')
     if d['recover_would_help']:

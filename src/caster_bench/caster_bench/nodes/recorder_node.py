@@ -485,7 +485,7 @@ def _lazy_node_class():
                         self._last_clock = stamps[-1]
                     stamps = None      # a clock may repeat a time: not a sample stream
                 new = s.counter.feed(seqs, stamps)
-                if new:
+                if new and (s.max_publishers <= 1 or s.type == IMU_TYPE):
                     self.get_logger().warn(
                         f"{s.name}: {new} messages missing (sequence numbers: "
                         f"{s.counter.at_start} before the first of each publisher, "
@@ -510,15 +510,22 @@ def _lazy_node_class():
                 else:
                     per[s.name] = s.counter.report(None, False)
             imu = {s.name: per[s.name] for s in subs if s.type == IMU_TYPE}
+            # Several publishers at once: their numbers are told apart only approximately
+            # (the message info carries no publisher id).
+            multi = sorted(s.name for s in subs if s.max_publishers > 1)
             return {
                 "per_topic": per,
                 "imu": imu,
-                "imu_text": "; ".join(f"{n}: {loss.describe()}" for n, loss in imu.items())
-                            or "no Imu topic recorded",
+                "imu_text": "; ".join(
+                    f"{n}: {loss.describe()}"
+                    + (" (several publishers seen at once: approximate)" if n in multi else "")
+                    for n, loss in imu.items()) or "no Imu topic recorded",
+                "approximate": multi,
                 # live: the samples known missing (the end settles only at the finish)
                 "imu_missing": sum(loss.known for loss in imu.values()),
                 "imu_so_far": sum((loss.at_start or 0) + loss.in_gaps for loss in imu.values()),
-                "other_missing": sum(loss.known for n, loss in per.items() if n not in imu),
+                "other_missing": sum(loss.known for n, loss in per.items()
+                                     if n not in imu and n not in multi),
                 "publishers": {s.name: s.max_publishers for s in subs},
             }
 
@@ -598,7 +605,10 @@ def _lazy_node_class():
             msg = (f"bag finished: {self.bag_dir}, {total} messages on "
                    f"{len(t['per_topic'])} topics; Imu: {t['imu_text']}; other topics: "
                    f"{t['other_missing']} messages missing (published before the recorder "
-                   "subscribed, or lost)")
+                   "subscribed, or lost)" + (
+                       "; not counted exactly with several publishers at once: "
+                       + ", ".join(n for n in t["approximate"] if n not in t["imu"])
+                       if set(t["approximate"]) - set(t["imu"]) else ""))
             imu_complete = all(loss.total == 0 for loss in t["imu"].values())
             (log.info if imu_complete else log.warn)(msg)
             for s in self._subs:
