@@ -177,8 +177,8 @@ def read(bag_dir: str) -> dict[str, Any]:
         with open(path, encoding="utf-8") as f:
             doc = yaml.safe_load(f)
     except FileNotFoundError:
-        raise MetadataError(f"{bag_dir}: no {METADATA_FILE} (not a rosbag2 bag directory, "
-                            "or a recording that was killed: try `caster-bench recover`)") from None
+        raise MetadataError(f"{bag_dir}: no {METADATA_FILE} (not a rosbag2 bag directory, or "
+                            "a recording that was killed: try `caster-bench recover`)") from None
     except (yaml.YAMLError, UnicodeDecodeError, ValueError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise MetadataError(f"{path}: not valid YAML ({first})") from None

@@ -4,10 +4,10 @@ Prints the files, size, duration, start and end, message count and, per topic, t
 count and serialization format. Every file is read whole with every CRC checked: counts
 come from the data itself, and so do the Imu samples missing from the bag
 (caster_bench.sample_loss: sequence numbers, the end against the last /clock); what the
-recorder said about its losses is shown next to it. Damage is listed one line each (bad magic, damaged chunks,
-a cut-off or unfinished file, an empty file, metadata.yaml missing, unreadable or
-disagreeing with the files), with a hint to run `caster-bench recover` when that would
-save a cleaner bag. ``--json`` prints the same as one object.
+recorder said about its losses is shown next to it. Damage is listed one line each (bad
+magic, damaged chunks, a cut-off or unfinished file, an empty file, metadata.yaml missing,
+unreadable or disagreeing with the files), with a hint to run `caster-bench recover` when
+that would save a cleaner bag. ``--json`` prints the same as one object.
 Exit code 0: no damage found; 3: the bag is damaged (what is readable is shown);
 2: BAG is not a bag (missing, not MCAP, no .mcap files) or nothing in it is readable.
 """

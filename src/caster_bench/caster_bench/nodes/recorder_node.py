@@ -381,10 +381,12 @@ def _lazy_node_class():
                                                      sub.qos.get_c_qos_profile())
                 self._subs.append(sub)
                 changed = True
+                reliable = sub.qos.reliability == ReliabilityPolicy.RELIABLE
+                latched = sub.qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
                 self.get_logger().info(
                     f"recording {sub.name} [{sub.type}] "
-                    f"({'reliable' if sub.qos.reliability == ReliabilityPolicy.RELIABLE else 'best effort'}"
-                    f", {'transient local' if sub.qos.durability == DurabilityPolicy.TRANSIENT_LOCAL else 'volatile'})")
+                    f"({'reliable' if reliable else 'best effort'}, "
+                    f"{'transient local' if latched else 'volatile'})")
             return changed
 
         def _drain(self, sub: _Sub, limit: int) -> int:
