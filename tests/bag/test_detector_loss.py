@@ -1,6 +1,7 @@
 """The detector's lost-sample count on real DDS: a run-time change of the simulator's
 imu_rate_hz (1000 -> 10 Hz) is no loss (the stamp spacing changes, the sequence numbers
-go on), and a detector started after the simulator counts the samples it never got."""
+go on), and a detector started after the simulator says how many samples came before
+its first one without counting them as lost (it was not watching yet)."""
 
 from __future__ import annotations
 
@@ -32,13 +33,15 @@ def test_rate_change_is_no_loss_and_a_late_start_is(ros_env):
                          env=ros_env) as sim:
             sim.wait_for_output(r'caster_sim: case')
             time.sleep(1.0)          # the detector comes later: it misses the first samples
-            with NodeProcess('caster_bench', 'detector_node', env=ros_env):
+            with NodeProcess('caster_bench', 'detector_node', env=ros_env) as det:
                 v = latest(diag, lambda v: int(v['imu_received']) > 3000, 60,
                            'the detector received 3000 samples')
                 first = round(float(v['first_imu_stamp_s']) * 1000)
-                late = int(v['imu_lost'])
-                # what it missed before its first sample (1 kHz: sample k at k ms)
-                assert late == first - 1 > 0, v
+                assert v['imu_lost'] == '0', v
+                # what came before its first sample (1 kHz: sample k at k ms), logged
+                late = first - 1
+                assert late > 0
+                det.wait_for_output(rf'{late} Imu samples were published before the first')
                 res = ros.set_parameter('/caster_sim', 'imu_rate_hz', 10)
                 assert res.successful, res.reason
                 v0 = latest(diag, lambda x: int(x['imu_received']) > int(v['imu_received']),
@@ -49,7 +52,7 @@ def test_rate_change_is_no_loss_and_a_late_start_is(ros_env):
                            'the detector 6 s into the 10 Hz stream')
                 at_10_hz = int(v['imu_received']) - int(v0['imu_received'])
                 assert 50 <= at_10_hz < 1000, (v0, v)
-                print(f"\ndetector: started late, missed {late} samples (first received "
+                print(f"\ndetector: started late, {late} samples before its first (first "
                       f"stamp {first} ms); after imu_rate_hz 1000 -> 10: imu_lost "
                       f"{v['imu_lost']}, {at_10_hz} samples received in 6 simulated s")
-                assert int(v['imu_lost']) == late, v
+                assert v['imu_lost'] == '0', v

@@ -61,6 +61,9 @@ def test_restart_counts_the_new_publishers_start():
     loss = sl.count(seq, st, last_clock_ns=int(b_st[-1]))
     assert loss.publishers == 2 and loss.at_start == 120 and loss.in_gaps == 0
     assert loss.total == 120
+    late = sl.SequenceCounter()                        # a reader that started at seq 501
+    late.feed(seq[500:], st[500:])
+    assert (late.before_first, late.lost_since_first, late.lost) == (500, 120, 620)
 
 
 def test_rate_change_1000_to_10_hz_is_no_loss():

@@ -312,9 +312,8 @@ def test_detector_gives_the_papers_verdict_for_every_hit(detector):
                                    None), 10, 'a status after the end of the stream')
     # every sample from the first one the detector got (discovery may cost the first few)
     first = float(last['first_imu_stamp_s'])
-    # by sequence numbers: the 5 never published are no loss, those published before the
-    # detector's first sample are
-    assert int(last['imu_lost']) == int((keep & (t < first - 1e-9)).sum()), last
+    # by sequence numbers: the 5 never published are no loss
+    assert last['imu_lost'] == '0', last
     assert first < 0.5, last
     assert int(last['imu_received']) == int((keep & (t >= first - 1e-9)).sum()), last
     periodic = [v for v in map(detector_values, diags.messages()) if v]

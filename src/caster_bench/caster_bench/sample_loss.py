@@ -124,6 +124,7 @@ class SequenceCounter:
         self.publishers = 0
         self.unavailable = False
         self.first_gaps: list[tuple[int, int]] = []
+        self._before_first = 0
 
     @property
     def last_stamp(self) -> int | None:
@@ -134,6 +135,17 @@ class SequenceCounter:
     def lost(self) -> int:
         """Samples known missing so far (start of every publisher + gaps)."""
         return self.at_start + self.in_gaps
+
+    @property
+    def before_first(self) -> int:
+        """What the first publisher sent before the first sample received (a reader that
+        starts late never saw them: part of :attr:`lost`, apart from the later losses)."""
+        return self._before_first
+
+    @property
+    def lost_since_first(self) -> int:
+        """Samples missing after the first one received (gaps, later publishers' starts)."""
+        return self.lost - self._before_first
 
     def feed(self, seq, stamps=None) -> int:
         """Count one batch; returns the samples newly found missing."""
@@ -186,6 +198,8 @@ class SequenceCounter:
             return best
         run = _Run(seq, stamp)
         self.at_start += seq - 1
+        if not self.publishers:
+            self._before_first = seq - 1
         self.publishers += 1
         if len(self._runs) >= _MAX_PUBLISHERS:
             self._runs.pop(0)

@@ -9,8 +9,10 @@ feeds it:
   ``header.stamp`` (simulated time), so the ten seconds are simulated seconds at any
   real-time factor. Received raw (CDR bytes) and drained in a tight loop: at a real-time
   factor of 5 this is 5,000 messages per second. Lost samples are counted from the
-  publication sequence numbers by :mod:`caster_bench.sample_loss` (the bench's one count:
-  those published before this node subscribed, gaps, restarts) and reported (``imu_lost``).
+  publication sequence numbers by :mod:`caster_bench.sample_loss` (the bench's one count)
+  and reported (``imu_lost``): the gaps after the first sample received and the start of a
+  restarted simulator; what was published before the first sample this node received is
+  logged, not counted (it was not watching yet).
 - ``/pendulum/hit`` (std_msgs/msg/Float64MultiArray, [t_start_s, duration_s, peak_N]): starts
   the watch at t_start.
 - ``/treadmill/speed`` (std_msgs/msg/Float64): the roller speed, reported with the verdicts.
@@ -212,14 +214,21 @@ class DetectorNode(Node):
     def _flush(self) -> None:
         """Feed the drained samples to the criterion; publish any verdict."""
         if self._seq_buf:
-            lost = self._loss.feed(self._seq_buf, self._ns_buf)
+            first = self._loss.received == 0
+            self._loss.feed(self._seq_buf, self._ns_buf)
             self._seq_buf, self._ns_buf = [], []
-            self._lost = self._loss.lost
+            if first and self._loss.before_first:
+                self.get_logger().info(
+                    f'{self._loss.before_first} Imu samples were published before the first '
+                    'one this detector received (it started late; not counted as lost)')
+            # lost while watching: gaps, and the start of a restarted simulator
+            lost = self._loss.lost_since_first - self._lost
+            self._lost = self._loss.lost_since_first
             if lost:
                 self.get_logger().warning(
                     f'{lost} Imu samples lost ({self._lost} in all, by sequence numbers: '
-                    f'{self._loss.at_start} before the first of each publisher, '
-                    f'{self._loss.in_gaps} in gaps): the detector fell behind or started late',
+                    f'{self._loss.in_gaps} in gaps, the rest at the start of a restarted '
+                    'simulator): the detector fell behind or the stream was cut',
                     throttle_duration_sec=1.0)
         if not self._t_buf:
             return
