@@ -214,7 +214,3 @@ class Bag:
                 out.append(f'{name}: {t.count} messages in the files, {counts.get(name)} in '
                            f'{md.METADATA_FILE}')
         return out
-
-
-def open_bag(path: str) -> Bag:
-    return Bag(path)

@@ -368,8 +368,3 @@ class Scanner:
             return False
         return True
 
-
-def scan_file(path: str) -> tuple[Scanner, list]:
-    """Every readable record of ``path`` (a list) with the scanner (health, channels)."""
-    s = Scanner(path)
-    return s, list(s.records())
