@@ -1,0 +1,185 @@
+"""Reading the records that identification and calibration work on, and writing results.
+
+- a free swing of the swivel rig from a bag: the accelerometer of ``/swivel_rig/imu``
+  and, if the rig node recorded it, its geometry (``/swivel_rig/geometry``);
+- a lateral acceleration at the swivel axis, time_s,accel_y_mps2, from a bench bag
+  (``/caster/imu``) or from a CSV of a real accelerometer;
+- a ``/**:`` parameter file that the nodes take (never over an existing file).
+
+Every defect of the input is a :class:`RecordError`: one line naming the file and what
+is wrong with it (the command line turns it into exit code 2).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from caster_sim.physics.params import ParameterError
+
+from ..cdr import imu_stamp_accel, imu_stamp_vectors
+
+RIG_IMU_TOPIC = '/swivel_rig/imu'
+RIG_GEOMETRY_TOPIC = '/swivel_rig/geometry'
+CASTER_IMU_TOPIC = '/caster/imu'
+CSV_COLUMNS = ('time_s', 'accel_y_mps2')
+MIN_SAMPLES = 100
+
+
+class RecordError(ParameterError):
+    """A record that cannot be used (the message names the file and the defect)."""
+
+
+@dataclass
+class Swing:
+    """A recorded swing: t [s] (stamps), accel and gyro (n, 3) in the accelerometer frame
+    [m/s^2, rad/s]; geometry: the rig parameters the node published, if recorded."""
+
+    t: np.ndarray
+    accel: np.ndarray
+    gyro: np.ndarray
+    geometry: dict | None
+    source: str
+
+
+def _open_bag(path: str, topic: str):
+    from ..bag.reader import Bag
+    try:
+        bag = Bag(path)
+        topics = bag.topics()
+    except (FileNotFoundError, OSError, ValueError) as exc:
+        raise RecordError(f'{path}: not a readable bag ({exc})') from None
+    if topic not in topics or topics[topic].count == 0:
+        have = ', '.join(sorted(t for t, s in topics.items() if s.count)) or 'none'
+        raise RecordError(f'{path}: no messages on {topic} (topics in the bag: {have}); '
+                          'choose one with --topic')
+    if topics[topic].type != 'sensor_msgs/msg/Imu':
+        raise RecordError(f'{path}: {topic} is {topics[topic].type}, not sensor_msgs/msg/Imu')
+    return bag
+
+
+def _sorted_unique(t: np.ndarray, *series):
+    """Samples by stamp, a stamp received twice kept once (as the bag analysis does)."""
+    order = np.argsort(t, kind='stable')
+    t = t[order]
+    keep = np.concatenate([[True], np.diff(t) > 0]) if t.size else np.empty(0, bool)
+    return (t[keep],) + tuple(s[order][keep] for s in series)
+
+
+def load_swing(path: str, topic: str = RIG_IMU_TOPIC) -> Swing:
+    """The accelerometer (and gyro) of ``topic`` in the bag at ``path``."""
+    bag = _open_bag(path, topic)
+    rows, geometry = [], None
+    for m in bag.messages([topic, RIG_GEOMETRY_TOPIC]):
+        if m.topic == topic:
+            t, w, a = imu_stamp_vectors(m.data)
+            rows.append((t, *w, *a))
+        elif geometry is None:
+            geometry = _geometry(m, path)
+    data = np.asarray(rows, dtype=float)
+    t, gyro, accel = _sorted_unique(data[:, 0], data[:, 1:4], data[:, 4:7])
+    _check_samples(path, topic, t, accel)
+    return Swing(t, accel, gyro, geometry, path)
+
+
+def _geometry(msg, path: str) -> dict | None:
+    from rosbags.typesys import Stores, get_typestore
+    try:
+        text = get_typestore(Stores.ROS2_JAZZY).deserialize_cdr(msg.data, msg.type).data
+        values = json.loads(text)
+    except (ValueError, KeyError, AttributeError) as exc:
+        raise RecordError(f'{path}: {RIG_GEOMETRY_TOPIC} is not the rig geometry as JSON '
+                          f'({exc})') from None
+    return {k: float(v) for k, v in values.items()}
+
+
+def _check_samples(path: str, what: str, t: np.ndarray, values: np.ndarray) -> None:
+    if t.size < MIN_SAMPLES:
+        raise RecordError(f'{path}: {what} has {t.size} samples, too short (at least '
+                          f'{MIN_SAMPLES})')
+    bad = ~np.isfinite(values).reshape(t.size, -1).all(axis=1) | ~np.isfinite(t)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise RecordError(f'{path}: {what} sample {i} (t={t[i]!r}) is not finite')
+
+
+def load_lateral(path: str, topic: str = CASTER_IMU_TOPIC) -> tuple[np.ndarray, np.ndarray]:
+    """(t [s], lateral acceleration [m/s^2]) from a bench bag or a CSV time_s,accel_y_mps2."""
+    if os.path.isfile(path) and not path.endswith('.mcap'):
+        return read_csv(path)
+    bag = _open_bag(path, topic)
+    data = np.asarray([imu_stamp_accel(m.data) for m in bag.messages([topic])], dtype=float)
+    t, a = _sorted_unique(data[:, 0], data[:, 1])
+    _check_samples(path, topic, t, a)
+    return t, a
+
+
+def read_csv(path: str) -> tuple[np.ndarray, np.ndarray]:
+    """A CSV with the columns time_s and accel_y_mps2 (others ignored), checked row by row:
+    every value a finite number, time strictly increasing."""
+    try:
+        with open(path, newline='') as f:
+            reader = csv.reader(f)
+            header = [h.strip() for h in next(reader, [])]
+            missing = [c for c in CSV_COLUMNS if c not in header]
+            if missing:
+                raise RecordError(f'{path}: missing column(s) {", ".join(missing)} (header '
+                                  f'{",".join(header) or "empty"}; expected '
+                                  f'{",".join(CSV_COLUMNS)})')
+            cols = [header.index(c) for c in CSV_COLUMNS]
+            t, a = [], []
+            for line, row in enumerate(reader, start=2):
+                if not row:
+                    continue
+                try:
+                    x = [float(row[c]) for c in cols]
+                except (IndexError, ValueError):
+                    raise RecordError(f'{path}: line {line} {",".join(row)!r} does not hold '
+                                      'two numbers time_s, accel_y_mps2') from None
+                if not all(math.isfinite(v) for v in x):
+                    raise RecordError(f'{path}: line {line}: {x[0]!r}, {x[1]!r} is not finite')
+                if t and x[0] <= t[-1]:
+                    raise RecordError(f'{path}: line {line}: time_s={x[0]!r} does not increase '
+                                      f'(previous {t[-1]!r})')
+                t.append(x[0])
+                a.append(x[1])
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RecordError(f'{path}: cannot read it as CSV ({exc})') from None
+    t, a = np.asarray(t), np.asarray(a)
+    if t.size < MIN_SAMPLES:
+        raise RecordError(f'{path}: {t.size} samples, too short (at least {MIN_SAMPLES})')
+    return t, a
+
+
+def write_csv(path: str, t, a) -> None:
+    """time_s,accel_y_mps2 rows; refuses to overwrite an existing file."""
+    with _new_file(path) as f:
+        f.write(','.join(CSV_COLUMNS) + '\n')
+        for ti, ai in zip(np.asarray(t, float), np.asarray(a, float)):
+            f.write(f'{ti!r},{ai!r}\n')
+
+
+def write_params(path: str, values: dict[str, float], comment: str) -> None:
+    """A ``/**:`` parameter file of ``values`` (doubles) that every node takes; refuses to
+    overwrite an existing file."""
+    from ..bench.definition import format_value
+    lines = [f'# {c}' for c in comment.splitlines()]
+    lines += ['/**:', '  ros__parameters:']
+    lines += [f'    {k}: {format_value(float(v))}' for k, v in values.items()]
+    with _new_file(path) as f:
+        f.write('\n'.join(lines) + '\n')
+
+
+def _new_file(path: str):
+    try:
+        return open(path, 'x')
+    except FileExistsError:
+        raise ParameterError(f'{path} exists already; it is never overwritten: choose '
+                             'another file') from None
+    except OSError as exc:
+        raise ParameterError(f'{path}: cannot create it ({exc.strerror})') from None

@@ -1,0 +1,281 @@
+"""c_A and mu_theta from a free swing of the swivel pendulum rig (Ioi et al., Sec. IV-A).
+
+Two methods on the same record (the accelerometer only, as on the paper's rig; the model
+is eqs. (R1), (R2) of docs/model.md, :mod:`caster_sim.physics.swivel_rig`):
+
+* :func:`paper_method`: the paper's. The pendulum's angular acceleration and velocity
+  come from the tangential acceleration, integrated in time (the gravity component of the
+  reading is removed with the integrated angle); on the samples near the vertical, where
+  the gravity moment is small, J phi_ddot = -c_A phi_dot - mu_theta N_W sgn(phi_dot) is
+  solved by linear least squares for c_A and mu_theta (the gravity moment neglected).
+* :func:`free_decay_fit`: the whole free decay, both accelerometer axes, fitted with the
+  rig model (nonlinear least squares over c_A, mu_theta, the release angle and the
+  release time). Viscous damping shapes the early, large swings (a decay proportional to
+  the amplitude), Coulomb friction the late ones (a constant loss per swing, and where the
+  pendulum sticks), so the two are told apart by the whole record, not by a window.
+
+Confidence intervals are 1.96 standard errors from the least-squares covariance with
+the residual variance of the fit (white measurement noise assumed).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from caster_sim.physics.params import GRAVITY_MPS2
+from caster_sim.physics.swivel_rig import RigParams, RigSimulator
+
+from .records import RecordError, Swing
+
+Z95 = 1.959963984540054
+NEAR_VERTICAL_RAD = 0.02     # window of the paper's method: |phi| below it
+CORRELATION_LIMIT = 0.98     # |correlation| of the two estimates beyond which they blur
+RELATIVE_CI_LIMIT = 0.5      # half-width of an interval beyond which it says little
+MIN_TURNS = 3
+TAIL_AFTER_REST_S = 1.0      # rest samples kept after the pendulum stopped [s]
+FIRST_WINDOW_S = 1.0         # first window of the free-decay fit's continuation [s]
+
+
+@dataclass
+class Estimate:
+    """One method's result: values, 95 % intervals, residual, what it used, warnings."""
+
+    method: str
+    c_A: float
+    mu_theta: float
+    c_A_ci95: tuple[float, float]
+    mu_theta_ci95: tuple[float, float]
+    samples_used: int
+    residual_rms: float
+    correlation: float
+    warnings: list[str] = field(default_factory=list)
+    extra: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        d = {'method': self.method, 'c_A': self.c_A, 'mu_theta': self.mu_theta,
+             'c_A_ci95': list(self.c_A_ci95), 'mu_theta_ci95': list(self.mu_theta_ci95),
+             'samples_used': self.samples_used, 'residual_rms': self.residual_rms,
+             'correlation': self.correlation, 'warnings': list(self.warnings)}
+        d.update(self.extra)
+        return d
+
+
+@dataclass
+class Release:
+    """Where the swing starts: index of the first moving sample, the angle held before
+    (from the gravity components of the reading), the noise of the held reading, and the
+    index after the last sample that differs from the final reading (the end of motion)."""
+
+    index: int
+    phi0: float
+    noise: float
+    end: int
+
+
+def find_release(swing: Swing, rig: RigParams) -> Release:
+    """The first sample that departs from the held reading (RecordError if none)."""
+    f = swing.accel
+    diff = np.abs(np.diff(f[:, [0, 2]], axis=0)).max(axis=1)
+    head = diff[:50]
+    noise = float(np.median(head) / 0.6745 / math.sqrt(2)) if head.size else 0.0
+    # held: the reading changes by noise only; released: phi_ddot jumps at once
+    jump = np.abs(f[:, [0, 2]] - f[0, [0, 2]]).max(axis=1)
+    limit = max(8.0 * noise, 1e-6)
+    moved = np.nonzero(jump > limit)[0]
+    if not moved.size:
+        raise RecordError(f'{swing.source}: no swing in the record: the accelerometer '
+                          f'reading never changes by more than {limit:.3g} m/s^2')
+    i = int(moved[0])
+    held = f[:max(i, 1)]
+    phi0 = float(math.atan2(-held[:, 0].mean(), held[:, 2].mean())) if i > 0 \
+        else rig.release_angle
+    if swing.t.size - i < 200:
+        raise RecordError(f'{swing.source}: the swing has {swing.t.size - i} samples after '
+                          'the release, too short (at least 200)')
+    last = np.abs(f[:, [0, 2]] - f[-50:, [0, 2]].mean(axis=0)).max(axis=1) > limit
+    end = int(np.nonzero(last)[0][-1]) + 1 if last.any() else f.shape[0]
+    return Release(i, phi0, noise, end)
+
+
+def _interval(x: float, sd: float) -> tuple[float, float]:
+    return (x - Z95 * sd, x + Z95 * sd)
+
+
+def _judge(est: Estimate, turns: int) -> None:
+    """Warnings when the record cannot tell c_A and mu_theta apart."""
+    if turns < MIN_TURNS:
+        est.warnings.append(f'only {turns} swing reversals: too few to separate c_A and '
+                            'mu_theta')
+    if abs(est.correlation) > CORRELATION_LIMIT:
+        est.warnings.append(f'c_A and mu_theta correlate at {est.correlation:+.3f}: the '
+                            'data cannot separate viscous and Coulomb friction')
+    for name, x, (lo, hi) in (('c_A', est.c_A, est.c_A_ci95),
+                              ('mu_theta', est.mu_theta, est.mu_theta_ci95)):
+        if not (x > 0 and (hi - lo) / 2 <= RELATIVE_CI_LIMIT * x):
+            est.warnings.append(f'{name} = {x:.4g} with 95 % interval [{lo:.4g}, {hi:.4g}]: '
+                                'too much noise for this record')
+
+
+def integrate_swing(swing: Swing, rig: RigParams, rel: Release):
+    """The paper's step 1: (t, phi, phi_dot, phi_ddot) by integrating the tangential reading.
+
+    phi_ddot = -(f_x(t) + g sin(phi)) / r_s (eq. (R2) solved for it) is integrated from rest
+    at the held angle, to the end of motion, with classical Runge-Kutta steps on the
+    record's own time steps (f_x between samples from a cubic spline): the gravity term
+    feeds the integrated angle back, so a second-order scheme would drift visibly.
+    """
+    from scipy.interpolate import CubicSpline
+    first = max(rel.index - 1, 0)
+    t = swing.t[first:rel.end]
+    f = swing.accel[first:rel.end, 0].copy()
+    # Released at the last held sample: the reading jumps there, so its released value
+    # is extrapolated from the next three samples (a held value would smear the jump of
+    # phi_ddot over the first step and start the velocity off by phi_ddot dt / 2).
+    f[0] = 3.0 * f[1] - 3.0 * f[2] + f[3]
+    mid = CubicSpline(t, f)(0.5 * (t[:-1] + t[1:]))
+    r, g = rig.r_s, GRAVITY_MPS2
+    n = t.size
+    y = np.empty((n, 2))
+    y[0] = rel.phi0, 0.0
+    for k in range(n - 1):
+        h = t[k + 1] - t[k]
+        p, o = y[k]
+        a1 = -(f[k] + g * math.sin(p)) / r
+        p2, o2 = p + 0.5 * h * o, o + 0.5 * h * a1
+        a2 = -(mid[k] + g * math.sin(p2)) / r
+        p3, o3 = p + 0.5 * h * o2, o + 0.5 * h * a2
+        a3 = -(mid[k] + g * math.sin(p3)) / r
+        p4, o4 = p + h * o3, o + h * a3
+        a4 = -(f[k + 1] + g * math.sin(p4)) / r
+        y[k + 1] = (p + h * (o + 2 * o2 + 2 * o3 + o4) / 6.0,
+                    o + h * (a1 + 2 * a2 + 2 * a3 + a4) / 6.0)
+    al = -(f + g * np.sin(y[:, 0])) / r
+    return t, y[:, 0], y[:, 1], al
+
+
+def paper_method(swing: Swing, rig: RigParams, rel: Release,
+                 window: float = NEAR_VERTICAL_RAD) -> Estimate:
+    """Least squares near the vertical on the integrated motion (module docstring)."""
+    t, phi, om, al = integrate_swing(swing, rig, rel)
+    moving = np.abs(om) > 1e-3 * np.abs(om).max()
+    near = (np.abs(phi) <= window) & moving
+    n = int(near.sum())
+    turns = int(np.count_nonzero(np.diff(np.sign(om[moving])) != 0))
+    if n < 10:
+        raise RecordError(f'{swing.source}: only {n} samples within {window:g} rad of the '
+                          'vertical: no swing through the vertical')
+    A = np.column_stack([-om[near], -np.sign(om[near]) * rig.N_W])
+    b = rig.J * al[near]
+    x, *_ = np.linalg.lstsq(A, b, rcond=None)
+    res = b - A @ x
+    dof = max(n - 2, 1)
+    cov = float(res @ res) / dof * np.linalg.inv(A.T @ A)
+    sd = np.sqrt(np.diag(cov))
+    est = Estimate('paper: least squares near the vertical on integrated acceleration',
+                   float(x[0]), float(x[1]), _interval(x[0], sd[0]), _interval(x[1], sd[1]),
+                   n, float(math.sqrt(np.mean(res ** 2))), float(cov[0, 1] / (sd[0] * sd[1])),
+                   extra={'window_rad': window, 'residual_unit': 'N m'})
+    _judge(est, turns)
+    return est
+
+
+class _DecayModel:
+    """Accelerometer readings of the rig model at the record's times, for the fit."""
+
+    def __init__(self, swing: Swing, rig: RigParams, rel: Release, t_end: float):
+        self.rig = rig
+        keep = (np.arange(swing.t.size) >= rel.index) & (swing.t <= t_end)
+        self.t = swing.t[keep]
+        self.meas = swing.accel[keep][:, [0, 2]]
+        self.t_before = swing.t[rel.index - 1] if rel.index > 0 else self.t[0] - (
+            self.t[1] - self.t[0])
+
+    def readings(self, x) -> tuple[np.ndarray, RigSimulator]:
+        c_A, mu, phi0, t_rel = x
+        sim = RigSimulator(self.rig.replace(c_A=max(c_A, 0.0), mu_theta=max(mu, 0.0),
+                                            release_angle=min(max(phi0, 1e-6), 3.0)),
+                           t0=t_rel)
+        sim.release()
+        return sim.advance(self.t).accel[:, [0, 2]], sim
+
+    def residual(self, x) -> np.ndarray:
+        return (self.readings(x)[0] - self.meas).ravel()
+
+
+def free_decay_fit(swing: Swing, rig: RigParams, rel: Release,
+                   start: tuple[float, float] | None = None) -> Estimate:
+    """The rig model fitted to the whole free decay (module docstring)."""
+    c0, mu0 = start if start is not None else (rig.c_A, rig.mu_theta)
+    t_stop = min(swing.t[rel.end - 1] + TAIL_AFTER_REST_S, swing.t[-1])
+    model = _DecayModel(swing, rig, rel, t_stop)
+    t_first = model.t[0]
+    x = np.array([max(c0, 1e-5), max(mu0, 1e-6), rel.phi0,
+                  0.5 * (model.t_before + t_first)])
+    lo = np.array([0.0, 0.0, max(rel.phi0 - 0.2, 1e-6), model.t_before])
+    hi = np.array([10.0, 1.0, min(rel.phi0 + 0.2, 3.0), t_first])
+    x = np.clip(x, lo + 1e-12, hi - 1e-12)
+    # scales: the same relative resolution for every unknown
+    scale = np.array([max(c0, 1e-3), max(mu0, 1e-4), 0.01, t_first - model.t_before])
+    opts = dict(bounds=(lo, hi), x_scale=scale, diff_step=1e-7, method='trf',
+                xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200)
+    # Continuation over the record: a fit of the first second, then of twice as much,
+    # each from the last solution, up to the whole swing. A fit of the whole record from a
+    # distant start can lock onto a swing or two of phase slip (a local minimum); over
+    # one second the phase cannot slip, and each doubling starts close enough.
+    span = FIRST_WINDOW_S
+    t_last = float(swing.t[-1])
+    while True:
+        t_end = min(t_first + span, t_stop)
+        part = _DecayModel(swing, rig, rel, t_end)
+        sol = least_squares(part.residual, x, **opts)
+        x = sol.x
+        if t_end >= t_stop:
+            # the end of motion seen in the data can be early when noise hides the last,
+            # small swings: go on to where the fitted pendulum stops, plus the tail
+            _, sim = part.readings(x)
+            want = t_last if sim.t_rest is None else min(sim.t_rest + TAIL_AFTER_REST_S,
+                                                         t_last)
+            if want <= t_stop + 1e-9:
+                break
+            t_stop = want
+        span *= 2.0
+    model = part
+    res = sol.fun
+    n = res.size
+    Jm = sol.jac
+    dof = max(n - 4, 1)
+    s2 = float(res @ res) / dof
+    try:
+        cov = s2 * np.linalg.inv(Jm.T @ Jm)
+    except np.linalg.LinAlgError:
+        cov = np.full((4, 4), np.inf)
+    sd = np.sqrt(np.abs(np.diag(cov)))
+    corr = float(cov[0, 1] / (sd[0] * sd[1])) if sd[0] * sd[1] > 0 else math.nan
+    c_A, mu = float(sol.x[0]), float(sol.x[1])
+    est = Estimate('free-decay fit of the rig model (R1), (R2), both accelerometer axes',
+                   c_A, mu, _interval(c_A, sd[0]), _interval(mu, sd[1]), int(model.t.size),
+                   float(math.sqrt(np.mean(res ** 2))), corr,
+                   extra={'release_angle_rad': float(sol.x[2]), 'release_time_s':
+                          float(sol.x[3]), 'turns': sim.turns, 'rest_time_s': sim.t_rest,
+                          'residual_unit': 'm/s^2'})
+    if sim.t_rest is None:
+        est.warnings.append('the fitted swing has not died out by the end of the record')
+    _judge(est, sim.turns)
+    return est
+
+
+def identify(swing: Swing, rig: RigParams, window: float = NEAR_VERTICAL_RAD
+             ) -> tuple[Estimate, Estimate]:
+    """(free-decay fit, paper's method) for a recorded swing on the rig ``rig``."""
+    rel = find_release(swing, rig)
+    if abs(rel.phi0) < 1e-3:
+        raise RecordError(f'{swing.source}: released at {rel.phi0:.4g} rad, too close to '
+                          'the vertical for a swing')
+    paper = paper_method(swing, rig, rel, window)
+    ok = paper.c_A > 0 and paper.mu_theta > 0 and not paper.warnings
+    best = free_decay_fit(swing, rig, rel, (paper.c_A, paper.mu_theta) if ok else None)
+    return best, paper
