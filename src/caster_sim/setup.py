@@ -29,11 +29,12 @@ setup(
     zip_safe=True,
     maintainer='caster-bench maintainers',
     maintainer_email='caster-bench@example.com',
-    description='Caster shimmy simulator: physics model and sim_node',
+    description='Caster shimmy simulator: physics model, sim_node and swivel_rig_node',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
             'sim_node = caster_sim.nodes.sim_node:main',
+            'swivel_rig_node = caster_sim.nodes.swivel_rig_node:main',
         ],
     },
 )

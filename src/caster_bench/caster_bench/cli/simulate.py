@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import os
+
 from caster_sim import shimmy
 from caster_sim.physics.inputs import HalfSinePulse
-from caster_sim.physics.params import ParamSpec, check_speed
+from caster_sim.physics.params import ParameterError, ParamSpec, check_speed
 from caster_sim.physics.simulate import simulate
 
 from ._common import add_case, add_set, finite_or_none, params_for, parse_set, print_json
@@ -29,6 +31,8 @@ def register(sub) -> None:
     add_set(p)
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--plot", metavar="FILE.png", help="write lateral acceleration vs time")
+    p.add_argument("--csv", metavar="FILE", help="write time_s,accel_y_mps2 of every sample "
+                   "(the accelerometer at the swivel axis; never over an existing file)")
     p.set_defaults(func=run)
 
 
@@ -37,6 +41,9 @@ def run(args) -> int:
     duration = _DURATION.check("duration", args.duration)
     threshold = _THRESHOLD.check("threshold", args.threshold)
     params = params_for(args.case, parse_set(args.set))
+    if args.csv and os.path.exists(args.csv):
+        raise ParameterError(f"{args.csv} exists already; it is never overwritten: choose "
+                             "another file")
     pulse = HalfSinePulse(t_start=args.hit_time, peak=args.peak, duration=args.pulse_duration)
     traj = simulate(params, speed, duration, pulses=[pulse])
     a = traj.a_lateral
@@ -55,6 +62,10 @@ def run(args) -> int:
         plot = __import__("caster_bench.plots", fromlist=["x"]).plot_lateral_acceleration
         plot(traj.t, a, args.plot, f"Case {args.case}, v = {speed:g} m/s (simulation)",
              t_hit=pulse.t_start, threshold=threshold, note=state[result["shimmy"]])
+    if args.csv:
+        from ..identify.records import write_csv
+        write_csv(args.csv, traj.t, a)
+        result["csv"] = os.path.abspath(args.csv)
     if args.json:
         print_json(result)
     else:
@@ -68,4 +79,6 @@ def run(args) -> int:
               f"frequency: {'-' if f is None else f'{f:.2f} Hz'}")
         if args.plot:
             print(f"  plot: {args.plot}")
+        if args.csv:
+            print(f"  csv: {args.csv}")
     return 0

@@ -160,7 +160,7 @@ def write_csv(path: str, t, a) -> None:
     """time_s,accel_y_mps2 rows; refuses to overwrite an existing file."""
     with _new_file(path) as f:
         f.write(','.join(CSV_COLUMNS) + '\n')
-        for ti, ai in zip(np.asarray(t, float), np.asarray(a, float)):
+        for ti, ai in zip(np.asarray(t, float).tolist(), np.asarray(a, float).tolist()):
             f.write(f'{ti!r},{ai!r}\n')
 
 

@@ -176,10 +176,11 @@ def _set_seq(attr: str):
     return lambda msg, v: setattr(msg, attr, [float(x) for x in v])
 
 
-def imu_template(accel_var: float = 0.0, gyro_var: float = 0.0) -> CdrTemplate:
+def imu_template(accel_var: float = 0.0, gyro_var: float = 0.0,
+                 frame_id: str = FRAME_ID) -> CdrTemplate:
     """Imu rows: fields ``stamp`` (sec, nanosec), ``acc`` and ``gyro`` (x, y, z)."""
     msg = Imu()
-    msg.header.frame_id = FRAME_ID
+    msg.header.frame_id = frame_id
     msg.orientation_covariance[0] = -1.0          # REP-145: orientation not measured
     msg.angular_velocity_covariance = _diag(gyro_var)
     msg.linear_acceleration_covariance = _diag(accel_var)

@@ -51,6 +51,8 @@ SPECS_USED = ('W', 'l_N', 'c_A', 'mu_theta')
 ALL_SPECS: dict[str, ParamSpec] = {**RIG_SPECS, **{k: SPECS[k] for k in SPECS_USED}}
 
 FRAME_ID = 'swivel_rig_pendulum'
+# What an experimenter knows of the rig (c_A and mu_theta are what it measures).
+GEOMETRY = ('m_P', 'l_P', 'I_P', 'r_s', 'release_angle', 'W', 'l_N')
 H_MAX_DEFAULT = 2.5e-4     # largest Runge-Kutta step [s]; convergence is a test
 NEWTON_ITERATIONS = 8      # event location: quadratic convergence, 3 or 4 are used
 

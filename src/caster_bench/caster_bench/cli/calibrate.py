@@ -1,0 +1,86 @@
+"""`caster-bench calibrate`: fit the caster model to a recorded shimmy.
+
+The record is a bench bag (lateral acceleration of /caster/imu) or a CSV with the columns
+time_s,accel_y_mps2 from a real accelerometer at the swivel axis (`caster-bench simulate
+--csv` writes one). The model starts from Table III (and Table II for --case, --set
+overrides), runs at --speed with the bench's default hit, and the --fit parameters are
+fitted so that the frequency, amplitude and waveform of its limit cycle match the last
+--window seconds of the record. Prints the fitted values with 95 % intervals and the
+mismatch before and after; --write-params writes them as a /**: parameter file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+from caster_sim.physics.params import ParameterError, ParamSpec, check_speed
+
+from ._common import add_case, add_set, params_for, parse_set, print_json
+
+_WINDOW = ParamSpec('s', 'fitted window at the end of the record', 0.5, 600.0)
+
+
+def register(sub) -> None:
+    p = sub.add_parser('calibrate', help='fit the caster model to a recorded shimmy',
+                       description=__doc__.split('\n\n', 1)[1],
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument('record', metavar='BAG_OR_CSV', help='bench bag or CSV time_s,accel_y_mps2')
+    add_case(p, required=True)
+    p.add_argument('--speed', type=float, required=True, help='roller speed of the record [m/s]')
+    p.add_argument('--fit', required=True, metavar='K_Ay,mu_S[,K,c_A]',
+                   help='comma-separated parameters to fit (any physical parameter)')
+    add_set(p)
+    p.add_argument('--topic', default='/caster/imu', metavar='T',
+                   help='Imu topic of a bag (default /caster/imu)')
+    p.add_argument('--window', type=float, default=4.0, metavar='S',
+                   help='seconds at the end of the record that are fitted (default 4)')
+    p.add_argument('--write-params', metavar='FILE.yaml',
+                   help='write the fitted values as a /**: parameter file (never over an '
+                   'existing file)')
+    p.add_argument('--json', action='store_true', help='print the result as JSON')
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..identify.calibrate import calibrate, target
+    from ..identify.records import load_lateral, write_params
+
+    if args.write_params and os.path.exists(args.write_params):
+        raise ParameterError(f'{args.write_params} exists already; it is never overwritten: '
+                             'choose another file')
+    speed = check_speed(args.speed)
+    window = _WINDOW.check('window', args.window)
+    names = [n.strip() for n in args.fit.split(',') if n.strip()]
+    if len(set(names)) != len(names):
+        raise ParameterError(f'--fit {args.fit}: a parameter is named twice')
+    start = params_for(args.case, parse_set(args.set))
+    t, a = load_lateral(args.record, args.topic)
+    tgt = target(t, a, args.record, window)
+    cal = calibrate(tgt, start, speed, names)
+    out = {'fitted': cal.fitted, 'ci95': cal.ci95, 'mismatch_before': cal.mismatch_before,
+           'mismatch_after': cal.mismatch_after, 'start': cal.start, 'case': args.case,
+           'speed_mps': speed, 'window_s': window, 'model_runs': cal.evaluations,
+           'record': os.path.abspath(args.record)}
+    if args.write_params:
+        write_params(args.write_params, cal.fitted,
+                     f'{", ".join(names)} calibrated to {out["record"]}\n'
+                     f'by caster-bench calibrate (case {args.case}, {speed:g} m/s)')
+        out['params_file'] = os.path.abspath(args.write_params)
+    if args.json:
+        print_json(out)
+        return 0
+    print(f'calibrated to {out["record"]} (case {args.case}, {speed:g} m/s, last '
+          f'{window:g} s, {cal.evaluations} model runs)')
+    for n, v in cal.fitted.items():
+        lo, hi = cal.ci95[n]
+        print(f'  {n} = {v:.6g}  95 % [{lo:.6g}, {hi:.6g}]  (start {cal.start[n]:.6g})')
+    for label, m in (('before', cal.mismatch_before), ('after', cal.mismatch_after)):
+        if m.get('frequency_rel') is None:
+            print(f'  mismatch {label}: {m["note"]}')
+        else:
+            print(f'  mismatch {label}: frequency {100 * m["frequency_rel"]:+.3f} %, amplitude '
+                  f'{100 * m["amplitude_rel"]:+.3f} %, waveform rms {m["waveform_rms"]:.4f}')
+    if 'params_file' in out:
+        print(f'  parameter file: {out["params_file"]}')
+    return 0

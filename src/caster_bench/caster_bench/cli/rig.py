@@ -1,0 +1,106 @@
+"""`caster-bench rig`: record a free swing on the swivel pendulum rig (Ioi et al., Fig. 5).
+
+Starts the rig node (caster_sim/swivel_rig_node) and the recorder as processes on DDS,
+resolved as `ros2 run` does, releases the pendulum from release_angle once a held stretch
+is recorded, waits until it has stopped for good (plus a second of rest), stops both and
+prints the bag. `caster-bench identify BAG` then measures c_A and mu_theta from it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import sys
+import threading
+import time
+
+from caster_sim.physics.params import ParameterError, ParamSpec
+from caster_sim.physics.swivel_rig import ALL_SPECS
+
+from ._common import print_json
+
+_RTF = ParamSpec('1', 'real-time factor', 0.0, 100.0, low_open=True)
+# The rig node's other parameters a run may set (ranges as the node declares them).
+_NODE = {
+    'accel_noise_std': ParamSpec('m/s^2', 'accelerometer noise std', 0.0, 100.0),
+    'gyro_noise_std': ParamSpec('rad/s', 'gyro noise std', 0.0, 10.0),
+    'noise_seed': ParamSpec('1', 'noise seed', 0.0, 2.0 ** 31 - 1),
+    'imu_rate_hz': ParamSpec('Hz', 'Imu samples per simulated second', 10.0, 10000.0),
+}
+_INTEGER = ('noise_seed', 'imu_rate_hz')
+
+
+def register(sub) -> None:
+    names = ', '.join([*ALL_SPECS, *_NODE])
+    p = sub.add_parser('rig', help='record a free swing on the swivel pendulum rig',
+                       description=__doc__.split('\n\n', 1)[1],
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                   help=f'a parameter of the rig node (SI units); names: {names}')
+    p.add_argument('--bag-dir', default='bags', metavar='DIR',
+                   help='directory of the recording (default bags/; created if missing)')
+    p.add_argument('--real-time-factor', type=float, default=5.0, metavar='F',
+                   help='simulated seconds per wall second (default 5)')
+    p.add_argument('--max-swing', type=float, default=300.0, metavar='S',
+                   help='give up if the swing has not died out S simulated seconds after '
+                   'the release (default 300)')
+    p.add_argument('--json', action='store_true', help='print the result as JSON')
+    p.set_defaults(func=run)
+
+
+def parse_rig_set(items: list[str]) -> dict:
+    """--set NAME=VALUE items of the rig node, each checked against its range."""
+    out = {}
+    for item in items:
+        name, sep, value = item.partition('=')
+        spec = ALL_SPECS.get(name) or _NODE.get(name)
+        if not sep or spec is None:
+            raise ParameterError(f'--set {item!r}: expected NAME=VALUE with NAME one of '
+                                 f'{", ".join([*ALL_SPECS, *_NODE])}')
+        x = spec.check(name, value)
+        if name in _INTEGER:
+            if x != int(x):
+                raise ParameterError(f'{name}={value} must be a whole number')
+            x = int(x)
+        out[name] = x
+    return out
+
+
+def run(args) -> int:
+    from ..bench.processes import BenchError
+    from ..identify.rig_run import record_swing
+
+    parameters = parse_rig_set(args.set)
+    rtf = _RTF.check('real_time_factor', args.real_time_factor)
+    max_swing = ParamSpec('s', 'longest swing', 0.0, 1.0e5, low_open=True).check(
+        'max_swing', args.max_swing)
+    err = sys.stderr if args.json else sys.stdout
+
+    def say(text: str) -> None:
+        print(f'caster-bench rig: {text}', file=err, flush=True)
+
+    os.makedirs(args.bag_dir, exist_ok=True)
+    bag = os.path.join(os.path.abspath(args.bag_dir), time.strftime('swivel_rig_%Y%m%d_%H%M%S'))
+    if os.path.exists(bag):
+        raise ParameterError(f'bag {bag} exists already; it is never overwritten')
+    stop = threading.Event()
+    old = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        say(f'recording to {bag}')
+        result = record_swing(parameters, bag, rtf, max_swing, say=say, stop=stop,
+                              output=sys.stderr if args.json else None)
+    except BenchError as exc:
+        say(f'error: {exc}')
+        if os.path.isdir(bag):
+            say(f'bag (incomplete swing): {bag}')
+        return 1
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+    if args.json:
+        print_json({'bag': result.bag, 'released_at_s': result.released_at_s,
+                    'rest_at_s': result.rest_at_s, 'turns': result.turns})
+    else:
+        say(f'bag: {result.bag}')
+    return 0

@@ -1,0 +1,222 @@
+"""The caster model fitted to a recorded shimmy: by its frequency, amplitude and waveform.
+
+A shimmy settles into a limit cycle whose phase depends on the hit, not on the caster, so
+the record and the model are compared by what does not depend on it, over the last
+``window`` seconds of each (the limit cycle; the record of the model has the same length
+as the data, with the bench's default hit at 0.5 s):
+
+* the frequency f, refined from the crossing count of :func:`caster_sim.shimmy.
+  dominant_frequency` to the one whose Fourier series (``HARMONICS`` terms) fits the
+  window best;
+* the amplitude |c_1| of the fundamental of that series;
+* the waveform: the harmonics c_2 ... c_K with the phase of the fundamental removed
+  (c_k e^{-i k arg c_1}), relative to |c_1|.
+
+The mismatch is the vector of relative differences of these features, each divided by
+its standard error in the record (the scatter between ``SEGMENTS`` parts of the window,
+with floors for a perfectly steady record). The fitted parameters minimise it by
+nonlinear least squares (scipy ``least_squares``) in log space (they stay positive);
+95 % intervals come from the Jacobian at the solution, scaled by the residual when it is
+larger than the standard errors say.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares, minimize_scalar
+
+from caster_sim import shimmy
+from caster_sim.physics.params import SPECS, CasterParams, ParameterError
+from caster_sim.physics.simulate import SimulationDiverged, simulate
+
+from .records import RecordError
+
+HARMONICS = 8
+SEGMENTS = 4
+WINDOW_S = 4.0
+FLOORS = {'frequency': 1e-4, 'amplitude': 1e-3, 'waveform': 1e-3}   # relative
+Z95 = 1.959963984540054
+DIFF_STEP = 3e-3
+
+
+@dataclass
+class Features:
+    """Limit-cycle features of a window: f [Hz], c (HARMONICS,) complex [m/s^2]."""
+
+    frequency: float
+    c: np.ndarray
+
+    @property
+    def amplitude(self) -> float:
+        return float(abs(self.c[0]))
+
+    def waveform(self) -> np.ndarray:
+        """Harmonics 2..K, phase of the fundamental removed, relative to |c_1|."""
+        k = np.arange(2, self.c.size + 1)
+        return self.c[1:] * np.exp(-1j * k * np.angle(self.c[0])) / abs(self.c[0])
+
+
+def _series(t: np.ndarray, a: np.ndarray, f: float):
+    """Least-squares Fourier series of a at frequency f: (coefficients, residual rms)."""
+    w = 2.0 * math.pi * f * (t - t[0])
+    k = np.arange(1, HARMONICS + 1)
+    B = np.column_stack([np.ones_like(t), np.cos(np.outer(w, k)), np.sin(np.outer(w, k))])
+    # normal equations: the basis is nearly orthogonal over whole periods, and a 17 x 17
+    # solve is a hundred times cheaper than lstsq's SVD of the whole window
+    x = np.linalg.solve(B.T @ B, B.T @ a)
+    res = a - B @ x
+    # a cos + b sin = Re((a - i b) e^{i w}): c = a - i b
+    return x[1:HARMONICS + 1] - 1j * x[HARMONICS + 1:], float(np.sqrt(np.mean(res ** 2)))
+
+
+def features(t: np.ndarray, a: np.ndarray) -> Features | None:
+    """The limit-cycle features of (t, a), or None without at least 3 periods."""
+    f0 = shimmy.dominant_frequency(t, a)
+    if not math.isfinite(f0) or f0 * (t[-1] - t[0]) < 3.0:
+        return None
+    sol = minimize_scalar(lambda f: _series(t, a, f)[1], bounds=(0.98 * f0, 1.02 * f0),
+                          method='bounded', options={'xatol': 1e-9 * f0})
+    return Features(float(sol.x), _series(t, a, float(sol.x))[0])
+
+
+def _vector(m: Features, d: Features) -> np.ndarray:
+    """Relative differences of model features m from data features d (unweighted)."""
+    dw = (m.waveform() - d.waveform())
+    return np.concatenate([[m.frequency / d.frequency - 1.0, m.amplitude / d.amplitude - 1.0],
+                           dw.real, dw.imag])
+
+
+@dataclass
+class Target:
+    """The record's window, its features and their standard errors."""
+
+    t: np.ndarray
+    a: np.ndarray
+    features: Features
+    sigma: np.ndarray
+    duration: float
+    dt: float
+
+
+def target(t: np.ndarray, a: np.ndarray, source: str, window: float = WINDOW_S,
+           threshold: float = shimmy.THRESHOLD_MPS2) -> Target:
+    """The window of the record to fit, or RecordError if it holds no sustained shimmy."""
+    duration = float(t[-1] - t[0])
+    if duration < window + 1.0:
+        raise RecordError(f'{source}: the record lasts {duration:.3g} s, too short for a '
+                          f'{window:g} s window after a second of settling')
+    dt = float(np.median(np.diff(t)))
+    w = t >= t[-1] - window
+    tw, aw = t[w], a[w]
+    halves = np.array_split(np.arange(tw.size), 2)
+    amps = [shimmy.amplitude(aw[i]) for i in halves]
+    if min(amps) < threshold:
+        raise RecordError(f'{source}: no sustained shimmy in the last {window:g} s (amplitude '
+                          f'{min(amps):.3g} m/s^2 < {threshold:g} m/s^2): nothing to calibrate')
+    feat = features(tw, aw)
+    if feat is None:
+        raise RecordError(f'{source}: fewer than three periods in the last {window:g} s')
+    parts = [features(tw[i], aw[i]) for i in np.array_split(np.arange(tw.size), SEGMENTS)]
+    parts = [p for p in parts if p is not None]
+    if len(parts) >= 2:
+        spread = np.array([_vector(p, feat) for p in parts]).std(axis=0, ddof=1)
+        sigma = spread / math.sqrt(len(parts))
+    else:
+        sigma = np.zeros(2 + 2 * (HARMONICS - 1))
+    floors = np.array([FLOORS['frequency'], FLOORS['amplitude']]
+                      + [FLOORS['waveform']] * (2 * (HARMONICS - 1)))
+    return Target(tw, aw, feat, np.maximum(sigma, floors), duration, dt)
+
+
+def _model_features(params: CasterParams, speed: float, tgt: Target) -> Features | None:
+    try:
+        traj = simulate(params, speed, tgt.duration, dt_out=tgt.dt)
+    except (SimulationDiverged, ParameterError):
+        return None
+    w = traj.t >= traj.t[-1] - (tgt.t[-1] - tgt.t[0])
+    a = traj.a_lateral[w]
+    if shimmy.amplitude(a) < 1e-3 * tgt.features.amplitude:
+        return None
+    return features(traj.t[w], a)
+
+
+@dataclass
+class Calibration:
+    """Fitted values and 95 % intervals by name, the mismatch before and after."""
+
+    fitted: dict[str, float]
+    ci95: dict[str, list[float]]
+    mismatch_before: dict[str, float]
+    mismatch_after: dict[str, float]
+    start: dict[str, float]
+    evaluations: int
+
+
+def mismatch(m: Features | None, d: Features) -> dict[str, float | None]:
+    """Relative frequency and amplitude errors and the rms waveform error."""
+    if m is None:
+        return {'frequency_rel': None, 'amplitude_rel': None, 'waveform_rms': None,
+                'note': 'the model does not shimmy with these values'}
+    dw = m.waveform() - d.waveform()
+    return {'frequency_rel': m.frequency / d.frequency - 1.0,
+            'amplitude_rel': m.amplitude / d.amplitude - 1.0,
+            'waveform_rms': float(np.sqrt(np.mean(np.abs(dw) ** 2))),
+            'model_frequency_hz': m.frequency, 'record_frequency_hz': d.frequency,
+            'model_amplitude_mps2': m.amplitude, 'record_amplitude_mps2': d.amplitude}
+
+
+def calibrate(tgt: Target, start: CasterParams, speed: float, names: list[str]
+              ) -> Calibration:
+    """Fit ``names`` of ``start`` so that the model's shimmy at ``speed`` matches ``tgt``."""
+    unknown = [n for n in names if n not in SPECS]
+    if unknown or not names:
+        raise ParameterError(f'--fit {",".join(names)}: unknown name(s) '
+                             f'{",".join(unknown) or "(none given)"}; known: {", ".join(SPECS)}')
+    p0 = np.array([getattr(start, n) for n in names])
+    first = _model_features(start, speed, tgt)
+    if first is None:
+        raise ParameterError(f'the model does not shimmy at {speed:g} m/s with the start '
+                             'values: start closer (--set) or check --case and --speed')
+    count = [0]
+    big = 1e3 / tgt.sigma    # the penalty of a run without shimmy: far worse than any fit
+
+    def residual(x):
+        count[0] += 1
+        try:
+            params = start.replace(**dict(zip(names, p0 * np.exp(x))))
+        except ParameterError:
+            return big
+        m = _model_features(params, speed, tgt)
+        return big if m is None else _vector(m, tgt.features) / tgt.sigma
+
+    # Central differences of 0.3 % in log space: the features of a simulated limit cycle
+    # carry numerical noise of about 1e-4 (where the integrator's steps and switches
+    # fall), so smaller steps would measure that noise instead of the slope.
+    def jacobian(x):
+        cols = []
+        for j in range(x.size):
+            h = np.zeros_like(x)
+            h[j] = DIFF_STEP
+            cols.append((residual(x + h) - residual(x - h)) / (2.0 * DIFF_STEP))
+        return np.column_stack(cols)
+
+    sol = least_squares(residual, np.zeros(len(names)), jac=jacobian, method='trf',
+                        xtol=1e-10, ftol=1e-10, gtol=1e-10, max_nfev=50 * len(names))
+    dof = max(sol.fun.size - len(names), 1)
+    s2 = max(1.0, float(sol.fun @ sol.fun) / dof)
+    try:
+        cov = s2 * np.linalg.inv(sol.jac.T @ sol.jac)
+        sd = np.sqrt(np.abs(np.diag(cov)))
+    except np.linalg.LinAlgError:
+        sd = np.full(len(names), np.inf)
+    values = p0 * np.exp(sol.x)
+    fitted = dict(zip(names, (float(v) for v in values)))
+    ci = {n: [float(v * math.exp(-Z95 * s)), float(v * math.exp(Z95 * s))]
+          for n, v, s in zip(names, values, sd)}
+    after = _model_features(start.replace(**fitted), speed, tgt)
+    return Calibration(fitted, ci, mismatch(first, tgt.features),
+                       mismatch(after, tgt.features),
+                       dict(zip(names, (float(v) for v in p0))), count[0])
