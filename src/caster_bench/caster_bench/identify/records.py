@@ -16,6 +16,7 @@ import csv
 import json
 import math
 import os
+import struct
 from dataclasses import dataclass
 
 import numpy as np
@@ -88,14 +89,15 @@ def load_swing(path: str, topic: str = RIG_IMU_TOPIC) -> Swing:
 
 
 def _geometry(msg, path: str) -> dict | None:
-    from rosbags.typesys import Stores, get_typestore
+    # std_msgs/String in CDR: encapsulation header, uint32 length (with the NUL), bytes
     try:
-        text = get_typestore(Stores.ROS2_JAZZY).deserialize_cdr(msg.data, msg.type).data
-        values = json.loads(text)
-    except (ValueError, KeyError, AttributeError) as exc:
+        e = '<' if msg.data[1] == 1 else '>'
+        (n,) = struct.unpack_from(e + 'I', msg.data, 4)
+        values = json.loads(bytes(msg.data[8:8 + n]).rstrip(b'\0').decode())
+        return {str(k): float(v) for k, v in dict(values).items()}
+    except (ValueError, TypeError, IndexError, struct.error, UnicodeDecodeError) as exc:
         raise RecordError(f'{path}: {RIG_GEOMETRY_TOPIC} is not the rig geometry as JSON '
                           f'({exc})') from None
-    return {k: float(v) for k, v in values.items()}
 
 
 def _check_samples(path: str, what: str, t: np.ndarray, values: np.ndarray) -> None:
