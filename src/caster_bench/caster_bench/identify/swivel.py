@@ -37,6 +37,11 @@ CORRELATION_LIMIT = 0.98     # |correlation| of the two estimates beyond which t
 RELATIVE_CI_LIMIT = 0.5      # half-width of an interval beyond which it says little
 MIN_TURNS = 3
 TAIL_AFTER_REST_S = 1.0      # rest samples kept after the pendulum stopped [s]
+HEAD = 50                    # samples that give the held level and the noise
+DEPART_SIGMA = 5.0           # a release departs by more noise std than this
+LAG_MARGIN = 20              # samples before a noisy release's CUSUM start, not fitted
+HELD_S = 2.0                 # held stretch before the release in the fit [s]
+RESTARTS = ((1.03, 0.85), (0.97, 1.15))   # (c_A, mu_theta) factors of the restarts
 FIRST_WINDOW_S = 1.0         # first window of the free-decay fit's continuation [s]
 
 
@@ -56,10 +61,14 @@ class Estimate:
     extra: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
-        d = {'method': self.method, 'c_A': self.c_A, 'mu_theta': self.mu_theta,
-             'c_A_ci95': list(self.c_A_ci95), 'mu_theta_ci95': list(self.mu_theta_ci95),
-             'samples_used': self.samples_used, 'residual_rms': self.residual_rms,
-             'correlation': self.correlation, 'warnings': list(self.warnings)}
+        """JSON-ready: a value that could not be estimated is None."""
+        def num(x):
+            return float(x) if math.isfinite(x) else None
+        d = {'method': self.method, 'c_A': num(self.c_A), 'mu_theta': num(self.mu_theta),
+             'c_A_ci95': [num(x) for x in self.c_A_ci95],
+             'mu_theta_ci95': [num(x) for x in self.mu_theta_ci95],
+             'samples_used': self.samples_used, 'residual_rms': num(self.residual_rms),
+             'correlation': num(self.correlation), 'warnings': list(self.warnings)}
         d.update(self.extra)
         return d
 
@@ -74,31 +83,53 @@ class Release:
     phi0: float
     noise: float
     end: int
+    lag: int = 0     # samples before ``index`` that may already be released (noise)
 
 
 def find_release(swing: Swing, rig: RigParams) -> Release:
-    """The first sample that departs from the held reading (RecordError if none)."""
-    f = swing.accel
-    diff = np.abs(np.diff(f[:, [0, 2]], axis=0)).max(axis=1)
-    head = diff[:50]
-    noise = float(np.median(head) / 0.6745 / math.sqrt(2)) if head.size else 0.0
-    # held: the reading changes by noise only; released: phi_ddot jumps at once
-    jump = np.abs(f[:, [0, 2]] - f[0, [0, 2]]).max(axis=1)
-    limit = max(8.0 * noise, 1e-6)
-    moved = np.nonzero(jump > limit)[0]
+    """The first sample that departs from the held reading for good (RecordError if none).
+
+    The held level and the noise of each axis come from the first ``HEAD`` samples
+    (median; median absolute difference); a departure is more than ``DEPART_SIGMA`` noise
+    standard deviations on either axis, sustained: the mean departure of the next
+    ``HEAD`` samples is more than twice the noise too (an isolated spike is not a release).
+    """
+    f = swing.accel[:, [0, 2]]
+    head = f[:HEAD]
+    level = np.median(head, axis=0)
+    noise = np.median(np.abs(np.diff(head, axis=0)), axis=0) / 0.6745 / math.sqrt(2.0)
+    limit = np.maximum(DEPART_SIGMA * noise, 1e-6)
+    dev = np.abs(f - level)
+    out = (dev > limit).any(axis=1)
+    run = np.convolve(dev.max(axis=1), np.ones(HEAD) / HEAD, mode='full')[HEAD - 1:]
+    moved = np.nonzero(out & (run > 2.0 * noise.max() + 1e-7))[0]
     if not moved.size:
         raise RecordError(f'{swing.source}: no swing in the record: the accelerometer '
-                          f'reading never changes by more than {limit:.3g} m/s^2')
+                          f'reading never leaves its first value by more than '
+                          f'{limit.max():.3g} m/s^2')
     i = int(moved[0])
-    held = f[:max(i, 1)]
-    phi0 = float(math.atan2(-held[:, 0].mean(), held[:, 2].mean())) if i > 0 \
-        else rig.release_angle
     if swing.t.size - i < 200:
         raise RecordError(f'{swing.source}: the swing has {swing.t.size - i} samples after '
                           'the release, too short (at least 200)')
-    last = np.abs(f[:, [0, 2]] - f[-50:, [0, 2]].mean(axis=0)).max(axis=1) > limit
+    last = np.abs(f - f[-HEAD:].mean(axis=0)).max(axis=1) > limit.max()
     end = int(np.nonzero(last)[0][-1]) + 1 if last.any() else f.shape[0]
-    return Release(i, phi0, noise, end)
+    # In noise the departure shows some samples after the release: a CUSUM of the
+    # tangential departure (its sign after the release) goes back to where it began. The
+    # samples from there on are neither held nor fitted, and the release time is free
+    # over them.
+    lag = 0
+    if noise.max() > 0.0:
+        d = np.sign(np.mean(f[i:i + HEAD, 0] - level[0])) * (f[:i + 1, 0] - level[0])
+        g, began = 0.0, 0
+        for k, x in enumerate(d.tolist()):
+            g = max(0.0, g + x - 0.5 * noise[0])
+            if g == 0.0:
+                began = k
+        lag = min(i - began + LAG_MARGIN, max(i - 1, 0))
+    held = f[:max(i - lag, 1)]
+    phi0 = float(math.atan2(-held[:, 0].mean(), held[:, 1].mean())) if i > 0 \
+        else rig.release_angle
+    return Release(i, phi0, float(noise.max()), max(end, i + 200), lag)
 
 
 def _interval(x: float, sd: float) -> tuple[float, float]:
@@ -166,8 +197,13 @@ def paper_method(swing: Swing, rig: RigParams, rel: Release,
     n = int(near.sum())
     turns = int(np.count_nonzero(np.diff(np.sign(om[moving])) != 0))
     if n < 10:
-        raise RecordError(f'{swing.source}: only {n} samples within {window:g} rad of the '
-                          'vertical: no swing through the vertical')
+        nan = math.nan
+        return Estimate('paper: least squares near the vertical on integrated acceleration',
+                        nan, nan, (nan, nan), (nan, nan), n, nan, nan,
+                        [f'only {n} samples within {window:g} rad of the vertical on the '
+                         'integrated angle: the paper method has nothing to fit (too much '
+                         'noise, or no swing through the vertical)'],
+                        {'window_rad': window, 'residual_unit': 'N m'})
     A = np.column_stack([-om[near], -np.sign(om[near]) * rig.N_W])
     b = rig.J * al[near]
     x, *_ = np.linalg.lstsq(A, b, rcond=None)
@@ -184,14 +220,24 @@ def paper_method(swing: Swing, rig: RigParams, rel: Release,
 
 
 class _DecayModel:
-    """Accelerometer readings of the rig model at the record's times, for the fit."""
+    """Accelerometer readings of the rig model at the record's times, for the fit.
+
+    The held stretch before the release (up to ``HELD_S``) is part of the fit: it reads
+    the release angle through gravity alone, so it pins phi_0, which would otherwise trade
+    off against the friction.
+    """
 
     def __init__(self, swing: Swing, rig: RigParams, rel: Release, t_end: float):
         self.rig = rig
-        keep = (np.arange(swing.t.size) >= rel.index) & (swing.t <= t_end)
+        i = np.arange(swing.t.size)
+        keep = (i >= rel.index) & (swing.t <= t_end)
         self.t = swing.t[keep]
-        self.meas = swing.accel[keep][:, [0, 2]]
-        self.t_before = swing.t[rel.index - 1] if rel.index > 0 else self.t[0] - (
+        start = rel.index - rel.lag
+        held = (i < start) & (swing.t >= swing.t[max(start - 1, 0)] - HELD_S)
+        self.n_held = int(held.sum())
+        self.meas = np.concatenate([swing.accel[held][:, [0, 2]],
+                                    swing.accel[keep][:, [0, 2]]])
+        self.t_before = swing.t[start - 1] if start > 0 else self.t[0] - (
             self.t[1] - self.t[0])
 
     def readings(self, x) -> tuple[np.ndarray, RigSimulator]:
@@ -199,8 +245,10 @@ class _DecayModel:
         sim = RigSimulator(self.rig.replace(c_A=max(c_A, 0.0), mu_theta=max(mu, 0.0),
                                             release_angle=min(max(phi0, 1e-6), 3.0)),
                            t0=t_rel)
+        held = np.empty((self.n_held, 2))
+        held[:, 0], held[:, 1] = -GRAVITY_MPS2 * math.sin(phi0), GRAVITY_MPS2 * math.cos(phi0)
         sim.release()
-        return sim.advance(self.t).accel[:, [0, 2]], sim
+        return np.concatenate([held, sim.advance(self.t).accel[:, [0, 2]]]), sim
 
     def residual(self, x) -> np.ndarray:
         return (self.readings(x)[0] - self.meas).ravel()
@@ -244,6 +292,15 @@ def free_decay_fit(swing: Swing, rig: RigParams, rel: Release,
             t_stop = want
         span *= 2.0
     model = part
+    # The cost is smooth only between changes of the number of reversals: when noise
+    # hides the last, small swings, a fit can settle on one reversal too few or too many.
+    # Restarts across that (more and less Coulomb friction, along the correlation of the
+    # two) keep the best of the local minima.
+    for fc, fm in RESTARTS:
+        x1 = np.clip(sol.x * [fc, fm, 1.0, 1.0], lo + 1e-12, hi - 1e-12)
+        other = least_squares(model.residual, x1, **opts)
+        if other.cost < sol.cost:
+            sol = other
     res = sol.fun
     n = res.size
     Jm = sol.jac
@@ -257,7 +314,8 @@ def free_decay_fit(swing: Swing, rig: RigParams, rel: Release,
     corr = float(cov[0, 1] / (sd[0] * sd[1])) if sd[0] * sd[1] > 0 else math.nan
     c_A, mu = float(sol.x[0]), float(sol.x[1])
     est = Estimate('free-decay fit of the rig model (R1), (R2), both accelerometer axes',
-                   c_A, mu, _interval(c_A, sd[0]), _interval(mu, sd[1]), int(model.t.size),
+                   c_A, mu, _interval(c_A, sd[0]), _interval(mu, sd[1]),
+                   int(model.t.size + model.n_held),
                    float(math.sqrt(np.mean(res ** 2))), corr,
                    extra={'release_angle_rad': float(sol.x[2]), 'release_time_s':
                           float(sol.x[3]), 'turns': sim.turns, 'rest_time_s': sim.t_rest,

@@ -16,7 +16,9 @@ Sec. IV-A, Fig. 5; docs/model.md, "The swivel pendulum rig"), on the pattern of 
   not the friction it measures), so a recorded bag says which rig it came from;
 * ``/diagnostics``, status ``swivel_rig``: ``state`` held / swinging / resting, with
   ``released_at_s``, ``rest_at_s`` (simulated time the pendulum stopped for good), ``turns``;
-* every parameter declared with a descriptor and validated (``ros_params``).
+* every parameter declared with a descriptor and validated (``ros_params``); the noise
+  parameters are sim_node's, and the noise generators restart at every release, so the
+  same ``noise_seed`` gives the same noise on every swing.
 
 Imu (REP-145), frame ``swivel_rig_pendulum`` on the pendulum at the radius r_s: x
 tangential, y along the swivel axis, z along the pendulum towards the axis;
@@ -164,6 +166,8 @@ class SwivelRigNode(Node):
         sim = self._sim
         was = 'swinging' if not sim.held and sim.t_rest is None else None
         sim.release()                                  # at the last published sample
+        # the same seed gives the same noise on every swing, whenever it is released
+        self._set_noise(self._params.values, reseed=True)
         response.success = True
         response.message = (f'released at t={sim.t:.6f} s from release_angle='
                             f'{sim.params.release_angle:g} rad'

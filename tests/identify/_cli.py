@@ -1,0 +1,43 @@
+"""Running `caster-bench` as a user does (on PATH from the colcon install), for the
+identification and calibration tests; and the rig bags the tests share."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+
+from tests.integration._harness import tracebacks
+
+
+def caster_bench(*args: str, env=None, timeout: float = 180.0) -> subprocess.CompletedProcess:
+    """`caster-bench ARGS` with this run's DDS domain; output as text."""
+    env = dict(os.environ if env is None else env, PYTHONUNBUFFERED='1')
+    return subprocess.run(['caster-bench', *args], env=env, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def json_of(res: subprocess.CompletedProcess) -> dict:
+    assert res.returncode == 0, f'exit {res.returncode}\n{res.stdout}\n{res.stderr}'
+    assert not tracebacks(res.stderr), res.stderr
+    return json.loads(res.stdout)
+
+
+def bad_input(res: subprocess.CompletedProcess, *words: str) -> str:
+    """Exit 2, one line on stderr naming what is wrong (each of ``words``), no traceback."""
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 2, f'exit {res.returncode}\n{res.stdout}\n{res.stderr}'
+    assert len(lines) == 1 and not tracebacks(res.stderr), res.stderr
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+    return lines[0]
+
+
+def record_swing(bag_dir, *sets: str) -> str:
+    """A free swing recorded on DDS by `caster-bench rig` (real rig node and recorder)."""
+    args = ['rig', '--bag-dir', str(bag_dir), '--json', '--real-time-factor', '5']
+    for s in sets:
+        args += ['--set', s]
+    out = json_of(caster_bench(*args))
+    assert os.path.isdir(out['bag'])
+    return out['bag']
