@@ -17,6 +17,23 @@ def caster_bench(*args: str, env=None, timeout: float = 180.0) -> subprocess.Com
                           timeout=timeout)
 
 
+def in_process(*args: str) -> subprocess.CompletedProcess:
+    """`caster-bench ARGS` run in this process (same code, no start-up cost): for the
+    commands that do not start nodes."""
+    import contextlib
+    import io
+
+    from caster_bench.cli.main import main
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(list(args))
+        except SystemExit as exc:
+            code = exc.code
+    return subprocess.CompletedProcess(['caster-bench', *args], code, out.getvalue(),
+                                       err.getvalue())
+
+
 def json_of(res: subprocess.CompletedProcess) -> dict:
     assert res.returncode == 0, f'exit {res.returncode}\n{res.stdout}\n{res.stderr}'
     assert not tracebacks(res.stderr), res.stderr

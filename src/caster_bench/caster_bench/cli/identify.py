@@ -14,7 +14,7 @@ import argparse
 import os
 
 from caster_sim.physics.params import ParameterError, ParamSpec
-from caster_sim.physics.swivel_rig import GEOMETRY, RigParams, RigSimulator
+from caster_sim.physics.swivel_rig import ALL_SPECS, GEOMETRY, RigParams, RigSimulator
 
 from ._common import print_json
 
@@ -42,14 +42,19 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _geometry(swing, items: list[str]) -> tuple[RigParams, str]:
+def _given(items: list[str]) -> dict[str, float]:
+    """--set NAME=VALUE of the rig geometry, each checked against its range."""
     given = {}
     for item in items:
         name, sep, value = item.partition('=')
         if not sep or name not in GEOMETRY:
             raise ParameterError(f'--set {item!r}: expected NAME=VALUE with NAME one of '
                                  f'{", ".join(GEOMETRY)}')
-        given[name] = value
+        given[name] = ALL_SPECS[name].check(name, value)
+    return given
+
+
+def _geometry(swing, given: dict[str, float]) -> tuple[RigParams, str]:
     recorded = {k: v for k, v in (swing.geometry or {}).items() if k in GEOMETRY}
     source = 'recorded in the bag' if recorded else 'defaults of the rig'
     if given:
@@ -65,8 +70,9 @@ def run(args) -> int:
         raise ParameterError(f'{args.write_params} exists already; it is never overwritten: '
                              'choose another file')
     window = NEAR_VERTICAL_RAD if args.window is None else _WINDOW.check('window', args.window)
+    given = _given(args.set)
     swing = load_swing(args.bag, args.topic or RIG_IMU_TOPIC)
-    rig, source = _geometry(swing, args.set)
+    rig, source = _geometry(swing, given)
     best, paper = identify(swing, rig, window)
     out = best.as_dict()
     out['methods'] = [best.as_dict(), paper.as_dict()]
