@@ -240,9 +240,20 @@ class _DecayModel:
         self.t_before = swing.t[start - 1] if start > 0 else self.t[0] - (
             self.t[1] - self.t[0])
 
+    def values(self, x) -> tuple[float, float, float, float]:
+        """(c_A, mu_theta, phi_0, t_release) of the unknowns x of the fit.
+
+        x = (log c_A, log mu_theta, phi_0, v): both friction values stay positive, and the
+        release time t_before + (t_first - t_before) (1 + tanh v) / 2 stays between the
+        last held sample and the first moving one, with no bounds for the solver.
+        """
+        w = 0.5 * (1.0 + math.tanh(x[3]))
+        return (math.exp(x[0]), math.exp(x[1]), float(x[2]),
+                self.t_before + (self.t[0] - self.t_before) * w)
+
     def readings(self, x) -> tuple[np.ndarray, RigSimulator]:
-        c_A, mu, phi0, t_rel = x
-        sim = RigSimulator(self.rig.replace(c_A=max(c_A, 0.0), mu_theta=max(mu, 0.0),
+        c_A, mu, phi0, t_rel = self.values(x)
+        sim = RigSimulator(self.rig.replace(c_A=c_A, mu_theta=mu,
                                             release_angle=min(max(phi0, 1e-6), 3.0)),
                            t0=t_rel)
         held = np.empty((self.n_held, 2))
@@ -259,66 +270,65 @@ def free_decay_fit(swing: Swing, rig: RigParams, rel: Release,
     """The rig model fitted to the whole free decay (module docstring)."""
     c0, mu0 = start if start is not None else (rig.c_A, rig.mu_theta)
     t_stop = min(swing.t[rel.end - 1] + TAIL_AFTER_REST_S, swing.t[-1])
-    model = _DecayModel(swing, rig, rel, t_stop)
-    t_first = model.t[0]
-    x = np.array([max(c0, 1e-5), max(mu0, 1e-6), rel.phi0,
-                  0.5 * (model.t_before + t_first)])
-    lo = np.array([0.0, 0.0, max(rel.phi0 - 0.2, 1e-6), model.t_before])
-    hi = np.array([10.0, 1.0, min(rel.phi0 + 0.2, 3.0), t_first])
-    x = np.clip(x, lo + 1e-12, hi - 1e-12)
-    # scales: the same relative resolution for every unknown
-    scale = np.array([max(c0, 1e-3), max(mu0, 1e-4), 0.01, t_first - model.t_before])
-    opts = dict(bounds=(lo, hi), x_scale=scale, diff_step=1e-7, method='trf',
-                xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200)
+    x = np.array([math.log(max(c0, 1e-6)), math.log(max(mu0, 1e-7)), rel.phi0, 0.0])
+    # Levenberg-Marquardt (MINPACK) on unknowns without bounds (_DecayModel.values):
+    # on these 20,000-row problems a fraction of the cost of a bounded method.
+    opts = dict(x_scale=np.array([1.0, 1.0, 0.01, 1.0]), diff_step=1e-7, method='lm',
+                xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=400)
     # Continuation over the record: a fit of the first second, then of twice as much,
     # each from the last solution, up to the whole swing. A fit of the whole record from a
     # distant start can lock onto a swing or two of phase slip (a local minimum); over
     # one second the phase cannot slip, and each doubling starts close enough.
     span = FIRST_WINDOW_S
     t_last = float(swing.t[-1])
+    t_first = float(swing.t[rel.index])
     while True:
         t_end = min(t_first + span, t_stop)
-        part = _DecayModel(swing, rig, rel, t_end)
-        sol = least_squares(part.residual, x, **opts)
+        model = _DecayModel(swing, rig, rel, t_end)
+        sol = least_squares(model.residual, x, **opts)
         x = sol.x
         if t_end >= t_stop:
             # the end of motion seen in the data can be early when noise hides the last,
             # small swings: go on to where the fitted pendulum stops, plus the tail
-            _, sim = part.readings(x)
+            _, sim = model.readings(x)
             want = t_last if sim.t_rest is None else min(sim.t_rest + TAIL_AFTER_REST_S,
                                                          t_last)
             if want <= t_stop + 1e-9:
                 break
             t_stop = want
         span *= 2.0
-    model = part
     # The cost is smooth only between changes of the number of reversals: when noise
     # hides the last, small swings, a fit can settle on one reversal too few or too many.
     # Restarts across that (more and less Coulomb friction, along the correlation of the
     # two) keep the best of the local minima.
     for fc, fm in RESTARTS:
-        x1 = np.clip(sol.x * [fc, fm, 1.0, 1.0], lo + 1e-12, hi - 1e-12)
-        other = least_squares(model.residual, x1, **opts)
+        other = least_squares(model.residual, sol.x + np.log([fc, fm, 1.0, 1.0]), **opts)
         if other.cost < sol.cost:
             sol = other
+    c_A, mu, phi0, t_rel = model.values(sol.x)
+    _, sim = model.readings(sol.x)
     res = sol.fun
     n = res.size
     Jm = sol.jac
     dof = max(n - 4, 1)
     s2 = float(res @ res) / dof
+    # a release time at its limit (exact records: tanh saturates) has a zero column
+    free = np.linalg.norm(Jm, axis=0) > 0.0
+    cov = np.zeros((4, 4))
     try:
-        cov = s2 * np.linalg.inv(Jm.T @ Jm)
+        cov[np.ix_(free, free)] = s2 * np.linalg.inv(Jm[:, free].T @ Jm[:, free])
     except np.linalg.LinAlgError:
-        cov = np.full((4, 4), np.inf)
+        cov[:] = np.inf
+    # standard errors of log c_A and log mu_theta; the intervals by the delta method
     sd = np.sqrt(np.abs(np.diag(cov)))
     corr = float(cov[0, 1] / (sd[0] * sd[1])) if sd[0] * sd[1] > 0 else math.nan
-    c_A, mu = float(sol.x[0]), float(sol.x[1])
+    sd = sd * [c_A, mu, 1.0, 1.0]
     est = Estimate('free-decay fit of the rig model (R1), (R2), both accelerometer axes',
                    c_A, mu, _interval(c_A, sd[0]), _interval(mu, sd[1]),
                    int(model.t.size + model.n_held),
                    float(math.sqrt(np.mean(res ** 2))), corr,
-                   extra={'release_angle_rad': float(sol.x[2]), 'release_time_s':
-                          float(sol.x[3]), 'turns': sim.turns, 'rest_time_s': sim.t_rest,
+                   extra={'release_angle_rad': phi0, 'release_time_s': t_rel,
+                          'turns': sim.turns, 'rest_time_s': sim.t_rest,
                           'residual_unit': 'm/s^2'})
     if sim.t_rest is None:
         est.warnings.append('the fitted swing has not died out by the end of the record')
