@@ -243,12 +243,15 @@ class _DecayModel:
     def values(self, x) -> tuple[float, float, float, float]:
         """(c_A, mu_theta, phi_0, t_release) of the unknowns x of the fit.
 
-        x = (log c_A, log mu_theta, phi_0, v): both friction values stay positive, and the
-        release time t_before + (t_first - t_before) (1 + tanh v) / 2 stays between the
-        last held sample and the first moving one, with no bounds for the solver.
+        x = (c_A, mu_theta, phi_0, v), with |c_A| and |mu_theta| used: the friction stays
+        positive and the solver may pass through zero and back (a logarithm would trap it
+        at zero, where its slope vanishes); the release time t_before + (t_first -
+        t_before) (1 + tanh v) / 2 stays between the last held sample and the first moving
+        one, with no bounds for the solver.
         """
         w = 0.5 * (1.0 + math.tanh(x[3]))
-        return (math.exp(x[0]), math.exp(x[1]), float(x[2]),
+        # a trial step of the solver may go far: keep c_A, mu_theta inside their ranges
+        return (min(abs(x[0]), 100.0), min(abs(x[1]), 1.0), float(x[2]),
                 self.t_before + (self.t[0] - self.t_before) * w)
 
     def readings(self, x) -> tuple[np.ndarray, RigSimulator]:
@@ -270,11 +273,23 @@ def free_decay_fit(swing: Swing, rig: RigParams, rel: Release,
     """The rig model fitted to the whole free decay (module docstring)."""
     c0, mu0 = start if start is not None else (rig.c_A, rig.mu_theta)
     t_stop = min(swing.t[rel.end - 1] + TAIL_AFTER_REST_S, swing.t[-1])
-    x = np.array([math.log(max(c0, 1e-6)), math.log(max(mu0, 1e-7)), rel.phi0, 0.0])
+    x = np.array([max(c0, 1e-6), max(mu0, 1e-7), rel.phi0, 0.0])
     # Levenberg-Marquardt (MINPACK) on unknowns without bounds (_DecayModel.values):
     # on these 20,000-row problems a fraction of the cost of a bounded method.
-    opts = dict(x_scale=np.array([1.0, 1.0, 0.01, 1.0]), diff_step=1e-7, method='lm',
-                xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=400)
+    scale = np.array([max(c0, 1e-3), max(mu0, 1e-4), 0.01, 1.0])
+    opts = dict(diff_step=1e-7, method='lm', xtol=1e-12, ftol=1e-12, gtol=1e-12,
+                max_nfev=400)
+
+    def fit(model, x, free):
+        """Least squares over the unknowns ``free`` (a slice), the others held at x."""
+        def residual(y):
+            z = x.copy()
+            z[free] = y
+            return model.residual(z)
+        sol = least_squares(residual, x[free], x_scale=scale[free], **opts)
+        z = x.copy()
+        z[free] = sol.x
+        return z, sol
     # Continuation over the record: a fit of the first second, then of twice as much,
     # each from the last solution, up to the whole swing. A fit of the whole record from a
     # distant start can lock onto a swing or two of phase slip (a local minimum); over
@@ -285,8 +300,7 @@ def free_decay_fit(swing: Swing, rig: RigParams, rel: Release,
     while True:
         t_end = min(t_first + span, t_stop)
         model = _DecayModel(swing, rig, rel, t_end)
-        sol = least_squares(model.residual, x, **opts)
-        x = sol.x
+        x, sol = fit(model, x, slice(0, 4))
         if t_end >= t_stop:
             # the end of motion seen in the data can be early when noise hides the last,
             # small swings: go on to where the fitted pendulum stops, plus the tail
@@ -302,11 +316,11 @@ def free_decay_fit(swing: Swing, rig: RigParams, rel: Release,
     # Restarts across that (more and less Coulomb friction, along the correlation of the
     # two) keep the best of the local minima.
     for fc, fm in RESTARTS:
-        other = least_squares(model.residual, sol.x + np.log([fc, fm, 1.0, 1.0]), **opts)
+        y, other = fit(model, x * [fc, fm, 1.0, 1.0], slice(0, 4))
         if other.cost < sol.cost:
-            sol = other
-    c_A, mu, phi0, t_rel = model.values(sol.x)
-    _, sim = model.readings(sol.x)
+            x, sol = y, other
+    c_A, mu, phi0, t_rel = model.values(x)
+    _, sim = model.readings(x)
     res = sol.fun
     n = res.size
     Jm = sol.jac
@@ -319,10 +333,8 @@ def free_decay_fit(swing: Swing, rig: RigParams, rel: Release,
         cov[np.ix_(free, free)] = s2 * np.linalg.inv(Jm[:, free].T @ Jm[:, free])
     except np.linalg.LinAlgError:
         cov[:] = np.inf
-    # standard errors of log c_A and log mu_theta; the intervals by the delta method
     sd = np.sqrt(np.abs(np.diag(cov)))
     corr = float(cov[0, 1] / (sd[0] * sd[1])) if sd[0] * sd[1] > 0 else math.nan
-    sd = sd * [c_A, mu, 1.0, 1.0]
     est = Estimate('free-decay fit of the rig model (R1), (R2), both accelerometer axes',
                    c_A, mu, _interval(c_A, sd[0]), _interval(mu, sd[1]),
                    int(model.t.size + model.n_held),
