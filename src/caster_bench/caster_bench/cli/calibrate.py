@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 import os
 
-from caster_sim.physics.params import ParameterError, ParamSpec, check_speed
+from caster_sim.physics.params import SPECS, ParameterError, ParamSpec, check_speed
 
 from ._common import add_case, add_set, params_for, parse_set, print_json
 
@@ -30,6 +30,9 @@ def register(sub) -> None:
     p.add_argument('--speed', type=float, required=True, help='roller speed of the record [m/s]')
     p.add_argument('--fit', required=True, metavar='K_Ay,mu_S[,K,c_A]',
                    help='comma-separated parameters to fit (any physical parameter)')
+    p.add_argument('--params', metavar='FILE.yaml',
+                   help='start values from a /**: parameter file (e.g. identify\'s c_A and '
+                   'mu_theta); --set wins over it')
     add_set(p)
     p.add_argument('--topic', default='/caster/imu', metavar='T',
                    help='Imu topic of a bag (default /caster/imu)')
@@ -40,6 +43,22 @@ def register(sub) -> None:
                    'existing file)')
     p.add_argument('--json', action='store_true', help='print the result as JSON')
     p.set_defaults(func=run)
+
+
+def _params_file(path: str | None) -> dict[str, float]:
+    """The physical parameters of a /**: parameter file, each checked (others ignored)."""
+    if path is None:
+        return {}
+    import yaml
+    try:
+        with open(path) as f:
+            doc = yaml.safe_load(f)
+        values = doc['/**']['ros__parameters']
+        items = dict(values).items()
+    except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError) as exc:
+        raise ParameterError(f'--params {path}: not a /**: ros__parameters file '
+                             f'({type(exc).__name__}: {exc})') from None
+    return {k: SPECS[k].check(k, v) for k, v in items if k in SPECS}
 
 
 def run(args) -> int:
@@ -54,7 +73,7 @@ def run(args) -> int:
     names = [n.strip() for n in args.fit.split(',') if n.strip()]
     if len(set(names)) != len(names):
         raise ParameterError(f'--fit {args.fit}: a parameter is named twice')
-    start = params_for(args.case, parse_set(args.set))
+    start = params_for(args.case, {**_params_file(args.params), **parse_set(args.set)})
     t, a = load_lateral(args.record, args.topic)
     tgt = target(t, a, args.record, window)
     cal = calibrate(tgt, start, speed, names)

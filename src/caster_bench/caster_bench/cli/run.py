@@ -15,6 +15,7 @@ code is 0; it is 1 if a node died or the bench did not come up.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import signal
@@ -53,6 +54,9 @@ def register(subparsers) -> None:
                    're-arms is reported')
     p.add_argument('--bag-dir', default='bags', metavar='DIR',
                    help='directory of the recording (default bags/; created if missing)')
+    p.add_argument('--params-file', action='append', default=[], metavar='FILE.yaml',
+                   help='a further /**: parameter file for the nodes, after defaults.yaml '
+                   'and the case file (e.g. from caster-bench identify or calibrate)')
     p.add_argument('--no-record', action='store_true',
                    help='do not record (same as --without mcap_recorder)')
     p.add_argument('--log-dir', default=None, metavar='DIR',
@@ -84,6 +88,9 @@ def _check(args) -> None:
         _FIRE_AT.check('fire_at', t)
     ParamSpec('s', 'ready timeout', 0.0, 3600.0, low_open=True).check(
         'ready_timeout', args.ready_timeout)
+    for path in args.params_file:
+        if not os.path.isfile(path):
+            raise ParameterError(f'--params-file {path}: no such file')
 
 
 _SAY_STREAM = [None]    # stdout, or stderr when --json keeps stdout for the JSON
@@ -128,6 +135,10 @@ def run(args) -> int:
     nodes = bench_nodes(args.case, args.real_time_factor, config_dir=config_dir(),
                         without=without, output_dir=os.path.dirname(bag or '.'),
                         bag_name=os.path.basename(bag or ''))
+    # the user's files after the bench's (later files win); each node takes what it declares
+    extra = tuple(os.path.abspath(f) for f in args.params_file)
+    nodes = [dataclasses.replace(n, params_files=n.params_files + extra) if n.params_files
+             else n for n in nodes]
     # With --json, stdout carries the JSON only: the nodes' output goes to stderr.
     bench = Bench(nodes, log_dir=args.log_dir, output=sys.stderr if args.json else None)
     client = None
