@@ -1,8 +1,9 @@
 """An independent reference of the swivel pendulum rig, written from docs/model.md
 ("The swivel pendulum rig") alone: eq. (R1) with scipy's solve_ivp (DOP853, tight
 tolerances) from one zero of phi_dot to the next (a terminal event), the friction band
-deciding at each zero whether the pendulum sticks or swings back; eq. (R2) for the
-accelerometer position and axes. Parameters are a plain dict (defaults typed in again from the docs).
+deciding at each zero whether the pendulum sticks or swings back; the accelerometer's
+position and axes of (R2) (the test differentiates the position numerically). Parameters
+are a plain dict (defaults typed in again from the docs).
 """
 
 from __future__ import annotations
