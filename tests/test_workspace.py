@@ -16,6 +16,7 @@ import pytest
 
 EXECUTABLES = [
     ('caster_sim', 'sim_node'),
+    ('caster_sim', 'swivel_rig_node'),
     ('caster_bench', 'treadmill_node'),
     ('caster_bench', 'pendulum_node'),
     ('caster_bench', 'detector_node'),
