@@ -60,7 +60,7 @@ def test_held_then_released_swing_on_dds(ros_env):
     assert m0.linear_acceleration_covariance[0] == pytest.approx(1e-4)
     acc = np.array([[m.linear_acceleration.x, m.linear_acceleration.y,
                      m.linear_acceleration.z] for m in msgs])
-    held = t <= t_rel
+    held = t <= t_rel + 1e-9       # the reply prints t to the microsecond
     # held at the release angle: gravity only, +g along the pendulum (REP-145), with noise
     np.testing.assert_allclose(acc[held].mean(axis=0),
                                [-G * math.sin(0.5), 0.0, G * math.cos(0.5)], atol=3e-3)

@@ -95,3 +95,15 @@ def test_accelerometer_reads_the_specific_force_in_its_frame():
 def test_bad_parameter_names_value_and_limit(name, value):
     with pytest.raises(ParameterError, match=f'{name}=.* (is outside|is not finite)'):
         RigParams(**{name: value})
+
+
+def test_sample_times_of_any_spacing():
+    """Outputs a hair after the current time, or far apart, cost one step or many."""
+    sim = RigSimulator(RigParams())
+    sim.release(0.494)
+    traj = sim.advance(np.array([0.494 + 5e-17, 0.495, 0.75]))
+    ref = RigSimulator(RigParams())
+    ref.release(0.494)
+    np.testing.assert_allclose(traj.phi[1:], ref.advance(np.array([0.495, 0.75])).phi,
+                               rtol=0, atol=1e-12)
+    assert traj.phi[0] == pytest.approx(0.35, abs=1e-12)

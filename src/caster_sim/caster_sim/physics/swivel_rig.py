@@ -193,7 +193,7 @@ def integrate(phi, om, mode, t, t_out, h_max, q, out, events):
     for k in range(t_out.shape[0]):
         span = t_out[k] - t
         if span > 0.0:
-            n = int(math.ceil(span / h_max - 1e-9))
+            n = max(1, int(math.ceil(span / h_max - 1e-9)))   # spans of any size
             h = span / n
             for i in range(n):
                 left = h
