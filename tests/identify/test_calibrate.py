@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 import yaml
 
-from tests.identify._cli import caster_bench, json_of
+from tests.identify._cli import caster_bench, in_process, json_of
 
 K_AY, MU_S = 32400.0 * 0.82, 0.34 * 1.15      # -18 % and +15 % off Table III
 
@@ -30,5 +30,14 @@ def test_calibration_recovers_k_ay_and_mu_s_from_a_csv(tmp_path):
     assert abs(before['frequency_rel']) > 0.05 and abs(before['amplitude_rel']) > 0.1
     assert abs(after['frequency_rel']) < 1e-3 and abs(after['amplitude_rel']) < 1e-3
     assert after['waveform_rms'] < before['waveform_rms']
+    assert out['warnings'] == []
     params = yaml.safe_load((tmp_path / 'caster.yaml').read_text())['/**']['ros__parameters']
     assert params == {k: pytest.approx(v, rel=1e-12) for k, v in out['fitted'].items()}
+
+    # all four from Table III: this record does not pin K and c_A as well; the command
+    # must say so rather than print wrong values as if they were measured
+    four = json_of(in_process('calibrate', str(csv), '--case', '1', '--speed', '2', '--fit',
+                              'K_Ay,mu_S,K,c_A', '--json'))
+    exact = abs(four['fitted']['K'] / 34400.0 - 1) < 0.02 and \
+        abs(four['fitted']['c_A'] / 0.0139 - 1) < 0.02
+    assert exact or four['warnings'], four

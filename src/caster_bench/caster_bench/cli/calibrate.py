@@ -78,7 +78,8 @@ def run(args) -> int:
     tgt = target(t, a, args.record, window)
     cal = calibrate(tgt, start, speed, names)
     out = {'fitted': cal.fitted, 'ci95': cal.ci95, 'mismatch_before': cal.mismatch_before,
-           'mismatch_after': cal.mismatch_after, 'start': cal.start, 'case': args.case,
+           'mismatch_after': cal.mismatch_after, 'warnings': cal.warnings,
+           'start': cal.start, 'case': args.case,
            'speed_mps': speed, 'window_s': window, 'model_runs': cal.evaluations,
            'record': os.path.abspath(args.record)}
     if args.write_params:
@@ -100,6 +101,8 @@ def run(args) -> int:
         else:
             print(f'  mismatch {label}: frequency {100 * m["frequency_rel"]:+.3f} %, amplitude '
                   f'{100 * m["amplitude_rel"]:+.3f} %, waveform rms {m["waveform_rms"]:.4f}')
+    for w in cal.warnings:
+        print(f'  warning: {w}')
     if 'params_file' in out:
         print(f'  parameter file: {out["params_file"]}')
     return 0

@@ -40,6 +40,8 @@ WINDOW_S = 4.0
 FLOORS = {'frequency': 1e-4, 'amplitude': 1e-3, 'waveform': 1e-3}   # relative
 Z95 = 1.959963984540054
 DIFF_STEP = 3e-3
+MISFIT_LIMIT = 25.0        # chi^2 per degree of freedom (5 standard errors rms)
+CORRELATION_LIMIT = 0.98   # |correlation| of two fitted values beyond which they blur
 
 
 @dataclass
@@ -153,6 +155,7 @@ class Calibration:
     mismatch_after: dict[str, float]
     start: dict[str, float]
     evaluations: int
+    warnings: list[str]
 
 
 def mismatch(m: Features | None, d: Features) -> dict[str, float | None]:
@@ -206,12 +209,27 @@ def calibrate(tgt: Target, start: CasterParams, speed: float, names: list[str]
     sol = least_squares(residual, np.zeros(len(names)), jac=jacobian, method='trf',
                         xtol=1e-10, ftol=1e-10, gtol=1e-10, max_nfev=50 * len(names))
     dof = max(sol.fun.size - len(names), 1)
-    s2 = max(1.0, float(sol.fun @ sol.fun) / dof)
+    chi2 = float(sol.fun @ sol.fun) / dof
+    s2 = max(1.0, chi2)
+    warnings = []
+    if chi2 > MISFIT_LIMIT:
+        warnings.append(f'the fit leaves a mismatch {math.sqrt(chi2):.3g} times the scatter of '
+                        'the record: a local minimum, or values the model cannot match; '
+                        'fit fewer parameters or start closer (--set, --params)')
     try:
         cov = s2 * np.linalg.inv(sol.jac.T @ sol.jac)
         sd = np.sqrt(np.abs(np.diag(cov)))
+        corr = cov / np.outer(sd, sd)
+        for i in range(len(names)):
+            for j in range(i + 1, len(names)):
+                if abs(corr[i, j]) > CORRELATION_LIMIT:
+                    warnings.append(f'{names[i]} and {names[j]} correlate at '
+                                    f'{corr[i, j]:+.3f}: the record cannot separate them, '
+                                    'fit fewer parameters (the intervals are not to be '
+                                    'trusted)')
     except np.linalg.LinAlgError:
         sd = np.full(len(names), np.inf)
+        warnings.append('the fitted parameters are not determined by the record')
     values = p0 * np.exp(sol.x)
     fitted = dict(zip(names, (float(v) for v in values)))
     ci = {n: [float(v * math.exp(-Z95 * s)), float(v * math.exp(Z95 * s))]
@@ -219,4 +237,4 @@ def calibrate(tgt: Target, start: CasterParams, speed: float, names: list[str]
     after = _model_features(start.replace(**fitted), speed, tgt)
     return Calibration(fitted, ci, mismatch(first, tgt.features),
                        mismatch(after, tgt.features),
-                       dict(zip(names, (float(v) for v in p0))), count[0])
+                       dict(zip(names, (float(v) for v in p0))), count[0], warnings)
