@@ -2,14 +2,11 @@
 
 from __future__ import annotations
 
-import os
+from caster_sim.physics.inputs import PULSE_SPECS
+from caster_sim.physics.params import SPEED_SPEC, ParameterError, ParamSpec
 
-from caster_sim import shimmy
-from caster_sim.physics.inputs import HalfSinePulse
-from caster_sim.physics.params import ParameterError, ParamSpec, check_speed
-from caster_sim.physics.simulate import simulate
-
-from ._common import add_case, add_set, finite_or_none, params_for, parse_set, print_json
+from ._common import (PLOT_SUFFIXES, add_case, add_set, finite_or_none, number, output_file,
+                      params_for, parse_set, print_json)
 
 _DURATION = ParamSpec("s", "simulated time", 0.0, 3600.0, low_open=True)
 _THRESHOLD = ParamSpec("m/s^2", "amplitude threshold", 0.0, 1.0e4, low_open=True)
@@ -20,30 +17,41 @@ def register(sub) -> None:
                        description="Simulate the caster on the treadmill (no ROS), hit it "
                        "with the pendulum and apply the paper's ten-second criterion.")
     add_case(p, required=True)
-    p.add_argument("--speed", type=float, required=True, help="roller speed [m/s], 0.05 to 15")
-    p.add_argument("--duration", type=float, default=12.0, help="simulated time [s] (12)")
-    p.add_argument("--peak", type=float, default=20.0, help="pendulum peak force [N] (20)")
-    p.add_argument("--pulse-duration", type=float, default=0.010,
-                   help="half-sine pulse length [s] (0.010)")
-    p.add_argument("--hit-time", type=float, default=0.5, help="time of the hit [s] (0.5)")
-    p.add_argument("--threshold", type=float, default=shimmy.THRESHOLD_MPS2,
-                   help="amplitude below which the vibration is over [m/s^2] (1.0)")
+    p.add_argument("--speed", type=number("speed", SPEED_SPEC), required=True,
+                   help=f"roller speed [m/s], {SPEED_SPEC.range_text()}")
+    p.add_argument("--duration", type=number("duration", _DURATION), default=12.0,
+                   help="simulated time [s] (12)")
+    p.add_argument("--peak", type=number("peak", PULSE_SPECS["peak"]), default=20.0,
+                   help="pendulum peak force [N] (20)")
+    p.add_argument("--pulse-duration", type=number("pulse_duration", PULSE_SPECS["duration"]),
+                   default=0.010, help="half-sine pulse length [s] (0.010)")
+    p.add_argument("--hit-time", type=number("hit_time", PULSE_SPECS["t_start"]), default=0.5,
+                   help="time of the hit [s] (0.5)")
+    p.add_argument("--threshold", type=number("threshold", _THRESHOLD), default=None,
+                   help="amplitude below which the vibration is over [m/s^2] (default: the "
+                        "detector's, 1.0)")
     add_set(p)
     p.add_argument("--json", action="store_true", help="print the result as JSON")
-    p.add_argument("--plot", metavar="FILE.png", help="write lateral acceleration vs time")
-    p.add_argument("--csv", metavar="FILE", help="write time_s,accel_y_mps2 of every sample "
-                   "(the accelerometer at the swivel axis; never over an existing file)")
+    p.add_argument("--plot", metavar="FILE.png", type=output_file(suffixes=PLOT_SUFFIXES),
+                   help="write lateral acceleration vs time (a new file: an existing one is "
+                        "never overwritten)")
+    p.add_argument("--csv", metavar="FILE", type=output_file(),
+                   help="write time_s,accel_y_mps2 of every sample (the accelerometer at the "
+                        "swivel axis; a new file: an existing one is never overwritten)")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    speed = check_speed(args.speed)
-    duration = _DURATION.check("duration", args.duration)
-    threshold = _THRESHOLD.check("threshold", args.threshold)
+    from caster_sim import shimmy
+    from caster_sim.physics.inputs import HalfSinePulse
+    from caster_sim.physics.simulate import simulate
+
+    speed, duration = args.speed, args.duration
+    threshold = shimmy.THRESHOLD_MPS2 if args.threshold is None else args.threshold
+    if not args.hit_time < duration:
+        raise ParameterError(f"hit_time={args.hit_time:g} s is not inside the run: it must be "
+                             f"below duration={duration:g} s")
     params = params_for(args.case, parse_set(args.set))
-    if args.csv and os.path.exists(args.csv):
-        raise ParameterError(f"{args.csv} exists already; it is never overwritten: choose "
-                             "another file")
     pulse = HalfSinePulse(t_start=args.hit_time, peak=args.peak, duration=args.pulse_duration)
     traj = simulate(params, speed, duration, pulses=[pulse])
     a = traj.a_lateral
@@ -64,8 +72,8 @@ def run(args) -> int:
              t_hit=pulse.t_start, threshold=threshold, note=state[result["shimmy"]])
     if args.csv:
         from ..identify.records import write_csv
-        write_csv(args.csv, traj.t, a)
-        result["csv"] = os.path.abspath(args.csv)
+        write_csv(str(args.csv), traj.t, a)
+        result["csv"] = str(args.csv.resolve())
     if args.json:
         print_json(result)
     else:
