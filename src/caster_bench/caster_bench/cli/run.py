@@ -15,6 +15,7 @@ code is 0; it is 1 if a node died or the bench did not come up.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import signal
@@ -24,7 +25,8 @@ import time
 
 from caster_sim.physics.params import ParameterError, ParamSpec, SPEED_MAX_MPS
 
-from ._common import add_case, argument_type, number, output_dir, refuse_existing
+from ._common import (add_case, argument_type, input_file, number, output_dir,
+                      refuse_existing)
 
 _DURATION = ParamSpec('s', 'scenario duration (simulated)', 0.0, 1.0e6, low_open=True)
 _FIRE_AT = ParamSpec('s', 'simulated time of a fire', 0.0, 1.0e6)
@@ -71,6 +73,9 @@ def register(subparsers) -> None:
                    're-arms is reported')
     p.add_argument('--bag-dir', default='bags', metavar='DIR', type=output_dir,
                    help='directory of the recording (default bags/; created if missing)')
+    p.add_argument('--params-file', action='append', default=[], metavar='FILE.yaml',
+                   type=input_file, help='a further /**: parameter file for the nodes, after defaults.yaml '
+                   'and the case file (e.g. from caster-bench identify or calibrate)')
     p.add_argument('--no-record', action='store_true',
                    help='do not record (same as --without mcap_recorder)')
     p.add_argument('--log-dir', default=None, metavar='DIR', type=output_dir,
@@ -132,6 +137,10 @@ def run(args) -> int:
     nodes = bench_nodes(args.case, args.real_time_factor, config_dir=config_dir(),
                         without=without, output_dir=os.path.dirname(bag or '.'),
                         bag_name=os.path.basename(bag or ''))
+    # the user's files after the bench's (later files win); each node takes what it declares
+    extra = tuple(os.path.abspath(f) for f in args.params_file)
+    nodes = [dataclasses.replace(n, params_files=n.params_files + extra) if n.params_files
+             else n for n in nodes]
     if args.log_dir is not None:
         refuse_existing('--log-dir', [args.log_dir / f'{n.name}.log' for n in nodes])
     if bag:

@@ -35,6 +35,9 @@ def register(sub) -> None:
     p.add_argument("--plot", metavar="FILE.png", type=output_file(suffixes=PLOT_SUFFIXES),
                    help="write lateral acceleration vs time (a new file: an existing one is "
                         "never overwritten)")
+    p.add_argument("--csv", metavar="FILE", type=output_file(),
+                   help="write time_s,accel_y_mps2 of every sample (the accelerometer at the "
+                        "swivel axis; a new file: an existing one is never overwritten)")
     p.set_defaults(func=run)
 
 
@@ -67,6 +70,10 @@ def run(args) -> int:
         plot = __import__("caster_bench.plots", fromlist=["x"]).plot_lateral_acceleration
         plot(traj.t, a, args.plot, f"Case {args.case}, v = {speed:g} m/s (simulation)",
              t_hit=pulse.t_start, threshold=threshold, note=state[result["shimmy"]])
+    if args.csv:
+        from ..identify.records import write_csv
+        write_csv(str(args.csv), traj.t, a)
+        result["csv"] = str(args.csv.resolve())
     if args.json:
         print_json(result)
     else:
@@ -80,4 +87,6 @@ def run(args) -> int:
               f"frequency: {'-' if f is None else f'{f:.2f} Hz'}")
         if args.plot:
             print(f"  plot: {args.plot}")
+        if args.csv:
+            print(f"  csv: {args.csv}")
     return 0
