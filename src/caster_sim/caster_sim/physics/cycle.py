@@ -1,0 +1,371 @@
+"""Limit cycles of the caster: periodic shimmy found by shooting on a Poincare section.
+
+Persistence is decided by the cycle itself, not by a time window: a shimmy persists at a
+speed when the model has a periodic orbit there that attracts its neighbours (a stable
+limit cycle). The orbit is found on the Poincare section
+
+    S = {y_A = 0, y_A_dot > 0}    (the upward zero crossing of the fork deflection, eq. (4))
+
+with section coordinates x = (theta, y_A_dot, theta_dot). One return to S is a flight of
+the integrator (:class:`caster_sim.physics.simulate.Simulator`); the crossing is located
+on its dense output (samples every ``DT_FLIGHT``, which come from the collocation
+polynomial of the step that holds them) by cubic Hermite interpolation with the state's
+own derivatives.
+
+1. **Transient.** From a developed shimmy (a fork deflection of ``START_DEFLECTION_M``
+   at the frequency of the linear mode, above the 1 to 3 mm of every cycle of the seven
+   cases: its lateral acceleration is 1.5 to 3 times theirs) the model is integrated
+   period after period, a damped fixed-point iteration of the return map P.
+2. **Newton.** Once successive section points change by less than ``SETTLED`` (of the
+   orbit's range), Newton's method solves P(x) = x with the Jacobian DP by central finite
+   differences (3 coordinates, 6 flights). The rolling/sliding switches of eq. (3) are
+   located as events by the integrator, and the regularised signs are smooth, so the
+   return map is piecewise smooth and smooth near a cycle whose switches are transversal:
+   finite differences of size ``FD_REL`` of the orbit's range are far above the flight's
+   numerical noise and far below its nonlinearity.
+3. **Floquet stability.** The multipliers are the eigenvalues of DP at the fixed point
+   (the trivial multiplier 1, along the flow, is removed by the section): ``floquet_max``
+   is the largest magnitude, < 1 for a stable cycle. Why the Jacobian and not the
+   contraction rate of the transient: the rate gives only the magnitude of the slowest
+   mode and is swamped by the faster ones when they decay similarly; the Jacobian gives
+   all three multipliers, also for an unstable cycle. (The observed contraction of the
+   transient agrees with floquet_max where one real multiplier dominates: 0.883 against
+   0.882 for case 7 at 7 m/s.)
+4. **No cycle.** The transient decays to straight running: the amplitude of the lateral
+   acceleration at A over the last ``WINDOW_S`` falls below ``REST_MPS2`` (1 % of the
+   detector's threshold). That is decided by the envelope whenever it happens, not at a
+   fixed time; a run still undecided after ``T_MAX_S`` of simulated time is reported as
+   such.
+5. **Unstable cycle.** In a bistable band (a stable cycle and stable straight running)
+   the basin boundary of straight running is an unstable cycle. It is found by bisecting
+   the scale s of the stable cycle's section point between decay and growth, then Newton
+   from the section point where the bisected trajectory lingers (:func:`unstable_cycle`).
+
+The amplitude is measured as the detector measures it (half the peak-to-peak lateral
+acceleration at A, ``Trajectory.a_lateral``), here over one period sampled every
+``DT_AMPLITUDE``; the frequency is 1 / period.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .params import CasterParams, ParameterError, check_speed
+from .simulate import SimulationDiverged, Simulator, Trajectory
+from .stability import eigenvalues
+
+STABLE, UNSTABLE, NONE, UNDECIDED = 'stable', 'unstable', 'none', 'undecided'
+
+DT_FLIGHT = 1.0e-4      # output interval of the flights [s]
+DT_AMPLITUDE = 2.0e-5   # output interval of the period the amplitude is measured on [s]
+START_DEFLECTION_M = 4e-3   # fork deflection of the start (the cycles found: 1 to 3 mm) [m]
+REST_MPS2 = 0.01        # lateral amplitude below which the caster runs straight [m/s^2]
+WINDOW_S = 0.2          # window of that amplitude (the detector's) [s]
+CHUNK_S = 1.0           # simulated time per transient call [s]
+T_MAX_S = 600.0         # simulated time after which a transient is undecided [s]
+SETTLED = 1.0e-3        # section-point change (of the orbit's range) that starts Newton
+FD_REL = 1.0e-3         # finite-difference step, of the orbit's range per coordinate
+RESIDUAL_TOL = 1.0e-6   # converged residual P(x) - x, of the orbit's range
+NEWTON_MAXITER = 8
+# Largest internal step of the flights [s]. Newton needs a return map that is smooth far
+# below FD_REL: restarting the integrator on the section moved the next section point by
+# up to 5e-3 of the orbit's range at h_max = 2 ms with strong swivel friction (l_N = 1 m,
+# case 1 at 2 m/s), and by less than 1e-7 at 0.25 ms.
+H_MAX_CYCLE = 2.5e-4
+BISECTIONS = 24         # bisections of the start scale for the unstable cycle
+
+
+@dataclass(frozen=True)
+class LimitCycle:
+    """What the shooting found at one speed (SI units).
+
+    kind: STABLE, UNSTABLE (a periodic orbit with a multiplier outside the unit circle),
+    NONE (the developed shimmy decays to straight running), UNDECIDED (neither within
+    T_MAX_S). amplitude_mps2: half peak-to-peak lateral acceleration at A over one period;
+    frequency_hz = 1 / period_s; floquet_max: largest multiplier magnitude of the return
+    map; multipliers: all three; z_section: [y_A, theta, y_A_dot, theta_dot] on the
+    section; decay_time_s: for
+    NONE, the simulated time until the envelope fell below REST_MPS2; simulated_s: all
+    simulated time spent.
+    """
+
+    kind: str
+    speed_mps: float
+    amplitude_mps2: float | None = None
+    frequency_hz: float | None = None
+    period_s: float | None = None
+    floquet_max: float | None = None
+    multipliers: tuple = ()
+    z_section: tuple | None = None
+    decay_time_s: float | None = None
+    simulated_s: float = 0.0
+
+    @property
+    def exists(self) -> bool:
+        """A stable limit cycle: shimmy persists here."""
+        return self.kind == STABLE
+
+
+@dataclass
+class _Counter:
+    simulated_s: float = 0.0
+    notes: list = field(default_factory=list)
+
+
+def developed_shimmy(params: CasterParams, speed: float) -> np.ndarray:
+    """A developed shimmy on the section: A swinging through y_A = 0 with the velocity of
+    a deflection amplitude START_DEFLECTION_M at the frequency of the least damped linear
+    mode (stability.eigenvalues), the caster straight; [y_A, theta, y_A_dot, theta_dot]."""
+    lam = eigenvalues(params, [speed])[0]
+    omega = max(float(np.abs(lam.imag).max()), 2.0 * math.pi)
+    return np.array([0.0, 0.0, START_DEFLECTION_M * omega, 0.0])
+
+
+def _derivatives(tr: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+    z = np.column_stack([tr.y_A, tr.theta, tr.y_A_dot, tr.theta_dot])
+    dz = np.column_stack([tr.y_A_dot, tr.theta_dot, tr.y_A_ddot, tr.theta_ddot])
+    return z, dz
+
+
+def _hermite(t0, z0, d0, t1, z1, d1, tc):
+    """Cubic Hermite interpolation of every column at tc in [t0, t1]."""
+    h = t1 - t0
+    s = (tc - t0) / h
+    h00 = 2 * s ** 3 - 3 * s ** 2 + 1
+    h10 = s ** 3 - 2 * s ** 2 + s
+    h01 = -2 * s ** 3 + 3 * s ** 2
+    h11 = s ** 3 - s ** 2
+    return h00 * z0 + h10 * h * d0 + h01 * z1 + h11 * h * d1
+
+
+def _crossings(t, z, dz, t_prev=None, z_prev=None, dz_prev=None):
+    """(time, state) of every upward zero crossing of y_A in the samples (and the one
+    between the previous chunk's last sample and the first of this chunk)."""
+    if t_prev is not None:
+        t = np.concatenate([[t_prev], t])
+        z = np.vstack([z_prev, z])
+        dz = np.vstack([dz_prev, dz])
+    out = []
+    for i in np.nonzero((z[:-1, 0] < 0.0) & (z[1:, 0] >= 0.0))[0]:
+        lo, hi = t[i], t[i + 1]
+        for _ in range(60):   # bisection on the Hermite cubic of y_A: to rounding
+            mid = 0.5 * (lo + hi)
+            y = _hermite(t[i], z[i, 0], dz[i, 0], t[i + 1], z[i + 1, 0], dz[i + 1, 0], mid)
+            lo, hi = (mid, hi) if y < 0.0 else (lo, mid)
+        tc = 0.5 * (lo + hi)
+        zc = _hermite(t[i], z[i], dz[i], t[i + 1], z[i + 1], dz[i + 1], tc)
+        zc[0] = 0.0
+        out.append((tc, zc))
+    return out
+
+
+def _flight(params, speed, z, h_max, counter, period_guess, dt_out=DT_FLIGHT):
+    """One return to the section from the section point z: (period, state, trajectory)."""
+    z = np.asarray(z, dtype=float)
+    sim = Simulator(params, dt_out=dt_out, h_max=h_max, z0=z)
+    n = max(16, int(math.ceil(1.5 * period_guess / dt_out)))
+    parts, last = [], (0.0, z, _rate(params, speed, z))
+    while sim.t < 20.0 * period_guess + 1.0:
+        tr = sim.advance(n, speed)
+        counter.simulated_s += n * dt_out
+        parts.append(tr)
+        zz, dd = _derivatives(tr)
+        hits = _crossings(tr.t, zz, dd, *last)
+        if hits:
+            tc, zc = hits[0]
+            return tc, zc, Trajectory.concatenate(parts)
+        last = (tr.t[-1], zz[-1], dd[-1])
+    return None
+
+
+def _rate(params, speed, z):
+    """dz/dt at z (no disturbance): one zero-length evaluation of the model."""
+    from .model import N_OUT, outputs, pack
+    out = np.empty(N_OUT)
+    outputs(np.asarray(z, dtype=float), float(speed), 0.0, 0.0, pack(params), out)
+    return np.array([z[2], z[3], out[0], out[1]])
+
+
+def _scale(tr: Trajectory) -> np.ndarray:
+    """Range of the section coordinates (theta, y_A_dot, theta_dot) over an orbit."""
+    return np.array([np.ptp(tr.theta), np.ptp(tr.y_A_dot), np.ptp(tr.theta_dot)]) + 1e-12
+
+
+def _full(x):
+    return np.array([0.0, x[0], x[1], x[2]])
+
+
+def _newton(params, speed, z, h_max, counter):
+    """Fixed point of the return map from section point z: (z*, DP, period) or None.
+
+    Converged when the residual P(x) - x is below RESIDUAL_TOL of the orbit's range in
+    every coordinate (the flights' own noise is about 1e-7 of it at strong friction).
+    """
+    x = np.asarray(z, dtype=float)[1:]
+    period = 0.05
+    for _ in range(NEWTON_MAXITER):
+        base = _flight(params, speed, _full(x), h_max, counter, period)
+        if base is None:
+            return None
+        period, zp, orbit = base
+        scale = _scale(orbit)
+        J = np.empty((3, 3))
+        for j in range(3):
+            d = FD_REL * scale[j]
+            ends = []
+            for sign in (1.0, -1.0):
+                xe = x.copy()
+                xe[j] += sign * d
+                f = _flight(params, speed, _full(xe), h_max, counter, period)
+                if f is None:
+                    return None
+                ends.append(f[1][1:])
+            J[:, j] = (ends[0] - ends[1]) / (2.0 * d)
+        g = zp[1:] - x
+        if np.max(np.abs(g) / scale) < RESIDUAL_TOL:
+            return _full(x), J, period
+        try:
+            step = np.linalg.solve(J - np.eye(3), -g)
+        except np.linalg.LinAlgError:
+            return None
+        if not np.all(np.isfinite(step)) or np.max(np.abs(step) / scale) > 0.5:
+            return None   # far from a fixed point: Newton is not to be trusted here
+        x = x + step
+    return None
+
+
+def _measure(params, speed, z, J, h_max, counter, kind, **extra) -> LimitCycle:
+    """The cycle through section point z: amplitude and frequency over one fine period."""
+    f = _flight(params, speed, z, h_max, counter, 0.05, dt_out=DT_AMPLITUDE)
+    period, _, orbit = f
+    one = orbit.t <= period
+    mult = np.linalg.eigvals(J)
+    mult = mult[np.argsort(-np.abs(mult))]
+    return LimitCycle(kind=kind, speed_mps=float(speed),
+                      amplitude_mps2=0.5 * float(np.ptp(orbit.a_lateral[one])),
+                      frequency_hz=float(1.0 / period), period_s=float(period),
+                      floquet_max=float(np.abs(mult[0])),
+                      multipliers=tuple(complex(m) for m in mult),
+                      z_section=tuple(float(v) for v in z),
+                      simulated_s=counter.simulated_s, **extra)
+
+
+def _transient(params, speed, z0, h_max, counter, t_max=T_MAX_S):
+    """Integrate from z0 period after period until the shimmy dies or settles.
+
+    Yields (verdict, info): 'settled' (info: the last section point ``z``, every section
+    point so far ``points``, the steps between them ``steps``) each time successive
+    section points have come ten times closer, then NONE (info: ``decay_time_s``) or
+    UNDECIDED and stops.
+    """
+    z0 = np.asarray(z0, dtype=float)
+    sim = Simulator(params, dt_out=DT_FLIGHT, h_max=h_max, z0=z0)
+    n = int(round(CHUNK_S / DT_FLIGHT))
+    nw = int(round(WINDOW_S / DT_FLIGHT))
+    points, last, gate = [], (0.0, z0, _rate(params, speed, z0)), SETTLED
+    while sim.t < t_max - 1e-9:
+        tr = sim.advance(n, speed)
+        counter.simulated_s += CHUNK_S
+        zz, dd = _derivatives(tr)
+        points += [zc for _, zc in _crossings(tr.t, zz, dd, *last)]
+        last = (tr.t[-1], zz[-1], dd[-1])
+        a = tr.a_lateral
+        if 0.5 * np.ptp(a[-nw:]) < REST_MPS2:
+            # The first sample from which the envelope stays below the rest level.
+            amp = np.array([0.5 * np.ptp(a[max(0, i - nw):i + 1]) for i in range(a.size)])
+            above = np.nonzero(amp >= REST_MPS2)[0]
+            t_rest = float(tr.t[min(above[-1] + 1, a.size - 1)]) if above.size else \
+                float(tr.t[0])
+            yield NONE, {'decay_time_s': t_rest, 'points': points}
+            return
+        scale = _scale(tr)
+        if len(points) >= 3:
+            d = [np.max(np.abs(b[1:] - a_[1:]) / scale)
+                 for a_, b in zip(points[:-1], points[1:])]
+            if d[-1] < gate:
+                yield 'settled', {'z': points[-1], 'points': points, 'steps': d}
+                gate = d[-1] * 0.1
+    yield UNDECIDED, {'points': points}
+
+
+def find_cycle(params: CasterParams, speed: float, z0=None, h_max: float = H_MAX_CYCLE,
+               t_max: float = T_MAX_S) -> LimitCycle:
+    """Is there a stable limit cycle at ``speed`` [m/s]? Shooting from a developed shimmy.
+
+    ``z0``: start state (default :func:`developed_shimmy`); it should lie above any
+    unstable cycle, in the basin of the stable one if there is one. See the module doc.
+    """
+    speed = check_speed(speed)
+    z0 = developed_shimmy(params, speed) if z0 is None else np.asarray(z0, dtype=float)
+    counter = _Counter()
+    try:
+        for verdict, info in _transient(params, speed, z0, h_max, counter, t_max):
+            if verdict == NONE:
+                return LimitCycle(NONE, speed, decay_time_s=info['decay_time_s'],
+                                  simulated_s=counter.simulated_s)
+            if verdict == UNDECIDED:
+                return LimitCycle(UNDECIDED, speed, simulated_s=counter.simulated_s)
+            found = _newton(params, speed, info['z'], h_max, counter)
+            if found is None:
+                continue
+            z, J, _ = found
+            if np.max(np.abs(np.linalg.eigvals(J))) < 1.0:
+                return _measure(params, speed, z, J, h_max, counter, STABLE)
+    except SimulationDiverged as exc:
+        raise ParameterError(f'speed={speed:g} m/s: the integration failed ({exc})') from None
+    return LimitCycle(UNDECIDED, speed, simulated_s=counter.simulated_s)
+
+
+def _fate(params, speed, z0, h_max, counter, stable: LimitCycle):
+    """(True: the trajectory from z0 reaches the stable cycle, False: it decays, None:
+    undecided; its section points)."""
+    zs = np.asarray(stable.z_section)
+    for verdict, info in _transient(params, speed, z0, h_max, counter, T_MAX_S):
+        if verdict == NONE:
+            return False, info['points']
+        if verdict == UNDECIDED:
+            return None, info['points']
+        if np.max(np.abs(info['z'] - zs)) < 0.01 * np.max(np.abs(zs)):
+            return True, info['points']
+    return None, []
+
+
+def unstable_cycle(params: CasterParams, stable: LimitCycle,
+                   h_max: float = H_MAX_CYCLE) -> LimitCycle | None:
+    """The unstable cycle between straight running and the stable cycle, or None.
+
+    Bisection of the scale s of the stable cycle's section point (start s z*) between a
+    start that decays and one that reaches the stable cycle. The last growing start
+    lingers near the saddle cycle, which is the basin boundary of straight running; Newton
+    from the section point of that trajectory that moved least finds it.
+    """
+    if stable.kind != STABLE:
+        return None
+    speed = stable.speed_mps
+    counter = _Counter()
+    zs = np.asarray(stable.z_section)
+    lo, hi, near = 0.0, 1.0, []
+    for _ in range(BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        grows, points = _fate(params, speed, mid * zs, h_max, counter, stable)
+        if grows is None:
+            return None
+        if grows:
+            hi, near = mid, points
+        else:
+            lo = mid
+        if hi < 1e-3:
+            return None   # every start but zero grows: no basin of straight running
+    if lo == 0.0 or len(near) < 2:
+        return None
+    steps = [np.max(np.abs(b - a)) for a, b in zip(near[:-1], near[1:])]
+    found = _newton(params, speed, near[int(np.argmin(steps))], h_max, counter)
+    if found is None:
+        return None
+    z, J, _ = found
+    if np.max(np.abs(np.linalg.eigvals(J))) <= 1.0:
+        return None
+    return _measure(params, speed, z, J, h_max, counter, UNSTABLE)
