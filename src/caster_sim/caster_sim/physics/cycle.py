@@ -12,10 +12,11 @@ on its dense output (samples every ``DT_FLIGHT``, which come from the collocatio
 polynomial of the step that holds them) by cubic Hermite interpolation with the state's
 own derivatives.
 
-1. **Transient.** From a developed shimmy (a fork deflection of ``START_DEFLECTION_M``
-   at the frequency of the linear mode, above the 1 to 3 mm of every cycle of the seven
-   cases: its lateral acceleration is 1.5 to 3 times theirs) the model is integrated
-   period after period, a damped fixed-point iteration of the return map P.
+1. **Transient.** From a developed shimmy (:func:`developed_shimmy`: a fork deflection
+   whose spring force is ``START_FORK_FORCE`` F_Cmax, 7.3 mm at Table III's values, above
+   the 1 to 3 mm of every cycle of the seven cases and in the basin of the largest one)
+   the model is integrated period after period, a damped fixed-point iteration of the
+   return map P.
 2. **Newton.** Once successive section points change by less than ``SETTLED`` (of the
    orbit's range), Newton's method solves P(x) = x with the Jacobian DP by central finite
    differences (3 coordinates, 6 flights). The rolling/sliding switches of eq. (3) are
@@ -61,21 +62,22 @@ STABLE, UNSTABLE, NONE, UNDECIDED = 'stable', 'unstable', 'none', 'undecided'
 
 DT_FLIGHT = 1.0e-4      # output interval of the flights [s]
 DT_AMPLITUDE = 2.0e-5   # output interval of the period the amplitude is measured on [s]
-START_DEFLECTION_M = 4e-3   # fork deflection of the start (the cycles found: 1 to 3 mm) [m]
+START_FORK_FORCE = 12.0  # fork force K_Ay y_A of the start, in units of F_Cmax
 REST_MPS2 = 0.01        # lateral amplitude below which the caster runs straight [m/s^2]
 WINDOW_S = 0.2          # window of that amplitude (the detector's) [s]
 CHUNK_S = 1.0           # simulated time per transient call [s]
 T_MAX_S = 600.0         # simulated time after which a transient is undecided [s]
 SETTLED = 1.0e-3        # section-point change (of the orbit's range) that starts Newton
 FD_REL = 1.0e-3         # finite-difference step, of the orbit's range per coordinate
-RESIDUAL_TOL = 1.0e-6   # converged residual P(x) - x, of the orbit's range
+RESIDUAL_TOL = 1.0e-8   # converged residual P(x) - x, of the orbit's range
+STEP_TOL = 1.0e-6       # converged Newton step, of the orbit's range
 NEWTON_MAXITER = 8
 # Largest internal step of the flights [s]. Newton needs a return map that is smooth far
 # below FD_REL: restarting the integrator on the section moved the next section point by
 # up to 5e-3 of the orbit's range at h_max = 2 ms with strong swivel friction (l_N = 1 m,
 # case 1 at 2 m/s), and by less than 1e-7 at 0.25 ms.
 H_MAX_CYCLE = 2.5e-4
-BISECTIONS = 24         # bisections of the start scale for the unstable cycle
+BISECTIONS = 14         # bisections of the start scale for the unstable cycle
 
 
 @dataclass(frozen=True)
@@ -116,12 +118,13 @@ class _Counter:
 
 
 def developed_shimmy(params: CasterParams, speed: float) -> np.ndarray:
-    """A developed shimmy on the section: A swinging through y_A = 0 with the velocity of
-    a deflection amplitude START_DEFLECTION_M at the frequency of the least damped linear
-    mode (stability.eigenvalues), the caster straight; [y_A, theta, y_A_dot, theta_dot]."""
+    """A developed shimmy on the section, [y_A, theta, y_A_dot, theta_dot]: A swinging
+    through y_A = 0, the caster straight, with the velocity of a fork deflection whose
+    spring force is START_FORK_FORCE times F_Cmax (eq. (3), (4)), at the frequency of the
+    least damped linear mode (stability.eigenvalues)."""
     lam = eigenvalues(params, [speed])[0]
     omega = max(float(np.abs(lam.imag).max()), 2.0 * math.pi)
-    return np.array([0.0, 0.0, START_DEFLECTION_M * omega, 0.0])
+    return np.array([0.0, 0.0, START_FORK_FORCE * params.F_Cmax / params.K_Ay * omega, 0.0])
 
 
 def _derivatives(tr: Trajectory) -> tuple[np.ndarray, np.ndarray]:
@@ -201,8 +204,9 @@ def _full(x):
 def _newton(params, speed, z, h_max, counter):
     """Fixed point of the return map from section point z: (z*, DP, period) or None.
 
-    Converged when the residual P(x) - x is below RESIDUAL_TOL of the orbit's range in
-    every coordinate (the flights' own noise is about 1e-7 of it at strong friction).
+    Converged when the Newton step is below STEP_TOL of the orbit's range in every
+    coordinate, or the residual P(x) - x below RESIDUAL_TOL (the flights' own noise is
+    about 1e-8 of it; a multiplier near 1 makes the step far larger than the residual).
     """
     x = np.asarray(z, dtype=float)[1:]
     period = 0.05
@@ -234,6 +238,8 @@ def _newton(params, speed, z, h_max, counter):
         if not np.all(np.isfinite(step)) or np.max(np.abs(step) / scale) > 0.5:
             return None   # far from a fixed point: Newton is not to be trusted here
         x = x + step
+        if np.max(np.abs(step) / scale) < STEP_TOL:
+            return _full(x), J, period
     return None
 
 

@@ -1,0 +1,48 @@
+"""`caster-bench cycle`: is there a stable limit cycle (persistent shimmy) at one speed?"""
+
+from __future__ import annotations
+
+from caster_sim.physics.cycle import STABLE, find_cycle
+from caster_sim.physics.params import check_speed
+
+from ._common import add_case, add_set, params_for, parse_set, print_json
+
+
+def register(sub) -> None:
+    p = sub.add_parser("cycle", help="persistence: the stable limit cycle at one speed",
+                       description="Shoot from a developed shimmy on the Poincare section "
+                       "y_A = 0 (caster_sim.physics.cycle): a stable limit cycle (shimmy "
+                       "that persists, with its amplitude, frequency and largest Floquet "
+                       "multiplier) or none (the shimmy decays to straight running). This is "
+                       "persistence, not the paper's occurrence speed (`caster-bench "
+                       "simulate`: the ten-second criterion after a hit).")
+    add_case(p, required=True)
+    p.add_argument("--speed", type=float, required=True, help="roller speed [m/s], 0.05 to 15")
+    add_set(p)
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    speed = check_speed(args.speed)
+    c = find_cycle(params_for(args.case, parse_set(args.set)), speed)
+    stable = c.kind == STABLE
+    result = {"case": args.case, "speed_mps": speed, "cycle": c.kind,
+              "amplitude_mps2": c.amplitude_mps2 if stable else None,
+              "frequency_hz": c.frequency_hz if stable else None,
+              "floquet_max": c.floquet_max if stable else None,
+              "decay_time_s": c.decay_time_s}
+    if args.json:
+        print_json(result)
+    elif stable:
+        print(f"case {args.case}, v = {speed:g} m/s: stable limit cycle (shimmy persists): "
+              f"amplitude {c.amplitude_mps2:.3f} m/s^2, frequency {c.frequency_hz:.3f} Hz, "
+              f"largest Floquet multiplier {c.floquet_max:.4f}")
+    elif c.kind == "none":
+        print(f"case {args.case}, v = {speed:g} m/s: no limit cycle: a developed shimmy "
+              f"decays to straight running (envelope below 0.01 m/s^2 at "
+              f"t = {c.decay_time_s:.2f} s)")
+    else:
+        print(f"case {args.case}, v = {speed:g} m/s: undecided: neither a stable cycle nor "
+              f"a decay within {c.simulated_s:.0f} s of simulated time")
+    return 0
