@@ -58,10 +58,10 @@ def test_rerun_with_the_same_inputs_simulates_nothing(tmp_path, count_simulate):
 
 def test_changed_input_is_computed_again(tmp_path, count_simulate):
     grid = build_grid([0.02], SPEEDS[:3])
-    _chart(grid, SweepEngine(SerialExecutor(), cache=ResultCache(tmp_path)), bistability=False)
+    _chart(grid, SweepEngine(SerialExecutor(), cache=ResultCache(tmp_path)), persistence=False)
     count_simulate.clear()
     # Another threshold: every point is new.
-    _chart(grid, SweepEngine(SerialExecutor(), cache=ResultCache(tmp_path)), bistability=False,
+    _chart(grid, SweepEngine(SerialExecutor(), cache=ResultCache(tmp_path)), persistence=False,
            threshold=2.0)
     assert len(count_simulate) >= 3
 

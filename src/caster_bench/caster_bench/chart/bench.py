@@ -2,8 +2,8 @@
 
 The chart is computed once with the sweep engine (cache off, so every point is computed),
 then every point it computed is run again by the baseline: a plain loop in this process,
-one ``simulate()`` of the full run length plus ``judge()`` per point, in the same order.
-Both see the same machine at about the same time; the ratio is what to compare across
+one ``simulate()`` of the full run length plus ``judge()`` per point (``find_cycle()`` per
+cycle point of the persistence search), in the same order. Both see the same machine at about the same time; the ratio is what to compare across
 machines. The verdicts of the two must agree point for point (``verdicts_agree``).
 """
 
@@ -16,7 +16,7 @@ import time
 from caster_sim import shimmy
 
 from .chart import ChartResult, compute_chart
-from .sweep import PointTask, _run, warm_up
+from .sweep import CycleTask, PointTask, _run, evaluate_cycle, warm_up
 
 
 def _cpu_model() -> str:
@@ -36,8 +36,10 @@ def machine() -> dict:
             "load_average_1min": round(os.getloadavg()[0], 2)}
 
 
-def baseline_point(task: PointTask) -> bool | None:
-    """The plain way: the full run, then the criterion."""
+def baseline_point(task: PointTask | CycleTask):
+    """The plain way: the full run, then the criterion (a cycle point: its cycle kind)."""
+    if isinstance(task, CycleTask):
+        return evaluate_cycle(task)["cycle"]
     traj = _run(task, task.caster_params(), task.duration)
     v = shimmy.judge(traj.t, traj.a_lateral, task.hit_time, threshold=task.threshold)
     return None if v is None else bool(v.shimmy)
@@ -72,8 +74,9 @@ def run_bench(grid, engine, **chart_kw) -> tuple[ChartResult, dict]:
         ph["baseline_wall_s"] += time.perf_counter() - ts
     baseline = time.perf_counter() - t1
     baseline_cpu = _cpu() - c1
-    mismatches = sum(1 for (_, task), shim in zip(runs, verdicts)
-                     if engine.results_by_key[task.key()].get("shimmy") != shim)
+    mismatches = sum(1 for (_, task), verdict in zip(runs, verdicts)
+                     if engine.results_by_key[task.key()].get(
+                         "cycle" if isinstance(task, CycleTask) else "shimmy") != verdict)
     duration = _duration(runs)
     for name, st in engine.stats.items():
         ph = phases.setdefault(name, {"points": 0, "baseline_wall_s": 0.0})

@@ -1,9 +1,10 @@
 """The design chart: eccentric length x speed, where the caster shimmies and where not.
 
 :func:`compute_chart` runs the sweep (every design at every speed, hit by the pendulum from
-straight running), refines each design's occurrence speed, sweeps down for the bistable
-band and adds the linear critical speed (:func:`caster_sim.physics.stability.
-critical_speed`). :func:`write_outputs` writes the data (``chart_points.csv``: every point;
+straight running), refines each design's occurrence speed (the paper's ten-second
+criterion), finds its persistence speed (the lowest speed with a stable limit cycle,
+:mod:`caster_sim.physics.cycle`) and from both the bistable band, and adds the linear
+critical speed (:func:`caster_sim.physics.stability.critical_speed`). :func:`write_outputs` writes the data (``chart_points.csv``: every point;
 ``chart_designs.csv``: one row per design; ``chart.json``: both plus the inputs) and the
 plot (``chart.png``: one panel per combination of the --param values).
 """
@@ -21,8 +22,8 @@ from caster_sim import shimmy
 from caster_sim.physics.stability import critical_speed
 
 from .designs import PEAK, Design, DesignGrid, Pulse
-from .occurrence import DownSweep, OccurrenceSearch, hit_size_bands, run_searches
-from .sweep import PointTask, SweepEngine
+from .occurrence import OccurrenceSearch, PersistenceSearch, hit_size_bands, run_searches
+from .sweep import CycleTask, PointTask, SweepEngine
 
 DEFAULT_RESOLUTION = 0.01     # m/s
 EXPECT_DECAY_BELOW = 0.95     # of the linear critical speed: try the short run first
@@ -53,17 +54,51 @@ def _task_factory(designs: list[Design], pulse: Pulse, duration: float, threshol
                               duration=duration, threshold=threshold,
                               expect_decay=vc is None or v < EXPECT_DECAY_BELOW * vc)
 
-    def carried(d: int, v: float, z0) -> PointTask:
-        return PointTask.make(designs[d].params, v, peak=None, z0=z0, duration=duration,
-                              threshold=threshold)
-    return hit, carried
+    def cycle(d: int, v: float) -> CycleTask:
+        return CycleTask.make(designs[d].params, v)
+    return hit, cycle
+
+
+def _persistence_columns(p, v_occ, v_top) -> dict:
+    """Persistence speed, its cycle and the bistable band of one design (None: no search)."""
+    r = {} if p is None or p.result is None else p.result
+    cols = {
+        "persistence_speed_mps": None if p is None else p.speed,
+        "no_cycle_below_mps": None if p is None else p.none_below,
+        "persistence_at_grid_bottom": None if p is None else p.at_grid_bottom,
+        "cycle_amplitude_at_persistence_mps2": r.get("amplitude_mps2"),
+        "cycle_frequency_at_persistence_hz": r.get("frequency_hz"),
+        "floquet_max_at_persistence": r.get("floquet_max"),
+        "bistable_band_mps": None,
+    }
+    if p is None:
+        cols["bistable_band"] = "not searched"
+    elif p.speed is None:
+        cols["bistable_band"] = f"empty: no stable limit cycle up to {v_top:g} m/s"
+    elif v_occ is None:
+        cols["bistable_band_mps"] = [p.speed, None]
+        cols["bistable_band"] = (f"from {p.speed:.3f} m/s up: a stable cycle, and the hit "
+                                 f"decays up to {v_top:g} m/s")
+    elif p.speed < v_occ - 1e-12:
+        cols["bistable_band_mps"] = [p.speed, v_occ]   # [persistence, occurrence speed)
+        cols["bistable_band"] = (f"{p.speed:.3f} to {v_occ:.3f} m/s: a stable cycle, and "
+                                 "straight running survives the hit")
+    else:
+        cols["bistable_band"] = (f"empty: the first stable cycle ({p.speed:.3f} m/s) is not "
+                                 f"below the occurrence speed ({v_occ:.3f} m/s)")
+    # Where the hit 'shimmies' below any stable cycle, the ten-second criterion counted a
+    # slow decay.
+    cols["occurrence_is_slow_decay"] = None if p is None or v_occ is None else bool(
+        p.speed is None or v_occ <= (p.none_below if p.none_below is not None else -1.0))
+    return cols
 
 
 def compute_chart(grid: DesignGrid, engine: SweepEngine, pulse: Pulse = Pulse(),
                   duration: float = 12.0, threshold: float = shimmy.THRESHOLD_MPS2,
-                  resolution: float = DEFAULT_RESOLUTION, bistability: bool = True
+                  resolution: float = DEFAULT_RESOLUTION, persistence: bool = True
                   ) -> ChartResult:
-    """The chart's data: grid verdicts, occurrence and critical speeds, bistable bands."""
+    """The chart's data: grid verdicts, occurrence, persistence and critical speeds,
+    bistable bands (``persistence=False``: no cycle search, no band)."""
     if duration < pulse.t_start + shimmy.DURATION_S + shimmy.WINDOW_S:
         from caster_sim.physics.params import ParameterError
         raise ParameterError(
@@ -77,7 +112,7 @@ def compute_chart(grid: DesignGrid, engine: SweepEngine, pulse: Pulse = Pulse(),
     crit_pts = [critical_speed(d.params) for d in designs]
     crit = [None if h is None else h.speed for h in crit_pts]
     timing["linear_s"] = time.perf_counter() - t0
-    hit, carried = _task_factory(designs, pulse, duration, threshold, crit)
+    hit, cycle = _task_factory(designs, pulse, duration, threshold, crit)
 
     t1 = time.perf_counter()
     tasks = [hit(d, v) for d in range(len(designs)) for v in speeds]
@@ -88,10 +123,10 @@ def compute_chart(grid: DesignGrid, engine: SweepEngine, pulse: Pulse = Pulse(),
 
     t2 = time.perf_counter()
     search = OccurrenceSearch(speeds, points, hit, resolution)
-    sweep = DownSweep(speeds, points, carried, resolution) if bistability else None
-    run_searches(engine, [search] + ([sweep] if sweep else []))
-    occ, pers = search.out, (sweep.out if sweep else None)
-    timing["refine_and_bistability_s"] = time.perf_counter() - t2
+    cycles = PersistenceSearch(speeds, points, cycle, resolution) if persistence else None
+    run_searches(engine, [search] + ([cycles] if cycles else []))
+    occ, pers = search.out, (cycles.out if cycles else None)
+    timing["refine_and_persistence_s"] = time.perf_counter() - t2
 
     rows = []
     for d, design in enumerate(designs):
@@ -114,16 +149,8 @@ def compute_chart(grid: DesignGrid, engine: SweepEngine, pulse: Pulse = Pulse(),
             "occurrence_frequency_hz": None if o.result is None else o.result.get(
                 "frequency_hz"),
             "shimmy_speeds": sum(1 for r in points[d] if r.get("shimmy") is True),
-            "persists_down_to_mps": None if p is None else p.speed,
-            "persistence_dies_at_mps": None if p is None else p.dies_at,
-            "persists_at_grid_bottom": None if p is None else p.at_grid_bottom,
-            "down_sweep_from_mps": None if p is None else p.start,
+            **_persistence_columns(p, o.speed, speeds[-1]),
         }
-        band = None
-        if p is not None and p.speed is not None and o.speed is not None \
-                and p.speed < o.speed - 1e-12:
-            band = [p.speed, o.speed]   # [lowest persisting, occurrence speed)
-        row["bistable_band_mps"] = band
         rows.append(row)
 
     bands = []
@@ -148,7 +175,7 @@ def compute_chart(grid: DesignGrid, engine: SweepEngine, pulse: Pulse = Pulse(),
         "pulse": {"t_start_s": pulse.t_start, "duration_s": pulse.duration},
         "duration_s": duration, "threshold_mps2": threshold,
         "criterion_s": shimmy.DURATION_S, "window_s": shimmy.WINDOW_S,
-        "resolution_mps": resolution, "bistability": bistability,
+        "resolution_mps": resolution, "persistence": persistence,
         "interpolated": sorted({d.eccentric_length for d in designs if d.case is None}),
         "note": "r_a and I_C between Table II cases are interpolated linearly in Table II",
     }
@@ -228,8 +255,9 @@ def write_outputs(result: ChartResult, out_dir, plot: bool = True) -> dict[str, 
 
 
 def plot_chart(result: ChartResult, path) -> Path:
-    """Eccentric length [mm] x speed [m/s]: shimmy cells shaded, the linear critical
-    speed, the occurrence speed and the bistable band; one panel per --param combination."""
+    """Eccentric length [mm] x speed [m/s]: shimmy cells shaded (the ten-second criterion),
+    the linear critical speed, the occurrence speed, the persistence speed (a stable limit
+    cycle) and the bistable band between them; one panel per --param combination."""
     import numpy as np
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
@@ -293,9 +321,14 @@ def plot_chart(result: ChartResult, path) -> Path:
                 if np.isfinite(v):
                     ax.annotate(f"{v:.2f}", (ee, v), textcoords="offset points",
                                 xytext=(-4, 6), ha="right", fontsize=6.5, color="tab:red")
+        vp = [np.nan if r.get("persistence_speed_mps") is None else r["persistence_speed_mps"]
+              for r in rws]
+        if np.isfinite(vp).any():
+            ax.plot(e, vp, "v--", color="tab:green", ms=4, lw=1.0,
+                    label="persistence speed (lowest stable limit cycle)")
         for ee, r in zip(e, rws):
             b = r.get("bistable_band_mps")
-            if b:
+            if b and b[1] is not None:
                 ax.plot([ee, ee], b, color="tab:purple", lw=6, alpha=0.7,
                         solid_capstyle="butt")
                 ax.plot([ee], [b[0]], marker="_", ms=10, mew=2, color="tab:purple")
@@ -311,8 +344,8 @@ def plot_chart(result: ChartResult, path) -> Path:
         handles, _ = ax.get_legend_handles_labels()
         handles += [Patch(color="#f4a582", label="shimmy (vibration > 10 s after the hit)"),
                     Patch(color="tab:purple", alpha=0.7,
-                          label="bistable: no shimmy after the hit, but a shimmy\n"
-                                "once started persists (speed swept down)")]
+                          label="bistable: a stable limit cycle, and straight\n"
+                                "running survives the hit (empty: no bar)")]
         ax.legend(handles=handles, fontsize=6.5, loc="lower right", framealpha=0.9)
     for ax in list(axes.flat)[n:]:
         ax.set_visible(False)

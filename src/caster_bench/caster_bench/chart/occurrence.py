@@ -1,4 +1,4 @@
-"""Occurrence speed and bistability per design, from the sweep's points.
+"""Occurrence speed, persistence speed and bistable band per design.
 
 Occurrence speed (the paper's Sec. IV-B): the lowest roller speed at which the vibration
 after the pendulum's hit continues for more than ten seconds. On the chart's speed grid
@@ -7,17 +7,19 @@ then narrowed by bisection to the stated resolution, keeping each time the half 
 shimmies at its top. The reported occurrence speed is the lowest speed found to shimmy; the
 speed below it (within the resolution) did not.
 
-Bistability, found by sweeping the speed *down* with the state carried over: start on a
-fully developed shimmy (the end state of the grid run at the lowest grid speed at least
-``START_ABOVE`` times the first grid speed with shimmy), step down the grid speeds without
-any new hit, each run starting from the end state of the previous one, until the vibration
-dies out; then bisect between the last speed where it persisted (starting from that speed's
-end state) and the first where it died. Between that lowest persisting speed and the
-occurrence speed, straight running survives the standard hit but a shimmy, once started
-(by a larger disturbance), goes on: the bistable band. (Sweeping *up* with the state
-carried over is what the grid does, with a hit at every speed, from straight running.)
-When the pendulum's peak force is one of the chart's axes, the speeds where a smaller hit
-decays but a larger one shimmies are reported too (:func:`hit_size_bands`).
+Persistence, decided by the cycle itself (:func:`caster_sim.physics.cycle.find_cycle`):
+at a speed a shimmy persists when the model has a stable limit cycle there, found by
+shooting from a developed shimmy; otherwise the shimmy decays to straight running. The
+persistence speed is the lowest speed with a stable cycle: from the first grid speed with
+shimmy after the hit, the search walks the grid down while there is a cycle (or up while
+there is none), then bisects between the last speed without a cycle and the first with one.
+It assumes the speeds with a cycle form one interval upwards, as they do along every path
+walked (kept in ``Persistence.path``). The bistable band is where a stable cycle coexists
+with straight running that survives the standard hit: from the persistence speed up to the
+occurrence speed. It is empty where the persistence speed is not below the occurrence speed;
+where it lies above, the ten-second criterion counted a slow decay as shimmy. When the
+pendulum's peak force is one of the chart's axes, the speeds where a smaller hit decays but
+a larger one shimmies are reported too (:func:`hit_size_bands`).
 
 Both searches go in rounds: every round evaluates the next point of every open search of
 every design at once, spread over the workers (:func:`run_searches`). The points tried
@@ -31,7 +33,6 @@ from dataclasses import dataclass, field
 
 from .sweep import SweepEngine
 
-START_ABOVE = 1.1   # the down-sweep starts on a shimmy this far above the first one
 
 
 @dataclass
@@ -47,13 +48,14 @@ class Occurrence:
 
 @dataclass
 class Persistence:
-    """Lowest speed down to which a shimmy, carried down from above, persists."""
+    """Lowest speed with a stable limit cycle (shimmy persists), from the cycle."""
 
-    speed: float | None = None      # lowest speed where it persisted (None: not searched)
-    dies_at: float | None = None    # highest speed tried below it where it died
-    at_grid_bottom: bool = False    # it still persisted at the lowest grid speed
-    start: float | None = None      # grid speed the sweep started from
-    path: list = field(default_factory=list)   # (speed, persisted) in the order run
+    speed: float | None = None      # lowest speed found with a stable cycle
+    none_below: float | None = None     # highest speed tried below it without one
+    at_grid_bottom: bool = False    # a stable cycle already at the lowest grid speed
+    none_in_grid: bool = False      # no stable cycle up to the highest grid speed
+    result: dict | None = None      # the cycle point at `speed`
+    path: list = field(default_factory=list)   # (speed, cycle kind) in the order run
 
 
 def first_shimmy(results: list[dict]) -> int | None:
@@ -97,56 +99,49 @@ class OccurrenceSearch:
             o.below = v
 
 
-class DownSweep:
-    """Every design's shimmy carried down the speed grid, then bisected (module doc)."""
+class PersistenceSearch:
+    """Every design's persistence speed: grid walk, then bisection (module doc)."""
 
-    phase = "bistability"
+    phase = "persistence"
 
     def __init__(self, speeds, grid_results, make_task, resolution):
-        self.make_task, self.resolution = make_task, resolution
+        self.speeds, self.make_task, self.resolution = list(speeds), make_task, resolution
         self.out = [Persistence() for _ in grid_results]
         self.state: dict[int, dict] = {}
         for d, res in enumerate(grid_results):
             i = first_shimmy(res)
-            if i is None or i == 0:
-                continue
-            above = [j for j in range(i, len(speeds)) if res[j].get("shimmy") is True
-                     and res[j].get("z_end") is not None]
-            if not above:
-                continue
-            well = [j for j in above if speeds[j] >= START_ABOVE * speeds[i]]
-            j0 = well[0] if well else above[-1]
-            p = self.out[d]
-            p.speed = p.start = speeds[j0]
-            p.path.append((speeds[j0], True))
-            # mode "step": walk down the grid; mode "bisect": narrow [a, b] (b persisted).
-            self.state[d] = {"mode": "step", "z": res[j0]["z_end"], "b": speeds[j0],
-                             "a": None, "grid": list(speeds[:j0])}
+            # a: highest speed without a cycle, b: lowest with one, step: walk direction.
+            self.state[d] = {"j": len(self.speeds) - 1 if i is None else i, "step": None,
+                             "a": None, "b": None}
 
     def next_points(self):
         pts = []
         for d, s in self.state.items():
-            v = s["grid"][-1] if s["mode"] == "step" else 0.5 * (s["a"] + s["b"])
-            pts.append((d, v, self.make_task(d, v, s["z"])))
+            v = self.speeds[s["j"]] if s["j"] is not None else 0.5 * (s["a"] + s["b"])
+            pts.append((d, v, self.make_task(d, v)))
         return pts
 
     def feed(self, d: int, v: float, r: dict) -> None:
         s, p = self.state[d], self.out[d]
-        kept = r.get("shimmy") is True and r.get("z_end") is not None
-        p.path.append((v, kept))
-        if kept:
-            s["z"], s["b"], p.speed = r["z_end"], v, v
+        stable = r.get("cycle") == "stable"
+        p.path.append((v, r.get("cycle")))
+        if stable:
+            s["b"], p.speed, p.result = v, v, r
         else:
-            s["a"], p.dies_at = v, v
-        if s["mode"] == "step":
-            s["grid"].pop()
-            if kept:
-                if not s["grid"]:
-                    p.at_grid_bottom = True
-                    del self.state[d]
+            s["a"], p.none_below = v, v
+        if s["j"] is not None:   # walking the grid
+            if s["step"] is None:
+                s["step"] = -1 if stable else 1
+            if stable == (s["step"] < 0):
+                s["j"] += s["step"]
+                if 0 <= s["j"] < len(self.speeds):
+                    return
+                p.at_grid_bottom, p.none_in_grid = s["j"] < 0, s["j"] >= len(self.speeds)
+                del self.state[d]
                 return
-            s["mode"] = "bisect"
+            s["j"] = None
         if s["b"] - s["a"] <= self.resolution * (1 + 1e-9):
+            p.none_below = s["a"]
             del self.state[d]
 
 

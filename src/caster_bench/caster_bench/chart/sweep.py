@@ -2,8 +2,10 @@
 
 A *point* is one offline run of the physics core (:func:`caster_sim.physics.simulate.
 simulate`) judged by the paper's ten-second criterion (:func:`caster_sim.shimmy.judge`):
-one design at one roller speed, either hit by the pendulum from straight running or, for
-the down-sweep of the bistability search, started from a given state with no hit. Points
+one design at one roller speed, hit by the pendulum from straight running (or started
+from a given state with no hit). A *cycle point* (:class:`CycleTask`) asks instead whether
+a stable limit cycle exists there (:func:`caster_sim.physics.cycle.find_cycle`): that is
+persistence, which the chart's bistable band is made of. Points
 are grouped in chunks; a chunk is the unit of work sent to a worker, of caching and of
 resuming. Executors: :class:`ProcessExecutor` (local processes, the default, one per core),
 :class:`DaskExecutor` (a ``dask.distributed`` cluster) and :class:`SerialExecutor` (this
@@ -30,6 +32,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 
 from caster_sim import shimmy
+from caster_sim.physics.cycle import H_MAX_CYCLE, find_cycle
 from caster_sim.physics.inputs import HalfSinePulse
 from caster_sim.physics.params import CasterParams
 from caster_sim.physics.simulate import (DT_OUT_DEFAULT, H_MAX_DEFAULT, SimulationDiverged,
@@ -137,9 +140,40 @@ def _record(verdict, z_end, integrated) -> dict:
             "integrated_s": integrated}
 
 
-def evaluate_chunk(chunk: list[tuple[str, PointTask]]) -> list[tuple[str, dict]]:
+@dataclass(frozen=True)
+class CycleTask:
+    """One cycle point: is there a stable limit cycle for this design at this speed?"""
+
+    params: tuple[tuple[str, float], ...]   # CasterParams.as_dict() items
+    speed: float
+
+    @classmethod
+    def make(cls, params: CasterParams, speed: float) -> "CycleTask":
+        return cls(params=tuple(params.as_dict().items()), speed=float(speed))
+
+    def key(self) -> str:
+        return point_key({"cycle": {"params": dict(self.params), "speed": self.speed,
+                                    "h_max": H_MAX_CYCLE}, "code": code_version()})
+
+
+def evaluate_cycle(task: CycleTask) -> dict:
+    """find_cycle() for one cycle point; a JSON-ready record.
+
+    ``cycle``: 'stable', 'none' or 'undecided' (caster_sim.physics.cycle);
+    ``amplitude_mps2``, ``frequency_hz``, ``floquet_max``: of the stable cycle, else None;
+    ``decay_time_s``: for 'none'; ``integrated_s``: simulated seconds spent.
+    """
+    c = find_cycle(CasterParams(**dict(task.params), case=None), task.speed)
+    return {"cycle": c.kind, "amplitude_mps2": c.amplitude_mps2,
+            "frequency_hz": c.frequency_hz, "floquet_max": c.floquet_max,
+            "z_section": None if c.z_section is None else list(c.z_section),
+            "decay_time_s": c.decay_time_s, "integrated_s": c.simulated_s}
+
+
+def evaluate_chunk(chunk: list[tuple[str, PointTask | CycleTask]]) -> list[tuple[str, dict]]:
     """The worker's job: every point of a chunk, as (key, result) pairs."""
-    return [(key, evaluate_point(task)) for key, task in chunk]
+    return [(key, evaluate_cycle(task) if isinstance(task, CycleTask) else
+             evaluate_point(task)) for key, task in chunk]
 
 
 def warm_up() -> None:
@@ -299,7 +333,7 @@ class DaskExecutor:
 class Progress:
     """A small progress bar on stderr: points done, elapsed, time left (no dependency).
 
-    One line per phase of the chart (grid, refine, bistability), counting over all the
+    One line per phase of the chart (grid, refine, persistence), counting over all the
     rounds of that phase. On a terminal it redraws the line at most 10 times a second;
     otherwise (a log file) it writes a line every 10 s and one when a phase that took that
     long ends. ``enabled=False`` silences it.
@@ -373,7 +407,8 @@ class SweepStats:
 
 
 class SweepEngine:
-    """Runs lists of :class:`PointTask` through an executor, with cache and progress."""
+    """Runs lists of :class:`PointTask` (or :class:`CycleTask`) through an executor, with
+    cache and progress."""
 
     def __init__(self, executor=None, cache=None, progress: Progress | None = None,
                  evaluator=evaluate_chunk, chunks_per_worker: int = 4,

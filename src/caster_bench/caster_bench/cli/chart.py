@@ -3,8 +3,9 @@
 Offline, with the physics core: every design (the eccentric lengths times every
 combination of the --param values) at every speed is simulated with the pendulum's hit and
 judged by the paper's ten-second criterion; per design the occurrence speed is refined by
-bisection, the linear critical speed added, and the bistable band found by sweeping the
-speed down with the state carried over. Writes chart.png, chart_points.csv,
+bisection, the linear critical speed added, the persistence speed (the lowest speed with a
+stable limit cycle, found by shooting) searched, and the bistable band (a stable cycle and
+straight running that survives the hit) given between them. Writes chart.png, chart_points.csv,
 chart_designs.csv and chart.json. Work goes to local processes (one per core) or to a Dask
 cluster (--scheduler); results are cached, so a re-run is instant and an interrupted one
 resumes.
@@ -46,8 +47,8 @@ def register(sub) -> None:
     p.add_argument("--duration", type=float, default=12.0, help="simulated time per run [s] (12)")
     p.add_argument("--threshold", type=float, default=shimmy.THRESHOLD_MPS2,
                    help="amplitude below which the vibration is over [m/s^2] (1.0)")
-    p.add_argument("--no-bistability", action="store_true",
-                   help="skip the down-sweep that finds the bistable band")
+    p.add_argument("--no-persistence", action="store_true",
+                   help="skip the limit-cycle search (persistence speed, bistable band)")
     p.add_argument("--out", default="out/chart", metavar="DIR",
                    help="where the plot and the data go (out/chart)")
     p.add_argument("--no-plot", action="store_true", help="write the data only")
@@ -119,7 +120,7 @@ def run(args) -> int:
     progress = Progress(enabled=not args.quiet)
     engine = SweepEngine(executor, cache=cache, progress=progress)
     kw = dict(duration=duration, threshold=threshold, resolution=resolution,
-              bistability=not args.no_bistability)
+              persistence=not args.no_persistence)
     if not args.quiet:
         print(f"chart: {len(grid.designs)} designs x {len(grid.speeds)} speeds = "
               f"{grid.n_points} points on {executor.workers} {executor.name} worker(s)"
@@ -177,21 +178,20 @@ def _fmt(v, spec=".3f"):
 def _print_table(result) -> None:
     names = [n for n, _ in result.grid.axes]
     head = f"{'e [mm]':>7} " + "".join(f"{n:>10} " for n in names)
-    print(head + f"{'v_crit':>8} {'v_occ':>8} {'bistable from':>14}  source")
+    print(head + f"{'v_crit':>8} {'v_occ':>8} {'v_persist':>9}  bistable band")
     for r in result.designs:
         vals = "".join(f"{r.get(n, float('nan')):>10g} " for n in names)
-        band = r["bistable_band_mps"]
         occ = r["occurrence_speed_mps"]
         occ_s = "none" if occ is None else (("<=" if r["occurrence_below_grid"] else "")
                                             + f"{occ:.3f}")
         print(f"{1000 * r['eccentric_length_m']:>7.2f} {vals}{_fmt(r['critical_speed_mps']):>8} "
-              f"{occ_s:>8} {(_fmt(band[0]) if band else '-'):>14}  {r['mass_properties']}")
+              f"{occ_s:>8} {_fmt(r['persistence_speed_mps']):>9}  {r['bistable_band']}")
     hit = "hit (peak force in N)" if "peak" in names else \
         f"{result.grid.designs[0].peak:g} N hit"
     print(f"speeds in m/s; v_occ: lowest speed at which the vibration after the {hit} "
           "continues > 10 s (resolution "
-          f"{result.inputs['resolution_mps']:g} m/s); bistable from: the lowest speed down to "
-          "which a shimmy once started persists (sweeping the speed down)")
+          f"{result.inputs['resolution_mps']:g} m/s); v_persist: lowest speed with a stable "
+          "limit cycle (caster_sim.physics.cycle), where a shimmy persists")
     for b in result.hit_bands:
         band = b["band"]
         if band:

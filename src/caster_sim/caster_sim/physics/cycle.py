@@ -54,6 +54,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..shimmy import _window_amplitude
 from .params import CasterParams, ParameterError, check_speed
 from .simulate import SimulationDiverged, Simulator, Trajectory
 from .stability import eigenvalues
@@ -144,25 +145,27 @@ def _hermite(t0, z0, d0, t1, z1, d1, tc):
     return h00 * z0 + h10 * h * d0 + h01 * z1 + h11 * h * d1
 
 
-def _crossings(t, z, dz, t_prev=None, z_prev=None, dz_prev=None):
-    """(time, state) of every upward zero crossing of y_A in the samples (and the one
-    between the previous chunk's last sample and the first of this chunk)."""
-    if t_prev is not None:
-        t = np.concatenate([[t_prev], t])
-        z = np.vstack([z_prev, z])
-        dz = np.vstack([dz_prev, dz])
-    out = []
-    for i in np.nonzero((z[:-1, 0] < 0.0) & (z[1:, 0] >= 0.0))[0]:
-        lo, hi = t[i], t[i + 1]
-        for _ in range(60):   # bisection on the Hermite cubic of y_A: to rounding
-            mid = 0.5 * (lo + hi)
-            y = _hermite(t[i], z[i, 0], dz[i, 0], t[i + 1], z[i + 1, 0], dz[i + 1, 0], mid)
-            lo, hi = (mid, hi) if y < 0.0 else (lo, mid)
-        tc = 0.5 * (lo + hi)
-        zc = _hermite(t[i], z[i], dz[i], t[i + 1], z[i + 1], dz[i + 1], tc)
-        zc[0] = 0.0
-        out.append((tc, zc))
-    return out
+def _crossings(t, z, dz, t_prev, z_prev, dz_prev):
+    """(time, state) of every upward zero crossing of y_A in the samples, the previous
+    sample (t_prev, z_prev, dz_prev) prepended."""
+    t = np.concatenate([[t_prev], t])
+    z = np.vstack([z_prev, z])
+    dz = np.vstack([dz_prev, dz])
+    i = np.nonzero((z[:-1, 0] < 0.0) & (z[1:, 0] >= 0.0))[0]
+    if not i.size:
+        return []
+    t0, t1 = t[i], t[i + 1]
+    z0, z1, d0, d1 = z[i], z[i + 1], dz[i], dz[i + 1]
+    # Newton on the Hermite cubic of y_A (its slope: the Hermite cubic of y_A_dot, close
+    # enough for the iteration), from the secant root, kept inside the interval.
+    tc = t0 - z0[:, 0] * (t1 - t0) / (z1[:, 0] - z0[:, 0])
+    for _ in range(6):
+        y = _hermite(t0, z0[:, 0], d0[:, 0], t1, z1[:, 0], d1[:, 0], tc)
+        v = _hermite(t0, z0[:, 2], d0[:, 2], t1, z1[:, 2], d1[:, 2], tc)
+        tc = np.clip(tc - y / np.where(v > 0.0, v, np.inf), t0, t1)
+    zc = _hermite(t0[:, None], z0, d0, t1[:, None], z1, d1, tc[:, None])
+    zc[:, 0] = 0.0
+    return list(zip(tc, zc))
 
 
 def _flight(params, speed, z, h_max, counter, period_guess, dt_out=DT_FLIGHT):
@@ -263,7 +266,7 @@ def _transient(params, speed, z0, h_max, counter, t_max=T_MAX_S):
     """Integrate from z0 period after period until the shimmy dies or settles.
 
     Yields (verdict, info): 'settled' (info: the last section point ``z``, every section
-    point so far ``points``, the steps between them ``steps``) each time successive
+    point so far ``points``) each time successive
     section points have come ten times closer, then NONE (info: ``decay_time_s``) or
     UNDECIDED and stops.
     """
@@ -281,19 +284,16 @@ def _transient(params, speed, z0, h_max, counter, t_max=T_MAX_S):
         a = tr.a_lateral
         if 0.5 * np.ptp(a[-nw:]) < REST_MPS2:
             # The first sample from which the envelope stays below the rest level.
-            amp = np.array([0.5 * np.ptp(a[max(0, i - nw):i + 1]) for i in range(a.size)])
-            above = np.nonzero(amp >= REST_MPS2)[0]
+            above = np.nonzero(_window_amplitude(a, nw) >= REST_MPS2)[0]
             t_rest = float(tr.t[min(above[-1] + 1, a.size - 1)]) if above.size else \
                 float(tr.t[0])
             yield NONE, {'decay_time_s': t_rest, 'points': points}
             return
-        scale = _scale(tr)
         if len(points) >= 3:
-            d = [np.max(np.abs(b[1:] - a_[1:]) / scale)
-                 for a_, b in zip(points[:-1], points[1:])]
-            if d[-1] < gate:
-                yield 'settled', {'z': points[-1], 'points': points, 'steps': d}
-                gate = d[-1] * 0.1
+            step = np.max(np.abs(points[-1][1:] - points[-2][1:]) / _scale(tr))
+            if step < gate:
+                yield 'settled', {'z': points[-1], 'points': points}
+                gate = step * 0.1
     yield UNDECIDED, {'points': points}
 
 
