@@ -5,8 +5,12 @@
 * Every grid verdict of the chart is the verdict of a plain 12 s ``simulate()`` +
   ``judge()`` (this covers the points decided early, after a short look).
 * The linear critical speed column is ``stability.critical_speed``, exactly.
-* The bistable band is real: inside it the standard 20 N hit decays while a 200 N hit
-  leaves a shimmy.
+* The persistence speed is where a long plain run from a developed shimmy stops decaying:
+  just below it such a run decays to rest, just above it it keeps the cycle's amplitude.
+* The bistable band is real where there is one (case 1: inside it the standard 20 N hit
+  decays while a developed shimmy persists) and is said to be empty where there is none
+  (case 7: the first stable cycle lies above the occurrence speed, whose ten-second
+  shimmy is a slow decay).
 """
 
 from __future__ import annotations
@@ -15,6 +19,8 @@ import math
 
 import pytest
 
+from caster_sim import shimmy
+from caster_sim.physics.cycle import H_MAX_CYCLE, REST_MPS2, developed_shimmy
 from caster_sim.physics.inputs import HalfSinePulse
 from caster_sim.physics.params import CasterParams
 from caster_sim.physics.simulate import simulate
@@ -79,18 +85,54 @@ def test_linear_critical_speed_column_is_stability_critical_speed(chart_1_7, des
     assert row["critical_frequency_hz"] == hopf.frequency_hz
 
 
+def developed_run(params, v, duration):
+    """A plain run from the developed shimmy the cycle search starts from, no hit, at the
+    cycle search's step (near the fold of case 7 the 2 ms default still moves the fold by
+    more than the 0.01 m/s resolution)."""
+    return simulate(params, v, duration, pulses=[], z0=developed_shimmy(params, v),
+                    h_max=H_MAX_CYCLE)
+
+
+def late_amplitude(traj):
+    return shimmy.amplitude(traj.a_lateral[traj.t > traj.t[-1] - 1.0])
+
+
 @pytest.mark.parametrize("design, case", [(0, 1), (1, 7)])
-def test_bistable_band_small_hit_decays_large_hit_shimmies(chart_1_7, design, case):
+def test_persistence_speed_is_where_a_developed_shimmy_stops_decaying(chart_1_7, design, case):
     row = chart_1_7.designs[design]
-    band = row["bistable_band_mps"]
-    assert band is not None, row
-    lo, hi = band
-    assert lo < hi == row["occurrence_speed_mps"]
-    assert row["persistence_dies_at_mps"] < lo
-    v = 0.5 * (lo + hi)
     params = CasterParams.from_case(case)
+    v_p, below = row["persistence_speed_mps"], row["no_cycle_below_mps"]
+    assert v_p - below <= RESOLUTION * (1 + 1e-9)
+    # Just below a fold the decay passes a ghost of the cycle and can take minutes (at
+    # the bracket's lower end, 'undecided' within 600 s is possible): two steps further
+    # down it is done within 300 s.
+    assert late_amplitude(developed_run(params, below - 2 * RESOLUTION, 300.0)) < REST_MPS2
+    kept = late_amplitude(developed_run(params, v_p, 300.0))
+    assert kept == pytest.approx(row["cycle_amplitude_at_persistence_mps2"], rel=0.01)
+    assert 0.0 < row["floquet_max_at_persistence"] < 1.0
+
+
+def test_bistable_band_of_case_1_hit_decays_developed_shimmy_persists(chart_1_7):
+    row = chart_1_7.designs[0]
+    lo, hi = row["bistable_band_mps"]
+    assert lo == row["persistence_speed_mps"] < hi == row["occurrence_speed_mps"]
+    v = 0.5 * (lo + hi)
+    params = CasterParams.from_case(1)
     assert not shimmies(params, v, peak=20.0)
-    assert shimmies(params, v, peak=200.0)
+    assert late_amplitude(developed_run(params, v, 120.0)) > 10.0
+
+
+def test_bistable_band_of_case_7_is_empty_and_says_why(chart_1_7):
+    row = chart_1_7.designs[1]
+    assert row["bistable_band_mps"] is None
+    assert row["bistable_band"].startswith("empty: the first stable cycle")
+    assert row["persistence_speed_mps"] > row["occurrence_speed_mps"]
+    assert row["occurrence_is_slow_decay"] is True
+    # The ten-second shimmy at the occurrence speed dies in a longer run.
+    params = CasterParams.from_case(7)
+    tr = simulate(params, row["occurrence_speed_mps"], 120.0)
+    assert shimmy.judge(tr.t, tr.a_lateral, T_HIT).shimmy
+    assert late_amplitude(tr) < REST_MPS2
 
 
 def test_points_table_and_summary_are_consistent(chart_1_7, tmp_path):

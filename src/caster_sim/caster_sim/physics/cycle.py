@@ -36,7 +36,9 @@ own derivatives.
    acceleration at A over the last ``WINDOW_S`` falls below ``REST_MPS2`` (1 % of the
    detector's threshold). That is decided by the envelope whenever it happens, not at a
    fixed time; a run still undecided after ``T_MAX_S`` of simulated time is reported as
-   such.
+   such. That happens just below a fold (where the stable and the unstable cycle meet):
+   the transient passes the ghost of the cycle with a nearly constant drift, for minutes,
+   Newton finds no fixed point, and no stable cycle has been shown there.
 5. **Unstable cycle.** In a bistable band (a stable cycle and stable straight running)
    the basin boundary of straight running is an unstable cycle. It is found by bisecting
    the scale s of the stable cycle's section point between decay and growth, then Newton
