@@ -34,3 +34,12 @@ def test_case_file_is_the_table_ii_row(case):
     assert given["I_C"] == pytest.approx(I_C, rel=1e-12)
     # A case file changes the Table II quantities only; everything else stays default.
     assert set(given) == {"case", "eccentric_length", "r_a", "I_C"}
+
+
+def test_friction_moment_w_preset_is_the_n_w_equals_w_reading():
+    """config/friction_moment_w.yaml: only l_N, and with it N_W = W (a moment mu_theta W)."""
+    given = _params("friction_moment_w.yaml")
+    assert set(given) == {"l_N"}
+    p = CasterParams.from_case(4, **given)
+    assert p.N_W == pytest.approx(p.W, rel=1e-12)
+    assert p.replace(l_N=CasterParams().l_N).as_dict() == CasterParams.from_case(4).as_dict()
