@@ -9,8 +9,9 @@ speed below it (within the resolution) did not.
 
 Persistence, decided by the cycle itself (:func:`caster_sim.physics.cycle.find_cycle`):
 at a speed a shimmy persists when the model has a stable limit cycle there, found by
-shooting from a developed shimmy; otherwise the shimmy decays to straight running. The
-persistence speed is the lowest speed with a stable cycle: from the first grid speed with
+shooting from a developed shimmy (or a bounded oscillation that after ten minutes has
+neither decayed nor settled: 'irregular'); otherwise the shimmy decays to straight running.
+The persistence speed is the lowest speed with a stable cycle: from the first grid speed with
 shimmy after the hit, the search walks the grid down while there is a cycle (or up while
 there is none), then bisects between the last speed without a cycle and the first with one.
 It assumes the speeds with a cycle form one interval upwards, as they do along every path
@@ -30,6 +31,8 @@ executor gives the same answer.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+
+from caster_sim.physics.cycle import PERSISTENT
 
 from .sweep import SweepEngine
 
@@ -123,7 +126,7 @@ class PersistenceSearch:
 
     def feed(self, d: int, v: float, r: dict) -> None:
         s, p = self.state[d], self.out[d]
-        stable = r.get("cycle") == "stable"
+        stable = r.get("cycle") in PERSISTENT
         p.path.append((v, r.get("cycle")))
         if stable:
             s["b"], p.speed, p.result = v, v, r

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from caster_sim.physics.cycle import STABLE, find_cycle
+from caster_sim.physics.cycle import IRREGULAR, STABLE, find_cycle
 from caster_sim.physics.params import check_speed
 
 from ._common import add_case, add_set, params_for, parse_set, print_json
@@ -28,8 +28,7 @@ def run(args) -> int:
     c = find_cycle(params_for(args.case, parse_set(args.set)), speed)
     stable = c.kind == STABLE
     result = {"case": args.case, "speed_mps": speed, "cycle": c.kind,
-              "amplitude_mps2": c.amplitude_mps2 if stable else None,
-              "frequency_hz": c.frequency_hz if stable else None,
+              "amplitude_mps2": c.amplitude_mps2, "frequency_hz": c.frequency_hz,
               "floquet_max": c.floquet_max if stable else None,
               "decay_time_s": c.decay_time_s}
     if args.json:
@@ -42,6 +41,11 @@ def run(args) -> int:
         print(f"case {args.case}, v = {speed:g} m/s: no limit cycle: a developed shimmy "
               f"decays to straight running (envelope below 0.01 m/s^2 at "
               f"t = {c.decay_time_s:.2f} s)")
+    elif c.kind == IRREGULAR:
+        f = "-" if c.frequency_hz is None else f"{c.frequency_hz:.2f} Hz"
+        print(f"case {args.case}, v = {speed:g} m/s: shimmy persists but is not periodic "
+              f"(after {c.simulated_s:.0f} s neither decayed nor settled): amplitude "
+              f"{c.amplitude_mps2:.3f} m/s^2, mean frequency {f} over the last second")
     else:
         print(f"case {args.case}, v = {speed:g} m/s: undecided: neither a stable cycle nor "
               f"a decay within {c.simulated_s:.0f} s of simulated time")

@@ -38,7 +38,10 @@ own derivatives.
    fixed time; a run still undecided after ``T_MAX_S`` of simulated time is reported as
    such. That happens just below a fold (where the stable and the unstable cycle meet):
    the transient passes the ghost of the cycle with a nearly constant drift, for minutes,
-   Newton finds no fixed point, and no stable cycle has been shown there.
+   Newton finds no fixed point, and no stable cycle has been shown there. A run that
+   after ``T_MAX_S`` neither decayed nor settled (section points still moving by more
+   than ``SETTLED``) is IRREGULAR: a persistent shimmy that is not periodic (case 1 at
+   7 m/s: 91 m/s^2 with a frequency wandering between 22 and 23.4 Hz).
 5. **Unstable cycle.** In a bistable band (a stable cycle and stable straight running)
    the basin boundary of straight running is an unstable cycle. It is found by bisecting
    the scale s of the stable cycle's section point between decay and growth, then Newton
@@ -56,12 +59,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..shimmy import _window_amplitude
+from ..shimmy import _window_amplitude, amplitude, dominant_frequency
 from .params import CasterParams, ParameterError, check_speed
 from .simulate import SimulationDiverged, Simulator, Trajectory
 from .stability import eigenvalues
 
-STABLE, UNSTABLE, NONE, UNDECIDED = 'stable', 'unstable', 'none', 'undecided'
+STABLE, UNSTABLE, NONE, IRREGULAR, UNDECIDED = (
+    'stable', 'unstable', 'none', 'irregular', 'undecided')
+PERSISTENT = (STABLE, IRREGULAR)
 
 DT_FLIGHT = 1.0e-4      # output interval of the flights [s]
 DT_AMPLITUDE = 2.0e-5   # output interval of the period the amplitude is measured on [s]
@@ -88,8 +93,11 @@ class LimitCycle:
     """What the shooting found at one speed (SI units).
 
     kind: STABLE, UNSTABLE (a periodic orbit with a multiplier outside the unit circle),
-    NONE (the developed shimmy decays to straight running), UNDECIDED (neither within
-    T_MAX_S). amplitude_mps2: half peak-to-peak lateral acceleration at A over one period;
+    NONE (the developed shimmy decays to straight running), IRREGULAR (after T_MAX_S it
+    has neither decayed nor settled on a periodic orbit: a bounded oscillation whose
+    section points keep moving by more than SETTLED; amplitude and mean frequency of its
+    last second are given), UNDECIDED (it settled but Newton found no fixed point: the
+    ghost of a cycle just below a fold). amplitude_mps2: half peak-to-peak lateral acceleration at A over one period;
     frequency_hz = 1 / period_s; floquet_max: largest multiplier magnitude of the return
     map; multipliers: all three; z_section: [y_A, theta, y_A_dot, theta_dot] on the
     section; decay_time_s: for
@@ -109,9 +117,9 @@ class LimitCycle:
     simulated_s: float = 0.0
 
     @property
-    def exists(self) -> bool:
-        """A stable limit cycle: shimmy persists here."""
-        return self.kind == STABLE
+    def persists(self) -> bool:
+        """Shimmy persists here: a stable limit cycle, or an irregular bounded oscillation."""
+        return self.kind in PERSISTENT
 
 
 @dataclass
@@ -296,7 +304,9 @@ def _transient(params, speed, z0, h_max, counter, t_max=T_MAX_S):
             if step < gate:
                 yield 'settled', {'z': points[-1], 'points': points}
                 gate = step * 0.1
-    yield UNDECIDED, {'points': points}
+    last = np.max(np.abs(points[-1][1:] - points[-2][1:]) / _scale(tr)) \
+        if len(points) >= 2 else 0.0
+    yield UNDECIDED, {'points': points, 'moving': last > SETTLED, 'traj': tr}
 
 
 def find_cycle(params: CasterParams, speed: float, z0=None, h_max: float = H_MAX_CYCLE,
@@ -315,7 +325,7 @@ def find_cycle(params: CasterParams, speed: float, z0=None, h_max: float = H_MAX
                 return LimitCycle(NONE, speed, decay_time_s=info['decay_time_s'],
                                   simulated_s=counter.simulated_s)
             if verdict == UNDECIDED:
-                return LimitCycle(UNDECIDED, speed, simulated_s=counter.simulated_s)
+                return _undecided(speed, info, counter)
             found = _newton(params, speed, info['z'], h_max, counter)
             if found is None:
                 continue
@@ -325,6 +335,17 @@ def find_cycle(params: CasterParams, speed: float, z0=None, h_max: float = H_MAX
     except SimulationDiverged as exc:
         raise ParameterError(f'speed={speed:g} m/s: the integration failed ({exc})') from None
     return LimitCycle(UNDECIDED, speed, simulated_s=counter.simulated_s)
+
+
+def _undecided(speed, info, counter) -> LimitCycle:
+    """IRREGULAR (with the last second's amplitude and mean frequency) or UNDECIDED."""
+    if not info['moving']:
+        return LimitCycle(UNDECIDED, speed, simulated_s=counter.simulated_s)
+    tr = info['traj']
+    f = dominant_frequency(tr.t, tr.a_lateral)
+    return LimitCycle(IRREGULAR, speed, amplitude_mps2=amplitude(tr.a_lateral),
+                      frequency_hz=None if math.isnan(f) else f,
+                      simulated_s=counter.simulated_s)
 
 
 def _fate(params, speed, z0, h_max, counter, stable: LimitCycle):
