@@ -366,6 +366,14 @@ def render(rep: Report, command: str) -> str:
     return "\n".join(L)
 
 
+def _ratio_range(rows, fmt: str, percent: bool = False) -> str:
+    """Range of occurrence speed / critical speed over the cases (as % above, if asked)."""
+    r = [c["occurrence_speed_mps"] / c["critical_speed_mps"] for c in rows
+         if c["occurrence_speed_mps"]]
+    r = [100.0 * (x - 1.0) for x in r] if percent else r
+    return f"{fmt.format(min(r))} to {fmt.format(max(r))}" if r else "-"
+
+
 def _sens(rep: Report, name: str, case: int) -> list[dict]:
     return [r for r in rep.sensitivity.get(name, []) if r["case"] == case]
 
@@ -505,15 +513,9 @@ def _findings(add, rep: Report) -> None:
         "rotational center | case 7, l_N = 15 mm: occurrence speed "
         + _study(rep, "mu_theta", 7, lambda r: r["occurrence_speed_mps"], "{:.2f} m/s",
                  none="none up to 15 m/s")
-        + f"; with N_W = W the occurrence speeds are "
-        + f"{_f(min(c['occurrence_speed_mps'] / c['critical_speed_mps'] for c in w if c['occurrence_speed_mps']), '{:.1f}')}"
-        + " to "
-        + f"{_f(max(c['occurrence_speed_mps'] / c['critical_speed_mps'] for c in w if c['occurrence_speed_mps']), '{:.1f}')}"
-        + " times the critical speed, against "
-        + f"{_f(min(c['occurrence_speed_mps'] / c['critical_speed_mps'] for c in a), '{:.3f}')}"
-        + " to "
-        + f"{_f(max(c['occurrence_speed_mps'] / c['critical_speed_mps'] for c in a), '{:.3f}')}"
-        + " with l_N = 15 mm | yes for the N_W = W reading or a larger mu_theta; with "
+        + f"; with N_W = W the occurrence speeds are {_ratio_range(w, '{:.1f}')} times the "
+        f"critical speed, against {_ratio_range(a, '{:.3f}')} with l_N = 15 mm | yes for "
+        "the N_W = W reading or a larger mu_theta; with "
         "l_N = 15 mm and Table III's mu_theta the swivel friction decides little |")
     d1 = [r["occurrence_speed_mps"] for r in _sens(rep, "mu_theta", 1)]
     d7 = [r["occurrence_speed_mps"] for r in _sens(rep, "mu_theta", 7)]
@@ -558,10 +560,8 @@ def _disagreements(add, rep: Report) -> None:
         "paper's figures show cases 1, 4 and 7 only.")
     add(f"- **Friction about the swivel axis: two readings.** With `N_W = W l_N`, l_N = 15 mm, "
         f"the Coulomb moment is 1.1 mN m and every occurrence speed lies "
-        f"{_f(100 * min(c['occurrence_speed_mps'] / c['critical_speed_mps'] - 1 for c in a), '{:.1f}')}"
-        f" to "
-        f"{_f(100 * max(c['occurrence_speed_mps'] / c['critical_speed_mps'] - 1 for c in a), '{:.1f}')}"
-        " % above the linear critical speed: the friction decides little. With `N_W = W` "
+        f"{_ratio_range(a, '{:.1f}', percent=True)} % above the linear critical speed: the "
+        "friction decides little. With `N_W = W` "
         "(74 mN m) the friction decides where shimmy starts (the side-by-side table). The "
         "paper's Table III gives mu_theta without the moment arm, so both are readings of it; "
         "the default stays l_N = 15 mm (docs/model.md), the other is one preset away.")

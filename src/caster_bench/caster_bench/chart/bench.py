@@ -3,8 +3,9 @@
 The chart is computed once with the sweep engine (cache off, so every point is computed),
 then every point it computed is run again by the baseline: a plain loop in this process,
 one ``simulate()`` of the full run length plus ``judge()`` per point (``find_cycle()`` per
-cycle point of the persistence search), in the same order. Both see the same machine at about the same time; the ratio is what to compare across
-machines. The verdicts of the two must agree point for point (``verdicts_agree``).
+cycle point of the persistence search), in the same order. Both see the same machine at
+about the same time; the ratio is what to compare across machines. The verdicts of the two
+must agree point for point (``verdicts_agree``).
 """
 
 from __future__ import annotations

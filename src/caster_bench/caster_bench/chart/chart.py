@@ -4,9 +4,10 @@
 straight running), refines each design's occurrence speed (the paper's ten-second
 criterion), finds its persistence speed (the lowest speed with a stable limit cycle,
 :mod:`caster_sim.physics.cycle`) and from both the bistable band, and adds the linear
-critical speed (:func:`caster_sim.physics.stability.critical_speed`). :func:`write_outputs` writes the data (``chart_points.csv``: every point;
-``chart_designs.csv``: one row per design; ``chart.json``: both plus the inputs) and the
-plot (``chart.png``: one panel per combination of the --param values).
+critical speed (:func:`caster_sim.physics.stability.critical_speed`). :func:`write_outputs`
+writes the data (``chart_points.csv``: every point; ``chart_designs.csv``: one row per
+design; ``chart.json``: both plus the inputs) and the plot (``chart.png``: one panel per
+combination of the --param values).
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ speed below it (within the resolution) did not.
 
 Persistence, decided by the cycle itself (:func:`caster_sim.physics.cycle.find_cycle`):
 at a speed a shimmy persists when the model has a stable limit cycle there, found by
-shooting from a developed shimmy (or a bounded oscillation that after ten minutes has
+shooting from a developed shimmy (or a bounded oscillation that after five minutes has
 neither decayed nor settled: 'irregular'); otherwise the shimmy decays to straight running.
 The persistence speed is the lowest speed with a stable cycle: from the first grid speed with
 shimmy after the hit, the search walks the grid down while there is a cycle (or up while

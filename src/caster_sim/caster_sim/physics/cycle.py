@@ -55,7 +55,7 @@ acceleration at A, ``Trajectory.a_lateral``), here over one period sampled every
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -66,7 +66,7 @@ from .stability import eigenvalues
 
 STABLE, UNSTABLE, NONE, IRREGULAR, UNDECIDED = (
     'stable', 'unstable', 'none', 'irregular', 'undecided')
-PERSISTENT = (STABLE, IRREGULAR)
+PERSISTENT = (STABLE, IRREGULAR)   # the kinds where a shimmy persists
 
 DT_FLIGHT = 1.0e-4      # output interval of the flights [s]
 DT_AMPLITUDE = 2.0e-5   # output interval of the period the amplitude is measured on [s]
@@ -74,7 +74,7 @@ START_FORK_FORCE = 12.0  # fork force K_Ay y_A of the start, in units of F_Cmax
 REST_MPS2 = 0.01        # lateral amplitude below which the caster runs straight [m/s^2]
 WINDOW_S = 0.2          # window of that amplitude (the detector's) [s]
 CHUNK_S = 1.0           # simulated time per transient call [s]
-T_MAX_S = 600.0         # simulated time after which a transient is undecided [s]
+T_MAX_S = 300.0         # simulated time after which a transient is undecided [s]
 SETTLED = 1.0e-3        # section-point change (of the orbit's range) that starts Newton
 FD_REL = 1.0e-3         # finite-difference step, of the orbit's range per coordinate
 RESIDUAL_TOL = 1.0e-8   # converged residual P(x) - x, of the orbit's range
@@ -97,12 +97,11 @@ class LimitCycle:
     has neither decayed nor settled on a periodic orbit: a bounded oscillation whose
     section points keep moving by more than SETTLED; amplitude and mean frequency of its
     last second are given), UNDECIDED (it settled but Newton found no fixed point: the
-    ghost of a cycle just below a fold). amplitude_mps2: half peak-to-peak lateral acceleration at A over one period;
-    frequency_hz = 1 / period_s; floquet_max: largest multiplier magnitude of the return
-    map; multipliers: all three; z_section: [y_A, theta, y_A_dot, theta_dot] on the
-    section; decay_time_s: for
-    NONE, the simulated time until the envelope fell below REST_MPS2; simulated_s: all
-    simulated time spent.
+    ghost of a cycle just below a fold). amplitude_mps2: half peak-to-peak lateral
+    acceleration at A over one period; frequency_hz = 1 / period_s; floquet_max: largest
+    multiplier magnitude of the return map; multipliers: all three; z_section: [y_A,
+    theta, y_A_dot, theta_dot] on the section; decay_time_s: for NONE, the simulated time
+    until the envelope fell below REST_MPS2; simulated_s: all simulated time spent.
     """
 
     kind: str
@@ -116,16 +115,10 @@ class LimitCycle:
     decay_time_s: float | None = None
     simulated_s: float = 0.0
 
-    @property
-    def persists(self) -> bool:
-        """Shimmy persists here: a stable limit cycle, or an irregular bounded oscillation."""
-        return self.kind in PERSISTENT
-
 
 @dataclass
 class _Counter:
-    simulated_s: float = 0.0
-    notes: list = field(default_factory=list)
+    simulated_s: float = 0.0    # simulated time spent by one search [s]
 
 
 def developed_shimmy(params: CasterParams, speed: float) -> np.ndarray:
