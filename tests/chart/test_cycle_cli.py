@@ -50,14 +50,12 @@ def test_json_without_a_cycle(capsys):
 
 @pytest.mark.parametrize("args, needle", [
     (["--case", "4", "--speed", "20"], "speed=20 m/s is outside the allowed range"),
-    (["--case", "8", "--speed", "2"], "case='8'"),
+    (["--case", "8", "--speed", "2"], "case=8 is not a Table II case"),
     (["--case", "4", "--speed", "2", "--set", "l_N=-1"], "l_N=-1 m is outside"),
     (["--case", "4", "--speed", "2", "--set", "foo=1"], "unknown parameter 'foo'"),
 ])
 def test_bad_input_exits_2_naming_the_value(capsys, args, needle):
     code, out, err = run_cycle(capsys, *args, "--json")
     assert code == 2
-    # argparse's own errors (the case) come after a usage line: the shared argument types
-    # (cli/_common.py) decide that; the message itself is the last line.
-    assert needle in err.strip().splitlines()[-1], err
+    assert needle in err and len(err.strip().splitlines()) == 1, err
     assert out == ""

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 from caster_sim.physics.cycle import IRREGULAR, STABLE, find_cycle
-from caster_sim.physics.params import check_speed
+from caster_sim.physics.params import SPEED_SPEC
 
-from ._common import add_case, add_set, params_for, parse_set, print_json
+from ._common import add_case, add_set, number, params_for, parse_set, print_json
 
 
 def register(sub) -> None:
@@ -17,14 +17,15 @@ def register(sub) -> None:
                        "persistence, not the paper's occurrence speed (`caster-bench "
                        "simulate`: the ten-second criterion after a hit).")
     add_case(p, required=True)
-    p.add_argument("--speed", type=float, required=True, help="roller speed [m/s], 0.05 to 15")
+    p.add_argument("--speed", type=number("speed", SPEED_SPEC), required=True,
+                   help=f"roller speed [m/s], {SPEED_SPEC.range_text()}")
     add_set(p)
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    speed = check_speed(args.speed)
+    speed = args.speed
     c = find_cycle(params_for(args.case, parse_set(args.set)), speed)
     stable = c.kind == STABLE
     result = {"case": args.case, "speed_mps": speed, "cycle": c.kind,
