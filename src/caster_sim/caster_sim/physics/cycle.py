@@ -40,8 +40,11 @@ own derivatives.
    the transient passes the ghost of the cycle with a nearly constant drift, for minutes,
    Newton finds no fixed point, and no stable cycle has been shown there. A run that
    after ``T_MAX_S`` neither decayed nor settled (section points still moving by more
-   than ``SETTLED``) is IRREGULAR: a persistent shimmy that is not periodic (case 1 at
-   7 m/s: 91 m/s^2 with a frequency wandering between 22 and 23.4 Hz).
+   than ``SETTLED`` in the second half of the run, in bursts too) is IRREGULAR: a
+   persistent shimmy that is not periodic (case 1 at 7 m/s: 91 m/s^2 with a frequency
+   wandering between 22 and 23.4 Hz). With strong swivel friction (l_N = 1 m) the flights
+   still carry numerical noise of 1e-5 to 1e-4 of the orbit's range at H_MAX_CYCLE, and a
+   cycle blurred by it can be UNDECIDED too (case 1 at 1.7 m/s).
 5. **Unstable cycle.** In a bistable band (a stable cycle and stable straight running)
    the basin boundary of straight running is an unstable cycle. It is found by bisecting
    the scale s of the stable cycle's section point between decay and growth, then Newton
@@ -95,7 +98,8 @@ class LimitCycle:
     kind: STABLE, UNSTABLE (a periodic orbit with a multiplier outside the unit circle),
     NONE (the developed shimmy decays to straight running), IRREGULAR (after T_MAX_S it
     has neither decayed nor settled on a periodic orbit: a bounded oscillation whose
-    section points keep moving by more than SETTLED; amplitude and mean frequency of its
+    section points still move by more than SETTLED in the second half of the run;
+    amplitude and mean frequency of its
     last second are given), UNDECIDED (it settled but Newton found no fixed point: the
     ghost of a cycle just below a fold). amplitude_mps2: half peak-to-peak lateral
     acceleration at A over one period; frequency_hz = 1 / period_s; floquet_max: largest
@@ -297,9 +301,12 @@ def _transient(params, speed, z0, h_max, counter, t_max=T_MAX_S):
             if step < gate:
                 yield 'settled', {'z': points[-1], 'points': points}
                 gate = step * 0.1
-    last = np.max(np.abs(points[-1][1:] - points[-2][1:]) / _scale(tr)) \
-        if len(points) >= 2 else 0.0
-    yield UNDECIDED, {'points': points, 'moving': last > SETTLED, 'traj': tr}
+    # Irregular: some steps of the second half of the run are large (a bounded oscillation
+    # that keeps moving, in bursts too); a ghost drifts by tiny steps only.
+    tail = np.asarray(points[len(points) // 2:])
+    steps = np.max(np.abs(np.diff(tail[:, 1:], axis=0)) / _scale(tr), axis=1) \
+        if len(tail) >= 2 else np.zeros(1)
+    yield UNDECIDED, {'points': points, 'moving': bool(steps.max() > SETTLED), 'traj': tr}
 
 
 def find_cycle(params: CasterParams, speed: float, z0=None, h_max: float = H_MAX_CYCLE,
