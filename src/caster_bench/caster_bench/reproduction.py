@@ -411,14 +411,17 @@ def _findings(add, rep: Report) -> None:
     for name, rows in rep.readings.items():
         below = [sum(c["grid_below"][1] for c in rows), sum(c["grid_below"][0] for c in rows)]
         above = [sum(c["grid_above"][1] for c in rows), sum(c["grid_above"][0] for c in rows)]
-        cyc = [r.get("cycle") == "stable" for c in rows for r in c["along"]]
-        counts.append((name, below, above, sum(cyc), len(cyc)))
-    ok = all(b[0] == 0 and ab[0] == ab[1] and s == n for _, b, ab, s, n in counts)
+        kinds = [r.get("cycle") for c in rows for r in c["along"]]
+        counts.append((name, below, above, kinds))
+    ok = all(b[0] == 0 and ab[0] == ab[1] and all(k in PERSISTENT for k in kinds)
+             for _, b, ab, kinds in counts)
     add("| Shimmy occurs when the running speed increases (Figs. 7-12) | " + "; ".join(
         f"{name}: on the chart's grid ({SPEEDS.split(':')[2]} speeds {SPEEDS.split(':')[0]} "
         f"to {SPEEDS.split(':')[1]} m/s) {b[0]} of {b[1]} runs below their case's occurrence "
-        f"speed shimmy and {ab[0]} of {ab[1]} above it; a stable cycle at {s} of {n} speeds "
-        f"tried above the persistence speed" for name, b, ab, s, n in counts)
+        f"speed shimmy and {ab[0]} of {ab[1]} above it; at the speeds tried from the "
+        f"persistence speed up, {k.count('stable')} of {len(k)} have a stable cycle, "
+        f"{k.count('irregular')} an irregular persistent shimmy"
+        for name, b, ab, k in counts)
         + f" | {'yes' if ok else 'partly'}: both notions, both readings |")
     f12 = [_along(c, 1, "frequency_hz") for c in a]
     fc = [c["common"].get("frequency_hz") for c in a]
@@ -585,7 +588,12 @@ def _disagreements(add, rep: Report) -> None:
         f"{1e3 * H_MAX_CYCLE:g} ms (the return map must be smooth far below its "
         "finite-difference step); the ten-second runs use the solver's default "
         f"({1e3 * H_MAX_DEFAULT:g} ms). Near a fold the persistence speed is bracketed to "
-        "0.01 m/s; just below it the decay can take minutes (a ghost of the cycle).")
+        "0.01 m/s; just below it the decay can take minutes (a ghost of the cycle). With "
+        "strong swivel friction (N_W = W, or mu_theta = 0.05) the flights still carry "
+        "numerical noise of 1e-5 to 1e-4 of the orbit's range, and near the onset the search "
+        "meets irregular and undecided verdicts: the persistence speeds of that reading "
+        "moved by tenths of a m/s when the search's settings changed, and hold only once "
+        "the integrator is step-size independent at strong friction.")
     if rep.bench:
         diffs = [abs(b["occurrence_speed_mps"] - c["occurrence_speed_mps"])
                  for c in a for b in rep.bench
