@@ -9,7 +9,7 @@ parameter files defaults.yaml and case<N>.yaml of share/caster_sim/config and
     ros2 launch caster_bench bench.launch.py case:=1 real_time_factor:=1.0
     ros2 param set /treadmill speed 2.5
     ros2 service call /pendulum/fire std_srvs/srv/Trigger
-    ros2 topic echo /shimmy/detected
+    ros2 topic echo /shimmy/verdict
 
 Launch arguments: ``case`` (1 to 7, default 1), ``real_time_factor`` (default 1.0),
 ``speed`` (roller speed set point at start, m/s, default 0.0).
@@ -17,6 +17,7 @@ Launch arguments: ``case`` (1 to 7, default 1), ``real_time_factor`` (default 1.
 
 from ament_index_python.packages import get_package_share_directory
 from caster_bench.bench.definition import bench_nodes, CONFIG_PACKAGE
+from caster_sim.ros.contract import TREADMILL_NODE
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
@@ -32,7 +33,7 @@ def _bench(context):
     actions = []
     for proc in bench_nodes(case, real_time_factor, config_dir=config_dir):
         overrides = dict(proc.parameters)
-        if proc.name == 'treadmill':
+        if proc.name == TREADMILL_NODE:
             overrides['speed'] = speed
         actions.append(Node(package=proc.package, executable=proc.executable, name=proc.name,
                             parameters=[*proc.params_files, overrides], output='screen'))

@@ -8,10 +8,15 @@ background thread. It only uses the bench's public interfaces (README.md, "ROS i
   :meth:`set_parameters`, :meth:`set_speed`;
 - ``/treadmill/speed`` and the roller speed in ``/caster/state``: :attr:`roller_speed`,
   :attr:`sim_speed`, :meth:`wait_speed_settled`;
-- ``/pendulum/fire``: :meth:`fire` (the simulated time of the hit), :meth:`call_fire`;
-- ``/diagnostics`` and ``/shimmy/detected`` of ``/shimmy_detector``: :meth:`wait_verdict`,
-  :attr:`verdicts`, :meth:`detector_status`;
+- ``/pendulum/fire``: :meth:`fire` (the simulated time of the hit, from the simulator's
+  acknowledgement on ``/caster_sim/hit_ack``), :meth:`call_fire`; ``/pendulum/state`` says
+  when a refused fire can be tried again (:attr:`FireRefused.t_ready`);
+- ``/shimmy/verdict`` and ``/shimmy/detected`` of ``/shimmy_detector``: :meth:`wait_verdict`,
+  :attr:`verdicts`; ``/diagnostics``: :meth:`detector_status`, :meth:`pendulum_status`;
 - ``/clock`` (``use_sim_time``): :meth:`now`, :meth:`wait_sim_time`.
+
+Every value read here comes from a machine message of caster_sim.ros.contract, never
+from the text of a reply or a status.
 
 All timeouts are wall-clock seconds. Example (an occurrence-speed sweep does this per
 speed)::
@@ -30,7 +35,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 import os
-import re
 import threading
 import time
 from typing import Any, Callable, Mapping
@@ -42,40 +46,38 @@ from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
+from caster_sim.ros.contract import (
+    DETECTED_QOS, DETECTED_TOPIC, DETECTOR_NODE, DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC,
+    FIRE_SERVICE, HIT_ACK_QOS, HIT_ACK_TOPIC, HIT_TOPIC, IMU_TOPIC, OUTCOME_SUPERSEDED,
+    PENDULUM_NODE, PENDULUM_STATE_QOS, PENDULUM_STATE_TOPIC, RESET_SERVICE, SIM_NODE,
+    SPEED_READER_QOS, SPEED_TOPIC, STATE_QOS, STATE_TOPIC, TREADMILL_NODE, VERDICT_QOS,
+    VERDICT_TOPIC, HitAck, PendulumState, Verdict, decode_ack, decode_pendulum_state,
+    decode_verdict, roller_speed)
+
 from .processes import BenchError
 
-FIRE_SERVICE = '/pendulum/fire'
-RESET_SERVICE = '/caster_sim/reset'
-HIT_TOPIC = '/pendulum/hit'
-SPEED_TOPIC = '/treadmill/speed'
-DETECTED_TOPIC = '/shimmy/detected'
-DIAGNOSTICS_TOPIC = '/diagnostics'
-DETECTOR_STATUS = 'shimmy_detector'
-PENDULUM_STATUS = 'pendulum'
-TREADMILL_NODE = 'treadmill'
-# The pendulum's answer says "t_hit=<seconds>" (caster_bench.nodes.pendulum_node).
-T_HIT_PATTERN = re.compile(r't_hit=([-+]?[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)')
-T_READY_PATTERN = re.compile(r't_ready=([-+]?[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)')
-SAME_HIT_S = 1e-5        # the response prints t_hit to the microsecond
-IMU_TOPIC = '/caster/imu'
-STATE_TOPIC = '/caster/state'     # velocity[3]: the roller speed the simulator runs at
+DETECTOR_STATUS = DETECTOR_NODE
+PENDULUM_STATUS = PENDULUM_NODE
+SAME_HIT_S = 1e-9        # the same double: t_hit comes from the ack, the verdict repeats it
 # The connections a hit needs (README.md, "ROS interfaces"): (topic, 'pub' or 'sub', node name).
-# /pendulum/hit is volatile: a hit published before the simulator and the detector have
-# matched the pendulum is lost for them, so wait_ready() waits for the whole graph.
+# /pendulum/hit and the detector's acks are volatile: a hit published before the simulator
+# and the detector have matched is lost for them, so wait_ready() waits for the whole graph.
 REQUIRED_ENDPOINTS: tuple[tuple[str, str, str], ...] = (
-    (HIT_TOPIC, 'pub', 'pendulum'),
-    (HIT_TOPIC, 'sub', 'caster_sim'),
-    (HIT_TOPIC, 'sub', DETECTOR_STATUS),
-    (IMU_TOPIC, 'pub', 'caster_sim'),
-    (IMU_TOPIC, 'sub', DETECTOR_STATUS),
+    (HIT_TOPIC, 'pub', PENDULUM_NODE),
+    (HIT_TOPIC, 'sub', SIM_NODE),
+    (HIT_ACK_TOPIC, 'pub', SIM_NODE),
+    (HIT_ACK_TOPIC, 'sub', PENDULUM_NODE),
+    (HIT_ACK_TOPIC, 'sub', DETECTOR_NODE),
+    (IMU_TOPIC, 'pub', SIM_NODE),
+    (IMU_TOPIC, 'sub', DETECTOR_NODE),
     (SPEED_TOPIC, 'pub', TREADMILL_NODE),
-    (SPEED_TOPIC, 'sub', 'caster_sim'),
-    (SPEED_TOPIC, 'sub', DETECTOR_STATUS),
+    (SPEED_TOPIC, 'sub', SIM_NODE),
+    (SPEED_TOPIC, 'sub', DETECTOR_NODE),
+    (VERDICT_TOPIC, 'pub', DETECTOR_NODE),
 )
 
 _POLL_S = 0.01
@@ -86,13 +88,13 @@ class BenchTimeout(BenchError, TimeoutError):
 
 
 class FireRefused(BenchError):
-    """The pendulum refused to fire (still swinging, or no simulated time yet)."""
+    """The pendulum refused to fire; ``t_ready``: when it re-arms (simulated time, from
+    /pendulum/state), None if it does not refuse for swinging."""
 
-    def __init__(self, message: str):
+    def __init__(self, message: str, t_ready: float | None = None):
         super().__init__(message)
         self.message = message
-        m = T_READY_PATTERN.search(message)
-        self.t_ready: float | None = float(m.group(1)) if m else None
+        self.t_ready = t_ready
 
 
 class ParameterRejected(BenchError):
@@ -105,39 +107,6 @@ class ParameterRejected(BenchError):
 
 class HitSuperseded(BenchError):
     """A later hit came before this hit's verdict, so it gets none (ShimmyCriterion)."""
-
-
-@dataclass(frozen=True)
-class Verdict:
-    """The detector's verdict for one hit (from its /diagnostics status).
-
-    t_hit, t_verdict: simulated time [s]; shimmy: the vibration continued for the whole
-    duration; amplitude [m/s^2], frequency [Hz] over the last window before the verdict;
-    roller_speed [m/s] at the verdict; imu_lost: Imu samples the detector missed so far.
-    """
-
-    t_hit: float
-    t_verdict: float
-    shimmy: bool
-    amplitude: float
-    frequency: float
-    roller_speed: float
-    imu_lost: int
-
-    @property
-    def delay(self) -> float:
-        """Simulated seconds from the hit to the verdict."""
-        return self.t_verdict - self.t_hit
-
-    @property
-    def state(self) -> str:
-        return 'shimmy' if self.shimmy else 'decayed'
-
-    def describe(self) -> str:
-        return (f'hit at t={self.t_hit:.3f} s: {"SHIMMY" if self.shimmy else "no shimmy"} '
-                f'({self.state} at t={self.t_verdict:.3f} s, {self.delay:.3f} s after the hit; '
-                f'amplitude {self.amplitude:.3g} m/s^2, frequency {self.frequency:.3g} Hz, '
-                f'roller {self.roller_speed:.3g} m/s, {self.imu_lost} Imu samples lost)')
 
 
 @dataclass(frozen=True)
@@ -163,26 +132,6 @@ def _level(level) -> int:
     return int.from_bytes(level, 'little') if isinstance(level, bytes) else int(level)
 
 
-def _verdict_of(values: Mapping[str, str]) -> Verdict | None:
-    if values.get('state') not in ('shimmy', 'decayed'):
-        return None
-    try:
-        t_hit, t_verdict = float(values['t_hit_s']), float(values['verdict_time_s'])
-    except (KeyError, ValueError):
-        return None
-    if not (math.isfinite(t_hit) and math.isfinite(t_verdict)):
-        return None
-
-    def num(key):
-        try:
-            return float(values.get(key, 'nan'))
-        except ValueError:
-            return math.nan
-    return Verdict(t_hit, t_verdict, values['state'] == 'shimmy', num('amplitude_mps2'),
-                   num('frequency_hz'), num('roller_speed_mps'),
-                   int(values.get('imu_lost', '0') or 0))
-
-
 class BenchClient:
     """Drives a running bench (see the module doc). Use as a context manager or close().
 
@@ -203,13 +152,14 @@ class BenchClient:
         self._context = Context()
         rclpy.init(context=self._context, domain_id=domain_id)
         self._cond = threading.Condition()
-        self._verdicts: dict[float, Verdict] = {}
-        self._verdict_order: list[Verdict] = []
-        self._superseded: list[float] = []
+        self._verdicts: dict[float, Verdict] = {}     # by hit_id, every outcome
+        self._verdict_order: list[Verdict] = []       # judged ones, in arrival order
         self._status: NodeStatus | None = None
         self._pendulum: NodeStatus | None = None
+        self._pendulum_state: PendulumState | None = None
         self._detected: list[bool] = []
-        self._hits: list[tuple[float, float, float]] = []
+        self._acks: dict[float, HitAck] = {}
+        self._ack_order: list[HitAck] = []
         self._speed = math.nan
         self._sim_speed = math.nan
         self._on_verdict = on_verdict
@@ -221,16 +171,16 @@ class BenchClient:
                                                             value=bool(use_sim_time))])
             n = self.node
             n.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics,
-                                  QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
-            n.create_subscription(Bool, DETECTED_TOPIC, self._on_detected, QoSProfile(
-                depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                durability=DurabilityPolicy.TRANSIENT_LOCAL))
-            n.create_subscription(Float64, SPEED_TOPIC, self._on_speed, QoSProfile(
-                depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
-            n.create_subscription(JointState, STATE_TOPIC, self._on_state, 10)
-            n.create_subscription(Float64MultiArray, HIT_TOPIC, self._on_hit, QoSProfile(
-                depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                history=HistoryPolicy.KEEP_LAST))
+                                  DIAGNOSTICS_QOS)
+            n.create_subscription(Bool, DETECTED_TOPIC, self._on_detected, DETECTED_QOS)
+            n.create_subscription(Float64MultiArray, VERDICT_TOPIC, self._on_verdict_msg,
+                                  VERDICT_QOS)
+            n.create_subscription(Float64MultiArray, HIT_ACK_TOPIC, self._on_ack,
+                                  HIT_ACK_QOS)
+            n.create_subscription(Float64MultiArray, PENDULUM_STATE_TOPIC,
+                                  self._on_pendulum_state, PENDULUM_STATE_QOS)
+            n.create_subscription(Float64, SPEED_TOPIC, self._on_speed, SPEED_READER_QOS)
+            n.create_subscription(JointState, STATE_TOPIC, self._on_state, STATE_QOS)
             self._fire_client = n.create_client(Trigger, FIRE_SERVICE)
             self._reset_client = n.create_client(Trigger, RESET_SERVICE)
             self._executor = SingleThreadedExecutor(context=self._context)
@@ -267,27 +217,50 @@ class BenchClient:
 
     # ---- callbacks (spin thread) ----------------------------------------------------------
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
-        new = []
         with self._cond:
             for st in msg.status:
-                if st.name == PENDULUM_STATUS:
-                    self._pendulum = NodeStatus(_level(st.level), st.message,
-                                                    {kv.key: kv.value for kv in st.values})
-                if st.name != DETECTOR_STATUS:
-                    continue
-                values = {kv.key: kv.value for kv in st.values}
-                self._status = NodeStatus(_level(st.level), st.message, values)
-                v = _verdict_of(values)
-                if v is not None and self._find(v.t_hit) is None:
-                    self._verdicts[v.t_hit] = v
-                    self._verdict_order.append(v)
-                    new.append(v)
-                if 'superseded_hit_s' in values:
-                    self._superseded.append(float(values['superseded_hit_s']))
+                if st.name in (PENDULUM_STATUS, DETECTOR_STATUS):
+                    status = NodeStatus(_level(st.level), st.message,
+                                        {kv.key: kv.value for kv in st.values})
+                    if st.name == PENDULUM_STATUS:
+                        self._pendulum = status
+                    else:
+                        self._status = status
             self._cond.notify_all()
-        if self._on_verdict is not None:
-            for v in new:
-                self._on_verdict(v)
+
+    def _on_verdict_msg(self, msg: Float64MultiArray) -> None:
+        try:
+            v = decode_verdict(msg.data)
+        except ValueError:
+            return
+        with self._cond:
+            new = v.hit_id not in self._verdicts
+            self._verdicts[v.hit_id] = v
+            if new and v.judged:
+                self._verdict_order.append(v)
+            self._cond.notify_all()
+        if new and v.judged and self._on_verdict is not None:
+            self._on_verdict(v)
+
+    def _on_ack(self, msg: Float64MultiArray) -> None:
+        try:
+            ack = decode_ack(msg.data)
+        except ValueError:
+            return
+        with self._cond:
+            if ack.hit_id not in self._acks:
+                self._ack_order.append(ack)
+            self._acks[ack.hit_id] = ack
+            self._cond.notify_all()
+
+    def _on_pendulum_state(self, msg: Float64MultiArray) -> None:
+        try:
+            state = decode_pendulum_state(msg.data)
+        except ValueError:
+            return
+        with self._cond:
+            self._pendulum_state = state
+            self._cond.notify_all()
 
     def _on_detected(self, msg: Bool) -> None:
         with self._cond:
@@ -300,19 +273,15 @@ class BenchClient:
             self._cond.notify_all()
 
     def _on_state(self, msg: JointState) -> None:
-        if len(msg.velocity) >= 4:
+        v = roller_speed(msg)
+        if not math.isnan(v):
             with self._cond:
-                self._sim_speed = float(msg.velocity[3])
+                self._sim_speed = v
                 self._cond.notify_all()
 
-    def _on_hit(self, msg: Float64MultiArray) -> None:
-        with self._cond:
-            self._hits.append(tuple(float(x) for x in msg.data[:3]))
-            self._cond.notify_all()
-
     def _find(self, t_hit: float) -> Verdict | None:
-        for t, v in self._verdicts.items():
-            if abs(t - t_hit) <= SAME_HIT_S:
+        for v in self._verdicts.values():
+            if abs(v.t_hit - t_hit) <= SAME_HIT_S:
                 return v
         return None
 
@@ -347,9 +316,20 @@ class BenchClient:
 
     @property
     def hits(self) -> list[tuple[float, float, float]]:
-        """Every /pendulum/hit seen: (t_start_s, duration_s, peak_N)."""
+        """Every hit the simulator applied: (t_applied_s, duration_s, peak_N)."""
         with self._cond:
-            return list(self._hits)
+            return [(a.t_applied, a.duration, a.peak) for a in self._ack_order if a.applied]
+
+    @property
+    def acks(self) -> list[HitAck]:
+        """Every acknowledgement of the simulator seen (applied or rejected), in order."""
+        with self._cond:
+            return list(self._ack_order)
+
+    def pendulum_state(self) -> PendulumState | None:
+        """The last /pendulum/state (None before any)."""
+        with self._cond:
+            return self._pendulum_state
 
     def detector_status(self) -> NodeStatus | None:
         """The last /diagnostics status of /shimmy_detector (None before any)."""
@@ -410,6 +390,9 @@ class BenchClient:
         elif pendulum.number('hit_subscribers') < wanted:
             out.append(f'/{PENDULUM_STATUS} matched with all {wanted} subscriptions of '
                        f'{HIT_TOPIC} (has {pendulum.values.get("hit_subscribers")})')
+        state = self.pendulum_state()
+        if state is None or not state.simulator_alive:
+            out.append(f'{PENDULUM_STATE_TOPIC} with the simulator alive')
         if math.isnan(self.roller_speed):
             out.append(SPEED_TOPIC)
         return out
@@ -518,23 +501,38 @@ class BenchClient:
         return bool(response.success), str(response.message)
 
     def fire(self, timeout: float = 10.0) -> float:
-        """Fire the pendulum; return the simulated time of the hit [s].
+        """Fire the pendulum; return the simulated time the simulator applied the hit [s].
 
-        Raises FireRefused (with ``t_ready`` when it says so) if the pendulum refuses.
+        The time is the ``t_applied_s`` of the simulator's acknowledgement of the hit the
+        pendulum reports on /pendulum/state. Raises FireRefused (with ``t_ready`` while
+        the pendulum swings) if the pendulum refuses.
         """
+        return self.fire_ack(timeout).t_applied
+
+    def fire_ack(self, timeout: float = 10.0) -> HitAck:
+        """Fire the pendulum; the simulator's acknowledgement of the hit (see :meth:`fire`)."""
+        before = self.pendulum_state()
+        hits_before = before.hits if before is not None else 0
         success, message = self.call_fire(timeout)
         if not success:
-            raise FireRefused(message)
-        m = T_HIT_PATTERN.search(message)
-        if m is None:
-            raise BenchError(f'the pendulum fired but its answer names no t_hit: {message!r}')
-        return float(m.group(1))
+            state = self.pendulum_state()
+            swinging = (state is not None and math.isfinite(state.t_ready)
+                        and state.simulator_alive and state.sim_time < state.t_ready)
+            raise FireRefused(message, state.t_ready if swinging else None)
+
+        def fired():
+            state = self._pendulum_state
+            if state is None or state.hits <= hits_before:
+                return None
+            return self._acks.get(state.last_hit_id)
+        return self._wait(fired, timeout, lambda: (
+            f'the acknowledgement of the hit on {HIT_ACK_TOPIC} and {PENDULUM_STATE_TOPIC}'))
 
     def wait_verdict(self, t_hit: float | None = None, timeout: float = 60.0) -> Verdict:
         """The detector's verdict for the hit at ``t_hit`` (None: the next new verdict).
 
-        Raises HitSuperseded if a later hit restarted the watch first, BenchTimeout if no
-        verdict comes within ``timeout`` wall seconds.
+        Raises HitSuperseded if a later hit restarted the watch first (or the simulator
+        restarted), BenchTimeout if no verdict comes within ``timeout`` wall seconds.
         """
         n_before = len(self.verdicts)
 
@@ -543,9 +541,11 @@ class BenchClient:
                 return self._verdict_order[n_before] if len(self._verdict_order) > n_before \
                     else None
             v = self._find(t_hit)
-            if v is None and any(abs(s - t_hit) <= SAME_HIT_S for s in self._superseded):
-                raise HitSuperseded(f'the hit at t={t_hit:.6f} s was superseded by a later '
-                                    'hit before its verdict')
+            if v is not None and not v.judged:
+                raise HitSuperseded(f'the hit at t={t_hit:.6f} s gets no verdict: '
+                                    + ('a later hit came before it' if
+                                       v.outcome == OUTCOME_SUPERSEDED else
+                                       'the simulator restarted'))
             return v
 
         def what():

@@ -9,7 +9,8 @@ parameter files it reads. :func:`bench_nodes` turns them into concrete
 
 Adding a process to the bench (e.g. the recorder) is one more :class:`BenchNode` in
 :data:`BENCH_NODES`; ``optional=True`` lets ``bench_nodes(without=...)`` leave it out.
-No ROS import here: the launch file and the CLI both import this module cheaply.
+The node names come from the contract (caster_sim.ros.contract, a light import: QoS and
+message types only), so the launch file and the CLI still import this module cheaply.
 """
 
 from __future__ import annotations
@@ -18,6 +19,9 @@ from dataclasses import dataclass, field
 import math
 import os
 from typing import Any, Iterable, Mapping
+
+from caster_sim.ros.contract import (DETECTOR_NODE, PENDULUM_NODE, RECORDER_NODE, SIM_NODE,
+                                     TREADMILL_NODE)
 
 # Parameter files, installed in share/caster_sim/config (from the repository's config/).
 CONFIG_PACKAGE = 'caster_sim'
@@ -57,7 +61,7 @@ class BenchNode:
 
 # What a bench records unless told otherwise: bags go to bags/ below the working directory.
 DEFAULT_BAG_DIR = 'bags'
-RECORDER = 'mcap_recorder'
+RECORDER = RECORDER_NODE
 
 
 # The bench, in start order. The simulator publishes /clock; the other nodes follow it.
@@ -66,11 +70,11 @@ BENCH_NODES: list[BenchNode] = [
     BenchNode('caster_bench', 'recorder_node', RECORDER, use_sim_time=False,
               params_files=False, scenario_parameters=('output_dir', 'bag_name'),
               optional=True, imu_subscriber=True),
-    BenchNode('caster_sim', 'sim_node', 'caster_sim', use_sim_time=False,
+    BenchNode('caster_sim', 'sim_node', SIM_NODE, use_sim_time=False,
               scenario_parameters=('case', 'real_time_factor', 'wait_for_subscribers')),
-    BenchNode('caster_bench', 'treadmill_node', 'treadmill'),
-    BenchNode('caster_bench', 'pendulum_node', 'pendulum'),
-    BenchNode('caster_bench', 'detector_node', 'shimmy_detector', imu_subscriber=True),
+    BenchNode('caster_bench', 'treadmill_node', TREADMILL_NODE),
+    BenchNode('caster_bench', 'pendulum_node', PENDULUM_NODE),
+    BenchNode('caster_bench', 'detector_node', DETECTOR_NODE, imu_subscriber=True),
 ]
 
 

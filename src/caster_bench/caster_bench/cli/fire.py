@@ -1,8 +1,9 @@
 """`caster-bench fire`: fire the pendulum of the running bench and print its answer.
 
 Calls /pendulum/fire (std_srvs/srv/Trigger) on the bench of this ROS_DOMAIN_ID. Exit code 0
-when the pendulum fired (the answer names the simulated time of the hit), 1 when it
-refused (still swinging: the answer says when it can fire again), 3 when no pendulum
+when the simulator applied the hit (printed with its simulated time, from the
+simulator's acknowledgement), 1 when the pendulum refused (still swinging: the answer says
+when it can fire again; no simulator; the simulator rejected the hit), 3 when no pendulum
 answered within the timeout. With --wait-verdict it then waits for the detector's
 verdict on that hit and prints it too.
 """
@@ -35,21 +36,20 @@ def register(subparsers) -> None:
 def fire(args) -> int:
     _TIMEOUT.check('timeout', args.timeout)
     _TIMEOUT.check('verdict_timeout', args.verdict_timeout)
-    from ..bench.client import BenchClient, BenchError, BenchTimeout, T_HIT_PATTERN
+    from ..bench.client import BenchClient, BenchError, BenchTimeout, FireRefused
     with BenchClient(use_sim_time=False) as client:
         try:
-            success, message = client.call_fire(args.timeout)
+            ack = client.fire_ack(args.timeout)
+        except FireRefused as exc:
+            print(exc.message, flush=True)
+            return EXIT_REFUSED
         except BenchTimeout as exc:
             print(f'caster-bench fire: no pendulum: {exc}', flush=True)
             return EXIT_NO_PENDULUM
-        print(message, flush=True)
-        if not success:
-            return EXIT_REFUSED
+        print(ack.reason, flush=True)
         if args.wait_verdict:
-            m = T_HIT_PATTERN.search(message)
-            t_hit = float(m.group(1)) if m else None
             try:
-                verdict = client.wait_verdict(t_hit, args.verdict_timeout)
+                verdict = client.wait_verdict(ack.t_applied, args.verdict_timeout)
             except BenchError as exc:
                 print(f'caster-bench fire: {exc}', flush=True)
                 return 1

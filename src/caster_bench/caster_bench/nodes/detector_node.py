@@ -10,16 +10,19 @@ feeds it:
   real-time factor. Received raw (CDR bytes) and drained in a tight loop: at a real-time
   factor of 5 this is 5,000 messages per second. Gaps in the stamps are counted as lost
   samples and reported (``imu_lost``).
-- ``/pendulum/hit`` (std_msgs/msg/Float64MultiArray, [t_start_s, duration_s, peak_N]): starts
-  the watch at t_start.
+- ``/caster_sim/hit_ack`` (caster_sim.ros.contract.HitAck): a hit the simulator applied
+  starts the watch at its ``t_applied``; rejected hits are never watched.
 - ``/treadmill/speed`` (std_msgs/msg/Float64): the roller speed, reported with the verdicts.
 
 Every hit gets a verdict (``decayed`` as soon as the amplitude drops below ``threshold``,
 ``shimmy`` once it has stayed above until ``duration`` after the hit), published on
-``/shimmy/detected`` (std_msgs/msg/Bool, transient local) and on ``/diagnostics``. A hit that
+``/shimmy/verdict`` (machine-readable, caster_sim.ros.contract.Verdict, with the hit's id),
+``/shimmy/detected`` (std_msgs/msg/Bool, transient local) and ``/diagnostics``. A hit that
 comes before the previous hit's verdict restarts the watch (as ShimmyCriterion defines): the
-superseded hit is reported on ``/diagnostics`` (``superseded_hit_s``) and gets no Bool.
-``/diagnostics`` also carries a status once per second of the node's clock.
+superseded hit gets outcome ``superseded`` on ``/shimmy/verdict`` and no Bool.
+``/diagnostics`` also carries a status once per wall second (steady clock: it keeps coming
+when the simulator stops, and then says so). A ``window`` that holds fewer than two samples
+of the stream is an ERROR on ``/diagnostics`` (no verdicts until it fits), never a crash.
 """
 
 from __future__ import annotations
@@ -29,42 +32,31 @@ import math
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Bool, Float64, Float64MultiArray
 
-from caster_sim.nodes.ros_params import Decl, spec_descriptor, ValidatedParameters
 from caster_sim.physics.params import ParameterError, ParamSpec
+from caster_sim.ros.contract import (
+    DETECTED_QOS, DETECTED_TOPIC, DETECTOR_NODE, DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC,
+    HIT_ACK_LIVE_QOS, HIT_ACK_TOPIC, IMU_LIVE_QOS, IMU_TOPIC, OUTCOME_ABANDONED,
+    OUTCOME_DECAYED, OUTCOME_SHIMMY, OUTCOME_SUPERSEDED, SPEED_READER_QOS, SPEED_TOPIC,
+    VERDICT_QOS, VERDICT_TOPIC, Verdict, decode_ack, encode_verdict)
+from caster_sim.ros.ros_params import Decl, spec_descriptor, ValidatedParameters
+from caster_sim.ros.sim_watch import SimulatorWatch, default_to_sim_time, steady_clock
+from caster_sim.ros.spin import run_node
 from caster_sim.shimmy import (DECAYED, DURATION_S, IDLE, SHIMMY, THRESHOLD_MPS2, WATCHING,
                                WINDOW_S, ShimmyCriterion)
-from caster_sim.nodes.spin import run_node
 
 from caster_bench.cdr import imu_stamp_accel
 
-NODE_NAME = 'shimmy_detector'
-STATUS_NAME = 'shimmy_detector'
-IMU_TOPIC = '/caster/imu'
-HIT_TOPIC = '/pendulum/hit'
-SPEED_TOPIC = '/treadmill/speed'
-DETECTED_TOPIC = '/shimmy/detected'
-DIAGNOSTICS_TOPIC = '/diagnostics'
+NODE_NAME = DETECTOR_NODE
+STATUS_NAME = DETECTOR_NODE
 HARDWARE_ID = 'caster_bench'
 
-# The publisher keeps 10000 (README.md, "ROS interfaces"); a deeper reader queue absorbs a burst of
-# several wall seconds at high real-time factors before anything is dropped.
-IMU_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
-                     reliability=ReliabilityPolicy.RELIABLE)
-HIT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                     reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.VOLATILE)
-# Best effort matches a reliable or a best-effort publisher; only the latest speed matters.
-SPEED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                       reliability=ReliabilityPolicy.BEST_EFFORT)
-DETECTED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                          reliability=ReliabilityPolicy.RELIABLE,
-                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                             reliability=ReliabilityPolicy.RELIABLE)
+# The amplitude (half peak-to-peak) needs a whole period of the vibration: caster shimmy
+# lies at 10 to 50 Hz, so a window below one 50 Hz period measures nothing meaningful.
+WINDOW_MIN_S = 0.02
+MIN_WINDOW_SAMPLES = 2   # a peak-to-peak needs two samples in the window
 
 PARAMS: dict[str, tuple[float, ParamSpec]] = {
     'threshold': (THRESHOLD_MPS2, ParamSpec(
@@ -74,12 +66,12 @@ PARAMS: dict[str, tuple[float, ParamSpec]] = {
         's', 'how long after a hit the vibration must continue to count as shimmy '
         '(the paper: ten seconds)', 0.0, 3600.0, low_open=True)),
     'window': (WINDOW_S, ParamSpec(
-        's', 'sliding window of the amplitude; shorter than duration, at least one '
-        'Imu sample', 0.0, 10.0, low_open=True)),
+        's', 'sliding window of the amplitude; shorter than duration, at least two Imu '
+        'samples, at least one period of a 50 Hz vibration', WINDOW_MIN_S, 10.0)),
 }
 HISTORY_S = 1.0          # samples kept for the frequency estimate (and a criterion rebuild)
 N_DT_ESTIMATE = 20       # samples used to measure the Imu interval
-PERIODIC_S = 1.0         # periodic diagnostics, node clock (simulated with use_sim_time)
+PERIODIC_S = 1.0         # periodic diagnostics, steady (wall) clock
 
 
 def _fmt(x: float) -> str:
@@ -91,8 +83,10 @@ class DetectorNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
+        default_to_sim_time(self)
         self._crit: ShimmyCriterion | None = None
         self._dt: float | None = None
+        self._unfit: str | None = None      # why the window cannot judge this stream
         self._t_buf: list[float] = []      # drained, not yet fed
         self._a_buf: list[float] = []
         self._hist_t = np.empty(0)          # last HISTORY_S of fed samples
@@ -103,6 +97,7 @@ class DetectorNode(Node):
         self._lost = 0
         self._lost_reported = 0
         self._t_hit: float | None = None
+        self._hit_id = math.nan
         self._verdict = None
         self._hits = 0
         self._verdicts = 0
@@ -115,15 +110,18 @@ class DetectorNode(Node):
             validate=self._validate, on_change=self._applied)
         self._params.validate_all()
         self._detected_pub = self.create_publisher(Bool, DETECTED_TOPIC, DETECTED_QOS)
+        self._verdict_pub = self.create_publisher(Float64MultiArray, VERDICT_TOPIC,
+                                                  VERDICT_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
                                                DIAGNOSTICS_QOS)
-        self._imu_sub = self.create_subscription(Imu, IMU_TOPIC, self._on_imu, IMU_QOS,
+        self._imu_sub = self.create_subscription(Imu, IMU_TOPIC, self._on_imu, IMU_LIVE_QOS,
                                                  raw=True)
-        self._hit_sub = self.create_subscription(Float64MultiArray, HIT_TOPIC, self._on_hit,
-                                                 HIT_QOS)
+        self._ack_sub = self.create_subscription(Float64MultiArray, HIT_ACK_TOPIC,
+                                                 self._on_ack, HIT_ACK_LIVE_QOS)
         self._speed_sub = self.create_subscription(Float64, SPEED_TOPIC, self._on_speed,
-                                                   SPEED_QOS)
-        self._timer = self.create_timer(PERIODIC_S, self._periodic)
+                                                   SPEED_READER_QOS)
+        self._watch = SimulatorWatch(self, on_alive=lambda alive: self._publish_status())
+        self._timer = self.create_timer(PERIODIC_S, self._periodic, clock=steady_clock())
         self.get_logger().info(
             f'watching {IMU_TOPIC}: shimmy when the amplitude stays >= '
             f'{self._p("threshold"):g} m/s^2 for {self._p("duration"):g} s after a hit')
@@ -137,21 +135,36 @@ class DetectorNode(Node):
         if window >= duration:
             raise ParameterError(f'window={window:g} s must be shorter than '
                                  f'duration={duration:g} s')
-        if self._dt is not None and window < self._dt:
-            raise ParameterError(f'window={window:g} s is shorter than one Imu sample '
-                                 f'({self._dt:g} s)')
+        if self._dt is not None and window < MIN_WINDOW_SAMPLES * self._dt:
+            raise ParameterError(
+                f'window={window:g} s holds fewer than {MIN_WINDOW_SAMPLES} samples of the '
+                f'Imu stream (interval {self._dt:g} s)')
 
     def _applied(self, changed) -> None:
         self.get_logger().info('parameters changed: ' + ', '.join(
             f'{k}={v:g}' for k, v in changed.items()))
-        if self._crit is not None:
+        if self._dt is not None:
             self._rebuild(self._dt)
 
     def _rebuild(self, dt: float) -> None:
-        """A new criterion (new parameters or Imu interval), keeping history and watch."""
+        """A new criterion (new parameters or Imu interval), keeping history and watch.
+
+        A window that cannot hold two samples at this interval leaves no criterion: the
+        node says why on /diagnostics (ERROR) and gives no verdict until it fits.
+        """
         self._dt = dt
-        self._crit = ShimmyCriterion(self._p('threshold'), self._p('duration'),
-                                     self._p('window'), dt, HISTORY_S)
+        window = self._p('window')
+        if window < MIN_WINDOW_SAMPLES * dt:
+            self._crit = None
+            self._unfit = (f'window={window:g} s holds fewer than {MIN_WINDOW_SAMPLES} '
+                           f'samples of the Imu stream (interval {dt:g} s): raise window or '
+                           'imu_rate_hz; no verdicts until then')
+            self.get_logger().error(self._unfit)
+            self._publish_status()
+            return
+        self._unfit = None
+        self._crit = ShimmyCriterion(self._p('threshold'), self._p('duration'), window, dt,
+                                     HISTORY_S)
         if self._hist_t.size:
             self._crit.update(self._hist_t, self._hist_a)
         if self._t_hit is not None and self._verdict is None:
@@ -161,26 +174,31 @@ class DetectorNode(Node):
     def _on_speed(self, msg: Float64) -> None:
         self._speed = msg.data
 
-    def _on_hit(self, msg: Float64MultiArray) -> None:
-        if len(msg.data) < 1 or not math.isfinite(msg.data[0]):
-            self.get_logger().warning(f'ignored a malformed hit: data={list(msg.data)}')
+    def _on_ack(self, msg: Float64MultiArray) -> None:
+        """A hit the simulator applied starts a watch; rejected hits are never watched."""
+        try:
+            ack = decode_ack(msg.data)
+        except ValueError as e:
+            self.get_logger().warning(f'ignored a malformed acknowledgement: {e}')
+            return
+        if not ack.applied:
+            self.get_logger().info(f'not watched: {ack.reason}')
             return
         self._flush()
-        t_hit = float(msg.data[0])
-        superseded = self._t_hit if (self._t_hit is not None and self._verdict is None) \
-            else None
-        self._t_hit = t_hit
+        superseded = self._t_hit is not None and self._verdict is None
+        if superseded:
+            self.get_logger().warning(
+                f'hit at t={ack.t_applied:.6f} s came before the verdict of the hit at '
+                f't={self._t_hit:.6f} s: watching the new hit (the old one gets no verdict)')
+            self._publish_verdict(OUTCOME_SUPERSEDED)
+        self._t_hit, self._hit_id = ack.t_applied, ack.hit_id
         self._verdict = None
         self._hits += 1
         if self._crit is not None:
-            self._crit.hit(t_hit)
-        if superseded is not None:
-            self.get_logger().warning(
-                f'hit at t={t_hit:.6f} s came before the verdict of the hit at '
-                f't={superseded:.6f} s: watching the new hit (the old one gets no verdict)')
-        else:
-            self.get_logger().info(f'hit at t={t_hit:.6f} s: watching')
-        self._publish_status(superseded=superseded)
+            self._crit.hit(self._t_hit)
+        if not superseded:
+            self.get_logger().info(f'hit at t={self._t_hit:.6f} s: watching')
+        self._publish_status()
 
     def _on_imu(self, raw: bytes) -> None:
         # One executor round trip per message cannot keep up with several thousand per
@@ -225,6 +243,20 @@ class DetectorNode(Node):
             if abs(dt - self._dt) > 0.05 * self._dt:
                 self.get_logger().info(f'Imu interval changed: {self._dt:g} s -> {dt:g} s')
                 self._rebuild(dt)
+        self._count_lost(t)
+        self._received += t.size
+        if self._t_first is None:
+            self._t_first = float(t[0])
+        self._t_last = float(t[-1])
+        n_keep = int(round(HISTORY_S / self._dt)) + 1
+        self._hist_t = np.concatenate([self._hist_t, t])[-n_keep:]
+        self._hist_a = np.concatenate([self._hist_a, a])[-n_keep:]
+        if self._crit is not None:
+            for verdict in self._crit.update(t, a):
+                self._on_verdict(verdict)
+
+    def _count_lost(self, t: np.ndarray) -> None:
+        """Add the samples missing before and between the stamps ``t`` to ``_lost``."""
         steps = np.diff(t, prepend=t[0] if self._t_last is None else self._t_last)
         gaps = np.rint(steps / self._dt) - 1.0
         lost = int(gaps[gaps > 0].sum())
@@ -235,35 +267,43 @@ class DetectorNode(Node):
                 f'{lost} Imu samples lost (first gap after t={t[i] - steps[i]:.6f} s; '
                 f'{self._lost} in all): the detector fell behind or the stream skipped',
                 throttle_duration_sec=1.0)
-        self._received += t.size
-        if self._t_first is None:
-            self._t_first = float(t[0])
-        self._t_last = float(t[-1])
-        n_keep = int(round(HISTORY_S / self._dt)) + 1
-        self._hist_t = np.concatenate([self._hist_t, t])[-n_keep:]
-        self._hist_a = np.concatenate([self._hist_a, a])[-n_keep:]
-        for verdict in self._crit.update(t, a):
-            self._on_verdict(verdict)
 
     def _restart(self, t0: float) -> None:
+        watching = self._t_hit is not None and self._verdict is None
         self.get_logger().warning(
             f'Imu stamps jumped back from t={self._t_last:.6f} s to t={t0:.6f} s (simulator '
             'restarted?): history cleared' + (
                 f', the watch of the hit at t={self._t_hit:.6f} s abandoned'
-                if self._t_hit is not None and self._verdict is None else ''))
+                if watching else ''))
+        if watching:
+            self._publish_verdict(OUTCOME_ABANDONED)
+            self._t_hit = None
         self._t_last = None
         self._t_first = None
         self._hist_t = np.empty(0)
         self._hist_a = np.empty(0)
-        if self._t_hit is not None and self._verdict is None:
-            self._t_hit = None
         if self._dt is not None:
             self._rebuild(self._dt)
 
     # ---- outputs --------------------------------------------------------------------------
+    def _publish_verdict(self, outcome: int, verdict=None) -> None:
+        """/shimmy/verdict for the watched hit: a verdict, or why it gets none."""
+        crit = self._crit
+        if verdict is not None:
+            t_verdict, amplitude, frequency = (verdict.t_verdict, verdict.amplitude,
+                                               verdict.frequency)
+        else:
+            t_verdict = math.nan
+            amplitude = crit.amplitude if crit is not None else math.nan
+            frequency = math.nan
+        self._verdict_pub.publish(encode_verdict(Verdict(
+            self._hit_id, self._t_hit, t_verdict, outcome, amplitude, frequency,
+            self._speed, self._lost)))
+
     def _on_verdict(self, verdict) -> None:
         self._verdict = verdict
         self._verdicts += 1
+        self._publish_verdict(OUTCOME_SHIMMY if verdict.shimmy else OUTCOME_DECAYED, verdict)
         self._detected_pub.publish(Bool(data=bool(verdict.shimmy)))
         self.get_logger().info(self._status_text())
         self._publish_status()
@@ -286,15 +326,15 @@ class DetectorNode(Node):
                     f'{v.t_verdict - v.t_hit:.3f} s after the hit at t={v.t_hit:.6f} s')
         elif state == WATCHING:
             text = f'watching the hit at t={self._t_hit:.6f} s'
-        elif self._crit is None:
+        elif self._dt is None:
             text = f'idle: no {IMU_TOPIC} samples yet'
         else:
-            text = 'idle: waiting for a hit on ' + HIT_TOPIC
+            text = 'idle: waiting for a hit the simulator applies on ' + HIT_ACK_TOPIC
         if self._lost:
             text += f'; {self._lost} Imu samples lost so far'
         return text
 
-    def _publish_status(self, superseded: float | None = None) -> None:
+    def _publish_status(self) -> None:
         crit = self._crit
         state = self._state()
         v = self._verdict
@@ -321,16 +361,21 @@ class DetectorNode(Node):
             'verdicts': str(self._verdicts),
             'threshold_mps2': _fmt(self._p('threshold')),
             'duration_s': _fmt(self._p('duration')),
+            'simulator_alive': 'true' if self._watch.alive else 'false',
         }
-        if superseded is not None:
-            values['superseded_hit_s'] = _fmt(superseded)
         lost_now = self._lost > self._lost_reported
         self._lost_reported = self._lost
-        level = DiagnosticStatus.WARN if (state == SHIMMY or lost_now or crit is None) \
-            else DiagnosticStatus.OK
+        message = self._status_text()
+        if not self._watch.alive:
+            level, message = DiagnosticStatus.ERROR, f'{self._watch.describe()}; {message}'
+        elif self._unfit is not None:
+            level, message = DiagnosticStatus.ERROR, self._unfit
+        elif state == SHIMMY or lost_now or self._dt is None:
+            level = DiagnosticStatus.WARN
+        else:
+            level = DiagnosticStatus.OK
         status = DiagnosticStatus(
-            level=level, name=STATUS_NAME, message=self._status_text(),
-            hardware_id=HARDWARE_ID,
+            level=level, name=STATUS_NAME, message=message, hardware_id=HARDWARE_ID,
             values=[KeyValue(key=k, value=str(x)) for k, x in values.items()])
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()

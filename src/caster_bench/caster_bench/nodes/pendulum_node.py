@@ -4,43 +4,42 @@ The paper releases its pendulum from the same position every time, so every hit 
 same lateral force pulse at the swivel axis A (Ioi et al., Sec. II-B). Here a hit is a
 half-sine pulse of ``peak_force`` [N] lasting ``duration`` [s] along ``direction`` (+1 = +y).
 
-- service ``/pendulum/fire`` (std_srvs/srv/Trigger): schedules a hit ``lead_time`` after the
-  call (node clock: simulated time with ``use_sim_time``), answers with that time
-  (``t_hit=<seconds>`` in the message) and announces it on ``/pendulum/hit``. While the
-  pendulum still swings (``rearm_time`` after the last hit) a fire is refused with
-  ``success: false`` and a message saying when it can fire again (``t_ready=<seconds>``);
-  also before the first /clock (with ``use_sim_time``) and while nobody subscribes the
-  hits (they would act on nothing).
-- topic ``/pendulum/hit`` (std_msgs/msg/Float64MultiArray): data = [t_start_s, duration_s,
-  peak_N] with the peak signed along +y (README.md, "ROS interfaces").
-- ``/diagnostics``: status ``pendulum`` (armed or swinging, t_ready_s, hit_subscribers, the
-  pulse) once per second of the node's clock and after every fire.
+- service ``/pendulum/fire`` (std_srvs/srv/Trigger): announces a hit ``lead_time`` after
+  the simulated time on ``/pendulum/hit`` and answers ``success: true`` only once the
+  simulator acknowledged it as applied on ``/caster_sim/hit_ack`` (within ``ack_timeout``
+  wall seconds). Refused while the pendulum still swings (``rearm_time`` simulated seconds
+  after the last applied hit) and while no simulator runs. The simulated time is always
+  the pendulum's own watch of ``/clock`` (caster_sim.ros.sim_watch), whatever
+  ``use_sim_time``; a restarted simulator (its clock goes back) re-arms the pendulum.
+- ``/pendulum/state`` (machine-readable, caster_sim.ros.contract.PendulumState) and
+  ``/diagnostics`` (status ``pendulum``, ERROR while no simulator runs) on a steady
+  1 Hz timer and at every change.
 """
 
 from __future__ import annotations
 
 import math
+import random
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from rclpy.task import Future
+from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from caster_sim.nodes.ros_params import (Decl, ValidatedParameters, int_descriptor,
-                                         spec_descriptor)
 from caster_sim.physics.params import ParameterError, ParamSpec
-from caster_sim.nodes.spin import run_node
+from caster_sim.ros.contract import (
+    DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC, FIRE_SERVICE, HIT_ACK_LIVE_QOS, HIT_ACK_TOPIC,
+    HIT_QOS, HIT_TOPIC, PENDULUM_NODE, PENDULUM_STATE_QOS, PENDULUM_STATE_TOPIC, SIM_NODE,
+    Hit, PendulumState, decode_ack, encode_hit, encode_pendulum_state, hit_id)
+from caster_sim.ros.ros_params import (Decl, ValidatedParameters, int_descriptor,
+                                       spec_descriptor)
+from caster_sim.ros.sim_watch import SimulatorWatch, default_to_sim_time, steady_clock
+from caster_sim.ros.spin import run_node
 
-NODE_NAME = 'pendulum'
-FIRE_SERVICE = '/pendulum/fire'
-HIT_TOPIC = '/pendulum/hit'
-HIT_LABEL = 't_start_s,duration_s,peak_N'
-DIAGNOSTICS_TOPIC = '/diagnostics'
-STATUS_PERIOD_S = 1.0     # node clock (simulated time with use_sim_time)
-HIT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                     reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.VOLATILE)
+NODE_NAME = PENDULUM_NODE
+STATUS_PERIOD_S = 1.0     # steady (wall) clock: keeps coming when /clock stops
 
 # Defaults as in the physics core (caster_sim.physics.inputs.HalfSinePulse); the ranges
 # match its PULSE_SPECS so that every hit announced here is one the simulator accepts.
@@ -49,11 +48,13 @@ FLOAT_PARAMS: dict[str, tuple[float, ParamSpec]] = {
                                    0.0, 1.0e4, low_open=True)),
     'duration': (0.010, ParamSpec('s', 'length of the half-sine force pulse',
                                   0.0, 1.0, low_open=True)),
-    'rearm_time': (3.0, ParamSpec('s', 'time after a hit during which a fire is refused '
-                                  '(the pendulum still swings)', 0.0, 3600.0)),
+    'rearm_time': (3.0, ParamSpec('s', 'simulated time after a hit during which a fire is '
+                                  'refused (the pendulum still swings)', 0.0, 3600.0)),
     'lead_time': (0.5, ParamSpec('s', 'simulated time between the fire call and the hit '
                                  '(lets the hit reach the simulator before it is due)',
                                  0.0, 60.0)),
+    'ack_timeout': (1.0, ParamSpec('s', 'wall time a fire waits for the simulator to '
+                                   'acknowledge the hit', 0.0, 60.0, low_open=True)),
 }
 
 
@@ -69,103 +70,164 @@ DECLS = [Decl(name, default, spec_descriptor(spec), check=spec.check)
                                         '-1 = along -y', '1', -1, 1), check=check_direction)]
 
 
-def hit_message(t_start: float, duration: float, peak: float) -> Float64MultiArray:
-    msg = Float64MultiArray()
-    msg.layout.dim = [MultiArrayDimension(label=HIT_LABEL, size=3, stride=3)]
-    msg.data = [float(t_start), float(duration), float(peak)]
-    return msg
-
-
 class PendulumNode(Node):
     """Node /pendulum: fires the same force pulse on request, refusing while it re-arms."""
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
+        default_to_sim_time(self)
         # Declared with validation registered first (ros_params): values from a params
         # file or the command line are checked too, and a bad one stops the node.
         self._params = ValidatedParameters(self, DECLS)
-        self._last_hit: float | None = None
+        self._source = random.SystemRandom().randrange(1, 2**32)
+        self._counter = 0
+        self._last_hit: float | None = None     # simulated time of the last applied hit
+        self._last_hit_id = math.nan
         self._hits = 0
+        self._firing = False
+        self._pending: dict[float, Future] = {}
         self._hit_pub = self.create_publisher(Float64MultiArray, HIT_TOPIC, HIT_QOS)
-        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
-        self._fire_srv = self.create_service(Trigger, FIRE_SERVICE, self._on_fire)
-        self._timer = self.create_timer(STATUS_PERIOD_S, self._publish_status)
+        self._state_pub = self.create_publisher(Float64MultiArray, PENDULUM_STATE_TOPIC,
+                                                PENDULUM_STATE_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
+                                               DIAGNOSTICS_QOS)
+        self.create_subscription(Float64MultiArray, HIT_ACK_TOPIC, self._on_ack,
+                                 HIT_ACK_LIVE_QOS)
+        self._watch = SimulatorWatch(self, on_restart=self._on_restart,
+                                     on_alive=lambda alive: self._publish_status())
+        # Its own group: while a fire awaits its acknowledgement, the task holds the group,
+        # and the ack subscription and the timers (default group) must still run.
+        self._fire_srv = self.create_service(Trigger, FIRE_SERVICE, self._on_fire,
+                                             callback_group=MutuallyExclusiveCallbackGroup())
+        self._timer = self.create_timer(STATUS_PERIOD_S, self._publish_status,
+                                        clock=steady_clock())
         self.get_logger().info(
-            f'ready: {FIRE_SERVICE} fires {self._value("peak_force"):g} N for '
-            f'{self._value("duration"):g} s along {self._value("direction"):+d} y')
+            f'ready: {FIRE_SERVICE} fires {self._params["peak_force"]:g} N for '
+            f'{self._params["duration"]:g} s along {self._params["direction"]:+d} y')
 
-    def _value(self, name: str):
-        return self._params[name]
+    # -- state --------------------------------------------------------------------------
+    def _t_ready(self) -> float:
+        return -math.inf if self._last_hit is None else \
+            self._last_hit + self._params['rearm_time']
 
-    def _now(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+    def _state(self) -> PendulumState:
+        now = self._watch.sim_time
+        alive = self._watch.alive
+        t_ready = self._t_ready()
+        armed = alive and not self._firing and now is not None and now >= t_ready
+        return PendulumState(armed, t_ready if self._last_hit is not None else math.nan,
+                             self._hits, self._last_hit_id,
+                             self._last_hit if self._last_hit is not None else math.nan,
+                             alive, now if now is not None else math.nan)
 
-    def _on_fire(self, request, response):
-        now = self._now()
-        if self.get_parameter('use_sim_time').value and now == 0.0:
-            response.success = False
-            response.message = ('refused: no simulated time yet (use_sim_time is true and '
-                                'no /clock has arrived: is the simulator running?)')
-            return response
-        rearm = self._value('rearm_time')
-        if self._last_hit is not None and now < self._last_hit + rearm:
-            t_ready = self._last_hit + rearm
-            response.success = False
-            response.message = (
-                f'refused: the pendulum still swings after the hit at t={self._last_hit:.6f} s; '
-                f'it can fire again at t_ready={t_ready:.6f} s (simulated time, '
-                f'in {t_ready - now:.3f} s; rearm_time={rearm:g} s)')
-            self.get_logger().info(response.message)
-            return response
-        listeners = self._hit_pub.get_subscription_count()
-        if listeners == 0:
-            response.success = False
-            response.message = (f'refused: nobody subscribes {HIT_TOPIC}, the hit would act '
-                                'on nothing (is the simulator running?)')
-            self.get_logger().info(response.message)
+    def _on_restart(self, t_old: float, t_new: float) -> None:
+        self.get_logger().warning(
+            f'/clock went back from t={t_old:.3f} s to t={t_new:.3f} s: the simulator '
+            'restarted; re-armed')
+        self._last_hit = None
+        self._publish_status()
+
+    def _on_ack(self, msg: Float64MultiArray) -> None:
+        try:
+            ack = decode_ack(msg.data)
+        except ValueError:
+            return
+        future = self._pending.get(ack.hit_id)
+        if future is not None and not future.done():
+            future.set_result(ack)
+
+    # -- the service --------------------------------------------------------------------
+    def _refusal(self) -> str | None:
+        if not self._watch.alive:
+            return f'refused: {self._watch.describe()}: is the simulator running?'
+        if self._firing:
+            return 'refused: a fire is waiting for its acknowledgement'
+        now = self._watch.sim_time
+        t_ready = self._t_ready()
+        if now < t_ready:
+            return (f'refused: the pendulum still swings after the hit at '
+                    f't={self._last_hit:.6f} s; it can fire again at t={t_ready:.6f} s '
+                    f'(simulated time, in {t_ready - now:.3f} s; rearm_time='
+                    f'{self._params["rearm_time"]:g} s)')
+        if self._hit_pub.get_subscription_count() == 0:
+            return (f'refused: nobody subscribes {HIT_TOPIC}, the hit would act on nothing '
+                    '(is the simulator running?)')
+        return None
+
+    async def _on_fire(self, request, response):
+        refusal = self._refusal()
+        if refusal is not None:
+            response.success, response.message = False, refusal
+            self.get_logger().info(refusal)
             return response
         # in whole nanoseconds, like the stamps: t_hit is the double nearest to its decimal
-        t_hit = (self.get_clock().now().nanoseconds
-                 + round(self._value('lead_time') * 1e9)) / 1e9
-        duration = self._value('duration')
-        peak = math.copysign(self._value('peak_force'), self._value('direction'))
-        self._hit_pub.publish(hit_message(t_hit, duration, peak))
-        self._last_hit = t_hit
-        self._hits += 1
-        response.success = True
-        response.message = (f'hit {self._hits} at t_hit={t_hit:.6f} s (simulated time): '
-                            f'half-sine {peak:+g} N along y for {duration:g} s, announced '
-                            f'to {listeners} subscriber(s) of {HIT_TOPIC}')
+        t_hit = (self._watch.sim_time_ns + round(self._params['lead_time'] * 1e9)) / 1e9
+        self._counter += 1
+        hit = Hit(t_hit, self._params['duration'],
+                  math.copysign(self._params['peak_force'], self._params['direction']),
+                  hit_id(self._source, self._counter))
+        ack = await self._announce(hit)
+        if ack is None:
+            response.success = False
+            response.message = (f'no acknowledgement from /{SIM_NODE} within '
+                                f'{self._params["ack_timeout"]:g} s: is the simulator running?')
+        elif not ack.applied:
+            response.success, response.message = False, ack.reason
+        else:
+            self._last_hit, self._last_hit_id = ack.t_applied, ack.hit_id
+            self._hits += 1
+            response.success = True
+            response.message = (f'{ack.reason}: half-sine {hit.peak:+g} N along y for '
+                                f'{hit.duration:g} s')
         self.get_logger().info(response.message)
         self._publish_status()
         return response
 
-    def _publish_status(self) -> None:
-        """Status ``pendulum`` on /diagnostics: armed or swinging, and who hears the hits.
+    async def _announce(self, hit: Hit):
+        """Publish ``hit`` and wait (wall clock) for its acknowledgement; None if none."""
+        future = Future()
+        self._pending[hit.hit_id] = future
+        self._firing = True
 
-        ``hit_subscribers`` is the number of subscriptions /pendulum/hit is matched with on
-        this side (the ones a hit reaches): a client waits for it before its first fire.
-        """
-        now = self._now()
-        t_ready = (self._last_hit + self._value('rearm_time')) if self._last_hit is not None \
-            else now
-        armed = now >= t_ready and now > 0.0
+        def expire():
+            if not future.done():
+                future.set_result(None)
+        timer = self.create_timer(self._params['ack_timeout'], expire, clock=steady_clock())
+        try:
+            self._hit_pub.publish(encode_hit(hit))
+            return await future
+        finally:
+            self.destroy_timer(timer)
+            del self._pending[hit.hit_id]
+            self._firing = False
+
+    # -- status -------------------------------------------------------------------------
+    def _publish_status(self) -> None:
+        """``/pendulum/state`` and status ``pendulum`` on /diagnostics."""
+        state = self._state()
+        self._state_pub.publish(encode_pendulum_state(state))
         listeners = self._hit_pub.get_subscription_count()
         values = {
-            'armed': 'true' if armed else 'false',
-            't_ready_s': repr(float(t_ready)),
-            'last_hit_s': repr(float(self._last_hit)) if self._last_hit is not None else 'nan',
+            'armed': 'true' if state.armed else 'false',
+            't_ready_s': repr(state.t_ready),
+            'last_hit_s': repr(state.last_t_hit),
             'hits': str(self._hits),
             'hit_subscribers': str(listeners),
-            'peak_force_N': repr(float(self._value('peak_force'))),
-            'duration_s': repr(float(self._value('duration'))),
-            'direction': str(self._value('direction')),
-            'lead_time_s': repr(float(self._value('lead_time'))),
-            'rearm_time_s': repr(float(self._value('rearm_time'))),
+            'simulator_alive': 'true' if state.simulator_alive else 'false',
+            'sim_time_s': repr(state.sim_time),
+            'peak_force_N': repr(float(self._params['peak_force'])),
+            'duration_s': repr(float(self._params['duration'])),
+            'direction': str(self._params['direction']),
+            'lead_time_s': repr(float(self._params['lead_time'])),
+            'rearm_time_s': repr(float(self._params['rearm_time'])),
         }
-        level = DiagnosticStatus.OK if listeners else DiagnosticStatus.WARN
-        message = ('armed' if armed else f'swinging until t={t_ready:.6f} s') + (
-            '' if listeners else f'; nobody subscribes {HIT_TOPIC}')
+        if not state.simulator_alive:
+            level, message = DiagnosticStatus.ERROR, self._watch.describe()
+        elif not listeners:
+            level, message = DiagnosticStatus.WARN, f'nobody subscribes {HIT_TOPIC}'
+        else:
+            level = DiagnosticStatus.OK
+            message = 'armed' if state.armed else f'swinging until t={state.t_ready:.6f} s'
         msg = DiagnosticArray(status=[DiagnosticStatus(
             level=level, name=NODE_NAME, message=message, hardware_id='caster_bench',
             values=[KeyValue(key=k, value=v) for k, v in values.items()])])

@@ -2,11 +2,19 @@
 
 Parameter ``speed`` is the set point [m/s]; ``ros2 param set /treadmill speed 2.5`` changes
 it. Like the paper's industrial running machine the roller does not jump: its actual speed
-ramps toward the set point at most at ``acceleration`` [m/s^2]. The actual speed is
-published on ``/treadmill/speed`` (``std_msgs/Float64``, m/s) every
-``1/publish_rate_hz`` seconds of the node's clock: with ``use_sim_time`` the timer and the
-ramp follow the simulated time on ``/clock`` (the ramp uses the clock time actually elapsed
-between two ticks, so it stays exact when /clock advances in coarse steps).
+ramps toward the set point at most at ``acceleration`` [m/s^2] of simulated time. The ramp
+is driven by the simulator's ``/clock`` (caster_sim.ros.sim_watch, whatever
+``use_sim_time``): the speed is published on ``/treadmill/speed`` (``std_msgs/Float64``,
+m/s) at the first ``/clock`` at or after each multiple of ``1/publish_rate_hz`` simulated
+seconds, with the ramp over the simulated time actually elapsed.
+
+The roller is never stepped. Before it publishes anything the node takes the simulator's
+roller speed (``/caster/state`` velocity[3]) as its actual speed; when ``speed`` was not
+given at start (``-p``, a parameter file) that speed is also the set point, so a restarted
+treadmill keeps the roller where it was. After a simulator restart (``/clock`` goes back,
+the new simulator at rest) it takes the new simulator's speed again and ramps from there.
+While no simulator runs nothing is published; ``/diagnostics`` (status ``treadmill``, on
+the steady clock) says so.
 
 Bad values (NaN, negative, above ``max_speed``; a ``max_speed`` below the current set point)
 are rejected with a reason naming the value and the limit; the node keeps its old values.
@@ -14,18 +22,26 @@ are rejected with a reason naming the value and the limit; the node keeps its ol
 
 from __future__ import annotations
 
+import math
 from typing import Any, Mapping
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from caster_sim.nodes.ros_params import (Decl, ValidatedParameters, finite_check,
-                                         float_descriptor)
 from caster_sim.physics.params import SPEED_MAX_MPS
-from caster_sim.nodes.spin import run_node
+from caster_sim.ros.contract import (DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC, SPEED_QOS,
+                                     SPEED_TOPIC, STATE_QOS, STATE_TOPIC, TREADMILL_NODE,
+                                     roller_speed)
+from caster_sim.ros.ros_params import (Decl, ValidatedParameters, finite_check,
+                                       float_descriptor)
+from caster_sim.ros.sim_watch import SimulatorWatch, default_to_sim_time, steady_clock
+from caster_sim.ros.spin import run_node
 
-NODE_NAME = 'treadmill'
-SPEED_TOPIC = '/treadmill/speed'
+NODE_NAME = TREADMILL_NODE
+STATUS_PERIOD_S = 1.0      # steady clock
 
 
 def _declarations() -> list[Decl]:
@@ -35,13 +51,13 @@ def _declarations() -> list[Decl]:
             SPEED_MAX_MPS, low_open=True),
             finite_check(0.0, SPEED_MAX_MPS, unit='m/s', low_open=True)),
         Decl('speed', 0.0, float_descriptor(
-            'roller speed set point, at most max_speed', 'm/s', 0.0, SPEED_MAX_MPS),
-            finite_check(0.0, SPEED_MAX_MPS, unit='m/s')),
+            'roller speed set point, at most max_speed (not given: the simulator\'s speed)',
+            'm/s', 0.0, SPEED_MAX_MPS), finite_check(0.0, SPEED_MAX_MPS, unit='m/s')),
         Decl('acceleration', 2.0, float_descriptor(
-            'largest roller acceleration toward the set point', 'm/s^2', 0.0, 100.0,
-            low_open=True), finite_check(0.0, 100.0, unit='m/s^2', low_open=True)),
+            'largest roller acceleration toward the set point (simulated time)', 'm/s^2',
+            0.0, 100.0, low_open=True), finite_check(0.0, 100.0, unit='m/s^2', low_open=True)),
         Decl('publish_rate_hz', 100.0, float_descriptor(
-            'rate of /treadmill/speed in the node clock (simulated time with use_sim_time)',
+            'messages on /treadmill/speed per simulated second (at most one per /clock)',
             'Hz', 0.0, 1000.0, low_open=True),
             finite_check(0.0, 1000.0, unit='Hz', low_open=True)),
     ]
@@ -62,43 +78,103 @@ class TreadmillNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
+        default_to_sim_time(self)
+        given = 'speed' in (getattr(self, '_parameter_overrides', {}) or {})
         self._params = ValidatedParameters(self, _declarations(), validate=_validate,
                                            on_change=self._on_params)
         self._params.validate_all()
         v = self._params.values
         self._set_point = float(v['speed'])
+        self._adopt_set_point = not given     # take the simulator's speed as set point
         self._accel = float(v['acceleration'])
-        self._actual = 0.0            # the roller starts at rest
-        self._last_ns: int | None = None
-        self._pub = self.create_publisher(Float64, SPEED_TOPIC, 10)
-        self._timer = self.create_timer(1.0 / v['publish_rate_hz'], self._tick)
+        self._period_ns = round(1e9 / v['publish_rate_hz'])
+        self._actual: float | None = None     # unknown until the simulator says
+        self._t_ramp_ns: int | None = None     # simulated time of the last ramp step
+        self._next_pub_ns = 0
+        self._pub = self.create_publisher(Float64, SPEED_TOPIC, SPEED_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
+                                               DIAGNOSTICS_QOS)
+        self.create_subscription(JointState, STATE_TOPIC, self._on_state, STATE_QOS)
+        self._watch = SimulatorWatch(self, on_clock=self._on_clock,
+                                     on_restart=self._on_restart,
+                                     on_alive=lambda alive: self._publish_status())
+        self.create_timer(STATUS_PERIOD_S, self._publish_status, clock=steady_clock())
+        start = f'{self._set_point:g} m/s' if given else 'the simulator\'s speed'
         self.get_logger().info(
-            f'treadmill: set point {self._set_point:g} m/s, acceleration {self._accel:g} '
-            f"m/s^2, {v['publish_rate_hz']:g} Hz on {SPEED_TOPIC}")
+            f'treadmill: set point {start}, acceleration {self._accel:g} m/s^2, '
+            f'{v["publish_rate_hz"]:g} Hz on {SPEED_TOPIC}')
 
     @property
-    def actual_speed(self) -> float:
+    def actual_speed(self) -> float | None:
         return self._actual
 
     def _on_params(self, changed: Mapping[str, Any]) -> None:
         if 'speed' in changed:
             self._set_point = float(changed['speed'])
+            self._adopt_set_point = False
             self.get_logger().info(f'set point {self._set_point:g} m/s')
         if 'acceleration' in changed:
             self._accel = float(changed['acceleration'])
         if 'publish_rate_hz' in changed:
-            self.destroy_timer(self._timer)
-            self._timer = self.create_timer(1.0 / float(changed['publish_rate_hz']), self._tick)
+            self._period_ns = round(1e9 / float(changed['publish_rate_hz']))
 
-    def _tick(self) -> None:
-        now = self.get_clock().now().nanoseconds
-        if self._last_ns is not None and now > self._last_ns:
-            step = self._accel * (now - self._last_ns) * 1e-9
+    def _on_state(self, msg: JointState) -> None:
+        if self._actual is not None:
+            return
+        v = roller_speed(msg)
+        if not (math.isfinite(v) and 0.0 <= v <= SPEED_MAX_MPS):
+            return
+        self._actual = v
+        self._t_ramp_ns = None
+        if self._adopt_set_point:
+            self._adopt_set_point = False
+            if v <= self._params['max_speed']:
+                # the parameter shows it too (ros2 param get); on_change sets _set_point
+                self.set_parameters([Parameter('speed', Parameter.Type.DOUBLE, v)])
+        self.get_logger().info(f'roller at {v:g} m/s (the simulator\'s speed): ramping from '
+                               f'there to the set point {self._set_point:g} m/s')
+
+    def _on_restart(self, t_old: float, t_new: float) -> None:
+        self.get_logger().warning(
+            f'/clock went back from t={t_old:.3f} s to t={t_new:.3f} s: the simulator '
+            'restarted; waiting for its roller speed before publishing')
+        self._actual = None
+        self._t_ramp_ns = None
+        self._next_pub_ns = 0
+
+    def _on_clock(self, t: float) -> None:
+        if self._actual is None:
+            return
+        now = self._watch.sim_time_ns
+        if self._t_ramp_ns is not None and now > self._t_ramp_ns:
+            step = self._accel * (now - self._t_ramp_ns) * 1e-9
             error = self._set_point - self._actual
             self._actual = self._set_point if abs(error) <= step else \
-                self._actual + (step if error > 0 else -step)
-        self._last_ns = now             # a clock that jumps back restarts the ramp there
-        self._pub.publish(Float64(data=self._actual))
+                self._actual + math.copysign(step, error)
+        self._t_ramp_ns = now
+        if now >= self._next_pub_ns:
+            self._next_pub_ns = (now // self._period_ns + 1) * self._period_ns
+            self._pub.publish(Float64(data=self._actual))
+
+    def _publish_status(self) -> None:
+        alive = self._watch.alive
+        if not alive:
+            level, message = DiagnosticStatus.ERROR, self._watch.describe()
+        elif self._actual is None:
+            level = DiagnosticStatus.WARN
+            message = f'waiting for the roller speed on {STATE_TOPIC}'
+        else:
+            level = DiagnosticStatus.OK
+            message = f'roller {self._actual:g} m/s, set point {self._set_point:g} m/s'
+        values = {'speed_mps': repr(self._actual if self._actual is not None else math.nan),
+                  'set_point_mps': repr(self._set_point),
+                  'acceleration_mps2': repr(self._accel),
+                  'simulator_alive': 'true' if alive else 'false'}
+        msg = DiagnosticArray(status=[DiagnosticStatus(
+            level=level, name=NODE_NAME, message=message, hardware_id='caster_bench',
+            values=[KeyValue(key=k, value=v) for k, v in values.items()])])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(msg)
 
 
 def main(args=None) -> int:

@@ -6,14 +6,18 @@ A thin adapter over :class:`caster_sim.physics.simulate.Simulator` (all physics 
 * paces the simulation against the wall clock at ``real_time_factor``: a steady timer
   advances it by ``real_time_factor`` x the elapsed wall time, in whole samples (the rest
   is carried over), and publishes every sample as one ``sensor_msgs/Imu`` on
-  ``/caster/imu`` (stamp = simulated time). No sample is ever skipped: a node that falls
-  behind publishes the owed samples in the next chunks and reports its lag on
-  ``/diagnostics``. ``/clock`` follows each chunk when ``publish_clock``;
+  ``/caster/imu`` (stamp = simulated time; reliable, transient local, the last 10 s kept
+  for late joiners). No sample is ever skipped: a node that falls behind publishes the
+  owed samples in the next chunks and reports its lag on ``/diagnostics``;
 * ``/caster/state`` (``sensor_msgs/JointState``) carries the true state at
   ``state_rate_hz``;
 * the latest ``/treadmill/speed`` is fed to the next chunk (linear ramp from the speed at
-  the end of the previous chunk); ``/pendulum/hit`` ``[t_start_s, duration_s, peak_N]``
-  becomes a :class:`HalfSinePulse` that the Simulator applies at its exact time and shape;
+  the end of the previous chunk); ``/pendulum/hit`` ``[t_start_s, duration_s, peak_N,
+  hit_id]`` becomes a :class:`HalfSinePulse` that the Simulator applies at its exact time
+  and shape; every hit is answered on ``/caster_sim/hit_ack`` (applied, applied late, or
+  rejected with a status code: caster_sim.ros.contract);
+* ``/clock`` is published on every tick of the wall-clock timer, also while the start
+  holds for subscribers or the integration has diverged: silence means no simulator;
 * every parameter is declared with a descriptor and validated (``ros_params``); accepted
   changes take effect at once;
 * a diverged state is never published: integration stops, ``/diagnostics`` says why, and
@@ -45,7 +49,6 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState
@@ -56,18 +59,16 @@ from caster_sim.physics.inputs import HalfSinePulse
 from caster_sim.physics.params import (GRAVITY_MPS2, SPECS, SPEED_MAX_MPS, TABLE_II,
                                        CasterParams, ParameterError)
 from caster_sim.physics.simulate import SimulationDiverged, Simulator, Trajectory
-from caster_sim.nodes.ros_params import (Decl, ValidatedParameters, bool_descriptor,
+from caster_sim.ros.ros_params import (Decl, ValidatedParameters, bool_descriptor,
                                          finite_check, float_descriptor, int_descriptor,
                                          spec_descriptor)
-from caster_sim.nodes.spin import run_node
+from caster_sim.ros.contract import (
+    ACK_APPLIED_LATE, CLOCK_QOS, CLOCK_TOPIC, DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC, HIT_ACK_QOS,
+    HIT_ACK_TOPIC, HIT_QOS, HIT_TOPIC, IMU_QOS, IMU_TOPIC, SIM_NODE, SPEED_QOS, SPEED_TOPIC,
+    STATE_NAMES, STATE_QOS, STATE_TOPIC, SWIVEL_FRAME, encode_ack, judge_hit)
+from caster_sim.ros.spin import run_node
 
-NODE_NAME = 'caster_sim'
-IMU_TOPIC = '/caster/imu'
-STATE_TOPIC = '/caster/state'
-SPEED_TOPIC = '/treadmill/speed'
-HIT_TOPIC = '/pendulum/hit'
-FRAME_ID = 'swivel_link'
-STATE_NAMES = ['theta', 'y_A', 'beta', 'x_A']
+NODE_NAME = SIM_NODE
 
 TICK_S = 0.01          # wall time between chunks
 DIAG_PERIOD_S = 1.0    # wall time between routine /diagnostics
@@ -75,10 +76,6 @@ LAG_WARN_S = 0.1       # wall-clock lag behind the pacing that counts as falling
 LATE_HIT_WARN_S = 5.0  # wall time /diagnostics stays WARN after a late hit
 MIN_CHUNK_CAP = 200    # a catch-up chunk holds at most max(this, 2 ticks' worth) samples
 
-# 10 s of samples at 1 kHz: a briefly starved reader catches up by re-send instead of
-# losing samples for good.
-IMU_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
-                     reliability=ReliabilityPolicy.RELIABLE)
 PHYSICAL = tuple(SPECS)
 PRESET_NAMES = ('eccentric_length', 'r_a', 'I_C')
 _TRAJ_FIELDS = [f.name for f in dataclasses.fields(Trajectory)]
@@ -179,7 +176,7 @@ def _set_seq(attr: str):
 def imu_template(accel_var: float = 0.0, gyro_var: float = 0.0) -> CdrTemplate:
     """Imu rows: fields ``stamp`` (sec, nanosec), ``acc`` and ``gyro`` (x, y, z)."""
     msg = Imu()
-    msg.header.frame_id = FRAME_ID
+    msg.header.frame_id = SWIVEL_FRAME
     msg.orientation_covariance[0] = -1.0          # REP-145: orientation not measured
     msg.angular_velocity_covariance = _diag(gyro_var)
     msg.linear_acceleration_covariance = _diag(accel_var)
@@ -191,7 +188,7 @@ def imu_template(accel_var: float = 0.0, gyro_var: float = 0.0) -> CdrTemplate:
 def state_template() -> CdrTemplate:
     """JointState rows: ``stamp``, ``position``, ``velocity``, ``effort`` (4 each)."""
     msg = JointState()
-    msg.header.frame_id = FRAME_ID
+    msg.header.frame_id = SWIVEL_FRAME
     msg.name = list(STATE_NAMES)
     n = len(STATE_NAMES)
     return CdrTemplate(msg, {'stamp': ('<u4', 2, _set_stamp),
@@ -326,12 +323,15 @@ class CasterSimNode(Node):
         self._last_event = ''
         self._late_hit_wall = -math.inf
 
+        self._rejected_hits = 0
         self._imu_pub = self.create_publisher(Imu, IMU_TOPIC, IMU_QOS)
-        self._state_pub = self.create_publisher(JointState, STATE_TOPIC, 10)
-        self._clock_pub = self.create_publisher(ClockMsg, '/clock', 10)
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(Float64, SPEED_TOPIC, self._on_speed, 10)
-        self.create_subscription(Float64MultiArray, HIT_TOPIC, self._on_hit, 10)
+        self._state_pub = self.create_publisher(JointState, STATE_TOPIC, STATE_QOS)
+        self._clock_pub = self.create_publisher(ClockMsg, CLOCK_TOPIC, CLOCK_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
+                                               DIAGNOSTICS_QOS)
+        self._ack_pub = self.create_publisher(Float64MultiArray, HIT_ACK_TOPIC, HIT_ACK_QOS)
+        self.create_subscription(Float64, SPEED_TOPIC, self._on_speed, SPEED_QOS)
+        self.create_subscription(Float64MultiArray, HIT_TOPIC, self._on_hit, HIT_QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
 
         self._state_tpl = state_template()
@@ -398,34 +398,31 @@ class CasterSimNode(Node):
         self._speed_target = float(v)
 
     def _on_hit(self, msg: Float64MultiArray) -> None:
-        data = list(msg.data)
-        if len(data) < 3:
-            self.get_logger().warning(
-                f'ignored a hit on {HIT_TOPIC} with {len(data)} values: expected '
-                '[t_start_s, duration_s, peak_N]')
-            return
-        t_start, duration, peak = data[:3]
+        """Schedule the pulse of a hit, or reject it; answer on /caster_sim/hit_ack."""
         now = self._sim.t
-        late = t_start < now - 1e-12
-        try:
-            pulse = HalfSinePulse(t_start=now if late else t_start, peak=peak,
-                                  duration=duration)
-            self._sim.schedule_pulse(pulse)
-        except ParameterError as e:
-            self.get_logger().warning(f'ignored a hit on {HIT_TOPIC}: {e}')
+        ack = judge_hit(msg.data, now, running=self._failure is None)
+        if ack.applied:     # judge_hit checked it against PULSE_SPECS
+            self._sim.schedule_pulse(HalfSinePulse(t_start=ack.t_applied, peak=ack.peak,
+                                                   duration=ack.duration))
+        self._ack_pub.publish(encode_ack(ack))
+        if not ack.applied:
+            self._rejected_hits += 1
+            self._late_hit_wall = time.monotonic()     # WARN on /diagnostics for a while
+            self._last_event = ack.reason
+            self.get_logger().warning(ack.reason)
+            self._publish_diagnostics()
             return
         self._hits += 1
-        if late:
+        if ack.status == ACK_APPLIED_LATE:
             self._late_hits += 1
             self._late_hit_wall = time.monotonic()
-            self._last_event = (f'late hit: t_start={t_start:.6f} s lies before the simulated '
-                                f'time {now:.6f} s; applied at {now:.6f} s')
+            self._last_event = ack.reason
             self.get_logger().warning(self._last_event)
             self._publish_diagnostics()
         else:
             self.get_logger().info(
-                f'hit scheduled: {peak:g} N half-sine, {duration * 1e3:g} ms at '
-                f't={t_start:.6f} s')
+                f'hit {ack.hit_id:.0f} scheduled: {ack.peak:g} N half-sine, '
+                f'{ack.duration * 1e3:g} ms at t={ack.t_applied:.6f} s')
 
     def _on_reset(self, request, response):
         was = self._failure
@@ -443,6 +440,12 @@ class CasterSimNode(Node):
 
     # -- pacing and publishing ----------------------------------------------------------
     def _tick(self) -> None:
+        self._advance()
+        # On every tick, also while holding or diverged: silence means no simulator.
+        if self._publish_clock:
+            self._publish_clock_msg(self._t_pub)
+
+    def _advance(self) -> None:
         wall = time.monotonic()
         if self._failure is not None or self._holding():
             self._wall_last = wall
@@ -470,8 +473,6 @@ class CasterSimNode(Node):
             self._diverged(self._sim.failure or f'integration stopped after {k} of {n} samples')
             return
         self._speed_now = v1
-        if self._publish_clock:
-            self._publish_clock_msg(self._sim.t)
         self._lag_s = self._budget / (self._rtf * self._rate) + (time.monotonic() - wall)
         self._max_lag_s = max(self._max_lag_s, self._lag_s)
         behind = self._lag_s > LAG_WARN_S
@@ -574,6 +575,7 @@ class CasterSimNode(Node):
             'imu_published': str(self._published),
             'hits': str(self._hits),
             'late_hits': str(self._late_hits),
+            'rejected_hits': str(self._rejected_hits),
             'pending_pulses': str(len(self._sim.pending_pulses)),
             'case': str(p.case) if p.case is not None else 'custom',
             'last_event': self._last_event,

@@ -1,0 +1,347 @@
+"""The contract between the bench's nodes: names, QoS, frames and every machine message.
+
+Every node of caster_sim and caster_bench, the client (caster_bench.bench.client), the
+bench definition, the launch file and the tests take their names from here; README.md,
+"ROS interfaces", documents the same. Custom .msg packages do not build from the PyPI
+wheels, so the machine messages are ``std_msgs/Float64MultiArray`` with a fixed layout
+(``layout.dim[0].label`` names the fields, ``size`` = ``stride`` = their number). Each
+layout has one encoder and one decoder here; no program reads data out of human text.
+
+Machine messages (all times simulated seconds, forces N):
+
+* ``/pendulum/hit`` :class:`Hit` ``[t_start_s, duration_s, peak_N, hit_id]``: a half-sine
+  lateral force pulse at A. ``hit_id`` is a whole number (as a double, exact below 2**53)
+  unique per pendulum process: ``source * 2**20 + counter``, ``source`` random.
+* ``/caster_sim/hit_ack`` :class:`HitAck` ``[hit_id, status, t_applied_s, duration_s,
+  peak_N, t_requested_s]``: the simulator's answer to every hit it receives; ``status`` one
+  of :data:`ACK_STATUS`; ``t_applied_s`` is nan for a rejected hit. :func:`ack_reason`
+  gives the text of a status from the numbers (limits from PULSE_SPECS).
+* ``/pendulum/state`` :class:`PendulumState` ``[armed, t_ready_s, hits, last_hit_id,
+  last_t_hit_s, simulator_alive, sim_time_s]`` (armed, simulator_alive: 0 or 1).
+* ``/shimmy/verdict`` :class:`Verdict` ``[hit_id, t_hit_s, t_verdict_s, outcome,
+  amplitude_mps2, frequency_hz, roller_speed_mps, imu_lost]``; ``outcome`` 0 decayed,
+  1 shimmy, 2 superseded (a later hit restarted the watch: no verdict), 3 abandoned (the
+  simulator restarted before the verdict).
+* ``/caster/state`` (``sensor_msgs/JointState``): names :data:`STATE_NAMES`, roller speed in
+  ``velocity[ROLLER_SPEED_INDEX]`` (:func:`roller_speed`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Sequence
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from caster_sim.physics.inputs import PULSE_SPECS
+
+# --- node names ------------------------------------------------------------------------------
+SIM_NODE = 'caster_sim'
+TREADMILL_NODE = 'treadmill'
+PENDULUM_NODE = 'pendulum'
+DETECTOR_NODE = 'shimmy_detector'
+RECORDER_NODE = 'mcap_recorder'
+
+# --- topics and services ------------------------------------------------------------------
+CLOCK_TOPIC = '/clock'
+DIAGNOSTICS_TOPIC = '/diagnostics'
+IMU_TOPIC = '/caster/imu'
+STATE_TOPIC = '/caster/state'
+SPEED_TOPIC = '/treadmill/speed'
+HIT_TOPIC = '/pendulum/hit'
+HIT_ACK_TOPIC = f'/{SIM_NODE}/hit_ack'
+PENDULUM_STATE_TOPIC = '/pendulum/state'
+DETECTED_TOPIC = '/shimmy/detected'
+VERDICT_TOPIC = '/shimmy/verdict'
+FIRE_SERVICE = '/pendulum/fire'
+RESET_SERVICE = f'/{SIM_NODE}/reset'
+
+# --- frames and fixed layouts ----------------------------------------------------------------
+SWIVEL_FRAME = 'swivel_link'          # rotates with the caster (REP-103 axes)
+STATE_NAMES = ('theta', 'y_A', 'beta', 'x_A')
+ROLLER_SPEED_INDEX = 3                # /caster/state velocity[3]: roller speed [m/s]
+
+
+def _qos(depth: int, reliable: bool = True, latched: bool = False) -> QoSProfile:
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+# --- QoS ---------------------------------------------------------------------------------------
+# 10 s of samples at 1 kHz, kept for late joiners as rosbag2 records it: a recorder started
+# up to 10 s after the simulator still gets every sample from the first one. The same
+# history serves the re-sends of reliable delivery, so it costs no second buffer.
+IMU_QOS = _qos(10000, latched=True)
+# Readers that judge the live stream (the detector) start from what comes next.
+IMU_LIVE_QOS = _qos(10000)
+STATE_QOS = _qos(10)
+SPEED_QOS = _qos(10)
+SPEED_READER_QOS = _qos(10, reliable=False)   # matches any publisher; the latest counts
+HIT_QOS = _qos(10)
+HIT_ACK_QOS = _qos(100, latched=True)         # a late recorder still gets the acks
+HIT_ACK_LIVE_QOS = _qos(100)                  # the detector watches hits from now on
+PENDULUM_STATE_QOS = _qos(1, latched=True)
+VERDICT_QOS = _qos(100, latched=True)         # depth 100: no verdict overwritten unsent
+DETECTED_QOS = _qos(1, latched=True)
+DIAGNOSTICS_QOS = _qos(100)
+CLOCK_QOS = _qos(10)
+CLOCK_READER_QOS = _qos(1, reliable=False)    # as rclpy's TimeSource subscribes
+
+
+# --- helpers ---------------------------------------------------------------------------------
+def _array(label: str, values: Sequence[float]) -> Float64MultiArray:
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label=label, size=len(values), stride=len(values))]
+    msg.data = [float(v) for v in values]
+    return msg
+
+
+def _values(data, n: int, what: str) -> list[float]:
+    values = [float(x) for x in data]
+    if len(values) != n:
+        raise ValueError(f'{what}: expected {n} values, got {len(values)}')
+    return values
+
+
+def roller_speed(state_msg) -> float:
+    """The roller speed [m/s] of a /caster/state JointState (nan if it has none)."""
+    v = state_msg.velocity
+    return float(v[ROLLER_SPEED_INDEX]) if len(v) > ROLLER_SPEED_INDEX else math.nan
+
+
+# --- /pendulum/hit -------------------------------------------------------------------------
+HIT_FIELDS = ('t_start_s', 'duration_s', 'peak_N', 'hit_id')
+HIT_ID_COUNTER_BITS = 20
+
+
+def hit_id(source: int, counter: int) -> float:
+    """The id of the ``counter``-th hit of a pendulum process with id ``source``."""
+    return float((int(source) << HIT_ID_COUNTER_BITS) + (int(counter) % 2**HIT_ID_COUNTER_BITS))
+
+
+@dataclass(frozen=True)
+class Hit:
+    """A pendulum hit as announced: half-sine of ``peak`` [N] for ``duration`` [s]."""
+
+    t_start: float
+    duration: float
+    peak: float
+    hit_id: float
+
+
+def encode_hit(hit: Hit) -> Float64MultiArray:
+    return _array(','.join(HIT_FIELDS), [hit.t_start, hit.duration, hit.peak, hit.hit_id])
+
+
+def decode_hit(data) -> Hit:
+    """The Hit of a message's ``data`` (ValueError if it does not have 4 values)."""
+    return Hit(*_values(data, len(HIT_FIELDS), HIT_TOPIC))
+
+
+# --- /caster_sim/hit_ack -------------------------------------------------------------------
+ACK_FIELDS = ('hit_id', 'status', 't_applied_s', 'duration_s', 'peak_N', 't_requested_s')
+ACK_APPLIED = 0             # applied at t_start as requested
+ACK_APPLIED_LATE = 1        # t_start already past: applied at the current simulated time
+ACK_MALFORMED = 2           # not 4 finite numbers with a whole-number hit_id
+ACK_DURATION = 3            # duration outside PULSE_SPECS['duration']
+ACK_PEAK = 4                # peak outside PULSE_SPECS['peak']
+ACK_HORIZON = 5             # t_start more than HIT_HORIZON_S after the simulated time
+#                             (or beyond PULSE_SPECS['t_start'])
+ACK_NOT_RUNNING = 6         # the simulator has diverged (waits for /caster_sim/reset)
+ACK_STATUS = {ACK_APPLIED: 'applied', ACK_APPLIED_LATE: 'applied late',
+              ACK_MALFORMED: 'malformed', ACK_DURATION: 'duration out of range',
+              ACK_PEAK: 'peak out of range', ACK_HORIZON: 'too far ahead',
+              ACK_NOT_RUNNING: 'simulator not running'}
+HIT_HORIZON_S = 3600.0      # a hit this far beyond the simulated time is refused
+
+
+@dataclass(frozen=True)
+class HitAck:
+    """The simulator's answer to one hit (``t_applied`` nan when rejected)."""
+
+    hit_id: float
+    status: int
+    t_applied: float
+    duration: float
+    peak: float
+    t_requested: float
+
+    @property
+    def applied(self) -> bool:
+        return self.status in (ACK_APPLIED, ACK_APPLIED_LATE)
+
+    @property
+    def reason(self) -> str:
+        return ack_reason(self)
+
+
+def encode_ack(ack: HitAck) -> Float64MultiArray:
+    return _array(','.join(ACK_FIELDS), [ack.hit_id, ack.status, ack.t_applied,
+                                         ack.duration, ack.peak, ack.t_requested])
+
+
+def decode_ack(data) -> HitAck:
+    v = _values(data, len(ACK_FIELDS), HIT_ACK_TOPIC)
+    return HitAck(v[0], int(v[1]), *v[2:])
+
+
+def _spec_text(name: str) -> str:
+    spec = PULSE_SPECS[name]
+    return f'{"(" if spec.low_open else "["}{spec.low:g}, {spec.high:g}] {spec.unit}'
+
+
+def judge_hit(data, t_now: float, running: bool) -> HitAck:
+    """The simulator's answer to a received hit ``data`` at simulated time ``t_now``.
+
+    Malformed comes first, then a simulator that is not running, then the ranges of
+    PULSE_SPECS, the horizon, and a start in the past (applied late, at ``t_now``).
+    """
+    values = [float(x) for x in data] if len(data) == len(HIT_FIELDS) else None
+    if values is None:
+        padded = [float(x) for x in list(data)[:4]] + [math.nan] * 4
+        return HitAck(padded[3], ACK_MALFORMED, math.nan, padded[1], padded[2], padded[0])
+    t_start, duration, peak, hid = values
+
+    def ack(status: int, t_applied: float = math.nan) -> HitAck:
+        return HitAck(hid, status, t_applied, duration, peak, t_start)
+    if not all(math.isfinite(x) for x in values) or hid != math.floor(hid) or hid < 0:
+        return ack(ACK_MALFORMED)
+    if not running:
+        return ack(ACK_NOT_RUNNING)
+    for name, x, status in (('duration', duration, ACK_DURATION), ('peak', peak, ACK_PEAK)):
+        try:
+            PULSE_SPECS[name].check(name, x)
+        except ValueError:
+            return ack(status)
+    if t_start > min(t_now + HIT_HORIZON_S, PULSE_SPECS['t_start'].high):
+        return ack(ACK_HORIZON)
+    if t_start < t_now:
+        return ack(ACK_APPLIED_LATE, t_now)
+    return ack(ACK_APPLIED, t_start)
+
+
+def ack_reason(ack: HitAck) -> str:
+    """One line for a HitAck, made from its numbers (what the pendulum replies)."""
+    whole = math.isfinite(ack.hit_id) and ack.hit_id == math.floor(ack.hit_id)
+    hid = f'{ack.hit_id:.0f}' if whole else repr(ack.hit_id)
+    s = ack.status
+    if s == ACK_APPLIED:
+        return f'hit {hid} applied at t={ack.t_applied:.6f} s (simulated time)'
+    if s == ACK_APPLIED_LATE:
+        return (f'hit {hid} applied late at t={ack.t_applied:.6f} s: its t_start='
+                f'{ack.t_requested:.6f} s had passed')
+    head = f'hit {hid} rejected: '
+    if s == ACK_MALFORMED:
+        return head + ('malformed: [t_start_s, duration_s, peak_N, hit_id] must be 4 finite '
+                       f'numbers, hit_id a whole number >= 0 (got t_start={ack.t_requested!r}, '
+                       f'duration={ack.duration!r}, peak={ack.peak!r}, hit_id={ack.hit_id!r})')
+    if s == ACK_NOT_RUNNING:
+        return head + 'the simulator has diverged and waits for /caster_sim/reset'
+    if s == ACK_DURATION:
+        return head + f'duration={ack.duration:g} s is outside {_spec_text("duration")}'
+    if s == ACK_PEAK:
+        return head + f'peak={ack.peak:g} N is outside {_spec_text("peak")}'
+    if s == ACK_HORIZON:
+        return head + (f't_start={ack.t_requested:g} s is more than {HIT_HORIZON_S:g} s '
+                       'ahead of the simulated time')
+    return head + f'unknown status {s}'
+
+
+# --- /pendulum/state -------------------------------------------------------------------------
+PENDULUM_STATE_FIELDS = ('armed', 't_ready_s', 'hits', 'last_hit_id', 'last_t_hit_s',
+                         'simulator_alive', 'sim_time_s')
+
+
+@dataclass(frozen=True)
+class PendulumState:
+    """The pendulum as it sees itself: armed, when it re-arms, its last applied hit."""
+
+    armed: bool
+    t_ready: float
+    hits: int
+    last_hit_id: float
+    last_t_hit: float
+    simulator_alive: bool
+    sim_time: float
+
+
+def encode_pendulum_state(s: PendulumState) -> Float64MultiArray:
+    return _array(','.join(PENDULUM_STATE_FIELDS),
+                  [s.armed, s.t_ready, s.hits, s.last_hit_id, s.last_t_hit,
+                   s.simulator_alive, s.sim_time])
+
+
+def decode_pendulum_state(data) -> PendulumState:
+    v = _values(data, len(PENDULUM_STATE_FIELDS), PENDULUM_STATE_TOPIC)
+    return PendulumState(v[0] != 0.0, v[1], int(v[2]), v[3], v[4], v[5] != 0.0, v[6])
+
+
+# --- /shimmy/verdict -----------------------------------------------------------------------
+VERDICT_FIELDS = ('hit_id', 't_hit_s', 't_verdict_s', 'outcome', 'amplitude_mps2',
+                  'frequency_hz', 'roller_speed_mps', 'imu_lost')
+OUTCOME_DECAYED = 0
+OUTCOME_SHIMMY = 1
+OUTCOME_SUPERSEDED = 2      # a later hit restarted the watch: this hit gets no verdict
+OUTCOME_ABANDONED = 3       # the simulator restarted before the verdict
+OUTCOMES = {OUTCOME_DECAYED: 'decayed', OUTCOME_SHIMMY: 'shimmy',
+            OUTCOME_SUPERSEDED: 'superseded', OUTCOME_ABANDONED: 'abandoned'}
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """The detector's result for one applied hit (times simulated seconds).
+
+    shimmy: the vibration continued for the whole duration (outcome 1); amplitude
+    [m/s^2] and frequency [Hz] over the last window before the verdict; roller_speed
+    [m/s] at the verdict; imu_lost: Imu samples the detector missed so far.
+    """
+
+    hit_id: float
+    t_hit: float
+    t_verdict: float
+    outcome: int
+    amplitude: float
+    frequency: float
+    roller_speed: float
+    imu_lost: int
+
+    @property
+    def shimmy(self) -> bool:
+        return self.outcome == OUTCOME_SHIMMY
+
+    @property
+    def judged(self) -> bool:
+        """A verdict proper (shimmy or decayed), not a superseded or abandoned watch."""
+        return self.outcome in (OUTCOME_SHIMMY, OUTCOME_DECAYED)
+
+    @property
+    def state(self) -> str:
+        return OUTCOMES.get(self.outcome, f'outcome {self.outcome}')
+
+    @property
+    def delay(self) -> float:
+        """Simulated seconds from the hit to the verdict."""
+        return self.t_verdict - self.t_hit
+
+    def describe(self) -> str:
+        if not self.judged:
+            return f'hit at t={self.t_hit:.3f} s: no verdict ({self.state})'
+        return (f'hit at t={self.t_hit:.3f} s: {"SHIMMY" if self.shimmy else "no shimmy"} '
+                f'({self.state} at t={self.t_verdict:.3f} s, {self.delay:.3f} s after the hit; '
+                f'amplitude {self.amplitude:.3g} m/s^2, frequency {self.frequency:.3g} Hz, '
+                f'roller {self.roller_speed:.3g} m/s, {self.imu_lost} Imu samples lost)')
+
+
+def encode_verdict(v: Verdict) -> Float64MultiArray:
+    return _array(','.join(VERDICT_FIELDS),
+                  [v.hit_id, v.t_hit, v.t_verdict, v.outcome, v.amplitude, v.frequency,
+                   v.roller_speed, v.imu_lost])
+
+
+def decode_verdict(data) -> Verdict:
+    v = _values(data, len(VERDICT_FIELDS), VERDICT_TOPIC)
+    return Verdict(v[0], v[1], v[2], int(v[3]), v[4], v[5], v[6], int(v[7]))

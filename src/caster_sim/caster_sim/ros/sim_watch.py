@@ -1,0 +1,109 @@
+"""Whether the simulator runs, and its clock: one watch for every node but the simulator.
+
+The simulator publishes ``/clock`` on every tick of its 100 Hz wall-clock timer, also while
+it holds for subscribers or has diverged, so silence on ``/clock`` means no simulator.
+:class:`SimulatorWatch` subscribes ``/clock`` and records the last value and the steady
+(wall) time it arrived: :attr:`alive` is a ``/clock`` within :data:`ALIVE_TIMEOUT_S` wall
+seconds; a ``/clock`` that goes back is a restarted simulator (``on_restart``). A steady
+timer notices the simulator falling silent without any message (``on_alive``).
+
+:func:`default_to_sim_time` makes a node run on the simulator's clock unless the user gave
+``use_sim_time`` explicitly (``-p use_sim_time:=false`` keeps the wall clock).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Callable, Optional
+
+from rclpy.clock import Clock, ClockType
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock as ClockMsg
+
+from .contract import CLOCK_READER_QOS, CLOCK_TOPIC, SIM_NODE
+
+ALIVE_TIMEOUT_S = 1.0      # wall seconds without /clock after which the simulator is gone
+CHECK_PERIOD_S = 0.1       # wall period of the silence check
+
+
+def steady_clock() -> Clock:
+    """A steady (wall, monotonic) clock for timers that must not stall with /clock."""
+    return Clock(clock_type=ClockType.STEADY_TIME)
+
+
+def default_to_sim_time(node) -> bool:
+    """Set ``use_sim_time`` true unless it was given explicitly; return its value.
+
+    Call right after ``Node.__init__``: the bench is a simulation, its nodes follow the
+    simulator's clock. An explicit value (``-p``, a parameter file) is left alone.
+    """
+    # rclpy keeps the --ros-args / params-file values in Node._parameter_overrides (no
+    # public accessor in Jazzy; ros_params reads it the same way).
+    overrides = getattr(node, '_parameter_overrides', {}) or {}
+    if 'use_sim_time' not in overrides:
+        node.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, True)])
+    return bool(node.get_parameter('use_sim_time').value)
+
+
+class SimulatorWatch:
+    """Watches ``/clock`` of the simulator on a node (see the module doc).
+
+    Args:
+        node: the node to subscribe on.
+        on_clock: ``on_clock(t_s)`` for every /clock message, after any restart callback.
+        on_restart: ``on_restart(t_old_s, t_new_s)`` when /clock goes back.
+        on_alive: ``on_alive(alive)`` when the simulator starts or stops answering.
+    """
+
+    def __init__(self, node, on_clock: Optional[Callable[[float], None]] = None,
+                 on_restart: Optional[Callable[[float, float], None]] = None,
+                 on_alive: Optional[Callable[[bool], None]] = None,
+                 timeout_s: float = ALIVE_TIMEOUT_S):
+        self._on_clock, self._on_restart, self._on_alive = on_clock, on_restart, on_alive
+        self.timeout_s = float(timeout_s)
+        self.sim_time: Optional[float] = None   # the last /clock [s]
+        self.sim_time_ns: Optional[int] = None
+        self._wall: Optional[float] = None      # steady time of the last /clock
+        self.restarts = 0
+        self._alive = False
+        node.create_subscription(ClockMsg, CLOCK_TOPIC, self._on_msg, CLOCK_READER_QOS)
+        node.create_timer(CHECK_PERIOD_S, self._check, clock=steady_clock())
+
+    @property
+    def alive(self) -> bool:
+        """A /clock arrived within ``timeout_s`` wall seconds."""
+        return self._wall is not None and time.monotonic() - self._wall <= self.timeout_s
+
+    @property
+    def silent_s(self) -> float:
+        """Wall seconds since the last /clock (inf before any)."""
+        return float('inf') if self._wall is None else time.monotonic() - self._wall
+
+    def describe(self) -> str:
+        """'' while alive, else why not (names the simulator)."""
+        if self.alive:
+            return ''
+        if self._wall is None:
+            return f'no simulator: no {CLOCK_TOPIC} from /{SIM_NODE} yet'
+        return (f'simulator silent: no {CLOCK_TOPIC} from /{SIM_NODE} for '
+                f'{self.silent_s:.1f} s (last t={self.sim_time:.3f} s)')
+
+    def _on_msg(self, msg: ClockMsg) -> None:
+        ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+        old = self.sim_time_ns
+        self.sim_time_ns, self.sim_time = ns, ns * 1e-9
+        self._wall = time.monotonic()
+        if old is not None and ns < old:
+            self.restarts += 1
+            if self._on_restart is not None:
+                self._on_restart(old * 1e-9, ns * 1e-9)
+        self._check()
+        if self._on_clock is not None:
+            self._on_clock(self.sim_time)
+
+    def _check(self) -> None:
+        alive = self.alive
+        if alive != self._alive:
+            self._alive = alive
+            if self._on_alive is not None:
+                self._on_alive(alive)
