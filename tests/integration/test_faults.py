@@ -1,0 +1,165 @@
+"""Faults on the real bench: a simulator killed and restarted, hits the simulator rejects.
+
+Real executables with their defaults (resolved as ``ros2 run`` does) on real DDS.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+import numpy as np
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64, Float64MultiArray
+from std_srvs.srv import Trigger
+
+from caster_sim.ros.contract import (
+    ACK_APPLIED_LATE, ACK_DURATION, CLOCK_TOPIC, ACK_HORIZON, ACK_MALFORMED, ACK_PEAK, DETECTOR_NODE,
+    DIAGNOSTICS_TOPIC, FIRE_SERVICE, HIT_ACK_QOS, HIT_ACK_TOPIC, HIT_QOS, HIT_TOPIC,
+    PENDULUM_NODE, SIM_NODE, SPEED_TOPIC, TREADMILL_NODE, VERDICT_QOS, VERDICT_TOPIC, Hit,
+    decode_ack, decode_verdict, encode_hit)
+from tests.integration._harness import NodeProcess, RosHelper, tracebacks, wait_until
+from tests.integration.test_plain_defaults import (DETECTOR, PENDULUM, SIM, STARTUP_S,
+                                                   TREADMILL, fire_until_applied, start,
+                                                   verdict_for)
+
+RTF = float(os.environ.get('CASTER_BENCH_TEST_RTF', '3.0'))
+NOTICE_S = 2.0        # a dead simulator is noticed within this many wall seconds
+WATCHERS = (PENDULUM_NODE, DETECTOR_NODE, TREADMILL_NODE)
+ERROR, STALE = (int.from_bytes(x, 'little') for x in (DiagnosticStatus.ERROR,
+                                                         DiagnosticStatus.STALE))
+
+
+def start_sim(ros_env) -> NodeProcess:
+    return NodeProcess(*SIM, params={'real_time_factor': RTF}, env=ros_env,
+                       check_exit=False).start()
+
+
+def statuses(diags, since: float):
+    """(arrival, node name, level, message) of every status received after ``since``."""
+    out = []
+    for t, arr in diags.items():
+        if t >= since:
+            for st in arr.status:
+                level = int.from_bytes(st.level, 'little') if isinstance(st.level, bytes) \
+                    else int(st.level)
+                out.append((t, st.name, level, st.message))
+    return out
+
+
+def test_a_killed_simulator_is_noticed_and_a_restarted_one_works_again(ros_env):
+    sim = start_sim(ros_env)
+    procs = [start(ros_env, exe) for exe in (TREADMILL, PENDULUM, DETECTOR)]
+    try:
+        with RosHelper('fault_user') as ros:
+            diags = ros.record(DIAGNOSTICS_TOPIC, DiagnosticArray, qos=QoSProfile(
+                depth=1000, reliability=ReliabilityPolicy.RELIABLE), raw=False)
+            acks = ros.record(HIT_ACK_TOPIC, Float64MultiArray, qos=HIT_ACK_QOS, raw=False)
+            verdicts = ros.record(VERDICT_TOPIC, Float64MultiArray, qos=VERDICT_QOS,
+                                  raw=False)
+            speeds = ros.record(SPEED_TOPIC, Float64, qos=QoSProfile(
+                depth=1000, reliability=ReliabilityPolicy.RELIABLE), raw=False)
+            wait_until(lambda: {PENDULUM_NODE, DETECTOR_NODE} <= {
+                i.node_name for i in ros.node.get_subscriptions_info_by_topic(HIT_ACK_TOPIC)},
+                STARTUP_S, 'the pendulum and the detector subscribing the acks')
+            r = ros.set_parameter(f'/{TREADMILL_NODE}', 'speed', 0.3)
+            assert r.successful, r.reason
+            verdict_for(verdicts, fire_until_applied(ros, acks), 30)
+
+            # SIGKILL: no goodbye, /clock just stops
+            os.killpg(sim.proc.pid, signal.SIGKILL)
+            t_kill = time.monotonic()
+            sim.proc.wait(10)
+            time.sleep(NOTICE_S - (time.monotonic() - t_kill))
+            refused = ros.call(Trigger, FIRE_SERVICE)
+            t_refused = time.monotonic()
+            assert not refused.success and SIM_NODE in refused.message, refused.message
+            assert t_refused - t_kill < NOTICE_S + 1.0, 'the refusal came too late'
+            for name in WATCHERS:
+                seen = [s for s in statuses(diags, t_kill) if s[1] == name
+                        and s[2] in (ERROR, STALE)
+                        and SIM_NODE in s[3]]
+                assert seen and seen[0][0] - t_kill <= NOTICE_S, \
+                    (name, [s for s in statuses(diags, 0) if s[1] == name][-5:], t_kill)
+
+            # a new simulator: the pendulum fires on its clock, the treadmill ramps from
+            # the new simulator's rest (0 m/s) without a step, the detector judges
+            n_speeds = speeds.count
+            sim = start_sim(ros_env)
+            ack = fire_until_applied(ros, acks)
+            assert ack.t_applied < 60.0, f'hit at {ack.t_applied} s: not the new clock'
+            v = verdict_for(verdicts, ack, 30)
+            assert v.outcome == 0 and v.roller_speed == 0.3, v
+            # the treadmill's speed since the restart (what the new simulator gets)
+            ramp = np.array([m.data for m in speeds.messages(n_speeds)])
+            assert ramp[0] == 0.0 and ramp[-1] == 0.3, ramp[:5]
+            # at most one message per /clock (a 10 ms wall tick = RTF x 10 ms simulated,
+            # up to three ticks in one on a loaded machine) at 2 m/s^2: a ramp, no step
+            assert np.abs(np.diff(ramp)).max() <= 2.0 * RTF * 0.03 + 1e-9, np.diff(ramp)
+            assert np.count_nonzero((ramp > 0.0) & (ramp < 0.3)) >= 2, ramp[:10]
+    finally:
+        for p in [sim, *procs]:
+            if p.running:
+                p.stop()
+    for p in procs:
+        assert p.returncode == 0 and not tracebacks(p.output), p.output
+
+
+def test_rejected_hits_are_acknowledged_as_such_and_never_watched(ros_env):
+    sim = start_sim(ros_env)
+    det = start(ros_env, DETECTOR)
+    try:
+        with RosHelper('ack_user') as ros:
+            acks = ros.record(HIT_ACK_TOPIC, Float64MultiArray, qos=HIT_ACK_QOS, raw=False)
+            verdicts = ros.record(VERDICT_TOPIC, Float64MultiArray, qos=VERDICT_QOS,
+                                  raw=False)
+            diags = ros.record(DIAGNOSTICS_TOPIC, DiagnosticArray, qos=QoSProfile(
+                depth=1000, reliability=ReliabilityPolicy.RELIABLE), raw=False)
+            wait_until(lambda: DETECTOR_NODE in {
+                i.node_name for i in ros.node.get_subscriptions_info_by_topic(HIT_ACK_TOPIC)},
+                STARTUP_S, 'the detector subscribing the acks')
+            acks.wait_for_publishers(1, timeout=STARTUP_S)
+            clock = ros.record(CLOCK_TOPIC, Clock, qos=10, raw=False)
+            clock.wait_for_count(1, timeout=STARTUP_S)
+
+            def now() -> float:
+                c = clock.last().clock
+                return c.sec + c.nanosec * 1e-9
+            t0 = now()
+            bad = [(Hit(t0 + 1.0, math.nan, 20.0, 1.0), ACK_MALFORMED),
+                   (Hit(t0 + 1.0, -0.01, 20.0, 2.0), ACK_DURATION),
+                   (Hit(t0 + 1.0, 0.01, math.nan, 3.0), ACK_MALFORMED),
+                   (Hit(t0 + 1.0, 0.01, 1e12, 4.0), ACK_PEAK),
+                   (Hit(math.nan, 0.01, 20.0, 5.0), ACK_MALFORMED),
+                   (Hit(t0 + 1e6, 0.01, 20.0, 6.0), ACK_HORIZON),
+                   (Hit(t0 + 1.0, 0.01, 20.0, 7.5), ACK_MALFORMED)]
+            for hit, _ in bad:
+                ros.publish(HIT_TOPIC, encode_hit(hit), qos=HIT_QOS)
+            acks.wait_for_count(len(bad), timeout=10)
+            got = [decode_ack(m.data) for m in acks.messages()]
+            assert [a.status for a in got] == [s for _, s in bad], got
+            assert not any(a.applied or not math.isnan(a.t_applied) for a in got), got
+            assert all(a.reason.startswith(f'hit {a.hit_id:.0f} rejected') for a in got[:-1])
+
+            # a hit in the simulated past: applied at once, and so acknowledged
+            ros.publish(HIT_TOPIC, encode_hit(Hit(-100.0, 0.01, 20.0, 8.0)), qos=HIT_QOS)
+            acks.wait_for_count(len(bad) + 1, timeout=10)
+            late = decode_ack(acks.messages()[-1].data)
+            assert late.status == ACK_APPLIED_LATE and late.t_requested == -100.0, late
+            assert t0 < late.t_applied < now() + 1e-9, (t0, late)
+            # the detector watched that one only: its verdict names hit 8, at t_applied
+            v = verdict_for(verdicts, late, 30)
+            assert v.t_hit == late.t_applied and v.judged, v
+            assert [decode_verdict(m.data).hit_id for m in verdicts.messages()] == [8.0]
+            last = [st for arr in diags.messages() for st in arr.status
+                    if st.name == DETECTOR_NODE][-1]
+            assert {kv.key: kv.value for kv in last.values}['hits'] == '1', last
+    finally:
+        for p in (det, sim):
+            if p.running:
+                p.stop()
+    assert det.returncode == 0 and not tracebacks(det.output), det.output
