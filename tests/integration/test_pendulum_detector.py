@@ -13,21 +13,24 @@ import math
 import time
 
 from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+import threading
 import numpy as np
 import pytest
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu
-from std_msgs.msg import Bool, Float64, Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Bool, Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
+from caster_sim.ros.contract import (
+    ACK_APPLIED, ACK_PEAK, HIT_ACK_QOS, HIT_ACK_TOPIC, HIT_QOS, HIT_TOPIC, OUTCOME_DECAYED,
+    OUTCOME_SHIMMY, OUTCOME_SUPERSEDED, PENDULUM_STATE_QOS, PENDULUM_STATE_TOPIC,
+    VERDICT_QOS, VERDICT_TOPIC, HitAck, PendulumState, decode_hit, decode_pendulum_state,
+    decode_verdict, encode_ack)
 from caster_sim.shimmy import judge
 from tests.integration._harness import NodeProcess, RosHelper, wait_until, tracebacks
 
-HIT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                     reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.VOLATILE)
 IMU_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                      reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
@@ -67,17 +70,59 @@ def assert_rejected(ros: RosHelper, node: str, name: str, value, *fragments: str
 
 # --- /pendulum -------------------------------------------------------------------------------
 
+class FakeSimulator:
+    """The simulator's side of a hit, played by the test on real DDS: /clock at 20 Hz wall
+    (a thread), and an acknowledgement for each hit (``status``: applied by default;
+    None: no answer)."""
+
+    def __init__(self, ros: RosHelper):
+        self.ros = ros
+        self.t = None
+        self.status = ACK_APPLIED
+        self.hits = ros.record(HIT_TOPIC, Float64MultiArray, qos=HIT_QOS, raw=False)
+        self._ack_pub = ros.publisher(HIT_ACK_TOPIC, Float64MultiArray, HIT_ACK_QOS)
+        self._clock_pub = ros.publisher('/clock', Clock, 10)
+        self._answered = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.wait(0.05):
+            if self.t is not None:
+                self._clock_pub.publish(Clock(clock=stamp(self.t)))
+            for msg in self.hits.messages(self._answered):
+                self._answered += 1
+                hit = decode_hit(msg.data)
+                if self.status is not None:
+                    self._ack_pub.publish(encode_ack(HitAck(
+                        hit.hit_id, self.status, hit.t_start if self.status == ACK_APPLIED
+                        else math.nan, hit.duration, hit.peak, hit.t_start)))
+
+    def set_time(self, t: float) -> None:
+        """Simulated time t from now on (the pendulum takes it within a few ticks)."""
+        self.t = t
+        time.sleep(0.3)
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(2.0)
+
+
 @pytest.fixture
 def pendulum(ros_env):
     # lead_time 0.1 s (not the default 0.5 s): the numbers below are written for it
-    with NodeProcess('caster_bench', 'pendulum_node',
-                     params={'use_sim_time': True, 'lead_time': 0.1},
+    with NodeProcess('caster_bench', 'pendulum_node', params={'lead_time': 0.1},
                      env=ros_env) as node, RosHelper('test_pendulum') as ros:
         ros.wait_for_service(Trigger, '/pendulum/fire')
         wait_until(lambda: ros.node.count_subscribers('/clock') >= 1, 30,
                    'the pendulum to subscribe /clock')
         _first_exchange(ros)
-        yield node, ros
+        sim = FakeSimulator(ros)
+        try:
+            yield node, ros, sim
+        finally:
+            sim.stop()
 
 
 def _first_exchange(ros: RosHelper, attempts: int = 3) -> None:
@@ -94,67 +139,105 @@ def _first_exchange(ros: RosHelper, attempts: int = 3) -> None:
     raise AssertionError(f'/pendulum/fire never answered in {attempts} calls')
 
 
-def set_sim_time(ros: RosHelper, t: float) -> None:
-    """Publish /clock = t until the pendulum's clock has certainly taken it."""
-    for _ in range(5):
-        publish_clock(ros, t)
-        time.sleep(0.05)
+def pendulum_state(rec) -> PendulumState:
+    return decode_pendulum_state(rec.last().data)
 
 
 def test_pendulum_fires_once_per_swing_with_the_configured_pulse(pendulum):
-    node, ros = pendulum
+    node, ros, sim = pendulum
     refused = ros.call(Trigger, '/pendulum/fire')
-    assert not refused.success and 'no simulated time' in refused.message, refused.message
+    assert not refused.success and 'no simulator' in refused.message, refused.message
 
-    set_sim_time(ros, 5.0)
-    unheard = ros.call(Trigger, '/pendulum/fire')
-    assert not unheard.success and 'nobody subscribes' in unheard.message, unheard.message
-
-    hits = ros.record('/pendulum/hit', Float64MultiArray, qos=HIT_QOS, raw=False)
+    state = ros.record(PENDULUM_STATE_TOPIC, Float64MultiArray, qos=PENDULUM_STATE_QOS,
+                       raw=False)
     status = ros.record('/diagnostics', DiagnosticArray, qos=10, raw=False)
-    ros.wait_for_publishers('/pendulum/hit')
     ros.wait_for_publishers('/diagnostics')
+    sim.set_time(5.0)
+    wait_until(lambda: ros.node.count_subscribers(HIT_ACK_TOPIC) >= 1, 10, 'ack subscriber')
 
     def fire_once_heard():              # until the pendulum's side has matched us, too
         r = ros.call(Trigger, '/pendulum/fire')
         return r if r.success or 'nobody subscribes' not in r.message else None
     first = wait_until(fire_once_heard, 10, 'the pendulum to match the hit subscription')
     assert first.success, first.message
-    assert 't_hit=5.100000' in first.message and 'simulated time' in first.message, \
+    assert 'applied at t=5.100000 s' in first.message and 'simulated time' in first.message, \
         first.message
-    assert 'announced to 1 subscriber(s)' in first.message, first.message
-    hits.wait_for_count(1)
-    msg = hits.messages()[0]
-    assert list(msg.data) == pytest.approx([5.1, 0.010, 20.0], abs=1e-9)
-    assert [(d.label, d.size, d.stride) for d in msg.layout.dim] == \
-        [('t_start_s,duration_s,peak_N', 3, 3)]
-    swinging = status.wait_for(lambda m: any(st.name == 'pendulum' for st in m.status))
-    values = {kv.key: kv.value for kv in swinging.status[0].values}
+    sim.hits.wait_for_count(1)
+    hit = decode_hit(sim.hits.messages()[0].data)
+    assert (hit.t_start, hit.duration, hit.peak) == pytest.approx((5.1, 0.010, 20.0), abs=1e-9)
+    assert hit.hit_id == math.floor(hit.hit_id) and hit.hit_id > 0
+    assert [(d.label, d.size, d.stride) for d in sim.hits.messages()[0].layout.dim] == \
+        [('t_start_s,duration_s,peak_N,hit_id', 4, 4)]
+    swinging = state.wait_for(lambda m: decode_pendulum_state(m.data).hits == 1)
+    s = decode_pendulum_state(swinging.data)
+    assert not s.armed and s.last_hit_id == hit.hit_id and s.simulator_alive, s
+    assert s.t_ready == pytest.approx(8.1, abs=1e-9) and s.last_t_hit == hit.t_start, s
+    diag = status.wait_for(lambda m: any(st.name == 'pendulum' and st.message.startswith(
+        'swinging') for st in m.status))
+    values = {kv.key: kv.value for kv in diag.status[0].values}
     assert (values['armed'], values['hits'], values['hit_subscribers']) == ('false', '1', '1')
-    assert float(values['t_ready_s']) == pytest.approx(8.1, abs=1e-9), values
 
     again = ros.call(Trigger, '/pendulum/fire')
     assert not again.success
-    assert 't_ready=8.100000' in again.message and 'simulated time' in again.message, \
-        again.message
+    assert 'can fire again at t=8.100000 s' in again.message, again.message
     time.sleep(0.3)
-    assert hits.count == 1, 'a refused fire must not announce a hit'
+    assert sim.hits.count == 1, 'a refused fire must not announce a hit'
 
-    set_sim_time(ros, 8.05)                     # still within rearm_time (3 s) of 5.1
+    sim.set_time(8.05)                          # still within rearm_time (3 s) of 5.1
     assert not ros.call(Trigger, '/pendulum/fire').success
 
     results = ros.set_parameters('/pendulum', {'peak_force': 35.0, 'direction': -1,
                                                'duration': 0.02, 'lead_time': 0.5})
     assert all(r.successful for r in results), [r.reason for r in results]
-    set_sim_time(ros, 8.2)
+    sim.set_time(8.2)
     second = ros.call(Trigger, '/pendulum/fire')
-    assert second.success and 't_hit=8.700000' in second.message, second.message
-    hits.wait_for_count(2)
-    assert list(hits.messages()[1].data) == pytest.approx([8.7, 0.02, -35.0], abs=1e-9)
+    assert second.success and 'applied at t=8.700000 s' in second.message, second.message
+    sim.hits.wait_for_count(2)
+    second_hit = decode_hit(sim.hits.messages()[1].data)
+    assert (second_hit.t_start, second_hit.duration, second_hit.peak) == \
+        pytest.approx((8.7, 0.02, -35.0), abs=1e-9)
+    assert second_hit.hit_id == hit.hit_id + 1
+
+
+def test_pendulum_answers_only_for_applied_hits_and_follows_the_simulator(pendulum):
+    node, ros, sim = pendulum
+    diags = ros.record('/diagnostics', DiagnosticArray, qos=QoSProfile(
+        depth=1000, reliability=ReliabilityPolicy.RELIABLE), raw=False)
+    sim.set_time(20.0)
+    wait_until(lambda: ros.node.count_subscribers(HIT_ACK_TOPIC) >= 1, 10, 'ack subscriber')
+    wait_until(lambda: ros.call(Trigger, '/pendulum/fire').success, 10,
+               'a first applied fire (the hit subscription matched)')
+    # that fire was applied (20.1 s); a restarted simulator (clock back) re-arms at once
+    sim.set_time(1.0)
+    sim.status = None                            # a simulator that does not answer
+    t0 = time.monotonic()
+    r = ros.call(Trigger, '/pendulum/fire')
+    assert not r.success and r.message == (
+        'no acknowledgement from /caster_sim within 1 s: is the simulator running?'), r.message
+    assert 0.9 <= time.monotonic() - t0 < 5.0
+    sim.status = ACK_PEAK                        # one that rejects the hit
+    r = ros.call(Trigger, '/pendulum/fire')
+    assert not r.success and 'rejected: peak=20 N is outside [-10000, 10000] N' in r.message, \
+        r.message
+    sim.status = ACK_APPLIED
+    r = ros.call(Trigger, '/pendulum/fire')
+    assert r.success and 'applied at t=1.100000 s' in r.message, r.message
+
+    # the simulator falls silent: refused within 2 s, ERROR on /diagnostics naming it
+    sim.t = None
+    t_dead = time.monotonic()
+    time.sleep(2.0)
+    r = ros.call(Trigger, '/pendulum/fire')
+    assert not r.success and 'simulator silent' in r.message and '/caster_sim' in r.message
+    errors = [t for t, arr in diags.items() if t > t_dead for st in arr.status
+              if st.name == 'pendulum' and st.level == DiagnosticStatus.ERROR
+              and '/caster_sim' in st.message]
+    assert errors and errors[0] - t_dead <= 2.0, errors
 
 
 def test_pendulum_rejects_bad_parameters_with_a_reason(pendulum):
-    _, ros = pendulum
+    _, ros, _ = pendulum
+    assert_rejected(ros, '/pendulum', 'ack_timeout', 0.0, 'ack_timeout=0', '(0, 60]')
     assert_rejected(ros, '/pendulum', 'peak_force', -5.0, '-5', '10000')
     assert_rejected(ros, '/pendulum', 'peak_force', 0.0, 'peak_force=0', '(0, 10000]')
     assert_rejected(ros, '/pendulum', 'duration', math.nan, 'duration', 'nan')
@@ -201,29 +284,30 @@ def synthetic_stream(t_end: float, hits, gap: tuple[float, int] | None = None):
     return t, a, keep
 
 
-def hit_msg(t_start: float) -> Float64MultiArray:
-    msg = Float64MultiArray()
-    msg.layout.dim = [MultiArrayDimension(label='t_start_s,duration_s,peak_N', size=3,
-                                          stride=3)]
-    msg.data = [t_start, 0.010, 20.0]
-    return msg
+def ack_msg(t_start: float, status: int = ACK_APPLIED) -> Float64MultiArray:
+    """The simulator's acknowledgement of a hit at t_start (its id: t_start in ms)."""
+    applied = t_start if status == ACK_APPLIED else math.nan
+    return encode_ack(HitAck(round(t_start * 1e3), status, applied, 0.010, 20.0, t_start))
 
 
-def play(ros: RosHelper, t, a, keep, hits, rate: float = 2000.0, lead: float = 0.1):
+def play(ros: RosHelper, t, a, keep, hits, rate: float = 2000.0, lead: float = 0.1,
+         rejected=()):
     """Publish the stream like the bench does: Imu per sample, /clock every 10 samples,
-    each hit ``lead`` seconds ahead, /treadmill/speed every 100 samples; ``rate`` msgs/s."""
+    each hit's acknowledgement ``lead`` seconds ahead (``rejected``: acknowledged as
+    rejected), /treadmill/speed every 100 samples; ``rate`` msgs/s."""
     imu_pub = ros.publisher('/caster/imu', Imu, IMU_QOS)
-    hit_pub = ros.publisher('/pendulum/hit', Float64MultiArray, HIT_QOS)
+    hit_pub = ros.publisher(HIT_ACK_TOPIC, Float64MultiArray, HIT_ACK_QOS)
     speed_pub = ros.publisher('/treadmill/speed', Float64, 10)
     m = Imu()
     m.header.frame_id = 'swivel_link'
     m.orientation_covariance[0] = -1.0
     m.linear_acceleration.z = 9.80665
-    pending = sorted(hits)
+    pending = sorted([*hits, *rejected])
     t0 = time.monotonic()
     for k in range(t.size):
         if pending and t[k] >= pending[0] - lead:
-            hit_pub.publish(hit_msg(pending.pop(0)))
+            t_hit = pending.pop(0)
+            hit_pub.publish(ack_msg(t_hit, ACK_PEAK if t_hit in rejected else ACK_APPLIED))
         if keep[k]:
             m.header.stamp = stamp(float(t[k]))
             m.linear_acceleration.y = float(a[k])
@@ -239,13 +323,13 @@ def play(ros: RosHelper, t, a, keep, hits, rate: float = 2000.0, lead: float = 0
 
 @pytest.fixture
 def detector(ros_env):
-    with NodeProcess('caster_bench', 'detector_node', params={'use_sim_time': True},
-                     env=ros_env) as node, RosHelper('test_detector') as ros:
+    with NodeProcess('caster_bench', 'detector_node', env=ros_env) as node, \
+            RosHelper('test_detector') as ros:
         diags = ros.record('/diagnostics', DiagnosticArray, qos=QoSProfile(
             depth=1000, reliability=ReliabilityPolicy.RELIABLE), raw=False)
         detected = ros.record('/shimmy/detected', Bool, qos=LATCHED, raw=False)
         pubs = [ros.publisher('/caster/imu', Imu, IMU_QOS),
-                ros.publisher('/pendulum/hit', Float64MultiArray, HIT_QOS),
+                ros.publisher(HIT_ACK_TOPIC, Float64MultiArray, HIT_ACK_QOS),
                 ros.publisher('/treadmill/speed', Float64, 10),
                 ros.publisher('/clock', Clock, 10)]
         # matched on the writers' side: what a message needs to reach the detector
@@ -258,20 +342,17 @@ def detector(ros_env):
 
 def test_detector_gives_the_papers_verdict_for_every_hit(detector):
     node, ros, diags, detected = detector
+    verdict_rec = ros.record(VERDICT_TOPIC, Float64MultiArray, qos=VERDICT_QOS, raw=False)
     hits = (1.0, 3.0)
     t, a, keep = synthetic_stream(14.5, hits, gap=(13.6, 5))
-    play(ros, t, a, keep, hits)
+    # a rejected hit in between is never watched (it would supersede the second one)
+    play(ros, t, a, keep, hits, rejected=(5.0,))
 
     def verdicts():
-        out = {}
-        for msg in diags.messages():
-            v = detector_values(msg)
-            if v and v['state'] in ('shimmy', 'decayed'):
-                out.setdefault(float(v['t_hit_s']), v)
-        return out
+        return {v.t_hit: v for v in (decode_verdict(m.data) for m in verdict_rec.messages())}
     try:
         got = wait_until(lambda: (lambda v: v if len(v) == 2 else None)(verdicts()), 20,
-                         'verdicts for both hits on /diagnostics')
+                         f'verdicts for both hits on {VERDICT_TOPIC}')
     except AssertionError as e:
         last = diags.last()
         raise AssertionError(f'{e}: got {verdicts()}; last status '
@@ -284,19 +365,20 @@ def test_detector_gives_the_papers_verdict_for_every_hit(detector):
     assert expected[1] is not None and expected[1].shimmy
     for exp in expected:
         v = got[exp.t_hit]
-        assert v['state'] == ('shimmy' if exp.shimmy else 'decayed'), v
-        assert float(v['verdict_time_s']) == pytest.approx(exp.t_verdict, abs=1e-9), v
-        assert float(v['amplitude_mps2']) == pytest.approx(exp.amplitude, rel=1e-9), v
-        assert float(v['frequency_hz']) == pytest.approx(exp.frequency, rel=1e-6), v
-        assert float(v['roller_speed_mps']) == 2.5, v
-        assert REQUIRED_DIAG_KEYS <= set(v), v
+        assert v.outcome == (OUTCOME_SHIMMY if exp.shimmy else OUTCOME_DECAYED), v
+        assert v.hit_id == round(exp.t_hit * 1e3), v
+        assert v.t_verdict == pytest.approx(exp.t_verdict, abs=1e-9), v
+        assert v.amplitude == pytest.approx(exp.amplitude, rel=1e-9), v
+        assert v.frequency == pytest.approx(exp.frequency, rel=1e-6), v
+        assert v.roller_speed == 2.5, v
     decayed, shimmy = got[hits[0]], got[hits[1]]
     # decayed early: the envelope 10 exp(-t/0.2) falls below 1 m/s^2 after 0.46 s
-    assert 0.4 < float(decayed['verdict_time_s']) - hits[0] < 0.8, decayed
+    assert 0.4 < decayed.delay < 0.8, decayed
     # shimmy exactly ten simulated seconds after the hit (to one 1 ms sample)
-    assert 10.0 - 1e-9 <= float(shimmy['verdict_time_s']) - hits[1] <= 10.0 + 1.5 * DT, shimmy
-    assert float(shimmy['amplitude_mps2']) == pytest.approx(5.0, rel=0.01)
-    assert float(shimmy['frequency_hz']) == pytest.approx(F_HZ, rel=0.01)
+    assert 10.0 - 1e-9 <= shimmy.delay <= 10.0 + 1.5 * DT, shimmy
+    assert shimmy.amplitude == pytest.approx(5.0, rel=0.01)
+    assert shimmy.frequency == pytest.approx(F_HZ, rel=0.01)
+    assert shimmy.imu_lost == 0, shimmy     # the 5 samples left out come at 13.6 s
 
     # one Bool per verdict, in order; a late subscriber still gets the last one
     detected.wait_for_count(2)
@@ -305,7 +387,7 @@ def test_detector_gives_the_papers_verdict_for_every_hit(detector):
     late.wait_for_count(1)
     assert late.messages()[0].data is True
 
-    # the periodic status (1 Hz of simulated time) counts the 5 samples left out at 13.6 s
+    # the periodic status (1 Hz of wall time) counts the 5 samples left out at 13.6 s
     publish_clock(ros, 16.0)
     last = wait_until(lambda: next((v for v in map(detector_values, reversed(diags.messages()))
                                     if v and float(v['last_imu_stamp_s']) >= 14.5 - 1e-9),
@@ -316,8 +398,32 @@ def test_detector_gives_the_papers_verdict_for_every_hit(detector):
     assert first < 0.5, last
     assert int(last['imu_received']) == int((keep & (t >= first - 1e-9)).sum()), last
     periodic = [v for v in map(detector_values, diags.messages()) if v]
-    assert len(periodic) >= 14 + 4, f'{len(periodic)} statuses for ~15 s of simulated time'
+    assert len(periodic) >= 5 + 4, f'{len(periodic)} statuses for ~7 s of wall time'
     assert all(REQUIRED_DIAG_KEYS <= set(v) for v in periodic)
+    assert last['hits'] == '2', last            # the rejected hit was not watched
+
+
+def test_detector_window_shorter_than_the_stream_interval_is_an_error_not_a_crash(detector):
+    node, ros, diags, _ = detector
+    verdict_rec = ros.record(VERDICT_TOPIC, Float64MultiArray, qos=VERDICT_QOS, raw=False)
+    assert ros.set_parameter('/shimmy_detector', 'window', 0.02).successful
+    # a 40 ms stream (25 Hz): a 20 ms window holds one sample, no peak-to-peak
+    t = np.round(np.arange(1, 151) * 0.04, 9)
+    a = 5.0 * np.sin(2 * np.pi * 3.0 * t)
+    play(ros, t, a, np.ones(t.size, bool), (2.0,), rate=200.0)
+    err = diags.wait_for(lambda m: (lambda v: v is not None and v['_level'] == b'\x02')(
+        detector_values(m)), timeout=10, what='an ERROR status of the detector')
+    assert 'window=0.02 s holds fewer than 2 samples' in detector_values(err)['_message']
+    time.sleep(1.0)
+    assert verdict_rec.count == 0 and node.running, node.output
+
+
+def test_detector_refuses_a_window_below_a_50_hz_period_at_start(ros_env):
+    proc = NodeProcess('caster_bench', 'detector_node', params={'window': 0.0005},
+                       env=ros_env, check_exit=False).start()
+    assert proc.wait_exit() == 2, proc.output
+    assert 'window' in proc.output and '0.0005' in proc.output and '0.02' in proc.output
+    assert not tracebacks(proc.output), proc.output
 
 
 def test_detector_rejects_bad_parameters_with_a_reason(detector):

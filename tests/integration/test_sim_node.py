@@ -20,12 +20,14 @@ from rcl_interfaces.srv import DescribeParameters
 from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
-from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from caster_sim.physics.inputs import HalfSinePulse
 from caster_sim.physics.params import GRAVITY_MPS2, CasterParams, TABLE_II
 from caster_sim.physics.simulate import Simulator, Trajectory, simulate
+from caster_sim.ros.contract import (ACK_APPLIED, ACK_APPLIED_LATE, HIT_ACK_QOS, HIT_ACK_TOPIC,
+                                     Hit, decode_ack, encode_hit)
 from tests.integration._harness import NodeProcess, RosHelper, STARTUP_TIMEOUT_S, wait_until, tracebacks
 
 RTF = 3.0
@@ -195,11 +197,9 @@ def test_bad_startup_parameter_stops_the_node(ros_env):
     assert not tracebacks(proc.output), proc.output
 
 
-def hit_message(t_start: float, duration: float, peak: float) -> Float64MultiArray:
-    msg = Float64MultiArray(data=[t_start, duration, peak])
-    msg.layout.dim = [MultiArrayDimension(label='t_start_s,duration_s,peak_N', size=3,
-                                          stride=3)]
-    return msg
+def hit_message(t_start: float, duration: float, peak: float,
+                hit_id: float = 1.0) -> Float64MultiArray:
+    return encode_hit(Hit(t_start, duration, peak, hit_id))
 
 
 def test_hit_response_starts_exactly_at_t_start_and_matches_offline_physics(ros_env):
@@ -217,7 +217,12 @@ def test_hit_response_starts_exactly_at_t_start_and_matches_offline_physics(ros_
         t_speed = stamp_ns(s) * 1e-9
         # off the sample grid on purpose: 0.4 of a sample after a sample time
         t_start = math.floor(t_speed) + 1.5 + 0.4 / RATE
+        acks = ros.record(HIT_ACK_TOPIC, Float64MultiArray, qos=HIT_ACK_QOS, raw=False)
+        acks.wait_for_publishers()
         ros.publish('/pendulum/hit', hit_message(t_start, duration, peak))
+        acks.wait_for_count(1)
+        assert decode_ack(acks.messages()[0].data) == \
+            decode_ack([1.0, ACK_APPLIED, t_start, duration, peak, t_start])
         t_end = t_start + 0.6
         imu.wait_for_last(lambda m: stamp_ns(m) * 1e-9 >= t_end, timeout=10.0,
                           what=f'Imu samples up to t={t_end:.3f} s')
@@ -270,12 +275,17 @@ def test_hit_response_starts_exactly_at_t_start_and_matches_offline_physics(ros_
                                    atol=0.01 * scale)
 
         # a hit already in the simulated past: applied now, with a warning on /diagnostics
-        ros.publish('/pendulum/hit', hit_message(0.5, duration, peak))
+        ros.publish('/pendulum/hit', hit_message(0.5, duration, peak, hit_id=2.0))
         arr = diag.wait_for(lambda a: diag_values(a)[1].get('late_hits') == '1', timeout=5.0,
                             what='/diagnostics reporting the late hit')
         status, values = diag_values(arr)
-        assert status.level == b'\x01' and 'late hit' in status.message
-        sim.wait_for_output(r'late hit: t_start=0\.500000 s', timeout=5.0)
+        assert status.level == b'\x01' and 'applied late' in status.message
+        sim.wait_for_output(r'hit 2 applied late at t=.* its t_start=0\.500000 s had passed',
+                            timeout=5.0)
+        acks.wait_for_count(2)
+        late = decode_ack(acks.messages()[1].data)
+        assert (late.hit_id, late.status, late.t_requested) == (2.0, ACK_APPLIED_LATE, 0.5)
+        assert late.t_applied > t_end, late
 
         # reset: back to straight running, the stream goes on without a gap in time
         r = ros.call(Trigger, f'{NODE}/reset')

@@ -1,9 +1,11 @@
-"""/treadmill on real DDS: the real `treadmill_node` executable, with use_sim_time.
+"""/treadmill on real DDS: the real `treadmill_node` executable, with its defaults.
 
-The test is the clock: it publishes /clock in steps of one publish period and, after
-each step, waits for the treadmill's message of that tick, so every received speed is
-known at its exact simulated time. The ramp toward a set point must then have exactly the
-bounded acceleration; rejected set points must leave everything as it was.
+The test is the simulator: it publishes /clock in steps of one publish period and the
+roller speed the simulator runs at on /caster/state, and after each step waits for the
+treadmill's message of that tick, so every received speed is known at its exact simulated
+time. The ramp toward a set point must then have exactly the bounded acceleration;
+rejected set points must leave everything as it was; a restarted treadmill or simulator
+must never step the roller.
 """
 
 from __future__ import annotations
@@ -17,7 +19,10 @@ import pytest
 from builtin_interfaces.msg import Time
 from rcl_interfaces.srv import DescribeParameters
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
+
+from caster_sim.ros.contract import STATE_NAMES, STATE_TOPIC
 
 from tests.integration._harness import NodeProcess, RosHelper, STARTUP_TIMEOUT_S, wait_until
 
@@ -30,11 +35,17 @@ STEP_NS = int(1e9 / RATE)
 class SimClock:
     """Drives /clock one publish period at a time and pairs each speed with its time."""
 
-    def __init__(self, ros: RosHelper, t0_s: float = 100.0):
+    def __init__(self, ros: RosHelper, t0_s: float = 100.0, roller: float = 0.0):
         self.ros = ros
         self.t_ns = int(t0_s * 1e9)
+        self.roller = roller        # the speed the simulator reports on /caster/state
         self.speed = ros.record('/treadmill/speed', Float64, qos=100, raw=False)
         self.samples: list[tuple[float, float]] = []
+
+    def restart(self, t0_s: float = 0.0, roller: float = 0.0) -> None:
+        """A new simulator: /clock goes back to t0_s, the roller at ``roller``."""
+        self.t_ns = int(t0_s * 1e9)
+        self.roller = roller
 
     def tick(self) -> float:
         """Advance /clock by one period; the speed the treadmill publishes at that time."""
@@ -44,7 +55,11 @@ class SimClock:
         # /clock is best effort for its subscribers (rclpy's TimeSource): a message can be
         # lost, e.g. the first ones before discovery completed on the node's side. Sending
         # the same time again is harmless (no time jump, no extra tick).
+        state = JointState(name=list(STATE_NAMES), position=[0.0] * 4,
+                           velocity=[0.0, 0.0, math.nan, self.roller], effort=[0.0] * 4)
         for _ in range(25):
+            # the treadmill takes the simulator's speed once before its first message
+            self.ros.publish(STATE_TOPIC, state, qos=10)
             self.ros.publish('/clock', msg, qos=10)
             try:
                 self.speed.wait_for_count(n + 1, timeout=0.2)
@@ -65,8 +80,7 @@ class SimClock:
 
 def start_treadmill(ros_env, **params) -> NodeProcess:
     return NodeProcess('caster_bench', 'treadmill_node', env=ros_env,
-                       params={'use_sim_time': True, 'acceleration': ACCEL,
-                               'publish_rate_hz': RATE, **params})
+                       params={'acceleration': ACCEL, 'publish_rate_hz': RATE, **params})
 
 
 def test_process_is_the_ament_index_executable(ros_env):
@@ -133,3 +147,22 @@ def test_bad_startup_speed_stops_the_node(ros_env):
                        params={'speed': 9.0, 'max_speed': 5.0}, check_exit=False).start()
     assert proc.wait_exit() == 2, proc.output
     assert 'speed=9' in proc.output and 'max_speed=5' in proc.output
+
+
+def test_restarts_keep_the_roller_where_it_is(ros_env):
+    """A treadmill started without `speed` takes the simulator's roller speed as set point
+    (no step); after a simulator restart (clock back, new simulator at rest) it ramps from
+    the new simulator's speed, not from its own."""
+    with start_treadmill(ros_env) as tm, RosHelper('test_tm_restart') as ros:
+        ros.wait_for_service(DescribeParameters, f'{NODE}/describe_parameters')
+        clock = SimClock(ros, t0_s=50.0, roller=2.0)     # a simulator already at 2 m/s
+        clock.speed.wait_for_publishers()
+        held = clock.run(0.3)
+        assert (held[:, 1] == 2.0).all(), held[:5]
+        assert ros.get_parameters(NODE, ['speed']) == {'speed': 2.0}
+
+        clock.restart(t0_s=0.0, roller=0.0)              # a new simulator, at rest
+        up = clock.run(0.5)
+        assert up[0, 1] == 0.0, up[:3]
+        assert np.diff(up[:, 1]) == pytest.approx(ACCEL / RATE, rel=1e-9)
+    assert 'the simulator restarted' in tm.output
