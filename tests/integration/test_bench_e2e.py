@@ -126,8 +126,8 @@ def test_case1_no_shimmy_below_and_shimmy_above_the_occurrence_speed(ros_env, tm
             fire = subprocess.run(['caster-bench', 'fire', '--timeout', '30'], env=ros_env,
                                   capture_output=True, text=True, timeout=90)
             assert fire.returncode == 1, fire.stdout + fire.stderr
-            assert 'refused' in fire.stdout and f't_ready={t1 + 1000.0:.6f}' in fire.stdout, \
-                fire.stdout
+            assert 'refused' in fire.stdout, fire.stdout
+            assert f'can fire again at t={t1 + 1000.0:.6f} s' in fire.stdout, fire.stdout
             bench.set_parameters('pendulum', rearm_time=3.0)
 
             # well above: shimmy, flagged ten simulated seconds after the hit

@@ -7,6 +7,7 @@ import os
 
 from caster_bench.bench.client import BenchClient, FireRefused
 from caster_bench.bench.processes import config_dir
+from caster_sim.ros.contract import DETECTOR_NODE, HIT_ACK_TOPIC, IMU_TOPIC, SPEED_TOPIC
 from tests.integration._harness import NodeProcess, wait_until, tracebacks
 
 RTF = float(os.environ.get('CASTER_BENCH_TEST_RTF', '3.0'))
@@ -33,13 +34,13 @@ def _fire(bench: BenchClient) -> float:
 
 
 def _wait_connected(bench: BenchClient) -> None:
-    """The detector hears the Imu and the hits again (the client subscribes /pendulum/hit
-    too, so the simulator, the detector and the client make three)."""
+    """The restarted detector hears the Imu and the acks again, the treadmill publishes."""
     n = bench.node
-    wait_until(lambda: n.count_subscribers('/caster/imu') >= 1
-               and n.count_subscribers('/pendulum/hit') >= 3
-               and n.count_publishers('/treadmill/speed') >= 1, READY_S,
-               'the restarted detector and treadmill on the graph')
+    wait_until(lambda: DETECTOR_NODE in {
+        i.node_name for i in n.get_subscriptions_info_by_topic(HIT_ACK_TOPIC)}
+        and DETECTOR_NODE in {i.node_name for i in n.get_subscriptions_info_by_topic(IMU_TOPIC)}
+        and n.count_publishers(SPEED_TOPIC) >= 1, READY_S,
+        'the restarted detector and treadmill on the graph')
 
 
 def test_any_start_order_and_restarts_while_the_simulator_runs(ros_env):
