@@ -73,8 +73,10 @@ def _qos(depth: int, reliable: bool = True, latched: bool = False) -> QoSProfile
 
 # --- QoS ---------------------------------------------------------------------------------------
 # 10 s of samples at 1 kHz, kept for late joiners as rosbag2 records it: a recorder started
-# up to 10 s after the simulator still gets every sample from the first one. The same
-# history serves the re-sends of reliable delivery, so it costs no second buffer.
+# after the simulator still gets the samples from the first one (Fast DDS delivered at
+# most 5000 of them to a late reader in tests/integration/imu_qos_memory.py: 5 s at 1 kHz).
+# A volatile writer drops what every reader acknowledged; this one keeps its history,
+# about 7 MiB, one history for all readers.
 IMU_QOS = _qos(10000, latched=True)
 # Readers that judge the live stream (the detector) start from what comes next.
 IMU_LIVE_QOS = _qos(10000)
