@@ -51,7 +51,7 @@ from std_msgs.msg import Bool, Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from caster_sim.ros.contract import (
-    DETECTED_QOS, DETECTED_TOPIC, DETECTOR_NODE, DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC,
+    CLOCK_TOPIC, DETECTED_QOS, DETECTED_TOPIC, DETECTOR_NODE, DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC,
     FIRE_SERVICE, HIT_ACK_QOS, HIT_ACK_TOPIC, HIT_TOPIC, IMU_TOPIC, OUTCOME_SUPERSEDED,
     PENDULUM_NODE, PENDULUM_STATE_QOS, PENDULUM_STATE_TOPIC, RESET_SERVICE, SIM_NODE,
     SPEED_READER_QOS, SPEED_TOPIC, STATE_QOS, STATE_TOPIC, TREADMILL_NODE, VERDICT_QOS,
@@ -373,7 +373,7 @@ class BenchClient:
         if not self._param_client(TREADMILL_NODE, SetParameters).service_is_ready():
             out.append(f'service /{TREADMILL_NODE}/set_parameters')
         if self.node.get_parameter('use_sim_time').value and self.now() <= 0.0:
-            out.append('/clock')
+            out.append(CLOCK_TOPIC)
         detector = self.detector_status()
         if detector is None:
             out.append(f'/diagnostics of /{DETECTOR_STATUS}')

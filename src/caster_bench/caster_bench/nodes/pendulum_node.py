@@ -30,7 +30,7 @@ from std_srvs.srv import Trigger
 
 from caster_sim.physics.params import ParameterError, ParamSpec
 from caster_sim.ros.contract import (
-    DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC, FIRE_SERVICE, HIT_ACK_LIVE_QOS, HIT_ACK_TOPIC,
+    CLOCK_TOPIC, DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC, FIRE_SERVICE, HIT_ACK_LIVE_QOS, HIT_ACK_TOPIC,
     HIT_QOS, HIT_TOPIC, PENDULUM_NODE, PENDULUM_STATE_QOS, PENDULUM_STATE_TOPIC, SIM_NODE,
     Hit, PendulumState, decode_ack, encode_hit, encode_pendulum_state, hit_id)
 from caster_sim.ros.ros_params import (Decl, ValidatedParameters, int_descriptor,
@@ -122,7 +122,7 @@ class PendulumNode(Node):
 
     def _on_restart(self, t_old: float, t_new: float) -> None:
         self.get_logger().warning(
-            f'/clock went back from t={t_old:.3f} s to t={t_new:.3f} s: the simulator '
+            f'{CLOCK_TOPIC} went back from t={t_old:.3f} s to t={t_new:.3f} s: the simulator '
             'restarted; re-armed')
         self._last_hit = None
         self._publish_status()

@@ -32,9 +32,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from caster_sim.physics.params import SPEED_MAX_MPS
-from caster_sim.ros.contract import (DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC, SPEED_QOS,
-                                     SPEED_TOPIC, STATE_QOS, STATE_TOPIC, TREADMILL_NODE,
-                                     roller_speed)
+from caster_sim.ros.contract import (CLOCK_TOPIC, DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC,
+                                     SPEED_QOS, SPEED_TOPIC, STATE_QOS, STATE_TOPIC,
+                                     TREADMILL_NODE, roller_speed)
 from caster_sim.ros.ros_params import (Decl, ValidatedParameters, finite_check,
                                        float_descriptor)
 from caster_sim.ros.sim_watch import SimulatorWatch, default_to_sim_time, steady_clock
@@ -136,7 +136,7 @@ class TreadmillNode(Node):
 
     def _on_restart(self, t_old: float, t_new: float) -> None:
         self.get_logger().warning(
-            f'/clock went back from t={t_old:.3f} s to t={t_new:.3f} s: the simulator '
+            f'{CLOCK_TOPIC} went back from t={t_old:.3f} s to t={t_new:.3f} s: the simulator '
             'restarted; waiting for its roller speed before publishing')
         self._actual = None
         self._t_ramp_ns = None

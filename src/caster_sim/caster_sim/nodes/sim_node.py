@@ -64,8 +64,8 @@ from caster_sim.ros.ros_params import (Decl, ValidatedParameters, bool_descripto
                                          spec_descriptor)
 from caster_sim.ros.contract import (
     ACK_APPLIED_LATE, CLOCK_QOS, CLOCK_TOPIC, DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC, HIT_ACK_QOS,
-    HIT_ACK_TOPIC, HIT_QOS, HIT_TOPIC, IMU_QOS, IMU_TOPIC, SIM_NODE, SPEED_QOS, SPEED_TOPIC,
-    STATE_NAMES, STATE_QOS, STATE_TOPIC, SWIVEL_FRAME, encode_ack, judge_hit)
+    HIT_ACK_TOPIC, HIT_QOS, HIT_TOPIC, IMU_QOS, IMU_TOPIC, RESET_SERVICE, SIM_NODE, SPEED_QOS,
+    SPEED_TOPIC, STATE_NAMES, STATE_QOS, STATE_TOPIC, SWIVEL_FRAME, encode_ack, judge_hit)
 from caster_sim.ros.spin import run_node
 
 NODE_NAME = SIM_NODE
@@ -332,6 +332,7 @@ class CasterSimNode(Node):
         self._ack_pub = self.create_publisher(Float64MultiArray, HIT_ACK_TOPIC, HIT_ACK_QOS)
         self.create_subscription(Float64, SPEED_TOPIC, self._on_speed, SPEED_QOS)
         self.create_subscription(Float64MultiArray, HIT_TOPIC, self._on_hit, HIT_QOS)
+        # RESET_SERVICE under the default node name; '~/' follows a remapped one
         self.create_service(Trigger, '~/reset', self._on_reset)
 
         self._state_tpl = state_template()
@@ -548,7 +549,7 @@ class CasterSimNode(Node):
     def _diverged(self, reason: str) -> None:
         self._failure = reason
         self.get_logger().error(
-            f'simulation diverged, integration stopped: {reason}; call /caster_sim/reset')
+            f'simulation diverged, integration stopped: {reason}; call {RESET_SERVICE}')
         self._publish_diagnostics()
 
     def _publish_diagnostics(self) -> None:
