@@ -90,17 +90,21 @@ def test_a_killed_simulator_is_noticed_and_a_restarted_one_works_again(ros_env):
             # the new simulator's rest (0 m/s) without a step, the detector judges
             n_speeds = speeds.count
             sim = start_sim(ros_env)
+            r = ros.set_parameter(f'/{TREADMILL_NODE}', 'speed', 2.5)
+            assert r.successful, r.reason
+            speeds.wait_for_last(lambda m: m.data == 2.5, timeout=60,
+                                 what='the roller at 2.5 m/s on the new simulator')
             ack = fire_until_applied(ros, acks)
             assert ack.t_applied < 60.0, f'hit at {ack.t_applied} s: not the new clock'
             v = verdict_for(verdicts, ack, 30)
-            assert v.outcome == 0 and v.roller_speed == 0.3, v
-            # the treadmill's speed since the restart (what the new simulator gets)
+            assert v.outcome == 1 and v.roller_speed == 2.5, v
+            # the treadmill's speed since the restart (what the new simulator gets): from
+            # 0 (not its own 0.3 m/s), in steps of one /clock step at 2 m/s^2 (x 1.5 at
+            # most); the simulator's first ticks catch up in chunks of up to 0.2 s
             ramp = np.array([m.data for m in speeds.messages(n_speeds)])
-            assert ramp[0] == 0.0 and ramp[-1] == 0.3, ramp[:5]
-            # at most one message per /clock (a 10 ms wall tick = RTF x 10 ms simulated,
-            # up to three ticks in one on a loaded machine) at 2 m/s^2: a ramp, no step
-            assert np.abs(np.diff(ramp)).max() <= 2.0 * RTF * 0.03 + 1e-9, np.diff(ramp)
-            assert np.count_nonzero((ramp > 0.0) & (ramp < 0.3)) >= 2, ramp[:10]
+            assert ramp[0] == 0.0 and ramp[-1] == 2.5, ramp[:5]
+            assert np.count_nonzero((ramp > 0.0) & (ramp < 2.5)) >= 5, ramp[:20]
+            assert np.diff(ramp).max() <= 2.0 * 1.5 * 0.2 + 1e-9, ramp[:20]
     finally:
         for p in [sim, *procs]:
             if p.running:

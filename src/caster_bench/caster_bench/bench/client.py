@@ -511,8 +511,10 @@ class BenchClient:
 
     def fire_ack(self, timeout: float = 10.0) -> HitAck:
         """Fire the pendulum; the simulator's acknowledgement of the hit (see :meth:`fire`)."""
-        before = self.pendulum_state()
-        hits_before = before.hits if before is not None else 0
+        # the count of applied hits before this fire tells its hit from an earlier one
+        before = self._wait(lambda: self._pendulum_state, timeout,
+                            lambda: f'{PENDULUM_STATE_TOPIC} of /{PENDULUM_NODE}')
+        hits_before = before.hits
         success, message = self.call_fire(timeout)
         if not success:
             state = self.pendulum_state()

@@ -120,7 +120,8 @@ class DetectorNode(Node):
                                                  self._on_ack, HIT_ACK_LIVE_QOS)
         self._speed_sub = self.create_subscription(Float64, SPEED_TOPIC, self._on_speed,
                                                    SPEED_READER_QOS)
-        self._watch = SimulatorWatch(self, on_alive=lambda alive: self._publish_status())
+        self._watch = SimulatorWatch(self, on_restart=self._on_sim_restart,
+                                     on_alive=lambda alive: self._publish_status())
         self._timer = self.create_timer(PERIODIC_S, self._periodic, clock=steady_clock())
         self.get_logger().info(
             f'watching {IMU_TOPIC}: shimmy when the amplitude stays >= '
@@ -185,6 +186,10 @@ class DetectorNode(Node):
             self.get_logger().info(f'not watched: {ack.reason}')
             return
         self._flush()
+        if self._t_last is not None and ack.t_applied < self._t_last - 1.0:
+            # an applied hit lies at or after the simulator's time: a restarted simulator
+            # whose hit came before its first Imu samples
+            self._restart(ack.t_applied)
         superseded = self._t_hit is not None and self._verdict is None
         if superseded:
             self.get_logger().warning(
@@ -268,11 +273,17 @@ class DetectorNode(Node):
                 f'{self._lost} in all): the detector fell behind or the stream skipped',
                 throttle_duration_sec=1.0)
 
+    def _on_sim_restart(self, t_old: float, t_new: float) -> None:
+        """/clock went back: a new simulator; its samples start a new history."""
+        self._flush()
+        if self._t_last is not None:
+            self._restart(t_new)
+
     def _restart(self, t0: float) -> None:
         watching = self._t_hit is not None and self._verdict is None
         self.get_logger().warning(
-            f'Imu stamps jumped back from t={self._t_last:.6f} s to t={t0:.6f} s (simulator '
-            'restarted?): history cleared' + (
+            f'simulated time went back from t={self._t_last:.6f} s to t={t0:.6f} s (the '
+            'simulator restarted): Imu history cleared' + (
                 f', the watch of the hit at t={self._t_hit:.6f} s abandoned'
                 if watching else ''))
         if watching:

@@ -91,6 +91,8 @@ class TreadmillNode(Node):
         self._actual: float | None = None     # unknown until the simulator says
         self._t_ramp_ns: int | None = None     # simulated time of the last ramp step
         self._next_pub_ns = 0
+        self._clock_ns: int | None = None          # the last /clock [ns]
+        self._clock_step_ns: int | None = None     # the step of /clock before it
         self._pub = self.create_publisher(Float64, SPEED_TOPIC, SPEED_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
                                                DIAGNOSTICS_QOS)
@@ -141,13 +143,25 @@ class TreadmillNode(Node):
         self._actual = None
         self._t_ramp_ns = None
         self._next_pub_ns = 0
+        self._clock_step_ns = None
 
     def _on_clock(self, t: float) -> None:
+        now = self._watch.sim_time_ns
+        last_step = self._clock_step_ns
+        if self._clock_ns is not None and now > self._clock_ns:
+            self._clock_step_ns = now - self._clock_ns
+        self._clock_ns = now
         if self._actual is None:
             return
-        now = self._watch.sim_time_ns
         if self._t_ramp_ns is not None and now > self._t_ramp_ns:
-            step = self._accel * (now - self._t_ramp_ns) * 1e-9
+            # The simulator takes a new speed over its next tick, about one /clock step:
+            # after a stall of this node (several /clock steps missed) the change is still
+            # at most 1.5 steps' worth (1.5: the steps' jitter passes), so the roller never
+            # sees a jump, at most 1.5 x `acceleration` for one tick.
+            dt = now - self._t_ramp_ns
+            if last_step is not None:
+                dt = min(dt, 3 * last_step // 2)
+            step = self._accel * dt * 1e-9
             error = self._set_point - self._actual
             self._actual = self._set_point if abs(error) <= step else \
                 self._actual + math.copysign(step, error)
