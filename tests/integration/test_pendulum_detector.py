@@ -411,8 +411,9 @@ def test_detector_window_shorter_than_the_stream_interval_is_an_error_not_a_cras
     t = np.round(np.arange(1, 151) * 0.04, 9)
     a = 5.0 * np.sin(2 * np.pi * 3.0 * t)
     play(ros, t, a, np.ones(t.size, bool), (2.0,), rate=200.0)
-    err = diags.wait_for(lambda m: (lambda v: v is not None and v['_level'] == b'\x02')(
-        detector_values(m)), timeout=10, what='an ERROR status of the detector')
+    err = diags.wait_for(lambda m: (lambda v: v is not None and v['_level'] == b'\x02'
+                                    and 'window' in v['_message'])(detector_values(m)),
+                         timeout=10, what='an ERROR status of the detector on the window')
     assert 'window=0.02 s holds fewer than 2 samples' in detector_values(err)['_message']
     time.sleep(1.0)
     assert verdict_rec.count == 0 and node.running, node.output

@@ -68,6 +68,7 @@ class SimClock:
                 continue
         self.speed.wait_for_count(n + 1, timeout=0.1)
         v = self.speed.messages(self.speed.count - 1)[0].data
+        self.roller = v              # as the simulator runs it
         self.samples.append((self.t_ns * 1e-9, v))
         return v
 

@@ -38,7 +38,7 @@ from std_msgs.msg import Bool, Float64, Float64MultiArray
 from caster_sim.physics.params import ParameterError, ParamSpec
 from caster_sim.ros.contract import (
     DETECTED_QOS, DETECTED_TOPIC, DETECTOR_NODE, DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC,
-    HIT_ACK_LIVE_QOS, HIT_ACK_TOPIC, IMU_LIVE_QOS, IMU_TOPIC, OUTCOME_ABANDONED,
+    HIT_ACK_QOS, HIT_ACK_TOPIC, IMU_LIVE_QOS, IMU_TOPIC, OUTCOME_ABANDONED,
     OUTCOME_DECAYED, OUTCOME_SHIMMY, OUTCOME_SUPERSEDED, SPEED_READER_QOS, SPEED_TOPIC,
     VERDICT_QOS, VERDICT_TOPIC, Verdict, decode_ack, encode_verdict)
 from caster_sim.ros.ros_params import Decl, spec_descriptor, ValidatedParameters
@@ -72,6 +72,7 @@ PARAMS: dict[str, tuple[float, ParamSpec]] = {
 HISTORY_S = 1.0          # samples kept for the frequency estimate (and a criterion rebuild)
 N_DT_ESTIMATE = 20       # samples used to measure the Imu interval
 PERIODIC_S = 1.0         # periodic diagnostics, steady (wall) clock
+STALE_ACK_S = 5.0        # an ack sent this many wall seconds before it arrives is history
 
 
 def _fmt(x: float) -> str:
@@ -116,8 +117,11 @@ class DetectorNode(Node):
                                                DIAGNOSTICS_QOS)
         self._imu_sub = self.create_subscription(Imu, IMU_TOPIC, self._on_imu, IMU_LIVE_QOS,
                                                  raw=True)
+        # Transient local: an ack sent before the simulator's writer matched this reader
+        # still arrives (a volatile one would be lost, and its hit never judged); acks
+        # sent long before they arrive (the history) are left alone in _on_ack.
         self._ack_sub = self.create_subscription(Float64MultiArray, HIT_ACK_TOPIC,
-                                                 self._on_ack, HIT_ACK_LIVE_QOS)
+                                                 self._on_ack, HIT_ACK_QOS)
         self._speed_sub = self.create_subscription(Float64, SPEED_TOPIC, self._on_speed,
                                                    SPEED_READER_QOS)
         self._watch = SimulatorWatch(self, on_restart=self._on_sim_restart,
@@ -175,7 +179,7 @@ class DetectorNode(Node):
     def _on_speed(self, msg: Float64) -> None:
         self._speed = msg.data
 
-    def _on_ack(self, msg: Float64MultiArray) -> None:
+    def _on_ack(self, msg: Float64MultiArray, info) -> None:
         """A hit the simulator applied starts a watch; rejected hits are never watched."""
         try:
             ack = decode_ack(msg.data)
@@ -185,10 +189,17 @@ class DetectorNode(Node):
         if not ack.applied:
             self.get_logger().info(f'not watched: {ack.reason}')
             return
+        age_s = (info['received_timestamp'] - info['source_timestamp']) * 1e-9
+        if age_s > STALE_ACK_S:
+            self.get_logger().info(
+                f'not watched: hit {ack.hit_id:.0f} at t={ack.t_applied:.6f} s was '
+                f'acknowledged {age_s:.1f} s ago, before this detector ran')
+            return
         self._flush()
-        if self._t_last is not None and ack.t_applied < self._t_last - 1.0:
-            # an applied hit lies at or after the simulator's time: a restarted simulator
-            # whose hit came before its first Imu samples
+        if self._t_last is not None and ack.t_applied < self._t_last:
+            # A simulator applies a hit at or after its own time, which is at or after every
+            # stamp it published: this one comes from a restarted simulator whose first
+            # samples (and /clock) have not arrived yet.
             self._restart(ack.t_applied)
         superseded = self._t_hit is not None and self._verdict is None
         if superseded:
@@ -274,9 +285,10 @@ class DetectorNode(Node):
                 throttle_duration_sec=1.0)
 
     def _on_sim_restart(self, t_old: float, t_new: float) -> None:
-        """/clock went back: a new simulator; its samples start a new history."""
+        """/clock went back: a new simulator; its samples start a new history (a clock
+        that only comes again after silence is judged by the stamps, in _flush)."""
         self._flush()
-        if self._t_last is not None:
+        if t_new < t_old and self._t_last is not None:
             self._restart(t_new)
 
     def _restart(self, t0: float) -> None:

@@ -122,8 +122,8 @@ class PendulumNode(Node):
 
     def _on_restart(self, t_old: float, t_new: float) -> None:
         self.get_logger().warning(
-            f'{CLOCK_TOPIC} went back from t={t_old:.3f} s to t={t_new:.3f} s: the simulator '
-            'restarted; re-armed')
+            f'{CLOCK_TOPIC} from t={t_old:.3f} s to t={t_new:.3f} s after silence or going '
+            'back: the simulator restarted; re-armed')
         self._last_hit = None
         self._publish_status()
 

@@ -138,8 +138,8 @@ class TreadmillNode(Node):
 
     def _on_restart(self, t_old: float, t_new: float) -> None:
         self.get_logger().warning(
-            f'{CLOCK_TOPIC} went back from t={t_old:.3f} s to t={t_new:.3f} s: the simulator '
-            'restarted; waiting for its roller speed before publishing')
+            f'{CLOCK_TOPIC} from t={t_old:.3f} s to t={t_new:.3f} s after silence or going '
+            'back: the simulator restarted; waiting for its roller speed before publishing')
         self._actual = None
         self._t_ramp_ns = None
         self._next_pub_ns = 0

@@ -4,8 +4,11 @@ The simulator publishes ``/clock`` on every tick of its 100 Hz wall-clock timer,
 it holds for subscribers or has diverged, so silence on ``/clock`` means no simulator.
 :class:`SimulatorWatch` subscribes ``/clock`` and records the last value and the steady
 (wall) time it arrived: :attr:`alive` is a ``/clock`` within :data:`ALIVE_TIMEOUT_S` wall
-seconds; a ``/clock`` that goes back is a restarted simulator (``on_restart``). A steady
-timer notices the simulator falling silent without any message (``on_alive``).
+seconds; a ``/clock`` that goes back, or that comes after the simulator fell silent, is a
+restarted simulator (``on_restart``: a new simulator can be well past the old one's time
+by the time its first ``/clock`` gets through discovery; one that only stalled for longer
+than the timeout is treated the same, which costs nothing but a re-arm). A steady timer
+notices the simulator falling silent without any message (``on_alive``).
 
 :func:`default_to_sim_time` makes a node run on the simulator's clock unless the user gave
 ``use_sim_time`` explicitly (``-p use_sim_time:=false`` keeps the wall clock).
@@ -51,7 +54,8 @@ class SimulatorWatch:
     Args:
         node: the node to subscribe on.
         on_clock: ``on_clock(t_s)`` for every /clock message, after any restart callback.
-        on_restart: ``on_restart(t_old_s, t_new_s)`` when /clock goes back.
+        on_restart: ``on_restart(t_old_s, t_new_s)`` when /clock goes back or comes again
+            after silence.
         on_alive: ``on_alive(alive)`` when the simulator starts or stops answering.
     """
 
@@ -91,9 +95,10 @@ class SimulatorWatch:
     def _on_msg(self, msg: ClockMsg) -> None:
         ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
         old = self.sim_time_ns
+        silent = old is not None and not self.alive
         self.sim_time_ns, self.sim_time = ns, ns * 1e-9
         self._wall = time.monotonic()
-        if old is not None and ns < old:
+        if old is not None and (ns < old or silent):
             self.restarts += 1
             if self._on_restart is not None:
                 self._on_restart(old * 1e-9, ns * 1e-9)
