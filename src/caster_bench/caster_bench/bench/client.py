@@ -513,7 +513,8 @@ class BenchClient:
         """Fire the pendulum; the simulator's acknowledgement of the hit (see :meth:`fire`)."""
         # the count of applied hits before this fire tells its hit from an earlier one
         before = self._wait(lambda: self._pendulum_state, timeout,
-                            lambda: f'{PENDULUM_STATE_TOPIC} of /{PENDULUM_NODE}')
+                            lambda: f'/{PENDULUM_NODE} ({PENDULUM_STATE_TOPIC}, service '
+                            f'{FIRE_SERVICE}): is the bench running?')
         hits_before = before.hits
         success, message = self.call_fire(timeout)
         if not success:

@@ -30,7 +30,7 @@ from std_srvs.srv import Trigger
 
 from caster_sim.physics.params import ParameterError, ParamSpec
 from caster_sim.ros.contract import (
-    CLOCK_TOPIC, DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC, FIRE_SERVICE, HIT_ACK_LIVE_QOS, HIT_ACK_TOPIC,
+    CLOCK_TOPIC, DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC, FIRE_SERVICE, HIT_ACK_QOS, HIT_ACK_TOPIC,
     HIT_QOS, HIT_TOPIC, PENDULUM_NODE, PENDULUM_STATE_QOS, PENDULUM_STATE_TOPIC, SIM_NODE,
     Hit, PendulumState, decode_ack, encode_hit, encode_pendulum_state, hit_id)
 from caster_sim.ros.ros_params import (Decl, ValidatedParameters, int_descriptor,
@@ -91,8 +91,8 @@ class PendulumNode(Node):
                                                 PENDULUM_STATE_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
                                                DIAGNOSTICS_QOS)
-        self.create_subscription(Float64MultiArray, HIT_ACK_TOPIC, self._on_ack,
-                                 HIT_ACK_LIVE_QOS)
+        # transient local: the ack of a first fire that beats discovery still arrives
+        self.create_subscription(Float64MultiArray, HIT_ACK_TOPIC, self._on_ack, HIT_ACK_QOS)
         self._watch = SimulatorWatch(self, on_restart=self._on_restart,
                                      on_alive=lambda alive: self._publish_status())
         # Its own group: while a fire awaits its acknowledgement, the task holds the group,

@@ -85,7 +85,6 @@ SPEED_QOS = _qos(10)
 SPEED_READER_QOS = _qos(10, reliable=False)   # matches any publisher; the latest counts
 HIT_QOS = _qos(10)
 HIT_ACK_QOS = _qos(100, latched=True)         # a late recorder still gets the acks
-HIT_ACK_LIVE_QOS = _qos(100)                  # the detector watches hits from now on
 PENDULUM_STATE_QOS = _qos(1, latched=True)
 VERDICT_QOS = _qos(100, latched=True)         # depth 100: no verdict overwritten unsent
 DETECTED_QOS = _qos(1, latched=True)
