@@ -143,6 +143,8 @@ def test_case1_no_shimmy_below_and_shimmy_above_the_occurrence_speed(ros_env, tm
             assert v2.imu_lost == 0, f'the detector lost Imu samples at RTF {RTF}: {v2}\n' + \
                 '\n'.join(line for line in (tmp_path / 'shimmy_detector.log').read_text()
                           .splitlines() if 'lost' in line)
+            # the Bool comes on its own topic, a moment after /shimmy/verdict
+            wait_until(lambda: len(bench.detected) >= 2, 10, 'two /shimmy/detected')
             assert bench.detected == [False, True]
 
             # the simulator applied both hits at their announced time
