@@ -150,8 +150,8 @@ def _lazy_node_class():
     from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
                            ReliabilityPolicy)
 
-    from caster_sim.nodes.ros_params import (Decl, ValidatedParameters, bool_descriptor,
-                                             finite_check, float_descriptor, int_descriptor)
+    from caster_sim.ros.ros_params import (Decl, ValidatedParameters, bool_descriptor,
+                                           finite_check, float_descriptor, int_descriptor)
 
     from caster_bench.bag import metadata as md
     from caster_bench.bag.schema import MessageDefinitions, SchemaError

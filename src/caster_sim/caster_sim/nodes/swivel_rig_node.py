@@ -45,11 +45,12 @@ from std_srvs.srv import Trigger
 
 from caster_sim.physics.swivel_rig import (ALL_SPECS, FRAME_ID, GEOMETRY, RigParams,
                                            RigSimulator)
-from caster_sim.nodes.ros_params import Decl, ValidatedParameters, int_descriptor, \
-    spec_descriptor
-from caster_sim.nodes.sim_node import (IMU_QOS, MIN_CHUNK_CAP, TICK_S, _declarations as
+from caster_sim.nodes.sim_node import (MIN_CHUNK_CAP, TICK_S, _declarations as
                                        _sim_declarations, _stamp, _stamps, imu_template)
-from caster_sim.nodes.spin import run_node
+from caster_sim.ros.contract import IMU_QOS
+from caster_sim.ros.ros_params import Decl, ValidatedParameters, int_descriptor, \
+    spec_descriptor
+from caster_sim.ros.spin import run_node
 
 NODE_NAME = 'swivel_rig'
 IMU_TOPIC = '/swivel_rig/imu'
