@@ -20,7 +20,6 @@
     l_N: 0.015                  # friction radius of the swivel bearing, N_W = W l_N [m] (docs/model.md)
     K: 34400.0                  # cornering power [N/rad], Table III
     mu_S: 0.34                  # friction coefficient, F_Cmax = mu_S W [-], Table III
-    eps_omega: 0.001            # width of the regularised sgn(theta_dot) [rad/s] (docs/model.md)
     eps_v: 0.001                # width of the regularised rolling-friction sign [m/s] (docs/model.md)
     # --- /caster_sim: output and pacing ------------------------------------------------
     imu_rate_hz: 1000           # Imu samples per simulated second [Hz]

@@ -42,8 +42,10 @@ PAPER_DEFAULTS = {
     "mu_S": 0.34,       # Table III
     "l_N": 0.015,       # m, docs/model.md: N_W = W l_N
     "eps_v": 1.0e-3,    # m/s, docs/model.md
-    "eps_omega": 1.0e-3,  # rad/s, docs/model.md
 }
+
+# Phases of the swivel's Coulomb friction (docs/model.md): slipping either way, sticking.
+SLIP_POS, SLIP_NEG, STICK = "slip+", "slip-", "stick"
 
 
 def case_params(case: int, **overrides) -> dict:
@@ -64,10 +66,13 @@ def half_sine(t: float, t0: float, peak: float, tau: float) -> float:
     return 0.0
 
 
-def forces(p: dict, v: float, z, F_d: float = 0.0, T: float = 0.0):
+def forces(p: dict, v: float, z, F_d: float = 0.0, T: float = 0.0, phase=None):
     """Every intermediate quantity of docs/model.md at state ``z`` and roller speed ``v``.
 
-    Returns a dict with beta, F_C, F_x, F_y, F_ay, theta_ddot, y_A_ddot (treadmill frame).
+    ``phase`` of the swivel friction: SLIP_POS, SLIP_NEG, STICK, or None (from the state:
+    the sign of theta_dot, and at theta_dot = 0 :func:`phase_at_rest`). Returns a dict
+    with beta, F_C, F_x, F_y, F_ay, M_0 (the swivel moment without the Coulomb friction),
+    M_f, theta_ddot, y_A_ddot (treadmill frame).
     """
     y_A, th, yd, thd = (float(x) for x in z)
     m, I_C, r_a, e = p["m_C"], p["I_C"], p["r_a"], p["eccentric_length"]
@@ -103,22 +108,41 @@ def forces(p: dict, v: float, z, F_d: float = 0.0, T: float = 0.0):
     # Lateral support of A, eq. (4), plus the pendulum.
     F_ay = -p["K_Ay"] * y_A + F_d
 
-    # Coulomb moment about the swivel axis, N_W = W l_N.
-    M_f = -math.tanh(thd / p["eps_omega"]) * p["mu_theta"] * W * p["l_N"]
-
-    # Equations of motion (1) with F_ax eliminated by the constraint x_A = const.
-    M = (r_a * c * F_ay - r_a * s * (m * r_a * c * thd * thd - F_x)
-         + r_p * F_C * math.cos(beta) - p["c_A"] * thd + M_f + T)
-    thdd = M / (I_C + m * r_a * r_a * s * s)
+    # Equations of motion (1) with F_ax eliminated by the constraint x_A = const; M_0 is
+    # every moment about A but the Coulomb friction.
+    M_0 = (r_a * c * F_ay - r_a * s * (m * r_a * c * thd * thd - F_x)
+           + r_p * F_C * math.cos(beta) - p["c_A"] * thd + T)
+    # Coulomb moment about the swivel axis, N_W = W l_N: against the rotation, or, at
+    # rest, whatever holds the caster up to mu_theta N_W (sticking: theta_ddot = 0).
+    if phase is None:
+        phase = SLIP_POS if thd > 0 else SLIP_NEG if thd < 0 else phase_at_rest(p, M_0)
+    if phase == STICK:
+        M_f = -M_0
+        thdd = 0.0
+    else:
+        M_f = -coulomb_moment(p) if phase == SLIP_POS else coulomb_moment(p)
+        thdd = (M_0 + M_f) / (I_C + m * r_a * r_a * s * s)
     ydd = (F_ay + F_y) / m - r_a * s * thd * thd + r_a * c * thdd
     F_ax = m * r_a * (c * thd * thd + s * thdd) - F_x
     return {"beta": beta, "F_C": F_C, "F_x": F_x, "F_y": F_y, "F_ay": F_ay, "F_ax": F_ax,
-            "theta_ddot": thdd, "y_A_ddot": ydd}
+            "M_0": M_0, "M_f": M_f, "theta_ddot": thdd, "y_A_ddot": ydd}
 
 
-def rhs(p: dict, v: float, z, F_d: float = 0.0, T: float = 0.0) -> np.ndarray:
+def coulomb_moment(p: dict) -> float:
+    """mu_theta N_W [N m], N_W = W l_N (docs/model.md)."""
+    return p["mu_theta"] * p["W"] * p["l_N"]
+
+
+def phase_at_rest(p: dict, M_0: float) -> str:
+    """The friction phase at theta_dot = 0: sticking while |M_0| <= mu_theta N_W."""
+    if abs(M_0) <= coulomb_moment(p):
+        return STICK
+    return SLIP_POS if M_0 > 0 else SLIP_NEG
+
+
+def rhs(p: dict, v: float, z, F_d: float = 0.0, T: float = 0.0, phase=None) -> np.ndarray:
     """dz/dt of docs/model.md at constant speed ``v`` and pendulum force ``F_d``."""
-    f = forces(p, v, z, F_d, T)
+    f = forces(p, v, z, F_d, T, phase)
     return np.array([z[2], z[3], f["y_A_ddot"], f["theta_ddot"]])
 
 
@@ -202,8 +226,10 @@ def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1
     ``pulse``: (t_start, peak, duration) or None. ``torque``: constant [N m]. The segments
     end on the pulse's start and end and the speed knots, so the integrator never steps
     across a kink of the input. Samples at dt_out, 2 dt_out, ..., duration (as
-    ``caster_sim.physics.simulate`` documents). Returns a dict of arrays: t, z (n, 4),
-    y_A_ddot, theta_ddot, beta, F_C, F_ay, F_ax, a_lateral, speed.
+    ``caster_sim.physics.simulate`` documents). The swivel friction's phases (slipping
+    either way, sticking) are integrated one at a time, each ending on a terminal event
+    (theta_dot = 0; |M_0| = mu_theta N_W). Returns a dict of arrays: t, z (n, 4),
+    y_A_ddot, theta_ddot, beta, F_C, F_ay, F_ax, M_f, a_lateral, speed.
     """
     if atol is None:
         # state scales: y_A ~ 1e-4..1e-3 m, theta ~ 1e-2..1 rad, rates x 300 /s
@@ -219,9 +245,6 @@ def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1
     def force(t):
         return half_sine(t, *pulse) if pulse is not None else 0.0
 
-    def f(t, y):
-        return rhs(p, v_of(t), y, force(t), torque)
-
     n = int(math.floor(duration / dt_out + 1e-9))
     t_out = dt_out * np.arange(1, n + 1)
     breaks = [0.0, duration] + list(sp_t)
@@ -231,20 +254,57 @@ def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1
 
     z = np.zeros(4) if z0 is None else np.asarray(z0, dtype=float)
     zs = np.empty((n, 4))
+    phases = np.empty(n, dtype=object)
+    phase = None
     for a, b in zip(breaks[:-1], breaks[1:]):
         sel = (t_out > a) & (t_out <= b)
-        k = int(sel.sum())
-        # the segment's end b is always evaluated (it carries the state on), output or not
-        t_eval = np.append(t_out[sel][t_out[sel] < b], b)
-        sol = solve_ivp(f, (a, b), z, method=method, t_eval=t_eval, rtol=rtol, atol=atol)
-        if not sol.success:
-            raise RuntimeError(f"reference integration failed on [{a}, {b}]: {sol.message}")
-        zs[sel] = sol.y[:, :k].T
-        z = sol.y[:, -1].copy()
-    keys = ("y_A_ddot", "theta_ddot", "beta", "F_C", "F_ay", "F_ax")
+        t_seg = t_out[sel]
+        out = np.empty((t_seg.size, 4))
+        out_phase = np.empty(t_seg.size, dtype=object)
+        ta = a
+        while ta < b:
+            if phase is None:   # at the start, and after sliding came to rest
+                phase = (SLIP_POS if z[3] > 0 else SLIP_NEG if z[3] < 0 else phase_at_rest(
+                    p, forces(p, v_of(ta), z, force(ta), torque, STICK)["M_0"]))
+            ph = phase
+            if ph == STICK:
+                z[3] = 0.0
+
+                def event(t, y):   # the other moments exceed what friction can hold
+                    M_0 = forces(p, v_of(t), y, force(t), torque, STICK)["M_0"]
+                    return abs(M_0) - coulomb_moment(p)
+                event.direction = 1.0
+            else:
+                def event(t, y):   # the swivel comes to rest
+                    return y[3]
+                event.direction = -1.0 if ph == SLIP_POS else 1.0
+            event.terminal = True
+            sol = solve_ivp(lambda t, y: rhs(p, v_of(t), y, force(t), torque, ph), (ta, b), z,
+                            method=method, rtol=rtol, atol=atol, events=event,
+                            dense_output=True)
+            if not sol.success:
+                raise RuntimeError(f"reference integration failed on [{ta}, {b}]: "
+                                   f"{sol.message}")
+            tb = sol.t[-1]
+            here = (t_seg > ta) & (t_seg <= tb)
+            if here.any():
+                out[here] = sol.sol(t_seg[here]).T
+            out_phase[here] = ph
+            z = sol.y[:, -1].copy()
+            if sol.status == 1:     # an event ended the phase
+                if ph == STICK:     # broken loose: slips towards M_0
+                    M_0 = forces(p, v_of(tb), z, force(tb), torque, STICK)["M_0"]
+                    phase = SLIP_POS if M_0 > 0 else SLIP_NEG
+                else:               # at rest: sticks, or reverses
+                    z[3] = 0.0
+                    phase = None
+            ta = tb
+        zs[sel] = out
+        phases[sel] = out_phase
+    keys = ("y_A_ddot", "theta_ddot", "beta", "F_C", "F_ay", "F_ax", "M_f")
     cols = {key: np.empty(n) for key in keys}
     for i, (t, zi) in enumerate(zip(t_out, zs)):
-        fo = forces(p, v_of(t), zi, force(t), torque)
+        fo = forces(p, v_of(t), zi, force(t), torque, phases[i])
         for key in keys:
             cols[key][i] = fo[key]
     out = {"t": t_out, "z": zs, **cols}

@@ -28,8 +28,10 @@ from numba import njit
 from numba.core.caching import Cache
 from numba.core.registry import CPUDispatcher as Dispatcher
 
-from .model import (N_OUT, P_K, P_M, SAT_CLIP, SAT_NEG, SAT_POS, SAT_ROLL, leaves_branch, outputs,
-                    rhs, slip_force_ratio)
+from .model import (FRIC_AUTO, FRIC_NEG, FRIC_POS, FRIC_STICK, N_OUT, O_M0, P_COUL, P_E,
+                    P_FMAX, P_K, P_M, P_RA, SAT_CLIP, SAT_NEG, SAT_POS, SAT_ROLL,
+                    friction_branch, leaves_branch, leaves_friction, outputs, rhs,
+                    slip_force_ratio)
 
 _S6 = math.sqrt(6.0)
 C1 = (4.0 - _S6) / 10.0
@@ -68,6 +70,7 @@ NEWTON_MAXITER = 6
 EVENT_BISECTIONS = 14
 TRANSIENT_STEPS = 2.0   # first step after a switch into rolling, in units of m_C v / K
 STEP_GROWTH = 3.0       # growth of the step after a switch into rolling, back to h_max
+JUMP_FRACTION = 0.02    # Coulomb moment jump / r_p F_Cmax above which it is resolved too
 MAX_GRAZES = 4
 MAX_HALVINGS = 30
 
@@ -150,22 +153,22 @@ def _inputs_at(t, speed_t, speed_v, torque_t, torque_v, pulse_t0, pulse_dur, pul
 
 
 @njit(cache=True, nogil=True)
-def _jacobian(z, v, F_d, T_ext, p, J, f0, zp, fp, work, mode):
-    """Forward-difference Jacobian at z of the right-hand side in saturation ``mode``."""
-    rhs(z, v, F_d, T_ext, p, f0, work, mode)
+def _jacobian(z, v, F_d, T_ext, p, J, f0, zp, fp, work, mode, fric):
+    """Forward-difference Jacobian at z of the right-hand side on branch (mode, fric)."""
+    rhs(z, v, F_d, T_ext, p, f0, work, mode, fric)
     for j in range(4):
         for i in range(4):
             zp[i] = z[i]
         dj = 1e-7 * max(abs(z[j]), ATOL[j] * 1e3)
         zp[j] = z[j] + dj
-        rhs(zp, v, F_d, T_ext, p, fp, work, mode)
+        rhs(zp, v, F_d, T_ext, p, fp, work, mode, fric)
         for i in range(4):
             J[i, j] = (fp[i] - f0[i]) / dj
 
 
 @njit(cache=True, nogil=True, inline='always')
 def _collocation(z, h, sc, vin, fin, tin, p, Z, W, J, Mr, Mc, F, Y, f, work, br, bc, mode,
-                 faccon):
+                 fric, faccon):
     """Solve the collocation system for the stage increments Z (3 x 4, in: guess).
 
     Returns (converged, iterations, rate) as scipy's solve_collocation_system; like
@@ -183,7 +186,7 @@ def _collocation(z, h, sc, vin, fin, tin, p, Z, W, J, Mr, Mc, F, Y, f, work, br,
         for s in range(3):
             for i in range(4):
                 Y[i] = z[i] + Z[s, i]
-            rhs(Y, vin[s], fin[s], tin[s], p, f, work, mode)
+            rhs(Y, vin[s], fin[s], tin[s], p, f, work, mode, fric)
             for i in range(4):
                 F[s, i] = f[i]
         for i in range(4):
@@ -229,14 +232,29 @@ def _branch(r):
 
 
 @njit(cache=True, nogil=True)
-def _load_branch(mode, J_branch, have_branch, J):
-    """Load the kept Jacobian of branch ``mode`` into J; True if there is none yet."""
-    if not have_branch[mode]:
+def _load_branch(mode, fric, J_branch, have_branch, J):
+    """Load the kept Jacobian of branch (mode, fric) into J; True if there is none yet."""
+    if not have_branch[mode, fric]:
         return True
     for i in range(4):
         for j in range(4):
-            J[i, j] = J_branch[mode, i, j]
+            J[i, j] = J_branch[mode, fric, i, j]
     return False
+
+
+@njit(cache=True, nogil=True, inline='always')
+def _next_friction(z, v, F_d, T_ext, p, mode, fric, work):
+    """The Coulomb branch after the swivel left branch ``fric`` at state z.
+
+    Slipping that reaches theta_dot = 0 sticks there (z[3] is set to exactly 0: the
+    switch is located to 2^-14 of the step) or reverses; sticking that can no longer
+    hold slips towards the moment M_0 that broke it loose.
+    """
+    if fric == FRIC_STICK:
+        outputs(z, v, F_d, T_ext, p, work, mode, False, FRIC_STICK)
+        return FRIC_POS if work[O_M0] > 0.0 else FRIC_NEG
+    z[3] = 0.0
+    return friction_branch(z, v, F_d, T_ext, p, mode, work)
 
 
 @njit(cache=True, nogil=True, inline='always')
@@ -246,27 +264,49 @@ def _poly(z, Q, x, out):
 
 
 @njit(cache=True, nogil=True, inline='always')
-def _find_switch(z, Q, t, h, mode, p, speed_t, speed_v, Y):
-    """Fraction x in (0, 1] of the step where the wheel leaves its branch, or 2.0.
+def _off_branch(Y, t, p, mode, fric, speed_t, speed_v, torque_t, torque_v, pulse_t0,
+                pulse_dur, pulse_peak, work):
+    """(cornering force off branch ``mode``, swivel off Coulomb branch ``fric``) at Y."""
+    v = pwl(speed_t, speed_v, t)
+    sat = leaves_branch(Y, v, p, mode)
+    if fric == FRIC_STICK:
+        F_d, T_ext = pulse_force(pulse_t0, pulse_dur, pulse_peak, t), pwl(torque_t, torque_v, t)
+    else:
+        F_d, T_ext = 0.0, 0.0   # slipping ends on theta_dot alone
+    return sat, leaves_friction(Y, v, F_d, T_ext, p, mode, fric, work)
+
+
+@njit(cache=True, nogil=True, inline='always')
+def _find_switch(z, Q, t, h, mode, fric, p, speed_t, speed_v, torque_t, torque_v, pulse_t0,
+                 pulse_dur, pulse_peak, Y, work):
+    """(x, sat, fr): the fraction x in (0, 1] of the step where the wheel leaves its
+    saturation branch (sat) or the swivel its Coulomb branch (fr), or (2.0, False, False).
 
     Looks at the collocation polynomial at the stage points and the step end, then
-    bisects to the last point still on the branch.
+    bisects to the last point still on both branches; sat and fr say which one is left
+    just after it.
     """
     lo = 0.0
     for x in (C1, C2, 1.0):
         _poly(z, Q, x, Y)
-        if leaves_branch(Y, pwl(speed_t, speed_v, t + x * h), p, mode):
+        sat, fr = _off_branch(Y, t + x * h, p, mode, fric, speed_t, speed_v, torque_t,
+                              torque_v, pulse_t0, pulse_dur, pulse_peak, work)
+        if sat or fr:
             hi = x
             for _ in range(EVENT_BISECTIONS):
                 mid = 0.5 * (lo + hi)
                 _poly(z, Q, mid, Y)
-                if leaves_branch(Y, pwl(speed_t, speed_v, t + mid * h), p, mode):
+                s_mid, f_mid = _off_branch(Y, t + mid * h, p, mode, fric, speed_t, speed_v,
+                                           torque_t, torque_v, pulse_t0, pulse_dur,
+                                           pulse_peak, work)
+                if s_mid or f_mid:
                     hi = mid
+                    sat, fr = s_mid, f_mid
                 else:
                     lo = mid
-            return lo
+            return lo, sat, fr
         lo = x
-    return 2.0
+    return 2.0, False, False
 
 
 @njit(cache=True, nogil=True)
@@ -296,8 +336,8 @@ def integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torqu
 def _workspace():
     """Scratch arrays of :func:`_integrate` (in the order it unpacks them)."""
     return (np.empty(4), np.empty(4),                      # z, z_old
-            np.empty((4, 4)), np.empty((4, 4, 4)),         # J, J_branch
-            np.zeros(4, dtype=np.bool_),                   # have_branch
+            np.empty((4, 4)), np.empty((4, 4, 4, 4)),      # J, J_branch
+            np.zeros((4, 4), dtype=np.bool_),              # have_branch
             np.empty((2, 2)), np.empty((2, 2), dtype=np.complex128),  # Mr, Mc
             np.zeros((3, 4)), np.empty((3, 4)), np.empty((3, 4)),     # Z, W, F
             np.zeros((4, 3)), np.zeros((4, 3)),            # Q, Q_prev
@@ -324,6 +364,13 @@ def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torq
     cs = (C1, C2, 1.0)
 
     mode = _branch(slip_force_ratio(z, pwl(speed_t, speed_v, t0), p))
+    v, F_d, T_ext = _inputs_at(t0, speed_t, speed_v, torque_t, torque_v, pulse_t0, pulse_dur,
+                               pulse_peak)
+    fric = friction_branch(z, v, F_d, T_ext, p, mode, work)
+    has_fric = p[P_COUL] > 0.0   # without swivel friction its branches are one
+    # A jump of 2 mu_theta N_W at a stick or a reversal of the swivel is felt by the
+    # rolling wheel's fast slip relaxation once it is a few % of the cornering moment.
+    strong_fric = 2.0 * p[P_COUL] > JUMP_FRACTION * (p[P_E] - p[P_RA]) * p[P_FMAX]
     need_jac = True
     jac_current = False
     h_factored = -1.0
@@ -339,6 +386,8 @@ def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torq
     h_cur = h_max
     faccon = 1.0
     cut = False       # this step was cut back to a switch of branch
+    sw_sat = False    # ... of the cornering force's branch
+    sw_fric = False   # ... of the swivel friction's branch
     while k < n_out:
         if not cut:
             while ib < nb and breaks[ib] <= t + tiny:
@@ -366,12 +415,12 @@ def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torq
         if need_jac:
             v, F_d, T_ext = _inputs_at(t, speed_t, speed_v, torque_t, torque_v,
                                        pulse_t0, pulse_dur, pulse_peak)
-            _jacobian(z, v, F_d, T_ext, p, J, f, zp, fp, work, mode)
+            _jacobian(z, v, F_d, T_ext, p, J, f, zp, fp, work, mode, fric)
             stats[2] += 1
             for i in range(4):
                 for j in range(4):
-                    J_branch[mode, i, j] = J[i, j]
-            have_branch[mode] = True
+                    J_branch[mode, fric, i, j] = J[i, j]
+            have_branch[mode, fric] = True
             need_jac = False
             jac_current = True
             h_factored = -1.0
@@ -386,7 +435,7 @@ def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torq
         for i in range(4):
             sc[i] = ATOL[i] + RTOL * abs(z[i])
         ok, n_iter, rate = _collocation(z, h, sc, vin, fin, tin, p, Z, W, J, Mr, Mc, F, Y, f,
-                                        work, br, bc, mode, faccon)
+                                        work, br, bc, mode, fric, faccon)
         stats[1] += n_iter
         if rate >= 0.0:
             faccon = rate / (1.0 - rate) if rate < 1.0 else 1.0
@@ -404,15 +453,21 @@ def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torq
             for j in range(3):
                 Q[i, j] = Z[0, i] * P[0, j] + Z[1, i] * P[1, j] + Z[2, i] * P[2, j]
         if not cut:
-            x_sw = _find_switch(z, Q, t, h, mode, p, speed_t, speed_v, Y)
+            x_sw, sw_sat, sw_fric = _find_switch(
+                z, Q, t, h, mode, fric if has_fric else FRIC_AUTO, p, speed_t, speed_v,
+                torque_t, torque_v, pulse_t0, pulse_dur, pulse_peak, Y, work)
             if x_sw <= 1.0:
                 stats[5] += 1
                 if x_sw * h <= tiny or grazes >= MAX_GRAZES:
                     # Already at the switch (or grazing it): change branch, no step.
                     grazes += 1
-                    mode = SAT_CLIP if grazes > MAX_GRAZES else _branch(
-                        slip_force_ratio(z, vin[0], p)) if mode != SAT_ROLL else (
-                        SAT_POS if slip_force_ratio(z, vin[0], p) > 0.0 else SAT_NEG)
+                    if sw_sat:
+                        mode = SAT_CLIP if grazes > MAX_GRAZES else _branch(
+                            slip_force_ratio(z, vin[0], p)) if mode != SAT_ROLL else (
+                            SAT_POS if slip_force_ratio(z, vin[0], p) > 0.0 else SAT_NEG)
+                    if sw_fric:
+                        fric = FRIC_AUTO if grazes > MAX_GRAZES else _next_friction(
+                            z, vin[0], fin[0], tin[0], p, mode, fric, work)
                     need_jac = True
                     continue
                 # Redo the step up to the switch, from this step's polynomial.
@@ -444,7 +499,7 @@ def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torq
             out_t[k] = t_k
             for i in range(4):
                 out_z[k, i] = zi[i]
-            outputs(zi, v, F_d, T_ext, p, out_o[k], mode)
+            outputs(zi, v, F_d, T_ext, p, out_o[k], mode, True, fric)
             k += 1
         for i in range(4):
             z_old[i] = z[i]
@@ -461,21 +516,31 @@ def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torq
             need_jac = True
         if cut:
             # Cut back to the switch: go on with the other branch.
-            r = slip_force_ratio(z, vin[2], p)
-            if mode == SAT_ROLL:
-                mode = SAT_POS if r > 0.0 else SAT_NEG
-            else:
-                mode = SAT_ROLL
-                # Rolling begins with a fast relaxation of the slip (time constant about
-                # m_C v / K): resolve it with short steps that then double to h_max.
-                h_cur = min(h_max, max(TRANSIENT_STEPS * p[P_M] * vin[2] / p[P_K],
-                                       1e-3 * h_max))
-            need_jac = _load_branch(mode, J_branch, have_branch, J)
+            if sw_sat:
+                r = slip_force_ratio(z, vin[2], p)
+                if mode == SAT_ROLL:
+                    mode = SAT_POS if r > 0.0 else SAT_NEG
+                else:
+                    mode = SAT_ROLL
+                    # Rolling begins with a fast relaxation of the slip (time constant
+                    # about m_C v / K): resolve it with short steps that then grow to h_max.
+                    h_cur = min(h_max, max(TRANSIENT_STEPS * p[P_M] * vin[2] / p[P_K],
+                                           1e-3 * h_max))
+            if sw_fric:
+                fric = _next_friction(z, vin[2], fin[2], tin[2], p, mode, fric, work)
+                if mode == SAT_ROLL and strong_fric:
+                    # The jump of the Coulomb moment starts the same relaxation.
+                    h_cur = min(h_cur, h_max, max(TRANSIENT_STEPS * p[P_M] * vin[2] / p[P_K],
+                                                  1e-3 * h_max))
+            need_jac = _load_branch(mode, fric, J_branch, have_branch, J)
             h_factored = -1.0
             cut = False
             grazes = 0
-        elif mode == SAT_CLIP:
-            mode = _branch(slip_force_ratio(z, vin[2], p))
+        elif mode == SAT_CLIP or fric == FRIC_AUTO:
+            if mode == SAT_CLIP:
+                mode = _branch(slip_force_ratio(z, vin[2], p))
+            if fric == FRIC_AUTO:
+                fric = friction_branch(z, vin[2], fin[2], tin[2], p, mode, work)
             need_jac = True
             grazes = 0
     return k

@@ -20,22 +20,23 @@ from .params import CasterParams
 
 # Layout of the packed parameter vector used by the compiled code: the parameters, then
 # products and reciprocals the right-hand side would otherwise recompute at every call.
-(P_M, P_I, P_RA, P_E, P_W, P_KAY, P_CA, P_MUR, P_MUTH, P_LN, P_K, P_MUS, P_EPSW,
- P_EPSV, P_INV_M, P_INV_EPSW, P_INV_EPSV, P_FMAX, P_K_FMAX, P_ROLL_R, P_COUL,
- P_TAN_BMAX) = range(22)
-N_PARAMS = 22
+(P_M, P_I, P_RA, P_E, P_W, P_KAY, P_CA, P_MUR, P_MUTH, P_LN, P_K, P_MUS,
+ P_EPSV, P_INV_M, P_INV_EPSV, P_FMAX, P_K_FMAX, P_ROLL_R, P_COUL,
+ P_TAN_BMAX) = range(20)
+N_PARAMS = 20
 
-# Layout of the per-sample outputs returned by :func:`outputs`.
-(O_YDD, O_THDD, O_BETA, O_FC, O_FAX, O_FAY) = range(6)
-N_OUT = 6
+# Layout of the per-sample outputs returned by :func:`outputs`; O_M0 is the moment about
+# the swivel axis of everything but the Coulomb friction, O_MF the Coulomb moment.
+(O_YDD, O_THDD, O_BETA, O_FC, O_FAX, O_FAY, O_M0, O_MF) = range(8)
+N_OUT = 8
 
 
 def pack(params: CasterParams) -> np.ndarray:
     """The parameter vector for the compiled model (order of the P_* indices)."""
     p = params
     return np.array([p.m_C, p.I_C, p.r_a, p.eccentric_length, p.W, p.K_Ay, p.c_A, p.mu_R,
-                     p.mu_theta, p.l_N, p.K, p.mu_S, p.eps_omega, p.eps_v,
-                     1.0 / p.m_C, 1.0 / p.eps_omega, 1.0 / p.eps_v, p.F_Cmax,
+                     p.mu_theta, p.l_N, p.K, p.mu_S, p.eps_v,
+                     1.0 / p.m_C, 1.0 / p.eps_v, p.F_Cmax,
                      p.K / p.F_Cmax, p.mu_R * p.W, p.mu_theta * p.N_W,
                      # tan of the slip angle where F_C saturates (beyond pi/2: never)
                      math.tan(min(p.F_Cmax / p.K, 0.5 * math.pi * (1.0 - 1e-12)))],
@@ -46,6 +47,13 @@ def pack(params: CasterParams) -> np.ndarray:
 # its smooth branches: rolling (F_C = K beta) or sliding (F_C = +-F_Cmax). The integrator
 # follows the branch the wheel is on and locates the switches between them.
 SAT_CLIP, SAT_ROLL, SAT_POS, SAT_NEG = 0, 1, 2, 3
+
+# How the Coulomb moment about the swivel axis is evaluated (docs/model.md): the model
+# itself (FRIC_AUTO: slipping while theta_dot != 0; at theta_dot = 0 sticking while the
+# other moments stay within mu_theta N_W), or one of its smooth branches: slipping with
+# theta_dot > 0 (FRIC_POS, M_f = -mu_theta N_W) or < 0 (FRIC_NEG), or sticking
+# (FRIC_STICK: theta_dot = 0, M_f = -M_0). The integrator locates the switches.
+FRIC_AUTO, FRIC_POS, FRIC_NEG, FRIC_STICK = 0, 1, 2, 3
 
 
 @njit(cache=True, nogil=True, inline='always')
@@ -73,7 +81,7 @@ def contact_velocity(s, c, z, v, e):
 
 
 @njit(cache=True, nogil=True, inline='always')
-def outputs(z, v, F_d, T, p, out, mode=SAT_CLIP, full=True):
+def outputs(z, v, F_d, T, p, out, mode=SAT_CLIP, full=True, fric=FRIC_AUTO):
     """Accelerations and forces at state ``z``.
 
     Args:
@@ -83,10 +91,13 @@ def outputs(z, v, F_d, T, p, out, mode=SAT_CLIP, full=True):
         T: external torque about the swivel axis, +z [N m] (zero on the paper's rig).
         p: packed parameters (see :func:`pack`).
         out: array of N_OUT filled with y_A_ddot [m/s^2], theta_ddot [rad/s^2],
-            beta [rad], F_C [N], F_ax [N], F_ay [N].
+            beta [rad], F_C [N], F_ax [N], F_ay [N], M_0 [N m] (the moment about the
+            swivel axis without the Coulomb friction), M_f [N m] (the Coulomb moment).
         mode: SAT_CLIP (the model, eq. (3)), or one of its branches: SAT_ROLL
             (F_C = K beta), SAT_POS (F_C = +F_Cmax), SAT_NEG (F_C = -F_Cmax).
         full: False skips what only the outputs need (beta on a sliding branch is nan).
+        fric: FRIC_AUTO (the model), or a branch of the Coulomb moment: FRIC_POS,
+            FRIC_NEG (slipping, M_f = -+mu_theta N_W), FRIC_STICK (theta_dot held at 0).
     """
     m = p[P_M]
     r_a = p[P_RA]
@@ -143,10 +154,20 @@ def outputs(z, v, F_d, T, p, out, mode=SAT_CLIP, full=True):
 
     # Yaw, eq. (1) with F_ax eliminated through the constraint x_A = const:
     #   F_ax = m r_a (cos(theta) theta_dot^2 + sin(theta) theta_ddot) - F_x.
-    M_fric = -sgn_eps(om, p[P_INV_EPSW]) * p[P_COUL]
-    M = (r_a * c * F_ay - r_a * s * (m * r_a * c * om * om - F_x)
-         + r_p * F_C * cos_b - p[P_CA] * om + M_fric + T)
-    thdd = M / (p[P_I] + m * r_a * r_a * s * s)
+    M_0 = (r_a * c * F_ay - r_a * s * (m * r_a * c * om * om - F_x)
+           + r_p * F_C * cos_b - p[P_CA] * om + T)
+    # Coulomb moment mu_theta N_W against the swivel's rotation; sticking, it holds the
+    # caster (theta_ddot = 0) with whatever moment that takes, up to mu_theta N_W.
+    C = p[P_COUL]
+    if fric == FRIC_AUTO:
+        fric = (FRIC_POS if om > 0.0 else FRIC_NEG if om < 0.0 else
+                FRIC_STICK if abs(M_0) <= C else FRIC_POS if M_0 > 0.0 else FRIC_NEG)
+    if fric == FRIC_STICK:
+        M_fric = -M_0
+        thdd = 0.0
+    else:
+        M_fric = -C if fric == FRIC_POS else C
+        thdd = (M_0 + M_fric) / (p[P_I] + m * r_a * r_a * s * s)
     F_ax = m * r_a * (c * om * om + s * thdd) - F_x
     # Lateral, eq. (1): m y_C_ddot = F_ay + F_y with y_C = y_A - r_a sin(theta).
     ydd = (F_ay + F_y) * p[P_INV_M] - r_a * s * om * om + r_a * c * thdd
@@ -157,6 +178,8 @@ def outputs(z, v, F_d, T, p, out, mode=SAT_CLIP, full=True):
     out[O_FC] = F_C
     out[O_FAX] = F_ax
     out[O_FAY] = F_ay
+    out[O_M0] = M_0
+    out[O_MF] = M_fric
 
 
 @njit(cache=True, nogil=True, inline='always')
@@ -187,10 +210,43 @@ def leaves_branch(z, v, p, mode):
 
 
 @njit(cache=True, nogil=True, inline='always')
-def rhs(z, v, F_d, T, p, dz, work, mode=SAT_CLIP):
+def rhs(z, v, F_d, T, p, dz, work, mode=SAT_CLIP, fric=FRIC_AUTO):
     """dz = f(z): the first-order form of eq. (1); ``work`` is scratch of length N_OUT."""
-    outputs(z, v, F_d, T, p, work, mode, False)
+    outputs(z, v, F_d, T, p, work, mode, False, fric)
     dz[0] = z[2]
     dz[1] = z[3]
     dz[2] = work[O_YDD]
     dz[3] = work[O_THDD]
+
+
+@njit(cache=True, nogil=True, inline='always')
+def leaves_friction(z, v, F_d, T, p, mode, fric, work):
+    """True where the swivel at state z is off Coulomb branch ``fric`` (docs/model.md).
+
+    Slipping ends where theta_dot reaches zero; sticking ends where the other moments
+    about the swivel axis exceed what the friction can hold, |M_0| > mu_theta N_W.
+    """
+    if fric == FRIC_POS:
+        return z[3] <= 0.0
+    if fric == FRIC_NEG:
+        return z[3] >= 0.0
+    if fric == FRIC_STICK:
+        outputs(z, v, F_d, T, p, work, mode, False, FRIC_STICK)
+        return abs(work[O_M0]) > p[P_COUL]
+    return False
+
+
+@njit(cache=True, nogil=True, inline='always')
+def friction_branch(z, v, F_d, T, p, mode, work):
+    """The Coulomb branch the swivel takes at state z (FRIC_POS if there is no friction).
+
+    Where theta_dot = 0 it sticks while |M_0| <= mu_theta N_W, else slips towards M_0.
+    """
+    if p[P_COUL] == 0.0 or z[3] > 0.0:
+        return FRIC_POS
+    if z[3] < 0.0:
+        return FRIC_NEG
+    outputs(z, v, F_d, T, p, work, mode, False, FRIC_STICK)
+    if abs(work[O_M0]) <= p[P_COUL]:
+        return FRIC_STICK
+    return FRIC_POS if work[O_M0] > 0.0 else FRIC_NEG

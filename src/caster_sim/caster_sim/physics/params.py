@@ -78,8 +78,6 @@ SPECS: dict[str, ParamSpec] = {
     "K": ParamSpec("N/rad", "cornering power of the wheel", 0.0, 1.0e9, "(3), Table III", True),
     "mu_S": ParamSpec("1", "friction coefficient limiting the cornering force",
                       0.0, 5.0, "(3), Table III", True),
-    "eps_omega": ParamSpec("rad/s", "yaw-rate width of the regularised Coulomb sign",
-                           0.0, 1.0, "docs/model.md", True),
     "eps_v": ParamSpec("m/s", "velocity width of the regularised rolling-friction sign",
                        0.0, 1.0, "docs/model.md", True),
 }
@@ -120,7 +118,6 @@ class CasterParams:
             mu load d/2); 15 mm is the race radius assumed for a 100 mm wheel caster.
         K: cornering power [N/rad], eq. (3), Table III.
         mu_S: cornering friction coefficient [-], F_Cmax = mu_S W, eq. (3), Table III.
-        eps_omega: regularisation width of sgn(theta_dot) [rad/s] (docs/model.md).
         eps_v: regularisation width of sgn(x_C_dot), sgn(y_C_dot) [m/s] (docs/model.md).
     """
 
@@ -136,7 +133,6 @@ class CasterParams:
     l_N: float = 0.015
     K: float = 34400.0
     mu_S: float = 0.34
-    eps_omega: float = 1.0e-3
     eps_v: float = 1.0e-3
     case: int | None = field(default=1, compare=False)
 
