@@ -266,8 +266,13 @@ def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1
             if phase is None:   # at the start, and after sliding came to rest
                 phase = (SLIP_POS if z[3] > 0 else SLIP_NEG if z[3] < 0 else phase_at_rest(
                     p, forces(p, v_of(ta), z, force(ta), torque, STICK)["M_0"]))
-            ph = phase
-            if ph == STICK:
+            frictionless = coulomb_moment(p) == 0.0
+            ph = SLIP_POS if frictionless else phase   # no friction: one phase, M_f = 0
+            if frictionless:
+
+                def event(t, y):
+                    return 1.0
+            elif ph == STICK:
                 z[3] = 0.0
 
                 def event(t, y):   # the other moments exceed what friction can hold

@@ -7,7 +7,12 @@ run), one 12 s run with the default pendulum hit and 1 kHz output is timed on on
 - ``speedup_vs_solve_ivp``: wall time of ``solve_ivp(method='Radau', rtol=1e-6)`` on the
   same equations and scenario over ours, median over the baseline cases;
 - ``max_rel_error``: largest relative error of the amplitude and the frequency of the
-  lateral acceleration over the last second against a tight ``solve_ivp`` solution.
+  lateral acceleration over the last second against a tight ``solve_ivp`` solution;
+- ``strong_friction``: the same run of case 4 with the strongest swivel friction of the
+  range (N_W = W, mu_theta = 0.05), its rtf, and its error against the same integrator
+  with 64 times finer steps (the Coulomb moment's stick-slip has no scipy counterpart):
+  the verdict, and the largest difference of the lateral acceleration over the second
+  after the hit relative to its peak.
 """
 
 from __future__ import annotations
@@ -31,6 +36,8 @@ from ._common import print_json
 DURATION_S = 12.0
 REFERENCE = {"method": "Radau", "rtol": 1e-10, "max_step": 1e-3}
 BASELINE = {"method": "Radau", "rtol": 1e-6}
+STRONG_FRICTION = {"case": 4, "l_N": 1.0, "mu_theta": 0.05}
+FINE_STEPS = 64
 
 
 def register(sub) -> None:
@@ -66,6 +73,25 @@ def _timed(fn, repeats: int):
         result = fn()
         best = min(best, time.perf_counter() - t0)
     return best, result
+
+
+def _strong_friction(speed_factor: float, repeats: int) -> dict:
+    """rtf and step-size error of one run with the strongest swivel friction."""
+    f = STRONG_FRICTION
+    v = min(speed_factor * critical_speed(CasterParams.from_case(f["case"])).speed,
+            SPEED_MAX_MPS)
+    params = CasterParams.from_case(f["case"], l_N=f["l_N"], mu_theta=f["mu_theta"])
+    wall, traj = _timed(lambda: simulate(params, v, DURATION_S), repeats)
+    fine = simulate(params, v, DURATION_S, h_max=H_MAX_DEFAULT / FINE_STEPS)
+    hit = (fine.t > 0.5) & (fine.t <= 1.5)
+    peak = float(abs(fine.a_lateral[hit]).max())
+    verdicts = [shimmy.judge(tr.t, tr.a_lateral, 0.5).shimmy for tr in (traj, fine)]
+    return {**f, "speed_mps": v, "wall_s": wall, "rtf": DURATION_S / wall,
+            "shimmy": verdicts[0], "reference_shimmy": verdicts[1],
+            "reference_h_max_s": H_MAX_DEFAULT / FINE_STEPS,
+            "hit_response_peak_mps2": peak,
+            "hit_response_rel_error": float(abs(traj.a_lateral[hit] - fine.a_lateral[hit]).max())
+            / peak}
 
 
 def run(args) -> int:
@@ -106,6 +132,7 @@ def run(args) -> int:
         "machine": {**machine(), "numpy": np.__version__, "scipy": scipy.__version__,
                     "numba": numba.__version__},
         "cases": [rows[c] for c in sorted(rows)],
+        "strong_friction": _strong_friction(args.speed_factor, max(1, args.repeats)),
     }
     if args.json:
         print_json(result)
@@ -113,5 +140,10 @@ def run(args) -> int:
         print(f"rtf {result['rtf']:.0f} (target >= 1000), speedup vs solve_ivp "
               f"{result['speedup_vs_solve_ivp']:.0f} (>= 100), max rel. error "
               f"{100 * result['max_rel_error']:.3f} % (< 0.5 %)")
+        sf = result["strong_friction"]
+        print(f"strong friction (case {sf['case']}, l_N {sf['l_N']:g} m, mu_theta "
+              f"{sf['mu_theta']:g}, {sf['speed_mps']:.3f} m/s): rtf {sf['rtf']:.0f}, "
+              f"shimmy {sf['shimmy']} (h_max/{FINE_STEPS}: {sf['reference_shimmy']}), hit "
+              f"response error {100 * sf['hit_response_rel_error']:.3f} % of its peak")
     return 0
 
