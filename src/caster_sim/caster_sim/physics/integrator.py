@@ -449,6 +449,9 @@ def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torq
             need_jac = True
             cut = False
             continue
+        if fric == FRIC_STICK:
+            for s in range(3):
+                Z[s, 3] = 0.0   # Newton leaves round-off (1e-36 rad/s) on a held swivel
         for i in range(4):
             for j in range(3):
                 Q[i, j] = Z[0, i] * P[0, j] + Z[1, i] * P[1, j] + Z[2, i] * P[2, j]
@@ -527,9 +530,11 @@ def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torq
                     h_cur = min(h_max, max(TRANSIENT_STEPS * p[P_M] * vin[2] / p[P_K],
                                            1e-3 * h_max))
             if sw_fric:
+                broke_loose = fric == FRIC_STICK
                 fric = _next_friction(z, vin[2], fin[2], tin[2], p, mode, fric, work)
-                if mode == SAT_ROLL and strong_fric:
-                    # The jump of the Coulomb moment starts the same relaxation.
+                if mode == SAT_ROLL and (strong_fric or broke_loose):
+                    # The jump of the Coulomb moment starts the same relaxation; a swivel
+                    # breaking loose does so under a rising load (the hit): short steps.
                     h_cur = min(h_cur, h_max, max(TRANSIENT_STEPS * p[P_M] * vin[2] / p[P_K],
                                                   1e-3 * h_max))
             need_jac = _load_branch(mode, fric, J_branch, have_branch, J)
