@@ -130,6 +130,6 @@ def test_against_reference(case, speed, mu_theta, l_N, duration):
         if v_ref[0]:
             assert v_imp[1] == pytest.approx(v_ref[1], rel=5e-3)
             assert v_imp[2] == pytest.approx(v_ref[2], rel=5e-3)
-    else:
-        assert rm.half_peak_to_peak(a_ref[-500:]) < 1e-3 * peak  # decayed in both
-        assert rm.half_peak_to_peak(a_imp[-500:]) < 1e-3 * peak
+    else:   # a decay: the whole record sample by sample within 1 % of the hit's peak
+        assert rm.half_peak_to_peak(a_ref[-500:]) < 0.1 * peak
+        assert np.abs(a_imp - a_ref).max() <= 1e-2 * peak

@@ -1,8 +1,8 @@
 """Fixed-step Radau IIA (3 stages, order 5) for the stiff caster equations.
 
 Why this method: at low speed the cornering force acts like a damper of K/v on the
-contact point, with time constants of microseconds, and the regularised Coulomb terms are
-stiff too. Radau IIA is L-stable and stiffly accurate, so a step of a millisecond or two
+contact point, with time constants of microseconds, and the regularised rolling friction
+is stiff too. Radau IIA is L-stable and stiffly accurate, so a step of a millisecond or two
 stays accurate for the slow shimmy motion while the fast modes are damped as they are in
 the continuous system. Steps end on every breakpoint of the inputs (pulse start and end,
 knots of the speed and torque profiles), so a disturbance acts at its exact time with its
@@ -28,8 +28,8 @@ from numba import njit
 from numba.core.caching import Cache
 from numba.core.registry import CPUDispatcher as Dispatcher
 
-from .model import (FRIC_AUTO, FRIC_NEG, FRIC_POS, FRIC_STICK, N_OUT, O_M0, P_COUL, P_E,
-                    P_FMAX, P_K, P_M, P_RA, SAT_CLIP, SAT_NEG, SAT_POS, SAT_ROLL,
+from .model import (FRIC_AUTO, FRIC_NEG, FRIC_POS, FRIC_STICK, N_OUT, O_M0, O_YDD, P_COUL,
+                    P_E, P_I, P_K, P_M, SAT_CLIP, SAT_NEG, SAT_POS, SAT_ROLL,
                     friction_branch, leaves_branch, leaves_friction, outputs, rhs,
                     slip_force_ratio)
 
@@ -70,7 +70,7 @@ NEWTON_MAXITER = 6
 EVENT_BISECTIONS = 14
 TRANSIENT_STEPS = 2.0   # first step after a switch into rolling, in units of m_C v / K
 STEP_GROWTH = 3.0       # growth of the step after a switch into rolling, back to h_max
-JUMP_FRACTION = 0.02    # Coulomb moment jump / r_p F_Cmax above which it is resolved too
+JUMP_FRACTION = 0.005   # that jump / |y_A_ddot| above which it is resolved too
 MAX_GRAZES = 4
 MAX_HALVINGS = 30
 
@@ -319,13 +319,16 @@ def integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torqu
     sorted input breakpoints where a step must end. Returns the number of samples
     written; fewer than n_out means the state stopped being finite or a step failed.
     ``stats`` (int64, 6) accumulates steps, Newton iterations, Jacobians,
-    factorisations, rejected steps and rolling/sliding switches.
+    factorisations, rejected steps and branch switches (rolling/sliding, slipping/sticking).
 
     The cornering force is integrated on one smooth branch at a time (rolling or
-    sliding, see :data:`caster_sim.physics.model.SAT_ROLL`); a step in which the wheel
-    leaves its branch is cut back to the switch, located on the collocation polynomial,
-    and the integration goes on with the other branch. Each step is then smooth: Newton
-    converges with one Jacobian and the order of the method is kept.
+    sliding, see :data:`caster_sim.physics.model.SAT_ROLL`), and so is the swivel's
+    Coulomb moment (slipping either way or sticking, :data:`~caster_sim.physics.model.
+    FRIC_STICK`); a step in which the wheel or the swivel leaves its branch is cut back
+    to the switch, located on the collocation polynomial, and the integration goes on
+    with the next branch. Each step is then smooth: Newton converges with one Jacobian
+    and the order of the method is kept, so the results converge with the step size at
+    any friction.
     """
     return _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torque_v,
                       pulse_t0, pulse_dur, pulse_peak, breaks, out_t, out_z, out_o, stats,
@@ -368,9 +371,10 @@ def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torq
                                pulse_peak)
     fric = friction_branch(z, v, F_d, T_ext, p, mode, work)
     has_fric = p[P_COUL] > 0.0   # without swivel friction its branches are one
-    # A jump of 2 mu_theta N_W at a stick or a reversal of the swivel is felt by the
-    # rolling wheel's fast slip relaxation once it is a few % of the cornering moment.
-    strong_fric = 2.0 * p[P_COUL] > JUMP_FRACTION * (p[P_E] - p[P_RA]) * p[P_FMAX]
+    # A jump of 2 mu_theta N_W at a stick or a reversal of the swivel moves the rolling
+    # wheel's slip, relaxing within m_C v / K, and with it y_A_ddot by about
+    # 2 mu_theta N_W e / I_C [m/s^2] (independent of v).
+    jump_acc = 2.0 * p[P_COUL] * p[P_E] / p[P_I]
     need_jac = True
     jac_current = False
     h_factored = -1.0
@@ -532,9 +536,12 @@ def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torq
             if sw_fric:
                 broke_loose = fric == FRIC_STICK
                 fric = _next_friction(z, vin[2], fin[2], tin[2], p, mode, fric, work)
-                if mode == SAT_ROLL and (strong_fric or broke_loose):
-                    # The jump of the Coulomb moment starts the same relaxation; a swivel
-                    # breaking loose does so under a rising load (the hit): short steps.
+                outputs(z, vin[2], fin[2], tin[2], p, work, mode, False, fric)
+                if mode == SAT_ROLL and (broke_loose or jump_acc > JUMP_FRACTION * abs(
+                        work[O_YDD])):
+                    # The jump of the Coulomb moment starts the same relaxation of the
+                    # rolling wheel's slip; a swivel breaking loose does so under a
+                    # rising load (the hit).
                     h_cur = min(h_cur, h_max, max(TRANSIENT_STEPS * p[P_M] * vin[2] / p[P_K],
                                                   1e-3 * h_max))
             need_jac = _load_branch(mode, fric, J_branch, have_branch, J)
