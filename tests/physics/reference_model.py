@@ -219,7 +219,7 @@ def reference_critical_speed(case: int, **overrides) -> float:
 
 def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1e-3,
                        pulse=(0.5, 20.0, 0.010), torque: float = 0.0, rtol: float = 1e-10,
-                       atol=None, method: str = "LSODA", z0=None):
+                       atol=None, method: str = "BDF", z0=None):
     """Integrate with scipy's solve_ivp at tight tolerance, split at every breakpoint.
 
     ``speed``: a number [m/s] or (times, speeds), piecewise linear, held outside the knots.
@@ -256,6 +256,7 @@ def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1
     zs = np.empty((n, 4))
     phases = np.empty(n, dtype=object)
     phase = None
+    touches = 0   # phases in a row that ended where they began
     for a, b in zip(breaks[:-1], breaks[1:]):
         sel = (t_out > a) & (t_out <= b)
         t_seg = t_out[sel]
@@ -284,8 +285,14 @@ def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1
                     return y[3]
                 event.direction = -1.0 if ph == SLIP_POS else 1.0
             event.terminal = True
-            sol = solve_ivp(lambda t, y: rhs(p, v_of(t), y, force(t), torque, ph), (ta, b), z,
-                            method=method, rtol=rtol, atol=atol, events=event,
+            # M_0 only touching mu_theta N_W (sticking, breaking loose and coming to rest
+            # at one instant, again and again): it holds; step past the touch stuck.
+            grazing = touches >= 4
+            if grazing:   # through the touch with the phase taken from the state
+                ph = None
+            sol = solve_ivp(lambda t, y: rhs(p, v_of(t), y, force(t), torque, ph),
+                            (ta, min(b, ta + 1e-4) if grazing else b), z, method=method,
+                            rtol=rtol, atol=atol, events=None if grazing else event,
                             dense_output=True)
             if not sol.success:
                 raise RuntimeError(f"reference integration failed on [{ta}, {b}]: "
@@ -303,6 +310,7 @@ def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1
                 else:               # at rest: sticks, or reverses
                     z[3] = 0.0
                     phase = None
+            touches = touches + 1 if (sol.status == 1 and tb - ta < 1e-12) else 0
             ta = tb
         zs[sel] = out
         phases[sel] = out_phase
