@@ -256,7 +256,6 @@ def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1
     zs = np.empty((n, 4))
     phases = np.empty(n, dtype=object)
     phase = None
-    touches = 0   # phases in a row that ended where they began
     for a, b in zip(breaks[:-1], breaks[1:]):
         sel = (t_out > a) & (t_out <= b)
         t_seg = t_out[sel]
@@ -278,21 +277,17 @@ def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1
 
                 def event(t, y):   # the other moments exceed what friction can hold
                     M_0 = forces(p, v_of(t), y, force(t), torque, STICK)["M_0"]
-                    return abs(M_0) - coulomb_moment(p)
+                    # (1 + 1e-9): a caster that came to rest where |M_0| is exactly the
+                    # limit stays there, rounding errors do not break it loose
+                    return abs(M_0) - coulomb_moment(p) * (1.0 + 1e-9)
                 event.direction = 1.0
             else:
                 def event(t, y):   # the swivel comes to rest
                     return y[3]
                 event.direction = -1.0 if ph == SLIP_POS else 1.0
             event.terminal = True
-            # M_0 only touching mu_theta N_W (sticking, breaking loose and coming to rest
-            # at one instant, again and again): it holds; step past the touch stuck.
-            grazing = touches >= 4
-            if grazing:   # through the touch with the phase taken from the state
-                ph = None
-            sol = solve_ivp(lambda t, y: rhs(p, v_of(t), y, force(t), torque, ph),
-                            (ta, min(b, ta + 1e-4) if grazing else b), z, method=method,
-                            rtol=rtol, atol=atol, events=None if grazing else event,
+            sol = solve_ivp(lambda t, y: rhs(p, v_of(t), y, force(t), torque, ph), (ta, b), z,
+                            method=method, rtol=rtol, atol=atol, events=event,
                             dense_output=True)
             if not sol.success:
                 raise RuntimeError(f"reference integration failed on [{ta}, {b}]: "
@@ -310,7 +305,6 @@ def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1
                 else:               # at rest: sticks, or reverses
                     z[3] = 0.0
                     phase = None
-            touches = touches + 1 if (sol.status == 1 and tb - ta < 1e-12) else 0
             ta = tb
         zs[sel] = out
         phases[sel] = out_phase

@@ -1,7 +1,9 @@
 """The physics core against an independent reference (issue 2, "Correctness, shown by tests").
 
 The reference (``reference_model.py``) re-implements docs/model.md's equations in plain
-Python and integrates them with scipy's ``solve_ivp`` (LSODA, rtol 1e-10, per-component
+Python and integrates them with scipy's ``solve_ivp`` (BDF since the swivel friction's
+stick-slip phases end on events, whose search needs a dense output through the step
+points, which LSODA's is not; before: LSODA, rtol 1e-10, per-component
 atol 1e-13..1e-9), split at every input breakpoint. Its own accuracy was checked when the
 test was written: on the [0.6, 1.6] s amplitude of case 7 at 8 m/s (177 m/s^2), LSODA at
 rtol 1e-12, Radau at 1e-9 and BDF at 1e-10 agree with LSODA at 1e-10 to 1e-9, 2e-9 and
@@ -75,7 +77,7 @@ def _last_above(t, a, threshold=THRESHOLD):
 
 
 def test_reference_solvers_agree():
-    """The reference itself: LSODA (rtol 1e-10) and Radau (rtol 1e-9), two unrelated
+    """The reference itself: BDF (rtol 1e-10) and Radau (rtol 1e-9), two unrelated
     stiff solvers, agree on the hit response of case 7 at 1.4x critical (0.8 s)."""
     p, v = rm.case_params(7), _speed(7, ABOVE)
     a = rm.simulate_reference(p, v, duration=0.8)
