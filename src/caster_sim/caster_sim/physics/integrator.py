@@ -28,7 +28,7 @@ from numba import njit
 from numba.core.caching import Cache
 from numba.core.registry import CPUDispatcher as Dispatcher
 
-from .model import (FRIC_AUTO, FRIC_NEG, FRIC_POS, FRIC_STICK, N_OUT, O_M0, O_YDD, P_COUL,
+from .model import (FRIC_AUTO, FRIC_NEG, FRIC_POS, FRIC_STICK, N_OUT, O_FC, O_M0, O_YDD, P_COUL,
                     P_E, P_I, P_K, P_M, SAT_CLIP, SAT_NEG, SAT_POS, SAT_ROLL,
                     friction_branch, leaves_branch, leaves_friction, outputs, rhs,
                     slip_force_ratio)
@@ -70,7 +70,7 @@ NEWTON_MAXITER = 6
 EVENT_BISECTIONS = 14
 TRANSIENT_STEPS = 2.0   # first step after a switch into rolling, in units of m_C v / K
 STEP_GROWTH = 3.0       # growth of the step after a switch into rolling, back to h_max
-JUMP_FRACTION = 0.005   # that jump / |y_A_ddot| above which it is resolved too
+JUMP_FRACTION = 0.005   # that jump / |y_A_ddot| (or / 2 |F_C|) above which it is resolved
 MAX_GRAZES = 4
 MAX_HALVINGS = 30
 
@@ -373,7 +373,7 @@ def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torq
     has_fric = p[P_COUL] > 0.0   # without swivel friction its branches are one
     # A jump of 2 mu_theta N_W at a stick or a reversal of the swivel moves the rolling
     # wheel's slip, relaxing within m_C v / K, and with it y_A_ddot by about
-    # 2 mu_theta N_W e / I_C [m/s^2] (independent of v).
+    # 2 mu_theta N_W e / I_C [m/s^2] (independent of v), F_C by m_C times that.
     jump_acc = 2.0 * p[P_COUL] * p[P_E] / p[P_I]
     need_jac = True
     jac_current = False
@@ -536,9 +536,9 @@ def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torq
             if sw_fric:
                 broke_loose = fric == FRIC_STICK
                 fric = _next_friction(z, vin[2], fin[2], tin[2], p, mode, fric, work)
-                outputs(z, vin[2], fin[2], tin[2], p, work, mode, False, fric)
-                if mode == SAT_ROLL and (broke_loose or jump_acc > JUMP_FRACTION * abs(
-                        work[O_YDD])):
+                outputs(z, vin[2], fin[2], tin[2], p, work, mode, True, fric)
+                if mode == SAT_ROLL and (broke_loose or jump_acc > JUMP_FRACTION * min(
+                        abs(work[O_YDD]), 2.0 * abs(work[O_FC]) / p[P_M])):
                     # The jump of the Coulomb moment starts the same relaxation of the
                     # rolling wheel's slip; a swivel breaking loose does so under a
                     # rising load (the hit).
