@@ -163,17 +163,19 @@ NODE_ROWS = [
 ]
 
 
-@pytest.mark.xfail(strict=True, reason='rclpy.init raises RCLError on a params file rcl cannot '
-                   'parse; spin.run_node (owned by the nodes work) lets it out as a traceback')
-def test_node_garbage_params_file_one_line_exit_2(ros_env, tmp_path):
+@pytest.mark.parametrize('package,name', [('caster_sim', 'sim_node'),
+                                          ('caster_bench', 'recorder_node')])
+def test_node_garbage_params_file_one_line_exit_2(ros_env, tmp_path, package, name):
     garbage = tmp_path / 'garbage.yaml'
     garbage.write_text('/**: [ros__parameters\n')
-    r = subprocess.run([executable('caster_sim', 'sim_node'), '--ros-args', '--params-file',
-                        str(garbage)], env=ros_env, capture_output=True, text=True, timeout=60)
+    r = subprocess.run([executable(package, name), '--ros-args', '--params-file',
+                        str(garbage)], env=ros_env, capture_output=True, text=True, timeout=60,
+                       cwd=tmp_path)
     out = r.stdout + r.stderr
     assert r.returncode == 2 and 'Traceback' not in out, out
     assert [line for line in out.splitlines() if line.strip()] == [out.strip()], out
-    assert str(garbage) in out, out
+    assert ': invalid arguments: ' in out and str(garbage) in out, out
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['garbage.yaml']
 
 
 def _unwritable(folder: Path) -> bool:

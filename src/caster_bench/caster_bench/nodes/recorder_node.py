@@ -108,8 +108,11 @@ def main(argv=None):  # noqa: C901 - one place for the node's life cycle
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
+    from caster_sim.ros.spin import init
+
     args = sys.argv if argv is None else argv
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    if not init(NODE_NAME, args, signal_handler_options=SignalHandlerOptions.NO):
+        return 2
     stop = threading.Event()
 
     def on_signal(signum, _frame):

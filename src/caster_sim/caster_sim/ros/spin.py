@@ -6,18 +6,48 @@ import sys
 from typing import Callable
 
 import rclpy
+import rclpy.logging
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
+
+_RCL_PREFIX = 'failed to initialize rcl: '
+
+
+def init(name: str, args=None, **kwargs) -> bool:
+    """``rclpy.init``; False, after one line ``NAME: invalid arguments: ...``, if rcl refuses.
+
+    rcl refuses arguments it cannot parse (a params file that is not valid YAML, a
+    malformed ``-p``) with an RCLError whose text spans lines and points into rcl's C
+    sources, and logs its own ERROR line first: that log is silenced while rcl parses, and
+    the reason is cut to its first line, which names the file or argument.
+    """
+    level = rclpy.logging.get_logger_level('rcl')
+    rclpy.logging.set_logger_level('rcl', rclpy.logging.LoggingSeverity.FATAL)
+    try:
+        rclpy.init(args=args, **kwargs)
+    except _rclpy.RCLError as e:
+        reason = str(e).splitlines()[0].strip()
+        reason = reason[len(_RCL_PREFIX):] if reason.startswith(_RCL_PREFIX) else reason
+        print(f'{name}: invalid arguments: {reason}', file=sys.stderr, flush=True)
+        return False
+    finally:
+        # only undo our own setting: a `--log-level rcl:=...` argument wins
+        if rclpy.logging.get_logger_level('rcl') == rclpy.logging.LoggingSeverity.FATAL:
+            rclpy.logging.set_logger_level('rcl', level)
+    return True
 
 
 def run_node(make_node: Callable[[], Node], name: str, args=None) -> int:
     """Init, build the node, spin until Ctrl-C or shutdown, clean up; exit code.
 
-    Returns 2 when the node refuses a parameter value given at start-up (from
-    ``--params-file`` or ``-p``): the reason names the value and the limit.
+    Returns 2 when rcl cannot parse the arguments (see ``init``) or the node refuses a
+    parameter value given at start-up (from ``--params-file`` or ``-p``): the reason names
+    the value and the limit.
     """
-    rclpy.init(args=args)
+    if not init(name, args):
+        return 2
     node = None
     try:
         try:
