@@ -67,3 +67,22 @@ def test_late_recorder_reports_every_missing_sample(start_recorder, tmp_path, ro
     text = md.read(str(bag))['custom_data']['caster_bench.imu_loss']
     assert text.startswith(f'/caster/imu: {missing} lost'), text
     assert f'Imu: /caster/imu: {missing} lost' in rec.output
+
+
+def test_recorder_8_s_late_gets_the_whole_kept_history(start_recorder, tmp_path, ros_env):
+    # real time for 8 s: 8,000 samples, within the 10,000 the simulator keeps; the default
+    # queue_depth must take them all (a depth of 5000 kept only the newest 5000)
+    with NodeProcess('caster_sim', 'sim_node', env=ros_env) as sim:
+        sim.wait_for_output(r'caster_sim: case')
+        time.sleep(8.0)
+        rec = start_recorder(f'output_dir:={tmp_path}', 'bag_name:=late8',
+                             'topics:=[/caster/imu, /clock]')
+        assert rec.wait_for('recording /caster/imu', 30), rec.output
+        time.sleep(2.0)
+        assert rec.stop(signal.SIGINT) == 0, rec.output
+    imu, _clock = stamps_and_clock(tmp_path / 'late8')
+    stamps = sorted(set(imu))
+    print(f'\n8 s late recorder: {len(stamps)} samples from k={stamps[0] // DT_NS} '
+          f'to k={stamps[-1] // DT_NS}')
+    assert stamps[0] == DT_NS, f'first sample in the bag: k={stamps[0] // DT_NS}'
+    assert len(stamps) == stamps[-1] // DT_NS > 9000

@@ -333,3 +333,19 @@ def test_noise_is_seeded_and_reported_in_the_covariances(ros_env):
         for k in common:
             assert runs[0][k].linear_acceleration == runs[1][k].linear_acceleration
             assert runs[0][k].angular_velocity == runs[1][k].angular_velocity
+
+
+def test_state_history_spans_the_imu_history():
+    """/caster/state keeps (and its readers take) at least as many simulated seconds as the
+    Imu history, at every state_rate_hz <= imu_rate_hz the node accepts: a catch-up burst
+    that the Imu history absorbs loses no state either."""
+    from caster_sim.nodes.sim_node import _declarations
+    from caster_sim.ros.contract import IMU_QOS, STATE_QOS
+    ranges = {d.name: d.descriptor.integer_range[0] for d in _declarations()
+              if d.name in ('imu_rate_hz', 'state_rate_hz')}
+    for imu_rate in (ranges['imu_rate_hz'].from_value, 1000, ranges['imu_rate_hz'].to_value):
+        for state_rate in (ranges['state_rate_hz'].from_value, 100, imu_rate):
+            if state_rate > imu_rate:
+                continue
+            assert STATE_QOS.depth / state_rate >= IMU_QOS.depth / imu_rate, \
+                (imu_rate, state_rate)

@@ -153,6 +153,7 @@ def _lazy_node_class():
     from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
                            ReliabilityPolicy)
 
+    from caster_sim.ros.contract import IMU_QOS
     from caster_sim.ros.ros_params import (Decl, ValidatedParameters, bool_descriptor,
                                            finite_check, float_descriptor, int_descriptor)
 
@@ -245,9 +246,12 @@ def _lazy_node_class():
                 Decl("diagnostics_period", 1.0, fd(
                     "period of the mcap_recorder status on /diagnostics (steady clock)",
                     "s", 0.05, 3600.0), check=finite_check(0.05, 3600.0, unit="s")),
-                Decl("queue_depth", 5000, idesc("keep-last depth of every recording "
-                                                "subscription (absorbs bursts)", "messages",
-                                                1, 1000000)),
+                # the simulator's whole kept Imu history: a reader depth below it drops
+                # the oldest of the history a late recorder gets at once
+                Decl("queue_depth", IMU_QOS.depth, idesc(
+                    "keep-last depth of every recording subscription (absorbs bursts; the "
+                    "default holds the simulator's whole transient-local Imu history)",
+                    "messages", 1, 1000000)),
                 Decl("include_hidden_topics", False, bool_descriptor(
                     "also record topics whose name has a part starting with '_'",
                     read_only=True)),

@@ -80,7 +80,11 @@ def _qos(depth: int, reliable: bool = True, latched: bool = False) -> QoSProfile
 IMU_QOS = _qos(10000, latched=True)
 # Readers that judge the live stream (the detector) start from what comes next.
 IMU_LIVE_QOS = _qos(10000)
-STATE_QOS = _qos(10)
+# As deep as the Imu history: a simulator catching up publishes up to 10 s of owed samples
+# in a burst (the states among them), and state_rate_hz <= imu_rate_hz, so this history
+# spans at least the Imu one (depth 10 lost 569 states in such bursts). The readers (the
+# treadmill, the client) take the same depth so they keep up with the burst too.
+STATE_QOS = _qos(10000)
 SPEED_QOS = _qos(10)
 SPEED_READER_QOS = _qos(10, reliable=False)   # matches any publisher; the latest counts
 HIT_QOS = _qos(10)
