@@ -13,6 +13,7 @@ import signal
 import time
 from pathlib import Path
 
+import pytest
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
@@ -86,3 +87,33 @@ def test_recorder_8_s_late_gets_the_whole_kept_history(start_recorder, tmp_path,
           f'to k={stamps[-1] // DT_NS}')
     assert stamps[0] == DT_NS, f'first sample in the bag: k={stamps[0] // DT_NS}'
     assert len(stamps) == stamps[-1] // DT_NS > 9000
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_stopped_simulator_leaves_a_provably_complete_bag(start_recorder, tmp_path, ros_env,
+                                                          sig):
+    # The simulator's last tick, its final /clock and the delivery of both come before it
+    # exits: the recorder, stopped after it, proves the end and reports 0 lost.
+    rec = start_recorder(f'output_dir:={tmp_path}', 'bag_name:=stop',
+                         'topics:=[/caster/imu, /clock]')
+    assert rec.wait_for('recording to', 30), rec.output
+    sim = NodeProcess('caster_sim', 'sim_node', params={'real_time_factor': 3.0,
+                                                        'wait_for_subscribers': 1},
+                      env=ros_env).start()
+    try:
+        assert rec.wait_for('recording /caster/imu', 30), rec.output
+        time.sleep(3.0)
+        sim.proc.send_signal(sig)
+        sim.assert_clean_exit(sim.wait_exit(20))
+    finally:
+        sim.stop()
+    time.sleep(0.5)
+    assert rec.stop(signal.SIGINT) == 0, rec.output
+    bag = tmp_path / 'stop'
+    imu, clock = stamps_and_clock(bag)
+    last = max(clock) // DT_NS
+    print(f'\nstopped simulator: last /clock k={last}, the bag holds {len(set(imu))} samples')
+    assert clock[-1] == max(clock) and max(imu) == clock[-1]
+    assert sorted(set(imu)) == [k * DT_NS for k in range(1, last + 1)]
+    assert custom_loss(bag)['/caster/imu']['lost'] == 0
+    assert 'Imu: /caster/imu: 0 lost' in rec.output, rec.output

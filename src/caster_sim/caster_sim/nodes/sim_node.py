@@ -48,6 +48,7 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -75,6 +76,7 @@ DIAG_PERIOD_S = 1.0    # wall time between routine /diagnostics
 LAG_WARN_S = 0.1       # wall-clock lag behind the pacing that counts as falling behind
 LATE_HIT_WARN_S = 5.0  # wall time /diagnostics stays WARN after a late hit
 MIN_CHUNK_CAP = 200    # a catch-up chunk holds at most max(this, 2 ticks' worth) samples
+FINISH_ACK_TIMEOUT_S = 2.0   # wall time the exit waits for readers to acknowledge
 
 PHYSICAL = tuple(SPECS)
 PRESET_NAMES = ('eccentric_length', 'r_a', 'I_C')
@@ -547,6 +549,15 @@ class CasterSimNode(Node):
         self._clock_msg.clock = _stamp(t)
         self._clock_pub.publish(self._clock_msg)
 
+    def finish(self) -> None:
+        """On SIGINT/SIGTERM, after the last tick: the final /clock (the stamp of the last
+        published Imu sample), and the samples delivered before the node goes, so that a
+        recorder can prove its bag's end complete."""
+        if self._publish_clock:
+            self._publish_clock_msg(self._t_pub)
+        for pub in (self._imu_pub, self._state_pub, self._clock_pub):
+            pub.wait_for_all_acked(Duration(seconds=FINISH_ACK_TIMEOUT_S))
+
     def _diverged(self, reason: str) -> None:
         self._failure = reason
         self.get_logger().error(
@@ -596,8 +607,9 @@ def _stamp(t: float) -> Time:
 
 
 def main(args=None) -> int:
-    """Entry point (``ros2 run``): spin until Ctrl-C or shutdown; 2 on a bad parameter."""
-    return run_node(CasterSimNode, NODE_NAME, args)
+    """Entry point (``ros2 run``): spin until Ctrl-C or shutdown (then the final /clock);
+    2 on a bad parameter."""
+    return run_node(CasterSimNode, NODE_NAME, args, finish=True)
 
 if __name__ == '__main__':
     raise SystemExit(main())

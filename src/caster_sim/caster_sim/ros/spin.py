@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 from typing import Callable
 
 import rclpy
 import rclpy.logging
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 _RCL_PREFIX = 'failed to initialize rcl: '
 
@@ -39,15 +42,26 @@ def init(name: str, args=None, **kwargs) -> bool:
     return True
 
 
-def run_node(make_node: Callable[[], Node], name: str, args=None) -> int:
+def run_node(make_node: Callable[[], Node], name: str, args=None,
+             finish: bool = False) -> int:
     """Init, build the node, spin until Ctrl-C or shutdown, clean up; exit code.
 
     Returns 2 when rcl cannot parse the arguments (see ``init``) or the node refuses a
     parameter value given at start-up (from ``--params-file`` or ``-p``): the reason names
     the value and the limit.
+
+    With ``finish``, SIGINT and SIGTERM only end the spin between two callbacks (the one
+    running completes) and ``node.finish()`` then runs while the context is still up, so
+    the node can publish its last messages; rclpy's own handlers would end the context
+    (or raise inside a callback) first.
     """
-    if not init(name, args):
+    options = {'signal_handler_options': SignalHandlerOptions.NO} if finish else {}
+    if not init(name, args, **options):
         return 2
+    stop = threading.Event()
+    if finish:
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, lambda *_: stop.set())
     node = None
     try:
         try:
@@ -56,7 +70,15 @@ def run_node(make_node: Callable[[], Node], name: str, args=None) -> int:
                 ValueError) as e:
             print(f'{name}: invalid parameter: {e}', file=sys.stderr)
             return 2
-        rclpy.spin(node)
+        if finish:
+            executor = SingleThreadedExecutor()
+            executor.add_node(node)
+            while not stop.is_set() and rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
+            node.finish()
+            executor.remove_node(node)
+        else:
+            rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:
