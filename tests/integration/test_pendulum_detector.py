@@ -171,6 +171,7 @@ def test_pendulum_fires_once_per_swing_with_the_configured_pulse(pendulum):
     swinging = state.wait_for(lambda m: decode_pendulum_state(m.data).hits == 1)
     s = decode_pendulum_state(swinging.data)
     assert not s.armed and s.last_hit_id == hit.hit_id and s.simulator_alive, s
+    assert s.hit_subscribers == 1, s          # the test's own /pendulum/hit subscription
     assert s.t_ready == pytest.approx(8.1, abs=1e-9) and s.last_t_hit == hit.t_start, s
     diag = status.wait_for(lambda m: any(st.name == 'pendulum' and st.message.startswith(
         'swinging') for st in m.status))

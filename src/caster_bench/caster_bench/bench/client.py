@@ -12,7 +12,7 @@ background thread. It only uses the bench's public interfaces (README.md, "ROS i
   acknowledgement on ``/caster_sim/hit_ack``), :meth:`call_fire`; ``/pendulum/state`` says
   when a refused fire can be tried again (:attr:`FireRefused.t_ready`);
 - ``/shimmy/verdict`` and ``/shimmy/detected`` of ``/shimmy_detector``: :meth:`wait_verdict`,
-  :attr:`verdicts`; ``/diagnostics``: :meth:`detector_status`, :meth:`pendulum_status`;
+  :attr:`verdicts`;
 - ``/clock`` (``use_sim_time``): :meth:`now`, :meth:`wait_sim_time`.
 
 Every value read here comes from a machine message of caster_sim.ros.contract, never
@@ -32,14 +32,12 @@ speed)::
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 import math
 import os
 import threading
 import time
-from typing import Any, Callable, Mapping
+from typing import Any, Callable
 
-from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.srv import GetParameters, SetParameters
 import rclpy
 from rclpy.context import Context
@@ -51,8 +49,8 @@ from std_msgs.msg import Bool, Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from caster_sim.ros.contract import (
-    CLOCK_TOPIC, DETECTED_QOS, DETECTED_TOPIC, DETECTOR_NODE, DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC,
-    FIRE_SERVICE, HIT_ACK_QOS, HIT_ACK_TOPIC, HIT_TOPIC, IMU_TOPIC, OUTCOME_SUPERSEDED,
+    CLOCK_TOPIC, DETECTED_QOS, DETECTED_TOPIC, DETECTOR_NODE, FIRE_SERVICE,
+    HIT_ACK_QOS, HIT_ACK_TOPIC, HIT_TOPIC, IMU_TOPIC, OUTCOME_SUPERSEDED,
     PENDULUM_NODE, PENDULUM_STATE_QOS, PENDULUM_STATE_TOPIC, RESET_SERVICE, SIM_NODE,
     SPEED_READER_QOS, SPEED_TOPIC, STATE_QOS, STATE_TOPIC, TREADMILL_NODE, VERDICT_QOS,
     VERDICT_TOPIC, HitAck, PendulumState, Verdict, decode_ack, decode_pendulum_state,
@@ -60,8 +58,6 @@ from caster_sim.ros.contract import (
 
 from .processes import BenchError
 
-DETECTOR_STATUS = DETECTOR_NODE
-PENDULUM_STATUS = PENDULUM_NODE
 SAME_HIT_S = 1e-9        # the same double: t_hit comes from the ack, the verdict repeats it
 # The connections a hit needs (README.md, "ROS interfaces"): (topic, 'pub' or 'sub', node name).
 # /pendulum/hit and the detector's acks are volatile: a hit published before the simulator
@@ -109,29 +105,6 @@ class HitSuperseded(BenchError):
     """A later hit came before this hit's verdict, so it gets none (ShimmyCriterion)."""
 
 
-@dataclass(frozen=True)
-class NodeStatus:
-    """A /diagnostics status of a bench node (level, message, values by key)."""
-
-    level: int
-    message: str
-    values: Mapping[str, str]
-
-    @property
-    def state(self) -> str:
-        return self.values.get('state', '')
-
-    def number(self, key: str) -> float:
-        try:
-            return float(self.values[key])
-        except (KeyError, ValueError):
-            return math.nan
-
-
-def _level(level) -> int:
-    return int.from_bytes(level, 'little') if isinstance(level, bytes) else int(level)
-
-
 class BenchClient:
     """Drives a running bench (see the module doc). Use as a context manager or close().
 
@@ -154,8 +127,6 @@ class BenchClient:
         self._cond = threading.Condition()
         self._verdicts: dict[float, Verdict] = {}     # by hit_id, every outcome
         self._verdict_order: list[Verdict] = []       # judged ones, in arrival order
-        self._status: NodeStatus | None = None
-        self._pendulum: NodeStatus | None = None
         self._pendulum_state: PendulumState | None = None
         self._detected: list[bool] = []
         self._acks: dict[float, HitAck] = {}
@@ -170,8 +141,6 @@ class BenchClient:
                              parameter_overrides=[Parameter('use_sim_time',
                                                             value=bool(use_sim_time))])
             n = self.node
-            n.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics,
-                                  DIAGNOSTICS_QOS)
             n.create_subscription(Bool, DETECTED_TOPIC, self._on_detected, DETECTED_QOS)
             n.create_subscription(Float64MultiArray, VERDICT_TOPIC, self._on_verdict_msg,
                                   VERDICT_QOS)
@@ -216,18 +185,6 @@ class BenchClient:
         self.close()
 
     # ---- callbacks (spin thread) ----------------------------------------------------------
-    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
-        with self._cond:
-            for st in msg.status:
-                if st.name in (PENDULUM_STATUS, DETECTOR_STATUS):
-                    status = NodeStatus(_level(st.level), st.message,
-                                        {kv.key: kv.value for kv in st.values})
-                    if st.name == PENDULUM_STATUS:
-                        self._pendulum = status
-                    else:
-                        self._status = status
-            self._cond.notify_all()
-
     def _on_verdict_msg(self, msg: Float64MultiArray) -> None:
         try:
             v = decode_verdict(msg.data)
@@ -331,16 +288,6 @@ class BenchClient:
         with self._cond:
             return self._pendulum_state
 
-    def detector_status(self) -> NodeStatus | None:
-        """The last /diagnostics status of /shimmy_detector (None before any)."""
-        with self._cond:
-            return self._status
-
-    def pendulum_status(self) -> NodeStatus | None:
-        """The last /diagnostics status of /pendulum (None before any)."""
-        with self._cond:
-            return self._pendulum
-
     # ---- waiting ------------------------------------------------------------------------
     def _wait(self, predicate: Callable[[], Any], timeout: float,
               what: Callable[[], str]):
@@ -374,25 +321,18 @@ class BenchClient:
             out.append(f'service /{TREADMILL_NODE}/set_parameters')
         if self.node.get_parameter('use_sim_time').value and self.now() <= 0.0:
             out.append(CLOCK_TOPIC)
-        detector = self.detector_status()
-        if detector is None:
-            out.append(f'/diagnostics of /{DETECTOR_STATUS}')
-        elif math.isnan(detector.number('roller_speed_mps')):
-            out.append(f'/{DETECTOR_STATUS} hearing {SPEED_TOPIC}')
         if math.isnan(self.sim_speed):
             out.append(STATE_TOPIC)
-        # The pendulum's own count of matched hit subscriptions: the graph seen here can
-        # be complete before the pendulum has matched them (then a hit would be lost).
-        pendulum = self.pendulum_status()
-        wanted = len(self.node.get_subscriptions_info_by_topic(HIT_TOPIC))
-        if pendulum is None:
-            out.append(f'/diagnostics of /{PENDULUM_STATUS}')
-        elif pendulum.number('hit_subscribers') < wanted:
-            out.append(f'/{PENDULUM_STATUS} matched with all {wanted} subscriptions of '
-                       f'{HIT_TOPIC} (has {pendulum.values.get("hit_subscribers")})')
+        # The pendulum's own count of matched hit subscriptions (/pendulum/state): the
+        # graph seen here can be complete before the pendulum has matched them (then a hit
+        # would be lost).
         state = self.pendulum_state()
+        wanted = len(self.node.get_subscriptions_info_by_topic(HIT_TOPIC))
         if state is None or not state.simulator_alive:
             out.append(f'{PENDULUM_STATE_TOPIC} with the simulator alive')
+        elif state.hit_subscribers < wanted:
+            out.append(f'/{PENDULUM_NODE} matched with all {wanted} subscriptions of '
+                       f'{HIT_TOPIC} (has {state.hit_subscribers})')
         if math.isnan(self.roller_speed):
             out.append(SPEED_TOPIC)
         return out
@@ -400,10 +340,11 @@ class BenchClient:
     def wait_ready(self, timeout: float = 30.0) -> None:
         """Wait until every node answers and hears what it needs (:meth:`missing`).
 
-        That is: the services of /pendulum and /treadmill, /clock, a status of /pendulum
-        matched with every subscription of /pendulum/hit, a status of /shimmy_detector that
-        hears /treadmill/speed, /caster/state, and the topics of :data:`REQUIRED_ENDPOINTS`
-        in the graph. Discovery on a busy machine can take seconds, and a volatile hit
+        That is: the services of /pendulum and /treadmill, /clock, a /pendulum/state of a
+        pendulum that sees the simulator and has matched every subscription of
+        /pendulum/hit, /treadmill/speed and /caster/state received here, and the endpoints
+        of :data:`REQUIRED_ENDPOINTS` (the detector subscribing /treadmill/speed among
+        them) in the graph. Discovery on a busy machine can take seconds, and a volatile hit
         published before it is complete is lost for whoever was not matched yet.
         """
         deadline = time.monotonic() + timeout

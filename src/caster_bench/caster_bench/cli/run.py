@@ -159,9 +159,9 @@ def run(args) -> int:
         from ..bench.client import BenchClient
         client = BenchClient(on_verdict=lambda v: _say('verdict: ' + v.describe()))
         code = _scenario(args, bench, client, stop, timing)
-        status = client.detector_status()
-        if status is not None:
-            timing['detector_imu_lost'] = status.number('imu_lost')
+        verdicts = client.verdicts      # each says how many Imu the detector missed so far
+        if verdicts:
+            timing['detector_imu_lost'] = verdicts[-1].imu_lost
     except BenchError as exc:      # also the client's errors (same class)
         _say(f'error: {exc}')
         code = 1
@@ -214,7 +214,9 @@ def _report_bench(args, timing: dict, bag: str | None) -> int:
     else:
         _say(f"benchmark: real-time factor {out['real_time_factor']:.2f} "
              f"(target {args.real_time_factor:g}); Imu in the bag: {out['imu_loss']}; "
-             f"{out['detector_imu_lost']} lost by the detector")
+             + (f"{out['detector_imu_lost']} lost by the detector at its last verdict"
+                if out['detector_imu_lost'] is not None
+                else 'the detector gave no verdict (its losses come with one)'))
     return 0 if out['imu_lost'] == 0 else 1
 
 

@@ -118,7 +118,8 @@ class PendulumNode(Node):
         return PendulumState(armed, t_ready if self._last_hit is not None else math.nan,
                              self._hits, self._last_hit_id,
                              self._last_hit if self._last_hit is not None else math.nan,
-                             alive, now if now is not None else math.nan)
+                             alive, now if now is not None else math.nan,
+                             self._hit_pub.get_subscription_count())
 
     def _on_restart(self, t_old: float, t_new: float) -> None:
         self.get_logger().warning(
@@ -206,13 +207,12 @@ class PendulumNode(Node):
         """``/pendulum/state`` and status ``pendulum`` on /diagnostics."""
         state = self._state()
         self._state_pub.publish(encode_pendulum_state(state))
-        listeners = self._hit_pub.get_subscription_count()
         values = {
             'armed': 'true' if state.armed else 'false',
             't_ready_s': repr(state.t_ready),
             'last_hit_s': repr(state.last_t_hit),
             'hits': str(self._hits),
-            'hit_subscribers': str(listeners),
+            'hit_subscribers': str(state.hit_subscribers),
             'simulator_alive': 'true' if state.simulator_alive else 'false',
             'sim_time_s': repr(state.sim_time),
             'peak_force_N': repr(float(self._params['peak_force'])),
@@ -223,7 +223,7 @@ class PendulumNode(Node):
         }
         if not state.simulator_alive:
             level, message = DiagnosticStatus.ERROR, self._watch.describe()
-        elif not listeners:
+        elif not state.hit_subscribers:
             level, message = DiagnosticStatus.WARN, f'nobody subscribes {HIT_TOPIC}'
         else:
             level = DiagnosticStatus.OK

@@ -17,7 +17,8 @@ Machine messages (all times simulated seconds, forces N):
   of :data:`ACK_STATUS`; ``t_applied_s`` is nan for a rejected hit. :func:`ack_reason`
   gives the text of a status from the numbers (limits from PULSE_SPECS).
 * ``/pendulum/state`` :class:`PendulumState` ``[armed, t_ready_s, hits, last_hit_id,
-  last_t_hit_s, simulator_alive, sim_time_s]`` (armed, simulator_alive: 0 or 1).
+  last_t_hit_s, simulator_alive, sim_time_s, hit_subscribers]`` (armed, simulator_alive:
+  0 or 1; hit_subscribers: subscriptions matched by the pendulum's /pendulum/hit writer).
 * ``/shimmy/verdict`` :class:`Verdict` ``[hit_id, t_hit_s, t_verdict_s, outcome,
   amplitude_mps2, frequency_hz, roller_speed_mps, imu_lost]``; ``outcome`` 0 decayed,
   1 shimmy, 2 superseded (a later hit restarted the watch: no verdict), 3 abandoned (the
@@ -258,12 +259,14 @@ def ack_reason(ack: HitAck) -> str:
 
 # --- /pendulum/state -------------------------------------------------------------------------
 PENDULUM_STATE_FIELDS = ('armed', 't_ready_s', 'hits', 'last_hit_id', 'last_t_hit_s',
-                         'simulator_alive', 'sim_time_s')
+                         'simulator_alive', 'sim_time_s', 'hit_subscribers')
 
 
 @dataclass(frozen=True)
 class PendulumState:
-    """The pendulum as it sees itself: armed, when it re-arms, its last applied hit."""
+    """The pendulum as it sees itself: armed, when it re-arms, its last applied hit, and
+    how many subscriptions its /pendulum/hit writer has matched (a hit published before a
+    reader is matched is lost for that reader)."""
 
     armed: bool
     t_ready: float
@@ -272,17 +275,19 @@ class PendulumState:
     last_t_hit: float
     simulator_alive: bool
     sim_time: float
+    hit_subscribers: int
 
 
 def encode_pendulum_state(s: PendulumState) -> Float64MultiArray:
     return _array(','.join(PENDULUM_STATE_FIELDS),
                   [s.armed, s.t_ready, s.hits, s.last_hit_id, s.last_t_hit,
-                   s.simulator_alive, s.sim_time])
+                   s.simulator_alive, s.sim_time, s.hit_subscribers])
 
 
 def decode_pendulum_state(data) -> PendulumState:
     v = _values(data, len(PENDULUM_STATE_FIELDS), PENDULUM_STATE_TOPIC)
-    return PendulumState(v[0] != 0.0, v[1], int(v[2]), v[3], v[4], v[5] != 0.0, v[6])
+    return PendulumState(v[0] != 0.0, v[1], int(v[2]), v[3], v[4], v[5] != 0.0, v[6],
+                         int(v[7]))
 
 
 # --- /shimmy/verdict -----------------------------------------------------------------------
