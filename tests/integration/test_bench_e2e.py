@@ -16,6 +16,7 @@ definition (checked on its syntax tree: launch is not installable here).
 from __future__ import annotations
 
 import ast
+import json
 import math
 import os
 from pathlib import Path
@@ -215,6 +216,18 @@ def test_run_rejects_bad_arguments_with_the_limit(ros_env):
                            text=True, timeout=60)
         assert r.returncode == 2, r.stdout + r.stderr
         assert fragment in r.stderr, r.stderr
+
+
+def test_run_bench_proves_every_sample_in_the_bag(ros_env, tmp_path):
+    # The bag's end is proved by the simulator's final /clock; the detector's losses come
+    # with its verdict (/shimmy/verdict), not from /diagnostics text.
+    r = subprocess.run(['caster-bench', 'run', '--bench', '--json', '--speed', '0.3',
+                        '--duration', '4', '--fire-at', '1', '--bag-dir', str(tmp_path)],
+                       env=ros_env, capture_output=True, text=True, timeout=240)
+    assert r.returncode == 0, r.stdout + r.stderr
+    out = json.loads(r.stdout)
+    assert out['imu_lost'] == 0 and out['imu_loss'].startswith('0 lost'), out
+    assert out['detector_imu_lost'] == 0 and out['imu_in_bag'] > 3000, out
 
 
 # --- launch/bench.launch.py ------------------------------------------------------------------

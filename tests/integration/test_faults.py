@@ -20,16 +20,16 @@ from std_srvs.srv import Trigger
 from caster_sim.ros.contract import (
     ACK_APPLIED_LATE, ACK_DURATION, ACK_HORIZON, ACK_MALFORMED, ACK_PEAK, CLOCK_TOPIC,
     DETECTOR_NODE, DIAGNOSTICS_TOPIC, FIRE_SERVICE, HIT_ACK_QOS, HIT_ACK_TOPIC, HIT_QOS,
-    HIT_TOPIC, PENDULUM_NODE, SIM_NODE, SPEED_TOPIC, TREADMILL_NODE, VERDICT_QOS, VERDICT_TOPIC, Hit,
+    HIT_TOPIC, PENDULUM_NODE, RECORDER_NODE, SIM_NODE, SPEED_TOPIC, TREADMILL_NODE, VERDICT_QOS, VERDICT_TOPIC, Hit,
     decode_ack, decode_verdict, encode_hit)
 from tests.integration._harness import NodeProcess, RosHelper, tracebacks, wait_until
-from tests.integration.test_plain_defaults import (DETECTOR, PENDULUM, SIM, STARTUP_S,
-                                                   TREADMILL, fire_until_applied, start,
+from tests.integration.test_plain_defaults import (DETECTOR, PENDULUM, RECORDER, SIM,
+                                                   STARTUP_S, TREADMILL, fire_until_applied, start,
                                                    verdict_for)
 
 RTF = float(os.environ.get('CASTER_BENCH_TEST_RTF', '3.0'))
 NOTICE_S = 2.0        # a dead simulator is noticed within this many wall seconds
-WATCHERS = (PENDULUM_NODE, DETECTOR_NODE, TREADMILL_NODE)
+WATCHERS = (PENDULUM_NODE, DETECTOR_NODE, TREADMILL_NODE, RECORDER_NODE)
 ERROR, STALE = (int.from_bytes(x, 'little') for x in (DiagnosticStatus.ERROR,
                                                          DiagnosticStatus.STALE))
 
@@ -51,9 +51,9 @@ def statuses(diags, since: float):
     return out
 
 
-def test_a_killed_simulator_is_noticed_and_a_restarted_one_works_again(ros_env):
+def test_a_killed_simulator_is_noticed_and_a_restarted_one_works_again(ros_env, tmp_path):
     sim = start_sim(ros_env)
-    procs = [start(ros_env, exe) for exe in (TREADMILL, PENDULUM, DETECTOR)]
+    procs = [start(ros_env, exe, tmp_path) for exe in (TREADMILL, PENDULUM, DETECTOR, RECORDER)]
     try:
         with RosHelper('fault_user') as ros:
             diags = ros.record(DIAGNOSTICS_TOPIC, DiagnosticArray, qos=QoSProfile(

@@ -154,6 +154,7 @@ def _lazy_node_class():
                            ReliabilityPolicy)
 
     from caster_sim.ros.contract import IMU_QOS
+    from caster_sim.ros.sim_watch import SimulatorWatch
     from caster_sim.ros.ros_params import (Decl, ValidatedParameters, bool_descriptor,
                                            finite_check, float_descriptor, int_descriptor)
 
@@ -196,6 +197,9 @@ def _lazy_node_class():
             steady = Clock(clock_type=ClockType.STEADY_TIME)
             self.create_timer(self._discovery_period, self._discover, clock=steady)
             self.create_timer(self._diag_period, self._publish_diagnostics, clock=steady)
+            # as every bench node: a simulator that falls silent is reported at once
+            self._sim_watch = SimulatorWatch(
+                self, on_alive=lambda alive: self._publish_diagnostics())
             self.get_logger().info(
                 f"recording to {self.bag_dir} ("
                 + ("all topics" if not self._topics else ", ".join(sorted(self._topics)))
@@ -565,6 +569,11 @@ def _lazy_node_class():
             if self.failed.is_set() or self.writer.failed:
                 st.level = DiagnosticStatus.ERROR
                 st.message = f"not recording: {self._write_error or self.writer.error}"
+            elif self._sim_watch.sim_time is not None and not self._sim_watch.alive:
+                # only once a simulator was seen: the recorder also records without one
+                st.level = DiagnosticStatus.ERROR
+                st.message = f"{self._sim_watch.describe()}; still recording" + (
+                    f", LOST: {t['imu_text']}" if t["imu_so_far"] else "")
             elif t["imu_so_far"]:
                 st.level = DiagnosticStatus.WARN
                 st.message = f"recording, LOST: {t['imu_text']}"
@@ -575,7 +584,8 @@ def _lazy_node_class():
                       ("messages", str(sum(loss.received for loss in per.values()))),
                       ("bytes", str(self.writer.bytes_written)),
                       ("imu_missing", str(t["imu_so_far"])),
-                      ("other_missing", str(t["other_missing"]))]
+                      ("other_missing", str(t["other_missing"])),
+                      ("simulator_alive", "true" if self._sim_watch.alive else "false")]
             for name, loss in sorted(per.items()):
                 values.append((f"received {name}", str(loss.received)))
                 if loss.known:
