@@ -32,19 +32,15 @@ import numpy as np
 
 from ..cdr import imu_stamp_accel
 from .. import sample_loss
+from caster_sim.ros.contract import (ACK_STATUS, CLOCK_TOPIC, DETECTED_TOPIC, DETECTOR_NODE,
+                                     DIAGNOSTICS_TOPIC, HIT_ACK_TOPIC, HIT_TOPIC, IMU_TOPIC,
+                                     SPEED_TOPIC, decode_ack)
 from caster_sim.shimmy import (DURATION_S, THRESHOLD_MPS2, WINDOW_S, amplitude,
                                dominant_frequency, envelope_rate, judge)
 
-IMU_TOPIC = "/caster/imu"
-HIT_TOPIC = "/pendulum/hit"
-HIT_ACK_TOPIC = "/caster_sim/hit_ack"
-CLOCK_TOPIC = "/clock"
-SPEED_TOPIC = "/treadmill/speed"
-VERDICT_TOPIC = "/shimmy/detected"
-DIAGNOSTICS_TOPIC = "/diagnostics"
-DETECTOR_STATUS = "shimmy_detector"
-# Status codes of the simulator's acknowledgement that mean the hit was applied.
-_ACK_APPLIED = {0: "applied", 1: "applied late"}
+# the bag's topics and the detector's status name, as the bench's contract names them
+VERDICT_TOPIC = DETECTED_TOPIC      # the Bool verdict
+DETECTOR_STATUS = DETECTOR_NODE
 
 
 @dataclass
@@ -104,15 +100,16 @@ def _float(v):
 
 
 def acked_hit(values, log_time: int) -> tuple[Hit | None, str]:
-    """The applied hit of one acknowledgement ``[hit_id, status, t_applied_s, duration_s,
-    peak_N, t_requested_s]``, or (None, why it was not applied)."""
-    if len(values) < 6:
+    """The applied hit of one acknowledgement (``contract.decode_ack``), or (None, why it
+    was not applied)."""
+    try:
+        ack = decode_ack(values)
+    except ValueError:
         return None, f"malformed acknowledgement {list(values)}"
-    hit_id, status, t_applied, duration, peak, t_req = (float(x) for x in values[:6])
-    if int(status) in _ACK_APPLIED and math.isfinite(t_applied):
-        return Hit(t_applied, duration, peak, log_time), _ACK_APPLIED[int(status)]
-    return None, (f"hit {hit_id:.0f} requested at t={t_req:.6f} s was not applied "
-                  f"(status {int(status)})")
+    if ack.applied and math.isfinite(ack.t_applied):
+        return Hit(ack.t_applied, ack.duration, ack.peak, log_time), ACK_STATUS[ack.status]
+    return None, (f"hit {ack.hit_id:.0f} requested at t={ack.t_requested:.6f} s was not "
+                  f"applied (status {ack.status}: {ACK_STATUS.get(ack.status, 'unknown')})")
 
 
 def load(bag_path: str, imu_topic: str = IMU_TOPIC, hit_topic: str = HIT_TOPIC,

@@ -66,7 +66,9 @@ def _fmt(v, spec="{:.3f}"):
 def analyze(args) -> int:
     for name, spec in _POSITIVE.items():
         spec.check(name, getattr(args, name))
-    from ..analysis.hits import HIT_ACK_TOPIC, analyze_bag
+    from caster_sim.ros.contract import HIT_ACK_TOPIC
+
+    from ..analysis.hits import analyze_bag
     from ..bag.reader import BagInputError
     try:
         rec, hits = analyze_bag(args.bag, args.threshold, args.duration, args.window,
