@@ -17,15 +17,17 @@ import time
 
 from caster_sim.physics.params import ParameterError, ParamSpec
 from caster_sim.physics.swivel_rig import ALL_SPECS
+from caster_sim.ros.pacing import NOISE_SEED_MAX, PACING_SPECS
 
 from ._common import print_json
 
-_RTF = ParamSpec('1', 'real-time factor', 0.0, 100.0, low_open=True)
-# The rig node's other parameters a run may set (ranges as the node declares them).
+_RTF = PACING_SPECS['real_time_factor']
+# The rig node's other parameters a run may set (the noise as both simulator nodes
+# declare it, caster_sim.ros.pacing).
 _NODE = {
-    'accel_noise_std': ParamSpec('m/s^2', 'accelerometer noise std', 0.0, 100.0),
-    'gyro_noise_std': ParamSpec('rad/s', 'gyro noise std', 0.0, 10.0),
-    'noise_seed': ParamSpec('1', 'noise seed', 0.0, 2.0 ** 31 - 1),
+    'accel_noise_std': PACING_SPECS['accel_noise_std'],
+    'gyro_noise_std': PACING_SPECS['gyro_noise_std'],
+    'noise_seed': ParamSpec('1', 'noise seed', 0.0, float(NOISE_SEED_MAX)),
     'imu_rate_hz': ParamSpec('Hz', 'Imu samples per simulated second', 10.0, 10000.0),
 }
 _INTEGER = ('noise_seed', 'imu_rate_hz')

@@ -22,12 +22,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from caster_sim.physics.params import ParameterError
+from caster_sim.ros.contract import IMU_TOPIC, RIG_GEOMETRY_TOPIC, RIG_IMU_TOPIC
 
 from ..cdr import imu_stamp_accel, imu_stamp_vectors
 
-RIG_IMU_TOPIC = '/swivel_rig/imu'
-RIG_GEOMETRY_TOPIC = '/swivel_rig/geometry'
-CASTER_IMU_TOPIC = '/caster/imu'
 CSV_COLUMNS = ('time_s', 'accel_y_mps2')
 MIN_SAMPLES = 100
 
@@ -110,7 +108,7 @@ def _check_samples(path: str, what: str, t: np.ndarray, values: np.ndarray) -> N
         raise RecordError(f'{path}: {what} sample {i} (t={t[i]!r}) is not finite')
 
 
-def load_lateral(path: str, topic: str = CASTER_IMU_TOPIC) -> tuple[np.ndarray, np.ndarray]:
+def load_lateral(path: str, topic: str = IMU_TOPIC) -> tuple[np.ndarray, np.ndarray]:
     """(t [s], lateral acceleration [m/s^2]) from a bench bag or a CSV time_s,accel_y_mps2."""
     if os.path.isfile(path) and not path.endswith('.mcap'):
         return read_csv(path)

@@ -15,11 +15,12 @@ import time
 from dataclasses import dataclass
 from typing import Any, Mapping
 
+from caster_sim.ros.contract import RIG_NODE, RIG_RELEASE_SERVICE
+
 from ..bench.definition import RECORDER, NodeProcess
 from ..bench.processes import Bench, BenchError
 
-RIG_NODE = 'swivel_rig'
-RELEASE_SERVICE = '/swivel_rig/release'
+RELEASE_SERVICE = RIG_RELEASE_SERVICE
 HELD_BEFORE_S = 0.3      # simulated seconds of held pendulum recorded before the release
 REST_TAIL_S = 1.0        # simulated seconds of rest recorded after the stop
 

@@ -45,13 +45,11 @@ import time
 from typing import Any, Mapping
 
 import numpy as np
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message
-from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
@@ -60,22 +58,21 @@ from caster_sim.physics.inputs import HalfSinePulse
 from caster_sim.physics.params import (GRAVITY_MPS2, SPECS, SPEED_MAX_MPS, TABLE_II,
                                        CasterParams, ParameterError)
 from caster_sim.physics.simulate import SimulationDiverged, Simulator, Trajectory
-from caster_sim.ros.ros_params import (Decl, ValidatedParameters, bool_descriptor,
-                                         finite_check, float_descriptor, int_descriptor,
+from caster_sim.ros.ros_params import (Decl, ValidatedParameters, int_descriptor,
                                          spec_descriptor)
 from caster_sim.ros.contract import (
-    ACK_APPLIED_LATE, CLOCK_QOS, CLOCK_TOPIC, DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC, HIT_ACK_QOS,
+    ACK_APPLIED_LATE, DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC, HIT_ACK_QOS,
     HIT_ACK_TOPIC, HIT_QOS, HIT_TOPIC, IMU_QOS, IMU_TOPIC, RESET_SERVICE, SIM_NODE, SPEED_QOS,
     SPEED_TOPIC, STATE_NAMES, STATE_QOS, STATE_TOPIC, SWIVEL_FRAME, encode_ack, judge_hit)
+from caster_sim.ros.pacing import (TICK_S, ClockPublisher, SensorNoise, StartHold,
+                                   chunk_samples, pacing_declarations, stamps)
 from caster_sim.ros.spin import run_node
 
 NODE_NAME = SIM_NODE
 
-TICK_S = 0.01          # wall time between chunks
 DIAG_PERIOD_S = 1.0    # wall time between routine /diagnostics
 LAG_WARN_S = 0.1       # wall-clock lag behind the pacing that counts as falling behind
 LATE_HIT_WARN_S = 5.0  # wall time /diagnostics stays WARN after a late hit
-MIN_CHUNK_CAP = 200    # a catch-up chunk holds at most max(this, 2 ticks' worth) samples
 FINISH_ACK_TIMEOUT_S = 2.0   # wall time the exit waits for readers to acknowledge
 
 PHYSICAL = tuple(SPECS)
@@ -200,12 +197,6 @@ def state_template() -> CdrTemplate:
                              'effort': ('<f8', n, _set_seq('effort'))})
 
 
-def _stamps(t: np.ndarray) -> np.ndarray:
-    """(n, 2) [sec, nanosec] of times t [s], rounded to the nanosecond."""
-    ns = np.rint(np.asarray(t) * 1e9).astype(np.int64)
-    return np.column_stack([ns // 1_000_000_000, ns % 1_000_000_000])
-
-
 def _diag(var: float) -> np.ndarray:
     c = np.zeros(9)
     c[[0, 4, 8]] = var
@@ -245,28 +236,12 @@ def _declarations() -> list[Decl]:
         Decl('state_rate_hz', 100, int_descriptor(
             'messages per simulated second on /caster/state (<= imu_rate_hz)', 'Hz', 1,
             10000)),
-        Decl('real_time_factor', 1.0, float_descriptor(
-            'simulated seconds per wall-clock second (1.0 = real time)', '1', 0.0, 100.0,
-            low_open=True), finite_check(0.0, 100.0, low_open=True)),
         Decl('wait_for_subscribers', 0, int_descriptor(
             'hold the simulation at its start until /caster/imu has this many subscribers '
             '(the bench sets it so that its detector and recorder miss no sample)',
             '1', 0, 100)),
-        Decl('publish_clock', True, bool_descriptor(
-            'publish simulated time on /clock (for use_sim_time in the other nodes)')),
-        Decl('accel_noise_std', 0.0, float_descriptor(
-            'std of Gaussian noise added to linear_acceleration (0 = exact simulation); '
-            'its square is the covariance diagonal', 'm/s^2', 0.0, 100.0),
-            finite_check(0.0, 100.0, unit='m/s^2')),
-        Decl('gyro_noise_std', 0.0, float_descriptor(
-            'std of Gaussian noise added to angular_velocity (0 = exact simulation); '
-            'its square is the covariance diagonal', 'rad/s', 0.0, 10.0),
-            finite_check(0.0, 10.0, unit='rad/s')),
-        Decl('noise_seed', 0, int_descriptor(
-            'seed of the noise generators (same seed, same noise on every sample; a change '
-            'restarts them)', '1', 0, 2**31 - 1)),
     ]
-    return decls
+    return decls + pacing_declarations()
 
 
 def caster_params_from(values: Mapping[str, Any]) -> CasterParams:
@@ -311,6 +286,7 @@ class CasterSimNode(Node):
         self._sim.advance(0, 0.0)                  # load/compile the JIT code before pacing
         self._rate = int(v['imu_rate_hz'])
         self._state_period = 1.0 / v['state_rate_hz']
+        self._noise = SensorNoise(v)
         self._set_noise(v)
 
         self._speed_target = 0.0                   # latest /treadmill/speed
@@ -329,7 +305,7 @@ class CasterSimNode(Node):
         self._rejected_hits = 0
         self._imu_pub = self.create_publisher(Imu, IMU_TOPIC, IMU_QOS)
         self._state_pub = self.create_publisher(JointState, STATE_TOPIC, STATE_QOS)
-        self._clock_pub = self.create_publisher(ClockMsg, CLOCK_TOPIC, CLOCK_QOS)
+        self._sim_clock = ClockPublisher(self)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
                                                DIAGNOSTICS_QOS)
         self._ack_pub = self.create_publisher(Float64MultiArray, HIT_ACK_TOPIC, HIT_ACK_QOS)
@@ -339,14 +315,13 @@ class CasterSimNode(Node):
         self.create_service(Trigger, '~/reset', self._on_reset)
 
         self._state_tpl = state_template()
-        self._clock_msg = ClockMsg()
 
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._wall_last = time.monotonic()
         self._budget = 0.0                          # samples owed to the pacing (fractional)
-        self._waiting_for = int(v['wait_for_subscribers'])
+        self._hold = StartHold(self, self._imu_pub, IMU_TOPIC, v['wait_for_subscribers'])
         if self._publish_clock:
-            self._publish_clock_msg(self._sim.t)
+            self._sim_clock.publish(self._sim.t)
         self._timer = self.create_timer(TICK_S, self._tick, clock=steady)
         self._diag_timer = self.create_timer(DIAG_PERIOD_S, self._publish_diagnostics,
                                              clock=steady)
@@ -381,15 +356,8 @@ class CasterSimNode(Node):
         self._sim, self._rate, self._budget = sim, rate, 0.0
 
     def _set_noise(self, v: Mapping[str, Any], reseed: bool = True) -> None:
-        self._accel_std = float(v['accel_noise_std'])
-        self._gyro_std = float(v['gyro_noise_std'])
-        if reseed or not hasattr(self, '_rng_acc'):
-            # one stream per sensor, drawn in sample order: the noise of a sample depends
-            # on the seed and the sample's index only, not on how the pacing chunked them
-            seed = int(v['noise_seed'])
-            self._rng_acc = np.random.default_rng([seed, 0])
-            self._rng_gyro = np.random.default_rng([seed, 1])
-        self._imu_tpl = imu_template(self._accel_std ** 2, self._gyro_std ** 2)
+        self._noise.configure(v, reseed)
+        self._imu_tpl = imu_template(self._noise.accel_std ** 2, self._noise.gyro_std ** 2)
 
     # -- inputs -------------------------------------------------------------------------
     def _on_speed(self, msg: Float64) -> None:
@@ -447,17 +415,16 @@ class CasterSimNode(Node):
         self._advance()
         # On every tick, also while holding or diverged: silence means no simulator.
         if self._publish_clock:
-            self._publish_clock_msg(self._t_pub)
+            self._sim_clock.publish(self._t_pub)
 
     def _advance(self) -> None:
         wall = time.monotonic()
-        if self._failure is not None or self._holding():
+        if self._failure is not None or self._hold.holding():
             self._wall_last = wall
             return
-        per_tick = self._rtf * self._rate * TICK_S
         self._budget += (wall - self._wall_last) * self._rtf * self._rate
         self._wall_last = wall
-        n = min(int(self._budget), max(MIN_CHUNK_CAP, int(2 * per_tick)))
+        n = chunk_samples(self._budget, self._rtf, self._rate)
         if n <= 0:
             return
         v0, v1 = self._speed_now, self._speed_target
@@ -488,16 +455,6 @@ class CasterSimNode(Node):
                     'of wall time late; catching up (no sample is skipped)')
             self._publish_diagnostics()
 
-    def _holding(self) -> bool:
-        """True while the start waits for wait_for_subscribers Imu subscribers."""
-        if self._waiting_for <= 0:
-            return False
-        if self._imu_pub.get_subscription_count() < self._waiting_for:
-            return True
-        self.get_logger().info(f'{self._waiting_for} subscriber(s) on {IMU_TOPIC}: starting')
-        self._waiting_for = 0
-        return False
-
     def _publish_chunk(self, traj) -> int:
         """Publish Imu (and state) for the finite prefix of ``traj``; returns its length."""
         n = len(traj)
@@ -514,11 +471,8 @@ class CasterSimNode(Node):
         acc[:, 2] = GRAVITY_MPS2
         gyro = np.zeros((good, 3))
         gyro[:, 2] = traj.theta_dot
-        if self._accel_std > 0.0:
-            acc += self._rng_acc.standard_normal((good, 3)) * self._accel_std
-        if self._gyro_std > 0.0:
-            gyro += self._rng_gyro.standard_normal((good, 3)) * self._gyro_std
-        rows = self._imu_tpl.encode(good, stamp=_stamps(traj.t), acc=acc, gyro=gyro)
+        acc, gyro = self._noise.add(acc, gyro)
+        rows = self._imu_tpl.encode(good, stamp=stamps(traj.t), acc=acc, gyro=gyro)
         publish = self._imu_pub.publish
         for row in rows:
             publish(row.tobytes())
@@ -537,7 +491,7 @@ class CasterSimNode(Node):
         m = i.size
         zeros = np.zeros(m)
         rows = self._state_tpl.encode(
-            m, stamp=_stamps(traj.t[i]),
+            m, stamp=stamps(traj.t[i]),
             position=np.column_stack([traj.theta[i], traj.y_A[i], traj.beta[i], zeros]),
             velocity=np.column_stack([traj.theta_dot[i], traj.y_A_dot[i],
                                       np.full(m, math.nan), traj.speed[i]]),
@@ -545,17 +499,13 @@ class CasterSimNode(Node):
         for row in rows:
             self._state_pub.publish(row.tobytes())
 
-    def _publish_clock_msg(self, t: float) -> None:
-        self._clock_msg.clock = _stamp(t)
-        self._clock_pub.publish(self._clock_msg)
-
     def finish(self) -> None:
         """On SIGINT/SIGTERM, after the last tick: the final /clock (the stamp of the last
         published Imu sample), and the samples delivered before the node goes, so that a
         recorder can prove its bag's end complete."""
         if self._publish_clock:
-            self._publish_clock_msg(self._t_pub)
-        for pub in (self._imu_pub, self._state_pub, self._clock_pub):
+            self._sim_clock.publish(self._t_pub)
+        for pub in (self._imu_pub, self._state_pub, self._sim_clock.publisher):
             pub.wait_for_all_acked(Duration(seconds=FINISH_ACK_TIMEOUT_S))
 
     def _diverged(self, reason: str) -> None:
@@ -599,11 +549,6 @@ class CasterSimNode(Node):
         arr.header.stamp = self.get_clock().now().to_msg()
         self._diag_pub.publish(arr)
         self._max_lag_s = self._lag_s
-
-
-def _stamp(t: float) -> Time:
-    ns = int(round(t * 1e9))
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
 def main(args=None) -> int:

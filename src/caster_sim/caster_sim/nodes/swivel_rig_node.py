@@ -37,28 +37,25 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile
-from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from caster_sim.physics.swivel_rig import (ALL_SPECS, FRAME_ID, GEOMETRY, RigParams,
                                            RigSimulator)
-from caster_sim.nodes.sim_node import (MIN_CHUNK_CAP, TICK_S, _declarations as
-                                       _sim_declarations, _stamp, _stamps, imu_template)
-from caster_sim.ros.contract import IMU_QOS
+from caster_sim.nodes.sim_node import imu_template
+from caster_sim.ros.contract import (DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC, IMU_QOS,
+                                     RIG_GEOMETRY_QOS, RIG_GEOMETRY_TOPIC, RIG_IMU_TOPIC,
+                                     RIG_NODE)
+from caster_sim.ros.pacing import (TICK_S, ClockPublisher, SensorNoise, StartHold,
+                                   chunk_samples, pacing_declarations, stamps)
 from caster_sim.ros.ros_params import Decl, ValidatedParameters, int_descriptor, \
     spec_descriptor
 from caster_sim.ros.spin import run_node
 
-NODE_NAME = 'swivel_rig'
-IMU_TOPIC = '/swivel_rig/imu'
-GEOMETRY_TOPIC = '/swivel_rig/geometry'
+NODE_NAME = RIG_NODE
+IMU_TOPIC = RIG_IMU_TOPIC
 DIAG_PERIOD_S = 1.0
-# Declared exactly as sim_node declares them (same names, ranges and meaning).
-FROM_SIM_NODE = ('real_time_factor', 'publish_clock', 'accel_noise_std', 'gyro_noise_std',
-                 'noise_seed')
 
 
 def _declarations() -> list[Decl]:
@@ -73,8 +70,7 @@ def _declarations() -> list[Decl]:
             f'hold the simulation at its start until {IMU_TOPIC} has this many subscribers '
             '(caster-bench rig sets it so that the recorder misses no sample)', '1', 0, 100)),
     ]
-    decls += [d for d in _sim_declarations() if d.name in FROM_SIM_NODE]
-    return decls
+    return decls + pacing_declarations()     # as sim_node declares them
 
 
 def rig_params_from(values: Mapping[str, Any]) -> RigParams:
@@ -102,6 +98,7 @@ class SwivelRigNode(Node):
         self._rate = int(v['imu_rate_hz'])
         self._rtf = float(v['real_time_factor'])
         self._publish_clock = bool(v['publish_clock'])
+        self._noise = SensorNoise(v)
         self._set_noise(v)
         self._published = 0
         self._last_event = ''
@@ -109,20 +106,19 @@ class SwivelRigNode(Node):
         self._t0 = 0.0                              # time of sample 0 at this rate
 
         self._imu_pub = self.create_publisher(Imu, IMU_TOPIC, IMU_QOS)
-        self._clock_pub = self.create_publisher(ClockMsg, '/clock', 10)
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self._geo_pub = self.create_publisher(String, GEOMETRY_TOPIC, QoSProfile(
-            depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self._sim_clock = ClockPublisher(self)
+        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
+                                               DIAGNOSTICS_QOS)
+        self._geo_pub = self.create_publisher(String, RIG_GEOMETRY_TOPIC, RIG_GEOMETRY_QOS)
         self.create_service(Trigger, '~/release', self._on_release)
         self._publish_geometry()
-        self._clock_msg = ClockMsg()
 
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._wall_last = time.monotonic()
         self._budget = 0.0
-        self._waiting_for = int(v['wait_for_subscribers'])
+        self._hold = StartHold(self, self._imu_pub, IMU_TOPIC, v['wait_for_subscribers'])
         if self._publish_clock:
-            self._publish_clock_msg(self._sim.t)
+            self._sim_clock.publish(self._sim.t)
         self.create_timer(TICK_S, self._tick, clock=steady)
         self.create_timer(DIAG_PERIOD_S, self._publish_diagnostics, clock=steady)
         self.get_logger().info(
@@ -148,15 +144,9 @@ class SwivelRigNode(Node):
             self._set_noise(v, reseed='noise_seed' in changed)
 
     def _set_noise(self, v: Mapping[str, Any], reseed: bool = True) -> None:
-        self._accel_std = float(v['accel_noise_std'])
-        self._gyro_std = float(v['gyro_noise_std'])
-        if reseed or not hasattr(self, '_rng_acc'):
-            # one stream per sensor in sample order, as sim_node: the noise of a sample
-            # depends on the seed and its index only, not on the pacing's chunks
-            seed = int(v['noise_seed'])
-            self._rng_acc = np.random.default_rng([seed, 0])
-            self._rng_gyro = np.random.default_rng([seed, 1])
-        self._imu_tpl = imu_template(self._accel_std ** 2, self._gyro_std ** 2, FRAME_ID)
+        self._noise.configure(v, reseed)
+        self._imu_tpl = imu_template(self._noise.accel_std ** 2, self._noise.gyro_std ** 2,
+                                     FRAME_ID)
 
     def _publish_geometry(self) -> None:
         p = self._sim.params
@@ -183,12 +173,12 @@ class SwivelRigNode(Node):
     # -- pacing and publishing ----------------------------------------------------------
     def _tick(self) -> None:
         wall = time.monotonic()
-        if self._holding():
+        if self._hold.holding():
             self._wall_last = wall
             return
         self._budget += (wall - self._wall_last) * self._rtf * self._rate
         self._wall_last = wall
-        n = min(int(self._budget), max(MIN_CHUNK_CAP, int(2 * self._rtf * self._rate * TICK_S)))
+        n = chunk_samples(self._budget, self._rtf, self._rate)
         if n <= 0:
             return
         k = self._k + np.arange(1, n + 1)
@@ -199,34 +189,17 @@ class SwivelRigNode(Node):
         acc = traj.accel
         gyro = np.zeros((n, 3))
         gyro[:, 1] = traj.phi_dot
-        if self._accel_std > 0.0:
-            acc = acc + self._rng_acc.standard_normal((n, 3)) * self._accel_std
-        if self._gyro_std > 0.0:
-            gyro += self._rng_gyro.standard_normal((n, 3)) * self._gyro_std
+        acc, gyro = self._noise.add(acc, gyro)
         publish = self._imu_pub.publish
-        for row in self._imu_tpl.encode(n, stamp=_stamps(traj.t), acc=acc, gyro=gyro):
+        for row in self._imu_tpl.encode(n, stamp=stamps(traj.t), acc=acc, gyro=gyro):
             publish(row.tobytes())
         self._published += n
         if self._publish_clock:
-            self._publish_clock_msg(self._sim.t)
+            self._sim_clock.publish(self._sim.t)
         if self._sim.t_rest is not None and was_resting is None:
             self._last_event = f'the pendulum stopped for good at t={self._sim.t_rest:.6f} s'
             self.get_logger().info(self._last_event)
             self._publish_diagnostics()
-
-    def _holding(self) -> bool:
-        """True while the start waits for wait_for_subscribers Imu subscribers."""
-        if self._waiting_for <= 0:
-            return False
-        if self._imu_pub.get_subscription_count() < self._waiting_for:
-            return True
-        self.get_logger().info(f'{self._waiting_for} subscriber(s) on {IMU_TOPIC}: starting')
-        self._waiting_for = 0
-        return False
-
-    def _publish_clock_msg(self, t: float) -> None:
-        self._clock_msg.clock = _stamp(t)
-        self._clock_pub.publish(self._clock_msg)
 
     def _publish_diagnostics(self) -> None:
         sim = self._sim

@@ -44,6 +44,7 @@ TREADMILL_NODE = 'treadmill'
 PENDULUM_NODE = 'pendulum'
 DETECTOR_NODE = 'shimmy_detector'
 RECORDER_NODE = 'mcap_recorder'
+RIG_NODE = 'swivel_rig'
 
 # --- topics and services ------------------------------------------------------------------
 CLOCK_TOPIC = '/clock'
@@ -58,6 +59,11 @@ DETECTED_TOPIC = '/shimmy/detected'
 VERDICT_TOPIC = '/shimmy/verdict'
 FIRE_SERVICE = '/pendulum/fire'
 RESET_SERVICE = f'/{SIM_NODE}/reset'
+# the swivel pendulum rig (swivel_rig_node): its accelerometer, its geometry as JSON
+# (std_msgs/String, transient local), the release (std_srvs/Trigger)
+RIG_IMU_TOPIC = f'/{RIG_NODE}/imu'
+RIG_GEOMETRY_TOPIC = f'/{RIG_NODE}/geometry'
+RIG_RELEASE_SERVICE = f'/{RIG_NODE}/release'
 
 # --- frames and fixed layouts ----------------------------------------------------------------
 SWIVEL_FRAME = 'swivel_link'          # rotates with the caster (REP-103 axes)
@@ -90,6 +96,7 @@ SPEED_QOS = _qos(10)
 SPEED_READER_QOS = _qos(10, reliable=False)   # matches any publisher; the latest counts
 HIT_QOS = _qos(10)
 HIT_ACK_QOS = _qos(100, latched=True)         # a late recorder still gets the acks
+RIG_GEOMETRY_QOS = _qos(1, latched=True)
 PENDULUM_STATE_QOS = _qos(1, latched=True)
 VERDICT_QOS = _qos(100, latched=True)         # depth 100: no verdict overwritten unsent
 DETECTED_QOS = _qos(1, latched=True)

@@ -1,0 +1,124 @@
+"""What the paced simulator nodes share (sim_node, swivel_rig_node): the pacing, the start
+hold, /clock, simulated-time stamps and the sensor noise, with the one declaration of their
+parameters (``pacing_declarations``; ``PACING_SPECS`` holds the ranges, which
+``caster-bench rig`` checks too).
+
+Importable without rclpy (the command line reads ``PACING_SPECS`` before any ROS import):
+the ROS imports are inside the functions that need them.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import numpy as np
+
+from caster_sim.physics.params import ParamSpec
+
+TICK_S = 0.01          # wall time between chunks
+MIN_CHUNK_CAP = 200    # a catch-up chunk holds at most max(this, 2 ticks' worth) samples
+NOISE_SEED_MAX = 2**31 - 1
+
+PACING_SPECS = {
+    'real_time_factor': ParamSpec(
+        '1', 'simulated seconds per wall-clock second (1.0 = real time)', 0.0, 100.0,
+        low_open=True),
+    'accel_noise_std': ParamSpec(
+        'm/s^2', 'std of Gaussian noise added to linear_acceleration (0 = exact '
+        'simulation); its square is the covariance diagonal', 0.0, 100.0),
+    'gyro_noise_std': ParamSpec(
+        'rad/s', 'std of Gaussian noise added to angular_velocity (0 = exact simulation); '
+        'its square is the covariance diagonal', 0.0, 10.0),
+}
+
+
+def pacing_declarations() -> list:
+    """The Decls of real_time_factor, publish_clock and the noise (accel_noise_std,
+    gyro_noise_std, noise_seed), declared alike by both nodes."""
+    from caster_sim.ros.ros_params import Decl, bool_descriptor, int_descriptor, \
+        spec_descriptor
+    decls = [Decl(name, 1.0 if name == 'real_time_factor' else 0.0, spec_descriptor(spec),
+                  spec.check) for name, spec in PACING_SPECS.items()]
+    return decls[:1] + [
+        Decl('publish_clock', True, bool_descriptor(
+            'publish simulated time on /clock (for use_sim_time in the other nodes)'))
+    ] + decls[1:] + [
+        Decl('noise_seed', 0, int_descriptor(
+            'seed of the noise generators (same seed, same noise on every sample; a change '
+            'restarts them)', '1', 0, NOISE_SEED_MAX)),
+    ]
+
+
+def chunk_samples(budget: float, rtf: float, rate: int) -> int:
+    """Samples to publish this tick: all owed, at most a catch-up chunk."""
+    return min(int(budget), max(MIN_CHUNK_CAP, int(2 * rtf * rate * TICK_S)))
+
+
+def stamp(t: float):
+    """The ``builtin_interfaces/Time`` of ``t`` [s], rounded to the nanosecond."""
+    from builtin_interfaces.msg import Time
+    ns = int(round(t * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def stamps(t: np.ndarray) -> np.ndarray:
+    """(n, 2) [sec, nanosec] of times t [s], rounded to the nanosecond."""
+    ns = np.rint(np.asarray(t) * 1e9).astype(np.int64)
+    return np.column_stack([ns // 1_000_000_000, ns % 1_000_000_000])
+
+
+class SensorNoise:
+    """Gaussian noise on the accelerometer and gyro, one stream per sensor drawn in sample
+    order: the noise of a sample depends on the seed and the sample's index only, not on
+    how the pacing chunked them."""
+
+    def __init__(self, values: Mapping[str, Any]):
+        self.configure(values)
+
+    def configure(self, values: Mapping[str, Any], reseed: bool = True) -> None:
+        self.accel_std = float(values['accel_noise_std'])
+        self.gyro_std = float(values['gyro_noise_std'])
+        if reseed or not hasattr(self, '_rng_acc'):
+            seed = int(values['noise_seed'])
+            self._rng_acc = np.random.default_rng([seed, 0])
+            self._rng_gyro = np.random.default_rng([seed, 1])
+
+    def add(self, acc: np.ndarray, gyro: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``acc``, ``gyro`` (n, 3) with the noise of their next n samples added."""
+        n = len(acc)
+        if self.accel_std > 0.0:
+            acc = acc + self._rng_acc.standard_normal((n, 3)) * self.accel_std
+        if self.gyro_std > 0.0:
+            gyro = gyro + self._rng_gyro.standard_normal((n, 3)) * self.gyro_std
+        return acc, gyro
+
+
+class StartHold:
+    """Holds the start until ``publisher`` has ``count`` subscribers (0: no hold)."""
+
+    def __init__(self, node, publisher, topic: str, count: int):
+        self._node, self._pub, self._topic, self.count = node, publisher, topic, int(count)
+
+    def holding(self) -> bool:
+        if self.count <= 0:
+            return False
+        if self._pub.get_subscription_count() < self.count:
+            return True
+        self._node.get_logger().info(f'{self.count} subscriber(s) on {self._topic}: starting')
+        self.count = 0
+        return False
+
+
+class ClockPublisher:
+    """``/clock`` of a simulator node (contract name and QoS)."""
+
+    def __init__(self, node):
+        from rosgraph_msgs.msg import Clock as ClockMsg
+
+        from caster_sim.ros.contract import CLOCK_QOS, CLOCK_TOPIC
+        self.publisher = node.create_publisher(ClockMsg, CLOCK_TOPIC, CLOCK_QOS)
+        self._msg = ClockMsg()
+
+    def publish(self, t: float) -> None:
+        self._msg.clock = stamp(t)
+        self.publisher.publish(self._msg)
