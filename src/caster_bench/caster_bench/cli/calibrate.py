@@ -14,9 +14,9 @@ from __future__ import annotations
 import argparse
 import os
 
-from caster_sim.physics.params import SPECS, ParameterError, ParamSpec, check_speed
+from caster_sim.physics.params import SPECS, SPEED_SPEC, ParameterError, ParamSpec
 
-from ._common import add_case, add_set, params_for, parse_set, print_json
+from ._common import add_case, add_set, number, params_for, parse_set, print_json
 
 _WINDOW = ParamSpec('s', 'fitted window at the end of the record', 0.5, 600.0)
 
@@ -27,7 +27,8 @@ def register(sub) -> None:
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('record', metavar='BAG_OR_CSV', help='bench bag or CSV time_s,accel_y_mps2')
     add_case(p, required=True)
-    p.add_argument('--speed', type=float, required=True, help='roller speed of the record [m/s]')
+    p.add_argument('--speed', type=number('speed', SPEED_SPEC), required=True,
+                   help='roller speed of the record [m/s]')
     p.add_argument('--fit', required=True, metavar='K_Ay,mu_S[,K,c_A]',
                    help='comma-separated parameters to fit (any physical parameter)')
     p.add_argument('--params', metavar='FILE.yaml',
@@ -36,7 +37,7 @@ def register(sub) -> None:
     add_set(p)
     p.add_argument('--topic', default='/caster/imu', metavar='T',
                    help='Imu topic of a bag (default /caster/imu)')
-    p.add_argument('--window', type=float, default=4.0, metavar='S',
+    p.add_argument('--window', type=number('window', _WINDOW), default=4.0, metavar='S',
                    help='seconds at the end of the record that are fitted (default 4)')
     p.add_argument('--write-params', metavar='FILE.yaml',
                    help='write the fitted values as a /**: parameter file (never over an '
@@ -68,8 +69,7 @@ def run(args) -> int:
     if args.write_params and os.path.exists(args.write_params):
         raise ParameterError(f'{args.write_params} exists already; it is never overwritten: '
                              'choose another file')
-    speed = check_speed(args.speed)
-    window = _WINDOW.check('window', args.window)
+    speed, window = args.speed, args.window          # checked while parsing
     names = [n.strip() for n in args.fit.split(',') if n.strip()]
     if len(set(names)) != len(names):
         raise ParameterError(f'--fit {args.fit}: a parameter is named twice')

@@ -12,9 +12,10 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from caster_sim.physics.params import ParameterError, ParamSpec
+from caster_sim.physics.params import SPEED_SPEC, ParameterError, ParamSpec
 
-from ._common import print_json
+from ._common import add_case, number, print_json
+from .chart import _WORKERS
 
 _RESOLUTION = ParamSpec('1', 'resolution as a fraction of the range', 1e-4, 0.2)
 DEFAULT_SENSITIVITY = ('e', 'H', 'm_C', 'I_C', 'r_a', 'eccentric_length', 'W', 'K_Ay', 'c_A',
@@ -31,17 +32,18 @@ def register(sub) -> None:
                    help=f'the design variable to vary; names: {", ".join(VARIABLES)}')
     q.add_argument('--safe-speed', action='store_true',
                    help='the highest safe speed by each criterion and its sensitivities')
-    p.add_argument('--max-speed', type=float, default=None, metavar='V',
+    p.add_argument('--max-speed', type=number('max_speed', SPEED_SPEC), default=None,
+                   metavar='V',
                    help='with --vary: the speed [m/s] the caster must be safe up to')
     add_design_arguments(p)
     p.add_argument('--sensitivity', default=_DEFAULT_SET, metavar='N1,N2',
                    help='with --safe-speed: the variables to rank (default %(default)s)')
-    p.add_argument('--resolution', type=float, default=0.01,
+    p.add_argument('--resolution', type=number('resolution', _RESOLUTION), default=0.01,
                    help='safe-range edges of the nonlinear criteria to this fraction of the '
                         'range (0.01)')
     p.add_argument('--linear-only', action='store_true',
                    help='the linear criterion only (no simulation)')
-    p.add_argument('--workers', type=int, default=None,
+    p.add_argument('--workers', type=number('workers', _WORKERS, whole=True), default=None,
                    help='local worker processes for the simulations (default one per core)')
     p.add_argument('--scheduler', default=None, metavar='ADDRESS',
                    help='run the simulations on this Dask cluster')
@@ -54,7 +56,7 @@ def register(sub) -> None:
 
 def add_design_arguments(p) -> None:
     """--case / --params, --set, --mass-table: the design (see :func:`load_design`)."""
-    p.add_argument('--case', default=None, help='Table II case 1 to 7 (default 1)')
+    add_case(p, default=None)
     p.add_argument('--params', default=None, metavar='FILE',
                    help='a sim_node parameter file (/**: ros__parameters:, as config/*.yaml)')
     p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
@@ -111,8 +113,7 @@ def _engine(args):
 
 
 def run(args) -> int:
-    from caster_sim.physics.params import check_speed
-    resolution = _RESOLUTION.check('resolution', args.resolution)
+    resolution = args.resolution                 # checked while parsing
     design = load_design(args)
     if args.safe_speed:
         if args.max_speed is not None:
@@ -120,7 +121,7 @@ def run(args) -> int:
         return _safe_speed(args, design)
     if args.max_speed is None:
         raise ParameterError('--vary needs --max-speed V [m/s]')
-    V = check_speed(args.max_speed, 'max-speed')
+    V = args.max_speed
     var, lo, hi = parse_span(args.vary, '--vary')
     for x in (lo, hi):
         design.caster(**{var.name: x})   # both ends must make a valid caster

@@ -17,7 +17,11 @@ import time
 
 import numpy as np
 
-from ._common import print_json
+from caster_sim.physics.params import ParamSpec
+
+from ._common import number, print_json
+
+_REPEATS = ParamSpec('1', 'timed repeats', 1, 100)
 
 RECORD_S = 12.0
 TARGETS_S = {'identify': 2.0, 'calibrate': 30.0}
@@ -26,7 +30,7 @@ TARGETS_S = {'identify': 2.0, 'calibrate': 30.0}
 def register(sub) -> None:
     p = sub.add_parser('fitperf', help='benchmark identify and calibrate (12 s records)',
                        description=__doc__.split('\n\n', 1)[1])
-    p.add_argument('--repeats', type=int, default=3, help='timed repeats (3); the median')
+    p.add_argument('--repeats', type=number('repeats', _REPEATS, whole=True), default=3, help='timed repeats (3); the median')
     p.add_argument('--json', action='store_true', help='print the figures as JSON')
     p.set_defaults(func=run)
 
@@ -41,7 +45,7 @@ def _median_time(fn, repeats: int) -> float:
 
 
 def run(args) -> int:
-    from caster_sim.physics.params import CasterParams, ParameterError
+    from caster_sim.physics.params import CasterParams
     from caster_sim.physics.simulate import simulate
     from caster_sim.physics.swivel_rig import RigParams, simulate_rig
 
@@ -49,8 +53,6 @@ def run(args) -> int:
     from ..identify.records import Swing, read_csv, write_csv
     from ..identify.swivel import identify
 
-    if not 1 <= args.repeats <= 100:
-        raise ParameterError(f'repeats={args.repeats} is outside the allowed range 1 to 100')
     rig = RigParams(c_A=0.0095, mu_theta=0.0021)
     tr = simulate_rig(rig, RECORD_S, t_release=1.0)
     acc = tr.accel + 0.05 * np.random.default_rng(0).standard_normal(tr.accel.shape)

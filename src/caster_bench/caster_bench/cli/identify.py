@@ -16,7 +16,7 @@ import os
 from caster_sim.physics.params import ParameterError, ParamSpec
 from caster_sim.physics.swivel_rig import ALL_SPECS, GEOMETRY, RigParams, RigSimulator
 
-from ._common import print_json
+from ._common import argument_type, number, print_json
 
 _WINDOW = ParamSpec('rad', 'near-vertical window of the paper method', 0.0, 0.5,
                     low_open=True)
@@ -31,8 +31,9 @@ def register(sub) -> None:
                    help='sensor_msgs/Imu topic of the pendulum accelerometer '
                    '(default /swivel_rig/imu)')
     p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                   type=argument_type(_geometry_setting),
                    help=f'rig geometry (SI units), over the recorded one: {", ".join(GEOMETRY)}')
-    p.add_argument('--window', type=float, default=None, metavar='RAD',
+    p.add_argument('--window', type=number('window', _WINDOW), default=None, metavar='RAD',
                    help='near-vertical window of the paper method (default 0.02 rad)')
     p.add_argument('--json', action='store_true', help='print the result as JSON')
     p.add_argument('--plot', metavar='DIR', help='write the fit and the paper method plots')
@@ -42,16 +43,13 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _given(items: list[str]) -> dict[str, float]:
-    """--set NAME=VALUE of the rig geometry, each checked against its range."""
-    given = {}
-    for item in items:
-        name, sep, value = item.partition('=')
-        if not sep or name not in GEOMETRY:
-            raise ParameterError(f'--set {item!r}: expected NAME=VALUE with NAME one of '
-                                 f'{", ".join(GEOMETRY)}')
-        given[name] = ALL_SPECS[name].check(name, value)
-    return given
+def _geometry_setting(item: str) -> tuple[str, float]:
+    """One --set NAME=VALUE of the rig geometry, checked against its range."""
+    name, sep, value = item.partition('=')
+    if not sep or name not in GEOMETRY:
+        raise ParameterError(f'--set {item!r}: expected NAME=VALUE with NAME one of '
+                             f'{", ".join(GEOMETRY)}')
+    return name, ALL_SPECS[name].check(name, value)
 
 
 def _geometry(swing, given: dict[str, float]) -> tuple[RigParams, str]:
@@ -69,8 +67,8 @@ def run(args) -> int:
     if args.write_params and os.path.exists(args.write_params):
         raise ParameterError(f'{args.write_params} exists already; it is never overwritten: '
                              'choose another file')
-    window = NEAR_VERTICAL_RAD if args.window is None else _WINDOW.check('window', args.window)
-    given = _given(args.set)
+    window = NEAR_VERTICAL_RAD if args.window is None else args.window
+    given = dict(args.set)                 # pairs checked while parsing
     swing = load_swing(args.bag, args.topic or RIG_IMU_TOPIC)
     rig, source = _geometry(swing, given)
     best, paper = identify(swing, rig, window)

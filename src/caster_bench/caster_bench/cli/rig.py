@@ -19,7 +19,7 @@ from caster_sim.physics.params import ParameterError, ParamSpec
 from caster_sim.physics.swivel_rig import ALL_SPECS
 from caster_sim.ros.pacing import NOISE_SEED_MAX, PACING_SPECS
 
-from ._common import print_json
+from ._common import argument_type, number, print_json
 
 _RTF = PACING_SPECS['real_time_factor']
 # The rig node's other parameters a run may set (the noise as both simulator nodes
@@ -31,6 +31,7 @@ _NODE = {
     'imu_rate_hz': ParamSpec('Hz', 'Imu samples per simulated second', 10.0, 10000.0),
 }
 _INTEGER = ('noise_seed', 'imu_rate_hz')
+_MAX_SWING = ParamSpec('s', 'longest swing', 0.0, 1.0e5, low_open=True)
 
 
 def register(sub) -> None:
@@ -39,34 +40,39 @@ def register(sub) -> None:
                        description=__doc__.split('\n\n', 1)[1],
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                   type=argument_type(rig_setting),
                    help=f'a parameter of the rig node (SI units); names: {names}')
     p.add_argument('--bag-dir', default='bags', metavar='DIR',
                    help='directory of the recording (default bags/; created if missing)')
-    p.add_argument('--real-time-factor', type=float, default=5.0, metavar='F',
+    p.add_argument('--real-time-factor', type=number('real_time_factor', _RTF), default=5.0,
+                   metavar='F',
                    help='simulated seconds per wall second (default 5)')
-    p.add_argument('--max-swing', type=float, default=300.0, metavar='S',
+    p.add_argument('--max-swing', type=number('max_swing', _MAX_SWING), default=300.0,
+                   metavar='S',
                    help='give up if the swing has not died out S simulated seconds after '
                    'the release (default 300)')
     p.add_argument('--json', action='store_true', help='print the result as JSON')
     p.set_defaults(func=run)
 
 
-def parse_rig_set(items: list[str]) -> dict:
-    """--set NAME=VALUE items of the rig node, each checked against its range."""
-    out = {}
-    for item in items:
-        name, sep, value = item.partition('=')
-        spec = ALL_SPECS.get(name) or _NODE.get(name)
-        if not sep or spec is None:
-            raise ParameterError(f'--set {item!r}: expected NAME=VALUE with NAME one of '
-                                 f'{", ".join([*ALL_SPECS, *_NODE])}')
-        x = spec.check(name, value)
-        if name in _INTEGER:
-            if x != int(x):
-                raise ParameterError(f'{name}={value} must be a whole number')
-            x = int(x)
-        out[name] = x
-    return out
+def rig_setting(item: str) -> tuple[str, float]:
+    """One --set NAME=VALUE of the rig node, checked against its range."""
+    name, sep, value = item.partition('=')
+    spec = ALL_SPECS.get(name) or _NODE.get(name)
+    if not sep or spec is None:
+        raise ParameterError(f'--set {item!r}: expected NAME=VALUE with NAME one of '
+                             f'{", ".join([*ALL_SPECS, *_NODE])}')
+    x = spec.check(name, value)
+    if name in _INTEGER:
+        if x != int(x):
+            raise ParameterError(f'{name}={value} must be a whole number')
+        x = int(x)
+    return name, x
+
+
+def parse_rig_set(items) -> dict:
+    """--set items of the rig node (pairs from :func:`rig_setting`, or texts) by name."""
+    return dict(rig_setting(i) if isinstance(i, str) else i for i in items)
 
 
 def run(args) -> int:
@@ -74,9 +80,7 @@ def run(args) -> int:
     from ..identify.rig_run import record_swing
 
     parameters = parse_rig_set(args.set)
-    rtf = _RTF.check('real_time_factor', args.real_time_factor)
-    max_swing = ParamSpec('s', 'longest swing', 0.0, 1.0e5, low_open=True).check(
-        'max_swing', args.max_swing)
+    rtf, max_swing = args.real_time_factor, args.max_swing     # checked while parsing
     err = sys.stderr if args.json else sys.stdout
 
     def say(text: str) -> None:
