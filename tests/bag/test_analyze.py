@@ -123,7 +123,8 @@ def test_only_hits_the_simulator_applied_are_analysed(tmp_path):
     r = run_cli("analyze", str(tmp_path / "b"), "--json")
     hits = [json.loads(line) for line in r.stdout.splitlines()]
     assert [h["t_hit_s"] for h in hits] == [1.0]
-    assert "not analysed: hit 101 requested at t=5.000000 s was not applied (status 3: duration out of range)" \
+    assert ("not analysed: hit 101 requested at t=5.000000 s was not applied "
+            "(status 3: duration out of range)") \
         in r.stderr
     assert "Imu samples: 0 lost (counted by sequence numbers)" in r.stderr
 

@@ -156,7 +156,7 @@ ROWS = [
     ('number', ['fitperf', '--repeats', '0'], 'repeats=0'),
     ('number', ['fitperf', '--repeats', '2.5'], "repeats='2.5'"),
     ('number', ['design', '--safe-speed', '--resolution', '1'], 'resolution=1'),
-    ('number', ['design', '--vary', 'e=0:1', '--max-speed', 'inf'], 'max_speed=inf'),
+    ('number', ['design', '--vary', 'e=0:1', '--max-speed', 'inf'], 'max-speed=inf'),
     ('number', ['design', '--safe-speed', '--workers', '0'], 'workers=0'),
     ('number', ['cycle', '--speed', '99'], 'speed=99'),
     ('case', ['design', '--safe-speed', '--case', '9'], 'case=9'),

@@ -20,7 +20,8 @@ from std_srvs.srv import Trigger
 from caster_sim.ros.contract import (
     ACK_APPLIED_LATE, ACK_DURATION, ACK_HORIZON, ACK_MALFORMED, ACK_PEAK, CLOCK_TOPIC,
     DETECTOR_NODE, DIAGNOSTICS_TOPIC, FIRE_SERVICE, HIT_ACK_QOS, HIT_ACK_TOPIC, HIT_QOS,
-    HIT_TOPIC, PENDULUM_NODE, RECORDER_NODE, SIM_NODE, SPEED_TOPIC, TREADMILL_NODE, VERDICT_QOS, VERDICT_TOPIC, Hit,
+    HIT_TOPIC, PENDULUM_NODE, RECORDER_NODE, SIM_NODE, SPEED_TOPIC, TREADMILL_NODE,
+    VERDICT_QOS, VERDICT_TOPIC, Hit,
     decode_ack, decode_verdict, encode_hit)
 from tests.integration._harness import NodeProcess, RosHelper, tracebacks, wait_until
 from tests.integration.test_plain_defaults import (DETECTOR, PENDULUM, RECORDER, SIM,

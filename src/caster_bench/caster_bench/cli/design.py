@@ -32,7 +32,7 @@ def register(sub) -> None:
                    help=f'the design variable to vary; names: {", ".join(VARIABLES)}')
     q.add_argument('--safe-speed', action='store_true',
                    help='the highest safe speed by each criterion and its sensitivities')
-    p.add_argument('--max-speed', type=number('max_speed', SPEED_SPEC), default=None,
+    p.add_argument('--max-speed', type=number('max-speed', SPEED_SPEC), default=None,
                    metavar='V',
                    help='with --vary: the speed [m/s] the caster must be safe up to')
     add_design_arguments(p)

@@ -30,7 +30,8 @@ TARGETS_S = {'identify': 2.0, 'calibrate': 30.0}
 def register(sub) -> None:
     p = sub.add_parser('fitperf', help='benchmark identify and calibrate (12 s records)',
                        description=__doc__.split('\n\n', 1)[1])
-    p.add_argument('--repeats', type=number('repeats', _REPEATS, whole=True), default=3, help='timed repeats (3); the median')
+    p.add_argument('--repeats', type=number('repeats', _REPEATS, whole=True), default=3,
+                   help='timed repeats (3); the median')
     p.add_argument('--json', action='store_true', help='print the figures as JSON')
     p.set_defaults(func=run)
 
