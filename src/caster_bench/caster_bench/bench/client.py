@@ -16,7 +16,8 @@ background thread. It only uses the bench's public interfaces (README.md, "ROS i
 - ``/clock`` (``use_sim_time``): :meth:`now`, :meth:`wait_sim_time`.
 
 Every value read here comes from a machine message of caster_sim.ros.contract, never
-from the text of a reply or a status.
+from the text of a reply; one readiness condition (the detector has heard the speed) is
+still the ``roller_speed_mps`` value of its /diagnostics status.
 
 All timeouts are wall-clock seconds. Example (an occurrence-speed sweep does this per
 speed)::
@@ -38,6 +39,7 @@ import threading
 import time
 from typing import Any, Callable
 
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.srv import GetParameters, SetParameters
 import rclpy
 from rclpy.context import Context
@@ -49,7 +51,8 @@ from std_msgs.msg import Bool, Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from caster_sim.ros.contract import (
-    CLOCK_TOPIC, DETECTED_QOS, DETECTED_TOPIC, DETECTOR_NODE, FIRE_SERVICE,
+    CLOCK_TOPIC, DETECTED_QOS, DETECTED_TOPIC, DETECTOR_NODE, DIAGNOSTICS_QOS,
+    DIAGNOSTICS_TOPIC, FIRE_SERVICE,
     HIT_ACK_QOS, HIT_ACK_TOPIC, HIT_TOPIC, IMU_TOPIC, OUTCOME_SUPERSEDED,
     PENDULUM_NODE, PENDULUM_STATE_QOS, PENDULUM_STATE_TOPIC, RESET_SERVICE, SIM_NODE,
     SPEED_READER_QOS, SPEED_TOPIC, STATE_QOS, STATE_TOPIC, TREADMILL_NODE, VERDICT_QOS,
@@ -133,6 +136,7 @@ class BenchClient:
         self._ack_order: list[HitAck] = []
         self._speed = math.nan
         self._sim_speed = math.nan
+        self._detector_speed = math.nan
         self._on_verdict = on_verdict
         self._param_clients: dict[tuple[str, type], Any] = {}
         try:
@@ -141,6 +145,8 @@ class BenchClient:
                              parameter_overrides=[Parameter('use_sim_time',
                                                             value=bool(use_sim_time))])
             n = self.node
+            n.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics,
+                                  DIAGNOSTICS_QOS)
             n.create_subscription(Bool, DETECTED_TOPIC, self._on_detected, DETECTED_QOS)
             n.create_subscription(Float64MultiArray, VERDICT_TOPIC, self._on_verdict_msg,
                                   VERDICT_QOS)
@@ -185,6 +191,20 @@ class BenchClient:
         self.close()
 
     # ---- callbacks (spin thread) ----------------------------------------------------------
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        # The one value still read from a status: whether the detector has heard
+        # /treadmill/speed (no machine message says it yet; its verdict needs the speed).
+        for st in msg.status:
+            if st.name == DETECTOR_NODE:
+                values = {kv.key: kv.value for kv in st.values}
+                try:
+                    speed = float(values.get('roller_speed_mps', 'nan'))
+                except ValueError:
+                    speed = math.nan
+                with self._cond:
+                    self._detector_speed = speed
+                    self._cond.notify_all()
+
     def _on_verdict_msg(self, msg: Float64MultiArray) -> None:
         try:
             v = decode_verdict(msg.data)
@@ -321,6 +341,9 @@ class BenchClient:
             out.append(f'service /{TREADMILL_NODE}/set_parameters')
         if self.node.get_parameter('use_sim_time').value and self.now() <= 0.0:
             out.append(CLOCK_TOPIC)
+        with self._cond:
+            if math.isnan(self._detector_speed):
+                out.append(f'/{DETECTOR_NODE} hearing {SPEED_TOPIC} (its /diagnostics)')
         if math.isnan(self.sim_speed):
             out.append(STATE_TOPIC)
         # The pendulum's own count of matched hit subscriptions (/pendulum/state): the
@@ -342,9 +365,9 @@ class BenchClient:
 
         That is: the services of /pendulum and /treadmill, /clock, a /pendulum/state of a
         pendulum that sees the simulator and has matched every subscription of
-        /pendulum/hit, /treadmill/speed and /caster/state received here, and the endpoints
-        of :data:`REQUIRED_ENDPOINTS` (the detector subscribing /treadmill/speed among
-        them) in the graph. Discovery on a busy machine can take seconds, and a volatile hit
+        /pendulum/hit, /treadmill/speed and /caster/state received here, a status of
+        /shimmy_detector that has heard /treadmill/speed, and the endpoints of
+        :data:`REQUIRED_ENDPOINTS` in the graph. Discovery on a busy machine can take seconds, and a volatile hit
         published before it is complete is lost for whoever was not matched yet.
         """
         deadline = time.monotonic() + timeout
