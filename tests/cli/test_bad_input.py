@@ -141,6 +141,32 @@ ROWS = [
     ('input', ['report', '--bench-json', '{garbage}'], "'{garbage}'"),
     ('input', ['report', '--bench-json', '{notlist}'], "'{notlist}'"),
     ('input', ['report', '--bench-json', '{ints}'], "'{ints}'"),
+    # --- the rig, identification, calibration and design commands: refused while parsing
+    ('number', ['rig', '--real-time-factor', '0'], 'real_time_factor=0'),
+    ('number', ['rig', '--real-time-factor', 'x'], "real_time_factor='x'"),
+    ('number', ['rig', '--max-swing', 'nan'], 'max_swing=nan'),
+    ('number', ['rig', '--max-swing', '-5'], 'max_swing=-5'),
+    ('number', ['identify', '{missing}', '--window', '1'], 'window=1'),
+    ('number', ['identify', '{missing}', '--window', '0'], 'window=0'),
+    ('number', ['calibrate', '{missing}', '--fit', 'K_Ay', '--speed', '20'], 'speed=20'),
+    ('number', ['calibrate', '{missing}', '--fit', 'K_Ay', '--speed', 'fast'],
+     "speed='fast'"),
+    ('number', ['calibrate', '{missing}', '--fit', 'K_Ay', '--speed', '1', '--window',
+                '0.1'], 'window=0.1'),
+    ('number', ['fitperf', '--repeats', '0'], 'repeats=0'),
+    ('number', ['fitperf', '--repeats', '2.5'], "repeats='2.5'"),
+    ('number', ['design', '--safe-speed', '--resolution', '1'], 'resolution=1'),
+    ('number', ['design', '--vary', 'e=0:1', '--max-speed', 'inf'], 'max-speed=inf'),
+    ('number', ['design', '--safe-speed', '--workers', '0'], 'workers=0'),
+    ('number', ['cycle', '--speed', '99'], 'speed=99'),
+    ('case', ['design', '--safe-speed', '--case', '9'], 'case=9'),
+    ('case', ['design', '--safe-speed', '--case', 'x'], "case='x'"),
+    ('set', ['rig', '--set', 'accel_noise_std=101'], 'accel_noise_std=101'),
+    ('set', ['rig', '--set', 'gyro_noise_std=nan'], 'gyro_noise_std=nan'),
+    ('set', ['rig', '--set', 'noise_seed=1.5'], 'noise_seed=1.5'),
+    ('set', ['rig', '--set', 'foo=1'], "'foo=1'"),
+    ('set', ['identify', '{missing}', '--set', 'l_P=-1'], 'l_P=-1'),
+    ('set', ['identify', '{missing}', '--set', 'c_A=1'], "'c_A=1'"),
 ]
 
 # (package, executable, --ros-args, what the one line must name: value and limit)
@@ -163,17 +189,19 @@ NODE_ROWS = [
 ]
 
 
-@pytest.mark.xfail(strict=True, reason='rclpy.init raises RCLError on a params file rcl cannot '
-                   'parse; spin.run_node (owned by the nodes work) lets it out as a traceback')
-def test_node_garbage_params_file_one_line_exit_2(ros_env, tmp_path):
+@pytest.mark.parametrize('package,name', [('caster_sim', 'sim_node'),
+                                          ('caster_bench', 'recorder_node')])
+def test_node_garbage_params_file_one_line_exit_2(ros_env, tmp_path, package, name):
     garbage = tmp_path / 'garbage.yaml'
     garbage.write_text('/**: [ros__parameters\n')
-    r = subprocess.run([executable('caster_sim', 'sim_node'), '--ros-args', '--params-file',
-                        str(garbage)], env=ros_env, capture_output=True, text=True, timeout=60)
+    r = subprocess.run([executable(package, name), '--ros-args', '--params-file',
+                        str(garbage)], env=ros_env, capture_output=True, text=True, timeout=60,
+                       cwd=tmp_path)
     out = r.stdout + r.stderr
     assert r.returncode == 2 and 'Traceback' not in out, out
     assert [line for line in out.splitlines() if line.strip()] == [out.strip()], out
-    assert str(garbage) in out, out
+    assert ': invalid arguments: ' in out and str(garbage) in out, out
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['garbage.yaml']
 
 
 def _unwritable(folder: Path) -> bool:

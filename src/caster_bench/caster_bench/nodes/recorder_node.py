@@ -108,8 +108,11 @@ def main(argv=None):  # noqa: C901 - one place for the node's life cycle
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
+    from caster_sim.ros.spin import init
+
     args = sys.argv if argv is None else argv
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    if not init(NODE_NAME, args, signal_handler_options=SignalHandlerOptions.NO):
+        return 2
     stop = threading.Event()
 
     def on_signal(signum, _frame):
@@ -150,6 +153,8 @@ def _lazy_node_class():
     from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
                            ReliabilityPolicy)
 
+    from caster_sim.ros.contract import IMU_QOS
+    from caster_sim.ros.sim_watch import SimulatorWatch
     from caster_sim.ros.ros_params import (Decl, ValidatedParameters, bool_descriptor,
                                            finite_check, float_descriptor, int_descriptor)
 
@@ -192,6 +197,9 @@ def _lazy_node_class():
             steady = Clock(clock_type=ClockType.STEADY_TIME)
             self.create_timer(self._discovery_period, self._discover, clock=steady)
             self.create_timer(self._diag_period, self._publish_diagnostics, clock=steady)
+            # as every bench node: a simulator that falls silent is reported at once
+            self._sim_watch = SimulatorWatch(
+                self, on_alive=lambda alive: self._publish_diagnostics())
             self.get_logger().info(
                 f"recording to {self.bag_dir} ("
                 + ("all topics" if not self._topics else ", ".join(sorted(self._topics)))
@@ -242,9 +250,12 @@ def _lazy_node_class():
                 Decl("diagnostics_period", 1.0, fd(
                     "period of the mcap_recorder status on /diagnostics (steady clock)",
                     "s", 0.05, 3600.0), check=finite_check(0.05, 3600.0, unit="s")),
-                Decl("queue_depth", 5000, idesc("keep-last depth of every recording "
-                                                "subscription (absorbs bursts)", "messages",
-                                                1, 1000000)),
+                # the simulator's whole kept Imu history: a reader depth below it drops
+                # the oldest of the history a late recorder gets at once
+                Decl("queue_depth", IMU_QOS.depth, idesc(
+                    "keep-last depth of every recording subscription (absorbs bursts; the "
+                    "default holds the simulator's whole transient-local Imu history)",
+                    "messages", 1, 1000000)),
                 Decl("include_hidden_topics", False, bool_descriptor(
                     "also record topics whose name has a part starting with '_'",
                     read_only=True)),
@@ -558,6 +569,11 @@ def _lazy_node_class():
             if self.failed.is_set() or self.writer.failed:
                 st.level = DiagnosticStatus.ERROR
                 st.message = f"not recording: {self._write_error or self.writer.error}"
+            elif self._sim_watch.sim_time is not None and not self._sim_watch.alive:
+                # only once a simulator was seen: the recorder also records without one
+                st.level = DiagnosticStatus.ERROR
+                st.message = f"{self._sim_watch.describe()}; still recording" + (
+                    f", LOST: {t['imu_text']}" if t["imu_so_far"] else "")
             elif t["imu_so_far"]:
                 st.level = DiagnosticStatus.WARN
                 st.message = f"recording, LOST: {t['imu_text']}"
@@ -568,7 +584,8 @@ def _lazy_node_class():
                       ("messages", str(sum(loss.received for loss in per.values()))),
                       ("bytes", str(self.writer.bytes_written)),
                       ("imu_missing", str(t["imu_so_far"])),
-                      ("other_missing", str(t["other_missing"]))]
+                      ("other_missing", str(t["other_missing"])),
+                      ("simulator_alive", "true" if self._sim_watch.alive else "false")]
             for name, loss in sorted(per.items()):
                 values.append((f"received {name}", str(loss.received)))
                 if loss.known:

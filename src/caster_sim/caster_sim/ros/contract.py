@@ -17,7 +17,8 @@ Machine messages (all times simulated seconds, forces N):
   of :data:`ACK_STATUS`; ``t_applied_s`` is nan for a rejected hit. :func:`ack_reason`
   gives the text of a status from the numbers (limits from PULSE_SPECS).
 * ``/pendulum/state`` :class:`PendulumState` ``[armed, t_ready_s, hits, last_hit_id,
-  last_t_hit_s, simulator_alive, sim_time_s]`` (armed, simulator_alive: 0 or 1).
+  last_t_hit_s, simulator_alive, sim_time_s, hit_subscribers]`` (armed, simulator_alive:
+  0 or 1; hit_subscribers: subscriptions matched by the pendulum's /pendulum/hit writer).
 * ``/shimmy/verdict`` :class:`Verdict` ``[hit_id, t_hit_s, t_verdict_s, outcome,
   amplitude_mps2, frequency_hz, roller_speed_mps, imu_lost]``; ``outcome`` 0 decayed,
   1 shimmy, 2 superseded (a later hit restarted the watch: no verdict), 3 abandoned (the
@@ -43,6 +44,7 @@ TREADMILL_NODE = 'treadmill'
 PENDULUM_NODE = 'pendulum'
 DETECTOR_NODE = 'shimmy_detector'
 RECORDER_NODE = 'mcap_recorder'
+RIG_NODE = 'swivel_rig'
 
 # --- topics and services ------------------------------------------------------------------
 CLOCK_TOPIC = '/clock'
@@ -57,6 +59,11 @@ DETECTED_TOPIC = '/shimmy/detected'
 VERDICT_TOPIC = '/shimmy/verdict'
 FIRE_SERVICE = '/pendulum/fire'
 RESET_SERVICE = f'/{SIM_NODE}/reset'
+# the swivel pendulum rig (swivel_rig_node): its accelerometer, its geometry as JSON
+# (std_msgs/String, transient local), the release (std_srvs/Trigger)
+RIG_IMU_TOPIC = f'/{RIG_NODE}/imu'
+RIG_GEOMETRY_TOPIC = f'/{RIG_NODE}/geometry'
+RIG_RELEASE_SERVICE = f'/{RIG_NODE}/release'
 
 # --- frames and fixed layouts ----------------------------------------------------------------
 SWIVEL_FRAME = 'swivel_link'          # rotates with the caster (REP-103 axes)
@@ -80,11 +87,16 @@ def _qos(depth: int, reliable: bool = True, latched: bool = False) -> QoSProfile
 IMU_QOS = _qos(10000, latched=True)
 # Readers that judge the live stream (the detector) start from what comes next.
 IMU_LIVE_QOS = _qos(10000)
-STATE_QOS = _qos(10)
+# As deep as the Imu history: a simulator catching up publishes up to 10 s of owed samples
+# in a burst (the states among them), and state_rate_hz <= imu_rate_hz, so this history
+# spans at least the Imu one (depth 10 lost 569 states in such bursts). The readers (the
+# treadmill, the client) take the same depth so they keep up with the burst too.
+STATE_QOS = _qos(10000)
 SPEED_QOS = _qos(10)
 SPEED_READER_QOS = _qos(10, reliable=False)   # matches any publisher; the latest counts
 HIT_QOS = _qos(10)
 HIT_ACK_QOS = _qos(100, latched=True)         # a late recorder still gets the acks
+RIG_GEOMETRY_QOS = _qos(1, latched=True)
 PENDULUM_STATE_QOS = _qos(1, latched=True)
 VERDICT_QOS = _qos(100, latched=True)         # depth 100: no verdict overwritten unsent
 DETECTED_QOS = _qos(1, latched=True)
@@ -254,12 +266,14 @@ def ack_reason(ack: HitAck) -> str:
 
 # --- /pendulum/state -------------------------------------------------------------------------
 PENDULUM_STATE_FIELDS = ('armed', 't_ready_s', 'hits', 'last_hit_id', 'last_t_hit_s',
-                         'simulator_alive', 'sim_time_s')
+                         'simulator_alive', 'sim_time_s', 'hit_subscribers')
 
 
 @dataclass(frozen=True)
 class PendulumState:
-    """The pendulum as it sees itself: armed, when it re-arms, its last applied hit."""
+    """The pendulum as it sees itself: armed, when it re-arms, its last applied hit, and
+    how many subscriptions its /pendulum/hit writer has matched (a hit published before a
+    reader is matched is lost for that reader)."""
 
     armed: bool
     t_ready: float
@@ -268,17 +282,19 @@ class PendulumState:
     last_t_hit: float
     simulator_alive: bool
     sim_time: float
+    hit_subscribers: int
 
 
 def encode_pendulum_state(s: PendulumState) -> Float64MultiArray:
     return _array(','.join(PENDULUM_STATE_FIELDS),
                   [s.armed, s.t_ready, s.hits, s.last_hit_id, s.last_t_hit,
-                   s.simulator_alive, s.sim_time])
+                   s.simulator_alive, s.sim_time, s.hit_subscribers])
 
 
 def decode_pendulum_state(data) -> PendulumState:
     v = _values(data, len(PENDULUM_STATE_FIELDS), PENDULUM_STATE_TOPIC)
-    return PendulumState(v[0] != 0.0, v[1], int(v[2]), v[3], v[4], v[5] != 0.0, v[6])
+    return PendulumState(v[0] != 0.0, v[1], int(v[2]), v[3], v[4], v[5] != 0.0, v[6],
+                         int(v[7]))
 
 
 # --- /shimmy/verdict -----------------------------------------------------------------------
