@@ -79,6 +79,14 @@ def detector_status(state, t_hit, t_verdict):
     return DiagnosticArray(status=[st])
 
 
+def verdict_record(shimmy, t_hit, t_verdict):
+    """The detector's machine verdict (caster_sim.ros.contract layout), what analyze reads."""
+    from caster_sim.ros.contract import Verdict, encode_verdict
+    return encode_verdict(Verdict(hit_id=0.0, t_hit=t_hit, t_verdict=t_verdict,
+                                  outcome=int(shimmy), amplitude=1.0, frequency=20.0,
+                                  roller_speed=SPEED, imu_lost=0))
+
+
 @pytest.fixture(scope="module")
 def run(ros_node, tmp_path_factory):
     from diagnostic_msgs.msg import DiagnosticArray
@@ -100,11 +108,13 @@ def run(ros_node, tmp_path_factory):
         hit_pub = node.create_publisher(Float64MultiArray, "/pendulum/hit", 10)
         speed_pub = node.create_publisher(Float64, "/treadmill/speed", 10)
         diag_pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        for p in (imu_pub, hit_pub, speed_pub, diag_pub, verdict_pub):
+        record_pub = node.create_publisher(Float64MultiArray, "/shimmy/verdict", latched)
+        for p in (imu_pub, hit_pub, speed_pub, diag_pub, verdict_pub, record_pub):
             assert wait_until(lambda p=p: p.get_subscription_count() >= 1, 20), \
                 f"recorder did not subscribe {p.topic_name}\n{rec.output}"
         sent = {"/caster/imu": 0, "/pendulum/hit": 0, "/treadmill/speed": 0,
-                "/shimmy/detected": 1, "/diagnostics": 0, "/late/topic": 0}
+                "/shimmy/detected": 1, "/diagnostics": 0, "/shimmy/verdict": 0,
+                "/late/topic": 0}
         late = subprocess.Popen([sys.executable, "-c", LATE_PUBLISHER], env=child_env(),
                                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
         assert late.stdout.readline().strip() == "ready"
@@ -124,13 +134,17 @@ def run(ros_node, tmp_path_factory):
             if i == 11050:
                 verdict_pub.publish(Bool(data=True))
                 diag_pub.publish(detector_status("shimmy", HITS[0], 11.0))
+                record_pub.publish(verdict_record(True, HITS[0], 11.0))
                 sent["/shimmy/detected"] += 1
                 sent["/diagnostics"] += 1
+                sent["/shimmy/verdict"] += 1
             if i == 14000:
                 verdict_pub.publish(Bool(data=False))
                 diag_pub.publish(detector_status("decayed", HITS[1], 13.65))
+                record_pub.publish(verdict_record(False, HITS[1], 13.65))
                 sent["/shimmy/detected"] += 1
                 sent["/diagnostics"] += 1
+                sent["/shimmy/verdict"] += 1
             if i == 5000:   # a topic that appears while recording, from another node
                 late.stdin.write("go\n")
                 late.stdin.flush()
@@ -143,7 +157,7 @@ def run(ros_node, tmp_path_factory):
     finally:
         if rec.proc.poll() is None:
             rec.stop(signal.SIGKILL)
-    for p in (imu_pub, hit_pub, speed_pub, diag_pub, verdict_pub):
+    for p in (imu_pub, hit_pub, speed_pub, diag_pub, verdict_pub, record_pub):
         node.destroy_publisher(p)
     return {"bag": out / "run", "rc": rc, "sent": sent, "rec": rec,
             "window": (t_wall0, t_wall1), "out": out}
@@ -268,7 +282,7 @@ def test_analyze_recovers_the_constructed_signal(run, tmp_path):
     h1, h2 = hits
     for h in hits:
         assert h["roller_speed_mps"] == pytest.approx(SPEED)
-        assert h["agree"] is True and h["detector_source"] == "diagnostics"
+        assert h["agree"] is True and h["detector_source"] == "/shimmy/verdict"
         assert h["imu_missing"] == 0
     assert h1["detector_shimmy"] is True and h1["recomputed_shimmy"] is True
     assert h1["recomputed_verdict_time_s"] == pytest.approx(11.0, abs=2e-3)

@@ -6,8 +6,8 @@ t_requested_s]``, status applied or applied late; rejected hits are listed, not 
 A bag without that topic falls back to the announced hits on ``/pendulum/hit``
 (``[t_start_s, duration_s, peak_N, ...]``), and says so. For every hit the analysis gives:
 the roller speed at the hit (``/treadmill/speed``), the detector's verdict (its
-``shimmy_detector`` status on ``/diagnostics`` for that hit, else the first
-``/shimmy/detected`` after the hit), and, from the raw lateral acceleration samples
+``/shimmy/verdict`` record for that hit, else the first ``/shimmy/detected`` after the
+hit), and, from the raw lateral acceleration samples
 (``linear_acceleration.y`` of ``/caster/imu``, times from the header stamps), the
 amplitude, the dominant frequency, the envelope growth or decay rate and the paper's
 ten-second criterion recomputed with :func:`caster_sim.shimmy.judge` -- the same code the
@@ -32,15 +32,12 @@ import numpy as np
 
 from ..cdr import imu_stamp_accel
 from .. import sample_loss
-from caster_sim.ros.contract import (ACK_STATUS, CLOCK_TOPIC, DETECTED_TOPIC, DETECTOR_NODE,
-                                     DIAGNOSTICS_TOPIC, HIT_ACK_TOPIC, HIT_TOPIC, IMU_TOPIC,
-                                     SPEED_TOPIC, decode_ack)
+from caster_sim.ros.contract import (ACK_STATUS, CLOCK_TOPIC, DETECTED_TOPIC, HIT_ACK_TOPIC,
+                                     HIT_TOPIC, IMU_TOPIC, SPEED_TOPIC, VERDICT_TOPIC,
+                                     decode_ack, decode_verdict)
 from caster_sim.shimmy import (DURATION_S, THRESHOLD_MPS2, WINDOW_S, amplitude,
                                dominant_frequency, envelope_rate, judge)
 
-# the bag's topics and the detector's status name, as the bench's contract names them
-VERDICT_TOPIC = DETECTED_TOPIC      # the Bool verdict
-DETECTOR_STATUS = DETECTOR_NODE
 
 
 @dataclass
@@ -91,14 +88,6 @@ class Recording:
         return float(np.interp(ns, self.imu_log.astype(float), self.imu_t))
 
 
-def _float(v):
-    try:
-        x = float(v)
-    except (TypeError, ValueError):
-        return None
-    return x if math.isfinite(x) else None
-
-
 def acked_hit(values, log_time: int) -> tuple[Hit | None, str]:
     """The applied hit of one acknowledgement (``contract.decode_ack``), or (None, why it
     was not applied)."""
@@ -113,9 +102,8 @@ def acked_hit(values, log_time: int) -> tuple[Hit | None, str]:
 
 
 def load(bag_path: str, imu_topic: str = IMU_TOPIC, hit_topic: str = HIT_TOPIC,
-         speed_topic: str = SPEED_TOPIC, verdict_topic: str = VERDICT_TOPIC,
-         diagnostics_topic: str = DIAGNOSTICS_TOPIC, detector_status: str = DETECTOR_STATUS
-         ) -> Recording:
+         speed_topic: str = SPEED_TOPIC, detected_topic: str = DETECTED_TOPIC,
+         verdict_topic: str = VERDICT_TOPIC) -> Recording:
     """The series of ``bag_path``; BagInputError (one line) when it is not a bag."""
     from rosbags.typesys import Stores, get_typestore
 
@@ -133,8 +121,8 @@ def load(bag_path: str, imu_topic: str = IMU_TOPIC, hit_topic: str = HIT_TOPIC,
     has_ack = has_clock = False
     last_clock = None
     speed, verdicts, statuses = [], [], []
-    topics = [imu_topic, hit_topic, HIT_ACK_TOPIC, CLOCK_TOPIC, speed_topic, verdict_topic,
-              diagnostics_topic]
+    topics = [imu_topic, hit_topic, HIT_ACK_TOPIC, CLOCK_TOPIC, speed_topic, detected_topic,
+              verdict_topic]
     for m in bag.messages(topics):
         if m.topic == imu_topic:
             t, a = imu_stamp_accel(m.data)
@@ -156,18 +144,16 @@ def load(bag_path: str, imu_topic: str = IMU_TOPIC, hit_topic: str = HIT_TOPIC,
                 announced.append(Hit(float(d[0]), float(d[1]), float(d[2]), m.log_time))
         elif m.topic == speed_topic:
             speed.append((m.log_time, float(ts.deserialize_cdr(m.data, m.type).data)))
-        elif m.topic == verdict_topic:
+        elif m.topic == detected_topic:
             verdicts.append((m.log_time, bool(ts.deserialize_cdr(m.data, m.type).data)))
-        elif m.topic == diagnostics_topic:
-            arr = ts.deserialize_cdr(m.data, m.type)
-            for st in arr.status:
-                if st.name.lstrip("/") != detector_status:
-                    continue
-                v = {kv.key: kv.value for kv in st.values}
-                statuses.append(DetectorStatus(
-                    m.log_time, v.get("state", ""), _float(v.get("t_hit_s")),
-                    _float(v.get("verdict_time_s")), _float(v.get("amplitude_mps2")),
-                    _float(v.get("frequency_hz")), _float(v.get("roller_speed_mps"))))
+        elif m.topic == verdict_topic:
+            try:
+                v = decode_verdict(ts.deserialize_cdr(m.data, m.type).data)
+            except ValueError:      # another layout: not the bench's verdict record
+                continue
+            if v.judged:
+                statuses.append(DetectorStatus(m.log_time, v.state, v.t_hit, v.t_verdict,
+                                               v.amplitude, v.frequency, v.roller_speed))
     t = np.asarray(t_list, dtype=float)
     loss = sample_loss.count(seq_list, ns_list, last_clock, clock_known=has_clock) \
         if t.size else None
@@ -200,7 +186,7 @@ class HitAnalysis:
     pulse_peak_N: float
     roller_speed_mps: float | None
     detector_shimmy: bool | None          # None: no verdict for this hit in the bag
-    detector_source: str | None           # "diagnostics" or "/shimmy/detected"
+    detector_source: str | None           # "/shimmy/verdict" or "/shimmy/detected"
     detector_verdict_time_s: float | None
     recomputed_shimmy: bool | None        # None: the record ends (or a new hit) first
     recomputed_verdict_time_s: float | None
@@ -257,13 +243,13 @@ def analyze(rec: Recording, threshold: float = THRESHOLD_MPS2, duration: float =
         for st in rec.statuses:
             if (st.t_hit is not None and abs(st.t_hit - hit.t_start) < 1e-6
                     and st.state in ("shimmy", "decayed")):
-                det, src, det_t = st.state == "shimmy", "diagnostics", st.verdict_time
+                det, src, det_t = st.state == "shimmy", VERDICT_TOPIC, st.verdict_time
                 break
         bools = [v for lg, v in rec.verdicts if log_hit < lg <= log_next]
         if det is None and bools:
-            det, src = bools[0], VERDICT_TOPIC
+            det, src = bools[0], DETECTED_TOPIC
         elif det is not None and bools and bools[0] != det:
-            notes.append(f"{VERDICT_TOPIC} said {bools[0]} but the diagnostics said {det}")
+            notes.append(f"{DETECTED_TOPIC} said {bools[0]} but {VERDICT_TOPIC} said {det}")
         if det is None:
             notes.append("no detector verdict for this hit in the bag")
         # the response in the raw samples

@@ -1,7 +1,7 @@
 """`caster-bench analyze BAG`: every pendulum hit of a recorded run, analysed.
 
 Per hit (/pendulum/hit): roller speed (/treadmill/speed), the detector's verdict
-(/diagnostics status shimmy_detector, else /shimmy/detected), and from the raw Imu samples
+(/shimmy/verdict, else /shimmy/detected), and from the raw Imu samples
 (/caster/imu, linear_acceleration.y): amplitude, dominant frequency, envelope growth (+) or
 decay (-) rate, and the paper's ten-second criterion recomputed with caster_sim.shimmy.
 The recomputed verdict must agree with the detector's: a disagreement is printed on
