@@ -17,7 +17,9 @@ its standard error in the record (the scatter between ``SEGMENTS`` parts of the 
 with floors for a perfectly steady record). The fitted parameters minimise it by
 nonlinear least squares (scipy ``least_squares``) in log space (they stay positive);
 95 % intervals come from the Jacobian at the solution, scaled by the residual when it is
-larger than the standard errors say.
+larger than the standard errors say, and measured with two difference steps: a parameter
+whose interval grows with the step is not determined by the record (the slope seen was the
+simulation's own numerical noise), and the command says so.
 """
 
 from __future__ import annotations
@@ -42,6 +44,8 @@ Z95 = 1.959963984540054
 DIFF_STEP = 3e-3
 MISFIT_LIMIT = 25.0        # chi^2 per degree of freedom (5 standard errors rms)
 CORRELATION_LIMIT = 0.98   # |correlation| of two fitted values beyond which they blur
+STEP_CHECK = 10.0          # the Jacobian again with this many times DIFF_STEP ...
+STEP_SPREAD = 2.0          # ... an interval widening more than this with it is noise
 
 
 @dataclass
@@ -171,6 +175,51 @@ def mismatch(m: Features | None, d: Features) -> dict[str, float | None]:
             'model_amplitude_mps2': m.amplitude, 'record_amplitude_mps2': d.amplitude}
 
 
+def _log_sd(jac: np.ndarray, s2: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """Standard deviations of the log parameters and their correlations, None if singular."""
+    try:
+        cov = s2 * np.linalg.inv(jac.T @ jac)
+    except np.linalg.LinAlgError:
+        return None
+    sd = np.sqrt(np.abs(np.diag(cov)))
+    return sd, cov / np.outer(sd, sd)
+
+
+def intervals(jac: np.ndarray, jac_wide: np.ndarray, s2: float, names: list[str]
+              ) -> tuple[np.ndarray, list[str]]:
+    """Log-space standard deviations of the fitted values and the warnings they call for.
+
+    ``jac`` and ``jac_wide`` are the Jacobians at the solution by central differences of
+    DIFF_STEP and STEP_CHECK times that. Along a direction the record determines, both
+    measure the same slope; along one it does not, the residual moves only by the
+    simulation's own numerical noise, whose difference quotient shrinks as the step grows:
+    an interval that widens by more than STEP_SPREAD with the step is that noise, not a
+    measurement. The wider of the two intervals is returned.
+    """
+    fine, wide = _log_sd(jac, s2), _log_sd(jac_wide, s2)
+    if fine is None or wide is None:
+        return np.full(len(names), np.inf), ['the fitted parameters are not determined by '
+                                             'the record']
+    warnings = []
+    for n, a, b in zip(names, fine[0], wide[0]):
+        if b > STEP_SPREAD * a:
+            warnings.append(f'{n} is not determined by the record: its 95 % interval widens '
+                            f'from +-{100 * Z95 * a:.2g} % to +-{100 * Z95 * b:.2g} % when the '
+                            f'difference step grows from {100 * DIFF_STEP:g} % to '
+                            f'{100 * STEP_CHECK * DIFF_STEP:g} % (the slope is the '
+                            'simulation\'s numerical noise); fit fewer parameters')
+    # noise in the fine Jacobian can hide a degeneracy the wide one shows, and back
+    corr = np.where(abs(fine[1]) >= abs(wide[1]), fine[1], wide[1])
+    for i in range(len(names)):
+        for j in range(i + 1, len(names)):
+            if abs(corr[i, j]) > CORRELATION_LIMIT:
+                warnings.append(f'{names[i]} and {names[j]} correlate at '
+                                f'{corr[i, j]:+.3f}: the record cannot separate them, '
+                                'fit fewer parameters (the intervals are not to be '
+                                'trusted)')
+    return np.maximum(fine[0], wide[0]), warnings
+
+
 def calibrate(tgt: Target, start: CasterParams, speed: float, names: list[str]
               ) -> Calibration:
     """Fit ``names`` of ``start`` so that the model's shimmy at ``speed`` matches ``tgt``."""
@@ -198,38 +247,26 @@ def calibrate(tgt: Target, start: CasterParams, speed: float, names: list[str]
     # Central differences of 0.3 % in log space: the features of a simulated limit cycle
     # carry numerical noise of about 1e-4 (where the integrator's steps and switches
     # fall), so smaller steps would measure that noise instead of the slope.
-    def jacobian(x):
+    def jacobian(x, step=DIFF_STEP):
         cols = []
         for j in range(x.size):
             h = np.zeros_like(x)
-            h[j] = DIFF_STEP
-            cols.append((residual(x + h) - residual(x - h)) / (2.0 * DIFF_STEP))
+            h[j] = step
+            cols.append((residual(x + h) - residual(x - h)) / (2.0 * step))
         return np.column_stack(cols)
 
     sol = least_squares(residual, np.zeros(len(names)), jac=jacobian, method='trf',
                         xtol=1e-10, ftol=1e-10, gtol=1e-10, max_nfev=50 * len(names))
     dof = max(sol.fun.size - len(names), 1)
     chi2 = float(sol.fun @ sol.fun) / dof
-    s2 = max(1.0, chi2)
     warnings = []
     if chi2 > MISFIT_LIMIT:
         warnings.append(f'the fit leaves a mismatch {math.sqrt(chi2):.3g} times the scatter of '
                         'the record: a local minimum, or values the model cannot match; '
                         'fit fewer parameters or start closer (--set, --params)')
-    try:
-        cov = s2 * np.linalg.inv(sol.jac.T @ sol.jac)
-        sd = np.sqrt(np.abs(np.diag(cov)))
-        corr = cov / np.outer(sd, sd)
-        for i in range(len(names)):
-            for j in range(i + 1, len(names)):
-                if abs(corr[i, j]) > CORRELATION_LIMIT:
-                    warnings.append(f'{names[i]} and {names[j]} correlate at '
-                                    f'{corr[i, j]:+.3f}: the record cannot separate them, '
-                                    'fit fewer parameters (the intervals are not to be '
-                                    'trusted)')
-    except np.linalg.LinAlgError:
-        sd = np.full(len(names), np.inf)
-        warnings.append('the fitted parameters are not determined by the record')
+    sd, more = intervals(sol.jac, jacobian(sol.x, STEP_CHECK * DIFF_STEP), max(1.0, chi2),
+                         names)
+    warnings += more
     values = p0 * np.exp(sol.x)
     fitted = dict(zip(names, (float(v) for v in values)))
     ci = {n: [float(v * math.exp(-Z95 * s)), float(v * math.exp(Z95 * s))]
