@@ -62,17 +62,21 @@ class HopfPoint:
 
 
 def stability_boundaries(params: CasterParams, v_min: float = SPEED_MIN_MPS,
-                         v_max: float = SPEED_MAX_MPS) -> list[tuple[float, bool]]:
+                         v_max: float = SPEED_MAX_MPS,
+                         growth=None) -> list[tuple[float, bool]]:
     """Every speed in [v_min, v_max] where the largest real part crosses zero.
 
+    ``growth(v)`` [1/s] replaces :func:`growth_rate` of ``params`` (a closed loop's).
     Returns (speed, becomes_unstable) pairs, increasing in speed.
     """
+    if growth is None:
+        def growth(v):
+            return growth_rate(params, v)
     grid = np.geomspace(v_min, v_max, _SCAN_POINTS)
-    g = np.array([growth_rate(params, v) for v in grid])
+    g = np.array([growth(v) for v in grid])
     out = []
     for i in np.nonzero(np.sign(g[:-1]) != np.sign(g[1:]))[0]:
-        v = brentq(lambda s: growth_rate(params, s), grid[i], grid[i + 1], xtol=1e-10,
-                   rtol=1e-12)
+        v = brentq(growth, grid[i], grid[i + 1], xtol=1e-10, rtol=1e-12)
         out.append((float(v), bool(g[i + 1] > 0)))
     return out
 
