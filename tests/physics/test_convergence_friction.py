@@ -133,3 +133,24 @@ def test_against_reference(case, speed, mu_theta, l_N, duration):
     else:   # a decay: the whole record sample by sample within 1 % of the hit's peak
         assert rm.half_peak_to_peak(a_ref[-500:]) < 0.1 * peak
         assert np.abs(a_imp - a_ref).max() <= 1e-2 * peak
+
+
+def test_hit_response_at_strong_friction_converges_pointwise():
+    """Case 4 at 1.5 times its critical speed with N_W = W and mu_theta = 0.05: the swivel
+    sticks through the hit and the response is small (peak about 0.5 m/s^2), made of the
+    relaxations of the rolling wheel's slip (time constant m_C v / K, about 57 us) that
+    the pulse's start and end and the wheel's short sliding at the pulse's peak start.
+    Sample by sample against the reference, relative to the response's own peak: within
+    1 % at the default step, within 0.1 % at 16 times finer steps."""
+    case, mu_theta, l_N = 4, 0.05, 1.0
+    speed = 1.5 * rm.reference_critical_speed(case)
+    ref = _ref(case, speed, mu_theta, l_N, 1.5)
+    hit = ref["t"] > 0.5
+    a_ref = ref["a_lateral"][hit]
+    peak = np.abs(a_ref).max()
+    assert 0.3 < peak < 1.0   # the small response this test is about
+    params = CasterParams.from_case(case, mu_theta=mu_theta, l_N=l_N)
+    for h_max, tol in ((H_MAX_DEFAULT, 1e-2), (FINE, 1e-3)):
+        a_imp = simulate(params, speed, 1.5, h_max=h_max).a_lateral[hit]
+        err = np.abs(a_imp - a_ref).max() / peak
+        assert err <= tol, f"h_max={h_max} s: {100 * err:.3f} % of the peak {peak:.3f} m/s^2"

@@ -68,7 +68,8 @@ ATOL = np.array([1e-9, 1e-7, 1e-6, 1e-4])
 RTOL = 1e-7
 NEWTON_MAXITER = 6
 EVENT_BISECTIONS = 14
-TRANSIENT_STEPS = 2.0   # first step after a switch into rolling, in units of m_C v / K
+TRANSIENT_STEPS = 2.0   # first step after a switch into rolling, in units of m_C v / K,
+H_TUNED = 2.0e-3        # at h_max = H_TUNED [s]; proportionally shorter below it
 STEP_GROWTH = 3.0       # growth of the step after a switch into rolling, back to h_max
 JUMP_FRACTION = 0.005   # that jump / |y_A_ddot| (or / 2 |F_C|) above which it is resolved
 MAX_GRAZES = 4
@@ -255,6 +256,18 @@ def _next_friction(z, v, F_d, T_ext, p, mode, fric, work):
         return FRIC_POS if work[O_M0] > 0.0 else FRIC_NEG
     z[3] = 0.0
     return friction_branch(z, v, F_d, T_ext, p, mode, work)
+
+
+@njit(cache=True, nogil=True, inline='always')
+def _relaxation_step(p, v, h_max):
+    """First step [s] through the relaxation of a rolling wheel's slip (time constant
+    m_C v / K) that a switch or a kink of the inputs starts; the steps then grow to h_max.
+
+    It shrinks with h_max below H_TUNED, so that a finer h_max resolves the relaxation
+    more finely too: the samples in it then converge with the step size.
+    """
+    scale = min(1.0, h_max / H_TUNED)
+    return min(h_max, max(TRANSIENT_STEPS * scale * p[P_M] * v / p[P_K], 1e-3 * h_max))
 
 
 @njit(cache=True, nogil=True, inline='always')
@@ -488,7 +501,8 @@ def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torq
         halvings = 0
         stats[0] += 1
         h_cur = min(STEP_GROWTH * h_cur, h_max)
-        t_new = t_stop if (not cut and t + h > t_stop - tiny) else t + h
+        on_break = not cut and t + h > t_stop - tiny
+        t_new = t_stop if on_break else t + h
         while k < n_out:
             t_k = t0 + (k + 1) * dt_out
             if t_k > t_new + tiny:
@@ -521,6 +535,9 @@ def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torq
         faccon = max(faccon, 1e-16) ** 0.8
         if n_iter > 2 and rate > 1e-3:
             need_jac = True
+        if on_break and t_stop < t_final - tiny and mode == SAT_ROLL:
+            # A kink of the inputs (a pulse's start or end) starts the same relaxation.
+            h_cur = min(h_cur, _relaxation_step(p, vin[2], h_max))
         if cut:
             # Cut back to the switch: go on with the other branch.
             if sw_sat:
@@ -531,8 +548,7 @@ def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torq
                     mode = SAT_ROLL
                     # Rolling begins with a fast relaxation of the slip (time constant
                     # about m_C v / K): resolve it with short steps that then grow to h_max.
-                    h_cur = min(h_max, max(TRANSIENT_STEPS * p[P_M] * vin[2] / p[P_K],
-                                           1e-3 * h_max))
+                    h_cur = _relaxation_step(p, vin[2], h_max)
             if sw_fric:
                 broke_loose = fric == FRIC_STICK
                 fric = _next_friction(z, vin[2], fin[2], tin[2], p, mode, fric, work)
@@ -542,8 +558,7 @@ def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torq
                     # The jump of the Coulomb moment starts the same relaxation of the
                     # rolling wheel's slip; a swivel breaking loose does so under a
                     # rising load (the hit).
-                    h_cur = min(h_cur, h_max, max(TRANSIENT_STEPS * p[P_M] * vin[2] / p[P_K],
-                                                  1e-3 * h_max))
+                    h_cur = min(h_cur, _relaxation_step(p, vin[2], h_max))
             need_jac = _load_branch(mode, fric, J_branch, have_branch, J)
             h_factored = -1.0
             cut = False
