@@ -14,7 +14,9 @@ own derivatives.
 
 1. **Transient.** From a developed shimmy (:func:`developed_shimmy`: a fork deflection
    whose spring force is ``START_FORK_FORCE`` F_Cmax, 7.3 mm at Table III's values, above
-   the 1 to 3 mm of every cycle of the seven cases and in the basin of the largest one)
+   the 1 to 3 mm of every cycle of the seven cases and in the basin of the largest one,
+   its velocity capped so that the start's slip angle atan(y_A_dot / v) is at most
+   ``START_SLIP_RAD``: a shimmy about straight running, not a caster thrown sideways)
    the model is integrated period after period, a damped fixed-point iteration of the
    return map P.
 2. **Newton.** Once successive section points change by less than ``SETTLED`` (of the
@@ -45,7 +47,15 @@ own derivatives.
    wandering between 22 and 23.4 Hz). With strong swivel friction (l_N = 1 m) the flights
    still carry numerical noise of 1e-5 to 1e-4 of the orbit's range at H_MAX_CYCLE, and a
    cycle blurred by it can be UNDECIDED too (case 1 at 1.7 m/s).
-5. **Unstable cycle.** In a bistable band (a stable cycle and stable straight running)
+5. **Departed.** An orbit that leaves the neighbourhood of straight running, |theta| >
+   ``NEAR_RAD`` for a whole ``CHUNK_S`` of the transient, or anywhere on the orbit a
+   verdict would rest on (the stable cycle's period, the last second of an irregular
+   run), is DEPARTED: no shimmy about straight running persists there. At low speeds a
+   start too violent for the speed swings the caster out towards theta = -pi/2, where
+   cos(beta) ~ 0 and the sliding cornering force has no restoring moment in this model;
+   the paper's model and experiment describe small oscillations about straight running
+   (every cycle of the seven cases stays within |theta| < 0.07 rad).
+6. **Unstable cycle.** In a bistable band (a stable cycle and stable straight running)
    the basin boundary of straight running is an unstable cycle. It is found by bisecting
    the scale s of the stable cycle's section point between decay and growth, then Newton
    from the section point where the bisected trajectory lingers (:func:`unstable_cycle`).
@@ -67,13 +77,18 @@ from .params import CasterParams, ParameterError, check_speed
 from .simulate import SimulationDiverged, Simulator, Trajectory
 from .stability import eigenvalues
 
-STABLE, UNSTABLE, NONE, IRREGULAR, UNDECIDED = (
-    'stable', 'unstable', 'none', 'irregular', 'undecided')
+STABLE, UNSTABLE, NONE, IRREGULAR, UNDECIDED, DEPARTED = (
+    'stable', 'unstable', 'none', 'irregular', 'undecided', 'departed')
 PERSISTENT = (STABLE, IRREGULAR)   # the kinds where a shimmy persists
+NOT_PERSISTENT = (NONE, DEPARTED)  # the kinds where no shimmy about straight running does
 
 DT_FLIGHT = 1.0e-4      # output interval of the flights [s]
 DT_AMPLITUDE = 2.0e-5   # output interval of the period the amplitude is measured on [s]
 START_FORK_FORCE = 12.0  # fork force K_Ay y_A of the start, in units of F_Cmax
+# Largest slip angle atan(y_A_dot / v) of the start [rad]: it keeps a low-speed start
+# (case 1 at 0.1 m/s: y_A_dot = 1.03 m/s, 84 deg) about straight running.
+START_SLIP_RAD = 0.5
+NEAR_RAD = 0.5          # |theta| bound of the neighbourhood of straight running [rad]
 REST_MPS2 = 0.01        # lateral amplitude below which the caster runs straight [m/s^2]
 WINDOW_S = 0.2          # window of that amplitude (the detector's) [s]
 CHUNK_S = 1.0           # simulated time per transient call [s]
@@ -105,7 +120,10 @@ class LimitCycle:
     acceleration at A over one period; frequency_hz = 1 / period_s; floquet_max: largest
     multiplier magnitude of the return map; multipliers: all three; z_section: [y_A,
     theta, y_A_dot, theta_dot] on the section; decay_time_s: for NONE, the simulated time
-    until the envelope fell below REST_MPS2; simulated_s: all simulated time spent.
+    until the envelope fell below REST_MPS2; simulated_s: all simulated time spent;
+    z_start: the state the search started from; theta_max_rad: largest |theta| of the
+    orbit the verdict rests on (DEPARTED: of the chunk or orbit that left).
+    DEPARTED: the orbit left |theta| <= NEAR_RAD (module doc).
     """
 
     kind: str
@@ -118,6 +136,8 @@ class LimitCycle:
     z_section: tuple | None = None
     decay_time_s: float | None = None
     simulated_s: float = 0.0
+    z_start: tuple | None = None
+    theta_max_rad: float | None = None
 
 
 @dataclass
@@ -129,10 +149,14 @@ def developed_shimmy(params: CasterParams, speed: float) -> np.ndarray:
     """A developed shimmy on the section, [y_A, theta, y_A_dot, theta_dot]: A swinging
     through y_A = 0, the caster straight, with the velocity of a fork deflection whose
     spring force is START_FORK_FORCE times F_Cmax (eq. (3), (4)), at the frequency of the
-    least damped linear mode (stability.eigenvalues)."""
+    least damped linear mode (stability.eigenvalues), at most speed tan(START_SLIP_RAD):
+    with theta = theta_dot = 0 the contact moves sideways at y_A_dot, so that is a start
+    slip angle (eq. (2)) of at most START_SLIP_RAD."""
     lam = eigenvalues(params, [speed])[0]
     omega = max(float(np.abs(lam.imag).max()), 2.0 * math.pi)
-    return np.array([0.0, 0.0, START_FORK_FORCE * params.F_Cmax / params.K_Ay * omega, 0.0])
+    y_A_dot = min(START_FORK_FORCE * params.F_Cmax / params.K_Ay * omega,
+                  speed * math.tan(START_SLIP_RAD))
+    return np.array([0.0, 0.0, y_A_dot, 0.0])
 
 
 def _derivatives(tr: Trajectory) -> tuple[np.ndarray, np.ndarray]:
@@ -260,7 +284,10 @@ def _measure(params, speed, z, J, h_max, counter, kind, **extra) -> LimitCycle:
     one = orbit.t <= period
     mult = np.linalg.eigvals(J)
     mult = mult[np.argsort(-np.abs(mult))]
-    return LimitCycle(kind=kind, speed_mps=float(speed),
+    theta_max = float(np.abs(orbit.theta[one]).max())
+    if theta_max > NEAR_RAD:
+        kind = DEPARTED
+    return LimitCycle(kind=kind, speed_mps=float(speed), theta_max_rad=theta_max,
                       amplitude_mps2=0.5 * float(np.ptp(orbit.a_lateral[one])),
                       frequency_hz=float(1.0 / period), period_s=float(period),
                       floquet_max=float(np.abs(mult[0])),
@@ -274,8 +301,8 @@ def _transient(params, speed, z0, h_max, counter, t_max=T_MAX_S):
 
     Yields (verdict, info): 'settled' (info: the last section point ``z``, every section
     point so far ``points``) each time successive
-    section points have come ten times closer, then NONE (info: ``decay_time_s``) or
-    UNDECIDED and stops.
+    section points have come ten times closer, then NONE (info: ``decay_time_s``),
+    DEPARTED (info: ``theta_max``: a whole chunk beyond NEAR_RAD) or UNDECIDED and stops.
     """
     z0 = np.asarray(z0, dtype=float)
     sim = Simulator(params, dt_out=DT_FLIGHT, h_max=h_max, z0=z0)
@@ -288,6 +315,9 @@ def _transient(params, speed, z0, h_max, counter, t_max=T_MAX_S):
         zz, dd = _derivatives(tr)
         points += [zc for _, zc in _crossings(tr.t, zz, dd, *last)]
         last = (tr.t[-1], zz[-1], dd[-1])
+        if np.abs(tr.theta).min() > NEAR_RAD:
+            yield DEPARTED, {'theta_max': float(np.abs(tr.theta).max()), 'points': points}
+            return
         a = tr.a_lateral
         if 0.5 * np.ptp(a[-nw:]) < REST_MPS2:
             # The first sample from which the envelope stays below the rest level.
@@ -318,34 +348,44 @@ def find_cycle(params: CasterParams, speed: float, z0=None, h_max: float = H_MAX
     """
     speed = check_speed(speed)
     z0 = developed_shimmy(params, speed) if z0 is None else np.asarray(z0, dtype=float)
+    start = tuple(float(v) for v in z0)
     counter = _Counter()
     try:
         for verdict, info in _transient(params, speed, z0, h_max, counter, t_max):
             if verdict == NONE:
                 return LimitCycle(NONE, speed, decay_time_s=info['decay_time_s'],
-                                  simulated_s=counter.simulated_s)
+                                  simulated_s=counter.simulated_s, z_start=start)
+            if verdict == DEPARTED:
+                return LimitCycle(DEPARTED, speed, simulated_s=counter.simulated_s,
+                                  z_start=start, theta_max_rad=info['theta_max'])
             if verdict == UNDECIDED:
-                return _undecided(speed, info, counter)
+                return _undecided(speed, info, counter, start)
             found = _newton(params, speed, info['z'], h_max, counter)
             if found is None:
                 continue
             z, J, _ = found
             if np.max(np.abs(np.linalg.eigvals(J))) < 1.0:
-                return _measure(params, speed, z, J, h_max, counter, STABLE)
+                return _measure(params, speed, z, J, h_max, counter, STABLE, z_start=start)
     except SimulationDiverged as exc:
         raise ParameterError(f'speed={speed:g} m/s: the integration failed ({exc})') from None
-    return LimitCycle(UNDECIDED, speed, simulated_s=counter.simulated_s)
+    return LimitCycle(UNDECIDED, speed, simulated_s=counter.simulated_s, z_start=start)
 
 
-def _undecided(speed, info, counter) -> LimitCycle:
-    """IRREGULAR (with the last second's amplitude and mean frequency) or UNDECIDED."""
-    if not info['moving']:
-        return LimitCycle(UNDECIDED, speed, simulated_s=counter.simulated_s)
+def _undecided(speed, info, counter, start) -> LimitCycle:
+    """IRREGULAR (with the last second's amplitude and mean frequency), DEPARTED (that
+    second leaves |theta| <= NEAR_RAD) or UNDECIDED."""
     tr = info['traj']
+    theta_max = float(np.abs(tr.theta).max())
+    if theta_max > NEAR_RAD:
+        return LimitCycle(DEPARTED, speed, simulated_s=counter.simulated_s, z_start=start,
+                          theta_max_rad=theta_max)
+    if not info['moving']:
+        return LimitCycle(UNDECIDED, speed, simulated_s=counter.simulated_s, z_start=start,
+                          theta_max_rad=theta_max)
     f = dominant_frequency(tr.t, tr.a_lateral)
     return LimitCycle(IRREGULAR, speed, amplitude_mps2=amplitude(tr.a_lateral),
                       frequency_hz=None if math.isnan(f) else f,
-                      simulated_s=counter.simulated_s)
+                      simulated_s=counter.simulated_s, z_start=start, theta_max_rad=theta_max)
 
 
 def _fate(params, speed, z0, h_max, counter, stable: LimitCycle):
@@ -355,7 +395,7 @@ def _fate(params, speed, z0, h_max, counter, stable: LimitCycle):
     for verdict, info in _transient(params, speed, z0, h_max, counter, T_MAX_S):
         if verdict == NONE:
             return False, info['points']
-        if verdict == UNDECIDED:
+        if verdict in (UNDECIDED, DEPARTED):
             return None, info['points']
         if np.max(np.abs(info['z'] - zs)) < 0.01 * np.max(np.abs(zs)):
             return True, info['points']
