@@ -136,11 +136,11 @@ def test_bad_input_one_line_exit_2(capsys, args, needle):
 
 
 def test_persistence_edges_agree_with_the_cycle_module(capsys):
-    cycle = pytest.importorskip('caster_sim.physics.cycle')
-    from caster_bench.chart.inverse import persistence_test
-    test = persistence_test()
-    assert test is not None and (hasattr(cycle, 'has_stable_cycle')
-                                 or hasattr(cycle, 'find_cycle'))
+    from caster_bench.chart.inverse import persists
+    from caster_sim.physics.cycle import find_cycle
+
+    def test(params, speed):
+        return persists(find_cycle(params, speed).kind)
     code, out, err = run_main(capsys, 'design', '--case', '4', '--safe-speed', '--workers',
                               '1', '--json')
     assert code == 0, err

@@ -9,9 +9,12 @@ which speed a design is safe, by three criteria side by side.
   As in the paper's experiment the speed limit is the occurrence speed (the chart's
   occurrence search); a variable's safe range is judged at V itself (a design whose
   occurrence speed is below V shimmies at V too, as every design of the chart does).
-- **persistent**: no stable limit cycle at V (a shimmy once started, by any disturbance,
-  would go on), from ``caster_sim.physics.cycle.has_stable_cycle(params, speed) -> bool``.
-  Until that module is installed the criterion says plainly that it is not available.
+- **persistent**: no persistent shimmy at V (a stable limit cycle, or an irregular
+  persistent shimmy, of :func:`caster_sim.physics.cycle.find_cycle`); 'none' and 'departed'
+  are safe, 'undecided' is not. Its points are the chart's cycle points
+  (:class:`~caster_bench.chart.sweep.CycleTask`), run and cached by the sweep engine; the
+  speed limits come from the chart's own searches (:func:`speed_limits`: the occurrence
+  search and the persistence search, in the same rounds).
 
 Every criterion goes through :func:`find_intervals`: a grid of the variable (the simulated
 ones COARSE_FRACTION of the range apart: a safe or unsafe stretch narrower than that can be
@@ -29,59 +32,32 @@ import numpy as np
 
 from caster_sim import shimmy
 from caster_sim.physics import hopf
+from caster_sim.physics.cycle import NOT_PERSISTENT, PERSISTENT
 from caster_sim.physics.design import Design
 from caster_sim.physics.params import SPEED_MAX_MPS, SPEED_MIN_MPS
 
 from .chart import EXPECT_DECAY_BELOW
 from .designs import Pulse
-from .occurrence import OccurrenceSearch, run_searches
-from .sweep import PointTask, SweepEngine
+from .occurrence import OccurrenceSearch, Persistence, PersistenceSearch, run_searches
+from .sweep import CycleTask, PointTask, SweepEngine
 
 COARSE_FRACTION = 0.05  # grid spacing of the simulated criteria before the bisection
 PEAK_N = 20.0
 DURATION_S = 12.0
 HIT_GRID_SPEEDS = 40    # geometric speed grid of the occurrence search, 0.05 to 15 m/s
-NOT_AVAILABLE = ('persistence criterion not available yet: it needs the limit-cycle module '
-                 'caster_sim.physics.cycle, which is not installed')
 
 
-def persistence_test() -> Callable | None:
-    """``(params, speed) -> bool | None`` (None: undecided) if the limit-cycle module
-    exists: its ``has_stable_cycle(params, speed) -> bool``, or else the verdict of its
-    ``find_cycle(params, speed)``: True for the kinds in its PERSISTENT (a stable or an
-    irregular persistent shimmy), False for 'none' (the developed shimmy decays), None for
-    anything else (undecided)."""
-    try:
-        from caster_sim.physics import cycle
-    except ImportError:
-        return None
-    if hasattr(cycle, 'has_stable_cycle'):
-        return cycle.has_stable_cycle
-    if not hasattr(cycle, 'find_cycle'):
-        return None
-    persists = getattr(cycle, 'PERSISTENT', ('stable',))
-
-    def test(params, speed):
-        kind = cycle.find_cycle(params, speed).kind
-        return True if kind in persists else False if kind == 'none' else None
-    return test
+def persists(kind: str | None) -> bool | None:
+    """A cycle verdict as the persistence criterion reads it: True (a shimmy persists),
+    False (none about straight running persists) or None (undecided)."""
+    return True if kind in PERSISTENT else False if kind in NOT_PERSISTENT else None
 
 
-def _persistence_chunk(chunk: list) -> list:
-    """A worker's job: the persistence test of each (params, speed) of the chunk."""
-    test = persistence_test()
-    return [test(p, v) for p, v in chunk]
-
-
-def persistence_verdicts(pairs: list, engine: SweepEngine | None) -> list:
-    """The persistence test (True, False or None: undecided) of every (params, speed),
-    one per chunk on the engine's workers (in this process without an engine)."""
-    if engine is None:
-        return _persistence_chunk(pairs)
-    out = [None] * len(pairs)
-    for i, res in engine.executor.run(_persistence_chunk, [[pair] for pair in pairs]):
-        out[i] = res[0]
-    return out
+def persistence_verdicts(pairs: list, engine: SweepEngine) -> list:
+    """The persistence criterion (True, False or None: undecided) of every (params, speed):
+    cycle points through the engine (its workers and its cache)."""
+    rs = engine.run([CycleTask.make(p, v) for p, v in pairs], phase='persistence')
+    return [persists(r.get('cycle')) for r in rs]
 
 
 @dataclass
@@ -200,7 +176,7 @@ def _coarse(resolution: float) -> int:
 
 
 def safe_persistent(design: Design, name: str, lo: float, hi: float, V: float,
-                    resolution: float, engine: SweepEngine | None) -> Intervals:
+                    resolution: float, engine: SweepEngine) -> Intervals:
     """Values of ``name`` with no stable limit cycle at V (undecided counts as unsafe)."""
     undecided = []
 
@@ -214,45 +190,43 @@ def safe_persistent(design: Design, name: str, lo: float, hi: float, V: float,
     return iv
 
 
-def occurrence_speeds(designs: list, engine: SweepEngine, resolution: float = 0.01) -> list:
-    """The chart's occurrence search for each CasterParams: the lowest speed at which the
-    20 N hit is followed by more than ten seconds of vibration (Occurrence records)."""
+def speed_limits(designs: list, engine: SweepEngine, resolution: float = 0.01,
+                 persistence: bool = True) -> tuple[list, list | None]:
+    """The chart's searches for each CasterParams, in the same rounds: the occurrence speed
+    (the lowest speed at which the 20 N hit is followed by more than ten seconds of
+    vibration: Occurrence records) and the persistence speed (from the first grid speed
+    with shimmy, the grid walked and then bisected: Persistence records)."""
     speeds = [float(v) for v in np.geomspace(SPEED_MIN_MPS, SPEED_MAX_MPS, HIT_GRID_SPEEDS)]
     crit = [_none(float(hopf.critical_speeds(p.as_dict()))) for p in designs]
 
     def make(d, v):
         return hit_task(designs[d], v, crit[d])
+
+    def cycle(d, v):
+        return CycleTask.make(designs[d], v)
     tasks = [make(d, v) for d in range(len(designs)) for v in speeds]
     flat = engine.run(tasks, phase='occurrence grid')
     n = len(speeds)
-    search = OccurrenceSearch(speeds, [flat[i * n:(i + 1) * n] for i in range(len(designs))],
-                              make, resolution)
-    run_searches(engine, [search])
-    return search.out
+    grid = [flat[i * n:(i + 1) * n] for i in range(len(designs))]
+    search = OccurrenceSearch(speeds, grid, make, resolution)
+    cycles = PersistenceSearch(speeds, grid, cycle, resolution) if persistence else None
+    run_searches(engine, [search] + ([cycles] if cycles else []))
+    return search.out, (cycles.out if cycles else None)
 
 
-def persistence_speed(params, engine: SweepEngine | None, resolution: float = 0.01):
-    """(onset, below, undecided): the lowest speed [m/s] found with a stable limit cycle
-    (None: none up to 15 m/s), the highest speed below it found without one (None: none
-    tested), the speeds where the test was undecided. A geometric grid of 31 speeds, then
-    bisection between the highest speed without a cycle and the first with one (or
-    undecided: no speed above an undecided one is claimed safe)."""
-    speeds = [float(v) for v in np.geomspace(SPEED_MIN_MPS, SPEED_MAX_MPS, 31)]
-    verdicts = persistence_verdicts([(params, v) for v in speeds], engine)
-    undecided = [v for v, r in zip(speeds, verdicts) if r is None]
-    first = next((i for i, r in enumerate(verdicts) if r is not False), None)
-    if first is None:
-        return None, speeds[-1], undecided
-    if first == 0:
-        return speeds[0], None, undecided
-    a, b = speeds[first - 1], speeds[first]
-    while b - a > resolution:
-        mid = 0.5 * (a + b)
-        r, = persistence_verdicts([(params, mid)], engine)
-        if r is None:
-            undecided.append(mid)
-        a, b = (mid, b) if r is False else (a, mid)
-    return b, a, sorted(undecided)
+def persistence_limits(p: Persistence) -> tuple:
+    """(onset, below, undecided) of a persistence search: the lowest speed [m/s] found with
+    a persistent shimmy (None: none up to 15 m/s), the highest speed tried below every
+    speed not shown free of one (None: none), the speeds left undecided (no speed above an
+    undecided one is claimed safe)."""
+    path = sorted(p.path)
+    undecided = [v for v, kind in path if persists(kind) is None]
+    below = None
+    for v, kind in path:
+        if persists(kind) is not False:
+            break
+        below = v
+    return p.speed, below, undecided
 
 
 def vary(design: Design, name: str, lo: float, hi: float, V: float, engine: SweepEngine,
@@ -273,25 +247,21 @@ def vary(design: Design, name: str, lo: float, hi: float, V: float, engine: Swee
     hit = safe_hit(design, name, lo, hi, V, engine, resolution)
     res.safe_hit = hit.safe
     res.work['hit_runs'] = hit.evaluations
-    occ = occurrence_speeds([design.caster(**{name: lo}), design.caster(**{name: hi})],
-                            engine)
-    for k, o in zip(('lo', 'hi'), occ):
-        res.limits[k]['hit'] = o.speed
-    if persistence_test() is None:
-        res.notes.append(NOT_AVAILABLE)
-        for k in res.limits:
-            res.limits[k]['persistent'] = None
-    else:
-        per = safe_persistent(design, name, lo, hi, V, resolution, engine)
-        res.safe_persistent = per.safe
-        res.work['persistence_tests'] = per.evaluations
-        if per.undecided:
-            res.notes.append(f'persistence undecided (taken as unsafe) at {name} = '
-                             + ', '.join(f'{x:g}' for x in per.undecided))
-        for k, x in (('lo', lo), ('hi', hi)):
-            v, _, open_ = persistence_speed(design.caster(**{name: x}), engine)
-            res.limits[k]['persistent'] = v
-            if open_:
-                res.notes.append(f'persistence at {name}={x:g} undecided at speeds '
-                                 + ', '.join(f'{u:.3g}' for u in open_) + ' m/s')
+    per = safe_persistent(design, name, lo, hi, V, resolution, engine)
+    res.safe_persistent = per.safe
+    res.work['persistence_tests'] = per.evaluations
+    if per.undecided:
+        res.notes.append(f'persistence undecided (taken as unsafe) at {name} = '
+                         + ', '.join(f'{x:g}' for x in per.undecided))
+    occ, pers = speed_limits([design.caster(**{name: lo}), design.caster(**{name: hi})],
+                             engine)
+    for (k, x), o, p in zip((('lo', lo), ('hi', hi)), occ, pers):
+        v, _, open_ = persistence_limits(p)
+        res.limits[k].update(hit=o.speed, persistent=v)
+        if open_:
+            res.notes.append(f'persistence at {name}={x:g} undecided at speeds '
+                             + ', '.join(f'{u:.3g}' for u in open_) + ' m/s')
+    res.work['engine'] = {ph: {'points': st.points, 'cached': st.cached,
+                               'simulated_s': round(st.integrated_s, 1)}
+                          for ph, st in engine.stats.items()}
     return res

@@ -85,9 +85,6 @@ def compute_map(design: Design, x: Axis, y: Axis, engine=None, speed: float | No
     else:
         vc, stats = linear_map(design, x, y)
         res = MapResult(x, y, False, vc, level=speed, stats=stats)
-    test = inverse.persistence_test()
-    if test is None:
-        res.notes.append(inverse.NOT_AVAILABLE)
     if not speed_axis and speed is None and samples > 0:
         res.notes.append('the nonlinear boundaries of a map without a speed axis need --speed')
     if engine is None or samples <= 0 or (not speed_axis and speed is None):
@@ -95,27 +92,25 @@ def compute_map(design: Design, x: Axis, y: Axis, engine=None, speed: float | No
     xs = np.linspace(x.lo, x.hi, samples)
     if speed_axis:
         designs = [design.caster(**{x.name: float(v)}) for v in xs]
-        occ = inverse.occurrence_speeds(designs, engine)
+        occ, pers = inverse.speed_limits(designs, engine)
         res.hit = [[float(a), o.speed] for a, o in zip(xs, occ)]
-        if test is not None:
-            per = [inverse.persistence_speed(p, engine)[0] for p in designs]
-            res.persistent = [[float(a), s] for a, s in zip(xs, per)]
-            crit = hopf.critical_speeds(design.arrays(**{x.name: xs}))
-            res.bistable = [[float(a), s, None if math.isnan(c) else float(c)]
-                            for a, s, c in zip(xs, per, crit)
-                            if s is not None and (math.isnan(c) or s < c)]
+        per = [inverse.persistence_limits(p)[0] for p in pers]
+        res.persistent = [[float(a), s] for a, s in zip(xs, per)]
+        crit = hopf.critical_speeds(design.arrays(**{x.name: xs}))
+        res.bistable = [[float(a), s, None if math.isnan(c) else float(c)]
+                        for a, s, c in zip(xs, per, crit)
+                        if s is not None and (math.isnan(c) or s < c)]
         return res
     for a in xs:
         col = design.with_values(**{x.name: float(a)})
         iv = inverse.safe_hit(col, y.name, y.lo, y.hi, speed, engine, resolution)
         res.hit += [[float(a), e] for e in _edges(iv.safe, y)]
-        if test is not None:
-            pv = inverse.safe_persistent(col, y.name, y.lo, y.hi, speed, resolution, engine)
-            res.persistent = (res.persistent or []) + [[float(a), e]
-                                                       for e in _edges(pv.safe, y)]
-            lin = inverse.safe_linear(col, y.name, y.lo, y.hi, speed)
-            res.bistable = (res.bistable or []) + [
-                [float(a), lo, hi] for lo, hi in _minus(lin.safe, pv.safe)]
+        pv = inverse.safe_persistent(col, y.name, y.lo, y.hi, speed, resolution, engine)
+        res.persistent = (res.persistent or []) + [[float(a), e]
+                                                   for e in _edges(pv.safe, y)]
+        lin = inverse.safe_linear(col, y.name, y.lo, y.hi, speed)
+        res.bistable = (res.bistable or []) + [
+            [float(a), lo, hi] for lo, hi in _minus(lin.safe, pv.safe)]
     return res
 
 

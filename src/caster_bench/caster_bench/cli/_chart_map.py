@@ -36,7 +36,7 @@ def run_map(args) -> int:
     from caster_bench.chart.map2d import Axis, compute_map, write_map
     from caster_bench.chart.sweep import SweepEngine
 
-    from .chart import _executor
+    from .chart import _executor, make_cache
     from .design import load_design, parse_span
     if not (args.x and args.y):
         raise ParameterError('a map needs both --x NAME=LO:HI and --y NAME=LO:HI')
@@ -59,7 +59,7 @@ def run_map(args) -> int:
         figures = bench_map(design, x, y)
         print_json(figures) if args.json else print_bench(figures)
         return 0
-    engine = SweepEngine(_executor(args)) if samples and (speed or yv.name == 'speed') \
+    engine = SweepEngine(_executor(args), cache=make_cache(args)) if samples and (speed or yv.name == 'speed') \
         else None
     try:
         res = compute_map(design, x, y, engine, speed, samples)

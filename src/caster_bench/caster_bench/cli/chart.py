@@ -64,9 +64,7 @@ def register(sub) -> None:
     p.add_argument("--workers", type=number("workers", _WORKERS, whole=True), default=None,
                    help=f"local worker processes (default: one per core, {os.cpu_count()}; "
                         "with --scheduler the cluster's workers are used)")
-    p.add_argument("--no-cache", action="store_true", help="compute every point again")
-    p.add_argument("--cache-dir", default=None, type=output_dir,
-                   help="cache directory (default $XDG_CACHE_HOME/caster-bench/chart)")
+    add_cache_arguments(p)
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--bench", action="store_true",
                    help="time the chart (cache off) against a plain simulate() loop over the "
@@ -130,8 +128,22 @@ def _executor(args):
     return ProcessExecutor(args.workers)
 
 
-def run(args) -> int:
+def add_cache_arguments(p) -> None:
+    """--no-cache, --cache-dir: the on-disk cache of chart points (chart.cache)."""
+    p.add_argument("--no-cache", action="store_true", help="compute every point again")
+    p.add_argument("--cache-dir", default=None, type=output_dir,
+                   help="cache directory (default $XDG_CACHE_HOME/caster-bench/chart)")
+
+
+def make_cache(args, use: bool = True):
+    """The ResultCache of --cache-dir (default directory), or None (--no-cache, not use)."""
     from caster_bench.chart.cache import ResultCache, default_cache_dir
+    if args.no_cache or not use:
+        return None
+    return ResultCache(args.cache_dir or output_dir(str(default_cache_dir())))
+
+
+def run(args) -> int:
     from caster_bench.chart.chart import compute_chart, write_outputs
     from caster_bench.chart.sweep import Progress, SweepEngine, SweepInterrupted
     from caster_sim.shimmy import THRESHOLD_MPS2
@@ -142,10 +154,8 @@ def run(args) -> int:
     duration, resolution = args.duration, args.resolution
     threshold = THRESHOLD_MPS2 if args.threshold is None else args.threshold
     grid = _grid(args)
-    use_cache = not (args.no_cache or args.bench)
-    cache_dir = args.cache_dir or output_dir(str(default_cache_dir())) if use_cache else None
     executor = _executor(args)      # a bad --scheduler is refused before the cache is made
-    cache = ResultCache(cache_dir) if use_cache else None
+    cache = make_cache(args, use=not args.bench)
     progress = Progress(enabled=not args.quiet)
     engine = SweepEngine(executor, cache=cache, progress=progress)
     kw = dict(duration=duration, threshold=threshold, resolution=resolution,

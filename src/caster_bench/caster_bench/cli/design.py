@@ -24,6 +24,8 @@ _DEFAULT_SET = ','.join(DEFAULT_SENSITIVITY)
 
 def register(sub) -> None:
     from caster_sim.physics.design import VARIABLES
+
+    from .chart import add_cache_arguments
     p = sub.add_parser('design', help='inverse design questions: safe ranges and safe speed',
                        description=__doc__.split('\n\n')[1].replace('\n', ' '))
     q = p.add_mutually_exclusive_group(required=True)
@@ -45,8 +47,10 @@ def register(sub) -> None:
                    help='local worker processes for the simulations (default one per core)')
     p.add_argument('--scheduler', default=None, metavar='ADDRESS',
                    help='run the simulations on this Dask cluster')
+    add_cache_arguments(p)
     p.add_argument('--bench', action='store_true',
-                   help='with --vary: time the answer against the brute-force grid')
+                   help='with --vary: time the answer (cache off) against the brute-force '
+                        'grid')
     p.add_argument('--json', action='store_true', help='print the answer as JSON')
     p.add_argument('--plot', default=None, metavar='DIR', help='write a plot into DIR')
     p.set_defaults(func=run)
@@ -106,8 +110,9 @@ def load_design(args):
 
 def _engine(args):
     from caster_bench.chart.sweep import SweepEngine
-    from .chart import _executor
-    return SweepEngine(_executor(args))
+    from .chart import _executor, make_cache
+    executor = _executor(args)      # a bad --scheduler is refused before the cache is made
+    return SweepEngine(executor, cache=make_cache(args, use=not args.bench))
 
 
 def run(args) -> int:
@@ -170,8 +175,7 @@ def _fmt(v):
 
 
 def _safe_speed(args, design) -> int:
-    from caster_bench.chart.inverse import (NOT_AVAILABLE, occurrence_speeds,
-                                            persistence_speed, persistence_test)
+    from caster_bench.chart.inverse import persistence_limits, speed_limits
     from caster_sim.physics import hopf
     from caster_sim.physics.design import critical_speed, sensitivities, variable
     names = [n.strip() for n in args.sensitivity.split(',') if n.strip()]
@@ -193,23 +197,17 @@ def _safe_speed(args, design) -> int:
     if not args.linear_only:
         engine = _engine(args)
         try:
-            o = occurrence_speeds([params], engine)[0]
-            available = persistence_test() is not None
-            if available:
-                onset, below, open_ = persistence_speed(params, engine)
+            (o,), (p,) = speed_limits([params], engine)
         finally:
             engine.close()
+        onset, below, open_ = persistence_limits(p)
         out['safe_speed_hit_mps'] = o.below
         out['occurrence_speed_mps'] = o.speed
-        if not available:
-            out['safe_speed_persistent_mps'] = out['persistence_speed_mps'] = None
-            out['notes'].append(NOT_AVAILABLE)
-        else:
-            out['safe_speed_persistent_mps'] = below
-            out['persistence_speed_mps'] = onset
-            if open_:
-                out['notes'].append('persistence undecided at speeds '
-                                    + ', '.join(f'{u:.3g}' for u in open_) + ' m/s')
+        out['safe_speed_persistent_mps'] = below
+        out['persistence_speed_mps'] = onset
+        if open_:
+            out['notes'].append('persistence undecided at speeds '
+                                + ', '.join(f'{u:.3g}' for u in open_) + ' m/s')
     if vc is None or vc <= 0.05:
         out['sensitivities'] = []
         out['notes'].append('no Hopf crossing inside 0.05 to 15 m/s: no sensitivity')
