@@ -20,8 +20,10 @@ from caster_sim.physics import hopf
 from caster_sim.physics.stability import critical_speed
 
 from .bench import machine
-from .inverse import _crit, _none, find_intervals, hit_task, safe_linear, vary
+from .inverse import (_crit, _none, find_intervals, hit_task, persistence_verdicts,
+                      safe_linear, vary)
 from .map2d import linear_map
+from .sweep import warm_up
 
 BRUTE_POINTS = 20   # per axis
 
@@ -111,13 +113,27 @@ def print_bench(f: dict) -> None:
           f"{f['load_before']}")
 
 
+def _off_edges(xs, safe, intervals, tol) -> int:
+    """Brute-force verdicts that disagree with the answer's intervals farther than ``tol``
+    from every edge of them."""
+    inside = np.zeros(xs.size, dtype=bool)
+    for a, b in intervals:
+        inside |= (xs >= a - 1e-12) & (xs <= b + 1e-12)
+    edges = [e for iv in intervals for e in iv]
+    far = np.array([not edges or min(abs(x - e) for e in edges) > tol for x in xs])
+    return int(np.sum((np.asarray(safe) != inside) & far))
+
+
 def bench_vary(design, name: str, lo: float, hi: float, V: float, engine,
                resolution: float) -> dict:
     """``design --vary`` (all criteria) against the brute-force grid: every value of the
-    variable at the resolution simulated (hit) and stability.critical_speed'd (linear)."""
+    variable at the resolution simulated (hit), shot (persistence: find_cycle at V) and
+    stability.critical_speed'd (linear), on the same engine (cache off)."""
+    warm_up()
     t0 = time.perf_counter()
     res = vary(design, name, lo, hi, V, engine, resolution)
     wall = time.perf_counter() - t0
+    phases = dict(engine.wall)
     xs = np.linspace(lo, hi, int(round(1.0 / resolution)) + 1)
     t0 = time.perf_counter()
     lin = _brute(design, [{name: float(x)} for x in xs])
@@ -127,18 +143,20 @@ def bench_vary(design, name: str, lo: float, hi: float, V: float, engine,
     runs = engine.run([hit_task(design.caster(**{name: float(x)}), V, _none(vc))
                        for x, vc in zip(xs, vcs)], phase='brute hit')
     t_hit = time.perf_counter() - t0
-    safe = np.array([r.get('shimmy') is False for r in runs])
-    inside = np.zeros(xs.size, dtype=bool)
-    for a, b in res.safe_hit:
-        inside |= (xs >= a - 1e-12) & (xs <= b + 1e-12)
-    # brute verdicts disagreeing with the answer: only within one resolution of an edge
-    edges = [e for iv in res.safe_hit for e in iv]
-    far = [abs(x - min(edges, key=lambda e: abs(e - x))) > resolution * (hi - lo)
-           if edges else True for x in xs]
-    wrong = int(np.sum((safe != inside) & np.array(far)))
-    return {'answer': res.as_json(), 'wall_s': wall, 'brute_hit_runs': int(xs.size),
+    t0 = time.perf_counter()
+    pers = persistence_verdicts([(design.caster(**{name: float(x)}), V) for x in xs], engine)
+    t_per = time.perf_counter() - t0
+    tol = resolution * (hi - lo)
+    brute = t_hit + t_lin + t_per
+    return {'answer': res.as_json(), 'wall_s': wall, 'phase_wall_s': phases,
+            'brute_values': int(xs.size),
             'brute_hit_wall_s': t_hit, 'brute_linear_wall_s': t_lin,
-            'ratio': (t_hit + t_lin) / wall, 'brute_disagreements_off_edges': wrong,
+            'brute_persistence_wall_s': t_per, 'brute_wall_s': brute, 'ratio': brute / wall,
+            'brute_disagreements_off_edges': {
+                'hit': _off_edges(xs, [r.get('shimmy') is False for r in runs],
+                                  res.safe_hit, tol),
+                'persistent': _off_edges(xs, [r is False for r in pers],
+                                         res.safe_persistent, tol)},
             'brute_linear_safe_points': int(np.sum(np.isnan(lin) | (lin > V))),
             'workers': engine.executor.workers, 'executor': engine.executor.name,
             'machine': machine()}
@@ -149,9 +167,11 @@ def print_vary_bench(f: dict) -> None:
     print(f"design --vary {a['parameter']} up to {a['max_speed_mps']:g} m/s, all criteria: "
           f"{f['wall_s']:.2f} s on {f['workers']} {f['executor']} worker(s) "
           f"({a['work']})")
-    print(f"  brute-force grid ({f['brute_hit_runs']} values): hit {f['brute_hit_wall_s']:.2f} "
-          f"s + linear {f['brute_linear_wall_s']:.2f} s; ratio {f['ratio']:.1f}; brute "
-          f"verdicts off the answer (beyond one resolution of an edge): "
-          f"{f['brute_disagreements_off_edges']}")
+    print('  its phases: ' + ', '.join(f'{k} {v:.2f} s' for k, v in f['phase_wall_s'].items()))
+    print(f"  brute-force grid ({f['brute_values']} values): hit {f['brute_hit_wall_s']:.2f} s"
+          f" + persistence {f['brute_persistence_wall_s']:.2f} s + linear "
+          f"{f['brute_linear_wall_s']:.2f} s = {f['brute_wall_s']:.2f} s; ratio "
+          f"{f['ratio']:.1f}; brute verdicts off the answer (beyond one resolution of an "
+          f"edge): {f['brute_disagreements_off_edges']}")
     print(f"  machine: {f['machine']['cpu']}, {f['machine']['cores']} cores, load "
           f"{f['machine']['load_average_1min']}")
