@@ -51,3 +51,17 @@ def test_dask_by_address(reference):
         ex = DaskExecutor(cluster.scheduler_address)
         dask = _chart(ex)
     assert dask.points == reference.points
+
+
+def test_dask_sweep_bench_small_agrees_with_the_plain_loop():
+    """A small version of `chart --bench-dask` (the long one is a benchmark, not a test):
+    its LocalCluster's verdicts equal the plain loop's point by point, and the simulated
+    seconds it reports are the runs' own."""
+    pytest.importorskip("distributed")
+    from caster_bench.chart.dask_bench import RUN_S, bench_dask
+    f = bench_dask(240.0, workers=2)
+    assert f["points"] == 20 and f["cores"] == 2
+    assert f["simulated_s"] == pytest.approx(20 * RUN_S)
+    assert f["verdicts_agree"] and f["mismatched_points"] == 0
+    assert 0 < f["shimmy_points"] < f["points"]
+    assert f["throughput_per_core"] == pytest.approx(f["simulated_s"] / f["wall_s"] / 2)

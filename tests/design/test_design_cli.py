@@ -15,6 +15,7 @@ import json
 import pytest
 
 from caster_sim import shimmy
+from caster_sim.physics.cycle import H_MAX_CYCLE, developed_shimmy
 from caster_sim.physics.design import Design
 from caster_sim.physics.inputs import HalfSinePulse
 from caster_sim.physics.params import CasterParams
@@ -135,18 +136,26 @@ def test_bad_input_one_line_exit_2(capsys, args, needle):
     assert len(err.strip().splitlines()) == 1 and 'Traceback' not in err
 
 
-def test_persistence_edges_agree_with_the_cycle_module(capsys):
+@pytest.mark.parametrize('case', ['1', '4'])
+def test_persistence_edges_agree_with_the_cycle_module(capsys, case):
     from caster_bench.chart.inverse import persists
     from caster_sim.physics.cycle import find_cycle
 
     def test(params, speed):
         return persists(find_cycle(params, speed).kind)
-    code, out, err = run_main(capsys, 'design', '--case', '4', '--safe-speed', '--workers',
-                              '1', '--json')
+    code, out, err = run_main(capsys, 'design', '--case', case, '--safe-speed', '--workers',
+                              '1', '--no-cache', '--json')
     assert code == 0, err
     res = json.loads(out)
-    p = CasterParams.from_case(4)
+    p = CasterParams.from_case(int(case))
     assert res['persistence_speed_mps'] - res['safe_speed_persistent_mps'] <= 0.01 + 1e-9
     assert test(p, res['safe_speed_persistent_mps']) is False
     assert test(p, res['persistence_speed_mps']) is not False
     assert not any('not available yet' in n for n in res['notes'])
+    # Independent paths: at Table III friction the cycle is born within 3 % of the Hopf
+    # speed (stability.critical_speed), not at the bottom of the speed range, and a plain
+    # simulate() from the developed shimmy at the persistence speed keeps shimmying.
+    v_p = res['persistence_speed_mps']
+    assert v_p == pytest.approx(critical_speed(p).speed, rel=0.05)
+    traj = simulate(p, v_p, 60.0, pulses=[], z0=developed_shimmy(p, v_p), h_max=H_MAX_CYCLE)
+    assert shimmy.amplitude(traj.a_lateral[traj.t > 59.0]) > 1.0

@@ -57,3 +57,40 @@ def test_unstable_cycle_is_the_basin_boundary_of_straight_running():
     assert shimmy.amplitude(inside.a_lateral[inside.t > 79.0]) < cycle.REST_MPS2
     assert shimmy.amplitude(outside.a_lateral[outside.t > 79.0]) == pytest.approx(
         stable.amplitude_mps2, rel=0.01)
+
+
+@pytest.mark.parametrize('case', [1, 7])
+@pytest.mark.parametrize('speed', [0.05, 0.1, 0.3])
+def test_no_persistent_shimmy_at_low_speeds_and_a_run_from_its_start_confirms_it(case, speed):
+    """Far below the critical speed no shimmy persists; simulate() from the verdict's own
+    start (an independent path: no section, no Newton) decays to rest, or leaves the
+    neighbourhood of straight running where the verdict says 'departed'."""
+    params = CasterParams.from_case(case)
+    c = cycle.find_cycle(params, speed)
+    assert c.kind in cycle.NOT_PERSISTENT
+    assert c.kind not in cycle.PERSISTENT
+    traj = simulate(params, speed, 20.0, pulses=[], z0=np.asarray(c.z_start),
+                    h_max=cycle.H_MAX_CYCLE)
+    last = traj.t > 19.0
+    if c.kind == cycle.NONE:
+        assert shimmy.amplitude(traj.a_lateral[last]) < cycle.REST_MPS2
+        assert c.decay_time_s < 19.0
+    else:
+        assert np.abs(traj.theta[last]).min() > cycle.NEAR_RAD
+    # the start is a developed shimmy about straight running: slip angle within the bound
+    assert np.arctan(c.z_start[2] / speed) <= cycle.START_SLIP_RAD + 1e-12
+
+
+def test_an_orbit_that_leaves_straight_running_is_departed_not_persistent():
+    """Case 1 at 0.1 m/s from the old start (y_A_dot = 1.03 m/s, ten times the roller
+    speed): the caster swings out towards -pi/2 and vibrates there; that is no shimmy about
+    straight running. simulate() from the same start stays out beyond the bound."""
+    params = CasterParams.from_case(1)
+    z0 = np.array([0.0, 0.0, 1.0314, 0.0])
+    c = cycle.find_cycle(params, 0.1, z0=z0)
+    assert c.kind == cycle.DEPARTED and c.kind not in cycle.PERSISTENT
+    assert c.theta_max_rad > cycle.NEAR_RAD
+    traj = simulate(params, 0.1, 30.0, pulses=[], z0=z0, h_max=cycle.H_MAX_CYCLE)
+    late = traj.t > 10.0
+    assert np.abs(traj.theta[late]).min() > cycle.NEAR_RAD
+    assert shimmy.amplitude(traj.a_lateral[traj.t > 29.0]) > 10.0   # it does vibrate there

@@ -159,7 +159,8 @@ class CycleTask:
 def evaluate_cycle(task: CycleTask) -> dict:
     """find_cycle() for one cycle point; a JSON-ready record.
 
-    ``cycle``: 'stable', 'none' or 'undecided' (caster_sim.physics.cycle);
+    ``cycle``: 'stable', 'irregular', 'none', 'departed' or 'undecided'
+    (caster_sim.physics.cycle);
     ``amplitude_mps2``, ``frequency_hz``, ``floquet_max``: of the stable cycle, else None;
     ``decay_time_s``: for 'none'; ``integrated_s``: simulated seconds spent.
     """

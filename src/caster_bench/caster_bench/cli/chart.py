@@ -24,6 +24,7 @@ DEFAULT_SPEEDS = "0.2:10:60"
 _DURATION = ParamSpec("s", "simulated time per run", 0.0, 3600.0, low_open=True)
 _THRESHOLD = ParamSpec("m/s^2", "amplitude threshold", 0.0, 1.0e4, low_open=True)
 _WORKERS = ParamSpec("", "worker processes", 1, 1024)
+_SWEEP_S = ParamSpec("s", "simulated time of the Dask sweep", 12.0, 1.0e7)
 
 
 def register(sub) -> None:
@@ -69,6 +70,11 @@ def register(sub) -> None:
     p.add_argument("--bench", action="store_true",
                    help="time the chart (cache off) against a plain simulate() loop over the "
                         "same points, in the same run")
+    p.add_argument("--bench-dask", type=number("bench-dask", _SWEEP_S), default=None,
+                   metavar="SECONDS",
+                   help="time a sweep of this many simulated seconds (12 s runs of the seven "
+                        "cases) on a Dask LocalCluster of --workers processes (default 2; or "
+                        "on --scheduler) against a plain loop: throughput per core")
     p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
     from ._chart_map import add_arguments
     add_arguments(p)
@@ -151,6 +157,11 @@ def run(args) -> int:
     if args.x or args.y:
         from ._chart_map import run_map
         return run_map(args)
+    if args.bench_dask is not None:
+        from caster_bench.chart.dask_bench import bench_dask, print_dask_bench
+        figures = bench_dask(args.bench_dask, args.workers or 2, args.scheduler)
+        print_json(figures) if args.json else print_dask_bench(figures)
+        return 0
     duration, resolution = args.duration, args.resolution
     threshold = THRESHOLD_MPS2 if args.threshold is None else args.threshold
     grid = _grid(args)

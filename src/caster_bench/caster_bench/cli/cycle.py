@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from caster_sim.physics.cycle import IRREGULAR, STABLE, find_cycle
+from caster_sim.physics.cycle import (DEPARTED, IRREGULAR, NEAR_RAD, STABLE, START_SLIP_RAD,
+                                      find_cycle)
 from caster_sim.physics.params import SPEED_SPEC
 
 from ._common import add_case, add_set, number, params_for, parse_set, print_json
@@ -13,7 +14,11 @@ def register(sub) -> None:
                        description="Shoot from a developed shimmy on the Poincare section "
                        "y_A = 0 (caster_sim.physics.cycle): a stable limit cycle (shimmy "
                        "that persists, with its amplitude, frequency and largest Floquet "
-                       "multiplier) or none (the shimmy decays to straight running). This is "
+                       "multiplier), none (the shimmy decays to straight running), irregular "
+                       "(a bounded shimmy that neither decays nor settles: persists), "
+                       f"departed (the orbit leaves |theta| <= {NEAR_RAD:g} rad, the "
+                       "neighbourhood of straight running: no shimmy persists about it) or "
+                       f"undecided. The start's slip angle is at most {START_SLIP_RAD:g} rad. This is "
                        "persistence, not the paper's occurrence speed (`caster-bench "
                        "simulate`: the ten-second criterion after a hit).")
     add_case(p, required=True)
@@ -31,7 +36,7 @@ def run(args) -> int:
     result = {"case": args.case, "speed_mps": speed, "cycle": c.kind,
               "amplitude_mps2": c.amplitude_mps2, "frequency_hz": c.frequency_hz,
               "floquet_max": c.floquet_max if stable else None,
-              "decay_time_s": c.decay_time_s}
+              "decay_time_s": c.decay_time_s, "theta_max_rad": c.theta_max_rad}
     if args.json:
         print_json(result)
     elif stable:
@@ -42,6 +47,10 @@ def run(args) -> int:
         print(f"case {args.case}, v = {speed:g} m/s: no limit cycle: a developed shimmy "
               f"decays to straight running (envelope below 0.01 m/s^2 at "
               f"t = {c.decay_time_s:.2f} s)")
+    elif c.kind == DEPARTED:
+        print(f"case {args.case}, v = {speed:g} m/s: departed: the caster swung out of the "
+              f"neighbourhood of straight running (|theta| up to {c.theta_max_rad:.2f} rad, "
+              f"beyond {NEAR_RAD:g} rad): no shimmy about straight running persists")
     elif c.kind == IRREGULAR:
         f = "-" if c.frequency_hz is None else f"{c.frequency_hz:.2f} Hz"
         print(f"case {args.case}, v = {speed:g} m/s: shimmy persists but is not periodic "
