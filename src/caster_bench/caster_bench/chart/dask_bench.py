@@ -16,6 +16,7 @@ cluster's worker threads (the plain loop: one core).
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 
@@ -46,8 +47,10 @@ def bench_dask(simulated_s: float, workers: int = 2, scheduler: str | None = Non
     tasks = sweep_tasks(simulated_s)
     cluster = None
     if scheduler is None:
+        # silence_logs: the workers' heartbeat complaints while the cluster shuts down
+        # (a task's error still comes back through its future)
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
+                               dashboard_address=None, silence_logs=logging.CRITICAL)
     try:
         client = Client(cluster if cluster is not None else scheduler, timeout='10s')
     except (OSError, TimeoutError, ValueError) as exc:

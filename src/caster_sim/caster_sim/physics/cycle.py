@@ -54,7 +54,7 @@ own derivatives.
    start too violent for the speed swings the caster out towards theta = -pi/2, where
    cos(beta) ~ 0 and the sliding cornering force has no restoring moment in this model;
    the paper's model and experiment describe small oscillations about straight running
-   (every cycle of the seven cases stays within |theta| < 0.07 rad).
+   (the cycles of cases 1, 4 and 7 stay within |theta| < 0.07 rad).
 6. **Unstable cycle.** In a bistable band (a stable cycle and stable straight running)
    the basin boundary of straight running is an unstable cycle. It is found by bisecting
    the scale s of the stable cycle's section point between decay and growth, then Newton
