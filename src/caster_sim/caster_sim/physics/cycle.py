@@ -104,6 +104,7 @@ NEWTON_MAXITER = 8
 # case 1 at 2 m/s), and by less than 1e-7 at 0.25 ms.
 H_MAX_CYCLE = 2.5e-4
 BISECTIONS = 14         # bisections of the start scale for the unstable cycle
+LINGER_AWAY = 0.1       # distance from the stable cycle (of its size) of a lingering point
 
 
 @dataclass(frozen=True)
@@ -409,7 +410,8 @@ def unstable_cycle(params: CasterParams, stable: LimitCycle,
     Bisection of the scale s of the stable cycle's section point (start s z*) between a
     start that decays and one that reaches the stable cycle. The last growing start
     lingers near the saddle cycle, which is the basin boundary of straight running; Newton
-    from the section point of that trajectory that moved least finds it.
+    from the section point of that trajectory that moved least, away from the stable cycle
+    (farther than LINGER_AWAY of its size), finds it.
     """
     if stable.kind != STABLE:
         return None
@@ -430,8 +432,14 @@ def unstable_cycle(params: CasterParams, stable: LimitCycle,
             return None   # every start but zero grows: no basin of straight running
     if lo == 0.0 or len(near) < 2:
         return None
-    steps = [np.max(np.abs(b - a)) for a, b in zip(near[:-1], near[1:])]
-    found = _newton(params, speed, near[int(np.argmin(steps))], h_max, counter)
+    # Where the trajectory lingers before it reaches the stable cycle: the points near
+    # the stable cycle move least of all, and Newton from them finds the stable one.
+    far = [i for i in range(len(near) - 1)
+           if np.max(np.abs(near[i] - zs)) > LINGER_AWAY * np.max(np.abs(zs))]
+    if not far:
+        return None
+    steps = [np.max(np.abs(near[i + 1] - near[i])) for i in far]
+    found = _newton(params, speed, near[far[int(np.argmin(steps))]], h_max, counter)
     if found is None:
         return None
     z, J, _ = found
