@@ -59,8 +59,8 @@ def run_map(args) -> int:
         figures = bench_map(design, x, y)
         print_json(figures) if args.json else print_bench(figures)
         return 0
-    engine = SweepEngine(_executor(args), cache=make_cache(args)) if samples and (speed or yv.name == 'speed') \
-        else None
+    nonlinear = samples and (speed or yv.name == 'speed')
+    engine = SweepEngine(_executor(args), cache=make_cache(args)) if nonlinear else None
     try:
         res = compute_map(design, x, y, engine, speed, samples)
     finally:

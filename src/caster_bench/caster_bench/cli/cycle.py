@@ -18,9 +18,9 @@ def register(sub) -> None:
                        "(a bounded shimmy that neither decays nor settles: persists), "
                        f"departed (the orbit leaves |theta| <= {NEAR_RAD:g} rad, the "
                        "neighbourhood of straight running: no shimmy persists about it) or "
-                       f"undecided. The start's slip angle is at most {START_SLIP_RAD:g} rad. This is "
-                       "persistence, not the paper's occurrence speed (`caster-bench "
-                       "simulate`: the ten-second criterion after a hit).")
+                       f"undecided. The start's slip angle is at most {START_SLIP_RAD:g} "
+                       "rad. This is persistence, not the paper's occurrence speed "
+                       "(`caster-bench simulate`: the ten-second criterion after a hit).")
     add_case(p, required=True)
     p.add_argument("--speed", type=number("speed", SPEED_SPEC), required=True,
                    help=f"roller speed [m/s], {SPEED_SPEC.range_text()}")
