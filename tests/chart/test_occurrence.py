@@ -126,7 +126,9 @@ def test_bistable_band_of_case_7_is_empty_and_says_why(chart_1_7):
     row = chart_1_7.designs[1]
     assert row["bistable_band_mps"] is None
     assert row["bistable_band"].startswith("empty: the first stable cycle")
-    assert row["persistence_speed_mps"] > row["occurrence_speed_mps"]
+    # "not below": with the stick-slip swivel both are found at the same speed (to the
+    # chart's resolution); the band [persistence, occurrence) is empty either way
+    assert row["persistence_speed_mps"] >= row["occurrence_speed_mps"]
     assert row["occurrence_is_slow_decay"] is True
     # The ten-second shimmy at the occurrence speed dies in a longer run.
     params = CasterParams.from_case(7)
