@@ -3,7 +3,10 @@
 Written from ``docs/model.md`` (and the paper, Ioi et al., eqs. (1) to (4)) alone, without
 looking at ``caster_sim.physics.model`` or ``integrator``: a plain-Python right-hand side
 for :func:`scipy.integrate.solve_ivp`, an independent hand-derived linearisation, and the
-critical speed found from it. Slow on purpose: clarity over speed.
+critical speed found from it. Slow on purpose: clarity over speed. The equations are
+integrated one smooth branch at a time (rolling or sliding, slipping or sticking) by
+:func:`caster_sim.physics.switched_ivp.solve_switched`, plain scipy that knows nothing of
+the equations and is shared with the benchmark's scipy solution of the compiled model.
 
 State ``z = [y_A, theta, y_A_dot, theta_dot]`` (docs/model.md, "Degrees of freedom").
 Parameters are a plain dict with the paper's values (Tables I to III, typed in here again,
@@ -16,8 +19,10 @@ import functools
 import math
 
 import numpy as np
-from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
+
+from caster_sim.physics import switched_ivp as sw
+from caster_sim.physics.switched_ivp import ROLL, SLIDE_NEG, SLIDE_POS, SLIP_NEG, SLIP_POS, STICK
 
 # Table II of the paper: case -> (eccentric length r_a + r_p [m], r_a [m], I_C [kg m^2]).
 PAPER_TABLE_II = {
@@ -44,9 +49,6 @@ PAPER_DEFAULTS = {
     "eps_v": 1.0e-3,    # m/s, docs/model.md
 }
 
-# Phases of the swivel's Coulomb friction (docs/model.md): slipping either way, sticking.
-SLIP_POS, SLIP_NEG, STICK = "slip+", "slip-", "stick"
-
 
 def case_params(case: int, **overrides) -> dict:
     """The reference's parameter dict for Table II case ``case``."""
@@ -66,11 +68,13 @@ def half_sine(t: float, t0: float, peak: float, tau: float) -> float:
     return 0.0
 
 
-def forces(p: dict, v: float, z, F_d: float = 0.0, T: float = 0.0, phase=None):
+def forces(p: dict, v: float, z, F_d: float = 0.0, T: float = 0.0, phase=None, sat=None):
     """Every intermediate quantity of docs/model.md at state ``z`` and roller speed ``v``.
 
     ``phase`` of the swivel friction: SLIP_POS, SLIP_NEG, STICK, or None (from the state:
-    the sign of theta_dot, and at theta_dot = 0 :func:`phase_at_rest`). Returns a dict
+    the sign of theta_dot, and at theta_dot = 0 :func:`phase_at_rest`). ``sat``, branch of
+    the cornering force: ROLL (K beta), SLIDE_POS, SLIDE_NEG (+-F_Cmax), or None (the
+    clipped K beta of eq. (3)). Returns a dict
     with beta, F_C, F_x, F_y, F_ay, M_0 (the swivel moment without the Coulomb friction),
     M_f, theta_ddot, y_A_ddot (treadmill frame).
     """
@@ -94,7 +98,8 @@ def forces(p: dict, v: float, z, F_d: float = 0.0, T: float = 0.0, phase=None):
 
     # Cornering force, eq. (3), hard saturation.
     F_Cmax = p["mu_S"] * W
-    F_C = min(max(p["K"] * beta, -F_Cmax), F_Cmax)
+    F_C = {ROLL: p["K"] * beta, SLIDE_POS: F_Cmax, SLIDE_NEG: -F_Cmax}.get(
+        sat, min(max(p["K"] * beta, -F_Cmax), F_Cmax))
     F_long = F_C * math.sin(beta) * u / q
     F_lat = -F_C * math.cos(beta)
     F_Px = c * F_long - s * F_lat
@@ -128,6 +133,11 @@ def forces(p: dict, v: float, z, F_d: float = 0.0, T: float = 0.0, phase=None):
             "M_0": M_0, "M_f": M_f, "theta_ddot": thdd, "y_A_ddot": ydd}
 
 
+def slip_ratio(p: dict, v: float, z) -> float:
+    """K beta / F_Cmax at state ``z``: |.| >= 1 where the cornering force saturates."""
+    return p["K"] * forces(p, v, z, phase=STICK, sat=ROLL)["beta"] / (p["mu_S"] * p["W"])
+
+
 def coulomb_moment(p: dict) -> float:
     """mu_theta N_W [N m], N_W = W l_N (docs/model.md)."""
     return p["mu_theta"] * p["W"] * p["l_N"]
@@ -140,9 +150,10 @@ def phase_at_rest(p: dict, M_0: float) -> str:
     return SLIP_POS if M_0 > 0 else SLIP_NEG
 
 
-def rhs(p: dict, v: float, z, F_d: float = 0.0, T: float = 0.0, phase=None) -> np.ndarray:
+def rhs(p: dict, v: float, z, F_d: float = 0.0, T: float = 0.0, phase=None,
+        sat=None) -> np.ndarray:
     """dz/dt of docs/model.md at constant speed ``v`` and pendulum force ``F_d``."""
-    f = forces(p, v, z, F_d, T, phase)
+    f = forces(p, v, z, F_d, T, phase, sat)
     return np.array([z[2], z[3], f["y_A_ddot"], f["theta_ddot"]])
 
 
@@ -227,9 +238,12 @@ def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1
     end on the pulse's start and end and the speed knots, so the integrator never steps
     across a kink of the input. Samples at dt_out, 2 dt_out, ..., duration (as
     ``caster_sim.physics.simulate`` documents). The swivel friction's phases (slipping
-    either way, sticking) are integrated one at a time, each ending on a terminal event
-    (theta_dot = 0; |M_0| = mu_theta N_W). Returns a dict of arrays: t, z (n, 4),
-    y_A_ddot, theta_ddot, beta, F_C, F_ay, F_ax, M_f, a_lateral, speed.
+    either way, sticking) and the cornering force's branches (rolling, sliding either
+    way) are integrated one at a time, each ending on a terminal event (theta_dot = 0;
+    |M_0| = mu_theta N_W; |K beta| = F_Cmax). Returns a dict of arrays: t, z (n, 4),
+    y_A_ddot, theta_ddot, beta, F_C, F_ay, F_ax, M_f, a_lateral, speed, and the branch
+    of each sample: friction (SLIP_POS, SLIP_NEG, STICK), cornering (ROLL, SLIDE_POS,
+    SLIDE_NEG).
     """
     if atol is None:
         # state scales: y_A ~ 1e-4..1e-3 m, theta ~ 1e-2..1 rad, rates x 300 /s
@@ -252,69 +266,21 @@ def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1
         breaks += [pulse[0], pulse[0] + pulse[2]]
     breaks = sorted(set(b for b in breaks if 0.0 <= b <= duration))
 
-    z = np.zeros(4) if z0 is None else np.asarray(z0, dtype=float)
-    zs = np.empty((n, 4))
-    phases = np.empty(n, dtype=object)
-    phase = None
-    for a, b in zip(breaks[:-1], breaks[1:]):
-        sel = (t_out > a) & (t_out <= b)
-        t_seg = t_out[sel]
-        out = np.empty((t_seg.size, 4))
-        out_phase = np.empty(t_seg.size, dtype=object)
-        ta = a
-        while ta < b:
-            if phase is None:   # at the start, and after sliding came to rest
-                phase = (SLIP_POS if z[3] > 0 else SLIP_NEG if z[3] < 0 else phase_at_rest(
-                    p, forces(p, v_of(ta), z, force(ta), torque, STICK)["M_0"]))
-            frictionless = coulomb_moment(p) == 0.0
-            ph = SLIP_POS if frictionless else phase   # no friction: one phase, M_f = 0
-            if frictionless:
-
-                def event(t, y):
-                    return 1.0
-            elif ph == STICK:
-                z[3] = 0.0
-
-                def event(t, y):   # the other moments exceed what friction can hold
-                    M_0 = forces(p, v_of(t), y, force(t), torque, STICK)["M_0"]
-                    # (1 + 1e-9): a caster that came to rest where |M_0| is exactly the
-                    # limit stays there, rounding errors do not break it loose
-                    return abs(M_0) - coulomb_moment(p) * (1.0 + 1e-9)
-                event.direction = 1.0
-            else:
-                def event(t, y):   # the swivel comes to rest
-                    return y[3]
-                event.direction = -1.0 if ph == SLIP_POS else 1.0
-            event.terminal = True
-            sol = solve_ivp(lambda t, y: rhs(p, v_of(t), y, force(t), torque, ph), (ta, b), z,
-                            method=method, rtol=rtol, atol=atol, events=event,
-                            dense_output=True)
-            if not sol.success:
-                raise RuntimeError(f"reference integration failed on [{ta}, {b}]: "
-                                   f"{sol.message}")
-            tb = sol.t[-1]
-            here = (t_seg > ta) & (t_seg <= tb)
-            if here.any():
-                out[here] = sol.sol(t_seg[here]).T
-            out_phase[here] = ph
-            z = sol.y[:, -1].copy()
-            if sol.status == 1:     # an event ended the phase
-                if ph == STICK:     # broken loose: slips towards M_0
-                    M_0 = forces(p, v_of(tb), z, force(tb), torque, STICK)["M_0"]
-                    phase = SLIP_POS if M_0 > 0 else SLIP_NEG
-                else:               # at rest: sticks, or reverses
-                    z[3] = 0.0
-                    phase = None
-            ta = tb
-        zs[sel] = out
-        phases[sel] = out_phase
+    model = sw.Model(
+        rhs=lambda t, y, sat, fric: rhs(p, v_of(t), y, force(t), torque, fric, sat),
+        slip_ratio=lambda t, y: slip_ratio(p, v_of(t), y),
+        moment_0=lambda t, y, sat: forces(p, v_of(t), y, force(t), torque, STICK, sat)["M_0"],
+        coulomb=coulomb_moment(p))
+    sol = sw.solve_switched(model, np.zeros(4) if z0 is None else z0, t_out, breaks,
+                            method=method, rtol=rtol, atol=atol)
+    zs = sol.z
     keys = ("y_A_ddot", "theta_ddot", "beta", "F_C", "F_ay", "F_ax", "M_f")
     cols = {key: np.empty(n) for key in keys}
     for i, (t, zi) in enumerate(zip(t_out, zs)):
-        fo = forces(p, v_of(t), zi, force(t), torque, phases[i])
+        fo = forces(p, v_of(t), zi, force(t), torque, sol.fric[i], sol.sat[i])
         for key in keys:
             cols[key][i] = fo[key]
-    out = {"t": t_out, "z": zs, **cols}
+    out = {"t": t_out, "z": zs, **cols, "friction": sol.fric, "cornering": sol.sat}
     out["a_lateral"] = np.cos(zs[:, 1]) * cols["y_A_ddot"]
     out["speed"] = np.interp(t_out, sp_t, sp_v)
     return out

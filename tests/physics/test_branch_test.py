@@ -3,7 +3,7 @@
 The integrator follows one branch of the cornering force at a time (rolling F_C = K beta,
 or sliding at +-F_Cmax) and asks at many points of every step whether the wheel has left
 it. Here that answer is compared with |K beta| >= F_Cmax on the reference model's slip angle
-(``reference_model.forces``, written from docs/model.md), over random states of all seven
+(``reference_model.slip_ratio``, written from docs/model.md), over random states of all seven
 cases and speeds across the validated range, plus states placed right at the threshold.
 """
 
@@ -31,14 +31,13 @@ def test_agrees_with_eq_3(case):
     rng = np.random.default_rng(case)
     p_ref = rm.case_params(case)
     packed = pack(CasterParams.from_case(case))
-    F_Cmax = p_ref["mu_S"] * p_ref["W"]
     seen = {True: 0, False: 0}
     for _ in range(3000):
         v = float(rng.uniform(0.05, 15.0))
         # slip angles of a few times the saturation angle F_Cmax / K (5.7e-4 rad)
         z = np.array([rng.normal(0, 1e-3), rng.normal(0, 0.05),
                       rng.normal(0, 3e-3 * v), rng.normal(0, 0.3)])
-        ratio = p_ref["K"] * rm.forces(p_ref, v, z)["beta"] / F_Cmax
+        ratio = rm.slip_ratio(p_ref, v, z)
         if abs(abs(ratio) - 1.0) < 1e-9:
             continue  # rounding decides exactly at the threshold
         for mode in (SAT_ROLL, SAT_POS, SAT_NEG):
@@ -58,7 +57,7 @@ def test_at_the_threshold(side):
     # theta = 0, no yaw rate: the contact point moves at (v, y_A_dot) over the road, and
     # the slip angle is atan2(y_A_dot, sqrt(v^2 + eps_v^2)) (docs/model.md)
     z = np.array([0.0, 0.0, math.hypot(v, p_ref["eps_v"]) * math.tan(beta), 0.0])
-    ratio = p_ref["K"] * rm.forces(p_ref, v, z)["beta"] / (p_ref["mu_S"] * p_ref["W"])
+    ratio = rm.slip_ratio(p_ref, v, z)
     assert ratio == pytest.approx(side, rel=1e-9)
     assert bool(leaves_branch(z, v, packed, SAT_ROLL)) == (side > 1.0)
     assert bool(leaves_branch(z, v, packed, SAT_POS)) == (side < 1.0)

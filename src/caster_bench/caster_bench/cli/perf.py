@@ -9,10 +9,13 @@ run), one 12 s run with the default pendulum hit and 1 kHz output is timed on on
 - ``max_rel_error``: largest relative error of the amplitude and the frequency of the
   lateral acceleration over the last second against a tight ``solve_ivp`` solution;
 - ``strong_friction``: the same run of case 4 with the strongest swivel friction of the
-  range (N_W = W, mu_theta = 0.05), its rtf, and its error against the same integrator
-  with 64 times finer steps (the Coulomb moment's stick-slip has no scipy counterpart):
-  the verdict, and the largest difference of the lateral acceleration over the second
-  after the hit relative to its peak.
+  range (N_W = W, mu_theta = 0.05), its rtf, and its error against the tight
+  ``solve_ivp`` solution: the verdict, and the largest difference of the lateral
+  acceleration over the second after the hit relative to its peak.
+
+Both scipy solutions integrate the model one smooth branch at a time (rolling or sliding,
+the swivel slipping or sticking), each ending on a terminal event
+(:mod:`caster_sim.physics.scipy_solver`).
 """
 
 from __future__ import annotations
@@ -41,7 +44,6 @@ BASELINE = {"method": "Radau", "rtol": 1e-6}
 _SPEED_FACTOR = ParamSpec("1", "multiple of the critical speed", 0.1, 20.0)
 _REPEATS = ParamSpec("1", "timed repeats", 1, 1000)
 STRONG_FRICTION = {"case": 4, "l_N": 1.0, "mu_theta": 0.05}
-FINE_STEPS = 64
 
 
 def register(sub) -> None:
@@ -78,21 +80,20 @@ def _timed(fn, repeats: int):
 
 
 def _strong_friction(speed_factor: float, repeats: int) -> dict:
-    """rtf and step-size error of one run with the strongest swivel friction."""
+    """rtf of one run with the strongest swivel friction and its error against scipy."""
     f = STRONG_FRICTION
     v = min(speed_factor * critical_speed(CasterParams.from_case(f["case"])).speed,
             SPEED_MAX_MPS)
     params = CasterParams.from_case(f["case"], l_N=f["l_N"], mu_theta=f["mu_theta"])
     wall, traj = _timed(lambda: simulate(params, v, DURATION_S), repeats)
-    fine = simulate(params, v, DURATION_S, h_max=H_MAX_DEFAULT / FINE_STEPS)
-    hit = (fine.t > 0.5) & (fine.t <= 1.5)
-    peak = float(abs(fine.a_lateral[hit]).max())
-    verdicts = [shimmy.judge(tr.t, tr.a_lateral, 0.5).shimmy for tr in (traj, fine)]
+    ref = solve_with_scipy(params, v, DURATION_S, **REFERENCE)
+    hit = (ref.t > 0.5) & (ref.t <= 1.5)
+    peak = float(abs(ref.a_lateral[hit]).max())
+    verdicts = [shimmy.judge(tr.t, tr.a_lateral, 0.5).shimmy for tr in (traj, ref)]
     return {**f, "speed_mps": v, "wall_s": wall, "rtf": DURATION_S / wall,
             "shimmy": verdicts[0], "reference_shimmy": verdicts[1],
-            "reference_h_max_s": H_MAX_DEFAULT / FINE_STEPS,
             "hit_response_peak_mps2": peak,
-            "hit_response_rel_error": float(abs(traj.a_lateral[hit] - fine.a_lateral[hit]).max())
+            "hit_response_rel_error": float(abs(traj.a_lateral[hit] - ref.a_lateral[hit]).max())
             / peak}
 
 
@@ -124,7 +125,7 @@ def run(args) -> int:
             rows[c]["speedup_vs_solve_ivp"] for c in base_cases),
         "max_rel_error": max(max(rows[c]["rel_error_amplitude"], rows[c]["rel_error_frequency"])
                              for c in base_cases),
-        "targets": {"rtf": ">= 1000", "speedup_vs_solve_ivp": ">= 100",
+        "targets": {"rtf": ">= 2000", "speedup_vs_solve_ivp": ">= 100",
                     "max_rel_error": "< 0.005"},
         "scenario": {"duration_s": DURATION_S, "output_rate_hz": 1000.0,
                      "h_max_s": H_MAX_DEFAULT, "speed_factor": args.speed_factor,
@@ -138,13 +139,13 @@ def run(args) -> int:
     if args.json:
         print_json(result)
     else:
-        print(f"rtf {result['rtf']:.0f} (target >= 1000), speedup vs solve_ivp "
+        print(f"rtf {result['rtf']:.0f} (target >= 2000), speedup vs solve_ivp "
               f"{result['speedup_vs_solve_ivp']:.0f} (>= 100), max rel. error "
               f"{100 * result['max_rel_error']:.3f} % (< 0.5 %)")
         sf = result["strong_friction"]
         print(f"strong friction (case {sf['case']}, l_N {sf['l_N']:g} m, mu_theta "
               f"{sf['mu_theta']:g}, {sf['speed_mps']:.3f} m/s): rtf {sf['rtf']:.0f}, "
-              f"shimmy {sf['shimmy']} (h_max/{FINE_STEPS}: {sf['reference_shimmy']}), hit "
+              f"shimmy {sf['shimmy']} (reference: {sf['reference_shimmy']}), hit "
               f"response error {100 * sf['hit_response_rel_error']:.3f} % of its peak")
     return 0
 
