@@ -9,12 +9,14 @@ test was written: on the [0.6, 1.6] s amplitude of case 7 at 8 m/s (177 m/s^2), 
 rtol 1e-12, Radau at 1e-9 and BDF at 1e-10 agree with LSODA at 1e-10 to 1e-9, 2e-9 and
 5e-8 relative; ``test_reference_solvers_agree`` keeps checking LSODA against Radau.
 
-What is compared (everything recomputed live, nothing cached on disk; about 30 s):
+What is compared (everything recomputed live, nothing cached on disk):
 
 * Runs that shimmy (above the critical speed): the amplitude (half peak-to-peak of the
-  lateral acceleration ``a_lateral`` over the last second of a 12 s run with the default
-  pendulum hit) and the frequency (mean rate of upward zero crossings of it, interpolated,
-  with a Schmitt-trigger hysteresis) within 0.5 %; and the response to the hit itself
+  lateral acceleration ``a_lateral`` over the last second of a 5 s run with the default
+  pendulum hit: the limit cycle is developed within 2.5 s of the hit, and the
+  implementation's own cycle over that second and over the last second of 12 s agree
+  within 0.1 %, checked here) and the frequency (mean rate of upward zero crossings of
+  it, interpolated, with a Schmitt-trigger hysteresis) within 0.5 %; and the response to the hit itself
   (the first 100 ms, before the trajectories can drift apart in phase) sample by sample
   within 0.5 % of its peak, for the state, the slip angle, the cornering force and the
   forces at A.
@@ -49,12 +51,33 @@ TRAJ_TOL = 1e-2         # sample by sample over a whole record: 1 % of its peak
 DEFAULT_PULSE = (0.5, 20.0, 0.010)
 THRESHOLD = 1.0         # m/s^2, the bench's "vibration continues" threshold
 BELOW, ABOVE = 0.8, 1.4  # factors on the reference critical speed
+# Duration of the runs that shimmy [s] (decays run 12 s): the reference's cost is the
+# shimmy, whose limit cycle is developed within 2.5 s of the hit.
+SHIMMY_S = 5.0
 
 GRID = [(case, factor) for case in (1, 4, 7) for factor in (BELOW, ABOVE)]
 
 
 def _speed(case, factor):
     return round(factor * rm.reference_critical_speed(case), 4)
+
+
+def _duration(factor):
+    return SHIMMY_S if factor == ABOVE else 12.0
+
+
+def _last_second(t, a):
+    """(amplitude, frequency) of ``a`` over the last second of the record."""
+    last = t > t[-1] - 1.0
+    return (rm.half_peak_to_peak(a[last]), rm.upcrossing_frequency(t[last], a[last]))
+
+
+def _cycle_is_developed(case, speed, duration):
+    """The implementation's limit cycle over the last second of ``duration`` is the one
+    of a 12 s run (amplitude and frequency within 0.1 %)."""
+    short, full = (simulate(CasterParams.from_case(case), speed, d) for d in (duration, 12.0))
+    got, end = _last_second(short.t, short.a_lateral), _last_second(full.t, full.a_lateral)
+    return all(_rel(x, y) <= 1e-3 for x, y in zip(got, end))
 
 
 @functools.lru_cache(maxsize=None)
@@ -95,15 +118,16 @@ def test_grid_speeds_are_away_from_the_threshold():
 
 @pytest.mark.parametrize("case,factor", GRID)
 def test_time_base_matches(case, factor):
-    ref, imp = _pair(case, _speed(case, factor))
-    assert len(imp) == len(ref["t"]) == 12000
+    ref, imp = _pair(case, _speed(case, factor), _duration(factor))
+    assert len(imp) == len(ref["t"]) == round(1000 * _duration(factor))
     np.testing.assert_allclose(imp.t, ref["t"], rtol=0, atol=1e-9)
     np.testing.assert_allclose(imp.speed, _speed(case, factor), rtol=1e-12)
 
 
 @pytest.mark.parametrize("case", [1, 4, 7])
 def test_shimmy_amplitude_and_frequency(case):
-    ref, imp = _pair(case, _speed(case, ABOVE))
+    ref, imp = _pair(case, _speed(case, ABOVE), SHIMMY_S)
+    assert _cycle_is_developed(case, _speed(case, ABOVE), SHIMMY_S)
     t = ref["t"]
     last = t > t[-1] - 1.0
     a_ref, a_imp = ref["a_lateral"][last], imp.a_lateral[last]
@@ -147,7 +171,7 @@ _SIGNALS = {
 
 @pytest.mark.parametrize("case,factor", GRID)
 def test_hit_response_sample_by_sample(case, factor):
-    ref, imp = _pair(case, _speed(case, factor))
+    ref, imp = _pair(case, _speed(case, factor), _duration(factor))
     t = ref["t"]
     win = (t > DEFAULT_PULSE[0]) & (t <= DEFAULT_PULSE[0] + 0.1)
     bad = {}
@@ -165,7 +189,7 @@ def test_hit_response_sample_by_sample(case, factor):
 @pytest.mark.parametrize("case,factor", [(4, ABOVE)])
 def test_accelerometer_frames(case, factor):
     """a_treadmill = (0, y_A_ddot); a_caster = (sin, cos) theta * y_A_ddot (docs/model.md)."""
-    ref, imp = _pair(case, _speed(case, factor))
+    ref, imp = _pair(case, _speed(case, factor), _duration(factor))
     t = ref["t"]
     win = (t > 0.5) & (t <= 0.6)
     ydd, th = ref["y_A_ddot"][win], ref["z"][win, 1]
@@ -198,8 +222,10 @@ def test_lowest_speed():
 
 
 def test_highest_speed():
-    """15 m/s, case 7 (the largest trail, far above its threshold): full 12 s."""
-    ref, imp = _pair(7, 15.0)
+    """15 m/s, case 7 (the largest trail, far above its threshold), as the other runs
+    that shimmy."""
+    ref, imp = _pair(7, 15.0, SHIMMY_S)
+    assert _cycle_is_developed(7, 15.0, SHIMMY_S)
     t = ref["t"]
     last = t > t[-1] - 1.0
     amp_ref = rm.half_peak_to_peak(ref["a_lateral"][last])

@@ -148,4 +148,3 @@ def run(args) -> int:
               f"shimmy {sf['shimmy']} (reference: {sf['reference_shimmy']}), hit "
               f"response error {100 * sf['hit_response_rel_error']:.3f} % of its peak")
     return 0
-

@@ -46,16 +46,19 @@ def solve_with_scipy(params: CasterParams, speed: float, duration: float = 12.0,
     dz = np.empty(4)
     work = np.empty(N_OUT)
 
+    # solve_ivp hands over views of any layout; one (contiguous) layout compiles once
     def f(t, z, sat, fric):
+        z = np.ascontiguousarray(z)
         rhs(z, speed, pulse_force(pt, pd, pp, t), 0.0, p, dz, work, _SAT[sat], _FRIC[fric])
         return dz.copy()
 
     def moment_0(t, z, sat):
-        outputs(z, speed, pulse_force(pt, pd, pp, t), 0.0, p, work, _SAT[sat], False,
-                FRIC_STICK)
+        outputs(np.ascontiguousarray(z), speed, pulse_force(pt, pd, pp, t), 0.0, p, work,
+                _SAT[sat], False, FRIC_STICK)
         return work[O_M0]
 
-    model = sw.Model(rhs=f, slip_ratio=lambda t, z: slip_force_ratio(z, speed, p),
+    model = sw.Model(rhs=f, slip_ratio=lambda t, z: slip_force_ratio(np.ascontiguousarray(z),
+                                                                     speed, p),
                      moment_0=moment_0, coulomb=float(p[P_COUL]))
     if atol is None:
         atol = rtol * np.array([1e-3, 1e-1, 1e-1, 10.0])
