@@ -107,7 +107,7 @@ REFERENCE_POINTS = [
     (1, 3.0, 0.00128, 1.0, 5.0),    # N_W = W: shimmy
     (4, 3.543, 0.05, 0.015, 3.0),   # the verdict once flipped with the step size: decays
     (7, 7.0, 0.01, 0.015, 3.0),     # large trail, moderate friction: decays within 3 s
-    (4, 1.5, 0.0, 0.015, 3.0),      # no swivel friction at all: decay
+    (4, 1.5, 0.0, 0.015, 4.0),      # no swivel friction at all: dies out at 2.9 s
     (7, 15.0, 0.05, 0.015, 5.0),    # the highest speed, the strongest friction: shimmy
     (7, 15.0, 0.05, 1.0, 3.0),      # ... with N_W = W: decays
     (4, 7.0, 0.01, 1.0, 3.0),       # N_W = W, moderate friction: decays
@@ -139,7 +139,8 @@ def test_against_reference(case, speed, mu_theta, l_N, duration):
     """The reference runs only as long as the answer needs (its cost is the shimmy):
     where the implementation's 12 s run shimmies, its cycle over the last WINDOW_S of the
     shorter run is the developed one of 12 s (within 0.1 %) and the reference's (0.5 %);
-    where it decays, the reference has died out by its end, at the same time within
+    where it decays, the reference has died out (below the bench's 1 m/s^2) half a second
+    before its end, at the same time within
     2 ms plus 1.5 % of the time since the hit (the collapse of a shimmy into sticking at
     4 / 3.543 m/s / mu_theta 0.05 comes 11 ms early at the default step, 1 %). Either
     verdict of the implementation fails where the reference does the other."""
@@ -159,8 +160,8 @@ def test_against_reference(case, speed, mu_theta, l_N, duration):
         assert got == pytest.approx(developed, rel=TOL)
         assert got == pytest.approx(_cycle(t, a_ref), rel=5e-3)
     else:
-        assert rm.half_peak_to_peak(a_ref[-500:]) < 1e-2 * peak
         t_ref = _died_out(t, a_ref)
+        assert t_ref < t[-1] - 0.5   # below the bench's threshold for the last 0.5 s
         assert abs(_died_out(t, a_imp) - t_ref) <= 2e-3 + 1.5e-2 * (t_ref - 0.5)
 
 
