@@ -17,9 +17,9 @@ What is compared (everything recomputed live, nothing cached on disk):
   implementation's own cycle over that second and over the last second of 12 s agree
   within 0.1 %, checked here) and the frequency (mean rate of upward zero crossings of
   it, interpolated, with a Schmitt-trigger hysteresis) within 0.5 %; and the response to
-  the hit itself (the first 100 ms, before the trajectories can drift apart in phase) sample by sample
-  within 0.5 % of its peak, for the state, the slip angle, the cornering force and the
-  forces at A.
+  the hit itself (the first 100 ms, before the trajectories can drift apart in phase)
+  sample by sample within 0.5 % of its peak, for the state, the slip angle, the cornering
+  force and the forces at A.
 * Runs that decay (below the critical speed): the last-second amplitude is ~0 in both, so
   it says nothing. Instead: the amplitude over [0.6, 1.6] s within 0.5 %; the time the
   vibration dies out (last sample with |a_lateral| >= 1 m/s^2, the bench's threshold)
