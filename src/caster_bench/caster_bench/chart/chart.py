@@ -3,7 +3,8 @@
 :func:`compute_chart` runs the sweep (every design at every speed, hit by the pendulum from
 straight running), refines each design's occurrence speed (the paper's ten-second
 criterion), finds its persistence speed (the lowest speed with a stable limit cycle,
-:mod:`caster_sim.physics.cycle`) and from both the bistable band, and adds the linear
+:mod:`caster_sim.physics.cycle`) and its hit persistence speed (the lowest speed where the
+hit ends on a persistent shimmy), from both the bistable band, and adds the linear
 critical speed (:func:`caster_sim.physics.stability.critical_speed`). :func:`write_outputs`
 writes the data (``chart_points.csv``: every point; ``chart_designs.csv``: one row per
 design; ``chart.json``: both plus the inputs) and the plot (``chart.png``: one panel per
@@ -23,7 +24,8 @@ from caster_sim import shimmy
 from caster_sim.physics.stability import critical_speed
 
 from .designs import PEAK, Design, DesignGrid, Pulse
-from .occurrence import OccurrenceSearch, PersistenceSearch, hit_size_bands, run_searches
+from .occurrence import (HitPersistenceSearch, OccurrenceSearch, PersistenceSearch,
+                         hit_size_bands, run_searches)
 from .sweep import CycleTask, PointTask, SweepEngine
 
 DEFAULT_RESOLUTION = 0.01     # m/s
@@ -57,11 +59,15 @@ def _task_factory(designs: list[Design], pulse: Pulse, duration: float, threshol
 
     def cycle(d: int, v: float) -> CycleTask:
         return CycleTask.make(designs[d].params, v)
-    return hit, cycle
+
+    def fate(d: int, v: float) -> CycleTask:
+        return CycleTask.make(designs[d].params, v, hit=(designs[d].peak, pulse.duration))
+    return hit, cycle, fate
 
 
-def _persistence_columns(p, v_occ, v_top) -> dict:
-    """Persistence speed, its cycle and the bistable band of one design (None: no search)."""
+def _persistence_columns(p, h, v_top) -> dict:
+    """Persistence speed, its cycle, the hit's persistence and the bistable band of one
+    design (p, h None: not searched)."""
     r = {} if p is None or p.result is None else p.result
     cols = {
         "persistence_speed_mps": None if p is None else p.speed,
@@ -70,28 +76,42 @@ def _persistence_columns(p, v_occ, v_top) -> dict:
         "cycle_amplitude_at_persistence_mps2": r.get("amplitude_mps2"),
         "cycle_frequency_at_persistence_hz": r.get("frequency_hz"),
         "floquet_max_at_persistence": r.get("floquet_max"),
+        "hit_persistence_speed_mps": None if h is None else h.speed,
+        "hit_decays_below_mps": None if h is None else h.decays_below,
         "bistable_band_mps": None,
     }
     if p is None:
         cols["bistable_band"] = "not searched"
     elif p.speed is None:
         cols["bistable_band"] = f"empty: no stable limit cycle up to {v_top:g} m/s"
-    elif v_occ is None:
+    elif h.speed is None:
         cols["bistable_band_mps"] = [p.speed, None]
         cols["bistable_band"] = (f"from {p.speed:.3f} m/s up: a stable cycle, and the hit "
                                  f"decays up to {v_top:g} m/s")
-    elif p.speed < v_occ - 1e-12:
-        cols["bistable_band_mps"] = [p.speed, v_occ]   # [persistence, occurrence speed)
-        cols["bistable_band"] = (f"{p.speed:.3f} to {v_occ:.3f} m/s: a stable cycle, and "
+    elif h.decays_below is not None and p.speed <= h.decays_below + 1e-12:
+        cols["bistable_band_mps"] = [p.speed, h.speed]   # [persistence, hit persistence)
+        cols["bistable_band"] = (f"{p.speed:.3f} to {h.speed:.3f} m/s: a stable cycle, and "
                                  "straight running survives the hit")
+    elif p.none_below is not None and h.speed <= p.none_below + 1e-12:
+        cols["bistable_band"] = (f"empty: the hit's shimmy persists from {h.speed:.3f} m/s, "
+                                 f"below the first stable cycle found ({p.speed:.3f} m/s)")
     else:
-        cols["bistable_band"] = (f"empty: the first stable cycle ({p.speed:.3f} m/s) is not "
-                                 f"below the occurrence speed ({v_occ:.3f} m/s)")
-    # Where the hit 'shimmies' below any stable cycle, the ten-second criterion counted a
-    # slow decay.
-    cols["occurrence_is_slow_decay"] = None if p is None or v_occ is None else bool(
-        p.speed is None or v_occ <= (p.none_below if p.none_below is not None else -1.0))
+        lo = max(x for x in (p.none_below, h.decays_below, 0.0) if x is not None)
+        cols["bistable_band"] = (
+            f"empty to the resolution: the first stable cycle and the hit's persistent "
+            f"shimmy both appear between {lo:.3f} and {min(p.speed, h.speed):.3f} m/s")
     return cols
+
+
+def _slow_decay(o, h) -> bool | None:
+    """Is the ten-second shimmy at the occurrence speed a slow decay of the hit? True: the
+    hit decays there in the long run; False: it persists there; None: not searched, or the
+    two speeds coincide to the resolution."""
+    if h is None or o.speed is None:
+        return None
+    if h.decays_below is not None and o.speed <= h.decays_below + 1e-12:
+        return True
+    return False if h.speed is not None and h.speed <= o.speed + 1e-12 else None
 
 
 def check_duration(duration: float, pulse: Pulse = Pulse()) -> float:
@@ -110,8 +130,8 @@ def compute_chart(grid: DesignGrid, engine: SweepEngine, pulse: Pulse = Pulse(),
                   duration: float = 12.0, threshold: float = shimmy.THRESHOLD_MPS2,
                   resolution: float = DEFAULT_RESOLUTION, persistence: bool = True
                   ) -> ChartResult:
-    """The chart's data: grid verdicts, occurrence, persistence and critical speeds,
-    bistable bands (``persistence=False``: no cycle search, no band)."""
+    """The chart's data: grid verdicts, occurrence, persistence, hit persistence and
+    critical speeds, bistable bands (``persistence=False``: no cycle search, no band)."""
     check_duration(duration, pulse)
     timing = {}
     t0 = time.perf_counter()
@@ -119,7 +139,7 @@ def compute_chart(grid: DesignGrid, engine: SweepEngine, pulse: Pulse = Pulse(),
     crit_pts = [critical_speed(d.params) for d in designs]
     crit = [None if h is None else h.speed for h in crit_pts]
     timing["linear_s"] = time.perf_counter() - t0
-    hit, cycle = _task_factory(designs, pulse, duration, threshold, crit)
+    hit, cycle, fate = _task_factory(designs, pulse, duration, threshold, crit)
 
     t1 = time.perf_counter()
     tasks = [hit(d, v) for d in range(len(designs)) for v in speeds]
@@ -130,15 +150,18 @@ def compute_chart(grid: DesignGrid, engine: SweepEngine, pulse: Pulse = Pulse(),
 
     t2 = time.perf_counter()
     search = OccurrenceSearch(speeds, points, hit, resolution)
-    cycles = PersistenceSearch(speeds, points, cycle, resolution) if persistence else None
-    run_searches(engine, [search] + ([cycles] if cycles else []))
-    occ, pers = search.out, (cycles.out if cycles else None)
+    more = [PersistenceSearch(speeds, points, cycle, resolution),
+            HitPersistenceSearch(speeds, search, fate, resolution)] if persistence else []
+    run_searches(engine, [search] + more)
+    occ = search.out
+    pers, fates = (more[0].out, more[1].out) if more else (None, None)
     timing["refine_and_persistence_s"] = time.perf_counter() - t2
 
     rows = []
     for d, design in enumerate(designs):
         o, h = occ[d], crit_pts[d]
         p = pers[d] if pers is not None else None
+        f = fates[d] if fates is not None else None
         row = {
             "design": d,
             "eccentric_length_m": design.eccentric_length,
@@ -156,7 +179,8 @@ def compute_chart(grid: DesignGrid, engine: SweepEngine, pulse: Pulse = Pulse(),
             "occurrence_frequency_hz": None if o.result is None else o.result.get(
                 "frequency_hz"),
             "shimmy_speeds": sum(1 for r in points[d] if r.get("shimmy") is True),
-            **_persistence_columns(p, o.speed, speeds[-1]),
+            **_persistence_columns(p, f, speeds[-1]),
+            "occurrence_is_slow_decay": _slow_decay(o, f),
         }
         rows.append(row)
 
@@ -264,7 +288,8 @@ def write_outputs(result: ChartResult, out_dir, plot: bool = True) -> dict[str, 
 def plot_chart(result: ChartResult, path) -> Path:
     """Eccentric length [mm] x speed [m/s]: shimmy cells shaded (the ten-second criterion),
     the linear critical speed, the occurrence speed, the persistence speed (a stable limit
-    cycle) and the bistable band between them; one panel per --param combination."""
+    cycle), the hit persistence speed and the bistable band between the last two; one
+    panel per --param combination."""
     import numpy as np
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
@@ -333,6 +358,11 @@ def plot_chart(result: ChartResult, path) -> Path:
         if np.isfinite(vp).any():
             ax.plot(e, vp, "v--", color="tab:green", ms=4, lw=1.0,
                     label="persistence speed (lowest stable limit cycle)")
+        vh = [np.nan if r.get("hit_persistence_speed_mps") is None else
+              r["hit_persistence_speed_mps"] for r in rws]
+        if np.isfinite(vh).any():
+            ax.plot(e, vh, "^:", color="tab:purple", ms=4, lw=1.0,
+                    label="hit persistence speed (the hit ends on the cycle)")
         for ee, r in zip(e, rws):
             b = r.get("bistable_band_mps")
             if b and b[1] is not None:

@@ -1,4 +1,4 @@
-"""Occurrence speed, persistence speed and bistable band per design.
+"""Occurrence speed, persistence speed, the hit's persistence and bistable band per design.
 
 Occurrence speed (the paper's Sec. IV-B): the lowest roller speed at which the vibration
 after the pendulum's hit continues for more than ten seconds. On the chart's speed grid
@@ -15,14 +15,25 @@ The persistence speed is the lowest speed with a stable cycle: from the first gr
 shimmy after the hit, the search walks the grid down while there is a cycle (or up while
 there is none), then bisects between the last speed without a cycle and the first with one.
 It assumes the speeds with a cycle form one interval upwards, as they do along every path
-walked (kept in ``Persistence.path``). The bistable band is where a stable cycle coexists
-with straight running that survives the standard hit: from the persistence speed up to the
-occurrence speed. It is empty where the persistence speed is not below the occurrence speed;
-where it lies above, the ten-second criterion counted a slow decay as shimmy. When the
-pendulum's peak force is one of the chart's axes, the speeds where a smaller hit decays but
-a larger one shimmies are reported too (:func:`hit_size_bands`).
+walked (kept in ``Persistence.path``).
 
-Both searches go in rounds: every round evaluates the next point of every open search of
+The hit's persistence, decided by the cycle too: the same search started from the state
+right after the standard hit (:func:`caster_sim.physics.cycle.after_hit`) says whether the
+hit ends on a persistent shimmy or decays, however long either takes. The hit persistence
+speed is the lowest speed where it persists: from the occurrence speed (below it the hit's
+vibration is over within ten seconds, so it decays) up the grid while the hit decays, then
+bisection. Where it lies above the occurrence speed, the ten-second criterion counted slow
+decays of the hit as shimmy.
+
+The bistable band is where a stable cycle coexists with straight running that survives
+the standard hit: from the persistence speed up to the hit persistence speed. Straight
+running itself stays stable to small hits far above both (the swivel's Coulomb friction
+holds it), so the band depends on the hit; it is empty where the hit persists from the
+first stable cycle on. When the pendulum's peak force is one of the chart's axes, the
+speeds where a smaller hit decays but a larger one shimmies are reported too
+(:func:`hit_size_bands`).
+
+All searches go in rounds: every round evaluates the next point of every open search of
 every design at once, spread over the workers (:func:`run_searches`). The points tried
 depend on the verdicts only, never on the number of workers or the executor, so every
 executor gives the same answer.
@@ -35,7 +46,6 @@ from dataclasses import dataclass, field
 from caster_sim.physics.cycle import PERSISTENT
 
 from .sweep import SweepEngine
-
 
 
 @dataclass
@@ -85,10 +95,15 @@ class OccurrenceSearch:
             else:
                 self.out.append(Occurrence(speed=speeds[i], below=speeds[i - 1], result=res[i]))
 
+    def done(self, d: int) -> bool:
+        """Design ``d``'s occurrence speed is known to the resolution (or not in the grid)."""
+        o = self.out[d]
+        return o.below is None or o.speed - o.below <= self.resolution * (1 + 1e-9)
+
     def next_points(self) -> list[tuple[int, float, object]]:
         pts = []
         for d, o in enumerate(self.out):
-            if o.below is not None and o.speed - o.below > self.resolution * (1 + 1e-9):
+            if not self.done(d):
                 v = 0.5 * (o.below + o.speed)
                 pts.append((d, v, self.make_task(d, v)))
         return pts
@@ -146,6 +161,67 @@ class PersistenceSearch:
         if s["b"] - s["a"] <= self.resolution * (1 + 1e-9):
             p.none_below = s["a"]
             del self.state[d]
+
+
+@dataclass
+class HitPersistence:
+    """Lowest speed at which the standard hit ends on a persistent shimmy (the hit's fate
+    from the cycle search; None: it decays at every speed tried)."""
+
+    speed: float | None = None
+    decays_below: float | None = None   # highest speed below it where the hit decays
+    result: dict | None = None          # the cycle point at `speed`
+    path: list = field(default_factory=list)   # (speed, cycle kind) in the order run
+
+
+class HitPersistenceSearch:
+    """Every design's hit persistence speed, once its occurrence speed is known (module
+    doc): the occurrence speed, then up the grid while the hit decays, then bisection."""
+
+    phase = "hit fate"
+
+    def __init__(self, speeds, occurrence: OccurrenceSearch, make_task, resolution):
+        self.speeds, self.occurrence = list(speeds), occurrence
+        self.make_task, self.resolution = make_task, resolution
+        self.out = [HitPersistence() for _ in occurrence.out]
+        self.waiting = set(range(len(occurrence.out)))
+        # a: highest speed where the hit decays, b: lowest where it persists, v: next
+        # speed to try (None: bisect between a and b).
+        self.state: dict[int, dict] = {}
+
+    def _start(self, d: int) -> None:
+        o = self.occurrence.out[d]
+        if o.speed is not None:   # no ten-second shimmy up to the top: it never persists
+            self.state[d] = {"a": o.below, "b": None, "v": o.speed}
+            self.out[d].decays_below = o.below
+
+    def next_points(self):
+        for d in sorted(self.waiting):
+            if self.occurrence.done(d):
+                self.waiting.discard(d)
+                self._start(d)
+        pts = []
+        for d, s in self.state.items():
+            v = s["v"] if s["v"] is not None else 0.5 * (s["a"] + s["b"])
+            pts.append((d, v, self.make_task(d, v)))
+        return pts
+
+    def feed(self, d: int, v: float, r: dict) -> None:
+        s, h = self.state[d], self.out[d]
+        h.path.append((v, r.get("cycle")))
+        if r.get("cycle") in PERSISTENT:
+            s["b"], h.speed, h.result = v, v, r
+        else:
+            s["a"], h.decays_below = v, v
+        if s["b"] is None:        # walking up the grid while the hit decays
+            above = [u for u in self.speeds if u > v * (1 + 1e-12)]
+            if above:
+                s["v"] = above[0]
+                return
+        elif s["a"] is not None and s["b"] - s["a"] > self.resolution * (1 + 1e-9):
+            s["v"] = None
+            return
+        del self.state[d]
 
 
 def run_searches(engine: SweepEngine, searches: list) -> None:

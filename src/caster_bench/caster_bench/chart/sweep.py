@@ -32,7 +32,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 
 from caster_sim import shimmy
-from caster_sim.physics.cycle import H_MAX_CYCLE, find_cycle
+from caster_sim.physics.cycle import H_MAX_CYCLE, after_hit, find_cycle
 from caster_sim.physics.inputs import HalfSinePulse
 from caster_sim.physics.params import CasterParams
 from caster_sim.physics.simulate import (DT_OUT_DEFAULT, H_MAX_DEFAULT, SimulationDiverged,
@@ -142,18 +142,25 @@ def _record(verdict, z_end, integrated) -> dict:
 
 @dataclass(frozen=True)
 class CycleTask:
-    """One cycle point: is there a stable limit cycle for this design at this speed?"""
+    """One cycle point: is there a stable limit cycle for this design at this speed?
+
+    ``hit`` None: shooting from a developed shimmy (persistence); (peak [N], duration [s]):
+    from the state right after that hit on straight running (the hit's fate)."""
 
     params: tuple[tuple[str, float], ...]   # CasterParams.as_dict() items
     speed: float
+    hit: tuple[float, float] | None = None
 
     @classmethod
-    def make(cls, params: CasterParams, speed: float) -> "CycleTask":
-        return cls(params=tuple(params.as_dict().items()), speed=float(speed))
+    def make(cls, params: CasterParams, speed: float, hit=None) -> "CycleTask":
+        return cls(params=tuple(params.as_dict().items()), speed=float(speed),
+                   hit=None if hit is None else (float(hit[0]), float(hit[1])))
 
     def key(self) -> str:
-        return point_key({"cycle": {"params": dict(self.params), "speed": self.speed,
-                                    "h_max": H_MAX_CYCLE}, "code": code_version()})
+        spec = {"params": dict(self.params), "speed": self.speed, "h_max": H_MAX_CYCLE}
+        if self.hit is not None:
+            spec["hit"] = {"peak": self.hit[0], "duration": self.hit[1]}
+        return point_key({"cycle": spec, "code": code_version()})
 
 
 def evaluate_cycle(task: CycleTask) -> dict:
@@ -162,9 +169,12 @@ def evaluate_cycle(task: CycleTask) -> dict:
     ``cycle``: 'stable', 'irregular', 'none', 'departed' or 'undecided'
     (caster_sim.physics.cycle);
     ``amplitude_mps2``, ``frequency_hz``, ``floquet_max``: of the stable cycle, else None;
-    ``decay_time_s``: for 'none'; ``integrated_s``: simulated seconds spent.
+    ``decay_time_s``: for 'none' (from the start: the end of the hit); ``integrated_s``:
+    simulated seconds spent.
     """
-    c = find_cycle(CasterParams(**dict(task.params), case=None), task.speed)
+    params = CasterParams(**dict(task.params), case=None)
+    z0 = None if task.hit is None else after_hit(params, task.speed, *task.hit)
+    c = find_cycle(params, task.speed, z0=z0)
     return {"cycle": c.kind, "amplitude_mps2": c.amplitude_mps2,
             "frequency_hz": c.frequency_hz, "floquet_max": c.floquet_max,
             "z_section": None if c.z_section is None else list(c.z_section),

@@ -4,8 +4,9 @@ Offline, with the physics core: every design (the eccentric lengths times every
 combination of the --param values) at every speed is simulated with the pendulum's hit and
 judged by the paper's ten-second criterion; per design the occurrence speed is refined by
 bisection, the linear critical speed added, the persistence speed (the lowest speed with a
-stable limit cycle, found by shooting) searched, and the bistable band (a stable cycle and
-straight running that survives the hit) given between them. Writes chart.png, chart_points.csv,
+stable limit cycle, found by shooting) and the hit persistence speed (the lowest speed where
+the hit ends on a persistent shimmy, however long it takes) searched, and the bistable band
+(a stable cycle and straight running that survives the hit) given between them. Writes chart.png, chart_points.csv,
 chart_designs.csv and chart.json. Work goes to local processes (one per core) or to a Dask
 cluster (--scheduler); results are cached, so a re-run is instant and an interrupted one
 resumes.
@@ -228,20 +229,22 @@ def _fmt(v, spec=".3f"):
 def _print_table(result) -> None:
     names = [n for n, _ in result.grid.axes]
     head = f"{'e [mm]':>7} " + "".join(f"{n:>10} " for n in names)
-    print(head + f"{'v_crit':>8} {'v_occ':>8} {'v_persist':>9}  bistable band")
+    print(head + f"{'v_crit':>8} {'v_occ':>8} {'v_persist':>9} {'v_hit':>8}  bistable band")
     for r in result.designs:
         vals = "".join(f"{r.get(n, float('nan')):>10g} " for n in names)
         occ = r["occurrence_speed_mps"]
         occ_s = "none" if occ is None else (("<=" if r["occurrence_below_grid"] else "")
                                             + f"{occ:.3f}")
         print(f"{1000 * r['eccentric_length_m']:>7.2f} {vals}{_fmt(r['critical_speed_mps']):>8} "
-              f"{occ_s:>8} {_fmt(r['persistence_speed_mps']):>9}  {r['bistable_band']}")
+              f"{occ_s:>8} {_fmt(r['persistence_speed_mps']):>9} "
+              f"{_fmt(r.get('hit_persistence_speed_mps')):>8}  {r['bistable_band']}")
     hit = "hit (peak force in N)" if "peak" in names else \
         f"{result.grid.designs[0].peak:g} N hit"
     print(f"speeds in m/s; v_occ: lowest speed at which the vibration after the {hit} "
           "continues > 10 s (resolution "
           f"{result.inputs['resolution_mps']:g} m/s); v_persist: lowest speed with a stable "
-          "limit cycle (caster_sim.physics.cycle), where a shimmy persists")
+          "limit cycle (caster_sim.physics.cycle), where a shimmy persists; v_hit: lowest "
+          "speed where the hit ends on a persistent shimmy, however long it takes")
     for b in result.hit_bands:
         band = b["band"]
         if band:

@@ -55,7 +55,12 @@ own derivatives.
    cos(beta) ~ 0 and the sliding cornering force has no restoring moment in this model;
    the paper's model and experiment describe small oscillations about straight running
    (the cycles of cases 1, 4 and 7 stay within |theta| < 0.07 rad).
-6. **Unstable cycle.** In a bistable band (a stable cycle and stable straight running)
+6. **The hit's fate.** From the state right after the pendulum's hit on straight running
+   (:func:`after_hit`) the same transient tells whether the hit ends on a persistent
+   shimmy or decays, whenever that happens: where straight running survives the hit in
+   the long run although its vibration outlasts the ten-second window, the paper's
+   criterion counted a slow decay.
+7. **Unstable cycle.** In a bistable band (a stable cycle and stable straight running)
    the basin boundary of straight running is an unstable cycle. It is found by bisecting
    the scale s of the stable cycle's section point between decay and growth, then Newton
    from the section point where the bisected trajectory lingers (:func:`unstable_cycle`).
@@ -73,8 +78,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..shimmy import _window_amplitude, amplitude, dominant_frequency
+from .inputs import HalfSinePulse
 from .params import CasterParams, ParameterError, check_speed
-from .simulate import SimulationDiverged, Simulator, Trajectory
+from .simulate import SimulationDiverged, Simulator, Trajectory, simulate
 from .stability import eigenvalues
 
 STABLE, UNSTABLE, NONE, IRREGULAR, UNDECIDED, DEPARTED = (
@@ -158,6 +164,18 @@ def developed_shimmy(params: CasterParams, speed: float) -> np.ndarray:
     y_A_dot = min(START_FORK_FORCE * params.F_Cmax / params.K_Ay * omega,
                   speed * math.tan(START_SLIP_RAD))
     return np.array([0.0, 0.0, y_A_dot, 0.0])
+
+
+def after_hit(params: CasterParams, speed: float, peak: float = 20.0,
+              duration: float = 0.010) -> np.ndarray:
+    """The state [y_A, theta, y_A_dot, theta_dot] right after the pendulum's hit (a
+    half-sine lateral force of ``peak`` [N] for ``duration`` [s] at A) from straight
+    running at ``speed`` [m/s]: the start from which :func:`find_cycle` tells the hit's
+    fate (a persistent shimmy or straight running again), at H_MAX_CYCLE."""
+    tr = simulate(params, speed, duration, pulses=[HalfSinePulse(t_start=0.0, peak=peak,
+                                                                 duration=duration)],
+                  dt_out=duration / 100.0, h_max=min(H_MAX_CYCLE, duration / 10.0))
+    return np.array([tr.y_A[-1], tr.theta[-1], tr.y_A_dot[-1], tr.theta_dot[-1]])
 
 
 def _derivatives(tr: Trajectory) -> tuple[np.ndarray, np.ndarray]:
