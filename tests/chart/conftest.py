@@ -10,6 +10,7 @@ from tests.chart import _helpers  # noqa: F401  (puts the source tree on sys.pat
 from caster_bench.chart.chart import compute_chart
 from caster_bench.chart.designs import build_grid
 from caster_bench.chart.sweep import ProcessExecutor, SweepEngine
+from caster_sim.physics.params import TABLE_II
 
 E_CASE1, E_CASE7 = 0.020, 0.050
 # Coarse on purpose: the refinement, not the grid, has to find the occurrence speed.
@@ -17,12 +18,22 @@ SPEEDS = [float(v) for v in np.geomspace(0.3, 9.0, 16)]
 RESOLUTION = 0.01
 
 
-@pytest.fixture(scope="session")
-def chart_1_7():
-    """The chart of Table II cases 1 and 7 (local processes, no cache)."""
-    grid = build_grid([E_CASE1, E_CASE7], SPEEDS)
+def _chart(eccentric_lengths):
+    grid = build_grid(eccentric_lengths, SPEEDS)
     engine = SweepEngine(ProcessExecutor(2))
     try:
         return compute_chart(grid, engine, resolution=RESOLUTION)
     finally:
         engine.close()
+
+
+@pytest.fixture(scope="session")
+def chart_all():
+    """The chart of the seven Table II cases (local processes, no cache)."""
+    return _chart([TABLE_II[c][0] for c in sorted(TABLE_II)])
+
+
+@pytest.fixture(scope="session")
+def chart_1_7():
+    """The chart of Table II cases 1 and 7 (local processes, no cache)."""
+    return _chart([E_CASE1, E_CASE7])

@@ -7,10 +7,11 @@
 * The linear critical speed column is ``stability.critical_speed``, exactly.
 * The persistence speed is where a long plain run from a developed shimmy stops decaying:
   just below it such a run decays to rest, just above it it keeps the cycle's amplitude.
-* The bistable band is real where there is one (case 1: inside it the standard 20 N hit
-  decays while a developed shimmy persists) and is said to be empty where there is none
-  (case 7: the first stable cycle lies above the occurrence speed, whose ten-second
-  shimmy is a slow decay).
+* The bistable band, from the cycle (a stable cycle, and straight running that survives the
+  standard hit however long the hit's vibration lasts), against long plain runs for every
+  case: inside it the hit dies out and a developed shimmy persists, at its top the hit ends
+  on the cycle. Case 7's ten-second shimmy at the occurrence speed is a slow decay inside
+  the band.
 """
 
 from __future__ import annotations
@@ -112,33 +113,77 @@ def test_persistence_speed_is_where_a_developed_shimmy_stops_decaying(chart_1_7,
     assert 0.0 < row["floquet_max_at_persistence"] < 1.0
 
 
+def hit_run(params, v, duration):
+    """A plain run with the standard hit, at the cycle search's step (near the band's top
+    the fate of the hit moves with the 2 ms default by more than the resolution)."""
+    return simulate(params, v, duration, pulses=[HalfSinePulse(t_start=T_HIT)],
+                    h_max=H_MAX_CYCLE)
+
+
+@pytest.mark.parametrize("case", range(1, 8))
+def test_bistable_band_from_the_cycle_against_long_runs(chart_all, case):
+    """Every case: inside the band a developed shimmy persists while the standard hit dies
+    out (however long its vibration outlasts the ten-second window); at the band's top the
+    hit ends on the cycle. Checked with plain simulate() runs, no section, no Newton."""
+    row = chart_all.designs[case - 1]
+    assert row["case"] == case
+    lo, hi = row["bistable_band_mps"]
+    assert lo == row["persistence_speed_mps"] and hi == row["hit_persistence_speed_mps"]
+    assert lo <= row["hit_decays_below_mps"] < hi
+    assert hi - row["hit_decays_below_mps"] <= RESOLUTION * (1 + 1e-9)
+    assert row["bistable_band"].startswith(f"{lo:.3f} to {hi:.3f} m/s")
+    params = CasterParams.from_case(case)
+    for v in (lo, row["hit_decays_below_mps"]):
+        assert late_amplitude(hit_run(params, v, 120.0)) < REST_MPS2, v
+        assert late_amplitude(developed_run(params, v, 120.0)) > 10.0, v
+    kept = late_amplitude(developed_run(params, hi, 120.0))
+    assert late_amplitude(hit_run(params, hi, 120.0)) == pytest.approx(kept, rel=0.01)
+
+
+def test_bistable_band_of_case_7_holds_the_slow_decays_of_the_ten_second_criterion(chart_1_7):
+    """Case 7: the ten-second shimmy at the occurrence speed is a slow decay of the hit
+    (the band, from the cycle, reaches above it); a plain run shows both."""
+    row = chart_1_7.designs[1]
+    lo, hi = row["bistable_band_mps"]
+    assert lo <= row["occurrence_speed_mps"] < hi
+    assert row["occurrence_is_slow_decay"] is True
+    assert row["occurrence_speed_mps"] <= row["hit_decays_below_mps"]
+    tr = hit_run(CasterParams.from_case(7), row["occurrence_speed_mps"], 120.0)
+    assert judge(tr.t, tr.a_lateral, T_HIT).shimmy
+    assert late_amplitude(tr) < REST_MPS2
+
+
 def test_bistable_band_of_case_1_hit_decays_developed_shimmy_persists(chart_1_7):
     row = chart_1_7.designs[0]
     lo, hi = row["bistable_band_mps"]
-    assert lo == row["persistence_speed_mps"] < hi == row["occurrence_speed_mps"]
+    assert lo == row["persistence_speed_mps"] < hi == row["hit_persistence_speed_mps"]
     v = 0.5 * (lo + hi)
     params = CasterParams.from_case(1)
     assert not shimmies(params, v, peak=20.0)
     assert late_amplitude(developed_run(params, v, 120.0)) > 10.0
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    'with the stick-slip swivel law a stable cycle of case 7 is found at the occurrence '
-    'speed itself (6.4919 m/s), so the ten-second shimmy there is no longer only a slow '
-    'decay; the expectation is to be re-derived from the cycle'))
-def test_bistable_band_of_case_7_is_empty_and_says_why(chart_1_7):
-    row = chart_1_7.designs[1]
-    assert row["bistable_band_mps"] is None
-    assert row["bistable_band"].startswith("empty: the first stable cycle")
-    # "not below": with the stick-slip swivel both are found at the same speed (to the
-    # chart's resolution); the band [persistence, occurrence) is empty either way
-    assert row["persistence_speed_mps"] >= row["occurrence_speed_mps"]
-    assert row["occurrence_is_slow_decay"] is True
-    # The ten-second shimmy at the occurrence speed dies in a longer run.
-    params = CasterParams.from_case(7)
-    tr = simulate(params, row["occurrence_speed_mps"], 120.0)
-    assert shimmy.judge(tr.t, tr.a_lateral, T_HIT).shimmy
-    assert late_amplitude(tr) < REST_MPS2
+def test_band_text_says_when_it_is_empty():
+    """The band's cases, from the brackets of the two searches (no band is empty at Table
+    III's values, so the rule is checked on its own)."""
+    from caster_bench.chart.chart import _persistence_columns
+    from caster_bench.chart.occurrence import HitPersistence, Persistence
+    same = _persistence_columns(Persistence(speed=6.5, none_below=6.49),
+                                HitPersistence(speed=6.5, decays_below=6.49), 15.0)
+    assert same["bistable_band_mps"] is None
+    assert same["bistable_band"] == ("empty to the resolution: the first stable cycle and "
+                                     "the hit's persistent shimmy both appear between 6.490 "
+                                     "and 6.500 m/s")
+    none = _persistence_columns(Persistence(none_below=15.0), HitPersistence(), 15.0)
+    assert none["bistable_band"] == "empty: no stable limit cycle up to 15 m/s"
+    below = _persistence_columns(Persistence(speed=2.0, none_below=1.99),
+                                 HitPersistence(speed=1.5, decays_below=1.49), 15.0)
+    assert below["bistable_band_mps"] is None
+    assert below["bistable_band"].startswith("empty: the hit's shimmy persists from 1.500")
+    up = _persistence_columns(Persistence(speed=11.9, none_below=11.89), HitPersistence(),
+                              15.0)
+    assert up["bistable_band_mps"] == [11.9, None]
+    assert up["bistable_band"].startswith("from 11.900 m/s up")
 
 
 def test_points_table_and_summary_are_consistent(chart_1_7, tmp_path):
