@@ -32,6 +32,8 @@ SPEEDS = "0.2:15:64"        # the chart's grid up to the model's top speed (N_W 
 COMMON_SPEED = 7.0          # m/s: every case has a stable cycle there (case 7 from 6.5 m/s)
 ABOVE = 1.2                 # Figs. 10-12: this far above the occurrence speed
 ALONG = (1.0, 1.2, 1.5)     # cycle speeds, in units of each case's persistence speed
+SMALL_HIT = (0.2, 0.010)    # a small hit (peak [N], duration [s]) ...
+SMALL_HIT_AT = 2.0          # ... at this many times each case's hit persistence speed
 FIG_CASES = (1, 4, 7)       # the cases of the paper's Figs. 7-12
 SENSITIVITY_CASES = (1, 4, 7)
 SENSITIVITY = {             # parameter: values (the middle one is Table III's)
@@ -50,6 +52,7 @@ class Report:
     readings: dict[str, list[dict]] = field(default_factory=dict)   # reading: case rows
     sensitivity: dict[str, list[dict]] = field(default_factory=dict)
     bench: list[dict] | None = None
+    small_hits: list[dict] = field(default_factory=list)   # SMALL_HIT's fate, FIG_CASES
     figures: dict[str, str] = field(default_factory=dict)
 
     @property
@@ -71,9 +74,11 @@ def _chart(engine: SweepEngine, cases, params=(), base=None):
     return compute_chart(grid, engine)
 
 
-def _cycles(engine: SweepEngine, points: list[tuple[CasterParams, float]]) -> list[dict]:
-    """The stable cycle (or none) at each (params, speed), through the sweep engine."""
-    out = engine.run([CycleTask.make(p, min(v, SPEED_MAX_MPS)) for p, v in points],
+def _cycles(engine: SweepEngine, points: list[tuple[CasterParams, float]],
+            hit=None) -> list[dict]:
+    """The stable cycle (or none) at each (params, speed), through the sweep engine; with
+    ``hit`` (peak [N], duration [s]) from the state after that hit (its fate)."""
+    out = engine.run([CycleTask.make(p, min(v, SPEED_MAX_MPS), hit=hit) for p, v in points],
                      phase="cycles")
     return [{**r, "speed_mps": min(v, SPEED_MAX_MPS)} for r, (_, v) in zip(out, points)]
 
@@ -101,8 +106,9 @@ def _reading(engine: SweepEngine, overrides: dict) -> list[dict]:
         rows.append({**{k: row[k] for k in (
             "case", "eccentric_length_m", "critical_speed_mps", "critical_frequency_hz",
             "occurrence_speed_mps", "no_shimmy_below_mps", "persistence_speed_mps",
-            "no_cycle_below_mps", "bistable_band_mps", "bistable_band",
-            "occurrence_is_slow_decay")},
+            "no_cycle_below_mps", "hit_persistence_speed_mps", "hit_decays_below_mps",
+            "bistable_band_mps", "bistable_band", "occurrence_is_slow_decay",
+            "cycle_amplitude_at_persistence_mps2")},
             "grid_below": below, "grid_above": above, "along": mine[:-1],
             "common": mine[-1]})
     return rows
@@ -114,6 +120,10 @@ def build_report(engine: SweepEngine, bench: list[dict] | None = None,
     rep = Report(bench=bench)
     for name, overrides in READINGS.items():
         rep.readings[name] = _reading(engine, overrides)
+    small = [c for c in rep.cases if c["case"] in FIG_CASES and c["hit_persistence_speed_mps"]]
+    rep.small_hits = [{**r, "case": c["case"]} for c, r in zip(small, _cycles(
+        engine, [(CasterParams.from_case(c["case"]),
+                  SMALL_HIT_AT * c["hit_persistence_speed_mps"]) for c in small], SMALL_HIT))]
     for c in rep.cases:
         case, occ = c["case"], c["occurrence_speed_mps"]
         if figures_dir is not None and case in FIG_CASES and occ:
@@ -134,7 +144,8 @@ def build_report(engine: SweepEngine, bench: list[dict] | None = None,
         rep.sensitivity[name] = [{
             "case": r["case"], name: r[name], **{k: r[k] for k in (
                 "critical_speed_mps", "critical_frequency_hz", "occurrence_speed_mps",
-                "persistence_speed_mps", "bistable_band", "occurrence_is_slow_decay")},
+                "persistence_speed_mps", "hit_persistence_speed_mps", "bistable_band",
+                "occurrence_is_slow_decay")},
             "common": cyc} for r, cyc in zip(rows, common)]
     if figures_dir is not None:
         rep.figures["fig13"] = _plot_fig13(rep, figures_dir / "fig13_occurrence_speed.png")
@@ -243,10 +254,11 @@ def _case_table(add, name: str, rows: list[dict], bench: dict | None) -> None:
     add(f"### Reading {name}\n")
     add("| case | e [mm] | linear critical speed [m/s] | f at it [Hz] | occurrence speed "
         "[m/s] | " + ("occurrence speed, ROS bench [m/s] | " if bench is not None else "")
-        + "persistence speed [m/s] | bistable band | cycle at " + ", ".join(
+        + "persistence speed [m/s] | hit persistence speed [m/s] | bistable band | cycle at "
+        + ", ".join(
             f"{k:g}" for k in ALONG) + " x persistence speed: speed [m/s]: amplitude [m/s²] / "
         "frequency [Hz] / largest Floquet multiplier |")
-    add("|---|---|---|---|---|" + ("---|" if bench is not None else "") + "---|---|---|")
+    add("|---|---|---|---|---|" + ("---|" if bench is not None else "") + "---|---|---|---|")
     for c in rows:
         b = (bench or {}).get(c["case"], {})
         cycles = "<br>".join(_cell_cycle(c, k) for k in range(len(ALONG)))
@@ -255,8 +267,17 @@ def _case_table(add, name: str, rows: list[dict], bench: dict | None) -> None:
             f"{_f(c['occurrence_speed_mps'], '{:.3f}', 'none up to 15')} | "
             + (f"{_f(b.get('occurrence_speed_mps'), '{:.3f}')} | " if bench is not None else "")
             + f"{_f(c['persistence_speed_mps'], '{:.3f}', 'none up to 15')} | "
+            f"{_f(c['hit_persistence_speed_mps'], '{:.3f}', 'none up to 15')} | "
             f"{c['bistable_band']} | {cycles} |")
     add("")
+
+
+def _band(c: dict) -> str:
+    """The bistable band as 'lo to hi' (hi None: 'from lo up'), else its 'empty' text."""
+    b = c["bistable_band_mps"]
+    if not b:
+        return c["bistable_band"]
+    return f"{b[0]:.3f} to {b[1]:.3f}" if b[1] is not None else f"from {b[0]:.3f} up"
 
 
 def _onset_to(rows, k: int, key: str) -> list[float | None]:
@@ -300,10 +321,16 @@ def render(rep: Report, command: str) -> str:
         "(`caster_sim.physics.cycle`, `caster-bench cycle`). The **persistence speed** is the "
         "lowest speed with a stable cycle (bisected to 0.01 m/s). No time window decides it: "
         "'no cycle' means the developed shimmy decayed to rest, whenever that happened.")
+    add("- **Hit persistence speed**: the lowest speed at which the standard hit ends on a "
+        "persistent shimmy, decided by the same cycle search started from the state right "
+        "after the hit (`caster_sim.physics.cycle.after_hit`): the hit's fate, however long "
+        "it takes, never a window (bisected to 0.01 m/s). Between the occurrence speed and "
+        "it, the hit's vibration outlasts ten seconds and then dies out: the ten-second "
+        "criterion counts a slow decay as shimmy there.")
     add("- **Bistable band**: a stable limit cycle coexists with straight running that "
-        "survives the standard hit, from the persistence speed up to the occurrence speed. It "
-        "is empty where the persistence speed is not below the occurrence speed; where it is "
-        "above, the ten-second criterion counted a slow decay as shimmy.\n")
+        "survives the standard hit, from the persistence speed up to the hit persistence "
+        "speed; both ends come from the cycle. The tables say where it is empty (no stable "
+        "cycle, or the hit persists from the first stable cycle on, to the resolution).\n")
     add("Two readings of the Coulomb moment `μ_θ N_W` about the swivel axis, side by side: "
         "**l_N = 15 mm** (`N_W = W l_N`, the bearing's friction radius, 1.1 mN m with Table "
         "III's μ_θ; the project's default) and **N_W = W** (`l_N = 1 m`, 74 mN m; preset "
@@ -313,20 +340,22 @@ def render(rep: Report, command: str) -> str:
     bench = {b["case"]: b for b in rep.bench} if rep.bench else None
     for name, rows in rep.readings.items():
         _case_table(add, name, rows, bench if name == names[0] else None)
-    add("Side by side:\n")
+    add("Side by side (band: persistence speed to hit persistence speed; amplitude: of the "
+        "stable cycle at the persistence speed):\n")
     add(f"| case | occurrence speed, {names[0]} [m/s] | the same / critical speed | "
-        f"occurrence speed, {names[1]} [m/s] | the same / critical speed | persistence speed, "
-        f"{names[0]} [m/s] | persistence speed, {names[1]} [m/s] |")
-    add("|---|---|---|---|---|---|---|")
+        f"occurrence speed, {names[1]} [m/s] | the same / critical speed | bistable band, "
+        f"{names[0]} [m/s] | bistable band, {names[1]} [m/s] | amplitude, {names[0]} "
+        f"[m/s²] | amplitude, {names[1]} [m/s²] |")
+    add("|---|---|---|---|---|---|---|---|---|")
     for a, b in zip(cases, w_rows):
         vc = a["critical_speed_mps"]
         ratio = (lambda v: None if v is None or not vc else v / vc)
         add(f"| {a['case']} | {_f(a['occurrence_speed_mps'], '{:.3f}')} | "
             f"{_f(ratio(a['occurrence_speed_mps']), '{:.3f}')} | "
             f"{_f(b['occurrence_speed_mps'], '{:.3f}', 'none up to 15')} | "
-            f"{_f(ratio(b['occurrence_speed_mps']), '{:.2f}')} | "
-            f"{_f(a['persistence_speed_mps'], '{:.3f}')} | "
-            f"{_f(b['persistence_speed_mps'], '{:.3f}', 'none up to 15')} |")
+            f"{_f(ratio(b['occurrence_speed_mps']), '{:.2f}')} | {_band(a)} | {_band(b)} | "
+            f"{_f(a['cycle_amplitude_at_persistence_mps2'], '{:.1f}')} | "
+            f"{_f(b['cycle_amplitude_at_persistence_mps2'], '{:.1f}')} |")
     add("")
     if "fig13" in rep.figures:
         add(f"![Occurrence and persistence speed against eccentric length](figures/"
@@ -345,14 +374,16 @@ def render(rep: Report, command: str) -> str:
             continue
         add(f"## {title}\n")
         add(f"| case | {name} | linear critical speed [m/s] | frequency at it [Hz] | "
-            f"occurrence speed [m/s] | persistence speed [m/s] | bistable band | shimmy "
+            f"occurrence speed [m/s] | persistence speed [m/s] | hit persistence speed "
+            f"[m/s] | bistable band | shimmy "
             f"amplitude at {COMMON_SPEED:g} m/s (limit cycle) [m/s²] | its frequency [Hz] |")
-        add("|---|---|---|---|---|---|---|---|---|")
+        add("|---|---|---|---|---|---|---|---|---|---|")
         for r in rows:
             add(f"| {r['case']} | {r[name]:g} | {_f(r['critical_speed_mps'], '{:.3f}')} | "
                 f"{_f(r['critical_frequency_hz'])} | "
                 f"{_f(r['occurrence_speed_mps'], '{:.3f}', 'none up to 15')} | "
                 f"{_f(r['persistence_speed_mps'], '{:.3f}', 'none up to 15')} | "
+                f"{_f(r['hit_persistence_speed_mps'], '{:.3f}', 'none up to 15')} | "
                 f"{r['bistable_band']} | "
                 f"{_common_cell(r, 'amplitude_mps2', '{:.1f}')} | "
                 f"{_common_cell(r, 'frequency_hz', '{:.2f}')} |")
@@ -568,22 +599,32 @@ def _disagreements(add, rep: Report) -> None:
         "(74 mN m) the friction decides where shimmy starts (the side-by-side table). The "
         "paper's Table III gives mu_theta without the moment arm, so both are readings of it; "
         "the default stays l_N = 15 mm (docs/model.md), the other is one preset away.")
-    slow = [(name, [c["case"] for c in rows if c["occurrence_is_slow_decay"]])
+    slow = [(name, [c for c in rows if c["occurrence_is_slow_decay"]])
             for name, rows in rep.readings.items()]
-    add("- **The ten-second criterion counts slow decays as shimmy.** Just below the fold "
-        "where the stable cycle is born, a shimmy can take more than ten seconds to die, and "
-        "the paper's criterion calls that shimmy. Cases whose occurrence speed lies below "
-        "their persistence speed (the ten-second shimmy there dies later): " + "; ".join(
-            f"{name}: {', '.join(map(str, k)) if k else 'none'}" for name, k in slow)
-        + ". There the bistable band is empty and the occurrence speed is not where shimmy "
-        "persists.")
+    add("- **The ten-second criterion counts slow decays as shimmy.** Just above the fold "
+        "where the stable cycle is born, the standard hit lands inside the basin of straight "
+        "running, but its vibration passes close to the unstable cycle and can take more than "
+        "ten seconds to die; the paper's criterion calls that shimmy. Cases whose occurrence "
+        "speed lies below their hit persistence speed (the hit's ten-second shimmy dies out "
+        "in the long run from the occurrence speed up to the hit persistence speed): "
+        + "; ".join(f"{name}: " + (", ".join(
+            f"case {c['case']} ({c['occurrence_speed_mps']:.3f} to "
+            f"{c['hit_persistence_speed_mps']:.3f} m/s)" for c in k) if k else "none")
+            for name, k in slow)
+        + ". There the occurrence speed is not where the hit's shimmy persists; the bistable "
+        "band reaches above it.")
     add("- **Lateral rolling friction.** Eq. (1) writes it as `-sgn[ẏ_C] μ_R W sin θ`, which "
         "is not the rolling resistance of a wheel (that acts along the wheel). It is kept as "
         "written; with Table III's μ_R its effect is too small to measure.")
+    fates = ", ".join(f"case {r['case']} at {r['speed_mps']:.2f} m/s: "
+                      + ("decays" if r.get("cycle") == "none" else f"{r.get('cycle')}")
+                      for r in rep.small_hits)
     add("- **The pendulum's force is not given** in the paper; 20 N for 10 ms is this "
-        "project's choice. The occurrence speed depends on it where friction makes straight "
-        "running stable to small hits; the persistence speed does not (it starts from a "
-        "developed shimmy).")
+        "project's choice. The occurrence and hit persistence speeds depend on it, because "
+        "the swivel's Coulomb friction keeps straight running stable to small hits far above "
+        f"them: a {SMALL_HIT[0]:g} N hit at {SMALL_HIT_AT:g} times the hit persistence speed, "
+        f"{names[0]}: {fates or '-'}. The persistence speed does not depend on the hit (it "
+        "starts from a developed shimmy).")
     add("- **Numerics.** The cycle search integrates with steps of at most "
         f"{1e3 * H_MAX_CYCLE:g} ms (the return map must be smooth far below its "
         "finite-difference step); the ten-second runs use the solver's default "
