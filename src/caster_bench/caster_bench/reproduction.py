@@ -53,6 +53,7 @@ class Report:
     sensitivity: dict[str, list[dict]] = field(default_factory=dict)
     bench: list[dict] | None = None
     small_hits: list[dict] = field(default_factory=list)   # SMALL_HIT's fate, FIG_CASES
+    step_checks: dict[str, dict] = field(default_factory=dict)   # reading: _step_check
     figures: dict[str, str] = field(default_factory=dict)
 
     @property
@@ -68,10 +69,27 @@ def _run_metrics(params: CasterParams, speed: float) -> dict:
             "traj": traj}
 
 
-def _chart(engine: SweepEngine, cases, params=(), base=None):
+def _chart(engine: SweepEngine, cases, params=(), base=None, cycle_h_max=H_MAX_CYCLE):
     grid = build_grid([TABLE_II[c][0] for c in cases], parse_range(SPEEDS, "speeds", True),
                       list(params), base=base)
-    return compute_chart(grid, engine)
+    return compute_chart(grid, engine, cycle_h_max=cycle_h_max)
+
+
+_BRACKETS = ("no_cycle_below_mps", "persistence_speed_mps", "hit_decays_below_mps",
+             "hit_persistence_speed_mps")
+_AT_ONSET = ("cycle_amplitude_at_persistence_mps2", "cycle_frequency_at_persistence_hz")
+
+
+def _step_check(engine: SweepEngine, overrides: dict, rows: list[dict]) -> dict:
+    """The reading's chart again with half the cycle search's step: the cases whose
+    persistence or hit persistence bracket moved, and the largest relative change of the
+    cycle's amplitude and frequency at the persistence speed."""
+    half = _chart(engine, sorted(TABLE_II), base=overrides or None,
+                  cycle_h_max=H_MAX_CYCLE / 2).designs
+    moved = [a["case"] for a, b in zip(rows, half) if any(a[k] != b[k] for k in _BRACKETS)]
+    change = [abs(b[k] / a[k] - 1.0) for a, b in zip(rows, half) for k in _AT_ONSET
+              if a["case"] not in moved and a[k] and b[k]]
+    return {"moved": moved, "max_rel_change": max(change) if change else None}
 
 
 def _cycles(engine: SweepEngine, points: list[tuple[CasterParams, float]],
@@ -91,7 +109,8 @@ def _grid_counts(speeds, points, occ):
             [len(above), sum(r.get("shimmy") is True for r in above)])
 
 
-def _reading(engine: SweepEngine, overrides: dict) -> list[dict]:
+def _reading(engine: SweepEngine, overrides: dict) -> tuple[list[dict], dict]:
+    """The reading's case rows and its step check (:func:`_step_check`)."""
     chart = _chart(engine, sorted(TABLE_II), base=overrides or None)
     params = [CasterParams.from_case(case, **overrides) for case in sorted(TABLE_II)]
     # Every cycle of the reading in one batch: ALONG x persistence speed and COMMON_SPEED.
@@ -108,10 +127,10 @@ def _reading(engine: SweepEngine, overrides: dict) -> list[dict]:
             "occurrence_speed_mps", "no_shimmy_below_mps", "persistence_speed_mps",
             "no_cycle_below_mps", "hit_persistence_speed_mps", "hit_decays_below_mps",
             "bistable_band_mps", "bistable_band", "occurrence_is_slow_decay",
-            "cycle_amplitude_at_persistence_mps2")},
+            "hit_decay_time_at_occurrence_s", "cycle_amplitude_at_persistence_mps2")},
             "grid_below": below, "grid_above": above, "along": mine[:-1],
             "common": mine[-1]})
-    return rows
+    return rows, _step_check(engine, overrides, chart.designs)
 
 
 def build_report(engine: SweepEngine, bench: list[dict] | None = None,
@@ -119,7 +138,7 @@ def build_report(engine: SweepEngine, bench: list[dict] | None = None,
     """Compute every figure of the report (see the module doc)."""
     rep = Report(bench=bench)
     for name, overrides in READINGS.items():
-        rep.readings[name] = _reading(engine, overrides)
+        rep.readings[name], rep.step_checks[name] = _reading(engine, overrides)
     small = [c for c in rep.cases if c["case"] in FIG_CASES and c["hit_persistence_speed_mps"]]
     rep.small_hits = [{**r, "case": c["case"]} for c, r in zip(small, _cycles(
         engine, [(CasterParams.from_case(c["case"]),
@@ -161,6 +180,8 @@ def _plot_fig13(rep: Report, path: Path) -> str:
                        [c["occurrence_speed_mps"] for c in rows], o_fmt))
         series.append((f"persistence speed, {name} (lowest stable limit cycle)",
                        [c["persistence_speed_mps"] for c in rows], p_fmt))
+        series.append((f"hit persistence speed, {name} (the hit ends on the cycle)",
+                       [c["hit_persistence_speed_mps"] for c in rows], "^:" + p_fmt[-1]))
     if rep.bench:
         bench = {b["case"]: b for b in rep.bench}
         series.append(("occurrence speed, ROS bench, l_N = 15 mm",
@@ -602,15 +623,16 @@ def _disagreements(add, rep: Report) -> None:
     slow = [(name, [c for c in rows if c["occurrence_is_slow_decay"]])
             for name, rows in rep.readings.items()]
     add("- **The ten-second criterion counts slow decays as shimmy.** Just above the fold "
-        "where the stable cycle is born, the standard hit lands inside the basin of straight "
-        "running, but its vibration passes close to the unstable cycle and can take more than "
-        "ten seconds to die; the paper's criterion calls that shimmy. Cases whose occurrence "
-        "speed lies below their hit persistence speed (the hit's ten-second shimmy dies out "
-        "in the long run from the occurrence speed up to the hit persistence speed): "
+        "where the stable cycle is born, the standard hit can land in the basin of straight "
+        "running and still take more than ten seconds to die; the paper's criterion calls "
+        "that shimmy. Cases whose occurrence speed lies below their hit persistence speed "
+        "(from the one to the other the hit's ten-second shimmy dies out in the long run; "
+        "the time it takes at the occurrence speed, from the end of the hit): "
         + "; ".join(f"{name}: " + (", ".join(
             f"case {c['case']} ({c['occurrence_speed_mps']:.3f} to "
-            f"{c['hit_persistence_speed_mps']:.3f} m/s)" for c in k) if k else "none")
-            for name, k in slow)
+            f"{c['hit_persistence_speed_mps']:.3f} m/s, "
+            f"{_f(c['hit_decay_time_at_occurrence_s'], '{:.1f}')} s)" for c in k)
+            if k else "none") for name, k in slow)
         + ". There the occurrence speed is not where the hit's shimmy persists; the bistable "
         "band reaches above it.")
     add("- **Lateral rolling friction.** Eq. (1) writes it as `-sgn[ẏ_C] μ_R W sin θ`, which "
@@ -621,20 +643,27 @@ def _disagreements(add, rep: Report) -> None:
                       for r in rep.small_hits)
     add("- **The pendulum's force is not given** in the paper; 20 N for 10 ms is this "
         "project's choice. The occurrence and hit persistence speeds depend on it, because "
-        "the swivel's Coulomb friction keeps straight running stable to small hits far above "
+        "the swivel's Coulomb friction keeps straight running stable to small hits above "
         f"them: a {SMALL_HIT[0]:g} N hit at {SMALL_HIT_AT:g} times the hit persistence speed, "
         f"{names[0]}: {fates or '-'}. The persistence speed does not depend on the hit (it "
         "starts from a developed shimmy).")
+    checks = "; ".join(
+        f"{name}: " + (f"the brackets of case {', '.join(map(str, c['moved']))} moved"
+                       if c["moved"] else "no bracket moved")
+        + (f", amplitude and frequency at the persistence speed changed by at most "
+           f"{100 * c['max_rel_change']:.3f} %" if c["max_rel_change"] is not None else "")
+        for name, c in rep.step_checks.items())
     add("- **Numerics.** The cycle search integrates with steps of at most "
         f"{1e3 * H_MAX_CYCLE:g} ms (the return map must be smooth far below its "
         "finite-difference step); the ten-second runs use the solver's default "
-        f"({1e3 * H_MAX_DEFAULT:g} ms). Near a fold the persistence speed is bracketed to "
-        "0.01 m/s; just below it the decay can take minutes (a ghost of the cycle). With "
-        "strong swivel friction (N_W = W, or mu_theta = 0.05) the flights still carry "
-        "numerical noise of 1e-5 to 1e-4 of the orbit's range, and near the onset the search "
-        "meets irregular and undecided verdicts: the persistence speeds of that reading "
-        "moved by tenths of a m/s when the search's settings changed, and hold only once "
-        "the integrator is step-size independent at strong friction.")
+        f"({1e3 * H_MAX_DEFAULT:g} ms). The persistence and hit persistence speeds of the "
+        f"seven cases were computed again at half that step ({1e3 * H_MAX_CYCLE / 2:g} ms) "
+        f"for this report: {checks}. The cycles themselves (amplitude, frequency, largest "
+        "Floquet multiplier) do not move with half the step or with tolerances four times "
+        "tighter, at Table III's friction and at strong friction (N_W = W, mu_theta = 0.05): "
+        "tests/physics/test_cycle_convergence.py. Just below a fold the decay of a developed "
+        "shimmy can take minutes (a ghost of the cycle); the search then says 'undecided' "
+        "and counts it as no cycle.")
     if rep.bench:
         diffs = [abs(b["occurrence_speed_mps"] - c["occurrence_speed_mps"])
                  for c in a for b in rep.bench

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from caster_sim import shimmy
+from caster_sim.physics.cycle import H_MAX_CYCLE
 from caster_sim.physics.stability import critical_speed
 
 from .designs import PEAK, Design, DesignGrid, Pulse
@@ -49,7 +50,7 @@ class ChartResult:
 
 
 def _task_factory(designs: list[Design], pulse: Pulse, duration: float, threshold: float,
-                  crit: list[float | None]):
+                  crit: list[float | None], cycle_h_max: float):
     def hit(d: int, v: float) -> PointTask:
         vc = crit[d]
         return PointTask.make(designs[d].params, v, peak=designs[d].peak,
@@ -58,10 +59,11 @@ def _task_factory(designs: list[Design], pulse: Pulse, duration: float, threshol
                               expect_decay=vc is None or v < EXPECT_DECAY_BELOW * vc)
 
     def cycle(d: int, v: float) -> CycleTask:
-        return CycleTask.make(designs[d].params, v)
+        return CycleTask.make(designs[d].params, v, h_max=cycle_h_max)
 
     def fate(d: int, v: float) -> CycleTask:
-        return CycleTask.make(designs[d].params, v, hit=(designs[d].peak, pulse.duration))
+        return CycleTask.make(designs[d].params, v, hit=(designs[d].peak, pulse.duration),
+                              h_max=cycle_h_max)
     return hit, cycle, fate
 
 
@@ -78,6 +80,7 @@ def _persistence_columns(p, h, v_top) -> dict:
         "floquet_max_at_persistence": r.get("floquet_max"),
         "hit_persistence_speed_mps": None if h is None else h.speed,
         "hit_decays_below_mps": None if h is None else h.decays_below,
+        "hit_decay_time_at_occurrence_s": None if h is None else h.decay_at_occurrence_s,
         "bistable_band_mps": None,
     }
     if p is None:
@@ -128,10 +131,11 @@ def check_duration(duration: float, pulse: Pulse = Pulse()) -> float:
 
 def compute_chart(grid: DesignGrid, engine: SweepEngine, pulse: Pulse = Pulse(),
                   duration: float = 12.0, threshold: float = shimmy.THRESHOLD_MPS2,
-                  resolution: float = DEFAULT_RESOLUTION, persistence: bool = True
-                  ) -> ChartResult:
+                  resolution: float = DEFAULT_RESOLUTION, persistence: bool = True,
+                  cycle_h_max: float = H_MAX_CYCLE) -> ChartResult:
     """The chart's data: grid verdicts, occurrence, persistence, hit persistence and
-    critical speeds, bistable bands (``persistence=False``: no cycle search, no band)."""
+    critical speeds, bistable bands (``persistence=False``: no cycle search, no band;
+    ``cycle_h_max``: the cycle search's largest step [s])."""
     check_duration(duration, pulse)
     timing = {}
     t0 = time.perf_counter()
@@ -139,7 +143,7 @@ def compute_chart(grid: DesignGrid, engine: SweepEngine, pulse: Pulse = Pulse(),
     crit_pts = [critical_speed(d.params) for d in designs]
     crit = [None if h is None else h.speed for h in crit_pts]
     timing["linear_s"] = time.perf_counter() - t0
-    hit, cycle, fate = _task_factory(designs, pulse, duration, threshold, crit)
+    hit, cycle, fate = _task_factory(designs, pulse, duration, threshold, crit, cycle_h_max)
 
     t1 = time.perf_counter()
     tasks = [hit(d, v) for d in range(len(designs)) for v in speeds]
@@ -207,6 +211,7 @@ def compute_chart(grid: DesignGrid, engine: SweepEngine, pulse: Pulse = Pulse(),
         "duration_s": duration, "threshold_mps2": threshold,
         "criterion_s": shimmy.DURATION_S, "window_s": shimmy.WINDOW_S,
         "resolution_mps": resolution, "persistence": persistence,
+        "cycle_h_max_s": cycle_h_max,
         "interpolated": sorted({d.eccentric_length for d in designs if d.case is None}),
         "note": "r_a and I_C between Table II cases are interpolated linearly in Table II",
     }

@@ -171,6 +171,7 @@ class HitPersistence:
     speed: float | None = None
     decays_below: float | None = None   # highest speed below it where the hit decays
     result: dict | None = None          # the cycle point at `speed`
+    decay_at_occurrence_s: float | None = None   # the hit's decay time there, if it decays
     path: list = field(default_factory=list)   # (speed, cycle kind) in the order run
 
 
@@ -209,6 +210,8 @@ class HitPersistenceSearch:
     def feed(self, d: int, v: float, r: dict) -> None:
         s, h = self.state[d], self.out[d]
         h.path.append((v, r.get("cycle")))
+        if len(h.path) == 1 and r.get("cycle") not in PERSISTENT:   # at the occurrence speed
+            h.decay_at_occurrence_s = r.get("decay_time_s")
         if r.get("cycle") in PERSISTENT:
             s["b"], h.speed, h.result = v, v, r
         else:

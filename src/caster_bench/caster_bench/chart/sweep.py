@@ -145,19 +145,23 @@ class CycleTask:
     """One cycle point: is there a stable limit cycle for this design at this speed?
 
     ``hit`` None: shooting from a developed shimmy (persistence); (peak [N], duration [s]):
-    from the state right after that hit on straight running (the hit's fate)."""
+    from the state right after that hit on straight running (the hit's fate). ``h_max``:
+    the cycle search's largest step [s]."""
 
     params: tuple[tuple[str, float], ...]   # CasterParams.as_dict() items
     speed: float
     hit: tuple[float, float] | None = None
+    h_max: float = H_MAX_CYCLE
 
     @classmethod
-    def make(cls, params: CasterParams, speed: float, hit=None) -> "CycleTask":
+    def make(cls, params: CasterParams, speed: float, hit=None,
+             h_max: float = H_MAX_CYCLE) -> "CycleTask":
         return cls(params=tuple(params.as_dict().items()), speed=float(speed),
-                   hit=None if hit is None else (float(hit[0]), float(hit[1])))
+                   hit=None if hit is None else (float(hit[0]), float(hit[1])),
+                   h_max=float(h_max))
 
     def key(self) -> str:
-        spec = {"params": dict(self.params), "speed": self.speed, "h_max": H_MAX_CYCLE}
+        spec = {"params": dict(self.params), "speed": self.speed, "h_max": self.h_max}
         if self.hit is not None:
             spec["hit"] = {"peak": self.hit[0], "duration": self.hit[1]}
         return point_key({"cycle": spec, "code": code_version()})
@@ -173,8 +177,9 @@ def evaluate_cycle(task: CycleTask) -> dict:
     simulated seconds spent.
     """
     params = CasterParams(**dict(task.params), case=None)
-    z0 = None if task.hit is None else after_hit(params, task.speed, *task.hit)
-    c = find_cycle(params, task.speed, z0=z0)
+    z0 = None if task.hit is None else after_hit(params, task.speed, *task.hit,
+                                                 h_max=task.h_max)
+    c = find_cycle(params, task.speed, z0=z0, h_max=task.h_max)
     return {"cycle": c.kind, "amplitude_mps2": c.amplitude_mps2,
             "frequency_hz": c.frequency_hz, "floquet_max": c.floquet_max,
             "z_section": None if c.z_section is None else list(c.z_section),

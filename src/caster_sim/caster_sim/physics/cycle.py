@@ -167,14 +167,14 @@ def developed_shimmy(params: CasterParams, speed: float) -> np.ndarray:
 
 
 def after_hit(params: CasterParams, speed: float, peak: float = 20.0,
-              duration: float = 0.010) -> np.ndarray:
+              duration: float = 0.010, h_max: float = H_MAX_CYCLE) -> np.ndarray:
     """The state [y_A, theta, y_A_dot, theta_dot] right after the pendulum's hit (a
     half-sine lateral force of ``peak`` [N] for ``duration`` [s] at A) from straight
     running at ``speed`` [m/s]: the start from which :func:`find_cycle` tells the hit's
-    fate (a persistent shimmy or straight running again), at H_MAX_CYCLE."""
+    fate (a persistent shimmy or straight running again); steps of at most ``h_max``."""
     tr = simulate(params, speed, duration, pulses=[HalfSinePulse(t_start=0.0, peak=peak,
                                                                  duration=duration)],
-                  dt_out=duration / 100.0, h_max=min(H_MAX_CYCLE, duration / 10.0))
+                  dt_out=duration / 100.0, h_max=min(h_max, duration / 10.0))
     return np.array([tr.y_A[-1], tr.theta[-1], tr.y_A_dot[-1], tr.theta_dot[-1]])
 
 
