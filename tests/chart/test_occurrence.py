@@ -120,20 +120,20 @@ def hit_run(params, v, duration):
                     h_max=H_MAX_CYCLE)
 
 
-@pytest.mark.parametrize("case", range(1, 8))
+@pytest.mark.parametrize('case', range(1, 8))
 def test_bistable_band_from_the_cycle_against_long_runs(chart_all, case):
     """Every case: inside the band a developed shimmy persists while the standard hit dies
     out (however long its vibration outlasts the ten-second window); at the band's top the
     hit ends on the cycle. Checked with plain simulate() runs, no section, no Newton."""
     row = chart_all.designs[case - 1]
-    assert row["case"] == case
-    lo, hi = row["bistable_band_mps"]
-    assert lo == row["persistence_speed_mps"] and hi == row["hit_persistence_speed_mps"]
-    assert lo <= row["hit_decays_below_mps"] < hi
-    assert hi - row["hit_decays_below_mps"] <= RESOLUTION * (1 + 1e-9)
-    assert row["bistable_band"].startswith(f"{lo:.3f} to {hi:.3f} m/s")
+    assert row['case'] == case
+    lo, hi = row['bistable_band_mps']
+    assert lo == row['persistence_speed_mps'] and hi == row['hit_persistence_speed_mps']
+    assert lo <= row['hit_decays_below_mps'] < hi
+    assert hi - row['hit_decays_below_mps'] <= RESOLUTION * (1 + 1e-9)
+    assert row['bistable_band'].startswith(f'{lo:.3f} to {hi:.3f} m/s')
     params = CasterParams.from_case(case)
-    for v in (lo, row["hit_decays_below_mps"]):
+    for v in (lo, row['hit_decays_below_mps']):
         assert late_amplitude(hit_run(params, v, 120.0)) < REST_MPS2, v
         assert late_amplitude(developed_run(params, v, 120.0)) > 10.0, v
     kept = late_amplitude(developed_run(params, hi, 120.0))
@@ -144,11 +144,11 @@ def test_bistable_band_of_case_7_holds_the_slow_decays_of_the_ten_second_criteri
     """Case 7: the ten-second shimmy at the occurrence speed is a slow decay of the hit
     (the band, from the cycle, reaches above it); a plain run shows both."""
     row = chart_1_7.designs[1]
-    lo, hi = row["bistable_band_mps"]
-    assert lo <= row["occurrence_speed_mps"] < hi
-    assert row["occurrence_is_slow_decay"] is True
-    assert row["occurrence_speed_mps"] <= row["hit_decays_below_mps"]
-    tr = hit_run(CasterParams.from_case(7), row["occurrence_speed_mps"], 120.0)
+    lo, hi = row['bistable_band_mps']
+    assert lo <= row['occurrence_speed_mps'] < hi
+    assert row['occurrence_is_slow_decay'] is True
+    assert row['occurrence_speed_mps'] <= row['hit_decays_below_mps']
+    tr = hit_run(CasterParams.from_case(7), row['occurrence_speed_mps'], 120.0)
     assert judge(tr.t, tr.a_lateral, T_HIT).shimmy
     assert late_amplitude(tr) < REST_MPS2
 
@@ -156,7 +156,7 @@ def test_bistable_band_of_case_7_holds_the_slow_decays_of_the_ten_second_criteri
 def test_bistable_band_of_case_1_hit_decays_developed_shimmy_persists(chart_1_7):
     row = chart_1_7.designs[0]
     lo, hi = row["bistable_band_mps"]
-    assert lo == row["persistence_speed_mps"] < hi == row["hit_persistence_speed_mps"]
+    assert lo == row['persistence_speed_mps'] < hi == row['hit_persistence_speed_mps']
     v = 0.5 * (lo + hi)
     params = CasterParams.from_case(1)
     assert not shimmies(params, v, peak=20.0)
@@ -170,20 +170,20 @@ def test_band_text_says_when_it_is_empty():
     from caster_bench.chart.occurrence import HitPersistence, Persistence
     same = _persistence_columns(Persistence(speed=6.5, none_below=6.49),
                                 HitPersistence(speed=6.5, decays_below=6.49), 15.0)
-    assert same["bistable_band_mps"] is None
-    assert same["bistable_band"] == ("empty to the resolution: the first stable cycle and "
+    assert same['bistable_band_mps'] is None
+    assert same['bistable_band'] == ('empty to the resolution: the first stable cycle and '
                                      "the hit's persistent shimmy both appear between 6.490 "
-                                     "and 6.500 m/s")
+                                     'and 6.500 m/s')
     none = _persistence_columns(Persistence(none_below=15.0), HitPersistence(), 15.0)
-    assert none["bistable_band"] == "empty: no stable limit cycle up to 15 m/s"
+    assert none['bistable_band'] == 'empty: no stable limit cycle up to 15 m/s'
     below = _persistence_columns(Persistence(speed=2.0, none_below=1.99),
                                  HitPersistence(speed=1.5, decays_below=1.49), 15.0)
-    assert below["bistable_band_mps"] is None
-    assert below["bistable_band"].startswith("empty: the hit's shimmy persists from 1.500")
+    assert below['bistable_band_mps'] is None
+    assert below['bistable_band'].startswith("empty: the hit's shimmy persists from 1.500")
     up = _persistence_columns(Persistence(speed=11.9, none_below=11.89), HitPersistence(),
                               15.0)
-    assert up["bistable_band_mps"] == [11.9, None]
-    assert up["bistable_band"].startswith("from 11.900 m/s up")
+    assert up['bistable_band_mps'] == [11.9, None]
+    assert up['bistable_band'].startswith('from 11.900 m/s up')
 
 
 def test_points_table_and_summary_are_consistent(chart_1_7, tmp_path):

@@ -75,9 +75,9 @@ def _chart(engine: SweepEngine, cases, params=(), base=None, cycle_h_max=H_MAX_C
     return compute_chart(grid, engine, cycle_h_max=cycle_h_max)
 
 
-_BRACKETS = ("no_cycle_below_mps", "persistence_speed_mps", "hit_decays_below_mps",
-             "hit_persistence_speed_mps")
-_AT_ONSET = ("cycle_amplitude_at_persistence_mps2", "cycle_frequency_at_persistence_hz")
+_BRACKETS = ('no_cycle_below_mps', 'persistence_speed_mps', 'hit_decays_below_mps',
+             'hit_persistence_speed_mps')
+_AT_ONSET = ('cycle_amplitude_at_persistence_mps2', 'cycle_frequency_at_persistence_hz')
 
 
 def _step_check(engine: SweepEngine, overrides: dict, rows: list[dict]) -> dict:
@@ -86,10 +86,10 @@ def _step_check(engine: SweepEngine, overrides: dict, rows: list[dict]) -> dict:
     cycle's amplitude and frequency at the persistence speed."""
     half = _chart(engine, sorted(TABLE_II), base=overrides or None,
                   cycle_h_max=H_MAX_CYCLE / 2).designs
-    moved = [a["case"] for a, b in zip(rows, half) if any(a[k] != b[k] for k in _BRACKETS)]
+    moved = [a['case'] for a, b in zip(rows, half) if any(a[k] != b[k] for k in _BRACKETS)]
     change = [abs(b[k] / a[k] - 1.0) for a, b in zip(rows, half) for k in _AT_ONSET
-              if a["case"] not in moved and a[k] and b[k]]
-    return {"moved": moved, "max_rel_change": max(change) if change else None}
+              if a['case'] not in moved and a[k] and b[k]]
+    return {'moved': moved, 'max_rel_change': max(change) if change else None}
 
 
 def _cycles(engine: SweepEngine, points: list[tuple[CasterParams, float]],
@@ -125,9 +125,9 @@ def _reading(engine: SweepEngine, overrides: dict) -> tuple[list[dict], dict]:
         rows.append({**{k: row[k] for k in (
             "case", "eccentric_length_m", "critical_speed_mps", "critical_frequency_hz",
             "occurrence_speed_mps", "no_shimmy_below_mps", "persistence_speed_mps",
-            "no_cycle_below_mps", "hit_persistence_speed_mps", "hit_decays_below_mps",
-            "bistable_band_mps", "bistable_band", "occurrence_is_slow_decay",
-            "hit_decay_time_at_occurrence_s", "cycle_amplitude_at_persistence_mps2")},
+            'no_cycle_below_mps', 'hit_persistence_speed_mps', 'hit_decays_below_mps',
+            'bistable_band_mps', 'bistable_band', 'occurrence_is_slow_decay',
+            'hit_decay_time_at_occurrence_s', 'cycle_amplitude_at_persistence_mps2')},
             "grid_below": below, "grid_above": above, "along": mine[:-1],
             "common": mine[-1]})
     return rows, _step_check(engine, overrides, chart.designs)
@@ -139,10 +139,10 @@ def build_report(engine: SweepEngine, bench: list[dict] | None = None,
     rep = Report(bench=bench)
     for name, overrides in READINGS.items():
         rep.readings[name], rep.step_checks[name] = _reading(engine, overrides)
-    small = [c for c in rep.cases if c["case"] in FIG_CASES and c["hit_persistence_speed_mps"]]
-    rep.small_hits = [{**r, "case": c["case"]} for c, r in zip(small, _cycles(
-        engine, [(CasterParams.from_case(c["case"]),
-                  SMALL_HIT_AT * c["hit_persistence_speed_mps"]) for c in small], SMALL_HIT))]
+    small = [c for c in rep.cases if c['case'] in FIG_CASES and c['hit_persistence_speed_mps']]
+    rep.small_hits = [{**r, 'case': c['case']} for c, r in zip(small, _cycles(
+        engine, [(CasterParams.from_case(c['case']),
+                  SMALL_HIT_AT * c['hit_persistence_speed_mps']) for c in small], SMALL_HIT))]
     for c in rep.cases:
         case, occ = c["case"], c["occurrence_speed_mps"]
         if figures_dir is not None and case in FIG_CASES and occ:
@@ -163,8 +163,8 @@ def build_report(engine: SweepEngine, bench: list[dict] | None = None,
         rep.sensitivity[name] = [{
             "case": r["case"], name: r[name], **{k: r[k] for k in (
                 "critical_speed_mps", "critical_frequency_hz", "occurrence_speed_mps",
-                "persistence_speed_mps", "hit_persistence_speed_mps", "bistable_band",
-                "occurrence_is_slow_decay")},
+                'persistence_speed_mps', 'hit_persistence_speed_mps', 'bistable_band',
+                'occurrence_is_slow_decay')},
             "common": cyc} for r, cyc in zip(rows, common)]
     if figures_dir is not None:
         rep.figures["fig13"] = _plot_fig13(rep, figures_dir / "fig13_occurrence_speed.png")
@@ -174,14 +174,14 @@ def build_report(engine: SweepEngine, bench: list[dict] | None = None,
 
 def _plot_fig13(rep: Report, path: Path) -> str:
     series = []
-    for (name, rows), (o_fmt, p_fmt) in zip(rep.readings.items(), (("o-r", "v--r"),
-                                                                    ("o-g", "v--g"))):
+    styles = (('o-r', 'v--r'), ('o-g', 'v--g'))
+    for (name, rows), (o_fmt, p_fmt) in zip(rep.readings.items(), styles):
         series.append((f"occurrence speed, {name} (ten seconds after the 20 N hit)",
                        [c["occurrence_speed_mps"] for c in rows], o_fmt))
         series.append((f"persistence speed, {name} (lowest stable limit cycle)",
                        [c["persistence_speed_mps"] for c in rows], p_fmt))
-        series.append((f"hit persistence speed, {name} (the hit ends on the cycle)",
-                       [c["hit_persistence_speed_mps"] for c in rows], "^:" + p_fmt[-1]))
+        series.append((f'hit persistence speed, {name} (the hit ends on the cycle)',
+                       [c['hit_persistence_speed_mps'] for c in rows], '^:' + p_fmt[-1]))
     if rep.bench:
         bench = {b["case"]: b for b in rep.bench}
         series.append(("occurrence speed, ROS bench, l_N = 15 mm",
@@ -275,11 +275,11 @@ def _case_table(add, name: str, rows: list[dict], bench: dict | None) -> None:
     add(f"### Reading {name}\n")
     add("| case | e [mm] | linear critical speed [m/s] | f at it [Hz] | occurrence speed "
         "[m/s] | " + ("occurrence speed, ROS bench [m/s] | " if bench is not None else "")
-        + "persistence speed [m/s] | hit persistence speed [m/s] | bistable band | cycle at "
-        + ", ".join(
+        + 'persistence speed [m/s] | hit persistence speed [m/s] | bistable band | cycle at '
+        + ', '.join(
             f"{k:g}" for k in ALONG) + " x persistence speed: speed [m/s]: amplitude [m/s²] / "
         "frequency [Hz] / largest Floquet multiplier |")
-    add("|---|---|---|---|---|" + ("---|" if bench is not None else "") + "---|---|---|---|")
+    add('|---|---|---|---|---|' + ('---|' if bench is not None else '') + '---|---|---|---|')
     for c in rows:
         b = (bench or {}).get(c["case"], {})
         cycles = "<br>".join(_cell_cycle(c, k) for k in range(len(ALONG)))
@@ -295,10 +295,10 @@ def _case_table(add, name: str, rows: list[dict], bench: dict | None) -> None:
 
 def _band(c: dict) -> str:
     """The bistable band as 'lo to hi' (hi None: 'from lo up'), else its 'empty' text."""
-    b = c["bistable_band_mps"]
+    b = c['bistable_band_mps']
     if not b:
-        return c["bistable_band"]
-    return f"{b[0]:.3f} to {b[1]:.3f}" if b[1] is not None else f"from {b[0]:.3f} up"
+        return c['bistable_band']
+    return f'{b[0]:.3f} to {b[1]:.3f}' if b[1] is not None else f'from {b[0]:.3f} up'
 
 
 def _onset_to(rows, k: int, key: str) -> list[float | None]:
@@ -342,16 +342,16 @@ def render(rep: Report, command: str) -> str:
         "(`caster_sim.physics.cycle`, `caster-bench cycle`). The **persistence speed** is the "
         "lowest speed with a stable cycle (bisected to 0.01 m/s). No time window decides it: "
         "'no cycle' means the developed shimmy decayed to rest, whenever that happened.")
-    add("- **Hit persistence speed**: the lowest speed at which the standard hit ends on a "
-        "persistent shimmy, decided by the same cycle search started from the state right "
+    add('- **Hit persistence speed**: the lowest speed at which the standard hit ends on a '
+        'persistent shimmy, decided by the same cycle search started from the state right '
         "after the hit (`caster_sim.physics.cycle.after_hit`): the hit's fate, however long "
-        "it takes, never a window (bisected to 0.01 m/s). Between the occurrence speed and "
+        'it takes, never a window (bisected to 0.01 m/s). Between the occurrence speed and '
         "it, the hit's vibration outlasts ten seconds and then dies out: the ten-second "
-        "criterion counts a slow decay as shimmy there.")
+        'criterion counts a slow decay as shimmy there.')
     add("- **Bistable band**: a stable limit cycle coexists with straight running that "
-        "survives the standard hit, from the persistence speed up to the hit persistence "
-        "speed; both ends come from the cycle. The tables say where it is empty (no stable "
-        "cycle, or the hit persists from the first stable cycle on, to the resolution).\n")
+        'survives the standard hit, from the persistence speed up to the hit persistence '
+        'speed; both ends come from the cycle. The tables say where it is empty (no stable '
+        'cycle, or the hit persists from the first stable cycle on, to the resolution).\n')
     add("Two readings of the Coulomb moment `μ_θ N_W` about the swivel axis, side by side: "
         "**l_N = 15 mm** (`N_W = W l_N`, the bearing's friction radius, 1.1 mN m with Table "
         "III's μ_θ; the project's default) and **N_W = W** (`l_N = 1 m`, 74 mN m; preset "
@@ -361,13 +361,13 @@ def render(rep: Report, command: str) -> str:
     bench = {b["case"]: b for b in rep.bench} if rep.bench else None
     for name, rows in rep.readings.items():
         _case_table(add, name, rows, bench if name == names[0] else None)
-    add("Side by side (band: persistence speed to hit persistence speed; amplitude: of the "
-        "stable cycle at the persistence speed):\n")
+    add('Side by side (band: persistence speed to hit persistence speed; amplitude: of the '
+        'stable cycle at the persistence speed):\n')
     add(f"| case | occurrence speed, {names[0]} [m/s] | the same / critical speed | "
-        f"occurrence speed, {names[1]} [m/s] | the same / critical speed | bistable band, "
-        f"{names[0]} [m/s] | bistable band, {names[1]} [m/s] | amplitude, {names[0]} "
-        f"[m/s²] | amplitude, {names[1]} [m/s²] |")
-    add("|---|---|---|---|---|---|---|---|---|")
+        f'occurrence speed, {names[1]} [m/s] | the same / critical speed | bistable band, '
+        f'{names[0]} [m/s] | bistable band, {names[1]} [m/s] | amplitude, {names[0]} '
+        f'[m/s²] | amplitude, {names[1]} [m/s²] |')
+    add('|---|---|---|---|---|---|---|---|---|')
     for a, b in zip(cases, w_rows):
         vc = a["critical_speed_mps"]
         ratio = (lambda v: None if v is None or not vc else v / vc)
@@ -395,10 +395,10 @@ def render(rep: Report, command: str) -> str:
             continue
         add(f"## {title}\n")
         add(f"| case | {name} | linear critical speed [m/s] | frequency at it [Hz] | "
-            f"occurrence speed [m/s] | persistence speed [m/s] | hit persistence speed "
-            f"[m/s] | bistable band | shimmy "
+            f'occurrence speed [m/s] | persistence speed [m/s] | hit persistence speed '
+            f'[m/s] | bistable band | shimmy '
             f"amplitude at {COMMON_SPEED:g} m/s (limit cycle) [m/s²] | its frequency [Hz] |")
-        add("|---|---|---|---|---|---|---|---|---|---|")
+        add('|---|---|---|---|---|---|---|---|---|---|')
         for r in rows:
             add(f"| {r['case']} | {r[name]:g} | {_f(r['critical_speed_mps'], '{:.3f}')} | "
                 f"{_f(r['critical_frequency_hz'])} | "
@@ -496,7 +496,7 @@ def _findings(add, rep: Report) -> None:
     for name, rows in rep.readings.items():
         occ = [c["occurrence_speed_mps"] for c in rows]
         known = [(c["case"], c["eccentric_length_m"], v) for c, v in zip(rows, occ) if v]
-        (c0, e0, v0), (c1, e1, v1) = known[0], known[-1]
+        (_, e0, v0), (_, e1, v1) = known[0], known[-1]
         text = (f"{name}: {v0:.2f} m/s at {1e3 * e0:.0f} mm to {v1:.2f} m/s at "
                 f"{1e3 * e1:.0f} mm, {v1 / v0:.1f} times for {e1 / e0:.2f} times the length")
         if len(known) < len(occ):
@@ -589,7 +589,7 @@ def _findings(add, rep: Report) -> None:
 
 def _disagreements(add, rep: Report) -> None:
     names = list(rep.readings)
-    a, w = rep.cases, rep.readings[names[1]]
+    a = rep.cases
     add("## Where the model and the paper disagree, or cannot be compared\n")
     add("- **No numbers to compare against.** The paper gives its occurrence speeds, "
         "frequencies and amplitudes only as figures (Figs. 7 to 13), not in the text. This "
@@ -620,50 +620,50 @@ def _disagreements(add, rep: Report) -> None:
         "(74 mN m) the friction decides where shimmy starts (the side-by-side table). The "
         "paper's Table III gives mu_theta without the moment arm, so both are readings of it; "
         "the default stays l_N = 15 mm (docs/model.md), the other is one preset away.")
-    slow = [(name, [c for c in rows if c["occurrence_is_slow_decay"]])
+    slow = [(name, [c for c in rows if c['occurrence_is_slow_decay']])
             for name, rows in rep.readings.items()]
-    add("- **The ten-second criterion counts slow decays as shimmy.** Just above the fold "
-        "where the stable cycle is born, the standard hit can land in the basin of straight "
+    add('- **The ten-second criterion counts slow decays as shimmy.** Just above the fold '
+        'where the stable cycle is born, the standard hit can land in the basin of straight '
         "running and still take more than ten seconds to die; the paper's criterion calls "
-        "that shimmy. Cases whose occurrence speed lies below their hit persistence speed "
+        'that shimmy. Cases whose occurrence speed lies below their hit persistence speed '
         "(from the one to the other the hit's ten-second shimmy dies out in the long run; "
-        "the time it takes at the occurrence speed, from the end of the hit): "
-        + "; ".join(f"{name}: " + (", ".join(
+        'the time it takes at the occurrence speed, from the end of the hit): '
+        + '; '.join(f'{name}: ' + (', '.join(
             f"case {c['case']} ({c['occurrence_speed_mps']:.3f} to "
             f"{c['hit_persistence_speed_mps']:.3f} m/s, "
             f"{_f(c['hit_decay_time_at_occurrence_s'], '{:.1f}')} s)" for c in k)
-            if k else "none") for name, k in slow)
+            if k else 'none') for name, k in slow)
         + ". There the occurrence speed is not where the hit's shimmy persists; the bistable "
-        "band reaches above it.")
+        'band reaches above it.')
     add("- **Lateral rolling friction.** Eq. (1) writes it as `-sgn[ẏ_C] μ_R W sin θ`, which "
         "is not the rolling resistance of a wheel (that acts along the wheel). It is kept as "
         "written; with Table III's μ_R its effect is too small to measure.")
-    fates = ", ".join(f"case {r['case']} at {r['speed_mps']:.2f} m/s: "
-                      + ("decays" if r.get("cycle") == "none" else f"{r.get('cycle')}")
+    fates = ', '.join(f"case {r['case']} at {r['speed_mps']:.2f} m/s: "
+                      + ('decays' if r.get('cycle') == 'none' else f"{r.get('cycle')}")
                       for r in rep.small_hits)
     add("- **The pendulum's force is not given** in the paper; 20 N for 10 ms is this "
         "project's choice. The occurrence and hit persistence speeds depend on it, because "
         "the swivel's Coulomb friction keeps straight running stable to small hits above "
-        f"them: a {SMALL_HIT[0]:g} N hit at {SMALL_HIT_AT:g} times the hit persistence speed, "
+        f'them: a {SMALL_HIT[0]:g} N hit at {SMALL_HIT_AT:g} times the hit persistence speed, '
         f"{names[0]}: {fates or '-'}. The persistence speed does not depend on the hit (it "
-        "starts from a developed shimmy).")
-    checks = "; ".join(
-        f"{name}: " + (f"the brackets of case {', '.join(map(str, c['moved']))} moved"
-                       if c["moved"] else "no bracket moved")
-        + (f", amplitude and frequency at the persistence speed changed by at most "
-           f"{100 * c['max_rel_change']:.3f} %" if c["max_rel_change"] is not None else "")
+        'starts from a developed shimmy).')
+    checks = '; '.join(
+        f'{name}: ' + (f"the brackets of case {', '.join(map(str, c['moved']))} moved"
+                       if c['moved'] else 'no bracket moved')
+        + (f', amplitude and frequency at the persistence speed changed by at most '
+           f"{100 * c['max_rel_change']:.3f} %" if c['max_rel_change'] is not None else '')
         for name, c in rep.step_checks.items())
     add("- **Numerics.** The cycle search integrates with steps of at most "
         f"{1e3 * H_MAX_CYCLE:g} ms (the return map must be smooth far below its "
         "finite-difference step); the ten-second runs use the solver's default "
-        f"({1e3 * H_MAX_DEFAULT:g} ms). The persistence and hit persistence speeds of the "
-        f"seven cases were computed again at half that step ({1e3 * H_MAX_CYCLE / 2:g} ms) "
-        f"for this report: {checks}. The cycles themselves (amplitude, frequency, largest "
-        "Floquet multiplier) do not move with half the step or with tolerances four times "
+        f'({1e3 * H_MAX_DEFAULT:g} ms). The persistence and hit persistence speeds of the '
+        f'seven cases were computed again at half that step ({1e3 * H_MAX_CYCLE / 2:g} ms) '
+        f'for this report: {checks}. The cycles themselves (amplitude, frequency, largest '
+        'Floquet multiplier) do not move with half the step or with tolerances four times '
         "tighter, at Table III's friction and at strong friction (N_W = W, mu_theta = 0.05): "
-        "tests/physics/test_cycle_convergence.py. Just below a fold the decay of a developed "
+        'tests/physics/test_cycle_convergence.py. Just below a fold the decay of a developed '
         "shimmy can take minutes (a ghost of the cycle); the search then says 'undecided' "
-        "and counts it as no cycle.")
+        'and counts it as no cycle.')
     if rep.bench:
         diffs = [abs(b["occurrence_speed_mps"] - c["occurrence_speed_mps"])
                  for c in a for b in rep.bench

@@ -78,9 +78,9 @@ def _persistence_columns(p, h, v_top) -> dict:
         "cycle_amplitude_at_persistence_mps2": r.get("amplitude_mps2"),
         "cycle_frequency_at_persistence_hz": r.get("frequency_hz"),
         "floquet_max_at_persistence": r.get("floquet_max"),
-        "hit_persistence_speed_mps": None if h is None else h.speed,
-        "hit_decays_below_mps": None if h is None else h.decays_below,
-        "hit_decay_time_at_occurrence_s": None if h is None else h.decay_at_occurrence_s,
+        'hit_persistence_speed_mps': None if h is None else h.speed,
+        'hit_decays_below_mps': None if h is None else h.decays_below,
+        'hit_decay_time_at_occurrence_s': None if h is None else h.decay_at_occurrence_s,
         "bistable_band_mps": None,
     }
     if p is None:
@@ -92,17 +92,17 @@ def _persistence_columns(p, h, v_top) -> dict:
         cols["bistable_band"] = (f"from {p.speed:.3f} m/s up: a stable cycle, and the hit "
                                  f"decays up to {v_top:g} m/s")
     elif h.decays_below is not None and p.speed <= h.decays_below + 1e-12:
-        cols["bistable_band_mps"] = [p.speed, h.speed]   # [persistence, hit persistence)
-        cols["bistable_band"] = (f"{p.speed:.3f} to {h.speed:.3f} m/s: a stable cycle, and "
+        cols['bistable_band_mps'] = [p.speed, h.speed]   # [persistence, hit persistence)
+        cols['bistable_band'] = (f'{p.speed:.3f} to {h.speed:.3f} m/s: a stable cycle, and '
                                  "straight running survives the hit")
     elif p.none_below is not None and h.speed <= p.none_below + 1e-12:
-        cols["bistable_band"] = (f"empty: the hit's shimmy persists from {h.speed:.3f} m/s, "
-                                 f"below the first stable cycle found ({p.speed:.3f} m/s)")
+        cols['bistable_band'] = (f"empty: the hit's shimmy persists from {h.speed:.3f} m/s, "
+                                 f'below the first stable cycle found ({p.speed:.3f} m/s)')
     else:
         lo = max(x for x in (p.none_below, h.decays_below, 0.0) if x is not None)
-        cols["bistable_band"] = (
+        cols['bistable_band'] = (
             f"empty to the resolution: the first stable cycle and the hit's persistent "
-            f"shimmy both appear between {lo:.3f} and {min(p.speed, h.speed):.3f} m/s")
+            f'shimmy both appear between {lo:.3f} and {min(p.speed, h.speed):.3f} m/s')
     return cols
 
 
@@ -184,7 +184,7 @@ def compute_chart(grid: DesignGrid, engine: SweepEngine, pulse: Pulse = Pulse(),
                 "frequency_hz"),
             "shimmy_speeds": sum(1 for r in points[d] if r.get("shimmy") is True),
             **_persistence_columns(p, f, speeds[-1]),
-            "occurrence_is_slow_decay": _slow_decay(o, f),
+            'occurrence_is_slow_decay': _slow_decay(o, f),
         }
         rows.append(row)
 
@@ -211,7 +211,7 @@ def compute_chart(grid: DesignGrid, engine: SweepEngine, pulse: Pulse = Pulse(),
         "duration_s": duration, "threshold_mps2": threshold,
         "criterion_s": shimmy.DURATION_S, "window_s": shimmy.WINDOW_S,
         "resolution_mps": resolution, "persistence": persistence,
-        "cycle_h_max_s": cycle_h_max,
+        'cycle_h_max_s': cycle_h_max,
         "interpolated": sorted({d.eccentric_length for d in designs if d.case is None}),
         "note": "r_a and I_C between Table II cases are interpolated linearly in Table II",
     }
@@ -363,11 +363,11 @@ def plot_chart(result: ChartResult, path) -> Path:
         if np.isfinite(vp).any():
             ax.plot(e, vp, "v--", color="tab:green", ms=4, lw=1.0,
                     label="persistence speed (lowest stable limit cycle)")
-        vh = [np.nan if r.get("hit_persistence_speed_mps") is None else
-              r["hit_persistence_speed_mps"] for r in rws]
+        vh = [np.nan if r.get('hit_persistence_speed_mps') is None else
+              r['hit_persistence_speed_mps'] for r in rws]
         if np.isfinite(vh).any():
-            ax.plot(e, vh, "^:", color="tab:purple", ms=4, lw=1.0,
-                    label="hit persistence speed (the hit ends on the cycle)")
+            ax.plot(e, vh, '^:', color='tab:purple', ms=4, lw=1.0,
+                    label='hit persistence speed (the hit ends on the cycle)')
         for ee, r in zip(e, rws):
             b = r.get("bistable_band_mps")
             if b and b[1] is not None:

@@ -179,7 +179,7 @@ class HitPersistenceSearch:
     """Every design's hit persistence speed, once its occurrence speed is known (module
     doc): the occurrence speed, then up the grid while the hit decays, then bisection."""
 
-    phase = "hit fate"
+    phase = 'hit fate'
 
     def __init__(self, speeds, occurrence: OccurrenceSearch, make_task, resolution):
         self.speeds, self.occurrence = list(speeds), occurrence
@@ -193,7 +193,7 @@ class HitPersistenceSearch:
     def _start(self, d: int) -> None:
         o = self.occurrence.out[d]
         if o.speed is not None:   # no ten-second shimmy up to the top: it never persists
-            self.state[d] = {"a": o.below, "b": None, "v": o.speed}
+            self.state[d] = {'a': o.below, 'b': None, 'v': o.speed}
             self.out[d].decays_below = o.below
 
     def next_points(self):
@@ -203,26 +203,26 @@ class HitPersistenceSearch:
                 self._start(d)
         pts = []
         for d, s in self.state.items():
-            v = s["v"] if s["v"] is not None else 0.5 * (s["a"] + s["b"])
+            v = s['v'] if s['v'] is not None else 0.5 * (s['a'] + s['b'])
             pts.append((d, v, self.make_task(d, v)))
         return pts
 
     def feed(self, d: int, v: float, r: dict) -> None:
         s, h = self.state[d], self.out[d]
-        h.path.append((v, r.get("cycle")))
-        if len(h.path) == 1 and r.get("cycle") not in PERSISTENT:   # at the occurrence speed
-            h.decay_at_occurrence_s = r.get("decay_time_s")
-        if r.get("cycle") in PERSISTENT:
-            s["b"], h.speed, h.result = v, v, r
+        h.path.append((v, r.get('cycle')))
+        if len(h.path) == 1 and r.get('cycle') not in PERSISTENT:   # at the occurrence speed
+            h.decay_at_occurrence_s = r.get('decay_time_s')
+        if r.get('cycle') in PERSISTENT:
+            s['b'], h.speed, h.result = v, v, r
         else:
-            s["a"], h.decays_below = v, v
-        if s["b"] is None:        # walking up the grid while the hit decays
+            s['a'], h.decays_below = v, v
+        if s['b'] is None:        # walking up the grid while the hit decays
             above = [u for u in self.speeds if u > v * (1 + 1e-12)]
             if above:
-                s["v"] = above[0]
+                s['v'] = above[0]
                 return
-        elif s["a"] is not None and s["b"] - s["a"] > self.resolution * (1 + 1e-9):
-            s["v"] = None
+        elif s['a'] is not None and s['b'] - s['a'] > self.resolution * (1 + 1e-9):
+            s['v'] = None
             return
         del self.state[d]
 

@@ -155,16 +155,16 @@ class CycleTask:
 
     @classmethod
     def make(cls, params: CasterParams, speed: float, hit=None,
-             h_max: float = H_MAX_CYCLE) -> "CycleTask":
+             h_max: float = H_MAX_CYCLE) -> 'CycleTask':
         return cls(params=tuple(params.as_dict().items()), speed=float(speed),
                    hit=None if hit is None else (float(hit[0]), float(hit[1])),
                    h_max=float(h_max))
 
     def key(self) -> str:
-        spec = {"params": dict(self.params), "speed": self.speed, "h_max": self.h_max}
+        spec = {'params': dict(self.params), 'speed': self.speed, 'h_max': self.h_max}
         if self.hit is not None:
-            spec["hit"] = {"peak": self.hit[0], "duration": self.hit[1]}
-        return point_key({"cycle": spec, "code": code_version()})
+            spec['hit'] = {'peak': self.hit[0], 'duration': self.hit[1]}
+        return point_key({'cycle': spec, 'code': code_version()})
 
 
 def evaluate_cycle(task: CycleTask) -> dict:
@@ -526,4 +526,3 @@ class SweepEngine:
     def close(self) -> None:
         self.progress.close()
         self.executor.close()
-

@@ -6,10 +6,10 @@ judged by the paper's ten-second criterion; per design the occurrence speed is r
 bisection, the linear critical speed added, the persistence speed (the lowest speed with a
 stable limit cycle, found by shooting) and the hit persistence speed (the lowest speed where
 the hit ends on a persistent shimmy, however long it takes) searched, and the bistable band
-(a stable cycle and straight running that survives the hit) given between them. Writes chart.png, chart_points.csv,
-chart_designs.csv and chart.json. Work goes to local processes (one per core) or to a Dask
-cluster (--scheduler); results are cached, so a re-run is instant and an interrupted one
-resumes.
+(a stable cycle and straight running that survives the hit) given between the last two.
+Writes chart.png, chart_points.csv, chart_designs.csv and chart.json. Work goes to local
+processes (one per core) or to a Dask cluster (--scheduler); results are cached, so a re-run
+is instant and an interrupted one resumes.
 """
 
 from __future__ import annotations
@@ -243,8 +243,8 @@ def _print_table(result) -> None:
     print(f"speeds in m/s; v_occ: lowest speed at which the vibration after the {hit} "
           "continues > 10 s (resolution "
           f"{result.inputs['resolution_mps']:g} m/s); v_persist: lowest speed with a stable "
-          "limit cycle (caster_sim.physics.cycle), where a shimmy persists; v_hit: lowest "
-          "speed where the hit ends on a persistent shimmy, however long it takes")
+          'limit cycle (caster_sim.physics.cycle), where a shimmy persists; v_hit: lowest '
+          'speed where the hit ends on a persistent shimmy, however long it takes')
     for b in result.hit_bands:
         band = b["band"]
         if band:
