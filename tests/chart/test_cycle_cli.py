@@ -9,7 +9,7 @@ import pytest
 from tests.chart import _helpers  # noqa: F401  (source tree on sys.path if needed)
 
 from caster_bench.cli.main import main
-from caster_sim import shimmy
+from caster_sim.physics import shimmy
 from caster_sim.physics.params import CasterParams
 from caster_sim.physics.simulate import simulate
 

@@ -58,8 +58,8 @@ def test_dask_sweep_bench_small_agrees_with_the_plain_loop():
     its LocalCluster's verdicts equal the plain loop's point by point, and the simulated
     seconds it reports are the runs' own."""
     pytest.importorskip("distributed")
-    from caster_bench.chart.dask_bench import RUN_S, bench_dask
-    f = bench_dask(240.0, workers=2)
+    from caster_bench.perf.dask_sweep import RUN_S, benchmark_dask
+    f = benchmark_dask(240.0, workers=2)
     assert f["points"] == 20 and f["cores"] == 2
     assert f["simulated_s"] == pytest.approx(20 * RUN_S)
     assert f["verdicts_agree"] and f["mismatched_points"] == 0

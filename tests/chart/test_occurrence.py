@@ -19,13 +19,13 @@ import math
 
 import pytest
 
-from caster_sim import shimmy
+from caster_sim.physics import shimmy
 from caster_sim.physics.cycle import H_MAX_CYCLE, REST_MPS2, developed_shimmy
 from caster_sim.physics.inputs import HalfSinePulse
 from caster_sim.physics.params import CasterParams
 from caster_sim.physics.simulate import simulate
 from caster_sim.physics.stability import critical_speed
-from caster_sim.shimmy import judge
+from caster_sim.physics.shimmy import judge
 
 from tests.chart.conftest import RESOLUTION, SPEEDS
 

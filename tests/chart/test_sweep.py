@@ -8,11 +8,11 @@ import pytest
 from tests.chart import _helpers  # noqa: F401
 
 from caster_bench.chart.designs import build_grid, mass_properties
-from caster_bench.chart.occurrence import hit_size_bands
+from caster_bench.chart.speed_search import hit_size_bands
 from caster_bench.chart.sweep import PointTask, SweepEngine, _SHORT_MARGIN_S, evaluate_point
 from caster_sim.physics.params import TABLE_II, CasterParams, ParameterError
 from caster_sim.physics.simulate import simulate
-from caster_sim.shimmy import judge
+from caster_sim.physics.shimmy import judge
 
 
 @pytest.mark.parametrize("case, v", [(1, 0.4), (1, 0.66), (4, 1.2), (7, 5.0)])

@@ -14,7 +14,7 @@ import json
 
 import pytest
 
-from caster_sim import shimmy
+from caster_sim.physics import shimmy
 from caster_sim.physics.cycle import H_MAX_CYCLE, developed_shimmy
 from caster_sim.physics.design import Design
 from caster_sim.physics.inputs import HalfSinePulse

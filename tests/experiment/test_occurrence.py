@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from caster_bench.occurrence import Trial, check_speeds, search_occurrence
-from caster_sim import shimmy
+from caster_bench.experiment.occurrence_speed import Trial, check_speeds, search_occurrence
+from caster_sim.physics import shimmy
 from caster_sim.physics.params import CasterParams, ParameterError
 from caster_sim.physics.simulate import simulate
 

@@ -3,7 +3,7 @@
 Each node runs alone (resolved through the ament index as ``ros2 run`` does, on simulated
 time); the test plays the rest of the bench with real publishers: ``/clock``, a synthetic
 ``/caster/imu`` stream stamped in simulated time and ``/pendulum/hit``. The detector's
-verdicts are compared with :func:`caster_sim.shimmy.judge` on the very same samples, so the
+verdicts are compared with :func:`caster_sim.physics.shimmy.judge` on the very same samples, so the
 node must agree with the paper's criterion to the sample.
 """
 
@@ -28,7 +28,7 @@ from caster_sim.ros.contract import (
     OUTCOME_SHIMMY, OUTCOME_SUPERSEDED, PENDULUM_STATE_QOS, PENDULUM_STATE_TOPIC,
     VERDICT_QOS, VERDICT_TOPIC, HitAck, PendulumState, decode_hit, decode_pendulum_state,
     decode_verdict, encode_ack)
-from caster_sim.shimmy import judge
+from caster_sim.physics.shimmy import judge
 from tests.integration._harness import NodeProcess, RosHelper, wait_until, tracebacks
 
 IMU_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,

@@ -320,7 +320,7 @@ def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1
     return out
 
 
-# ---- signal measures, written here again (not caster_sim.shimmy) ---------------------
+# ---- signal measures, written here again (not caster_sim.physics.shimmy) ---------------------
 
 def half_peak_to_peak(a) -> float:
     a = np.asarray(a, dtype=float)

@@ -23,7 +23,7 @@ import itertools
 import numpy as np
 import pytest
 
-from caster_sim import shimmy
+from caster_sim.physics import shimmy
 from caster_sim.physics.params import CasterParams
 from caster_sim.physics.simulate import H_MAX_DEFAULT, simulate
 

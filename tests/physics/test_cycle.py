@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from caster_sim import shimmy
+from caster_sim.physics import shimmy
 from caster_sim.physics import cycle
 from caster_sim.physics.params import CasterParams
 from caster_sim.physics.simulate import simulate

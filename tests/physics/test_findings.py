@@ -28,7 +28,7 @@ import pytest
 
 from caster_sim.physics.params import TABLE_II, CasterParams
 from caster_sim.physics.simulate import simulate
-from caster_sim.shimmy import judge
+from caster_sim.physics.shimmy import judge
 
 from tests.physics import reference_model as rm
 

@@ -25,7 +25,7 @@ import pytest
 from caster_sim.physics.inputs import HalfSinePulse
 from caster_sim.physics.params import CasterParams
 from caster_sim.physics.simulate import simulate
-from caster_sim.shimmy import dominant_frequency, envelope_rate
+from caster_sim.physics.shimmy import dominant_frequency, envelope_rate
 
 from tests.physics import reference_model as rm
 

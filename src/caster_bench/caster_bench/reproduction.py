@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from caster_sim import shimmy
+from caster_sim.physics import shimmy
 from caster_sim.physics.params import SPEED_MAX_MPS, TABLE_II, CasterParams
 from caster_sim.physics.cycle import H_MAX_CYCLE, PERSISTENT
 from caster_sim.physics.simulate import H_MAX_DEFAULT, simulate
@@ -26,7 +26,7 @@ from caster_sim.physics.simulate import H_MAX_DEFAULT, simulate
 from .chart.chart import compute_chart
 from .chart.designs import build_grid, parse_range
 from .chart.sweep import CycleTask, SweepEngine
-from .plots import plot_lateral_acceleration, plot_occurrence_speeds, plt, save_figure
+from .figures import plot_lateral_acceleration, plot_occurrence_speeds, plt, save_figure
 
 SPEEDS = "0.2:15:64"        # the chart's grid up to the model's top speed (N_W = W needs it)
 COMMON_SPEED = 7.0          # m/s: every case has a stable cycle there (case 7 from 6.5 m/s)

@@ -10,7 +10,7 @@ the roller speed at the hit (``/treadmill/speed``), the detector's verdict (its
 hit), and, from the raw lateral acceleration samples
 (``linear_acceleration.y`` of ``/caster/imu``, times from the header stamps), the
 amplitude, the dominant frequency, the envelope growth or decay rate and the paper's
-ten-second criterion recomputed with :func:`caster_sim.shimmy.judge` -- the same code the
+ten-second criterion recomputed with :func:`caster_sim.physics.shimmy.judge` -- the same code the
 detector runs, so the two verdicts must agree; :attr:`HitAnalysis.agree` is False when
 they do not.
 
@@ -35,7 +35,7 @@ from .. import sample_loss
 from caster_sim.ros.contract import (ACK_STATUS, CLOCK_TOPIC, DETECTED_TOPIC, HIT_ACK_TOPIC,
                                      HIT_TOPIC, IMU_TOPIC, SPEED_TOPIC, VERDICT_TOPIC,
                                      decode_ack, decode_verdict)
-from caster_sim.shimmy import (DURATION_S, THRESHOLD_MPS2, WINDOW_S, amplitude,
+from caster_sim.physics.shimmy import (DURATION_S, THRESHOLD_MPS2, WINDOW_S, amplitude,
                                dominant_frequency, envelope_rate, judge)
 
 

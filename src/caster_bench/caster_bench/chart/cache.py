@@ -29,7 +29,7 @@ import numpy as np
 
 _CODE_MODULES = (
     "caster_sim.physics.params", "caster_sim.physics.inputs", "caster_sim.physics.model",
-    "caster_sim.physics.integrator", "caster_sim.physics.simulate", "caster_sim.shimmy",
+    "caster_sim.physics.integrator", "caster_sim.physics.simulate", "caster_sim.physics.shimmy",
     "caster_sim.physics.stability", "caster_sim.physics.cycle",
     "caster_bench.chart.sweep",
 )

@@ -19,11 +19,11 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from caster_sim import shimmy
+from caster_sim.physics import shimmy
 from caster_sim.physics.stability import critical_speed
 
 from .designs import PEAK, Design, DesignGrid, Pulse
-from .occurrence import OccurrenceSearch, PersistenceSearch, hit_size_bands, run_searches
+from .speed_search import OccurrenceSearch, PersistenceSearch, hit_size_bands, run_searches
 from .sweep import CycleTask, PointTask, SweepEngine
 
 DEFAULT_RESOLUTION = 0.01     # m/s
@@ -271,7 +271,7 @@ def plot_chart(result: ChartResult, path) -> Path:
 
     from caster_sim.physics.params import CasterParams
 
-    from ..plots import plt, save_figure  # selects the Agg backend
+    from ..figures import plt, save_figure  # selects the Agg backend
     from .designs import E_MAX, E_MIN, mass_properties
 
     path = Path(path)

@@ -4,7 +4,7 @@ which speed a design is safe, by three criteria side by side.
 - **linear**: straight running is linearly stable at every speed up to V (the Hopf speed
   of :mod:`caster_sim.physics.hopf` is above V, or there is none up to 15 m/s).
 - **hit**: the paper's criterion: after the 20 N pendulum hit at V the lateral vibration
-  does not go on for ten seconds (:func:`caster_sim.shimmy.judge` on a
+  does not go on for ten seconds (:func:`caster_sim.physics.shimmy.judge` on a
   :func:`caster_sim.physics.simulate.simulate` run, through the chart's sweep engine).
   As in the paper's experiment the speed limit is the occurrence speed (the chart's
   occurrence search); a variable's safe range is judged at V itself (a design whose
@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from caster_sim import shimmy
+from caster_sim.physics import shimmy
 from caster_sim.physics import hopf
 from caster_sim.physics.cycle import NOT_PERSISTENT, PERSISTENT
 from caster_sim.physics.design import Design
@@ -38,7 +38,7 @@ from caster_sim.physics.params import SPEED_MAX_MPS, SPEED_MIN_MPS
 
 from .chart import EXPECT_DECAY_BELOW
 from .designs import Pulse
-from .occurrence import OccurrenceSearch, Persistence, PersistenceSearch, run_searches
+from .speed_search import OccurrenceSearch, Persistence, PersistenceSearch, run_searches
 from .sweep import CycleTask, PointTask, SweepEngine
 
 COARSE_FRACTION = 0.05  # grid spacing of the simulated criteria before the bisection

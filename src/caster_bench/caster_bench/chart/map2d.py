@@ -153,7 +153,7 @@ def plot_map(res: MapResult, path) -> Path:
     """Contours of the critical speed (two variables) or the Hopf curve (with speed)."""
     from matplotlib.colors import LogNorm
 
-    from ..plots import plt, save_figure
+    from ..figures import plt, save_figure
     fig, ax = plt.subplots(figsize=(6.6, 4.8), dpi=110)
     xs = res.x.values
     if res.speed_axis:

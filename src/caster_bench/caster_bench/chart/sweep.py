@@ -1,7 +1,7 @@
 """The sweep engine: many independent simulate() + judge() points, spread over workers.
 
 A *point* is one offline run of the physics core (:func:`caster_sim.physics.simulate.
-simulate`) judged by the paper's ten-second criterion (:func:`caster_sim.shimmy.judge`):
+simulate`) judged by the paper's ten-second criterion (:func:`caster_sim.physics.shimmy.judge`):
 one design at one roller speed, hit by the pendulum from straight running (or started
 from a given state with no hit). A *cycle point* (:class:`CycleTask`) asks instead whether
 a stable limit cycle exists there (:func:`caster_sim.physics.cycle.find_cycle`): that is
@@ -31,7 +31,7 @@ import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 
-from caster_sim import shimmy
+from caster_sim.physics import shimmy
 from caster_sim.physics.cycle import H_MAX_CYCLE, find_cycle
 from caster_sim.physics.inputs import HalfSinePulse
 from caster_sim.physics.params import CasterParams

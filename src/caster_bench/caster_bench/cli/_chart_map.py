@@ -54,10 +54,10 @@ def run_map(args) -> int:
             design.caster(**{xv.name: v, **({yv.name: w} if w is not None else {})})
     speed = None if args.speed is None else check_speed(args.speed, 'speed')
     x, y = Axis(xv.name, xv.spec.unit, xlo, xhi, n), Axis(yv.name, yv.spec.unit, ylo, yhi, n)
-    if args.bench:
-        from caster_bench.chart.map_bench import bench_map, print_bench
-        figures = bench_map(design, x, y)
-        print_json(figures) if args.json else print_bench(figures)
+    if args.benchmark:
+        from caster_bench.perf.map_baseline import benchmark_map, print_map_benchmark
+        figures = benchmark_map(design, x, y)
+        print_json(figures) if args.json else print_map_benchmark(figures)
         return 0
     nonlinear = samples and (speed or yv.name == 'speed')
     engine = SweepEngine(_executor(args), cache=make_cache(args)) if nonlinear else None

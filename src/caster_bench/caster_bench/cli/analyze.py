@@ -3,7 +3,7 @@
 Per hit (/pendulum/hit): roller speed (/treadmill/speed), the detector's verdict
 (/shimmy/verdict, else /shimmy/detected), and from the raw Imu samples
 (/caster/imu, linear_acceleration.y): amplitude, dominant frequency, envelope growth (+) or
-decay (-) rate, and the paper's ten-second criterion recomputed with caster_sim.shimmy.
+decay (-) rate, and the paper's ten-second criterion recomputed with caster_sim.physics.shimmy.
 The recomputed verdict must agree with the detector's: a disagreement is printed on
 stderr and the exit code is 1. ``--json`` prints one JSON object per hit, one per line;
 ``--plot DIR`` writes hit_NN.png (lateral acceleration against time, one per hit) and
@@ -27,7 +27,7 @@ import sys
 from caster_sim.physics.params import ParamSpec
 
 from .info import DAMAGED
-from caster_sim.shimmy import DURATION_S, THRESHOLD_MPS2, WINDOW_S
+from caster_sim.physics.shimmy import DURATION_S, THRESHOLD_MPS2, WINDOW_S
 
 _POSITIVE = {
     "threshold": ParamSpec("m/s^2", "amplitude threshold", 0.0, 1e6, low_open=True),
@@ -109,7 +109,7 @@ def analyze(args) -> int:
             for n in h.notes:
                 print(f"  note: {n}", flush=True)
     if args.plot:
-        from ..analysis.plots import plot_hits
+        from ..analysis.hit_plots import plot_hits
         for path in plot_hits(rec, hits, args.plot):
             print(f"wrote {path}", file=sys.stderr if args.json else sys.stdout, flush=True)
     bad = [h for h in hits if h.agree is False]

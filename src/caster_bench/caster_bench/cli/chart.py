@@ -67,10 +67,11 @@ def register(sub) -> None:
                         "with --scheduler the cluster's workers are used)")
     add_cache_arguments(p)
     p.add_argument("--json", action="store_true", help="print the result as JSON")
-    p.add_argument("--bench", action="store_true",
+    p.add_argument("--benchmark", "--bench", dest="benchmark", action="store_true",
                    help="time the chart (cache off) against a plain simulate() loop over the "
                         "same points, in the same run")
-    p.add_argument("--bench-dask", type=number("bench-dask", _SWEEP_S), default=None,
+    p.add_argument("--benchmark-dask", "--bench-dask", dest="benchmark_dask",
+                   type=number("benchmark-dask", _SWEEP_S), default=None,
                    metavar="SECONDS",
                    help="time a sweep of this many simulated seconds (12 s runs of the seven "
                         "cases) on a Dask LocalCluster of --workers processes (default 2; or "
@@ -152,21 +153,21 @@ def make_cache(args, use: bool = True):
 def run(args) -> int:
     from caster_bench.chart.chart import compute_chart, write_outputs
     from caster_bench.chart.sweep import Progress, SweepEngine, SweepInterrupted
-    from caster_sim.shimmy import THRESHOLD_MPS2
+    from caster_sim.physics.shimmy import THRESHOLD_MPS2
 
     if args.x or args.y:
         from ._chart_map import run_map
         return run_map(args)
-    if args.bench_dask is not None:
-        from caster_bench.chart.dask_bench import bench_dask, print_dask_bench
-        figures = bench_dask(args.bench_dask, args.workers or 2, args.scheduler)
-        print_json(figures) if args.json else print_dask_bench(figures)
+    if args.benchmark_dask is not None:
+        from caster_bench.perf.dask_sweep import benchmark_dask, print_dask_benchmark
+        figures = benchmark_dask(args.benchmark_dask, args.workers or 2, args.scheduler)
+        print_json(figures) if args.json else print_dask_benchmark(figures)
         return 0
     duration, resolution = args.duration, args.resolution
     threshold = THRESHOLD_MPS2 if args.threshold is None else args.threshold
     grid = _grid(args)
     executor = _executor(args)      # a bad --scheduler is refused before the cache is made
-    cache = make_cache(args, use=not args.bench)
+    cache = make_cache(args, use=not args.benchmark)
     progress = Progress(enabled=not args.quiet)
     engine = SweepEngine(executor, cache=cache, progress=progress)
     kw = dict(duration=duration, threshold=threshold, resolution=resolution,
@@ -177,9 +178,9 @@ def run(args) -> int:
               + (f", cache {cache.directory} ({len(cache)} points stored)" if cache else ""),
               file=sys.stderr)
     try:
-        if args.bench:
-            from caster_bench.chart.bench import run_bench
-            result, figures = run_bench(grid, engine, **kw)
+        if args.benchmark:
+            from caster_bench.perf.chart_baseline import run_benchmark
+            result, figures = run_benchmark(grid, engine, **kw)
         else:
             result = compute_chart(grid, engine, **kw)
             figures = None
@@ -206,7 +207,7 @@ def run(args) -> int:
                         "note": result.inputs["note"]})
         return 0
     if figures is not None:
-        _print_bench(figures)
+        _print_benchmark(figures)
     _print_table(result)
     for k, v in files.items():
         print(f"  {k}: {v}")
@@ -251,7 +252,7 @@ def _print_table(result) -> None:
                   f"but a {band['large_peak_n']:g} N hit shimmies")
 
 
-def _print_bench(f: dict) -> None:
+def _print_benchmark(f: dict) -> None:
     print(f"bench: {f['points']} points ({f['grid_points']} on the grid) x {f['run_s']:g} s = "
           f"{f['simulated_s']:g} simulated s ({f['integrated_s']:.0f} s integrated)")
     print(f"  chart {f['wall_s']:.2f} s on {f['workers']} {f['executor']} worker(s); "

@@ -50,7 +50,7 @@ def register(sub) -> None:
     p.add_argument('--scheduler', default=None, metavar='ADDRESS',
                    help='run the simulations on this Dask cluster')
     add_cache_arguments(p)
-    p.add_argument('--bench', action='store_true',
+    p.add_argument('--benchmark', '--bench', dest='benchmark', action='store_true',
                    help='with --vary: time the answer (cache off) against the brute-force '
                         'grid')
     p.add_argument('--json', action='store_true', help='print the answer as JSON')
@@ -114,7 +114,7 @@ def _engine(args):
     from caster_bench.chart.sweep import SweepEngine
     from .chart import _executor, make_cache
     executor = _executor(args)      # a bad --scheduler is refused before the cache is made
-    return SweepEngine(executor, cache=make_cache(args, use=not args.bench))
+    return SweepEngine(executor, cache=make_cache(args, use=not args.benchmark))
 
 
 def run(args) -> int:
@@ -132,13 +132,13 @@ def run(args) -> int:
         design.caster(**{var.name: x})   # both ends must make a valid caster
     from caster_bench.chart.inverse import vary
     engine = None if args.linear_only else _engine(args)
-    if args.bench and engine is not None:
-        from caster_bench.chart.map_bench import bench_vary, print_vary_bench
+    if args.benchmark and engine is not None:
+        from caster_bench.perf.map_baseline import benchmark_vary, print_vary_benchmark
         try:
-            figures = bench_vary(design, var.name, lo, hi, V, engine, resolution)
+            figures = benchmark_vary(design, var.name, lo, hi, V, engine, resolution)
         finally:
             engine.close()
-        print_json(figures) if args.json else print_vary_bench(figures)
+        print_json(figures) if args.json else print_vary_benchmark(figures)
         return 0
     try:
         res = vary(design, var.name, lo, hi, V, engine, resolution, args.linear_only)
@@ -258,7 +258,7 @@ def _plot_vary(design, res, out_dir: Path) -> Path:
 
     from caster_sim.physics import hopf
 
-    from ..plots import plt, save_figure
+    from ..figures import plt, save_figure
     name = res.parameter
     lo, hi = res.range
     xs = np.linspace(lo, hi, 400)
@@ -284,7 +284,7 @@ def _plot_vary(design, res, out_dir: Path) -> Path:
 
 
 def _plot_sensitivity(out: dict, out_dir: Path) -> Path:
-    from ..plots import plt, save_figure
+    from ..figures import plt, save_figure
     rows = [s for s in out['sensitivities'] if s['elasticity'] is not None][::-1]
     fig, ax = plt.subplots(figsize=(6.0, 0.35 * len(rows) + 1.2), dpi=110)
     ax.barh([s['name'] for s in rows], [s['elasticity'] for s in rows],

@@ -107,7 +107,7 @@ def run(args) -> int:
 
 def _plots(folder: str, swing, rig, best, paper, window) -> list[str]:
     import numpy as np
-    from ..plots import plt, save_figure
+    from ..figures import plt, save_figure
     from ..identify.swivel import find_release, integrate_swing
 
     sim = RigSimulator(rig.replace(c_A=best.c_A, mu_theta=best.mu_theta,

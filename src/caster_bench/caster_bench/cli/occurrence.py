@@ -10,7 +10,7 @@ from ._common import add_case, argument_type, cases_arg, number, output_dir, pri
 
 
 def register(sub) -> None:
-    from caster_bench.occurrence import _RES, DEFAULT_SPEEDS, RESOLUTION_MPS
+    from caster_bench.experiment.occurrence_speed import _RES, DEFAULT_SPEEDS, RESOLUTION_MPS
     from .run import real_time_factor
     p = sub.add_parser("occurrence", help="occurrence speed of shimmy, measured on the ROS bench",
                        description="Start the bench (nodes on DDS), step the treadmill through "
@@ -37,13 +37,13 @@ def register(sub) -> None:
 
 
 def _speeds(text: str) -> list[float]:
-    from caster_bench.occurrence import check_speeds
+    from caster_bench.experiment.occurrence_speed import check_speeds
     limit = f"range {SPEED_SPEC.range_text()}"
     return check_speeds([to_float("speed", x, limit) for x in text.split(",") if x.strip()])
 
 
 def run(args) -> int:
-    from caster_bench.occurrence import run_case, write_outputs
+    from caster_bench.experiment.occurrence_speed import run_case, write_outputs
 
     cases = cases_arg(args.case)
     speeds, resolution, out = args.speeds, args.resolution, args.out

@@ -24,13 +24,13 @@ import numba
 import numpy as np
 import scipy
 
-from caster_sim import shimmy
+from caster_sim.physics import shimmy
 from caster_sim.physics.params import SPEED_MAX_MPS, CasterParams, ParamSpec
 from caster_sim.physics.scipy_solver import solve_with_scipy
 from caster_sim.physics.simulate import H_MAX_DEFAULT, simulate
 from caster_sim.physics.stability import critical_speed
 
-from ..chart.bench import machine
+from ..perf.machine import machine
 from ._common import argument_type, case_list, number, print_json
 
 DURATION_S = 12.0

@@ -87,11 +87,12 @@ def register(subparsers) -> None:
     if optional:
         p.add_argument('--without', action='append', default=[], choices=optional,
                        help='leave out an optional node')
-    p.add_argument('--bench', action='store_true',
-                   help='benchmark the bench: defaults --case 1 --speed 2 --real-time-factor 4 '
+    p.add_argument('--benchmark', '--bench', dest='benchmark', action='store_true',
+                   help='benchmark the rig: defaults --case 1 --speed 2 --real-time-factor 4 '
                    '--duration 30 --fire-at 1, recorder on; then report the real-time factor '
                    'reached and the Imu samples lost by the detector and in the bag')
-    p.add_argument('--json', action='store_true', help='with --bench: print the figures as JSON')
+    p.add_argument('--json', action='store_true',
+                   help='with --benchmark: print the figures as JSON')
     p.set_defaults(func=run)
 
 
@@ -104,7 +105,7 @@ def _say(text: str) -> None:
 
 def run(args) -> int:
     _SAY_STREAM[0] = sys.stderr if args.json else None
-    if args.bench:
+    if args.benchmark:
         args.speed = 2.0 if args.speed is None else args.speed
         args.duration = 30.0 if args.duration is None else args.duration
         args.fire_at = args.fire_at or [1.0]
@@ -179,12 +180,12 @@ def run(args) -> int:
             signal.signal(s, h)
         if bag:
             _say(f'bag: {bag}' if os.path.isdir(bag) else f'no bag was written at {bag}')
-    if args.bench and code == 0:
-        return _report_bench(args, timing, bag)
+    if args.benchmark and code == 0:
+        return _report_benchmark(args, timing, bag)
     return code
 
 
-def _report_bench(args, timing: dict, bag: str | None) -> int:
+def _report_benchmark(args, timing: dict, bag: str | None) -> int:
     """Real-time factor reached, and Imu samples lost by the detector and in the bag.
 
     Exit 1 unless the bag holds every sample the simulator published (also when that

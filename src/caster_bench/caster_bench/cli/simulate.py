@@ -42,7 +42,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from caster_sim import shimmy
+    from caster_sim.physics import shimmy
     from caster_sim.physics.inputs import HalfSinePulse
     from caster_sim.physics.simulate import simulate
 
@@ -67,9 +67,11 @@ def run(args) -> int:
     }
     if args.plot:
         state = {None: "no verdict (run too short)", True: "shimmy", False: "decayed"}
-        plot = __import__("caster_bench.plots", fromlist=["x"]).plot_lateral_acceleration
-        plot(traj.t, a, args.plot, f"Case {args.case}, v = {speed:g} m/s (simulation)",
-             t_hit=pulse.t_start, threshold=threshold, note=state[result["shimmy"]])
+        from ..figures import plot_lateral_acceleration
+        plot_lateral_acceleration(traj.t, a, args.plot,
+                                  f"Case {args.case}, v = {speed:g} m/s (simulation)",
+                                  t_hit=pulse.t_start, threshold=threshold,
+                                  note=state[result["shimmy"]])
     if args.csv:
         from ..identify.records import write_csv
         write_csv(str(args.csv), traj.t, a)

@@ -5,7 +5,7 @@ the record and the model are compared by what does not depend on it, over the la
 ``window`` seconds of each (the limit cycle; the record of the model has the same length
 as the data, with the bench's default hit at 0.5 s):
 
-* the frequency f, refined from the crossing count of :func:`caster_sim.shimmy.
+* the frequency f, refined from the crossing count of :func:`caster_sim.physics.shimmy.
   dominant_frequency` to the one whose Fourier series (``HARMONICS`` terms) fits the
   window best;
 * the amplitude |c_1| of the fundamental of that series;
@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares, minimize_scalar
 
-from caster_sim import shimmy
+from caster_sim.physics import shimmy
 from caster_sim.physics.params import SPECS, CasterParams, ParameterError
 from caster_sim.physics.simulate import SimulationDiverged, simulate
 

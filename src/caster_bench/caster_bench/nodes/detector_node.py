@@ -1,7 +1,7 @@
 """`ros2 run caster_bench detector_node`: node /shimmy_detector, the paper's shimmy criterion.
 
 Shimmy is a lateral vibration that continues for more than ten seconds after the pendulum
-hit (Ioi et al., Sec. IV-B). The criterion itself is :class:`caster_sim.shimmy.ShimmyCriterion`
+hit (Ioi et al., Sec. IV-B). The criterion itself is :class:`caster_sim.physics.shimmy.ShimmyCriterion`
 (the same object the offline simulation and the analysis of recordings use); this node only
 feeds it:
 
@@ -47,7 +47,7 @@ from caster_sim.ros.contract import (
 from caster_sim.ros.ros_params import Decl, spec_descriptor, ValidatedParameters
 from caster_sim.ros.sim_watch import SimulatorWatch, default_to_sim_time, steady_clock
 from caster_sim.ros.spin import run_node
-from caster_sim.shimmy import (DECAYED, DURATION_S, IDLE, SHIMMY, THRESHOLD_MPS2, WATCHING,
+from caster_sim.physics.shimmy import (DECAYED, DURATION_S, IDLE, SHIMMY, THRESHOLD_MPS2, WATCHING,
                                WINDOW_S, ShimmyCriterion)
 
 from caster_bench.cdr import imu_stamp_accel

@@ -72,7 +72,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..shimmy import _window_amplitude, amplitude, dominant_frequency
+from .shimmy import _window_amplitude, amplitude, dominant_frequency
 from .params import CasterParams, ParameterError, check_speed
 from .simulate import SimulationDiverged, Simulator, Trajectory
 from .stability import eigenvalues

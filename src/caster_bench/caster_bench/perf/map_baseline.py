@@ -12,6 +12,7 @@ the same way (the safe values of x at the median critical speed of the map's fir
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
@@ -19,11 +20,11 @@ import numpy as np
 from caster_sim.physics import hopf
 from caster_sim.physics.stability import critical_speed
 
-from .bench import machine
-from .inverse import (_crit, _none, find_intervals, hit_task, persistence_verdicts,
+from .machine import machine
+from ..chart.inverse import (_crit, _none, find_intervals, hit_task, persistence_verdicts,
                       safe_linear, vary)
-from .map2d import linear_map
-from .sweep import warm_up
+from ..chart.map2d import linear_map
+from ..chart.sweep import warm_up
 
 BRUTE_POINTS = 20   # per axis
 
@@ -46,8 +47,8 @@ def _brute(design, names_values):
     return np.array(out)
 
 
-def bench_map(design, x, y) -> dict:
-    load = round(__import__('os').getloadavg()[0], 2)
+def benchmark_map(design, x, y) -> dict:
+    load = round(os.getloadavg()[0], 2)
     fig = {'x': x.as_json(), 'y': y.as_json(), 'machine': machine(), 'load_before': load}
     xs = x.values
     stride_x = max(1, x.n // BRUTE_POINTS)
@@ -95,7 +96,7 @@ def bench_map(design, x, y) -> dict:
     return fig
 
 
-def print_bench(f: dict) -> None:
+def print_map_benchmark(f: dict) -> None:
     print(f"map {f['x']['name']} x {f['y']['name']}: {f['points']} designs")
     print(f"  continuation {f['map_wall_s']:.3f} s; brute-force loop (stability."
           f"critical_speed, {f['brute_points_run']} run, scaled) {f['brute_wall_s_scaled']:.1f}"
@@ -124,7 +125,7 @@ def _off_edges(xs, safe, intervals, tol) -> int:
     return int(np.sum((np.asarray(safe) != inside) & far))
 
 
-def bench_vary(design, name: str, lo: float, hi: float, V: float, engine,
+def benchmark_vary(design, name: str, lo: float, hi: float, V: float, engine,
                resolution: float) -> dict:
     """``design --vary`` (all criteria) against the brute-force grid: every value of the
     variable at the resolution simulated (hit), shot (persistence: find_cycle at V) and
@@ -162,7 +163,7 @@ def bench_vary(design, name: str, lo: float, hi: float, V: float, engine,
             'machine': machine()}
 
 
-def print_vary_bench(f: dict) -> None:
+def print_vary_benchmark(f: dict) -> None:
     a = f['answer']
     print(f"design --vary {a['parameter']} up to {a['max_speed_mps']:g} m/s, all criteria: "
           f"{f['wall_s']:.2f} s on {f['workers']} {f['executor']} worker(s) "

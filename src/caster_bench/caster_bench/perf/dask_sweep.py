@@ -5,7 +5,7 @@ them) of the seven Table II cases at distinct speeds from 0.2 to 10 m/s, as many
 the simulated seconds asked for. It runs through the chart's sweep engine (cache off) on a
 ``dask.distributed`` cluster: a LocalCluster of ``workers`` processes with one thread each
 started here, or the cluster at ``scheduler``. Then the same points run in a plain loop in
-this process (``simulate()`` + ``judge()`` each, :func:`caster_bench.chart.bench.baseline_point`),
+this process (``simulate()`` + ``judge()`` each, :func:`caster_bench.perf.chart_baseline.baseline_point`),
 so the ratio of the two is measured on the same machine at about the same time, and their
 verdicts are compared point by point. The solver is loaded into every worker before the
 clock starts (as the local workers do when they start).
@@ -18,14 +18,16 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import time
 
 import numpy as np
 
 from caster_sim.physics.params import CasterParams, ParameterError
 
-from .bench import baseline_point, machine
-from .sweep import DaskExecutor, PointTask, SweepEngine, warm_up
+from .chart_baseline import baseline_point
+from .machine import machine
+from ..chart.sweep import DaskExecutor, PointTask, SweepEngine, warm_up
 
 RUN_S = 12.0
 CASES = range(1, 8)
@@ -40,7 +42,7 @@ def sweep_tasks(simulated_s: float) -> list[PointTask]:
             for c in CASES for v in np.linspace(0.2, 10.0, per_case)][:n]
 
 
-def bench_dask(simulated_s: float, workers: int = 2, scheduler: str | None = None) -> dict:
+def benchmark_dask(simulated_s: float, workers: int = 2, scheduler: str | None = None) -> dict:
     """The sweep on the cluster, then the same points in a plain loop (module doc)."""
     from distributed import Client, LocalCluster
     warm_up()
@@ -60,7 +62,7 @@ def bench_dask(simulated_s: float, workers: int = 2, scheduler: str | None = Non
         client.run(warm_up)   # the JIT cache into every worker, untimed
         executor = DaskExecutor(client)
         engine = SweepEngine(executor)
-        load = round(__import__('os').getloadavg()[0], 2)
+        load = round(os.getloadavg()[0], 2)
         t0 = time.perf_counter()
         results = engine.run(tasks, phase='sweep')
         wall = time.perf_counter() - t0
@@ -85,7 +87,7 @@ def bench_dask(simulated_s: float, workers: int = 2, scheduler: str | None = Non
             'machine': {**machine(), 'load_average_1min_before': load}}
 
 
-def print_dask_bench(f: dict) -> None:
+def print_dask_benchmark(f: dict) -> None:
     """The figures, one line each."""
     print(f"sweep of {f['points']} runs x {f['run_s']:g} s = {f['simulated_s']:,.0f} simulated "
           f"s ({f['shimmy_points']} shimmy)")

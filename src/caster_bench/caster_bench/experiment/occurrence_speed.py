@@ -8,7 +8,7 @@ speed, ``/caster_sim/reset`` puts the caster back to straight running before eac
 (as the operator steadies the caster on the rig), ``/pendulum/fire`` hits it and
 ``/shimmy_detector`` gives the verdict. The speeds are tried upwards until the first
 shimmy; the bracket [last speed without, first with] is then narrowed by bisection with
-the same search the design chart uses (:class:`caster_bench.chart.occurrence.
+the same search the design chart uses (:class:`caster_bench.chart.speed_search.
 OccurrenceSearch`). Everything is recorded, one bag per case.
 """
 
@@ -85,7 +85,7 @@ def search_occurrence(trial: Callable[[float], Trial], speeds: list[float],
 
     Returns (occurrence speed or None, highest speed known without shimmy, trials).
     """
-    from .chart.occurrence import OccurrenceSearch    # numba: imported once it is needed
+    from ..chart.speed_search import OccurrenceSearch    # numba: imported once it is needed
     resolution = _RES.check("resolution", resolution)
     trials: list[Trial] = []
 
@@ -114,7 +114,7 @@ def search_occurrence(trial: Callable[[float], Trial], speeds: list[float],
 
 def bench_trial(client, settle_tol: float = 0.005, verdict_timeout: float = 120.0):
     """The trial function for :func:`search_occurrence` on a running bench."""
-    from .bench.client import FireRefused
+    from ..bench.client import FireRefused
 
     def trial(v: float) -> Trial:
         client.set_speed(v)
@@ -141,9 +141,9 @@ def run_case(case: int, speeds: list[float], resolution: float, out_dir: Path,
     """Start the bench for ``case``, search its occurrence speed, stop the bench."""
     from caster_sim.physics.stability import critical_speed
 
-    from .bench.client import BenchClient
-    from .bench.definition import RECORDER, bench_nodes
-    from .bench.processes import Bench, config_dir
+    from ..bench.client import BenchClient
+    from ..bench.definition import RECORDER, bench_nodes
+    from ..bench.processes import Bench, config_dir
 
     params = CasterParams.from_case(case)
     hopf = critical_speed(params)
@@ -182,7 +182,7 @@ def write_outputs(results: list[CaseResult], out_dir: Path) -> dict[str, str]:
             w.writerow([r.case, r.eccentric_length_m, _cell(r.occurrence_speed_mps),
                         _cell(r.no_shimmy_below_mps), _cell(r.critical_speed_mps),
                         r.resolution_mps, r.bag or ""])
-    _plot_fig13(results, Path(files["plot"]))
+    _plot_occurrence_on_rig(results, Path(files["plot"]))
     for r in results:
         if r.case in (1, 4, 7) and r.bag and r.occurrence_speed_mps is not None:
             path = _plot_from_bag(r, out_dir)
@@ -195,8 +195,8 @@ def _cell(x):
     return "" if x is None or (isinstance(x, float) and not math.isfinite(x)) else repr(x)
 
 
-def _plot_fig13(results: list[CaseResult], path: Path) -> None:
-    from .plots import plot_occurrence_speeds
+def _plot_occurrence_on_rig(results: list[CaseResult], path: Path) -> None:
+    from ..figures import plot_occurrence_speeds
     plot_occurrence_speeds([r.eccentric_length_m for r in results],
                            [r.critical_speed_mps for r in results],
                            [("occurrence speed on the ROS bench",
@@ -205,8 +205,8 @@ def _plot_fig13(results: list[CaseResult], path: Path) -> None:
 
 def _plot_from_bag(r: CaseResult, out_dir: Path) -> str | None:
     """Lateral acceleration of the lowest-speed shimmy hit, read back from the bag."""
-    from .analysis.hits import analyze_bag, response
-    from .plots import plot_lateral_acceleration
+    from ..analysis.hits import analyze_bag, response
+    from ..figures import plot_lateral_acceleration
 
     shim = [t for t in r.trials if t.shimmy]
     if not shim:

@@ -11,30 +11,12 @@ must agree point for point (``verdicts_agree``).
 from __future__ import annotations
 
 import os
-import platform
 import time
 
-from caster_sim import shimmy
+from caster_sim.physics import shimmy
 
-from .chart import ChartResult, compute_chart
-from .sweep import CycleTask, PointTask, _run, evaluate_cycle, warm_up
-
-
-def _cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
-
-def machine() -> dict:
-    return {"cpu": _cpu_model(), "cores": os.cpu_count(), "python": platform.python_version(),
-            "system": f"{platform.system()} {platform.release()}",
-            "load_average_1min": round(os.getloadavg()[0], 2)}
+from ..chart.chart import ChartResult, compute_chart
+from ..chart.sweep import CycleTask, PointTask, _run, evaluate_cycle, warm_up
 
 
 def baseline_point(task: PointTask | CycleTask):
@@ -52,7 +34,7 @@ def _cpu() -> float:
     return t.user + t.system + t.children_user + t.children_system
 
 
-def run_bench(grid, engine, **chart_kw) -> tuple[ChartResult, dict]:
+def run_benchmark(grid, engine, **chart_kw) -> tuple[ChartResult, dict]:
     warm_up()   # load the JIT cache once, untimed (both sides need it)
     load_before = os.getloadavg()[0]
     c0 = _cpu()

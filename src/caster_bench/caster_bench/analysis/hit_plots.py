@@ -22,8 +22,8 @@ def _verdict_text(h: HitAnalysis) -> str:
 
 def plot_hits(rec: Recording, hits: list[HitAnalysis], out_dir: str) -> list[str]:
     """Write ``hit_NN.png`` per hit and ``spectrum.png``; returns the paths."""
-    # matplotlib (slow to import) only when plotting; ..plots selects the Agg backend
-    from ..plots import plt, save_figure
+    # matplotlib (slow to import) only when plotting; ..figures selects the Agg backend
+    from ..figures import plt, save_figure
 
     os.makedirs(out_dir, exist_ok=True)
     paths = []
