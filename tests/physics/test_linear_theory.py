@@ -135,7 +135,8 @@ SMALL = [(case, k) for case in (1, 4, 7) for k in (0.9, 1.1)]
 def _small_run(case, k, keep=False):
     v = k * rm.reference_critical_speed(case, **FRICTION_OFF)
     params = CasterParams.from_case(case, **FRICTION_OFF)
-    tr = simulate(params, v, duration=8.0, pulses=[HalfSinePulse(0.5, 1.0e-3, 0.010)])
+    tr = simulate(params, v, duration=8.0,
+                  pulses=[HalfSinePulse(t_start=0.5, peak=1.0e-3, duration=0.010)])
     # linear regime: the cornering force stays far from its saturation mu_S W = 19.6 N
     assert np.abs(tr.F_C).max() < 0.1 * params.F_Cmax
     w = tr.t > 1.5

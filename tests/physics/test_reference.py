@@ -63,7 +63,8 @@ def _pair(case, speed, duration=12.0, pulse=DEFAULT_PULSE, torque=0.0):
     ref = rm.simulate_reference(rm.case_params(case), speed, duration=duration, pulse=pulse,
                                 torque=torque)
     imp = simulate(CasterParams.from_case(case), speed, duration=duration,
-                   pulses=[HalfSinePulse(*pulse)] if pulse else [], torque=torque)
+                   pulses=[HalfSinePulse(t_start=pulse[0], peak=pulse[1], duration=pulse[2])]
+                   if pulse else [], torque=torque)
     return ref, imp
 
 

@@ -28,6 +28,7 @@ from rclpy.task import Future
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
+from caster_sim.physics.inputs import PULSE_SPECS, HalfSinePulse
 from caster_sim.physics.params import ParameterError, ParamSpec
 from caster_sim.ros.contract import (
     CLOCK_TOPIC, DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC, FIRE_SERVICE, HIT_ACK_QOS, HIT_ACK_TOPIC,
@@ -41,13 +42,14 @@ from caster_sim.ros.spin import run_node
 NODE_NAME = PENDULUM_NODE
 STATUS_PERIOD_S = 1.0     # steady (wall) clock: keeps coming when /clock stops
 
-# Defaults as in the physics core (caster_sim.physics.inputs.HalfSinePulse); the ranges
-# match its PULSE_SPECS so that every hit announced here is one the simulator accepts.
+# Defaults and ranges of the physics core's pulse (HalfSinePulse, PULSE_SPECS), so that
+# every hit announced here is one the simulator accepts; the sign is `direction`'s.
+_PEAK = PULSE_SPECS['peak']
 FLOAT_PARAMS: dict[str, tuple[float, ParamSpec]] = {
-    'peak_force': (20.0, ParamSpec('N', 'peak of the half-sine lateral force pulse at A',
-                                   0.0, 1.0e4, low_open=True)),
-    'duration': (0.010, ParamSpec('s', 'length of the half-sine force pulse',
-                                  0.0, 1.0, low_open=True)),
+    'peak_force': (HalfSinePulse.peak, ParamSpec(
+        _PEAK.unit, 'peak of the half-sine lateral force pulse at A', 0.0, _PEAK.high,
+        low_open=True)),
+    'duration': (HalfSinePulse.duration, PULSE_SPECS['duration']),
     'rearm_time': (3.0, ParamSpec('s', 'simulated time after a hit during which a fire is '
                                   'refused (the pendulum still swings)', 0.0, 3600.0)),
     'lead_time': (0.5, ParamSpec('s', 'simulated time between the fire call and the hit '

@@ -17,6 +17,19 @@ PULSE_SPECS = {
 }
 
 
+def pulse_force(t0, dur, peak, t):
+    """Sum of half-sine pulses peak sin(pi (t - t0)/dur) on (t0, t0 + dur) [N] at time t [s].
+
+    ``t0``, ``dur``, ``peak``: arrays of the pulses' start [s], length [s] and peak [N]
+    (the fields of :class:`HalfSinePulse`). Plain Python here; the integrator compiles it.
+    """
+    f = 0.0
+    for i in range(t0.shape[0]):
+        if t0[i] < t < t0[i] + dur[i]:
+            f += peak[i] * math.sin(math.pi * (t - t0[i]) / dur[i])
+    return f
+
+
 @dataclass(frozen=True)
 class HalfSinePulse:
     """Lateral force at the swivel axis A: peak sin(pi (t - t_start)/duration) [N].
@@ -24,9 +37,9 @@ class HalfSinePulse:
     The default is the bench's pendulum hit: 20 N peak, 10 ms long, at t = 0.5 s, +y.
     """
 
-    t_start: float = 0.5
-    peak: float = 20.0
-    duration: float = 0.010
+    t_start: float = 0.5      # s
+    duration: float = 0.010   # s
+    peak: float = 20.0        # N
 
     def __post_init__(self) -> None:
         for name, spec in PULSE_SPECS.items():

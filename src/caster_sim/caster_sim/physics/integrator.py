@@ -28,6 +28,7 @@ from numba import njit
 from numba.core.caching import Cache
 from numba.core.registry import CPUDispatcher as Dispatcher
 
+from . import inputs
 from .model import (FRIC_AUTO, FRIC_NEG, FRIC_POS, FRIC_STICK, N_OUT, O_FC, O_M0, O_YDD, P_COUL,
                     P_E, P_I, P_K, P_M, SAT_CLIP, SAT_NEG, SAT_POS, SAT_ROLL,
                     friction_branch, leaves_branch, leaves_friction, outputs, rhs,
@@ -98,14 +99,8 @@ def pwl(ts, vs, t):
     return vs[lo] + f * (vs[hi] - vs[lo])
 
 
-@njit(cache=True, nogil=True, inline='always')
-def pulse_force(t0, dur, peak, t):
-    """Sum of half-sine pulses peak*sin(pi (t - t0)/dur) on [t0, t0 + dur] [N]."""
-    f = 0.0
-    for i in range(t0.shape[0]):
-        if t0[i] < t < t0[i] + dur[i]:
-            f += peak[i] * math.sin(math.pi * (t - t0[i]) / dur[i])
-    return f
+# the pendulum's force, written once in inputs.py, compiled here (and inlined)
+pulse_force = njit(cache=True, nogil=True, inline='always')(inputs.pulse_force)
 
 
 @njit(cache=True, nogil=True, inline='always')
@@ -577,12 +572,13 @@ def _drop_cache_of_changed_model() -> None:
     """Forget the compiled integrator when model.py changed since it was cached.
 
     numba checks a cached function against its own source file only, but the integrator
-    has the model's equations compiled into it: without this, an edited model.py would
+    has the model's equations (and the inputs' pulse) compiled into it: without this, an edited model.py would
     keep running the old equations from the cache.
     """
     here = Path(__file__).resolve().parent
     digest = hashlib.sha256(b"".join((here / name).read_bytes()
-                                     for name in ("model.py", "integrator.py"))).hexdigest()
+                                     for name in ("model.py", "inputs.py",
+                                                  "integrator.py"))).hexdigest()
     caches = [d._cache for d in globals().values()
               if isinstance(d, Dispatcher) and d.py_func.__module__ == __name__
               and isinstance(d._cache, Cache)]

@@ -18,12 +18,11 @@ from numba import njit
 
 from .params import CasterParams
 
-# Layout of the packed parameter vector used by the compiled code: the parameters, then
-# products and reciprocals the right-hand side would otherwise recompute at every call.
-(P_M, P_I, P_RA, P_E, P_W, P_KAY, P_CA, P_MUR, P_MUTH, P_LN, P_K, P_MUS,
- P_EPSV, P_INV_M, P_INV_EPSV, P_FMAX, P_K_FMAX, P_ROLL_R, P_COUL,
- P_TAN_BMAX) = range(20)
-N_PARAMS = 20
+# Layout of the packed parameter vector used by the compiled code: the parameters it
+# reads, then products and reciprocals the right-hand side would otherwise recompute at
+# every call (W, mu_R, mu_theta, l_N and mu_S enter only through those).
+(P_M, P_I, P_RA, P_E, P_KAY, P_CA, P_K, P_EPSV, P_INV_M, P_INV_EPSV, P_FMAX, P_K_FMAX,
+ P_ROLL_R, P_COUL, P_TAN_BMAX) = range(15)
 
 # Layout of the per-sample outputs returned by :func:`outputs`; O_M0 is the moment about
 # the swivel axis of everything but the Coulomb friction, O_MF the Coulomb moment.
@@ -34,8 +33,7 @@ N_OUT = 8
 def pack(params: CasterParams) -> np.ndarray:
     """The parameter vector for the compiled model (order of the P_* indices)."""
     p = params
-    return np.array([p.m_C, p.I_C, p.r_a, p.eccentric_length, p.W, p.K_Ay, p.c_A, p.mu_R,
-                     p.mu_theta, p.l_N, p.K, p.mu_S, p.eps_v,
+    return np.array([p.m_C, p.I_C, p.r_a, p.eccentric_length, p.K_Ay, p.c_A, p.K, p.eps_v,
                      1.0 / p.m_C, 1.0 / p.eps_v, p.F_Cmax,
                      p.K / p.F_Cmax, p.mu_R * p.W, p.mu_theta * p.N_W,
                      # tan of the slip angle where F_C saturates (beyond pi/2: never)
