@@ -1,4 +1,4 @@
-"""Convergence (issue 2): results depend neither on the step size nor on the output rate.
+"""Convergence: results depend neither on the step size nor on the output rate.
 
 * h_max = 2e-3, 1e-3, 5e-4 s: for runs that shimmy, the amplitude (half peak-to-peak of
   a_lateral over the last second of 12 s) and the frequency (upward zero crossings) agree

@@ -1,4 +1,4 @@
-"""Linear theory (issue 2, "Correctness, shown by tests").
+"""Linear theory: correctness, shown by tests.
 
 1. The reference's hand-derived linearisation (``reference_model.linear_matrix``) is the
    Jacobian of the reference's nonlinear right-hand side (central finite differences), so
@@ -35,7 +35,7 @@ SPEEDS = (0.3, 1.0, 3.0, 10.0)
 
 @pytest.fixture(scope="module")
 def stability():
-    # not importorskip: the module is part of issue 2, its absence is a failure
+    # not importorskip: the module is part of the physics core, its absence is a failure
     return importlib.import_module("caster_sim.physics.stability")
 
 

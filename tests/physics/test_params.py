@@ -1,4 +1,4 @@
-"""Parameters: the paper's values, and rejection of bad ones with a clear message (issue 2).
+"""Parameters: the paper's values, and rejection of bad ones with a clear message.
 
 A bad value must raise ``ParameterError`` whose message names the parameter, the value
 and the allowed range or limit. The paper's values are checked against the reference's
@@ -170,7 +170,7 @@ def test_valid_edges_run():
 # ---- eq. (5): the fork stiffness -------------------------------------------------------------
 
 def _fork():
-    # not importorskip: eq. (5) is part of issue 2, a missing module is a failure
+    # not importorskip: eq. (5) is part of the physics core, a missing module is a failure
     return importlib.import_module("caster_sim.physics.fork")
 
 

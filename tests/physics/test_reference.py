@@ -1,4 +1,4 @@
-"""The physics core against an independent reference (issue 2, "Correctness, shown by tests").
+"""The physics core against an independent reference: correctness, shown by tests.
 
 The reference (``reference_model.py``) re-implements docs/model.md's equations in plain
 Python and integrates them with scipy's ``solve_ivp`` (BDF since the swivel friction's
@@ -44,7 +44,7 @@ from caster_sim.physics.simulate import simulate
 
 from tests.physics import reference_model as rm
 
-REL_TOL = 5e-3          # issue 2: amplitude and frequency within 0.5 %
+REL_TOL = 5e-3          # the target: amplitude and frequency within 0.5 %
 TRAJ_TOL = 1e-2         # sample by sample over a whole record: 1 % of its peak
 DEFAULT_PULSE = (0.5, 20.0, 0.010)
 THRESHOLD = 1.0         # m/s^2, the bench's "vibration continues" threshold

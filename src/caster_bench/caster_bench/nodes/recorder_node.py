@@ -101,8 +101,8 @@ _NOT_CONFIG = ('discovery_period', 'diagnostics_period')
 class RecorderNode(Node):
     """``/mcap_recorder``: the parameters, graph poll and status of a :class:`Recorder`."""
 
-    def __init__(self):
-        super().__init__(NODE_NAME)
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
         topics = self.declare_parameter('topics', Parameter.Type.STRING_ARRAY,
                                         TOPICS_DESCRIPTOR).value
         v = ValidatedParameters(self, DECLS).values

@@ -93,7 +93,7 @@ TABLE_II: dict[int, tuple[float, float, float]] = {
     7: (0.050, 0.02254, 0.0005466),
 }
 
-# Roller speeds the model is validated for (issue 2): 0.05 to 15 m/s.
+# Roller speeds the model is validated for: 0.05 to 15 m/s.
 SPEED_MIN_MPS = 0.05
 SPEED_MAX_MPS = 15.0
 GRAVITY_MPS2 = 9.80665
