@@ -17,6 +17,7 @@ from caster_sim.physics import shimmy
 
 from ..chart.chart import ChartResult, compute_chart
 from ..chart.sweep import CycleTask, PointTask, _run, evaluate_cycle, warm_up
+from .machine import machine
 
 
 def baseline_point(task: PointTask | CycleTask):
