@@ -1,8 +1,8 @@
 """`ros2 run caster_bench detector_node`: node /shimmy_detector, the paper's shimmy criterion.
 
 Shimmy is a lateral vibration that continues for more than ten seconds after the pendulum
-hit (Ioi et al., Sec. IV-B). The criterion itself is :class:`caster_sim.physics.shimmy.ShimmyCriterion`
-(the same object the offline simulation and the analysis of recordings use); this node only
+hit (Ioi et al., Sec. IV-B). The criterion itself is
+:class:`caster_sim.physics.shimmy.ShimmyCriterion` (the same object the offline simulation and the analysis of recordings use); this node only
 feeds it:
 
 - ``/caster/imu`` (sensor_msgs/msg/Imu): ``linear_acceleration.y`` stamped with

@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 import random
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.task import Future
@@ -34,6 +34,7 @@ from caster_sim.ros.contract import (
     CLOCK_TOPIC, DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC, FIRE_SERVICE, HIT_ACK_QOS, HIT_ACK_TOPIC,
     HIT_QOS, HIT_TOPIC, PENDULUM_NODE, PENDULUM_STATE_QOS, PENDULUM_STATE_TOPIC, SIM_NODE,
     Hit, PendulumState, decode_ack, encode_hit, encode_pendulum_state, hit_id)
+from caster_sim.ros.diagnostics import status_array
 from caster_sim.ros.ros_params import (Decl, ValidatedParameters, int_descriptor,
                                        spec_descriptor)
 from caster_sim.ros.sim_watch import SimulatorWatch, default_to_sim_time, steady_clock
@@ -230,11 +231,8 @@ class PendulumNode(Node):
         else:
             level = DiagnosticStatus.OK
             message = 'armed' if state.armed else f'swinging until t={state.t_ready:.6f} s'
-        msg = DiagnosticArray(status=[DiagnosticStatus(
-            level=level, name=NODE_NAME, message=message, hardware_id='caster_bench',
-            values=[KeyValue(key=k, value=v) for k, v in values.items()])])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self._diag_pub.publish(msg)
+        self._diag_pub.publish(status_array(self, level, message, values, NODE_NAME,
+                                            'caster_bench'))
 
 
 def main(args=None) -> int:

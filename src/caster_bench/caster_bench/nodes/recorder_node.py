@@ -24,7 +24,7 @@ import signal
 import sys
 import threading
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 import rclpy
 from rclpy.clock import Clock, ClockType
@@ -35,6 +35,7 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
 from caster_sim.ros.contract import IMU_QOS
+from caster_sim.ros.diagnostics import status_array
 from caster_sim.ros.ros_params import (Decl, ValidatedParameters, bool_descriptor,
                                        finite_check, float_descriptor, int_descriptor)
 from caster_sim.ros.sim_watch import SimulatorWatch
@@ -134,22 +135,18 @@ class RecorderNode(Node):
     def _publish_diagnostics(self):
         t = self.recorder.totals
         writer = self.recorder.writer
-        st = DiagnosticStatus(name=NODE_NAME, hardware_id=self.get_fully_qualified_name())
         error = self.recorder.error
         if error is not None:
-            st.level = DiagnosticStatus.ERROR
-            st.message = f'not recording: {error}'
+            level, message = DiagnosticStatus.ERROR, f'not recording: {error}'
         elif self._sim_watch.sim_time is not None and not self._sim_watch.alive:
             # only once a simulator was seen: the recorder also records without one
-            st.level = DiagnosticStatus.ERROR
-            st.message = f'{self._sim_watch.describe()}; still recording' + (
-                f", LOST: {t.imu_text}" if t.imu_so_far else '')
+            level = DiagnosticStatus.ERROR
+            message = f'{self._sim_watch.describe()}; still recording' + (
+                f', LOST: {t.imu_text}' if t.imu_so_far else '')
         elif t.imu_so_far:
-            st.level = DiagnosticStatus.WARN
-            st.message = f'recording, LOST: {t.imu_text}'
+            level, message = DiagnosticStatus.WARN, f'recording, LOST: {t.imu_text}'
         else:
-            st.level = DiagnosticStatus.OK
-            st.message = 'recording, no Imu sample missing so far'
+            level, message = DiagnosticStatus.OK, 'recording, no Imu sample missing so far'
         values = [('bag', self.bag_dir), ('file', writer.current_file),
                   ('messages', str(t.received)),
                   ('bytes', str(writer.bytes_written)),
@@ -160,10 +157,8 @@ class RecorderNode(Node):
             values.append((f'received {name}', str(loss.received)))
             if loss.known:
                 values.append((f'missing {name}', str(loss.known)))
-        st.values = [KeyValue(key=k, value=val) for k, val in values]
-        arr = DiagnosticArray(status=[st])
-        arr.header.stamp = self.get_clock().now().to_msg()
-        self._diag_pub.publish(arr)
+        self._diag_pub.publish(status_array(self, level, message, values, NODE_NAME,
+                                            self.get_fully_qualified_name()))
 
     def finish(self) -> int:
         """Finish the bag; the exit status."""

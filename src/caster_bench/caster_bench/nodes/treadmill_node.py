@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -35,6 +35,7 @@ from caster_sim.physics.params import SPEED_MAX_MPS
 from caster_sim.ros.contract import (CLOCK_TOPIC, DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC,
                                      SPEED_QOS, SPEED_TOPIC, STATE_QOS, STATE_TOPIC,
                                      TREADMILL_NODE, roller_speed)
+from caster_sim.ros.diagnostics import status_array
 from caster_sim.ros.ros_params import (Decl, ValidatedParameters, finite_check,
                                        float_descriptor)
 from caster_sim.ros.sim_watch import SimulatorWatch, default_to_sim_time, steady_clock
@@ -184,11 +185,8 @@ class TreadmillNode(Node):
                   'set_point_mps': repr(self._set_point),
                   'acceleration_mps2': repr(self._accel),
                   'simulator_alive': 'true' if alive else 'false'}
-        msg = DiagnosticArray(status=[DiagnosticStatus(
-            level=level, name=NODE_NAME, message=message, hardware_id='caster_bench',
-            values=[KeyValue(key=k, value=v) for k, v in values.items()])])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self._diag_pub.publish(msg)
+        self._diag_pub.publish(status_array(self, level, message, values, NODE_NAME,
+                                            'caster_bench'))
 
 
 def main(args=None) -> int:

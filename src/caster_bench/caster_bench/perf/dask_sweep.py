@@ -5,8 +5,8 @@ them) of the seven Table II cases at distinct speeds from 0.2 to 10 m/s, as many
 the simulated seconds asked for. It runs through the chart's sweep engine (cache off) on a
 ``dask.distributed`` cluster: a LocalCluster of ``workers`` processes with one thread each
 started here, or the cluster at ``scheduler``. Then the same points run in a plain loop in
-this process (``simulate()`` + ``judge()`` each, :func:`caster_bench.perf.chart_baseline.baseline_point`),
-so the ratio of the two is measured on the same machine at about the same time, and their
+this process (``simulate()`` + ``judge()`` each,
+:func:`caster_bench.perf.chart_baseline.baseline_point`), so the ratio of the two is measured on the same machine at about the same time, and their
 verdicts are compared point by point. The solver is loaded into every worker before the
 clock starts (as the local workers do when they start).
 

@@ -572,8 +572,8 @@ def _drop_cache_of_changed_model() -> None:
     """Forget the compiled integrator when model.py changed since it was cached.
 
     numba checks a cached function against its own source file only, but the integrator
-    has the model's equations (and the inputs' pulse) compiled into it: without this, an edited model.py would
-    keep running the old equations from the cache.
+    has the model's equations (and the inputs' pulse) compiled into it: without this, an
+    edited model.py would keep running the old equations from the cache.
     """
     here = Path(__file__).resolve().parent
     digest = hashlib.sha256(b"".join((here / name).read_bytes()
