@@ -17,8 +17,8 @@ import threading
 import time
 from pathlib import Path
 
-SRC = Path(__file__).resolve().parents[2] / "src"
-_SRC_PATHS = [str(SRC / "caster_sim"), str(SRC / "caster_bench")]
+SRC = Path(__file__).resolve().parents[2] / 'src'
+_SRC_PATHS = [str(SRC / 'caster_sim'), str(SRC / 'caster_bench')]
 
 try:   # the workspace is built and sourced: use it; else the source tree
     import caster_bench  # noqa: F401
@@ -31,25 +31,25 @@ except ImportError:
 def recorder_command() -> list[str]:
     try:
         from ament_index_python.packages import get_package_prefix
-        exe = Path(get_package_prefix("caster_bench")) / "lib" / "caster_bench" / "recorder_node"
+        exe = Path(get_package_prefix('caster_bench')) / 'lib' / 'caster_bench' / 'recorder_node'
         if exe.is_file() and os.access(exe, os.X_OK):
             return [str(exe)]
     except Exception:  # noqa: BLE001 - not built yet: run from the source tree
         pass
-    return [sys.executable, "-m", "caster_bench.nodes.recorder_node"]
+    return [sys.executable, '-m', 'caster_bench.nodes.recorder_node']
 
 
 def caster_bench_command() -> list[str]:
-    return [sys.executable, "-m", "caster_bench.cli.main"]
+    return [sys.executable, '-m', 'caster_bench.cli.main']
 
 
 def child_env() -> dict[str, str]:
     env = dict(os.environ)
-    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    env["PYTHONUNBUFFERED"] = "1"
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env['PYTHONUNBUFFERED'] = '1'
     if _ADD_SRC:
-        old = env.get("PYTHONPATH", "")
-        env["PYTHONPATH"] = os.pathsep.join(_SRC_PATHS + ([old] if old else []))
+        old = env.get('PYTHONPATH', '')
+        env['PYTHONPATH'] = os.pathsep.join(_SRC_PATHS + ([old] if old else []))
     return env
 
 
@@ -59,8 +59,8 @@ class Recorder:
     def __init__(self, *params: str, preexec_fn=None):
         args = []
         for p in params:
-            args += ["-p", p]
-        self.cmd = recorder_command() + ["--ros-args", *args]
+            args += ['-p', p]
+        self.cmd = recorder_command() + ['--ros-args', *args]
         self.proc = subprocess.Popen(self.cmd, env=child_env(), stdout=subprocess.PIPE,
                                      stderr=subprocess.STDOUT, text=True, bufsize=1,
                                      start_new_session=True, preexec_fn=preexec_fn)
@@ -70,11 +70,11 @@ class Recorder:
 
     def _read(self):
         for line in self.proc.stdout:
-            self.lines.append(line.rstrip("\n"))
+            self.lines.append(line.rstrip('\n'))
 
     @property
     def output(self) -> str:
-        return "\n".join(self.lines)
+        return '\n'.join(self.lines)
 
     def wait_for(self, text: str, timeout: float = 20.0) -> bool:
         end = time.monotonic() + timeout
@@ -127,11 +127,11 @@ def assert_matches_typestore(text: str, type_name: str, typestore=None) -> None:
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
     ts = typestore or get_typestore(Stores.ROS2_JAZZY)
     parsed = get_types_from_msg(text, type_name)
-    assert type_name in parsed, f"{type_name} not defined by its schema"
+    assert type_name in parsed, f'{type_name} not defined by its schema'
     for name, (consts, fields) in parsed.items():
         want_consts, want_fields = ts.fielddefs[name]
-        assert fields == want_fields, f"{name}: fields differ from the Jazzy typestore"
-        assert sorted(consts) == sorted(want_consts), f"{name}: constants differ"
+        assert fields == want_fields, f'{name}: fields differ from the Jazzy typestore'
+        assert sorted(consts) == sorted(want_consts), f'{name}: constants differ'
 
 
 def paced(n: int, rate_hz: float):
@@ -153,14 +153,14 @@ def make_imu(index: int, period_s: float = 1e-3, ay: float = 0.0):
     m = Imu()
     ns = int(round(index * period_s * 1e9))
     m.header.stamp.sec, m.header.stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
-    m.header.frame_id = "swivel_link"
+    m.header.frame_id = 'swivel_link'
     m.orientation_covariance[0] = -1.0
     m.linear_acceleration.y = float(ay)
     m.linear_acceleration.z = 9.80665
     return m
 
 
-def imu_stamps_ns(bag_dir, topic="/caster/imu"):
+def imu_stamps_ns(bag_dir, topic='/caster/imu'):
     """Header stamps [ns] of every Imu message in a bag (read with rosbags)."""
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
@@ -178,15 +178,14 @@ def custom_loss(bag_dir) -> dict:
     import json
 
     from caster_bench.bag import metadata as md
-    return json.loads(md.read(str(bag_dir))["custom_data"]["caster_bench.loss"])
+    return json.loads(md.read(str(bag_dir))['custom_data']['caster_bench.loss'])
 
 
-QOS = {"history": "keep_last", "depth": 1000, "reliability": "reliable",
-       "durability": "volatile", "deadline": {"sec": 9223372036, "nsec": 854775807},
-       "lifespan": {"sec": 9223372036, "nsec": 854775807}, "liveliness": "automatic",
-       "liveliness_lease_duration": {"sec": 9223372036, "nsec": 854775807},
-       "avoid_ros_namespace_conventions": False}
-
+QOS = {'history': 'keep_last', 'depth': 1000, 'reliability': 'reliable',
+       'durability': 'volatile', 'deadline': {'sec': 9223372036, 'nsec': 854775807},
+       'lifespan': {'sec': 9223372036, 'nsec': 854775807}, 'liveliness': 'automatic',
+       'liveliness_lease_duration': {'sec': 9223372036, 'nsec': 854775807},
+       'avoid_ros_namespace_conventions': False}
 
 
 def imu(i):
@@ -194,7 +193,7 @@ def imu(i):
     from sensor_msgs.msg import Imu
     m = Imu()
     m.header.stamp.sec, m.header.stamp.nanosec = i // 1000, (i % 1000) * 1_000_000
-    m.header.frame_id = "swivel_link"
+    m.header.frame_id = 'swivel_link'
     m.orientation_covariance[0] = -1.0          # numpy array fields
     m.linear_acceleration.y = 0.001 * i
     m.linear_acceleration.z = 9.80665
@@ -207,23 +206,23 @@ def write_bag(path, n_imu=3000, **kw):
 
     from caster_bench.bag.writer import BagWriter
     w = BagWriter(str(path), **kw)
-    t_imu = w.add_topic("/caster/imu", "sensor_msgs/msg/Imu", [QOS])
-    t_hit = w.add_topic("/pendulum/hit", "std_msgs/msg/Float64MultiArray", [QOS])
-    t_b = w.add_topic("/shimmy/detected", "std_msgs/msg/Bool",
-                      [dict(QOS, durability="transient_local", depth=1)])
+    t_imu = w.add_topic('/caster/imu', 'sensor_msgs/msg/Imu', [QOS])
+    t_hit = w.add_topic('/pendulum/hit', 'std_msgs/msg/Float64MultiArray', [QOS])
+    t_b = w.add_topic('/shimmy/detected', 'std_msgs/msg/Bool',
+                      [dict(QOS, durability='transient_local', depth=1)])
     t0 = 1_700_000_000_000_000_000
-    counts = {"/caster/imu": 0, "/pendulum/hit": 0, "/shimmy/detected": 0}
+    counts = {'/caster/imu': 0, '/pendulum/hit': 0, '/shimmy/detected': 0}
     for i in range(n_imu):
         log = t0 + i * 1_000_000
         w.write(t_imu, log, _ser(imu(i)), log - 50_000, i + 1)
-        counts["/caster/imu"] += 1
+        counts['/caster/imu'] += 1
         if i % 1000 == 10:
             w.write(t_hit, log, _ser(Float64MultiArray(data=[i / 1000, 0.01, 20.0])),
                     log, 0)
-            counts["/pendulum/hit"] += 1
+            counts['/pendulum/hit'] += 1
         if i % 1000 == 500:
             w.write(t_b, log, _ser(Bool(data=bool(i % 2000))), log, 0)
-            counts["/shimmy/detected"] += 1
+            counts['/shimmy/detected'] += 1
         if i % 200 == 199:
             w.flush()
     w.close()

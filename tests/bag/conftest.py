@@ -25,14 +25,14 @@ def start_recorder():
             r.stop(signal.SIGKILL, timeout=5.0)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def ros_node(ros_domain_id):
     """An rclpy node of the test process (own context), spun in a thread."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
-    node = rclpy.create_node("bag_test_driver", context=ctx)
+    node = rclpy.create_node('bag_test_driver', context=ctx)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
     th = threading.Thread(target=ex.spin, daemon=True)
@@ -42,5 +42,3 @@ def ros_node(ros_domain_id):
     node.destroy_node()
     rclpy.try_shutdown(context=ctx)
     th.join(timeout=5.0)
-
-

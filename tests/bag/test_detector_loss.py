@@ -29,7 +29,7 @@ def test_rate_change_is_no_loss_and_a_late_start_is(ros_env):
     with RosHelper('detector_loss_test') as ros:
         diag = ros.record('/diagnostics', DiagnosticArray, qos=QOS)
         with NodeProcess('caster_sim', 'sim_node', params={'real_time_factor': 4.0,
-                                                            'state_rate_hz': 10},
+                                                           'state_rate_hz': 10},
                          env=ros_env) as sim:
             sim.wait_for_output(r'caster_sim: case')
             time.sleep(1.0)          # the detector comes later: it misses the first samples
@@ -52,7 +52,7 @@ def test_rate_change_is_no_loss_and_a_late_start_is(ros_env):
                            'the detector 6 s into the 10 Hz stream')
                 at_10_hz = int(v['imu_received']) - int(v0['imu_received'])
                 assert 50 <= at_10_hz < 1000, (v0, v)
-                print(f"\ndetector: started late, {late} samples before its first (first "
-                      f"stamp {first} ms); after imu_rate_hz 1000 -> 10: imu_lost "
+                print(f'\ndetector: started late, {late} samples before its first (first '
+                      f'stamp {first} ms); after imu_rate_hz 1000 -> 10: imu_lost '
                       f"{v['imu_lost']}, {at_10_hz} samples received in 6 simulated s")
                 assert v['imu_lost'] == '0', v

@@ -23,15 +23,15 @@ TS = get_typestore(Stores.ROS2_JAZZY)
 def imu_publisher(node):
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Imu
-    return node.create_publisher(Imu, "/caster/imu", QoSProfile(
+    return node.create_publisher(Imu, '/caster/imu', QoSProfile(
         depth=1000, reliability=ReliabilityPolicy.RELIABLE))
 
 
 def test_sigkill_loses_at_most_the_last_flush_and_recover_repairs(ros_node, start_recorder,
-                                                                   tmp_path):
-    rec = start_recorder(f"output_dir:={tmp_path}", "bag_name:=killed",
-                         "topics:=[/caster/imu]")
-    assert rec.wait_for("recording to", 30), rec.output
+                                                                  tmp_path):
+    rec = start_recorder(f'output_dir:={tmp_path}', 'bag_name:=killed',
+                         'topics:=[/caster/imu]')
+    assert rec.wait_for('recording to', 30), rec.output
     pub = imu_publisher(ros_node)
     try:
         assert wait_until(lambda: pub.get_subscription_count() >= 1, 20), rec.output
@@ -44,72 +44,72 @@ def test_sigkill_loses_at_most_the_last_flush_and_recover_repairs(ros_node, star
     finally:
         ros_node.destroy_publisher(pub)
     assert rec.wait(10) == -signal.SIGKILL
-    bag = tmp_path / "killed"
-    assert sorted(os.listdir(bag)) == ["killed_0.mcap", "metadata.yaml"]
+    bag = tmp_path / 'killed'
+    assert sorted(os.listdir(bag)) == ['killed_0.mcap', 'metadata.yaml']
     meta = md.read(str(bag))   # the last checkpoint
-    assert meta["custom_data"]["caster_bench.status"] == "recording"
+    assert meta['custom_data']['caster_bench.status'] == 'recording'
 
     # readable as it is, by a streaming reader with CRC checks
     b = Bag(str(bag))
     msgs = list(b.messages())
-    assert not b.health[str(bag / "killed_0.mcap")].finished
+    assert not b.health[str(bag / 'killed_0.mcap')].finished
     stamps = np.array([TS.deserialize_cdr(m.data, m.type).header.stamp.nanosec // 1_000_000
                        + 1000 * TS.deserialize_cdr(m.data, m.type).header.stamp.sec
                        for m in msgs])
-    assert stamps.size and np.array_equal(stamps, np.arange(stamps.size)), "not a prefix"
+    assert stamps.size and np.array_equal(stamps, np.arange(stamps.size)), 'not a prefix'
     lost = kill_at + 1 - stamps.size
     lost_s = (t_kill - msgs[-1].log_time) / 1e9
-    print(f"\nSIGKILL: {lost} of {kill_at + 1} Imu samples lost ({lost / 1000:.3f} s of data; "
-          f"last recorded message received {lost_s:.3f} s before the kill)")
+    print(f'\nSIGKILL: {lost} of {kill_at + 1} Imu samples lost ({lost / 1000:.3f} s of data; '
+          f'last recorded message received {lost_s:.3f} s before the kill)')
     assert 0 <= lost <= 1000 and lost_s <= 1.0, (lost, lost_s)
-    info = run_cli("info", str(bag))
-    assert info.returncode == 3 and "the writer did not finish" in info.stdout, info.stdout
-    assert "caster-bench recover" in info.stdout
+    info = run_cli('info', str(bag))
+    assert info.returncode == 3 and 'the writer did not finish' in info.stdout, info.stdout
+    assert 'caster-bench recover' in info.stdout
 
-    r = run_cli("recover", str(bag))
+    r = run_cli('recover', str(bag))
     assert r.returncode == 0, r.stdout + r.stderr
-    out = Path(str(bag) + ".recovered")
+    out = Path(str(bag) + '.recovered')
     assert f"recovered killed_0.mcap -> {out / 'killed.recovered_0.mcap'}: {stamps.size} " \
-        "messages" in r.stdout
+        'messages' in r.stdout
     meta = md.read(str(out))
-    assert meta["custom_data"]["caster_bench.status"] == "recovered"
-    assert meta["message_count"] == stamps.size
-    assert "/caster/imu" in custom_loss(out)            # the recorder's counts are kept
+    assert meta['custom_data']['caster_bench.status'] == 'recovered'
+    assert meta['message_count'] == stamps.size
+    assert '/caster/imu' in custom_loss(out)            # the recorder's counts are kept
     with AnyReader([out], default_typestore=TS) as rd:  # now a proper bag for rosbags
-        assert {c.topic: c.msgcount for c in rd.connections} == {"/caster/imu": stamps.size}
+        assert {c.topic: c.msgcount for c in rd.connections} == {'/caster/imu': stamps.size}
     assert imu_stamps_ns(out) == [int(s) * 1_000_000 for s in stamps]
-    assert run_cli("info", str(out)).returncode == 0
+    assert run_cli('info', str(out)).returncode == 0
 
 
-@pytest.mark.parametrize("case", ["exists", "missing", "unwritable", "bad_param"])
+@pytest.mark.parametrize('case', ['exists', 'missing', 'unwritable', 'bad_param'])
 def test_bad_output_is_a_clear_error(case, start_recorder, tmp_path):
-    params = [f"output_dir:={tmp_path}", "bag_name:=b"]
-    if case == "exists":
-        (tmp_path / "b").mkdir()
-        (tmp_path / "b" / "keep.txt").write_text("precious")
-        expect = "already exists"
-    elif case == "missing":
+    params = [f'output_dir:={tmp_path}', 'bag_name:=b']
+    if case == 'exists':
+        (tmp_path / 'b').mkdir()
+        (tmp_path / 'b' / 'keep.txt').write_text('precious')
+        expect = 'already exists'
+    elif case == 'missing':
         params[0] = f"output_dir:={tmp_path / 'no' / 'such'}"
-        expect = "does not exist"
-    elif case == "unwritable":
-        ro = Path("/sys") if os.geteuid() == 0 else tmp_path / "ro"
-        if ro != Path("/sys"):
+        expect = 'does not exist'
+    elif case == 'unwritable':
+        ro = Path('/sys') if os.geteuid() == 0 else tmp_path / 'ro'
+        if ro != Path('/sys'):
             ro.mkdir()
             ro.chmod(0o555)
-        params[0] = f"output_dir:={ro}"
-        expect = "not writable" if os.geteuid() != 0 else "cannot create bag directory"
+        params[0] = f'output_dir:={ro}'
+        expect = 'not writable' if os.geteuid() != 0 else 'cannot create bag directory'
     else:
-        params.append("max_bag_size:=100")
-        expect = "max_bag_size=100"
+        params.append('max_bag_size:=100')
+        expect = 'max_bag_size=100'
     rec = start_recorder(*params)
     assert rec.wait(30) == 2, rec.output
     assert expect in rec.output, rec.output
-    assert "Traceback" not in rec.output
-    if case == "exists":
-        assert os.listdir(tmp_path / "b") == ["keep.txt"]
-        assert (tmp_path / "b" / "keep.txt").read_text() == "precious"
-    if case != "exists":
-        assert not (tmp_path / "b").exists()
+    assert 'Traceback' not in rec.output
+    if case == 'exists':
+        assert os.listdir(tmp_path / 'b') == ['keep.txt']
+        assert (tmp_path / 'b' / 'keep.txt').read_text() == 'precious'
+    if case != 'exists':
+        assert not (tmp_path / 'b').exists()
 
 
 LIMIT = 1_000_000   # bytes per file: about 1.3 s of this uncompressed 2 kHz Imu stream
@@ -122,9 +122,9 @@ def _small_file_limit():
 def test_full_disk_stops_with_a_clear_error_and_keeps_the_data(ros_node, start_recorder,
                                                                tmp_path):
     """A file size limit stands in for a full disk: writes fail with EFBIG as with ENOSPC."""
-    rec = start_recorder(f"output_dir:={tmp_path}", "bag_name:=full", "compression:=none",
-                         "topics:=[/caster/imu]", preexec_fn=_small_file_limit)
-    assert rec.wait_for("recording to", 30), rec.output
+    rec = start_recorder(f'output_dir:={tmp_path}', 'bag_name:=full', 'compression:=none',
+                         'topics:=[/caster/imu]', preexec_fn=_small_file_limit)
+    assert rec.wait_for('recording to', 30), rec.output
     pub = imu_publisher(ros_node)
     try:
         assert wait_until(lambda: pub.get_subscription_count() >= 1, 20), rec.output
@@ -135,43 +135,43 @@ def test_full_disk_stops_with_a_clear_error_and_keeps_the_data(ros_node, start_r
     finally:
         ros_node.destroy_publisher(pub)
     assert rec.wait(20) == 1, rec.output
-    assert "File too large" in rec.output and "caster-bench recover" in rec.output, rec.output
-    bag = tmp_path / "full"
+    assert 'File too large' in rec.output and 'caster-bench recover' in rec.output, rec.output
+    bag = tmp_path / 'full'
     meta = md.read(str(bag))
-    assert meta["custom_data"]["caster_bench.status"] == "failed"
-    assert os.path.getsize(bag / "full_0.mcap") <= LIMIT
-    kept = meta["message_count"]   # what was flushed before the failing write
+    assert meta['custom_data']['caster_bench.status'] == 'failed'
+    assert os.path.getsize(bag / 'full_0.mcap') <= LIMIT
+    kept = meta['message_count']   # what was flushed before the failing write
     assert kept > 0
     # what was flushed before the failure reads without error
     b = Bag(str(bag))
     assert sum(1 for _ in b.messages()) == kept
-    assert not any("CRC" in str(d) for d in b.health[str(bag / "full_0.mcap")].damage)
-    out = tmp_path / "elsewhere"
-    r = run_cli("recover", str(bag), "-o", str(out))
+    assert not any('CRC' in str(d) for d in b.health[str(bag / 'full_0.mcap')].damage)
+    out = tmp_path / 'elsewhere'
+    r = run_cli('recover', str(bag), '-o', str(out))
     assert r.returncode == 0, r.stdout + r.stderr
     stamps = imu_stamps_ns(out)
     assert len(stamps) == kept and stamps == sorted(stamps)
-    assert run_cli("recover", str(bag), "-o", str(out)).returncode == 2   # never overwritten
+    assert run_cli('recover', str(bag), '-o', str(out)).returncode == 2   # never overwritten
 
 
 # Every bad parameter: one line naming the value and the limit, exit 2, nothing written.
 BAD_PARAMS = [
-    ("flush_period:=0.0", "flush_period"), ("flush_period:=.nan", "flush_period"),
-    ("flush_period:=-1.0", "flush_period"), ("queue_depth:=0", "queue_depth"),
-    ("queue_depth:=abc", "queue_depth"), ("chunk_size:=10", "chunk_size"),
-    ("compression:=gzip", "compression='gzip'"), ("max_bag_size:=100", "max_bag_size=100"),
-    ("max_bag_duration:=-5.0", "max_bag_duration"), ("max_bag_duration:=.inf", "max_bag_duration"),
-    ("checkpoint_period:=0.0", "checkpoint_period"), ("discovery_period:=1e9", "discovery_period"),
-    ("diagnostics_period:=.nan", "diagnostics_period"), ("bag_name:=a/b", "bag_name='a/b'"),
-    ("include_hidden_topics:=7", "include_hidden_topics"), ("topics:=5", "topics"),
+    ('flush_period:=0.0', 'flush_period'), ('flush_period:=.nan', 'flush_period'),
+    ('flush_period:=-1.0', 'flush_period'), ('queue_depth:=0', 'queue_depth'),
+    ('queue_depth:=abc', 'queue_depth'), ('chunk_size:=10', 'chunk_size'),
+    ('compression:=gzip', "compression='gzip'"), ('max_bag_size:=100', 'max_bag_size=100'),
+    ('max_bag_duration:=-5.0', 'max_bag_duration'), ('max_bag_duration:=.inf', 'max_bag_duration'),
+    ('checkpoint_period:=0.0', 'checkpoint_period'), ('discovery_period:=1e9', 'discovery_period'),
+    ('diagnostics_period:=.nan', 'diagnostics_period'), ('bag_name:=a/b', "bag_name='a/b'"),
+    ('include_hidden_topics:=7', 'include_hidden_topics'), ('topics:=5', 'topics'),
 ]
 
 
-@pytest.mark.parametrize("param,named", BAD_PARAMS, ids=[p for p, _ in BAD_PARAMS])
+@pytest.mark.parametrize('param,named', BAD_PARAMS, ids=[p for p, _ in BAD_PARAMS])
 def test_bad_parameter_is_one_line_exit_2(param, named, start_recorder, tmp_path):
-    rec = start_recorder(f"output_dir:={tmp_path}", "bag_name:=b", param)
+    rec = start_recorder(f'output_dir:={tmp_path}', 'bag_name:=b', param)
     assert rec.wait(30) == 2, rec.output
     lines = [ln for ln in rec.lines if ln.strip()]
-    assert len(lines) == 1 and lines[0].startswith("mcap_recorder: error: "), rec.output
-    assert named in lines[0] and "Traceback" not in rec.output
+    assert len(lines) == 1 and lines[0].startswith('mcap_recorder: error: '), rec.output
+    assert named in lines[0] and 'Traceback' not in rec.output
     assert os.listdir(tmp_path) == []

@@ -177,7 +177,7 @@ def test_info_and_analyze_report_damage(kind, code, text, original, tmp_path):
     assert r.returncode == code, r.stdout + r.stderr
     assert 'Traceback' not in r.stdout + r.stderr
     assert text in r.stdout
-    assert f"Messages:          {sum(expect.values())}" in r.stdout
+    assert f'Messages:          {sum(expect.values())}' in r.stdout
     assert ('caster-bench recover' in r.stdout) == (code != 0)
     a = run_cli('analyze', str(bag))
     assert 'Traceback' not in a.stdout + a.stderr

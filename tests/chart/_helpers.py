@@ -13,12 +13,12 @@ import os
 import sys
 from pathlib import Path
 
-SRC = Path(__file__).resolve().parents[2] / "src"
+SRC = Path(__file__).resolve().parents[2] / 'src'
 
 try:   # the workspace is built and sourced: use it; else the source tree
     import caster_bench.chart  # noqa: F401
 except ImportError:
-    sys.path[:0] = [str(SRC / "caster_sim"), str(SRC / "caster_bench")]
+    sys.path[:0] = [str(SRC / 'caster_sim'), str(SRC / 'caster_bench')]
 
 from caster_bench.chart.sweep import evaluate_chunk  # noqa: E402
 
@@ -39,7 +39,7 @@ def count_lines(path) -> int:
 def counting_chunk(chunk, counter):
     """evaluate_chunk, recording one line per point computed in ``counter``."""
     out = evaluate_chunk(chunk)
-    _append(counter, "p\n" * len(chunk))
+    _append(counter, 'p\n' * len(chunk))
     return out
 
 
@@ -49,7 +49,7 @@ class InjectedFailure(RuntimeError):
 
 def failing_chunk(chunk, counter, chunks_file, fail_after: int):
     """Compute the first ``fail_after`` chunks started (over all workers), then raise."""
-    _append(chunks_file, "c\n")
+    _append(chunks_file, 'c\n')
     if count_lines(chunks_file) > fail_after:
-        raise InjectedFailure(f"injected failure after {fail_after} chunks")
+        raise InjectedFailure(f'injected failure after {fail_after} chunks')
     return counting_chunk(chunk, counter)

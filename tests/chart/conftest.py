@@ -17,7 +17,7 @@ SPEEDS = [float(v) for v in np.geomspace(0.3, 9.0, 16)]
 RESOLUTION = 0.01
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope='session')
 def chart_1_7():
     """The chart of Table II cases 1 and 7 (local processes, no cache)."""
     grid = build_grid([E_CASE1, E_CASE7], SPEEDS)

@@ -31,7 +31,7 @@ def count_simulate(monkeypatch):
     def counted(*a, **kw):
         calls.append(a[1])
         return real(*a, **kw)
-    monkeypatch.setattr(sweep_mod, "simulate", counted)
+    monkeypatch.setattr(sweep_mod, 'simulate', counted)
     return calls
 
 
@@ -87,34 +87,34 @@ def test_key_covers_every_input(monkeypatch):
     # The hint that picks the short look first is not an input of the result.
     assert dataclasses.replace(base, expect_decay=True).key() == base.key()
     # Nor is the code version left out.
-    monkeypatch.setattr(cache_mod, "_code_version", "another-version")
+    monkeypatch.setattr(cache_mod, '_code_version', 'another-version')
     assert base.key() not in keys
 
 
 def test_interrupted_sweep_keeps_finished_chunks_and_resumes(tmp_path):
     grid = build_grid([0.02, 0.05], [0.3, 0.45, 0.6, 0.75, 0.9, 1.2, 1.6, 2.2, 3.0, 4.0, 5.5,
                                      7.5])
-    cache_dir = tmp_path / "cache"
-    counter1, chunks1 = tmp_path / "points1", tmp_path / "chunks1"
+    cache_dir = tmp_path / 'cache'
+    counter1, chunks1 = tmp_path / 'points1', tmp_path / 'chunks1'
     engine = SweepEngine(ProcessExecutor(2), cache=ResultCache(cache_dir),
                          evaluator=functools.partial(failing_chunk, counter=str(counter1),
                                                      chunks_file=str(chunks1), fail_after=3))
     with pytest.raises(SweepInterrupted) as info:
         _chart(grid, engine)
     assert isinstance(info.value.cause, _helpers_failure())
-    assert "resume" in str(info.value) and "grid" in str(info.value)
+    assert 'resume' in str(info.value) and 'grid' in str(info.value)
     done = count_lines(counter1)
     assert done > 0 and done < grid.n_points
     kept = ResultCache(cache_dir)
     assert len(kept) == done            # every point computed before the failure is kept
     assert info.value.done == done
 
-    counter2 = tmp_path / "points2"
+    counter2 = tmp_path / 'points2'
     engine2 = SweepEngine(ProcessExecutor(2), cache=ResultCache(cache_dir),
                           evaluator=functools.partial(counting_chunk, counter=str(counter2)))
     resumed = _chart(grid, engine2)
-    assert engine2.stats["grid"].cached == done
-    assert engine2.stats["grid"].simulated == grid.n_points - done
+    assert engine2.stats['grid'].cached == done
+    assert engine2.stats['grid'].simulated == grid.n_points - done
     assert count_lines(counter2) == sum(s.simulated for s in engine2.stats.values())
 
     clean = _chart(grid, SweepEngine(ProcessExecutor(2)))
@@ -128,13 +128,13 @@ def _helpers_failure():
 
 def test_torn_last_line_is_skipped_and_the_file_stays_usable(tmp_path):
     c = ResultCache(tmp_path)
-    c.put_many([("a", {"shimmy": True}), ("b", {"shimmy": False})])
-    with open(tmp_path / "points.jsonl", "ab") as f:
+    c.put_many([('a', {'shimmy': True}), ('b', {'shimmy': False})])
+    with open(tmp_path / 'points.jsonl', 'ab') as f:
         f.write(b'{"k":"c","r":{"shi')       # a crash in the middle of a write
     c2 = ResultCache(tmp_path)
     assert len(c2) == 2 and c2.torn_lines == 1
-    c2.put_many([("d", {"shimmy": None})])
+    c2.put_many([('d', {'shimmy': None})])
     c3 = ResultCache(tmp_path)
-    assert sorted(c3._data) == ["a", "b", "d"] and c3.torn_lines == 1
-    lines = (tmp_path / "points.jsonl").read_bytes().splitlines()
-    assert json.loads(lines[-1]) == {"k": "d", "r": {"shimmy": None}}
+    assert sorted(c3._data) == ['a', 'b', 'd'] and c3.torn_lines == 1
+    lines = (tmp_path / 'points.jsonl').read_bytes().splitlines()
+    assert json.loads(lines[-1]) == {'k': 'd', 'r': {'shimmy': None}}

@@ -43,7 +43,7 @@ def direct_scan(params, step):
     """First grid speed with shimmy, then a linear scan upwards from the one before."""
     coarse = [shimmies(params, v) for v in SPEEDS]
     i = coarse.index(True)
-    assert i > 0, "the test grid must start below the occurrence speed"
+    assert i > 0, 'the test grid must start below the occurrence speed'
     v = SPEEDS[i - 1]
     last_without = v
     while True:
@@ -53,15 +53,15 @@ def direct_scan(params, step):
         last_without = v
 
 
-@pytest.mark.parametrize("design, case", [(0, 1), (1, 7)])
+@pytest.mark.parametrize('design, case', [(0, 1), (1, 7)])
 def test_occurrence_speed_agrees_with_a_direct_scan(chart_1_7, design, case):
     params = CasterParams.from_case(case)
     coarse, without, first = direct_scan(params, RESOLUTION)
     row = chart_1_7.designs[design]
-    assert row["case"] == case
+    assert row['case'] == case
     # The grid verdicts, one by one, are those of simulate() + judge().
-    assert [r["shimmy"] for r in chart_1_7.points[design]] == coarse
-    v_occ, below = row["occurrence_speed_mps"], row["no_shimmy_below_mps"]
+    assert [r['shimmy'] for r in chart_1_7.points[design]] == coarse
+    v_occ, below = row['occurrence_speed_mps'], row['no_shimmy_below_mps']
     assert v_occ - below <= RESOLUTION * (1 + 1e-9)
     # Both brackets hold the same onset: they overlap, so the speeds agree to 2 steps.
     assert below < first and without < v_occ, (below, v_occ, without, first)
@@ -73,16 +73,16 @@ def test_occurrence_speed_agrees_with_a_direct_scan(chart_1_7, design, case):
 def test_occurrence_speeds_are_where_the_paper_puts_them(chart_1_7):
     """Near the linear critical speed (0.69 and 6.45 m/s) and above it (friction)."""
     r1, r7 = chart_1_7.designs
-    assert 0.69 < r1["occurrence_speed_mps"] < 0.75
-    assert 6.45 < r7["occurrence_speed_mps"] < 6.7
+    assert 0.69 < r1['occurrence_speed_mps'] < 0.75
+    assert 6.45 < r7['occurrence_speed_mps'] < 6.7
 
 
-@pytest.mark.parametrize("design, case", [(0, 1), (1, 7)])
+@pytest.mark.parametrize('design, case', [(0, 1), (1, 7)])
 def test_linear_critical_speed_column_is_stability_critical_speed(chart_1_7, design, case):
     row = chart_1_7.designs[design]
     hopf = critical_speed(CasterParams.from_case(case))
-    assert row["critical_speed_mps"] == hopf.speed
-    assert row["critical_frequency_hz"] == hopf.frequency_hz
+    assert row['critical_speed_mps'] == hopf.speed
+    assert row['critical_frequency_hz'] == hopf.frequency_hz
 
 
 def developed_run(params, v, duration):
@@ -97,25 +97,25 @@ def late_amplitude(traj):
     return shimmy.amplitude(traj.a_lateral[traj.t > traj.t[-1] - 1.0])
 
 
-@pytest.mark.parametrize("design, case", [(0, 1), (1, 7)])
+@pytest.mark.parametrize('design, case', [(0, 1), (1, 7)])
 def test_persistence_speed_is_where_a_developed_shimmy_stops_decaying(chart_1_7, design, case):
     row = chart_1_7.designs[design]
     params = CasterParams.from_case(case)
-    v_p, below = row["persistence_speed_mps"], row["no_cycle_below_mps"]
+    v_p, below = row['persistence_speed_mps'], row['no_cycle_below_mps']
     assert v_p - below <= RESOLUTION * (1 + 1e-9)
     # Just below a fold the decay passes a ghost of the cycle and can take minutes (at
     # the bracket's lower end, 'undecided' within 600 s is possible): two steps further
     # down it is done within 300 s.
     assert late_amplitude(developed_run(params, below - 2 * RESOLUTION, 300.0)) < REST_MPS2
     kept = late_amplitude(developed_run(params, v_p, 300.0))
-    assert kept == pytest.approx(row["cycle_amplitude_at_persistence_mps2"], rel=0.01)
-    assert 0.0 < row["floquet_max_at_persistence"] < 1.0
+    assert kept == pytest.approx(row['cycle_amplitude_at_persistence_mps2'], rel=0.01)
+    assert 0.0 < row['floquet_max_at_persistence'] < 1.0
 
 
 def test_bistable_band_of_case_1_hit_decays_developed_shimmy_persists(chart_1_7):
     row = chart_1_7.designs[0]
-    lo, hi = row["bistable_band_mps"]
-    assert lo == row["persistence_speed_mps"] < hi == row["occurrence_speed_mps"]
+    lo, hi = row['bistable_band_mps']
+    assert lo == row['persistence_speed_mps'] < hi == row['occurrence_speed_mps']
     v = 0.5 * (lo + hi)
     params = CasterParams.from_case(1)
     assert not shimmies(params, v, peak=20.0)
@@ -128,15 +128,15 @@ def test_bistable_band_of_case_1_hit_decays_developed_shimmy_persists(chart_1_7)
     'decay; the expectation is to be re-derived from the cycle'))
 def test_bistable_band_of_case_7_is_empty_and_says_why(chart_1_7):
     row = chart_1_7.designs[1]
-    assert row["bistable_band_mps"] is None
-    assert row["bistable_band"].startswith("empty: the first stable cycle")
+    assert row['bistable_band_mps'] is None
+    assert row['bistable_band'].startswith('empty: the first stable cycle')
     # "not below": with the stick-slip swivel both are found at the same speed (to the
     # chart's resolution); the band [persistence, occurrence) is empty either way
-    assert row["persistence_speed_mps"] >= row["occurrence_speed_mps"]
-    assert row["occurrence_is_slow_decay"] is True
+    assert row['persistence_speed_mps'] >= row['occurrence_speed_mps']
+    assert row['occurrence_is_slow_decay'] is True
     # The ten-second shimmy at the occurrence speed dies in a longer run.
     params = CasterParams.from_case(7)
-    tr = simulate(params, row["occurrence_speed_mps"], 120.0)
+    tr = simulate(params, row['occurrence_speed_mps'], 120.0)
     assert shimmy.judge(tr.t, tr.a_lateral, T_HIT).shimmy
     assert late_amplitude(tr) < REST_MPS2
 
@@ -146,16 +146,16 @@ def test_points_table_and_summary_are_consistent(chart_1_7, tmp_path):
     import csv
     import json
     files = write_outputs(chart_1_7, tmp_path, plot=True)
-    doc = json.loads(open(files["json"]).read())
-    assert len(doc["points"]) == 2 * len(SPEEDS)
-    assert [d["occurrence_speed_mps"] for d in doc["designs"]] == [
-        r["occurrence_speed_mps"] for r in chart_1_7.designs]
-    with open(files["designs_csv"]) as f:
+    doc = json.loads(open(files['json']).read())
+    assert len(doc['points']) == 2 * len(SPEEDS)
+    assert [d['occurrence_speed_mps'] for d in doc['designs']] == [
+        r['occurrence_speed_mps'] for r in chart_1_7.designs]
+    with open(files['designs_csv']) as f:
         rows = list(csv.DictReader(f))
-    assert math.isclose(float(rows[1]["critical_speed_mps"]),
-                        chart_1_7.designs[1]["critical_speed_mps"], rel_tol=0, abs_tol=0)
-    with open(files["points_csv"]) as f:
+    assert math.isclose(float(rows[1]['critical_speed_mps']),
+                        chart_1_7.designs[1]['critical_speed_mps'], rel_tol=0, abs_tol=0)
+    with open(files['points_csv']) as f:
         pts = list(csv.DictReader(f))
-    assert [p["shimmy"] == "true" for p in pts[:len(SPEEDS)]] == [
-        r["shimmy"] for r in chart_1_7.points[0]]
-    assert open(files["plot"], "rb").read(8) == b"\x89PNG\r\n\x1a\n"
+    assert [p['shimmy'] == 'true' for p in pts[:len(SPEEDS)]] == [
+        r['shimmy'] for r in chart_1_7.points[0]]
+    assert open(files['plot'], 'rb').read(8) == b'\x89PNG\r\n\x1a\n'

@@ -25,15 +25,15 @@ from tests.integration._harness import executable
 # (kind, arguments, text the error line must hold: the offending value)
 ROWS = [
     # --- Table II cases
-    ('case', ['stability', '--case', '9'], "case=9"),
-    ('case', ['stability', '--case', '0'], "case=0"),
+    ('case', ['stability', '--case', '9'], 'case=9'),
+    ('case', ['stability', '--case', '0'], 'case=0'),
     ('case', ['stability', '--case', 'x'], "case='x'"),
     ('case', ['stability', '--case', '1.5'], "case='1.5'"),
-    ('case', ['occurrence', '--case', '9'], "case=9"),
+    ('case', ['occurrence', '--case', '9'], 'case=9'),
     ('case', ['occurrence', '--case', 'none'], "case='none'"),
-    ('case', ['simulate', '--case', '8', '--speed', '1'], "case=8"),
-    ('case', ['run', '--case', '-1'], "case=-1"),
-    ('case', ['perf', '--cases', '1,9'], "case=9"),
+    ('case', ['simulate', '--case', '8', '--speed', '1'], 'case=8'),
+    ('case', ['run', '--case', '-1'], 'case=-1'),
+    ('case', ['perf', '--cases', '1,9'], 'case=9'),
     # --- numbers: NaN, inf, negative, zero, out of range, not a number, not whole
     ('number', ['simulate', '--case', '1', '--speed', 'nan'], 'speed=nan'),
     ('number', ['simulate', '--case', '1', '--speed', '-inf'], 'speed=-inf'),

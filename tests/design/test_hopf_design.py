@@ -97,7 +97,7 @@ def test_mass_fit_reproduces_table_ii(case):
 
 def test_mass_fit_is_continuous_and_between_rows():
     e = np.linspace(0.015, 0.06, 2001)
-    r_a, I_C = TEST_CASTER.r_a(e), TEST_CASTER.I_C(e)
+    r_a, _ = TEST_CASTER.r_a(e), TEST_CASTER.I_C(e)
     assert np.all(np.diff(r_a) > 0) and np.max(np.abs(np.diff(r_a))) < 1e-4
     assert TEST_CASTER.extrapolated(0.06) and not TEST_CASTER.extrapolated(0.0375)
     mid = float(TEST_CASTER.r_a(0.0375))

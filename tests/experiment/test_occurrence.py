@@ -58,42 +58,42 @@ def test_no_shimmy_up_to_the_last_speed_gives_none():
     assert occ is None and below is None and len(trials) == 2
 
 
-@pytest.mark.parametrize("speeds, fragment", [
-    ([], "empty"), ([0.5, 0.4], "increase strictly"), ([0.5, 0.5], "increase strictly"),
-    ([0.01], "speed=0.01"), ([float("nan")], "speed=nan"), ([20.0], "speed=20")])
+@pytest.mark.parametrize('speeds, fragment', [
+    ([], 'empty'), ([0.5, 0.4], 'increase strictly'), ([0.5, 0.5], 'increase strictly'),
+    ([0.01], 'speed=0.01'), ([float('nan')], 'speed=nan'), ([20.0], 'speed=20')])
 def test_bad_speed_lists_are_refused_with_the_value(speeds, fragment):
-    with pytest.raises(ParameterError, match=fragment.replace("(", r"\(")):
+    with pytest.raises(ParameterError, match=fragment.replace('(', r'\(')):
         check_speeds(speeds)
 
 
 def test_occurrence_on_the_ros_bench(ros_env, tmp_path):
     """The real nodes on DDS: verdicts, the refined speed, the bag and the figures."""
-    r = subprocess.run(["caster-bench", "occurrence", "--case", "1", "--speeds", "0.5,0.9",
-                        "--resolution", "0.1", "--json", "--out", str(tmp_path)],
+    r = subprocess.run(['caster-bench', 'occurrence', '--case', '1', '--speeds', '0.5,0.9',
+                        '--resolution', '0.1', '--json', '--out', str(tmp_path)],
                        env=ros_env, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
     (res,) = json.loads(r.stdout)
-    assert {"case", "eccentric_length_m", "occurrence_speed_mps", "critical_speed_mps",
-            "bag"} <= set(res)
-    speeds = [t["speed_mps"] for t in res["trials"]]
-    verdicts = {t["speed_mps"]: t["shimmy"] for t in res["trials"]}
+    assert {'case', 'eccentric_length_m', 'occurrence_speed_mps', 'critical_speed_mps',
+            'bag'} <= set(res)
+    speeds = [t['speed_mps'] for t in res['trials']]
+    verdicts = {t['speed_mps']: t['shimmy'] for t in res['trials']}
     assert speeds[:2] == [0.5, 0.9] and verdicts[0.5] is False and verdicts[0.9] is True
-    assert all(t["imu_lost"] == 0 for t in res["trials"]), res["trials"]
-    occ, below = res["occurrence_speed_mps"], res["no_shimmy_below_mps"]
+    assert all(t['imu_lost'] == 0 for t in res['trials']), res['trials']
+    occ, below = res['occurrence_speed_mps'], res['no_shimmy_below_mps']
     assert 0.5 <= below < occ <= 0.9 and occ - below <= 0.1 + 1e-9
     # the bench's bracket holds the occurrence speed of the physics core
     ref = fine_occurrence(1, 0.5, 0.9)
     assert below < ref <= occ + 0.002, (below, ref, occ)
     # one bag for the run, with every hit, and the plots
-    bag = Path(res["bag"])
-    assert (bag / "metadata.yaml").is_file() and list(bag.glob(f"{bag.name}_0.mcap"))
-    a = subprocess.run(["caster-bench", "analyze", str(bag), "--json"], env=ros_env,
+    bag = Path(res['bag'])
+    assert (bag / 'metadata.yaml').is_file() and list(bag.glob(f'{bag.name}_0.mcap'))
+    a = subprocess.run(['caster-bench', 'analyze', str(bag), '--json'], env=ros_env,
                        capture_output=True, text=True, timeout=120)
     assert a.returncode == 0, a.stderr
     hits = [json.loads(line) for line in a.stdout.splitlines() if line.strip()]
-    assert len(hits) == len(res["trials"])
-    assert [h["detector_shimmy"] for h in hits] == [t["shimmy"] for t in res["trials"]]
-    assert all(h["agree"] for h in hits), hits
-    for name in ("occurrence.json", "occurrence.csv", "fig13_occurrence_speed.png"):
+    assert len(hits) == len(res['trials'])
+    assert [h['detector_shimmy'] for h in hits] == [t['shimmy'] for t in res['trials']]
+    assert all(h['agree'] for h in hits), hits
+    for name in ('occurrence.json', 'occurrence.csv', 'fig13_occurrence_speed.png'):
         assert (tmp_path / name).stat().st_size > 0, name
-    assert list(tmp_path.glob("fig_case1_*mps.png"))
+    assert list(tmp_path.glob('fig_case1_*mps.png'))

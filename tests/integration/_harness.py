@@ -224,9 +224,9 @@ class NodeProcess:
 # Python's "Exception ignored" hook after the node has shut down cleanly, and says nothing
 # about the node; every other traceback does.
 _RCLPY_TASK_DEL = re.compile(
-    r"Exception ignored in: <function Future\.__del__ at 0x[0-9a-f]+>\n"
-    r"Traceback \(most recent call last\):\n"
-    r"(?:  .*\n)+?"
+    r'Exception ignored in: <function Future\.__del__ at 0x[0-9a-f]+>\n'
+    r'Traceback \(most recent call last\):\n'
+    r'(?:  .*\n)+?'
     r"AttributeError: 'Task' object has no attribute '_exception'\n?")
 
 

@@ -32,7 +32,7 @@ RTF = float(os.environ.get('CASTER_BENCH_TEST_RTF', '3.0'))
 NOTICE_S = 2.0        # a dead simulator is noticed within this many wall seconds
 WATCHERS = (PENDULUM_NODE, DETECTOR_NODE, TREADMILL_NODE, RECORDER_NODE)
 ERROR, STALE = (int.from_bytes(x, 'little') for x in (DiagnosticStatus.ERROR,
-                                                         DiagnosticStatus.STALE))
+                                                      DiagnosticStatus.STALE))
 
 
 def start_sim(ros_env) -> NodeProcess:

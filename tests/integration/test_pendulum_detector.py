@@ -25,7 +25,7 @@ from std_srvs.srv import Trigger
 
 from caster_sim.ros.contract import (
     ACK_APPLIED, ACK_PEAK, HIT_ACK_QOS, HIT_ACK_TOPIC, HIT_QOS, HIT_TOPIC, OUTCOME_DECAYED,
-    OUTCOME_SHIMMY, OUTCOME_SUPERSEDED, PENDULUM_STATE_QOS, PENDULUM_STATE_TOPIC,
+    OUTCOME_SHIMMY, PENDULUM_STATE_QOS, PENDULUM_STATE_TOPIC,
     VERDICT_QOS, VERDICT_TOPIC, HitAck, PendulumState, decode_hit, decode_pendulum_state,
     decode_verdict, encode_ack)
 from caster_sim.physics.shimmy import judge
@@ -53,7 +53,7 @@ def detector_values(msg: DiagnosticArray) -> dict | None:
     for st in msg.status:
         if st.name == 'shimmy_detector':
             return {kv.key: kv.value for kv in st.values} | {'_message': st.message,
-                                                              '_level': st.level}
+                                                             '_level': st.level}
     return None
 
 

@@ -28,7 +28,8 @@ from caster_sim.physics.params import GRAVITY_MPS2, CasterParams, TABLE_II
 from caster_sim.physics.simulate import Simulator, Trajectory, simulate
 from caster_sim.ros.contract import (ACK_APPLIED, ACK_APPLIED_LATE, HIT_ACK_QOS, HIT_ACK_TOPIC,
                                      Hit, decode_ack, encode_hit)
-from tests.integration._harness import NodeProcess, RosHelper, STARTUP_TIMEOUT_S, wait_until, tracebacks
+from tests.integration._harness import (NodeProcess, RosHelper, STARTUP_TIMEOUT_S, tracebacks,
+                                        wait_until)
 
 RTF = 3.0
 RATE = 1000

@@ -32,20 +32,20 @@ PAPER_TABLE_II = {
 
 # Table I (mass), Table III (measured), and the values docs/model.md decides.
 PAPER_DEFAULTS = {
-    "m_C": 0.709,       # kg, Table I
-    "W": 57.7,          # N, Table III
-    "K_Ay": 32400.0,    # N/m, Table III
-    "c_A": 0.0139,      # N m s, Table III
-    "mu_R": 0.00784,    # Table III
-    "mu_theta": 0.00128,  # Table III
-    "K": 34400.0,       # N/rad, Table III
-    "mu_S": 0.34,       # Table III
-    "l_N": 0.015,       # m, docs/model.md: N_W = W l_N
-    "eps_v": 1.0e-3,    # m/s, docs/model.md
+    'm_C': 0.709,       # kg, Table I
+    'W': 57.7,          # N, Table III
+    'K_Ay': 32400.0,    # N/m, Table III
+    'c_A': 0.0139,      # N m s, Table III
+    'mu_R': 0.00784,    # Table III
+    'mu_theta': 0.00128,  # Table III
+    'K': 34400.0,       # N/rad, Table III
+    'mu_S': 0.34,       # Table III
+    'l_N': 0.015,       # m, docs/model.md: N_W = W l_N
+    'eps_v': 1.0e-3,    # m/s, docs/model.md
 }
 
 # Phases of the swivel's Coulomb friction (docs/model.md): slipping either way, sticking.
-SLIP_POS, SLIP_NEG, STICK = "slip+", "slip-", "stick"
+SLIP_POS, SLIP_NEG, STICK = 'slip+', 'slip-', 'stick'
 
 
 def case_params(case: int, **overrides) -> dict:
@@ -54,7 +54,7 @@ def case_params(case: int, **overrides) -> dict:
     p = dict(PAPER_DEFAULTS, eccentric_length=e, r_a=r_a, I_C=I_C)
     unknown = set(overrides) - set(p)
     if unknown:
-        raise KeyError(f"unknown reference parameter(s) {sorted(unknown)}")
+        raise KeyError(f'unknown reference parameter(s) {sorted(unknown)}')
     p.update(overrides)
     return p
 
@@ -75,9 +75,9 @@ def forces(p: dict, v: float, z, F_d: float = 0.0, T: float = 0.0, phase=None):
     M_f, theta_ddot, y_A_ddot (treadmill frame).
     """
     y_A, th, yd, thd = (float(x) for x in z)
-    m, I_C, r_a, e = p["m_C"], p["I_C"], p["r_a"], p["eccentric_length"]
+    m, I_C, r_a, e = p['m_C'], p['I_C'], p['r_a'], p['eccentric_length']
     r_p = e - r_a
-    W = p["W"]
+    W = p['W']
     s, c = math.sin(th), math.cos(th)
 
     # Velocities relative to the road.
@@ -89,29 +89,29 @@ def forces(p: dict, v: float, z, F_d: float = 0.0, T: float = 0.0, phase=None):
     # Slip angle, eq. (2), in wheel axes.
     u = c * xdot_P + s * ydot_P
     w = -s * xdot_P + c * ydot_P
-    q = math.sqrt(u * u + p["eps_v"] ** 2)
+    q = math.sqrt(u * u + p['eps_v'] ** 2)
     beta = math.atan2(w, q)
 
     # Cornering force, eq. (3), hard saturation.
-    F_Cmax = p["mu_S"] * W
-    F_C = min(max(p["K"] * beta, -F_Cmax), F_Cmax)
+    F_Cmax = p['mu_S'] * W
+    F_C = min(max(p['K'] * beta, -F_Cmax), F_Cmax)
     F_long = F_C * math.sin(beta) * u / q
     F_lat = -F_C * math.cos(beta)
     F_Px = c * F_long - s * F_lat
     F_Py = s * F_long + c * F_lat
 
     # Rolling friction, eq. (1), regularised sign.
-    ev = p["eps_v"]
-    F_x = F_Px - math.tanh(xdot_C / ev) * p["mu_R"] * W * c
-    F_y = F_Py - math.tanh(ydot_C / ev) * p["mu_R"] * W * s
+    ev = p['eps_v']
+    F_x = F_Px - math.tanh(xdot_C / ev) * p['mu_R'] * W * c
+    F_y = F_Py - math.tanh(ydot_C / ev) * p['mu_R'] * W * s
 
     # Lateral support of A, eq. (4), plus the pendulum.
-    F_ay = -p["K_Ay"] * y_A + F_d
+    F_ay = -p['K_Ay'] * y_A + F_d
 
     # Equations of motion (1) with F_ax eliminated by the constraint x_A = const; M_0 is
     # every moment about A but the Coulomb friction.
     M_0 = (r_a * c * F_ay - r_a * s * (m * r_a * c * thd * thd - F_x)
-           + r_p * F_C * math.cos(beta) - p["c_A"] * thd + T)
+           + r_p * F_C * math.cos(beta) - p['c_A'] * thd + T)
     # Coulomb moment about the swivel axis, N_W = W l_N: against the rotation, or, at
     # rest, whatever holds the caster up to mu_theta N_W (sticking: theta_ddot = 0).
     if phase is None:
@@ -124,13 +124,13 @@ def forces(p: dict, v: float, z, F_d: float = 0.0, T: float = 0.0, phase=None):
         thdd = (M_0 + M_f) / (I_C + m * r_a * r_a * s * s)
     ydd = (F_ay + F_y) / m - r_a * s * thd * thd + r_a * c * thdd
     F_ax = m * r_a * (c * thd * thd + s * thdd) - F_x
-    return {"beta": beta, "F_C": F_C, "F_x": F_x, "F_y": F_y, "F_ay": F_ay, "F_ax": F_ax,
-            "M_0": M_0, "M_f": M_f, "theta_ddot": thdd, "y_A_ddot": ydd}
+    return {'beta': beta, 'F_C': F_C, 'F_x': F_x, 'F_y': F_y, 'F_ay': F_ay, 'F_ax': F_ax,
+            'M_0': M_0, 'M_f': M_f, 'theta_ddot': thdd, 'y_A_ddot': ydd}
 
 
 def coulomb_moment(p: dict) -> float:
     """mu_theta N_W [N m], N_W = W l_N (docs/model.md)."""
-    return p["mu_theta"] * p["W"] * p["l_N"]
+    return p['mu_theta'] * p['W'] * p['l_N']
 
 
 def phase_at_rest(p: dict, M_0: float) -> str:
@@ -143,7 +143,7 @@ def phase_at_rest(p: dict, M_0: float) -> str:
 def rhs(p: dict, v: float, z, F_d: float = 0.0, T: float = 0.0, phase=None) -> np.ndarray:
     """dz/dt of docs/model.md at constant speed ``v`` and pendulum force ``F_d``."""
     f = forces(p, v, z, F_d, T, phase)
-    return np.array([z[2], z[3], f["y_A_ddot"], f["theta_ddot"]])
+    return np.array([z[2], z[3], f['y_A_ddot'], f['theta_ddot']])
 
 
 def linear_matrix(p: dict, v: float) -> np.ndarray:
@@ -160,11 +160,11 @@ def linear_matrix(p: dict, v: float) -> np.ndarray:
     exact derivative of beta = atan2(w, q) has q (a relative difference (eps_v/v)^2 / 2,
     2e-4 at 0.05 m/s), and that is what is used here.
     """
-    m, I_C, r_a, e = p["m_C"], p["I_C"], p["r_a"], p["eccentric_length"]
+    m, I_C, r_a, e = p['m_C'], p['I_C'], p['r_a'], p['eccentric_length']
     r_p = e - r_a
-    K, KA, cA = p["K"], p["K_Ay"], p["c_A"]
-    q = math.sqrt(v * v + p["eps_v"] ** 2)
-    muRW = p["mu_R"] * p["W"] * math.tanh(v / p["eps_v"])
+    K, KA, cA = p['K'], p['K_Ay'], p['c_A']
+    q = math.sqrt(v * v + p['eps_v'] ** 2)
+    muRW = p['mu_R'] * p['W'] * math.tanh(v / p['eps_v'])
     # F_C = a_yd * y_A_dot + a_th * theta + a_thd * theta_dot
     a_yd, a_th, a_thd = K / q, -K * v / q, -K * e / q
     # theta_ddot row: coefficients of [y_A, theta, y_A_dot, theta_dot]
@@ -213,13 +213,13 @@ def reference_critical_speed(case: int, **overrides) -> float:
     """Critical speed [m/s] of Table II ``case`` (cached), from :func:`critical_speed`."""
     result = critical_speed(case_params(case, **overrides))
     if result is None:
-        raise ValueError(f"reference: case {case} has no critical speed in 0.05..15 m/s")
+        raise ValueError(f'reference: case {case} has no critical speed in 0.05..15 m/s')
     return result[0]
 
 
 def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1e-3,
                        pulse=(0.5, 20.0, 0.010), torque: float = 0.0, rtol: float = 1e-10,
-                       atol=None, method: str = "BDF", z0=None):
+                       atol=None, method: str = 'BDF', z0=None):
     """Integrate with scipy's solve_ivp at tight tolerance, split at every breakpoint.
 
     ``speed``: a number [m/s] or (times, speeds), piecewise linear, held outside the knots.
@@ -265,7 +265,7 @@ def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1
         while ta < b:
             if phase is None:   # at the start, and after sliding came to rest
                 phase = (SLIP_POS if z[3] > 0 else SLIP_NEG if z[3] < 0 else phase_at_rest(
-                    p, forces(p, v_of(ta), z, force(ta), torque, STICK)["M_0"]))
+                    p, forces(p, v_of(ta), z, force(ta), torque, STICK)['M_0']))
             frictionless = coulomb_moment(p) == 0.0
             ph = SLIP_POS if frictionless else phase   # no friction: one phase, M_f = 0
             if frictionless:
@@ -276,7 +276,7 @@ def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1
                 z[3] = 0.0
 
                 def event(t, y):   # the other moments exceed what friction can hold
-                    M_0 = forces(p, v_of(t), y, force(t), torque, STICK)["M_0"]
+                    M_0 = forces(p, v_of(t), y, force(t), torque, STICK)['M_0']
                     # (1 + 1e-9): a caster that came to rest where |M_0| is exactly the
                     # limit stays there, rounding errors do not break it loose
                     return abs(M_0) - coulomb_moment(p) * (1.0 + 1e-9)
@@ -290,8 +290,8 @@ def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1
                             method=method, rtol=rtol, atol=atol, events=event,
                             dense_output=True)
             if not sol.success:
-                raise RuntimeError(f"reference integration failed on [{ta}, {b}]: "
-                                   f"{sol.message}")
+                raise RuntimeError(f'reference integration failed on [{ta}, {b}]: '
+                                   f'{sol.message}')
             tb = sol.t[-1]
             here = (t_seg > ta) & (t_seg <= tb)
             if here.any():
@@ -300,7 +300,7 @@ def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1
             z = sol.y[:, -1].copy()
             if sol.status == 1:     # an event ended the phase
                 if ph == STICK:     # broken loose: slips towards M_0
-                    M_0 = forces(p, v_of(tb), z, force(tb), torque, STICK)["M_0"]
+                    M_0 = forces(p, v_of(tb), z, force(tb), torque, STICK)['M_0']
                     phase = SLIP_POS if M_0 > 0 else SLIP_NEG
                 else:               # at rest: sticks, or reverses
                     z[3] = 0.0
@@ -308,15 +308,15 @@ def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1
             ta = tb
         zs[sel] = out
         phases[sel] = out_phase
-    keys = ("y_A_ddot", "theta_ddot", "beta", "F_C", "F_ay", "F_ax", "M_f")
+    keys = ('y_A_ddot', 'theta_ddot', 'beta', 'F_C', 'F_ay', 'F_ax', 'M_f')
     cols = {key: np.empty(n) for key in keys}
     for i, (t, zi) in enumerate(zip(t_out, zs)):
         fo = forces(p, v_of(t), zi, force(t), torque, phases[i])
         for key in keys:
             cols[key][i] = fo[key]
-    out = {"t": t_out, "z": zs, **cols}
-    out["a_lateral"] = np.cos(zs[:, 1]) * cols["y_A_ddot"]
-    out["speed"] = np.interp(t_out, sp_t, sp_v)
+    out = {'t': t_out, 'z': zs, **cols}
+    out['a_lateral'] = np.cos(zs[:, 1]) * cols['y_A_ddot']
+    out['speed'] = np.interp(t_out, sp_t, sp_v)
     return out
 
 
@@ -350,7 +350,7 @@ def upcrossing_frequency(t, a, hysteresis: float = 0.5) -> float:
             tc.append(t[i] - x[i] * (t[i + 1] - t[i]) / (x[i + 1] - x[i]))
             armed = False
     if len(tc) < 3:
-        return float("nan")
+        return float('nan')
     return float(np.polyfit(np.asarray(tc), np.arange(len(tc)), 1)[0])
 
 

@@ -26,19 +26,19 @@ def _expected(mode, ratio):
     return ratio > -1.0
 
 
-@pytest.mark.parametrize("case", range(1, 8))
+@pytest.mark.parametrize('case', range(1, 8))
 def test_agrees_with_eq_3(case):
     rng = np.random.default_rng(case)
     p_ref = rm.case_params(case)
     packed = pack(CasterParams.from_case(case))
-    F_Cmax = p_ref["mu_S"] * p_ref["W"]
+    F_Cmax = p_ref['mu_S'] * p_ref['W']
     seen = {True: 0, False: 0}
     for _ in range(3000):
         v = float(rng.uniform(0.05, 15.0))
         # slip angles of a few times the saturation angle F_Cmax / K (5.7e-4 rad)
         z = np.array([rng.normal(0, 1e-3), rng.normal(0, 0.05),
                       rng.normal(0, 3e-3 * v), rng.normal(0, 0.3)])
-        ratio = p_ref["K"] * rm.forces(p_ref, v, z)["beta"] / F_Cmax
+        ratio = p_ref['K'] * rm.forces(p_ref, v, z)['beta'] / F_Cmax
         if abs(abs(ratio) - 1.0) < 1e-9:
             continue  # rounding decides exactly at the threshold
         for mode in (SAT_ROLL, SAT_POS, SAT_NEG):
@@ -48,17 +48,17 @@ def test_agrees_with_eq_3(case):
     assert min(seen.values()) > 1000  # both answers well represented
 
 
-@pytest.mark.parametrize("side", [1.0 - 1e-6, 1.0 + 1e-6])
+@pytest.mark.parametrize('side', [1.0 - 1e-6, 1.0 + 1e-6])
 def test_at_the_threshold(side):
     """A state whose slip angle is within a millionth of saturation is classified right."""
     p_ref = rm.case_params(4)
     packed = pack(CasterParams.from_case(4))
     v = 2.0
-    beta = side * p_ref["mu_S"] * p_ref["W"] / p_ref["K"]
+    beta = side * p_ref['mu_S'] * p_ref['W'] / p_ref['K']
     # theta = 0, no yaw rate: the contact point moves at (v, y_A_dot) over the road, and
     # the slip angle is atan2(y_A_dot, sqrt(v^2 + eps_v^2)) (docs/model.md)
-    z = np.array([0.0, 0.0, math.hypot(v, p_ref["eps_v"]) * math.tan(beta), 0.0])
-    ratio = p_ref["K"] * rm.forces(p_ref, v, z)["beta"] / (p_ref["mu_S"] * p_ref["W"])
+    z = np.array([0.0, 0.0, math.hypot(v, p_ref['eps_v']) * math.tan(beta), 0.0])
+    ratio = p_ref['K'] * rm.forces(p_ref, v, z)['beta'] / (p_ref['mu_S'] * p_ref['W'])
     assert ratio == pytest.approx(side, rel=1e-9)
     assert bool(leaves_branch(z, v, packed, SAT_ROLL)) == (side > 1.0)
     assert bool(leaves_branch(z, v, packed, SAT_POS)) == (side < 1.0)

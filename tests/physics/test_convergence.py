@@ -51,7 +51,7 @@ def _measures(tr):
     return rm.half_peak_to_peak(a), rm.upcrossing_frequency(tr.t[last], a)
 
 
-@pytest.mark.parametrize("case,factor", SHIMMY)
+@pytest.mark.parametrize('case,factor', SHIMMY)
 def test_step_size_shimmy(case, factor):
     v = _speed(case, factor, 15.0)
     amp0, f0 = _measures(_run(case, v, h_max=H_MAX[-1]))
@@ -67,7 +67,7 @@ def _last_above(tr, threshold=1.0):
     return tr.t[i[-1]]
 
 
-@pytest.mark.parametrize("case,factor", DECAY)
+@pytest.mark.parametrize('case,factor', DECAY)
 def test_step_size_decay(case, factor):
     v = _speed(case, factor, 0.05)
     fine = _run(case, v, h_max=H_MAX[-1])
@@ -85,7 +85,7 @@ def test_step_size_decay(case, factor):
         assert err <= 10 * TOL * peak, (h, err, peak)
 
 
-@pytest.mark.parametrize("case,factor", SHIMMY + DECAY)
+@pytest.mark.parametrize('case,factor', SHIMMY + DECAY)
 def test_output_rate(case, factor):
     v = _speed(case, factor, 15.0 if (case, factor) in SHIMMY else 0.05)
     slow, fast = _run(case, v), _run(case, v, dt_out=2.5e-4)
@@ -93,7 +93,7 @@ def test_output_rate(case, factor):
     common = fast.t[3::4]
     np.testing.assert_allclose(common, slow.t, rtol=0, atol=1e-9)
     peak = np.abs(slow.a_lateral).max()
-    for name in ("a_lateral", "theta", "y_A", "F_C"):
+    for name in ('a_lateral', 'theta', 'y_A', 'F_C'):
         s, f = getattr(slow, name), getattr(fast, name)[3::4]
         assert np.abs(f - s).max() <= TOL * np.abs(s).max(), name
     if (case, factor) in SHIMMY:

@@ -77,7 +77,7 @@ def test_spectral_frequency_measures_a_known_sine():
 
 
 @pytest.mark.sweep
-@pytest.mark.parametrize("mu_theta,l_N", list(itertools.product(MU_THETA, L_N)))
+@pytest.mark.parametrize('mu_theta,l_N', list(itertools.product(MU_THETA, L_N)))
 def test_step_size_over_friction_cases_and_speeds(mu_theta, l_N):
     bad = {}
     for case, v in itertools.product(CASES, SPEEDS):
@@ -85,7 +85,7 @@ def test_step_size_over_friction_cases_and_speeds(mu_theta, l_N):
         assert fine[0] is not None  # every run lasts for a verdict
         if not _agree(coarse, fine):
             bad[(case, v)] = (coarse, fine)
-    assert not bad, f"default step vs 16 times finer (verdict, amplitude, frequency): {bad}"
+    assert not bad, f'default step vs 16 times finer (verdict, amplitude, frequency): {bad}'
 
 
 def test_sweep_holds_shimmy_at_every_friction_reading():
@@ -114,12 +114,12 @@ def _ref(case, speed, mu_theta, l_N, duration):
 
 
 @pytest.mark.sweep
-@pytest.mark.parametrize("case,speed,mu_theta,l_N,duration", REFERENCE_POINTS)
+@pytest.mark.parametrize('case,speed,mu_theta,l_N,duration', REFERENCE_POINTS)
 def test_against_reference(case, speed, mu_theta, l_N, duration):
     ref = _ref(case, speed, mu_theta, l_N, duration)
     imp = simulate(CasterParams.from_case(case, mu_theta=mu_theta, l_N=l_N), speed,
                    duration)
-    t, a_ref, a_imp = ref["t"], ref["a_lateral"], imp.a_lateral
+    t, a_ref, a_imp = ref['t'], ref['a_lateral'], imp.a_lateral
     # the hit response sample by sample, before phases can drift apart (0.5 % of peak)
     win = (t > 0.5) & (t <= 0.6)
     peak = np.abs(a_ref[win]).max()
@@ -145,12 +145,12 @@ def test_hit_response_at_strong_friction_converges_pointwise():
     case, mu_theta, l_N = 4, 0.05, 1.0
     speed = 1.5 * rm.reference_critical_speed(case)
     ref = _ref(case, speed, mu_theta, l_N, 1.5)
-    hit = ref["t"] > 0.5
-    a_ref = ref["a_lateral"][hit]
+    hit = ref['t'] > 0.5
+    a_ref = ref['a_lateral'][hit]
     peak = np.abs(a_ref).max()
     assert 0.3 < peak < 1.0   # the small response this test is about
     params = CasterParams.from_case(case, mu_theta=mu_theta, l_N=l_N)
     for h_max, tol in ((H_MAX_DEFAULT, 1e-2), (FINE, 1e-3)):
         a_imp = simulate(params, speed, 1.5, h_max=h_max).a_lateral[hit]
         err = np.abs(a_imp - a_ref).max() / peak
-        assert err <= tol, f"h_max={h_max} s: {100 * err:.3f} % of the peak {peak:.3f} m/s^2"
+        assert err <= tol, f'h_max={h_max} s: {100 * err:.3f} % of the peak {peak:.3f} m/s^2'

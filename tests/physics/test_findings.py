@@ -46,7 +46,7 @@ def _shimmy_measures(case):
     v = FACTOR * rm.reference_critical_speed(case)
     tr = simulate(CasterParams.from_case(case), v)
     verdict = judge(tr.t, tr.a_lateral, T_HIT)
-    assert verdict is not None and verdict.shimmy, f"case {case} at {v:.3f} m/s must shimmy"
+    assert verdict is not None and verdict.shimmy, f'case {case} at {v:.3f} m/s must shimmy'
     last = tr.t > tr.t[-1] - 1.0
     return (rm.half_peak_to_peak(tr.a_lateral[last]),
             rm.upcrossing_frequency(tr.t[last], tr.a_lateral[last]))
@@ -82,15 +82,15 @@ def test_shimmy_amplitude_grows_over_cases_1_to_6():
     assert _increasing(amp), amp
 
 
-@pytest.mark.xfail(strict=True, reason="model property: a_lateral amplitude of case 7 < case 6 "
-                   "at matched relative speeds (also in the independent reference)")
+@pytest.mark.xfail(strict=True, reason='model property: a_lateral amplitude of case 7 < case 6 '
+                   'at matched relative speeds (also in the independent reference)')
 def test_shimmy_amplitude_grows_over_all_seven_cases():
     amp = [_shimmy_measures(c)[0] for c in CASES]
     assert _increasing(amp), amp
 
 
 def test_critical_speed_grows_faster_than_linearly():
-    stability = importlib.import_module("caster_sim.physics.stability")
+    stability = importlib.import_module('caster_sim.physics.stability')
     v = []
     for c in CASES:
         res = stability.critical_speed(CasterParams.from_case(c))

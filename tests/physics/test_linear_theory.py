@@ -29,14 +29,14 @@ from caster_sim.physics.shimmy import dominant_frequency, envelope_rate
 
 from tests.physics import reference_model as rm
 
-FRICTION_OFF = {"mu_theta": 0.0, "mu_R": 0.0}
+FRICTION_OFF = {'mu_theta': 0.0, 'mu_R': 0.0}
 SPEEDS = (0.3, 1.0, 3.0, 10.0)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def stability():
     # not importorskip: the module is part of the physics core, its absence is a failure
-    return importlib.import_module("caster_sim.physics.stability")
+    return importlib.import_module('caster_sim.physics.stability')
 
 
 def _assert_matrix_close(A, B, rtol):
@@ -46,13 +46,13 @@ def _assert_matrix_close(A, B, rtol):
     assert A.shape == B.shape == (4, 4)
     scale = np.abs(B).max(axis=1, keepdims=True)
     err = np.abs(A - B) / (np.abs(B) + 1e-12 * scale)
-    assert err.max() <= rtol, f"max relative error {err.max():.3g}\n{A}\n{B}"
+    assert err.max() <= rtol, f'max relative error {err.max():.3g}\n{A}\n{B}'
 
 
-@pytest.mark.parametrize("case", [1, 4, 7])
-@pytest.mark.parametrize("friction", ["off", "default"])
+@pytest.mark.parametrize('case', [1, 4, 7])
+@pytest.mark.parametrize('friction', ['off', 'default'])
 def test_reference_linearisation_is_its_jacobian(case, friction):
-    over = FRICTION_OFF if friction == "off" else {"mu_theta": 0.0}
+    over = FRICTION_OFF if friction == 'off' else {'mu_theta': 0.0}
     p = rm.case_params(case, **over)
     for v in SPEEDS:
         _assert_matrix_close(rm.linear_matrix(p, v), rm.jacobian_fd(p, v), 1e-7)
@@ -62,11 +62,11 @@ def test_reference_jacobian_sees_the_friction():
     """Guard for the test above: rolling friction changes the Jacobian (mu_R W r_a/I_C)."""
     p0, p1 = rm.case_params(7, **FRICTION_OFF), rm.case_params(7, mu_theta=0.0)
     d = rm.jacobian_fd(p1, 1.0) - rm.jacobian_fd(p0, 1.0)
-    expected = -p1["r_a"] * p1["mu_R"] * p1["W"] / p1["I_C"]
+    expected = -p1['r_a'] * p1['mu_R'] * p1['W'] / p1['I_C']
     assert d[3, 1] == pytest.approx(expected, rel=1e-4)
 
 
-@pytest.mark.parametrize("case", [1, 4, 7])
+@pytest.mark.parametrize('case', [1, 4, 7])
 def test_linear_matrix_friction_off(stability, case):
     params = CasterParams.from_case(case, **FRICTION_OFF)
     p = rm.case_params(case, **FRICTION_OFF)
@@ -74,7 +74,7 @@ def test_linear_matrix_friction_off(stability, case):
         _assert_matrix_close(stability.linear_matrix(params, v), rm.jacobian_fd(p, v), 1e-7)
 
 
-@pytest.mark.parametrize("case", [1, 4, 7])
+@pytest.mark.parametrize('case', [1, 4, 7])
 def test_linear_matrix_default_friction(stability, case):
     """Default parameters: the Coulomb moment is left out (docs/model.md), mu_R is in."""
     params = CasterParams.from_case(case)
@@ -83,7 +83,7 @@ def test_linear_matrix_default_friction(stability, case):
         _assert_matrix_close(stability.linear_matrix(params, v), rm.jacobian_fd(p, v), 1e-7)
 
 
-@pytest.mark.parametrize("case", [1, 7])
+@pytest.mark.parametrize('case', [1, 7])
 def test_linear_matrix_rolling_friction_term(stability, case):
     """The x rolling friction's share, -r_a mu_R W / I_C in d(theta_ddot)/d(theta), is 1e-5
     of that entry: check it by difference, where it is not drowned by the cornering term."""
@@ -96,7 +96,7 @@ def test_linear_matrix_rolling_friction_term(stability, case):
     assert np.abs(d).max() <= 1e-9
 
 
-@pytest.mark.parametrize("case", [1, 7])
+@pytest.mark.parametrize('case', [1, 7])
 def test_eigenvalues(stability, case):
     params = CasterParams.from_case(case)
     speeds = np.array([0.05, 0.5, 2.0, 15.0])
@@ -109,7 +109,7 @@ def test_eigenvalues(stability, case):
             assert np.min(np.abs(row - r)) <= 1e-7 * abs(r), (v, row, ref)
 
 
-@pytest.mark.parametrize("case", range(1, 8))
+@pytest.mark.parametrize('case', range(1, 8))
 def test_critical_speed(stability, case):
     res = stability.critical_speed(CasterParams.from_case(case))
     vc, f = rm.critical_speed(rm.case_params(case))
@@ -151,13 +151,13 @@ def _check(sigma, freq, lam):
     assert freq == pytest.approx(abs(lam.imag) / (2 * math.pi), rel=0.002)
 
 
-@pytest.mark.parametrize("case,k", SMALL)
+@pytest.mark.parametrize('case,k', SMALL)
 def test_small_amplitude_matches_reference_eigenvalue(case, k):
     v, sigma, freq = _small_run(case, k)
     _check(sigma, freq, rm.leading_eigenvalue(rm.case_params(case, **FRICTION_OFF), v))
 
 
-@pytest.mark.parametrize("case,k", SMALL)
+@pytest.mark.parametrize('case,k', SMALL)
 def test_small_amplitude_matches_stability_eigenvalue(stability, case, k):
     """Also with the bench's own measures, shimmy.envelope_rate and dominant_frequency."""
     v, sigma, freq, tr = _small_run(case, k, keep=True)

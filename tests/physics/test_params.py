@@ -27,7 +27,7 @@ def _raises(fn, *needles):
     for needle in needles:
         options = needle if isinstance(needle, tuple) else (needle,)
         assert any(o.lower() in msg.lower() for o in options), \
-            f"message {msg!r} does not name {options}"
+            f'message {msg!r} does not name {options}'
     return msg
 
 
@@ -45,7 +45,7 @@ def test_defaults_are_tables_I_and_III_and_case_1():
     assert (p.eccentric_length, p.r_a, p.I_C) == pytest.approx((e, r_a, I_C), rel=1e-12)
 
 
-@pytest.mark.parametrize("case", range(1, 8))
+@pytest.mark.parametrize('case', range(1, 8))
 def test_presets_are_table_II(case):
     e, r_a, I_C = rm.PAPER_TABLE_II[case]
     p = CasterParams.from_case(case)
@@ -79,85 +79,85 @@ def test_every_parameter_has_a_spec_with_unit_and_range():
 
 # ---- bad values ---------------------------------------------------------------------------
 
-@pytest.mark.parametrize("value", [-0.709, -1e-9, 0.0])
+@pytest.mark.parametrize('value', [-0.709, -1e-9, 0.0])
 def test_mass_not_positive(value):
-    _raises(lambda: CasterParams(m_C=value), "m_C", (f"{value:g}", repr(value)), "0", "100")
+    _raises(lambda: CasterParams(m_C=value), 'm_C', (f'{value:g}', repr(value)), '0', '100')
 
 
-@pytest.mark.parametrize("name", ["m_C", "I_C", "K", "K_Ay", "W", "c_A", "mu_theta"])
-@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
+@pytest.mark.parametrize('name', ['m_C', 'I_C', 'K', 'K_Ay', 'W', 'c_A', 'mu_theta'])
+@pytest.mark.parametrize('value', [math.nan, math.inf, -math.inf])
 def test_not_finite(name, value):
     spec = SPECS[name]
-    _raises(lambda: CasterParams(**{name: value}), name, ("nan", "inf"),
-            f"{spec.low:g}", f"{spec.high:g}")
+    _raises(lambda: CasterParams(**{name: value}), name, ('nan', 'inf'),
+            f'{spec.low:g}', f'{spec.high:g}')
 
 
 def test_not_a_number():
-    _raises(lambda: CasterParams(W="heavy"), "W", "heavy")
+    _raises(lambda: CasterParams(W='heavy'), 'W', 'heavy')
 
 
-@pytest.mark.parametrize("r_a", [0.02, 0.0200001, 0.03])
+@pytest.mark.parametrize('r_a', [0.02, 0.0200001, 0.03])
 def test_r_a_not_inside_the_eccentric_length(r_a):
     # case 1: eccentric length 0.02 m; r_a must be < it
-    _raises(lambda: CasterParams.from_case(1, r_a=r_a), "r_a", f"{r_a:g}", "0.02",
-            "eccentric")
+    _raises(lambda: CasterParams.from_case(1, r_a=r_a), 'r_a', f'{r_a:g}', '0.02',
+            'eccentric')
 
 
 def test_eccentric_length_shortened_below_r_a():
-    _raises(lambda: CasterParams(eccentric_length=0.003), "r_a", "0.00371", "0.003")
+    _raises(lambda: CasterParams(eccentric_length=0.003), 'r_a', '0.00371', '0.003')
 
 
 def test_r_a_negative():
-    _raises(lambda: CasterParams(r_a=-0.001), "r_a", "-0.001", "0", "0.5")
+    _raises(lambda: CasterParams(r_a=-0.001), 'r_a', '-0.001', '0', '0.5')
 
 
 def test_replace_rejects_unknown_names_and_bad_values():
     p = CasterParams()
-    msg = _raises(lambda: p.replace(mass=1.0), "mass")
-    assert "m_C" in msg  # and says what the known names are
-    _raises(lambda: p.replace(m_C=-2.0), "m_C", "-2", "0", "100")
-    _raises(lambda: CasterParams.from_case(3, trail=0.03), "trail")
+    msg = _raises(lambda: p.replace(mass=1.0), 'mass')
+    assert 'm_C' in msg  # and says what the known names are
+    _raises(lambda: p.replace(m_C=-2.0), 'm_C', '-2', '0', '100')
+    _raises(lambda: CasterParams.from_case(3, trail=0.03), 'trail')
 
 
-@pytest.mark.parametrize("case", [0, 8, -1, "x", 1.5, None])
+@pytest.mark.parametrize('case', [0, 8, -1, 'x', 1.5, None])
 def test_unknown_case(case):
-    _raises(lambda: CasterParams.from_case(case), "case", (repr(case), str(case)), "1", "7")
+    _raises(lambda: CasterParams.from_case(case), 'case', (repr(case), str(case)), '1', '7')
 
 
-@pytest.mark.parametrize("value", [-1.0, -0.05, 15.5])
+@pytest.mark.parametrize('value', [-1.0, -0.05, 15.5])
 def test_simulate_speed_out_of_range(value):
-    _raises(lambda: simulate(CasterParams(), value, duration=0.01), "speed", f"{value:g}",
-            "15")
+    _raises(lambda: simulate(CasterParams(), value, duration=0.01), 'speed', f'{value:g}',
+            '15')
 
 
 def test_simulate_speed_nan():
-    _raises(lambda: simulate(CasterParams(), math.nan, duration=0.01), "speed", "nan", "15")
+    _raises(lambda: simulate(CasterParams(), math.nan, duration=0.01), 'speed', 'nan', '15')
 
 
 def test_simulate_speed_profile_going_negative():
     _raises(lambda: simulate(CasterParams(), ((0.0, 1.0), (1.0, -0.5)), duration=0.01),
-            "speed", "-0.5", "15")
+            'speed', '-0.5', '15')
 
 
 def test_check_speed():
     assert check_speed(0.05) == 0.05 and check_speed(15.0) == 15.0
     for value in (0.049, -1.0, 15.01, math.nan):
-        _raises(lambda: check_speed(value), "speed", (f"{value:g}", "nan"), "0.05", "15")
+        _raises(lambda: check_speed(value), 'speed', (f'{value:g}', 'nan'), '0.05', '15')
 
 
 def test_simulate_other_arguments():
     p = CasterParams()
-    _raises(lambda: simulate(p, 1.0, duration=-1.0), "duration", "-1")
-    _raises(lambda: simulate(p, 1.0, dt_out=0.0), "dt_out", "0")
-    _raises(lambda: simulate(p, 1.0, h_max=math.nan), "h_max", "nan")
-    _raises(lambda: HalfSinePulse(duration=0.0), "duration", "0")
-    _raises(lambda: HalfSinePulse(peak=math.nan), "peak", "nan")
+    _raises(lambda: simulate(p, 1.0, duration=-1.0), 'duration', '-1')
+    _raises(lambda: simulate(p, 1.0, dt_out=0.0), 'dt_out', '0')
+    _raises(lambda: simulate(p, 1.0, h_max=math.nan), 'h_max', 'nan')
+    _raises(lambda: HalfSinePulse(duration=0.0), 'duration', '0')
+    _raises(lambda: HalfSinePulse(peak=math.nan), 'peak', 'nan')
 
 
 def test_simulate_initial_state_not_finite():
     """Like Simulator.reset: a non-finite z0 is a bad argument, not a diverged run."""
     _raises(lambda: simulate(CasterParams(), 1.0, duration=0.01, z0=[0.0, 0.0, 0.0, math.nan]),
-            "nan")
+            'nan')
 
 
 def test_valid_edges_run():
@@ -171,7 +171,7 @@ def test_valid_edges_run():
 
 def _fork():
     # not importorskip: eq. (5) is part of the physics core, a missing module is a failure
-    return importlib.import_module("caster_sim.physics.fork")
+    return importlib.import_module('caster_sim.physics.fork')
 
 
 def test_fork_equation_5_and_textbook_values():
@@ -199,8 +199,8 @@ def test_fork_stiffness_falls_with_height_and_trail():
 
 def test_fork_rejects_bad_geometry():
     fork = _fork()
-    _raises(lambda: fork.ForkGeometry(height=-0.15), "height", "-0.15")
-    _raises(lambda: fork.ForkGeometry(E=math.nan), "E", "nan")
-    _raises(lambda: fork.ForkGeometry(n_legs=3), "n_legs", "3", "2")
+    _raises(lambda: fork.ForkGeometry(height=-0.15), 'height', '-0.15')
+    _raises(lambda: fork.ForkGeometry(E=math.nan), 'E', 'nan')
+    _raises(lambda: fork.ForkGeometry(n_legs=3), 'n_legs', '3', '2')
     with pytest.raises(ValueError):  # 1.5 legs is not a fork (must not be truncated to 1)
         fork.ForkGeometry(n_legs=1.5)

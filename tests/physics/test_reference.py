@@ -82,10 +82,10 @@ def test_reference_solvers_agree():
     stiff solvers, agree on the hit response of case 7 at 1.4x critical (0.8 s)."""
     p, v = rm.case_params(7), _speed(7, ABOVE)
     a = rm.simulate_reference(p, v, duration=0.8)
-    b = rm.simulate_reference(p, v, duration=0.8, method="Radau", rtol=1e-9)
-    for key in ("a_lateral", "F_C"):
+    b = rm.simulate_reference(p, v, duration=0.8, method='Radau', rtol=1e-9)
+    for key in ('a_lateral', 'F_C'):
         assert np.abs(a[key] - b[key]).max() <= 1e-6 * np.abs(a[key]).max(), key
-    assert np.all(np.abs(a["z"] - b["z"]).max(axis=0) <= 1e-6 * np.abs(a["z"]).max(axis=0))
+    assert np.all(np.abs(a['z'] - b['z']).max(axis=0) <= 1e-6 * np.abs(a['z']).max(axis=0))
 
 
 def test_grid_speeds_are_away_from_the_threshold():
@@ -94,23 +94,23 @@ def test_grid_speeds_are_away_from_the_threshold():
         assert abs(_speed(case, factor) / vc - 1.0) >= 0.10
 
 
-@pytest.mark.parametrize("case,factor", GRID)
+@pytest.mark.parametrize('case,factor', GRID)
 def test_time_base_matches(case, factor):
     ref, imp = _pair(case, _speed(case, factor))
-    assert len(imp) == len(ref["t"]) == 12000
-    np.testing.assert_allclose(imp.t, ref["t"], rtol=0, atol=1e-9)
+    assert len(imp) == len(ref['t']) == 12000
+    np.testing.assert_allclose(imp.t, ref['t'], rtol=0, atol=1e-9)
     np.testing.assert_allclose(imp.speed, _speed(case, factor), rtol=1e-12)
 
 
-@pytest.mark.parametrize("case", [1, 4, 7])
+@pytest.mark.parametrize('case', [1, 4, 7])
 def test_shimmy_amplitude_and_frequency(case):
     ref, imp = _pair(case, _speed(case, ABOVE))
-    t = ref["t"]
+    t = ref['t']
     last = t > t[-1] - 1.0
-    a_ref, a_imp = ref["a_lateral"][last], imp.a_lateral[last]
+    a_ref, a_imp = ref['a_lateral'][last], imp.a_lateral[last]
     amp_ref = rm.half_peak_to_peak(a_ref)
     # the reference really shimmies here: F_C saturates and the amplitude is large
-    assert amp_ref > 10.0 and np.abs(ref["F_C"]).max() == pytest.approx(0.34 * 57.7)
+    assert amp_ref > 10.0 and np.abs(ref['F_C']).max() == pytest.approx(0.34 * 57.7)
     amp_imp = rm.half_peak_to_peak(a_imp)
     f_ref = rm.upcrossing_frequency(t[last], a_ref)
     f_imp = rm.upcrossing_frequency(t[last], a_imp)
@@ -118,11 +118,11 @@ def test_shimmy_amplitude_and_frequency(case):
     assert _rel(f_imp, f_ref) <= REL_TOL, (f_imp, f_ref)
 
 
-@pytest.mark.parametrize("case", [1, 4, 7])
+@pytest.mark.parametrize('case', [1, 4, 7])
 def test_decay(case):
     ref, imp = _pair(case, _speed(case, BELOW))
-    t = ref["t"]
-    a_ref, a_imp = ref["a_lateral"], imp.a_lateral
+    t = ref['t']
+    a_ref, a_imp = ref['a_lateral'], imp.a_lateral
     win = (t > 0.6) & (t <= 1.6)
     amp_ref = rm.half_peak_to_peak(a_ref[win])
     assert amp_ref > 2.0  # the hit is felt
@@ -137,19 +137,19 @@ def test_decay(case):
 
 # signals compared over the hit response; reference key -> Trajectory attribute
 _SIGNALS = {
-    "y_A": lambda ref: ref["z"][:, 0], "theta": lambda ref: ref["z"][:, 1],
-    "y_A_dot": lambda ref: ref["z"][:, 2], "theta_dot": lambda ref: ref["z"][:, 3],
-    "y_A_ddot": lambda ref: ref["y_A_ddot"], "theta_ddot": lambda ref: ref["theta_ddot"],
-    "beta": lambda ref: ref["beta"], "F_C": lambda ref: ref["F_C"],
-    "F_ay": lambda ref: ref["F_ay"], "F_ax": lambda ref: ref["F_ax"],
-    "a_lateral": lambda ref: ref["a_lateral"],
+    'y_A': lambda ref: ref['z'][:, 0], 'theta': lambda ref: ref['z'][:, 1],
+    'y_A_dot': lambda ref: ref['z'][:, 2], 'theta_dot': lambda ref: ref['z'][:, 3],
+    'y_A_ddot': lambda ref: ref['y_A_ddot'], 'theta_ddot': lambda ref: ref['theta_ddot'],
+    'beta': lambda ref: ref['beta'], 'F_C': lambda ref: ref['F_C'],
+    'F_ay': lambda ref: ref['F_ay'], 'F_ax': lambda ref: ref['F_ax'],
+    'a_lateral': lambda ref: ref['a_lateral'],
 }
 
 
-@pytest.mark.parametrize("case,factor", GRID)
+@pytest.mark.parametrize('case,factor', GRID)
 def test_hit_response_sample_by_sample(case, factor):
     ref, imp = _pair(case, _speed(case, factor))
-    t = ref["t"]
+    t = ref['t']
     win = (t > DEFAULT_PULSE[0]) & (t <= DEFAULT_PULSE[0] + 0.1)
     bad = {}
     for name, get in _SIGNALS.items():
@@ -158,18 +158,18 @@ def test_hit_response_sample_by_sample(case, factor):
         err, peak = np.abs(i - r).max(), np.abs(r).max()
         if not err <= REL_TOL * peak:
             bad[name] = (err, peak)
-    assert not bad, f"max error vs peak over the first 100 ms after the hit: {bad}"
+    assert not bad, f'max error vs peak over the first 100 ms after the hit: {bad}'
     before = t <= DEFAULT_PULSE[0]  # straight running until the hit: nothing moves
     assert np.all(np.abs(imp.theta[before]) < 1e-12) and np.all(np.abs(imp.y_A[before]) < 1e-12)
 
 
-@pytest.mark.parametrize("case,factor", [(4, ABOVE)])
+@pytest.mark.parametrize('case,factor', [(4, ABOVE)])
 def test_accelerometer_frames(case, factor):
     """a_treadmill = (0, y_A_ddot); a_caster = (sin, cos) theta * y_A_ddot (docs/model.md)."""
     ref, imp = _pair(case, _speed(case, factor))
-    t = ref["t"]
+    t = ref['t']
     win = (t > 0.5) & (t <= 0.6)
-    ydd, th = ref["y_A_ddot"][win], ref["z"][win, 1]
+    ydd, th = ref['y_A_ddot'][win], ref['z'][win, 1]
     scale = np.abs(ydd).max()
     at, ac = imp.a_treadmill[win], imp.a_caster[win]
     assert at.shape == ac.shape == (win.sum(), 2)
@@ -184,7 +184,7 @@ def test_lowest_speed():
     """0.05 m/s, the stiffest point of the range (contact time constant ~ 1 us), 3 s:
     measured as the decaying runs are."""
     ref, imp = _pair(1, 0.05, duration=3.0)
-    t, a_ref, a_imp = ref["t"], ref["a_lateral"], imp.a_lateral
+    t, a_ref, a_imp = ref['t'], ref['a_lateral'], imp.a_lateral
     win = (t > 0.6) & (t <= 1.6)
     amp_ref = rm.half_peak_to_peak(a_ref[win])
     assert amp_ref > 2.0
@@ -201,16 +201,16 @@ def test_lowest_speed():
 def test_highest_speed():
     """15 m/s, case 7 (the largest trail, far above its threshold): full 12 s."""
     ref, imp = _pair(7, 15.0)
-    t = ref["t"]
+    t = ref['t']
     last = t > t[-1] - 1.0
-    amp_ref = rm.half_peak_to_peak(ref["a_lateral"][last])
+    amp_ref = rm.half_peak_to_peak(ref['a_lateral'][last])
     assert amp_ref > 10.0
     assert _rel(rm.half_peak_to_peak(imp.a_lateral[last]), amp_ref) <= REL_TOL
     assert _rel(rm.upcrossing_frequency(t[last], imp.a_lateral[last]),
-                rm.upcrossing_frequency(t[last], ref["a_lateral"][last])) <= REL_TOL
+                rm.upcrossing_frequency(t[last], ref['a_lateral'][last])) <= REL_TOL
 
 
-def _compare_state(ref, imp, names=("theta", "y_A", "theta_dot", "y_A_dot"), tol=TRAJ_TOL):
+def _compare_state(ref, imp, names=('theta', 'y_A', 'theta_dot', 'y_A_dot'), tol=TRAJ_TOL):
     bad = {}
     for name in names:
         r = _SIGNALS[name](ref)
@@ -226,10 +226,10 @@ def test_swivel_torque_and_other_pulse():
     steady yaw offset the torque leaves within 0.5 %."""
     ref, imp = _pair(4, 1.5, duration=3.0, pulse=(0.3, -15.0, 0.020), torque=0.02)
     # the torque turns the caster to a steady yaw offset; that is in the reference too
-    assert abs(ref["z"][-1, 1]) > 1e-6
+    assert abs(ref['z'][-1, 1]) > 1e-6
     bad = _compare_state(ref, imp)
     assert not bad, bad
-    assert _rel(imp.theta[-1], ref["z"][-1, 1]) <= REL_TOL
+    assert _rel(imp.theta[-1], ref['z'][-1, 1]) <= REL_TOL
 
 
 def test_speed_ramp():
@@ -240,10 +240,10 @@ def test_speed_ramp():
     1.2 m/s) within 0.5 %."""
     ramp = ((0.0, 0.4, 2.4), (0.5, 0.5, 1.2))
     ref, imp = _pair(1, ramp, duration=3.0)
-    np.testing.assert_allclose(imp.speed, ref["speed"], rtol=1e-12)
-    bad = _compare_state(ref, imp, names=("theta", "y_A"))
+    np.testing.assert_allclose(imp.speed, ref['speed'], rtol=1e-12)
+    bad = _compare_state(ref, imp, names=('theta', 'y_A'))
     assert not bad, bad
-    last = ref["t"] > 2.5
-    amp_ref = rm.half_peak_to_peak(ref["a_lateral"][last])
+    last = ref['t'] > 2.5
+    amp_ref = rm.half_peak_to_peak(ref['a_lateral'][last])
     assert amp_ref > 10.0
     assert _rel(rm.half_peak_to_peak(imp.a_lateral[last]), amp_ref) <= REL_TOL

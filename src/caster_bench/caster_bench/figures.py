@@ -6,7 +6,7 @@ from pathlib import Path
 
 import matplotlib
 
-matplotlib.use("Agg")  # files only; no display on a bench machine
+matplotlib.use('Agg')  # files only; no display on a bench machine
 import matplotlib.pyplot as plt  # noqa: E402
 
 
@@ -21,24 +21,24 @@ def save_figure(fig, path, dpi=None) -> Path:
 
 
 def plot_lateral_acceleration(t, a, path, title: str, t_hit: float | None = None,
-                              threshold: float | None = None, note: str = "") -> Path:
+                              threshold: float | None = None, note: str = '') -> Path:
     """Lateral acceleration at the swivel axis [m/s^2] against time [s], as a PNG."""
     fig, ax = plt.subplots(figsize=(8, 3.2), dpi=120)
-    ax.plot(t, a, lw=0.6, color="tab:blue")
+    ax.plot(t, a, lw=0.6, color='tab:blue')
     if t_hit is not None:
-        ax.axvline(t_hit, color="tab:red", lw=0.8, ls="--", label="pendulum hit")
-        ax.axvspan(t_hit, t_hit + 10.0, color="tab:orange", alpha=0.08,
-                   label="ten seconds after the hit")
+        ax.axvline(t_hit, color='tab:red', lw=0.8, ls='--', label='pendulum hit')
+        ax.axvspan(t_hit, t_hit + 10.0, color='tab:orange', alpha=0.08,
+                   label='ten seconds after the hit')
     if threshold is not None:
         for s in (1, -1):
-            ax.axhline(s * threshold, color="gray", lw=0.6, ls=":")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("lateral acceleration [m/s²]")
+            ax.axhline(s * threshold, color='gray', lw=0.6, ls=':')
+    ax.set_xlabel('time [s]')
+    ax.set_ylabel('lateral acceleration [m/s²]')
     ax.set_title(title)
     if note:
-        ax.text(0.99, 0.03, note, transform=ax.transAxes, ha="right", va="bottom", fontsize=8)
+        ax.text(0.99, 0.03, note, transform=ax.transAxes, ha='right', va='bottom', fontsize=8)
     if t_hit is not None:
-        ax.legend(loc="upper right", fontsize=7)
+        ax.legend(loc='upper right', fontsize=7)
     ax.grid(alpha=0.3)
     return save_figure(fig, path)
 
@@ -48,13 +48,13 @@ def plot_occurrence_speeds(eccentric_lengths_m, critical_mps, series, path) -> P
     critical speed. ``series``: (label, speeds [m/s] or None, matplotlib format) each."""
     e = [1000.0 * x for x in eccentric_lengths_m]
     fig, ax = plt.subplots(figsize=(6, 4), dpi=120)
-    ax.plot(e, [float("nan") if v is None else v for v in critical_mps], "k--",
-            label="linear critical speed")
+    ax.plot(e, [float('nan') if v is None else v for v in critical_mps], 'k--',
+            label='linear critical speed')
     for label, speeds, fmt in series:
-        ax.plot(e, [float("nan") if v is None else v for v in speeds], fmt, ms=7,
-                mfc="none" if fmt.startswith("s") else None, label=label)
-    ax.set_xlabel("eccentric length [mm]")
-    ax.set_ylabel("speed [m/s]")
+        ax.plot(e, [float('nan') if v is None else v for v in speeds], fmt, ms=7,
+                mfc='none' if fmt.startswith('s') else None, label=label)
+    ax.set_xlabel('eccentric length [mm]')
+    ax.set_ylabel('speed [m/s]')
     ax.set_title("Occurrence speed of shimmy (cf. the paper's Fig. 13)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)

@@ -13,10 +13,10 @@ from .hits import HitAnalysis, Recording, response
 
 def _verdict_text(h: HitAnalysis) -> str:
     def word(v):
-        return "n/a" if v is None else ("shimmy" if v else "no shimmy")
-    s = f"detector: {word(h.detector_shimmy)}, recomputed: {word(h.recomputed_shimmy)}"
+        return 'n/a' if v is None else ('shimmy' if v else 'no shimmy')
+    s = f'detector: {word(h.detector_shimmy)}, recomputed: {word(h.recomputed_shimmy)}'
     if h.agree is False:
-        s += "  (DISAGREE)"
+        s += '  (DISAGREE)'
     return s
 
 
@@ -30,30 +30,30 @@ def plot_hits(rec: Recording, hits: list[HitAnalysis], out_dir: str) -> list[str
     for h in hits:
         t, a = response(rec, h)
         fig, (ax, zoom) = plt.subplots(2, 1, figsize=(8, 5.6),
-                                       gridspec_kw={"height_ratios": [3, 2]})
-        ax.plot(t, a, lw=0.5, color="tab:blue", label="lateral acceleration")
-        ax.axhline(h.threshold_mps2, color="gray", ls=":", lw=0.8)
-        ax.axhline(-h.threshold_mps2, color="gray", ls=":", lw=0.8,
-                   label=f"±{h.threshold_mps2:g} m/s² (threshold)")
-        ax.axvline(h.duration_s, color="tab:red", ls="--", lw=0.8,
-                   label=f"{h.duration_s:g} s after the hit")
+                                       gridspec_kw={'height_ratios': [3, 2]})
+        ax.plot(t, a, lw=0.5, color='tab:blue', label='lateral acceleration')
+        ax.axhline(h.threshold_mps2, color='gray', ls=':', lw=0.8)
+        ax.axhline(-h.threshold_mps2, color='gray', ls=':', lw=0.8,
+                   label=f'±{h.threshold_mps2:g} m/s² (threshold)')
+        ax.axvline(h.duration_s, color='tab:red', ls='--', lw=0.8,
+                   label=f'{h.duration_s:g} s after the hit')
         if h.recomputed_verdict_time_s is not None:
-            ax.axvline(h.recomputed_verdict_time_s - h.t_hit_s, color="k", lw=0.8,
-                       label="verdict")
-        speed = "n/a" if h.roller_speed_mps is None else f"{h.roller_speed_mps:.2f} m/s"
-        freq = "n/a" if not math.isfinite(h.frequency_hz) else f"{h.frequency_hz:.1f} Hz"
-        ax.set_title(f"hit {h.index} at t={h.t_hit_s:.3f} s, roller {speed}, {freq}\n"
+            ax.axvline(h.recomputed_verdict_time_s - h.t_hit_s, color='k', lw=0.8,
+                       label='verdict')
+        speed = 'n/a' if h.roller_speed_mps is None else f'{h.roller_speed_mps:.2f} m/s'
+        freq = 'n/a' if not math.isfinite(h.frequency_hz) else f'{h.frequency_hz:.1f} Hz'
+        ax.set_title(f'hit {h.index} at t={h.t_hit_s:.3f} s, roller {speed}, {freq}\n'
                      + _verdict_text(h), fontsize=9)
-        ax.set_xlabel("time after the hit [s]")
-        ax.set_ylabel("lateral acceleration [m/s²]")
+        ax.set_xlabel('time after the hit [s]')
+        ax.set_ylabel('lateral acceleration [m/s²]')
         ax.grid(True, lw=0.3)
-        ax.legend(fontsize=7, loc="upper right")
+        ax.legend(fontsize=7, loc='upper right')
         sel = t <= 0.5
-        zoom.plot(t[sel], a[sel], lw=0.8, color="tab:blue", marker=".", ms=1.5)
-        zoom.set_xlabel("time after the hit [s] (first 0.5 s)")
-        zoom.set_ylabel("[m/s²]")
+        zoom.plot(t[sel], a[sel], lw=0.8, color='tab:blue', marker='.', ms=1.5)
+        zoom.set_xlabel('time after the hit [s] (first 0.5 s)')
+        zoom.set_ylabel('[m/s²]')
         zoom.grid(True, lw=0.3)
-        paths.append(str(save_figure(fig, os.path.join(out_dir, f"hit_{h.index:02d}.png"),
+        paths.append(str(save_figure(fig, os.path.join(out_dir, f'hit_{h.index:02d}.png'),
                                      dpi=110)))
 
     fig, ax = plt.subplots(figsize=(8, 3.6))
@@ -67,14 +67,15 @@ def plot_hits(rec: Recording, hits: list[HitAnalysis], out_dir: str) -> list[str
         x = (a - a.mean()) * np.hanning(a.size)
         spec = 2.0 * np.abs(np.fft.rfft(x)) / np.sum(np.hanning(a.size))
         f = np.fft.rfftfreq(a.size, dt)
-        ax.semilogy(f, np.maximum(spec, 1e-9), lw=0.8, label=f"hit {h.index} (t={h.t_hit_s:.2f} s)")
+        ax.semilogy(f, np.maximum(spec, 1e-9), lw=0.8,
+                    label=f'hit {h.index} (t={h.t_hit_s:.2f} s)')
     ax.set_xlim(0, 100)
-    ax.set_xlabel("frequency [Hz]")
-    ax.set_ylabel("amplitude [m/s²]")
+    ax.set_xlabel('frequency [Hz]')
+    ax.set_ylabel('amplitude [m/s²]')
     ax.set_title("lateral acceleration spectrum of each hit's response (Hann window)",
                  fontsize=9)
-    ax.grid(True, which="both", lw=0.3)
+    ax.grid(True, which='both', lw=0.3)
     if hits:
         ax.legend(fontsize=7)
-    paths.append(str(save_figure(fig, os.path.join(out_dir, "spectrum.png"), dpi=110)))
+    paths.append(str(save_figure(fig, os.path.join(out_dir, 'spectrum.png'), dpi=110)))
     return paths

@@ -36,8 +36,7 @@ from caster_sim.ros.contract import (ACK_STATUS, CLOCK_TOPIC, DETECTED_TOPIC, HI
                                      HIT_TOPIC, IMU_TOPIC, SPEED_TOPIC, VERDICT_TOPIC,
                                      decode_ack, decode_verdict)
 from caster_sim.physics.shimmy import (DURATION_S, THRESHOLD_MPS2, WINDOW_S, amplitude,
-                               dominant_frequency, envelope_rate, judge)
-
+                                       dominant_frequency, envelope_rate, judge)
 
 
 @dataclass
@@ -94,10 +93,10 @@ def acked_hit(values, log_time: int) -> tuple[Hit | None, str]:
     try:
         ack = decode_ack(values)
     except ValueError:
-        return None, f"malformed acknowledgement {list(values)}"
+        return None, f'malformed acknowledgement {list(values)}'
     if ack.applied and math.isfinite(ack.t_applied):
         return Hit(ack.t_applied, ack.duration, ack.peak, log_time), ACK_STATUS[ack.status]
-    return None, (f"hit {ack.hit_id:.0f} requested at t={ack.t_requested:.6f} s was not "
+    return None, (f'hit {ack.hit_id:.0f} requested at t={ack.t_requested:.6f} s was not '
                   f"applied (status {ack.status}: {ACK_STATUS.get(ack.status, 'unknown')})")
 
 
@@ -112,8 +111,8 @@ def load(bag_path: str, imu_topic: str = IMU_TOPIC, hit_topic: str = HIT_TOPIC,
     ts = get_typestore(Stores.ROS2_JAZZY)
     bag = Bag(bag_path)
     if bag.unusable:
-        raise BagInputError(f"{bag_path}: nothing readable ("
-                            + "; ".join(bag.problems()[:3]) + ")")
+        raise BagInputError(f'{bag_path}: nothing readable ('
+                            + '; '.join(bag.problems()[:3]) + ')')
     t_list, a_list, log_list, seq_list, ns_list = [], [], [], [], []
     announced: list[Hit] = []
     acked: list[Hit] = []
@@ -160,7 +159,7 @@ def load(bag_path: str, imu_topic: str = IMU_TOPIC, hit_topic: str = HIT_TOPIC,
     a = np.asarray(a_list, dtype=float)
     lg = np.asarray(log_list, dtype=np.int64)
     sq = np.asarray(seq_list, dtype=np.int64)
-    order = np.argsort(t, kind="stable")
+    order = np.argsort(t, kind='stable')
     t, a, lg, sq = t[order], a[order], lg[order], sq[order]
     if t.size:
         keep = np.concatenate([[True], np.diff(t) > 0])   # drop duplicate stamps
@@ -237,21 +236,21 @@ def analyze(rec: Recording, threshold: float = THRESHOLD_MPS2, duration: float =
         after = [v for lg, v in rec.speed if lg > log_hit]
         speed = before[-1] if before else (after[0] if after else None)
         if speed is None:
-            notes.append("no roller speed in the bag")
+            notes.append('no roller speed in the bag')
         # detector's verdict
         det, src, det_t = None, None, None
         for st in rec.statuses:
             if (st.t_hit is not None and abs(st.t_hit - hit.t_start) < 1e-6
-                    and st.state in ("shimmy", "decayed")):
-                det, src, det_t = st.state == "shimmy", VERDICT_TOPIC, st.verdict_time
+                    and st.state in ('shimmy', 'decayed')):
+                det, src, det_t = st.state == 'shimmy', VERDICT_TOPIC, st.verdict_time
                 break
         bools = [v for lg, v in rec.verdicts if log_hit < lg <= log_next]
         if det is None and bools:
             det, src = bools[0], DETECTED_TOPIC
         elif det is not None and bools and bools[0] != det:
-            notes.append(f"{DETECTED_TOPIC} said {bools[0]} but {VERDICT_TOPIC} said {det}")
+            notes.append(f'{DETECTED_TOPIC} said {bools[0]} but {VERDICT_TOPIC} said {det}')
         if det is None:
-            notes.append("no detector verdict for this hit in the bag")
+            notes.append('no detector verdict for this hit in the bag')
         # the response in the raw samples
         sel = (t >= hit.t_start - 1.0) & (t < t_next)
         ts_, as_ = t[sel], a[sel]
@@ -265,8 +264,8 @@ def analyze(rec: Recording, threshold: float = THRESHOLD_MPS2, duration: float =
         tr, ar = ts_[resp], as_[resp]
         missing = _missing(rec, sel & (t >= hit.t_start) & (t <= t_end))
         if missing:
-            notes.append(f"{missing} Imu samples missing in the response: the recomputed "
-                         "verdict may be off")
+            notes.append(f'{missing} Imu samples missing in the response: the recomputed '
+                         'verdict may be off')
         rec_shimmy = verdict.shimmy if verdict is not None else None
         agree = None if (det is None or rec_shimmy is None) else (det == rec_shimmy)
         out.append(HitAnalysis(

@@ -34,17 +34,17 @@ from typing import Any, Iterable, Mapping
 import yaml
 
 VERSION = 9
-ROS_DISTRO = "jazzy"
-METADATA_FILE = "metadata.yaml"
+ROS_DISTRO = 'jazzy'
+METADATA_FILE = 'metadata.yaml'
 INFINITE_SEC, INFINITE_NSEC = 9223372036, 854775807   # RMW_DURATION_INFINITE
 
-_HISTORY = {0: "system_default", 1: "keep_last", 2: "keep_all", 3: "unknown"}
-_RELIABILITY = {0: "system_default", 1: "reliable", 2: "best_effort", 3: "unknown",
-                4: "best_available"}
-_DURABILITY = {0: "system_default", 1: "transient_local", 2: "volatile", 3: "unknown",
-               4: "best_available"}
-_LIVELINESS = {0: "system_default", 1: "automatic", 2: "manual_by_node",
-               3: "manual_by_topic", 4: "unknown", 5: "best_available"}
+_HISTORY = {0: 'system_default', 1: 'keep_last', 2: 'keep_all', 3: 'unknown'}
+_RELIABILITY = {0: 'system_default', 1: 'reliable', 2: 'best_effort', 3: 'unknown',
+                4: 'best_available'}
+_DURABILITY = {0: 'system_default', 1: 'transient_local', 2: 'volatile', 3: 'unknown',
+               4: 'best_available'}
+_LIVELINESS = {0: 'system_default', 1: 'automatic', 2: 'manual_by_node',
+               3: 'manual_by_topic', 4: 'unknown', 5: 'best_available'}
 
 
 class MetadataError(ValueError):
@@ -53,29 +53,29 @@ class MetadataError(ValueError):
 
 def _duration(d) -> dict[str, int]:
     """rclpy Duration (or ns) -> {sec, nsec}; infinite as RMW_DURATION_INFINITE."""
-    ns = getattr(d, "nanoseconds", d)
+    ns = getattr(d, 'nanoseconds', d)
     ns = int(ns) if ns is not None else 0
     if ns >= INFINITE_SEC * 10**9 + INFINITE_NSEC:
-        return {"sec": INFINITE_SEC, "nsec": INFINITE_NSEC}
-    return {"sec": ns // 10**9, "nsec": ns % 10**9}
+        return {'sec': INFINITE_SEC, 'nsec': INFINITE_NSEC}
+    return {'sec': ns // 10**9, 'nsec': ns % 10**9}
 
 
 def _policy(value, names: Mapping[int, str]) -> str:
-    return names.get(int(getattr(value, "value", value)), "unknown")
+    return names.get(int(getattr(value, 'value', value)), 'unknown')
 
 
 def qos_to_dict(qos) -> dict[str, Any]:
     """An rclpy ``QoSProfile`` as rosbag2 v9 writes it."""
     return {
-        "history": _policy(qos.history, _HISTORY),
-        "depth": int(qos.depth),
-        "reliability": _policy(qos.reliability, _RELIABILITY),
-        "durability": _policy(qos.durability, _DURABILITY),
-        "deadline": _duration(qos.deadline),
-        "lifespan": _duration(qos.lifespan),
-        "liveliness": _policy(qos.liveliness, _LIVELINESS),
-        "liveliness_lease_duration": _duration(qos.liveliness_lease_duration),
-        "avoid_ros_namespace_conventions": bool(qos.avoid_ros_namespace_conventions),
+        'history': _policy(qos.history, _HISTORY),
+        'depth': int(qos.depth),
+        'reliability': _policy(qos.reliability, _RELIABILITY),
+        'durability': _policy(qos.durability, _DURABILITY),
+        'deadline': _duration(qos.deadline),
+        'lifespan': _duration(qos.lifespan),
+        'liveliness': _policy(qos.liveliness, _LIVELINESS),
+        'liveliness_lease_duration': _duration(qos.liveliness_lease_duration),
+        'avoid_ros_namespace_conventions': bool(qos.avoid_ros_namespace_conventions),
     }
 
 
@@ -83,7 +83,7 @@ def qos_yaml(profiles: Iterable[Mapping[str, Any]]) -> str:
     """The channel metadata string ``offered_qos_profiles`` (YAML list, '' when empty)."""
     profiles = list(profiles)
     if not profiles:
-        return ""
+        return ''
     return yaml.safe_dump(profiles, default_flow_style=False, sort_keys=False).strip()
 
 
@@ -97,50 +97,50 @@ def parse_qos_yaml(text: str) -> list[dict[str, Any]]:
 def topic_entry(name: str, type_name: str, qos_profiles: Iterable[Mapping[str, Any]],
                 type_hash: str, count: int) -> dict[str, Any]:
     return {
-        "topic_metadata": {
-            "name": name,
-            "type": type_name,
-            "serialization_format": "cdr",
-            "offered_qos_profiles": [dict(q) for q in qos_profiles],
-            "type_description_hash": type_hash,
+        'topic_metadata': {
+            'name': name,
+            'type': type_name,
+            'serialization_format': 'cdr',
+            'offered_qos_profiles': [dict(q) for q in qos_profiles],
+            'type_description_hash': type_hash,
         },
-        "message_count": int(count),
+        'message_count': int(count),
     }
 
 
 def file_entry(path: str, start_ns: int, end_ns: int, count: int) -> dict[str, Any]:
     return {
-        "path": path,
-        "starting_time": {"nanoseconds_since_epoch": int(start_ns)},
-        "duration": {"nanoseconds": int(max(0, end_ns - start_ns))},
-        "message_count": int(count),
+        'path': path,
+        'starting_time': {'nanoseconds_since_epoch': int(start_ns)},
+        'duration': {'nanoseconds': int(max(0, end_ns - start_ns))},
+        'message_count': int(count),
     }
 
 
 def bag_metadata(files: list[dict[str, Any]], topics: list[dict[str, Any]],
                  custom_data: Mapping[str, str] | None = None,
-                 compression_format: str = "", compression_mode: str = "") -> dict[str, Any]:
+                 compression_format: str = '', compression_mode: str = '') -> dict[str, Any]:
     """The whole document; starting time and duration span all files with messages."""
-    with_msgs = [f for f in files if f["message_count"] > 0]
+    with_msgs = [f for f in files if f['message_count'] > 0]
     if with_msgs:
-        start = min(f["starting_time"]["nanoseconds_since_epoch"] for f in with_msgs)
-        end = max(f["starting_time"]["nanoseconds_since_epoch"] + f["duration"]["nanoseconds"]
+        start = min(f['starting_time']['nanoseconds_since_epoch'] for f in with_msgs)
+        end = max(f['starting_time']['nanoseconds_since_epoch'] + f['duration']['nanoseconds']
                   for f in with_msgs)
     else:
         start = end = 0
-    return {"rosbag2_bagfile_information": {
-        "version": VERSION,
-        "storage_identifier": "mcap",
-        "duration": {"nanoseconds": int(end - start)},
-        "starting_time": {"nanoseconds_since_epoch": int(start)},
-        "message_count": int(sum(t["message_count"] for t in topics)),
-        "topics_with_message_count": topics,
-        "compression_format": compression_format,
-        "compression_mode": compression_mode,
-        "relative_file_paths": [f["path"] for f in files],
-        "files": files,
-        "custom_data": {str(k): str(v) for k, v in (custom_data or {}).items()},
-        "ros_distro": ROS_DISTRO,
+    return {'rosbag2_bagfile_information': {
+        'version': VERSION,
+        'storage_identifier': 'mcap',
+        'duration': {'nanoseconds': int(end - start)},
+        'starting_time': {'nanoseconds_since_epoch': int(start)},
+        'message_count': int(sum(t['message_count'] for t in topics)),
+        'topics_with_message_count': topics,
+        'compression_format': compression_format,
+        'compression_mode': compression_mode,
+        'relative_file_paths': [f['path'] for f in files],
+        'files': files,
+        'custom_data': {str(k): str(v) for k, v in (custom_data or {}).items()},
+        'ros_distro': ROS_DISTRO,
     }}
 
 
@@ -150,7 +150,7 @@ def dump(document: Mapping[str, Any]) -> str:
 
 def serialized_for_mcap(document: Mapping[str, Any]) -> str:
     """The ``serialized_metadata`` value of the MCAP metadata record ``rosbag2``."""
-    return dump(document["rosbag2_bagfile_information"])
+    return dump(document['rosbag2_bagfile_information'])
 
 
 def write(bag_dir: str, document: Mapping[str, Any], fsync: bool = True) -> str:
@@ -160,8 +160,8 @@ def write(bag_dir: str, document: Mapping[str, Any], fsync: bool = True) -> str:
     that does (the recorder's periodic checkpoints skip it, to never stall).
     """
     path = os.path.join(bag_dir, METADATA_FILE)
-    tmp = path + ".tmp"
-    with open(tmp, "w", encoding="utf-8") as f:
+    tmp = path + '.tmp'
+    with open(tmp, 'w', encoding='utf-8') as f:
         f.write(dump(document))
         f.flush()
         if fsync:
@@ -174,17 +174,17 @@ def read(bag_dir: str) -> dict[str, Any]:
     """The ``rosbag2_bagfile_information`` mapping of a bag directory."""
     path = os.path.join(bag_dir, METADATA_FILE)
     try:
-        with open(path, encoding="utf-8") as f:
+        with open(path, encoding='utf-8') as f:
             doc = yaml.safe_load(f)
     except FileNotFoundError:
-        raise MetadataError(f"{bag_dir}: no {METADATA_FILE} (not a rosbag2 bag directory, or "
-                            "a recording that was killed: try `caster-bench recover`)") from None
+        raise MetadataError(f'{bag_dir}: no {METADATA_FILE} (not a rosbag2 bag directory, or '
+                            'a recording that was killed: try `caster-bench recover`)') from None
     except (yaml.YAMLError, UnicodeDecodeError, ValueError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise MetadataError(f"{path}: not valid YAML ({first})") from None
+        raise MetadataError(f'{path}: not valid YAML ({first})') from None
     except OSError as exc:
-        raise MetadataError(f"{path}: cannot be read ({exc.strerror})") from None
-    info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
+        raise MetadataError(f'{path}: cannot be read ({exc.strerror})') from None
+    info = doc.get('rosbag2_bagfile_information') if isinstance(doc, dict) else None
     if not isinstance(info, dict):
-        raise MetadataError(f"{path}: no rosbag2_bagfile_information")
+        raise MetadataError(f'{path}: no rosbag2_bagfile_information')
     return info

@@ -245,7 +245,7 @@ class Scanner:
             a, b = p + 9, p + 9 + n
             if op == 0 or op > _MAX_OPCODE or b > size:
                 if b > size and 0 < op <= _MAX_OPCODE and op in (CHUNK, SCHEMA, CHANNEL,
-                                                                   MESSAGE):
+                                                                 MESSAGE):
                     what = (f'a record of {n} bytes would run past the end of the file (cut off, '
                             'or its length is damaged)')
                 else:
@@ -367,4 +367,3 @@ class Scanner:
         except (_Bad, struct.error):
             return False
         return True
-

@@ -17,14 +17,14 @@ import os
 import re
 import threading
 
-DELIMITER = "=" * 80 + "\n"
+DELIMITER = '=' * 80 + '\n'
 
-_TYPENAME = re.compile(r"^([a-zA-Z][a-zA-Z0-9_]*)/(?:(msg|srv)/)?([a-zA-Z][a-zA-Z0-9_]*)$")
+_TYPENAME = re.compile(r'^([a-zA-Z][a-zA-Z0-9_]*)/(?:(msg|srv)/)?([a-zA-Z][a-zA-Z0-9_]*)$')
 # A field type at the start of a line: "pkg/Type[] name", "Type name", "float64[9] name".
-_FIELD_TYPE = re.compile(r"(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+")
+_FIELD_TYPE = re.compile(r'(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+')
 PRIMITIVES = frozenset({
-    "bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
-    "int32", "uint32", "int64", "uint64", "string", "wstring"})
+    'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16',
+    'int32', 'uint32', 'int64', 'uint64', 'string', 'wstring'})
 
 
 class SchemaError(LookupError):
@@ -32,17 +32,17 @@ class SchemaError(LookupError):
 
 
 def split_type(type_name: str) -> tuple[str, str, str]:
-    """``'sensor_msgs/msg/Imu'`` (or ``'sensor_msgs/Imu'``) -> ``('sensor_msgs', 'msg', 'Imu')``."""
+    """Split ``'sensor_msgs/msg/Imu'`` (or ``'sensor_msgs/Imu'``) into its three parts."""
     m = _TYPENAME.match(type_name)
     if not m:
-        raise SchemaError(f"type name {type_name!r} is not of the form pkg/msg/Type")
-    return m.group(1), m.group(2) or "msg", m.group(3)
+        raise SchemaError(f'type name {type_name!r} is not of the form pkg/msg/Type')
+    return m.group(1), m.group(2) or 'msg', m.group(3)
 
 
 def short_name(type_name: str) -> str:
     """``'sensor_msgs/msg/Imu'`` -> ``'sensor_msgs/Imu'`` (the form used after ``MSG:``)."""
     pkg, _, name = split_type(type_name)
-    return f"{pkg}/{name}"
+    return f'{pkg}/{name}'
 
 
 def parse_dependencies(text: str, package: str) -> list[str]:
@@ -52,7 +52,7 @@ def parse_dependencies(text: str, package: str) -> list[str]:
         t = m.group(1)
         if t in PRIMITIVES:
             continue
-        deps.add(t if "/" in t else f"{package}/{t}")
+        deps.add(t if '/' in t else f'{package}/{t}')
     return sorted(deps)
 
 
@@ -63,7 +63,7 @@ def _share_directory(package: str) -> str:
         return get_package_share_directory(package)
     except PackageNotFoundError:
         raise SchemaError(
-            f"package {package!r} is not in the ament index (AMENT_PREFIX_PATH="
+            f'package {package!r} is not in the ament index (AMENT_PREFIX_PATH='
             f"{os.environ.get('AMENT_PREFIX_PATH', '')!r})") from None
 
 
@@ -84,12 +84,12 @@ class MessageDefinitions:
     def msg_text(self, type_name: str) -> str:
         key = short_name(type_name)
         if key not in self._texts:
-            path = self._path(type_name, ".msg")
+            path = self._path(type_name, '.msg')
             try:
-                with open(path, encoding="utf-8") as f:
+                with open(path, encoding='utf-8') as f:
                     self._texts[key] = f.read()
             except FileNotFoundError:
-                raise SchemaError(f"no .msg definition for {type_name!r} ({path})") from None
+                raise SchemaError(f'no .msg definition for {type_name!r} ({path})') from None
         return self._texts[key]
 
     def full_text(self, type_name: str) -> str:
@@ -103,31 +103,31 @@ class MessageDefinitions:
 
     def _append(self, name: str, seen: set[str], depth: int) -> str:
         if depth <= 0:
-            raise SchemaError(f"definition of {name} nests too deep")
+            raise SchemaError(f'definition of {name} nests too deep')
         text = self.msg_text(name)
         result = text
         for dep in parse_dependencies(text, split_type(name)[0]):
             if dep in seen:
                 continue
             seen.add(dep)
-            result += "\n" + DELIMITER + f"MSG: {dep}\n" + self._append(dep, seen, depth - 1)
+            result += '\n' + DELIMITER + f'MSG: {dep}\n' + self._append(dep, seen, depth - 1)
         return result
 
     def type_hash(self, type_name: str) -> str:
         """RIHS01 type hash of ``type_name`` (from the installed ``.json``), '' if unknown."""
         pkg, ns, name = split_type(type_name)
-        full = f"{pkg}/{ns}/{name}"
+        full = f'{pkg}/{ns}/{name}'
         with self._lock:
             if full not in self._hashes:
-                value = ""
+                value = ''
                 try:
-                    with open(self._path(type_name, ".json"), encoding="utf-8") as f:
-                        for entry in json.load(f).get("type_hashes", []):
-                            if entry.get("type_name") == full:
-                                value = entry.get("hash_string", "")
+                    with open(self._path(type_name, '.json'), encoding='utf-8') as f:
+                        for entry in json.load(f).get('type_hashes', []):
+                            if entry.get('type_name') == full:
+                                value = entry.get('hash_string', '')
                                 break
                 except (OSError, ValueError, SchemaError):
-                    value = ""
+                    value = ''
                 self._hashes[full] = value
             return self._hashes[full]
 

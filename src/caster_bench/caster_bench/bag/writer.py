@@ -36,10 +36,10 @@ from mcap.writer import CompressionType, Writer
 from . import metadata as md
 from .schema import MessageDefinitions, SchemaError
 
-_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
-                "none": CompressionType.NONE, "": CompressionType.NONE}
+_COMPRESSION = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
+                'none': CompressionType.NONE, '': CompressionType.NONE}
 
-STATUS_KEY = "caster_bench.status"
+STATUS_KEY = 'caster_bench.status'
 
 
 class BagError(Exception):
@@ -59,16 +59,16 @@ def _library() -> str:
         from importlib.metadata import version
         return f"caster_bench-{version('caster_bench')}; mcap-python"
     except Exception:  # noqa: BLE001 - not installed as a distribution (source tree)
-        return "caster_bench; mcap-python"
+        return 'caster_bench; mcap-python'
 
 
 def file_name(bag_name: str, index: int) -> str:
-    return f"{bag_name}_{index}.mcap"
+    return f'{bag_name}_{index}.mcap'
 
 
 class _Topic:
-    __slots__ = ("name", "type", "qos", "type_hash", "schema_text", "count", "file_count",
-                 "flushed_file_count", "channel_id")
+    __slots__ = ('name', 'type', 'qos', 'type_hash', 'schema_text', 'count', 'file_count',
+                 'flushed_file_count', 'channel_id')
 
     def __init__(self, name, type_name, qos, type_hash, schema_text):
         self.name = name
@@ -92,15 +92,15 @@ class BagWriter:
     """
 
     def __init__(self, bag_dir: str, *, chunk_size: int = 64 * 1024,
-                 compression: str = "zstd", max_duration_ns: int = 0, max_size: int = 0,
+                 compression: str = 'zstd', max_duration_ns: int = 0, max_size: int = 0,
                  definitions: MessageDefinitions | None = None,
                  custom_data: Callable[[], Mapping[str, str]] | None = None):
         if compression not in _COMPRESSION:
-            raise ValueError(f"compression={compression!r}: one of zstd, lz4, none")
+            raise ValueError(f'compression={compression!r}: one of zstd, lz4, none')
         if chunk_size < 1024:
-            raise ValueError(f"chunk_size={chunk_size} bytes must be >= 1024")
+            raise ValueError(f'chunk_size={chunk_size} bytes must be >= 1024')
         if max_duration_ns < 0 or max_size < 0:
-            raise ValueError("max_duration and max_size must be >= 0 (0: no split)")
+            raise ValueError('max_duration and max_size must be >= 0 (0: no split)')
         self.bag_dir = os.path.abspath(bag_dir)
         self.name = os.path.basename(self.bag_dir.rstrip(os.sep))
         self._chunk_size = int(chunk_size)
@@ -120,7 +120,7 @@ class BagWriter:
         self._end = 0
         self._n_file = 0
         self._flushed = (0, 0, 0)   # (offset, start, end) at the last flush
-        self.status = "recording"
+        self.status = 'recording'
         self.error: str | None = None
         self._create_directory()
         self._open_file(0)
@@ -131,30 +131,30 @@ class BagWriter:
         parent = os.path.dirname(self.bag_dir)
         if not os.path.isdir(parent):
             raise BagWriteError(errno.ENOENT,
-                                f"output directory {parent!r} does not exist")
+                                f'output directory {parent!r} does not exist')
         try:
             os.mkdir(self.bag_dir)
         except FileExistsError:
             raise BagExistsError(
-                errno.EEXIST, f"bag directory {self.bag_dir!r} already exists; it is never "
-                "overwritten (choose another bag_name or output_dir)") from None
+                errno.EEXIST, f'bag directory {self.bag_dir!r} already exists; it is never '
+                'overwritten (choose another bag_name or output_dir)') from None
         except OSError as exc:
-            raise BagWriteError(exc.errno, f"cannot create bag directory {self.bag_dir!r}: "
-                                f"{exc.strerror}") from None
+            raise BagWriteError(exc.errno, f'cannot create bag directory {self.bag_dir!r}: '
+                                f'{exc.strerror}') from None
 
     def _open_file(self, index: int) -> None:
         path = os.path.join(self.bag_dir, file_name(self.name, index))
         try:
-            self._stream = open(path, "xb", buffering=256 * 1024)
+            self._stream = open(path, 'xb', buffering=256 * 1024)
             self._mcap = Writer(self._stream, chunk_size=self._chunk_size,
                                 compression=self._compression, enable_data_crcs=True)
-            self._mcap.start(profile="ros2", library=_library())
+            self._mcap.start(profile='ros2', library=_library())
             self._schema_ids = {}
             for i, topic in enumerate(self.topics):
                 self._register(i, topic)
             self._mcap.flush()
         except OSError as exc:
-            raise BagWriteError(exc.errno, f"cannot write {path!r}: {exc.strerror}") from None
+            raise BagWriteError(exc.errno, f'cannot write {path!r}: {exc.strerror}') from None
         self._index = index
         self._start = self._end = 0
         self._n_file = 0
@@ -165,18 +165,18 @@ class BagWriter:
     def _register(self, i: int, topic: _Topic) -> None:
         sid = self._schema_ids.get(topic.type)
         if sid is None:
-            sid = self._mcap.register_schema(topic.type, "ros2msg",
-                                             topic.schema_text.encode("utf-8"))
+            sid = self._mcap.register_schema(topic.type, 'ros2msg',
+                                             topic.schema_text.encode('utf-8'))
             self._schema_ids[topic.type] = sid
         topic.channel_id = self._mcap.register_channel(
-            topic.name, "cdr", sid,
-            {"offered_qos_profiles": md.qos_yaml(topic.qos), "topic_type_hash": topic.type_hash})
+            topic.name, 'cdr', sid,
+            {'offered_qos_profiles': md.qos_yaml(topic.qos), 'topic_type_hash': topic.type_hash})
 
-    def add_topic(self, name: str, type_name: str, qos_profiles=(), type_hash: str = "",
+    def add_topic(self, name: str, type_name: str, qos_profiles=(), type_hash: str = '',
                   schema_text: str | None = None) -> int:
         """Register a topic (schema + channel); returns the id to pass to :meth:`write`."""
         if name in self._by_name:
-            raise ValueError(f"topic {name!r} is already in the bag")
+            raise ValueError(f'topic {name!r} is already in the bag')
         if schema_text is None:
             schema_text = self._defs.full_text(type_name)   # SchemaError if unknown
         topic = _Topic(name, type_name, qos_profiles, type_hash or self._defs.type_hash(type_name),
@@ -239,7 +239,7 @@ class BagWriter:
 
     @property
     def bytes_written(self) -> int:
-        done = sum(os.path.getsize(os.path.join(self.bag_dir, f["path"])) for f in self._files)
+        done = sum(os.path.getsize(os.path.join(self.bag_dir, f['path'])) for f in self._files)
         return done + (self._flushed[0] if self._stream else 0)
 
     @property
@@ -266,7 +266,7 @@ class BagWriter:
         custom = dict(self._custom_data())
         custom[STATUS_KEY] = self.status
         if self.error:
-            custom["caster_bench.error"] = self.error
+            custom['caster_bench.error'] = self.error
         return md.bag_metadata(files, topics, custom)
 
     def checkpoint(self) -> None:
@@ -289,8 +289,8 @@ class BagWriter:
             doc = md.bag_metadata(self._files, [md.topic_entry(t.name, t.type, t.qos,
                                                                t.type_hash, t.count)
                                                 for t in self.topics],
-                                  {STATUS_KEY: "finished"})
-            self._mcap.add_metadata("rosbag2", {"serialized_metadata":
+                                  {STATUS_KEY: 'finished'})
+            self._mcap.add_metadata('rosbag2', {'serialized_metadata':
                                                 md.serialized_for_mcap(doc)})
             self._mcap.finish()
             self._stream.flush()
@@ -308,11 +308,11 @@ class BagWriter:
         if self._stream is None:
             return self.bag_dir
         self._finish_file()
-        self.status = "finished"
+        self.status = 'finished'
         try:
             md.write(self.bag_dir, self.document())
         except OSError as exc:
-            raise BagWriteError(exc.errno, f"cannot write metadata.yaml: {exc.strerror}") \
+            raise BagWriteError(exc.errno, f'cannot write metadata.yaml: {exc.strerror}') \
                 from None
         return self.bag_dir
 
@@ -320,10 +320,10 @@ class BagWriter:
         """A write failed: cut the current file back to its last flush, keep it readable."""
         reason = os.strerror(exc.errno) if exc.errno else str(exc)
         path = self.current_file
-        self.status = "failed"
-        self.error = (f"writing {path} failed ({reason}) at "
+        self.status = 'failed'
+        self.error = (f'writing {path} failed ({reason}) at '
                       f"{time.strftime('%Y-%m-%dT%H:%M:%S')}; the files hold what was flushed "
-                      "before, `caster-bench recover` makes them complete")
+                      'before, `caster-bench recover` makes them complete')
         stream, self._stream, self._mcap = self._stream, None, None
         if stream is not None:
             try:
@@ -349,8 +349,8 @@ class BagWriter:
 
     @property
     def failed(self) -> bool:
-        return self.status == "failed"
+        return self.status == 'failed'
 
 
-__all__ = ["BagWriter", "BagError", "BagExistsError", "BagWriteError", "SchemaError",
-           "file_name", "STATUS_KEY"]
+__all__ = ['BagWriter', 'BagError', 'BagExistsError', 'BagWriteError', 'SchemaError',
+           'file_name', 'STATUS_KEY']

@@ -367,8 +367,9 @@ class BenchClient:
         pendulum that sees the simulator and has matched every subscription of
         /pendulum/hit, /treadmill/speed and /caster/state received here, a status of
         /shimmy_detector that has heard /treadmill/speed, and the endpoints of
-        :data:`REQUIRED_ENDPOINTS` in the graph. Discovery on a busy machine can take seconds, and a volatile hit
-        published before it is complete is lost for whoever was not matched yet.
+        :data:`REQUIRED_ENDPOINTS` in the graph. Discovery on a busy machine can take
+        seconds, and a volatile hit published before it is complete is lost for whoever was
+        not matched yet.
         """
         deadline = time.monotonic() + timeout
         while True:

@@ -250,4 +250,3 @@ class _LiveBenches:
 
 
 _live_benches = _LiveBenches()
-

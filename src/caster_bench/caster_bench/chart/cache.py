@@ -28,10 +28,10 @@ from pathlib import Path
 import numpy as np
 
 _CODE_MODULES = (
-    "caster_sim.physics.params", "caster_sim.physics.inputs", "caster_sim.physics.model",
-    "caster_sim.physics.integrator", "caster_sim.physics.simulate", "caster_sim.physics.shimmy",
-    "caster_sim.physics.stability", "caster_sim.physics.cycle",
-    "caster_bench.chart.sweep",
+    'caster_sim.physics.params', 'caster_sim.physics.inputs', 'caster_sim.physics.model',
+    'caster_sim.physics.integrator', 'caster_sim.physics.simulate', 'caster_sim.physics.shimmy',
+    'caster_sim.physics.stability', 'caster_sim.physics.cycle',
+    'caster_bench.chart.sweep',
 )
 _code_version: str | None = None
 
@@ -46,20 +46,20 @@ def code_version() -> str:
             mod = importlib.import_module(name)
             h.update(name.encode())
             h.update(Path(mod.__file__).read_bytes())
-        h.update(f"numba {numba.__version__} numpy {np.__version__}".encode())
+        h.update(f'numba {numba.__version__} numpy {np.__version__}'.encode())
         _code_version = h.hexdigest()[:16]
     return _code_version
 
 
 def point_key(spec: dict) -> str:
     """SHA-256 of the canonical JSON of ``spec`` (floats written exactly, by repr)."""
-    text = json.dumps(spec, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    text = json.dumps(spec, sort_keys=True, separators=(',', ':'), allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
 def default_cache_dir() -> Path:
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "caster-bench" / "chart"
+    base = os.environ.get('XDG_CACHE_HOME') or os.path.join(os.path.expanduser('~'), '.cache')
+    return Path(base) / 'caster-bench' / 'chart'
 
 
 class ResultCache:
@@ -71,20 +71,20 @@ class ResultCache:
         self._data: dict[str, dict] = {}
         self.torn_lines = 0
         self._needs_newline = False   # the file ends in a torn line: start on a new one
-        self._path = self.directory / "points.jsonl"
+        self._path = self.directory / 'points.jsonl'
         if self._path.exists():
             self._load(self._path)
 
     def _load(self, path: Path) -> None:
-        with open(path, "rb") as f:
+        with open(path, 'rb') as f:
             for line in f:
-                if not line.endswith(b"\n"):
+                if not line.endswith(b'\n'):
                     self.torn_lines += 1   # a write cut off by a crash: that point is lost
                     self._needs_newline = True
                     continue
                 try:
                     rec = json.loads(line)
-                    self._data[rec["k"]] = rec["r"]
+                    self._data[rec['k']] = rec['r']
                 except (ValueError, KeyError, TypeError):
                     self.torn_lines += 1   # a write cut off by a crash: that point is lost
 
@@ -101,10 +101,10 @@ class ResultCache:
         """Record the results of one finished chunk (one atomic append, then fsync)."""
         if not items:
             return
-        blob = "".join(json.dumps({"k": k, "r": r}, separators=(",", ":"), allow_nan=False)
-                       + "\n" for k, r in items).encode()
+        blob = ''.join(json.dumps({'k': k, 'r': r}, separators=(',', ':'), allow_nan=False)
+                       + '\n' for k, r in items).encode()
         if self._needs_newline:
-            blob = b"\n" + blob
+            blob = b'\n' + blob
         fd = os.open(self._path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
         try:
             view = memoryview(blob)

@@ -41,9 +41,9 @@ class ChartResult:
     stats: dict = field(default_factory=dict)
 
     def summary(self) -> dict:
-        return {"inputs": self.inputs, "designs": self.designs,
-                "hit_size_bistability": self.hit_bands, "stats": self.stats,
-                "timing_s": self.timing}
+        return {'inputs': self.inputs, 'designs': self.designs,
+                'hit_size_bistability': self.hit_bands, 'stats': self.stats,
+                'timing_s': self.timing}
 
 
 def _task_factory(designs: list[Design], pulse: Pulse, duration: float, threshold: float,
@@ -64,32 +64,32 @@ def _persistence_columns(p, v_occ, v_top) -> dict:
     """Persistence speed, its cycle and the bistable band of one design (None: no search)."""
     r = {} if p is None or p.result is None else p.result
     cols = {
-        "persistence_speed_mps": None if p is None else p.speed,
-        "no_cycle_below_mps": None if p is None else p.none_below,
-        "persistence_at_grid_bottom": None if p is None else p.at_grid_bottom,
-        "cycle_amplitude_at_persistence_mps2": r.get("amplitude_mps2"),
-        "cycle_frequency_at_persistence_hz": r.get("frequency_hz"),
-        "floquet_max_at_persistence": r.get("floquet_max"),
-        "bistable_band_mps": None,
+        'persistence_speed_mps': None if p is None else p.speed,
+        'no_cycle_below_mps': None if p is None else p.none_below,
+        'persistence_at_grid_bottom': None if p is None else p.at_grid_bottom,
+        'cycle_amplitude_at_persistence_mps2': r.get('amplitude_mps2'),
+        'cycle_frequency_at_persistence_hz': r.get('frequency_hz'),
+        'floquet_max_at_persistence': r.get('floquet_max'),
+        'bistable_band_mps': None,
     }
     if p is None:
-        cols["bistable_band"] = "not searched"
+        cols['bistable_band'] = 'not searched'
     elif p.speed is None:
-        cols["bistable_band"] = f"empty: no stable limit cycle up to {v_top:g} m/s"
+        cols['bistable_band'] = f'empty: no stable limit cycle up to {v_top:g} m/s'
     elif v_occ is None:
-        cols["bistable_band_mps"] = [p.speed, None]
-        cols["bistable_band"] = (f"from {p.speed:.3f} m/s up: a stable cycle, and the hit "
-                                 f"decays up to {v_top:g} m/s")
+        cols['bistable_band_mps'] = [p.speed, None]
+        cols['bistable_band'] = (f'from {p.speed:.3f} m/s up: a stable cycle, and the hit '
+                                 f'decays up to {v_top:g} m/s')
     elif p.speed < v_occ - 1e-12:
-        cols["bistable_band_mps"] = [p.speed, v_occ]   # [persistence, occurrence speed)
-        cols["bistable_band"] = (f"{p.speed:.3f} to {v_occ:.3f} m/s: a stable cycle, and "
-                                 "straight running survives the hit")
+        cols['bistable_band_mps'] = [p.speed, v_occ]   # [persistence, occurrence speed)
+        cols['bistable_band'] = (f'{p.speed:.3f} to {v_occ:.3f} m/s: a stable cycle, and '
+                                 'straight running survives the hit')
     else:
-        cols["bistable_band"] = (f"empty: the first stable cycle ({p.speed:.3f} m/s) is not "
-                                 f"below the occurrence speed ({v_occ:.3f} m/s)")
+        cols['bistable_band'] = (f'empty: the first stable cycle ({p.speed:.3f} m/s) is not '
+                                 f'below the occurrence speed ({v_occ:.3f} m/s)')
     # Where the hit 'shimmies' below any stable cycle, the ten-second criterion counted a
     # slow decay.
-    cols["occurrence_is_slow_decay"] = None if p is None or v_occ is None else bool(
+    cols['occurrence_is_slow_decay'] = None if p is None or v_occ is None else bool(
         p.speed is None or v_occ <= (p.none_below if p.none_below is not None else -1.0))
     return cols
 
@@ -99,10 +99,10 @@ def check_duration(duration: float, pulse: Pulse = Pulse()) -> float:
     if duration < pulse.t_start + shimmy.DURATION_S + shimmy.WINDOW_S:
         from caster_sim.physics.params import ParameterError
         raise ParameterError(
-            f"duration={duration:g} s is too short for the ten-second criterion: it needs "
-            f"at least {pulse.t_start + shimmy.DURATION_S + shimmy.WINDOW_S:g} s (the hit at "
-            f"{pulse.t_start:g} s + {shimmy.DURATION_S:g} s + one {shimmy.WINDOW_S:g} s "
-            "window)")
+            f'duration={duration:g} s is too short for the ten-second criterion: it needs '
+            f'at least {pulse.t_start + shimmy.DURATION_S + shimmy.WINDOW_S:g} s (the hit at '
+            f'{pulse.t_start:g} s + {shimmy.DURATION_S:g} s + one {shimmy.WINDOW_S:g} s '
+            'window)')
     return duration
 
 
@@ -118,44 +118,44 @@ def compute_chart(grid: DesignGrid, engine: SweepEngine, pulse: Pulse = Pulse(),
     designs, speeds = grid.designs, grid.speeds
     crit_pts = [critical_speed(d.params) for d in designs]
     crit = [None if h is None else h.speed for h in crit_pts]
-    timing["linear_s"] = time.perf_counter() - t0
+    timing['linear_s'] = time.perf_counter() - t0
     hit, cycle = _task_factory(designs, pulse, duration, threshold, crit)
 
     t1 = time.perf_counter()
     tasks = [hit(d, v) for d in range(len(designs)) for v in speeds]
-    flat = engine.run(tasks, phase="grid")
+    flat = engine.run(tasks, phase='grid')
     n = len(speeds)
     points = [flat[d * n:(d + 1) * n] for d in range(len(designs))]
-    timing["grid_s"] = time.perf_counter() - t1
+    timing['grid_s'] = time.perf_counter() - t1
 
     t2 = time.perf_counter()
     search = OccurrenceSearch(speeds, points, hit, resolution)
     cycles = PersistenceSearch(speeds, points, cycle, resolution) if persistence else None
     run_searches(engine, [search] + ([cycles] if cycles else []))
     occ, pers = search.out, (cycles.out if cycles else None)
-    timing["refine_and_persistence_s"] = time.perf_counter() - t2
+    timing['refine_and_persistence_s'] = time.perf_counter() - t2
 
     rows = []
     for d, design in enumerate(designs):
         o, h = occ[d], crit_pts[d]
         p = pers[d] if pers is not None else None
         row = {
-            "design": d,
-            "eccentric_length_m": design.eccentric_length,
-            "case": design.case,
-            "mass_properties": design.source,
-            "r_a_m": design.params.r_a,
-            "I_C_kgm2": design.params.I_C,
+            'design': d,
+            'eccentric_length_m': design.eccentric_length,
+            'case': design.case,
+            'mass_properties': design.source,
+            'r_a_m': design.params.r_a,
+            'I_C_kgm2': design.params.I_C,
             **{name: value for name, value in design.varied},
-            "peak_n": design.peak,
-            "critical_speed_mps": None if h is None else float(h.speed),
-            "critical_frequency_hz": None if h is None else float(h.frequency_hz),
-            "occurrence_speed_mps": o.speed,
-            "no_shimmy_below_mps": o.below,
-            "occurrence_below_grid": o.below_grid,
-            "occurrence_frequency_hz": None if o.result is None else o.result.get(
-                "frequency_hz"),
-            "shimmy_speeds": sum(1 for r in points[d] if r.get("shimmy") is True),
+            'peak_n': design.peak,
+            'critical_speed_mps': None if h is None else float(h.speed),
+            'critical_frequency_hz': None if h is None else float(h.frequency_hz),
+            'occurrence_speed_mps': o.speed,
+            'no_shimmy_below_mps': o.below,
+            'occurrence_below_grid': o.below_grid,
+            'occurrence_frequency_hz': None if o.result is None else o.result.get(
+                'frequency_hz'),
+            'shimmy_speeds': sum(1 for r in points[d] if r.get('shimmy') is True),
             **_persistence_columns(p, o.speed, speeds[-1]),
         }
         rows.append(row)
@@ -170,23 +170,23 @@ def compute_chart(grid: DesignGrid, engine: SweepEngine, pulse: Pulse = Pulse(),
         for key, by_peak in groups.items():
             info = hit_size_bands(speeds, {pk: points[d] for pk, d in by_peak.items()},
                                   {pk: occ[d].speed for pk, d in by_peak.items()})
-            bands.append({"eccentric_length_m": key[0], **dict(key[1:]), **info})
+            bands.append({'eccentric_length_m': key[0], **dict(key[1:]), **info})
 
-    stats = {"points": {ph: vars(s).copy() for ph, s in engine.stats.items()},
-             "wall_s": dict(engine.wall)}
+    stats = {'points': {ph: vars(s).copy() for ph, s in engine.stats.items()},
+             'wall_s': dict(engine.wall)}
     inputs = {
-        "eccentric_lengths_m": sorted({d.eccentric_length for d in designs}),
-        "speeds_mps": speeds,
-        "params": {name: values for name, values in grid.axes},
-        "overrides": dict(grid.base),
-        "pulse": {"t_start_s": pulse.t_start, "duration_s": pulse.duration},
-        "duration_s": duration, "threshold_mps2": threshold,
-        "criterion_s": shimmy.DURATION_S, "window_s": shimmy.WINDOW_S,
-        "resolution_mps": resolution, "persistence": persistence,
-        "interpolated": sorted({d.eccentric_length for d in designs if d.case is None}),
-        "note": "r_a and I_C between Table II cases are interpolated linearly in Table II",
+        'eccentric_lengths_m': sorted({d.eccentric_length for d in designs}),
+        'speeds_mps': speeds,
+        'params': {name: values for name, values in grid.axes},
+        'overrides': dict(grid.base),
+        'pulse': {'t_start_s': pulse.t_start, 'duration_s': pulse.duration},
+        'duration_s': duration, 'threshold_mps2': threshold,
+        'criterion_s': shimmy.DURATION_S, 'window_s': shimmy.WINDOW_S,
+        'resolution_mps': resolution, 'persistence': persistence,
+        'interpolated': sorted({d.eccentric_length for d in designs if d.case is None}),
+        'note': 'r_a and I_C between Table II cases are interpolated linearly in Table II',
     }
-    timing["total_s"] = time.perf_counter() - t0
+    timing['total_s'] = time.perf_counter() - t0
     return ChartResult(grid=grid, points=points, designs=rows, hit_bands=bands,
                        inputs=inputs, timing=timing, stats=stats)
 
@@ -195,13 +195,13 @@ def compute_chart(grid: DesignGrid, engine: SweepEngine, pulse: Pulse = Pulse(),
 
 def _cell(x):
     if x is None:
-        return ""
+        return ''
     if isinstance(x, bool):
-        return "true" if x else "false"
+        return 'true' if x else 'false'
     if isinstance(x, float):
-        return "" if not math.isfinite(x) else repr(x)
+        return '' if not math.isfinite(x) else repr(x)
     if isinstance(x, (list, tuple)):
-        return ";".join(_cell(v) for v in x)
+        return ';'.join(_cell(v) for v in x)
     return str(x)
 
 
@@ -210,12 +210,12 @@ def point_rows(result: ChartResult) -> list[dict]:
     for d, design in enumerate(result.grid.designs):
         for v, r in zip(result.grid.speeds, result.points[d]):
             out.append({
-                "design": d, "eccentric_length_m": design.eccentric_length,
+                'design': d, 'eccentric_length_m': design.eccentric_length,
                 **{name: value for name, value in design.varied},
-                "peak_n": design.peak, "speed_mps": v, "shimmy": r.get("shimmy"),
-                "verdict_time_s": r.get("t_verdict"),
-                "amplitude_mps2": r.get("amplitude_mps2"),
-                "frequency_hz": r.get("frequency_hz"),
+                'peak_n': design.peak, 'speed_mps': v, 'shimmy': r.get('shimmy'),
+                'verdict_time_s': r.get('t_verdict'),
+                'amplitude_mps2': r.get('amplitude_mps2'),
+                'frequency_hz': r.get('frequency_hz'),
             })
     return out
 
@@ -226,8 +226,8 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
         for k in r:
             if k not in cols:
                 cols.append(k)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    with open(tmp, "w", newline="") as f:
+    tmp = path.with_suffix(path.suffix + '.tmp')
+    with open(tmp, 'w', newline='') as f:
         w = csv.writer(f)
         w.writerow(cols)
         for r in rows:
@@ -248,16 +248,16 @@ def _json_safe(x):
 def write_outputs(result: ChartResult, out_dir, plot: bool = True) -> dict[str, str]:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    files = {"points_csv": out / "chart_points.csv", "designs_csv": out / "chart_designs.csv",
-             "json": out / "chart.json"}
-    _write_csv(files["points_csv"], point_rows(result))
-    _write_csv(files["designs_csv"], result.designs)
-    doc = _json_safe({**result.summary(), "points": point_rows(result)})
-    tmp = files["json"].with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n")
-    tmp.replace(files["json"])
+    files = {'points_csv': out / 'chart_points.csv', 'designs_csv': out / 'chart_designs.csv',
+             'json': out / 'chart.json'}
+    _write_csv(files['points_csv'], point_rows(result))
+    _write_csv(files['designs_csv'], result.designs)
+    doc = _json_safe({**result.summary(), 'points': point_rows(result)})
+    tmp = files['json'].with_suffix('.json.tmp')
+    tmp.write_text(json.dumps(doc, indent=1, allow_nan=False) + '\n')
+    tmp.replace(files['json'])
     if plot:
-        files["plot"] = plot_chart(result, out / "chart.png")
+        files['plot'] = plot_chart(result, out / 'chart.png')
     return {k: str(v) for k, v in files.items()}
 
 
@@ -298,63 +298,63 @@ def plot_chart(result: ChartResult, path) -> Path:
             e_edges = np.concatenate([[e[0] - (em[0] - e[0])], em, [e[-1] + (e[-1] - em[-1])]])
         else:
             e_edges = np.array([e[0] - 2.5, e[0] + 2.5])
-        shim = np.array([[1.0 if r.get("shimmy") is True else 0.0 for r in result.points[d]]
+        shim = np.array([[1.0 if r.get('shimmy') is True else 0.0 for r in result.points[d]]
                          for d in idx])
         ax.pcolormesh(e_edges, v_edges, shim.T, cmap=ListedColormap(
-            ["#ffffff", "#f4a582"]), vmin=0, vmax=1, shading="flat")
+            ['#ffffff', '#f4a582']), vmin=0, vmax=1, shading='flat')
         rws = [result.designs[d] for d in idx]
         # Linear critical speed: a smooth curve through Table II (interpolated) when the
         # designs are pure Table II designs, else at the designs only.
         base = grid.designs[idx[0]]
-        if base.source.startswith(("Table II", "r_a, I_C interpolated")):
+        if base.source.startswith(('Table II', 'r_a, I_C interpolated')):
             e_fine = np.linspace(max(E_MIN, e[0] / 1000), min(E_MAX, e[-1] / 1000), 41)
             vc_fine = []
             for ee in e_fine:
                 r_a, I_C, _ = mass_properties(ee)
-                pp = base.params.as_dict() | {"eccentric_length": ee, "r_a": r_a, "I_C": I_C}
+                pp = base.params.as_dict() | {'eccentric_length': ee, 'r_a': r_a, 'I_C': I_C}
                 h = critical_speed(CasterParams(**pp, case=None))
                 vc_fine.append(np.nan if h is None else h.speed)
-            ax.plot(e_fine * 1000, vc_fine, color="tab:blue", lw=1.4,
-                    label="linear critical speed")
+            ax.plot(e_fine * 1000, vc_fine, color='tab:blue', lw=1.4,
+                    label='linear critical speed')
         else:
-            ax.plot(e, [np.nan if r["critical_speed_mps"] is None else r["critical_speed_mps"]
-                        for r in rws], color="tab:blue", lw=1.4, label="linear critical speed")
-        vo = [np.nan if r["occurrence_speed_mps"] is None else r["occurrence_speed_mps"]
+            ax.plot(e, [np.nan if r['critical_speed_mps'] is None else r['critical_speed_mps']
+                        for r in rws], color='tab:blue', lw=1.4, label='linear critical speed')
+        vo = [np.nan if r['occurrence_speed_mps'] is None else r['occurrence_speed_mps']
               for r in rws]
-        ax.plot(e, vo, "o-", color="tab:red", ms=4, lw=1.2,
-                label=f"occurrence speed ({grid.designs[idx[0]].peak:g} N hit)")
+        ax.plot(e, vo, 'o-', color='tab:red', ms=4, lw=1.2,
+                label=f'occurrence speed ({grid.designs[idx[0]].peak:g} N hit)')
         if len(e) <= 12:
             for ee, v in zip(e, vo):
                 if np.isfinite(v):
-                    ax.annotate(f"{v:.2f}", (ee, v), textcoords="offset points",
-                                xytext=(-4, 6), ha="right", fontsize=6.5, color="tab:red")
-        vp = [np.nan if r.get("persistence_speed_mps") is None else r["persistence_speed_mps"]
+                    ax.annotate(f'{v:.2f}', (ee, v), textcoords='offset points',
+                                xytext=(-4, 6), ha='right', fontsize=6.5, color='tab:red')
+        vp = [np.nan if r.get('persistence_speed_mps') is None else r['persistence_speed_mps']
               for r in rws]
         if np.isfinite(vp).any():
-            ax.plot(e, vp, "v--", color="tab:green", ms=4, lw=1.0,
-                    label="persistence speed (lowest stable limit cycle)")
+            ax.plot(e, vp, 'v--', color='tab:green', ms=4, lw=1.0,
+                    label='persistence speed (lowest stable limit cycle)')
         for ee, r in zip(e, rws):
-            b = r.get("bistable_band_mps")
+            b = r.get('bistable_band_mps')
             if b and b[1] is not None:
-                ax.plot([ee, ee], b, color="tab:purple", lw=6, alpha=0.7,
-                        solid_capstyle="butt")
-                ax.plot([ee], [b[0]], marker="_", ms=10, mew=2, color="tab:purple")
+                ax.plot([ee, ee], b, color='tab:purple', lw=6, alpha=0.7,
+                        solid_capstyle='butt')
+                ax.plot([ee], [b[0]], marker='_', ms=10, mew=2, color='tab:purple')
         ax.set_xlim(e_edges[0], e_edges[-1])
-        ax.set_yscale("log")
+        ax.set_yscale('log')
         ax.set_ylim(v_edges[0], v_edges[-1])
-        ax.set_xlabel("eccentric length r_a + r_p [mm]")
-        ax.set_ylabel("roller speed [m/s]")
-        fixed = [f"{nm}={v:g}" for nm, v in grid.base.items()]
-        title = ", ".join([f"{nm}={v:g}" for nm, v in group] + fixed) or "Table III parameters"
+        ax.set_xlabel('eccentric length r_a + r_p [mm]')
+        ax.set_ylabel('roller speed [m/s]')
+        fixed = [f'{nm}={v:g}' for nm, v in grid.base.items()]
+        title = ', '.join([f'{nm}={v:g}' for nm, v in group] + fixed) or 'Table III parameters'
         ax.set_title(title, fontsize=9)
-        ax.grid(alpha=0.3, which="both")
+        ax.grid(alpha=0.3, which='both')
         handles, _ = ax.get_legend_handles_labels()
-        handles += [Patch(color="#f4a582", label="shimmy (vibration > 10 s after the hit)"),
-                    Patch(color="tab:purple", alpha=0.7,
-                          label="bistable: a stable limit cycle, and straight\n"
-                                "running survives the hit (empty: no bar)")]
-        ax.legend(handles=handles, fontsize=6.5, loc="lower right", framealpha=0.9)
+        handles += [Patch(color='#f4a582', label='shimmy (vibration > 10 s after the hit)'),
+                    Patch(color='tab:purple', alpha=0.7,
+                          label='bistable: a stable limit cycle, and straight\n'
+                                'running survives the hit (empty: no bar)')]
+        ax.legend(handles=handles, fontsize=6.5, loc='lower right', framealpha=0.9)
     for ax in list(axes.flat)[n:]:
         ax.set_visible(False)
-    fig.suptitle("Design chart: shimmy of the caster (Ioi et al. model)", fontsize=10)
+    fig.suptitle('Design chart: shimmy of the caster (Ioi et al. model)', fontsize=10)
     return save_figure(fig, path)

@@ -23,9 +23,9 @@ from caster_sim.physics.inputs import PULSE_SPECS, HalfSinePulse
 from caster_sim.physics.params import (SPECS, TABLE_II, CasterParams, ParameterError,
                                        ParamSpec, check_speed)
 
-PEAK = "peak"
+PEAK = 'peak'
 #: Names --param accepts: the physical parameters except the chart's own axis, plus peak.
-PARAM_NAMES = tuple(n for n in SPECS if n != "eccentric_length") + (PEAK,)
+PARAM_NAMES = tuple(n for n in SPECS if n != 'eccentric_length') + (PEAK,)
 
 _E_TABLE = np.array([TABLE_II[c][0] for c in sorted(TABLE_II)])
 _RA_TABLE = np.array([TABLE_II[c][1] for c in sorted(TABLE_II)])
@@ -54,19 +54,19 @@ def mass_properties(e: float) -> tuple[float, float, str]:
     Exact at the seven cases; linear interpolation in Table II between them (stated in
     ``source``); a ParameterError outside Table II's 20 to 50 mm.
     """
-    e = SPECS["eccentric_length"].check("eccentric_length", e)
+    e = SPECS['eccentric_length'].check('eccentric_length', e)
     if not E_MIN - 1e-12 <= e <= E_MAX + 1e-12:
         raise ParameterError(
             f"eccentric length {e:g} m is outside Table II's range [{E_MIN:g}, {E_MAX:g}] m: "
-            "r_a and I_C are interpolated linearly in Table II, never extrapolated "
-            "(give r_a and I_C with --param to go outside it)")
+            'r_a and I_C are interpolated linearly in Table II, never extrapolated '
+            '(give r_a and I_C with --param to go outside it)')
     case = table_ii_case(e)
     if case is not None:
         _, r_a, I_C = TABLE_II[case]
-        return r_a, I_C, f"Table II case {case}"
+        return r_a, I_C, f'Table II case {case}'
     r_a = float(np.interp(e, _E_TABLE, _RA_TABLE))
     I_C = float(np.interp(e, _E_TABLE, _IC_TABLE))
-    return r_a, I_C, "r_a, I_C interpolated linearly in Table II"
+    return r_a, I_C, 'r_a, I_C interpolated linearly in Table II'
 
 
 @dataclass(frozen=True)
@@ -76,7 +76,7 @@ class Design:
     params: CasterParams
     peak: float
     varied: tuple[tuple[str, float], ...] = ()   # the --param values of this design
-    source: str = ""                              # where r_a and I_C come from
+    source: str = ''                              # where r_a and I_C come from
     index: int = 0
 
     @property
@@ -93,9 +93,9 @@ class Design:
         return self.varied
 
     def label(self) -> str:
-        parts = [f"e={1000 * self.eccentric_length:g} mm"]
-        parts += [f"{n}={v:g}" for n, v in self.varied]
-        return ", ".join(parts)
+        parts = [f'e={1000 * self.eccentric_length:g} mm']
+        parts += [f'{n}={v:g}' for n, v in self.varied]
+        return ', '.join(parts)
 
 
 @dataclass(frozen=True)
@@ -113,37 +113,37 @@ def parse_values(text: str, what: str) -> list[float]:
     """'a,b,c' or 'START:STOP:N' (N values; geometric for speeds, see callers) -> floats."""
     text = text.strip()
     if not text:
-        raise ParameterError(f"{what}: the list is empty; give at least one value")
+        raise ParameterError(f'{what}: the list is empty; give at least one value')
     out = []
-    for item in text.split(","):
+    for item in text.split(','):
         item = item.strip()
         if not item:
-            raise ParameterError(f"{what}={text!r}: an empty entry in the list")
+            raise ParameterError(f'{what}={text!r}: an empty entry in the list')
         try:
             out.append(float(item))
         except ValueError:
-            raise ParameterError(f"{what}={text!r}: {item!r} is not a number") from None
+            raise ParameterError(f'{what}={text!r}: {item!r} is not a number') from None
     return out
 
 
 def parse_range(text: str, what: str, geometric: bool) -> list[float]:
     """A list 'a,b,c' or a range 'START:STOP:N' (geometric or linear spacing)."""
     text = text.strip()
-    if ":" in text:
-        bits = text.split(":")
+    if ':' in text:
+        bits = text.split(':')
         if len(bits) != 3:
-            raise ParameterError(f"{what}={text!r}: a range is START:STOP:N")
+            raise ParameterError(f'{what}={text!r}: a range is START:STOP:N')
         try:
             lo, hi, n = float(bits[0]), float(bits[1]), int(bits[2])
         except ValueError:
-            raise ParameterError(f"{what}={text!r}: a range is START:STOP:N with a whole N") \
+            raise ParameterError(f'{what}={text!r}: a range is START:STOP:N with a whole N') \
                 from None
         if n < 1:
-            raise ParameterError(f"{what}={text!r}: N={n} must be at least 1")
+            raise ParameterError(f'{what}={text!r}: N={n} must be at least 1')
         if not hi > lo and n > 1:
-            raise ParameterError(f"{what}={text!r}: STOP={hi:g} must be above START={lo:g}")
+            raise ParameterError(f'{what}={text!r}: STOP={hi:g} must be above START={lo:g}')
         if geometric and lo <= 0.0:
-            raise ParameterError(f"{what}={text!r}: START={lo:g} must be > 0 (geometric)")
+            raise ParameterError(f'{what}={text!r}: START={lo:g} must be > 0 (geometric)')
         values = np.geomspace(lo, hi, n) if geometric else np.linspace(lo, hi, n)
         return [float(v) for v in values]
     return parse_values(text, what)
@@ -151,36 +151,36 @@ def parse_range(text: str, what: str, geometric: bool) -> list[float]:
 
 def check_sorted(values: list[float], what: str) -> list[float]:
     if not values:
-        raise ParameterError(f"{what}: the list is empty; give at least one value")
+        raise ParameterError(f'{what}: the list is empty; give at least one value')
     for a, b in zip(values, values[1:]):
         if not b > a:
             raise ParameterError(
-                f"{what} must increase strictly: {b:g} follows {a:g} "
+                f'{what} must increase strictly: {b:g} follows {a:g} '
                 f"(in {', '.join(f'{v:g}' for v in values)})")
     return values
 
 
 def check_speeds(speeds) -> list[float]:
-    speeds = [check_speed(v, "speed") for v in speeds]
-    return check_sorted(speeds, "speeds")
+    speeds = [check_speed(v, 'speed') for v in speeds]
+    return check_sorted(speeds, 'speeds')
 
 
 def parse_param(item: str) -> tuple[str, list[float]]:
     """'NAME=v1,v2,...' -> (NAME, values), every value checked against its range."""
-    name, sep, values = item.partition("=")
+    name, sep, values = item.partition('=')
     name = name.strip()
     if not sep:
-        raise ParameterError(f"--param {item!r} must be NAME=v1,v2,...")
-    if name == "eccentric_length":
+        raise ParameterError(f'--param {item!r} must be NAME=v1,v2,...')
+    if name == 'eccentric_length':
         raise ParameterError("--param eccentric_length: the eccentric length is the chart's "
-                             "own axis; use --eccentric-lengths")
+                             'own axis; use --eccentric-lengths')
     if name not in PARAM_NAMES:
-        raise ParameterError(f"unknown parameter {name!r} in --param {item!r}; "
+        raise ParameterError(f'unknown parameter {name!r} in --param {item!r}; '
                              f"known: {', '.join(PARAM_NAMES)}")
-    spec = PULSE_SPECS["peak"] if name == PEAK else SPECS[name]
-    vals = [spec.check(name, v) for v in parse_values(values, f"--param {name}")]
+    spec = PULSE_SPECS['peak'] if name == PEAK else SPECS[name]
+    vals = [spec.check(name, v) for v in parse_values(values, f'--param {name}')]
     if len(set(vals)) != len(vals):
-        raise ParameterError(f"--param {name}: a value is given twice in {values!r}")
+        raise ParameterError(f'--param {name}: a value is given twice in {values!r}')
     return name, vals
 
 
@@ -191,24 +191,24 @@ def grid_bytes(n_points: int) -> int:
 def available_memory() -> int:
     """Bytes of memory available now (MemAvailable), or the physical total as a fallback."""
     try:
-        with open("/proc/meminfo") as f:
+        with open('/proc/meminfo') as f:
             for line in f:
-                if line.startswith("MemAvailable:"):
+                if line.startswith('MemAvailable:'):
                     return int(line.split()[1]) * 1024
     except OSError:
         pass
     try:
-        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+        return os.sysconf('SC_PAGE_SIZE') * os.sysconf('SC_PHYS_PAGES')
     except (ValueError, OSError):
         return 8 << 30
 
 
 def _fmt_bytes(n: float) -> str:
-    for unit in ("B", "kB", "MB", "GB", "TB", "PB"):
-        if n < 1024 or unit == "PB":
-            return f"{n:.1f} {unit}" if unit != "B" else f"{int(n)} B"
+    for unit in ('B', 'kB', 'MB', 'GB', 'TB', 'PB'):
+        if n < 1024 or unit == 'PB':
+            return f'{n:.1f} {unit}' if unit != 'B' else f'{int(n)} B'
         n /= 1024.0
-    return f"{n:.1f} PB"
+    return f'{n:.1f} PB'
 
 
 def check_grid_size(shape: list[tuple[str, int]], memory_limit: int | None = None) -> int:
@@ -218,12 +218,12 @@ def check_grid_size(shape: list[tuple[str, int]], memory_limit: int | None = Non
     limit = int(MAX_MEMORY_FRACTION * available_memory()) if memory_limit is None \
         else int(memory_limit)
     if need > limit:
-        dims = " x ".join(f"{k} {name}" for name, k in shape)
+        dims = ' x '.join(f'{k} {name}' for name, k in shape)
         raise ParameterError(
-            f"the grid {dims} = {n:,} points would need about {_fmt_bytes(need)} of memory "
-            f"for its results ({BYTES_PER_POINT} B per point), more than the limit "
-            f"{_fmt_bytes(limit)} (half the memory available now); refusing: use fewer "
-            "values or split the sweep")
+            f'the grid {dims} = {n:,} points would need about {_fmt_bytes(need)} of memory '
+            f'for its results ({BYTES_PER_POINT} B per point), more than the limit '
+            f'{_fmt_bytes(limit)} (half the memory available now); refusing: use fewer '
+            'values or split the sweep')
     return n
 
 
@@ -249,17 +249,17 @@ def build_grid(eccentric_lengths, speeds, params: list[tuple[str, list[float]]] 
     ``base`` holds single-valued overrides applied to every design. The size is checked
     before anything is built.
     """
-    eccentric_lengths = check_sorted([SPECS["eccentric_length"].check("eccentric_length", e)
-                                      for e in eccentric_lengths], "eccentric lengths")
+    eccentric_lengths = check_sorted([SPECS['eccentric_length'].check('eccentric_length', e)
+                                      for e in eccentric_lengths], 'eccentric lengths')
     speeds = check_speeds(list(speeds))
     names = [n for n, _ in params]
     if len(set(names)) != len(names):
         dup = sorted({n for n in names if names.count(n) > 1})
         raise ParameterError(f"--param {', '.join(dup)} given more than once; "
-                             "give all its values in one list")
-    shape = [("eccentric lengths", len(eccentric_lengths))]
-    shape += [(f"{n} values", len(v)) for n, v in params]
-    shape += [("speeds", len(speeds))]
+                             'give all its values in one list')
+    shape = [('eccentric lengths', len(eccentric_lengths))]
+    shape += [(f'{n} values', len(v)) for n, v in params]
+    shape += [('speeds', len(speeds))]
     check_grid_size(shape, memory_limit)
     base = dict(base or {})
     base_phys = {k: v for k, v in base.items() if k != PEAK}
@@ -270,14 +270,14 @@ def build_grid(eccentric_lengths, speeds, params: list[tuple[str, list[float]]] 
             values = dict(zip(names, combo))
             peak = values.pop(PEAK, base.get(PEAK, default_peak))
             overrides = {**base_phys, **values}
-            given = [n for n in ("r_a", "I_C") if n in overrides]
+            given = [n for n in ('r_a', 'I_C') if n in overrides]
             if len(given) == 2:
-                r_a, I_C, source = overrides["r_a"], overrides["I_C"], "r_a, I_C given"
+                r_a, I_C, source = overrides['r_a'], overrides['I_C'], 'r_a, I_C given'
             else:
                 r_a, I_C, source = mass_properties(e)
                 if given:
-                    source += f"; {given[0]} given"
-            phys = {"r_a": r_a, "I_C": I_C, **overrides, "eccentric_length": e}
+                    source += f'; {given[0]} given'
+            phys = {'r_a': r_a, 'I_C': I_C, **overrides, 'eccentric_length': e}
             p = CasterParams(**phys, case=None if given else table_ii_case(e))
             designs.append(Design(params=p, peak=float(peak),
                                   varied=tuple((n, float(v)) for n, v in zip(names, combo)),
@@ -286,8 +286,8 @@ def build_grid(eccentric_lengths, speeds, params: list[tuple[str, list[float]]] 
                       base=base)
 
 
-_RES = ParamSpec("m/s", "resolution of the occurrence speed", 1.0e-4, 1.0)
+_RES = ParamSpec('m/s', 'resolution of the occurrence speed', 1.0e-4, 1.0)
 
 
 def check_resolution(res: float) -> float:
-    return _RES.check("resolution", res)
+    return _RES.check('resolution', res)

@@ -165,7 +165,7 @@ def plot_map(res: MapResult, path) -> Path:
             pts = [(a, v) for a, v in res.hit if v is not None]
             if pts:
                 ax.plot(*zip(*pts), 'o-', color='tab:red', ms=4, lw=1,
-                        label="occurrence speed (20 N hit, 10 s)")
+                        label='occurrence speed (20 N hit, 10 s)')
         pts = [(a, v) for a, v in res.persistent or [] if v is not None]
         if pts:
             ax.plot(*zip(*pts), 's--', color='tab:purple', ms=3, lw=1,

@@ -37,7 +37,6 @@ from caster_sim.physics.cycle import PERSISTENT
 from .sweep import SweepEngine
 
 
-
 @dataclass
 class Occurrence:
     """Occurrence speed of one design (None: no shimmy up to the highest speed tried)."""
@@ -63,7 +62,7 @@ class Persistence:
 
 def first_shimmy(results: list[dict]) -> int | None:
     for i, r in enumerate(results):
-        if r.get("shimmy") is True:
+        if r.get('shimmy') is True:
             return i
     return None
 
@@ -71,7 +70,7 @@ def first_shimmy(results: list[dict]) -> int | None:
 class OccurrenceSearch:
     """Bisection of every design's bracket [last speed without, first with shimmy]."""
 
-    phase = "refine"
+    phase = 'refine'
 
     def __init__(self, speeds, grid_results, make_task, resolution):
         self.make_task, self.resolution = make_task, resolution
@@ -96,7 +95,7 @@ class OccurrenceSearch:
     def feed(self, d: int, v: float, r: dict) -> None:
         o = self.out[d]
         o.points += 1
-        if r.get("shimmy") is True:
+        if r.get('shimmy') is True:
             o.speed, o.result = v, r
         else:
             o.below = v
@@ -105,7 +104,7 @@ class OccurrenceSearch:
 class PersistenceSearch:
     """Every design's persistence speed: grid walk, then bisection (module doc)."""
 
-    phase = "persistence"
+    phase = 'persistence'
 
     def __init__(self, speeds, grid_results, make_task, resolution):
         self.speeds, self.make_task, self.resolution = list(speeds), make_task, resolution
@@ -114,37 +113,37 @@ class PersistenceSearch:
         for d, res in enumerate(grid_results):
             i = first_shimmy(res)
             # a: highest speed without a cycle, b: lowest with one, step: walk direction.
-            self.state[d] = {"j": len(self.speeds) - 1 if i is None else i, "step": None,
-                             "a": None, "b": None}
+            self.state[d] = {'j': len(self.speeds) - 1 if i is None else i, 'step': None,
+                             'a': None, 'b': None}
 
     def next_points(self):
         pts = []
         for d, s in self.state.items():
-            v = self.speeds[s["j"]] if s["j"] is not None else 0.5 * (s["a"] + s["b"])
+            v = self.speeds[s['j']] if s['j'] is not None else 0.5 * (s['a'] + s['b'])
             pts.append((d, v, self.make_task(d, v)))
         return pts
 
     def feed(self, d: int, v: float, r: dict) -> None:
         s, p = self.state[d], self.out[d]
-        stable = r.get("cycle") in PERSISTENT
-        p.path.append((v, r.get("cycle")))
+        stable = r.get('cycle') in PERSISTENT
+        p.path.append((v, r.get('cycle')))
         if stable:
-            s["b"], p.speed, p.result = v, v, r
+            s['b'], p.speed, p.result = v, v, r
         else:
-            s["a"], p.none_below = v, v
-        if s["j"] is not None:   # walking the grid
-            if s["step"] is None:
-                s["step"] = -1 if stable else 1
-            if stable == (s["step"] < 0):
-                s["j"] += s["step"]
-                if 0 <= s["j"] < len(self.speeds):
+            s['a'], p.none_below = v, v
+        if s['j'] is not None:   # walking the grid
+            if s['step'] is None:
+                s['step'] = -1 if stable else 1
+            if stable == (s['step'] < 0):
+                s['j'] += s['step']
+                if 0 <= s['j'] < len(self.speeds):
                     return
-                p.at_grid_bottom, p.none_in_grid = s["j"] < 0, s["j"] >= len(self.speeds)
+                p.at_grid_bottom, p.none_in_grid = s['j'] < 0, s['j'] >= len(self.speeds)
                 del self.state[d]
                 return
-            s["j"] = None
-        if s["b"] - s["a"] <= self.resolution * (1 + 1e-9):
-            p.none_below = s["a"]
+            s['j'] = None
+        if s['b'] - s['a'] <= self.resolution * (1 + 1e-9):
+            p.none_below = s['a']
             del self.state[d]
 
 
@@ -172,14 +171,14 @@ def hit_size_bands(speeds: list[float], results_by_peak: dict[float, list[dict]]
     peaks = sorted(results_by_peak, key=abs)
     grid_rows = []
     for i, v in enumerate(speeds):
-        verdicts = [(p, results_by_peak[p][i].get("shimmy") is True) for p in peaks]
+        verdicts = [(p, results_by_peak[p][i].get('shimmy') is True) for p in peaks]
         shim = [p for p, s in verdicts if s]
         if not shim:
             continue
         small_decay = [p for p, s in verdicts if not s and abs(p) < abs(shim[0])]
         if small_decay:
-            grid_rows.append({"speed_mps": v, "decays_at_peak_n": small_decay[-1],
-                              "shimmies_at_peak_n": shim[0]})
+            grid_rows.append({'speed_mps': v, 'decays_at_peak_n': small_decay[-1],
+                              'shimmies_at_peak_n': shim[0]})
     occ = {p: occurrence_by_peak.get(p) for p in peaks}
     small = occ[peaks[0]]
     known = [(v, p) for p, v in occ.items() if v is not None]
@@ -188,7 +187,7 @@ def hit_size_bands(speeds: list[float], results_by_peak: dict[float, list[dict]]
         lo, p_lo = min(known)
         hi = small if small is not None else None
         if hi is None or lo < hi:
-            band = {"from_mps": lo, "to_mps": hi, "large_peak_n": p_lo,
-                    "small_peak_n": peaks[0]}
-    return {"occurrence_by_peak": {str(p): v for p, v in occ.items()}, "band": band,
-            "grid_speeds": grid_rows}
+            band = {'from_mps': lo, 'to_mps': hi, 'large_peak_n': p_lo,
+                    'small_peak_n': peaks[0]}
+    return {'occurrence_by_peak': {str(p): v for p, v in occ.items()}, 'band': band,
+            'grid_speeds': grid_rows}

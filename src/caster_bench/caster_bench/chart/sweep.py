@@ -59,9 +59,9 @@ class PointTask:
     expect_decay: bool = False   # scheduling hint only: not part of the key
 
     @classmethod
-    def make(cls, params: CasterParams, speed: float, **kw) -> "PointTask":
-        if kw.get("z0") is not None:
-            kw["z0"] = tuple(float(x) for x in kw["z0"])
+    def make(cls, params: CasterParams, speed: float, **kw) -> 'PointTask':
+        if kw.get('z0') is not None:
+            kw['z0'] = tuple(float(x) for x in kw['z0'])
         return cls(params=tuple(params.as_dict().items()), speed=float(speed), **kw)
 
     def caster_params(self) -> CasterParams:
@@ -74,14 +74,14 @@ class PointTask:
 
     def key(self) -> str:
         spec = {
-            "params": dict(self.params), "speed": self.speed,
-            "pulse": None if self.peak is None else {
-                "t_start": self.t_hit, "peak": self.peak, "duration": self.pulse_duration},
-            "z0": None if self.z0 is None else list(self.z0),
-            "duration": self.duration, "dt_out": DT_OUT_DEFAULT, "h_max": H_MAX_DEFAULT,
-            "criterion": {"threshold": self.threshold, "duration": shimmy.DURATION_S,
-                          "window": shimmy.WINDOW_S},
-            "code": code_version(),
+            'params': dict(self.params), 'speed': self.speed,
+            'pulse': None if self.peak is None else {
+                't_start': self.t_hit, 'peak': self.peak, 'duration': self.pulse_duration},
+            'z0': None if self.z0 is None else list(self.z0),
+            'duration': self.duration, 'dt_out': DT_OUT_DEFAULT, 'h_max': H_MAX_DEFAULT,
+            'criterion': {'threshold': self.threshold, 'duration': shimmy.DURATION_S,
+                          'window': shimmy.WINDOW_S},
+            'code': code_version(),
         }
         return point_key(spec)
 
@@ -121,9 +121,9 @@ def evaluate_point(task: PointTask) -> dict:
         traj = _run(task, params, task.duration)
         integrated += task.duration
     except SimulationDiverged as exc:
-        return {"shimmy": None, "t_verdict": None, "amplitude_mps2": None,
-                "frequency_hz": None, "z_end": None, "integrated_s": integrated,
-                "diverged": str(exc)}
+        return {'shimmy': None, 't_verdict': None, 'amplitude_mps2': None,
+                'frequency_hz': None, 'z_end': None, 'integrated_s': integrated,
+                'diverged': str(exc)}
     verdict = shimmy.judge(traj.t, traj.a_lateral, t_hit, threshold=task.threshold)
     z_end = [float(traj.y_A[-1]), float(traj.theta[-1]), float(traj.y_A_dot[-1]),
              float(traj.theta_dot[-1])]
@@ -132,12 +132,12 @@ def evaluate_point(task: PointTask) -> dict:
 
 def _record(verdict, z_end, integrated) -> dict:
     if verdict is None:
-        return {"shimmy": None, "t_verdict": None, "amplitude_mps2": None,
-                "frequency_hz": None, "z_end": z_end, "integrated_s": integrated}
-    return {"shimmy": bool(verdict.shimmy), "t_verdict": float(verdict.t_verdict),
-            "amplitude_mps2": _finite(verdict.amplitude),
-            "frequency_hz": _finite(verdict.frequency), "z_end": z_end,
-            "integrated_s": integrated}
+        return {'shimmy': None, 't_verdict': None, 'amplitude_mps2': None,
+                'frequency_hz': None, 'z_end': z_end, 'integrated_s': integrated}
+    return {'shimmy': bool(verdict.shimmy), 't_verdict': float(verdict.t_verdict),
+            'amplitude_mps2': _finite(verdict.amplitude),
+            'frequency_hz': _finite(verdict.frequency), 'z_end': z_end,
+            'integrated_s': integrated}
 
 
 @dataclass(frozen=True)
@@ -148,12 +148,12 @@ class CycleTask:
     speed: float
 
     @classmethod
-    def make(cls, params: CasterParams, speed: float) -> "CycleTask":
+    def make(cls, params: CasterParams, speed: float) -> 'CycleTask':
         return cls(params=tuple(params.as_dict().items()), speed=float(speed))
 
     def key(self) -> str:
-        return point_key({"cycle": {"params": dict(self.params), "speed": self.speed,
-                                    "h_max": H_MAX_CYCLE}, "code": code_version()})
+        return point_key({'cycle': {'params': dict(self.params), 'speed': self.speed,
+                                    'h_max': H_MAX_CYCLE}, 'code': code_version()})
 
 
 def evaluate_cycle(task: CycleTask) -> dict:
@@ -165,10 +165,10 @@ def evaluate_cycle(task: CycleTask) -> dict:
     ``decay_time_s``: for 'none'; ``integrated_s``: simulated seconds spent.
     """
     c = find_cycle(CasterParams(**dict(task.params), case=None), task.speed)
-    return {"cycle": c.kind, "amplitude_mps2": c.amplitude_mps2,
-            "frequency_hz": c.frequency_hz, "floquet_max": c.floquet_max,
-            "z_section": None if c.z_section is None else list(c.z_section),
-            "decay_time_s": c.decay_time_s, "integrated_s": c.simulated_s}
+    return {'cycle': c.kind, 'amplitude_mps2': c.amplitude_mps2,
+            'frequency_hz': c.frequency_hz, 'floquet_max': c.floquet_max,
+            'z_section': None if c.z_section is None else list(c.z_section),
+            'decay_time_s': c.decay_time_s, 'integrated_s': c.simulated_s}
 
 
 def evaluate_chunk(chunk: list[tuple[str, PointTask | CycleTask]]) -> list[tuple[str, dict]]:
@@ -205,7 +205,7 @@ class SweepInterrupted(RuntimeError):
 class SerialExecutor:
     """Every chunk in this process, one after the other (for one worker and for tests)."""
 
-    name = "serial"
+    name = 'serial'
     workers = 1
 
     def run(self, fn, chunks):
@@ -225,7 +225,7 @@ class ProcessExecutor:
     loading the solver once.
     """
 
-    name = "processes"
+    name = 'processes'
 
     def __init__(self, workers: int | None = None):
         self.workers = max(1, int(workers or os.cpu_count() or 1))
@@ -234,12 +234,12 @@ class ProcessExecutor:
     def _ensure(self):
         if self._pool is None:
             import multiprocessing as mp
-            if sys.platform.startswith("linux") and threading.active_count() == 1:
+            if sys.platform.startswith('linux') and threading.active_count() == 1:
                 warm_up()
-                ctx, init = mp.get_context("fork"), _ignore_sigint
+                ctx, init = mp.get_context('fork'), _ignore_sigint
             else:
-                ctx, init = mp.get_context("forkserver" if sys.platform != "win32"
-                                           else "spawn"), _worker_init
+                ctx, init = mp.get_context('forkserver' if sys.platform != 'win32'
+                                           else 'spawn'), _worker_init
             self._pool = ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=init)
         return self._pool
 
@@ -279,7 +279,7 @@ class ProcessExecutor:
             pool, self._pool = self._pool, None
             if kill:
                 # Ctrl-C: stop our own workers now (by pid; nothing else is touched).
-                procs = list(getattr(pool, "_processes", {}).values())
+                procs = list(getattr(pool, '_processes', {}).values())
                 pool.shutdown(wait=False, cancel_futures=True)
                 for p in procs:
                     if p.is_alive():
@@ -293,16 +293,16 @@ class ProcessExecutor:
 class DaskExecutor:
     """A ``dask.distributed`` cluster: a scheduler address, or an existing Client."""
 
-    name = "dask"
+    name = 'dask'
 
     def __init__(self, scheduler):
         from distributed import Client
         if isinstance(scheduler, Client):
             self.client, self._own = scheduler, False
         else:
-            self.client, self._own = Client(scheduler, timeout="10s"), True
+            self.client, self._own = Client(scheduler, timeout='10s'), True
         info = self.client.scheduler_info()
-        self.workers = max(1, sum(w.get("nthreads", 1) for w in info["workers"].values()))
+        self.workers = max(1, sum(w.get('nthreads', 1) for w in info['workers'].values()))
         self.address = self.client.scheduler.address
 
     def run(self, fn, chunks):
@@ -315,7 +315,7 @@ class DaskExecutor:
         try:
             for f in as_completed(futures):
                 remaining.discard(f)
-                if f.status == "error":
+                if f.status == 'error':
                     self.client.cancel(list(remaining))
                     f.result()   # raises the worker's exception here
                 yield index[f.key], f.result()
@@ -340,11 +340,11 @@ class Progress:
     long ends. ``enabled=False`` silences it.
     """
 
-    def __init__(self, stream=None, enabled: bool = True, label: str = "chart"):
+    def __init__(self, stream=None, enabled: bool = True, label: str = 'chart'):
         self.stream = sys.stderr if stream is None else stream
         self.enabled = enabled
         self.label = label
-        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.tty = bool(getattr(self.stream, 'isatty', lambda: False)())
         self.total = 0
         self.done = 0
         self.phase = None
@@ -368,12 +368,12 @@ class Progress:
     def _text(self) -> str:
         el = time.perf_counter() - self._t0
         frac = self.done / self.total if self.total else 1.0
-        eta = el * (1 - frac) / frac if frac > 0 else float("nan")
+        eta = el * (1 - frac) / frac if frac > 0 else float('nan')
         width = 28
         k = int(round(width * frac))
-        eta_s = f"{eta:6.1f} s left" if math.isfinite(eta) else "      ? s left"
+        eta_s = f'{eta:6.1f} s left' if math.isfinite(eta) else '      ? s left'
         return (f"{self.label} {self.phase:<11} [{'#' * k}{'.' * (width - k)}] "
-                f"{self.done}/{self.total} points {el:6.1f} s {eta_s}")
+                f'{self.done}/{self.total} points {el:6.1f} s {eta_s}')
 
     def _draw(self, force: bool = False) -> None:
         if not self.enabled or self.total <= 0:
@@ -383,16 +383,16 @@ class Progress:
             return
         self._last = now
         if self.tty:
-            self.stream.write("\r" + self._text())
+            self.stream.write('\r' + self._text())
         else:
-            self.stream.write(self._text() + "\n")
+            self.stream.write(self._text() + '\n')
         self._drawn = True
         self.stream.flush()
 
     def close(self) -> None:
         """End the current line (on a log: a last line if the phase was reported)."""
         if self.enabled and self._drawn:
-            self.stream.write("\n" if self.tty else self._text() + "\n")
+            self.stream.write('\n' if self.tty else self._text() + '\n')
             self.stream.flush()
         self._drawn = False
 
@@ -434,7 +434,7 @@ class SweepEngine:
         n = len(items)
         if n == 0:
             return []
-        workers = max(1, getattr(self.executor, "workers", 1))
+        workers = max(1, getattr(self.executor, 'workers', 1))
         if workers == 1 and isinstance(self.executor, SerialExecutor):
             size = max(self.min_chunk, min(self.max_chunk, n))
             return [items[i:i + size] for i in range(0, n, size)]
@@ -449,7 +449,7 @@ class SweepEngine:
             i += size
         return chunks
 
-    def run(self, tasks: list[PointTask], phase="points") -> list[dict]:
+    def run(self, tasks: list[PointTask], phase='points') -> list[dict]:
         """Results of ``tasks`` (same order); cached points are read, the rest computed.
 
         ``phase`` labels the points for the statistics: one name, or one per task (a batch
@@ -457,7 +457,7 @@ class SweepEngine:
         """
         t0 = time.perf_counter()
         phases = [phase] * len(tasks) if isinstance(phase, str) else list(phase)
-        label = "+".join(dict.fromkeys(phases)) or (phase if isinstance(phase, str) else "")
+        label = '+'.join(dict.fromkeys(phases)) or (phase if isinstance(phase, str) else '')
         keys = [t.key() for t in tasks]
         results: dict[str, dict] = {}
         todo: dict[str, PointTask] = {}
@@ -487,7 +487,7 @@ class SweepEngine:
                     results[k] = r
                     st = self.stats[todo_phase[k]]
                     st.simulated += 1
-                    st.integrated_s += r.get("integrated_s", 0.0)
+                    st.integrated_s += r.get('integrated_s', 0.0)
                     self.tasks_run.append((todo_phase[k], todo[k]))
                     computed += 1
                 self.progress.add(len(out))
@@ -497,12 +497,12 @@ class SweepEngine:
             kill = isinstance(exc, KeyboardInterrupt)
             if kill:
                 self.executor.close(kill=True)
-            what = "interrupted" if kill else f"stopped by an error in a worker ({exc!r})"
-            kept = (f"; the {computed} points computed in it so far are in the cache "
-                    f"({self.cache.directory}): run the same command again to resume"
-                    if self.cache is not None else "; no cache (--no-cache): nothing kept")
-            raise SweepInterrupted(f"sweep {what} in phase {label!r} after {done} of "
-                                   f"{len(seen)} points{kept}", done, len(seen), exc) from exc
+            what = 'interrupted' if kill else f'stopped by an error in a worker ({exc!r})'
+            kept = (f'; the {computed} points computed in it so far are in the cache '
+                    f'({self.cache.directory}): run the same command again to resume'
+                    if self.cache is not None else '; no cache (--no-cache): nothing kept')
+            raise SweepInterrupted(f'sweep {what} in phase {label!r} after {done} of '
+                                   f'{len(seen)} points{kept}', done, len(seen), exc) from exc
         finally:
             self.wall[label] = self.wall.get(label, 0.0) + time.perf_counter() - t0
         self.results_by_key.update(results)
@@ -511,4 +511,3 @@ class SweepEngine:
     def close(self) -> None:
         self.progress.close()
         self.executor.close()
-

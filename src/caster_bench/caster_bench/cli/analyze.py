@@ -30,36 +30,36 @@ from .info import DAMAGED
 from caster_sim.physics.shimmy import DURATION_S, THRESHOLD_MPS2, WINDOW_S
 
 _POSITIVE = {
-    "threshold": ParamSpec("m/s^2", "amplitude threshold", 0.0, 1e6, low_open=True),
-    "duration": ParamSpec("s", "criterion duration", 0.0, 1e6, low_open=True),
-    "window": ParamSpec("s", "amplitude window", 0.0, 1e3, low_open=True),
+    'threshold': ParamSpec('m/s^2', 'amplitude threshold', 0.0, 1e6, low_open=True),
+    'duration': ParamSpec('s', 'criterion duration', 0.0, 1e6, low_open=True),
+    'window': ParamSpec('s', 'amplitude window', 0.0, 1e3, low_open=True),
 }
 
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "analyze", help="per-hit analysis of a recorded bag (verdicts, amplitude, frequency)",
-        description=__doc__.split("\n\n", 1)[1],
+        'analyze', help='per-hit analysis of a recorded bag (verdicts, amplitude, frequency)',
+        description=__doc__.split('\n\n', 1)[1],
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("bag", metavar="BAG", help="bag directory (or one .mcap file)")
-    p.add_argument("--json", action="store_true", help="one JSON object per hit, per line")
-    p.add_argument("--plot", metavar="DIR", default=None, help="write the plots to DIR")
-    p.add_argument("--threshold", type=float, default=THRESHOLD_MPS2, metavar="M/S2",
-                   help=f"criterion amplitude threshold (default {THRESHOLD_MPS2}, as the "
+    p.add_argument('bag', metavar='BAG', help='bag directory (or one .mcap file)')
+    p.add_argument('--json', action='store_true', help='one JSON object per hit, per line')
+    p.add_argument('--plot', metavar='DIR', default=None, help='write the plots to DIR')
+    p.add_argument('--threshold', type=float, default=THRESHOLD_MPS2, metavar='M/S2',
+                   help=f'criterion amplitude threshold (default {THRESHOLD_MPS2}, as the '
                    "detector's parameter)")
-    p.add_argument("--duration", type=float, default=DURATION_S, metavar="S",
-                   help=f"criterion duration (default {DURATION_S})")
-    p.add_argument("--window", type=float, default=WINDOW_S, metavar="S",
-                   help=f"criterion amplitude window (default {WINDOW_S})")
-    p.add_argument("--imu-topic", default="/caster/imu", help="default /caster/imu")
+    p.add_argument('--duration', type=float, default=DURATION_S, metavar='S',
+                   help=f'criterion duration (default {DURATION_S})')
+    p.add_argument('--window', type=float, default=WINDOW_S, metavar='S',
+                   help=f'criterion amplitude window (default {WINDOW_S})')
+    p.add_argument('--imu-topic', default='/caster/imu', help='default /caster/imu')
     p.set_defaults(func=analyze)
 
 
-def _fmt(v, spec="{:.3f}"):
+def _fmt(v, spec='{:.3f}'):
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
-        return "n/a"
+        return 'n/a'
     if isinstance(v, bool):
-        return "shimmy" if v else "no shimmy"
+        return 'shimmy' if v else 'no shimmy'
     return spec.format(v)
 
 
@@ -74,51 +74,51 @@ def analyze(args) -> int:
         rec, hits = analyze_bag(args.bag, args.threshold, args.duration, args.window,
                                 imu_topic=args.imu_topic)
     except BagInputError as exc:
-        print(f"caster-bench analyze: error: {exc}", file=sys.stderr, flush=True)
+        print(f'caster-bench analyze: error: {exc}', file=sys.stderr, flush=True)
         return 2
     if not rec.imu_t.size:
-        print(f"caster-bench analyze: error: {args.bag}: no {args.imu_topic} samples in the "
-              "bag, nothing to analyze", file=sys.stderr, flush=True)
+        print(f'caster-bench analyze: error: {args.bag}: no {args.imu_topic} samples in the '
+              'bag, nothing to analyze', file=sys.stderr, flush=True)
         return 2
     out = sys.stderr if args.json else sys.stdout
-    print(f"Imu samples: {rec.imu_loss.describe()}", file=out, flush=True)
+    print(f'Imu samples: {rec.imu_loss.describe()}', file=out, flush=True)
     if rec.hit_source != HIT_ACK_TOPIC:
-        print(f"note: no {HIT_ACK_TOPIC} in the bag: the hits are the announced ones on "
-              f"{rec.hit_source} (whether the simulator applied them is not recorded)",
+        print(f'note: no {HIT_ACK_TOPIC} in the bag: the hits are the announced ones on '
+              f'{rec.hit_source} (whether the simulator applied them is not recorded)',
               file=out, flush=True)
     for why in rec.rejected:
-        print(f"note: not analysed: {why}", file=out, flush=True)
+        print(f'note: not analysed: {why}', file=out, flush=True)
     if args.json:
         for h in hits:
             print(json.dumps(h.to_dict()), flush=True)
     else:
-        print(f"{args.bag}: {len(hits)} hit(s), {rec.imu_t.size} Imu samples"
-              + (f" from t={rec.imu_t[0]:.3f} to {rec.imu_t[-1]:.3f} s" if rec.imu_t.size
-                 else ""), flush=True)
+        print(f'{args.bag}: {len(hits)} hit(s), {rec.imu_t.size} Imu samples'
+              + (f' from t={rec.imu_t[0]:.3f} to {rec.imu_t[-1]:.3f} s' if rec.imu_t.size
+                 else ''), flush=True)
         for h in hits:
-            print(f"hit {h.index}: t={h.t_hit_s:.4f} s, pulse {h.pulse_peak_N:g} N for "
-                  f"{h.pulse_duration_s * 1e3:g} ms, roller {_fmt(h.roller_speed_mps)} m/s\n"
+            print(f'hit {h.index}: t={h.t_hit_s:.4f} s, pulse {h.pulse_peak_N:g} N for '
+                  f'{h.pulse_duration_s * 1e3:g} ms, roller {_fmt(h.roller_speed_mps)} m/s\n'
                   f"  detector: {_fmt(h.detector_shimmy)} ({h.detector_source or 'none'}), "
-                  f"recomputed: {_fmt(h.recomputed_shimmy)} at "
-                  f"t={_fmt(h.recomputed_verdict_time_s)} s"
+                  f'recomputed: {_fmt(h.recomputed_shimmy)} at '
+                  f't={_fmt(h.recomputed_verdict_time_s)} s'
                   f" -> {'agree' if h.agree else ('DISAGREE' if h.agree is False else 'n/a')}\n"
-                  f"  amplitude {_fmt(h.amplitude_mps2)} m/s^2 (peak "
+                  f'  amplitude {_fmt(h.amplitude_mps2)} m/s^2 (peak '
                   f"{_fmt(h.peak_amplitude_mps2)}), frequency {_fmt(h.frequency_hz, '{:.2f}')}"
                   f" Hz, envelope rate {_fmt(h.envelope_rate_per_s, '{:+.3f}')} 1/s, "
-                  f"{h.samples} samples", flush=True)
+                  f'{h.samples} samples', flush=True)
             for n in h.notes:
-                print(f"  note: {n}", flush=True)
+                print(f'  note: {n}', flush=True)
     if args.plot:
         from ..analysis.hit_plots import plot_hits
         for path in plot_hits(rec, hits, args.plot):
-            print(f"wrote {path}", file=sys.stderr if args.json else sys.stdout, flush=True)
+            print(f'wrote {path}', file=sys.stderr if args.json else sys.stdout, flush=True)
     bad = [h for h in hits if h.agree is False]
     for h in bad:
-        print(f"caster-bench analyze: DISAGREEMENT at hit {h.index} (t={h.t_hit_s:.4f} s): "
-              f"detector says {_fmt(h.detector_shimmy)}, the criterion recomputed from the "
-              f"raw Imu samples says {_fmt(h.recomputed_shimmy)}", file=sys.stderr, flush=True)
+        print(f'caster-bench analyze: DISAGREEMENT at hit {h.index} (t={h.t_hit_s:.4f} s): '
+              f'detector says {_fmt(h.detector_shimmy)}, the criterion recomputed from the '
+              f'raw Imu samples says {_fmt(h.recomputed_shimmy)}', file=sys.stderr, flush=True)
     for p in rec.damage:
-        print(f"caster-bench analyze: DAMAGED: {p}", file=sys.stderr, flush=True)
+        print(f'caster-bench analyze: DAMAGED: {p}', file=sys.stderr, flush=True)
     if rec.damage:
         return DAMAGED
     return 1 if bad else 0

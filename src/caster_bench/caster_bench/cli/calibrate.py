@@ -32,7 +32,7 @@ def register(sub) -> None:
     p.add_argument('--fit', required=True, metavar='K_Ay,mu_S[,K,c_A]',
                    help='comma-separated parameters to fit (any physical parameter)')
     p.add_argument('--params', metavar='FILE.yaml',
-                   help='start values from a /**: parameter file (e.g. identify\'s c_A and '
+                   help="start values from a /**: parameter file (e.g. identify's c_A and "
                    'mu_theta); --set wins over it')
     add_set(p)
     p.add_argument('--topic', default='/caster/imu', metavar='T',

@@ -20,70 +20,70 @@ from caster_sim.physics.params import TABLE_II, ParameterError, ParamSpec
 
 from ._common import argument_type, finite_or_none, number, output_dir, print_json
 
-DEFAULT_SPEEDS = "0.2:10:60"
-_DURATION = ParamSpec("s", "simulated time per run", 0.0, 3600.0, low_open=True)
-_THRESHOLD = ParamSpec("m/s^2", "amplitude threshold", 0.0, 1.0e4, low_open=True)
-_WORKERS = ParamSpec("", "worker processes", 1, 1024)
-_SWEEP_S = ParamSpec("s", "simulated time of the Dask sweep", 12.0, 1.0e7)
+DEFAULT_SPEEDS = '0.2:10:60'
+_DURATION = ParamSpec('s', 'simulated time per run', 0.0, 3600.0, low_open=True)
+_THRESHOLD = ParamSpec('m/s^2', 'amplitude threshold', 0.0, 1.0e4, low_open=True)
+_WORKERS = ParamSpec('', 'worker processes', 1, 1024)
+_SWEEP_S = ParamSpec('s', 'simulated time of the Dask sweep', 12.0, 1.0e7)
 
 
 def register(sub) -> None:
     from caster_bench.chart.designs import _RES, PARAM_NAMES
-    p = sub.add_parser("chart", help="design chart: where the caster shimmies (e x speed)",
-                       description=__doc__.split("\n\n")[1].replace("\n", " "))
-    p.add_argument("--param", action="append", default=[], metavar="NAME=v1,v2,...",
+    p = sub.add_parser('chart', help='design chart: where the caster shimmies (e x speed)',
+                       description=__doc__.split('\n\n')[1].replace('\n', ' '))
+    p.add_argument('--param', action='append', default=[], metavar='NAME=v1,v2,...',
                    type=argument_type(_param),
-                   help="a chart axis: values of a physical parameter (SI units) or of the "
+                   help='a chart axis: values of a physical parameter (SI units) or of the '
                         f"pendulum's peak force 'peak' [N]; names: {', '.join(PARAM_NAMES)}. "
-                        "One value = an override for every design. Repeat for more axes.")
-    p.add_argument("--eccentric-lengths", default=None, metavar="E1,E2,...|START:STOP:N",
+                        'One value = an override for every design. Repeat for more axes.')
+    p.add_argument('--eccentric-lengths', default=None, metavar='E1,E2,...|START:STOP:N',
                    type=argument_type(_eccentric_lengths),
-                   help="eccentric lengths r_a + r_p [m], 0.020 to 0.050 (default: the seven "
-                        "Table II cases); between cases r_a and I_C are interpolated linearly "
-                        "in Table II")
-    p.add_argument("--speeds", default=DEFAULT_SPEEDS, metavar="V1,V2,...|START:STOP:N",
+                   help='eccentric lengths r_a + r_p [m], 0.020 to 0.050 (default: the seven '
+                        'Table II cases); between cases r_a and I_C are interpolated linearly '
+                        'in Table II')
+    p.add_argument('--speeds', default=DEFAULT_SPEEDS, metavar='V1,V2,...|START:STOP:N',
                    type=argument_type(_speeds),
-                   help="roller speeds [m/s], increasing, 0.05 to 15; START:STOP:N = N speeds "
-                        f"spaced geometrically (default {DEFAULT_SPEEDS})")
-    p.add_argument("--resolution", type=number("resolution", _RES), default=0.01,
-                   help="occurrence and persistence speeds are refined to this [m/s], "
-                        f"{_RES.range_text()} (0.01)")
-    p.add_argument("--duration", type=argument_type(_duration), default=12.0,
-                   help="simulated time per run [s] (12)")
-    p.add_argument("--threshold", type=number("threshold", _THRESHOLD), default=None,
-                   help="amplitude below which the vibration is over [m/s^2] (default: the "
+                   help='roller speeds [m/s], increasing, 0.05 to 15; START:STOP:N = N speeds '
+                        f'spaced geometrically (default {DEFAULT_SPEEDS})')
+    p.add_argument('--resolution', type=number('resolution', _RES), default=0.01,
+                   help='occurrence and persistence speeds are refined to this [m/s], '
+                        f'{_RES.range_text()} (0.01)')
+    p.add_argument('--duration', type=argument_type(_duration), default=12.0,
+                   help='simulated time per run [s] (12)')
+    p.add_argument('--threshold', type=number('threshold', _THRESHOLD), default=None,
+                   help='amplitude below which the vibration is over [m/s^2] (default: the '
                         "detector's, 1.0)")
-    p.add_argument("--no-persistence", action="store_true",
-                   help="skip the limit-cycle search (persistence speed, bistable band)")
-    p.add_argument("--out", default="out/chart", metavar="DIR", type=output_dir,
-                   help="where the plot and the data go (out/chart; the chart files of an "
-                        "earlier run there are replaced)")
-    p.add_argument("--no-plot", action="store_true", help="write the data only")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="run on this Dask cluster (e.g. tcp://host:8786) instead of local "
-                        "processes")
-    p.add_argument("--workers", type=number("workers", _WORKERS, whole=True), default=None,
-                   help=f"local worker processes (default: one per core, {os.cpu_count()}; "
+    p.add_argument('--no-persistence', action='store_true',
+                   help='skip the limit-cycle search (persistence speed, bistable band)')
+    p.add_argument('--out', default='out/chart', metavar='DIR', type=output_dir,
+                   help='where the plot and the data go (out/chart; the chart files of an '
+                        'earlier run there are replaced)')
+    p.add_argument('--no-plot', action='store_true', help='write the data only')
+    p.add_argument('--scheduler', default=None, metavar='ADDRESS',
+                   help='run on this Dask cluster (e.g. tcp://host:8786) instead of local '
+                        'processes')
+    p.add_argument('--workers', type=number('workers', _WORKERS, whole=True), default=None,
+                   help=f'local worker processes (default: one per core, {os.cpu_count()}; '
                         "with --scheduler the cluster's workers are used)")
     add_cache_arguments(p)
-    p.add_argument("--json", action="store_true", help="print the result as JSON")
-    p.add_argument("--benchmark", "--bench", dest="benchmark", action="store_true",
-                   help="time the chart (cache off) against a plain simulate() loop over the "
-                        "same points, in the same run")
-    p.add_argument("--benchmark-dask", "--bench-dask", dest="benchmark_dask",
-                   type=number("benchmark-dask", _SWEEP_S), default=None,
-                   metavar="SECONDS",
-                   help="time a sweep of this many simulated seconds (12 s runs of the seven "
-                        "cases) on a Dask LocalCluster of --workers processes (default 2; or "
-                        "on --scheduler) against a plain loop: throughput per core")
-    p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
+    p.add_argument('--json', action='store_true', help='print the result as JSON')
+    p.add_argument('--benchmark', '--bench', dest='benchmark', action='store_true',
+                   help='time the chart (cache off) against a plain simulate() loop over the '
+                        'same points, in the same run')
+    p.add_argument('--benchmark-dask', '--bench-dask', dest='benchmark_dask',
+                   type=number('benchmark-dask', _SWEEP_S), default=None,
+                   metavar='SECONDS',
+                   help='time a sweep of this many simulated seconds (12 s runs of the seven '
+                        'cases) on a Dask LocalCluster of --workers processes (default 2; or '
+                        'on --scheduler) against a plain loop: throughput per core')
+    p.add_argument('--quiet', action='store_true', help='no progress bar on stderr')
     from ._chart_map import add_arguments
     add_arguments(p)
     p.set_defaults(func=run)
 
 
 def _duration(text: str) -> float:
-    duration = number("duration", _DURATION)(text)
+    duration = number('duration', _DURATION)(text)
     from caster_bench.chart.chart import check_duration     # numba: only for a valid number
     return check_duration(duration)
 
@@ -95,12 +95,12 @@ def _param(item: str):
 
 def _eccentric_lengths(text: str) -> list[float]:
     from caster_bench.chart.designs import parse_range
-    return parse_range(text, "--eccentric-lengths", geometric=False)
+    return parse_range(text, '--eccentric-lengths', geometric=False)
 
 
 def _speeds(text: str) -> list[float]:
     from caster_bench.chart.designs import check_speeds, parse_range
-    return check_speeds(parse_range(text, "--speeds", geometric=True))
+    return check_speeds(parse_range(text, '--speeds', geometric=True))
 
 
 def _grid(args):
@@ -109,11 +109,11 @@ def _grid(args):
     for name, values in args.param:
         if len(values) == 1:
             if name in base or any(n == name for n, _ in axes):
-                raise ParameterError(f"--param {name} given more than once")
+                raise ParameterError(f'--param {name} given more than once')
             base[name] = values[0]
         else:
             if name in base:
-                raise ParameterError(f"--param {name} given more than once")
+                raise ParameterError(f'--param {name} given more than once')
             axes.append((name, values))
     if args.eccentric_lengths is None:
         es = [TABLE_II[c][0] for c in sorted(TABLE_II)]
@@ -128,8 +128,8 @@ def _executor(args):
         try:
             return DaskExecutor(args.scheduler)
         except (OSError, TimeoutError, ValueError) as exc:
-            raise ParameterError(f"--scheduler {args.scheduler!r}: cannot reach the Dask "
-                                 f"scheduler there ({exc})") from None
+            raise ParameterError(f'--scheduler {args.scheduler!r}: cannot reach the Dask '
+                                 f'scheduler there ({exc})') from None
     if args.workers == 1:
         return SerialExecutor()
     return ProcessExecutor(args.workers)
@@ -137,9 +137,9 @@ def _executor(args):
 
 def add_cache_arguments(p) -> None:
     """--no-cache, --cache-dir: the on-disk cache of chart points (chart.cache)."""
-    p.add_argument("--no-cache", action="store_true", help="compute every point again")
-    p.add_argument("--cache-dir", default=None, type=output_dir,
-                   help="cache directory (default $XDG_CACHE_HOME/caster-bench/chart)")
+    p.add_argument('--no-cache', action='store_true', help='compute every point again')
+    p.add_argument('--cache-dir', default=None, type=output_dir,
+                   help='cache directory (default $XDG_CACHE_HOME/caster-bench/chart)')
 
 
 def make_cache(args, use: bool = True):
@@ -173,9 +173,9 @@ def run(args) -> int:
     kw = dict(duration=duration, threshold=threshold, resolution=resolution,
               persistence=not args.no_persistence)
     if not args.quiet:
-        print(f"chart: {len(grid.designs)} designs x {len(grid.speeds)} speeds = "
-              f"{grid.n_points} points on {executor.workers} {executor.name} worker(s)"
-              + (f", cache {cache.directory} ({len(cache)} points stored)" if cache else ""),
+        print(f'chart: {len(grid.designs)} designs x {len(grid.speeds)} speeds = '
+              f'{grid.n_points} points on {executor.workers} {executor.name} worker(s)'
+              + (f', cache {cache.directory} ({len(cache)} points stored)' if cache else ''),
               file=sys.stderr)
     try:
         if args.benchmark:
@@ -185,32 +185,32 @@ def run(args) -> int:
             result = compute_chart(grid, engine, **kw)
             figures = None
     except SweepInterrupted as exc:
-        print(f"caster-bench chart: {exc}", file=sys.stderr)
+        print(f'caster-bench chart: {exc}', file=sys.stderr)
         return 130 if isinstance(exc.cause, KeyboardInterrupt) else 1
     except KeyboardInterrupt:   # between two batches of points
         engine.executor.close(kill=True)
-        kept = (f"the points computed so far are in the cache ({cache.directory}): run the "
-                "same command again to resume" if cache else "no cache (--no-cache): nothing "
-                "kept")
-        print(f"caster-bench chart: interrupted; {kept}", file=sys.stderr)
+        kept = (f'the points computed so far are in the cache ({cache.directory}): run the '
+                'same command again to resume' if cache else 'no cache (--no-cache): nothing '
+                'kept')
+        print(f'caster-bench chart: interrupted; {kept}', file=sys.stderr)
         return 130
     finally:
         engine.close()
     files = write_outputs(result, args.out, plot=not args.no_plot)
     if args.json:
         if figures is not None:
-            print_json({**figures, "files": files})
+            print_json({**figures, 'files': files})
         else:
-            print_json({"designs": _clean(result.designs),
-                        "hit_size_bistability": _clean(result.hit_bands),
-                        "stats": result.stats, "files": files,
-                        "note": result.inputs["note"]})
+            print_json({'designs': _clean(result.designs),
+                        'hit_size_bistability': _clean(result.hit_bands),
+                        'stats': result.stats, 'files': files,
+                        'note': result.inputs['note']})
         return 0
     if figures is not None:
         _print_benchmark(figures)
     _print_table(result)
     for k, v in files.items():
-        print(f"  {k}: {v}")
+        print(f'  {k}: {v}')
     return 0
 
 
@@ -222,31 +222,31 @@ def _clean(x):
     return finite_or_none(x)
 
 
-def _fmt(v, spec=".3f"):
-    return "-" if v is None else format(v, spec)
+def _fmt(v, spec='.3f'):
+    return '-' if v is None else format(v, spec)
 
 
 def _print_table(result) -> None:
     names = [n for n, _ in result.grid.axes]
-    head = f"{'e [mm]':>7} " + "".join(f"{n:>10} " for n in names)
+    head = f"{'e [mm]':>7} " + ''.join(f'{n:>10} ' for n in names)
     print(head + f"{'v_crit':>8} {'v_occ':>8} {'v_persist':>9}  bistable band")
     for r in result.designs:
-        vals = "".join(f"{r.get(n, float('nan')):>10g} " for n in names)
-        occ = r["occurrence_speed_mps"]
-        occ_s = "none" if occ is None else (("<=" if r["occurrence_below_grid"] else "")
-                                            + f"{occ:.3f}")
+        vals = ''.join(f"{r.get(n, float('nan')):>10g} " for n in names)
+        occ = r['occurrence_speed_mps']
+        occ_s = 'none' if occ is None else (('<=' if r['occurrence_below_grid'] else '')
+                                            + f'{occ:.3f}')
         print(f"{1000 * r['eccentric_length_m']:>7.2f} {vals}{_fmt(r['critical_speed_mps']):>8} "
               f"{occ_s:>8} {_fmt(r['persistence_speed_mps']):>9}  {r['bistable_band']}")
-    hit = "hit (peak force in N)" if "peak" in names else \
-        f"{result.grid.designs[0].peak:g} N hit"
-    print(f"speeds in m/s; v_occ: lowest speed at which the vibration after the {hit} "
-          "continues > 10 s (resolution "
+    hit = 'hit (peak force in N)' if 'peak' in names else \
+        f'{result.grid.designs[0].peak:g} N hit'
+    print(f'speeds in m/s; v_occ: lowest speed at which the vibration after the {hit} '
+          'continues > 10 s (resolution '
           f"{result.inputs['resolution_mps']:g} m/s); v_persist: lowest speed with a stable "
-          "limit cycle (caster_sim.physics.cycle), where a shimmy persists")
+          'limit cycle (caster_sim.physics.cycle), where a shimmy persists')
     for b in result.hit_bands:
-        band = b["band"]
+        band = b['band']
         if band:
-            to = "-" if band["to_mps"] is None else f"{band['to_mps']:.3f}"
+            to = '-' if band['to_mps'] is None else f"{band['to_mps']:.3f}"
             print(f"hit size, e = {1000 * b['eccentric_length_m']:g} mm: from "
                   f"{band['from_mps']:.3f} to {to} m/s a {band['small_peak_n']:g} N hit decays "
                   f"but a {band['large_peak_n']:g} N hit shimmies")

@@ -294,4 +294,3 @@ def _plot_sensitivity(out: dict, out_dir: Path) -> Path:
     ax.set_title(f"sensitivities at v_crit = {out['safe_speed_linear_mps']:.3g} m/s",
                  fontsize=9)
     return save_figure(fig, out_dir / 'design_sensitivity.png')
-

@@ -135,7 +135,7 @@ def info(args) -> int:
     for p in d['damage']:
         lines.append(f'DAMAGE: {p}')
     if d['recover_would_help']:
-        lines.append(f"Run `caster-bench recover {args.bag}` to save the readable part into "
+        lines.append(f'Run `caster-bench recover {args.bag}` to save the readable part into '
                      'a new bag (this one stays as it is).')
     print('\n'.join(lines), flush=True)
     return code

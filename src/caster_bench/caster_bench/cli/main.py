@@ -25,29 +25,29 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """The parser of every sub-command, or of ``command`` alone when there is one by that name
     (a command then starts without importing the others: numba, scipy, rclpy)."""
     parser = Parser(
-        prog="caster-bench",
-        description="Virtual test bench for the shimmy of wheeled casters (Ioi et al.).")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+        prog='caster-bench',
+        description='Virtual test bench for the shimmy of wheeled casters (Ioi et al.).')
+    sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
     names = sorted(m.name for m in pkgutil.iter_modules(_cli_pkg.__path__)
-                   if not m.name.startswith("_") and m.name != "main")
+                   if not m.name.startswith('_') and m.name != 'main')
     for name in [command] if command in names else names:
-        module = importlib.import_module(f"{_cli_pkg.__name__}.{name}")
-        if hasattr(module, "register"):
+        module = importlib.import_module(f'{_cli_pkg.__name__}.{name}')
+        if hasattr(module, 'register'):
             module.register(sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    parser = build_parser(next((a for a in argv if not a.startswith("-")), None))
+    parser = build_parser(next((a for a in argv if not a.startswith('-')), None))
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
     except (ParameterError, argparse.ArgumentTypeError) as exc:
-        parser.exit(2, f"caster-bench {args.command}: error: {one_line(exc)}\n")
+        parser.exit(2, f'caster-bench {args.command}: error: {one_line(exc)}\n')
     except KeyboardInterrupt:
         return 130
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

@@ -12,34 +12,34 @@ from ._common import add_case, argument_type, cases_arg, number, output_dir, pri
 def register(sub) -> None:
     from caster_bench.experiment.occurrence_speed import _RES, DEFAULT_SPEEDS, RESOLUTION_MPS
     from .run import real_time_factor
-    p = sub.add_parser("occurrence", help="occurrence speed of shimmy, measured on the ROS bench",
-                       description="Start the bench (nodes on DDS), step the treadmill through "
-                       "speeds, hit the caster at each once the roller has settled, and refine "
-                       "the lowest speed with shimmy by bisection. One bag per case.")
+    p = sub.add_parser('occurrence', help='occurrence speed of shimmy, measured on the ROS bench',
+                       description='Start the bench (nodes on DDS), step the treadmill through '
+                       'speeds, hit the caster at each once the roller has settled, and refine '
+                       'the lowest speed with shimmy by bisection. One bag per case.')
     add_case(p, allow_all=True, default=1)
-    p.add_argument("--speeds", default=DEFAULT_SPEEDS, type=argument_type(_speeds),
-                   metavar="V1,V2,...",
-                   help="increasing roller speeds to step through [m/s] (default 0.25 to 8 "
-                        f"in steps of 0.25: {len(DEFAULT_SPEEDS)} speeds)")
-    p.add_argument("--resolution", type=number("resolution", _RES), default=RESOLUTION_MPS,
-                   help=f"resolution of the refined occurrence speed [m/s], "
-                        f"{_RES.range_text()} ({RESOLUTION_MPS})")
-    p.add_argument("--real-time-factor", type=real_time_factor, default=3.0,
-                   help="pace of the simulation (default 3: ten simulated seconds in 3.3 s)")
-    p.add_argument("--out", default="out/occurrence", type=output_dir,
-                   help="directory of bags, data and plots (occurrence.json, .csv and the "
-                        "plots of an earlier run there are replaced; bags get new names)")
-    p.add_argument("--no-record", action="store_true", help="do not record bags")
-    p.add_argument("--json", action="store_true",
-                   help="print one JSON object per case (case, eccentric_length_m, "
-                        "occurrence_speed_mps, critical_speed_mps, bag)")
+    p.add_argument('--speeds', default=DEFAULT_SPEEDS, type=argument_type(_speeds),
+                   metavar='V1,V2,...',
+                   help='increasing roller speeds to step through [m/s] (default 0.25 to 8 '
+                        f'in steps of 0.25: {len(DEFAULT_SPEEDS)} speeds)')
+    p.add_argument('--resolution', type=number('resolution', _RES), default=RESOLUTION_MPS,
+                   help=f'resolution of the refined occurrence speed [m/s], '
+                        f'{_RES.range_text()} ({RESOLUTION_MPS})')
+    p.add_argument('--real-time-factor', type=real_time_factor, default=3.0,
+                   help='pace of the simulation (default 3: ten simulated seconds in 3.3 s)')
+    p.add_argument('--out', default='out/occurrence', type=output_dir,
+                   help='directory of bags, data and plots (occurrence.json, .csv and the '
+                        'plots of an earlier run there are replaced; bags get new names)')
+    p.add_argument('--no-record', action='store_true', help='do not record bags')
+    p.add_argument('--json', action='store_true',
+                   help='print one JSON object per case (case, eccentric_length_m, '
+                        'occurrence_speed_mps, critical_speed_mps, bag)')
     p.set_defaults(func=run)
 
 
 def _speeds(text: str) -> list[float]:
     from caster_bench.experiment.occurrence_speed import check_speeds
-    limit = f"range {SPEED_SPEC.range_text()}"
-    return check_speeds([to_float("speed", x, limit) for x in text.split(",") if x.strip()])
+    limit = f'range {SPEED_SPEC.range_text()}'
+    return check_speeds([to_float('speed', x, limit) for x in text.split(',') if x.strip()])
 
 
 def run(args) -> int:
@@ -53,18 +53,18 @@ def run(args) -> int:
         r = run_case(case, speeds, resolution, out, args.real_time_factor,
                      record=not args.no_record, log=log)
         occ = r.occurrence_speed_mps
-        log(f"case {case}: occurrence speed "
-            + (f"{occ:.3f} m/s (no shimmy at {r.no_shimmy_below_mps:.3f} m/s)"
+        log(f'case {case}: occurrence speed '
+            + (f'{occ:.3f} m/s (no shimmy at {r.no_shimmy_below_mps:.3f} m/s)'
                if occ is not None and r.no_shimmy_below_mps is not None else
-               f"{occ:.3f} m/s (the lowest speed tried)" if occ is not None else
-               f"none up to {speeds[-1]:g} m/s")
-            + f"; linear critical speed {r.critical_speed_mps:.3f} m/s"
-            + (f"; bag {r.bag}" if r.bag else ""))
+               f'{occ:.3f} m/s (the lowest speed tried)' if occ is not None else
+               f'none up to {speeds[-1]:g} m/s')
+            + f'; linear critical speed {r.critical_speed_mps:.3f} m/s'
+            + (f'; bag {r.bag}' if r.bag else ''))
         results.append(r)
     files = write_outputs(results, out)
     if args.json:
         print_json([r.as_dict() for r in results])
     else:
         for k, v in files.items():
-            print(f"  {k}: {v}")
+            print(f'  {k}: {v}')
     return 0

@@ -68,13 +68,14 @@ def register(subparsers) -> None:
     p.add_argument('--fire-at', type=number('fire_at', _FIRE_AT), nargs='+', default=[],
                    metavar='T',
                    help='fire the pendulum T simulated seconds after the bench is ready '
-                   '(the speed is set then; the roller ramps at the treadmill\'s '
+                   "(the speed is set then; the roller ramps at the treadmill's "
                    'acceleration, 2 m/s^2 by default); a fire refused while the pendulum '
                    're-arms is reported')
     p.add_argument('--bag-dir', default='bags', metavar='DIR', type=output_dir,
                    help='directory of the recording (default bags/; created if missing)')
     p.add_argument('--params-file', action='append', default=[], metavar='FILE.yaml',
-                   type=input_file, help='a further /**: parameter file for the nodes, after defaults.yaml '
+                   type=input_file,
+                   help='a further /**: parameter file for the nodes, after defaults.yaml '
                    'and the case file (e.g. from caster-bench identify or calibrate)')
     p.add_argument('--no-record', action='store_true',
                    help='do not record (same as --without mcap_recorder)')
@@ -261,4 +262,3 @@ def _scenario(args, bench, client, stop, timing) -> int:
     for t in pending:
         _say(f'no verdict yet for the hit at t={t:.6f} s (the scenario ended first)')
     return 0
-

@@ -25,7 +25,7 @@ from caster_sim.physics.params import CasterParams, ParameterError, ParamSpec
 RESOLUTION_MPS = 0.02       # default resolution of the refined occurrence speed
 SETTLE_S = 0.3              # simulated time between the reset and the hit
 DEFAULT_SPEEDS = [round(0.25 * k, 2) for k in range(1, 33)]   # 0.25 to 8 m/s
-_RES = ParamSpec("m/s", "resolution of the occurrence speed", 1.0e-3, 1.0)
+_RES = ParamSpec('m/s', 'resolution of the occurrence speed', 1.0e-3, 1.0)
 
 
 @dataclass
@@ -70,11 +70,11 @@ def check_speeds(speeds) -> list[float]:
     from caster_sim.physics.params import check_speed
     speeds = [check_speed(v) for v in speeds]
     if not speeds:
-        raise ParameterError("the speed list is empty; give at least one speed")
+        raise ParameterError('the speed list is empty; give at least one speed')
     bad = [(a, b) for a, b in zip(speeds, speeds[1:]) if b <= a]
     if bad:
-        raise ParameterError(f"speeds must increase strictly: {bad[0][1]:g} m/s follows "
-                             f"{bad[0][0]:g} m/s")
+        raise ParameterError(f'speeds must increase strictly: {bad[0][1]:g} m/s follows '
+                             f'{bad[0][0]:g} m/s')
     return speeds
 
 
@@ -86,20 +86,20 @@ def search_occurrence(trial: Callable[[float], Trial], speeds: list[float],
     Returns (occurrence speed or None, highest speed known without shimmy, trials).
     """
     from ..chart.speed_search import OccurrenceSearch    # numba: imported once it is needed
-    resolution = _RES.check("resolution", resolution)
+    resolution = _RES.check('resolution', resolution)
     trials: list[Trial] = []
 
     def run(v: float) -> dict:
         t = trial(v)
         trials.append(t)
         log(f"  {v:.3f} m/s: {'SHIMMY' if t.shimmy else 'no shimmy'} "
-            f"(amplitude {t.amplitude_mps2:.3g} m/s^2, {t.frequency_hz:.3g} Hz)")
-        return {"shimmy": t.shimmy}
+            f'(amplitude {t.amplitude_mps2:.3g} m/s^2, {t.frequency_hz:.3g} Hz)')
+        return {'shimmy': t.shimmy}
 
     grid = []
     for v in speeds:
         grid.append(run(v))
-        if grid[-1]["shimmy"]:
+        if grid[-1]['shimmy']:
             break
     search = OccurrenceSearch(speeds[:len(grid)], [grid], lambda d, v: v, resolution)
     while True:
@@ -147,16 +147,16 @@ def run_case(case: int, speeds: list[float], resolution: float, out_dir: Path,
 
     params = CasterParams.from_case(case)
     hopf = critical_speed(params)
-    stamp = time.strftime("%Y%m%d_%H%M%S")
-    bag_name = f"occurrence_case{case}_{stamp}"
+    stamp = time.strftime('%Y%m%d_%H%M%S')
+    bag_name = f'occurrence_case{case}_{stamp}'
     out_dir.mkdir(parents=True, exist_ok=True)
     nodes = bench_nodes(case, real_time_factor, config_dir=config_dir(),
                         without=() if record else (RECORDER,), output_dir=str(out_dir),
                         bag_name=bag_name)
-    log(f"case {case} (eccentric length {1000 * params.eccentric_length:.0f} mm): "
-        f"bench at real-time factor {real_time_factor:g}"
-        + (f", recording {out_dir / bag_name}" if record else ""))
-    with Bench(nodes, log_dir=out_dir / f"{bag_name}_logs"), BenchClient() as client:
+    log(f'case {case} (eccentric length {1000 * params.eccentric_length:.0f} mm): '
+        f'bench at real-time factor {real_time_factor:g}'
+        + (f', recording {out_dir / bag_name}' if record else ''))
+    with Bench(nodes, log_dir=out_dir / f'{bag_name}_logs'), BenchClient() as client:
         client.wait_ready(timeout=120.0)
         occ, below, trials = search_occurrence(bench_trial(client), speeds, resolution, log)
     return CaseResult(case, params.eccentric_length, occ, below,
@@ -170,37 +170,37 @@ def write_outputs(results: list[CaseResult], out_dir: Path) -> dict[str, str]:
     import json
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    files = {"json": str(out_dir / "occurrence.json"), "csv": str(out_dir / "occurrence.csv"),
-             "plot": str(out_dir / "fig13_occurrence_speed.png")}
-    Path(files["json"]).write_text(json.dumps([r.as_dict() for r in results], indent=2,
+    files = {'json': str(out_dir / 'occurrence.json'), 'csv': str(out_dir / 'occurrence.csv'),
+             'plot': str(out_dir / 'fig13_occurrence_speed.png')}
+    Path(files['json']).write_text(json.dumps([r.as_dict() for r in results], indent=2,
                                               allow_nan=False))
-    with open(files["csv"], "w", newline="") as f:
+    with open(files['csv'], 'w', newline='') as f:
         w = csv.writer(f)
-        w.writerow(["case", "eccentric_length_m", "occurrence_speed_mps",
-                    "no_shimmy_below_mps", "critical_speed_mps", "resolution_mps", "bag"])
+        w.writerow(['case', 'eccentric_length_m', 'occurrence_speed_mps',
+                    'no_shimmy_below_mps', 'critical_speed_mps', 'resolution_mps', 'bag'])
         for r in results:
             w.writerow([r.case, r.eccentric_length_m, _cell(r.occurrence_speed_mps),
                         _cell(r.no_shimmy_below_mps), _cell(r.critical_speed_mps),
-                        r.resolution_mps, r.bag or ""])
-    _plot_occurrence_on_rig(results, Path(files["plot"]))
+                        r.resolution_mps, r.bag or ''])
+    _plot_occurrence_on_rig(results, Path(files['plot']))
     for r in results:
         if r.case in (1, 4, 7) and r.bag and r.occurrence_speed_mps is not None:
             path = _plot_from_bag(r, out_dir)
             if path:
-                files[f"fig_case{r.case}"] = path
+                files[f'fig_case{r.case}'] = path
     return files
 
 
 def _cell(x):
-    return "" if x is None or (isinstance(x, float) and not math.isfinite(x)) else repr(x)
+    return '' if x is None or (isinstance(x, float) and not math.isfinite(x)) else repr(x)
 
 
 def _plot_occurrence_on_rig(results: list[CaseResult], path: Path) -> None:
     from ..figures import plot_occurrence_speeds
     plot_occurrence_speeds([r.eccentric_length_m for r in results],
                            [r.critical_speed_mps for r in results],
-                           [("occurrence speed on the ROS bench",
-                             [r.occurrence_speed_mps for r in results], "o-b")], path)
+                           [('occurrence speed on the ROS bench',
+                             [r.occurrence_speed_mps for r in results], 'o-b')], path)
 
 
 def _plot_from_bag(r: CaseResult, out_dir: Path) -> str | None:
@@ -216,9 +216,9 @@ def _plot_from_bag(r: CaseResult, out_dir: Path) -> str | None:
     for hit in hits:
         if abs(hit.t_hit_s - target.t_hit_s) < 1e-3:
             t, a = response(rec, hit, before=0.5)
-            path = out_dir / f"fig_case{r.case}_{target.speed_mps:.3f}mps.png"
-            plot_lateral_acceleration(t, a, path, f"Case {r.case}, v = {target.speed_mps:.3f} "
-                                      "m/s (ROS bench, read from the bag)", t_hit=0.0,
+            path = out_dir / f'fig_case{r.case}_{target.speed_mps:.3f}mps.png'
+            plot_lateral_acceleration(t, a, path, f'Case {r.case}, v = {target.speed_mps:.3f} '
+                                      'm/s (ROS bench, read from the bag)', t_hit=0.0,
                                       threshold=hit.threshold_mps2)
             return str(path)
     return None

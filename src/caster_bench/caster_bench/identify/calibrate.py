@@ -207,7 +207,7 @@ def intervals(jac: np.ndarray, jac_wide: np.ndarray, s2: float, names: list[str]
                             f'from +-{100 * Z95 * a:.2g} % to +-{100 * Z95 * b:.2g} % when the '
                             f'difference step grows from {100 * DIFF_STEP:g} % to '
                             f'{100 * STEP_CHECK * DIFF_STEP:g} % (the slope is the '
-                            'simulation\'s numerical noise); fit fewer parameters')
+                            "simulation's numerical noise); fit fewer parameters")
     # noise in the fine Jacobian can hide a degeneracy the wide one shows, and back
     corr = np.where(abs(fine[1]) >= abs(wide[1]), fine[1], wide[1])
     for i in range(len(names)):

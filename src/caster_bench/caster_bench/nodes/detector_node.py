@@ -2,8 +2,8 @@
 
 Shimmy is a lateral vibration that continues for more than ten seconds after the pendulum
 hit (Ioi et al., Sec. IV-B). The criterion itself is
-:class:`caster_sim.physics.shimmy.ShimmyCriterion` (the same object the offline simulation and the analysis of recordings use); this node only
-feeds it:
+:class:`caster_sim.physics.shimmy.ShimmyCriterion` (the same object the offline
+simulation and the analysis of recordings use); this node only feeds it:
 
 - ``/caster/imu`` (sensor_msgs/msg/Imu): ``linear_acceleration.y`` stamped with
   ``header.stamp`` (simulated time), so the ten seconds are simulated seconds at any
@@ -48,7 +48,7 @@ from caster_sim.ros.ros_params import Decl, spec_descriptor, ValidatedParameters
 from caster_sim.ros.sim_watch import SimulatorWatch, default_to_sim_time, steady_clock
 from caster_sim.ros.spin import run_node
 from caster_sim.physics.shimmy import (DECAYED, DURATION_S, IDLE, SHIMMY, THRESHOLD_MPS2, WATCHING,
-                               WINDOW_S, ShimmyCriterion)
+                                       WINDOW_S, ShimmyCriterion)
 
 from caster_bench.cdr import imu_stamp_accel
 from caster_bench.sample_loss import SequenceCounter, stamp_ns
@@ -426,6 +426,7 @@ class DetectorNode(Node):
 def main(args=None) -> int:
     """Entry point (``ros2 run``): spin until Ctrl-C or shutdown; 2 on a bad parameter."""
     return run_node(DetectorNode, NODE_NAME, args)
+
 
 if __name__ == '__main__':
     raise SystemExit(main())

@@ -239,5 +239,6 @@ def main(args=None) -> int:
     """Entry point (``ros2 run``): spin until Ctrl-C or shutdown; 2 on a bad parameter."""
     return run_node(PendulumNode, NODE_NAME, args)
 
+
 if __name__ == '__main__':
     raise SystemExit(main())

@@ -52,7 +52,7 @@ def _declarations() -> list[Decl]:
             SPEED_MAX_MPS, low_open=True),
             finite_check(0.0, SPEED_MAX_MPS, unit='m/s', low_open=True)),
         Decl('speed', 0.0, float_descriptor(
-            'roller speed set point, at most max_speed (not given: the simulator\'s speed)',
+            "roller speed set point, at most max_speed (not given: the simulator's speed)",
             'm/s', 0.0, SPEED_MAX_MPS), finite_check(0.0, SPEED_MAX_MPS, unit='m/s')),
         Decl('acceleration', 2.0, float_descriptor(
             'largest roller acceleration toward the set point (simulated time)', 'm/s^2',
@@ -102,7 +102,7 @@ class TreadmillNode(Node):
                                      on_restart=self._on_restart,
                                      on_alive=lambda alive: self._publish_status())
         self.create_timer(STATUS_PERIOD_S, self._publish_status, clock=steady_clock())
-        start = f'{self._set_point:g} m/s' if given else 'the simulator\'s speed'
+        start = f'{self._set_point:g} m/s' if given else "the simulator's speed"
         self.get_logger().info(
             f'treadmill: set point {start}, acceleration {self._accel:g} m/s^2, '
             f'{v["publish_rate_hz"]:g} Hz on {SPEED_TOPIC}')
@@ -134,7 +134,7 @@ class TreadmillNode(Node):
             if v <= self._params['max_speed']:
                 # the parameter shows it too (ros2 param get); on_change sets _set_point
                 self.set_parameters([Parameter('speed', Parameter.Type.DOUBLE, v)])
-        self.get_logger().info(f'roller at {v:g} m/s (the simulator\'s speed): ramping from '
+        self.get_logger().info(f"roller at {v:g} m/s (the simulator's speed): ramping from "
                                f'there to the set point {self._set_point:g} m/s')
 
     def _on_restart(self, t_old: float, t_new: float) -> None:
@@ -192,6 +192,7 @@ class TreadmillNode(Node):
 def main(args=None) -> int:
     """Entry point (``ros2 run``): spin until Ctrl-C or shutdown; 2 on a bad parameter."""
     return run_node(TreadmillNode, NODE_NAME, args)
+
 
 if __name__ == '__main__':
     raise SystemExit(main())

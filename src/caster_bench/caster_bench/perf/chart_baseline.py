@@ -23,7 +23,7 @@ from .machine import machine
 def baseline_point(task: PointTask | CycleTask):
     """The plain way: the full run, then the criterion (a cycle point: its cycle kind)."""
     if isinstance(task, CycleTask):
-        return evaluate_cycle(task)["cycle"]
+        return evaluate_cycle(task)['cycle']
     traj = _run(task, task.caster_params(), task.duration)
     v = shimmy.judge(traj.t, traj.a_lateral, task.hit_time, threshold=task.threshold)
     return None if v is None else bool(v.shimmy)
@@ -53,39 +53,39 @@ def run_benchmark(grid, engine, **chart_kw) -> tuple[ChartResult, dict]:
     for phase, task in runs:
         ts = time.perf_counter()
         verdicts.append(baseline_point(task))
-        ph = phases.setdefault(phase, {"points": 0, "baseline_wall_s": 0.0})
-        ph["points"] += 1
-        ph["baseline_wall_s"] += time.perf_counter() - ts
+        ph = phases.setdefault(phase, {'points': 0, 'baseline_wall_s': 0.0})
+        ph['points'] += 1
+        ph['baseline_wall_s'] += time.perf_counter() - ts
     baseline = time.perf_counter() - t1
     baseline_cpu = _cpu() - c1
     mismatches = sum(1 for (_, task), verdict in zip(runs, verdicts)
                      if engine.results_by_key[task.key()].get(
-                         "cycle" if isinstance(task, CycleTask) else "shimmy") != verdict)
+                         'cycle' if isinstance(task, CycleTask) else 'shimmy') != verdict)
     duration = _duration(runs)
     for name, st in engine.stats.items():
-        ph = phases.setdefault(name, {"points": 0, "baseline_wall_s": 0.0})
-        ph.update(integrated_s=st.integrated_s, simulated_s=ph["points"] * duration)
+        ph = phases.setdefault(name, {'points': 0, 'baseline_wall_s': 0.0})
+        ph.update(integrated_s=st.integrated_s, simulated_s=ph['points'] * duration)
     n = len(runs)
     grid_pts = len(grid.designs) * len(grid.speeds)
     figures = {
-        "designs": len(grid.designs), "speeds": len(grid.speeds),
-        "grid_points": grid_pts, "points": n,
-        "run_s": duration,
-        "simulated_s": n * duration,
-        "grid_simulated_s": grid_pts * duration,
-        "integrated_s": sum(st.integrated_s for st in engine.stats.values()),
-        "wall_s": wall,
-        "baseline_wall_s": baseline,
-        "speedup": baseline / wall if wall > 0 else None,
-        "cpu_s": cpu if engine.executor.name != "dask" else None,
-        "baseline_cpu_s": baseline_cpu,
-        "grid_wall_s": engine.wall.get("grid"),
-        "grid_baseline_wall_s": phases.get("grid", {}).get("baseline_wall_s"),
-        "batch_wall_s": dict(engine.wall),
-        "executor": engine.executor.name, "workers": engine.executor.workers,
-        "phases": phases,
-        "verdicts_agree": mismatches == 0, "mismatched_points": mismatches,
-        "machine": {**machine(), "load_average_1min_before": round(load_before, 2)},
+        'designs': len(grid.designs), 'speeds': len(grid.speeds),
+        'grid_points': grid_pts, 'points': n,
+        'run_s': duration,
+        'simulated_s': n * duration,
+        'grid_simulated_s': grid_pts * duration,
+        'integrated_s': sum(st.integrated_s for st in engine.stats.values()),
+        'wall_s': wall,
+        'baseline_wall_s': baseline,
+        'speedup': baseline / wall if wall > 0 else None,
+        'cpu_s': cpu if engine.executor.name != 'dask' else None,
+        'baseline_cpu_s': baseline_cpu,
+        'grid_wall_s': engine.wall.get('grid'),
+        'grid_baseline_wall_s': phases.get('grid', {}).get('baseline_wall_s'),
+        'batch_wall_s': dict(engine.wall),
+        'executor': engine.executor.name, 'workers': engine.executor.workers,
+        'phases': phases,
+        'verdicts_agree': mismatches == 0, 'mismatched_points': mismatches,
+        'machine': {**machine(), 'load_average_1min_before': round(load_before, 2)},
     }
     return result, figures
 

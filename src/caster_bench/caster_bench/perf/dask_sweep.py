@@ -6,9 +6,10 @@ the simulated seconds asked for. It runs through the chart's sweep engine (cache
 ``dask.distributed`` cluster: a LocalCluster of ``workers`` processes with one thread each
 started here, or the cluster at ``scheduler``. Then the same points run in a plain loop in
 this process (``simulate()`` + ``judge()`` each,
-:func:`caster_bench.perf.chart_baseline.baseline_point`), so the ratio of the two is measured on the same machine at about the same time, and their
-verdicts are compared point by point. The solver is loaded into every worker before the
-clock starts (as the local workers do when they start).
+:func:`caster_bench.perf.chart_baseline.baseline_point`), so the ratio of the two is
+measured on the same machine at about the same time, and their verdicts are compared
+point by point. The solver is loaded into every worker before the clock starts (as the
+local workers do when they start).
 
 Throughput per core: simulated seconds integrated per second of wall time, divided by the
 cluster's worker threads (the plain loop: one core).

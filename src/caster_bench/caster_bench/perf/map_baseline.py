@@ -22,7 +22,7 @@ from caster_sim.physics.stability import critical_speed
 
 from .machine import machine
 from ..chart.inverse import (_crit, _none, find_intervals, hit_task, persistence_verdicts,
-                      safe_linear, vary)
+                             safe_linear, vary)
 from ..chart.map2d import linear_map
 from ..chart.sweep import warm_up
 
@@ -126,7 +126,7 @@ def _off_edges(xs, safe, intervals, tol) -> int:
 
 
 def benchmark_vary(design, name: str, lo: float, hi: float, V: float, engine,
-               resolution: float) -> dict:
+                   resolution: float) -> dict:
     """``design --vary`` (all criteria) against the brute-force grid: every value of the
     variable at the resolution simulated (hit), shot (persistence: find_cycle at V) and
     stability.critical_speed'd (linear), on the same engine (cache off)."""

@@ -59,7 +59,7 @@ from caster_sim.physics.params import (GRAVITY_MPS2, SPECS, SPEED_MAX_MPS, TABLE
                                        CasterParams, ParameterError)
 from caster_sim.physics.simulate import SimulationDiverged, Simulator, Trajectory
 from caster_sim.ros.ros_params import (Decl, ValidatedParameters, int_descriptor,
-                                         spec_descriptor)
+                                       spec_descriptor)
 from caster_sim.ros.contract import (
     ACK_APPLIED_LATE, DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC, HIT_ACK_QOS,
     HIT_ACK_TOPIC, HIT_QOS, HIT_TOPIC, IMU_QOS, IMU_TOPIC, RESET_SERVICE, SIM_NODE, SPEED_QOS,
@@ -555,6 +555,7 @@ def main(args=None) -> int:
     """Entry point (``ros2 run``): spin until Ctrl-C or shutdown (then the final /clock);
     2 on a bad parameter."""
     return run_node(CasterSimNode, NODE_NAME, args, finish=True)
+
 
 if __name__ == '__main__':
     raise SystemExit(main())

@@ -22,21 +22,21 @@ from dataclasses import dataclass
 from .params import ParameterError, ParamSpec
 
 FORK_SPECS = {
-    "height": ParamSpec("m", "fork height H from the arm to the wheel axle (test caster: "
-                        "0.13 to 0.16 m)", 0.01, 1.0, "(5)", True),
-    "eccentric_length": ParamSpec("m", "arm length, the eccentric length e", 0.0, 0.5, "(5)",
+    'height': ParamSpec('m', 'fork height H from the arm to the wheel axle (test caster: '
+                        '0.13 to 0.16 m)', 0.01, 1.0, '(5)', True),
+    'eccentric_length': ParamSpec('m', 'arm length, the eccentric length e', 0.0, 0.5, '(5)',
                                   True),
-    "leg_width": ParamSpec("m", "width of a leg along the running direction", 0.0, 0.2,
+    'leg_width': ParamSpec('m', 'width of a leg along the running direction', 0.0, 0.2,
                            low_open=True),
-    "leg_thickness": ParamSpec("m", "thickness of a leg across (lateral bending)", 0.0, 0.05,
+    'leg_thickness': ParamSpec('m', 'thickness of a leg across (lateral bending)', 0.0, 0.05,
                                low_open=True),
-    "arm_width": ParamSpec("m", "larger side of the arm's rectangular section", 0.0, 0.2,
+    'arm_width': ParamSpec('m', "larger side of the arm's rectangular section", 0.0, 0.2,
                            low_open=True),
-    "arm_thickness": ParamSpec("m", "smaller side of the arm's section", 0.0, 0.05,
+    'arm_thickness': ParamSpec('m', "smaller side of the arm's section", 0.0, 0.05,
                                low_open=True),
-    "n_legs": ParamSpec("1", "number of legs (1 or 2)", 1.0, 2.0),
-    "E": ParamSpec("Pa", "Young's modulus", 1.0e8, 1.0e12, low_open=True),
-    "G": ParamSpec("Pa", "shear modulus", 1.0e7, 1.0e12, low_open=True),
+    'n_legs': ParamSpec('1', 'number of legs (1 or 2)', 1.0, 2.0),
+    'E': ParamSpec('Pa', "Young's modulus", 1.0e8, 1.0e12, low_open=True),
+    'G': ParamSpec('Pa', 'shear modulus', 1.0e7, 1.0e12, low_open=True),
 }
 
 
@@ -58,11 +58,11 @@ class ForkGeometry:
         for name, spec in FORK_SPECS.items():
             object.__setattr__(self, name, spec.check(name, getattr(self, name)))
         if self.n_legs not in (1.0, 2.0):
-            raise ParameterError(f"n_legs={self.n_legs:g} must be 1 or 2")
-        object.__setattr__(self, "n_legs", int(self.n_legs))
+            raise ParameterError(f'n_legs={self.n_legs:g} must be 1 or 2')
+        object.__setattr__(self, 'n_legs', int(self.n_legs))
         if self.arm_thickness > self.arm_width:
-            raise ParameterError(f"arm_thickness={self.arm_thickness:g} m must not exceed "
-                                 f"arm_width={self.arm_width:g} m")
+            raise ParameterError(f'arm_thickness={self.arm_thickness:g} m must not exceed '
+                                 f'arm_width={self.arm_width:g} m')
 
     @property
     def K_A_P1(self) -> float:
@@ -74,8 +74,8 @@ class ForkGeometry:
     @property
     def K_P1_P3(self) -> float:
         """Bending stiffness of the leg(s) [N/m], eq. (5)."""
-        I = self.leg_width * self.leg_thickness ** 3 / 12.0
-        return self.n_legs * 3.0 * self.E * I / self.height ** 3
+        I_leg = self.leg_width * self.leg_thickness ** 3 / 12.0   # second moment of area
+        return self.n_legs * 3.0 * self.E * I_leg / self.height ** 3
 
     @property
     def K_Ay(self) -> float:

@@ -207,7 +207,7 @@ def _refine_guess(coarse: np.ndarray, fine_shape: tuple[int, int]) -> np.ndarray
     mean of those known (nan where none is)."""
     rows = [np.arange(n) // 2 for n in fine_shape]
     ups = [np.minimum((np.arange(n) + 1) // 2, m - 1) for n, m in zip(fine_shape,
-                                                                     coarse.shape)]
+                                                                      coarse.shape)]
     corners = np.stack([coarse[np.ix_(r, c)] for r in (rows[0], ups[0])
                         for c in (rows[1], ups[1])])
     known = np.isfinite(corners)

@@ -10,9 +10,9 @@ import numpy as np
 from .params import ParameterError, ParamSpec
 
 PULSE_SPECS = {
-    "t_start": ParamSpec("s", "time the pendulum's force starts", 0.0, 1.0e7),
-    "duration": ParamSpec("s", "length of the half-sine force pulse", 0.0, 1.0, low_open=True),
-    "peak": ParamSpec("N", "peak lateral force at A (sign = direction along +y)",
+    't_start': ParamSpec('s', "time the pendulum's force starts", 0.0, 1.0e7),
+    'duration': ParamSpec('s', 'length of the half-sine force pulse', 0.0, 1.0, low_open=True),
+    'peak': ParamSpec('N', 'peak lateral force at A (sign = direction along +y)',
                       -1.0e4, 1.0e4),
 }
 
@@ -63,11 +63,11 @@ class Profile:
     value: tuple[float, ...]
 
     @classmethod
-    def constant(cls, value: float) -> "Profile":
+    def constant(cls, value: float) -> 'Profile':
         return cls((0.0,), (float(value),))
 
     @classmethod
-    def of(cls, x, name: str = "profile", spec: ParamSpec | None = None) -> "Profile":
+    def of(cls, x, name: str = 'profile', spec: ParamSpec | None = None) -> 'Profile':
         """A Profile from a number, a Profile, or a pair of sequences (times, values).
 
         With ``spec`` every value is checked against it; errors name ``name``.
@@ -84,8 +84,8 @@ class Profile:
             except (TypeError, ValueError) as exc:
                 if isinstance(exc, ParameterError):
                     raise
-                raise ParameterError(f"{name} must be a number or (times, values), "
-                                     f"got {x!r}") from None
+                raise ParameterError(f'{name} must be a number or (times, values), '
+                                     f'got {x!r}') from None
         if spec is not None:
             for value in profile.value:
                 spec.check(name, value)
@@ -94,12 +94,12 @@ class Profile:
     def __post_init__(self) -> None:
         if len(self.t) != len(self.value) or not self.t:
             raise ParameterError(
-                f"a profile needs as many times as values and at least one: got {len(self.t)} "
-                f"times and {len(self.value)} values")
+                f'a profile needs as many times as values and at least one: got {len(self.t)} '
+                f'times and {len(self.value)} values')
         if not all(math.isfinite(a) for a in self.t + self.value):
-            raise ParameterError(f"a profile holds a non-finite knot: {self.t}, {self.value}")
+            raise ParameterError(f'a profile holds a non-finite knot: {self.t}, {self.value}')
         if any(b <= a for a, b in zip(self.t, self.t[1:])):
-            raise ParameterError(f"profile times must increase strictly: {self.t}")
+            raise ParameterError(f'profile times must increase strictly: {self.t}')
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray]:
         return np.asarray(self.t, dtype=np.float64), np.asarray(self.value, dtype=np.float64)

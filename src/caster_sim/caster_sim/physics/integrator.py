@@ -57,8 +57,10 @@ TI = np.array([[4.17871859155190428, 0.32768282076106237, 0.52337644549944951],
                [-4.17871859155190428, -0.32768282076106237, 0.47662355450055044],
                [0.50287263494578682, -2.57192694985560522, 0.59603920482822492]])
 # Collocation polynomial: y(t + x h) = y + sum_k Q[:, k] x^(k+1), Q = Z^T P.
-P = np.array([[13.0 / 3.0 + 7.0 * _S6 / 3.0, -23.0 / 3.0 - 22.0 * _S6 / 3.0, 10.0 / 3.0 + 5.0 * _S6],
-              [13.0 / 3.0 - 7.0 * _S6 / 3.0, -23.0 / 3.0 + 22.0 * _S6 / 3.0, 10.0 / 3.0 - 5.0 * _S6],
+P = np.array([[13.0 / 3.0 + 7.0 * _S6 / 3.0, -23.0 / 3.0 - 22.0 * _S6 / 3.0,
+               10.0 / 3.0 + 5.0 * _S6],
+              [13.0 / 3.0 - 7.0 * _S6 / 3.0, -23.0 / 3.0 + 22.0 * _S6 / 3.0,
+               10.0 / 3.0 - 5.0 * _S6],
               [1.0 / 3.0, -8.0 / 3.0, 10.0 / 3.0]])
 
 # Newton stops when its predicted remaining error is below NEWTON_TOL of the scale
@@ -214,7 +216,6 @@ def _collocation(z, h, sc, vin, fin, tin, p, Z, W, J, Mr, Mc, F, Y, f, work, br,
             return True, k + 1, rate
         norm_old = norm
     return False, NEWTON_MAXITER, rate
-
 
 
 @njit(cache=True, nogil=True)
@@ -576,14 +577,14 @@ def _drop_cache_of_changed_model() -> None:
     edited model.py would keep running the old equations from the cache.
     """
     here = Path(__file__).resolve().parent
-    digest = hashlib.sha256(b"".join((here / name).read_bytes()
-                                     for name in ("model.py", "inputs.py",
-                                                  "integrator.py"))).hexdigest()
+    digest = hashlib.sha256(b''.join((here / name).read_bytes()
+                                     for name in ('model.py', 'inputs.py',
+                                                  'integrator.py'))).hexdigest()
     caches = [d._cache for d in globals().values()
               if isinstance(d, Dispatcher) and d.py_func.__module__ == __name__
               and isinstance(d._cache, Cache)]
     try:
-        stamp = Path(caches[0].cache_path) / "integrator.sources.sha256"
+        stamp = Path(caches[0].cache_path) / 'integrator.sources.sha256'
         if stamp.is_file() and stamp.read_text() == digest:
             return
         for cache in caches:

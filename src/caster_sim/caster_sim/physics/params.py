@@ -28,58 +28,58 @@ class ParamSpec:
     description: str
     low: float
     high: float
-    equation: str = ""
+    equation: str = ''
     low_open: bool = False  # True: the low limit itself is not allowed
 
     def check(self, name: str, value: float) -> float:
         try:
             x = float(value)
         except (TypeError, ValueError):
-            raise ParameterError(f"{name}={value!r} is not a number") from None
+            raise ParameterError(f'{name}={value!r} is not a number') from None
         if not math.isfinite(x):
-            raise ParameterError(f"{name}={x} is not finite; allowed range {self.range_text()}")
+            raise ParameterError(f'{name}={x} is not finite; allowed range {self.range_text()}')
         too_low = x <= self.low if self.low_open else x < self.low
         if too_low or x > self.high:
             raise ParameterError(
-                f"{name}={x:g}{self._unit_suffix} is outside the allowed range "
-                f"{self.range_text()}")
+                f'{name}={x:g}{self._unit_suffix} is outside the allowed range '
+                f'{self.range_text()}')
         return x
 
     def range_text(self) -> str:
-        left = "(" if self.low_open else "["
-        return f"{left}{self.low:g}, {self.high:g}]{self._unit_suffix}"
+        left = '(' if self.low_open else '['
+        return f'{left}{self.low:g}, {self.high:g}]{self._unit_suffix}'
 
     @property
     def _unit_suffix(self) -> str:
-        return "" if self.unit == "1" else f" {self.unit}"
+        return '' if self.unit == '1' else f' {self.unit}'
 
 
 # Ranges are physical plausibility limits for a hand-cart caster, wide on purpose:
 # they reject typos and nonsense (negative mass, NaN), not unusual designs.
 SPECS: dict[str, ParamSpec] = {
-    "m_C": ParamSpec("kg", "mass of caster with wheel", 0.0, 100.0, "(1), Table I", True),
-    "I_C": ParamSpec("kg*m^2", "yaw moment of inertia about the mass centre C",
-                     0.0, 1.0, "(1), Table II", True),
-    "r_a": ParamSpec("m", "distance from swivel axis A to mass centre C",
-                     0.0, 0.5, "(1), (4), Table II"),
-    "eccentric_length": ParamSpec("m", "trail r_a + r_p from swivel axis A to contact point P",
-                                  0.0, 0.5, "Table II", True),
-    "W": ParamSpec("N", "vertical load on the wheel at P", 0.0, 5000.0, "(1), (3), Table III",
+    'm_C': ParamSpec('kg', 'mass of caster with wheel', 0.0, 100.0, '(1), Table I', True),
+    'I_C': ParamSpec('kg*m^2', 'yaw moment of inertia about the mass centre C',
+                     0.0, 1.0, '(1), Table II', True),
+    'r_a': ParamSpec('m', 'distance from swivel axis A to mass centre C',
+                     0.0, 0.5, '(1), (4), Table II'),
+    'eccentric_length': ParamSpec('m', 'trail r_a + r_p from swivel axis A to contact point P',
+                                  0.0, 0.5, 'Table II', True),
+    'W': ParamSpec('N', 'vertical load on the wheel at P', 0.0, 5000.0, '(1), (3), Table III',
                    True),
-    "K_Ay": ParamSpec("N/m", "equivalent lateral stiffness of the fork at A",
-                      0.0, 1.0e9, "(4), (5), Table III", True),
-    "c_A": ParamSpec("N*m*s/rad", "viscous coefficient about the swivel axis",
-                     0.0, 100.0, "(1), Table III"),
-    "mu_R": ParamSpec("1", "rolling friction coefficient at P", 0.0, 1.0, "(1), Table III"),
-    "mu_theta": ParamSpec("1", "Coulomb friction coefficient about the swivel axis",
-                          0.0, 1.0, "(1), Table III"),
-    "l_N": ParamSpec("m", "friction radius of the swivel bearing, N_W = W * l_N",
-                     0.0, 10.0, "(1), decided in docs/model.md"),
-    "K": ParamSpec("N/rad", "cornering power of the wheel", 0.0, 1.0e9, "(3), Table III", True),
-    "mu_S": ParamSpec("1", "friction coefficient limiting the cornering force",
-                      0.0, 5.0, "(3), Table III", True),
-    "eps_v": ParamSpec("m/s", "velocity width of the regularised rolling-friction sign",
-                       0.0, 1.0, "docs/model.md", True),
+    'K_Ay': ParamSpec('N/m', 'equivalent lateral stiffness of the fork at A',
+                      0.0, 1.0e9, '(4), (5), Table III', True),
+    'c_A': ParamSpec('N*m*s/rad', 'viscous coefficient about the swivel axis',
+                     0.0, 100.0, '(1), Table III'),
+    'mu_R': ParamSpec('1', 'rolling friction coefficient at P', 0.0, 1.0, '(1), Table III'),
+    'mu_theta': ParamSpec('1', 'Coulomb friction coefficient about the swivel axis',
+                          0.0, 1.0, '(1), Table III'),
+    'l_N': ParamSpec('m', 'friction radius of the swivel bearing, N_W = W * l_N',
+                     0.0, 10.0, '(1), decided in docs/model.md'),
+    'K': ParamSpec('N/rad', 'cornering power of the wheel', 0.0, 1.0e9, '(3), Table III', True),
+    'mu_S': ParamSpec('1', 'friction coefficient limiting the cornering force',
+                      0.0, 5.0, '(3), Table III', True),
+    'eps_v': ParamSpec('m/s', 'velocity width of the regularised rolling-friction sign',
+                       0.0, 1.0, 'docs/model.md', True),
 }
 
 # Table II: eccentric length r_a + r_p [m], r_a [m], I_C [kg m^2] at 150 mm fork height.
@@ -141,9 +141,9 @@ class CasterParams:
             object.__setattr__(self, name, spec.check(name, getattr(self, name)))
         if not self.r_a < self.eccentric_length:
             raise ParameterError(
-                f"r_a={self.r_a:g} m must lie inside the eccentric length "
-                f"(0 <= r_a < eccentric_length={self.eccentric_length:g} m): "
-                "the mass centre C sits between the swivel axis A and the contact point P")
+                f'r_a={self.r_a:g} m must lie inside the eccentric length '
+                f'(0 <= r_a < eccentric_length={self.eccentric_length:g} m): '
+                'the mass centre C sits between the swivel axis A and the contact point P')
 
     @property
     def r_p(self) -> float:
@@ -160,14 +160,15 @@ class CasterParams:
         """Swivel friction moment per unit mu_theta [N m], eq. (1): N_W = W l_N."""
         return self.W * self.l_N
 
-    def replace(self, **changes) -> "CasterParams":
+    def replace(self, **changes) -> 'CasterParams':
         """A validated copy with some values changed; unknown names are rejected."""
-        unknown = sorted(set(changes) - set(SPECS) - {"case"})
+        unknown = sorted(set(changes) - set(SPECS) - {'case'})
         if unknown:
             raise ParameterError(
                 f"unknown parameter(s) {', '.join(unknown)}; known: {', '.join(SPECS)}")
-        if "case" not in changes:
-            changes["case"] = None if set(changes) & {"r_a", "I_C", "eccentric_length"} else self.case
+        if 'case' not in changes:
+            preset = set(changes) & {'r_a', 'I_C', 'eccentric_length'}
+            changes['case'] = None if preset else self.case
         return dataclasses.replace(self, **changes)
 
     def as_dict(self) -> dict[str, float]:
@@ -175,7 +176,7 @@ class CasterParams:
         return {name: getattr(self, name) for name in SPECS}
 
     @classmethod
-    def from_case(cls, case: int, **overrides) -> "CasterParams":
+    def from_case(cls, case: int, **overrides) -> 'CasterParams':
         """Table II preset `case` (1 to 7) with Table I/III defaults; overrides win."""
         return cls(**_case_values(case)).replace(**overrides) if overrides else cls(
             **_case_values(case))
@@ -187,14 +188,14 @@ def _case_values(case) -> dict:
     except (TypeError, ValueError):
         n = None
     if n is None or n != case or n not in TABLE_II:
-        raise ParameterError(f"case={case!r} is not a Table II case; allowed cases 1 to 7")
+        raise ParameterError(f'case={case!r} is not a Table II case; allowed cases 1 to 7')
     e, r_a, I_C = TABLE_II[n]
-    return {"eccentric_length": e, "r_a": r_a, "I_C": I_C, "case": n}
+    return {'eccentric_length': e, 'r_a': r_a, 'I_C': I_C, 'case': n}
 
 
-SPEED_SPEC = ParamSpec("m/s", "roller speed", SPEED_MIN_MPS, SPEED_MAX_MPS)
+SPEED_SPEC = ParamSpec('m/s', 'roller speed', SPEED_MIN_MPS, SPEED_MAX_MPS)
 
 
-def check_speed(v: float, name: str = "speed") -> float:
+def check_speed(v: float, name: str = 'speed') -> float:
     """Validate a roller speed [m/s] against the model's validated range 0.05 to 15 m/s."""
     return SPEED_SPEC.check(name, v)

@@ -24,7 +24,7 @@ from .simulate import DT_OUT_DEFAULT, Trajectory
 
 def solve_with_scipy(params: CasterParams, speed: float, duration: float = 12.0,
                      pulses: Iterable[HalfSinePulse] | None = None,
-                     dt_out: float = DT_OUT_DEFAULT, method: str = "Radau",
+                     dt_out: float = DT_OUT_DEFAULT, method: str = 'Radau',
                      rtol: float = 1e-6, atol=None, max_step: float = math.inf) -> Trajectory:
     """Integrate with ``scipy.integrate.solve_ivp`` and sample every dt_out.
 
@@ -56,7 +56,7 @@ def solve_with_scipy(params: CasterParams, speed: float, duration: float = 12.0,
         sol = solve_ivp(f, (a, b), z, method=method, rtol=rtol, atol=atol, t_eval=te,
                         max_step=max_step, dense_output=True)
         if not sol.success:
-            raise RuntimeError(f"solve_ivp failed on [{a}, {b}] s: {sol.message}")
+            raise RuntimeError(f'solve_ivp failed on [{a}, {b}] s: {sol.message}')
         z = sol.sol(b)
         ts.append(te)
         zs.append(sol.sol(te).T if te.size else np.empty((0, 4)))

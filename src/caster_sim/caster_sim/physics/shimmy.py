@@ -20,7 +20,7 @@ THRESHOLD_MPS2 = 1.0   # amplitude below which the vibration counts as over
 DURATION_S = 10.0      # the paper's ten seconds
 WINDOW_S = 0.2         # amplitude window: several periods of a 10 to 50 Hz shimmy
 
-IDLE, WATCHING, SHIMMY, DECAYED = "idle", "watching", "shimmy", "decayed"
+IDLE, WATCHING, SHIMMY, DECAYED = 'idle', 'watching', 'shimmy', 'decayed'
 
 
 def amplitude(a) -> float:
@@ -127,12 +127,12 @@ class ShimmyCriterion:
 
     def __init__(self, threshold: float = THRESHOLD_MPS2, duration: float = DURATION_S,
                  window: float = WINDOW_S, dt: float = 1.0e-3, history: float = 1.0):
-        for name, value in (("threshold", threshold), ("duration", duration),
-                            ("window", window), ("dt", dt), ("history", history)):
+        for name, value in (('threshold', threshold), ('duration', duration),
+                            ('window', window), ('dt', dt), ('history', history)):
             if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"{name}={value!r} must be a finite number > 0")
+                raise ValueError(f'{name}={value!r} must be a finite number > 0')
         if window < dt:
-            raise ValueError(f"window={window} s must be at least one sample dt={dt} s")
+            raise ValueError(f'window={window} s must be at least one sample dt={dt} s')
         self.threshold = float(threshold)
         self.duration = float(duration)
         self.window = float(window)
@@ -163,7 +163,7 @@ class ShimmyCriterion:
         t = np.atleast_1d(np.asarray(t, dtype=float))
         a = np.atleast_1d(np.asarray(a, dtype=float))
         if t.shape != a.shape:
-            raise ValueError(f"{t.size} times but {a.size} accelerations")
+            raise ValueError(f'{t.size} times but {a.size} accelerations')
         if not t.size:
             return []
         n_old = self._t.size

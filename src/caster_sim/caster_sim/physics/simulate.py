@@ -21,10 +21,10 @@ from .params import CasterParams, ParameterError, ParamSpec, SPEED_MAX_MPS
 DT_OUT_DEFAULT = 1.0e-3   # 1 kHz, the accelerometer's rate
 H_MAX_DEFAULT = 2.0e-3    # largest internal step; convergence is shown in the tests
 
-_SPEED = ParamSpec("m/s", "roller speed", 0.0, SPEED_MAX_MPS)
-_DT = ParamSpec("s", "output interval", 1.0e-5, 1.0, low_open=True)
-_H = ParamSpec("s", "largest internal step", 1.0e-6, 1.0e-2, low_open=True)
-_TORQUE = ParamSpec("N*m", "external torque about the swivel axis", -1.0e3, 1.0e3)
+_SPEED = ParamSpec('m/s', 'roller speed', 0.0, SPEED_MAX_MPS)
+_DT = ParamSpec('s', 'output interval', 1.0e-5, 1.0, low_open=True)
+_H = ParamSpec('s', 'largest internal step', 1.0e-6, 1.0e-2, low_open=True)
+_TORQUE = ParamSpec('N*m', 'external torque about the swivel axis', -1.0e3, 1.0e3)
 
 
 class SimulationDiverged(RuntimeError):
@@ -78,13 +78,13 @@ class Trajectory:
         return np.cos(self.theta) * self.y_A_ddot
 
     @classmethod
-    def concatenate(cls, parts: Iterable["Trajectory"]) -> "Trajectory":
+    def concatenate(cls, parts: Iterable['Trajectory']) -> 'Trajectory':
         parts = list(parts)
         return cls(**{f.name: np.concatenate([getattr(p, f.name) for p in parts])
                       for f in fields(cls)})
 
     @classmethod
-    def _from_raw(cls, t, z, o, speed) -> "Trajectory":
+    def _from_raw(cls, t, z, o, speed) -> 'Trajectory':
         return cls(t=t, y_A=z[:, 0], theta=z[:, 1], y_A_dot=z[:, 2], theta_dot=z[:, 3],
                    y_A_ddot=o[:, O_YDD], theta_ddot=o[:, O_THDD], beta=o[:, O_BETA],
                    F_C=o[:, O_FC], F_ax=o[:, O_FAX], F_ay=o[:, O_FAY], speed=speed)
@@ -100,8 +100,8 @@ def _initial_state(z0) -> np.ndarray:
         z = np.empty(0)
     if z.shape != (4,) or not np.all(np.isfinite(z)):
         raise ParameterError(
-            f"z0={z0!r} must be 4 finite numbers [y_A m, theta rad, y_A_dot m/s, "
-            "theta_dot rad/s]")
+            f'z0={z0!r} must be 4 finite numbers [y_A m, theta rad, y_A_dot m/s, '
+            'theta_dot rad/s]')
     return z
 
 
@@ -115,8 +115,8 @@ class Simulator:
 
     def __init__(self, params: CasterParams, dt_out: float = DT_OUT_DEFAULT,
                  h_max: float = H_MAX_DEFAULT, t0: float = 0.0, z0=None):
-        self.dt_out = _DT.check("dt_out", dt_out)
-        self.h_max = _H.check("h_max", h_max)
+        self.dt_out = _DT.check('dt_out', dt_out)
+        self.h_max = _H.check('h_max', h_max)
         self.params = params
         self.torque = 0.0
         self._pulses: list[HalfSinePulse] = []
@@ -130,7 +130,7 @@ class Simulator:
     def params(self, params: CasterParams) -> None:
         """New parameters take effect from the current time on."""
         if not isinstance(params, CasterParams):
-            raise TypeError(f"params must be CasterParams, not {type(params).__name__}")
+            raise TypeError(f'params must be CasterParams, not {type(params).__name__}')
         self._params = params
         self._p = pack(params)
 
@@ -149,8 +149,8 @@ class Simulator:
         """Apply ``pulse`` at its own start time, which must not lie in the past."""
         if pulse.t_start < self.t - 1e-12:
             raise ParameterError(
-                f"pulse t_start={pulse.t_start:.6f} s lies before the simulated time "
-                f"{self.t:.6f} s")
+                f'pulse t_start={pulse.t_start:.6f} s lies before the simulated time '
+                f'{self.t:.6f} s')
         self._pulses.append(pulse)
 
     @property
@@ -163,10 +163,10 @@ class Simulator:
             raise SimulationDiverged(self.failure)
         n = int(n)
         if n < 0:
-            raise ParameterError(f"n={n} samples must not be negative")
+            raise ParameterError(f'n={n} samples must not be negative')
         v_end = v_start if v_end is None else v_end
-        _SPEED.check("v_start", v_start)
-        _SPEED.check("v_end", v_end)
+        _SPEED.check('v_start', v_start)
+        _SPEED.check('v_end', v_end)
         t_end = self.t + n * self.dt_out
         speed = Profile((self.t, t_end), (float(v_start), float(v_end))) if n else \
             Profile.constant(v_start)
@@ -184,8 +184,8 @@ class Simulator:
 
 
 def _divergence_message(t: float, traj: Trajectory) -> str:
-    return (f"integration stopped at t={t:.6f} s: the state is no longer finite or the "
-            f"implicit step did not converge (last good sample: "
+    return (f'integration stopped at t={t:.6f} s: the state is no longer finite or the '
+            f'implicit step did not converge (last good sample: '
             f"{'none' if not len(traj) else f't={traj.t[-1]:.6f} s'})")
 
 
@@ -228,11 +228,11 @@ def simulate(params: CasterParams, speed, duration: float = 12.0,
         ParameterError: a value out of its range (the message names value and limit).
         SimulationDiverged: the integration failed; the samples before are lost.
     """
-    speed_p = Profile.of(speed, "speed", _SPEED)
-    torque_p = Profile.of(torque, "torque", _TORQUE)
-    duration = ParamSpec("s", "duration", 0.0, 1.0e6, low_open=True).check("duration", duration)
-    dt_out = _DT.check("dt_out", dt_out)
-    h_max = _H.check("h_max", h_max)
+    speed_p = Profile.of(speed, 'speed', _SPEED)
+    torque_p = Profile.of(torque, 'torque', _TORQUE)
+    duration = ParamSpec('s', 'duration', 0.0, 1.0e6, low_open=True).check('duration', duration)
+    dt_out = _DT.check('dt_out', dt_out)
+    h_max = _H.check('h_max', h_max)
     n = int(math.floor(duration / dt_out + 1e-9))
     pulses = [HalfSinePulse()] if pulses is None else list(pulses)
     z = _initial_state(z0)

@@ -317,7 +317,7 @@ def simulate_rig(params: RigParams, duration: float, dt_out: float = 1.0e-3,
     """A free swing: held until ``t_release``, then released; samples at dt_out, 2 dt_out,
     ... up to ``duration`` [s]."""
     duration = ParamSpec('s', 'duration', 0.0, 1.0e5, low_open=True).check('duration',
-                                                                            duration)
+                                                                           duration)
     dt_out = ParamSpec('s', 'output interval', 0.0, 1.0, low_open=True).check('dt_out',
                                                                               dt_out)
     t = dt_out * np.arange(1, int(math.floor(duration / dt_out + 1e-9)) + 1)
