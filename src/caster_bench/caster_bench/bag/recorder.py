@@ -92,7 +92,7 @@ class RecorderConfig:
     checkpoint_period: float = 2.0     # s
 
     def checked(self) -> RecorderConfig:
-        """This configuration with the bag name and output directory resolved.
+        """Return this configuration with the bag name and output directory resolved.
 
         Raises :class:`ConfigError` naming the value and the limit.
         """
@@ -118,7 +118,7 @@ class RecorderConfig:
         return replace(self, output_dir=out, bag_name=bag_name, topics=topics)
 
     def wanted(self, name: str) -> bool:
-        """True when topic ``name`` is to be recorded."""
+        """Tell whether topic ``name`` is to be recorded."""
         if self.topics:
             return name in self.topics
         if not self.include_hidden_topics and any(
@@ -127,7 +127,7 @@ class RecorderConfig:
         return True
 
     def reader_qos(self, offered: list) -> QoSProfile:
-        """The recording QoS for publishers offering ``offered`` (rclpy QoS profiles)."""
+        """Return the recording QoS for publishers offering ``offered`` (rclpy profiles)."""
         reliable = all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
         latched = all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
         return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.queue_depth,
@@ -138,7 +138,7 @@ class RecorderConfig:
 
 
 def import_message(type_name: str):
-    """The rclpy message class of ``pkg/msg/Name`` (ImportError, AttributeError if none)."""
+    """Return the rclpy message class of ``pkg/msg/Name`` (ImportError if there is none)."""
     pkg, ns, name = split_type(type_name)
     cls = getattr(importlib.import_module(f'{pkg}.{ns}'), name)
     check_for_type_support(cls)
@@ -183,7 +183,7 @@ class LossTotals:
 
     @classmethod
     def of(cls, topics: list[RecordedTopic], last_clock: int | None) -> LossTotals:
-        """The totals of ``topics`` with the simulator's last ``/clock`` [ns] (or None)."""
+        """Compute the totals of ``topics`` up to the simulator's last ``/clock`` [ns]."""
         clock_known = any(s.name == CLOCK_TOPIC for s in topics)
         per = {}
         for s in topics:
@@ -214,7 +214,7 @@ class LossTotals:
         return all(loss.total == 0 for loss in self.imu.values())
 
     def custom_data(self, recorder: str, error: str | None) -> dict[str, str]:
-        """The ``custom_data`` of ``metadata.yaml``."""
+        """Return the ``custom_data`` of ``metadata.yaml``."""
         detail = {n: dict(loss.as_dict(), publishers_seen=self.publishers.get(n, 0))
                   for n, loss in self.per_topic.items()}
         data = {
@@ -231,7 +231,7 @@ class LossTotals:
         return data
 
     def finish_message(self, bag_dir: str) -> str:
-        """The one log line of a finished bag."""
+        """Return the one log line of a finished bag."""
         approx_other = [n for n in self.approximate if n not in self.imu]
         return (f'bag finished: {bag_dir}, {self.received} messages on '
                 f'{len(self.per_topic)} topics; Imu: {self.imu_text}; other topics: '
@@ -344,7 +344,7 @@ class Recorder:
             self._wake.trigger_guard_condition()
 
     def _update_publishers(self, sub: RecordedTopic):
-        """A new set of publishers: their QoS goes into metadata.yaml."""
+        """Note a new set of publishers: their QoS goes into metadata.yaml."""
         infos = self._node.get_publishers_info_by_topic(sub.name)
         gids = tuple(sorted(bytes(i.endpoint_gid) for i in infos))
         if gids != sub.publishers:
@@ -491,7 +491,7 @@ class Recorder:
         self.totals = LossTotals.of(list(self._subs), self._last_clock)
 
     def _clock_covers(self) -> bool:
-        """True when no /clock is recorded or it has reached every Imu sample."""
+        """Tell whether /clock is not recorded or has reached every Imu sample."""
         if not any(s.name == CLOCK_TOPIC for s in self._subs):
             return True
         last = [s.counter.last_stamp for s in self._subs if s.type == IMU_TYPE]

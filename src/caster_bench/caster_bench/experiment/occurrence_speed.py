@@ -43,6 +43,8 @@ class Trial:
 
 @dataclass
 class CaseResult:
+    """One case of the experiment: its occurrence speed, the trials and the bag."""
+
     case: int
     eccentric_length_m: float
     occurrence_speed_mps: float | None
@@ -66,7 +68,7 @@ def _finite(x):
 
 
 def check_speeds(speeds) -> list[float]:
-    """A non-empty, strictly increasing list of speeds within 0.05 to 15 m/s."""
+    """Check a non-empty, strictly increasing list of speeds within 0.05 to 15 m/s."""
     from caster_sim.physics.params import check_speed
     speeds = [check_speed(v) for v in speeds]
     if not speeds:
@@ -113,7 +115,7 @@ def search_occurrence(trial: Callable[[float], Trial], speeds: list[float],
 
 
 def bench_trial(client, settle_tol: float = 0.005, verdict_timeout: float = 120.0):
-    """The trial function for :func:`search_occurrence` on a running bench."""
+    """Return the trial function for :func:`search_occurrence` on a running bench."""
     from ..bench.client import FireRefused
 
     def trial(v: float) -> Trial:

@@ -21,7 +21,7 @@ from .machine import machine
 
 
 def baseline_point(task: PointTask | CycleTask):
-    """The plain way: the full run, then the criterion (a cycle point: its cycle kind)."""
+    """Judge one point the plain way: the full run, then the criterion (or its cycle)."""
     if isinstance(task, CycleTask):
         return evaluate_cycle(task)['cycle']
     traj = _run(task, task.caster_params(), task.duration)
@@ -36,6 +36,7 @@ def _cpu() -> float:
 
 
 def run_benchmark(grid, engine, **chart_kw) -> tuple[ChartResult, dict]:
+    """Compute the chart with ``engine``, then its points with the baseline; both timed."""
     warm_up()   # load the JIT cache once, untimed (both sides need it)
     load_before = os.getloadavg()[0]
     c0 = _cpu()

@@ -35,8 +35,11 @@ CASES = range(1, 8)
 
 
 def sweep_tasks(simulated_s: float) -> list[PointTask]:
-    """Distinct full 12 s runs after the standard hit, ``simulated_s`` seconds in all (or
-    just above): the seven cases, each at its share of speeds from 0.2 to 10 m/s."""
+    """Return distinct full 12 s runs after the standard hit, ``simulated_s`` s in all.
+
+    The seven cases, each at its share of speeds from 0.2 to 10 m/s (rounded up to whole
+    runs).
+    """
     n = max(len(CASES), int(math.ceil(simulated_s / RUN_S)))
     per_case = int(math.ceil(n / len(CASES)))
     return [PointTask.make(CasterParams.from_case(c), float(v), duration=RUN_S)
@@ -44,7 +47,7 @@ def sweep_tasks(simulated_s: float) -> list[PointTask]:
 
 
 def benchmark_dask(simulated_s: float, workers: int = 2, scheduler: str | None = None) -> dict:
-    """The sweep on the cluster, then the same points in a plain loop (module doc)."""
+    """Run the sweep on the cluster, then the same points in a plain loop (module doc)."""
     from distributed import Client, LocalCluster
     warm_up()
     tasks = sweep_tasks(simulated_s)
@@ -89,7 +92,7 @@ def benchmark_dask(simulated_s: float, workers: int = 2, scheduler: str | None =
 
 
 def print_dask_benchmark(f: dict) -> None:
-    """The figures, one line each."""
+    """Print the figures, one line each."""
     print(f"sweep of {f['points']} runs x {f['run_s']:g} s = {f['simulated_s']:,.0f} simulated "
           f"s ({f['shimmy_points']} shimmy)")
     print(f"  {f['executor']}, {f['cores']} worker threads: {f['wall_s']:.1f} s wall, "

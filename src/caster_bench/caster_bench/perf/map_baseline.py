@@ -48,6 +48,7 @@ def _brute(design, names_values):
 
 
 def benchmark_map(design, x, y) -> dict:
+    """Time the map of ``design`` over axes ``x``, ``y`` against the brute-force loop."""
     load = round(os.getloadavg()[0], 2)
     fig = {'x': x.as_json(), 'y': y.as_json(), 'machine': machine(), 'load_before': load}
     xs = x.values
@@ -97,6 +98,7 @@ def benchmark_map(design, x, y) -> dict:
 
 
 def print_map_benchmark(f: dict) -> None:
+    """Print the figures of :func:`benchmark_map`."""
     print(f"map {f['x']['name']} x {f['y']['name']}: {f['points']} designs")
     print(f"  continuation {f['map_wall_s']:.3f} s; brute-force loop (stability."
           f"critical_speed, {f['brute_points_run']} run, scaled) {f['brute_wall_s_scaled']:.1f}"
@@ -115,8 +117,10 @@ def print_map_benchmark(f: dict) -> None:
 
 
 def _off_edges(xs, safe, intervals, tol) -> int:
-    """Brute-force verdicts that disagree with the answer's intervals farther than ``tol``
-    from every edge of them."""
+    """Count the brute-force verdicts that disagree with the answer's intervals.
+
+    Only those farther than ``tol`` from every edge of the intervals count.
+    """
     inside = np.zeros(xs.size, dtype=bool)
     for a, b in intervals:
         inside |= (xs >= a - 1e-12) & (xs <= b + 1e-12)
@@ -127,9 +131,12 @@ def _off_edges(xs, safe, intervals, tol) -> int:
 
 def benchmark_vary(design, name: str, lo: float, hi: float, V: float, engine,
                    resolution: float) -> dict:
-    """``design --vary`` (all criteria) against the brute-force grid: every value of the
-    variable at the resolution simulated (hit), shot (persistence: find_cycle at V) and
-    stability.critical_speed'd (linear), on the same engine (cache off)."""
+    """Time ``design --vary`` (all criteria) against the brute-force grid.
+
+    The grid: every value of the variable at the resolution simulated (hit), shot
+    (persistence: find_cycle at V) and put through stability.critical_speed (linear), on
+    the same engine (cache off).
+    """
     warm_up()
     t0 = time.perf_counter()
     res = vary(design, name, lo, hi, V, engine, resolution)
@@ -164,6 +171,7 @@ def benchmark_vary(design, name: str, lo: float, hi: float, V: float, engine,
 
 
 def print_vary_benchmark(f: dict) -> None:
+    """Print the figures of :func:`benchmark_vary`."""
     a = f['answer']
     print(f"design --vary {a['parameter']} up to {a['max_speed_mps']:g} m/s, all criteria: "
           f"{f['wall_s']:.2f} s on {f['workers']} {f['executor']} worker(s) "

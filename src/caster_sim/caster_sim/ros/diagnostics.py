@@ -10,7 +10,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 def status_array(node, level: int, message: str,
                  values: Union[Mapping[str, str], Iterable[tuple[str, str]]],
                  name: str, hardware_id: str) -> DiagnosticArray:
-    """A DiagnosticArray of one status ``name``, stamped with ``node``'s clock.
+    """Build a DiagnosticArray of one status ``name``, stamped with ``node``'s clock.
 
     ``level`` is a ``DiagnosticStatus`` level, ``values`` the key/value texts (a mapping
     or pairs, in the order given).
