@@ -57,6 +57,15 @@ def _cycle_starts(t: np.ndarray, x: np.ndarray, hysteresis: float) -> np.ndarray
     return t[j] - x[j] * (t[j + 1] - t[j]) / (x[j + 1] - x[j])
 
 
+def _cycles(t, a, hysteresis: float):
+    """Return (t, a, cycle start times) as float arrays; no start times below 5 samples."""
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(a, dtype=float)
+    if x.size < 5:
+        return t, x, np.empty(0)
+    return t, x, _cycle_starts(t, x, hysteresis)
+
+
 def dominant_frequency(t, a, hysteresis: float = 0.5) -> float:
     """Mean frequency [Hz] of the oscillation of ``a`` (nan if fewer than 3 periods).
 
@@ -65,11 +74,7 @@ def dominant_frequency(t, a, hysteresis: float = 0.5) -> float:
     the time between the first and last interpolated crossing: far finer than an FFT
     bin of the same record.
     """
-    t = np.asarray(t, dtype=float)
-    x = np.asarray(a, dtype=float)
-    if x.size < 5:
-        return math.nan
-    tc = _cycle_starts(t, x, hysteresis)
+    t, x, tc = _cycles(t, a, hysteresis)
     if tc.size < 3:
         return math.nan
     return float((tc.size - 1) / (tc[-1] - tc[0]))
@@ -81,11 +86,7 @@ def envelope_rate(t, a, hysteresis: float = 0.5) -> float:
     Least-squares slope of log(amplitude) per period (periods as in
     :func:`dominant_frequency`); nan if there are fewer than 3 whole periods.
     """
-    t = np.asarray(t, dtype=float)
-    x = np.asarray(a, dtype=float)
-    if x.size < 5:
-        return math.nan
-    tc = _cycle_starts(t, x, hysteresis)
+    t, x, tc = _cycles(t, a, hysteresis)
     if tc.size < 4:
         return math.nan
     mid, amp = [], []
