@@ -14,10 +14,13 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCSTRINGS_CLEAN = [
-    'src/caster_bench/caster_bench/bag/recorder.py',
-    'src/caster_bench/caster_bench/nodes/recorder_node.py',
+    'src/caster_bench/caster_bench/analysis',
+    'src/caster_bench/caster_bench/bag',
     'src/caster_bench/caster_bench/experiment',
+    'src/caster_bench/caster_bench/figures.py',
+    'src/caster_bench/caster_bench/nodes/recorder_node.py',
     'src/caster_bench/caster_bench/perf',
+    'src/caster_bench/caster_bench/sample_loss.py',
     'src/caster_sim/caster_sim/ros/diagnostics.py',
     'tests/bag/test_recorder_engine.py',
     'tests/docs',

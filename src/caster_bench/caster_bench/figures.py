@@ -44,8 +44,11 @@ def plot_lateral_acceleration(t, a, path, title: str, t_hit: float | None = None
 
 
 def plot_occurrence_speeds(eccentric_lengths_m, critical_mps, series, path) -> Path:
-    """The paper's Fig. 13: occurrence speed against eccentric length, with the linear
-    critical speed. ``series``: (label, speeds [m/s] or None, matplotlib format) each."""
+    """Plot the paper's Fig. 13: occurrence speed against eccentric length.
+
+    With the linear critical speed; ``series``: (label, speeds [m/s] or None, matplotlib
+    format) each.
+    """
     e = [1000.0 * x for x in eccentric_lengths_m]
     fig, ax = plt.subplots(figsize=(6, 4), dpi=120)
     ax.plot(e, [float('nan') if v is None else v for v in critical_mps], 'k--',

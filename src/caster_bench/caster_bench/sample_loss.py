@@ -85,6 +85,7 @@ class Loss:
         return f'{total} lost ({", ".join(parts)}; {how}){end}'
 
     def as_dict(self) -> dict:
+        """Return the counts as a dict (JSON, metadata.yaml)."""
         return {'method': self.method, 'received': self.received, 'lost': self.total,
                 'lost_at_least': self.known, 'at_start': self.at_start,
                 'in_gaps': self.in_gaps, 'at_end': self.at_end, 'gaps': self.gaps,
@@ -138,8 +139,11 @@ class SequenceCounter:
 
     @property
     def before_first(self) -> int:
-        """What the first publisher sent before the first sample received (a reader that
-        starts late never saw them: part of :attr:`lost`, apart from the later losses)."""
+        """Count what the first publisher sent before the first sample received.
+
+        A reader that starts late never saw them: part of :attr:`lost`, apart from the
+        later losses.
+        """
         return self._before_first
 
     @property
@@ -175,7 +179,7 @@ class SequenceCounter:
         return self.lost - before
 
     def _take(self, seq: int, stamp: int | None) -> _Run:
-        """The run that ``seq`` continues (counting its gap) or a new one (its start)."""
+        """Find the run that ``seq`` continues (counting its gap), or start a new one."""
         best = None
         for run in self._runs:
             if run.last_seq == seq and (stamp is None or run.last_stamp == stamp):
@@ -207,7 +211,7 @@ class SequenceCounter:
         return run
 
     def report(self, last_clock_ns: int | None = None, clock_known: bool = True) -> Loss:
-        """The loss so far; the end is checked against the simulator's last /clock.
+        """Report the loss so far; the end is checked against the simulator's last /clock.
 
         ``clock_known`` False: no clock could be seen at all (say so rather than guess).
         """
@@ -223,7 +227,7 @@ class SequenceCounter:
 
 def tail(last_stamp_ns: int | None, period_ns: int | None, last_clock_ns: int | None,
          clock_known: bool = True) -> tuple[int | None, str]:
-    """Samples after the last one received, from the simulator's last /clock.
+    """Count the samples after the last one received, from the simulator's last /clock.
 
     The simulator publishes /clock after each chunk with the stamp of its last published
     sample, so the samples stamped after ``last_stamp_ns`` up to ``last_clock_ns`` were
@@ -289,7 +293,7 @@ def count_by_stamps(stamps_ns, last_clock_ns: int | None = None,
 
 
 def count(seq, stamps_ns, last_clock_ns: int | None = None, clock_known: bool = True) -> Loss:
-    """A whole recorded stream: by sequence numbers, or by stamps when it has none."""
+    """Count a whole recorded stream: by sequence numbers, or by stamps when it has none."""
     s = np.asarray(seq, dtype=np.int64)
     if s.size and np.all(s > 0):
         c = SequenceCounter()
@@ -299,8 +303,10 @@ def count(seq, stamps_ns, last_clock_ns: int | None = None, clock_known: bool = 
 
 
 def stamp_ns(data: bytes) -> int:
-    """The leading time [ns] of a CDR message: ``header.stamp`` of a stamped message
-    (sensor_msgs/Imu), ``clock`` of rosgraph_msgs/Clock (int32 sec, uint32 nanosec after
-    the 4-byte encapsulation header)."""
+    """Return the leading time [ns] of a CDR message.
+
+    That is ``header.stamp`` of a stamped message (sensor_msgs/Imu), ``clock`` of
+    rosgraph_msgs/Clock (int32 sec, uint32 nanosec after the 4-byte encapsulation header).
+    """
     sec, nsec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
     return sec * 1_000_000_000 + nsec

@@ -1,5 +1,8 @@
-"""Plots of recorded hits: lateral acceleration against time (like Figs. 10 to 12 of the
-paper, one figure per hit) and the amplitude spectra of the responses."""
+"""Plots of recorded hits: lateral acceleration against time, and the spectra.
+
+Like Figs. 10 to 12 of the paper, one figure per hit, and the amplitude spectra of the
+responses.
+"""
 
 from __future__ import annotations
 

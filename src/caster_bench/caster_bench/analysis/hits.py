@@ -41,6 +41,8 @@ from caster_sim.physics.shimmy import (DURATION_S, THRESHOLD_MPS2, WINDOW_S, amp
 
 @dataclass
 class Hit:
+    """A hit the simulator applied, as read from a bag."""
+
     t_start: float       # s, simulated
     duration: float      # s
     peak: float          # N, signed along +y
@@ -49,6 +51,8 @@ class Hit:
 
 @dataclass
 class DetectorStatus:
+    """One status of the detector on /diagnostics, as read from a bag."""
+
     log_time: int
     state: str
     t_hit: float | None
@@ -77,19 +81,23 @@ class Recording:
     damage: list[str] = field(default_factory=list)     # what the reader found wrong
 
     def sim_to_log(self, t: float) -> float:
+        """Convert simulated time t [s] to log time [ns] (from the Imu stamps)."""
         if self.imu_t.size < 2:
             return math.nan
         return float(np.interp(t, self.imu_t, self.imu_log.astype(float)))
 
     def log_to_sim(self, ns: float) -> float:
+        """Convert log time [ns] to simulated time [s] (from the Imu stamps)."""
         if self.imu_t.size < 2:
             return math.nan
         return float(np.interp(ns, self.imu_log.astype(float), self.imu_t))
 
 
 def acked_hit(values, log_time: int) -> tuple[Hit | None, str]:
-    """The applied hit of one acknowledgement (``contract.decode_ack``), or (None, why it
-    was not applied)."""
+    """Return the applied hit of one acknowledgement (``contract.decode_ack``) and its status.
+
+    A hit that was not applied gives (None, why not).
+    """
     try:
         ack = decode_ack(values)
     except ValueError:
@@ -103,7 +111,7 @@ def acked_hit(values, log_time: int) -> tuple[Hit | None, str]:
 def load(bag_path: str, imu_topic: str = IMU_TOPIC, hit_topic: str = HIT_TOPIC,
          speed_topic: str = SPEED_TOPIC, detected_topic: str = DETECTED_TOPIC,
          verdict_topic: str = VERDICT_TOPIC) -> Recording:
-    """The series of ``bag_path``; BagInputError (one line) when it is not a bag."""
+    """Read the series of ``bag_path``; BagInputError (one line) when it is not a bag."""
     from rosbags.typesys import Stores, get_typestore
 
     from ..bag.reader import Bag, BagInputError
@@ -179,6 +187,8 @@ def load(bag_path: str, imu_topic: str = IMU_TOPIC, hit_topic: str = HIT_TOPIC,
 
 @dataclass
 class HitAnalysis:
+    """The analysis of one hit: the detector's verdict beside the recomputed one."""
+
     index: int
     t_hit_s: float
     pulse_duration_s: float
@@ -203,6 +213,7 @@ class HitAnalysis:
     notes: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict:
+        """Return the fields as a dict, non-finite numbers as None (for JSON)."""
         d = asdict(self)
         for k, v in d.items():
             if isinstance(v, float) and not math.isfinite(v):
@@ -211,7 +222,7 @@ class HitAnalysis:
 
 
 def _missing(rec: Recording, sel: np.ndarray) -> int:
-    """Samples missing between the first and the last selected one (sample_loss)."""
+    """Count the samples missing between the first and the last selected one."""
     t = rec.imu_t[sel]
     if t.size < 2:
         return 0
@@ -221,6 +232,7 @@ def _missing(rec: Recording, sel: np.ndarray) -> int:
 
 def analyze(rec: Recording, threshold: float = THRESHOLD_MPS2, duration: float = DURATION_S,
             window: float = WINDOW_S) -> list[HitAnalysis]:
+    """Analyse every applied hit of ``rec`` with the criterion's parameters."""
     out = []
     t, a = rec.imu_t, rec.imu_a
     for i, hit in enumerate(rec.hits):
@@ -292,5 +304,6 @@ def response(rec: Recording, hit: HitAnalysis, before: float = 0.2):
 
 def analyze_bag(bag_path: str, threshold: float = THRESHOLD_MPS2,
                 duration: float = DURATION_S, window: float = WINDOW_S, **topics):
+    """Read ``bag_path`` and analyse its hits; (recording, analyses)."""
     rec = load(bag_path, **topics)
     return rec, analyze(rec, threshold, duration, window)

@@ -52,7 +52,7 @@ class MetadataError(ValueError):
 
 
 def _duration(d) -> dict[str, int]:
-    """rclpy Duration (or ns) -> {sec, nsec}; infinite as RMW_DURATION_INFINITE."""
+    """Convert an rclpy Duration (or ns) to {sec, nsec}; infinite as rmw writes it."""
     ns = getattr(d, 'nanoseconds', d)
     ns = int(ns) if ns is not None else 0
     if ns >= INFINITE_SEC * 10**9 + INFINITE_NSEC:
@@ -65,7 +65,7 @@ def _policy(value, names: Mapping[int, str]) -> str:
 
 
 def qos_to_dict(qos) -> dict[str, Any]:
-    """An rclpy ``QoSProfile`` as rosbag2 v9 writes it."""
+    """Return an rclpy ``QoSProfile`` as rosbag2 v9 writes it."""
     return {
         'history': _policy(qos.history, _HISTORY),
         'depth': int(qos.depth),
@@ -80,7 +80,7 @@ def qos_to_dict(qos) -> dict[str, Any]:
 
 
 def qos_yaml(profiles: Iterable[Mapping[str, Any]]) -> str:
-    """The channel metadata string ``offered_qos_profiles`` (YAML list, '' when empty)."""
+    """Return the channel metadata ``offered_qos_profiles`` (YAML list, '' when empty)."""
     profiles = list(profiles)
     if not profiles:
         return ''
@@ -88,6 +88,7 @@ def qos_yaml(profiles: Iterable[Mapping[str, Any]]) -> str:
 
 
 def parse_qos_yaml(text: str) -> list[dict[str, Any]]:
+    """Parse the channel metadata ``offered_qos_profiles`` (YAML list)."""
     if not text:
         return []
     data = yaml.safe_load(text)
@@ -96,6 +97,7 @@ def parse_qos_yaml(text: str) -> list[dict[str, Any]]:
 
 def topic_entry(name: str, type_name: str, qos_profiles: Iterable[Mapping[str, Any]],
                 type_hash: str, count: int) -> dict[str, Any]:
+    """Return one entry of ``topics_with_message_count``."""
     return {
         'topic_metadata': {
             'name': name,
@@ -109,6 +111,7 @@ def topic_entry(name: str, type_name: str, qos_profiles: Iterable[Mapping[str, A
 
 
 def file_entry(path: str, start_ns: int, end_ns: int, count: int) -> dict[str, Any]:
+    """Return one entry of ``files``."""
     return {
         'path': path,
         'starting_time': {'nanoseconds_since_epoch': int(start_ns)},
@@ -120,7 +123,7 @@ def file_entry(path: str, start_ns: int, end_ns: int, count: int) -> dict[str, A
 def bag_metadata(files: list[dict[str, Any]], topics: list[dict[str, Any]],
                  custom_data: Mapping[str, str] | None = None,
                  compression_format: str = '', compression_mode: str = '') -> dict[str, Any]:
-    """The whole document; starting time and duration span all files with messages."""
+    """Return the whole document; its time span covers all files with messages."""
     with_msgs = [f for f in files if f['message_count'] > 0]
     if with_msgs:
         start = min(f['starting_time']['nanoseconds_since_epoch'] for f in with_msgs)
@@ -145,11 +148,12 @@ def bag_metadata(files: list[dict[str, Any]], topics: list[dict[str, Any]],
 
 
 def dump(document: Mapping[str, Any]) -> str:
+    """Return ``document`` as YAML, keys in the order given."""
     return yaml.safe_dump(dict(document), default_flow_style=False, sort_keys=False)
 
 
 def serialized_for_mcap(document: Mapping[str, Any]) -> str:
-    """The ``serialized_metadata`` value of the MCAP metadata record ``rosbag2``."""
+    """Return the ``serialized_metadata`` of the MCAP metadata record ``rosbag2``."""
     return dump(document['rosbag2_bagfile_information'])
 
 
@@ -171,7 +175,7 @@ def write(bag_dir: str, document: Mapping[str, Any], fsync: bool = True) -> str:
 
 
 def read(bag_dir: str) -> dict[str, Any]:
-    """The ``rosbag2_bagfile_information`` mapping of a bag directory."""
+    """Read the ``rosbag2_bagfile_information`` mapping of a bag directory."""
     path = os.path.join(bag_dir, METADATA_FILE)
     try:
         with open(path, encoding='utf-8') as f:

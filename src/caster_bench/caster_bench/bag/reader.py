@@ -30,6 +30,8 @@ class BagInputError(ValueError):
 
 @dataclass(frozen=True)
 class BagMessage:
+    """One message read from a bag: topic, type, times, sequence and CDR bytes."""
+
     topic: str
     type: str
     log_time: int        # ns, receive time
@@ -40,6 +42,8 @@ class BagMessage:
 
 @dataclass
 class TopicSummary:
+    """One topic of a bag: name, type, message count and QoS."""
+
     name: str
     type: str
     count: int = 0
@@ -53,8 +57,11 @@ def _natural(name: str):
 
 
 def mcap_files(bag_dir: str, listed: Iterable[str] = ()) -> list[str]:
-    """Every ``.mcap`` file of ``bag_dir``: those ``listed`` (metadata.yaml) first, in
-    that order, then the others by the number at the end of their name."""
+    """List every ``.mcap`` file of ``bag_dir``.
+
+    Those ``listed`` (metadata.yaml) first, in that order, then the others by the number at
+    the end of their name.
+    """
     present = sorted((e for e in os.listdir(bag_dir) if e.endswith('.mcap')
                       and os.path.isfile(os.path.join(bag_dir, e))), key=_natural)
     first = [r for r in listed if r in present]
@@ -164,10 +171,12 @@ class Bag:
         return self.scan()._topics
 
     def time_range(self) -> tuple[int, int]:
+        """Return the first and last log time [ns] of the messages."""
         return self.scan()._range
 
     @property
     def message_count(self) -> int:
+        """Count the messages of all topics."""
         return sum(t.count for t in self.topics().values())
 
     @property

@@ -31,6 +31,8 @@ SUFFIX = '.recovered'
 
 @dataclass
 class RecoveredFile:
+    """One recovered file: its source, path, counts per topic and what was skipped."""
+
     source: str
     path: str
     copied: bool                  # byte for byte (no damage found)
@@ -41,11 +43,14 @@ class RecoveredFile:
 
     @property
     def messages(self) -> int:
+        """Count the messages saved."""
         return sum(self.counts.values())
 
 
 @dataclass
 class RecoverReport:
+    """What ``recover`` did: the files written and the damage skipped."""
+
     source: str
     bag_dir: str
     files: list[RecoveredFile] = field(default_factory=list)
@@ -54,9 +59,11 @@ class RecoverReport:
 
     @property
     def messages(self) -> int:
+        """Count the messages saved in all files."""
         return sum(f.messages for f in self.files)
 
     def per_topic(self) -> dict[str, int]:
+        """Count the messages saved per topic."""
         out: dict[str, int] = {}
         for f in self.files:
             for t, n in f.counts.items():
@@ -65,6 +72,7 @@ class RecoverReport:
 
     @property
     def bytes_written(self) -> int:
+        """Count the bytes written."""
         return sum(os.path.getsize(f.path) for f in self.files)
 
 
@@ -118,6 +126,7 @@ def _count(rf: RecoveredFile, topic: str, log_time: int) -> None:
 
 
 def default_output(bag_dir: str) -> str:
+    """Return the default output of ``bag_dir``: ``BAG.recovered``."""
     return os.path.abspath(bag_dir).rstrip(os.sep) + SUFFIX
 
 

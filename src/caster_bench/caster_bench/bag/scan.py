@@ -39,6 +39,8 @@ class _Bad(Exception):
 
 @dataclass
 class Damage:
+    """One damage found in a file: where and what."""
+
     offset: int
     what: str
 
@@ -64,13 +66,16 @@ class FileHealth:
 
     @property
     def damaged(self) -> bool:
+        """Tell whether the file is damaged."""
         return bool(self.damage)
 
     @property
     def empty(self) -> bool:
+        """Tell whether the file is empty."""
         return self.size == 0
 
     def summary(self) -> str:
+        """Return one line saying what is wrong with the file, if anything."""
         if self.empty:
             return 'empty file'
         if not self.damage:
@@ -145,7 +150,7 @@ def _decompress(compression: str, data, size: int) -> bytes:
 
 
 def _chunk_records(buf, p: int, end: int) -> bytes:
-    """The uncompressed, CRC-checked records of the chunk whose content is buf[p:end]."""
+    """Return the uncompressed, CRC-checked records of the chunk at buf[p:end]."""
     if end - p < 28 + 4 + 8:
         raise _Bad('chunk record too short')
     size, crc = struct.unpack_from('<QI', buf, p + 16)
@@ -171,7 +176,7 @@ def _chunk_records(buf, p: int, end: int) -> bytes:
 
 
 def _inner(data: bytes) -> list:
-    """Schema, channel and message records of an uncompressed chunk."""
+    """Return the schema, channel and message records of an uncompressed chunk."""
     out = []
     p, end = 0, len(data)
     while p < end:
@@ -206,6 +211,7 @@ class Scanner:
         self.channels: dict[int, Channel] = {}
 
     def records(self) -> Iterator:
+        """Yield the readable records, past damaged parts."""
         h = self.health
         try:
             h.size = os.path.getsize(self.path)

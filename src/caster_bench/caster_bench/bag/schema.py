@@ -82,6 +82,7 @@ class MessageDefinitions:
         return os.path.join(self._share(pkg), ns, name + ext)
 
     def msg_text(self, type_name: str) -> str:
+        """Return the ``.msg`` text of ``type_name`` from the ament prefix."""
         key = short_name(type_name)
         if key not in self._texts:
             path = self._path(type_name, '.msg')
@@ -93,7 +94,7 @@ class MessageDefinitions:
         return self._texts[key]
 
     def full_text(self, type_name: str) -> str:
-        """The ros2msg schema text of ``type_name`` with all its dependencies."""
+        """Return the ros2msg schema text of ``type_name`` with all its dependencies."""
         with self._lock:
             key = short_name(type_name)
             if key not in self._full:
@@ -136,8 +137,10 @@ _default = MessageDefinitions()
 
 
 def full_text(type_name: str) -> str:
+    """Return the ros2msg schema text of ``type_name`` with all its dependencies."""
     return _default.full_text(type_name)
 
 
 def type_hash(type_name: str) -> str:
+    """Return the RIHS01 type hash of ``type_name``."""
     return _default.type_hash(type_name)

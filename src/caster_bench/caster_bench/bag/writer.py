@@ -47,11 +47,11 @@ class BagError(Exception):
 
 
 class BagExistsError(BagError, FileExistsError):
-    pass
+    """The bag directory exists already (a bag is never overwritten)."""
 
 
 class BagWriteError(BagError, OSError):
-    pass
+    """A write to the bag failed."""
 
 
 def _library() -> str:
@@ -63,6 +63,7 @@ def _library() -> str:
 
 
 def file_name(bag_name: str, index: int) -> str:
+    """Return the name of file ``index`` of bag ``bag_name``."""
     return f'{bag_name}_{index}.mcap'
 
 
@@ -191,6 +192,7 @@ class BagWriter:
         return i
 
     def topic_id(self, name: str) -> int | None:
+        """Return the id of topic ``name``, or None."""
         return self._by_name.get(name)
 
     def add_qos(self, topic_id: int, profiles) -> None:
@@ -203,6 +205,7 @@ class BagWriter:
     # -- hot path ------------------------------------------------------------------------
     def write(self, topic_id: int, log_time: int, data, publish_time: int,
               sequence: int = 0) -> None:
+        """Append one message (CDR bytes) to the open chunk."""
         topic = self.topics[topic_id]
         try:
             self._mcap.add_message(topic.channel_id, log_time, data, publish_time, sequence)
@@ -239,18 +242,22 @@ class BagWriter:
 
     @property
     def bytes_written(self) -> int:
+        """Count the bytes written so far (flushed ones of the open file included)."""
         done = sum(os.path.getsize(os.path.join(self.bag_dir, f['path'])) for f in self._files)
         return done + (self._flushed[0] if self._stream else 0)
 
     @property
     def message_count(self) -> int:
+        """Count the messages written."""
         return sum(t.count + t.file_count for t in self.topics)
 
     @property
     def current_file(self) -> str:
+        """Return the path of the file being written."""
         return os.path.join(self.bag_dir, file_name(self.name, self._index))
 
     def document(self, flushed_only: bool = False) -> dict[str, Any]:
+        """Return the metadata.yaml contents; with ``flushed_only`` as of the last flush."""
         files = list(self._files)
         if self._stream is not None:
             if flushed_only:
@@ -317,7 +324,7 @@ class BagWriter:
         return self.bag_dir
 
     def _failed(self, exc: OSError) -> BagWriteError:
-        """A write failed: cut the current file back to its last flush, keep it readable."""
+        """Cut the current file back to its last flush after a failed write (readable)."""
         reason = os.strerror(exc.errno) if exc.errno else str(exc)
         path = self.current_file
         self.status = 'failed'
@@ -349,6 +356,7 @@ class BagWriter:
 
     @property
     def failed(self) -> bool:
+        """Tell whether a write failed."""
         return self.status == 'failed'
 
 
