@@ -17,7 +17,7 @@ _SAMPLES = ParamSpec('1', 'sample columns of the nonlinear boundaries', 0, 200)
 
 
 def add_arguments(p) -> None:
-    """The map's options of `caster-bench chart` (the design as for `caster-bench design`)."""
+    """Add the map's options to `caster-bench chart` (the design as for `design`)."""
     from .design import add_design_arguments
     p.add_argument('--x', default=None, metavar='NAME=LO:HI',
                    help='map mode: the x axis, a design variable (see caster-bench design)')
@@ -33,6 +33,7 @@ def add_arguments(p) -> None:
 
 
 def run_map(args) -> int:
+    """Run the map mode of ``caster-bench chart``; return the exit status."""
     from caster_bench.chart.map2d import Axis, compute_map, write_map
     from caster_bench.chart.sweep import SweepEngine
 

@@ -35,6 +35,7 @@ class Parser(argparse.ArgumentParser):
         self._negative_number_matcher = _NEGATIVE_NUMBER
 
     def error(self, message: str):
+        """Print one line naming the value and the limit, exit with status 2."""
         self.exit(2, f'{self.prog}: error: {one_line(message)}\n')
 
 
@@ -44,7 +45,7 @@ def one_line(message) -> str:
 
 
 def argument_type(check):
-    """An argparse type from ``check(text)``: its ParameterError becomes the error line."""
+    """Make an argparse type of ``check(text)``: its ParameterError is the error line."""
     @functools.wraps(check)
     def parse(text: str):
         try:
@@ -63,7 +64,7 @@ def to_float(name: str, text: str, limit: str) -> float:
 
 
 def number(name: str, spec: ParamSpec, whole: bool = False):
-    """An argparse type: a number inside ``spec``'s range (``whole``: an integer)."""
+    """Make an argparse type: a number inside ``spec``'s range (``whole``: an integer)."""
     def check(text: str):
         if not whole:
             return spec.check(name, to_float(name, text, f'range {spec.range_text()}'))
@@ -77,7 +78,7 @@ def number(name: str, spec: ParamSpec, whole: bool = False):
 
 
 def case_arg(text) -> int:
-    """A Table II case number, 1 to 7."""
+    """Check a Table II case number, 1 to 7 (argparse type)."""
     try:
         n = int(text)
     except ValueError:
@@ -139,7 +140,7 @@ def add_set(parser: argparse.ArgumentParser) -> None:
 
 
 def parse_set(items) -> dict[str, float]:
-    """The --set values (pairs from :func:`add_set`, or 'NAME=VALUE' texts) by name."""
+    """Collect the --set values (pairs from :func:`add_set`, or 'NAME=VALUE' texts)."""
     out: dict[str, float] = {}
     for name, value in (override(i) if isinstance(i, str) else i for i in items):
         if name in out:
@@ -150,7 +151,7 @@ def parse_set(items) -> dict[str, float]:
 
 
 def params_for(case: int, overrides: dict[str, float]) -> CasterParams:
-    """The Table II preset ``case`` with the --set overrides (checked together)."""
+    """Return the Table II preset ``case`` with the --set overrides (checked together)."""
     return CasterParams.from_case(case, **overrides)
 
 
@@ -178,7 +179,7 @@ def _path(text: str) -> Path:
 
 @argument_type
 def output_dir(text: str) -> Path:
-    """An argparse type: a folder that exists and is writable, or can be made."""
+    """Check a folder that exists and is writable, or can be made (argparse type)."""
     path = _path(text)
     if path.exists() and not path.is_dir():
         raise ParameterError(f'{text!r} is a file, not a folder; it is never overwritten')
@@ -190,7 +191,7 @@ PLOT_SUFFIXES = ('.png', '.pdf', '.svg')
 
 
 def output_file(own_mark: str | None = None, suffixes: tuple[str, ...] = ()):
-    """An argparse type: a new file, never one that exists already.
+    """Make an argparse type: a new file, never one that exists already.
 
     With ``own_mark``, an existing file whose start holds that text (the command's own
     earlier output, e.g. a generated report) may be replaced; any other file is refused.
@@ -212,8 +213,11 @@ def output_file(own_mark: str | None = None, suffixes: tuple[str, ...] = ()):
 
 
 def replace_whole(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` whole or not at all: a new file in the same folder, renamed
-    over ``path`` once complete (never a half-written file, never another file touched)."""
+    """Write ``text`` to ``path`` whole or not at all.
+
+    A new file in the same folder, renamed over ``path`` once complete: never a
+    half-written file, never another file touched.
+    """
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f'.{path.name}.', suffix='.tmp')
     try:
         with os.fdopen(fd, 'w') as f:
@@ -234,7 +238,7 @@ def _starts_with(path: Path, mark: str) -> bool:
 
 @argument_type
 def input_file(text: str) -> Path:
-    """An argparse type: a readable regular file."""
+    """Check a readable regular file (argparse type)."""
     path = _path(text)
     if not path.exists():
         raise ParameterError(f'{text!r}: no such file')
@@ -246,7 +250,7 @@ def input_file(text: str) -> Path:
 
 
 def refuse_existing(option: str, paths) -> None:
-    """A ParameterError if one of ``paths`` (what a command would write) exists already."""
+    """Raise a ParameterError if one of ``paths`` (what a command writes) exists already."""
     for path in paths:
         if os.path.lexists(path):
             raise ParameterError(f'{option}: {str(path)!r} exists already and is never '

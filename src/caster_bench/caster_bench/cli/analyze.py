@@ -37,6 +37,7 @@ _POSITIVE = {
 
 
 def register(subparsers) -> None:
+    """Add ``caster-bench analyze`` to the sub-command parsers."""
     p = subparsers.add_parser(
         'analyze', help='per-hit analysis of a recorded bag (verdicts, amplitude, frequency)',
         description=__doc__.split('\n\n', 1)[1],
@@ -64,6 +65,7 @@ def _fmt(v, spec='{:.3f}'):
 
 
 def analyze(args) -> int:
+    """Run ``caster-bench analyze``; return the exit status."""
     for name, spec in _POSITIVE.items():
         spec.check(name, getattr(args, name))
     from caster_sim.ros.contract import HIT_ACK_TOPIC

@@ -22,6 +22,7 @@ _WINDOW = ParamSpec('s', 'fitted window at the end of the record', 0.5, 600.0)
 
 
 def register(sub) -> None:
+    """Add ``caster-bench calibrate`` to the sub-command parsers."""
     p = sub.add_parser('calibrate', help='fit the caster model to a recorded shimmy',
                        description=__doc__.split('\n\n', 1)[1],
                        formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -47,7 +48,7 @@ def register(sub) -> None:
 
 
 def _params_file(path: str | None) -> dict[str, float]:
-    """The physical parameters of a /**: parameter file, each checked (others ignored)."""
+    """Read the physical parameters of a /**: parameter file, each checked."""
     if path is None:
         return {}
     import yaml
@@ -63,6 +64,7 @@ def _params_file(path: str | None) -> dict[str, float]:
 
 
 def run(args) -> int:
+    """Run ``caster-bench calibrate``; return the exit status."""
     from ..identify.calibrate import calibrate, target
     from ..identify.records import load_lateral, write_params
 

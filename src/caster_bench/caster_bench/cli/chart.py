@@ -28,6 +28,7 @@ _SWEEP_S = ParamSpec('s', 'simulated time of the Dask sweep', 12.0, 1.0e7)
 
 
 def register(sub) -> None:
+    """Add ``caster-bench chart`` to the sub-command parsers."""
     from caster_bench.chart.designs import _RES, PARAM_NAMES
     p = sub.add_parser('chart', help='design chart: where the caster shimmies (e x speed)',
                        description=__doc__.split('\n\n')[1].replace('\n', ' '))
@@ -143,7 +144,7 @@ def add_cache_arguments(p) -> None:
 
 
 def make_cache(args, use: bool = True):
-    """The ResultCache of --cache-dir (default directory), or None (--no-cache, not use)."""
+    """Return the ResultCache of --cache-dir, or None (--no-cache, or not ``use``)."""
     from caster_bench.chart.cache import ResultCache, default_cache_dir
     if args.no_cache or not use:
         return None
@@ -151,6 +152,7 @@ def make_cache(args, use: bool = True):
 
 
 def run(args) -> int:
+    """Run ``caster-bench chart``; return the exit status."""
     from caster_bench.chart.chart import compute_chart, write_outputs
     from caster_bench.chart.sweep import Progress, SweepEngine, SweepInterrupted
     from caster_sim.physics.shimmy import THRESHOLD_MPS2

@@ -24,6 +24,7 @@ _DEFAULT_SET = ','.join(DEFAULT_SENSITIVITY)
 
 
 def register(sub) -> None:
+    """Add ``caster-bench design`` to the sub-command parsers."""
     from caster_sim.physics.design import VARIABLES
 
     from .chart import add_cache_arguments
@@ -85,7 +86,7 @@ def parse_span(text: str, what: str, allow_speed: bool = False):
 
 
 def load_design(args):
-    """The design of --case / --params, --set and --mass-table."""
+    """Load the design of --case / --params, --set and --mass-table."""
     from caster_sim.physics.design import Design, TEST_CASTER, load_mass_table, \
         load_params_file, variable
     from caster_sim.physics.params import CasterParams
@@ -118,6 +119,7 @@ def _engine(args):
 
 
 def run(args) -> int:
+    """Run ``caster-bench design``; return the exit status."""
     resolution = args.resolution                 # checked while parsing
     design = load_design(args)
     if args.safe_speed:

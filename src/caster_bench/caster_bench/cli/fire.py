@@ -22,6 +22,7 @@ _TIMEOUT = ParamSpec('s', 'timeout', 0.0, 3600.0, low_open=True)
 
 
 def register(subparsers) -> None:
+    """Add ``caster-bench fire`` to the sub-command parsers."""
     p = subparsers.add_parser(
         'fire', help='fire the pendulum of the running bench (/pendulum/fire)',
         description=__doc__.split('\n\n', 1)[1],
@@ -37,6 +38,7 @@ def register(subparsers) -> None:
 
 
 def fire(args) -> int:
+    """Run ``caster-bench fire``; return the exit status."""
     _TIMEOUT.check('timeout', args.timeout)
     _TIMEOUT.check('verdict_timeout', args.verdict_timeout)
     from ..bench.client import BenchClient, BenchError, BenchTimeout, FireRefused

@@ -28,6 +28,7 @@ TARGETS_S = {'identify': 2.0, 'calibrate': 30.0}
 
 
 def register(sub) -> None:
+    """Add ``caster-bench fitperf`` to the sub-command parsers."""
     p = sub.add_parser('fitperf', help='benchmark identify and calibrate (12 s records)',
                        description=__doc__.split('\n\n', 1)[1])
     p.add_argument('--repeats', type=number('repeats', _REPEATS, whole=True), default=3,
@@ -46,6 +47,7 @@ def _median_time(fn, repeats: int) -> float:
 
 
 def run(args) -> int:
+    """Run ``caster-bench fitperf``; return the exit status."""
     from caster_sim.physics.params import CasterParams
     from caster_sim.physics.simulate import simulate
     from caster_sim.physics.swivel_rig import RigParams, simulate_rig

@@ -23,6 +23,7 @@ _WINDOW = ParamSpec('rad', 'near-vertical window of the paper method', 0.0, 0.5,
 
 
 def register(sub) -> None:
+    """Add ``caster-bench identify`` to the sub-command parsers."""
     p = sub.add_parser('identify', help='measure c_A and mu_theta from a swivel-rig swing',
                        description=__doc__.split('\n\n', 1)[1],
                        formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -61,6 +62,7 @@ def _geometry(swing, given: dict[str, float]) -> tuple[RigParams, str]:
 
 
 def run(args) -> int:
+    """Run ``caster-bench identify``; return the exit status."""
     from ..identify.records import RIG_IMU_TOPIC, load_swing, write_params
     from ..identify.swivel import NEAR_VERTICAL_RAD, identify
 

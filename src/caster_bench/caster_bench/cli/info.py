@@ -23,6 +23,7 @@ DAMAGED = 3
 
 
 def register(subparsers) -> None:
+    """Add ``caster-bench info`` to the sub-command parsers."""
     p = subparsers.add_parser(
         'info', help='topics, types, counts and duration of a bag (like ros2 bag info), '
         'and any damage', description=__doc__.split('\n\n', 1)[1],
@@ -94,6 +95,7 @@ def describe(bag) -> dict:
 
 
 def info(args) -> int:
+    """Run ``caster-bench info``; return the exit status."""
     from ..bag.reader import Bag, BagInputError
     try:
         bag = Bag(args.bag)

@@ -22,8 +22,11 @@ from ._common import Parser, one_line
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
-    """The parser of every sub-command, or of ``command`` alone when there is one by that name
-    (a command then starts without importing the others: numba, scipy, rclpy)."""
+    """Build the parser of every sub-command, or of ``command`` alone.
+
+    With a ``command`` of that name, the command starts without importing the others
+    (numba, scipy, rclpy).
+    """
     parser = Parser(
         prog='caster-bench',
         description='Virtual test bench for the shimmy of wheeled casters (Ioi et al.).')
@@ -38,6 +41,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run ``caster-bench ARGS``; return the exit status."""
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(next((a for a in argv if not a.startswith('-')), None))
     args = parser.parse_args(argv)

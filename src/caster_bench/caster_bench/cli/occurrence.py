@@ -10,6 +10,7 @@ from ._common import add_case, argument_type, cases_arg, number, output_dir, pri
 
 
 def register(sub) -> None:
+    """Add ``caster-bench occurrence`` to the sub-command parsers."""
     from caster_bench.experiment.occurrence_speed import _RES, DEFAULT_SPEEDS, RESOLUTION_MPS
     from .run import real_time_factor
     p = sub.add_parser('occurrence', help='occurrence speed of shimmy, measured on the ROS bench',
@@ -43,6 +44,7 @@ def _speeds(text: str) -> list[float]:
 
 
 def run(args) -> int:
+    """Run ``caster-bench occurrence``; return the exit status."""
     from caster_bench.experiment.occurrence_speed import run_case, write_outputs
 
     cases = cases_arg(args.case)

@@ -17,6 +17,7 @@ import os
 
 
 def register(subparsers) -> None:
+    """Add ``caster-bench recover`` to the sub-command parsers."""
     p = subparsers.add_parser(
         'recover', help='save the readable part of a damaged or unfinished bag into a new '
         'bag (BAG.recovered/)', description=__doc__.split('\n\n', 1)[1],
@@ -33,6 +34,7 @@ def _say(text: str) -> None:
 
 
 def recover(args) -> int:
+    """Run ``caster-bench recover``; return the exit status."""
     from ..bag.reader import BagInputError
     from ..bag.recover import recover as _recover
     try:

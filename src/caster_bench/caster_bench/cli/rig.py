@@ -35,6 +35,7 @@ _MAX_SWING = ParamSpec('s', 'longest swing', 0.0, 1.0e5, low_open=True)
 
 
 def register(sub) -> None:
+    """Add ``caster-bench rig`` to the sub-command parsers."""
     names = ', '.join([*ALL_SPECS, *_NODE])
     p = sub.add_parser('rig', help='record a free swing on the swivel pendulum rig',
                        description=__doc__.split('\n\n', 1)[1],
@@ -76,6 +77,7 @@ def parse_rig_set(items) -> dict:
 
 
 def run(args) -> int:
+    """Run ``caster-bench rig``; return the exit status."""
     from ..bench.processes import BenchError
     from ..identify.rig_run import record_swing
 

@@ -36,7 +36,7 @@ _READY_TIMEOUT = ParamSpec('s', 'ready timeout', 0.0, 3600.0, low_open=True)
 
 @argument_type
 def real_time_factor(text: str) -> float:
-    """An argparse type: the pace of the bench's simulation, inside the bench's own limit."""
+    """Check the pace of the bench's simulation against its own limit (argparse type)."""
     from ..bench.definition import check_scenario
     try:
         x = float(text)
@@ -50,6 +50,7 @@ def real_time_factor(text: str) -> float:
 
 
 def register(subparsers) -> None:
+    """Add ``caster-bench run`` to the sub-command parsers."""
     from ..bench.definition import BENCH_NODES
     optional = [n.name for n in BENCH_NODES if n.optional]
     p = subparsers.add_parser(
@@ -105,6 +106,7 @@ def _say(text: str) -> None:
 
 
 def run(args) -> int:
+    """Run ``caster-bench run``; return the exit status."""
     _SAY_STREAM[0] = sys.stderr if args.json else None
     if args.benchmark:
         args.speed = 2.0 if args.speed is None else args.speed

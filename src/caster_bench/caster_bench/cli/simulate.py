@@ -13,6 +13,7 @@ _THRESHOLD = ParamSpec('m/s^2', 'amplitude threshold', 0.0, 1.0e4, low_open=True
 
 
 def register(sub) -> None:
+    """Add ``caster-bench simulate`` to the sub-command parsers."""
     p = sub.add_parser('simulate', help='one offline run with the default pendulum hit',
                        description='Simulate the caster on the treadmill (no ROS), hit it '
                        "with the pendulum and apply the paper's ten-second criterion.")
@@ -42,6 +43,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    """Run ``caster-bench simulate``; return the exit status."""
     from caster_sim.physics import shimmy
     from caster_sim.physics.inputs import HalfSinePulse
     from caster_sim.physics.simulate import simulate

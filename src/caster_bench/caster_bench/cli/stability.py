@@ -6,6 +6,7 @@ from ._common import add_case, add_set, cases_arg, params_for, parse_set, print_
 
 
 def register(sub) -> None:
+    """Add ``caster-bench stability`` to the sub-command parsers."""
     p = sub.add_parser('stability', help='linear critical speed and frequency of each case',
                        description='Linearise straight running (docs/model.md) and give, '
                        'per Table II case, the speed where it loses stability and the '
@@ -17,6 +18,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    """Run ``caster-bench stability``; return the exit status."""
     from caster_sim.physics.stability import critical_speed
 
     overrides = parse_set(args.set)
