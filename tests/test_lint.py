@@ -34,6 +34,7 @@ DOCSTRINGS_CLEAN = [
     'src/caster_bench/caster_bench/cli/stability.py',
     'src/caster_bench/caster_bench/experiment',
     'src/caster_bench/caster_bench/figures.py',
+    'src/caster_bench/caster_bench/identify',
     'src/caster_bench/caster_bench/nodes/recorder_node.py',
     'src/caster_bench/caster_bench/perf',
     'src/caster_bench/caster_bench/sample_loss.py',

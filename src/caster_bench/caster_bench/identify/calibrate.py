@@ -57,6 +57,7 @@ class Features:
 
     @property
     def amplitude(self) -> float:
+        """Return the amplitude of the fundamental [m/s^2]."""
         return float(abs(self.c[0]))
 
     def waveform(self) -> np.ndarray:
@@ -79,7 +80,7 @@ def _series(t: np.ndarray, a: np.ndarray, f: float):
 
 
 def features(t: np.ndarray, a: np.ndarray) -> Features | None:
-    """The limit-cycle features of (t, a), or None without at least 3 periods."""
+    """Return the limit-cycle features of (t, a), or None without at least 3 periods."""
     f0 = shimmy.dominant_frequency(t, a)
     if not math.isfinite(f0) or f0 * (t[-1] - t[0]) < 3.0:
         return None
@@ -109,7 +110,7 @@ class Target:
 
 def target(t: np.ndarray, a: np.ndarray, source: str, window: float = WINDOW_S,
            threshold: float = shimmy.THRESHOLD_MPS2) -> Target:
-    """The window of the record to fit, or RecordError if it holds no sustained shimmy."""
+    """Return the window of the record to fit; RecordError without a sustained shimmy."""
     duration = float(t[-1] - t[0])
     if duration < window + 1.0:
         raise RecordError(f'{source}: the record lasts {duration:.3g} s, too short for a '
@@ -176,7 +177,7 @@ def mismatch(m: Features | None, d: Features) -> dict[str, float | None]:
 
 
 def _log_sd(jac: np.ndarray, s2: float) -> tuple[np.ndarray, np.ndarray] | None:
-    """Standard deviations of the log parameters and their correlations, None if singular."""
+    """Return the log parameters' standard deviations and correlations (None: singular)."""
     try:
         cov = s2 * np.linalg.inv(jac.T @ jac)
     except np.linalg.LinAlgError:

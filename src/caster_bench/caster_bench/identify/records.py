@@ -36,8 +36,11 @@ class RecordError(ParameterError):
 
 @dataclass
 class Swing:
-    """A recorded swing: t [s] (stamps), accel and gyro (n, 3) in the accelerometer frame
-    [m/s^2, rad/s]; geometry: the rig parameters the node published, if recorded."""
+    """A recorded swing of the swivel pendulum rig.
+
+    t [s] (stamps), accel and gyro (n, 3) in the accelerometer frame [m/s^2, rad/s];
+    geometry: the rig parameters the node published, if recorded.
+    """
 
     t: np.ndarray
     accel: np.ndarray
@@ -63,7 +66,7 @@ def _open_bag(path: str, topic: str):
 
 
 def _sorted_unique(t: np.ndarray, *series):
-    """Samples by stamp, a stamp received twice kept once (as the bag analysis does)."""
+    """Sort the samples by stamp, a stamp received twice kept once (as the analysis does)."""
     order = np.argsort(t, kind='stable')
     t = t[order]
     keep = np.concatenate([[True], np.diff(t) > 0]) if t.size else np.empty(0, bool)
@@ -71,7 +74,7 @@ def _sorted_unique(t: np.ndarray, *series):
 
 
 def load_swing(path: str, topic: str = RIG_IMU_TOPIC) -> Swing:
-    """The accelerometer (and gyro) of ``topic`` in the bag at ``path``."""
+    """Read the accelerometer (and gyro) of ``topic`` in the bag at ``path``."""
     bag = _open_bag(path, topic)
     rows, geometry = [], None
     for m in bag.messages([topic, RIG_GEOMETRY_TOPIC]):
@@ -120,8 +123,10 @@ def load_lateral(path: str, topic: str = IMU_TOPIC) -> tuple[np.ndarray, np.ndar
 
 
 def read_csv(path: str) -> tuple[np.ndarray, np.ndarray]:
-    """A CSV with the columns time_s and accel_y_mps2 (others ignored), checked row by row:
-    every value a finite number, time strictly increasing."""
+    """Read a CSV with the columns time_s and accel_y_mps2 (others ignored).
+
+    Checked row by row: every value a finite number, time strictly increasing.
+    """
     try:
         with open(path, newline='') as f:
             reader = csv.reader(f)
@@ -165,8 +170,10 @@ def write_csv(path: str, t, a) -> None:
 
 
 def write_params(path: str, values: dict[str, float], comment: str) -> None:
-    """A ``/**:`` parameter file of ``values`` (doubles) that every node takes; refuses to
-    overwrite an existing file."""
+    """Write a ``/**:`` parameter file of ``values`` (doubles) that every node takes.
+
+    An existing file is refused, never overwritten.
+    """
     from ..bench.definition import format_value
     lines = [f'# {c}' for c in comment.splitlines()]
     lines += ['/**:', '  ros__parameters:']

@@ -37,7 +37,7 @@ class SwingRun:
 
 def rig_nodes(parameters: Mapping[str, Any], real_time_factor: float, bag: str
               ) -> list[NodeProcess]:
-    """The recorder (first: the rig waits for its subscription) and the rig node."""
+    """Return the recorder (first: the rig waits for its subscription) and the rig node."""
     return [
         NodeProcess('caster_bench', 'recorder_node', RECORDER, (), {
             'output_dir': os.path.dirname(bag), 'bag_name': os.path.basename(bag),

@@ -75,9 +75,12 @@ class Estimate:
 
 @dataclass
 class Release:
-    """Where the swing starts: index of the first moving sample, the angle held before
-    (from the gravity components of the reading), the noise of the held reading, and the
-    index after the last sample that differs from the final reading (the end of motion)."""
+    """Where the swing starts and ends.
+
+    The index of the first moving sample, the angle held before (from the gravity
+    components of the reading), the noise of the held reading, and the index after the
+    last sample that differs from the final reading (the end of motion).
+    """
 
     index: int
     phi0: float
@@ -87,7 +90,7 @@ class Release:
 
 
 def find_release(swing: Swing, rig: RigParams) -> Release:
-    """The first sample that departs from the held reading for good (RecordError if none).
+    """Find the first sample that departs from the held reading for good (or RecordError).
 
     The held level and the noise of each axis come from the first ``HEAD`` samples
     (median; median absolute difference); a departure is more than ``DEPART_SIGMA`` noise
@@ -152,7 +155,7 @@ def _judge(est: Estimate, turns: int) -> None:
 
 
 def integrate_swing(swing: Swing, rig: RigParams, rel: Release):
-    """The paper's step 1: (t, phi, phi_dot, phi_ddot) by integrating the tangential reading.
+    """Integrate the tangential reading (the paper's step 1): (t, phi, phi_dot, phi_ddot).
 
     phi_ddot = -(f_x(t) + g sin(phi)) / r_s (eq. (R2) solved for it) is integrated from rest
     at the held angle, to the end of motion, with classical Runge-Kutta steps on the
@@ -270,7 +273,7 @@ class _DecayModel:
 
 def free_decay_fit(swing: Swing, rig: RigParams, rel: Release,
                    start: tuple[float, float] | None = None) -> Estimate:
-    """The rig model fitted to the whole free decay (module docstring)."""
+    """Fit the rig model to the whole free decay (module docstring)."""
     c0, mu0 = start if start is not None else (rig.c_A, rig.mu_theta)
     t_stop = min(swing.t[rel.end - 1] + TAIL_AFTER_REST_S, swing.t[-1])
     x = np.array([max(c0, 1e-6), max(mu0, 1e-7), rel.phi0, 0.0])
