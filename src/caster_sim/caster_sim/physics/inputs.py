@@ -47,6 +47,7 @@ class HalfSinePulse:
 
     @property
     def t_end(self) -> float:
+        """Return the end of the pulse [s]."""
         return self.t_start + self.duration
 
     @property
@@ -64,11 +65,12 @@ class Profile:
 
     @classmethod
     def constant(cls, value: float) -> 'Profile':
+        """Return a profile that holds ``value`` at all times."""
         return cls((0.0,), (float(value),))
 
     @classmethod
     def of(cls, x, name: str = 'profile', spec: ParamSpec | None = None) -> 'Profile':
-        """A Profile from a number, a Profile, or a pair of sequences (times, values).
+        """Make a Profile of a number, a Profile, or a pair of sequences (times, values).
 
         With ``spec`` every value is checked against it; errors name ``name``.
         """
@@ -102,7 +104,9 @@ class Profile:
             raise ParameterError(f'profile times must increase strictly: {self.t}')
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """Return the knots (times [s], values) as float arrays for the compiled code."""
         return np.asarray(self.t, dtype=np.float64), np.asarray(self.value, dtype=np.float64)
 
     def __call__(self, t):
+        """Interpolate the profile at t [s] (constant beyond its ends)."""
         return np.interp(t, self.t, self.value)

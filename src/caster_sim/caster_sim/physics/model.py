@@ -31,7 +31,7 @@ N_OUT = 8
 
 
 def pack(params: CasterParams) -> np.ndarray:
-    """The parameter vector for the compiled model (order of the P_* indices)."""
+    """Pack the parameter vector for the compiled model (order of the P_* indices)."""
     p = params
     return np.array([p.m_C, p.I_C, p.r_a, p.eccentric_length, p.K_Ay, p.c_A, p.K, p.eps_v,
                      1.0 / p.m_C, 1.0 / p.eps_v, p.F_Cmax,
@@ -56,8 +56,10 @@ FRIC_AUTO, FRIC_POS, FRIC_NEG, FRIC_STICK = 0, 1, 2, 3
 
 @njit(cache=True, nogil=True, inline='always')
 def sgn_eps(x, inv_eps):
-    """Regularised sign tanh(x/eps) (given 1/eps); exactly +-1 beyond 20 eps, where tanh
-    rounds to 1."""
+    """Return the regularised sign tanh(x/eps), given 1/eps.
+
+    Exactly +-1 beyond 20 eps, where tanh rounds to 1.
+    """
     y = x * inv_eps
     if y > 20.0:
         return 1.0
@@ -190,7 +192,7 @@ def slip_force_ratio(z, v, p):
 
 @njit(cache=True, nogil=True, inline='always')
 def leaves_branch(z, v, p, mode):
-    """True where the wheel at state z is off saturation branch ``mode`` of eq. (3).
+    """Tell whether the wheel at state z is off saturation branch ``mode`` of eq. (3).
 
     The same test as |K beta| >= F_Cmax on :func:`slip_force_ratio`, written as
     |w| >= tan(F_Cmax / K) q (beta = atan2(w, q) with q > 0 is monotonic in w / q): the
@@ -209,7 +211,7 @@ def leaves_branch(z, v, p, mode):
 
 @njit(cache=True, nogil=True, inline='always')
 def rhs(z, v, F_d, T, p, dz, work, mode=SAT_CLIP, fric=FRIC_AUTO):
-    """dz = f(z): the first-order form of eq. (1); ``work`` is scratch of length N_OUT."""
+    """Evaluate dz = f(z), the first-order form of eq. (1); ``work``: scratch of N_OUT."""
     outputs(z, v, F_d, T, p, work, mode, False, fric)
     dz[0] = z[2]
     dz[1] = z[3]
@@ -219,7 +221,7 @@ def rhs(z, v, F_d, T, p, dz, work, mode=SAT_CLIP, fric=FRIC_AUTO):
 
 @njit(cache=True, nogil=True, inline='always')
 def leaves_friction(z, v, F_d, T, p, mode, fric, work):
-    """True where the swivel at state z is off Coulomb branch ``fric`` (docs/model.md).
+    """Tell whether the swivel at state z is off Coulomb branch ``fric`` (docs/model.md).
 
     Slipping ends where theta_dot reaches zero; sticking ends where the other moments
     about the swivel axis exceed what the friction can hold, |M_0| > mu_theta N_W.
@@ -236,7 +238,7 @@ def leaves_friction(z, v, F_d, T, p, mode, fric, work):
 
 @njit(cache=True, nogil=True, inline='always')
 def friction_branch(z, v, F_d, T, p, mode, work):
-    """The Coulomb branch the swivel takes at state z (FRIC_POS if there is no friction).
+    """Return the Coulomb branch the swivel takes at state z (FRIC_POS: no friction).
 
     Where theta_dot = 0 it sticks while |M_0| <= mu_theta N_W, else slips towards M_0.
     """

@@ -32,6 +32,7 @@ class ParamSpec:
     low_open: bool = False  # True: the low limit itself is not allowed
 
     def check(self, name: str, value: float) -> float:
+        """Return ``value`` as a float inside the range; ParameterError naming both if not."""
         try:
             x = float(value)
         except (TypeError, ValueError):
@@ -46,6 +47,7 @@ class ParamSpec:
         return x
 
     def range_text(self) -> str:
+        """Return the range as text, e.g. ``(0, 100] kg``."""
         left = '(' if self.low_open else '['
         return f'{left}{self.low:g}, {self.high:g}]{self._unit_suffix}'
 
@@ -161,7 +163,7 @@ class CasterParams:
         return self.W * self.l_N
 
     def replace(self, **changes) -> 'CasterParams':
-        """A validated copy with some values changed; unknown names are rejected."""
+        """Return a validated copy with some values changed; unknown names are rejected."""
         unknown = sorted(set(changes) - set(SPECS) - {'case'})
         if unknown:
             raise ParameterError(
@@ -172,7 +174,7 @@ class CasterParams:
         return dataclasses.replace(self, **changes)
 
     def as_dict(self) -> dict[str, float]:
-        """The physical values by name (without the case label)."""
+        """Return the physical values by name (without the case label)."""
         return {name: getattr(self, name) for name in SPECS}
 
     @classmethod

@@ -30,7 +30,7 @@ def amplitude(a) -> float:
 
 
 def _cycle_starts(t: np.ndarray, x: np.ndarray, hysteresis: float) -> np.ndarray:
-    """Times of the upward mid-level crossings that begin a period.
+    """Return the times of the upward mid-level crossings that begin a period.
 
     A Schmitt trigger at +-h, h = hysteresis * amplitude, finds one rising edge per
     period: the jumps of the lateral acceleration when the wheel switches from sliding to
@@ -147,11 +147,13 @@ class ShimmyCriterion:
         self.amplitude = 0.0   # over the last window, as of the last sample
 
     def hit(self, t_hit: float) -> None:
+        """Start watching the hit at t_hit [s]."""
         self.t_hit = float(t_hit)
         self.state = WATCHING
 
     @property
     def last_t(self) -> float | None:
+        """Return the time of the last sample fed [s], or None."""
         return float(self._t[-1]) if self._t.size else None
 
     @property
@@ -203,7 +205,7 @@ def _window_amplitude(a: np.ndarray, n: int) -> np.ndarray:
 
 def judge(t, a, t_hit: float, threshold: float = THRESHOLD_MPS2,
           duration: float = DURATION_S, window: float = WINDOW_S) -> Verdict | None:
-    """The verdict for one hit over a whole record (None if the record ends first)."""
+    """Judge one hit over a whole record (None if the record ends first)."""
     t = np.asarray(t, dtype=float)
     dt = float(np.median(np.diff(t))) if t.size > 1 else 1.0e-3
     crit = ShimmyCriterion(threshold, duration, window, dt)

@@ -79,6 +79,7 @@ class Trajectory:
 
     @classmethod
     def concatenate(cls, parts: Iterable['Trajectory']) -> 'Trajectory':
+        """Join trajectories end to end."""
         parts = list(parts)
         return cls(**{f.name: np.concatenate([getattr(p, f.name) for p in parts])
                       for f in fields(cls)})
@@ -124,11 +125,12 @@ class Simulator:
 
     @property
     def params(self) -> CasterParams:
+        """Return the parameters in use."""
         return self._params
 
     @params.setter
     def params(self, params: CasterParams) -> None:
-        """New parameters take effect from the current time on."""
+        """Set new parameters; they take effect from the current time on."""
         if not isinstance(params, CasterParams):
             raise TypeError(f'params must be CasterParams, not {type(params).__name__}')
         self._params = params
@@ -155,6 +157,7 @@ class Simulator:
 
     @property
     def pending_pulses(self) -> tuple[HalfSinePulse, ...]:
+        """Return the pulses not yet over."""
         return tuple(self._pulses)
 
     def advance(self, n: int, v_start: float, v_end: float | None = None) -> Trajectory:

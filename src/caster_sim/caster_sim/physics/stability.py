@@ -83,7 +83,7 @@ def stability_boundaries(params: CasterParams, v_min: float = SPEED_MIN_MPS,
 
 def critical_speed(params: CasterParams, v_min: float = SPEED_MIN_MPS,
                    v_max: float = SPEED_MAX_MPS) -> HopfPoint | None:
-    """The lowest speed above which straight running is unstable (linear Hopf speed).
+    """Return the lowest speed above which straight running is unstable (Hopf speed).
 
     None if straight running is stable over the whole range; ``v_min`` itself if it is
     already unstable there.

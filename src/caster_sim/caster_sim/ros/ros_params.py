@@ -73,7 +73,7 @@ def _text(description: str, unit: str) -> str:
 def float_descriptor(description: str, unit: str, low: Optional[float] = None,
                      high: Optional[float] = None, *, low_open: bool = False,
                      read_only: bool = False) -> ParameterDescriptor:
-    """A double parameter: ``description [unit]``, range [low, high] if both are given.
+    """Describe a double parameter: ``description [unit]``, range [low, high] if given.
 
     ``low_open`` only changes the text (``(low, high]``); enforce it with a ``check``.
     """
@@ -90,7 +90,7 @@ def float_descriptor(description: str, unit: str, low: Optional[float] = None,
 def int_descriptor(description: str, unit: str, low: Optional[int] = None,
                    high: Optional[int] = None, *, read_only: bool = False
                    ) -> ParameterDescriptor:
-    """An integer parameter: ``description [unit]``, range [low, high] if both are given."""
+    """Describe an integer parameter: ``description [unit]``, range [low, high] if given."""
     d = ParameterDescriptor(type=ParameterType.PARAMETER_INTEGER,
                             description=_text(description, unit), read_only=read_only)
     if low is not None and high is not None:
@@ -100,20 +100,20 @@ def int_descriptor(description: str, unit: str, low: Optional[int] = None,
 
 
 def bool_descriptor(description: str, *, read_only: bool = False) -> ParameterDescriptor:
-    """A boolean parameter."""
+    """Describe a boolean parameter."""
     return ParameterDescriptor(type=ParameterType.PARAMETER_BOOL, description=description,
                                read_only=read_only)
 
 
 def spec_descriptor(spec, name: str = '') -> ParameterDescriptor:
-    """The descriptor of a physical parameter from its ``ParamSpec`` (unit, range, equation)."""
+    """Describe a physical parameter from its ``ParamSpec`` (unit, range, equation)."""
     text = spec.description + (f', eq. {spec.equation}' if spec.equation else '')
     return float_descriptor(text, spec.unit, spec.low, spec.high, low_open=spec.low_open)
 
 
 def finite_check(low: Optional[float] = None, high: Optional[float] = None, *,
                  unit: str = '', low_open: bool = False) -> Check:
-    """A ``Decl.check`` for a finite number in [low, high] (or (low, high] if low_open).
+    """Make a ``Decl.check`` for a finite number in [low, high] (or (low, high]: low_open).
 
     The message names the value and the limit, e.g. ``max_speed=0 m/s must be > 0 m/s``.
     """
@@ -252,5 +252,5 @@ class ValidatedParameters:
 
 
 def declared_names(decls: Iterable[Decl]) -> list[str]:
-    """The names of ``decls`` in order (handy for documentation and tests)."""
+    """Return the names of ``decls`` in order (for documentation and tests)."""
     return [d.name for d in decls]

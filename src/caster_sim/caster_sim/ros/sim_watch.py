@@ -30,7 +30,7 @@ CHECK_PERIOD_S = 0.1       # wall period of the silence check
 
 
 def steady_clock() -> Clock:
-    """A steady (wall, monotonic) clock for timers that must not stall with /clock."""
+    """Return a steady (wall, monotonic) clock for timers that must not stall with /clock."""
     return Clock(clock_type=ClockType.STEADY_TIME)
 
 
