@@ -70,6 +70,7 @@ class MassModel:
 
     @property
     def span(self) -> tuple[float, float]:
+        """Return the eccentric lengths [m] the mass table covers."""
         e = self._fit['e']
         return float(e[0]), float(e[-1])
 
@@ -90,6 +91,7 @@ class MassModel:
         return self._value('I_C', e)
 
     def extrapolated(self, e: float) -> bool:
+        """Tell whether ``e`` lies outside the mass table."""
         lo, hi = self.span
         return not lo - 1e-12 <= e <= hi + 1e-12
 
@@ -98,7 +100,7 @@ TEST_CASTER = MassModel(tuple(TABLE_II[c] for c in sorted(TABLE_II)))
 
 
 def load_mass_table(path) -> MassModel:
-    """A user's mass properties: a CSV file with columns eccentric_length, r_a, I_C (SI)."""
+    """Load a user's mass properties: a CSV with columns eccentric_length, r_a, I_C (SI)."""
     import csv
     try:
         with open(path, newline='') as f:
@@ -118,17 +120,22 @@ def load_mass_table(path) -> MassModel:
 
 @dataclass(frozen=True)
 class Variable:
-    """A design variable: name, accepted range, and the range outside which it is an
-    extrapolation of the model it goes through (None: no such range)."""
+    """A design variable: name, accepted range, and the range of its model.
+
+    Outside ``tested`` the value is an extrapolation of the model it goes through (None: no
+    such range).
+    """
 
     name: str
     spec: ParamSpec
     tested: tuple[float, float] | None = None
 
     def check(self, value) -> float:
+        """Return ``value`` checked against the accepted range."""
         return self.spec.check(self.name, value)
 
     def extrapolated(self, value: float) -> bool:
+        """Tell whether ``value`` lies outside the range the model was tested on."""
         return self.tested is not None and not (
             self.tested[0] - 1e-12 <= value <= self.tested[1] + 1e-12)
 
@@ -144,7 +151,7 @@ SPEED_VARIABLE = Variable(SPEED, ParamSpec('m/s', 'roller speed', 0.05, 15.0))
 
 
 def variable(name: str, allow_speed: bool = False) -> Variable:
-    """The design variable ``name``; a ParameterError naming the known ones otherwise."""
+    """Return the design variable ``name``; a ParameterError naming the known ones if not."""
     if allow_speed and name == SPEED:
         return SPEED_VARIABLE
     if name not in VARIABLES:
@@ -174,7 +181,7 @@ SETS = {'e': ('eccentric_length', 'r_a', 'I_C')}
 
 
 def check_independent(names) -> None:
-    """A ParameterError if the variables ``names`` set the same parameter twice."""
+    """Raise a ParameterError if the variables ``names`` set the same parameter twice."""
     names = set(names)
     for d, sets in SETS.items():
         clash = [n for n in sets if n in names]
@@ -195,7 +202,7 @@ class Design:
     given: tuple[str, ...] = ()                       # every variable set so far
 
     def value(self, name: str) -> float:
-        """The current value of a design variable."""
+        """Return the current value of a design variable."""
         d = dict(self.derived)
         if name in d:
             return d[name]
@@ -206,7 +213,7 @@ class Design:
         return getattr(self.params, name)
 
     def with_values(self, **values) -> 'Design':
-        """A copy with some variables set (derived ones kept as values)."""
+        """Return a copy with some variables set (derived ones kept as values)."""
         checked = {n: variable(n).check(v) for n, v in values.items()}
         given = tuple(sorted(set(self.given) | set(checked)))
         check_independent(given)
@@ -218,8 +225,11 @@ class Design:
         return out
 
     def arrays(self, **vary) -> dict:
-        """The physical parameters with some variables set to floats or arrays (broadcast):
-        raw parameters first, then e (r_a, I_C from the mass model), then H (K_Ay)."""
+        """Return the physical parameters with some variables set to floats or arrays.
+
+        Arrays broadcast; raw parameters first, then e (r_a, I_C from the mass model), then
+        H (K_Ay).
+        """
         check_independent(set(self.given) | set(vary))
         p = dict(self.params.as_dict())
         vals = dict(self.derived) | vary
@@ -246,14 +256,14 @@ class Design:
         return self.params.case if not (dict(self.derived) | values) else None
 
     def on_mass_fit(self) -> bool:
-        """Do r_a and I_C equal the mass model's at the design's eccentric length?"""
+        """Tell whether r_a and I_C are the mass model's at the design's eccentric length."""
         p = self.caster()
         e = p.eccentric_length
         return bool(np.isclose(self.mass.r_a(e), p.r_a, rtol=1e-9)
                     and np.isclose(self.mass.I_C(e), p.I_C, rtol=1e-9))
 
     def extrapolations(self, **values) -> list[str]:
-        """What of this design lies outside the models' tested ranges, in words."""
+        """Say what of this design lies outside the models' tested ranges, in words."""
         vals = dict(self.derived) | values
         out = []
         if 'e' in vals and self.mass.extrapolated(vals['e']):
@@ -265,9 +275,12 @@ class Design:
 
 
 def load_params_file(path) -> CasterParams:
-    """The caster of a sim_node parameter file (``/**:`` or ``/caster_sim:`` sections,
-    ``ros__parameters``): its ``case`` preset, then its physical values; other keys (other
-    nodes' parameters) are ignored, as the nodes ignore them."""
+    """Load the caster of a sim_node parameter file.
+
+    Its ``/**:`` or ``/caster_sim:`` sections (``ros__parameters``): the ``case`` preset,
+    then the physical values; other keys (other nodes' parameters) are ignored, as the
+    nodes ignore them.
+    """
     import yaml
     path = Path(path)
     try:
@@ -315,9 +328,12 @@ class Sensitivity:
 
 
 def sensitivities(design: Design, names, v_crit: float) -> list[Sensitivity]:
-    """Derivatives of the Hopf speed by implicit differentiation of delta(x, v) = 0:
-    dv/dx = -(d delta/dx) / (d delta/dv), each partial by a central difference of the
-    closed-form delta (relative step 1e-6). Sorted by |elasticity|, largest first."""
+    """Return the derivatives of the Hopf speed by each variable, largest first.
+
+    By implicit differentiation of delta(x, v) = 0: dv/dx = -(d delta/dx) / (d delta/dv),
+    each partial by a central difference of the closed-form delta (relative step 1e-6).
+    Sorted by |elasticity|.
+    """
     base = {n: design.value(n) for n in names}
 
     def delta(v, **vals):

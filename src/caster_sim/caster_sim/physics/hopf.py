@@ -68,8 +68,10 @@ def char_poly(p: Mapping, v):
 
 
 def hurwitz(p: Mapping, v):
-    """(stable, delta): Routh-Hurwitz stability of straight running at v, and delta [1/s^6]
-    whose zero is the Hopf crossing (module doc)."""
+    """Return (stable, delta): Routh-Hurwitz stability of straight running at v.
+
+    delta [1/s^6] is zero at the Hopf crossing (module doc).
+    """
     c1, c2, c3, c4 = char_poly(p, v)
     delta = c1 * c2 * c3 - c3 * c3 - c1 * c1 * c4
     return (c1 > 0) & (c3 > 0) & (c4 > 0) & (delta > 0), delta
@@ -90,7 +92,7 @@ def _take(p: dict, idx) -> dict:
 
 
 def _bisect(p: dict, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """The stable-to-unstable switch in [lo, hi] (lo stable, hi not), per design."""
+    """Bisect for the stable-to-unstable switch in [lo, hi] (lo stable, hi not)."""
     for _ in range(_BISECT_STEPS):
         mid = np.sqrt(lo * hi)
         s = _stable(p, mid)
@@ -116,7 +118,7 @@ def _scan(p: dict, v_min: float, v_max: float) -> np.ndarray:
 
 def critical_speeds(p: Mapping, v_min: float = SPEED_MIN_MPS,
                     v_max: float = SPEED_MAX_MPS) -> np.ndarray:
-    """The linear critical (Hopf) speed [m/s] of every design in ``p`` (arrays broadcast).
+    """Return the linear critical (Hopf) speed [m/s] of every design in ``p`` (broadcast).
 
     The lowest speed in [v_min, v_max] above which straight running is unstable: v_min if it
     is unstable there already, nan if it is stable over the whole range. Same scan as
@@ -128,9 +130,12 @@ def critical_speeds(p: Mapping, v_min: float = SPEED_MIN_MPS,
 
 def stable_up_to(p: Mapping, v_top: float, v_min: float = SPEED_MIN_MPS,
                  v_max: float = SPEED_MAX_MPS) -> np.ndarray:
-    """Is straight running stable at every speed up to ``v_top``, by the scan of
-    :func:`critical_speeds` (its grid speeds up to v_top, and v_top itself)? The same
-    verdict as ``critical_speeds(p) > v_top`` (or nan), without locating the crossing."""
+    """Tell whether straight running is stable at every speed up to ``v_top``.
+
+    By the scan of :func:`critical_speeds` (its grid speeds up to v_top, and v_top
+    itself): the same verdict as ``critical_speeds(p) > v_top`` (or nan), without locating
+    the crossing.
+    """
     flat, shape = _broadcast(p)
     grid = np.geomspace(v_min, v_max, SCAN_POINTS)
     speeds = np.append(grid[grid < v_top], v_top)
@@ -164,7 +169,7 @@ def _newton(p: dict, v0: np.ndarray, v_min: float, v_max: float):
 
 
 def _ladder_stable(p: dict, lo, hi, n: int) -> np.ndarray:
-    """Stable at n geometric speeds from lo to hi (per design)?"""
+    """Tell whether each design is stable at n geometric speeds from lo to hi."""
     ratio = np.asarray(hi / lo, dtype=float).reshape(-1, 1)
     ladder = lo * ratio ** np.linspace(0.0, 1.0, n)[None, :]
     return _stable({k: a[:, None] for k, a in p.items()}, ladder).all(axis=1)
@@ -202,9 +207,11 @@ def continue_speeds(p: Mapping, v_guess, v_min: float = SPEED_MIN_MPS,
 
 
 def _refine_guess(coarse: np.ndarray, fine_shape: tuple[int, int]) -> np.ndarray:
-    """A coarse grid's speeds carried to the grid of half its spacing: fine point (i, j) sits
-    between coarse points (i // 2 .. (i + 1) // 2, j // 2 .. (j + 1) // 2); its guess is the
-    mean of those known (nan where none is)."""
+    """Carry a coarse grid's speeds to the grid of half its spacing.
+
+    Fine point (i, j) sits between coarse points (i // 2 .. (i + 1) // 2, j // 2 ..
+    (j + 1) // 2); its guess is the mean of those known (nan where none is).
+    """
     rows = [np.arange(n) // 2 for n in fine_shape]
     ups = [np.minimum((np.arange(n) + 1) // 2, m - 1) for n, m in zip(fine_shape,
                                                                       coarse.shape)]

@@ -107,7 +107,7 @@ class RigParams:
         return math.asin(x) if x < 1.0 else math.pi / 2
 
     def replace(self, **changes) -> 'RigParams':
-        """A validated copy with some values changed; unknown names are rejected."""
+        """Return a validated copy with some values changed; unknown names are rejected."""
         unknown = sorted(set(changes) - set(ALL_SPECS))
         if unknown:
             raise ParameterError(f'unknown rig parameter(s) {", ".join(unknown)}; known: '
@@ -115,6 +115,7 @@ class RigParams:
         return dataclasses.replace(self, **changes)
 
     def as_dict(self) -> dict[str, float]:
+        """Return the parameters by name."""
         return {name: getattr(self, name) for name in ALL_SPECS}
 
 
@@ -147,8 +148,10 @@ def _rk4(phi, om, mode, h, q):
 
 @njit(cache=True, nogil=True)
 def start_mode(phi, q):
-    """The branch of a pendulum at rest at ``phi``: stuck inside the friction band,
-    else moving the way the gravity moment pulls it."""
+    """Return the branch of a pendulum at rest at ``phi``.
+
+    Stuck inside the friction band, else moving the way the gravity moment pulls it.
+    """
     g = q[1] * math.sin(phi)
     if abs(g) <= q[3]:
         return STUCK
@@ -228,9 +231,11 @@ def accelerometer(phi, phi_dot, phi_ddot, r_s: float) -> np.ndarray:
 
 @dataclass
 class RigTrajectory:
-    """Samples of the rig: t [s], phi [rad], phi_dot [rad/s], phi_ddot [rad/s^2],
-    accel (n, 3) [m/s^2] in the accelerometer frame, eq. (R2); moving: the pendulum
-    swings (False while held or stuck)."""
+    """Samples of the rig.
+
+    t [s], phi [rad], phi_dot [rad/s], phi_ddot [rad/s^2], accel (n, 3) [m/s^2] in the
+    accelerometer frame, eq. (R2); moving: the pendulum swings (False while held or stuck).
+    """
 
     t: np.ndarray
     phi: np.ndarray
@@ -265,12 +270,15 @@ class RigSimulator:
 
     @property
     def params(self) -> RigParams:
+        """Return the parameters in use."""
         return self._params
 
     @params.setter
     def params(self, params: RigParams) -> None:
-        """New parameters act from the current time on (a held pendulum moves to the new
-        release angle)."""
+        """Set new parameters; they act from the current time on.
+
+        A held pendulum moves to the new release angle.
+        """
         self._params = params
         self._q = pack(params)
         if getattr(self, 'held', False):
@@ -287,7 +295,7 @@ class RigSimulator:
         self.turns = 0
 
     def advance(self, t_out) -> RigTrajectory:
-        """The samples at the times ``t_out`` (increasing, after the current time)."""
+        """Advance to the times ``t_out`` (increasing, after now); return the samples."""
         t_out = np.ascontiguousarray(t_out, dtype=np.float64)
         n = t_out.size
         if n and (t_out[0] < self.t - 1e-12 or np.any(np.diff(t_out) <= 0.0)):
@@ -314,8 +322,10 @@ class RigSimulator:
 
 def simulate_rig(params: RigParams, duration: float, dt_out: float = 1.0e-3,
                  t_release: float = 0.0, h_max: float = H_MAX_DEFAULT) -> RigTrajectory:
-    """A free swing: held until ``t_release``, then released; samples at dt_out, 2 dt_out,
-    ... up to ``duration`` [s]."""
+    """Simulate a free swing: held until ``t_release``, then released.
+
+    Samples at dt_out, 2 dt_out, ... up to ``duration`` [s].
+    """
     duration = ParamSpec('s', 'duration', 0.0, 1.0e5, low_open=True).check('duration',
                                                                            duration)
     dt_out = ParamSpec('s', 'output interval', 0.0, 1.0, low_open=True).check('dt_out',
