@@ -41,6 +41,7 @@ def _bench(context):
 
 
 def generate_launch_description():
+    """Describe the bench: its nodes from caster_bench.bench.definition."""
     return LaunchDescription([
         DeclareLaunchArgument('case', default_value='1',
                               description='Table II case preset (1 to 7)'),

@@ -89,7 +89,7 @@ class NodeProcess:
     parameters: Mapping[str, Any] = field(default_factory=dict)   # -p overrides, last
 
     def ros_arguments(self) -> list[str]:
-        """The ``--ros-args ...`` part of the command line, as ``ros2 run`` gets it."""
+        """Return the ``--ros-args ...`` part of the command line, as ``ros2 run`` gets it."""
         args = ['--ros-args', '-r', f'__node:={self.name}']
         for path in self.params_files:
             args += ['--params-file', path]
@@ -99,7 +99,7 @@ class NodeProcess:
 
 
 def format_value(value: Any) -> str:
-    """A parameter value as rcl parses it on the command line (YAML scalars)."""
+    """Format a parameter value as rcl parses it on the command line (YAML scalars)."""
     if isinstance(value, bool):
         return 'true' if value else 'false'
     if isinstance(value, float):
@@ -121,7 +121,7 @@ def bench_nodes(case: int = 1, real_time_factor: float = 1.0, *, config_dir: str
                 without: Iterable[str] = (), nodes: Iterable[BenchNode] | None = None,
                 output_dir: str = DEFAULT_BAG_DIR, bag_name: str = ''
                 ) -> list[NodeProcess]:
-    """The bench's processes for one scenario, in start order.
+    """Return the bench's processes for one scenario, in start order.
 
     Args:
         case: Table II case (1 to 7): the simulator gets ``case`` and the case file.

@@ -36,7 +36,7 @@ class BenchError(RuntimeError):
 
 
 def resolve_executable(package: str, executable: str) -> Path:
-    """The file ``ros2 run package executable`` would run (BenchError if there is none)."""
+    """Return the file ``ros2 run package executable`` runs (BenchError if there is none)."""
     from ament_index_python.packages import get_package_prefix, PackageNotFoundError
     try:
         prefix = get_package_prefix(package)
@@ -63,7 +63,7 @@ def config_dir() -> str:
 
 
 def command_line(node: NodeProcess) -> list[str]:
-    """The full command line of one node (executable resolved, ``--ros-args`` appended)."""
+    """Return the command line of one node (executable resolved, ``--ros-args`` added)."""
     for path in node.params_files:
         if not os.path.isfile(path):
             raise BenchError(f'parameter file {path} of node {node.name!r} does not exist')
@@ -93,16 +93,20 @@ class RunningNode:
 
     @property
     def name(self) -> str:
+        """Return the node's name."""
         return self.node.name
 
     @property
     def pid(self) -> int:
+        """Return the process id."""
         return self.popen.pid
 
     def poll(self) -> int | None:
+        """Return the exit code, or None while the node runs."""
         return self.popen.poll()
 
     def log_tail(self, n: int = 20) -> str:
+        """Return the last ``n`` lines of the node's log file (empty without one)."""
         if self.log_path is None or not self.log_path.exists():
             return ''
         return '\n'.join(self.log_path.read_text(errors='replace').splitlines()[-n:])
@@ -176,6 +180,7 @@ class Bench:
             self.running.append(RunningNode(node, popen, log_path))
 
     def pids(self) -> dict[str, int]:
+        """Return the pid of every running node by name."""
         return {r.name: r.pid for r in self.running}
 
     def exited(self) -> dict[str, int]:
@@ -195,9 +200,11 @@ class Bench:
             raise BenchError('bench node(s) stopped: ' + '; '.join(parts))
 
     def stop(self, timeout: float = 10.0, term_timeout: float = 5.0) -> dict[str, int]:
-        """Stop all nodes: SIGINT, then SIGTERM after ``timeout``, SIGKILL after
-        ``term_timeout`` more. Returns name -> exit code (negative: killed by that signal).
-        Idempotent."""
+        """Stop all nodes: SIGINT, then SIGTERM after ``timeout``, SIGKILL later.
+
+        SIGKILL comes ``term_timeout`` after SIGTERM. Returns name -> exit code (negative:
+        killed by that signal). Idempotent.
+        """
         with self._lock:
             running = list(self.running)
         alive = [r for r in running if r.poll() is None]

@@ -62,6 +62,7 @@ FLOAT_PARAMS: dict[str, tuple[float, ParamSpec]] = {
 
 
 def check_direction(name: str, value) -> int:
+    """Check a hit direction: +1 (+y) or -1 (-y)."""
     if value not in (1, -1):
         raise ParameterError(f'{name}={value!r} is not a direction; allowed -1 (-y) or +1 (+y)')
     return int(value)

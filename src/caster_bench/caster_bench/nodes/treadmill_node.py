@@ -109,6 +109,7 @@ class TreadmillNode(Node):
 
     @property
     def actual_speed(self) -> float | None:
+        """Return the actual roller speed [m/s], or None until the simulator has told it."""
         return self._actual
 
     def _on_params(self, changed: Mapping[str, Any]) -> None:
