@@ -1,7 +1,7 @@
 """Lint in the suite: flake8 and the docstring checks with ament's configuration.
 
 flake8 (ament_flake8's settings, 99 columns, single quotes; ``.flake8``) must pass on all of
-src/ and tests/. pydocstyle (ament_pep257's checks plus docstrings on public classes,
+src/, tests/ and scripts/ (scripts/single_quotes.py converts quotes). pydocstyle (ament_pep257's checks plus docstrings on public classes,
 methods and functions; ``.pydocstyle``, ``tests/.pydocstyle``) must pass on the modules
 listed in DOCSTRINGS_CLEAN; the list only grows, until it is the whole tree.
 """
@@ -58,6 +58,7 @@ DOCSTRINGS_CLEAN = [
     'src/caster_sim/caster_sim/ros/ros_params.py',
     'src/caster_sim/caster_sim/ros/sim_watch.py',
     'src/caster_sim/caster_sim/ros/spin.py',
+    'scripts/single_quotes.py',
     'tests/bag/test_recorder_engine.py',
     'tests/docs',
     'tests/test_lint.py',
@@ -70,7 +71,7 @@ def _run(*args: str) -> subprocess.CompletedProcess:
 
 
 def test_flake8_passes_on_src_and_tests():
-    r = _run('flake8', 'src', 'tests', 'conftest.py')
+    r = _run('flake8', 'src', 'tests', 'scripts', 'conftest.py')
     assert r.returncode == 0, r.stdout[-20000:] + r.stderr[-2000:]
 
 
