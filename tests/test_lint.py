@@ -1,9 +1,10 @@
 """Lint in the suite: flake8 and the docstring checks with ament's configuration.
 
 flake8 (ament_flake8's settings, 99 columns, single quotes; ``.flake8``) must pass on all of
-src/, tests/ and scripts/ (scripts/single_quotes.py converts quotes). pydocstyle (ament_pep257's checks plus docstrings on public classes,
-methods and functions; ``.pydocstyle``, ``tests/.pydocstyle``) must pass on the modules
-listed in DOCSTRINGS_CLEAN; the list only grows, until it is the whole tree.
+src/, tests/ and scripts/ (``scripts/single_quotes.py`` converts the quotes of merged code).
+pydocstyle (ament_pep257's checks plus docstrings on public classes, methods and functions;
+``.pydocstyle``, ``tests/.pydocstyle``) must pass on the modules listed in
+DOCSTRINGS_CLEAN; the list only grows, until it is the whole tree.
 """
 
 from __future__ import annotations
