@@ -37,16 +37,16 @@ PAPER_TABLE_II = {
 
 # Table I (mass), Table III (measured), and the values docs/model.md decides.
 PAPER_DEFAULTS = {
-    "m_C": 0.709,       # kg, Table I
-    "W": 57.7,          # N, Table III
-    "K_Ay": 32400.0,    # N/m, Table III
-    "c_A": 0.0139,      # N m s, Table III
-    "mu_R": 0.00784,    # Table III
-    "mu_theta": 0.00128,  # Table III
-    "K": 34400.0,       # N/rad, Table III
-    "mu_S": 0.34,       # Table III
-    "l_N": 0.015,       # m, docs/model.md: N_W = W l_N
-    "eps_v": 1.0e-3,    # m/s, docs/model.md
+    'm_C': 0.709,       # kg, Table I
+    'W': 57.7,          # N, Table III
+    'K_Ay': 32400.0,    # N/m, Table III
+    'c_A': 0.0139,      # N m s, Table III
+    'mu_R': 0.00784,    # Table III
+    'mu_theta': 0.00128,  # Table III
+    'K': 34400.0,       # N/rad, Table III
+    'mu_S': 0.34,       # Table III
+    'l_N': 0.015,       # m, docs/model.md: N_W = W l_N
+    'eps_v': 1.0e-3,    # m/s, docs/model.md
 }
 
 
@@ -56,7 +56,7 @@ def case_params(case: int, **overrides) -> dict:
     p = dict(PAPER_DEFAULTS, eccentric_length=e, r_a=r_a, I_C=I_C)
     unknown = set(overrides) - set(p)
     if unknown:
-        raise KeyError(f"unknown reference parameter(s) {sorted(unknown)}")
+        raise KeyError(f'unknown reference parameter(s) {sorted(unknown)}')
     p.update(overrides)
     return p
 
@@ -79,9 +79,9 @@ def forces(p: dict, v: float, z, F_d: float = 0.0, T: float = 0.0, phase=None, s
     M_f, theta_ddot, y_A_ddot (treadmill frame).
     """
     y_A, th, yd, thd = (float(x) for x in z)
-    m, I_C, r_a, e = p["m_C"], p["I_C"], p["r_a"], p["eccentric_length"]
+    m, I_C, r_a, e = p['m_C'], p['I_C'], p['r_a'], p['eccentric_length']
     r_p = e - r_a
-    W = p["W"]
+    W = p['W']
     s, c = math.sin(th), math.cos(th)
 
     # Velocities relative to the road.
@@ -93,30 +93,30 @@ def forces(p: dict, v: float, z, F_d: float = 0.0, T: float = 0.0, phase=None, s
     # Slip angle, eq. (2), in wheel axes.
     u = c * xdot_P + s * ydot_P
     w = -s * xdot_P + c * ydot_P
-    q = math.sqrt(u * u + p["eps_v"] ** 2)
+    q = math.sqrt(u * u + p['eps_v'] ** 2)
     beta = math.atan2(w, q)
 
     # Cornering force, eq. (3), hard saturation.
-    F_Cmax = p["mu_S"] * W
-    F_C = {ROLL: p["K"] * beta, SLIDE_POS: F_Cmax, SLIDE_NEG: -F_Cmax}.get(
-        sat, min(max(p["K"] * beta, -F_Cmax), F_Cmax))
+    F_Cmax = p['mu_S'] * W
+    F_C = {ROLL: p['K'] * beta, SLIDE_POS: F_Cmax, SLIDE_NEG: -F_Cmax}.get(
+        sat, min(max(p['K'] * beta, -F_Cmax), F_Cmax))
     F_long = F_C * math.sin(beta) * u / q
     F_lat = -F_C * math.cos(beta)
     F_Px = c * F_long - s * F_lat
     F_Py = s * F_long + c * F_lat
 
     # Rolling friction, eq. (1), regularised sign.
-    ev = p["eps_v"]
-    F_x = F_Px - math.tanh(xdot_C / ev) * p["mu_R"] * W * c
-    F_y = F_Py - math.tanh(ydot_C / ev) * p["mu_R"] * W * s
+    ev = p['eps_v']
+    F_x = F_Px - math.tanh(xdot_C / ev) * p['mu_R'] * W * c
+    F_y = F_Py - math.tanh(ydot_C / ev) * p['mu_R'] * W * s
 
     # Lateral support of A, eq. (4), plus the pendulum.
-    F_ay = -p["K_Ay"] * y_A + F_d
+    F_ay = -p['K_Ay'] * y_A + F_d
 
     # Equations of motion (1) with F_ax eliminated by the constraint x_A = const; M_0 is
     # every moment about A but the Coulomb friction.
     M_0 = (r_a * c * F_ay - r_a * s * (m * r_a * c * thd * thd - F_x)
-           + r_p * F_C * math.cos(beta) - p["c_A"] * thd + T)
+           + r_p * F_C * math.cos(beta) - p['c_A'] * thd + T)
     # Coulomb moment about the swivel axis, N_W = W l_N: against the rotation, or, at
     # rest, whatever holds the caster up to mu_theta N_W (sticking: theta_ddot = 0).
     if phase is None:
@@ -129,18 +129,18 @@ def forces(p: dict, v: float, z, F_d: float = 0.0, T: float = 0.0, phase=None, s
         thdd = (M_0 + M_f) / (I_C + m * r_a * r_a * s * s)
     ydd = (F_ay + F_y) / m - r_a * s * thd * thd + r_a * c * thdd
     F_ax = m * r_a * (c * thd * thd + s * thdd) - F_x
-    return {"beta": beta, "F_C": F_C, "F_x": F_x, "F_y": F_y, "F_ay": F_ay, "F_ax": F_ax,
-            "M_0": M_0, "M_f": M_f, "theta_ddot": thdd, "y_A_ddot": ydd}
+    return {'beta': beta, 'F_C': F_C, 'F_x': F_x, 'F_y': F_y, 'F_ay': F_ay, 'F_ax': F_ax,
+            'M_0': M_0, 'M_f': M_f, 'theta_ddot': thdd, 'y_A_ddot': ydd}
 
 
 def slip_ratio(p: dict, v: float, z) -> float:
     """K beta / F_Cmax at state ``z``: |.| >= 1 where the cornering force saturates."""
-    return p["K"] * forces(p, v, z, phase=STICK, sat=ROLL)["beta"] / (p["mu_S"] * p["W"])
+    return p['K'] * forces(p, v, z, phase=STICK, sat=ROLL)['beta'] / (p['mu_S'] * p['W'])
 
 
 def coulomb_moment(p: dict) -> float:
     """mu_theta N_W [N m], N_W = W l_N (docs/model.md)."""
-    return p["mu_theta"] * p["W"] * p["l_N"]
+    return p['mu_theta'] * p['W'] * p['l_N']
 
 
 def phase_at_rest(p: dict, M_0: float) -> str:
@@ -154,7 +154,7 @@ def rhs(p: dict, v: float, z, F_d: float = 0.0, T: float = 0.0, phase=None,
         sat=None) -> np.ndarray:
     """dz/dt of docs/model.md at constant speed ``v`` and pendulum force ``F_d``."""
     f = forces(p, v, z, F_d, T, phase, sat)
-    return np.array([z[2], z[3], f["y_A_ddot"], f["theta_ddot"]])
+    return np.array([z[2], z[3], f['y_A_ddot'], f['theta_ddot']])
 
 
 def linear_matrix(p: dict, v: float) -> np.ndarray:
@@ -171,11 +171,11 @@ def linear_matrix(p: dict, v: float) -> np.ndarray:
     exact derivative of beta = atan2(w, q) has q (a relative difference (eps_v/v)^2 / 2,
     2e-4 at 0.05 m/s), and that is what is used here.
     """
-    m, I_C, r_a, e = p["m_C"], p["I_C"], p["r_a"], p["eccentric_length"]
+    m, I_C, r_a, e = p['m_C'], p['I_C'], p['r_a'], p['eccentric_length']
     r_p = e - r_a
-    K, KA, cA = p["K"], p["K_Ay"], p["c_A"]
-    q = math.sqrt(v * v + p["eps_v"] ** 2)
-    muRW = p["mu_R"] * p["W"] * math.tanh(v / p["eps_v"])
+    K, KA, cA = p['K'], p['K_Ay'], p['c_A']
+    q = math.sqrt(v * v + p['eps_v'] ** 2)
+    muRW = p['mu_R'] * p['W'] * math.tanh(v / p['eps_v'])
     # F_C = a_yd * y_A_dot + a_th * theta + a_thd * theta_dot
     a_yd, a_th, a_thd = K / q, -K * v / q, -K * e / q
     # theta_ddot row: coefficients of [y_A, theta, y_A_dot, theta_dot]
@@ -224,13 +224,13 @@ def reference_critical_speed(case: int, **overrides) -> float:
     """Critical speed [m/s] of Table II ``case`` (cached), from :func:`critical_speed`."""
     result = critical_speed(case_params(case, **overrides))
     if result is None:
-        raise ValueError(f"reference: case {case} has no critical speed in 0.05..15 m/s")
+        raise ValueError(f'reference: case {case} has no critical speed in 0.05..15 m/s')
     return result[0]
 
 
 def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1e-3,
                        pulse=(0.5, 20.0, 0.010), torque: float = 0.0, rtol: float = 1e-10,
-                       atol=None, method: str = "BDF", z0=None):
+                       atol=None, method: str = 'BDF', z0=None):
     """Integrate with scipy's solve_ivp at tight tolerance, split at every breakpoint.
 
     ``speed``: a number [m/s] or (times, speeds), piecewise linear, held outside the knots.
@@ -269,24 +269,24 @@ def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1
     model = sw.Model(
         rhs=lambda t, y, sat, fric: rhs(p, v_of(t), y, force(t), torque, fric, sat),
         slip_ratio=lambda t, y: slip_ratio(p, v_of(t), y),
-        moment_0=lambda t, y, sat: forces(p, v_of(t), y, force(t), torque, STICK, sat)["M_0"],
+        moment_0=lambda t, y, sat: forces(p, v_of(t), y, force(t), torque, STICK, sat)['M_0'],
         coulomb=coulomb_moment(p))
     sol = sw.solve_switched(model, np.zeros(4) if z0 is None else z0, t_out, breaks,
                             method=method, rtol=rtol, atol=atol)
     zs = sol.z
-    keys = ("y_A_ddot", "theta_ddot", "beta", "F_C", "F_ay", "F_ax", "M_f")
+    keys = ('y_A_ddot', 'theta_ddot', 'beta', 'F_C', 'F_ay', 'F_ax', 'M_f')
     cols = {key: np.empty(n) for key in keys}
     for i, (t, zi) in enumerate(zip(t_out, zs)):
         fo = forces(p, v_of(t), zi, force(t), torque, sol.fric[i], sol.sat[i])
         for key in keys:
             cols[key][i] = fo[key]
-    out = {"t": t_out, "z": zs, **cols, "friction": sol.fric, "cornering": sol.sat}
-    out["a_lateral"] = np.cos(zs[:, 1]) * cols["y_A_ddot"]
-    out["speed"] = np.interp(t_out, sp_t, sp_v)
+    out = {'t': t_out, 'z': zs, **cols, 'friction': sol.fric, 'cornering': sol.sat}
+    out['a_lateral'] = np.cos(zs[:, 1]) * cols['y_A_ddot']
+    out['speed'] = np.interp(t_out, sp_t, sp_v)
     return out
 
 
-# ---- signal measures, written here again (not caster_sim.shimmy) ---------------------
+# ---- signal measures, written here again (not caster_sim.physics.shimmy) ---------------------
 
 def half_peak_to_peak(a) -> float:
     a = np.asarray(a, dtype=float)
@@ -316,7 +316,7 @@ def upcrossing_frequency(t, a, hysteresis: float = 0.5) -> float:
             tc.append(t[i] - x[i] * (t[i + 1] - t[i]) / (x[i + 1] - x[i]))
             armed = False
     if len(tc) < 3:
-        return float("nan")
+        return float('nan')
     return float(np.polyfit(np.asarray(tc), np.arange(len(tc)), 1)[0])
 
 

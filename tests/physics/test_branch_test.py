@@ -26,7 +26,7 @@ def _expected(mode, ratio):
     return ratio > -1.0
 
 
-@pytest.mark.parametrize("case", range(1, 8))
+@pytest.mark.parametrize('case', range(1, 8))
 def test_agrees_with_eq_3(case):
     rng = np.random.default_rng(case)
     p_ref = rm.case_params(case)
@@ -47,16 +47,16 @@ def test_agrees_with_eq_3(case):
     assert min(seen.values()) > 1000  # both answers well represented
 
 
-@pytest.mark.parametrize("side", [1.0 - 1e-6, 1.0 + 1e-6])
+@pytest.mark.parametrize('side', [1.0 - 1e-6, 1.0 + 1e-6])
 def test_at_the_threshold(side):
     """A state whose slip angle is within a millionth of saturation is classified right."""
     p_ref = rm.case_params(4)
     packed = pack(CasterParams.from_case(4))
     v = 2.0
-    beta = side * p_ref["mu_S"] * p_ref["W"] / p_ref["K"]
+    beta = side * p_ref['mu_S'] * p_ref['W'] / p_ref['K']
     # theta = 0, no yaw rate: the contact point moves at (v, y_A_dot) over the road, and
     # the slip angle is atan2(y_A_dot, sqrt(v^2 + eps_v^2)) (docs/model.md)
-    z = np.array([0.0, 0.0, math.hypot(v, p_ref["eps_v"]) * math.tan(beta), 0.0])
+    z = np.array([0.0, 0.0, math.hypot(v, p_ref['eps_v']) * math.tan(beta), 0.0])
     ratio = rm.slip_ratio(p_ref, v, z)
     assert ratio == pytest.approx(side, rel=1e-9)
     assert bool(leaves_branch(z, v, packed, SAT_ROLL)) == (side > 1.0)

@@ -24,7 +24,7 @@ import itertools
 import numpy as np
 import pytest
 
-from caster_sim import shimmy
+from caster_sim.physics import shimmy
 from caster_sim.physics.params import CasterParams
 from caster_sim.physics.simulate import H_MAX_DEFAULT, simulate
 
@@ -78,7 +78,7 @@ def test_spectral_frequency_measures_a_known_sine():
 
 
 @pytest.mark.sweep
-@pytest.mark.parametrize("mu_theta,l_N", list(itertools.product(MU_THETA, L_N)))
+@pytest.mark.parametrize('mu_theta,l_N', list(itertools.product(MU_THETA, L_N)))
 def test_step_size_over_friction_cases_and_speeds(mu_theta, l_N):
     bad = {}
     for case, v in itertools.product(CASES, SPEEDS):
@@ -86,7 +86,7 @@ def test_step_size_over_friction_cases_and_speeds(mu_theta, l_N):
         assert fine[0] is not None  # every run lasts for a verdict
         if not _agree(coarse, fine):
             bad[(case, v)] = (coarse, fine)
-    assert not bad, f"default step vs 16 times finer (verdict, amplitude, frequency): {bad}"
+    assert not bad, f'default step vs 16 times finer (verdict, amplitude, frequency): {bad}'
 
 
 def test_sweep_holds_shimmy_at_every_friction_reading():
@@ -134,7 +134,7 @@ def _died_out(t, a, threshold=1.0):
 
 
 @pytest.mark.sweep
-@pytest.mark.parametrize("case,speed,mu_theta,l_N,duration", REFERENCE_POINTS)
+@pytest.mark.parametrize('case,speed,mu_theta,l_N,duration', REFERENCE_POINTS)
 def test_against_reference(case, speed, mu_theta, l_N, duration):
     """The reference runs only as long as the answer needs (its cost is the shimmy):
     where the implementation's 12 s run shimmies, its cycle over the last WINDOW_S of the
@@ -147,13 +147,13 @@ def test_against_reference(case, speed, mu_theta, l_N, duration):
     ref = _ref(case, speed, mu_theta, l_N, duration)
     params = CasterParams.from_case(case, mu_theta=mu_theta, l_N=l_N)
     imp, full = simulate(params, speed, duration), simulate(params, speed)
-    t, a_ref, a_imp = ref["t"], ref["a_lateral"], imp.a_lateral
+    t, a_ref, a_imp = ref['t'], ref['a_lateral'], imp.a_lateral
     # the hit response sample by sample, before phases can drift apart: 0.5 % of its
     # peak, 1 % where the swivel sticks through it (the small response of the slip's
     # relaxations, as in the test below)
     win = (t > 0.5) & (t <= 0.6)
     peak = np.abs(a_ref[win]).max()
-    stuck = set(ref["friction"][win]) == {rm.STICK}
+    stuck = set(ref['friction'][win]) == {rm.STICK}
     assert np.abs(a_imp[win] - a_ref[win]).max() <= (1e-2 if stuck else 5e-3) * peak
     if _measures(full.t, full.a_lateral)[0]:
         got, developed = _cycle(t, a_imp), _cycle(full.t, full.a_lateral)
@@ -175,12 +175,12 @@ def test_hit_response_at_strong_friction_converges_pointwise():
     case, mu_theta, l_N = 4, 0.05, 1.0
     speed = 1.5 * rm.reference_critical_speed(case)
     ref = _ref(case, speed, mu_theta, l_N, 1.5)
-    hit = ref["t"] > 0.5
-    a_ref = ref["a_lateral"][hit]
+    hit = ref['t'] > 0.5
+    a_ref = ref['a_lateral'][hit]
     peak = np.abs(a_ref).max()
     assert 0.3 < peak < 1.0   # the small response this test is about
     params = CasterParams.from_case(case, mu_theta=mu_theta, l_N=l_N)
     for h_max, tol in ((H_MAX_DEFAULT, 1e-2), (FINE, 1e-3)):
         a_imp = simulate(params, speed, 1.5, h_max=h_max).a_lateral[hit]
         err = np.abs(a_imp - a_ref).max() / peak
-        assert err <= tol, f"h_max={h_max} s: {100 * err:.3f} % of the peak {peak:.3f} m/s^2"
+        assert err <= tol, f'h_max={h_max} s: {100 * err:.3f} % of the peak {peak:.3f} m/s^2'

@@ -21,14 +21,14 @@ from caster_sim.physics.params import CasterParams
 from caster_sim.physics.simulate import simulate
 
 K_AY = CasterParams().K_Ay
-PROBE = """
+PROBE = '''
 import sys
 from caster_sim.physics.params import CasterParams
 from caster_sim.physics.simulate import simulate
 for k in sys.argv[1:]:
     tr = simulate(CasterParams.from_case(1, K_Ay=float(k)), 0.5, duration=0.7)
     print(repr(float(abs(tr.a_lateral).max())))
-"""
+'''
 
 
 def _peaks(pkg_root: Path, *k_ay: float) -> list[float]:

@@ -10,7 +10,7 @@ the roller speed at the hit (``/treadmill/speed``), the detector's verdict (its
 hit), and, from the raw lateral acceleration samples
 (``linear_acceleration.y`` of ``/caster/imu``, times from the header stamps), the
 amplitude, the dominant frequency, the envelope growth or decay rate and the paper's
-ten-second criterion recomputed with :func:`caster_sim.shimmy.judge` -- the same code the
+ten-second criterion recomputed with :func:`caster_sim.physics.shimmy.judge` -- the same code the
 detector runs, so the two verdicts must agree; :attr:`HitAnalysis.agree` is False when
 they do not.
 
@@ -35,13 +35,14 @@ from .. import sample_loss
 from caster_sim.ros.contract import (ACK_STATUS, CLOCK_TOPIC, DETECTED_TOPIC, HIT_ACK_TOPIC,
                                      HIT_TOPIC, IMU_TOPIC, SPEED_TOPIC, VERDICT_TOPIC,
                                      decode_ack, decode_verdict)
-from caster_sim.shimmy import (DURATION_S, THRESHOLD_MPS2, WINDOW_S, amplitude,
-                               dominant_frequency, envelope_rate, judge)
-
+from caster_sim.physics.shimmy import (DURATION_S, THRESHOLD_MPS2, WINDOW_S, amplitude,
+                                       dominant_frequency, envelope_rate, judge)
 
 
 @dataclass
 class Hit:
+    """A hit the simulator applied, as read from a bag."""
+
     t_start: float       # s, simulated
     duration: float      # s
     peak: float          # N, signed along +y
@@ -50,6 +51,8 @@ class Hit:
 
 @dataclass
 class DetectorStatus:
+    """One status of the detector on /diagnostics, as read from a bag."""
+
     log_time: int
     state: str
     t_hit: float | None
@@ -78,33 +81,37 @@ class Recording:
     damage: list[str] = field(default_factory=list)     # what the reader found wrong
 
     def sim_to_log(self, t: float) -> float:
+        """Convert simulated time t [s] to log time [ns] (from the Imu stamps)."""
         if self.imu_t.size < 2:
             return math.nan
         return float(np.interp(t, self.imu_t, self.imu_log.astype(float)))
 
     def log_to_sim(self, ns: float) -> float:
+        """Convert log time [ns] to simulated time [s] (from the Imu stamps)."""
         if self.imu_t.size < 2:
             return math.nan
         return float(np.interp(ns, self.imu_log.astype(float), self.imu_t))
 
 
 def acked_hit(values, log_time: int) -> tuple[Hit | None, str]:
-    """The applied hit of one acknowledgement (``contract.decode_ack``), or (None, why it
-    was not applied)."""
+    """Return the applied hit of one acknowledgement (``contract.decode_ack``) and its status.
+
+    A hit that was not applied gives (None, why not).
+    """
     try:
         ack = decode_ack(values)
     except ValueError:
-        return None, f"malformed acknowledgement {list(values)}"
+        return None, f'malformed acknowledgement {list(values)}'
     if ack.applied and math.isfinite(ack.t_applied):
         return Hit(ack.t_applied, ack.duration, ack.peak, log_time), ACK_STATUS[ack.status]
-    return None, (f"hit {ack.hit_id:.0f} requested at t={ack.t_requested:.6f} s was not "
+    return None, (f'hit {ack.hit_id:.0f} requested at t={ack.t_requested:.6f} s was not '
                   f"applied (status {ack.status}: {ACK_STATUS.get(ack.status, 'unknown')})")
 
 
 def load(bag_path: str, imu_topic: str = IMU_TOPIC, hit_topic: str = HIT_TOPIC,
          speed_topic: str = SPEED_TOPIC, detected_topic: str = DETECTED_TOPIC,
          verdict_topic: str = VERDICT_TOPIC) -> Recording:
-    """The series of ``bag_path``; BagInputError (one line) when it is not a bag."""
+    """Read the series of ``bag_path``; BagInputError (one line) when it is not a bag."""
     from rosbags.typesys import Stores, get_typestore
 
     from ..bag.reader import Bag, BagInputError
@@ -112,8 +119,8 @@ def load(bag_path: str, imu_topic: str = IMU_TOPIC, hit_topic: str = HIT_TOPIC,
     ts = get_typestore(Stores.ROS2_JAZZY)
     bag = Bag(bag_path)
     if bag.unusable:
-        raise BagInputError(f"{bag_path}: nothing readable ("
-                            + "; ".join(bag.problems()[:3]) + ")")
+        raise BagInputError(f'{bag_path}: nothing readable ('
+                            + '; '.join(bag.problems()[:3]) + ')')
     t_list, a_list, log_list, seq_list, ns_list = [], [], [], [], []
     announced: list[Hit] = []
     acked: list[Hit] = []
@@ -160,7 +167,7 @@ def load(bag_path: str, imu_topic: str = IMU_TOPIC, hit_topic: str = HIT_TOPIC,
     a = np.asarray(a_list, dtype=float)
     lg = np.asarray(log_list, dtype=np.int64)
     sq = np.asarray(seq_list, dtype=np.int64)
-    order = np.argsort(t, kind="stable")
+    order = np.argsort(t, kind='stable')
     t, a, lg, sq = t[order], a[order], lg[order], sq[order]
     if t.size:
         keep = np.concatenate([[True], np.diff(t) > 0])   # drop duplicate stamps
@@ -180,6 +187,8 @@ def load(bag_path: str, imu_topic: str = IMU_TOPIC, hit_topic: str = HIT_TOPIC,
 
 @dataclass
 class HitAnalysis:
+    """The analysis of one hit: the detector's verdict beside the recomputed one."""
+
     index: int
     t_hit_s: float
     pulse_duration_s: float
@@ -204,6 +213,7 @@ class HitAnalysis:
     notes: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict:
+        """Return the fields as a dict, non-finite numbers as None (for JSON)."""
         d = asdict(self)
         for k, v in d.items():
             if isinstance(v, float) and not math.isfinite(v):
@@ -212,7 +222,7 @@ class HitAnalysis:
 
 
 def _missing(rec: Recording, sel: np.ndarray) -> int:
-    """Samples missing between the first and the last selected one (sample_loss)."""
+    """Count the samples missing between the first and the last selected one."""
     t = rec.imu_t[sel]
     if t.size < 2:
         return 0
@@ -222,6 +232,7 @@ def _missing(rec: Recording, sel: np.ndarray) -> int:
 
 def analyze(rec: Recording, threshold: float = THRESHOLD_MPS2, duration: float = DURATION_S,
             window: float = WINDOW_S) -> list[HitAnalysis]:
+    """Analyse every applied hit of ``rec`` with the criterion's parameters."""
     out = []
     t, a = rec.imu_t, rec.imu_a
     for i, hit in enumerate(rec.hits):
@@ -237,21 +248,21 @@ def analyze(rec: Recording, threshold: float = THRESHOLD_MPS2, duration: float =
         after = [v for lg, v in rec.speed if lg > log_hit]
         speed = before[-1] if before else (after[0] if after else None)
         if speed is None:
-            notes.append("no roller speed in the bag")
+            notes.append('no roller speed in the bag')
         # detector's verdict
         det, src, det_t = None, None, None
         for st in rec.statuses:
             if (st.t_hit is not None and abs(st.t_hit - hit.t_start) < 1e-6
-                    and st.state in ("shimmy", "decayed")):
-                det, src, det_t = st.state == "shimmy", VERDICT_TOPIC, st.verdict_time
+                    and st.state in ('shimmy', 'decayed')):
+                det, src, det_t = st.state == 'shimmy', VERDICT_TOPIC, st.verdict_time
                 break
         bools = [v for lg, v in rec.verdicts if log_hit < lg <= log_next]
         if det is None and bools:
             det, src = bools[0], DETECTED_TOPIC
         elif det is not None and bools and bools[0] != det:
-            notes.append(f"{DETECTED_TOPIC} said {bools[0]} but {VERDICT_TOPIC} said {det}")
+            notes.append(f'{DETECTED_TOPIC} said {bools[0]} but {VERDICT_TOPIC} said {det}')
         if det is None:
-            notes.append("no detector verdict for this hit in the bag")
+            notes.append('no detector verdict for this hit in the bag')
         # the response in the raw samples
         sel = (t >= hit.t_start - 1.0) & (t < t_next)
         ts_, as_ = t[sel], a[sel]
@@ -265,8 +276,8 @@ def analyze(rec: Recording, threshold: float = THRESHOLD_MPS2, duration: float =
         tr, ar = ts_[resp], as_[resp]
         missing = _missing(rec, sel & (t >= hit.t_start) & (t <= t_end))
         if missing:
-            notes.append(f"{missing} Imu samples missing in the response: the recomputed "
-                         "verdict may be off")
+            notes.append(f'{missing} Imu samples missing in the response: the recomputed '
+                         'verdict may be off')
         rec_shimmy = verdict.shimmy if verdict is not None else None
         agree = None if (det is None or rec_shimmy is None) else (det == rec_shimmy)
         out.append(HitAnalysis(
@@ -293,5 +304,6 @@ def response(rec: Recording, hit: HitAnalysis, before: float = 0.2):
 
 def analyze_bag(bag_path: str, threshold: float = THRESHOLD_MPS2,
                 duration: float = DURATION_S, window: float = WINDOW_S, **topics):
+    """Read ``bag_path`` and analyse its hits; (recording, analyses)."""
     rec = load(bag_path, **topics)
     return rec, analyze(rec, threshold, duration, window)

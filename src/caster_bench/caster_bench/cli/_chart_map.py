@@ -17,7 +17,7 @@ _SAMPLES = ParamSpec('1', 'sample columns of the nonlinear boundaries', 0, 200)
 
 
 def add_arguments(p) -> None:
-    """The map's options of `caster-bench chart` (the design as for `caster-bench design`)."""
+    """Add the map's options to `caster-bench chart` (the design as for `design`)."""
     from .design import add_design_arguments
     p.add_argument('--x', default=None, metavar='NAME=LO:HI',
                    help='map mode: the x axis, a design variable (see caster-bench design)')
@@ -33,6 +33,7 @@ def add_arguments(p) -> None:
 
 
 def run_map(args) -> int:
+    """Run the map mode of ``caster-bench chart``; return the exit status."""
     from caster_bench.chart.map2d import Axis, compute_map, write_map
     from caster_bench.chart.sweep import SweepEngine
 
@@ -54,10 +55,10 @@ def run_map(args) -> int:
             design.caster(**{xv.name: v, **({yv.name: w} if w is not None else {})})
     speed = None if args.speed is None else check_speed(args.speed, 'speed')
     x, y = Axis(xv.name, xv.spec.unit, xlo, xhi, n), Axis(yv.name, yv.spec.unit, ylo, yhi, n)
-    if args.bench:
-        from caster_bench.chart.map_bench import bench_map, print_bench
-        figures = bench_map(design, x, y)
-        print_json(figures) if args.json else print_bench(figures)
+    if args.benchmark:
+        from caster_bench.perf.map_baseline import benchmark_map, print_map_benchmark
+        figures = benchmark_map(design, x, y)
+        print_json(figures) if args.json else print_map_benchmark(figures)
         return 0
     nonlinear = samples and (speed or yv.name == 'speed')
     engine = SweepEngine(_executor(args), cache=make_cache(args)) if nonlinear else None

@@ -24,6 +24,7 @@ _DEFAULT_SET = ','.join(DEFAULT_SENSITIVITY)
 
 
 def register(sub) -> None:
+    """Add ``caster-bench design`` to the sub-command parsers."""
     from caster_sim.physics.design import VARIABLES
 
     from .chart import add_cache_arguments
@@ -50,7 +51,7 @@ def register(sub) -> None:
     p.add_argument('--scheduler', default=None, metavar='ADDRESS',
                    help='run the simulations on this Dask cluster')
     add_cache_arguments(p)
-    p.add_argument('--bench', action='store_true',
+    p.add_argument('--benchmark', '--bench', dest='benchmark', action='store_true',
                    help='with --vary: time the answer (cache off) against the brute-force '
                         'grid')
     p.add_argument('--json', action='store_true', help='print the answer as JSON')
@@ -85,7 +86,7 @@ def parse_span(text: str, what: str, allow_speed: bool = False):
 
 
 def load_design(args):
-    """The design of --case / --params, --set and --mass-table."""
+    """Load the design of --case / --params, --set and --mass-table."""
     from caster_sim.physics.design import Design, TEST_CASTER, load_mass_table, \
         load_params_file, variable
     from caster_sim.physics.params import CasterParams
@@ -114,10 +115,11 @@ def _engine(args):
     from caster_bench.chart.sweep import SweepEngine
     from .chart import _executor, make_cache
     executor = _executor(args)      # a bad --scheduler is refused before the cache is made
-    return SweepEngine(executor, cache=make_cache(args, use=not args.bench))
+    return SweepEngine(executor, cache=make_cache(args, use=not args.benchmark))
 
 
 def run(args) -> int:
+    """Run ``caster-bench design``; return the exit status."""
     resolution = args.resolution                 # checked while parsing
     design = load_design(args)
     if args.safe_speed:
@@ -132,13 +134,13 @@ def run(args) -> int:
         design.caster(**{var.name: x})   # both ends must make a valid caster
     from caster_bench.chart.inverse import vary
     engine = None if args.linear_only else _engine(args)
-    if args.bench and engine is not None:
-        from caster_bench.chart.map_bench import bench_vary, print_vary_bench
+    if args.benchmark and engine is not None:
+        from caster_bench.perf.map_baseline import benchmark_vary, print_vary_benchmark
         try:
-            figures = bench_vary(design, var.name, lo, hi, V, engine, resolution)
+            figures = benchmark_vary(design, var.name, lo, hi, V, engine, resolution)
         finally:
             engine.close()
-        print_json(figures) if args.json else print_vary_bench(figures)
+        print_json(figures) if args.json else print_vary_benchmark(figures)
         return 0
     try:
         res = vary(design, var.name, lo, hi, V, engine, resolution, args.linear_only)
@@ -258,7 +260,7 @@ def _plot_vary(design, res, out_dir: Path) -> Path:
 
     from caster_sim.physics import hopf
 
-    from ..plots import plt, save_figure
+    from ..figures import plt, save_figure
     name = res.parameter
     lo, hi = res.range
     xs = np.linspace(lo, hi, 400)
@@ -284,7 +286,7 @@ def _plot_vary(design, res, out_dir: Path) -> Path:
 
 
 def _plot_sensitivity(out: dict, out_dir: Path) -> Path:
-    from ..plots import plt, save_figure
+    from ..figures import plt, save_figure
     rows = [s for s in out['sensitivities'] if s['elasticity'] is not None][::-1]
     fig, ax = plt.subplots(figsize=(6.0, 0.35 * len(rows) + 1.2), dpi=110)
     ax.barh([s['name'] for s in rows], [s['elasticity'] for s in rows],
@@ -294,4 +296,3 @@ def _plot_sensitivity(out: dict, out_dir: Path) -> Path:
     ax.set_title(f"sensitivities at v_crit = {out['safe_speed_linear_mps']:.3g} m/s",
                  fontsize=9)
     return save_figure(fig, out_dir / 'design_sensitivity.png')
-

@@ -23,6 +23,7 @@ DAMAGED = 3
 
 
 def register(subparsers) -> None:
+    """Add ``caster-bench info`` to the sub-command parsers."""
     p = subparsers.add_parser(
         'info', help='topics, types, counts and duration of a bag (like ros2 bag info), '
         'and any damage', description=__doc__.split('\n\n', 1)[1],
@@ -94,6 +95,7 @@ def describe(bag) -> dict:
 
 
 def info(args) -> int:
+    """Run ``caster-bench info``; return the exit status."""
     from ..bag.reader import Bag, BagInputError
     try:
         bag = Bag(args.bag)
@@ -135,7 +137,7 @@ def info(args) -> int:
     for p in d['damage']:
         lines.append(f'DAMAGE: {p}')
     if d['recover_would_help']:
-        lines.append(f"Run `caster-bench recover {args.bag}` to save the readable part into "
+        lines.append(f'Run `caster-bench recover {args.bag}` to save the readable part into '
                      'a new bag (this one stays as it is).')
     print('\n'.join(lines), flush=True)
     return code

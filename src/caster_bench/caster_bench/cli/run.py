@@ -36,7 +36,7 @@ _READY_TIMEOUT = ParamSpec('s', 'ready timeout', 0.0, 3600.0, low_open=True)
 
 @argument_type
 def real_time_factor(text: str) -> float:
-    """An argparse type: the pace of the bench's simulation, inside the bench's own limit."""
+    """Check the pace of the bench's simulation against its own limit (argparse type)."""
     from ..bench.definition import check_scenario
     try:
         x = float(text)
@@ -50,6 +50,7 @@ def real_time_factor(text: str) -> float:
 
 
 def register(subparsers) -> None:
+    """Add ``caster-bench run`` to the sub-command parsers."""
     from ..bench.definition import BENCH_NODES
     optional = [n.name for n in BENCH_NODES if n.optional]
     p = subparsers.add_parser(
@@ -68,13 +69,14 @@ def register(subparsers) -> None:
     p.add_argument('--fire-at', type=number('fire_at', _FIRE_AT), nargs='+', default=[],
                    metavar='T',
                    help='fire the pendulum T simulated seconds after the bench is ready '
-                   '(the speed is set then; the roller ramps at the treadmill\'s '
+                   "(the speed is set then; the roller ramps at the treadmill's "
                    'acceleration, 2 m/s^2 by default); a fire refused while the pendulum '
                    're-arms is reported')
     p.add_argument('--bag-dir', default='bags', metavar='DIR', type=output_dir,
                    help='directory of the recording (default bags/; created if missing)')
     p.add_argument('--params-file', action='append', default=[], metavar='FILE.yaml',
-                   type=input_file, help='a further /**: parameter file for the nodes, after defaults.yaml '
+                   type=input_file,
+                   help='a further /**: parameter file for the nodes, after defaults.yaml '
                    'and the case file (e.g. from caster-bench identify or calibrate)')
     p.add_argument('--no-record', action='store_true',
                    help='do not record (same as --without mcap_recorder)')
@@ -87,11 +89,12 @@ def register(subparsers) -> None:
     if optional:
         p.add_argument('--without', action='append', default=[], choices=optional,
                        help='leave out an optional node')
-    p.add_argument('--bench', action='store_true',
-                   help='benchmark the bench: defaults --case 1 --speed 2 --real-time-factor 4 '
+    p.add_argument('--benchmark', '--bench', dest='benchmark', action='store_true',
+                   help='benchmark the rig: defaults --case 1 --speed 2 --real-time-factor 4 '
                    '--duration 30 --fire-at 1, recorder on; then report the real-time factor '
                    'reached and the Imu samples lost by the detector and in the bag')
-    p.add_argument('--json', action='store_true', help='with --bench: print the figures as JSON')
+    p.add_argument('--json', action='store_true',
+                   help='with --benchmark: print the figures as JSON')
     p.set_defaults(func=run)
 
 
@@ -103,8 +106,9 @@ def _say(text: str) -> None:
 
 
 def run(args) -> int:
+    """Run ``caster-bench run``; return the exit status."""
     _SAY_STREAM[0] = sys.stderr if args.json else None
-    if args.bench:
+    if args.benchmark:
         args.speed = 2.0 if args.speed is None else args.speed
         args.duration = 30.0 if args.duration is None else args.duration
         args.fire_at = args.fire_at or [1.0]
@@ -179,12 +183,12 @@ def run(args) -> int:
             signal.signal(s, h)
         if bag:
             _say(f'bag: {bag}' if os.path.isdir(bag) else f'no bag was written at {bag}')
-    if args.bench and code == 0:
-        return _report_bench(args, timing, bag)
+    if args.benchmark and code == 0:
+        return _report_benchmark(args, timing, bag)
     return code
 
 
-def _report_bench(args, timing: dict, bag: str | None) -> int:
+def _report_benchmark(args, timing: dict, bag: str | None) -> int:
     """Real-time factor reached, and Imu samples lost by the detector and in the bag.
 
     Exit 1 unless the bag holds every sample the simulator published (also when that
@@ -260,4 +264,3 @@ def _scenario(args, bench, client, stop, timing) -> int:
     for t in pending:
         _say(f'no verdict yet for the hit at t={t:.6f} s (the scenario ended first)')
     return 0
-

@@ -5,7 +5,7 @@ the record and the model are compared by what does not depend on it, over the la
 ``window`` seconds of each (the limit cycle; the record of the model has the same length
 as the data, with the bench's default hit at 0.5 s):
 
-* the frequency f, refined from the crossing count of :func:`caster_sim.shimmy.
+* the frequency f, refined from the crossing count of :func:`caster_sim.physics.shimmy.
   dominant_frequency` to the one whose Fourier series (``HARMONICS`` terms) fits the
   window best;
 * the amplitude |c_1| of the fundamental of that series;
@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares, minimize_scalar
 
-from caster_sim import shimmy
+from caster_sim.physics import shimmy
 from caster_sim.physics.params import SPECS, CasterParams, ParameterError
 from caster_sim.physics.simulate import SimulationDiverged, simulate
 
@@ -57,6 +57,7 @@ class Features:
 
     @property
     def amplitude(self) -> float:
+        """Return the amplitude of the fundamental [m/s^2]."""
         return float(abs(self.c[0]))
 
     def waveform(self) -> np.ndarray:
@@ -79,7 +80,7 @@ def _series(t: np.ndarray, a: np.ndarray, f: float):
 
 
 def features(t: np.ndarray, a: np.ndarray) -> Features | None:
-    """The limit-cycle features of (t, a), or None without at least 3 periods."""
+    """Return the limit-cycle features of (t, a), or None without at least 3 periods."""
     f0 = shimmy.dominant_frequency(t, a)
     if not math.isfinite(f0) or f0 * (t[-1] - t[0]) < 3.0:
         return None
@@ -109,7 +110,7 @@ class Target:
 
 def target(t: np.ndarray, a: np.ndarray, source: str, window: float = WINDOW_S,
            threshold: float = shimmy.THRESHOLD_MPS2) -> Target:
-    """The window of the record to fit, or RecordError if it holds no sustained shimmy."""
+    """Return the window of the record to fit; RecordError without a sustained shimmy."""
     duration = float(t[-1] - t[0])
     if duration < window + 1.0:
         raise RecordError(f'{source}: the record lasts {duration:.3g} s, too short for a '
@@ -176,7 +177,7 @@ def mismatch(m: Features | None, d: Features) -> dict[str, float | None]:
 
 
 def _log_sd(jac: np.ndarray, s2: float) -> tuple[np.ndarray, np.ndarray] | None:
-    """Standard deviations of the log parameters and their correlations, None if singular."""
+    """Return the log parameters' standard deviations and correlations (None: singular)."""
     try:
         cov = s2 * np.linalg.inv(jac.T @ jac)
     except np.linalg.LinAlgError:
@@ -207,7 +208,7 @@ def intervals(jac: np.ndarray, jac_wide: np.ndarray, s2: float, names: list[str]
                             f'from +-{100 * Z95 * a:.2g} % to +-{100 * Z95 * b:.2g} % when the '
                             f'difference step grows from {100 * DIFF_STEP:g} % to '
                             f'{100 * STEP_CHECK * DIFF_STEP:g} % (the slope is the '
-                            'simulation\'s numerical noise); fit fewer parameters')
+                            "simulation's numerical noise); fit fewer parameters")
     # noise in the fine Jacobian can hide a degeneracy the wide one shows, and back
     corr = np.where(abs(fine[1]) >= abs(wide[1]), fine[1], wide[1])
     for i in range(len(names)):

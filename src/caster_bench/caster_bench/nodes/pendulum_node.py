@@ -21,18 +21,20 @@ from __future__ import annotations
 import math
 import random
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.task import Future
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
+from caster_sim.physics.inputs import PULSE_SPECS, HalfSinePulse
 from caster_sim.physics.params import ParameterError, ParamSpec
 from caster_sim.ros.contract import (
     CLOCK_TOPIC, DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC, FIRE_SERVICE, HIT_ACK_QOS, HIT_ACK_TOPIC,
     HIT_QOS, HIT_TOPIC, PENDULUM_NODE, PENDULUM_STATE_QOS, PENDULUM_STATE_TOPIC, SIM_NODE,
     Hit, PendulumState, decode_ack, encode_hit, encode_pendulum_state, hit_id)
+from caster_sim.ros.diagnostics import status_array
 from caster_sim.ros.ros_params import (Decl, ValidatedParameters, int_descriptor,
                                        spec_descriptor)
 from caster_sim.ros.sim_watch import SimulatorWatch, default_to_sim_time, steady_clock
@@ -41,13 +43,14 @@ from caster_sim.ros.spin import run_node
 NODE_NAME = PENDULUM_NODE
 STATUS_PERIOD_S = 1.0     # steady (wall) clock: keeps coming when /clock stops
 
-# Defaults as in the physics core (caster_sim.physics.inputs.HalfSinePulse); the ranges
-# match its PULSE_SPECS so that every hit announced here is one the simulator accepts.
+# Defaults and ranges of the physics core's pulse (HalfSinePulse, PULSE_SPECS), so that
+# every hit announced here is one the simulator accepts; the sign is `direction`'s.
+_PEAK = PULSE_SPECS['peak']
 FLOAT_PARAMS: dict[str, tuple[float, ParamSpec]] = {
-    'peak_force': (20.0, ParamSpec('N', 'peak of the half-sine lateral force pulse at A',
-                                   0.0, 1.0e4, low_open=True)),
-    'duration': (0.010, ParamSpec('s', 'length of the half-sine force pulse',
-                                  0.0, 1.0, low_open=True)),
+    'peak_force': (HalfSinePulse.peak, ParamSpec(
+        _PEAK.unit, 'peak of the half-sine lateral force pulse at A', 0.0, _PEAK.high,
+        low_open=True)),
+    'duration': (HalfSinePulse.duration, PULSE_SPECS['duration']),
     'rearm_time': (3.0, ParamSpec('s', 'simulated time after a hit during which a fire is '
                                   'refused (the pendulum still swings)', 0.0, 3600.0)),
     'lead_time': (0.5, ParamSpec('s', 'simulated time between the fire call and the hit '
@@ -59,6 +62,7 @@ FLOAT_PARAMS: dict[str, tuple[float, ParamSpec]] = {
 
 
 def check_direction(name: str, value) -> int:
+    """Check a hit direction: +1 (+y) or -1 (-y)."""
     if value not in (1, -1):
         raise ParameterError(f'{name}={value!r} is not a direction; allowed -1 (-y) or +1 (+y)')
     return int(value)
@@ -228,16 +232,14 @@ class PendulumNode(Node):
         else:
             level = DiagnosticStatus.OK
             message = 'armed' if state.armed else f'swinging until t={state.t_ready:.6f} s'
-        msg = DiagnosticArray(status=[DiagnosticStatus(
-            level=level, name=NODE_NAME, message=message, hardware_id='caster_bench',
-            values=[KeyValue(key=k, value=v) for k, v in values.items()])])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self._diag_pub.publish(msg)
+        self._diag_pub.publish(status_array(self, level, message, values, NODE_NAME,
+                                            'caster_bench'))
 
 
 def main(args=None) -> int:
     """Entry point (``ros2 run``): spin until Ctrl-C or shutdown; 2 on a bad parameter."""
     return run_node(PendulumNode, NODE_NAME, args)
+
 
 if __name__ == '__main__':
     raise SystemExit(main())

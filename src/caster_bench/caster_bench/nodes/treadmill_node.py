@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -35,6 +35,7 @@ from caster_sim.physics.params import SPEED_MAX_MPS
 from caster_sim.ros.contract import (CLOCK_TOPIC, DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC,
                                      SPEED_QOS, SPEED_TOPIC, STATE_QOS, STATE_TOPIC,
                                      TREADMILL_NODE, roller_speed)
+from caster_sim.ros.diagnostics import status_array
 from caster_sim.ros.ros_params import (Decl, ValidatedParameters, finite_check,
                                        float_descriptor)
 from caster_sim.ros.sim_watch import SimulatorWatch, default_to_sim_time, steady_clock
@@ -51,7 +52,7 @@ def _declarations() -> list[Decl]:
             SPEED_MAX_MPS, low_open=True),
             finite_check(0.0, SPEED_MAX_MPS, unit='m/s', low_open=True)),
         Decl('speed', 0.0, float_descriptor(
-            'roller speed set point, at most max_speed (not given: the simulator\'s speed)',
+            "roller speed set point, at most max_speed (not given: the simulator's speed)",
             'm/s', 0.0, SPEED_MAX_MPS), finite_check(0.0, SPEED_MAX_MPS, unit='m/s')),
         Decl('acceleration', 2.0, float_descriptor(
             'largest roller acceleration toward the set point (simulated time)', 'm/s^2',
@@ -101,13 +102,14 @@ class TreadmillNode(Node):
                                      on_restart=self._on_restart,
                                      on_alive=lambda alive: self._publish_status())
         self.create_timer(STATUS_PERIOD_S, self._publish_status, clock=steady_clock())
-        start = f'{self._set_point:g} m/s' if given else 'the simulator\'s speed'
+        start = f'{self._set_point:g} m/s' if given else "the simulator's speed"
         self.get_logger().info(
             f'treadmill: set point {start}, acceleration {self._accel:g} m/s^2, '
             f'{v["publish_rate_hz"]:g} Hz on {SPEED_TOPIC}')
 
     @property
     def actual_speed(self) -> float | None:
+        """Return the actual roller speed [m/s], or None until the simulator has told it."""
         return self._actual
 
     def _on_params(self, changed: Mapping[str, Any]) -> None:
@@ -133,7 +135,7 @@ class TreadmillNode(Node):
             if v <= self._params['max_speed']:
                 # the parameter shows it too (ros2 param get); on_change sets _set_point
                 self.set_parameters([Parameter('speed', Parameter.Type.DOUBLE, v)])
-        self.get_logger().info(f'roller at {v:g} m/s (the simulator\'s speed): ramping from '
+        self.get_logger().info(f"roller at {v:g} m/s (the simulator's speed): ramping from "
                                f'there to the set point {self._set_point:g} m/s')
 
     def _on_restart(self, t_old: float, t_new: float) -> None:
@@ -184,16 +186,14 @@ class TreadmillNode(Node):
                   'set_point_mps': repr(self._set_point),
                   'acceleration_mps2': repr(self._accel),
                   'simulator_alive': 'true' if alive else 'false'}
-        msg = DiagnosticArray(status=[DiagnosticStatus(
-            level=level, name=NODE_NAME, message=message, hardware_id='caster_bench',
-            values=[KeyValue(key=k, value=v) for k, v in values.items()])])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self._diag_pub.publish(msg)
+        self._diag_pub.publish(status_array(self, level, message, values, NODE_NAME,
+                                            'caster_bench'))
 
 
 def main(args=None) -> int:
     """Entry point (``ros2 run``): spin until Ctrl-C or shutdown; 2 on a bad parameter."""
     return run_node(TreadmillNode, NODE_NAME, args)
+
 
 if __name__ == '__main__':
     raise SystemExit(main())

@@ -77,8 +77,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..shimmy import _window_amplitude, amplitude, dominant_frequency
 from .inputs import HalfSinePulse
+from .shimmy import _window_amplitude, amplitude, dominant_frequency
 from .params import CasterParams, ParameterError, check_speed
 from .simulate import SimulationDiverged, Simulator, Trajectory, simulate
 from .stability import eigenvalues

@@ -28,6 +28,7 @@ from numba import njit
 from numba.core.caching import Cache
 from numba.core.registry import CPUDispatcher as Dispatcher
 
+from . import inputs
 from .model import (FRIC_AUTO, FRIC_NEG, FRIC_POS, FRIC_STICK, N_OUT, O_FC, O_M0, O_YDD, P_COUL,
                     P_E, P_I, P_K, P_M, SAT_CLIP, SAT_NEG, SAT_POS, SAT_ROLL,
                     friction_branch, leaves_branch, leaves_friction, outputs, rhs,
@@ -56,8 +57,10 @@ TI = np.array([[4.17871859155190428, 0.32768282076106237, 0.52337644549944951],
                [-4.17871859155190428, -0.32768282076106237, 0.47662355450055044],
                [0.50287263494578682, -2.57192694985560522, 0.59603920482822492]])
 # Collocation polynomial: y(t + x h) = y + sum_k Q[:, k] x^(k+1), Q = Z^T P.
-P = np.array([[13.0 / 3.0 + 7.0 * _S6 / 3.0, -23.0 / 3.0 - 22.0 * _S6 / 3.0, 10.0 / 3.0 + 5.0 * _S6],
-              [13.0 / 3.0 - 7.0 * _S6 / 3.0, -23.0 / 3.0 + 22.0 * _S6 / 3.0, 10.0 / 3.0 - 5.0 * _S6],
+P = np.array([[13.0 / 3.0 + 7.0 * _S6 / 3.0, -23.0 / 3.0 - 22.0 * _S6 / 3.0,
+               10.0 / 3.0 + 5.0 * _S6],
+              [13.0 / 3.0 - 7.0 * _S6 / 3.0, -23.0 / 3.0 + 22.0 * _S6 / 3.0,
+               10.0 / 3.0 - 5.0 * _S6],
               [1.0 / 3.0, -8.0 / 3.0, 10.0 / 3.0]])
 
 # Newton stops when its predicted remaining error is below NEWTON_TOL of the scale
@@ -98,14 +101,8 @@ def pwl(ts, vs, t):
     return vs[lo] + f * (vs[hi] - vs[lo])
 
 
-@njit(cache=True, nogil=True, inline='always')
-def pulse_force(t0, dur, peak, t):
-    """Sum of half-sine pulses peak*sin(pi (t - t0)/dur) on [t0, t0 + dur] [N]."""
-    f = 0.0
-    for i in range(t0.shape[0]):
-        if t0[i] < t < t0[i] + dur[i]:
-            f += peak[i] * math.sin(math.pi * (t - t0[i]) / dur[i])
-    return f
+# the pendulum's force, written once in inputs.py, compiled here (and inlined)
+pulse_force = njit(cache=True, nogil=True, inline='always')(inputs.pulse_force)
 
 
 @njit(cache=True, nogil=True, inline='always')
@@ -219,7 +216,6 @@ def _collocation(z, h, sc, vin, fin, tin, p, Z, W, J, Mr, Mc, F, Y, f, work, br,
             return True, k + 1, rate
         norm_old = norm
     return False, NEWTON_MAXITER, rate
-
 
 
 @njit(cache=True, nogil=True)
@@ -577,17 +573,18 @@ def _drop_cache_of_changed_model() -> None:
     """Forget the compiled integrator when model.py changed since it was cached.
 
     numba checks a cached function against its own source file only, but the integrator
-    has the model's equations compiled into it: without this, an edited model.py would
-    keep running the old equations from the cache.
+    has the model's equations (and the inputs' pulse) compiled into it: without this, an
+    edited model.py would keep running the old equations from the cache.
     """
     here = Path(__file__).resolve().parent
-    digest = hashlib.sha256(b"".join((here / name).read_bytes()
-                                     for name in ("model.py", "integrator.py"))).hexdigest()
+    digest = hashlib.sha256(b''.join((here / name).read_bytes()
+                                     for name in ('model.py', 'inputs.py',
+                                                  'integrator.py'))).hexdigest()
     caches = [d._cache for d in globals().values()
               if isinstance(d, Dispatcher) and d.py_func.__module__ == __name__
               and isinstance(d._cache, Cache)]
     try:
-        stamp = Path(caches[0].cache_path) / "integrator.sources.sha256"
+        stamp = Path(caches[0].cache_path) / 'integrator.sources.sha256'
         if stamp.is_file() and stamp.read_text() == digest:
             return
         for cache in caches:

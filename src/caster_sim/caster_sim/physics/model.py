@@ -18,12 +18,11 @@ from numba import njit
 
 from .params import CasterParams
 
-# Layout of the packed parameter vector used by the compiled code: the parameters, then
-# products and reciprocals the right-hand side would otherwise recompute at every call.
-(P_M, P_I, P_RA, P_E, P_W, P_KAY, P_CA, P_MUR, P_MUTH, P_LN, P_K, P_MUS,
- P_EPSV, P_INV_M, P_INV_EPSV, P_FMAX, P_K_FMAX, P_ROLL_R, P_COUL,
- P_TAN_BMAX) = range(20)
-N_PARAMS = 20
+# Layout of the packed parameter vector used by the compiled code: the parameters it
+# reads, then products and reciprocals the right-hand side would otherwise recompute at
+# every call (W, mu_R, mu_theta, l_N and mu_S enter only through those).
+(P_M, P_I, P_RA, P_E, P_KAY, P_CA, P_K, P_EPSV, P_INV_M, P_INV_EPSV, P_FMAX, P_K_FMAX,
+ P_ROLL_R, P_COUL, P_TAN_BMAX) = range(15)
 
 # Layout of the per-sample outputs returned by :func:`outputs`; O_M0 is the moment about
 # the swivel axis of everything but the Coulomb friction, O_MF the Coulomb moment.
@@ -32,10 +31,9 @@ N_OUT = 8
 
 
 def pack(params: CasterParams) -> np.ndarray:
-    """The parameter vector for the compiled model (order of the P_* indices)."""
+    """Pack the parameter vector for the compiled model (order of the P_* indices)."""
     p = params
-    return np.array([p.m_C, p.I_C, p.r_a, p.eccentric_length, p.W, p.K_Ay, p.c_A, p.mu_R,
-                     p.mu_theta, p.l_N, p.K, p.mu_S, p.eps_v,
+    return np.array([p.m_C, p.I_C, p.r_a, p.eccentric_length, p.K_Ay, p.c_A, p.K, p.eps_v,
                      1.0 / p.m_C, 1.0 / p.eps_v, p.F_Cmax,
                      p.K / p.F_Cmax, p.mu_R * p.W, p.mu_theta * p.N_W,
                      # tan of the slip angle where F_C saturates (beyond pi/2: never)
@@ -58,8 +56,10 @@ FRIC_AUTO, FRIC_POS, FRIC_NEG, FRIC_STICK = 0, 1, 2, 3
 
 @njit(cache=True, nogil=True, inline='always')
 def sgn_eps(x, inv_eps):
-    """Regularised sign tanh(x/eps) (given 1/eps); exactly +-1 beyond 20 eps, where tanh
-    rounds to 1."""
+    """Return the regularised sign tanh(x/eps), given 1/eps.
+
+    Exactly +-1 beyond 20 eps, where tanh rounds to 1.
+    """
     y = x * inv_eps
     if y > 20.0:
         return 1.0
@@ -192,7 +192,7 @@ def slip_force_ratio(z, v, p):
 
 @njit(cache=True, nogil=True, inline='always')
 def leaves_branch(z, v, p, mode):
-    """True where the wheel at state z is off saturation branch ``mode`` of eq. (3).
+    """Tell whether the wheel at state z is off saturation branch ``mode`` of eq. (3).
 
     The same test as |K beta| >= F_Cmax on :func:`slip_force_ratio`, written as
     |w| >= tan(F_Cmax / K) q (beta = atan2(w, q) with q > 0 is monotonic in w / q): the
@@ -211,7 +211,7 @@ def leaves_branch(z, v, p, mode):
 
 @njit(cache=True, nogil=True, inline='always')
 def rhs(z, v, F_d, T, p, dz, work, mode=SAT_CLIP, fric=FRIC_AUTO):
-    """dz = f(z): the first-order form of eq. (1); ``work`` is scratch of length N_OUT."""
+    """Evaluate dz = f(z), the first-order form of eq. (1); ``work``: scratch of N_OUT."""
     outputs(z, v, F_d, T, p, work, mode, False, fric)
     dz[0] = z[2]
     dz[1] = z[3]
@@ -221,7 +221,7 @@ def rhs(z, v, F_d, T, p, dz, work, mode=SAT_CLIP, fric=FRIC_AUTO):
 
 @njit(cache=True, nogil=True, inline='always')
 def leaves_friction(z, v, F_d, T, p, mode, fric, work):
-    """True where the swivel at state z is off Coulomb branch ``fric`` (docs/model.md).
+    """Tell whether the swivel at state z is off Coulomb branch ``fric`` (docs/model.md).
 
     Slipping ends where theta_dot reaches zero; sticking ends where the other moments
     about the swivel axis exceed what the friction can hold, |M_0| > mu_theta N_W.
@@ -238,7 +238,7 @@ def leaves_friction(z, v, F_d, T, p, mode, fric, work):
 
 @njit(cache=True, nogil=True, inline='always')
 def friction_branch(z, v, F_d, T, p, mode, work):
-    """The Coulomb branch the swivel takes at state z (FRIC_POS if there is no friction).
+    """Return the Coulomb branch the swivel takes at state z (FRIC_POS: no friction).
 
     Where theta_dot = 0 it sticks while |M_0| <= mu_theta N_W, else slips towards M_0.
     """

@@ -20,7 +20,7 @@ THRESHOLD_MPS2 = 1.0   # amplitude below which the vibration counts as over
 DURATION_S = 10.0      # the paper's ten seconds
 WINDOW_S = 0.2         # amplitude window: several periods of a 10 to 50 Hz shimmy
 
-IDLE, WATCHING, SHIMMY, DECAYED = "idle", "watching", "shimmy", "decayed"
+IDLE, WATCHING, SHIMMY, DECAYED = 'idle', 'watching', 'shimmy', 'decayed'
 
 
 def amplitude(a) -> float:
@@ -30,7 +30,7 @@ def amplitude(a) -> float:
 
 
 def _cycle_starts(t: np.ndarray, x: np.ndarray, hysteresis: float) -> np.ndarray:
-    """Times of the upward mid-level crossings that begin a period.
+    """Return the times of the upward mid-level crossings that begin a period.
 
     A Schmitt trigger at +-h, h = hysteresis * amplitude, finds one rising edge per
     period: the jumps of the lateral acceleration when the wheel switches from sliding to
@@ -57,6 +57,15 @@ def _cycle_starts(t: np.ndarray, x: np.ndarray, hysteresis: float) -> np.ndarray
     return t[j] - x[j] * (t[j + 1] - t[j]) / (x[j + 1] - x[j])
 
 
+def _cycles(t, a, hysteresis: float):
+    """Return (t, a, cycle start times) as float arrays; no start times below 5 samples."""
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(a, dtype=float)
+    if x.size < 5:
+        return t, x, np.empty(0)
+    return t, x, _cycle_starts(t, x, hysteresis)
+
+
 def dominant_frequency(t, a, hysteresis: float = 0.5) -> float:
     """Mean frequency [Hz] of the oscillation of ``a`` (nan if fewer than 3 periods).
 
@@ -65,11 +74,7 @@ def dominant_frequency(t, a, hysteresis: float = 0.5) -> float:
     the time between the first and last interpolated crossing: far finer than an FFT
     bin of the same record.
     """
-    t = np.asarray(t, dtype=float)
-    x = np.asarray(a, dtype=float)
-    if x.size < 5:
-        return math.nan
-    tc = _cycle_starts(t, x, hysteresis)
+    t, x, tc = _cycles(t, a, hysteresis)
     if tc.size < 3:
         return math.nan
     return float((tc.size - 1) / (tc[-1] - tc[0]))
@@ -81,11 +86,7 @@ def envelope_rate(t, a, hysteresis: float = 0.5) -> float:
     Least-squares slope of log(amplitude) per period (periods as in
     :func:`dominant_frequency`); nan if there are fewer than 3 whole periods.
     """
-    t = np.asarray(t, dtype=float)
-    x = np.asarray(a, dtype=float)
-    if x.size < 5:
-        return math.nan
-    tc = _cycle_starts(t, x, hysteresis)
+    t, x, tc = _cycles(t, a, hysteresis)
     if tc.size < 4:
         return math.nan
     mid, amp = [], []
@@ -127,12 +128,12 @@ class ShimmyCriterion:
 
     def __init__(self, threshold: float = THRESHOLD_MPS2, duration: float = DURATION_S,
                  window: float = WINDOW_S, dt: float = 1.0e-3, history: float = 1.0):
-        for name, value in (("threshold", threshold), ("duration", duration),
-                            ("window", window), ("dt", dt), ("history", history)):
+        for name, value in (('threshold', threshold), ('duration', duration),
+                            ('window', window), ('dt', dt), ('history', history)):
             if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"{name}={value!r} must be a finite number > 0")
+                raise ValueError(f'{name}={value!r} must be a finite number > 0')
         if window < dt:
-            raise ValueError(f"window={window} s must be at least one sample dt={dt} s")
+            raise ValueError(f'window={window} s must be at least one sample dt={dt} s')
         self.threshold = float(threshold)
         self.duration = float(duration)
         self.window = float(window)
@@ -146,11 +147,13 @@ class ShimmyCriterion:
         self.amplitude = 0.0   # over the last window, as of the last sample
 
     def hit(self, t_hit: float) -> None:
+        """Start watching the hit at t_hit [s]."""
         self.t_hit = float(t_hit)
         self.state = WATCHING
 
     @property
     def last_t(self) -> float | None:
+        """Return the time of the last sample fed [s], or None."""
         return float(self._t[-1]) if self._t.size else None
 
     @property
@@ -163,7 +166,7 @@ class ShimmyCriterion:
         t = np.atleast_1d(np.asarray(t, dtype=float))
         a = np.atleast_1d(np.asarray(a, dtype=float))
         if t.shape != a.shape:
-            raise ValueError(f"{t.size} times but {a.size} accelerations")
+            raise ValueError(f'{t.size} times but {a.size} accelerations')
         if not t.size:
             return []
         n_old = self._t.size
@@ -202,7 +205,7 @@ def _window_amplitude(a: np.ndarray, n: int) -> np.ndarray:
 
 def judge(t, a, t_hit: float, threshold: float = THRESHOLD_MPS2,
           duration: float = DURATION_S, window: float = WINDOW_S) -> Verdict | None:
-    """The verdict for one hit over a whole record (None if the record ends first)."""
+    """Judge one hit over a whole record (None if the record ends first)."""
     t = np.asarray(t, dtype=float)
     dt = float(np.median(np.diff(t))) if t.size > 1 else 1.0e-3
     crit = ShimmyCriterion(threshold, duration, window, dt)
