@@ -167,7 +167,7 @@ def test_band_text_says_when_it_is_empty():
     """The band's cases, from the brackets of the two searches (no band is empty at Table
     III's values, so the rule is checked on its own)."""
     from caster_bench.chart.chart import _persistence_columns
-    from caster_bench.chart.occurrence import HitPersistence, Persistence
+    from caster_bench.chart.speed_search import HitPersistence, Persistence
     same = _persistence_columns(Persistence(speed=6.5, none_below=6.49),
                                 HitPersistence(speed=6.5, decays_below=6.49), 15.0)
     assert same['bistable_band_mps'] is None

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from caster_sim import shimmy
+from caster_sim.physics import shimmy
 from caster_sim.physics.cycle import H_MAX_CYCLE, REST_MPS2, developed_shimmy
 from caster_sim.physics.inputs import HalfSinePulse
 from caster_sim.physics.params import CasterParams
