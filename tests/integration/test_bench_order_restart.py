@@ -7,8 +7,7 @@ import os
 
 from caster_bench.bench.client import BenchClient, FireRefused
 from caster_bench.bench.processes import config_dir
-from caster_sim.ros.contract import DETECTOR_NODE, HIT_ACK_TOPIC, IMU_TOPIC, SPEED_TOPIC
-from tests.integration._harness import NodeProcess, wait_until, tracebacks
+from tests.integration._harness import NodeProcess, tracebacks
 
 RTF = float(os.environ.get('CASTER_BENCH_TEST_RTF', '3.0'))
 READY_S = 120.0
@@ -31,16 +30,6 @@ def _fire(bench: BenchClient) -> float:
         except FireRefused as exc:          # still re-arming from the last hit
             assert exc.t_ready is not None, exc.message
             bench.wait_sim_time(exc.t_ready + 1e-3, timeout=60)
-
-
-def _wait_connected(bench: BenchClient) -> None:
-    """The restarted detector hears the Imu and the acks again, the treadmill publishes."""
-    n = bench.node
-    wait_until(lambda: DETECTOR_NODE in {
-        i.node_name for i in n.get_subscriptions_info_by_topic(HIT_ACK_TOPIC)}
-        and DETECTOR_NODE in {i.node_name for i in n.get_subscriptions_info_by_topic(IMU_TOPIC)}
-        and n.count_publishers(SPEED_TOPIC) >= 1, READY_S,
-        'the restarted detector and treadmill on the graph')
 
 
 def test_any_start_order_and_restarts_while_the_simulator_runs(ros_env):
@@ -67,12 +56,11 @@ def test_any_start_order_and_restarts_while_the_simulator_runs(ros_env):
             det = _node(ros_env, 'detector_node', 'shimmy_detector').start()
             tread = _node(ros_env, 'treadmill_node', 'treadmill').start()
             procs = [det, pen, tread, sim]
-            _wait_connected(bench)
+            # As a user of the client does after a restart: wait until the bench is ready
+            # again (the new detector says on /shimmy_detector/state that it is fed), then
+            # hit at once.
+            bench.wait_ready(READY_S)
             assert bench.now() > t_before, 'simulated time went on'
-            # One simulated second for the new detector's Imu reader to be matched and fed
-            # before the hit (a verdict judged without samples was seen once: to be fixed in
-            # the detector, which must not judge a window it has no samples of).
-            bench.wait_sim_time(bench.now() + 1.0, timeout=READY_S)
 
             bench.set_speed(3.0)                   # the new treadmill starts from 0 m/s
             bench.wait_speed_settled(3.0, tol=1e-9, timeout=60)

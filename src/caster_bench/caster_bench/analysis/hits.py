@@ -12,7 +12,10 @@ hit), and, from the raw lateral acceleration samples
 amplitude, the dominant frequency, the envelope growth or decay rate and the paper's
 ten-second criterion recomputed with :func:`caster_sim.shimmy.judge` -- the same code the
 detector runs, so the two verdicts must agree; :attr:`HitAnalysis.agree` is False when
-they do not.
+they do not. A hit the detector did not judge (its samples did not cover the window) is
+reported as not judged, and the recomputed verdict is not judged either where the bag's
+own samples do not cover the window (:func:`caster_bench.coverage.first_uncovered`, the
+detector's rule): neither is ever counted as decayed or shimmy.
 
 The Imu samples missing from the bag are counted by :mod:`caster_bench.sample_loss` (the
 one count of the bench: sequence numbers, checked at the end against the last ``/clock``);
@@ -31,6 +34,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from ..cdr import imu_stamp_accel
+from ..coverage import first_uncovered
 from .. import sample_loss
 from caster_sim.ros.contract import (ACK_STATUS, CLOCK_TOPIC, DETECTED_TOPIC, HIT_ACK_TOPIC,
                                      HIT_TOPIC, IMU_TOPIC, SPEED_TOPIC, VERDICT_TOPIC,
@@ -151,7 +155,7 @@ def load(bag_path: str, imu_topic: str = IMU_TOPIC, hit_topic: str = HIT_TOPIC,
                 v = decode_verdict(ts.deserialize_cdr(m.data, m.type).data)
             except ValueError:      # another layout: not the bench's verdict record
                 continue
-            if v.judged:
+            if v.judged or v.unjudged:
                 statuses.append(DetectorStatus(m.log_time, v.state, v.t_hit, v.t_verdict,
                                                v.amplitude, v.frequency, v.roller_speed))
     t = np.asarray(t_list, dtype=float)
@@ -186,6 +190,7 @@ class HitAnalysis:
     pulse_peak_N: float
     roller_speed_mps: float | None
     detector_shimmy: bool | None          # None: no verdict for this hit in the bag
+    detector_outcome: str | None          # shimmy, decayed, not judged: ... (None: none)
     detector_source: str | None           # "/shimmy/verdict" or "/shimmy/detected"
     detector_verdict_time_s: float | None
     recomputed_shimmy: bool | None        # None: the record ends (or a new hit) first
@@ -239,25 +244,34 @@ def analyze(rec: Recording, threshold: float = THRESHOLD_MPS2, duration: float =
         if speed is None:
             notes.append("no roller speed in the bag")
         # detector's verdict
-        det, src, det_t = None, None, None
+        det, src, det_t, outcome = None, None, None, None
         for st in rec.statuses:
-            if (st.t_hit is not None and abs(st.t_hit - hit.t_start) < 1e-6
-                    and st.state in ("shimmy", "decayed")):
-                det, src, det_t = st.state == "shimmy", VERDICT_TOPIC, st.verdict_time
+            if st.t_hit is not None and abs(st.t_hit - hit.t_start) < 1e-6:
+                src, det_t, outcome = VERDICT_TOPIC, st.verdict_time, st.state
+                det = st.state == "shimmy" if st.state in ("shimmy", "decayed") else None
                 break
         bools = [v for lg, v in rec.verdicts if log_hit < lg <= log_next]
-        if det is None and bools:
-            det, src = bools[0], DETECTED_TOPIC
+        if outcome is None and bools:
+            det, src, outcome = bools[0], DETECTED_TOPIC, "shimmy" if bools[0] else "decayed"
         elif det is not None and bools and bools[0] != det:
             notes.append(f"{DETECTED_TOPIC} said {bools[0]} but {VERDICT_TOPIC} said {det}")
-        if det is None:
+        if outcome is None:
             notes.append("no detector verdict for this hit in the bag")
+        elif det is None:
+            notes.append(f"the detector did not judge this hit ({outcome})")
         # the response in the raw samples
         sel = (t >= hit.t_start - 1.0) & (t < t_next)
         ts_, as_ = t[sel], a[sel]
         verdict = judge(ts_, as_, hit.t_start, threshold, duration, window) \
             if ts_.size > 1 and ts_[-1] >= hit.t_start else None
-        if verdict is None:
+        gap = first_uncovered(ts_, hit.t_start, float(np.median(np.diff(ts_)))) \
+            if ts_.size > 1 else None
+        if gap is not None and (verdict is None or ts_[gap] <= verdict.t_verdict):
+            notes.append(f"not recomputed: the bag's Imu samples do not cover the hit's window "
+                         f"(none from t={ts_[gap - 1] if gap else hit.t_start:.6f} s to "
+                         f"t={ts_[gap]:.6f} s)")
+            verdict = None
+        elif verdict is None:
             notes.append("the record (or the next hit) ends before the criterion's verdict")
         t_end = verdict.t_verdict if verdict is not None else (
             float(ts_[-1]) if ts_.size else hit.t_start)
@@ -272,6 +286,7 @@ def analyze(rec: Recording, threshold: float = THRESHOLD_MPS2, duration: float =
         out.append(HitAnalysis(
             index=i + 1, t_hit_s=hit.t_start, pulse_duration_s=hit.duration,
             pulse_peak_N=hit.peak, roller_speed_mps=speed, detector_shimmy=det,
+            detector_outcome=outcome,
             detector_source=src, detector_verdict_time_s=det_t,
             recomputed_shimmy=rec_shimmy,
             recomputed_verdict_time_s=verdict.t_verdict if verdict is not None else None,

@@ -12,12 +12,12 @@ background thread. It only uses the bench's public interfaces (README.md, "ROS i
   acknowledgement on ``/caster_sim/hit_ack``), :meth:`call_fire`; ``/pendulum/state`` says
   when a refused fire can be tried again (:attr:`FireRefused.t_ready`);
 - ``/shimmy/verdict`` and ``/shimmy/detected`` of ``/shimmy_detector``: :meth:`wait_verdict`,
-  :attr:`verdicts`;
+  :attr:`verdicts`, :attr:`outcomes`; ``/shimmy_detector/state``: whether the detector
+  would judge a hit now and has heard the roller speed (:meth:`missing`);
 - ``/clock`` (``use_sim_time``): :meth:`now`, :meth:`wait_sim_time`.
 
 Every value read here comes from a machine message of caster_sim.ros.contract, never
-from the text of a reply; one readiness condition (the detector has heard the speed) is
-still the ``roller_speed_mps`` value of its /diagnostics status.
+from the text of a reply or of /diagnostics.
 
 All timeouts are wall-clock seconds. Example (an occurrence-speed sweep does this per
 speed)::
@@ -39,7 +39,6 @@ import threading
 import time
 from typing import Any, Callable
 
-from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.srv import GetParameters, SetParameters
 import rclpy
 from rclpy.context import Context
@@ -51,13 +50,13 @@ from std_msgs.msg import Bool, Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from caster_sim.ros.contract import (
-    CLOCK_TOPIC, DETECTED_QOS, DETECTED_TOPIC, DETECTOR_NODE, DIAGNOSTICS_QOS,
-    DIAGNOSTICS_TOPIC, FIRE_SERVICE,
-    HIT_ACK_QOS, HIT_ACK_TOPIC, HIT_TOPIC, IMU_TOPIC, OUTCOME_SUPERSEDED,
-    PENDULUM_NODE, PENDULUM_STATE_QOS, PENDULUM_STATE_TOPIC, RESET_SERVICE, SIM_NODE,
-    SPEED_READER_QOS, SPEED_TOPIC, STATE_QOS, STATE_TOPIC, TREADMILL_NODE, VERDICT_QOS,
-    VERDICT_TOPIC, HitAck, PendulumState, Verdict, decode_ack, decode_pendulum_state,
-    decode_verdict, roller_speed)
+    CLOCK_TOPIC, DETECTED_QOS, DETECTED_TOPIC, DETECTOR_NODE, DETECTOR_STATE_QOS,
+    DETECTOR_STATE_TOPIC, FIRE_SERVICE, HIT_ACK_QOS, HIT_ACK_TOPIC, HIT_TOPIC, IMU_TOPIC,
+    OUTCOME_SUPERSEDED, PENDULUM_NODE, PENDULUM_STATE_QOS, PENDULUM_STATE_TOPIC,
+    RESET_SERVICE, SIM_NODE, SPEED_READER_QOS, SPEED_TOPIC, STATE_QOS, STATE_TOPIC,
+    TREADMILL_NODE, VERDICT_QOS, VERDICT_TOPIC, DetectorState, HitAck, PendulumState,
+    Verdict, decode_ack, decode_detector_state, decode_pendulum_state, decode_verdict,
+    roller_speed)
 
 from .processes import BenchError
 
@@ -77,9 +76,11 @@ REQUIRED_ENDPOINTS: tuple[tuple[str, str, str], ...] = (
     (SPEED_TOPIC, 'sub', SIM_NODE),
     (SPEED_TOPIC, 'sub', DETECTOR_NODE),
     (VERDICT_TOPIC, 'pub', DETECTOR_NODE),
+    (DETECTOR_STATE_TOPIC, 'pub', DETECTOR_NODE),
 )
 
 _POLL_S = 0.01
+DETECTOR_STATE_FRESH_S = 2.5   # wall s; the detector publishes its state every second
 
 
 class BenchTimeout(BenchError, TimeoutError):
@@ -108,6 +109,16 @@ class HitSuperseded(BenchError):
     """A later hit came before this hit's verdict, so it gets none (ShimmyCriterion)."""
 
 
+class HitNotJudged(BenchError):
+    """The detector did not judge the hit: its Imu samples do not cover the window
+    (``verdict`` is the detector's record, its ``state`` the reason)."""
+
+    def __init__(self, verdict: Verdict):
+        super().__init__(f'the hit at t={verdict.t_hit:.6f} s was not judged by '
+                         f'/{DETECTOR_NODE}: {verdict.state}')
+        self.verdict = verdict
+
+
 class BenchClient:
     """Drives a running bench (see the module doc). Use as a context manager or close().
 
@@ -115,7 +126,8 @@ class BenchClient:
         node_name: name of the client node (default ``caster_bench_client_<pid>``).
         use_sim_time: measure :meth:`now` on ``/clock`` (the bench's simulated time).
         domain_id: ROS domain (default: ``ROS_DOMAIN_ID`` of the environment).
-        on_verdict: called (from the spin thread) with every new :class:`Verdict`.
+        on_verdict: called (from the spin thread) with every new :class:`Verdict`, also
+            the outcomes that are no verdict (superseded, abandoned, not judged).
         required_endpoints: (topic, 'pub'/'sub', node) that :meth:`wait_ready` waits for
             (default :data:`REQUIRED_ENDPOINTS`, the whole bench).
     """
@@ -130,13 +142,15 @@ class BenchClient:
         self._cond = threading.Condition()
         self._verdicts: dict[float, Verdict] = {}     # by hit_id, every outcome
         self._verdict_order: list[Verdict] = []       # judged ones, in arrival order
+        self._outcome_order: list[Verdict] = []       # every outcome, in arrival order
+        self._detector_state: DetectorState | None = None
+        self._detector_state_wall = -math.inf         # steady time it arrived
         self._pendulum_state: PendulumState | None = None
         self._detected: list[bool] = []
         self._acks: dict[float, HitAck] = {}
         self._ack_order: list[HitAck] = []
         self._speed = math.nan
         self._sim_speed = math.nan
-        self._detector_speed = math.nan
         self._on_verdict = on_verdict
         self._param_clients: dict[tuple[str, type], Any] = {}
         try:
@@ -145,8 +159,8 @@ class BenchClient:
                              parameter_overrides=[Parameter('use_sim_time',
                                                             value=bool(use_sim_time))])
             n = self.node
-            n.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics,
-                                  DIAGNOSTICS_QOS)
+            n.create_subscription(Float64MultiArray, DETECTOR_STATE_TOPIC,
+                                  self._on_detector_state, DETECTOR_STATE_QOS)
             n.create_subscription(Bool, DETECTED_TOPIC, self._on_detected, DETECTED_QOS)
             n.create_subscription(Float64MultiArray, VERDICT_TOPIC, self._on_verdict_msg,
                                   VERDICT_QOS)
@@ -191,19 +205,15 @@ class BenchClient:
         self.close()
 
     # ---- callbacks (spin thread) ----------------------------------------------------------
-    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
-        # The one value still read from a status: whether the detector has heard
-        # /treadmill/speed (no machine message says it yet; its verdict needs the speed).
-        for st in msg.status:
-            if st.name == DETECTOR_NODE:
-                values = {kv.key: kv.value for kv in st.values}
-                try:
-                    speed = float(values.get('roller_speed_mps', 'nan'))
-                except ValueError:
-                    speed = math.nan
-                with self._cond:
-                    self._detector_speed = speed
-                    self._cond.notify_all()
+    def _on_detector_state(self, msg: Float64MultiArray) -> None:
+        try:
+            state = decode_detector_state(msg.data)
+        except ValueError:
+            return
+        with self._cond:
+            self._detector_state = state
+            self._detector_state_wall = time.monotonic()
+            self._cond.notify_all()
 
     def _on_verdict_msg(self, msg: Float64MultiArray) -> None:
         try:
@@ -211,12 +221,18 @@ class BenchClient:
         except ValueError:
             return
         with self._cond:
-            new = v.hit_id not in self._verdicts
-            self._verdicts[v.hit_id] = v
+            old = self._verdicts.get(v.hit_id)
+            new = old is None
+            # a restarted detector may report an old hit again (not judged): the first
+            # verdict stays
+            if new or not old.judged:
+                self._verdicts[v.hit_id] = v
+            if new:
+                self._outcome_order.append(v)
             if new and v.judged:
                 self._verdict_order.append(v)
             self._cond.notify_all()
-        if new and v.judged and self._on_verdict is not None:
+        if new and self._on_verdict is not None:
             self._on_verdict(v)
 
     def _on_ack(self, msg: Float64MultiArray) -> None:
@@ -286,6 +302,17 @@ class BenchClient:
             return list(self._verdict_order)
 
     @property
+    def outcomes(self) -> list[Verdict]:
+        """Every outcome of a watched hit (verdicts and the others), in order."""
+        with self._cond:
+            return list(self._outcome_order)
+
+    def detector_state(self) -> DetectorState | None:
+        """The last /shimmy_detector/state (None before any)."""
+        with self._cond:
+            return self._detector_state
+
+    @property
     def detected(self) -> list[bool]:
         """Every /shimmy/detected value received so far (the first may be a latched one)."""
         with self._cond:
@@ -342,8 +369,13 @@ class BenchClient:
         if self.node.get_parameter('use_sim_time').value and self.now() <= 0.0:
             out.append(CLOCK_TOPIC)
         with self._cond:
-            if math.isnan(self._detector_speed):
-                out.append(f'/{DETECTOR_NODE} hearing {SPEED_TOPIC} (its /diagnostics)')
+            det, age = self._detector_state, time.monotonic() - self._detector_state_wall
+        # The detector says it every wall second: an older state is a stopped detector's.
+        if det is None or age > DETECTOR_STATE_FRESH_S or not det.ready:
+            out.append(f'/{DETECTOR_NODE} ready to judge ({DETECTOR_STATE_TOPIC}: Imu '
+                       'samples coming, the window fits the stream)')
+        elif math.isnan(det.roller_speed):
+            out.append(f'/{DETECTOR_NODE} hearing {SPEED_TOPIC} ({DETECTOR_STATE_TOPIC})')
         if math.isnan(self.sim_speed):
             out.append(STATE_TOPIC)
         # The pendulum's own count of matched hit subscriptions (/pendulum/state): the
@@ -365,9 +397,10 @@ class BenchClient:
 
         That is: the services of /pendulum and /treadmill, /clock, a /pendulum/state of a
         pendulum that sees the simulator and has matched every subscription of
-        /pendulum/hit, /treadmill/speed and /caster/state received here, a status of
-        /shimmy_detector that has heard /treadmill/speed, and the endpoints of
-        :data:`REQUIRED_ENDPOINTS` in the graph. Discovery on a busy machine can take seconds, and a volatile hit
+        /pendulum/hit, /treadmill/speed and /caster/state received here, a
+        /shimmy_detector/state (at most 2.5 wall s old) of a detector that would judge a hit
+        now and has heard /treadmill/speed, and the endpoints of :data:`REQUIRED_ENDPOINTS`
+        in the graph. Discovery on a busy machine can take seconds, and a volatile hit
         published before it is complete is lost for whoever was not matched yet.
         """
         deadline = time.monotonic() + timeout
@@ -499,7 +532,8 @@ class BenchClient:
         """The detector's verdict for the hit at ``t_hit`` (None: the next new verdict).
 
         Raises HitSuperseded if a later hit restarted the watch first (or the simulator
-        restarted), BenchTimeout if no verdict comes within ``timeout`` wall seconds.
+        restarted), HitNotJudged if the detector's samples did not cover the hit's window,
+        BenchTimeout if no verdict comes within ``timeout`` wall seconds.
         """
         n_before = len(self.verdicts)
 
@@ -508,6 +542,8 @@ class BenchClient:
                 return self._verdict_order[n_before] if len(self._verdict_order) > n_before \
                     else None
             v = self._find(t_hit)
+            if v is not None and v.unjudged:
+                raise HitNotJudged(v)
             if v is not None and not v.judged:
                 raise HitSuperseded(f'the hit at t={t_hit:.6f} s gets no verdict: '
                                     + ('a later hit came before it' if
@@ -516,8 +552,10 @@ class BenchClient:
             return v
 
         def what():
-            status = self._status
+            det = self._detector_state
             return ('a verdict' + (f' for the hit at t={t_hit:.6f} s' if t_hit is not None
                                    else '')
-                    + (f' (detector: {status.message})' if status is not None else ''))
+                    + (f' (detector: ready {det.ready}, last Imu at '
+                       f't={det.last_imu_stamp:.3f} s, simulator alive '
+                       f'{det.simulator_alive})' if det is not None else ''))
         return self._wait(ready, timeout, what)

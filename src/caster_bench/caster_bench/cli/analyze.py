@@ -98,7 +98,7 @@ def analyze(args) -> int:
         for h in hits:
             print(f"hit {h.index}: t={h.t_hit_s:.4f} s, pulse {h.pulse_peak_N:g} N for "
                   f"{h.pulse_duration_s * 1e3:g} ms, roller {_fmt(h.roller_speed_mps)} m/s\n"
-                  f"  detector: {_fmt(h.detector_shimmy)} ({h.detector_source or 'none'}), "
+                  f"  detector: {h.detector_outcome or 'n/a'} ({h.detector_source or 'none'}), "
                   f"recomputed: {_fmt(h.recomputed_shimmy)} at "
                   f"t={_fmt(h.recomputed_verdict_time_s)} s"
                   f" -> {'agree' if h.agree else ('DISAGREE' if h.agree is False else 'n/a')}\n"

@@ -255,7 +255,7 @@ def _scenario(args, bench, client, stop, timing) -> int:
             except FireRefused as exc:
                 _say(f'fire at t={now:.3f} s: {exc.message}')
         time.sleep(0.01)
-    seen = {round(v.t_hit, 5) for v in client.verdicts}
+    seen = {round(v.t_hit, 5) for v in client.outcomes}   # unjudged ones are said too
     pending = [t for (t, _, _) in client.hits if round(t, 5) not in seen]
     for t in pending:
         _say(f'no verdict yet for the hit at t={t:.6f} s (the scenario ended first)')

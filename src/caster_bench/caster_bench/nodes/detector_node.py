@@ -26,24 +26,37 @@ superseded hit gets outcome ``superseded`` on ``/shimmy/verdict`` and no Bool.
 ``/diagnostics`` also carries a status once per wall second (steady clock: it keeps coming
 when the simulator stops, and then says so). A ``window`` that holds fewer than two samples
 of the stream is an ERROR on ``/diagnostics`` (no verdicts until it fits), never a crash.
+
+A window the detector's samples do not cover is never judged (caster_bench.coverage): a
+hit before its first sample (it started late, or its reader was not fed yet), a gap of
+samples inside the window, or an Imu stream that stops while the simulator's ``/clock``
+runs on ends the watch with an ``unjudged`` outcome on ``/shimmy/verdict`` (no Bool),
+WARN on ``/diagnostics`` with the reason (ERROR while the stream stays silent).
+``/shimmy_detector/state`` (caster_sim.ros.contract.DetectorState, transient local) says
+for programs whether a hit applied now would be judged and which roller speed it heard.
 """
 
 from __future__ import annotations
 
 import math
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
+from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Bool, Float64, Float64MultiArray
 
 from caster_sim.physics.params import ParameterError, ParamSpec
 from caster_sim.ros.contract import (
-    DETECTED_QOS, DETECTED_TOPIC, DETECTOR_NODE, DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC,
-    HIT_ACK_QOS, HIT_ACK_TOPIC, IMU_LIVE_QOS, IMU_TOPIC, OUTCOME_ABANDONED,
-    OUTCOME_DECAYED, OUTCOME_SHIMMY, OUTCOME_SUPERSEDED, SPEED_READER_QOS, SPEED_TOPIC,
-    VERDICT_QOS, VERDICT_TOPIC, Verdict, decode_ack, encode_verdict)
+    CLOCK_TOPIC, DETECTED_QOS, DETECTED_TOPIC, DETECTOR_NODE, DETECTOR_STATE_QOS,
+    DETECTOR_STATE_TOPIC, DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC, HIT_ACK_QOS, HIT_ACK_TOPIC,
+    IMU_LIVE_QOS, IMU_TOPIC, OUTCOME_ABANDONED, OUTCOME_DECAYED, OUTCOME_SHIMMY,
+    OUTCOME_SUPERSEDED, OUTCOME_UNJUDGED_GAP, OUTCOME_UNJUDGED_SILENT, OUTCOME_UNJUDGED_START,
+    SIM_NODE, SPEED_READER_QOS, SPEED_TOPIC, UNJUDGED_OUTCOMES, VERDICT_QOS, VERDICT_TOPIC,
+    DetectorState,
+    Verdict, decode_ack, encode_detector_state, encode_verdict)
 from caster_sim.ros.ros_params import Decl, spec_descriptor, ValidatedParameters
 from caster_sim.ros.sim_watch import SimulatorWatch, default_to_sim_time, steady_clock
 from caster_sim.ros.spin import run_node
@@ -51,6 +64,7 @@ from caster_sim.shimmy import (DECAYED, DURATION_S, IDLE, SHIMMY, THRESHOLD_MPS2
                                WINDOW_S, ShimmyCriterion)
 
 from caster_bench.cdr import imu_stamp_accel
+from caster_bench.coverage import MAX_SPACING_SAMPLES, first_uncovered
 from caster_bench.sample_loss import SequenceCounter, stamp_ns
 
 NODE_NAME = DETECTOR_NODE
@@ -77,6 +91,11 @@ HISTORY_S = 1.0          # samples kept for the frequency estimate (and a criter
 N_DT_ESTIMATE = 20       # samples used to measure the Imu interval
 PERIODIC_S = 1.0         # periodic diagnostics, steady (wall) clock
 STALE_ACK_S = 5.0        # an ack sent this many wall seconds before it arrives is history
+# No Imu sample for this many wall seconds while /clock runs past the last one: the stream
+# stopped for this detector (a loaded machine delivers within a fraction of it).
+IMU_SILENT_S = 2.0
+UNJUDGED = 'unjudged'    # the state after a watch the samples did not cover
+FINISH_ACK_TIMEOUT_S = 1.0
 
 
 def _fmt(x: float) -> str:
@@ -107,6 +126,8 @@ class DetectorNode(Node):
         self._t_hit: float | None = None
         self._hit_id = math.nan
         self._verdict = None
+        self._unjudged: tuple[int, float, str] | None = None   # outcome, stamp, reason
+        self._imu_wall = time.monotonic()   # steady time of the last Imu (or of the start)
         self._hits = 0
         self._verdicts = 0
         self._speed = math.nan
@@ -122,6 +143,10 @@ class DetectorNode(Node):
                                                   VERDICT_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
                                                DIAGNOSTICS_QOS)
+        self._state_pub = self.create_publisher(Float64MultiArray, DETECTOR_STATE_TOPIC,
+                                                DETECTOR_STATE_QOS)
+        self._ready_sent: bool | None = None
+        self._speed_sent = False
         self._imu_sub = self.create_subscription(Imu, IMU_TOPIC, self._on_imu, IMU_LIVE_QOS,
                                                  raw=True)
         # Transient local: an ack sent before the simulator's writer matched this reader
@@ -179,12 +204,15 @@ class DetectorNode(Node):
                                      HISTORY_S)
         if self._hist_t.size:
             self._crit.update(self._hist_t, self._hist_a)
-        if self._t_hit is not None and self._verdict is None:
+        if self._watching():
             self._crit.hit(self._t_hit)
 
     # ---- inputs ---------------------------------------------------------------------------
     def _on_speed(self, msg: Float64) -> None:
         self._speed = msg.data
+        if not self._speed_sent:         # a client waits for the first speed heard
+            self._speed_sent = True
+            self._publish_state()
 
     def _on_ack(self, msg: Float64MultiArray, info) -> None:
         """A hit the simulator applied starts a watch; rejected hits are never watched."""
@@ -208,7 +236,7 @@ class DetectorNode(Node):
             # stamp it published: this one comes from a restarted simulator whose first
             # samples (and /clock) have not arrived yet.
             self._restart(ack.t_applied)
-        superseded = self._t_hit is not None and self._verdict is None
+        superseded = self._watching()
         if superseded:
             self.get_logger().warning(
                 f'hit at t={ack.t_applied:.6f} s came before the verdict of the hit at '
@@ -216,22 +244,53 @@ class DetectorNode(Node):
             self._publish_verdict(OUTCOME_SUPERSEDED)
         self._t_hit, self._hit_id = ack.t_applied, ack.hit_id
         self._verdict = None
+        self._unjudged = None
+        self._watch_wall = time.monotonic()
         self._hits += 1
         if self._crit is not None:
             self._crit.hit(self._t_hit)
         if not superseded:
             self.get_logger().info(f'hit at t={self._t_hit:.6f} s: watching')
+        self._check_history()
         self._publish_status()
+
+    def _watching(self) -> bool:
+        """A hit is watched: no verdict yet, not ended unjudged or abandoned."""
+        return self._t_hit is not None and self._verdict is None and self._unjudged is None
+
+    def _check_history(self) -> None:
+        """A new watch: do the samples already fed cover it from the hit on?"""
+        if self._dt is None or not self._watching():
+            return
+        t = self._hist_t
+        after = t > self._t_hit
+        prev = t[~after][-1] if np.any(~after) else None
+        i = first_uncovered(t[after], self._t_hit, self._dt, prev)
+        if i is not None:
+            self._end_unjudged(float(t[after][i]), prev is None and i == 0,
+                               float(t[after][i - 1]) if i else prev)
 
     def _on_imu(self, raw: bytes, info) -> None:
         # One executor round trip per message cannot keep up with several thousand per
         # second in Python: take everything already queued right here.
-        tb, ab, sb, nb = self._t_buf, self._a_buf, self._seq_buf, self._ns_buf
+        self._take(raw, info)
+        self._drain()
+        self._flush()
+        if not self._ready_sent and self._ready():    # a client waits for this at once
+            self._publish_state()
+
+    def _take(self, raw: bytes, info) -> None:
         t, a = imu_stamp_accel(raw)
-        tb.append(t)
-        ab.append(a)
-        sb.append(info['publication_sequence_number'] or 0)
-        nb.append(stamp_ns(raw))
+        self._t_buf.append(t)
+        self._a_buf.append(a)
+        self._seq_buf.append(info['publication_sequence_number'] or 0)
+        self._ns_buf.append(stamp_ns(raw))
+        self._imu_wall = time.monotonic()
+
+    def _drain(self) -> None:
+        """Take every Imu sample already queued (also before judging a silence)."""
+        tb, ab, sb, nb = self._t_buf, self._a_buf, self._seq_buf, self._ns_buf
+        n0 = len(tb)
         handle = self._imu_sub.handle
         with handle:
             while len(tb) < 20000:
@@ -243,7 +302,8 @@ class DetectorNode(Node):
                 ab.append(a)
                 sb.append(taken[1]['publication_sequence_number'] or 0)
                 nb.append(stamp_ns(taken[0]))
-        self._flush()
+        if len(tb) > n0:
+            self._imu_wall = time.monotonic()
 
     def _flush(self) -> None:
         """Feed the drained samples to the criterion; publish any verdict."""
@@ -287,16 +347,66 @@ class DetectorNode(Node):
             if abs(dt - self._dt) > 0.05 * self._dt:
                 self.get_logger().info(f'Imu interval changed: {self._dt:g} s -> {dt:g} s')
                 self._rebuild(dt)
+        # The samples must cover the watch: judge only up to where they stop covering it.
+        fail = (first_uncovered(t, self._t_hit, self._dt, self._t_last)
+                if self._watching() else None)
+        n = t.size if fail is None else fail
+        prev_t = self._t_last
         self._received += t.size
         if self._t_first is None:
             self._t_first = float(t[0])
         self._t_last = float(t[-1])
+        if self._crit is not None:
+            for verdict in self._crit.update(t[:n], a[:n]):
+                self._on_verdict(verdict)
         n_keep = int(round(HISTORY_S / self._dt)) + 1
         self._hist_t = np.concatenate([self._hist_t, t])[-n_keep:]
         self._hist_a = np.concatenate([self._hist_a, a])[-n_keep:]
-        if self._crit is not None:
-            for verdict in self._crit.update(t, a):
-                self._on_verdict(verdict)
+        if fail is None:
+            return
+        if self._watching():
+            self._end_unjudged(float(t[fail]), prev_t is None and fail == 0,
+                               float(t[fail - 1]) if fail else prev_t)
+        elif self._crit is not None:          # the verdict came before the gap
+            self._crit.update(t[n:], a[n:])
+
+    def _end_unjudged(self, t_at: float, at_start: bool, t_before: float | None) -> None:
+        """End the watch without a verdict: the samples do not cover it at ``t_at``."""
+        if at_start:
+            outcome = OUTCOME_UNJUDGED_START
+            reason = (f'the first {IMU_TOPIC} sample after the hit at t={self._t_hit:.6f} s '
+                      f'is at t={t_at:.6f} s: the detector was not fed at the hit (it '
+                      'started late, or its reader was not matched yet)')
+        else:
+            outcome = OUTCOME_UNJUDGED_GAP
+            reason = (f'no {IMU_TOPIC} sample between t={t_before:.6f} s and '
+                      f't={t_at:.6f} s ({(t_at - max(t_before, self._t_hit)) / self._dt:.0f} '
+                      f'intervals of {self._dt:g} s, more than {MAX_SPACING_SAMPLES:g}) in '
+                      f'the window of the hit at t={self._t_hit:.6f} s')
+        self._unjudge(outcome, t_at, reason)
+
+    def _unjudge(self, outcome: int, t_at: float, reason: str) -> None:
+        self._unjudged = (outcome, t_at, reason)
+        self.get_logger().warning(f'hit at t={self._t_hit:.6f} s not judged: {reason}')
+        self._publish_verdict(outcome, t_at=t_at)
+        if self._dt is not None:       # a criterion without the watch, with the history
+            self._rebuild(self._dt)
+        self._publish_status()
+
+    def _imu_silence(self) -> str | None:
+        """Why the Imu stream is silent while the simulator's clock runs on (None: not)."""
+        w = self._watch
+        silent_s = time.monotonic() - self._imu_wall
+        if not w.alive or w.sim_time is None or silent_s <= IMU_SILENT_S:
+            return None
+        last = self._t_last if self._t_last is not None else -math.inf
+        slack = MAX_SPACING_SAMPLES * (self._dt if self._dt is not None else 0.0)
+        if w.sim_time <= last + slack:
+            return None                # the simulator holds: nothing was published
+        since = ('none received yet' if self._t_last is None
+                 else f'the last at t={self._t_last:.6f} s')
+        return (f'no {IMU_TOPIC} sample for {silent_s:.1f} s while {CLOCK_TOPIC} of '
+                f'/{SIM_NODE} runs (t={w.sim_time:.3f} s; {since})')
 
     def _on_sim_restart(self, t_old: float, t_new: float) -> None:
         """/clock went back: a new simulator; its samples start a new history (a clock
@@ -306,7 +416,7 @@ class DetectorNode(Node):
             self._restart(t_new)
 
     def _restart(self, t0: float) -> None:
-        watching = self._t_hit is not None and self._verdict is None
+        watching = self._watching()
         self.get_logger().warning(
             f'simulated time went back from t={self._t_last:.6f} s to t={t0:.6f} s (the '
             'simulator restarted): Imu history cleared' + (
@@ -315,6 +425,7 @@ class DetectorNode(Node):
         if watching:
             self._publish_verdict(OUTCOME_ABANDONED)
             self._t_hit = None
+        self._unjudged = None
         self._t_last = None
         self._t_first = None
         self._hist_t = np.empty(0)
@@ -323,12 +434,15 @@ class DetectorNode(Node):
             self._rebuild(self._dt)
 
     # ---- outputs --------------------------------------------------------------------------
-    def _publish_verdict(self, outcome: int, verdict=None) -> None:
-        """/shimmy/verdict for the watched hit: a verdict, or why it gets none."""
+    def _publish_verdict(self, outcome: int, verdict=None, t_at: float = math.nan) -> None:
+        """/shimmy/verdict for the watched hit: a verdict, or why it gets none (``t_at``:
+        where an unjudged watch ended, with no amplitude)."""
         crit = self._crit
         if verdict is not None:
             t_verdict, amplitude, frequency = (verdict.t_verdict, verdict.amplitude,
                                                verdict.frequency)
+        elif outcome in UNJUDGED_OUTCOMES:
+            t_verdict, amplitude, frequency = t_at, math.nan, math.nan
         else:
             t_verdict = math.nan
             amplitude = crit.amplitude if crit is not None else math.nan
@@ -349,6 +463,8 @@ class DetectorNode(Node):
         """idle (no hit yet), watching (a hit without verdict), or the last verdict."""
         if self._verdict is not None:
             return SHIMMY if self._verdict.shimmy else DECAYED
+        if self._unjudged is not None:
+            return UNJUDGED
         return WATCHING if self._t_hit is not None else IDLE
 
     def _status_text(self) -> str:
@@ -361,6 +477,8 @@ class DetectorNode(Node):
         elif state == DECAYED and v is not None:
             text = (f'decayed: the vibration fell below {self._p("threshold"):g} m/s^2 '
                     f'{v.t_verdict - v.t_hit:.3f} s after the hit at t={v.t_hit:.6f} s')
+        elif state == UNJUDGED:
+            text = f'the hit at t={self._t_hit:.6f} s was not judged: {self._unjudged[2]}'
         elif state == WATCHING:
             text = f'watching the hit at t={self._t_hit:.6f} s'
         elif self._dt is None:
@@ -403,11 +521,14 @@ class DetectorNode(Node):
         lost_now = self._lost > self._lost_reported
         self._lost_reported = self._lost
         message = self._status_text()
+        silence = self._imu_silence()
         if not self._watch.alive:
             level, message = DiagnosticStatus.ERROR, f'{self._watch.describe()}; {message}'
         elif self._unfit is not None:
             level, message = DiagnosticStatus.ERROR, self._unfit
-        elif state == SHIMMY or lost_now or self._dt is None:
+        elif silence is not None:
+            level, message = DiagnosticStatus.ERROR, f'{silence}; {message}'
+        elif state in (SHIMMY, UNJUDGED) or lost_now or self._dt is None:
             level = DiagnosticStatus.WARN
         else:
             level = DiagnosticStatus.OK
@@ -417,15 +538,41 @@ class DetectorNode(Node):
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
         self._diag_pub.publish(msg)
+        self._publish_state()
+
+    def _ready(self) -> bool:
+        """A hit applied now would be judged: samples coming, interval known, window fits."""
+        return (self._crit is not None and self._watch.alive
+                and time.monotonic() - self._imu_wall <= 2 * PERIODIC_S)
+
+    def _publish_state(self, ready: bool | None = None) -> None:
+        """/shimmy_detector/state, for programs (``ready`` False: as the node stops)."""
+        ready = self._ready() if ready is None else ready
+        self._ready_sent = ready
+        self._state_pub.publish(encode_detector_state(DetectorState(
+            ready, self._speed, self._dt if self._dt is not None else math.nan,
+            self._t_last if self._t_last is not None else math.nan, self._received,
+            self._lost, self._hits, self._verdicts, self._watch.alive)))
 
     def _periodic(self) -> None:
+        self._drain()
         self._flush()
+        silence = self._imu_silence()
+        if silence is not None and self._watching():
+            self._unjudge(OUTCOME_UNJUDGED_SILENT, self._t_last if self._t_last is not None
+                          else math.nan, silence)
         self._publish_status()
+
+    def finish(self) -> None:
+        """On SIGINT/SIGTERM: a last state that says not ready, delivered before the node
+        goes (a client must not take a stopped detector's last state for a live one)."""
+        self._publish_state(ready=False)
+        self._state_pub.wait_for_all_acked(Duration(seconds=FINISH_ACK_TIMEOUT_S))
 
 
 def main(args=None) -> int:
     """Entry point (``ros2 run``): spin until Ctrl-C or shutdown; 2 on a bad parameter."""
-    return run_node(DetectorNode, NODE_NAME, args)
+    return run_node(DetectorNode, NODE_NAME, args, finish=True)
 
 if __name__ == '__main__':
     raise SystemExit(main())

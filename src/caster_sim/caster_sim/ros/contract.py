@@ -22,7 +22,12 @@ Machine messages (all times simulated seconds, forces N):
 * ``/shimmy/verdict`` :class:`Verdict` ``[hit_id, t_hit_s, t_verdict_s, outcome,
   amplitude_mps2, frequency_hz, roller_speed_mps, imu_lost]``; ``outcome`` 0 decayed,
   1 shimmy, 2 superseded (a later hit restarted the watch: no verdict), 3 abandoned (the
-  simulator restarted before the verdict).
+  simulator restarted before the verdict), 4 to 6 not judged: the detector's Imu samples
+  do not cover the window (:data:`UNJUDGED_OUTCOMES`).
+* ``/shimmy_detector/state`` :class:`DetectorState` ``[ready, roller_speed_mps,
+  imu_interval_s, last_imu_stamp_s, imu_received, imu_lost, hits, verdicts,
+  simulator_alive]``: what the detector hears (``ready`` 1 while a hit applied now would
+  be judged: Imu samples coming, their interval known, the window fits).
 * ``/caster/state`` (``sensor_msgs/JointState``): names :data:`STATE_NAMES`, roller speed in
   ``velocity[ROLLER_SPEED_INDEX]`` (:func:`roller_speed`).
 """
@@ -57,6 +62,7 @@ HIT_ACK_TOPIC = f'/{SIM_NODE}/hit_ack'
 PENDULUM_STATE_TOPIC = '/pendulum/state'
 DETECTED_TOPIC = '/shimmy/detected'
 VERDICT_TOPIC = '/shimmy/verdict'
+DETECTOR_STATE_TOPIC = f'/{DETECTOR_NODE}/state'
 FIRE_SERVICE = '/pendulum/fire'
 RESET_SERVICE = f'/{SIM_NODE}/reset'
 # the swivel pendulum rig (swivel_rig_node): its accelerometer, its geometry as JSON
@@ -100,6 +106,7 @@ RIG_GEOMETRY_QOS = _qos(1, latched=True)
 PENDULUM_STATE_QOS = _qos(1, latched=True)
 VERDICT_QOS = _qos(100, latched=True)         # depth 100: no verdict overwritten unsent
 DETECTED_QOS = _qos(1, latched=True)
+DETECTOR_STATE_QOS = _qos(1, latched=True)    # a late client gets the current state
 DIAGNOSTICS_QOS = _qos(100)
 CLOCK_QOS = _qos(10)
 CLOCK_READER_QOS = _qos(1, reliable=False)    # as rclpy's TimeSource subscribes
@@ -304,8 +311,17 @@ OUTCOME_DECAYED = 0
 OUTCOME_SHIMMY = 1
 OUTCOME_SUPERSEDED = 2      # a later hit restarted the watch: this hit gets no verdict
 OUTCOME_ABANDONED = 3       # the simulator restarted before the verdict
+# Not judged: the detector's Imu samples do not cover the window from the hit to the
+# verdict, so any verdict would be made of samples it does not have.
+OUTCOME_UNJUDGED_START = 4  # its first sample after the hit comes too late (it started late)
+OUTCOME_UNJUDGED_GAP = 5    # samples missing in the window (gap, or a new simulator)
+OUTCOME_UNJUDGED_SILENT = 6  # no Imu sample came while the simulator's clock ran on
+UNJUDGED_OUTCOMES = (OUTCOME_UNJUDGED_START, OUTCOME_UNJUDGED_GAP, OUTCOME_UNJUDGED_SILENT)
 OUTCOMES = {OUTCOME_DECAYED: 'decayed', OUTCOME_SHIMMY: 'shimmy',
-            OUTCOME_SUPERSEDED: 'superseded', OUTCOME_ABANDONED: 'abandoned'}
+            OUTCOME_SUPERSEDED: 'superseded', OUTCOME_ABANDONED: 'abandoned',
+            OUTCOME_UNJUDGED_START: 'not judged: no Imu samples at the hit',
+            OUTCOME_UNJUDGED_GAP: 'not judged: Imu samples missing in the window',
+            OUTCOME_UNJUDGED_SILENT: 'not judged: the Imu stream stopped'}
 
 
 @dataclass(frozen=True)
@@ -336,6 +352,11 @@ class Verdict:
         return self.outcome in (OUTCOME_SHIMMY, OUTCOME_DECAYED)
 
     @property
+    def unjudged(self) -> bool:
+        """The detector did not judge the hit: its Imu samples do not cover the window."""
+        return self.outcome in UNJUDGED_OUTCOMES
+
+    @property
     def state(self) -> str:
         return OUTCOMES.get(self.outcome, f'outcome {self.outcome}')
 
@@ -345,6 +366,9 @@ class Verdict:
         return self.t_verdict - self.t_hit
 
     def describe(self) -> str:
+        if self.unjudged:
+            return (f'hit at t={self.t_hit:.3f} s: NOT JUDGED ({self.state}, found at '
+                    f't={self.t_verdict:.3f} s; {self.imu_lost} Imu samples lost)')
         if not self.judged:
             return f'hit at t={self.t_hit:.3f} s: no verdict ({self.state})'
         return (f'hit at t={self.t_hit:.3f} s: {"SHIMMY" if self.shimmy else "no shimmy"} '
@@ -362,3 +386,38 @@ def encode_verdict(v: Verdict) -> Float64MultiArray:
 def decode_verdict(data) -> Verdict:
     v = _values(data, len(VERDICT_FIELDS), VERDICT_TOPIC)
     return Verdict(v[0], v[1], v[2], int(v[3]), v[4], v[5], v[6], int(v[7]))
+
+
+# --- /shimmy_detector/state --------------------------------------------------------------
+DETECTOR_STATE_FIELDS = ('ready', 'roller_speed_mps', 'imu_interval_s', 'last_imu_stamp_s',
+                         'imu_received', 'imu_lost', 'hits', 'verdicts', 'simulator_alive')
+
+
+@dataclass(frozen=True)
+class DetectorState:
+    """What the detector hears: ``ready`` while a hit applied now would be judged (Imu
+    samples arriving, their interval [s] known, the window fits), the roller speed [m/s]
+    it would report (nan before any), the stamp of its last Imu sample (simulated s), its
+    counts, and whether it sees the simulator's /clock."""
+
+    ready: bool
+    roller_speed: float
+    imu_interval: float
+    last_imu_stamp: float
+    imu_received: int
+    imu_lost: int
+    hits: int
+    verdicts: int
+    simulator_alive: bool
+
+
+def encode_detector_state(s: DetectorState) -> Float64MultiArray:
+    return _array(','.join(DETECTOR_STATE_FIELDS),
+                  [s.ready, s.roller_speed, s.imu_interval, s.last_imu_stamp, s.imu_received,
+                   s.imu_lost, s.hits, s.verdicts, s.simulator_alive])
+
+
+def decode_detector_state(data) -> DetectorState:
+    v = _values(data, len(DETECTOR_STATE_FIELDS), DETECTOR_STATE_TOPIC)
+    return DetectorState(v[0] != 0.0, v[1], v[2], v[3], int(v[4]), int(v[5]), int(v[6]),
+                         int(v[7]), v[8] != 0.0)

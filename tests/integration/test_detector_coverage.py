@@ -1,0 +1,172 @@
+"""/shimmy_detector never judges a window its Imu samples do not cover (real executable,
+real DDS): a hit before its first sample, a gap inside the window, an Imu stream that stops
+while /clock runs. Each ends as a distinct ``not judged`` outcome on /shimmy/verdict, no
+/shimmy/detected, WARN or ERROR on /diagnostics. And /shimmy_detector/state tells programs
+whether a hit applied now would be judged (the client's readiness).
+
+The test plays the simulator with real publishers (helpers of test_pendulum_detector).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu
+from std_msgs.msg import Bool, Float64, Float64MultiArray
+
+from caster_sim.ros.contract import (
+    DETECTOR_STATE_QOS, DETECTOR_STATE_TOPIC, HIT_ACK_QOS, HIT_ACK_TOPIC, OUTCOME_SHIMMY,
+    OUTCOME_UNJUDGED_GAP, OUTCOME_UNJUDGED_SILENT, OUTCOME_UNJUDGED_START, VERDICT_QOS,
+    VERDICT_TOPIC, decode_detector_state, decode_verdict)
+from tests.integration._harness import NodeProcess, RosHelper, wait_until, tracebacks
+from tests.integration.test_pendulum_detector import (
+    DT, IMU_QOS, LATCHED, detector_values, play, publish_clock, synthetic_stream)
+
+SUSTAINED = (0.5, 1.0)   # synthetic_stream: a decaying sine after 0.5 s, sustained after 1 s
+HIT = 1.0
+
+
+def _start(ros_env):
+    node = NodeProcess('caster_bench', 'detector_node', env=ros_env).start()
+    ros = RosHelper('test_detector_coverage').__enter__()
+    diags = ros.record('/diagnostics', DiagnosticArray, qos=QoSProfile(
+        depth=1000, reliability=ReliabilityPolicy.RELIABLE), raw=False)
+    detected = ros.record('/shimmy/detected', Bool, qos=LATCHED, raw=False)
+    verdicts = ros.record(VERDICT_TOPIC, Float64MultiArray, qos=VERDICT_QOS, raw=False)
+    states = ros.record(DETECTOR_STATE_TOPIC, Float64MultiArray, qos=DETECTOR_STATE_QOS,
+                        raw=False)
+    pubs = [ros.publisher('/caster/imu', Imu, IMU_QOS),
+            ros.publisher(HIT_ACK_TOPIC, Float64MultiArray, HIT_ACK_QOS),
+            ros.publisher('/treadmill/speed', Float64, 10),
+            ros.publisher('/clock', Clock, 10)]
+    wait_until(lambda: all(p.get_subscription_count() >= 1 for p in pubs), 30,
+               'the detector to match the test publishers')
+    ros.wait_for_publishers(VERDICT_TOPIC, timeout=30)
+    ros.wait_for_publishers(DETECTOR_STATE_TOPIC, timeout=30)
+    return node, ros, diags, detected, verdicts, states
+
+
+def _stop(node, ros):
+    ros.__exit__(None, None, None)
+    if node.running:
+        assert node.stop() == 0, node.output
+    assert not tracebacks(node.output), node.output
+
+
+def _one_verdict(verdicts, node, diags, timeout=20.0):
+    msg = verdicts.wait_for(lambda m: True, timeout=timeout,
+                            what=f'an outcome on {VERDICT_TOPIC}\n{node.output}')
+    return decode_verdict(msg.data)
+
+
+def _unjudged_status(diags):
+    return diags.wait_for(lambda m: (lambda v: v is not None and v['state'] == 'unjudged')(
+        detector_values(m)), timeout=10, what='a status of the unjudged hit')
+
+
+def test_a_hit_before_the_detectors_first_sample_is_not_judged(ros_env):
+    # The detector hears of the hit (its acknowledgement) before any Imu sample, and the
+    # samples begin 0.5 s after the hit: a flat start it must not call "decayed".
+    node, ros, diags, detected, verdicts, _ = _start(ros_env)
+    try:
+        t, a, keep = synthetic_stream(2.5, SUSTAINED)
+        keep &= t >= HIT + 0.5
+        a[:] = 0.0                    # what a decayed caster looks like: flat
+        play(ros, t, a, keep, (HIT,))
+        v = _one_verdict(verdicts, node, diags)
+        assert v.outcome == OUTCOME_UNJUDGED_START and v.unjudged and not v.judged, v
+        assert v.t_hit == HIT and math.isnan(v.amplitude), v
+        assert abs(v.t_verdict - (HIT + 0.5)) <= 1.5 * DT, v   # its first sample
+        st = detector_values(_unjudged_status(diags))
+        assert st['_level'] == DiagnosticStatus.WARN, st
+        assert 'not judged' in st['_message'] and 'started late' in st['_message'], st
+        time.sleep(0.5)
+        assert detected.count == 0, [m.data for m in detected.messages()]
+        assert verdicts.count == 1, [decode_verdict(m.data) for m in verdicts.messages()]
+    finally:
+        _stop(node, ros)
+
+
+def test_a_gap_in_the_window_is_not_judged_and_two_missing_samples_are_tolerated(ros_env):
+    # A sustained vibration after the hit: without the gap it is shimmy at t = 11 s. Two
+    # samples missing at 1.5 s are tolerated, 50 missing at 2.0 s end the watch unjudged.
+    node, ros, diags, detected, verdicts, _ = _start(ros_env)
+    try:
+        t, a, keep = synthetic_stream(2.5, SUSTAINED)
+        for t_gap, n in ((1.5, 2), (2.0, 50)):
+            i = int(np.searchsorted(t, t_gap))
+            keep[i:i + n] = False
+        play(ros, t, a, keep, (HIT,))
+        v = _one_verdict(verdicts, node, diags)
+        assert v.outcome == OUTCOME_UNJUDGED_GAP and v.unjudged, v
+        first_after = float(t[int(np.searchsorted(t, 2.0)) + 50])
+        assert abs(v.t_verdict - first_after) <= 1e-9, v
+        st = detector_values(_unjudged_status(diags))
+        assert 'no /caster/imu sample between' in st['_message'], st
+        assert detected.count == 0
+    finally:
+        _stop(node, ros)
+
+
+def test_an_imu_stream_that_stops_while_the_clock_runs_is_not_judged(ros_env):
+    node, ros, diags, detected, verdicts, _ = _start(ros_env)
+    try:
+        t, a, keep = synthetic_stream(1.6, SUSTAINED)
+        play(ros, t, a, keep, (HIT,))
+        t0 = time.monotonic()
+        sim_t = 1.6
+        while verdicts.count == 0 and time.monotonic() - t0 < 10.0:
+            sim_t += 0.01                       # the simulator runs on, no Imu arrives
+            publish_clock(ros, sim_t)
+            time.sleep(0.01)
+        v = _one_verdict(verdicts, node, diags, timeout=1.0)
+        waited = time.monotonic() - t0
+        assert v.outcome == OUTCOME_UNJUDGED_SILENT and v.unjudged, v
+        assert 2.0 <= waited <= 4.5, f'{waited:.2f} s until the silence was judged'
+        err = diags.wait_for(lambda m: (lambda s: s is not None and s['_level'] == DiagnosticStatus.ERROR
+                                        and 'no /caster/imu sample for' in s['_message'])(
+            detector_values(m)), timeout=5, what='an ERROR status naming the silent Imu')
+        assert err is not None
+        assert detected.count == 0
+    finally:
+        _stop(node, ros)
+
+
+def _play_until_stopped(ros, t, a, keep):
+    try:
+        play(ros, t, a, keep, (HIT,))
+    except AssertionError:        # the detector stopped: no subscriber matched any more
+        pass
+
+
+def test_the_detector_state_says_when_a_hit_would_be_judged(ros_env):
+    node, ros, diags, detected, verdicts, states = _start(ros_env)
+    try:
+        first = decode_detector_state(states.wait_for(lambda m: True, timeout=10,
+                                                      what='a detector state').data)
+        assert not first.ready and math.isnan(first.roller_speed), first
+        # 20 simulated s at 2000 samples per wall second: still streaming when it stops
+        t, a, keep = synthetic_stream(20.0, SUSTAINED)
+        player = threading.Thread(target=_play_until_stopped, args=(ros, t, a, keep),
+                                  daemon=True)
+        player.start()
+        v = _one_verdict(verdicts, node, diags)
+        assert v.outcome == OUTCOME_SHIMMY, v   # a covered window is judged as before
+        live = decode_detector_state(states.wait_for(
+            lambda m: (lambda d: d.ready and d.verdicts == 1)(decode_detector_state(m.data)),
+            timeout=5, what='a ready state after the verdict').data)
+        assert live.roller_speed == 2.5 and abs(live.imu_interval - DT) < 1e-9, live
+        assert live.hits == 1 and live.verdicts == 1 and live.simulator_alive, live
+        n = states.count
+        assert node.stop() == 0, node.output       # Ctrl-C while the stream goes on
+        after = [decode_detector_state(m.data) for m in states.messages(n)]
+        assert after and not after[-1].ready, after
+        player.join(15.0)
+    finally:
+        _stop(node, ros)
