@@ -32,8 +32,16 @@ SUSTAINED = (0.5, 1.0)   # synthetic_stream: a decaying sine after 0.5 s, sustai
 HIT = 1.0
 
 
-def _start(ros_env):
+def _start(ros_env, state: bool = False):
     node = NodeProcess('caster_bench', 'detector_node', env=ros_env).start()
+    try:
+        return (node, *_connect(state))
+    except BaseException:
+        node.stop()
+        raise
+
+
+def _connect(state: bool):
     ros = RosHelper('test_detector_coverage').__enter__()
     diags = ros.record('/diagnostics', DiagnosticArray, qos=QoSProfile(
         depth=1000, reliability=ReliabilityPolicy.RELIABLE), raw=False)
@@ -48,14 +56,17 @@ def _start(ros_env):
     wait_until(lambda: all(p.get_subscription_count() >= 1 for p in pubs), 30,
                'the detector to match the test publishers')
     ros.wait_for_publishers(VERDICT_TOPIC, timeout=30)
-    ros.wait_for_publishers(DETECTOR_STATE_TOPIC, timeout=30)
-    return node, ros, diags, detected, verdicts, states
+    if state:
+        ros.wait_for_publishers(DETECTOR_STATE_TOPIC, timeout=30)
+    return ros, diags, detected, verdicts, states
 
 
 def _stop(node, ros):
-    ros.__exit__(None, None, None)
-    if node.running:
-        assert node.stop() == 0, node.output
+    try:
+        ros.__exit__(None, None, None)
+    finally:
+        if node.running:
+            assert node.stop() == 0, node.output
     assert not tracebacks(node.output), node.output
 
 
@@ -146,7 +157,7 @@ def _play_until_stopped(ros, t, a, keep):
 
 
 def test_the_detector_state_says_when_a_hit_would_be_judged(ros_env):
-    node, ros, diags, detected, verdicts, states = _start(ros_env)
+    node, ros, diags, detected, verdicts, states = _start(ros_env, state=True)
     try:
         first = decode_detector_state(states.wait_for(lambda m: True, timeout=10,
                                                       what='a detector state').data)

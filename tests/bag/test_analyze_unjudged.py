@@ -1,0 +1,72 @@
+"""`analyze` never turns a hit nobody could judge into a verdict: the detector's
+not-judged record is reported as such, and the recomputed criterion refuses a window the
+bag's own samples do not cover (a bag written without DDS)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+from rclpy.serialization import serialize_message
+
+from caster_bench.analysis.hits import analyze_bag
+from caster_bench.bag.writer import BagWriter
+from caster_sim.ros.contract import (OUTCOME_UNJUDGED_START, OUTCOMES, Verdict,
+                                     encode_verdict)
+from tests.bag._helpers import make_imu, run_cli
+
+T_HIT = 1.0
+
+
+def _bag(path, imu_from: float, unjudged_record: bool, n: int = 4000) -> None:
+    """1 kHz Imu from ``imu_from`` s (flat: a caster at rest), a hit at 1 s announced at
+    0.9 s; optionally the detector's not-judged record of that hit."""
+    from std_msgs.msg import Float64, Float64MultiArray
+    w = BagWriter(str(path))
+    ti = w.add_topic('/caster/imu', 'sensor_msgs/msg/Imu')
+    th = w.add_topic('/pendulum/hit', 'std_msgs/msg/Float64MultiArray')
+    ts = w.add_topic('/treadmill/speed', 'std_msgs/msg/Float64')
+    tv = w.add_topic('/shimmy/verdict', 'std_msgs/msg/Float64MultiArray')
+    t0 = 1_800_000_000_000_000_000
+    for i in range(n):
+        t = i * 1e-3
+        log = t0 + i * 1_000_000
+        if i == 900:
+            w.write(th, log, serialize_message(Float64MultiArray(data=[T_HIT, 0.01, 20.0])),
+                    log)
+        if i % 100 == 0:
+            w.write(ts, log, serialize_message(Float64(data=2.5)), log)
+        if t >= imu_from - 1e-9:
+            w.write(ti, log, serialize_message(make_imu(i)), log)
+        if unjudged_record and i == 1600:
+            v = Verdict(1.0, T_HIT, imu_from, OUTCOME_UNJUDGED_START, math.nan, math.nan,
+                        2.5, 0)
+            w.write(tv, log, serialize_message(encode_verdict(v)), log)
+    w.close()
+
+
+def test_a_bag_that_begins_after_the_hit_is_not_recomputed_as_decayed(tmp_path):
+    _bag(tmp_path / 'late', imu_from=1.5, unjudged_record=False)
+    _, (h,) = analyze_bag(str(tmp_path / 'late'))
+    # flat samples from 0.5 s after the hit: the criterion alone would say "decayed"
+    assert h.recomputed_shimmy is None and h.agree is None, h
+    assert any('do not cover the hit' in n for n in h.notes), h.notes
+
+
+def test_a_covered_flat_record_is_still_recomputed_as_decayed(tmp_path):
+    _bag(tmp_path / 'covered', imu_from=0.0, unjudged_record=False)
+    _, (h,) = analyze_bag(str(tmp_path / 'covered'))
+    assert h.recomputed_shimmy is False, h
+
+
+def test_the_detectors_not_judged_record_is_reported_as_not_judged(tmp_path):
+    _bag(tmp_path / 'unjudged', imu_from=1.5, unjudged_record=True)
+    r = run_cli('analyze', str(tmp_path / 'unjudged'), '--json')
+    assert r.returncode == 0, r.stderr
+    (h,) = [json.loads(line) for line in r.stdout.splitlines()]
+    assert h['detector_shimmy'] is None and h['recomputed_shimmy'] is None, h
+    assert h['detector_outcome'] == OUTCOMES[OUTCOME_UNJUDGED_START], h
+    assert any('did not judge' in n for n in h['notes']), h['notes']
+    r = run_cli('analyze', str(tmp_path / 'unjudged'))
+    assert 'detector: not judged' in r.stdout, r.stdout
+    assert 'DISAGREE' not in r.stdout + r.stderr
