@@ -181,3 +181,31 @@ def test_the_detector_state_says_when_a_hit_would_be_judged(ros_env):
         player.join(15.0)
     finally:
         _stop(node, ros)
+
+
+def test_a_lowered_imu_rate_is_measured_and_a_window_across_it_is_not_judged(ros_env):
+    # 1 kHz up to 1 s, then 10 Hz (imu_rate_hz lowered at run time): each 10 Hz sample
+    # arrives alone, and the detector must still measure the new interval. The watch of
+    # the hit at 0.5 s spans the change: not judged, and no sample is called lost.
+    node, ros, diags, detected, verdicts, _ = _start(ros_env)
+    try:
+        fast = np.round(np.arange(1, 1001) * DT, 9)
+        slow = np.round(1.0 + np.arange(1, 81) * 0.1, 9)
+        t = np.concatenate([fast, slow])
+        a = 5.0 * np.sin(2 * np.pi * 3.0 * t)
+        keep = np.ones(t.size, bool)
+        play(ros, t[:1000], a[:1000], keep[:1000], (0.5,))
+        play(ros, t[1000:], a[1000:], keep[1000:], (), rate=40.0)
+        v = _one_verdict(verdicts, node, diags)
+        assert v.outcome == OUTCOME_UNJUDGED_GAP and v.t_verdict == slow[0], v
+        st = detector_values(_unjudged_status(diags))
+        assert 'none lost by sequence numbers' in st['_message'], st
+        publish_clock(ros, float(t[-1]))
+        last = diags.wait_for(lambda m: (lambda s: s is not None and float(
+            s['last_imu_stamp_s']) >= t[-1] - 1e-9)(detector_values(m)), timeout=10,
+            what='a status after the last sample')
+        values = detector_values(last)
+        assert abs(float(values['imu_interval_s']) - 0.1) < 1e-9, values
+        assert values['imu_lost'] == '0', values
+    finally:
+        _stop(node, ros)

@@ -22,9 +22,10 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from caster_sim.ros.contract import (
-    FIRE_SERVICE, HIT_ACK_QOS, HIT_ACK_TOPIC, IMU_TOPIC, OUTCOME_DECAYED, OUTCOME_SHIMMY,
+    DETECTOR_STATE_QOS, DETECTOR_STATE_TOPIC, FIRE_SERVICE, HIT_ACK_QOS, HIT_ACK_TOPIC, IMU_TOPIC, OUTCOME_DECAYED, OUTCOME_SHIMMY,
     PENDULUM_STATE_QOS, PENDULUM_STATE_TOPIC, STATE_TOPIC, TREADMILL_NODE, VERDICT_QOS,
-    VERDICT_TOPIC, decode_ack, decode_pendulum_state, decode_verdict, roller_speed)
+    VERDICT_TOPIC, decode_ack, decode_detector_state, decode_pendulum_state, decode_verdict,
+    roller_speed)
 from tests.integration._harness import NodeProcess, RosHelper, tracebacks, wait_until
 
 STARTUP_S = 120.0             # a loaded 2-core machine, first start compiles the numba code
@@ -93,10 +94,15 @@ def run_experiment(ros: RosHelper) -> list:
     wait_until(lambda: {'pendulum', 'shimmy_detector'} <= {
         i.node_name for i in ros.node.get_subscriptions_info_by_topic(HIT_ACK_TOPIC)},
         STARTUP_S, 'the pendulum and the detector subscribing the acks')
+    # the detector says it is fed (a hit before its first Imu sample is not judged)
+    detector = ros.record(DETECTOR_STATE_TOPIC, Float64MultiArray, qos=DETECTOR_STATE_QOS,
+                          raw=False)
     out = []
     for speed, outcome, verdict_s in ((0.3, OUTCOME_DECAYED, 30), (2.5, OUTCOME_SHIMMY, 40)):
         set_speed_and_settle(ros, states, speed)
         wait_armed(ros, pend)
+        detector.wait_for_last(lambda m: decode_detector_state(m.data).ready, timeout=60,
+                               what=f'{DETECTOR_STATE_TOPIC} ready')
         ack = fire_until_applied(ros, acks)
         v = verdict_for(verdicts, ack, verdict_s)
         assert v.outcome == outcome and v.roller_speed == speed, v

@@ -89,6 +89,7 @@ PARAMS: dict[str, tuple[float, ParamSpec]] = {
 }
 HISTORY_S = 1.0          # samples kept for the frequency estimate (and a criterion rebuild)
 N_DT_ESTIMATE = 20       # samples used to measure the Imu interval
+N_DT_RECENT = 51         # stamps whose spacings tell a changed interval
 PERIODIC_S = 1.0         # periodic diagnostics, steady (wall) clock
 STALE_ACK_S = 5.0        # an ack sent this many wall seconds before it arrives is history
 # No Imu sample for this many wall seconds while /clock runs past the last one: the stream
@@ -117,6 +118,8 @@ class DetectorNode(Node):
         self._ns_buf: list[int] = []        # their stamps [ns]
         self._loss = SequenceCounter()
         self._hist_t = np.empty(0)          # last HISTORY_S of fed samples
+        self._recent_t = np.empty(0)        # last N_DT_RECENT stamps (the interval)
+        self._batch_lost = 0                # lost by sequence numbers in the last batch
         self._hist_a = np.empty(0)
         self._t_last: float | None = None
         self._t_first: float | None = None
@@ -128,6 +131,7 @@ class DetectorNode(Node):
         self._verdict = None
         self._unjudged: tuple[int, float, str] | None = None   # outcome, stamp, reason
         self._imu_wall = time.monotonic()   # steady time of the last Imu (or of the start)
+        self._watch_wall = -math.inf        # steady time the watch began
         self._hits = 0
         self._verdicts = 0
         self._speed = math.nan
@@ -318,6 +322,7 @@ class DetectorNode(Node):
             # lost while watching: gaps, and the start of a restarted simulator
             lost = self._loss.lost_since_first - self._lost
             self._lost = self._loss.lost_since_first
+            self._batch_lost = lost
             if lost:
                 self.get_logger().warning(
                     f'{lost} Imu samples lost ({self._lost} in all, by sequence numbers: '
@@ -342,8 +347,11 @@ class DetectorNode(Node):
                 self._t_buf, self._a_buf = list(t), list(a)
                 return
             self._rebuild(float(np.median(np.diff(t))))
-        elif t.size >= 50:
-            dt = float(np.median(np.diff(t)))
+        # The interval from the last N_DT_RECENT stamps, whatever the chunks: at a low rate
+        # every chunk holds one sample.
+        self._recent_t = np.concatenate([self._recent_t, t])[-N_DT_RECENT:]
+        if self._recent_t.size == N_DT_RECENT:
+            dt = float(np.median(np.diff(self._recent_t)))
             if abs(dt - self._dt) > 0.05 * self._dt:
                 self.get_logger().info(f'Imu interval changed: {self._dt:g} s -> {dt:g} s')
                 self._rebuild(dt)
@@ -383,6 +391,9 @@ class DetectorNode(Node):
                       f't={t_at:.6f} s ({(t_at - max(t_before, self._t_hit)) / self._dt:.0f} '
                       f'intervals of {self._dt:g} s, more than {MAX_SPACING_SAMPLES:g}) in '
                       f'the window of the hit at t={self._t_hit:.6f} s')
+            if not self._batch_lost and not self._loss.unavailable:
+                reason += (' (none lost by sequence numbers: the stream came sparser, '
+                           'e.g. imu_rate_hz lowered)')
         self._unjudge(outcome, t_at, reason)
 
     def _unjudge(self, outcome: int, t_at: float, reason: str) -> None:
@@ -393,13 +404,16 @@ class DetectorNode(Node):
             self._rebuild(self._dt)
         self._publish_status()
 
-    def _imu_silence(self) -> str | None:
-        """Why the Imu stream is silent while the simulator's clock runs on (None: not)."""
+    def _imu_silence(self, since_wall: float = -math.inf,
+                     since_t: float = -math.inf) -> str | None:
+        """Why the Imu stream is silent while the simulator's clock runs on (None: not):
+        no sample for IMU_SILENT_S wall seconds (and since ``since_wall``, steady time)
+        while /clock is past the last one (and past ``since_t``, simulated)."""
         w = self._watch
-        silent_s = time.monotonic() - self._imu_wall
+        silent_s = time.monotonic() - max(self._imu_wall, since_wall)
         if not w.alive or w.sim_time is None or silent_s <= IMU_SILENT_S:
             return None
-        last = self._t_last if self._t_last is not None else -math.inf
+        last = max(self._t_last if self._t_last is not None else -math.inf, since_t)
         slack = MAX_SPACING_SAMPLES * (self._dt if self._dt is not None else 0.0)
         if w.sim_time <= last + slack:
             return None                # the simulator holds: nothing was published
@@ -430,6 +444,7 @@ class DetectorNode(Node):
         self._t_first = None
         self._hist_t = np.empty(0)
         self._hist_a = np.empty(0)
+        self._recent_t = np.empty(0)
         if self._dt is not None:
             self._rebuild(self._dt)
 
@@ -557,8 +572,9 @@ class DetectorNode(Node):
     def _periodic(self) -> None:
         self._drain()
         self._flush()
-        silence = self._imu_silence()
-        if silence is not None and self._watching():
+        silence = (self._imu_silence(self._watch_wall, self._t_hit) if self._watching()
+                   else None)
+        if silence is not None:
             self._unjudge(OUTCOME_UNJUDGED_SILENT, self._t_last if self._t_last is not None
                           else math.nan, silence)
         self._publish_status()
