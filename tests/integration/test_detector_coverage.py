@@ -21,9 +21,9 @@ from sensor_msgs.msg import Imu
 from std_msgs.msg import Bool, Float64, Float64MultiArray
 
 from caster_sim.ros.contract import (
-    DETECTOR_STATE_QOS, DETECTOR_STATE_TOPIC, HIT_ACK_QOS, HIT_ACK_TOPIC, OUTCOME_SHIMMY,
+    ACK_APPLIED, DETECTOR_STATE_QOS, DETECTOR_STATE_TOPIC, HIT_ACK_QOS, HIT_ACK_TOPIC, OUTCOME_SHIMMY,
     OUTCOME_UNJUDGED_GAP, OUTCOME_UNJUDGED_SILENT, OUTCOME_UNJUDGED_START, VERDICT_QOS,
-    VERDICT_TOPIC, decode_detector_state, decode_verdict)
+    VERDICT_TOPIC, HitAck, decode_detector_state, decode_verdict, encode_ack)
 from tests.integration._harness import NodeProcess, RosHelper, wait_until, tracebacks
 from tests.integration.test_pendulum_detector import (
     DT, IMU_QOS, LATCHED, detector_values, play, publish_clock, synthetic_stream)
@@ -207,5 +207,32 @@ def test_a_lowered_imu_rate_is_measured_and_a_window_across_it_is_not_judged(ros
         values = detector_values(last)
         assert abs(float(values['imu_interval_s']) - 0.1) < 1e-9, values
         assert values['imu_lost'] == '0', values
+    finally:
+        _stop(node, ros)
+
+
+def test_bad_inputs_are_never_judged(ros_env):
+    # An "applied" acknowledgement without a finite time is not watched; ten samples with
+    # a NaN acceleration inside a real hit's window are missing samples, not a vibration
+    # that never falls below the threshold.
+    node, ros, diags, detected, verdicts, states = _start(ros_env, state=True)
+    try:
+        ros.publish(HIT_ACK_TOPIC, encode_ack(HitAck(7.0, ACK_APPLIED, math.nan, 0.01, 20.0,
+                                                     0.5)), HIT_ACK_QOS)
+        node.wait_for_output('ignored an acknowledgement of an applied hit without a '
+                             'finite time', timeout=10)
+        t, a, keep = synthetic_stream(2.5, SUSTAINED)
+        i = int(np.searchsorted(t, 1.8))
+        a[i:i + 10] = math.nan
+        # fed before the hit, as the detector says (discovery can cost the first samples)
+        play(ros, t[:400], a[:400], keep[:400], ())
+        states.wait_for(lambda m: decode_detector_state(m.data).ready, timeout=10,
+                        what='the detector ready')
+        play(ros, t[400:], a[400:], keep[400:], (HIT,))
+        v = _one_verdict(verdicts, node, diags)
+        assert v.outcome == OUTCOME_UNJUDGED_GAP and v.t_hit == HIT, v
+        assert abs(v.t_verdict - t[i + 10]) <= 1e-9, v
+        assert verdicts.count == 1 and detected.count == 0
+        assert 'non-finite linear_acceleration.y dropped' in node.output, node.output
     finally:
         _stop(node, ros)

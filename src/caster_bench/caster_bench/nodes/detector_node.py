@@ -228,6 +228,11 @@ class DetectorNode(Node):
         if not ack.applied:
             self.get_logger().info(f'not watched: {ack.reason}')
             return
+        if not math.isfinite(ack.t_applied):      # no simulator sends it: nothing to watch
+            self.get_logger().warning(
+                f'ignored an acknowledgement of an applied hit without a finite time: '
+                f't_applied_s={ack.t_applied!r}')
+            return
         age_s = (info['received_timestamp'] - info['source_timestamp']) * 1e-9
         if age_s > STALE_ACK_S:
             self.get_logger().info(
@@ -340,6 +345,13 @@ class DetectorNode(Node):
         ref = -math.inf if self._t_last is None else self._t_last
         keep = t > np.maximum.accumulate(np.concatenate([[ref], t[:-1]]))
         t, a = t[keep], a[keep]
+        bad = ~np.isfinite(a)
+        if bad.any():     # never from the simulator; a NaN would never fall below threshold
+            self.get_logger().warning(
+                f'{int(bad.sum())} {IMU_TOPIC} samples with a non-finite '
+                'linear_acceleration.y dropped (they count as missing in a window)',
+                throttle_duration_sec=1.0)
+            t, a = t[~bad], a[~bad]
         if not t.size:
             return
         if self._dt is None:
