@@ -236,3 +236,28 @@ def test_bad_inputs_are_never_judged(ros_env):
         assert 'non-finite linear_acceleration.y dropped' in node.output, node.output
     finally:
         _stop(node, ros)
+
+
+def test_the_rule_of_coverage_and_of_old_acknowledgements():
+    """The two pure rules behind the outcomes above, at their edges."""
+    from caster_bench.coverage import MAX_SPACING_SAMPLES, first_uncovered
+    from caster_bench.nodes.detector_node import ACK_OLD, ACK_RESTART, ACK_WATCH, ack_kind
+    t = np.round(np.arange(1, 101) * DT, 9)
+    assert first_uncovered(t, 0.05, DT) is None                      # begins before the hit
+    assert first_uncovered(t[60:], 0.05, DT) == 0                     # begins 11 ms after it
+    assert first_uncovered(t[52:], 0.05, DT) is None                  # 3 ms after: ok
+    assert first_uncovered(t[53:], 0.05, DT) == 0                     # 4 ms after: not
+    assert first_uncovered(t[60:], 0.05, DT, prev=0.04) == 0          # a gap across the hit
+    g = np.concatenate([t[:70], t[73:]])                               # 3 missing at 71 ms
+    assert first_uncovered(g, 0.05, DT) == 70
+    assert first_uncovered(g, 0.08, DT) is None                        # the gap before the hit
+    assert first_uncovered(np.concatenate([t[:70], t[72:]]), 0.05, DT) is None  # 2 missing
+    assert MAX_SPACING_SAMPLES == 3.5
+    # an ack of a hit ahead of the stream starts a watch; a fresh one behind it is a new
+    # simulator; a late one (history) behind the first sample or the watched hit is old
+    assert ack_kind(5.0, 0.01, 1.0, 4.9, None) == ACK_WATCH
+    assert ack_kind(0.5, 0.01, 1.0, 4.9, None) == ACK_RESTART
+    assert ack_kind(0.5, 4.5, 1.0, 4.9, None) == ACK_OLD
+    assert ack_kind(2.0, 4.5, 1.0, 4.9, 3.0) == ACK_OLD
+    assert ack_kind(2.0, 4.5, 1.0, 4.9, None) == ACK_WATCH           # in its history
+    assert ack_kind(0.5, 4.5, None, None, None) == ACK_WATCH

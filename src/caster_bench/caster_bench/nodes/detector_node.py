@@ -99,6 +99,31 @@ UNJUDGED = 'unjudged'    # the state after a watch the samples did not cover
 FINISH_ACK_TIMEOUT_S = 1.0
 
 
+ACK_WATCH, ACK_RESTART, ACK_OLD = 'watch', 'restart', 'old'
+FRESH_ACK_S = 1.0        # an ack older than this (wall s) is history, not a new simulator
+
+
+def ack_kind(t_applied: float, age_s: float, t_first: float | None, t_last: float | None,
+             t_watched: float | None) -> str:
+    """What an applied hit's acknowledgement means to the detector.
+
+    A simulator applies a hit at or after its own time, which is at or after every stamp
+    it published, so a fresh ack of a hit before the last stamp comes from a restarted
+    simulator whose first samples have not arrived yet (ACK_RESTART). An ack delivered
+    late (``age_s`` > FRESH_ACK_S wall seconds: the transient-local history a new
+    detector receives) of a hit before its first sample, or before the hit it watches, is
+    the past (ACK_OLD: not watched). Anything else starts a watch (ACK_WATCH).
+    """
+    if t_last is None or t_applied >= t_last:
+        return ACK_WATCH
+    if age_s <= FRESH_ACK_S:
+        return ACK_RESTART
+    if (t_first is not None and t_applied < t_first) or (
+            t_watched is not None and t_applied <= t_watched):
+        return ACK_OLD
+    return ACK_WATCH
+
+
 def _fmt(x: float) -> str:
     return repr(float(x))
 
@@ -240,10 +265,15 @@ class DetectorNode(Node):
                 f'acknowledged {age_s:.1f} s ago, before this detector ran')
             return
         self._flush()
-        if self._t_last is not None and ack.t_applied < self._t_last:
-            # A simulator applies a hit at or after its own time, which is at or after every
-            # stamp it published: this one comes from a restarted simulator whose first
-            # samples (and /clock) have not arrived yet.
+        kind = ack_kind(ack.t_applied, age_s, self._t_first, self._t_last,
+                        self._t_hit if self._watching() else None)
+        if kind == ACK_OLD:
+            self.get_logger().info(
+                f'not watched: hit {ack.hit_id:.0f} at t={ack.t_applied:.6f} s, acknowledged '
+                f'{age_s:.1f} s ago, lies before this detector\'s first Imu sample or the '
+                'hit it watches (the history of the acknowledgements)')
+            return
+        if kind == ACK_RESTART:
             self._restart(ack.t_applied)
         superseded = self._watching()
         if superseded:
