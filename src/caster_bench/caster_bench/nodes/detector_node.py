@@ -103,23 +103,25 @@ ACK_WATCH, ACK_RESTART, ACK_OLD = 'watch', 'restart', 'old'
 FRESH_ACK_S = 1.0        # an ack older than this (wall s) is history, not a new simulator
 
 
-def ack_kind(t_applied: float, age_s: float, t_first: float | None, t_last: float | None,
+def ack_kind(t_applied: float, age_s: float, t_kept: float | None, t_last: float | None,
              t_watched: float | None) -> str:
     """What an applied hit's acknowledgement means to the detector.
 
-    A simulator applies a hit at or after its own time, which is at or after every stamp
-    it published, so a fresh ack of a hit before the last stamp comes from a restarted
-    simulator whose first samples have not arrived yet (ACK_RESTART). An ack delivered
-    late (``age_s`` > FRESH_ACK_S wall seconds: the transient-local history a new
-    detector receives) of a hit before its first sample, or before the hit it watches, is
-    the past (ACK_OLD: not watched). Anything else starts a watch (ACK_WATCH).
+    ``t_kept``: the oldest sample it keeps, ``t_last`` its last, ``t_watched`` the hit it
+    watches (None: none). A hit ahead of the stream starts a watch (ACK_WATCH). Before
+    the kept samples: a simulator applies a hit at or after its own time, which is at or
+    after every stamp it published, so a fresh ack (``age_s`` <= FRESH_ACK_S wall
+    seconds) comes from a restarted simulator whose samples have not arrived yet
+    (ACK_RESTART); a late one is history (ACK_OLD). Inside the kept samples (an ack
+    delivered after samples that follow it: a detector that just started gets the acks
+    as history after its first samples) it starts a watch, which the coverage of the
+    window then decides, unless it is older than the watched hit (ACK_OLD).
     """
     if t_last is None or t_applied >= t_last:
         return ACK_WATCH
-    if age_s <= FRESH_ACK_S:
-        return ACK_RESTART
-    if (t_first is not None and t_applied < t_first) or (
-            t_watched is not None and t_applied <= t_watched):
+    if t_kept is None or t_applied < t_kept:
+        return ACK_RESTART if age_s <= FRESH_ACK_S else ACK_OLD
+    if t_watched is not None and t_applied <= t_watched:
         return ACK_OLD
     return ACK_WATCH
 
@@ -265,12 +267,13 @@ class DetectorNode(Node):
                 f'acknowledged {age_s:.1f} s ago, before this detector ran')
             return
         self._flush()
-        kind = ack_kind(ack.t_applied, age_s, self._t_first, self._t_last,
+        kind = ack_kind(ack.t_applied, age_s,
+                        float(self._hist_t[0]) if self._hist_t.size else None, self._t_last,
                         self._t_hit if self._watching() else None)
         if kind == ACK_OLD:
             self.get_logger().info(
                 f'not watched: hit {ack.hit_id:.0f} at t={ack.t_applied:.6f} s, acknowledged '
-                f'{age_s:.1f} s ago, lies before this detector\'s first Imu sample or the '
+                f'{age_s:.1f} s ago, lies before the Imu samples this detector keeps or the '
                 'hit it watches (the history of the acknowledgements)')
             return
         if kind == ACK_RESTART:
