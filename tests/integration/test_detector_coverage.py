@@ -217,10 +217,11 @@ def test_bad_inputs_are_never_judged(ros_env):
     # that never falls below the threshold.
     node, ros, diags, detected, verdicts, states = _start(ros_env, state=True)
     try:
-        ros.publish(HIT_ACK_TOPIC, encode_ack(HitAck(7.0, ACK_APPLIED, math.nan, 0.01, 20.0,
-                                                     0.5)), HIT_ACK_QOS)
-        node.wait_for_output('ignored an acknowledgement of an applied hit without a '
-                             'finite time', timeout=10)
+        for t_applied in (math.nan, -48.0):    # -48: it passed for a restarted simulator
+            ros.publish(HIT_ACK_TOPIC, encode_ack(HitAck(7.0, ACK_APPLIED, t_applied, 0.01,
+                                                         20.0, 0.5)), HIT_ACK_QOS)
+            node.wait_for_output('ignored an acknowledgement of an applied hit without a '
+                                 f'finite time >= 0: t_applied_s={t_applied!r}', timeout=10)
         t, a, keep = synthetic_stream(2.5, SUSTAINED)
         i = int(np.searchsorted(t, 1.8))
         a[i:i + 10] = math.nan

@@ -255,9 +255,10 @@ class DetectorNode(Node):
         if not ack.applied:
             self.get_logger().info(f'not watched: {ack.reason}')
             return
-        if not math.isfinite(ack.t_applied):      # no simulator sends it: nothing to watch
+        if not (math.isfinite(ack.t_applied) and ack.t_applied >= 0.0):
+            # no simulator sends it (its time starts at 0): it would pass for a restart
             self.get_logger().warning(
-                f'ignored an acknowledgement of an applied hit without a finite time: '
+                'ignored an acknowledgement of an applied hit without a finite time >= 0: '
                 f't_applied_s={ack.t_applied!r}')
             return
         age_s = (info['received_timestamp'] - info['source_timestamp']) * 1e-9
