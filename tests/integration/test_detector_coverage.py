@@ -21,9 +21,10 @@ from sensor_msgs.msg import Imu
 from std_msgs.msg import Bool, Float64, Float64MultiArray
 
 from caster_sim.ros.contract import (
-    ACK_APPLIED, DETECTOR_STATE_QOS, DETECTOR_STATE_TOPIC, HIT_ACK_QOS, HIT_ACK_TOPIC, OUTCOME_SHIMMY,
-    OUTCOME_UNJUDGED_GAP, OUTCOME_UNJUDGED_SILENT, OUTCOME_UNJUDGED_START, VERDICT_QOS,
-    VERDICT_TOPIC, HitAck, decode_detector_state, decode_verdict, encode_ack)
+    ACK_APPLIED, DETECTOR_STATE_QOS, DETECTOR_STATE_TOPIC, HIT_ACK_QOS, HIT_ACK_TOPIC,
+    OUTCOME_SHIMMY, OUTCOME_UNJUDGED_GAP, OUTCOME_UNJUDGED_SILENT, OUTCOME_UNJUDGED_START,
+    OUTCOME_UNJUDGED_STOPPED, VERDICT_QOS, VERDICT_TOPIC, HitAck, decode_detector_state,
+    decode_verdict, encode_ack)
 from tests.integration._harness import NodeProcess, RosHelper, wait_until, tracebacks
 from tests.integration.test_pendulum_detector import (
     DT, IMU_QOS, LATCHED, detector_values, play, publish_clock, synthetic_stream)
@@ -140,10 +141,12 @@ def test_an_imu_stream_that_stops_while_the_clock_runs_is_not_judged(ros_env):
         waited = time.monotonic() - t0
         assert v.outcome == OUTCOME_UNJUDGED_SILENT and v.unjudged, v
         assert 2.0 <= waited <= 4.5, f'{waited:.2f} s until the silence was judged'
-        err = diags.wait_for(lambda m: (lambda s: s is not None and s['_level'] == DiagnosticStatus.ERROR
-                                        and 'no /caster/imu sample for' in s['_message'])(
-            detector_values(m)), timeout=5, what='an ERROR status naming the silent Imu')
-        assert err is not None
+
+        def silent_error(m):
+            s = detector_values(m)
+            return (s is not None and s['_level'] == DiagnosticStatus.ERROR
+                    and 'no /caster/imu sample for' in s['_message'])
+        diags.wait_for(silent_error, timeout=5, what='an ERROR status naming the silent Imu')
         assert detected.count == 0
     finally:
         _stop(node, ros)
@@ -268,3 +271,18 @@ def test_the_rule_of_coverage_and_of_old_acknowledgements():
     assert ack_kind(4.5, 4.5, 3.9, 4.9, None) == ACK_WATCH
     assert ack_kind(4.5, 0.5, 3.9, 4.9, 4.6) == ACK_OLD
     assert ack_kind(0.5, 4.5, None, None, None) == ACK_WATCH
+
+
+def test_a_detector_stopped_during_a_watch_says_so(ros_env):
+    # Ctrl-C 0.5 simulated s into a watch: a new detector would not take the hit up, so a
+    # client waiting for its verdict hears that it will not come.
+    node, ros, diags, detected, verdicts, _ = _start(ros_env)
+    try:
+        t, a, keep = synthetic_stream(1.5, SUSTAINED)
+        play(ros, t, a, keep, (HIT,))
+        assert node.stop() == 0, node.output
+        v = _one_verdict(verdicts, node, diags, timeout=5)
+        assert v.outcome == OUTCOME_UNJUDGED_STOPPED and v.t_hit == HIT, v
+        assert abs(v.t_verdict - 1.5) <= 1e-9, v
+    finally:
+        _stop(node, ros)

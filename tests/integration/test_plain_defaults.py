@@ -22,10 +22,10 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from caster_sim.ros.contract import (
-    DETECTOR_STATE_QOS, DETECTOR_STATE_TOPIC, FIRE_SERVICE, HIT_ACK_QOS, HIT_ACK_TOPIC, IMU_TOPIC, OUTCOME_DECAYED, OUTCOME_SHIMMY,
-    PENDULUM_STATE_QOS, PENDULUM_STATE_TOPIC, STATE_TOPIC, TREADMILL_NODE, VERDICT_QOS,
-    VERDICT_TOPIC, decode_ack, decode_detector_state, decode_pendulum_state, decode_verdict,
-    roller_speed)
+    DETECTOR_STATE_QOS, DETECTOR_STATE_TOPIC, FIRE_SERVICE, HIT_ACK_QOS, HIT_ACK_TOPIC,
+    IMU_TOPIC, OUTCOME_DECAYED, OUTCOME_SHIMMY, PENDULUM_STATE_QOS, PENDULUM_STATE_TOPIC,
+    STATE_TOPIC, TREADMILL_NODE, VERDICT_QOS, VERDICT_TOPIC, decode_ack, decode_detector_state,
+    decode_pendulum_state, decode_verdict, roller_speed)
 from tests.integration._harness import NodeProcess, RosHelper, tracebacks, wait_until
 
 STARTUP_S = 120.0             # a loaded 2-core machine, first start compiles the numba code

@@ -54,6 +54,7 @@ from caster_sim.ros.contract import (
     DETECTOR_STATE_TOPIC, DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC, HIT_ACK_QOS, HIT_ACK_TOPIC,
     IMU_LIVE_QOS, IMU_TOPIC, OUTCOME_ABANDONED, OUTCOME_DECAYED, OUTCOME_SHIMMY,
     OUTCOME_SUPERSEDED, OUTCOME_UNJUDGED_GAP, OUTCOME_UNJUDGED_SILENT, OUTCOME_UNJUDGED_START,
+    OUTCOME_UNJUDGED_STOPPED,
     SIM_NODE, SPEED_READER_QOS, SPEED_TOPIC, UNJUDGED_OUTCOMES, VERDICT_QOS, VERDICT_TOPIC,
     DetectorState,
     Verdict, decode_ack, encode_detector_state, encode_verdict)
@@ -626,10 +627,17 @@ class DetectorNode(Node):
         self._publish_status()
 
     def finish(self) -> None:
-        """On SIGINT/SIGTERM: a last state that says not ready, delivered before the node
-        goes (a client must not take a stopped detector's last state for a live one)."""
+        """On SIGINT/SIGTERM: the watch in progress ends not judged (a restarted detector
+        would not take it up), and a last state says not ready (a client must not take a
+        stopped detector's last state for a live one); both delivered before the node goes.
+        """
+        if self._watching():
+            self._unjudge(OUTCOME_UNJUDGED_STOPPED,
+                          self._t_last if self._t_last is not None else math.nan,
+                          'the detector was stopped before the verdict')
         self._publish_state(ready=False)
-        self._state_pub.wait_for_all_acked(Duration(seconds=FINISH_ACK_TIMEOUT_S))
+        for pub in (self._verdict_pub, self._state_pub):
+            pub.wait_for_all_acked(Duration(seconds=FINISH_ACK_TIMEOUT_S))
 
 
 def main(args=None) -> int:

@@ -22,8 +22,8 @@ Machine messages (all times simulated seconds, forces N):
 * ``/shimmy/verdict`` :class:`Verdict` ``[hit_id, t_hit_s, t_verdict_s, outcome,
   amplitude_mps2, frequency_hz, roller_speed_mps, imu_lost]``; ``outcome`` 0 decayed,
   1 shimmy, 2 superseded (a later hit restarted the watch: no verdict), 3 abandoned (the
-  simulator restarted before the verdict), 4 to 6 not judged: the detector's Imu samples
-  do not cover the window (:data:`UNJUDGED_OUTCOMES`).
+  simulator restarted before the verdict), 4 to 7 not judged: the detector's Imu samples
+  do not cover the window, or it was stopped first (:data:`UNJUDGED_OUTCOMES`).
 * ``/shimmy_detector/state`` :class:`DetectorState` ``[ready, roller_speed_mps,
   imu_interval_s, last_imu_stamp_s, imu_received, imu_lost, hits, verdicts,
   simulator_alive]``: what the detector hears (``ready`` 1 while a hit applied now would
@@ -316,12 +316,15 @@ OUTCOME_ABANDONED = 3       # the simulator restarted before the verdict
 OUTCOME_UNJUDGED_START = 4  # its first sample after the hit comes too late (it started late)
 OUTCOME_UNJUDGED_GAP = 5    # samples missing in the window (gap, or a new simulator)
 OUTCOME_UNJUDGED_SILENT = 6  # no Imu sample came while the simulator's clock ran on
-UNJUDGED_OUTCOMES = (OUTCOME_UNJUDGED_START, OUTCOME_UNJUDGED_GAP, OUTCOME_UNJUDGED_SILENT)
+OUTCOME_UNJUDGED_STOPPED = 7  # the detector was stopped (Ctrl-C) before the verdict
+UNJUDGED_OUTCOMES = (OUTCOME_UNJUDGED_START, OUTCOME_UNJUDGED_GAP, OUTCOME_UNJUDGED_SILENT,
+                     OUTCOME_UNJUDGED_STOPPED)
 OUTCOMES = {OUTCOME_DECAYED: 'decayed', OUTCOME_SHIMMY: 'shimmy',
             OUTCOME_SUPERSEDED: 'superseded', OUTCOME_ABANDONED: 'abandoned',
             OUTCOME_UNJUDGED_START: 'not judged: no Imu samples at the hit',
             OUTCOME_UNJUDGED_GAP: 'not judged: Imu samples missing in the window',
-            OUTCOME_UNJUDGED_SILENT: 'not judged: the Imu stream stopped'}
+            OUTCOME_UNJUDGED_SILENT: 'not judged: the Imu stream stopped',
+            OUTCOME_UNJUDGED_STOPPED: 'not judged: the detector was stopped'}
 
 
 @dataclass(frozen=True)
