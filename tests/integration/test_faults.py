@@ -19,10 +19,10 @@ from std_srvs.srv import Trigger
 
 from caster_sim.ros.contract import (
     ACK_APPLIED_LATE, ACK_DURATION, ACK_HORIZON, ACK_MALFORMED, ACK_PEAK, CLOCK_TOPIC,
-    DETECTOR_NODE, DIAGNOSTICS_TOPIC, FIRE_SERVICE, HIT_ACK_QOS, HIT_ACK_TOPIC, HIT_QOS,
-    HIT_TOPIC, PENDULUM_NODE, RECORDER_NODE, SIM_NODE, SPEED_TOPIC, TREADMILL_NODE,
-    VERDICT_QOS, VERDICT_TOPIC, Hit,
-    decode_ack, decode_verdict, encode_hit)
+    DETECTOR_NODE, DETECTOR_STATE_QOS, DETECTOR_STATE_TOPIC, DIAGNOSTICS_TOPIC, FIRE_SERVICE,
+    HIT_ACK_QOS, HIT_ACK_TOPIC, HIT_QOS, HIT_TOPIC, PENDULUM_NODE, RECORDER_NODE, SIM_NODE,
+    SPEED_TOPIC, TREADMILL_NODE, VERDICT_QOS, VERDICT_TOPIC, Hit, decode_ack,
+    decode_detector_state, decode_verdict, encode_hit)
 from tests.integration._harness import NodeProcess, RosHelper, tracebacks, wait_until
 from tests.integration.test_plain_defaults import (DETECTOR, PENDULUM, RECORDER, SIM,
                                                    STARTUP_S, TREADMILL, fire_until_applied, start,
@@ -62,6 +62,8 @@ def test_a_killed_simulator_is_noticed_and_a_restarted_one_works_again(ros_env, 
             acks = ros.record(HIT_ACK_TOPIC, Float64MultiArray, qos=HIT_ACK_QOS, raw=False)
             verdicts = ros.record(VERDICT_TOPIC, Float64MultiArray, qos=VERDICT_QOS,
                                   raw=False)
+            detector = ros.record(DETECTOR_STATE_TOPIC, Float64MultiArray,
+                                  qos=DETECTOR_STATE_QOS, raw=False)
             speeds = ros.record(SPEED_TOPIC, Float64, qos=QoSProfile(
                 depth=1000, reliability=ReliabilityPolicy.RELIABLE), raw=False)
             wait_until(lambda: {PENDULUM_NODE, DETECTOR_NODE} <= {
@@ -95,6 +97,10 @@ def test_a_killed_simulator_is_noticed_and_a_restarted_one_works_again(ros_env, 
             assert r.successful, r.reason
             speeds.wait_for_last(lambda m: m.data == 2.5, timeout=60,
                                  what='the roller at 2.5 m/s on the new simulator')
+            # the detector says it is fed by the new simulator (a hit before its first new
+            # sample is not judged: under load its reader can match seconds late)
+            detector.wait_for_last(lambda m: decode_detector_state(m.data).ready, timeout=60,
+                                   what=f'{DETECTOR_STATE_TOPIC} ready again')
             ack = fire_until_applied(ros, acks)
             assert ack.t_applied < 60.0, f'hit at {ack.t_applied} s: not the new clock'
             v = verdict_for(verdicts, ack, 30)
