@@ -42,6 +42,7 @@ setup(
             'pendulum_node = caster_bench.nodes.pendulum_node:main',
             'detector_node = caster_bench.nodes.detector_node:main',
             'recorder_node = caster_bench.nodes.recorder_node:main',
+            'swivel_damper_node = caster_bench.nodes.swivel_damper_node:main',
             'caster-bench = caster_bench.cli.main:main',
         ],
     },

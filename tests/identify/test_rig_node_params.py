@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 
 from caster_bench.cli.rig import _NODE, _RTF
-from caster_sim.nodes.sim_node import _declarations as sim_declarations
+from caster_sim.ros.sim_params import declarations as sim_declarations
 from caster_sim.nodes.swivel_rig_node import _declarations as rig_declarations
 
 

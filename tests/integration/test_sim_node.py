@@ -339,7 +339,7 @@ def test_state_history_spans_the_imu_history():
     """/caster/state keeps (and its readers take) at least as many simulated seconds as the
     Imu history, at every state_rate_hz <= imu_rate_hz the node accepts: a catch-up burst
     that the Imu history absorbs loses no state either."""
-    from caster_sim.nodes.sim_node import _declarations
+    from caster_sim.ros.sim_params import declarations as _declarations
     from caster_sim.ros.contract import IMU_QOS, STATE_QOS
     ranges = {d.name: d.descriptor.integer_range[0] for d in _declarations()
               if d.name in ('imu_rate_hz', 'state_rate_hz')}

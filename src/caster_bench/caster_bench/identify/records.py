@@ -24,7 +24,7 @@ import numpy as np
 from caster_sim.physics.params import ParameterError
 from caster_sim.ros.contract import IMU_TOPIC, RIG_GEOMETRY_TOPIC, RIG_IMU_TOPIC
 
-from ..cdr import imu_stamp_accel, imu_stamp_vectors
+from caster_sim.ros.cdr import imu_stamp_accel, imu_stamp_vectors
 
 CSV_COLUMNS = ('time_s', 'accel_y_mps2')
 MIN_SAMPLES = 100

@@ -50,7 +50,7 @@ from caster_sim.ros.spin import run_node
 from caster_sim.shimmy import (DECAYED, DURATION_S, IDLE, SHIMMY, THRESHOLD_MPS2, WATCHING,
                                WINDOW_S, ShimmyCriterion)
 
-from caster_bench.cdr import imu_stamp_accel
+from caster_sim.ros.cdr import imu_stamp_accel
 from caster_bench.sample_loss import SequenceCounter, stamp_ns
 
 NODE_NAME = DETECTOR_NODE

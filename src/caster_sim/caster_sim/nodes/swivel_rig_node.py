@@ -6,8 +6,8 @@ Sec. IV-A, Fig. 5; docs/model.md, "The swivel pendulum rig"), on the pattern of 
 * paced against the wall clock at ``real_time_factor`` (a steady timer advances the rig by
   the elapsed wall time in whole samples, the rest carried over; no sample is skipped),
   every sample published as one ``sensor_msgs/Imu`` on ``/swivel_rig/imu`` (stamp =
-  simulated time), built with sim_node's CDR templates; ``/clock`` after every chunk when
-  ``publish_clock``;
+  simulated time), built with the CDR templates of caster_sim.ros.cdr; ``/clock`` after
+  every chunk when ``publish_clock``;
 * the pendulum is held at ``release_angle`` until ``/swivel_rig/release``
   (``std_srvs/Trigger``) lets it go at the current simulated time, from rest; a release
   while it swings lifts it back to ``release_angle`` first;
@@ -30,7 +30,6 @@ tangential, y along the swivel axis, z along the pendulum towards the axis;
 from __future__ import annotations
 
 import json
-import time
 from typing import Any, Mapping
 
 import numpy as np
@@ -43,12 +42,12 @@ from std_srvs.srv import Trigger
 
 from caster_sim.physics.swivel_rig import (ALL_SPECS, FRAME_ID, GEOMETRY, RigParams,
                                            RigSimulator)
-from caster_sim.nodes.sim_node import imu_template
 from caster_sim.ros.contract import (DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC, IMU_QOS,
                                      RIG_GEOMETRY_QOS, RIG_GEOMETRY_TOPIC, RIG_IMU_TOPIC,
                                      RIG_NODE)
-from caster_sim.ros.pacing import (TICK_S, ClockPublisher, SensorNoise, StartHold,
-                                   chunk_samples, pacing_declarations, stamps)
+from caster_sim.ros.cdr import imu_template
+from caster_sim.ros.pacing import (TICK_S, ClockPublisher, Pacer, SensorNoise, StartHold,
+                                   pacing_declarations, stamps)
 from caster_sim.ros.ros_params import Decl, ValidatedParameters, int_descriptor, \
     spec_descriptor
 from caster_sim.ros.spin import run_node
@@ -96,7 +95,7 @@ class SwivelRigNode(Node):
         warm.advance(np.array([1e-3]))
         self._sim = RigSimulator(rig_params_from(v))
         self._rate = int(v['imu_rate_hz'])
-        self._rtf = float(v['real_time_factor'])
+        self._pacer = Pacer(v['real_time_factor'], self._rate)
         self._publish_clock = bool(v['publish_clock'])
         self._noise = SensorNoise(v)
         self._set_noise(v)
@@ -114,15 +113,14 @@ class SwivelRigNode(Node):
         self._publish_geometry()
 
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._wall_last = time.monotonic()
-        self._budget = 0.0
         self._hold = StartHold(self, self._imu_pub, IMU_TOPIC, v['wait_for_subscribers'])
         if self._publish_clock:
             self._sim_clock.publish(self._sim.t)
         self.create_timer(TICK_S, self._tick, clock=steady)
         self.create_timer(DIAG_PERIOD_S, self._publish_diagnostics, clock=steady)
         self.get_logger().info(
-            f'swivel_rig: {self._rate} Hz Imu on {IMU_TOPIC}, real_time_factor {self._rtf:g}; '
+            f'swivel_rig: {self._rate} Hz Imu on {IMU_TOPIC}, real_time_factor '
+            f'{self._pacer.rtf:g}; '
             f'held at {self._sim.params.release_angle:g} rad until {NODE_NAME}/release')
 
     # -- parameters ---------------------------------------------------------------------
@@ -135,9 +133,9 @@ class SwivelRigNode(Node):
                 'parameters changed: ' + ', '.join(f'{k}={changed[k]}' for k in changed))
         if 'imu_rate_hz' in changed:
             self._rate, self._t0, self._k = int(v['imu_rate_hz']), self._sim.t, 0
-            self._budget = 0.0
+            self._pacer.restart(self._rate)
         if 'real_time_factor' in changed:
-            self._rtf = float(v['real_time_factor'])
+            self._pacer.rtf = float(v['real_time_factor'])
         if 'publish_clock' in changed:
             self._publish_clock = bool(v['publish_clock'])
         if set(changed) & {'accel_noise_std', 'gyro_noise_std', 'noise_seed'}:
@@ -172,20 +170,17 @@ class SwivelRigNode(Node):
 
     # -- pacing and publishing ----------------------------------------------------------
     def _tick(self) -> None:
-        wall = time.monotonic()
         if self._hold.holding():
-            self._wall_last = wall
+            self._pacer.hold()
             return
-        self._budget += (wall - self._wall_last) * self._rtf * self._rate
-        self._wall_last = wall
-        n = chunk_samples(self._budget, self._rtf, self._rate)
+        n = self._pacer.chunk()
         if n <= 0:
             return
         k = self._k + np.arange(1, n + 1)
         was_resting = self._sim.t_rest
         traj = self._sim.advance(self._t0 + k / self._rate)
         self._k += n
-        self._budget -= n
+        self._pacer.spent(n)
         acc = traj.accel
         gyro = np.zeros((n, 3))
         gyro[:, 1] = traj.phi_dot
@@ -213,7 +208,7 @@ class SwivelRigNode(Node):
                   'released_at_s': num(sim.t_release), 'rest_at_s': num(sim.t_rest),
                   'turns': str(sim.turns), 'angle_rad': f'{sim.phi:.6g}',
                   'imu_rate_hz': str(self._rate), 'imu_published': str(self._published),
-                  'real_time_factor': f'{self._rtf:g}', 'last_event': self._last_event}
+                  'real_time_factor': f'{self._pacer.rtf:g}', 'last_event': self._last_event}
         st.values = [KeyValue(key=k, value=val) for k, val in values.items()]
         arr = DiagnosticArray(status=[st])
         arr.header.stamp = self.get_clock().now().to_msg()

@@ -24,7 +24,15 @@ Machine messages (all times simulated seconds, forces N):
   1 shimmy, 2 superseded (a later hit restarted the watch: no verdict), 3 abandoned (the
   simulator restarted before the verdict).
 * ``/caster/state`` (``sensor_msgs/JointState``): names :data:`STATE_NAMES`, roller speed in
-  ``velocity[ROLLER_SPEED_INDEX]`` (:func:`roller_speed`).
+  ``velocity[ROLLER_SPEED_INDEX]`` (:func:`roller_speed`), the swivel torque applied by the
+  actuator about A [N m] in ``effort[TORQUE_EFFORT_INDEX]`` (the theta joint's effort).
+* ``/caster/swivel_torque`` (``geometry_msgs/WrenchStamped``): the swivel torque command
+  [N m] in ``wrench.torque.z`` (about the swivel axis A, +z up, REP-103), ``header.frame_id``
+  :data:`SWIVEL_FRAME`, ``header.stamp`` the stamp of the Imu sample it answers (simulated
+  time). A standard stamped type: a recorder, ``ros2 topic echo`` and any controller
+  written for real hardware read it without a custom message, and the stamp is what the
+  lockstep loop and the loop latency measurement need (std_msgs/Float64 has none). Only
+  torque.z is used: the actuator drives the swivel axis alone.
 """
 
 from __future__ import annotations
@@ -59,6 +67,7 @@ DETECTED_TOPIC = '/shimmy/detected'
 VERDICT_TOPIC = '/shimmy/verdict'
 FIRE_SERVICE = '/pendulum/fire'
 RESET_SERVICE = f'/{SIM_NODE}/reset'
+SWIVEL_TORQUE_TOPIC = '/caster/swivel_torque'
 # the swivel pendulum rig (swivel_rig_node): its accelerometer, its geometry as JSON
 # (std_msgs/String, transient local), the release (std_srvs/Trigger)
 RIG_IMU_TOPIC = f'/{RIG_NODE}/imu'
@@ -69,6 +78,7 @@ RIG_RELEASE_SERVICE = f'/{RIG_NODE}/release'
 SWIVEL_FRAME = 'swivel_link'          # rotates with the caster (REP-103 axes)
 STATE_NAMES = ('theta', 'y_A', 'beta', 'x_A')
 ROLLER_SPEED_INDEX = 3                # /caster/state velocity[3]: roller speed [m/s]
+TORQUE_EFFORT_INDEX = 0               # /caster/state effort[0]: applied swivel torque [N m]
 
 
 def _qos(depth: int, reliable: bool = True, latched: bool = False) -> QoSProfile:
@@ -102,6 +112,7 @@ VERDICT_QOS = _qos(100, latched=True)         # depth 100: no verdict overwritte
 DETECTED_QOS = _qos(1, latched=True)
 DIAGNOSTICS_QOS = _qos(100)
 CLOCK_QOS = _qos(10)
+SWIVEL_TORQUE_QOS = _qos(100)                 # a command per Imu sample; none dropped
 CLOCK_READER_QOS = _qos(1, reliable=False)    # as rclpy's TimeSource subscribes
 
 

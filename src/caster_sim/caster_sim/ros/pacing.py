@@ -1,7 +1,7 @@
-"""What the paced simulator nodes share (sim_node, swivel_rig_node): the pacing, the start
-hold, /clock, simulated-time stamps and the sensor noise, with the one declaration of their
-parameters (``pacing_declarations``; ``PACING_SPECS`` holds the ranges, which
-``caster-bench rig`` checks too).
+"""What the paced simulator nodes share (sim_node, swivel_rig_node): the pacing
+(:class:`Pacer`), the start hold, /clock, simulated-time stamps and the sensor noise, with
+the one declaration of their parameters (``pacing_declarations``; ``PACING_SPECS`` holds
+the ranges, which ``caster-bench rig`` checks too).
 
 Importable without rclpy (the command line reads ``PACING_SPECS`` before any ROS import):
 the ROS imports are inside the functions that need them.
@@ -9,6 +9,7 @@ the ROS imports are inside the functions that need them.
 
 from __future__ import annotations
 
+import time
 from typing import Any, Mapping
 
 import numpy as np
@@ -52,6 +53,54 @@ def pacing_declarations() -> list:
 def chunk_samples(budget: float, rtf: float, rate: int) -> int:
     """Samples to publish this tick: all owed, at most a catch-up chunk."""
     return min(int(budget), max(MIN_CHUNK_CAP, int(2 * rtf * rate * TICK_S)))
+
+
+class Pacer:
+    """The samples a simulator owes to the wall clock at ``rtf`` x real time.
+
+    Each :meth:`owed` adds ``rtf`` x the wall time elapsed since the last call, in samples
+    of ``rate`` per simulated second; the fractional rest is carried over, so no sample is
+    skipped and none is added. While the simulator holds (start hold, diverged, waiting for
+    a command), :meth:`hold` lets the wall time pass without owing for it.
+    """
+
+    def __init__(self, rtf: float, rate: int):
+        self.rtf, self.rate = float(rtf), int(rate)
+        self.restart()
+
+    def restart(self, rate: int | None = None) -> None:
+        """Nothing owed from now on (a new rate, a reset)."""
+        self.rate = self.rate if rate is None else int(rate)
+        self.budget = 0.0                       # samples owed (fractional)
+        self._wall = time.monotonic()
+
+    def hold(self) -> None:
+        """The wall time up to now is not owed (the simulator was held)."""
+        self._wall = time.monotonic()
+
+    def owed(self) -> float:
+        """Samples owed now (fractional)."""
+        wall = time.monotonic()
+        self.budget += (wall - self._wall) * self.rtf * self.rate
+        self._wall = wall
+        return self.budget
+
+    def chunk(self) -> int:
+        """Samples to publish this tick (:func:`chunk_samples` of what is owed)."""
+        return chunk_samples(self.owed(), self.rtf, self.rate)
+
+    def spent(self, n: int) -> None:
+        """``n`` samples were published."""
+        self.budget -= n
+
+    def cap(self, samples: float) -> None:
+        """Owe at most ``samples``: a loop that waited must not run its wait off in a burst."""
+        self.budget = min(self.budget, samples)
+
+    @property
+    def lag_s(self) -> float:
+        """Wall time the simulator is behind its pacing [s]."""
+        return self.budget / (self.rtf * self.rate)
 
 
 def stamp(t: float):

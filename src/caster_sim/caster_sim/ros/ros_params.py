@@ -105,6 +105,14 @@ def bool_descriptor(description: str, *, read_only: bool = False) -> ParameterDe
                                read_only=read_only)
 
 
+def string_descriptor(description: str, choices: Sequence[str] = (), *,
+                      read_only: bool = False) -> ParameterDescriptor:
+    """A string parameter; ``choices`` are listed in the description (check them in a Decl)."""
+    text = description + (f" (one of: {', '.join(choices)})" if choices else '')
+    return ParameterDescriptor(type=ParameterType.PARAMETER_STRING, description=text,
+                               read_only=read_only)
+
+
 def spec_descriptor(spec, name: str = '') -> ParameterDescriptor:
     """The descriptor of a physical parameter from its ``ParamSpec`` (unit, range, equation)."""
     text = spec.description + (f', eq. {spec.equation}' if spec.equation else '')
