@@ -75,10 +75,15 @@ def offline_loop(params, actuator, gains, limit, speed, pulse, n):
     return np.array(rates), np.array(torques)
 
 
-def test_lockstep_loop_is_the_offline_closed_loop(ros_env):
+@pytest.mark.parametrize('actuator', (
+    Actuator(),                                     # ideal: a strict round trip per period
+    Actuator(bandwidth_hz=100.0, delay_s=0.0025),   # two periods in flight, and a lag
+), ids=('ideal', 'lag-and-delay'))
+def test_lockstep_loop_is_the_offline_closed_loop(ros_env, actuator):
+    """The published response is the offline closed loop, sample for sample, whether each
+    period waits for the command of its own start or (delay >= 1 period) an older one."""
     speed, n = 1.5, 1200
     gains = DamperGains(gain=0.004, yaw_gain=0.02)
-    actuator = Actuator(bandwidth_hz=100.0, delay_s=0.0025)
     limit = 0.012                                   # the damper saturates on the hit
     pulse = HalfSinePulse(t_start=0.05, peak=20.0, duration=0.01)
     sim_params = {'loop_mode': 'lockstep', 'wait_for_subscribers': 2, 'real_time_factor': 5.0,
@@ -118,10 +123,16 @@ def test_lockstep_loop_is_the_offline_closed_loop(ros_env):
 
 
 def test_lockstep_holds_and_counts_bad_commands(ros_env):
-    params = {'loop_mode': 'lockstep', 'wait_for_subscribers': 1, 'command_timeout_s': 0.3}
-    with NodeProcess('caster_sim', 'sim_node', env=ros_env, params=params), \
+    params = {'loop_mode': 'lockstep', 'command_timeout_s': 0.3}
+    with NodeProcess('caster_sim', 'sim_node', env=ros_env, params=params) as sim, \
             RosHelper('test_hold') as ros:
         diag = ros.record('/diagnostics', DiagnosticArray, qos=DIAG_QOS, raw=False)
+        wait_until(lambda: sim_diag(diag)[0] is not None, STARTUP_TIMEOUT_S, 'the simulator')
+        time.sleep(1.0)
+        assert sim_diag(diag)[1]['imu_published'] == '0', 'started without a controller'
+        # this test is the controller: it publishes commands and subscribes the Imu
+        pub = ros.publisher(SWIVEL_TORQUE_TOPIC, WrenchStamped, SWIVEL_TORQUE_QOS)
+        wait_until(lambda: pub.get_subscription_count() >= 1, 10.0, 'the simulator')
         imu = ros.record('/caster/imu', Imu)
         imu.wait_for_count(1, timeout=STARTUP_TIMEOUT_S)
         wait_until(lambda: sim_diag(diag)[1].get('commands_missed', '0') != '0', 10.0,
@@ -129,17 +140,14 @@ def test_lockstep_holds_and_counts_bad_commands(ros_env):
         level, values = sim_diag(diag)
         assert level == DiagnosticStatus.WARN and values['awaited_stamp_s'] == '0.001000'
         assert imu.count == 1, 'the simulator skipped a period'
-        pub = ros.publisher(SWIVEL_TORQUE_TOPIC, WrenchStamped, SWIVEL_TORQUE_QOS)
-        wait_until(lambda: pub.get_subscription_count() >= 1, 10.0, 'the simulator')
-        for t_ns, torque in ((1_000_000, math.nan), (0, 0.01), (5_000_000, 0.01),
-                             (1_000_000, 0.01), (1_000_000, 0.02)):
+        for t_ns, torque in ((1_000_000, math.nan), (1_000_000, -math.inf), (0, 0.01),
+                             (5_000_000, 0.01), (1_000_000, 0.01), (1_000_000, 0.02)):
             pub.publish(command(t_ns, torque))
         imu.wait_for_count(2, timeout=10.0)
         second = ros.node.create_publisher(WrenchStamped, SWIVEL_TORQUE_TOPIC,
                                            SWIVEL_TORQUE_QOS)
-        wait_until(lambda: ros.node.count_publishers(SWIVEL_TORQUE_TOPIC) >= 2, 10.0,
-                   'two publishers')
-        time.sleep(0.3)
+        wait_until(lambda: sim_diag(diag)[1].get('command_publishers') == '2', 10.0,
+                   'the simulator matched two publishers')
         pub.publish(command(2_000_000, 0.01))
         wait_until(lambda: 'publishers 1' in sim_diag(diag)[1].get(
             'commands_ignored_by_reason', ''), 10.0, 'the second publisher counted')
@@ -149,7 +157,8 @@ def test_lockstep_holds_and_counts_bad_commands(ros_env):
         _, values = sim_diag(diag)
     assert values['commands_accepted'] == '1'
     assert values['commands_ignored_by_reason'] == \
-        'future 1, non-finite 1, publishers 1, stale 2'
+        'future 1, non-finite 2, publishers 1, stale 2'
+    assert 'ignored swivel torque command (non-finite: torque nan' in sim.output
     assert int(values['commands_missed']) >= 1
 
 

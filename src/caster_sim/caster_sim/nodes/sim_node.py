@@ -226,7 +226,8 @@ class CasterSimNode(Node):
         while self._failure is None:
             if loop.ready() and self._pacer.owed() >= m:
                 self._run(lambda v0, v1: loop.advance_period(self._sim, v0, v1), m)
-                loop.await_stamp(_ns(self._t_pub), time.monotonic())
+                if self._failure is None:
+                    loop.await_stamp(_ns(self._t_pub), time.monotonic())
                 continue
             left = end - time.monotonic()
             if left <= 0.0 or loop.ready():     # out of time, or the pacing holds it back
@@ -314,7 +315,7 @@ class CasterSimNode(Node):
             'pending_pulses': str(len(self._sim.pending_pulses)),
             'case': str(case) if case is not None else 'custom',
             'last_event': self._last_event, 'reason': self._failure or '',
-            **self._loop.diagnostics(),
+            **self._loop.diagnostics(), 'command_publishers': str(self._port.publishers()),
         }
         st.values = [KeyValue(key=k, value=val) for k, val in values.items()]
         arr = DiagnosticArray(status=[st])

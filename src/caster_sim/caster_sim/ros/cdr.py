@@ -92,12 +92,18 @@ class CdrTemplate:
 
     def encode(self, n: int, **values) -> np.ndarray:
         """``(n, size)`` uint8 rows, one serialized message per row; ``values[name]`` has
-        shape ``(n, count)`` (or broadcasts to it)."""
+        shape ``(n, count)`` (or broadcasts to it), or is a list of ``count`` columns of
+        length ``n`` (no stacked copy: a one-sample chunk costs little)."""
         raw = np.empty((n, self.dtype.itemsize), dtype=np.uint8)
         raw[:] = self._template
         rec = raw.view(self.dtype).reshape(n)
         for name, v in values.items():
-            rec[name] = v
+            if isinstance(v, list):
+                field = rec[name]
+                for j, column in enumerate(v):
+                    field[:, j] = column
+            else:
+                rec[name] = v
         return raw
 
     def encode_one(self, **values) -> bytes:

@@ -110,10 +110,11 @@ def stamp(t: float):
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
-def stamps(t: np.ndarray) -> np.ndarray:
-    """(n, 2) [sec, nanosec] of times t [s], rounded to the nanosecond."""
+def stamps(t: np.ndarray) -> list[np.ndarray]:
+    """The columns [sec, nanosec] of times t [s], rounded to the nanosecond (as
+    CdrTemplate.encode takes them)."""
     ns = np.rint(np.asarray(t) * 1e9).astype(np.int64)
-    return np.column_stack([ns // 1_000_000_000, ns % 1_000_000_000])
+    return [ns // 1_000_000_000, ns % 1_000_000_000]
 
 
 class SensorNoise:
@@ -131,6 +132,11 @@ class SensorNoise:
             seed = int(values['noise_seed'])
             self._rng_acc = np.random.default_rng([seed, 0])
             self._rng_gyro = np.random.default_rng([seed, 1])
+
+    @property
+    def active(self) -> bool:
+        """True when either sensor has noise."""
+        return self.accel_std > 0.0 or self.gyro_std > 0.0
 
     def add(self, acc: np.ndarray, gyro: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``acc``, ``gyro`` (n, 3) with the noise of their next n samples added."""

@@ -27,6 +27,9 @@ from caster_sim.ros.contract import TORQUE_EFFORT_INDEX
 from caster_sim.ros.pacing import SensorNoise, stamps
 
 _TRAJ_FIELDS = [f.name for f in dataclasses.fields(Trajectory)]
+# a sample is published only when all of these are finite
+_CHECKED = ('y_A', 'theta', 'y_A_dot', 'theta_dot', 'y_A_ddot', 'beta', 'F_C', 'F_ax', 'F_ay',
+            'speed')
 
 
 class SampleWriter:
@@ -54,20 +57,20 @@ class SampleWriter:
         the one at ``t_prev`` [s]; ``torque`` is the swivel torque applied at each sample
         [N m]. Returns the length of the prefix."""
         n = len(traj)
-        finite = np.isfinite(np.column_stack([
-            traj.t, traj.y_A, traj.theta, traj.y_A_dot, traj.theta_dot, traj.y_A_ddot,
-            traj.beta, traj.F_C, traj.F_ax, traj.F_ay, traj.speed])).all(axis=1)
+        finite = np.isfinite(traj.t)
+        for name in _CHECKED:
+            finite &= np.isfinite(getattr(traj, name))
         good = n if finite.all() else int(np.argmin(finite))
         if good == 0:
             return 0
         if good < n:
             traj = Trajectory(**{f: getattr(traj, f)[:good] for f in _TRAJ_FIELDS})
-        acc = np.empty((good, 3))
-        acc[:, :2] = traj.a_caster
-        acc[:, 2] = GRAVITY_MPS2
-        gyro = np.zeros((good, 3))
-        gyro[:, 2] = traj.theta_dot
-        acc, gyro = self._noise.add(acc, gyro)
+        a = traj.a_caster
+        acc = [a[:, 0], a[:, 1], GRAVITY_MPS2]
+        gyro = [0.0, 0.0, traj.theta_dot]
+        if self._noise.active:
+            acc, gyro = self._noise.add(np.column_stack(np.broadcast_arrays(*acc)),
+                                        np.column_stack(np.broadcast_arrays(*gyro)))
         rows = self._imu_tpl.encode(good, stamp=stamps(traj.t), acc=acc, gyro=gyro)
         publish = self._imu_pub.publish
         for row in rows:
@@ -83,15 +86,12 @@ class SampleWriter:
         i = np.nonzero(np.diff(k) > 0)[0]
         if not i.size:
             return
-        m = i.size
-        zeros = np.zeros(m)
-        effort = np.column_stack([zeros, traj.F_ay[i], traj.F_C[i], traj.F_ax[i]])
-        effort[:, TORQUE_EFFORT_INDEX] = torque[i]
+        effort = [0.0, traj.F_ay[i], traj.F_C[i], traj.F_ax[i]]
+        effort[TORQUE_EFFORT_INDEX] = torque[i]
         rows = self._state_tpl.encode(
-            m, stamp=stamps(traj.t[i]),
-            position=np.column_stack([traj.theta[i], traj.y_A[i], traj.beta[i], zeros]),
-            velocity=np.column_stack([traj.theta_dot[i], traj.y_A_dot[i],
-                                      np.full(m, math.nan), traj.speed[i]]),
+            i.size, stamp=stamps(traj.t[i]),
+            position=[traj.theta[i], traj.y_A[i], traj.beta[i], 0.0],
+            velocity=[traj.theta_dot[i], traj.y_A_dot[i], math.nan, traj.speed[i]],
             effort=effort)
         for row in rows:
             self._state_pub.publish(row.tobytes())

@@ -10,9 +10,13 @@ over each control period into the torque applied about A. Two loop modes:
   or after the last published sample (from the future) is ignored.
 * ``lockstep``: the simulator advances one control period only once the command stamped
   with the period's start (the last published sample) has come; the first period, before
-  any sample exists, runs with zero command. A command for another stamp is ignored. A
-  command that does not come within ``command_timeout_s`` of wall time is counted as
-  missed (once per period) and the simulator keeps holding: it never skips a period.
+  any sample exists, runs with zero command. With an actuator delay of ``lead`` whole
+  control periods or more, a command cannot act before ``lead`` periods have passed, so
+  the period waits for the command of the sample ``lead`` periods back instead
+  (:meth:`SwivelLoop.set_actuator`): the same torques, exactly, with ``lead`` round trips
+  in flight. A command for a stamp that awaits none is ignored. A command that does not
+  come within ``command_timeout_s`` of wall time is counted as missed (once per period)
+  and the simulator keeps holding: it never skips a period.
 
 Non-finite commands and commands while more than one publisher is matched are ignored
 (rclpy's message info carries no publisher id in Jazzy, so the commands of two
@@ -27,6 +31,7 @@ values.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import Counter, deque
 
@@ -56,30 +61,43 @@ class SwivelLoop:
         self.samples_per_period = imu_rate_hz // control_rate_hz
         self.period_ns = round(1e9 / control_rate_hz)
         self.timeout_s = float(command_timeout_s)
-        self.line = ActuatorLine(actuator, 1.0 / control_rate_hz)
         self.ignored: Counter[str] = Counter()
         self.last_reason = ''
         self.accepted = 0
         self.missed = 0
         self.latency_s: list[float] = []      # since the last :meth:`latency_stats`
         self._sent: deque = deque(maxlen=_LATENCY_CHUNKS)
+        self.set_actuator(actuator)
         self.reset()
 
     def reset(self) -> None:
         """Back to zero command and a fresh actuator; the next period runs with zero
         command (as the first: the samples before are of another run)."""
-        self.line = ActuatorLine(self.line.actuator, self.line.period)
+        self.set_actuator(self.actuator)
         self.command = 0.0
         self.last_stamp_ns = -1
-        self.awaited_ns = None                          # None: no command awaited yet
-        self.pending: float | None = None
+        self._open: deque = deque()     # [stamp_ns, command or None] of samples not yet used
+        self._used = 0                  # index of the last sample whose command was used
+        self._periods = 0               # lockstep periods run since the reset
+        self._last_used = 0.0
         self.waiting_since: float | None = None
         self._missed_this_period = False
         self.applied = 0.0
 
     def set_actuator(self, actuator: Actuator) -> None:
-        """New actuator parameters from the next period on (the lag restarts from 0)."""
-        self.line = ActuatorLine(actuator, self.line.period)
+        """New actuator parameters from the next period on (the lag restarts from 0).
+
+        In lockstep, ``lead`` whole control periods of the actuator's delay are taken out
+        of the actuator and served by the bookkeeping instead: period j applies the
+        command of sample j - lead through an actuator with the rest of the delay, the
+        same torques exactly (the delay line starts from zero commands either way), and
+        the simulator runs ``lead`` periods ahead of the controller without waiting.
+        """
+        self.actuator = actuator
+        period = self.period_ns * 1e-9
+        self.lead = int(math.floor(actuator.delay_s / period + 1e-9)) if self.lockstep else 0
+        rest = max(0.0, actuator.delay_s - self.lead * period)
+        self.line = ActuatorLine(dataclasses.replace(actuator, delay_s=rest), period)
 
     # -- commands -------------------------------------------------------------------------
     def offer(self, stamp_ns: int, torque: float, t_pub_ns: int, publishers: int,
@@ -94,7 +112,7 @@ class SwivelLoop:
         self.last_stamp_ns = stamp_ns
         self._note_latency(stamp_ns, wall)
         if self.lockstep:
-            self.pending = float(torque)
+            next(e for e in reversed(self._open) if e[0] == stamp_ns)[1] = float(torque)
         else:
             self.command = float(torque)
         return None
@@ -107,11 +125,11 @@ class SwivelLoop:
             return (f'publishers: {publishers} publishers on the torque topic, '
                     'commands ignored until one remains')
         if self.lockstep:
-            if self.awaited_ns is None or stamp_ns > self.awaited_ns:
+            if not self._open or stamp_ns > self._open[-1][0]:
                 return f'future: stamp {s:.6f} s is not a published sample yet'
-            if stamp_ns < self.awaited_ns or self.pending is not None:
-                return (f'stale: stamp {s:.6f} s, awaiting '
-                        f'{self.awaited_ns * 1e-9:.6f} s')
+            if not any(e[0] == stamp_ns and e[1] is None for e in reversed(self._open)):
+                return (f'stale: stamp {s:.6f} s is not a sample awaiting its command '
+                        f'(awaiting {self._open[0][0] * 1e-9:.6f} s on)')
             return None
         if stamp_ns <= self.last_stamp_ns:
             return (f'stale: stamp {s:.6f} s not after the last command '
@@ -130,23 +148,40 @@ class SwivelLoop:
         return out
 
     # -- lockstep -------------------------------------------------------------------------
+    def _needed(self) -> int:
+        """Index of the sample whose command the next period applies (< 1: none)."""
+        return self._periods - self.lead
+
     def ready(self) -> bool:
-        """True when the next period may run: its command has come (or none exists yet)."""
-        return self.awaited_ns is None or self.pending is not None
+        """True when the next period may run: the command it applies has come (or it
+        applies none: before the first sample, or a sample already used)."""
+        k = self._needed() - self._used - 1        # its place in the open samples
+        return k < 0 or (k < len(self._open) and self._open[k][1] is not None)
+
+    @property
+    def awaited_ns(self) -> int | None:
+        """The stamp of the sample whose command the next period waits for, or None."""
+        k = self._needed() - self._used - 1
+        return self._open[k][0] if 0 <= k < len(self._open) and not self.ready() else None
 
     def take(self) -> float:
-        """The mean applied torque of the next period; consumes its command."""
-        u = 0.0 if self.pending is None else self.pending
-        self.pending = None
+        """The mean applied torque of the next period; uses its command."""
+        need = self._needed()
+        u = 0.0 if need < 1 else self._last_used
+        while self._used < need:                # a shorter delay skips commands
+            u = self._open.popleft()[1]
+            self._used += 1
+        self._last_used = u
+        self._periods += 1
         self.waiting_since = None
         self._missed_this_period = False
         self.applied = self.line.step(u)
         return self.applied
 
     def await_stamp(self, stamp_ns: int, wall: float) -> None:
-        """The period starting at the sample ``stamp_ns`` (just published) waits for its
-        command from ``wall`` on."""
-        self.awaited_ns = stamp_ns
+        """The sample ``stamp_ns`` was just published: its command is awaited from
+        ``wall`` on."""
+        self._open.append([stamp_ns, None])
         self.waiting_since = wall
 
     @property
@@ -156,7 +191,7 @@ class SwivelLoop:
 
     def check_timeout(self, wall: float) -> str | None:
         """A missed-command message once per period that waits past the timeout."""
-        if (not self.lockstep or self.ready() or self.waiting_since is None
+        if (not self.lockstep or self.awaited_ns is None or self.waiting_since is None
                 or self._missed_this_period or wall - self.waiting_since < self.timeout_s):
             return None
         self._missed_this_period = True
@@ -202,7 +237,7 @@ class SwivelLoop:
     def diagnostics(self) -> dict[str, str]:
         """The loop's /diagnostics values (the latency since the last call)."""
         count, mean, worst = self.latency_stats()
-        a = self.line.actuator
+        a = self.actuator
         return {
             'loop_mode': self.mode,
             'control_rate_hz': str(round(1e9 / self.period_ns)),
@@ -212,7 +247,7 @@ class SwivelLoop:
             'commands_ignored_by_reason': ', '.join(
                 f'{k} {n}' for k, n in sorted(self.ignored.items())),
             'commands_missed': str(self.missed),
-            'awaited_stamp_s': ('' if self.awaited_ns is None or self.ready()
+            'awaited_stamp_s': ('' if self.awaited_ns is None
                                 else f'{self.awaited_ns * 1e-9:.6f}'),
             'loop_latency_count': str(count),
             'loop_latency_mean_s': f'{mean:.6f}',
