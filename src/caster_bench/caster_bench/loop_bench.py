@@ -1,20 +1,23 @@
 """Benchmark of the closed swivel loop on DDS: ``python3 -m caster_bench.loop_bench``.
 
 Starts sim_node (case 1, 2 m/s) and swivel_damper_node as separate processes (as ``ros2
-run`` does) and records ``/caster/imu`` here, for ``--duration`` simulated seconds, in two
-runs side by side: ``lockstep`` at 1 kHz control (the simulator waits for every command)
-and the baseline ``free_running`` at the same requested pace (the simulator does not wait).
+run`` does) and records ``/caster/imu`` here, for ``--duration`` simulated seconds, in
+three runs side by side: ``lockstep`` at 1 kHz control with the ideal actuator (each
+period waits for the command of its own start: one DDS round trip per period), lockstep
+with an actuator delay of one control period (the command of a sample acts one period
+later, as a digital controller's output does: one round trip in flight), and the
+baseline ``free_running`` at the same requested pace (the simulator does not wait).
 Prints, per run, the real-time factor reached (simulated span / wall span of the received
 samples), the samples received against every stamp from the first to the last
-(lost = missing or doubled), the missed and ignored commands and the loop latency. Exit
-code 1 unless the lockstep run lost no sample and missed no command.
+(lost = missing or doubled), the missed and ignored commands, the loop latency and the
+machine's load average. Exit code 1 unless both lockstep runs lost no sample and missed
+no command.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
-import struct
+import os
 import sys
 import threading
 import time
@@ -22,7 +25,7 @@ import time
 NODE_SIM = 'caster_sim'
 
 
-def _run(mode: str, duration: float, rtf: float, gain: float) -> dict:
+def _run(mode: str, delay_s: float, duration: float, rtf: float, gain: float) -> dict:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import SingleThreadedExecutor
@@ -30,13 +33,15 @@ def _run(mode: str, duration: float, rtf: float, gain: float) -> dict:
     from sensor_msgs.msg import Imu
     from std_msgs.msg import Float64
 
+    from caster_sim.ros.cdr import header_stamp_ns
     from caster_sim.ros.contract import SPEED_QOS, SPEED_TOPIC
     from .bench.definition import NodeProcess
     from .bench.processes import Bench
 
     nodes = [NodeProcess('caster_sim', 'sim_node', NODE_SIM, (), {
                  'loop_mode': mode, 'real_time_factor': rtf, 'wait_for_subscribers': 2,
-                 'control_rate_hz': 1000, 'imu_rate_hz': 1000, 'command_timeout_s': 1.0}),
+                 'control_rate_hz': 1000, 'imu_rate_hz': 1000, 'command_timeout_s': 1.0,
+                 'delay_s': delay_s}),
              NodeProcess('caster_bench', 'swivel_damper_node', 'swivel_damper', (),
                          {'gain': gain})]
     n_want = int(round(duration * 1000))
@@ -48,8 +53,7 @@ def _run(mode: str, duration: float, rtf: float, gain: float) -> dict:
     node = rclpy.create_node('loop_bench', context=ctx)
 
     def on_imu(raw):
-        sec, nsec = struct.unpack_from('<iI', raw, 4)    # header.stamp after the CDR header
-        stamps.append((sec * 1_000_000_000 + nsec, time.monotonic()))
+        stamps.append((header_stamp_ns(raw), time.monotonic()))
         if len(stamps) >= n_want:
             done.set()
 
@@ -93,7 +97,8 @@ def _run(mode: str, duration: float, rtf: float, gain: float) -> dict:
     got = sorted({t for t, _ in window})
     lost = len(set(want) - set(got)) + (len(window) - len(got))
     return {
-        'loop_mode': mode, 'requested_real_time_factor': rtf,
+        'loop_mode': mode, 'delay_s': delay_s, 'load_average_1min': os.getloadavg()[0],
+        'requested_real_time_factor': rtf,
         'real_time_factor': (window[-1][0] - window[0][0]) * 1e-9 / wall,
         'samples_received': len(window), 'samples_expected': len(want),
         'samples_lost': lost,
@@ -106,7 +111,8 @@ def _run(mode: str, duration: float, rtf: float, gain: float) -> dict:
 
 def main(argv=None) -> int:
     """Run both loops and print the figures; 1 unless lockstep lost and missed nothing."""
-    p = argparse.ArgumentParser(prog='python3 -m caster_bench.loop_bench',
+    from .cli._common import Parser
+    p = Parser(prog='python3 -m caster_bench.loop_bench',
                                 description=__doc__.split('\n\n')[0])
     p.add_argument('--duration', type=float, default=10.0, metavar='S',
                    help='simulated seconds recorded per run (default 10)')
@@ -123,14 +129,17 @@ def main(argv=None) -> int:
         p.error(f'--real-time-factor {a.real_time_factor:g} is outside (0, 100]')
     if not 0.0 <= a.gain <= 100.0:
         p.error(f'--gain {a.gain:g} N m s/rad is outside [0, 100]')
-    runs = [_run(m, a.duration, a.real_time_factor, a.gain) for m in ('lockstep', 'free_running')]
-    lock, free = runs
+    runs = [_run(m, d, a.duration, a.real_time_factor, a.gain)
+            for m, d in (('lockstep', 0.0), ('lockstep', 1e-3), ('free_running', 0.0))]
+    lock, piped, free = runs
     ratio = lock['real_time_factor'] / free['real_time_factor']
     if a.json:
         print(json.dumps({'runs': runs, 'lockstep_over_free_running': ratio}, indent=2))
     else:
         for r in runs:
-            print(f"{r['loop_mode']:>12}: real_time_factor {r['real_time_factor']:.2f} "
+            print(f"{r['loop_mode']:>12} (delay {r['delay_s'] * 1e3:g} ms, load "
+                  f"{r['load_average_1min']:.1f}): real_time_factor "
+                  f"{r['real_time_factor']:.2f} "
                   f"(requested {r['requested_real_time_factor']:g}), samples "
                   f"{r['samples_received']} of {r['samples_expected']} "
                   f"({r['samples_lost']} lost), commands missed {r['commands_missed']}, "
@@ -139,7 +148,7 @@ def main(argv=None) -> int:
                   f"{r['loop_latency_max_s'] * 1e3:.2f} ms")
         print(f'lockstep / free-running real-time factor: {ratio:.2f}; target lockstep '
               f">= 1: {'met' if lock['real_time_factor'] >= 1.0 else 'NOT met'}")
-    good = lock['samples_lost'] == 0 and lock['commands_missed'] == 0
+    good = all(r['samples_lost'] == 0 and r['commands_missed'] == 0 for r in (lock, piped))
     return 0 if good else 1
 
 

@@ -39,7 +39,8 @@ from caster_sim.ros.ros_params import Decl, ValidatedParameters, float_descripto
 from caster_sim.ros.spin import run_node
 
 NODE_NAME = 'swivel_damper'
-SLICE_S = 0.8 * TICK_S      # of each tick, the Imu is taken directly
+SLICE_S = TICK_S        # the Imu is taken directly for a whole tick, then the executor
+                        # serves the parameters (and starts the next tick at once)
 
 
 def _spec_check(name: str, value: Any) -> None:

@@ -64,8 +64,9 @@ DIAG_PERIOD_S = 1.0    # wall time between routine /diagnostics
 LAG_WARN_S = 0.1       # wall-clock lag behind the pacing that counts as falling behind
 WARN_FOR_S = 5.0       # wall time /diagnostics stays WARN after a late hit or a bad command
 FINISH_ACK_TIMEOUT_S = 2.0   # wall time the exit waits for readers to acknowledge
-LOCKSTEP_SLICE_S = 0.8 * TICK_S   # of each tick, lockstep waits for commands (the rest
-                                  # serves parameters, speed, hits, services)
+# Lockstep waits for commands for a whole tick, then the executor serves what came
+# meanwhile (parameters, speed, hits, services) and starts the next tick at once.
+LOCKSTEP_SLICE_S = TICK_S
 
 
 class CasterSimNode(Node):
