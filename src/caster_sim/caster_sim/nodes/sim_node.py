@@ -1,31 +1,17 @@
 """Node ``/caster_sim`` (``ros2 run caster_sim sim_node``): the caster model on ROS 2.
 
-A thin adapter over :class:`caster_sim.physics.simulate.Simulator` (all physics lives in
-:mod:`caster_sim.physics`); README.md, "ROS interfaces", is the contract:
-
-* paces the simulation against the wall clock at ``real_time_factor``
-  (caster_sim.ros.pacing.Pacer: every tick advances it by ``real_time_factor`` x the
-  elapsed wall time, in whole samples, the rest carried over) and publishes every sample
-  as one ``sensor_msgs/Imu`` on ``/caster/imu`` (caster_sim.ros.sim_output; stamp =
-  simulated time; reliable, transient local, the last 10 s kept for late joiners). No
-  sample is ever skipped: a node that falls behind publishes the owed samples in the next
-  chunks and reports its lag on ``/diagnostics``; ``/caster/state`` carries the true state
-  at ``state_rate_hz``;
-* the latest ``/treadmill/speed`` is fed to the next chunk (linear ramp from the speed at
-  the end of the previous chunk); ``/pendulum/hit`` becomes a :class:`HalfSinePulse` that
-  the Simulator applies at its exact time and shape; every hit is answered on
-  ``/caster_sim/hit_ack`` (caster_sim.ros.contract);
-* a swivel torque command on ``/caster/swivel_torque`` drives the swivel actuator about A
-  (caster_sim.physics.actuator), free running (the latest command from the next chunk) or
-  in lockstep with the controller (one control period per command, waiting for it:
-  caster_sim.ros.swivel_loop, caster_sim.ros.loop_port); the applied torque is
-  ``/caster/state`` effort[0];
-* ``/clock`` is published on every tick, also while the start holds for subscribers or
-  the integration has diverged: silence means no simulator;
-* every parameter is declared with a descriptor and validated (caster_sim.ros.sim_params);
-  accepted changes take effect at once;
-* a diverged state is never published: integration stops, ``/diagnostics`` says why, and
-  ``/caster_sim/reset`` (``std_srvs/Trigger``) starts again from straight running.
+A thin adapter over :class:`caster_sim.physics.simulate.Simulator`; README.md, "ROS
+interfaces", is the contract. It paces the simulation at ``real_time_factor``
+(caster_sim.ros.pacing.Pacer) and publishes every sample on ``/caster/imu`` and the state
+on ``/caster/state`` (caster_sim.ros.sim_output; no sample is ever skipped, a lag is
+reported on ``/diagnostics``: caster_sim.ros.sim_status); feeds the latest
+``/treadmill/speed`` to the next chunk and each ``/pendulum/hit`` to the Simulator as a
+half-sine pulse, answered on ``/caster_sim/hit_ack``; drives the swivel actuator about A
+from ``/caster/swivel_torque``, free running or in lockstep with the controller
+(caster_sim.ros.swivel_loop, caster_sim.ros.loop_port); publishes ``/clock`` on every tick,
+also while holding or diverged (silence means no simulator). Parameters are declared and
+validated in caster_sim.ros.sim_params; accepted changes take effect at once. A diverged
+state is never published: integration stops until ``/caster_sim/reset``.
 """
 
 from __future__ import annotations
@@ -34,8 +20,7 @@ import math
 import time
 from typing import Any, Mapping
 
-import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -49,20 +34,19 @@ from caster_sim.physics.simulate import SimulationDiverged, Simulator
 from caster_sim.ros import sim_params as sp
 from caster_sim.ros.cdr import torque_command
 from caster_sim.ros.contract import (
-    ACK_APPLIED_LATE, DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC, HIT_ACK_QOS, HIT_ACK_TOPIC, HIT_QOS,
+    DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC, HIT_ACK_QOS, HIT_ACK_TOPIC, HIT_QOS,
     HIT_TOPIC, IMU_QOS, IMU_TOPIC, RESET_SERVICE, SIM_NODE, SPEED_QOS, SPEED_TOPIC,
     STATE_QOS, STATE_TOPIC, encode_ack, judge_hit)
 from caster_sim.ros.loop_port import TorquePort
 from caster_sim.ros.pacing import TICK_S, ClockPublisher, Pacer, StartHold
 from caster_sim.ros.ros_params import ValidatedParameters
 from caster_sim.ros.sim_output import SampleWriter
+from caster_sim.ros.sim_status import SimStatus
 from caster_sim.ros.spin import run_node
 from caster_sim.ros.swivel_loop import SwivelLoop
 
 NODE_NAME = SIM_NODE
 DIAG_PERIOD_S = 1.0    # wall time between routine /diagnostics
-LAG_WARN_S = 0.1       # wall-clock lag behind the pacing that counts as falling behind
-WARN_FOR_S = 5.0       # wall time /diagnostics stays WARN after a late hit or a bad command
 FINISH_ACK_TIMEOUT_S = 2.0   # wall time the exit waits for readers to acknowledge
 # Lockstep waits for commands for a whole tick, then the executor serves what came
 # meanwhile (parameters, speed, hits, services) and starts the next tick at once.
@@ -88,12 +72,7 @@ class CasterSimNode(Node):
         self._speed_now = 0.0                      # speed at the end of the last chunk
         self._t_pub = self._sim.t                  # time of the last published sample
         self._failure: str | None = None
-        self._counts = {'hits': 0, 'late_hits': 0, 'rejected_hits': 0}
-        self._lag_s = self._max_lag_s = 0.0
-        self._behind = False
-        self._last_event = ''
-        self._event_wall = self._command_warn_wall = -math.inf
-
+        self._status = SimStatus(NODE_NAME)
         self._imu_pub = self.create_publisher(Imu, IMU_TOPIC, IMU_QOS)
         self._state_pub = self.create_publisher(JointState, STATE_TOPIC, STATE_QOS)
         self._out = SampleWriter(self._imu_pub, self._state_pub, v)
@@ -107,7 +86,6 @@ class CasterSimNode(Node):
         # RESET_SERVICE under the default node name; '~/' follows a remapped one
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._hold = StartHold(self, self._imu_pub, IMU_TOPIC, v['wait_for_subscribers'])
-        self._await_controller = self._loop.lockstep
         if self._publish_clock:
             self._sim_clock.publish(self._sim.t)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -160,16 +138,13 @@ class CasterSimNode(Node):
             self._sim.schedule_pulse(HalfSinePulse(t_start=ack.t_applied, peak=ack.peak,
                                                    duration=ack.duration))
         self._ack_pub.publish(encode_ack(ack))
-        self._counts['hits' if ack.applied else 'rejected_hits'] += 1
-        if ack.applied and ack.status != ACK_APPLIED_LATE:
+        warning = self._status.hit(ack)
+        if warning is None:
             self.get_logger().info(
                 f'hit {ack.hit_id:.0f} scheduled: {ack.peak:g} N half-sine, '
                 f'{ack.duration * 1e3:g} ms at t={ack.t_applied:.6f} s')
             return
-        self._counts['late_hits'] += ack.applied
-        self._event_wall = time.monotonic()     # WARN on /diagnostics for a while
-        self._last_event = ack.reason
-        self.get_logger().warning(ack.reason)
+        self.get_logger().warning(warning)
         self._publish_diagnostics()
 
     def _on_torque(self, raw: bytes) -> None:
@@ -177,7 +152,7 @@ class CasterSimNode(Node):
         reason = self._loop.offer(stamp_ns, torque, _ns(self._t_pub), self._port.publishers(),
                                   time.monotonic())
         if reason is not None:
-            self._command_warn_wall = time.monotonic()
+            self._status.command_ignored()
             self.get_logger().warning(f'ignored swivel torque command ({reason})',
                                       throttle_duration_sec=5.0)
 
@@ -191,7 +166,7 @@ class CasterSimNode(Node):
         response.message = (f'reset to straight running at t={self._t_pub:.6f} s'
                             + (f' (cleared: {was})' if was else ''))
         self.get_logger().info(response.message)
-        self._last_event = response.message
+        self._status.event(response.message, warn=False)
         self._publish_diagnostics()
         return response
 
@@ -211,14 +186,8 @@ class CasterSimNode(Node):
             self._sim_clock.publish(self._t_pub)
 
     def _holding(self) -> bool:
-        if self._hold.holding():
-            return True
-        if self._await_controller:
-            if not self._port.controller_ready(self._imu_pub):
-                return True
-            self._await_controller = False
-            self.get_logger().info('a controller is on the loop: lockstep starts')
-        return False
+        return self._hold.holding() or (self._loop.lockstep
+                                        and self._port.awaiting_controller(self._imu_pub))
 
     def _lockstep_slice(self) -> None:
         """Run control periods as their commands come, for most of a tick (module doc)."""
@@ -263,15 +232,12 @@ class CasterSimNode(Node):
             self._diverged(self._sim.failure or f'integration stopped after {k} of {n} samples')
             return
         self._speed_now = v1
-        self._lag_s = self._pacer.lag_s + (time.monotonic() - wall)
-        self._max_lag_s = max(self._max_lag_s, self._lag_s)
-        if (self._lag_s > LAG_WARN_S) != self._behind:
-            self._behind = not self._behind
-            if self._behind:
+        if self._status.lag(self._pacer.lag_s + (time.monotonic() - wall)):
+            if self._status.behind:
                 self.get_logger().warning(
                     f'falling behind real_time_factor {self._pacer.rtf:g}: '
-                    f'{self._lag_s:.3f} s of wall time late; catching up (no sample is '
-                    'skipped)')
+                    f'{self._status.lag_s:.3f} s of wall time late; catching up (no sample '
+                    'is skipped)')
             self._publish_diagnostics()
 
     def finish(self) -> None:
@@ -290,39 +256,16 @@ class CasterSimNode(Node):
         self._publish_diagnostics()
 
     def _publish_diagnostics(self) -> None:
-        wall = time.monotonic()
-        loop_warning = self._loop.warning(wall - self._command_warn_wall < WARN_FOR_S)
-        st = DiagnosticStatus(name=NODE_NAME, hardware_id=NODE_NAME)
-        if self._failure is not None:
-            st.level, st.message = DiagnosticStatus.ERROR, f'diverged: {self._failure}'
-        elif self._behind:
-            st.level = DiagnosticStatus.WARN
-            st.message = f'falling behind real time: lag {self._lag_s:.3f} s'
-        elif loop_warning is not None:
-            st.level, st.message = DiagnosticStatus.WARN, loop_warning
-        elif wall - self._event_wall < WARN_FOR_S:
-            st.level, st.message = DiagnosticStatus.WARN, self._last_event
-        else:
-            st.level, st.message = DiagnosticStatus.OK, 'running'
-        case = self._sim.params.case
-        values = {
-            'state': 'diverged' if self._failure is not None else 'running',
+        case, rate = self._sim.params.case, self._pacer.rate
+        self._diag_pub.publish(self._status.array(self._failure, self._loop, {
             'sim_time_s': f'{self._t_pub:.6f}', 'speed_mps': f'{self._speed_now:.6g}',
             'speed_target_mps': f'{self._speed_target:.6g}',
-            'real_time_factor': f'{self._pacer.rtf:g}', 'imu_rate_hz': str(self._pacer.rate),
-            'lag_s': f'{self._lag_s:.6f}', 'max_lag_s': f'{self._max_lag_s:.6f}',
+            'real_time_factor': f'{self._pacer.rtf:g}', 'imu_rate_hz': str(rate),
             'imu_published': str(self._out.published),
-            **{k: str(n) for k, n in self._counts.items()},
             'pending_pulses': str(len(self._sim.pending_pulses)),
             'case': str(case) if case is not None else 'custom',
-            'last_event': self._last_event, 'reason': self._failure or '',
-            **self._loop.diagnostics(), 'command_publishers': str(self._port.publishers()),
-        }
-        st.values = [KeyValue(key=k, value=val) for k, val in values.items()]
-        arr = DiagnosticArray(status=[st])
-        arr.header.stamp = self.get_clock().now().to_msg()
-        self._diag_pub.publish(arr)
-        self._max_lag_s = self._lag_s
+            'command_publishers': str(self._port.publishers()),
+        }, self.get_clock().now().to_msg()))
 
 
 def _ns(t: float) -> int:

@@ -9,7 +9,7 @@ wait set of this one subscription and takes the message itself, as rclpy's own
 (the same callback). Commands arrive as CDR bytes and are decoded by
 caster_sim.ros.cdr.torque_command (no deserialization).
 
-:meth:`TorquePort.controller_ready` holds a lockstep start until a controller is there: a
+:meth:`TorquePort.awaiting_controller` holds a lockstep start until a controller is there: a
 node that publishes on the torque topic and subscribes the Imu, with every discovered Imu
 reader matched by the simulator's Imu writer (a volatile reader misses samples published
 before it matched, and lockstep would wait for their commands for ever).
@@ -65,17 +65,23 @@ class TorquePort:
         self._sub = node.create_subscription(WrenchStamped, SWIVEL_TORQUE_TOPIC, on_command,
                                              SWIVEL_TORQUE_QOS, raw=True)
         self.take = DirectTake(node, self._sub, on_command).take
+        self._controller = False
 
     def publishers(self) -> int:
         """Publishers matched on the torque topic."""
         return self._sub.get_publisher_count()
 
-    def controller_ready(self, imu_pub) -> bool:
-        """True once a node publishes commands and subscribes the Imu, and every Imu reader
-        in the graph is matched by ``imu_pub`` (module doc)."""
+    def awaiting_controller(self, imu_pub) -> bool:
+        """True until a node publishes commands and subscribes the Imu, with every Imu
+        reader in the graph matched by ``imu_pub`` (module doc); then False for good."""
+        if self._controller:
+            return False
         node = self._node
         writers = {(i.node_namespace, i.node_name)
                    for i in node.get_publishers_info_by_topic(SWIVEL_TORQUE_TOPIC)}
         readers = node.get_subscriptions_info_by_topic(IMU_TOPIC)
-        return (bool(writers & {(i.node_namespace, i.node_name) for i in readers})
-                and imu_pub.get_subscription_count() >= len(readers))
+        self._controller = (bool(writers & {(i.node_namespace, i.node_name) for i in readers})
+                            and imu_pub.get_subscription_count() >= len(readers))
+        if self._controller:
+            node.get_logger().info('a controller is on the loop: lockstep starts')
+        return not self._controller

@@ -1,0 +1,90 @@
+"""The status of ``/caster_sim`` on ``/diagnostics``: its counters, events and level.
+
+ERROR while the integration has diverged; WARN while the simulator falls behind its pacing
+by more than ``LAG_WARN_S``, while a lockstep period waits past its timeout or a torque
+command was ignored lately, or for ``WARN_FOR_S`` after a late or rejected hit; OK
+otherwise. The values are the node's (sim time, speed, pacing, counts) and the swivel
+loop's (caster_sim.ros.swivel_loop).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Mapping
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+from caster_sim.ros.contract import ACK_APPLIED_LATE
+
+LAG_WARN_S = 0.1       # wall-clock lag behind the pacing that counts as falling behind
+WARN_FOR_S = 5.0       # wall time the status stays WARN after a late hit or a bad command
+
+
+class SimStatus:
+    """Counters and events of the sim node, and its /diagnostics status (module doc)."""
+
+    def __init__(self, name: str):
+        self.name = name
+        self.counts = {'hits': 0, 'late_hits': 0, 'rejected_hits': 0}
+        self.lag_s = self.max_lag_s = 0.0
+        self.behind = False
+        self.last_event = ''
+        self._event_wall = self._command_wall = -math.inf
+
+    def event(self, text: str, warn: bool = True) -> None:
+        """``text`` is the last event; a warning one keeps the status WARN for a while."""
+        self.last_event = text
+        if warn:
+            self._event_wall = time.monotonic()
+
+    def hit(self, ack) -> str | None:
+        """Count a hit's answer (contract.HitAck); the warning text of a late or rejected
+        hit (WARN for a while), None for a hit applied as requested."""
+        self.counts['hits' if ack.applied else 'rejected_hits'] += 1
+        if ack.applied and ack.status != ACK_APPLIED_LATE:
+            return None
+        self.counts['late_hits'] += ack.applied
+        self.event(ack.reason)
+        return ack.reason
+
+    def command_ignored(self) -> None:
+        """A torque command was ignored (WARN for a while)."""
+        self._command_wall = time.monotonic()
+
+    def lag(self, lag_s: float) -> bool:
+        """Record the lag behind the pacing [s]; True when falling behind starts or ends."""
+        self.lag_s = lag_s
+        self.max_lag_s = max(self.max_lag_s, lag_s)
+        if (lag_s > LAG_WARN_S) == self.behind:
+            return False
+        self.behind = not self.behind
+        return True
+
+    def array(self, failure: str | None, loop, values: Mapping[str, str], stamp):
+        """The DiagnosticArray (stamp ``stamp``) of the node's ``values`` and the loop's;
+        the lag maximum restarts."""
+        wall = time.monotonic()
+        loop_warning = loop.warning(wall - self._command_wall < WARN_FOR_S)
+        st = DiagnosticStatus(name=self.name, hardware_id=self.name)
+        if failure is not None:
+            st.level, st.message = DiagnosticStatus.ERROR, f'diverged: {failure}'
+        elif self.behind:
+            st.level = DiagnosticStatus.WARN
+            st.message = f'falling behind real time: lag {self.lag_s:.3f} s'
+        elif loop_warning is not None:
+            st.level, st.message = DiagnosticStatus.WARN, loop_warning
+        elif wall - self._event_wall < WARN_FOR_S:
+            st.level, st.message = DiagnosticStatus.WARN, self.last_event
+        else:
+            st.level, st.message = DiagnosticStatus.OK, 'running'
+        merged = {
+            'state': 'diverged' if failure is not None else 'running', **values,
+            'lag_s': f'{self.lag_s:.6f}', 'max_lag_s': f'{self.max_lag_s:.6f}',
+            **{k: str(n) for k, n in self.counts.items()},
+            'last_event': self.last_event, 'reason': failure or '', **loop.diagnostics()}
+        st.values = [KeyValue(key=k, value=v) for k, v in merged.items()]
+        self.max_lag_s = self.lag_s
+        arr = DiagnosticArray(status=[st])
+        arr.header.stamp = stamp
+        return arr
