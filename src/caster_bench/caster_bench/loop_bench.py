@@ -35,6 +35,7 @@ def _run(mode: str, delay_s: float, duration: float, rtf: float, gain: float) ->
 
     from caster_sim.ros.cdr import header_stamp_ns
     from caster_sim.ros.contract import SPEED_QOS, SPEED_TOPIC
+    from caster_sim.ros.loop_port import DirectTake
     from .bench.definition import NodeProcess
     from .bench.processes import Bench
 
@@ -51,6 +52,9 @@ def _run(mode: str, delay_s: float, duration: float, rtf: float, gain: float) ->
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     node = rclpy.create_node('loop_bench', context=ctx)
+    # the Imu reader takes its messages itself (no executor): a reader that costs a
+    # third of a core per kHz would slow the very loop it measures on two cores
+    reader = rclpy.create_node('loop_bench_imu', context=ctx)
 
     def on_imu(raw):
         stamps.append((header_stamp_ns(raw), time.monotonic()))
@@ -68,6 +72,11 @@ def _run(mode: str, delay_s: float, duration: float, rtf: float, gain: float) ->
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
     spin = threading.Thread(target=executor.spin, daemon=True)
+
+    def read(take):
+        while not done.is_set() and ctx.ok():
+            take(0.05)
+    imu_thread = None
     try:
         with Bench(nodes, output=open('/dev/null', 'w')) as bench:
             speed = node.create_publisher(Float64, SPEED_TOPIC, SPEED_QOS)
@@ -78,15 +87,22 @@ def _run(mode: str, delay_s: float, duration: float, rtf: float, gain: float) ->
             speed.publish(Float64(data=2.0))
             time.sleep(0.3)
             node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 100)
-            node.create_subscription(Imu, '/caster/imu', on_imu, qos, raw=True)
+            sub = reader.create_subscription(Imu, '/caster/imu', on_imu, qos, raw=True)
+            imu_thread = threading.Thread(target=read, args=(DirectTake(reader, sub,
+                                                                        on_imu).take,))
+            imu_thread.start()
             ok = done.wait(timeout=60.0 + 20.0 * duration)
             time.sleep(1.2)                 # one more /diagnostics after the window
             bench.check()
     finally:
+        done.set()
+        if imu_thread is not None:
+            imu_thread.join(5.0)
         executor.shutdown(timeout_sec=5.0)
         if spin.is_alive():
             spin.join(5.0)               # a spinning thread at exit aborts the interpreter
         node.destroy_node()
+        reader.destroy_node()
         rclpy.try_shutdown(context=ctx)
     if not ok or len(stamps) < 2:
         raise RuntimeError(f'{mode}: only {len(stamps)} of {n_want} samples arrived')

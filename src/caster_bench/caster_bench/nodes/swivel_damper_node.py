@@ -14,7 +14,7 @@ rule over the Imu stamps; the Imu measures no orientation, REP-145); with the de
 time (a simulator restart) restarts the yaw integral at zero.
 
 Each command is the round trip of a lockstep period, so the Imu is taken as CDR bytes
-straight from its subscription for most of every tick (caster_sim.ros.loop_port.DirectTake)
+straight from its subscription most of the time (caster_sim.ros.loop_port.DirectTake)
 and the command is a patched CDR template (caster_sim.ros.cdr); the executor serves the
 parameters (and the Imu) in between.
 """
@@ -34,13 +34,13 @@ from caster_sim.ros.cdr import imu_yaw_rate, torque_template
 from caster_sim.ros.contract import IMU_LIVE_QOS, IMU_TOPIC, SWIVEL_TORQUE_QOS, \
     SWIVEL_TORQUE_TOPIC
 from caster_sim.ros.loop_port import DirectTake
-from caster_sim.ros.pacing import TICK_S
 from caster_sim.ros.ros_params import Decl, ValidatedParameters, float_descriptor
 from caster_sim.ros.spin import run_node
 
 NODE_NAME = 'swivel_damper'
-SLICE_S = TICK_S        # the Imu is taken directly for a whole tick, then the executor
-                        # serves the parameters (and starts the next tick at once)
+SERVE_S = 0.05      # the Imu is taken directly for this long [s], then the executor
+                    # serves the parameters (a full spin per message would cost a good part
+                    # of a lockstep period) and the next round starts at once
 
 
 def _spec_check(name: str, value: Any) -> None:
@@ -75,7 +75,7 @@ class SwivelDamperNode(Node):
                                           SWIVEL_TORQUE_QOS)
         sub = self.create_subscription(Imu, IMU_TOPIC, self._on_imu, IMU_LIVE_QOS, raw=True)
         self._take = DirectTake(self, sub, self._on_imu)
-        self.create_timer(TICK_S, lambda: self._take.serve(SLICE_S),
+        self.create_timer(SERVE_S, lambda: self._take.serve(SERVE_S),
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
             f'swivel_damper: gain {self._gains.gain:g} N m s/rad, yaw_gain '

@@ -82,10 +82,11 @@ class SampleWriter:
     def _publish_states(self, traj, torque, t_prev: float) -> None:
         """The samples that reach the next multiple of 1/state_rate_hz on /caster/state."""
         eps = 0.25 / self._rate
+        if (math.floor((traj.t[-1] + eps) / self._state_period)
+                == math.floor((t_prev + eps) / self._state_period)):
+            return                          # no multiple reached (most one-sample chunks)
         k = np.floor((np.concatenate([[t_prev], traj.t]) + eps) / self._state_period)
         i = np.nonzero(np.diff(k) > 0)[0]
-        if not i.size:
-            return
         effort = [0.0, traj.F_ay[i], traj.F_C[i], traj.F_ax[i]]
         effort[TORQUE_EFFORT_INDEX] = torque[i]
         rows = self._state_tpl.encode(
