@@ -21,6 +21,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64, Float64MultiArray
+from std_srvs.srv import Trigger
 
 from caster_sim.physics.actuator import Actuator, ActuatorLine, DamperGains
 from caster_sim.physics.inputs import HalfSinePulse
@@ -160,6 +161,30 @@ def test_lockstep_holds_and_counts_bad_commands(ros_env):
         'future 1, non-finite 2, publishers 1, stale 2'
     assert 'ignored swivel torque command (non-finite: torque nan' in sim.output
     assert int(values['commands_missed']) >= 1
+
+
+def test_a_new_controller_picks_the_lockstep_loop_up_after_a_reset(ros_env):
+    """A controller that goes away leaves lockstep holding; after /caster_sim/reset a new
+    controller closes the loop again, from straight running at the last sample."""
+    sim_params = {'loop_mode': 'lockstep', 'wait_for_subscribers': 2,
+                  'command_timeout_s': 0.2}
+    damper = {'gain': 0.01}
+    with NodeProcess('caster_sim', 'sim_node', env=ros_env, params=sim_params), \
+            RosHelper('test_restart') as ros:
+        diag = ros.record('/diagnostics', DiagnosticArray, qos=DIAG_QOS, raw=False)
+        imu = ros.record('/caster/imu', Imu)
+        with NodeProcess('caster_bench', 'swivel_damper_node', env=ros_env, params=damper):
+            imu.wait_for_count(500, timeout=STARTUP_TIMEOUT_S)
+        wait_until(lambda: sim_diag(diag)[1].get('commands_missed', '0') != '0', 10.0,
+                   'the loop holding without its controller')
+        held = imu.count
+        time.sleep(0.5)
+        assert imu.count == held, 'the simulator ran without commands'
+        with NodeProcess('caster_bench', 'swivel_damper_node', env=ros_env, params=damper):
+            assert ros.call(Trigger, '/caster_sim/reset').success   # before it is matched
+            imu.wait_for_count(held + 500, timeout=30.0)
+    stamps = np.array([stamp_ns(m) for m in imu.messages()])
+    assert (np.diff(stamps) == 1_000_000).all(), 'a sample lost, doubled or skipped'
 
 
 def test_free_running_loop_latency_is_reported(ros_env):

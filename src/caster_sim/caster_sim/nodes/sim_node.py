@@ -72,7 +72,7 @@ class CasterSimNode(Node):
         self._speed_now = 0.0                      # speed at the end of the last chunk
         self._t_pub = self._sim.t                  # time of the last published sample
         self._failure: str | None = None
-        self._status = SimStatus(NODE_NAME)
+        self._status = SimStatus(NODE_NAME, self.get_logger())
         self._imu_pub = self.create_publisher(Imu, IMU_TOPIC, IMU_QOS)
         self._state_pub = self.create_publisher(JointState, STATE_TOPIC, STATE_QOS)
         self._out = SampleWriter(self._imu_pub, self._state_pub, v)
@@ -138,14 +138,8 @@ class CasterSimNode(Node):
             self._sim.schedule_pulse(HalfSinePulse(t_start=ack.t_applied, peak=ack.peak,
                                                    duration=ack.duration))
         self._ack_pub.publish(encode_ack(ack))
-        warning = self._status.hit(ack)
-        if warning is None:
-            self.get_logger().info(
-                f'hit {ack.hit_id:.0f} scheduled: {ack.peak:g} N half-sine, '
-                f'{ack.duration * 1e3:g} ms at t={ack.t_applied:.6f} s')
-            return
-        self.get_logger().warning(warning)
-        self._publish_diagnostics()
+        if self._status.hit(ack):
+            self._publish_diagnostics()
 
     def _on_torque(self, raw: bytes) -> None:
         stamp_ns, torque = torque_command(raw)
@@ -160,6 +154,7 @@ class CasterSimNode(Node):
         was = self._failure
         self._sim.reset(t0=self._t_pub)   # straight running, from the last published sample
         self._loop.reset()                # zero command, fresh actuator, as at the start
+        self._port.rearm()                # (lockstep) and a controller matched first
         self._failure = None
         self._pacer.restart()
         response.success = True
@@ -232,12 +227,9 @@ class CasterSimNode(Node):
             self._diverged(self._sim.failure or f'integration stopped after {k} of {n} samples')
             return
         self._speed_now = v1
-        if self._status.lag(self._pacer.lag_s + (time.monotonic() - wall)):
-            if self._status.behind:
-                self.get_logger().warning(
-                    f'falling behind real_time_factor {self._pacer.rtf:g}: '
-                    f'{self._status.lag_s:.3f} s of wall time late; catching up (no sample '
-                    'is skipped)')
+        # lockstep goes at most at real_time_factor: slower is no lag, it waits for commands
+        lag = 0.0 if self._loop.lockstep else self._pacer.lag_s + (time.monotonic() - wall)
+        if self._status.lag(lag, self._pacer.rtf):
             self._publish_diagnostics()
 
     def finish(self) -> None:

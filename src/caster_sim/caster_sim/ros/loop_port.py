@@ -67,13 +67,18 @@ class TorquePort:
         self.take = DirectTake(node, self._sub, on_command).take
         self._controller = False
 
+    def rearm(self) -> None:
+        """Await a controller again (after a reset: a new one may be joining)."""
+        self._controller = False
+
     def publishers(self) -> int:
         """Publishers matched on the torque topic."""
         return self._sub.get_publisher_count()
 
     def awaiting_controller(self, imu_pub) -> bool:
         """True until a node publishes commands and subscribes the Imu, with every Imu
-        reader in the graph matched by ``imu_pub`` (module doc); then False for good."""
+        reader in the graph matched by ``imu_pub`` (module doc); then False until
+        :meth:`rearm`."""
         if self._controller:
             return False
         node = self._node

@@ -24,8 +24,8 @@ WARN_FOR_S = 5.0       # wall time the status stays WARN after a late hit or a b
 class SimStatus:
     """Counters and events of the sim node, and its /diagnostics status (module doc)."""
 
-    def __init__(self, name: str):
-        self.name = name
+    def __init__(self, name: str, logger):
+        self.name, self._log = name, logger
         self.counts = {'hits': 0, 'late_hits': 0, 'rejected_hits': 0}
         self.lag_s = self.max_lag_s = 0.0
         self.behind = False
@@ -38,27 +38,34 @@ class SimStatus:
         if warn:
             self._event_wall = time.monotonic()
 
-    def hit(self, ack) -> str | None:
-        """Count a hit's answer (contract.HitAck); the warning text of a late or rejected
-        hit (WARN for a while), None for a hit applied as requested."""
+    def hit(self, ack) -> bool:
+        """Count and log a hit's answer (contract.HitAck); True for a late or rejected
+        hit (a warning, WARN for a while)."""
         self.counts['hits' if ack.applied else 'rejected_hits'] += 1
         if ack.applied and ack.status != ACK_APPLIED_LATE:
-            return None
+            self._log.info(f'hit {ack.hit_id:.0f} scheduled: {ack.peak:g} N half-sine, '
+                           f'{ack.duration * 1e3:g} ms at t={ack.t_applied:.6f} s')
+            return False
         self.counts['late_hits'] += ack.applied
         self.event(ack.reason)
-        return ack.reason
+        self._log.warning(ack.reason)
+        return True
 
     def command_ignored(self) -> None:
         """A torque command was ignored (WARN for a while)."""
         self._command_wall = time.monotonic()
 
-    def lag(self, lag_s: float) -> bool:
-        """Record the lag behind the pacing [s]; True when falling behind starts or ends."""
+    def lag(self, lag_s: float, rtf: float) -> bool:
+        """Record the lag behind the pacing at ``rtf`` [s]; True (and a warning when it
+        starts) when falling behind starts or ends."""
         self.lag_s = lag_s
         self.max_lag_s = max(self.max_lag_s, lag_s)
         if (lag_s > LAG_WARN_S) == self.behind:
             return False
         self.behind = not self.behind
+        if self.behind:
+            self._log.warning(f'falling behind real_time_factor {rtf:g}: {lag_s:.3f} s of '
+                              'wall time late; catching up (no sample is skipped)')
         return True
 
     def array(self, failure: str | None, loop, values: Mapping[str, str], stamp):
