@@ -98,8 +98,8 @@ def test_lockstep_loop_is_the_offline_closed_loop(ros_env, actuator):
         acks = ros.record(HIT_ACK_TOPIC, Float64MultiArray, qos=HIT_ACK_QOS, raw=False)
         ros.wait_for_subscribers('/caster/imu', 1, timeout=STARTUP_TIMEOUT_S)  # the damper
         ros.publish('/treadmill/speed', Float64(data=speed), timeout=STARTUP_TIMEOUT_S)
-        ros.publish('/pendulum/hit', encode_hit(Hit(pulse.t_start, pulse.duration,
-                                                     pulse.peak, 1.0)))
+        ros.publish('/pendulum/hit',
+                    encode_hit(Hit(pulse.t_start, pulse.duration, pulse.peak, 1.0)))
         acks.wait_for_count(1, timeout=10.0)
         assert decode_ack(acks.messages()[0].data).status == 0      # applied as requested
         time.sleep(0.5)                   # the speed (another topic) is in as well

@@ -126,10 +126,10 @@ def _run(mode: str, delay_s: float, duration: float, rtf: float, gain: float) ->
 
 
 def main(argv=None) -> int:
-    """Run both loops and print the figures; 1 unless lockstep lost and missed nothing."""
+    """Run the three loops and print the figures; 1 unless lockstep lost or missed."""
     from .cli._common import Parser
     p = Parser(prog='python3 -m caster_bench.loop_bench',
-                                description=__doc__.split('\n\n')[0])
+               description=__doc__.split('\n\n')[0])
     p.add_argument('--duration', type=float, default=10.0, metavar='S',
                    help='simulated seconds recorded per run (default 10)')
     p.add_argument('--real-time-factor', type=float, default=4.0, metavar='F',

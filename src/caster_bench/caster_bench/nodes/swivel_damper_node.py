@@ -38,9 +38,10 @@ from caster_sim.ros.ros_params import Decl, ValidatedParameters, float_descripto
 from caster_sim.ros.spin import run_node
 
 NODE_NAME = 'swivel_damper'
-SERVE_S = 0.05      # the Imu is taken directly for this long [s], then the executor
-                    # serves the parameters (a full spin per message would cost a good part
-                    # of a lockstep period) and the next round starts at once
+# The Imu is taken directly for this long [s], then the executor serves the parameters
+# (a full spin per message would cost a good part of a lockstep period) and the next
+# round starts at once.
+SERVE_S = 0.05
 
 
 def _spec_check(name: str, value: Any) -> None:
