@@ -78,3 +78,13 @@ def test_lockstep_with_a_lead_applies_the_torques_of_the_plain_line(actuator, le
     assert loop.offer(10**12, 0.1, 0, 1, 0.0).startswith('future')
     assert loop.offer(answered * 1_000_000 + 1_000_000, math.nan, 0, 1, 0.0) \
         .startswith('non-finite')
+
+
+@pytest.mark.parametrize('imu_rate_hz, samples, period_s', ((1000, 1, 1e-3), (10, 1, 0.1),
+                                                            (2500, 2, 8e-4), (10000, 10, 1e-3)))
+def test_a_free_running_control_period_is_whole_samples(imu_rate_hz, samples, period_s):
+    loop = SwivelLoop(Actuator(delay_s=0.002), 'free_running', 1000, imu_rate_hz, 1.0)
+    assert loop.samples_per_period == samples and loop.period_s == pytest.approx(period_s)
+    assert loop.lead == 0 and loop.line.actuator.delay_s == 0.002   # free running: no lead
+    with pytest.raises(ValueError, match='imu_rate_hz=2000 Hz must equal control_rate_hz'):
+        SwivelLoop(Actuator(), 'lockstep', 1000, 2000, 1.0)

@@ -112,7 +112,7 @@ class CasterSimNode(Node):
             for pulse in old.pending_pulses:
                 self._sim.schedule_pulse(pulse)
             self._pacer.restart(v['imu_rate_hz'])
-            self._loop.samples_per_period = v['imu_rate_hz'] // v['control_rate_hz']
+            self._loop.set_imu_rate(v['imu_rate_hz'])
         self._pacer.rtf = float(v['real_time_factor'])
         self._publish_clock = bool(v['publish_clock'])
         if set(changed) & {'accel_noise_std', 'gyro_noise_std', 'noise_seed'}:

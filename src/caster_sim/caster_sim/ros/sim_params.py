@@ -88,8 +88,9 @@ def _loop_declarations() -> list[Decl]:
             'command from the next chunk; lockstep advances one control period only once '
             'its command has come', LOOP_MODES, read_only=True), _mode_check),
         Decl('control_rate_hz', 1000, int_descriptor(
-            'control periods per simulated second (the torque is held over each; '
-            'imu_rate_hz must be a multiple, equal in lockstep)', 'Hz', 1, 10000,
+            'control periods per simulated second (the torque is held over each); a period '
+            'is a whole number of Imu samples (rounded down, at least one); lockstep: '
+            'imu_rate_hz must equal it', 'Hz', 1, 10000,
             read_only=True)),
         Decl('command_timeout_s', 1.0, float_descriptor(
             'wall time a lockstep period waits for its command before /diagnostics reports '
@@ -121,9 +122,6 @@ def validate(candidate: Mapping[str, Any], changed: Mapping[str, Any]) -> None:
             f"imu_rate_hz={candidate['imu_rate_hz']} Hz")
     actuator_from(candidate)
     imu, ctl = candidate['imu_rate_hz'], candidate['control_rate_hz']
-    if imu % ctl:
-        raise ParameterError(f'imu_rate_hz={imu} Hz must be a whole multiple of '
-                             f'control_rate_hz={ctl} Hz')
     if candidate['loop_mode'] != FREE_RUNNING and imu != ctl:
         raise ParameterError(f'imu_rate_hz={imu} Hz must equal control_rate_hz={ctl} Hz '
                              f'in loop_mode {candidate["loop_mode"]}')

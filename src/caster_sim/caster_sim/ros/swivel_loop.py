@@ -1,6 +1,7 @@
 """The simulator's side of the swivel control loop: which torque command applies when.
 
-Plain Python (no rclpy), used by the sim node. Commands come stamped with the simulated
+Plain Python (no rclpy), used by the sim node. The control period is a whole number of
+Imu samples (:meth:`SwivelLoop.set_imu_rate`). Commands come stamped with the simulated
 time of the Imu sample they answer (``/caster/swivel_torque``, caster_sim.ros.contract);
 the actuator (:class:`caster_sim.physics.actuator.ActuatorLine`) turns the command held
 over each control period into the torque applied about A. Two loop modes:
@@ -53,13 +54,9 @@ class SwivelLoop:
                  imu_rate_hz: int, command_timeout_s: float):
         if mode not in LOOP_MODES:
             raise ValueError(f'loop_mode={mode!r} is not one of {", ".join(LOOP_MODES)}')
-        if imu_rate_hz % control_rate_hz:
-            raise ValueError(f'imu_rate_hz={imu_rate_hz} Hz must be a whole multiple of '
-                             f'control_rate_hz={control_rate_hz} Hz')
         self.mode = mode
         self.lockstep = mode == LOCKSTEP
-        self.samples_per_period = imu_rate_hz // control_rate_hz
-        self.period_ns = round(1e9 / control_rate_hz)
+        self.control_rate_hz = int(control_rate_hz)
         self.timeout_s = float(command_timeout_s)
         self.ignored: Counter[str] = Counter()
         self.last_reason = ''
@@ -67,8 +64,20 @@ class SwivelLoop:
         self.missed = 0
         self.latency_s: list[float] = []      # since the last :meth:`latency_stats`
         self._sent: deque = deque(maxlen=_LATENCY_CHUNKS)
-        self.set_actuator(actuator)
+        self.actuator = actuator
+        self.set_imu_rate(imu_rate_hz)
         self.reset()
+
+    def set_imu_rate(self, imu_rate_hz: int) -> None:
+        """The sample rate [Hz]: a control period is a whole number of samples, those of
+        1/control_rate_hz rounded down, at least one (lockstep: imu_rate_hz equals
+        control_rate_hz, so one); the actuator restarts."""
+        if self.lockstep and imu_rate_hz != self.control_rate_hz:
+            raise ValueError(f'imu_rate_hz={imu_rate_hz} Hz must equal control_rate_hz='
+                             f'{self.control_rate_hz} Hz in loop_mode {self.mode}')
+        self.samples_per_period = max(1, int(imu_rate_hz) // self.control_rate_hz)
+        self.period_s = self.samples_per_period / imu_rate_hz
+        self.set_actuator(self.actuator)
 
     def reset(self) -> None:
         """Back to zero command and a fresh actuator; the next period runs with zero
@@ -94,7 +103,7 @@ class SwivelLoop:
         the simulator runs ``lead`` periods ahead of the controller without waiting.
         """
         self.actuator = actuator
-        period = self.period_ns * 1e-9
+        period = self.period_s
         self.lead = int(math.floor(actuator.delay_s / period + 1e-9)) if self.lockstep else 0
         rest = max(0.0, actuator.delay_s - self.lead * period)
         self.line = ActuatorLine(dataclasses.replace(actuator, delay_s=rest), period)
@@ -240,7 +249,7 @@ class SwivelLoop:
         a = self.actuator
         return {
             'loop_mode': self.mode,
-            'control_rate_hz': str(round(1e9 / self.period_ns)),
+            'control_rate_hz': f'{1.0 / self.period_s:g}',
             'applied_torque_nm': f'{self.applied:.6g}',
             'commands_accepted': str(self.accepted),
             'commands_ignored': str(sum(self.ignored.values())),
