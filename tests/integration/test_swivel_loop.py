@@ -141,6 +141,10 @@ def test_lockstep_holds_and_counts_bad_commands(ros_env):
         level, values = sim_diag(diag)
         assert level == DiagnosticStatus.WARN and values['awaited_stamp_s'] == '0.001000'
         assert imu.count == 1, 'the simulator skipped a period'
+        # matched on the simulator's side too: a reader that has not matched the writer yet
+        # misses what the writer sends (volatile)
+        wait_until(lambda: sim_diag(diag)[1].get('command_publishers') == '1', 10.0,
+                   'the simulator matched the publisher')
         for t_ns, torque in ((1_000_000, math.nan), (1_000_000, -math.inf), (0, 0.01),
                              (5_000_000, 0.01), (1_000_000, 0.01), (1_000_000, 0.02)):
             pub.publish(command(t_ns, torque))
