@@ -33,7 +33,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from ..cdr import imu_stamp_accel
+from caster_sim.ros.cdr import imu_stamp_accel
 from ..coverage import first_uncovered
 from .. import sample_loss
 from caster_sim.ros.contract import (ACK_STATUS, CLOCK_TOPIC, DETECTED_TOPIC, HIT_ACK_TOPIC,

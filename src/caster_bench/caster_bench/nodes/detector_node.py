@@ -64,7 +64,7 @@ from caster_sim.ros.spin import run_node
 from caster_sim.physics.shimmy import (DECAYED, DURATION_S, IDLE, SHIMMY, THRESHOLD_MPS2, WATCHING,
                                        WINDOW_S, ShimmyCriterion)
 
-from caster_bench.cdr import imu_stamp_accel
+from caster_sim.ros.cdr import imu_stamp_accel
 from caster_bench.coverage import MAX_SPACING_SAMPLES, first_uncovered
 from caster_bench.sample_loss import SequenceCounter, stamp_ns
 
