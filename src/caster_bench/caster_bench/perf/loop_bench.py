@@ -1,4 +1,4 @@
-"""Benchmark of the closed swivel loop on DDS: ``python3 -m caster_bench.loop_bench``.
+"""Benchmark of the closed swivel loop on DDS: ``python3 -m caster_bench.perf.loop_bench``.
 
 Starts sim_node (case 1, 2 m/s) and swivel_damper_node as separate processes (as ``ros2
 run`` does) and records ``/caster/imu`` here, for ``--duration`` simulated seconds, in
@@ -128,7 +128,7 @@ def _run(mode: str, delay_s: float, duration: float, rtf: float, gain: float) ->
 def main(argv=None) -> int:
     """Run the three loops and print the figures; 1 unless lockstep lost or missed."""
     from .cli._common import Parser
-    p = Parser(prog='python3 -m caster_bench.loop_bench',
+    p = Parser(prog='python3 -m caster_bench.perf.loop_bench',
                description=__doc__.split('\n\n')[0])
     p.add_argument('--duration', type=float, default=10.0, metavar='S',
                    help='simulated seconds recorded per run (default 10)')
