@@ -75,6 +75,17 @@ JUMP_FRACTION = 0.005   # that jump / |y_A_ddot| (or / 2 |F_C|) above which it i
 MAX_GRAZES = 4
 MAX_HALVINGS = 30
 
+# The swivel damper in the loop (physics/actuator.py): ``ctl`` = [LOOP_*, g, k_theta,
+# torque limit, omega_b, tau]. The loop torque T_L joins the external torque; the command is
+# u = -g theta_dot - k_theta theta. LOOP_DIRECT: T_L = sat(u(t)) inside the right-hand side
+# (its Jacobian has it); LOOP_LAG: the lag state from sat(u(t)) of the Newton iterate;
+# LOOP_DELAY: T_L from sat(u(t - tau)) of the stored steps, explicit since no step is longer
+# than tau, lagged or not.
+LOOP_OFF, LOOP_DIRECT, LOOP_LAG, LOOP_DELAY = 0, 1, 2, 3
+(C_MODE, C_GAIN, C_YAW, C_LIM, C_WB, C_TAU) = range(6)
+N_CTL = 6
+HISTORY = 1 << 14     # steps kept for the delayed command (ring buffer)
+
 
 @njit(cache=True, nogil=True, inline='always')
 def pwl(ts, vs, t):
@@ -106,6 +117,87 @@ def pulse_force(t0, dur, peak, t):
         if t0[i] < t < t0[i] + dur[i]:
             f += peak[i] * math.sin(math.pi * (t - t0[i]) / dur[i])
     return f
+
+
+@njit(cache=True, nogil=True, inline='always')
+def _sat(u, lim):
+    return min(max(u, -lim), lim)
+
+
+@njit(cache=True, nogil=True, inline='always')
+def _command(z, ctl):
+    """u = -g theta_dot - k_theta theta [N m] at state z (physics/actuator.py)."""
+    return -ctl[C_GAIN] * z[3] - ctl[C_YAW] * z[1]
+
+
+@njit(cache=True, nogil=True, inline='always')
+def _direct(z, ctl):
+    """The loop torque computed from the state itself (LOOP_DIRECT), else 0 [N m]."""
+    if ctl[C_MODE] == LOOP_DIRECT:
+        return _sat(_command(z, ctl), ctl[C_LIM])
+    return 0.0
+
+
+@njit(cache=True, nogil=True, inline='always')
+def _rhs(z, v, F_d, T, p, ctl, dz, work, mode, fric):
+    """:func:`rhs` with the direct loop torque added to T."""
+    rhs(z, v, F_d, T + _direct(z, ctl), p, dz, work, mode, fric)
+
+
+@njit(cache=True, nogil=True, inline='always')
+def _lag_stages(T0, ub, h, wb, out):
+    """Radau IIA stages of T_dot = wb (ub(t) - T) from T0 over a step h, ``ub`` the input
+    at the stage points: (I + h wb A) T = T0 + h wb A ub, solved by Cramer's rule."""
+    a = h * wb
+    m00, m01, m02 = 1.0 + a * A11, a * A12, a * A13
+    m10, m11, m12 = a * A21, 1.0 + a * A22, a * A23
+    m20, m21, m22 = a * A31, a * A32, 1.0 + a * A33
+    r0 = T0 + a * (A11 * ub[0] + A12 * ub[1] + A13 * ub[2])
+    r1 = T0 + a * (A21 * ub[0] + A22 * ub[1] + A23 * ub[2])
+    r2 = T0 + a * (A31 * ub[0] + A32 * ub[1] + A33 * ub[2])
+    det = (m00 * (m11 * m22 - m12 * m21) - m01 * (m10 * m22 - m12 * m20)
+           + m02 * (m10 * m21 - m11 * m20))
+    out[0] = (r0 * (m11 * m22 - m12 * m21) - m01 * (r1 * m22 - m12 * r2)
+              + m02 * (r1 * m21 - m11 * r2)) / det
+    out[1] = (m00 * (r1 * m22 - m12 * r2) - r0 * (m10 * m22 - m12 * m20)
+              + m02 * (m10 * r2 - r1 * m20)) / det
+    out[2] = (m00 * (m11 * r2 - r1 * m21) - m01 * (m10 * r2 - r1 * m20)
+              + r0 * (m10 * m21 - m11 * m20)) / det
+
+
+@njit(cache=True, nogil=True, inline='always')
+def _history_command(td, t0, u_init, hist, n_hist):
+    """u(td) [N m] from the stored steps (rows [t, h, u, q1, q2, q3] of ``hist``: u at
+    t + x h is u + x (q1 + x (q2 + x q3))), ``u_init`` up to t0; nan if overwritten."""
+    if td <= t0 or n_hist == 0:
+        return u_init
+    lo = max(0, n_hist - HISTORY)
+    if hist[lo % HISTORY, 0] > td:
+        return math.nan
+    hi = n_hist - 1
+    while hi > lo:      # the last stored step starting at or before td
+        mid = (lo + hi + 1) // 2
+        if hist[mid % HISTORY, 0] <= td:
+            lo = mid
+        else:
+            hi = mid - 1
+    row = hist[lo % HISTORY]
+    x = min((td - row[0]) / row[1], 1.0)
+    return row[2] + x * (row[3] + x * (row[4] + x * row[5]))
+
+
+@njit(cache=True, nogil=True, inline='always')
+def _loop_at(x, TL0, qt, ctl, t, h, t0, u_init, hist, n_hist):
+    """The loop torque at t + x h in a step from t (LOOP_LAG, LOOP_DELAY) [N m]: the lag's
+    collocation polynomial T_L0 + x (qt0 + x (qt1 + x qt2)), or without lag the delayed
+    command itself; 0 for LOOP_OFF and LOOP_DIRECT (that one is in the state)."""
+    md = ctl[C_MODE]
+    if md == LOOP_OFF or md == LOOP_DIRECT:
+        return 0.0
+    if md == LOOP_DELAY and not math.isfinite(ctl[C_WB]):
+        return _sat(_history_command(t + x * h - ctl[C_TAU], t0, u_init, hist, n_hist),
+                    ctl[C_LIM])
+    return TL0 + x * (qt[0] + x * (qt[1] + x * qt[2]))
 
 
 @njit(cache=True, nogil=True, inline='always')
@@ -154,27 +246,31 @@ def _inputs_at(t, speed_t, speed_v, torque_t, torque_v, pulse_t0, pulse_dur, pul
 
 
 @njit(cache=True, nogil=True)
-def _jacobian(z, v, F_d, T_ext, p, J, f0, zp, fp, work, mode, fric):
+def _jacobian(z, v, F_d, T_ext, p, ctl, J, f0, zp, fp, work, mode, fric):
     """Forward-difference Jacobian at z of the right-hand side on branch (mode, fric)."""
-    rhs(z, v, F_d, T_ext, p, f0, work, mode, fric)
+    _rhs(z, v, F_d, T_ext, p, ctl, f0, work, mode, fric)
     for j in range(4):
         for i in range(4):
             zp[i] = z[i]
         dj = 1e-7 * max(abs(z[j]), ATOL[j] * 1e3)
         zp[j] = z[j] + dj
-        rhs(zp, v, F_d, T_ext, p, fp, work, mode, fric)
+        _rhs(zp, v, F_d, T_ext, p, ctl, fp, work, mode, fric)
         for i in range(4):
             J[i, j] = (fp[i] - f0[i]) / dj
 
 
 @njit(cache=True, nogil=True, inline='always')
-def _collocation(z, h, sc, vin, fin, tin, p, Z, W, J, Mr, Mc, F, Y, f, work, br, bc, mode,
-                 fric, faccon):
+def _collocation(z, h, sc, vin, fin, tin, p, ctl, lag, Z, W, J, Mr, Mc, F, Y, f, work, br, bc,
+                 mode, fric, faccon):
     """Solve the collocation system for the stage increments Z (3 x 4, in: guess).
 
     Returns (converged, iterations, rate) as scipy's solve_collocation_system; like
     Hairer's RADAU5 it may stop after the first iteration when the contraction factor
     ``faccon`` of the previous step says the remaining error is below tolerance.
+    With LOOP_LAG the actuator's lag joins the system: ``lag`` = [T_L0, ext0, ext1, ext2,
+    ub0, ub1, ub2, TL1, TL2, TL3] holds its start, the external torque at the stages and
+    the stage commands and lag values, solved exactly for each iterate (block Gauss-Seidel:
+    the Jacobian J is the caster's alone).
     """
     mr = MU_REAL / h
     mc = MU_COMPLEX / h
@@ -184,10 +280,18 @@ def _collocation(z, h, sc, vin, fin, tin, p, Z, W, J, Mr, Mc, F, Y, f, work, br,
     norm_old = -1.0
     rate = -1.0
     for k in range(NEWTON_MAXITER):
+        if ctl[C_MODE] == LOOP_LAG:
+            for s in range(3):
+                for i in range(4):
+                    Y[i] = z[i] + Z[s, i]
+                lag[4 + s] = _sat(_command(Y, ctl), ctl[C_LIM])
+            _lag_stages(lag[0], lag[4:7], h, ctl[C_WB], lag[7:10])
+            for s in range(3):
+                tin[s] = lag[1 + s] + lag[7 + s]
         for s in range(3):
             for i in range(4):
                 Y[i] = z[i] + Z[s, i]
-            rhs(Y, vin[s], fin[s], tin[s], p, f, work, mode, fric)
+            _rhs(Y, vin[s], fin[s], tin[s], p, ctl, f, work, mode, fric)
             for i in range(4):
                 F[s, i] = f[i]
         for i in range(4):
@@ -244,7 +348,7 @@ def _load_branch(mode, fric, J_branch, have_branch, J):
 
 
 @njit(cache=True, nogil=True, inline='always')
-def _next_friction(z, v, F_d, T_ext, p, mode, fric, work):
+def _next_friction(z, v, F_d, T_ext, p, ctl, mode, fric, work):
     """The Coulomb branch after the swivel left branch ``fric`` at state z.
 
     Slipping that reaches theta_dot = 0 sticks there (z[3] is set to exactly 0: the
@@ -252,10 +356,10 @@ def _next_friction(z, v, F_d, T_ext, p, mode, fric, work):
     hold slips towards the moment M_0 that broke it loose.
     """
     if fric == FRIC_STICK:
-        outputs(z, v, F_d, T_ext, p, work, mode, False, FRIC_STICK)
+        outputs(z, v, F_d, T_ext + _direct(z, ctl), p, work, mode, False, FRIC_STICK)
         return FRIC_POS if work[O_M0] > 0.0 else FRIC_NEG
     z[3] = 0.0
-    return friction_branch(z, v, F_d, T_ext, p, mode, work)
+    return friction_branch(z, v, F_d, T_ext + _direct(z, ctl), p, mode, work)
 
 
 @njit(cache=True, nogil=True, inline='always')
@@ -278,12 +382,14 @@ def _poly(z, Q, x, out):
 
 @njit(cache=True, nogil=True, inline='always')
 def _off_branch(Y, t, p, mode, fric, speed_t, speed_v, torque_t, torque_v, pulse_t0,
-                pulse_dur, pulse_peak, work):
-    """(cornering force off branch ``mode``, swivel off Coulomb branch ``fric``) at Y."""
+                pulse_dur, pulse_peak, work, ctl, T_loop):
+    """(cornering force off branch ``mode``, swivel off Coulomb branch ``fric``) at Y;
+    ``T_loop`` the loop torque there unless it is direct (from Y)."""
     v = pwl(speed_t, speed_v, t)
     sat = leaves_branch(Y, v, p, mode)
     if fric == FRIC_STICK:
-        F_d, T_ext = pulse_force(pulse_t0, pulse_dur, pulse_peak, t), pwl(torque_t, torque_v, t)
+        F_d = pulse_force(pulse_t0, pulse_dur, pulse_peak, t)
+        T_ext = pwl(torque_t, torque_v, t) + T_loop + _direct(Y, ctl)
     else:
         F_d, T_ext = 0.0, 0.0   # slipping ends on theta_dot alone
     return sat, leaves_friction(Y, v, F_d, T_ext, p, mode, fric, work)
@@ -291,7 +397,7 @@ def _off_branch(Y, t, p, mode, fric, speed_t, speed_v, torque_t, torque_v, pulse
 
 @njit(cache=True, nogil=True, inline='always')
 def _find_switch(z, Q, t, h, mode, fric, p, speed_t, speed_v, torque_t, torque_v, pulse_t0,
-                 pulse_dur, pulse_peak, Y, work):
+                 pulse_dur, pulse_peak, Y, work, ctl, TL0, qt, t0, u_init, hist, n_hist):
     """(x, sat, fr): the fraction x in (0, 1] of the step where the wheel leaves its
     saturation branch (sat) or the swivel its Coulomb branch (fr), or (2.0, False, False).
 
@@ -303,15 +409,17 @@ def _find_switch(z, Q, t, h, mode, fric, p, speed_t, speed_v, torque_t, torque_v
     for x in (C1, C2, 1.0):
         _poly(z, Q, x, Y)
         sat, fr = _off_branch(Y, t + x * h, p, mode, fric, speed_t, speed_v, torque_t,
-                              torque_v, pulse_t0, pulse_dur, pulse_peak, work)
+                              torque_v, pulse_t0, pulse_dur, pulse_peak, work, ctl,
+                              _loop_at(x, TL0, qt, ctl, t, h, t0, u_init, hist, n_hist))
         if sat or fr:
             hi = x
             for _ in range(EVENT_BISECTIONS):
                 mid = 0.5 * (lo + hi)
                 _poly(z, Q, mid, Y)
-                s_mid, f_mid = _off_branch(Y, t + mid * h, p, mode, fric, speed_t, speed_v,
-                                           torque_t, torque_v, pulse_t0, pulse_dur,
-                                           pulse_peak, work)
+                s_mid, f_mid = _off_branch(
+                    Y, t + mid * h, p, mode, fric, speed_t, speed_v, torque_t, torque_v,
+                    pulse_t0, pulse_dur, pulse_peak, work, ctl,
+                    _loop_at(mid, TL0, qt, ctl, t, h, t0, u_init, hist, n_hist))
                 if s_mid or f_mid:
                     hi = mid
                     sat, fr = s_mid, f_mid
@@ -324,11 +432,15 @@ def _find_switch(z, Q, t, h, mode, fric, p, speed_t, speed_v, torque_t, torque_v
 
 @njit(cache=True, nogil=True)
 def integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torque_v,
-              pulse_t0, pulse_dur, pulse_peak, breaks, out_t, out_z, out_o, stats):
+              pulse_t0, pulse_dur, pulse_peak, breaks, ctl, out_t, out_z, out_o, out_T,
+              stats):
     """Integrate from (t0, z0) to t0 + n_out dt_out, sampling every dt_out.
 
-    Sample k (0-based) is at t0 + (k + 1) dt_out. Writes out_t[k], out_z[k, :4] and
-    out_o[k, :N_OUT] (see :func:`caster_sim.physics.model.outputs`). ``breaks`` are the
+    Sample k (0-based) is at t0 + (k + 1) dt_out. Writes out_t[k], out_z[k, :4],
+    out_o[k, :N_OUT] (see :func:`caster_sim.physics.model.outputs`) and out_T[k], the
+    torque applied about A [N m] (external plus the damper's). ``ctl`` is the damper
+    (LOOP_* and the C_* entries above; LOOP_OFF: the open loop, unchanged); before t0 its
+    command is held at the initial state's, the lag settled on it. ``breaks`` are the
     sorted input breakpoints where a step must end. Returns the number of samples
     written; fewer than n_out means the state stopped being finite or a step failed.
     ``stats`` (int64, 6) accumulates steps, Newton iterations, Jacobians,
@@ -344,12 +456,12 @@ def integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torqu
     any friction.
     """
     return _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torque_v,
-                      pulse_t0, pulse_dur, pulse_peak, breaks, out_t, out_z, out_o, stats,
-                      _workspace())
+                      pulse_t0, pulse_dur, pulse_peak, breaks, ctl, out_t, out_z, out_o,
+                      out_T, stats, _workspace(HISTORY if ctl[C_MODE] == LOOP_DELAY else 1))
 
 
 @njit(cache=True, nogil=True)
-def _workspace():
+def _workspace(n_hist):
     """Scratch arrays of :func:`_integrate` (in the order it unpacks them)."""
     return (np.empty(4), np.empty(4),                      # z, z_old
             np.empty((4, 4)), np.empty((4, 4, 4, 4)),      # J, J_branch
@@ -358,7 +470,8 @@ def _workspace():
             np.zeros((3, 4)), np.empty((3, 4)), np.empty((3, 4)),     # Z, W, F
             np.zeros((4, 3)), np.zeros((4, 3)),            # Q, Q_prev
             np.empty((7, 4)), np.empty(4, dtype=np.complex128),       # 4-vectors, bc
-            np.empty(N_OUT), np.empty((3, 3)))             # work, stage inputs
+            np.empty(N_OUT), np.empty((3, 3)),             # work, stage inputs
+            np.empty((n_hist, 6)), np.zeros(10), np.zeros(3))  # loop: history, lag, qt
 
 
 # Compiled without numba's reference counting (``_nrt=False``): the caller allocates every
@@ -366,10 +479,11 @@ def _workspace():
 # helpers took about 60 % of the run time (perf: NRT_incref and NRT_decref).
 @njit(cache=True, nogil=True, _nrt=False)
 def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torque_v,
-               pulse_t0, pulse_dur, pulse_peak, breaks, out_t, out_z, out_o, stats, ws):
+               pulse_t0, pulse_dur, pulse_peak, breaks, ctl, out_t, out_z, out_o, out_T,
+               stats, ws):
     # J_branch: the Jacobian of each branch, kept for the next time the wheel is on it.
     (z, z_old, J, J_branch, have_branch, Mr, Mc, Z, W, F, Q, Q_prev, vec, bc, work,
-     inp) = ws
+     inp, hist, lag, qt) = ws
     Y, f, zp, fp, zi, sc, br = vec[0], vec[1], vec[2], vec[3], vec[4], vec[5], vec[6]
     vin, fin, tin = inp[0], inp[1], inp[2]
     for i in range(4):
@@ -379,10 +493,20 @@ def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torq
     t_final = t0 + n_out * dt_out
     cs = (C1, C2, 1.0)
 
+    # The damper: TL is the loop torque at t (LOOP_LAG, LOOP_DELAY), n_hist the steps stored.
+    loop = ctl[C_MODE]
+    lagged = loop == LOOP_LAG or (loop == LOOP_DELAY and math.isfinite(ctl[C_WB]))
+    u_init = _command(z0, ctl) if loop != LOOP_OFF else 0.0
+    TL = _sat(u_init, ctl[C_LIM]) if (loop == LOOP_LAG or loop == LOOP_DELAY) else 0.0
+    n_hist = 0
+    if loop == LOOP_DELAY:
+        h_max = min(h_max, ctl[C_TAU])   # every delayed command then lies in the past
+    ub = lag[4:7]
+
     mode = _branch(slip_force_ratio(z, pwl(speed_t, speed_v, t0), p))
     v, F_d, T_ext = _inputs_at(t0, speed_t, speed_v, torque_t, torque_v, pulse_t0, pulse_dur,
                                pulse_peak)
-    fric = friction_branch(z, v, F_d, T_ext, p, mode, work)
+    fric = friction_branch(z, v, F_d, T_ext + TL + _direct(z, ctl), p, mode, work)
     has_fric = p[P_COUL] > 0.0   # without swivel friction its branches are one
     # A jump of 2 mu_theta N_W at a stick or a reversal of the swivel moves the rolling
     # wheel's slip, relaxing within m_C v / K, and with it y_A_ddot by about
@@ -432,7 +556,7 @@ def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torq
         if need_jac:
             v, F_d, T_ext = _inputs_at(t, speed_t, speed_v, torque_t, torque_v,
                                        pulse_t0, pulse_dur, pulse_peak)
-            _jacobian(z, v, F_d, T_ext, p, J, f, zp, fp, work, mode, fric)
+            _jacobian(z, v, F_d, T_ext + TL, p, ctl, J, f, zp, fp, work, mode, fric)
             stats[2] += 1
             for i in range(4):
                 for j in range(4):
@@ -449,10 +573,22 @@ def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torq
         for s in range(3):
             vin[s], fin[s], tin[s] = _inputs_at(t + cs[s] * h, speed_t, speed_v, torque_t,
                                                 torque_v, pulse_t0, pulse_dur, pulse_peak)
+        if loop == LOOP_LAG:
+            lag[0] = TL
+            for s in range(3):
+                lag[1 + s] = tin[s]
+        elif loop == LOOP_DELAY:
+            for s in range(3):
+                ub[s] = _sat(_history_command(t + cs[s] * h - ctl[C_TAU], t0, u_init, hist,
+                                              n_hist), ctl[C_LIM])
+            if lagged:
+                _lag_stages(TL, ub, h, ctl[C_WB], lag[7:10])
+            for s in range(3):
+                tin[s] += lag[7 + s] if lagged else ub[s]
         for i in range(4):
             sc[i] = ATOL[i] + RTOL * abs(z[i])
-        ok, n_iter, rate = _collocation(z, h, sc, vin, fin, tin, p, Z, W, J, Mr, Mc, F, Y, f,
-                                        work, br, bc, mode, fric, faccon)
+        ok, n_iter, rate = _collocation(z, h, sc, vin, fin, tin, p, ctl, lag, Z, W, J, Mr, Mc,
+                                        F, Y, f, work, br, bc, mode, fric, faccon)
         stats[1] += n_iter
         if rate >= 0.0:
             faccon = rate / (1.0 - rate) if rate < 1.0 else 1.0
@@ -472,10 +608,21 @@ def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torq
         for i in range(4):
             for j in range(3):
                 Q[i, j] = Z[0, i] * P[0, j] + Z[1, i] * P[1, j] + Z[2, i] * P[2, j]
+        if lagged:
+            if loop == LOOP_LAG:   # the lag of the converged stages
+                for s in range(3):
+                    for i in range(4):
+                        Y[i] = z[i] + Z[s, i]
+                    ub[s] = _sat(_command(Y, ctl), ctl[C_LIM])
+                _lag_stages(TL, ub, h, ctl[C_WB], lag[7:10])
+            for j in range(3):
+                qt[j] = ((lag[7] - TL) * P[0, j] + (lag[8] - TL) * P[1, j]
+                         + (lag[9] - TL) * P[2, j])
         if not cut:
             x_sw, sw_sat, sw_fric = _find_switch(
                 z, Q, t, h, mode, fric if has_fric else FRIC_AUTO, p, speed_t, speed_v,
-                torque_t, torque_v, pulse_t0, pulse_dur, pulse_peak, Y, work)
+                torque_t, torque_v, pulse_t0, pulse_dur, pulse_peak, Y, work, ctl, TL, qt,
+                t0, u_init, hist, n_hist)
             if x_sw <= 1.0:
                 stats[5] += 1
                 if x_sw * h <= tiny or grazes >= MAX_GRAZES:
@@ -487,7 +634,7 @@ def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torq
                             SAT_POS if slip_force_ratio(z, vin[0], p) > 0.0 else SAT_NEG)
                     if sw_fric:
                         fric = FRIC_AUTO if grazes > MAX_GRAZES else _next_friction(
-                            z, vin[0], fin[0], tin[0], p, mode, fric, work)
+                            z, vin[0], fin[0], tin[0], p, ctl, mode, fric, work)
                     need_jac = True
                     continue
                 # Redo the step up to the switch, from this step's polynomial.
@@ -517,11 +664,27 @@ def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torq
                     return k
             v, F_d, T_ext = _inputs_at(t_k, speed_t, speed_v, torque_t, torque_v,
                                        pulse_t0, pulse_dur, pulse_peak)
+            T_ext += (_loop_at((t_k - t) / h, TL, qt, ctl, t, h, t0, u_init, hist, n_hist)
+                      + _direct(zi, ctl))
             out_t[k] = t_k
             for i in range(4):
                 out_z[k, i] = zi[i]
+            out_T[k] = T_ext
             outputs(zi, v, F_d, T_ext, p, out_o[k], mode, True, fric)
             k += 1
+        if loop == LOOP_DELAY:   # the step's command, for the delayed ones to come
+            row = hist[n_hist % HISTORY]
+            row[0] = t
+            row[1] = h
+            row[2] = _command(z, ctl)
+            for j in range(3):
+                row[3 + j] = -ctl[C_GAIN] * Q[3, j] - ctl[C_YAW] * Q[1, j]
+            n_hist += 1
+        if lagged:
+            TL = lag[9]
+        elif loop == LOOP_DELAY:
+            TL = _sat(_history_command(t_new - ctl[C_TAU], t0, u_init, hist, n_hist),
+                      ctl[C_LIM])
         for i in range(4):
             z_old[i] = z[i]
             z[i] = z[i] + Z[2, i]
@@ -551,8 +714,8 @@ def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torq
                     h_cur = _relaxation_step(p, vin[2], h_max)
             if sw_fric:
                 broke_loose = fric == FRIC_STICK
-                fric = _next_friction(z, vin[2], fin[2], tin[2], p, mode, fric, work)
-                outputs(z, vin[2], fin[2], tin[2], p, work, mode, True, fric)
+                fric = _next_friction(z, vin[2], fin[2], tin[2], p, ctl, mode, fric, work)
+                outputs(z, vin[2], fin[2], tin[2] + _direct(z, ctl), p, work, mode, True, fric)
                 if mode == SAT_ROLL and (broke_loose or jump_acc > JUMP_FRACTION * min(
                         abs(work[O_YDD]), 2.0 * abs(work[O_FC]) / p[P_M])):
                     # The jump of the Coulomb moment starts the same relaxation of the
@@ -567,7 +730,8 @@ def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torq
             if mode == SAT_CLIP:
                 mode = _branch(slip_force_ratio(z, vin[2], p))
             if fric == FRIC_AUTO:
-                fric = friction_branch(z, vin[2], fin[2], tin[2], p, mode, work)
+                fric = friction_branch(z, vin[2], fin[2], tin[2] + _direct(z, ctl), p, mode,
+                                       work)
             need_jac = True
             grazes = 0
     return k

@@ -14,6 +14,7 @@ from typing import Iterable
 import numpy as np
 
 from . import integrator
+from .actuator import Actuator, DamperGains
 from .inputs import HalfSinePulse, Profile
 from .model import N_OUT, O_BETA, O_FAX, O_FAY, O_FC, O_THDD, O_YDD, pack
 from .params import CasterParams, ParameterError, ParamSpec, SPEED_MAX_MPS
@@ -39,7 +40,8 @@ class Trajectory:
     theta_dot [rad/s]; y_A_ddot [m/s^2] lateral acceleration of A (treadmill frame);
     theta_ddot [rad/s^2]; beta [rad] slip angle, eq. (2); F_C [N] cornering force,
     eq. (3); F_ax [N] force of the cart holding A; F_ay [N] lateral force on A, eq. (4)
-    plus the pendulum; speed [m/s] roller speed.
+    plus the pendulum; speed [m/s] roller speed; torque [N m] applied about the swivel
+    axis A (the external torque plus the damper's, eq. (1)).
     """
 
     t: np.ndarray
@@ -54,6 +56,7 @@ class Trajectory:
     F_ax: np.ndarray
     F_ay: np.ndarray
     speed: np.ndarray
+    torque: np.ndarray
 
     def __len__(self) -> int:
         return len(self.t)
@@ -84,10 +87,11 @@ class Trajectory:
                       for f in fields(cls)})
 
     @classmethod
-    def _from_raw(cls, t, z, o, speed) -> "Trajectory":
+    def _from_raw(cls, t, z, o, speed, torque) -> "Trajectory":
         return cls(t=t, y_A=z[:, 0], theta=z[:, 1], y_A_dot=z[:, 2], theta_dot=z[:, 3],
                    y_A_ddot=o[:, O_YDD], theta_ddot=o[:, O_THDD], beta=o[:, O_BETA],
-                   F_C=o[:, O_FC], F_ax=o[:, O_FAX], F_ay=o[:, O_FAY], speed=speed)
+                   F_C=o[:, O_FC], F_ax=o[:, O_FAX], F_ay=o[:, O_FAY], speed=speed,
+                   torque=torque)
 
 
 def _initial_state(z0) -> np.ndarray:
@@ -189,8 +193,32 @@ def _divergence_message(t: float, traj: Trajectory) -> str:
             f"{'none' if not len(traj) else f't={traj.t[-1]:.6f} s'})")
 
 
+def loop_vector(gains: DamperGains | None, actuator: Actuator | None) -> np.ndarray:
+    """The damper for the compiled integrator (``integrator.C_*``); LOOP_OFF without gains."""
+    gains = gains or DamperGains()
+    actuator = actuator or Actuator()
+    ctl = np.zeros(integrator.N_CTL)
+    if gains.gain == 0.0 and gains.yaw_gain == 0.0:
+        ctl[integrator.C_MODE] = integrator.LOOP_OFF
+    elif actuator.delay_s > 0.0:
+        ctl[integrator.C_MODE] = integrator.LOOP_DELAY
+    elif actuator.has_lag:
+        ctl[integrator.C_MODE] = integrator.LOOP_LAG
+    else:
+        ctl[integrator.C_MODE] = integrator.LOOP_DIRECT
+    ctl[integrator.C_GAIN] = gains.gain
+    ctl[integrator.C_YAW] = gains.yaw_gain
+    ctl[integrator.C_LIM] = actuator.torque_limit_nm
+    ctl[integrator.C_WB] = actuator.omega_b
+    ctl[integrator.C_TAU] = actuator.delay_s
+    return ctl
+
+
+_OPEN_LOOP = loop_vector(None, None)
+
+
 def _run(p, z0, t0, dt_out, n, h_max, speed: Profile, torque: Profile,
-         pulses: list[HalfSinePulse]) -> tuple[Trajectory, int]:
+         pulses: list[HalfSinePulse], ctl=_OPEN_LOOP) -> tuple[Trajectory, int]:
     st, sv = speed.arrays()
     tt, tv = torque.arrays()
     pt = np.array([q.t_start for q in pulses], dtype=np.float64)
@@ -200,18 +228,20 @@ def _run(p, z0, t0, dt_out, n, h_max, speed: Profile, torque: Profile,
     out_t = np.empty(n)
     out_z = np.empty((n, 4))
     out_o = np.empty((n, N_OUT))
+    out_T = np.empty(n)
     stats = np.zeros(6, dtype=np.int64)
     k = integrator.integrate(np.asarray(z0, dtype=np.float64), float(t0), float(dt_out), n,
-                             float(h_max), p, st, sv, tt, tv, pt, pd, pp, breaks,
-                             out_t, out_z, out_o, stats)
+                             float(h_max), p, st, sv, tt, tv, pt, pd, pp, breaks, ctl,
+                             out_t, out_z, out_o, out_T, stats)
     t = out_t[:k]
-    return Trajectory._from_raw(t, out_z[:k], out_o[:k], speed(t)), k
+    return Trajectory._from_raw(t, out_z[:k], out_o[:k], speed(t), out_T[:k]), k
 
 
 def simulate(params: CasterParams, speed, duration: float = 12.0,
              pulses: Iterable[HalfSinePulse] | None = None, torque=0.0,
              dt_out: float = DT_OUT_DEFAULT, h_max: float = H_MAX_DEFAULT,
-             z0=None) -> Trajectory:
+             z0=None, gains: DamperGains | None = None,
+             actuator: Actuator | None = None) -> Trajectory:
     """One offline run from straight running at t = 0.
 
     Args:
@@ -223,6 +253,9 @@ def simulate(params: CasterParams, speed, duration: float = 12.0,
         torque: external torque about the swivel axis [N m]: number or profile.
         dt_out: output interval [s]; h_max: largest internal step [s].
         z0: initial [y_A, theta, y_A_dot, theta_dot]; default zero.
+        gains, actuator: the swivel damper in the loop (physics/actuator.py): its torque
+            adds to ``torque``; default none (gains zero: the open loop, unchanged). Before
+            t = 0 its command is held at z0's, the actuator's lag settled on it.
 
     Raises:
         ParameterError: a value out of its range (the message names value and limit).
@@ -236,7 +269,8 @@ def simulate(params: CasterParams, speed, duration: float = 12.0,
     n = int(math.floor(duration / dt_out + 1e-9))
     pulses = [HalfSinePulse()] if pulses is None else list(pulses)
     z = _initial_state(z0)
-    traj, k = _run(pack(params), z, 0.0, dt_out, n, h_max, speed_p, torque_p, pulses)
+    traj, k = _run(pack(params), z, 0.0, dt_out, n, h_max, speed_p, torque_p, pulses,
+                   loop_vector(gains, actuator))
     if k < n:
         raise SimulationDiverged(_divergence_message(k * dt_out, traj))
     return traj
