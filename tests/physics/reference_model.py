@@ -217,9 +217,17 @@ def reference_critical_speed(case: int, **overrides) -> float:
     return result[0]
 
 
+def damper_command(damper, z) -> float:
+    """The swivel damper's command u = -g theta_dot - k_theta theta [N m], clipped at the
+    actuator's limit (the paper's closing proposal; docs/model.md, "closed loop")."""
+    u = -damper.get("gain", 0.0) * z[3] - damper.get("yaw_gain", 0.0) * z[1]
+    lim = damper.get("limit", math.inf)
+    return min(max(u, -lim), lim)
+
+
 def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1e-3,
                        pulse=(0.5, 20.0, 0.010), torque: float = 0.0, rtol: float = 1e-10,
-                       atol=None, method: str = "BDF", z0=None):
+                       atol=None, method: str = "BDF", z0=None, damper=None):
     """Integrate with scipy's solve_ivp at tight tolerance, split at every breakpoint.
 
     ``speed``: a number [m/s] or (times, speeds), piecewise linear, held outside the knots.
@@ -230,7 +238,26 @@ def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1
     either way, sticking) are integrated one at a time, each ending on a terminal event
     (theta_dot = 0; |M_0| = mu_theta N_W). Returns a dict of arrays: t, z (n, 4),
     y_A_ddot, theta_ddot, beta, F_C, F_ay, F_ax, M_f, a_lateral, speed.
+
+    ``damper``: a dict with gain, yaw_gain, limit and bandwidth_hz (absent: 0, 0, inf,
+    inf), the damper without delay: its torque is the clipped command itself, or with a
+    finite bandwidth a fifth state T_dot = 2 pi f_b (u - T), starting at u(z0). Adds the
+    key "torque" (external plus the damper's) to the result.
     """
+    lagged = damper is not None and math.isfinite(damper.get("bandwidth_hz", math.inf))
+    wb = 2.0 * math.pi * damper["bandwidth_hz"] if lagged else 0.0
+
+    def total_torque(y):
+        if damper is None:
+            return torque
+        return torque + (y[4] if lagged else damper_command(damper, y))
+
+    def deriv(t, y, ph):
+        dz = rhs(p, v_of(t), y[:4], force(t), total_torque(y), ph)
+        if not lagged:
+            return dz
+        return np.append(dz, wb * (damper_command(damper, y) - y[4]))
+
     if atol is None:
         # state scales: y_A ~ 1e-4..1e-3 m, theta ~ 1e-2..1 rad, rates x 300 /s
         atol = np.array([1e-13, 1e-11, 1e-11, 1e-9])
@@ -253,19 +280,22 @@ def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1
     breaks = sorted(set(b for b in breaks if 0.0 <= b <= duration))
 
     z = np.zeros(4) if z0 is None else np.asarray(z0, dtype=float)
-    zs = np.empty((n, 4))
+    if lagged:
+        z = np.append(z, damper_command(damper, z))
+        atol = np.append(atol, 1e-12)     # T [N m]
+    zs = np.empty((n, z.size))
     phases = np.empty(n, dtype=object)
     phase = None
     for a, b in zip(breaks[:-1], breaks[1:]):
         sel = (t_out > a) & (t_out <= b)
         t_seg = t_out[sel]
-        out = np.empty((t_seg.size, 4))
+        out = np.empty((t_seg.size, z.size))
         out_phase = np.empty(t_seg.size, dtype=object)
         ta = a
         while ta < b:
             if phase is None:   # at the start, and after sliding came to rest
                 phase = (SLIP_POS if z[3] > 0 else SLIP_NEG if z[3] < 0 else phase_at_rest(
-                    p, forces(p, v_of(ta), z, force(ta), torque, STICK)["M_0"]))
+                    p, forces(p, v_of(ta), z[:4], force(ta), total_torque(z), STICK)["M_0"]))
             frictionless = coulomb_moment(p) == 0.0
             ph = SLIP_POS if frictionless else phase   # no friction: one phase, M_f = 0
             if frictionless:
@@ -276,7 +306,7 @@ def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1
                 z[3] = 0.0
 
                 def event(t, y):   # the other moments exceed what friction can hold
-                    M_0 = forces(p, v_of(t), y, force(t), torque, STICK)["M_0"]
+                    M_0 = forces(p, v_of(t), y[:4], force(t), total_torque(y), STICK)["M_0"]
                     # (1 + 1e-9): a caster that came to rest where |M_0| is exactly the
                     # limit stays there, rounding errors do not break it loose
                     return abs(M_0) - coulomb_moment(p) * (1.0 + 1e-9)
@@ -286,7 +316,7 @@ def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1
                     return y[3]
                 event.direction = -1.0 if ph == SLIP_POS else 1.0
             event.terminal = True
-            sol = solve_ivp(lambda t, y: rhs(p, v_of(t), y, force(t), torque, ph), (ta, b), z,
+            sol = solve_ivp(lambda t, y: deriv(t, y, ph), (ta, b), z,
                             method=method, rtol=rtol, atol=atol, events=event,
                             dense_output=True)
             if not sol.success:
@@ -300,7 +330,7 @@ def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1
             z = sol.y[:, -1].copy()
             if sol.status == 1:     # an event ended the phase
                 if ph == STICK:     # broken loose: slips towards M_0
-                    M_0 = forces(p, v_of(tb), z, force(tb), torque, STICK)["M_0"]
+                    M_0 = forces(p, v_of(tb), z[:4], force(tb), total_torque(z), STICK)["M_0"]
                     phase = SLIP_POS if M_0 > 0 else SLIP_NEG
                 else:               # at rest: sticks, or reverses
                     z[3] = 0.0
@@ -310,10 +340,13 @@ def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1
         phases[sel] = out_phase
     keys = ("y_A_ddot", "theta_ddot", "beta", "F_C", "F_ay", "F_ax", "M_f")
     cols = {key: np.empty(n) for key in keys}
+    cols["torque"] = np.empty(n)
     for i, (t, zi) in enumerate(zip(t_out, zs)):
-        fo = forces(p, v_of(t), zi, force(t), torque, phases[i])
+        cols["torque"][i] = total_torque(zi)
+        fo = forces(p, v_of(t), zi[:4], force(t), cols["torque"][i], phases[i])
         for key in keys:
             cols[key][i] = fo[key]
+    zs = zs[:, :4]
     out = {"t": t_out, "z": zs, **cols}
     out["a_lateral"] = np.cos(zs[:, 1]) * cols["y_A_ddot"]
     out["speed"] = np.interp(t_out, sp_t, sp_v)
