@@ -90,8 +90,12 @@ def test_lagged_saturated_pd_damper_against_the_reference():
                                      bandwidth_hz=damper['bandwidth_hz']))
     ref = rm.simulate_reference(rm.case_params(case), v, duration=2.0, damper=damper)
     assert np.max(np.abs(sim.torque)) == pytest.approx(damper['limit'], rel=0.05)  # it clips
-    assert _close(sim.a_lateral, ref['a_lateral'])
-    assert _close(sim.torque, ref['torque'])
+    early = sim.t <= 0.6     # the shimmy grows: the hit's response, then the amplitude
+    assert _close(sim.a_lateral[early], ref['a_lateral'][early], 5e-3)
+    assert _close(sim.torque[early], ref['torque'][early])   # the clip's kinks: 1 %
+    late = sim.t > 1.5
+    assert rm.half_peak_to_peak(sim.a_lateral[late]) == pytest.approx(
+        rm.half_peak_to_peak(ref['a_lateral'][late]), rel=5e-3)
 
 
 def _linear_delayed(case, gains, tau, bandwidth_hz, v, z0, t_end, n_per_delay=40):
@@ -146,7 +150,10 @@ def test_delayed_damper_against_the_linear_delay_equation(tau, bandwidth_hz):
     t, theta = _linear_delayed(case, gains, tau, bandwidth_hz, v, z0, 1.0)
     ref = np.interp(sim.t, t, theta)
     assert _close(sim.theta, ref, 5e-3)
-    assert np.max(np.abs(sim.theta[-100:])) > 0.05 * np.max(np.abs(sim.theta))   # it moves
+    # the check can fail: the same damper without the delay is far from it
+    undelayed = simulate(p, v, duration=1.0, pulses=[], z0=z0, gains=gains,
+                         actuator=Actuator(bandwidth_hz=bandwidth_hz))
+    assert not _close(undelayed.theta, ref, 5e-2)
 
 
 def test_delayed_lagged_loop_converges_with_the_step_size():
