@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from caster_sim import shimmy
+from caster_sim.physics.closed_loop import loop_critical_speed
 from caster_sim.physics.stability import critical_speed
 
 from .designs import PEAK, Design, DesignGrid, Pulse
@@ -47,13 +48,14 @@ class ChartResult:
 
 
 def _task_factory(designs: list[Design], pulse: Pulse, duration: float, threshold: float,
-                  crit: list[float | None]):
+                  crit: list[float | None], damper=None):
     def hit(d: int, v: float) -> PointTask:
         vc = crit[d]
         return PointTask.make(designs[d].params, v, peak=designs[d].peak,
                               t_hit=pulse.t_start, pulse_duration=pulse.duration,
                               duration=duration, threshold=threshold,
-                              expect_decay=vc is None or v < EXPECT_DECAY_BELOW * vc)
+                              expect_decay=vc is None or v < EXPECT_DECAY_BELOW * vc,
+                              damper=damper)
 
     def cycle(d: int, v: float) -> CycleTask:
         return CycleTask.make(designs[d].params, v)
@@ -108,18 +110,28 @@ def check_duration(duration: float, pulse: Pulse = Pulse()) -> float:
 
 def compute_chart(grid: DesignGrid, engine: SweepEngine, pulse: Pulse = Pulse(),
                   duration: float = 12.0, threshold: float = shimmy.THRESHOLD_MPS2,
-                  resolution: float = DEFAULT_RESOLUTION, persistence: bool = True
-                  ) -> ChartResult:
+                  resolution: float = DEFAULT_RESOLUTION, persistence: bool = True,
+                  gains=None, actuator=None) -> ChartResult:
     """The chart's data: grid verdicts, occurrence, persistence and critical speeds,
-    bistable bands (``persistence=False``: no cycle search, no band)."""
+    bistable bands (``persistence=False``: no cycle search, no band).
+
+    ``gains``, ``actuator``: the swivel damper in the loop (physics/actuator.py) of every
+    run, and the closed loop's critical speed; the limit-cycle search has no damper, so
+    with one the persistence search is off.
+    """
     check_duration(duration, pulse)
     timing = {}
     t0 = time.perf_counter()
     designs, speeds = grid.designs, grid.speeds
-    crit_pts = [critical_speed(d.params) for d in designs]
+    damper = PointTask.damper_of(gains, actuator)
+    if damper is None:
+        crit_pts = [critical_speed(d.params) for d in designs]
+    else:
+        crit_pts = [loop_critical_speed(d.params, gains, actuator) for d in designs]
+        persistence = False
     crit = [None if h is None else h.speed for h in crit_pts]
     timing["linear_s"] = time.perf_counter() - t0
-    hit, cycle = _task_factory(designs, pulse, duration, threshold, crit)
+    hit, cycle = _task_factory(designs, pulse, duration, threshold, crit, damper)
 
     t1 = time.perf_counter()
     tasks = [hit(d, v) for d in range(len(designs)) for v in speeds]
@@ -183,6 +195,8 @@ def compute_chart(grid: DesignGrid, engine: SweepEngine, pulse: Pulse = Pulse(),
         "duration_s": duration, "threshold_mps2": threshold,
         "criterion_s": shimmy.DURATION_S, "window_s": shimmy.WINDOW_S,
         "resolution_mps": resolution, "persistence": persistence,
+        "damper": None if damper is None else dict(zip(
+            ("gain", "yaw_gain", "torque_limit_nm", "bandwidth_hz", "delay_s"), damper)),
         "interpolated": sorted({d.eccentric_length for d in designs if d.case is None}),
         "note": "r_a and I_C between Table II cases are interpolated linearly in Table II",
     }

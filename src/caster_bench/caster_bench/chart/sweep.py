@@ -32,6 +32,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 
 from caster_sim import shimmy
+from caster_sim.physics.actuator import Actuator, DamperGains
 from caster_sim.physics.cycle import H_MAX_CYCLE, find_cycle
 from caster_sim.physics.inputs import HalfSinePulse
 from caster_sim.physics.params import CasterParams
@@ -57,6 +58,16 @@ class PointTask:
     duration: float = 12.0
     threshold: float = shimmy.THRESHOLD_MPS2
     expect_decay: bool = False   # scheduling hint only: not part of the key
+    damper: tuple[float, float, float, float, float] | None = None   # see damper_of
+
+    @staticmethod
+    def damper_of(gains, actuator) -> tuple[float, float, float, float, float] | None:
+        """The swivel damper in the loop as a task field: (gain, yaw_gain, torque_limit_nm,
+        bandwidth_hz, delay_s); None for none (gains zero: the open loop)."""
+        if gains is None or (gains.gain == 0.0 and gains.yaw_gain == 0.0):
+            return None
+        return (gains.gain, gains.yaw_gain, actuator.torque_limit_nm, actuator.bandwidth_hz,
+                actuator.delay_s)
 
     @classmethod
     def make(cls, params: CasterParams, speed: float, **kw) -> "PointTask":
@@ -83,6 +94,9 @@ class PointTask:
                           "window": shimmy.WINDOW_S},
             "code": code_version(),
         }
+        if self.damper is not None:     # open-loop keys stay as they were
+            spec["damper"] = dict(zip(("gain", "yaw_gain", "torque_limit_nm", "bandwidth_hz",
+                                       "delay_s"), (repr(x) for x in self.damper)))
         return point_key(spec)
 
 
@@ -93,7 +107,12 @@ def _finite(x):
 def _run(task: PointTask, params: CasterParams, duration: float):
     pulses = [] if task.peak is None else [
         HalfSinePulse(t_start=task.t_hit, peak=task.peak, duration=task.pulse_duration)]
-    return simulate(params, task.speed, duration, pulses=pulses, z0=task.z0)
+    gains = actuator = None
+    if task.damper is not None:
+        g, k, lim, bw, tau = task.damper
+        gains, actuator = DamperGains(g, k), Actuator(lim, bw, tau)
+    return simulate(params, task.speed, duration, pulses=pulses, z0=task.z0, gains=gains,
+                    actuator=actuator)
 
 
 def evaluate_point(task: PointTask) -> dict:

@@ -35,7 +35,7 @@ SPECS: dict[str, ParamSpec] = {
 }
 
 
-def _check(name: str, value) -> float:
+def check_value(name: str, value) -> float:
     """SPECS[name].check, letting inf through where the range is unbounded ('none')."""
     spec = SPECS[name]
     try:
@@ -63,7 +63,7 @@ class Actuator:
 
     def __post_init__(self) -> None:
         for name in ('torque_limit_nm', 'bandwidth_hz', 'delay_s'):
-            object.__setattr__(self, name, _check(name, getattr(self, name)))
+            object.__setattr__(self, name, check_value(name, getattr(self, name)))
 
     @property
     def has_lag(self) -> bool:
@@ -90,7 +90,7 @@ class DamperGains:
 
     def __post_init__(self) -> None:
         for name in ('gain', 'yaw_gain'):
-            object.__setattr__(self, name, _check(name, getattr(self, name)))
+            object.__setattr__(self, name, check_value(name, getattr(self, name)))
 
     def row(self) -> np.ndarray:
         """K with u = K z on z = [y_A, theta, y_A_dot, theta_dot]."""
