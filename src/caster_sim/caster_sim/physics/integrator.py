@@ -85,6 +85,10 @@ LOOP_OFF, LOOP_DIRECT, LOOP_LAG, LOOP_DELAY = 0, 1, 2, 3
 (C_MODE, C_GAIN, C_YAW, C_LIM, C_WB, C_TAU) = range(6)
 N_CTL = 6
 HISTORY = 1 << 14     # steps kept for the delayed command (ring buffer)
+SCAN_BACK = 16        # stored steps searched linearly from the newest before bisecting
+# A lag decaying on a stuck swivel reaches subnormal numbers within seconds, each operation
+# on which costs a hundred normal ones: below this torque [N m] it is zero.
+TINY_TORQUE = 1e-200
 
 
 @njit(cache=True, nogil=True, inline='always')
@@ -163,6 +167,9 @@ def _lag_stages(T0, ub, h, wb, out):
               + m02 * (m10 * r2 - r1 * m20)) / det
     out[2] = (m00 * (m11 * r2 - r1 * m21) - m01 * (m10 * r2 - r1 * m20)
               + r0 * (m10 * m21 - m11 * m20)) / det
+    for s in range(3):
+        if abs(out[s]) < TINY_TORQUE:
+            out[s] = 0.0
 
 
 @njit(cache=True, nogil=True, inline='always')
@@ -175,6 +182,12 @@ def _history_command(td, t0, u_init, hist, n_hist):
     if hist[lo % HISTORY, 0] > td:
         return math.nan
     hi = n_hist - 1
+    # td lies about tau back: a few steps from the newest, unless the steps are short
+    stop = max(lo, hi - SCAN_BACK)
+    while hi > stop and hist[hi % HISTORY, 0] > td:
+        hi -= 1
+    if hist[hi % HISTORY, 0] <= td:
+        lo = hi
     while hi > lo:      # the last stored step starting at or before td
         mid = (lo + hi + 1) // 2
         if hist[mid % HISTORY, 0] <= td:
