@@ -84,7 +84,9 @@ def test_hit_decays_below_and_shimmies_above_the_closed_loop_critical_speed(case
 def test_lagged_saturated_pd_damper_against_the_reference():
     case, v = 1, 1.5
     damper = {'gain': 0.02, 'yaw_gain': 0.3, 'limit': 0.02, 'bandwidth_hz': 40.0}
-    sim = simulate(CasterParams.from_case(case), v, duration=2.0,
+    # h_max 0.5 ms: the clip's kinks are not located as events; at the default 2 ms the
+    # torque is within 1.1 % of the reference's, at 0.5 ms within 0.05 %
+    sim = simulate(CasterParams.from_case(case), v, duration=2.0, h_max=5e-4,
                    gains=DamperGains(gain=damper['gain'], yaw_gain=damper['yaw_gain']),
                    actuator=Actuator(torque_limit_nm=damper['limit'],
                                      bandwidth_hz=damper['bandwidth_hz']))
@@ -92,7 +94,7 @@ def test_lagged_saturated_pd_damper_against_the_reference():
     assert np.max(np.abs(sim.torque)) == pytest.approx(damper['limit'], rel=0.05)  # it clips
     early = sim.t <= 0.6     # the shimmy grows: the hit's response, then the amplitude
     assert _close(sim.a_lateral[early], ref['a_lateral'][early], 5e-3)
-    assert _close(sim.torque[early], ref['torque'][early])   # the clip's kinks: 1 %
+    assert _close(sim.torque[early], ref['torque'][early], 5e-3)
     late = sim.t > 1.5
     assert rm.half_peak_to_peak(sim.a_lateral[late]) == pytest.approx(
         rm.half_peak_to_peak(ref['a_lateral'][late]), rel=5e-3)
