@@ -19,8 +19,9 @@ def _cli(*args, env=None):
                           env=env, timeout=600)
 
 
-def test_damper_json_per_gain(ros_env):
-    res = _cli('damper', '--case', '1', '--gains', '0,0.01', '--json', env=ros_env)
+def test_damper_json_per_gain_offline(ros_env):
+    res = _cli('damper', '--case', '1', '--gains', '0,0.01', '--offline', '--json',
+               env=ros_env)
     assert res.returncode == 0, res.stderr
     rows = json.loads(res.stdout)
     assert [r['gain'] for r in rows] == [0.0, 0.01]
@@ -33,9 +34,24 @@ def test_damper_json_per_gain(ros_env):
         assert r['critical_speed_mps'] == pytest.approx(ref[0], rel=1e-6)
         # the ten-second criterion with friction lies a little above the linear speed
         assert 0.0 <= r['occurrence_speed_mps'] - r['critical_speed_mps'] < 0.1
+        assert r['occurrence_source'] == 'offline' and r['torque_run_shimmies'] is False
     assert rows[0]['peak_torque_nm'] == 0.0
     assert rows[1]['peak_torque_nm'] > 0.0
     assert rows[1]['occurrence_speed_mps'] > rows[0]['occurrence_speed_mps'] + 0.2
+
+
+def test_damper_on_the_bench_in_lockstep(ros_env):
+    """The real nodes on DDS: sim_node in lockstep, swivel_damper_node, detector."""
+    res = _cli('damper', '--case', '1', '--gains', '0.01', '--resolution', '0.05',
+               '--real-time-factor', '4', '--json', env=ros_env)
+    assert res.returncode == 0, res.stderr
+    (row,) = json.loads(res.stdout)
+    assert row['occurrence_source'] == 'bench'
+    ref = rm.critical_speed(rm.case_params(1, c_A=rm.case_params(1)['c_A'] + 0.01))
+    assert row['critical_speed_mps'] == pytest.approx(ref[0], rel=1e-6)
+    # the bench's 1 kHz hold adds half a period of delay, which up to a few ms raises the
+    # critical speed a little; the dead band of the swivel friction raises it too
+    assert 0.0 <= row['occurrence_speed_mps'] - ref[0] < 0.15
 
 
 def test_delay_study_plot_is_a_new_file(ros_env, tmp_path):

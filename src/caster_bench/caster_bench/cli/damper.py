@@ -11,6 +11,7 @@ offline physics against the open loop.
 from __future__ import annotations
 
 import math
+import sys
 import time
 
 from caster_sim.physics.actuator import check_value
@@ -18,10 +19,12 @@ from caster_sim.physics.params import ParameterError, ParamSpec
 
 from ._common import (PLOT_SUFFIXES, argument_type, case_arg, number, output_file,
                       print_json)
+from .run import real_time_factor
 
-# Where the occurrence speed comes from. The bench's lockstep loop (sim_node with
-# swivel_damper_node) is not driven by this command yet: the hook is OccurrenceSource.
-SOURCE_OFFLINE = 'offline'
+# Where the occurrence speed comes from: the ROS bench with sim_node in lockstep and
+# swivel_damper_node in the loop, or the offline closed-loop physics (OCCURRENCE_SOURCES).
+SOURCE_BENCH, SOURCE_OFFLINE = 'bench', 'offline'
+CONTROL_RATE_HZ = 1000           # the bench's control periods (= its Imu rate)
 SPEEDS = (0.05, 15.0, 40)        # geometric grid of the occurrence search [m/s]
 _RESOLUTION = ParamSpec('m/s', 'resolution of the occurrence speed', 0.001, 1.0)
 _WORKERS = ParamSpec('', 'worker processes', 1, 1024)
@@ -75,8 +78,15 @@ def register(sub) -> None:
     add_damper_arguments(p)
     p.add_argument('--resolution', type=number('resolution', _RESOLUTION), default=0.01,
                    help='the occurrence speed is bisected to this [m/s] (0.01)')
+    p.add_argument('--offline', action='store_true',
+                   help='the occurrence speed from the offline closed-loop physics (the same '
+                        'ten-second criterion, 40 speeds from 0.05 to 15 m/s bisected) instead '
+                        'of the bench')
+    p.add_argument('--real-time-factor', type=real_time_factor, default=3.0,
+                   help='pace of the bench (3)')
     p.add_argument('--workers', type=number('workers', _WORKERS, whole=True), default=1,
-                   help='local worker processes of the occurrence search (1)')
+                   help='--offline: local worker processes of the occurrence search (1)')
+    p.add_argument('--quiet', action='store_true', help='no progress on stderr')
     p.add_argument('--delay-study', action='store_true',
                    help='instead: the critical speed against the loop delay, 0 to 20 ms, for '
                         'the first gain')
@@ -100,8 +110,15 @@ def run(args) -> int:
         return _run_bench(args, params)
     if args.delay_study:
         return _run_delay_study(args, params)
-    rows = [damper_row(params, *damper_of(args, g), resolution=args.resolution,
-                       workers=args.workers) for g in args.gains]
+    source = SOURCE_OFFLINE if args.offline else SOURCE_BENCH
+    log = (lambda s: print(s, file=sys.stderr)) if not args.quiet else (lambda s: None)
+    rows = []
+    for g in args.gains:
+        log(f'gain {g:g} N m s/rad: occurrence speed from the '
+            + ('offline closed-loop physics' if args.offline else 'bench (lockstep)'))
+        rows.append(damper_row(args.case, *damper_of(args, g), resolution=args.resolution,
+                               workers=args.workers, source=source,
+                               real_time_factor=args.real_time_factor, log=log))
     if args.json:
         print_json(rows)
         return 0
@@ -114,12 +131,16 @@ def run(args) -> int:
         print(f"{r['gain']:>8g} {_fmt(r['occurrence_speed_mps'])} "
               f"{_fmt(r['critical_speed_mps'])} {_fmt(r['critical_frequency_hz'], 7, '.2f')} "
               f"{_fmt(r['peak_torque_nm'], 9, '.5f')} {_fmt(r['peak_power_w'], 8, '.4f')} "
-              f"{_fmt(r['mean_power_w'], 8, '.4f')}  {_fmt(r['torque_at_speed_mps'], 0)}")
+              f"{_fmt(r['mean_power_w'], 8, '.4f')}  {_fmt(r['torque_at_speed_mps'], 0)}"
+              + (' (shimmies offline)' if r['torque_run_shimmies'] else ''))
+    where = ('the OFFLINE closed-loop physics (continuous controller)' if args.offline else
+             f'the bench: sim_node in lockstep at {CONTROL_RATE_HZ} Hz with swivel_damper_node '
+             'in the loop, the detector\'s verdict')
     print('gain [N m s/rad]; speeds [m/s]; v_occ: lowest speed at which the vibration after '
-          'the 20 N hit continues > 10 s, from the OFFLINE closed-loop physics (the bench\'s '
-          'lockstep loop is not run by this command); v_crit: linear critical speed of the '
-          'closed loop; T_peak [N m], P_peak and P_mean [W] (|T theta_dot|): the hit\'s 12 s '
-          'run at the highest speed found not to shimmy ("at"), what the actuator delivers')
+          f'the 20 N hit continues > 10 s, measured on {where}; v_crit: linear critical speed '
+          'of the closed loop (continuous controller); T_peak [N m], P_peak and P_mean [W] '
+          '(|T theta_dot|): the offline 12 s run with the hit at the highest speed found not '
+          'to shimmy ("at"), what the actuator delivers')
     return 0
 
 
@@ -131,8 +152,8 @@ def _finite(x):
     return None if x is None or not math.isfinite(x) else float(x)
 
 
-def occurrence_offline(params, gains, actuator, resolution: float = 0.01,
-                       workers: int = 1) -> tuple[float | None, float | None]:
+def occurrence_offline(case: int, gains, actuator, resolution: float = 0.01,
+                       workers: int = 1, **_) -> tuple[float | None, float | None]:
     """(occurrence speed, highest speed found not to shimmy) [m/s] of the closed loop.
 
     The chart's search (:func:`caster_bench.chart.chart.compute_chart`): the ten-second
@@ -142,7 +163,9 @@ def occurrence_offline(params, gains, actuator, resolution: float = 0.01,
     from caster_bench.chart.chart import compute_chart
     from caster_bench.chart.designs import build_grid
     from caster_bench.chart.sweep import ProcessExecutor, SerialExecutor, SweepEngine
+    from caster_sim.physics.params import CasterParams
     import numpy as np
+    params = CasterParams.from_case(case)
     speeds = [float(v) for v in np.geomspace(*SPEEDS)]
     grid = build_grid([params.eccentric_length], speeds)
     if grid.designs[0].params != params:
@@ -157,28 +180,71 @@ def occurrence_offline(params, gains, actuator, resolution: float = 0.01,
     return row['occurrence_speed_mps'], row['no_shimmy_below_mps']
 
 
-# The hook for the bench: a callable (params, gains, actuator, resolution, workers) ->
-# (occurrence speed, highest speed without shimmy). The lockstep bench run goes here.
-OccurrenceSource = {SOURCE_OFFLINE: occurrence_offline}
+def occurrence_bench(case: int, gains, actuator, resolution: float = 0.01,
+                     real_time_factor: float = 3.0, log=print, **_):
+    """(occurrence speed, highest speed found not to shimmy) [m/s] measured on the bench.
+
+    The experiment of `caster-bench occurrence` (the roller stepped up, the pendulum's hit,
+    the detector's verdict, bisection) on the ROS bench with sim_node in lockstep at
+    CONTROL_RATE_HZ and the actuator given, and swivel_damper_node in the loop; no bag.
+    """
+    from caster_bench.bench.client import BenchClient
+    from caster_bench.bench.definition import RECORDER, NodeProcess, bench_nodes
+    from caster_bench.bench.processes import Bench, config_dir
+    from caster_bench.occurrence import DEFAULT_SPEEDS, bench_trial, search_occurrence
+    import tempfile
+    nodes = []
+    for n in bench_nodes(case, real_time_factor, config_dir=config_dir(),
+                         without=(RECORDER,)):
+        if n.executable == 'sim_node':
+            loop = {'loop_mode': 'lockstep', 'control_rate_hz': CONTROL_RATE_HZ,
+                    'imu_rate_hz': CONTROL_RATE_HZ,
+                    'wait_for_subscribers': n.parameters['wait_for_subscribers'] + 1,
+                    'torque_limit_nm': actuator.torque_limit_nm,
+                    'bandwidth_hz': actuator.bandwidth_hz, 'delay_s': actuator.delay_s}
+            n = NodeProcess(n.package, n.executable, n.name, n.params_files,
+                            {**n.parameters, **loop})
+        nodes.append(n)
+    nodes.append(NodeProcess('caster_bench', 'swivel_damper_node', 'swivel_damper', (),
+                             {'gain': gains.gain, 'yaw_gain': gains.yaw_gain,
+                              'torque_limit_nm': actuator.torque_limit_nm}))
+    with tempfile.TemporaryDirectory(prefix='caster-damper-') as logs:
+        with Bench(nodes, log_dir=logs), BenchClient() as client:
+            client.wait_ready(timeout=120.0)
+            occ, below, _ = search_occurrence(bench_trial(client), DEFAULT_SPEEDS,
+                                              resolution, log)
+    return occ, below
 
 
-def damper_row(params, gains, actuator, resolution: float = 0.01, workers: int = 1,
-               source: str = SOURCE_OFFLINE) -> dict:
+# Where the occurrence speed comes from: a callable (case, gains, actuator, resolution,
+# workers=, real_time_factor=, log=) -> (occurrence speed, highest speed without shimmy).
+OCCURRENCE_SOURCES = {SOURCE_BENCH: occurrence_bench, SOURCE_OFFLINE: occurrence_offline}
+
+
+def damper_row(case: int, gains, actuator, resolution: float = 0.01, workers: int = 1,
+               source: str = SOURCE_OFFLINE, **kw) -> dict:
     """One gain's line of `caster-bench damper` as a JSON-ready dict (module doc)."""
+    from caster_sim import shimmy
     from caster_sim.physics.closed_loop import loop_critical_speed
+    from caster_sim.physics.inputs import HalfSinePulse
+    from caster_sim.physics.params import CasterParams
     from caster_sim.physics.simulate import simulate
     import numpy as np
-    occ, below = OccurrenceSource[source](params, gains, actuator, resolution, workers)
+    params = CasterParams.from_case(case)
+    occ, below = OCCURRENCE_SOURCES[source](case, gains, actuator, resolution,
+                                            workers=workers, **kw)
     hopf = loop_critical_speed(params, gains, actuator)
     # what the actuator delivers where the damper still holds: the hit's run at the highest
     # speed found without shimmy (the top of the range if it never shimmies)
     at = below if occ is not None else SPEEDS[1]
-    peak = p_peak = p_mean = None
+    peak = p_peak = p_mean = shimmies = None
     if at is not None:
         traj = simulate(params, at, gains=gains, actuator=actuator)
         power = np.abs(traj.torque * traj.theta_dot)
         peak, p_peak, p_mean = (float(np.max(np.abs(traj.torque))), float(power.max()),
                                 float(power.mean()))
+        verdict = shimmy.judge(traj.t, traj.a_lateral, HalfSinePulse().t_start)
+        shimmies = None if verdict is None else bool(verdict.shimmy)
     return {'gain': gains.gain, 'yaw_gain': gains.yaw_gain, 'delay_s': actuator.delay_s,
             'torque_limit_nm': _finite(actuator.torque_limit_nm),
             'bandwidth_hz': _finite(actuator.bandwidth_hz),
@@ -186,7 +252,7 @@ def damper_row(params, gains, actuator, resolution: float = 0.01, workers: int =
             'critical_speed_mps': None if hopf is None else float(hopf.speed),
             'critical_frequency_hz': None if hopf is None else float(hopf.frequency_hz),
             'peak_torque_nm': peak, 'peak_power_w': p_peak, 'mean_power_w': p_mean,
-            'torque_at_speed_mps': at}
+            'torque_at_speed_mps': at, 'torque_run_shimmies': shimmies}
 
 
 def _run_delay_study(args, params) -> int:
