@@ -220,14 +220,14 @@ def reference_critical_speed(case: int, **overrides) -> float:
 def damper_command(damper, z) -> float:
     """The swivel damper's command u = -g theta_dot - k_theta theta [N m], clipped at the
     actuator's limit (the paper's closing proposal; docs/model.md, "closed loop")."""
-    u = -damper.get("gain", 0.0) * z[3] - damper.get("yaw_gain", 0.0) * z[1]
-    lim = damper.get("limit", math.inf)
+    u = -damper.get('gain', 0.0) * z[3] - damper.get('yaw_gain', 0.0) * z[1]
+    lim = damper.get('limit', math.inf)
     return min(max(u, -lim), lim)
 
 
 def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1e-3,
                        pulse=(0.5, 20.0, 0.010), torque: float = 0.0, rtol: float = 1e-10,
-                       atol=None, method: str = "BDF", z0=None, damper=None):
+                       atol=None, method: str = 'BDF', z0=None, damper=None):
     """Integrate with scipy's solve_ivp at tight tolerance, split at every breakpoint.
 
     ``speed``: a number [m/s] or (times, speeds), piecewise linear, held outside the knots.
@@ -242,10 +242,10 @@ def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1
     ``damper``: a dict with gain, yaw_gain, limit and bandwidth_hz (absent: 0, 0, inf,
     inf), the damper without delay: its torque is the clipped command itself, or with a
     finite bandwidth a fifth state T_dot = 2 pi f_b (u - T), starting at u(z0). Adds the
-    key "torque" (external plus the damper's) to the result.
+    key 'torque' (external plus the damper's) to the result.
     """
-    lagged = damper is not None and math.isfinite(damper.get("bandwidth_hz", math.inf))
-    wb = 2.0 * math.pi * damper["bandwidth_hz"] if lagged else 0.0
+    lagged = damper is not None and math.isfinite(damper.get('bandwidth_hz', math.inf))
+    wb = 2.0 * math.pi * damper['bandwidth_hz'] if lagged else 0.0
 
     def total_torque(y):
         if damper is None:
@@ -295,7 +295,7 @@ def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1
         while ta < b:
             if phase is None:   # at the start, and after sliding came to rest
                 phase = (SLIP_POS if z[3] > 0 else SLIP_NEG if z[3] < 0 else phase_at_rest(
-                    p, forces(p, v_of(ta), z[:4], force(ta), total_torque(z), STICK)["M_0"]))
+                    p, forces(p, v_of(ta), z[:4], force(ta), total_torque(z), STICK)['M_0']))
             frictionless = coulomb_moment(p) == 0.0
             ph = SLIP_POS if frictionless else phase   # no friction: one phase, M_f = 0
             if frictionless:
@@ -306,7 +306,7 @@ def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1
                 z[3] = 0.0
 
                 def event(t, y):   # the other moments exceed what friction can hold
-                    M_0 = forces(p, v_of(t), y[:4], force(t), total_torque(y), STICK)["M_0"]
+                    M_0 = forces(p, v_of(t), y[:4], force(t), total_torque(y), STICK)['M_0']
                     # (1 + 1e-9): a caster that came to rest where |M_0| is exactly the
                     # limit stays there, rounding errors do not break it loose
                     return abs(M_0) - coulomb_moment(p) * (1.0 + 1e-9)
@@ -330,7 +330,7 @@ def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1
             z = sol.y[:, -1].copy()
             if sol.status == 1:     # an event ended the phase
                 if ph == STICK:     # broken loose: slips towards M_0
-                    M_0 = forces(p, v_of(tb), z[:4], force(tb), total_torque(z), STICK)["M_0"]
+                    M_0 = forces(p, v_of(tb), z[:4], force(tb), total_torque(z), STICK)['M_0']
                     phase = SLIP_POS if M_0 > 0 else SLIP_NEG
                 else:               # at rest: sticks, or reverses
                     z[3] = 0.0
@@ -340,10 +340,10 @@ def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1
         phases[sel] = out_phase
     keys = ("y_A_ddot", "theta_ddot", "beta", "F_C", "F_ay", "F_ax", "M_f")
     cols = {key: np.empty(n) for key in keys}
-    cols["torque"] = np.empty(n)
+    cols['torque'] = np.empty(n)
     for i, (t, zi) in enumerate(zip(t_out, zs)):
-        cols["torque"][i] = total_torque(zi)
-        fo = forces(p, v_of(t), zi[:4], force(t), cols["torque"][i], phases[i])
+        cols['torque'][i] = total_torque(zi)
+        fo = forces(p, v_of(t), zi[:4], force(t), cols['torque'][i], phases[i])
         for key in keys:
             cols[key][i] = fo[key]
     zs = zs[:, :4]

@@ -195,8 +195,8 @@ def compute_chart(grid: DesignGrid, engine: SweepEngine, pulse: Pulse = Pulse(),
         "duration_s": duration, "threshold_mps2": threshold,
         "criterion_s": shimmy.DURATION_S, "window_s": shimmy.WINDOW_S,
         "resolution_mps": resolution, "persistence": persistence,
-        "damper": None if damper is None else dict(zip(
-            ("gain", "yaw_gain", "torque_limit_nm", "bandwidth_hz", "delay_s"), damper)),
+        'damper': None if damper is None else dict(zip(
+            ('gain', 'yaw_gain', 'torque_limit_nm', 'bandwidth_hz', 'delay_s'), damper)),
         "interpolated": sorted({d.eccentric_length for d in designs if d.case is None}),
         "note": "r_a and I_C between Table II cases are interpolated linearly in Table II",
     }

@@ -95,8 +95,8 @@ class PointTask:
             "code": code_version(),
         }
         if self.damper is not None:     # open-loop keys stay as they were
-            spec["damper"] = dict(zip(("gain", "yaw_gain", "torque_limit_nm", "bandwidth_hz",
-                                       "delay_s"), (repr(x) for x in self.damper)))
+            spec['damper'] = dict(zip(('gain', 'yaw_gain', 'torque_limit_nm', 'bandwidth_hz',
+                                       'delay_s'), (repr(x) for x in self.damper)))
         return point_key(spec)
 
 

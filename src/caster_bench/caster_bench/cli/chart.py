@@ -77,11 +77,11 @@ def register(sub) -> None:
                         "on --scheduler) against a plain loop: throughput per core")
     p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
     from .damper import add_damper_arguments, actuator_value
-    p.add_argument("--damper-gain", type=actuator_value("gain"), default=0.0, metavar="G",
-                   help="chart the design with the swivel damper on: velocity-feedback gain "
-                        "[N m s/rad] (0: off), with the --damper-* actuator below; the "
-                        "limit-cycle search has no damper, so persistence is off with it")
-    add_damper_arguments(p, prefix="damper-")
+    p.add_argument('--damper-gain', type=actuator_value('gain'), default=0.0, metavar='G',
+                   help='chart the design with the swivel damper on: velocity-feedback gain '
+                        '[N m s/rad] (0: off), with the --damper-* actuator below; the '
+                        'limit-cycle search has no damper, so persistence is off with it')
+    add_damper_arguments(p, prefix='damper-')
     from ._chart_map import add_arguments
     add_arguments(p)
     p.set_defaults(func=run)
@@ -179,7 +179,7 @@ def run(args) -> int:
               persistence=not args.no_persistence)
     if args.damper_gain > 0.0 or args.damper_yaw_gain > 0.0:
         from .damper import damper_of
-        kw["gains"], kw["actuator"] = damper_of(args, args.damper_gain, prefix="damper-")
+        kw['gains'], kw['actuator'] = damper_of(args, args.damper_gain, prefix='damper-')
     if not args.quiet:
         print(f"chart: {len(grid.designs)} designs x {len(grid.speeds)} speeds = "
               f"{grid.n_points} points on {executor.workers} {executor.name} worker(s)"
@@ -217,10 +217,10 @@ def run(args) -> int:
     if figures is not None:
         _print_bench(figures)
     _print_table(result)
-    damper = result.inputs.get("damper")
+    damper = result.inputs.get('damper')
     if damper:
-        print("swivel damper on in every run: " + ", ".join(
-            f"{k} {v:g}" for k, v in damper.items()) + " (SI units); v_crit is the closed "
+        print('swivel damper on in every run: ' + ', '.join(
+            f'{k} {v:g}' for k, v in damper.items()) + ' (SI units); v_crit is the closed '
             "loop's")
     for k, v in files.items():
         print(f"  {k}: {v}")

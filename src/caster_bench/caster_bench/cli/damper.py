@@ -135,7 +135,7 @@ def run(args) -> int:
               + (' (shimmies offline)' if r['torque_run_shimmies'] else ''))
     where = ('the OFFLINE closed-loop physics (continuous controller)' if args.offline else
              f'the bench: sim_node in lockstep at {CONTROL_RATE_HZ} Hz with swivel_damper_node '
-             'in the loop, the detector\'s verdict')
+             "in the loop, the detector's verdict")
     print('gain [N m s/rad]; speeds [m/s]; v_occ: lowest speed at which the vibration after '
           f'the 20 N hit continues > 10 s, measured on {where}; v_crit: linear critical speed '
           'of the closed loop (continuous controller); T_peak [N m], P_peak and P_mean [W] '

@@ -87,7 +87,7 @@ class Trajectory:
                       for f in fields(cls)})
 
     @classmethod
-    def _from_raw(cls, t, z, o, speed, torque) -> "Trajectory":
+    def _from_raw(cls, t, z, o, speed, torque) -> 'Trajectory':
         return cls(t=t, y_A=z[:, 0], theta=z[:, 1], y_A_dot=z[:, 2], theta_dot=z[:, 3],
                    y_A_ddot=o[:, O_YDD], theta_ddot=o[:, O_THDD], beta=o[:, O_BETA],
                    F_C=o[:, O_FC], F_ax=o[:, O_FAX], F_ay=o[:, O_FAY], speed=speed,
