@@ -25,6 +25,7 @@ from .run import real_time_factor
 # swivel_damper_node in the loop, or the offline closed-loop physics (OCCURRENCE_SOURCES).
 SOURCE_BENCH, SOURCE_OFFLINE = 'bench', 'offline'
 CONTROL_RATE_HZ = 1000           # the bench's control periods (= its Imu rate)
+DEFAULT_GAINS = [0.0, 0.005, 0.01]   # N m s/rad
 SPEEDS = (0.05, 15.0, 40)        # geometric grid of the occurrence search [m/s]
 _RESOLUTION = ParamSpec('m/s', 'resolution of the occurrence speed', 0.001, 1.0)
 _WORKERS = ParamSpec('', 'worker processes', 1, 1024)
@@ -72,9 +73,10 @@ def register(sub) -> None:
     p = sub.add_parser('damper', help='swivel damper: occurrence and critical speed per gain',
                        description=__doc__.split('\n\n')[1].replace('\n', ' '))
     p.add_argument('--case', type=case_arg, default=1, help='Table II case, 1 to 7 (1)')
-    p.add_argument('--gains', type=argument_type(gain_list), default=[0.0, 0.005, 0.01],
+    p.add_argument('--gains', type=argument_type(gain_list), default=None,
                    metavar='G1,G2,...',
-                   help='velocity-feedback gains [N m s/rad], 0 to 100 (0,0.005,0.01)')
+                   help='velocity-feedback gains [N m s/rad], 0 to 100 (0,0.005,0.01; '
+                        '--delay-study and --bench: 0.01)')
     add_damper_arguments(p)
     p.add_argument('--resolution', type=number('resolution', _RESOLUTION), default=0.01,
                    help='the occurrence speed is bisected to this [m/s] (0.01)')
@@ -89,7 +91,7 @@ def register(sub) -> None:
     p.add_argument('--quiet', action='store_true', help='no progress on stderr')
     p.add_argument('--delay-study', action='store_true',
                    help='instead: the critical speed against the loop delay, 0 to 20 ms, for '
-                        'the first gain')
+                        'the first gain of --gains')
     p.add_argument('--plot', type=output_file(suffixes=PLOT_SUFFIXES), default=None,
                    metavar='FILE', help='--delay-study: plot to this new file (.png/.pdf/'
                                         '.svg; an existing file is never overwritten)')
@@ -106,6 +108,8 @@ def run(args) -> int:
     params = CasterParams.from_case(args.case)
     if args.plot is not None and not args.delay_study:
         raise ParameterError('--plot is the plot of --delay-study; give both or neither')
+    if args.gains is None:
+        args.gains = DEFAULT_GAINS if args.bench is None and not args.delay_study else [0.01]
     if args.bench is not None:
         return _run_bench(args, params)
     if args.delay_study:
@@ -316,7 +320,7 @@ def _run_bench(args, params) -> int:
     from caster_sim.physics.actuator import Actuator
     from caster_sim.physics.simulate import simulate
     duration = args.bench
-    gain = next((g for g in args.gains if g > 0.0), 0.01)
+    gain = next((g for g in args.gains if g > 0.0), 0.01)   # the open loop needs no bench
     gains, actuator = damper_of(args, gain)
     variants = [(f'open loop, c_A + {gain:g}', params.replace(c_A=params.c_A + gain), None,
                  None),
