@@ -228,9 +228,17 @@ def reference_critical_speed(case: int, **overrides) -> float:
     return result[0]
 
 
+def damper_command(damper, z) -> float:
+    """The swivel damper's command u = -g theta_dot - k_theta theta [N m], clipped at the
+    actuator's limit (the paper's closing proposal; docs/model.md, "closed loop")."""
+    u = -damper.get('gain', 0.0) * z[3] - damper.get('yaw_gain', 0.0) * z[1]
+    lim = damper.get('limit', math.inf)
+    return min(max(u, -lim), lim)
+
+
 def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1e-3,
                        pulse=(0.5, 20.0, 0.010), torque: float = 0.0, rtol: float = 1e-10,
-                       atol=None, method: str = 'BDF', z0=None):
+                       atol=None, method: str = 'BDF', z0=None, damper=None):
     """Integrate with scipy's solve_ivp at tight tolerance, split at every breakpoint.
 
     ``speed``: a number [m/s] or (times, speeds), piecewise linear, held outside the knots.
@@ -244,7 +252,26 @@ def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1
     y_A_ddot, theta_ddot, beta, F_C, F_ay, F_ax, M_f, a_lateral, speed, and the branch
     of each sample: friction (SLIP_POS, SLIP_NEG, STICK), cornering (ROLL, SLIDE_POS,
     SLIDE_NEG).
+
+    ``damper``: a dict with gain, yaw_gain, limit and bandwidth_hz (absent: 0, 0, inf,
+    inf), the damper without delay: its torque is the clipped command itself, or with a
+    finite bandwidth a fifth state T_dot = 2 pi f_b (u - T), starting at u(z0). Adds the
+    key 'torque' (external plus the damper's) to the result.
     """
+    lagged = damper is not None and math.isfinite(damper.get('bandwidth_hz', math.inf))
+    wb = 2.0 * math.pi * damper['bandwidth_hz'] if lagged else 0.0
+
+    def total_torque(y):
+        if damper is None:
+            return torque
+        return torque + (y[4] if lagged else damper_command(damper, y))
+
+    def deriv(t, y, ph, sat):
+        dz = rhs(p, v_of(t), y[:4], force(t), total_torque(y), ph, sat)
+        if not lagged:
+            return dz
+        return np.append(dz, wb * (damper_command(damper, y) - y[4]))
+
     if atol is None:
         # state scales: y_A ~ 1e-4..1e-3 m, theta ~ 1e-2..1 rad, rates x 300 /s
         atol = np.array([1e-13, 1e-11, 1e-11, 1e-9])
@@ -266,20 +293,27 @@ def simulate_reference(p: dict, speed, duration: float = 12.0, dt_out: float = 1
         breaks += [pulse[0], pulse[0] + pulse[2]]
     breaks = sorted(set(b for b in breaks if 0.0 <= b <= duration))
 
+    z = np.zeros(4) if z0 is None else np.asarray(z0, dtype=float)
+    if lagged:
+        z = np.append(z, damper_command(damper, z))
+        atol = np.append(atol, 1e-12)     # T [N m]
     model = sw.Model(
-        rhs=lambda t, y, sat, fric: rhs(p, v_of(t), y, force(t), torque, fric, sat),
-        slip_ratio=lambda t, y: slip_ratio(p, v_of(t), y),
-        moment_0=lambda t, y, sat: forces(p, v_of(t), y, force(t), torque, STICK, sat)['M_0'],
+        rhs=lambda t, y, sat, fric: deriv(t, y, fric, sat),
+        slip_ratio=lambda t, y: slip_ratio(p, v_of(t), y[:4]),
+        moment_0=lambda t, y, sat: forces(p, v_of(t), y[:4], force(t), total_torque(y),
+                                          STICK, sat)['M_0'],
         coulomb=coulomb_moment(p))
-    sol = sw.solve_switched(model, np.zeros(4) if z0 is None else z0, t_out, breaks,
-                            method=method, rtol=rtol, atol=atol)
+    sol = sw.solve_switched(model, z, t_out, breaks, method=method, rtol=rtol, atol=atol)
     zs = sol.z
     keys = ('y_A_ddot', 'theta_ddot', 'beta', 'F_C', 'F_ay', 'F_ax', 'M_f')
     cols = {key: np.empty(n) for key in keys}
+    cols['torque'] = np.empty(n)
     for i, (t, zi) in enumerate(zip(t_out, zs)):
-        fo = forces(p, v_of(t), zi, force(t), torque, sol.fric[i], sol.sat[i])
+        cols['torque'][i] = total_torque(zi)
+        fo = forces(p, v_of(t), zi[:4], force(t), cols['torque'][i], sol.fric[i], sol.sat[i])
         for key in keys:
             cols[key][i] = fo[key]
+    zs = zs[:, :4]
     out = {'t': t_out, 'z': zs, **cols, 'friction': sol.fric, 'cornering': sol.sat}
     out['a_lateral'] = np.cos(zs[:, 1]) * cols['y_A_ddot']
     out['speed'] = np.interp(t_out, sp_t, sp_v)

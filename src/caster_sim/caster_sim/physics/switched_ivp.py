@@ -37,7 +37,8 @@ _BREAKAWAY_MARGIN = 1e-9
 @dataclass(frozen=True)
 class Model:
     """The equations, as functions of time t [s] and state z = [y_A, theta, y_A_dot,
-    theta_dot] (docs/model.md).
+    theta_dot] (docs/model.md), possibly followed by states of the caller's own (e.g. an
+    actuator's lag), which the switching carries along untouched.
 
     Attributes:
         rhs: (t, z, sat, fric) -> dz/dt on cornering branch ``sat`` and friction branch
@@ -56,7 +57,7 @@ class Model:
 
 @dataclass(frozen=True)
 class Solution:
-    """Samples of :func:`solve_switched`: times t (n,), states z (n, 4), and the branches
+    """Samples of :func:`solve_switched`: times t (n,), states z (n, m), and the branches
     sat and fric (object arrays, n) each sample was computed on."""
 
     t: np.ndarray
@@ -136,10 +137,10 @@ def solve_switched(model: Model, z0, t_out, breaks, method: str = 'Radau',
     """
     t_out = np.asarray(t_out, dtype=float)
     n = t_out.size
-    zs = np.empty((n, 4))
+    z = np.array(z0, dtype=float)
+    zs = np.empty((n, z.size))
     sats = np.empty(n, dtype=object)
     frics = np.empty(n, dtype=object)
-    z = np.array(z0, dtype=float)
     t0 = breaks[0]
     sat = _cornering_at(model, t0, z)
     fric = _friction_at(model, t0, z, sat)
