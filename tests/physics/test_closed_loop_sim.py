@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from caster_sim import shimmy
+from caster_sim.physics import shimmy
 from caster_sim.physics.actuator import Actuator, DamperGains
 from caster_sim.physics.closed_loop import loop_critical_speed
 from caster_sim.physics.inputs import HalfSinePulse

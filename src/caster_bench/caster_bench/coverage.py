@@ -1,6 +1,6 @@
 """Whether Imu samples cover a hit's window: a verdict needs the samples it is made of.
 
-The ten-second criterion (caster_sim.shimmy) measures the amplitude over the last
+The ten-second criterion (caster_sim.physics.shimmy) measures the amplitude over the last
 ``window`` of samples. Fed samples that begin after the hit, or that skip part of the
 response, it would still judge, from the samples it has: a detector that starts after
 the hit sees a flat record and says *decayed*. The detector and the analysis of a bag

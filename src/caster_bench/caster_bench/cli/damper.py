@@ -4,7 +4,7 @@ For each velocity-feedback gain of a swivel damper (optionally PD on the yaw, th
 actuator with a torque limit, a first-order lag and a pure delay): the occurrence speed,
 the linear critical speed of the closed loop (actuator and delay included) and the peak
 torque and mechanical power the actuator has to deliver. --delay-study gives the critical
-speed against the loop delay, 0 to 20 ms, for one gain; --bench times the closed-loop
+speed against the loop delay, 0 to 20 ms, for one gain; --benchmark times the closed-loop
 offline physics against the open loop.
 """
 
@@ -76,7 +76,7 @@ def register(sub) -> None:
     p.add_argument('--gains', type=argument_type(gain_list), default=None,
                    metavar='G1,G2,...',
                    help='velocity-feedback gains [N m s/rad], 0 to 100 (0,0.005,0.01; '
-                        '--delay-study and --bench: 0.01)')
+                        '--delay-study and --benchmark: 0.01)')
     add_damper_arguments(p)
     p.add_argument('--resolution', type=number('resolution', _RESOLUTION), default=0.01,
                    help='the occurrence speed is bisected to this [m/s] (0.01)')
@@ -95,7 +95,8 @@ def register(sub) -> None:
     p.add_argument('--plot', type=output_file(suffixes=PLOT_SUFFIXES), default=None,
                    metavar='FILE', help='--delay-study: plot to this new file (.png/.pdf/'
                                         '.svg; an existing file is never overwritten)')
-    p.add_argument('--bench', type=number('bench', _BENCH_S), default=None, nargs='?',
+    p.add_argument('--benchmark', '--bench', dest='bench', type=number('benchmark', _BENCH_S),
+                   default=None, nargs='?',
                    const=12.0, metavar='SECONDS',
                    help='instead: real-time factor of the closed-loop offline physics against '
                         'the open loop, side by side (12 s runs)')
@@ -195,7 +196,8 @@ def occurrence_bench(case: int, gains, actuator, resolution: float = 0.01,
     from caster_bench.bench.client import BenchClient
     from caster_bench.bench.definition import RECORDER, NodeProcess, bench_nodes
     from caster_bench.bench.processes import Bench, config_dir
-    from caster_bench.occurrence import DEFAULT_SPEEDS, bench_trial, search_occurrence
+    from caster_bench.experiment.occurrence_speed import (DEFAULT_SPEEDS, bench_trial,
+                                                          search_occurrence)
     import tempfile
     nodes = []
     for n in bench_nodes(case, real_time_factor, config_dir=config_dir(),
@@ -228,7 +230,7 @@ OCCURRENCE_SOURCES = {SOURCE_BENCH: occurrence_bench, SOURCE_OFFLINE: occurrence
 def damper_row(case: int, gains, actuator, resolution: float = 0.01, workers: int = 1,
                source: str = SOURCE_OFFLINE, **kw) -> dict:
     """One gain's line of `caster-bench damper` as a JSON-ready dict (module doc)."""
-    from caster_sim import shimmy
+    from caster_sim.physics import shimmy
     from caster_sim.physics.closed_loop import loop_critical_speed
     from caster_sim.physics.inputs import HalfSinePulse
     from caster_sim.physics.params import CasterParams

@@ -25,6 +25,8 @@ from caster_sim.physics.params import CasterParams, ParameterError, ParamSpec
 RESOLUTION_MPS = 0.02       # default resolution of the refined occurrence speed
 SETTLE_S = 0.3              # simulated time between the reset and the hit
 DEFAULT_SPEEDS = [round(0.25 * k, 2) for k in range(1, 33)]   # 0.25 to 8 m/s
+# A hit the detector could not judge (e.g. its Imu reader fell behind) is fired again.
+NOT_JUDGED_ATTEMPTS = 3
 _RES = ParamSpec('m/s', 'resolution of the occurrence speed', 1.0e-3, 1.0)
 
 
@@ -114,26 +116,41 @@ def search_occurrence(trial: Callable[[float], Trial], speeds: list[float],
     return occ.speed, occ.below, trials
 
 
-def bench_trial(client, settle_tol: float = 0.005, verdict_timeout: float = 120.0):
-    """Return the trial function for :func:`search_occurrence` on a running bench."""
-    from ..bench.client import FireRefused
+def bench_trial(client, settle_tol: float = 0.005, verdict_timeout: float = 120.0,
+                attempts: int = NOT_JUDGED_ATTEMPTS, log: Callable[[str], None] = print):
+    """Return the trial function for :func:`search_occurrence` on a running bench.
 
-    def trial(v: float) -> Trial:
-        client.set_speed(v)
-        client.wait_speed_settled(v, tol=settle_tol, timeout=60.0)
-        client.reset_caster()
-        client.wait_sim_time(client.now() + SETTLE_S, timeout=60.0)
+    A hit the detector did not judge (its Imu samples do not cover the window) is no
+    verdict: the trial is repeated at the same speed, at most ``attempts`` times in all,
+    then the error goes to the caller.
+    """
+    from ..bench.client import FireRefused, HitNotJudged
+
+    def fire():
         while True:
             try:
-                t_hit = client.fire()
-                break
+                return client.fire()
             except FireRefused as exc:     # the pendulum still swings from the last hit
                 if exc.t_ready is None:
                     raise
                 client.wait_sim_time(exc.t_ready + 1e-3, timeout=60.0)
-        verdict = client.wait_verdict(t_hit, timeout=verdict_timeout)
-        return Trial(v, t_hit, verdict.shimmy, verdict.t_verdict, verdict.amplitude,
-                     verdict.frequency, verdict.imu_lost)
+
+    def trial(v: float) -> Trial:
+        client.set_speed(v)
+        client.wait_speed_settled(v, tol=settle_tol, timeout=60.0)
+        for attempt in range(1, attempts + 1):
+            client.reset_caster()
+            client.wait_sim_time(client.now() + SETTLE_S, timeout=60.0)
+            t_hit = fire()
+            try:
+                verdict = client.wait_verdict(t_hit, timeout=verdict_timeout)
+            except HitNotJudged as exc:
+                if attempt == attempts:
+                    raise
+                log(f'  {v:.3f} m/s: {exc}; the trial is repeated')
+                continue
+            return Trial(v, t_hit, verdict.shimmy, verdict.t_verdict, verdict.amplitude,
+                         verdict.frequency, verdict.imu_lost)
     return trial
 
 
@@ -160,7 +177,8 @@ def run_case(case: int, speeds: list[float], resolution: float, out_dir: Path,
         + (f', recording {out_dir / bag_name}' if record else ''))
     with Bench(nodes, log_dir=out_dir / f'{bag_name}_logs'), BenchClient() as client:
         client.wait_ready(timeout=120.0)
-        occ, below, trials = search_occurrence(bench_trial(client), speeds, resolution, log)
+        occ, below, trials = search_occurrence(bench_trial(client, log=log), speeds,
+                                               resolution, log)
     return CaseResult(case, params.eccentric_length, occ, below,
                       None if hopf is None else hopf.speed, resolution,
                       str(out_dir / bag_name) if record else None, trials)
