@@ -28,11 +28,12 @@ def _node_classes():
     from caster_bench.nodes.detector_node import DetectorNode
     from caster_bench.nodes.pendulum_node import PendulumNode
     from caster_bench.nodes.recorder_node import RecorderNode
+    from caster_bench.nodes.swivel_damper_node import SwivelDamperNode
     from caster_bench.nodes.treadmill_node import TreadmillNode
     from caster_sim.nodes.sim_node import CasterSimNode
     from caster_sim.nodes.swivel_rig_node import SwivelRigNode
     return [CasterSimNode, SwivelRigNode, TreadmillNode, PendulumNode, DetectorNode,
-            RecorderNode]
+            SwivelDamperNode, RecorderNode]
 
 
 def _value_text(v) -> str:

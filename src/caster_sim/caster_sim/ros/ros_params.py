@@ -107,7 +107,7 @@ def bool_descriptor(description: str, *, read_only: bool = False) -> ParameterDe
 
 def string_descriptor(description: str, choices: Sequence[str] = (), *,
                       read_only: bool = False) -> ParameterDescriptor:
-    """A string parameter; ``choices`` are listed in the description (check them in a Decl)."""
+    """Describe a string parameter; ``choices`` go into the description (a Decl checks them)."""
     text = description + (f" (one of: {', '.join(choices)})" if choices else '')
     return ParameterDescriptor(type=ParameterType.PARAMETER_STRING, description=text,
                                read_only=read_only)
