@@ -197,7 +197,7 @@ def _divergence_message(t: float, traj: Trajectory) -> str:
 
 
 def loop_vector(gains: DamperGains | None, actuator: Actuator | None) -> np.ndarray:
-    """The damper for the compiled integrator (``integrator.C_*``); LOOP_OFF without gains."""
+    """Pack the damper for the compiled integrator (``integrator.C_*``); LOOP_OFF without it."""
     gains = gains or DamperGains()
     actuator = actuator or Actuator()
     ctl = np.zeros(integrator.N_CTL)
