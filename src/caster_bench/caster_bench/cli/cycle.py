@@ -1,4 +1,4 @@
-"""`caster-bench cycle`: is there a stable limit cycle (persistent shimmy) at one speed?"""
+"""`caster-bench cycle`: whether a stable limit cycle (persistent shimmy) exists at one speed."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ from ._common import add_case, add_set, number, params_for, parse_set, print_jso
 
 
 def register(sub) -> None:
+    """Add ``caster-bench cycle`` to the sub-command parsers."""
     p = sub.add_parser('cycle', help='persistence: the stable limit cycle at one speed',
                        description='Shoot from a developed shimmy on the Poincare section '
                        'y_A = 0 (caster_sim.physics.cycle): a stable limit cycle (shimmy '
@@ -30,6 +31,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    """Run ``caster-bench cycle``; return the exit status."""
     speed = args.speed
     c = find_cycle(params_for(args.case, parse_set(args.set)), speed)
     stable = c.kind == STABLE

@@ -34,7 +34,7 @@ ROUNDS = 7                       # rounds of the benchmark; the median wall time
 
 
 def actuator_value(name: str):
-    """An argparse type: a damper or actuator value checked as physics/actuator.py does."""
+    """Parse an argparse damper or actuator value, checked as physics/actuator.py checks it."""
     return argument_type(lambda text: check_value(name, text))
 
 
@@ -70,6 +70,7 @@ def damper_of(args, gain: float, prefix: str = ''):
 
 
 def register(sub) -> None:
+    """Add ``caster-bench damper`` to the sub-command parsers."""
     p = sub.add_parser('damper', help='swivel damper: occurrence and critical speed per gain',
                        description=__doc__.split('\n\n')[1].replace('\n', ' '))
     p.add_argument('--case', type=case_arg, default=1, help='Table II case, 1 to 7 (1)')
@@ -105,6 +106,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    """Run ``caster-bench damper``; return the exit status."""
     from caster_sim.physics.params import CasterParams
     params = CasterParams.from_case(args.case)
     if args.plot is not None and not args.delay_study:
@@ -317,8 +319,11 @@ def _plot_delay_study(out: dict, path):
 
 
 def _run_bench(args, params) -> int:
-    """Open against closed loop, side by side, on the same physics: the open loop has
-    c_A + g, what the ideal damper of gain g is; the lag and the delay change it little."""
+    """Run open against closed loop side by side on the same physics; return the exit status.
+
+    The open loop has c_A + g, which is what the ideal damper of gain g [N m s/rad] is; the
+    actuator's lag and the loop delay change it little.
+    """
     from caster_sim.physics.actuator import Actuator
     from caster_sim.physics.simulate import simulate
     duration = args.bench

@@ -47,6 +47,7 @@ STRONG_FRICTION = {'case': 4, 'l_N': 1.0, 'mu_theta': 0.05}
 
 
 def register(sub) -> None:
+    """Add ``caster-bench perf`` to the sub-command parsers."""
     p = sub.add_parser('perf', help='benchmark the physics core against scipy solve_ivp',
                        description=__doc__.split('\n\n')[0])
     p.add_argument('--cases', default='1,2,3,4,5,6,7', type=argument_type(case_list),
@@ -80,7 +81,7 @@ def _timed(fn, repeats: int):
 
 
 def _strong_friction(speed_factor: float, repeats: int) -> dict:
-    """rtf of one run with the strongest swivel friction and its error against scipy."""
+    """Measure the rtf of one run with the strongest swivel friction and its error vs scipy."""
     f = STRONG_FRICTION
     v = min(speed_factor * critical_speed(CasterParams.from_case(f['case'])).speed,
             SPEED_MAX_MPS)
@@ -98,6 +99,7 @@ def _strong_friction(speed_factor: float, repeats: int) -> dict:
 
 
 def run(args) -> int:
+    """Run ``caster-bench perf``; return the exit status."""
     cases, base_cases = args.cases, args.baseline_cases
     rows = {}
     simulate(CasterParams.from_case(1), 1.0, 0.1)  # compile (or load the cache) untimed
