@@ -233,9 +233,11 @@ class CasterSimNode(Node):
             self._publish_diagnostics()
 
     def finish(self) -> None:
-        """On SIGINT/SIGTERM, after the last tick: the final /clock (the stamp of the last
-        published Imu sample), and the samples delivered before the node goes, so that a
-        recorder can prove its bag's end complete."""
+        """Publish the node's last words on SIGINT/SIGTERM, after the last tick.
+
+        That is the final /clock (the stamp of the last published Imu sample) and the samples
+        delivered before the node goes, so that a recorder can prove its bag's end complete.
+        """
         if self._publish_clock:
             self._sim_clock.publish(self._t_pub)
         for pub in (self._imu_pub, self._state_pub, self._sim_clock.publisher):
@@ -265,8 +267,10 @@ def _ns(t: float) -> int:
 
 
 def main(args=None) -> int:
-    """Entry point (``ros2 run``): spin until Ctrl-C or shutdown (then the final /clock);
-    2 on a bad parameter."""
+    """Run the node (``ros2 run``): spin until Ctrl-C or shutdown, then send the final /clock.
+
+    Return 0, or 2 on a bad parameter.
+    """
     return run_node(CasterSimNode, NODE_NAME, args, finish=True)
 
 

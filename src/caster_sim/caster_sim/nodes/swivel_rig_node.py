@@ -73,7 +73,7 @@ def _declarations() -> list[Decl]:
 
 
 def rig_params_from(values: Mapping[str, Any]) -> RigParams:
-    """The RigParams of a set of parameter values (raises ParameterError)."""
+    """Build the RigParams of a set of parameter values (raises ParameterError)."""
     return RigParams(**{name: float(values[name]) for name in ALL_SPECS})
 
 

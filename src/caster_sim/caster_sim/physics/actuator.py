@@ -97,7 +97,7 @@ class DamperGains:
         return np.array([0.0, -self.yaw_gain, 0.0, -self.gain])
 
     def command(self, theta: float, theta_dot: float, limit: float = math.inf) -> float:
-        """u [N m] for yaw theta [rad] and yaw rate theta_dot [rad/s], clipped at +-limit."""
+        """Return u [N m] for yaw theta [rad], yaw rate theta_dot [rad/s], clipped to +-limit."""
         u = -self.gain * theta_dot - self.yaw_gain * theta
         return min(max(u, -limit), limit)
 

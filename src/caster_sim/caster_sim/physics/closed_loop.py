@@ -81,7 +81,7 @@ def pade_delay(tau: float, order: int) -> tuple[np.ndarray, np.ndarray, np.ndarr
 
 
 def _newton(A0, BK, tau, s):
-    """A root of h(s) = det(sI - A0 - BK e^{-s tau}) from s, or None if Newton fails.
+    """Find a root of h(s) = det(sI - A0 - BK e^{-s tau}) from s; None if Newton fails.
 
     d/ds log h = tr(M^{-1} dM/ds) with M = sI - A0 - BK e^{-s tau} (Jacobi's formula).
     """

@@ -36,9 +36,10 @@ _BREAKAWAY_MARGIN = 1e-9
 
 @dataclass(frozen=True)
 class Model:
-    """The equations, as functions of time t [s] and state z = [y_A, theta, y_A_dot,
-    theta_dot] (docs/model.md), possibly followed by states of the caller's own (e.g. an
-    actuator's lag), which the switching carries along untouched.
+    """Hold the equations of motion as functions of time t [s] and state z.
+
+    z = [y_A, theta, y_A_dot, theta_dot] (docs/model.md), possibly followed by states of the
+    caller's own (e.g. an actuator's lag), which the switching carries along untouched.
 
     Attributes:
         rhs: (t, z, sat, fric) -> dz/dt on cornering branch ``sat`` and friction branch
@@ -57,8 +58,11 @@ class Model:
 
 @dataclass(frozen=True)
 class Solution:
-    """Samples of :func:`solve_switched`: times t (n,), states z (n, m), and the branches
-    sat and fric (object arrays, n) each sample was computed on."""
+    """Hold the samples of :func:`solve_switched`.
+
+    Times t (n,) [s], states z (n, m), and the branches sat and fric (object arrays, n) each
+    sample was computed on.
+    """
 
     t: np.ndarray
     z: np.ndarray
@@ -93,8 +97,10 @@ def _friction_at(model: Model, t, z, sat) -> str:
 
 
 def _switches(model: Model, sat, fric):
-    """Terminal events that end branch (sat, fric), each with the branch that follows:
-    a list of (event function, (t, z) -> (sat, fric, z))."""
+    """List the terminal events that end branch (sat, fric), each with the branch that follows.
+
+    Return a list of (event function, (t, z) -> (sat, fric, z)).
+    """
     ratio = model.slip_ratio
     out = []
     if sat == ROLL:
