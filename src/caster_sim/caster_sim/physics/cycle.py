@@ -153,12 +153,14 @@ class _Counter:
 
 
 def developed_shimmy(params: CasterParams, speed: float) -> np.ndarray:
-    """A developed shimmy on the section, [y_A, theta, y_A_dot, theta_dot]: A swinging
-    through y_A = 0, the caster straight, with the velocity of a fork deflection whose
-    spring force is START_FORK_FORCE times F_Cmax (eq. (3), (4)), at the frequency of the
-    least damped linear mode (stability.eigenvalues), at most speed tan(START_SLIP_RAD):
+    """Return a developed shimmy on the section, [y_A, theta, y_A_dot, theta_dot].
+
+    A swings through y_A = 0, the caster straight, with the velocity of a fork deflection
+    whose spring force is START_FORK_FORCE times F_Cmax (eq. (3), (4)), at the frequency of
+    the least damped linear mode (stability.eigenvalues), at most speed tan(START_SLIP_RAD):
     with theta = theta_dot = 0 the contact moves sideways at y_A_dot, so that is a start
-    slip angle (eq. (2)) of at most START_SLIP_RAD."""
+    slip angle (eq. (2)) of at most START_SLIP_RAD.
+    """
     lam = eigenvalues(params, [speed])[0]
     omega = max(float(np.abs(lam.imag).max()), 2.0 * math.pi)
     y_A_dot = min(START_FORK_FORCE * params.F_Cmax / params.K_Ay * omega,
@@ -168,10 +170,12 @@ def developed_shimmy(params: CasterParams, speed: float) -> np.ndarray:
 
 def after_hit(params: CasterParams, speed: float, peak: float = 20.0,
               duration: float = 0.010, h_max: float = H_MAX_CYCLE) -> np.ndarray:
-    """The state [y_A, theta, y_A_dot, theta_dot] right after the pendulum's hit (a
-    half-sine lateral force of ``peak`` [N] for ``duration`` [s] at A) from straight
-    running at ``speed`` [m/s]: the start from which :func:`find_cycle` tells the hit's
-    fate (a persistent shimmy or straight running again); steps of at most ``h_max``."""
+    """Return the state [y_A, theta, y_A_dot, theta_dot] right after the pendulum's hit.
+
+    The hit is a half-sine lateral force of ``peak`` [N] for ``duration`` [s] at A, from
+    straight running at ``speed`` [m/s]: the start from which :func:`find_cycle` tells the
+    hit's fate (a persistent shimmy or straight running again); steps of at most ``h_max``.
+    """
     tr = simulate(params, speed, duration, pulses=[HalfSinePulse(t_start=0.0, peak=peak,
                                                                  duration=duration)],
                   dt_out=duration / 100.0, h_max=min(h_max, duration / 10.0))
@@ -196,8 +200,10 @@ def _hermite(t0, z0, d0, t1, z1, d1, tc):
 
 
 def _crossings(t, z, dz, t_prev, z_prev, dz_prev):
-    """(time, state) of every upward zero crossing of y_A in the samples, the previous
-    sample (t_prev, z_prev, dz_prev) prepended."""
+    """Return (time, state) of every upward zero crossing of y_A in the samples.
+
+    The previous sample (t_prev, z_prev, dz_prev) is prepended to the samples.
+    """
     t = np.concatenate([[t_prev], t])
     z = np.vstack([z_prev, z])
     dz = np.vstack([dz_prev, dz])
@@ -255,7 +261,7 @@ def _full(x):
 
 
 def _newton(params, speed, z, h_max, counter):
-    """Fixed point of the return map from section point z: (z*, DP, period) or None.
+    """Find the fixed point of the return map from section point z: (z*, DP, period) or None.
 
     Converged when the Newton step is below STEP_TOL of the orbit's range in every
     coordinate, or the residual P(x) - x below RESIDUAL_TOL (the flights' own noise is
@@ -297,7 +303,7 @@ def _newton(params, speed, z, h_max, counter):
 
 
 def _measure(params, speed, z, J, h_max, counter, kind, **extra) -> LimitCycle:
-    """The cycle through section point z: amplitude and frequency over one fine period."""
+    """Measure the cycle through section point z: amplitude and frequency over one fine period."""
     f = _flight(params, speed, z, h_max, counter, 0.05, dt_out=DT_AMPLITUDE)
     period, _, orbit = f
     one = orbit.t <= period
@@ -391,8 +397,11 @@ def find_cycle(params: CasterParams, speed: float, z0=None, h_max: float = H_MAX
 
 
 def _undecided(speed, info, counter, start) -> LimitCycle:
-    """IRREGULAR (with the last second's amplitude and mean frequency), DEPARTED (that
-    second leaves |theta| <= NEAR_RAD) or UNDECIDED."""
+    """Classify a transient that settled on nothing: IRREGULAR, DEPARTED or UNDECIDED.
+
+    IRREGULAR comes with the last second's amplitude and mean frequency; DEPARTED means that
+    second leaves |theta| <= NEAR_RAD.
+    """
     tr = info['traj']
     theta_max = float(np.abs(tr.theta).max())
     if theta_max > NEAR_RAD:
@@ -408,8 +417,10 @@ def _undecided(speed, info, counter, start) -> LimitCycle:
 
 
 def _fate(params, speed, z0, h_max, counter, stable: LimitCycle):
-    """(True: the trajectory from z0 reaches the stable cycle, False: it decays, None:
-    undecided; its section points)."""
+    """Tell the fate of the trajectory from z0, with its section points.
+
+    True: it reaches the stable cycle, False: it decays, None: undecided.
+    """
     zs = np.asarray(stable.z_section)
     for verdict, info in _transient(params, speed, z0, h_max, counter, T_MAX_S):
         if verdict == NONE:
@@ -423,7 +434,7 @@ def _fate(params, speed, z0, h_max, counter, stable: LimitCycle):
 
 def unstable_cycle(params: CasterParams, stable: LimitCycle,
                    h_max: float = H_MAX_CYCLE) -> LimitCycle | None:
-    """The unstable cycle between straight running and the stable cycle, or None.
+    """Find the unstable cycle between straight running and the stable cycle, or None.
 
     Bisection of the scale s of the stable cycle's section point (start s z*) between a
     start that decays and one that reaches the stable cycle. The last growing start

@@ -127,13 +127,13 @@ def _sat(u, lim):
 
 @njit(cache=True, nogil=True, inline='always')
 def _command(z, ctl):
-    """u = -g theta_dot - k_theta theta [N m] at state z (physics/actuator.py)."""
+    """Return u = -g theta_dot - k_theta theta [N m] at state z (physics/actuator.py)."""
     return -ctl[C_GAIN] * z[3] - ctl[C_YAW] * z[1]
 
 
 @njit(cache=True, nogil=True, inline='always')
 def _direct(z, ctl):
-    """The loop torque computed from the state itself (LOOP_DIRECT), else 0 [N m]."""
+    """Return the loop torque computed from the state itself (LOOP_DIRECT), else 0 [N m]."""
     if ctl[C_MODE] == LOOP_DIRECT:
         return _sat(_command(z, ctl), ctl[C_LIM])
     return 0.0
@@ -147,8 +147,11 @@ def _rhs(z, v, F_d, T, p, ctl, dz, work, mode, fric):
 
 @njit(cache=True, nogil=True, inline='always')
 def _lag_stages(T0, ub, h, wb, out):
-    """Radau IIA stages of T_dot = wb (ub(t) - T) from T0 over a step h, ``ub`` the input
-    at the stage points: (I + h wb A) T = T0 + h wb A ub, solved by Cramer's rule."""
+    """Return the Radau IIA stages of T_dot = wb (ub(t) - T) from T0 over a step h.
+
+    ``ub`` is the input at the stage points: (I + h wb A) T = T0 + h wb A ub, solved by
+    Cramer's rule.
+    """
     a = h * wb
     m00, m01, m02 = 1.0 + a * A11, a * A12, a * A13
     m10, m11, m12 = a * A21, 1.0 + a * A22, a * A23
@@ -171,8 +174,10 @@ def _lag_stages(T0, ub, h, wb, out):
 
 @njit(cache=True, nogil=True, inline='always')
 def _history_command(td, t0, u_init, hist, n_hist):
-    """u(td) [N m] from the stored steps (rows [t, h, u, q1, q2, q3] of ``hist``: u at
-    t + x h is u + x (q1 + x (q2 + x q3))), ``u_init`` up to t0; nan if overwritten."""
+    """Return u(td) [N m] from the stored steps, ``u_init`` up to t0; nan if overwritten.
+
+    Rows of ``hist`` are [t, h, u, q1, q2, q3]: u at t + x h is u + x (q1 + x (q2 + x q3)).
+    """
     if td <= t0 or n_hist == 0:
         return u_init
     lo = max(0, n_hist - HISTORY)
@@ -198,9 +203,11 @@ def _history_command(td, t0, u_init, hist, n_hist):
 
 @njit(cache=True, nogil=True, inline='always')
 def _loop_at(x, TL0, qt, ctl, t, h, t0, u_init, hist, n_hist):
-    """The loop torque at t + x h in a step from t (LOOP_LAG, LOOP_DELAY) [N m]: the lag's
-    collocation polynomial T_L0 + x (qt0 + x (qt1 + x qt2)), or without lag the delayed
-    command itself; 0 for LOOP_OFF and LOOP_DIRECT (that one is in the state)."""
+    """Return the loop torque [N m] at t + x h in a step from t (LOOP_LAG, LOOP_DELAY).
+
+    That is the lag's collocation polynomial T_L0 + x (qt0 + x (qt1 + x qt2)), or without
+    lag the delayed command itself; 0 for LOOP_OFF and LOOP_DIRECT (that one is in the state).
+    """
     md = ctl[C_MODE]
     if md == LOOP_OFF or md == LOOP_DIRECT:
         return 0.0
@@ -337,7 +344,7 @@ def _collocation(z, h, sc, vin, fin, tin, p, ctl, lag, Z, W, J, Mr, Mc, F, Y, f,
 
 @njit(cache=True, nogil=True)
 def _branch(r):
-    """The branch of F_C for a ratio r = K beta / F_Cmax."""
+    """Return the branch of F_C for a ratio r = K beta / F_Cmax."""
     if r >= 1.0:
         return SAT_POS
     if r <= -1.0:
@@ -358,7 +365,7 @@ def _load_branch(mode, fric, J_branch, have_branch, J):
 
 @njit(cache=True, nogil=True, inline='always')
 def _next_friction(z, v, F_d, T_ext, p, ctl, mode, fric, work):
-    """The Coulomb branch after the swivel left branch ``fric`` at state z.
+    """Return the Coulomb branch after the swivel left branch ``fric`` at state z.
 
     Slipping that reaches theta_dot = 0 sticks there (z[3] is set to exactly 0: the
     switch is located to 2^-14 of the step) or reverses; sticking that can no longer
@@ -373,11 +380,12 @@ def _next_friction(z, v, F_d, T_ext, p, ctl, mode, fric, work):
 
 @njit(cache=True, nogil=True, inline='always')
 def _relaxation_step(p, v, h_max):
-    """First step [s] through the relaxation of a rolling wheel's slip (time constant
-    m_C v / K) that a switch or a kink of the inputs starts; the steps then grow to h_max.
+    """Return the first step [s] through the relaxation of a rolling wheel's slip.
 
-    It shrinks with h_max below H_TUNED, so that a finer h_max resolves the relaxation
-    more finely too: the samples in it then converge with the step size.
+    The relaxation (time constant m_C v / K) is started by a switch or a kink of the inputs;
+    the steps then grow to h_max. It shrinks with h_max below H_TUNED, so that a finer h_max
+    resolves the relaxation more finely too: the samples in it then converge with the step
+    size.
     """
     scale = min(1.0, h_max / H_TUNED)
     return min(h_max, max(TRANSIENT_STEPS * scale * p[P_M] * v / p[P_K], 1e-3 * h_max))
@@ -392,8 +400,10 @@ def _poly(z, Q, x, out):
 @njit(cache=True, nogil=True, inline='always')
 def _off_branch(Y, t, p, mode, fric, speed_t, speed_v, torque_t, torque_v, pulse_t0,
                 pulse_dur, pulse_peak, work, ctl, T_loop):
-    """(cornering force off branch ``mode``, swivel off Coulomb branch ``fric``) at Y;
-    ``T_loop`` the loop torque there unless it is direct (from Y)."""
+    """Return (cornering force off branch ``mode``, swivel off Coulomb branch ``fric``) at Y.
+
+    ``T_loop`` is the loop torque there unless it is direct (from Y).
+    """
     v = pwl(speed_t, speed_v, t)
     sat = leaves_branch(Y, v, p, mode)
     if fric == FRIC_STICK:
@@ -407,12 +417,12 @@ def _off_branch(Y, t, p, mode, fric, speed_t, speed_v, torque_t, torque_v, pulse
 @njit(cache=True, nogil=True, inline='always')
 def _find_switch(z, Q, t, h, mode, fric, p, speed_t, speed_v, torque_t, torque_v, pulse_t0,
                  pulse_dur, pulse_peak, Y, work, ctl, TL0, qt, t0, u_init, hist, n_hist):
-    """(x, sat, fr): the fraction x in (0, 1] of the step where the wheel leaves its
-    saturation branch (sat) or the swivel its Coulomb branch (fr), or (2.0, False, False).
+    """Find where the step leaves a branch: (x, sat, fr), or (2.0, False, False) if it does not.
 
-    Looks at the collocation polynomial at the stage points and the step end, then
-    bisects to the last point still on both branches; sat and fr say which one is left
-    just after it.
+    x in (0, 1] is the fraction of the step where the wheel leaves its saturation branch
+    (sat) or the swivel its Coulomb branch (fr). Looks at the collocation polynomial at the
+    stage points and the step end, then bisects to the last point still on both branches;
+    sat and fr say which one is left just after it.
     """
     lo = 0.0
     for x in (C1, C2, 1.0):
