@@ -91,9 +91,11 @@ class CdrTemplate:
         return np.array([base + i for i in range(count)], dtype)
 
     def encode(self, n: int, **values) -> np.ndarray:
-        """``(n, size)`` uint8 rows, one serialized message per row; ``values[name]`` has
-        shape ``(n, count)`` (or broadcasts to it), or is a list of ``count`` columns of
-        length ``n`` (no stacked copy: a one-sample chunk costs little)."""
+        """Serialize n messages: return ``(n, size)`` uint8 rows, one serialized message per row.
+
+        ``values[name]`` has shape ``(n, count)`` (or broadcasts to it), or is a list of
+        ``count`` columns of length ``n`` (no stacked copy: a one-sample chunk costs little).
+        """
         raw = np.empty((n, self.dtype.itemsize), dtype=np.uint8)
         raw[:] = self._template
         rec = raw.view(self.dtype).reshape(n)
@@ -107,8 +109,10 @@ class CdrTemplate:
         return raw
 
     def encode_one(self, **values) -> bytes:
-        """One serialized message (``values[name]`` a sequence of ``count`` numbers),
-        without numpy's per-call overhead: the hot path of a controller."""
+        """Serialize one message (``values[name]`` a sequence of ``count`` numbers).
+
+        Without numpy's per-call overhead: the hot path of a controller.
+        """
         buf = bytearray(self._template)
         for name, v in values.items():
             packer, at = self._packers[name]
@@ -172,7 +176,10 @@ def imu_template(accel_var: float = 0.0, gyro_var: float = 0.0,
 
 
 def state_template() -> CdrTemplate:
-    """JointState rows: ``stamp``, ``position``, ``velocity``, ``effort`` (4 each)."""
+    """Return the template of JointState rows: ``stamp``, ``position``, ``velocity``, ``effort``.
+
+    Four values each.
+    """
     from sensor_msgs.msg import JointState
     msg = JointState()
     msg.header.frame_id = SWIVEL_FRAME
@@ -185,7 +192,7 @@ def state_template() -> CdrTemplate:
 
 
 def torque_template(frame_id: str = SWIVEL_FRAME) -> CdrTemplate:
-    """WrenchStamped swivel torque commands: ``stamp`` and ``torque`` (x, y, z) [N m]."""
+    """Return the template of WrenchStamped swivel torque commands: ``stamp``, ``torque`` [N m]."""
     from geometry_msgs.msg import WrenchStamped
     msg = WrenchStamped()
     msg.header.frame_id = frame_id
@@ -196,9 +203,11 @@ def torque_template(frame_id: str = SWIVEL_FRAME) -> CdrTemplate:
 # --- decoding --------------------------------------------------------------------------------
 
 def _layout(data: bytes) -> tuple[str, int, int, int]:
-    """(byte order, header.stamp sec, nanosec, offset of the first 8-aligned double after
-    the header) of a CDR-encoded message that starts with a std_msgs/Header (XCDR1, little
-    or big endian after the 4-byte encapsulation header)."""
+    """Return the layout of a CDR-encoded message that starts with a std_msgs/Header.
+
+    That is (byte order, header.stamp sec, nanosec, offset of the first 8-aligned double
+    after the header); XCDR1, little or big endian after the 4-byte encapsulation header.
+    """
     e = '<' if data[1] == 1 else '>'
     sec, nsec, flen = struct.unpack_from(e + 'iII', data, 4)
     return e, sec, nsec, 4 + ((12 + flen + 7) & ~7)
@@ -217,8 +226,11 @@ def imu_stamp_accel(data: bytes) -> tuple[float, float]:
 
 
 def imu_stamp_vectors(data: bytes) -> tuple[float, tuple, tuple]:
-    """(header.stamp [s], angular_velocity (x, y, z) [rad/s], linear_acceleration (x, y,
-    z) [m/s^2]) of a CDR-encoded Imu."""
+    """Return the stamp and vectors of a CDR-encoded Imu.
+
+    That is (header.stamp [s], angular_velocity (x, y, z) [rad/s], linear_acceleration
+    (x, y, z) [m/s^2]).
+    """
     e, sec, nsec, at = _layout(data)
     return (sec + nsec * 1e-9, struct.unpack_from(e + '3d', data, at + 8 * _IMU_GYRO),
             struct.unpack_from(e + '3d', data, at + 8 * _IMU_ACCEL))

@@ -139,7 +139,7 @@ def _values(data, n: int, what: str) -> list[float]:
 
 
 def roller_speed(state_msg) -> float:
-    """The roller speed [m/s] of a /caster/state JointState (nan if it has none)."""
+    """Return the roller speed [m/s] of a /caster/state JointState (nan if it has none)."""
     v = state_msg.velocity
     return float(v[ROLLER_SPEED_INDEX]) if len(v) > ROLLER_SPEED_INDEX else math.nan
 
@@ -150,7 +150,7 @@ HIT_ID_COUNTER_BITS = 20
 
 
 def hit_id(source: int, counter: int) -> float:
-    """The id of the ``counter``-th hit of a pendulum process with id ``source``."""
+    """Return the id of the ``counter``-th hit of a pendulum process with id ``source``."""
     return float((int(source) << HIT_ID_COUNTER_BITS) + (int(counter) % 2**HIT_ID_COUNTER_BITS))
 
 
@@ -165,11 +165,12 @@ class Hit:
 
 
 def encode_hit(hit: Hit) -> Float64MultiArray:
+    """Encode a Hit as its /pendulum/hit message."""
     return _array(','.join(HIT_FIELDS), [hit.t_start, hit.duration, hit.peak, hit.hit_id])
 
 
 def decode_hit(data) -> Hit:
-    """The Hit of a message's ``data`` (ValueError if it does not have 4 values)."""
+    """Decode the Hit of a message's ``data`` (ValueError if it does not have 4 values)."""
     return Hit(*_values(data, len(HIT_FIELDS), HIT_TOPIC))
 
 
@@ -203,19 +204,23 @@ class HitAck:
 
     @property
     def applied(self) -> bool:
+        """Whether the simulator took the hit, on time or late."""
         return self.status in (ACK_APPLIED, ACK_APPLIED_LATE)
 
     @property
     def reason(self) -> str:
+        """The text of the status, from the numbers (:func:`ack_reason`)."""
         return ack_reason(self)
 
 
 def encode_ack(ack: HitAck) -> Float64MultiArray:
+    """Encode a HitAck as its /caster_sim/hit_ack message."""
     return _array(','.join(ACK_FIELDS), [ack.hit_id, ack.status, ack.t_applied,
                                          ack.duration, ack.peak, ack.t_requested])
 
 
 def decode_ack(data) -> HitAck:
+    """Decode the HitAck of a message's ``data`` (ValueError if the count is wrong)."""
     v = _values(data, len(ACK_FIELDS), HIT_ACK_TOPIC)
     return HitAck(v[0], int(v[1]), *v[2:])
 
@@ -226,7 +231,7 @@ def _spec_text(name: str) -> str:
 
 
 def judge_hit(data, t_now: float, running: bool) -> HitAck:
-    """The simulator's answer to a received hit ``data`` at simulated time ``t_now``.
+    """Return the simulator's answer to a received hit ``data`` at simulated time ``t_now``.
 
     Malformed comes first, then a simulator that is not running, then the ranges of
     PULSE_SPECS, the horizon, and a start in the past (applied late, at ``t_now``).
@@ -289,9 +294,12 @@ PENDULUM_STATE_FIELDS = ('armed', 't_ready_s', 'hits', 'last_hit_id', 'last_t_hi
 
 @dataclass(frozen=True)
 class PendulumState:
-    """The pendulum as it sees itself: armed, when it re-arms, its last applied hit, and
-    how many subscriptions its /pendulum/hit writer has matched (a hit published before a
-    reader is matched is lost for that reader)."""
+    """Hold the pendulum's state as it sees itself.
+
+    Armed, when it re-arms, its last applied hit, and how many subscriptions its
+    /pendulum/hit writer has matched (a hit published before a reader is matched is lost for
+    that reader).
+    """
 
     armed: bool
     t_ready: float
@@ -304,12 +312,14 @@ class PendulumState:
 
 
 def encode_pendulum_state(s: PendulumState) -> Float64MultiArray:
+    """Encode a PendulumState as its /pendulum/state message."""
     return _array(','.join(PENDULUM_STATE_FIELDS),
                   [s.armed, s.t_ready, s.hits, s.last_hit_id, s.last_t_hit,
                    s.simulator_alive, s.sim_time, s.hit_subscribers])
 
 
 def decode_pendulum_state(data) -> PendulumState:
+    """Decode the PendulumState of a message's ``data`` (ValueError if the count is wrong)."""
     v = _values(data, len(PENDULUM_STATE_FIELDS), PENDULUM_STATE_TOPIC)
     return PendulumState(v[0] != 0.0, v[1], int(v[2]), v[3], v[4], v[5] != 0.0, v[6],
                          int(v[7]))
@@ -358,6 +368,7 @@ class Verdict:
 
     @property
     def shimmy(self) -> bool:
+        """Whether the detector judged the hit a shimmy."""
         return self.outcome == OUTCOME_SHIMMY
 
     @property
@@ -372,6 +383,7 @@ class Verdict:
 
     @property
     def state(self) -> str:
+        """The outcome's name (OUTCOMES), or ``outcome N`` for an unknown number."""
         return OUTCOMES.get(self.outcome, f'outcome {self.outcome}')
 
     @property
@@ -380,6 +392,7 @@ class Verdict:
         return self.t_verdict - self.t_hit
 
     def describe(self) -> str:
+        """Return one line for a person: the hit, the outcome and its figures."""
         if self.unjudged:
             return (f'hit at t={self.t_hit:.3f} s: NOT JUDGED ({self.state}, found at '
                     f't={self.t_verdict:.3f} s; {self.imu_lost} Imu samples lost)')
@@ -392,12 +405,14 @@ class Verdict:
 
 
 def encode_verdict(v: Verdict) -> Float64MultiArray:
+    """Encode a Verdict as its /shimmy/verdict message."""
     return _array(','.join(VERDICT_FIELDS),
                   [v.hit_id, v.t_hit, v.t_verdict, v.outcome, v.amplitude, v.frequency,
                    v.roller_speed, v.imu_lost])
 
 
 def decode_verdict(data) -> Verdict:
+    """Decode the Verdict of a message's ``data`` (ValueError if the count is wrong)."""
     v = _values(data, len(VERDICT_FIELDS), VERDICT_TOPIC)
     return Verdict(v[0], v[1], v[2], int(v[3]), v[4], v[5], v[6], int(v[7]))
 
@@ -409,10 +424,13 @@ DETECTOR_STATE_FIELDS = ('ready', 'roller_speed_mps', 'imu_interval_s', 'last_im
 
 @dataclass(frozen=True)
 class DetectorState:
-    """What the detector hears: ``ready`` while a hit applied now would be judged (Imu
-    samples arriving, their interval [s] known, the window fits), the roller speed [m/s]
-    it would report (nan before any), the stamp of its last Imu sample (simulated s), its
-    counts, and whether it sees the simulator's /clock."""
+    """Hold what the detector hears.
+
+    ``ready`` while a hit applied now would be judged (Imu samples arriving, their interval
+    [s] known, the window fits), the roller speed [m/s] it would report (nan before any), the
+    stamp of its last Imu sample (simulated s), its counts, and whether it sees the
+    simulator's /clock.
+    """
 
     ready: bool
     roller_speed: float
@@ -426,12 +444,14 @@ class DetectorState:
 
 
 def encode_detector_state(s: DetectorState) -> Float64MultiArray:
+    """Encode a DetectorState as its /shimmy_detector/state message."""
     return _array(','.join(DETECTOR_STATE_FIELDS),
                   [s.ready, s.roller_speed, s.imu_interval, s.last_imu_stamp, s.imu_received,
                    s.imu_lost, s.hits, s.verdicts, s.simulator_alive])
 
 
 def decode_detector_state(data) -> DetectorState:
+    """Decode the DetectorState of a message's ``data`` (ValueError if the count is wrong)."""
     v = _values(data, len(DETECTOR_STATE_FIELDS), DETECTOR_STATE_TOPIC)
     return DetectorState(v[0] != 0.0, v[1], v[2], v[3], int(v[4]), int(v[5]), int(v[6]),
                          int(v[7]), v[8] != 0.0)
