@@ -1,7 +1,8 @@
-"""What the paced simulator nodes share (sim_node, swivel_rig_node): the pacing
-(:class:`Pacer`), the start hold, /clock, simulated-time stamps and the sensor noise, with
-the one declaration of their parameters (``pacing_declarations``; ``PACING_SPECS`` holds
-the ranges, which ``caster-bench rig`` checks too).
+"""What the paced simulator nodes share (sim_node, swivel_rig_node).
+
+The pacing (:class:`Pacer`), the start hold, /clock, simulated-time stamps and the sensor
+noise, with the one declaration of their parameters (``pacing_declarations``;
+``PACING_SPECS`` holds the ranges, which ``caster-bench rig`` checks too).
 
 Importable without rclpy (the command line reads ``PACING_SPECS`` before any ROS import):
 the ROS imports are inside the functions that need them.
@@ -34,8 +35,10 @@ PACING_SPECS = {
 
 
 def pacing_declarations() -> list:
-    """The Decls of real_time_factor, publish_clock and the noise (accel_noise_std,
-    gyro_noise_std, noise_seed), declared alike by both nodes."""
+    """Return the Decls of real_time_factor, publish_clock and the noise, alike for both nodes.
+
+    The noise parameters are accel_noise_std, gyro_noise_std and noise_seed.
+    """
     from caster_sim.ros.ros_params import Decl, bool_descriptor, int_descriptor, \
         spec_descriptor
     decls = [Decl(name, 1.0 if name == 'real_time_factor' else 0.0, spec_descriptor(spec),
@@ -51,7 +54,7 @@ def pacing_declarations() -> list:
 
 
 def chunk_samples(budget: float, rtf: float, rate: int) -> int:
-    """Samples to publish this tick: all owed, at most a catch-up chunk."""
+    """Return the samples to publish this tick: all owed, at most a catch-up chunk."""
     return min(int(budget), max(MIN_CHUNK_CAP, int(2 * rtf * rate * TICK_S)))
 
 
@@ -75,18 +78,18 @@ class Pacer:
         self._wall = time.monotonic()
 
     def hold(self) -> None:
-        """The wall time up to now is not owed (the simulator was held)."""
+        """Let the wall time up to now pass unowed (the simulator was held)."""
         self._wall = time.monotonic()
 
     def owed(self) -> float:
-        """Samples owed now (fractional)."""
+        """Return the samples owed now (fractional)."""
         wall = time.monotonic()
         self.budget += (wall - self._wall) * self.rtf * self.rate
         self._wall = wall
         return self.budget
 
     def chunk(self) -> int:
-        """Samples to publish this tick (:func:`chunk_samples` of what is owed)."""
+        """Return the samples to publish this tick (:func:`chunk_samples` of what is owed)."""
         return chunk_samples(self.owed(), self.rtf, self.rate)
 
     def spent(self, n: int) -> None:
@@ -104,28 +107,33 @@ class Pacer:
 
 
 def stamp(t: float):
-    """The ``builtin_interfaces/Time`` of ``t`` [s], rounded to the nanosecond."""
+    """Return the ``builtin_interfaces/Time`` of ``t`` [s], rounded to the nanosecond."""
     from builtin_interfaces.msg import Time
     ns = int(round(t * 1e9))
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
 def stamps(t: np.ndarray) -> list[np.ndarray]:
-    """The columns [sec, nanosec] of times t [s], rounded to the nanosecond (as
-    CdrTemplate.encode takes them)."""
+    """Return the columns [sec, nanosec] of times t [s], rounded to the nanosecond.
+
+    As CdrTemplate.encode takes them.
+    """
     ns = np.rint(np.asarray(t) * 1e9).astype(np.int64)
     return [ns // 1_000_000_000, ns % 1_000_000_000]
 
 
 class SensorNoise:
-    """Gaussian noise on the accelerometer and gyro, one stream per sensor drawn in sample
-    order: the noise of a sample depends on the seed and the sample's index only, not on
-    how the pacing chunked them."""
+    """Add Gaussian noise to the accelerometer and gyro, one stream per sensor in sample order.
+
+    The noise of a sample depends on the seed and the sample's index only, not on how the
+    pacing chunked them.
+    """
 
     def __init__(self, values: Mapping[str, Any]):
         self.configure(values)
 
     def configure(self, values: Mapping[str, Any], reseed: bool = True) -> None:
+        """Take the noise levels from ``values``; reseed from noise_seed if ``reseed``."""
         self.accel_std = float(values['accel_noise_std'])
         self.gyro_std = float(values['gyro_noise_std'])
         if reseed or not hasattr(self, '_rng_acc'):
@@ -155,6 +163,10 @@ class StartHold:
         self._node, self._pub, self._topic, self.count = node, publisher, topic, int(count)
 
     def holding(self) -> bool:
+        """Return True while the start is held: fewer than ``count`` subscribers matched.
+
+        Logs once when they are all there, and holds no more after that.
+        """
         if self.count <= 0:
             return False
         if self._pub.get_subscription_count() < self.count:
@@ -175,5 +187,6 @@ class ClockPublisher:
         self._msg = ClockMsg()
 
     def publish(self, t: float) -> None:
+        """Publish simulated time ``t`` [s] on /clock."""
         self._msg.clock = stamp(t)
         self.publisher.publish(self._msg)

@@ -69,9 +69,11 @@ class SwivelLoop:
         self.reset()
 
     def set_imu_rate(self, imu_rate_hz: int) -> None:
-        """The sample rate [Hz]: a control period is a whole number of samples, those of
-        1/control_rate_hz rounded down, at least one (lockstep: imu_rate_hz equals
-        control_rate_hz, so one); the actuator restarts."""
+        """Set the sample rate [Hz]; the actuator restarts.
+
+        A control period is a whole number of samples, those of 1/control_rate_hz rounded down,
+        at least one (lockstep: imu_rate_hz equals control_rate_hz, so one).
+        """
         if self.lockstep and imu_rate_hz != self.control_rate_hz:
             raise ValueError(f'imu_rate_hz={imu_rate_hz} Hz must equal control_rate_hz='
                              f'{self.control_rate_hz} Hz in loop_mode {self.mode}')
@@ -80,8 +82,11 @@ class SwivelLoop:
         self.set_actuator(self.actuator)
 
     def reset(self) -> None:
-        """Back to zero command and a fresh actuator; the next period runs with zero
-        command (as the first: the samples before are of another run)."""
+        """Go back to zero command and a fresh actuator.
+
+        The next period runs with zero command (as the first: the samples before are of another
+        run).
+        """
         self.set_actuator(self.actuator)
         self.command = 0.0
         self.last_stamp_ns = -1
@@ -94,7 +99,7 @@ class SwivelLoop:
         self.applied = 0.0
 
     def set_actuator(self, actuator: Actuator) -> None:
-        """New actuator parameters from the next period on (the lag restarts from 0).
+        """Take new actuator parameters from the next period on (the lag restarts from 0).
 
         In lockstep, ``lead`` whole control periods of the actuator's delay are taken out
         of the actuator and served by the bookkeeping instead: period j applies the
@@ -162,8 +167,11 @@ class SwivelLoop:
         return self._periods - self.lead
 
     def ready(self) -> bool:
-        """True when the next period may run: the command it applies has come (or it
-        applies none: before the first sample, or a sample already used)."""
+        """Return True when the next period may run.
+
+        That is when the command it applies has come, or it applies none: before the first
+        sample, or a sample already used.
+        """
         k = self._needed() - self._used - 1        # its place in the open samples
         return k < 0 or (k < len(self._open) and self._open[k][1] is not None)
 
@@ -174,7 +182,7 @@ class SwivelLoop:
         return self._open[k][0] if 0 <= k < len(self._open) and not self.ready() else None
 
     def take(self) -> float:
-        """The mean applied torque of the next period; uses its command."""
+        """Return the mean applied torque [N m] of the next period; uses its command."""
         need = self._needed()
         u = 0.0 if need < 1 else self._last_used
         while self._used < need:                # a shorter delay skips commands
@@ -188,8 +196,7 @@ class SwivelLoop:
         return self.applied
 
     def await_stamp(self, stamp_ns: int, wall: float) -> None:
-        """The sample ``stamp_ns`` was just published: its command is awaited from
-        ``wall`` on."""
+        """Note that sample ``stamp_ns`` went out: its command is awaited from ``wall`` on."""
         self._open.append([stamp_ns, None])
         self.waiting_since = wall
 
@@ -199,7 +206,7 @@ class SwivelLoop:
         return self._missed_this_period and not self.ready()
 
     def check_timeout(self, wall: float) -> str | None:
-        """A missed-command message once per period that waits past the timeout."""
+        """Return a missed-command message once per period that waits past the timeout, or None."""
         if (not self.lockstep or self.awaited_ns is None or self.waiting_since is None
                 or self._missed_this_period or wall - self.waiting_since < self.timeout_s):
             return None
@@ -210,9 +217,11 @@ class SwivelLoop:
 
     # -- running the simulator ------------------------------------------------------------
     def advance_free(self, sim: Simulator, n: int, v0: float, v1: float):
-        """``n`` samples (whole periods) with the held command through the actuator, the
-        speed ramping v0 -> v1; runs of equal torque in one Simulator call. Returns
-        (trajectory, torque applied at each sample [N m])."""
+        """Run ``n`` samples (whole periods) with the held command through the actuator.
+
+        The speed ramps v0 -> v1 [m/s]; runs of equal torque go in one Simulator call. Return
+        (trajectory, torque applied at each sample [N m]).
+        """
         m = self.samples_per_period
         per_period = self.free_torques(n // m)
         parts, k, count = [], 0, len(per_period)
@@ -236,7 +245,7 @@ class SwivelLoop:
 
     # -- reporting -------------------------------------------------------------------------
     def warning(self, recent_ignored: bool) -> str | None:
-        """The loop's WARN text for /diagnostics, or None."""
+        """Return the loop's WARN text for /diagnostics, or None."""
         if self.lockstep and self.overdue:
             return f'lockstep holding: {self.missed} missed command(s)'
         if recent_ignored:
@@ -244,7 +253,7 @@ class SwivelLoop:
         return None
 
     def diagnostics(self) -> dict[str, str]:
-        """The loop's /diagnostics values (the latency since the last call)."""
+        """Return the loop's /diagnostics values (the latency since the last call)."""
         count, mean, worst = self.latency_stats()
         a = self.actuator
         return {
@@ -267,7 +276,7 @@ class SwivelLoop:
 
     # -- latency --------------------------------------------------------------------------
     def published(self, first_ns: int, last_ns: int, wall: float) -> None:
-        """Samples stamped first_ns..last_ns went out at wall time ``wall``."""
+        """Note that samples stamped first_ns..last_ns went out at wall time ``wall``."""
         self._sent.append((first_ns, last_ns, wall))
 
     def _note_latency(self, stamp_ns: int, wall: float) -> None:
