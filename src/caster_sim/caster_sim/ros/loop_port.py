@@ -34,8 +34,10 @@ class DirectTake:
         self._wait_set = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, node.context.handle)
 
     def take(self, timeout_s: float) -> bool:
-        """Hand one message to ``on_message``, waiting at most ``timeout_s`` [s] for it;
-        False if none came."""
+        """Hand one message to ``on_message``, waiting at most ``timeout_s`` [s] for it.
+
+        Return False if none came.
+        """
         sub = self._sub
         with sub.handle:
             got = sub.handle.take_message(sub.msg_type, sub.raw)
@@ -57,8 +59,11 @@ class DirectTake:
 
 
 class TorquePort:
-    """The ``/caster/swivel_torque`` subscription of ``node``; ``on_command(raw)`` gets
-    every command's CDR bytes, from the executor or from :meth:`take`."""
+    """Hold the ``/caster/swivel_torque`` subscription of ``node``.
+
+    ``on_command(raw)`` gets every command's CDR bytes, from the executor or from
+    :meth:`take`.
+    """
 
     def __init__(self, node, on_command: Callable[[bytes], None]):
         self._node = node
@@ -72,13 +77,15 @@ class TorquePort:
         self._controller = False
 
     def publishers(self) -> int:
-        """Publishers matched on the torque topic."""
+        """Return the number of publishers matched on the torque topic."""
         return self._sub.get_publisher_count()
 
     def awaiting_controller(self, imu_pub) -> bool:
-        """True until a node publishes commands and subscribes the Imu, with every Imu
-        reader in the graph matched by ``imu_pub`` (module doc); then False until
-        :meth:`rearm`."""
+        """Return True until the controller is there, then False until :meth:`rearm`.
+
+        The controller is there when a node publishes commands and subscribes the Imu, with every
+        Imu reader in the graph matched by ``imu_pub`` (module doc).
+        """
         if self._controller:
             return False
         node = self._node

@@ -44,18 +44,20 @@ class SampleWriter:
         self.published = 0
 
     def set_rates(self, imu_rate_hz: int, state_rate_hz: int) -> None:
-        """The sample rate and the state rate [Hz]."""
+        """Set the sample rate and the state rate [Hz]."""
         self._rate, self._state_period = imu_rate_hz, 1.0 / state_rate_hz
 
     def set_noise(self, values: Mapping[str, Any], reseed: bool = True) -> None:
-        """New noise std (and seed); the covariances of the template follow."""
+        """Take new noise std (and seed); the covariances of the template follow."""
         self._noise.configure(values, reseed)
         self._imu_tpl = imu_template(self._noise.accel_std ** 2, self._noise.gyro_std ** 2)
 
     def publish(self, traj: Trajectory, torque: np.ndarray, t_prev: float) -> int:
-        """Publish Imu (and state) for the finite prefix of ``traj``, whose samples follow
-        the one at ``t_prev`` [s]; ``torque`` is the swivel torque applied at each sample
-        [N m]. Returns the length of the prefix."""
+        """Publish Imu (and state) for the finite prefix of ``traj``; return the prefix's length.
+
+        Its samples follow the one at ``t_prev`` [s]; ``torque`` is the swivel torque applied at
+        each sample [N m].
+        """
         n = len(traj)
         finite = np.isfinite(traj.t)
         for name in _CHECKED:
@@ -80,7 +82,7 @@ class SampleWriter:
         return good
 
     def _publish_states(self, traj, torque, t_prev: float) -> None:
-        """The samples that reach the next multiple of 1/state_rate_hz on /caster/state."""
+        """Publish on /caster/state the samples that reach the next multiple of 1/state_rate_hz."""
         eps = 0.25 / self._rate
         if (math.floor((traj.t[-1] + eps) / self._state_period)
                 == math.floor((t_prev + eps) / self._state_period)):

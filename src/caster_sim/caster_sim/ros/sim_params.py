@@ -34,7 +34,7 @@ def _spec_check(spec):
 
 
 def _preset(name: str):
-    """Default of a Table II quantity: the value of the case declared before it."""
+    """Return the default of a Table II quantity: the value of the case declared before it."""
     index = {'eccentric_length': 0, 'r_a': 1, 'I_C': 2}[name]
     return lambda declared: TABLE_II[int(declared.get('case', 1))][index]
 
@@ -100,7 +100,7 @@ def _loop_declarations() -> list[Decl]:
 
 
 def caster_params_from(values: Mapping[str, Any]) -> CasterParams:
-    """The CasterParams of a set of parameter values (raises ParameterError)."""
+    """Build the CasterParams of a set of parameter values (raises ParameterError)."""
     phys = {name: float(values[name]) for name in PHYSICAL}
     case = int(values.get('case', 1))
     preset = TABLE_II.get(case)
@@ -109,12 +109,12 @@ def caster_params_from(values: Mapping[str, Any]) -> CasterParams:
 
 
 def actuator_from(values: Mapping[str, Any]) -> Actuator:
-    """The Actuator of a set of parameter values (raises ParameterError)."""
+    """Build the Actuator of a set of parameter values (raises ParameterError)."""
     return Actuator(**{name: float(values[name]) for name in ACTUATOR_NAMES})
 
 
 def validate(candidate: Mapping[str, Any], changed: Mapping[str, Any]) -> None:
-    """The checks across parameters (ParameterError names the values and the limit)."""
+    """Run the checks across parameters (ParameterError names the values and the limit)."""
     caster_params_from(candidate)
     if candidate['state_rate_hz'] > candidate['imu_rate_hz']:
         raise ParameterError(
@@ -128,7 +128,10 @@ def validate(candidate: Mapping[str, Any], changed: Mapping[str, Any]) -> None:
 
 
 def expand_case(given: Mapping[str, Any], current: Mapping[str, Any]) -> dict:
-    """A change of ``case`` also sets that preset's eccentric_length, r_a and I_C."""
+    """Return the preset's eccentric_length, r_a and I_C that a change of ``case`` also sets.
+
+    Empty when ``case`` is not given or not a Table II case.
+    """
     case = given.get('case')
     if isinstance(case, int) and not isinstance(case, bool) and case in TABLE_II:
         return dict(zip(PRESET_NAMES, TABLE_II[case]))

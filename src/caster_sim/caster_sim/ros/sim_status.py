@@ -39,8 +39,10 @@ class SimStatus:
             self._event_wall = time.monotonic()
 
     def hit(self, ack) -> bool:
-        """Count and log a hit's answer (contract.HitAck); True for a late or rejected
-        hit (a warning, WARN for a while)."""
+        """Count and log a hit's answer (contract.HitAck).
+
+        Return True for a late or rejected hit (a warning, WARN for a while).
+        """
         self.counts['hits' if ack.applied else 'rejected_hits'] += 1
         if ack.applied and ack.status != ACK_APPLIED_LATE:
             self._log.info(f'hit {ack.hit_id:.0f} scheduled: {ack.peak:g} N half-sine, '
@@ -52,12 +54,14 @@ class SimStatus:
         return True
 
     def command_ignored(self) -> None:
-        """A torque command was ignored (WARN for a while)."""
+        """Note that a torque command was ignored (WARN for a while)."""
         self._command_wall = time.monotonic()
 
     def lag(self, lag_s: float, rtf: float) -> bool:
-        """Record the lag behind the pacing at ``rtf`` [s]; True (and a warning when it
-        starts) when falling behind starts or ends."""
+        """Record the lag [s] behind the pacing at ``rtf``.
+
+        Return True (and a warning when it starts) when falling behind starts or ends.
+        """
         self.lag_s = lag_s
         self.max_lag_s = max(self.max_lag_s, lag_s)
         if (lag_s > LAG_WARN_S) == self.behind:
@@ -69,8 +73,10 @@ class SimStatus:
         return True
 
     def array(self, failure: str | None, loop, values: Mapping[str, str], stamp):
-        """The DiagnosticArray (stamp ``stamp``) of the node's ``values`` and the loop's;
-        the lag maximum restarts."""
+        """Return the DiagnosticArray (stamp ``stamp``) of the node's ``values`` and the loop's.
+
+        The lag maximum restarts.
+        """
         wall = time.monotonic()
         loop_warning = loop.warning(wall - self._command_wall < WARN_FOR_S)
         st = DiagnosticStatus(name=self.name, hardware_id=self.name)
