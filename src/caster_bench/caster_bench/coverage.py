@@ -23,8 +23,9 @@ MAX_SPACING_SAMPLES = 3.5
 
 
 def first_uncovered(t, t_hit: float, dt: float, prev: float | None = None) -> int | None:
-    """Index of the first sample of ``t`` at which the samples stop covering the time from
-    ``t_hit`` on (None: covered up to the last sample).
+    """Return the index of the first sample of ``t`` that stops covering the time from ``t_hit``.
+
+    None: covered up to the last sample.
 
     Args:
         t: sample times [s], increasing.

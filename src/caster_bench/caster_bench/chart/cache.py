@@ -58,6 +58,7 @@ def point_key(spec: dict) -> str:
 
 
 def default_cache_dir() -> Path:
+    """Return the chart cache directory: $XDG_CACHE_HOME (or ~/.cache)/caster-bench/chart."""
     base = os.environ.get('XDG_CACHE_HOME') or os.path.join(os.path.expanduser('~'), '.cache')
     return Path(base) / 'caster-bench' / 'chart'
 
@@ -95,6 +96,7 @@ class ResultCache:
         return key in self._data
 
     def get(self, key: str):
+        """Return the cached result of ``key``, or None."""
         return self._data.get(key)
 
     def put_many(self, items: list[tuple[str, dict]]) -> None:

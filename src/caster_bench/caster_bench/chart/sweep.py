@@ -62,8 +62,11 @@ class PointTask:
 
     @staticmethod
     def damper_of(gains, actuator) -> tuple[float, float, float, float, float] | None:
-        """The swivel damper in the loop as a task field: (gain, yaw_gain, torque_limit_nm,
-        bandwidth_hz, delay_s); None for none (gains zero: the open loop)."""
+        """Return the swivel damper in the loop as a task field, or None for none.
+
+        The field is (gain, yaw_gain, torque_limit_nm, bandwidth_hz, delay_s); None when the
+        gains are zero (the open loop).
+        """
         if gains is None or (gains.gain == 0.0 and gains.yaw_gain == 0.0):
             return None
         return (gains.gain, gains.yaw_gain, actuator.torque_limit_nm, actuator.bandwidth_hz,
@@ -71,11 +74,13 @@ class PointTask:
 
     @classmethod
     def make(cls, params: CasterParams, speed: float, **kw) -> 'PointTask':
+        """Build the task of ``params`` at ``speed`` [m/s] (the rest are fields; z0 a tuple)."""
         if kw.get('z0') is not None:
             kw['z0'] = tuple(float(x) for x in kw['z0'])
         return cls(params=tuple(params.as_dict().items()), speed=float(speed), **kw)
 
     def caster_params(self) -> CasterParams:
+        """Return the CasterParams the task simulates (no Table II case attached)."""
         return CasterParams(**dict(self.params), case=None)
 
     @property
@@ -84,6 +89,7 @@ class PointTask:
         return self.t_hit if self.peak is not None else 0.0
 
     def key(self) -> str:
+        """Return the cache key of the point: all its result depends on, with the code version."""
         spec = {
             'params': dict(self.params), 'speed': self.speed,
             'pulse': None if self.peak is None else {
@@ -161,11 +167,12 @@ def _record(verdict, z_end, integrated) -> dict:
 
 @dataclass(frozen=True)
 class CycleTask:
-    """One cycle point: is there a stable limit cycle for this design at this speed?
+    """One cycle point: whether a stable limit cycle exists for this design at this speed.
 
     ``hit`` None: shooting from a developed shimmy (persistence); (peak [N], duration [s]):
     from the state right after that hit on straight running (the hit's fate). ``h_max``:
-    the cycle search's largest step [s]."""
+    the cycle search's largest step [s].
+    """
 
     params: tuple[tuple[str, float], ...]   # CasterParams.as_dict() items
     speed: float
@@ -175,11 +182,13 @@ class CycleTask:
     @classmethod
     def make(cls, params: CasterParams, speed: float, hit=None,
              h_max: float = H_MAX_CYCLE) -> 'CycleTask':
+        """Build the cycle task of ``params`` at ``speed`` [m/s], ``hit`` and ``h_max`` [s]."""
         return cls(params=tuple(params.as_dict().items()), speed=float(speed),
                    hit=None if hit is None else (float(hit[0]), float(hit[1])),
                    h_max=float(h_max))
 
     def key(self) -> str:
+        """Return the cache key of the cycle point, with the code version."""
         spec = {'params': dict(self.params), 'speed': self.speed, 'h_max': self.h_max}
         if self.hit is not None:
             spec['hit'] = {'peak': self.hit[0], 'duration': self.hit[1]}
@@ -206,7 +215,7 @@ def evaluate_cycle(task: CycleTask) -> dict:
 
 
 def evaluate_chunk(chunk: list[tuple[str, PointTask | CycleTask]]) -> list[tuple[str, dict]]:
-    """The worker's job: every point of a chunk, as (key, result) pairs."""
+    """Evaluate every point of a chunk (the worker's job); return (key, result) pairs."""
     return [(key, evaluate_cycle(task) if isinstance(task, CycleTask) else
              evaluate_point(task)) for key, task in chunk]
 
@@ -243,10 +252,12 @@ class SerialExecutor:
     workers = 1
 
     def run(self, fn, chunks):
+        """Yield (chunk index, fn(chunk)) for every chunk, in order."""
         for i, chunk in enumerate(chunks):
             yield i, fn(chunk)
 
     def close(self, kill: bool = False):
+        """Release nothing: this executor holds no workers."""
         pass
 
 
@@ -278,6 +289,10 @@ class ProcessExecutor:
         return self._pool
 
     def run(self, fn, chunks):
+        """Yield (chunk index, fn(chunk)) as the workers finish; the first failure is raised.
+
+        After a failure the chunks being finished are kept and nothing new is started.
+        """
         if not chunks:
             return
         pool = self._ensure()
@@ -309,6 +324,7 @@ class ProcessExecutor:
                 f.cancel()
 
     def close(self, kill: bool = False):
+        """Shut the pool down; ``kill`` (Ctrl-C) stops its workers now."""
         if self._pool is not None:
             pool, self._pool = self._pool, None
             if kill:
@@ -340,6 +356,7 @@ class DaskExecutor:
         self.address = self.client.scheduler.address
 
     def run(self, fn, chunks):
+        """Yield (chunk index, fn(chunk)) as the cluster finishes; the first failure is raised."""
         if not chunks:
             return
         from distributed import as_completed
@@ -358,6 +375,7 @@ class DaskExecutor:
                 self.client.cancel(list(remaining))
 
     def close(self, kill: bool = False):
+        """Close the Client if this executor opened it."""
         if self._own and self.client is not None:
             self.client.close()
             self.client = None
@@ -396,6 +414,7 @@ class Progress:
         self._draw(force=self.tty)
 
     def add(self, n: int) -> None:
+        """Count ``n`` more points done and redraw."""
         self.done += n
         self._draw(force=self.tty and self.done >= self.total)
 
@@ -435,6 +454,8 @@ class Progress:
 
 @dataclass
 class SweepStats:
+    """Counts of one sweep: points asked for, cached, simulated, and the time integrated [s]."""
+
     points: int = 0          # points asked for (duplicates counted once)
     cached: int = 0          # read from the cache
     simulated: int = 0       # computed now
@@ -442,8 +463,10 @@ class SweepStats:
 
 
 class SweepEngine:
-    """Runs lists of :class:`PointTask` (or :class:`CycleTask`) through an executor, with
-    cache and progress."""
+    """Run lists of :class:`PointTask` (or :class:`CycleTask`) through an executor.
+
+    With the cache and the progress display.
+    """
 
     def __init__(self, executor=None, cache=None, progress: Progress | None = None,
                  evaluator=evaluate_chunk, chunks_per_worker: int = 4,
@@ -543,5 +566,6 @@ class SweepEngine:
         return [results[k] for k in keys]
 
     def close(self) -> None:
+        """Close the progress display and the executor."""
         self.progress.close()
         self.executor.close()
