@@ -36,6 +36,8 @@ EXPECT_DECAY_BELOW = 0.95     # of the linear critical speed: try the short run 
 
 @dataclass
 class ChartResult:
+    """The chart's data: the grid, per-point records, per-design summaries, the run's figures."""
+
     grid: DesignGrid
     points: list[list[dict]]              # [design][speed] result records
     designs: list[dict]                   # one summary row per design
@@ -45,6 +47,7 @@ class ChartResult:
     stats: dict = field(default_factory=dict)
 
     def summary(self) -> dict:
+        """Return the chart's summary for chart.json (all but the per-point rows)."""
         return {'inputs': self.inputs, 'designs': self.designs,
                 'hit_size_bistability': self.hit_bands, 'stats': self.stats,
                 'timing_s': self.timing}
@@ -70,8 +73,10 @@ def _task_factory(designs: list[Design], pulse: Pulse, duration: float, threshol
 
 
 def _persistence_columns(p, h, v_top) -> dict:
-    """Persistence speed, its cycle, the hit's persistence and the bistable band of one
-    design (p, h None: not searched)."""
+    """Return the persistence columns of one design (p, h None: not searched).
+
+    Those are the persistence speed, its cycle, the hit's persistence and the bistable band.
+    """
     r = {} if p is None or p.result is None else p.result
     cols = {
         'persistence_speed_mps': None if p is None else p.speed,
@@ -109,9 +114,11 @@ def _persistence_columns(p, h, v_top) -> dict:
 
 
 def _slow_decay(o, h) -> bool | None:
-    """Is the ten-second shimmy at the occurrence speed a slow decay of the hit? True: the
-    hit decays there in the long run; False: it persists there; None: not searched, or the
-    two speeds coincide to the resolution."""
+    """Tell whether the ten-second shimmy at the occurrence speed is a slow decay of the hit.
+
+    True: the hit decays there in the long run; False: it persists there; None: not
+    searched, or the two speeds coincide to the resolution.
+    """
     if h is None or o.speed is None:
         return None
     if h.decays_below is not None and o.speed <= h.decays_below + 1e-12:
@@ -136,9 +143,11 @@ def compute_chart(grid: DesignGrid, engine: SweepEngine, pulse: Pulse = Pulse(),
                   resolution: float = DEFAULT_RESOLUTION, persistence: bool = True,
                   cycle_h_max: float = H_MAX_CYCLE, gains=None,
                   actuator=None) -> ChartResult:
-    """The chart's data: grid verdicts, occurrence, persistence, hit persistence and
-    critical speeds, bistable bands (``persistence=False``: no cycle search, no band;
-    ``cycle_h_max``: the cycle search's largest step [s]).
+    """Compute the chart's data and return it as a :class:`ChartResult`.
+
+    Grid verdicts, occurrence, persistence, hit persistence and critical speeds, bistable
+    bands (``persistence=False``: no cycle search, no band; ``cycle_h_max``: the cycle
+    search's largest step [s]).
 
     ``gains``, ``actuator``: the swivel damper in the loop (physics/actuator.py) of every
     run, and the closed loop's critical speed; the limit-cycle search has no damper, so
@@ -251,6 +260,7 @@ def _cell(x):
 
 
 def point_rows(result: ChartResult) -> list[dict]:
+    """Return one row per (design, speed) point: the design, the speed [m/s] and its verdict."""
     out = []
     for d, design in enumerate(result.grid.designs):
         for v, r in zip(result.grid.speeds, result.points[d]):
@@ -291,6 +301,11 @@ def _json_safe(x):
 
 
 def write_outputs(result: ChartResult, out_dir, plot: bool = True) -> dict[str, str]:
+    """Write chart_points.csv, chart_designs.csv, chart.json (and chart.png) into ``out_dir``.
+
+    Each file is written to a temporary name and then moved into place. Return the paths by
+    kind.
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     files = {'points_csv': out / 'chart_points.csv', 'designs_csv': out / 'chart_designs.csv',
@@ -307,10 +322,12 @@ def write_outputs(result: ChartResult, out_dir, plot: bool = True) -> dict[str, 
 
 
 def plot_chart(result: ChartResult, path) -> Path:
-    """Eccentric length [mm] x speed [m/s]: shimmy cells shaded (the ten-second criterion),
-    the linear critical speed, the occurrence speed, the persistence speed (a stable limit
-    cycle), the hit persistence speed and the bistable band between the last two; one
-    panel per --param combination."""
+    """Plot eccentric length [mm] x speed [m/s] to ``path``; return the path.
+
+    Shimmy cells shaded (the ten-second criterion), the linear critical speed, the
+    occurrence speed, the persistence speed (a stable limit cycle), the hit persistence
+    speed and the bistable band between the last two; one panel per --param combination.
+    """
     import numpy as np
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch

@@ -1,5 +1,6 @@
-"""Inverse design questions: which values of a variable are safe up to a speed, and up to
-which speed a design is safe, by three criteria side by side.
+"""Inverse design questions, by three criteria side by side.
+
+Which values of a variable are safe up to a speed, and up to which speed a design is safe.
 
 - **linear**: straight running is linearly stable at every speed up to V (the Hopf speed
   of :mod:`caster_sim.physics.hopf` is above V, or there is none up to 15 m/s).
@@ -48,14 +49,19 @@ HIT_GRID_SPEEDS = 40    # geometric speed grid of the occurrence search, 0.05 to
 
 
 def persists(kind: str | None) -> bool | None:
-    """A cycle verdict as the persistence criterion reads it: True (a shimmy persists),
-    False (none about straight running persists) or None (undecided)."""
+    """Read a cycle verdict as the persistence criterion does.
+
+    Return True (a shimmy persists), False (none about straight running persists) or None
+    (undecided).
+    """
     return True if kind in PERSISTENT else False if kind in NOT_PERSISTENT else None
 
 
 def persistence_verdicts(pairs: list, engine: SweepEngine) -> list:
-    """The persistence criterion (True, False or None: undecided) of every (params, speed):
-    cycle points through the engine (its workers and its cache)."""
+    """Return the persistence criterion of every (params, speed): True, False or None (undecided).
+
+    Cycle points run through the engine (its workers and its cache).
+    """
     rs = engine.run([CycleTask.make(p, v) for p, v in pairs], phase='persistence')
     return [persists(r.get('cycle')) for r in rs]
 
@@ -107,7 +113,7 @@ def find_intervals(lo: float, hi: float, n: int, tol: float,
 
 
 def hit_task(params, v: float, v_crit: float | None, pulse: Pulse = Pulse()) -> PointTask:
-    """The paper's trial at speed v: the 20 N hit, judged over ten seconds."""
+    """Return the paper's trial at speed v [m/s]: the 20 N hit, judged over ten seconds."""
     return PointTask.make(params, v, peak=PEAK_N, t_hit=pulse.t_start,
                           pulse_duration=pulse.duration, duration=DURATION_S,
                           threshold=shimmy.THRESHOLD_MPS2,
@@ -138,6 +144,7 @@ class VaryResult:
     work: dict = field(default_factory=dict)
 
     def as_json(self) -> dict:
+        """Return the result as a JSON-ready dict (the speed limits at both ends of the range)."""
         return {'parameter': self.parameter, 'unit': self.unit, 'range': list(self.range),
                 'max_speed_mps': self.max_speed_mps, 'safe_linear': self.safe_linear,
                 'safe_hit': self.safe_hit, 'safe_persistent': self.safe_persistent,
@@ -148,8 +155,11 @@ class VaryResult:
 
 def safe_linear(design: Design, name: str, lo: float, hi: float, V: float,
                 n: int = 401) -> Intervals:
-    """Values of ``name`` whose Hopf speed is above V (or absent): the grid's critical
-    speeds by continuation, the brackets by the stability scan up to V."""
+    """Return the values of ``name`` whose Hopf speed is above V [m/s] (or absent).
+
+    The grid's critical speeds come by continuation, the brackets by the stability scan up
+    to V.
+    """
     def grid(xs):
         vc = hopf.critical_speed_map(design.arrays(**{name: xs[:, None]}))[0][:, 0]
         return np.isnan(vc) | (vc > V)
@@ -192,10 +202,12 @@ def safe_persistent(design: Design, name: str, lo: float, hi: float, V: float,
 
 def speed_limits(designs: list, engine: SweepEngine, resolution: float = 0.01,
                  persistence: bool = True) -> tuple[list, list | None]:
-    """The chart's searches for each CasterParams, in the same rounds: the occurrence speed
-    (the lowest speed at which the 20 N hit is followed by more than ten seconds of
-    vibration: Occurrence records) and the persistence speed (from the first grid speed
-    with shimmy, the grid walked and then bisected: Persistence records)."""
+    """Run the chart's searches for each CasterParams, in the same rounds.
+
+    The occurrence speed (the lowest speed at which the 20 N hit is followed by more than
+    ten seconds of vibration: Occurrence records) and the persistence speed (from the first
+    grid speed with shimmy, the grid walked and then bisected: Persistence records).
+    """
     speeds = [float(v) for v in np.geomspace(SPEED_MIN_MPS, SPEED_MAX_MPS, HIT_GRID_SPEEDS)]
     crit = [_none(float(hopf.critical_speeds(p.as_dict()))) for p in designs]
 
@@ -215,10 +227,12 @@ def speed_limits(designs: list, engine: SweepEngine, resolution: float = 0.01,
 
 
 def persistence_limits(p: Persistence) -> tuple:
-    """(onset, below, undecided) of a persistence search: the lowest speed [m/s] found with
-    a persistent shimmy (None: none up to 15 m/s), the highest speed tried below every
-    speed not shown free of one (None: none), the speeds left undecided (no speed above an
-    undecided one is claimed safe)."""
+    """Return (onset, below, undecided) of a persistence search.
+
+    The lowest speed [m/s] found with a persistent shimmy (None: none up to 15 m/s), the
+    highest speed tried below every speed not shown free of one (None: none), the speeds
+    left undecided (no speed above an undecided one is claimed safe).
+    """
     path = sorted(p.path)
     undecided = [v for v, kind in path if persists(kind) is None]
     below = None
