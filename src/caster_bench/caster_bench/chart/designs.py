@@ -41,7 +41,7 @@ MAX_MEMORY_FRACTION = 0.5   # of the memory available when the chart starts
 
 
 def table_ii_case(e: float) -> int | None:
-    """The Table II case with eccentric length ``e`` [m], or None between cases."""
+    """Return the Table II case with eccentric length ``e`` [m], or None between cases."""
     for case, (e_case, _, _) in TABLE_II.items():
         if abs(e - e_case) <= 1e-12:
             return case
@@ -81,10 +81,12 @@ class Design:
 
     @property
     def eccentric_length(self) -> float:
+        """The design's eccentric length e [m]."""
         return self.params.eccentric_length
 
     @property
     def case(self) -> int | None:
+        """The Table II case of the design's eccentric length, or None between cases."""
         return table_ii_case(self.params.eccentric_length)
 
     @property
@@ -93,6 +95,7 @@ class Design:
         return self.varied
 
     def label(self) -> str:
+        """Return a short label: e in mm and the varied parameters."""
         parts = [f'e={1000 * self.eccentric_length:g} mm']
         parts += [f'{n}={v:g}' for n, v in self.varied]
         return ', '.join(parts)
@@ -106,6 +109,7 @@ class Pulse:
     duration: float = 0.010
 
     def at(self, peak: float) -> HalfSinePulse:
+        """Return the chart's half-sine pulse with peak force ``peak`` [N]."""
         return HalfSinePulse(t_start=self.t_start, peak=peak, duration=self.duration)
 
 
@@ -127,7 +131,7 @@ def parse_values(text: str, what: str) -> list[float]:
 
 
 def parse_range(text: str, what: str, geometric: bool) -> list[float]:
-    """A list 'a,b,c' or a range 'START:STOP:N' (geometric or linear spacing)."""
+    """Parse a list 'a,b,c' or a range 'START:STOP:N' (geometric or linear spacing)."""
     text = text.strip()
     if ':' in text:
         bits = text.split(':')
@@ -150,6 +154,7 @@ def parse_range(text: str, what: str, geometric: bool) -> list[float]:
 
 
 def check_sorted(values: list[float], what: str) -> list[float]:
+    """Return ``values`` if not empty and strictly increasing, else raise a ParameterError."""
     if not values:
         raise ParameterError(f'{what}: the list is empty; give at least one value')
     for a, b in zip(values, values[1:]):
@@ -161,6 +166,7 @@ def check_sorted(values: list[float], what: str) -> list[float]:
 
 
 def check_speeds(speeds) -> list[float]:
+    """Return the speeds [m/s], each checked, if they increase strictly (else ParameterError)."""
     speeds = [check_speed(v, 'speed') for v in speeds]
     return check_sorted(speeds, 'speeds')
 
@@ -185,6 +191,7 @@ def parse_param(item: str) -> tuple[str, list[float]]:
 
 
 def grid_bytes(n_points: int) -> int:
+    """Return the memory [B] the results of ``n_points`` points take (BYTES_PER_POINT each)."""
     return n_points * BYTES_PER_POINT
 
 
@@ -212,7 +219,7 @@ def _fmt_bytes(n: float) -> str:
 
 
 def check_grid_size(shape: list[tuple[str, int]], memory_limit: int | None = None) -> int:
-    """Number of points of the grid; a ParameterError naming its size if it cannot fit."""
+    """Return the number of points of the grid; a ParameterError naming its size if too big."""
     n = math.prod(k for _, k in shape)
     need = grid_bytes(n)
     limit = int(MAX_MEMORY_FRACTION * available_memory()) if memory_limit is None \
@@ -238,6 +245,7 @@ class DesignGrid:
 
     @property
     def n_points(self) -> int:
+        """The number of (design, speed) points."""
         return len(self.designs) * len(self.speeds)
 
 
@@ -290,4 +298,5 @@ _RES = ParamSpec('m/s', 'resolution of the occurrence speed', 1.0e-4, 1.0)
 
 
 def check_resolution(res: float) -> float:
+    """Return the search resolution [m/s] if in range (else ParameterError)."""
     return _RES.check('resolution', res)

@@ -1,5 +1,7 @@
-"""Two-parameter map (``chart --x NAME=LO:HI --y NAME=LO:HI``): critical speed and shimmy
-boundaries over any two design variables, the speed among them or not.
+"""Two-parameter map (``chart --x NAME=LO:HI --y NAME=LO:HI``).
+
+Critical speed and shimmy boundaries over any two design variables, the speed among them
+or not.
 
 - Two design variables: the linear critical speed on an n x n grid by continuation of the
   Hopf crossing over both parameters (:func:`caster_sim.physics.hopf.critical_speed_map`),
@@ -31,6 +33,8 @@ from . import inverse
 
 @dataclass
 class Axis:
+    """One axis of the map: a variable (or the speed) from lo to hi [unit] in n steps."""
+
     name: str
     unit: str
     lo: float
@@ -39,15 +43,19 @@ class Axis:
 
     @property
     def values(self) -> np.ndarray:
+        """The n values of the axis, evenly spaced from lo to hi."""
         return np.linspace(self.lo, self.hi, self.n)
 
     def as_json(self) -> dict:
+        """Return the axis as a JSON-ready dict."""
         return {'name': self.name, 'unit': self.unit, 'lo': self.lo, 'hi': self.hi,
                 'n': self.n}
 
 
 @dataclass
 class MapResult:
+    """The map: critical speeds on the grid and the nonlinear boundaries found."""
+
     x: Axis
     y: Axis
     speed_axis: bool
@@ -60,6 +68,7 @@ class MapResult:
     stats: dict = field(default_factory=dict)
 
     def as_json(self) -> dict:
+        """Return the map as a JSON-ready dict (nan critical speeds as null)."""
         vc = np.where(np.isnan(self.critical_speed), None, self.critical_speed).tolist()
         return {'x': self.x.as_json(), 'y': self.y.as_json(), 'speed_axis': self.speed_axis,
                 'speed_mps': self.level, 'critical_speed_mps': vc,
@@ -75,7 +84,7 @@ def linear_map(design: Design, x: Axis, y: Axis) -> tuple[np.ndarray, dict]:
 
 def compute_map(design: Design, x: Axis, y: Axis, engine=None, speed: float | None = None,
                 samples: int = 7, resolution: float = 0.01) -> MapResult:
-    """The map; the nonlinear boundaries (``samples`` columns) need an engine."""
+    """Compute the map; the nonlinear boundaries (``samples`` columns) need an engine."""
     if x.name == SPEED:
         raise ValueError('the speed goes on the y axis')
     speed_axis = y.name == SPEED
@@ -115,7 +124,7 @@ def compute_map(design: Design, x: Axis, y: Axis, engine=None, speed: float | No
 
 
 def _minus(a: list, b: list) -> list:
-    """The parts of the intervals ``a`` outside every interval of ``b``."""
+    """Return the parts of the intervals ``a`` outside every interval of ``b``."""
     out = []
     for lo, hi in a:
         cuts = [(max(lo, c), min(hi, d)) for c, d in b if c < hi and d > lo]
@@ -130,7 +139,7 @@ def _minus(a: list, b: list) -> list:
 
 
 def _edges(intervals, y: Axis) -> list[float]:
-    """The inner ends of safe intervals: where the verdict changes inside the range."""
+    """Return the inner ends of safe intervals: where the verdict changes inside the range."""
     out = []
     for a, b in intervals:
         out += [v for v in (a, b) if y.lo < v < y.hi]
@@ -138,6 +147,10 @@ def _edges(intervals, y: Axis) -> list[float]:
 
 
 def write_map(res: MapResult, out_dir, plot: bool = True) -> dict[str, str]:
+    """Write map.json (and map.png) into ``out_dir``, each through a temporary file.
+
+    Return the paths by kind.
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     files = {'json': out / 'map.json'}

@@ -72,6 +72,7 @@ class Persistence:
 
 
 def first_shimmy(results: list[dict]) -> int | None:
+    """Return the index of the first result with shimmy, or None if none has."""
     for i, r in enumerate(results):
         if r.get('shimmy') is True:
             return i
@@ -101,6 +102,7 @@ class OccurrenceSearch:
         return o.below is None or o.speed - o.below <= self.resolution * (1 + 1e-9)
 
     def next_points(self) -> list[tuple[int, float, object]]:
+        """Return the next point (design, speed [m/s], task) of every unfinished bisection."""
         pts = []
         for d, o in enumerate(self.out):
             if not self.done(d):
@@ -109,6 +111,7 @@ class OccurrenceSearch:
         return pts
 
     def feed(self, d: int, v: float, r: dict) -> None:
+        """Take the result ``r`` of design ``d`` at speed ``v`` [m/s]: the bracket narrows."""
         o = self.out[d]
         o.points += 1
         if r.get('shimmy') is True:
@@ -133,6 +136,7 @@ class PersistenceSearch:
                              'a': None, 'b': None}
 
     def next_points(self):
+        """Return the next point (design, speed [m/s], task) of every unfinished search."""
         pts = []
         for d, s in self.state.items():
             v = self.speeds[s['j']] if s['j'] is not None else 0.5 * (s['a'] + s['b'])
@@ -140,6 +144,7 @@ class PersistenceSearch:
         return pts
 
     def feed(self, d: int, v: float, r: dict) -> None:
+        """Take the cycle result ``r`` of design ``d`` at ``v`` [m/s]: walk the grid, or bisect."""
         s, p = self.state[d], self.out[d]
         stable = r.get('cycle') in PERSISTENT
         p.path.append((v, r.get('cycle')))
@@ -165,8 +170,10 @@ class PersistenceSearch:
 
 @dataclass
 class HitPersistence:
-    """Lowest speed at which the standard hit ends on a persistent shimmy (the hit's fate
-    from the cycle search; None: it decays at every speed tried)."""
+    """Lowest speed at which the standard hit ends on a persistent shimmy.
+
+    The hit's fate comes from the cycle search; None: it decays at every speed tried.
+    """
 
     speed: float | None = None
     decays_below: float | None = None   # highest speed below it where the hit decays
@@ -176,8 +183,10 @@ class HitPersistence:
 
 
 class HitPersistenceSearch:
-    """Every design's hit persistence speed, once its occurrence speed is known (module
-    doc): the occurrence speed, then up the grid while the hit decays, then bisection."""
+    """Search every design's hit persistence speed, once its occurrence speed is known.
+
+    Module doc: the occurrence speed, then up the grid while the hit decays, then bisection.
+    """
 
     phase = 'hit fate'
 
@@ -197,6 +206,10 @@ class HitPersistenceSearch:
             self.out[d].decays_below = o.below
 
     def next_points(self):
+        """Return the next point (design, speed [m/s], task) of every search under way.
+
+        Searches start for the designs whose occurrence search has ended.
+        """
         for d in sorted(self.waiting):
             if self.occurrence.done(d):
                 self.waiting.discard(d)
@@ -208,6 +221,7 @@ class HitPersistenceSearch:
         return pts
 
     def feed(self, d: int, v: float, r: dict) -> None:
+        """Take the hit's fate ``r`` for design ``d`` at ``v`` [m/s]: walk up, bisect, or end."""
         s, h = self.state[d], self.out[d]
         h.path.append((v, r.get('cycle')))
         if len(h.path) == 1 and r.get('cycle') not in PERSISTENT:   # at the occurrence speed
