@@ -49,6 +49,8 @@ READINGS = {'l_N = 15 mm': {}, 'N_W = W': {'l_N': 1.0}}
 
 @dataclass
 class Report:
+    """The reproduction report's data: readings, sensitivity, bench speeds, small hits, figures."""
+
     readings: dict[str, list[dict]] = field(default_factory=dict)   # reading: case rows
     sensitivity: dict[str, list[dict]] = field(default_factory=dict)
     bench: list[dict] | None = None
@@ -81,9 +83,11 @@ _AT_ONSET = ('cycle_amplitude_at_persistence_mps2', 'cycle_frequency_at_persiste
 
 
 def _step_check(engine: SweepEngine, overrides: dict, rows: list[dict]) -> dict:
-    """The reading's chart again with half the cycle search's step: the cases whose
-    persistence or hit persistence bracket moved, and the largest relative change of the
-    cycle's amplitude and frequency at the persistence speed."""
+    """Run the reading's chart again with half the cycle search's step.
+
+    Return the cases whose persistence or hit persistence bracket moved, and the largest
+    relative change of the cycle's amplitude and frequency at the persistence speed.
+    """
     half = _chart(engine, sorted(TABLE_II), base=overrides or None,
                   cycle_h_max=H_MAX_CYCLE / 2).designs
     moved = [a['case'] for a, b in zip(rows, half) if any(a[k] != b[k] for k in _BRACKETS)]
@@ -94,15 +98,18 @@ def _step_check(engine: SweepEngine, overrides: dict, rows: list[dict]) -> dict:
 
 def _cycles(engine: SweepEngine, points: list[tuple[CasterParams, float]],
             hit=None) -> list[dict]:
-    """The stable cycle (or none) at each (params, speed), through the sweep engine; with
-    ``hit`` (peak [N], duration [s]) from the state after that hit (its fate)."""
+    """Return the stable cycle (or none) at each (params, speed), through the sweep engine.
+
+    With ``hit`` (peak [N], duration [s]) the search starts from the state after that hit
+    (its fate).
+    """
     out = engine.run([CycleTask.make(p, min(v, SPEED_MAX_MPS), hit=hit) for p, v in points],
                      phase='cycles')
     return [{**r, 'speed_mps': min(v, SPEED_MAX_MPS)} for r, (_, v) in zip(out, points)]
 
 
 def _grid_counts(speeds, points, occ):
-    """[runs below occ, of them shimmy], [runs at or above occ, of them shimmy]."""
+    """Return [runs below occ, of them shimmy], [runs at or above occ, of them shimmy]."""
     below = [r for v, r in zip(speeds, points) if occ is None or v < occ]
     above = [r for v, r in zip(speeds, points) if occ is not None and v >= occ]
     return ([len(below), sum(r.get('shimmy') is True for r in below)],
@@ -110,7 +117,7 @@ def _grid_counts(speeds, points, occ):
 
 
 def _reading(engine: SweepEngine, overrides: dict) -> tuple[list[dict], dict]:
-    """The reading's case rows and its step check (:func:`_step_check`)."""
+    """Return the reading's case rows and its step check (:func:`_step_check`)."""
     chart = _chart(engine, sorted(TABLE_II), base=overrides or None)
     params = [CasterParams.from_case(case, **overrides) for case in sorted(TABLE_II)]
     # Every cycle of the reading in one batch: ALONG x persistence speed and COMMON_SPEED.
@@ -294,7 +301,7 @@ def _case_table(add, name: str, rows: list[dict], bench: dict | None) -> None:
 
 
 def _band(c: dict) -> str:
-    """The bistable band as 'lo to hi' (hi None: 'from lo up'), else its 'empty' text."""
+    """Return the bistable band as 'lo to hi' (hi None: 'from lo up'), else its 'empty' text."""
     b = c['bistable_band_mps']
     if not b:
         return c['bistable_band']

@@ -106,7 +106,7 @@ FRESH_ACK_S = 1.0        # an ack older than this (wall s) is history, not a new
 
 def ack_kind(t_applied: float, age_s: float, t_kept: float | None, t_last: float | None,
              t_watched: float | None) -> str:
-    """What an applied hit's acknowledgement means to the detector.
+    """Classify an applied hit's acknowledgement for the detector (an ACK_* kind).
 
     ``t_kept``: the oldest sample it keeps, ``t_last`` its last, ``t_watched`` the hit it
     watches (None: none). A hit ahead of the stream starts a watch (ACK_WATCH). Before
@@ -216,7 +216,7 @@ class DetectorNode(Node):
             self._rebuild(self._dt)
 
     def _rebuild(self, dt: float) -> None:
-        """A new criterion (new parameters or Imu interval), keeping history and watch.
+        """Build a new criterion (new parameters or Imu interval), keeping history and watch.
 
         A window that cannot hold two samples at this interval leaves no criterion: the
         node says why on /diagnostics (ERROR) and gives no verdict until it fits.
@@ -247,7 +247,7 @@ class DetectorNode(Node):
             self._publish_state()
 
     def _on_ack(self, msg: Float64MultiArray, info) -> None:
-        """A hit the simulator applied starts a watch; rejected hits are never watched."""
+        """Start a watch on a hit the simulator applied; rejected hits are never watched."""
         try:
             ack = decode_ack(msg.data)
         except ValueError as e:
@@ -299,11 +299,14 @@ class DetectorNode(Node):
         self._publish_status()
 
     def _watching(self) -> bool:
-        """A hit is watched: no verdict yet, not ended unjudged or abandoned."""
+        """Return True while a hit is watched: no verdict yet, not ended unjudged or abandoned."""
         return self._t_hit is not None and self._verdict is None and self._unjudged is None
 
     def _check_history(self) -> None:
-        """A new watch: do the samples already fed cover it from the hit on?"""
+        """Check whether the samples already fed cover a new watch from the hit on.
+
+        If they do not, the watch ends unjudged at the first uncovered sample.
+        """
         if self._dt is None or not self._watching():
             return
         t = self._hist_t
@@ -453,9 +456,11 @@ class DetectorNode(Node):
 
     def _imu_silence(self, since_wall: float = -math.inf,
                      since_t: float = -math.inf) -> str | None:
-        """Why the Imu stream is silent while the simulator's clock runs on (None: not):
-        no sample for IMU_SILENT_S wall seconds (and since ``since_wall``, steady time)
-        while /clock is past the last one (and past ``since_t``, simulated)."""
+        """Return why the Imu stream is silent while the simulator's clock runs on (None: not).
+
+        Silent: no sample for IMU_SILENT_S wall seconds (and since ``since_wall``, steady time)
+        while /clock is past the last one (and past ``since_t``, simulated).
+        """
         w = self._watch
         silent_s = time.monotonic() - max(self._imu_wall, since_wall)
         if not w.alive or w.sim_time is None or silent_s <= IMU_SILENT_S:
@@ -470,8 +475,10 @@ class DetectorNode(Node):
                 f'/{SIM_NODE} runs (t={w.sim_time:.3f} s; {since})')
 
     def _on_sim_restart(self, t_old: float, t_new: float) -> None:
-        """/clock went back: a new simulator; its samples start a new history (a clock
-        that only comes again after silence is judged by the stamps, in _flush)."""
+        """Start a new history: /clock went back, so this is a new simulator.
+
+        A clock that only comes again after silence is judged by the stamps, in _flush.
+        """
         self._flush()
         if t_new < t_old and self._t_last is not None:
             self._restart(t_new)
@@ -497,8 +504,10 @@ class DetectorNode(Node):
 
     # ---- outputs --------------------------------------------------------------------------
     def _publish_verdict(self, outcome: int, verdict=None, t_at: float = math.nan) -> None:
-        """/shimmy/verdict for the watched hit: a verdict, or why it gets none (``t_at``:
-        where an unjudged watch ended, with no amplitude)."""
+        """Publish /shimmy/verdict for the watched hit: a verdict, or why it gets none.
+
+        ``t_at``: where an unjudged watch ended, with no amplitude.
+        """
         crit = self._crit
         if verdict is not None:
             t_verdict, amplitude, frequency = (verdict.t_verdict, verdict.amplitude,
@@ -522,7 +531,10 @@ class DetectorNode(Node):
         self._publish_status()
 
     def _state(self) -> str:
-        """idle (no hit yet), watching (a hit without verdict), or the last verdict."""
+        """Return the state's name: idle, watching, unjudged, or the last verdict.
+
+        Idle before any hit, watching a hit without verdict.
+        """
         if self._verdict is not None:
             return SHIMMY if self._verdict.shimmy else DECAYED
         if self._unjudged is not None:
@@ -603,7 +615,10 @@ class DetectorNode(Node):
         self._publish_state()
 
     def _ready(self) -> bool:
-        """A hit applied now would be judged: samples coming, interval known, window fits."""
+        """Return True if a hit applied now would be judged.
+
+        Samples are coming, their interval is known and the window fits.
+        """
         return (self._crit is not None and self._watch.alive
                 and time.monotonic() - self._imu_wall <= 2 * PERIODIC_S)
 
@@ -627,9 +642,11 @@ class DetectorNode(Node):
         self._publish_status()
 
     def finish(self) -> None:
-        """On SIGINT/SIGTERM: the watch in progress ends not judged (a restarted detector
-        would not take it up), and a last state says not ready (a client must not take a
-        stopped detector's last state for a live one); both delivered before the node goes.
+        """End the node on SIGINT/SIGTERM, both messages delivered before it goes.
+
+        The watch in progress ends not judged (a restarted detector would not take it up), and
+        a last state says not ready (a client must not take a stopped detector's last state for
+        a live one).
         """
         if self._watching():
             self._unjudge(OUTCOME_UNJUDGED_STOPPED,
