@@ -88,8 +88,11 @@ class BenchTimeout(BenchError, TimeoutError):
 
 
 class FireRefused(BenchError):
-    """The pendulum refused to fire; ``t_ready``: when it re-arms (simulated time, from
-    /pendulum/state), None if it does not refuse for swinging."""
+    """The pendulum refused to fire.
+
+    ``t_ready``: when it re-arms (simulated time [s], from /pendulum/state), None if it does
+    not refuse for swinging.
+    """
 
     def __init__(self, message: str, t_ready: float | None = None):
         super().__init__(message)
@@ -110,8 +113,10 @@ class HitSuperseded(BenchError):
 
 
 class HitNotJudged(BenchError):
-    """The detector did not judge the hit: its Imu samples do not cover the window
-    (``verdict`` is the detector's record, its ``state`` the reason)."""
+    """The detector did not judge the hit: its Imu samples do not cover the window.
+
+    ``verdict`` is the detector's record, its ``state`` the reason.
+    """
 
     def __init__(self, verdict: Verdict):
         super().__init__(f'the hit at t={verdict.t_hit:.6f} s was not judged by '
@@ -190,6 +195,10 @@ class BenchClient:
             pass
 
     def close(self) -> None:
+        """Stop the client's executor and thread, destroy its node and shut its context down.
+
+        A second call does nothing.
+        """
         if self._closed:
             return
         self._closed = True
@@ -280,7 +289,7 @@ class BenchClient:
 
     # ---- state ----------------------------------------------------------------------------
     def now(self) -> float:
-        """The client's clock [s]: simulated time with use_sim_time (0 before any /clock)."""
+        """Return the client's clock [s]: simulated time with use_sim_time (0 before /clock)."""
         return self.node.get_clock().now().nanoseconds * 1e-9
 
     @property
@@ -308,7 +317,7 @@ class BenchClient:
             return list(self._outcome_order)
 
     def detector_state(self) -> DetectorState | None:
-        """The last /shimmy_detector/state (None before any)."""
+        """Return the last /shimmy_detector/state (None before any)."""
         with self._cond:
             return self._detector_state
 
@@ -331,7 +340,7 @@ class BenchClient:
             return list(self._ack_order)
 
     def pendulum_state(self) -> PendulumState | None:
-        """The last /pendulum/state (None before any)."""
+        """Return the last /pendulum/state (None before any)."""
         with self._cond:
             return self._pendulum_state
 
@@ -351,7 +360,7 @@ class BenchClient:
                 self._cond.wait(min(left, 0.05))   # also re-checks clock-based predicates
 
     def missing(self) -> list[str]:
-        """What is not up yet for a usable bench (empty list: ready)."""
+        """Return what is not up yet for a usable bench (empty list: ready)."""
         out = []
         graph = {}
         for topic, kind, node in self._required_endpoints:
@@ -461,6 +470,10 @@ class BenchClient:
                 raise ParameterRejected(node, name, value, result.reason)
 
     def get_parameters(self, node: str, *names: str, timeout: float = 10.0) -> dict:
+        """Return the values of parameters ``names`` of node ``node``, by name.
+
+        Waits at most ``timeout`` wall seconds for the service and its answer (BenchTimeout).
+        """
         request = GetParameters.Request(names=list(names))
         response = self._call(self._param_client(node, GetParameters), request, timeout)
         return {n: parameter_value_to_python(v) for n, v in zip(names, response.values)}
@@ -486,8 +499,10 @@ class BenchClient:
 
     # ---- the pendulum and the verdicts -------------------------------------------------
     def reset_caster(self, timeout: float = 10.0) -> None:
-        """Put the caster back to straight running (/caster_sim/reset), as the operator
-        steadies it by hand between two runs of the paper's experiment."""
+        """Put the caster back to straight running (/caster_sim/reset).
+
+        As the operator steadies it by hand between two runs of the paper's experiment.
+        """
         response = self._call(self._reset_client, Trigger.Request(), timeout)
         if not response.success:
             raise BenchError(f'{RESET_SERVICE} refused: {response.message}')
@@ -529,7 +544,7 @@ class BenchClient:
             f'the acknowledgement of the hit on {HIT_ACK_TOPIC} and {PENDULUM_STATE_TOPIC}'))
 
     def wait_verdict(self, t_hit: float | None = None, timeout: float = 60.0) -> Verdict:
-        """The detector's verdict for the hit at ``t_hit`` (None: the next new verdict).
+        """Return the detector's verdict for the hit at ``t_hit`` (None: the next new verdict).
 
         Raises HitSuperseded if a later hit restarted the watch first (or the simulator
         restarted), HitNotJudged if the detector's samples did not cover the hit's window,
