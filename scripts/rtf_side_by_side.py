@@ -1,9 +1,9 @@
-"""rtf of the installed physics core, as `caster-bench perf` times it, for a side-by-side run.
+r"""rtf of the installed physics core, as `caster-bench perf` times it, for a side-by-side run.
 
 Usage (one fresh process per tree, alternating, so both see the same machine):
 
     for tree in /work/main /path/to/other/checkout /work/main /path/to/other/checkout; do
-        PYTHONPATH=$tree/ros2_ws/install/caster_sim/lib/python3.11/site-packages \\
+        PYTHONPATH=$tree/ros2_ws/install/caster_sim/lib/python3.11/site-packages \
             .venv/bin/python scripts/rtf_side_by_side.py 20
     done
 
