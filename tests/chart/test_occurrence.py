@@ -87,9 +87,11 @@ def test_linear_critical_speed_column_is_stability_critical_speed(chart_1_7, des
 
 
 def developed_run(params, v, duration):
-    """A plain run from the developed shimmy the cycle search starts from, no hit, at the
-    cycle search's step (near the fold of case 7 the 2 ms default still moves the fold by
-    more than the 0.01 m/s resolution)."""
+    """Return a plain run from the developed shimmy the cycle search starts from, with no hit.
+
+    At the cycle search's step: near the fold of case 7 the 2 ms default still moves the
+    fold by more than the 0.01 m/s resolution.
+    """
     return simulate(params, v, duration, pulses=[], z0=developed_shimmy(params, v),
                     h_max=H_MAX_CYCLE)
 
@@ -114,17 +116,22 @@ def test_persistence_speed_is_where_a_developed_shimmy_stops_decaying(chart_1_7,
 
 
 def hit_run(params, v, duration):
-    """A plain run with the standard hit, at the cycle search's step (near the band's top
-    the fate of the hit moves with the 2 ms default by more than the resolution)."""
+    """Return a plain run with the standard hit, at the cycle search's step.
+
+    Near the band's top the fate of the hit moves with the 2 ms default by more than the
+    resolution.
+    """
     return simulate(params, v, duration, pulses=[HalfSinePulse(t_start=T_HIT)],
                     h_max=H_MAX_CYCLE)
 
 
 @pytest.mark.parametrize('case', range(1, 8))
 def test_bistable_band_from_the_cycle_against_long_runs(chart_all, case):
-    """Every case: inside the band a developed shimmy persists while the standard hit dies
-    out (however long its vibration outlasts the ten-second window); at the band's top the
-    hit ends on the cycle. Checked with plain simulate() runs, no section, no Newton."""
+    """Every case: inside the band a developed shimmy persists while the standard hit dies out.
+
+    However long its vibration outlasts the ten-second window; at the band's top the hit
+    ends on the cycle. Checked with plain simulate() runs, no section, no Newton.
+    """
     row = chart_all.designs[case - 1]
     assert row['case'] == case
     lo, hi = row['bistable_band_mps']
@@ -141,8 +148,10 @@ def test_bistable_band_from_the_cycle_against_long_runs(chart_all, case):
 
 
 def test_bistable_band_of_case_7_holds_the_slow_decays_of_the_ten_second_criterion(chart_1_7):
-    """Case 7: the ten-second shimmy at the occurrence speed is a slow decay of the hit
-    (the band, from the cycle, reaches above it); a plain run shows both."""
+    """Case 7: the ten-second shimmy at the occurrence speed is a slow decay of the hit.
+
+    The band, from the cycle, reaches above it; a plain run shows both.
+    """
     row = chart_1_7.designs[1]
     lo, hi = row['bistable_band_mps']
     assert lo <= row['occurrence_speed_mps'] < hi
@@ -164,8 +173,10 @@ def test_bistable_band_of_case_1_hit_decays_developed_shimmy_persists(chart_1_7)
 
 
 def test_band_text_says_when_it_is_empty():
-    """The band's cases, from the brackets of the two searches (no band is empty at Table
-    III's values, so the rule is checked on its own)."""
+    """The band's cases, from the brackets of the two searches.
+
+    No band is empty at Table III's values, so the rule is checked on its own.
+    """
     from caster_bench.chart.chart import _persistence_columns
     from caster_bench.chart.speed_search import HitPersistence, Persistence
     same = _persistence_columns(Persistence(speed=6.5, none_below=6.49),

@@ -51,7 +51,7 @@ PAPER_DEFAULTS = {
 
 
 def case_params(case: int, **overrides) -> dict:
-    """The reference's parameter dict for Table II case ``case``."""
+    """Return the reference's parameter dict for Table II case ``case``."""
     e, r_a, I_C = PAPER_TABLE_II[case]
     p = dict(PAPER_DEFAULTS, eccentric_length=e, r_a=r_a, I_C=I_C)
     unknown = set(overrides) - set(p)
@@ -62,7 +62,7 @@ def case_params(case: int, **overrides) -> dict:
 
 
 def half_sine(t: float, t0: float, peak: float, tau: float) -> float:
-    """The pendulum's lateral force at A [N] (docs/model.md, "disturbance")."""
+    """Return the pendulum's lateral force at A [N] (docs/model.md, "disturbance")."""
     if t0 <= t <= t0 + tau:
         return peak * math.sin(math.pi * (t - t0) / tau)
     return 0.0
@@ -144,7 +144,7 @@ def coulomb_moment(p: dict) -> float:
 
 
 def phase_at_rest(p: dict, M_0: float) -> str:
-    """The friction phase at theta_dot = 0: sticking while |M_0| <= mu_theta N_W."""
+    """Return the friction phase at theta_dot = 0: sticking while |M_0| <= mu_theta N_W."""
     if abs(M_0) <= coulomb_moment(p):
         return STICK
     return SLIP_POS if M_0 > 0 else SLIP_NEG
@@ -229,8 +229,11 @@ def reference_critical_speed(case: int, **overrides) -> float:
 
 
 def damper_command(damper, z) -> float:
-    """The swivel damper's command u = -g theta_dot - k_theta theta [N m], clipped at the
-    actuator's limit (the paper's closing proposal; docs/model.md, "closed loop")."""
+    """Return the swivel damper's command u = -g theta_dot - k_theta theta [N m].
+
+    Clipped at the actuator's limit (the paper's closing proposal; docs/model.md, "closed
+    loop").
+    """
     u = -damper.get('gain', 0.0) * z[3] - damper.get('yaw_gain', 0.0) * z[1]
     lim = damper.get('limit', math.inf)
     return min(max(u, -lim), lim)
@@ -355,8 +358,10 @@ def upcrossing_frequency(t, a, hysteresis: float = 0.5) -> float:
 
 
 def peak_growth_rate(t, a):
-    """Least-squares slope of log|extremum| of ``a`` versus time [1/s], with the extrema
-    refined by a parabola through the three samples around each."""
+    """Return the least-squares slope of log|extremum| of ``a`` versus time [1/s].
+
+    The extrema are refined by a parabola through the three samples around each.
+    """
     t = np.asarray(t, dtype=float)
     x = np.asarray(a, dtype=float)
     ax = np.abs(x)

@@ -1,5 +1,6 @@
-"""An independent reference of the swivel pendulum rig, written from docs/model.md
-("The swivel pendulum rig") alone: eq. (R1) with scipy's solve_ivp (DOP853, tight
+"""An independent reference of the swivel pendulum rig, from docs/model.md alone.
+
+Written from "The swivel pendulum rig": eq. (R1) with scipy's solve_ivp (DOP853, tight
 tolerances) from one zero of phi_dot to the next (a terminal event), the friction band
 deciding at each zero whether the pendulum sticks or swings back; the accelerometer's
 position and axes of (R2) (the test differentiates the position numerically). Parameters
@@ -19,8 +20,11 @@ RIG_DEFAULTS = {'m_P': 0.5, 'l_P': 0.15, 'I_P': 5e-4, 'r_s': 0.05, 'release_angl
 
 
 def free_swing(p: dict, t_release: float, t_end: float):
-    """Released at rest at t_release. Returns (events [(t, phi)], sample(t) -> (phi,
-    phi_dot, phi_ddot)) with sample valid for t_release <= t <= t_end."""
+    """Release the rig at rest at t_release and return (events, sample).
+
+    events is [(t, phi)]; sample(t) -> (phi, phi_dot, phi_ddot), valid for
+    t_release <= t <= t_end.
+    """
     J = p['I_P'] + p['m_P'] * p['l_P'] ** 2
     Gm = p['m_P'] * G * p['l_P']
     M = p['mu_theta'] * p['W'] * p['l_N']
@@ -64,8 +68,11 @@ def free_swing(p: dict, t_release: float, t_end: float):
 
 
 def sensor_position(phi: float, r_s: float) -> np.ndarray:
-    """The accelerometer in the rig frame: at r_s from the axis along the pendulum, which
-    hangs along -z at phi = 0 and turns about +y by phi."""
+    """Return the accelerometer's position in the rig frame.
+
+    At r_s from the axis along the pendulum, which hangs along -z at phi = 0 and turns about
+    +y by phi.
+    """
     return r_s * np.array([-math.sin(phi), 0.0, -math.cos(phi)])
 
 

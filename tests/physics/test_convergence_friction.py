@@ -40,8 +40,10 @@ SPEEDS = (0.05, 0.5, 1.5, 3.0, 7.0, 15.0)
 
 
 def spectral_frequency(t, a) -> float:
-    """Frequency of the largest peak of the spectrum of ``a`` [Hz] (Hann window, the peak
-    refined by a parabola through the log magnitudes of its three bins)."""
+    """Return the frequency [Hz] of the largest peak of the spectrum of ``a``.
+
+    Hann window, the peak refined by a parabola through the log magnitudes of its three bins.
+    """
     x = np.asarray(a, dtype=float)
     x = (x - x.mean()) * np.hanning(x.size)
     mag = np.log(np.abs(np.fft.rfft(x)) + 1e-300)
@@ -90,8 +92,10 @@ def test_step_size_over_friction_cases_and_speeds(mu_theta, l_N):
 
 
 def test_sweep_holds_shimmy_at_every_friction_reading():
-    """The grid is not all decays: with N_W = W l_N, every mu_theta has runs that shimmy;
-    with N_W = W (l_N = 1 m), mu_theta = 0.00128 has."""
+    """The grid is not all decays: with N_W = W l_N, every mu_theta has runs that shimmy.
+
+    With N_W = W (l_N = 1 m), mu_theta = 0.00128 has.
+    """
     for mu_theta, l_N in [(m, 0.015) for m in MU_THETA] + [(0.00128, 1.0)]:
         assert sum(bool(_run(c, mu_theta, l_N, v)[0])
                    for c, v in itertools.product(CASES, SPEEDS)) >= 3, (mu_theta, l_N)
@@ -136,14 +140,16 @@ def _died_out(t, a, threshold=1.0):
 @pytest.mark.sweep
 @pytest.mark.parametrize('case,speed,mu_theta,l_N,duration', REFERENCE_POINTS)
 def test_against_reference(case, speed, mu_theta, l_N, duration):
-    """The reference runs only as long as the answer needs (its cost is the shimmy):
-    where the implementation's 12 s run shimmies, its cycle over the last WINDOW_S of the
-    shorter run is the developed one of 12 s (within 0.1 %) and the reference's (0.5 %);
-    where it decays, the reference has died out (below the bench's 1 m/s^2) half a second
-    before its end, at the same time within
-    2 ms plus 1.5 % of the time since the hit (the collapse of a shimmy into sticking at
-    4 / 3.543 m/s / mu_theta 0.05 comes 11 ms early at the default step, 1 %). Either
-    verdict of the implementation fails where the reference does the other."""
+    """The implementation against the reference, which runs only as long as the answer needs.
+
+    Its cost is the shimmy. Where the implementation's 12 s run shimmies, its cycle over the
+    last WINDOW_S of the shorter run is the developed one of 12 s (within 0.1 %) and the
+    reference's (0.5 %); where it decays, the reference has died out (below the bench's
+    1 m/s^2) half a second before its end, at the same time within 2 ms plus 1.5 % of the
+    time since the hit (the collapse of a shimmy into sticking at 4 / 3.543 m/s / mu_theta
+    0.05 comes 11 ms early at the default step, 1 %). Either verdict of the implementation
+    fails where the reference does the other.
+    """
     ref = _ref(case, speed, mu_theta, l_N, duration)
     params = CasterParams.from_case(case, mu_theta=mu_theta, l_N=l_N)
     imp, full = simulate(params, speed, duration), simulate(params, speed)
@@ -166,12 +172,14 @@ def test_against_reference(case, speed, mu_theta, l_N, duration):
 
 
 def test_hit_response_at_strong_friction_converges_pointwise():
-    """Case 4 at 1.5 times its critical speed with N_W = W and mu_theta = 0.05: the swivel
-    sticks through the hit and the response is small (peak about 0.5 m/s^2), made of the
-    relaxations of the rolling wheel's slip (time constant m_C v / K, about 57 us) that
-    the pulse's start and end and the wheel's short sliding at the pulse's peak start.
+    """Case 4 at 1.5 times its critical speed with N_W = W and mu_theta = 0.05.
+
+    The swivel sticks through the hit and the response is small (peak about 0.5 m/s^2), made
+    of the relaxations of the rolling wheel's slip (time constant m_C v / K, about 57 us)
+    that the pulse's start and end and the wheel's short sliding at the pulse's peak start.
     Sample by sample against the reference, relative to the response's own peak: within
-    1 % at the default step, within 0.1 % at 16 times finer steps."""
+    1 % at the default step, within 0.1 % at 16 times finer steps.
+    """
     case, mu_theta, l_N = 4, 0.05, 1.0
     speed = 1.5 * rm.reference_critical_speed(case)
     ref = _ref(case, speed, mu_theta, l_N, 1.5)

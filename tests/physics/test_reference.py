@@ -73,8 +73,11 @@ def _last_second(t, a):
 
 
 def _cycle_is_developed(case, speed, duration):
-    """The implementation's limit cycle over the last second of ``duration`` is the one
-    of a 12 s run (amplitude and frequency within 0.1 %)."""
+    """Check that the implementation's limit cycle is developed by the end of ``duration``.
+
+    Over its last second, it is the one of a 12 s run (amplitude and frequency within
+    0.1 %).
+    """
     short, full = (simulate(CasterParams.from_case(case), speed, d) for d in (duration, 12.0))
     got, end = _last_second(short.t, short.a_lateral), _last_second(full.t, full.a_lateral)
     return all(_rel(x, y) <= 1e-3 for x, y in zip(got, end))
@@ -82,7 +85,7 @@ def _cycle_is_developed(case, speed, duration):
 
 @functools.lru_cache(maxsize=None)
 def _pair(case, speed, duration=12.0, pulse=DEFAULT_PULSE, torque=0.0):
-    """(reference dict, implementation Trajectory) for one scenario, computed once."""
+    """Return (reference dict, implementation Trajectory) for one scenario, computed once."""
     ref = rm.simulate_reference(rm.case_params(case), speed, duration=duration, pulse=pulse,
                                 torque=torque)
     imp = simulate(CasterParams.from_case(case), speed, duration=duration,
@@ -101,8 +104,11 @@ def _last_above(t, a, threshold=THRESHOLD):
 
 
 def test_reference_solvers_agree():
-    """The reference itself: BDF (rtol 1e-10) and Radau (rtol 1e-9), two unrelated
-    stiff solvers, agree on the hit response of case 7 at 1.4x critical (0.8 s)."""
+    """The reference itself: two unrelated stiff solvers agree.
+
+    BDF (rtol 1e-10) and Radau (rtol 1e-9) agree on the hit response of case 7 at 1.4x
+    critical (0.8 s).
+    """
     p, v = rm.case_params(7), _speed(7, ABOVE)
     a = rm.simulate_reference(p, v, duration=0.8)
     b = rm.simulate_reference(p, v, duration=0.8, method='Radau', rtol=1e-9)
@@ -205,8 +211,10 @@ def test_accelerometer_frames(case, factor):
 
 
 def test_lowest_speed():
-    """0.05 m/s, the stiffest point of the range (contact time constant ~ 1 us), 3 s:
-    measured as the decaying runs are."""
+    """At 0.05 m/s, the stiffest point of the range (contact time constant ~ 1 us), for 3 s.
+
+    Measured as the decaying runs are.
+    """
     ref, imp = _pair(1, 0.05, duration=3.0)
     t, a_ref, a_imp = ref['t'], ref['a_lateral'], imp.a_lateral
     win = (t > 0.6) & (t <= 1.6)
@@ -223,8 +231,10 @@ def test_lowest_speed():
 
 
 def test_highest_speed():
-    """15 m/s, case 7 (the largest trail, far above its threshold), as the other runs
-    that shimmy."""
+    """At 15 m/s, case 7 (the largest trail, far above its threshold).
+
+    Measured as the other runs that shimmy.
+    """
     ref, imp = _pair(7, 15.0, SHIMMY_S)
     assert _cycle_is_developed(7, 15.0, SHIMMY_S)
     t = ref['t']
@@ -247,9 +257,11 @@ def _compare_state(ref, imp, names=('theta', 'y_A', 'theta_dot', 'y_A_dot'), tol
 
 
 def test_swivel_torque_and_other_pulse():
-    """A constant swivel torque from t = 0 and a -15 N, 20 ms pulse at 0.3 s (case 4,
-    1.5 m/s, below its threshold): the state over 3 s within 1 % of its peak, and the
-    steady yaw offset the torque leaves within 0.5 %."""
+    """A constant swivel torque from t = 0 and a -15 N, 20 ms pulse at 0.3 s.
+
+    Case 4, 1.5 m/s, below its threshold: the state over 3 s within 1 % of its peak, and the
+    steady yaw offset the torque leaves within 0.5 %.
+    """
     ref, imp = _pair(4, 1.5, duration=3.0, pulse=(0.3, -15.0, 0.020), torque=0.02)
     # the torque turns the caster to a steady yaw offset; that is in the reference too
     assert abs(ref['z'][-1, 1]) > 1e-6
@@ -259,11 +271,13 @@ def test_swivel_torque_and_other_pulse():
 
 
 def test_speed_ramp():
-    """Roller speed ramping 0.5 -> 1.2 m/s over [0.4, 2.4] s (case 1: through its threshold
-    at 0.69 m/s): yaw and deflection over 3 s within 1 % of their peaks (the run grows
-    through the threshold, so small phase errors are amplified: 0.9 % with the default
-    h_max = 2e-3 s, 0.3 % with 1e-3 s), and the amplitude over the last 0.5 s (constant
-    1.2 m/s) within 0.5 %."""
+    """Roller speed ramping 0.5 -> 1.2 m/s over [0.4, 2.4] s.
+
+    Case 1 goes through its threshold at 0.69 m/s: yaw and deflection over 3 s within 1 % of
+    their peaks (the run grows through the threshold, so small phase errors are amplified:
+    0.9 % with the default h_max = 2e-3 s, 0.3 % with 1e-3 s), and the amplitude over the
+    last 0.5 s (constant 1.2 m/s) within 0.5 %.
+    """
     ramp = ((0.0, 0.4, 2.4), (0.5, 0.5, 1.2))
     ref, imp = _pair(1, ramp, duration=3.0)
     np.testing.assert_allclose(imp.speed, ref['speed'], rtol=1e-12)
