@@ -30,8 +30,11 @@ CASE = 1
 
 
 def _ref_torque_column(p, v, h=1e-4):
-    """d(dz/dt)/dT of the reference at straight running, swivel Coulomb friction off: it is
-    left out of the linearisation (docs/model.md), and at rest it would hold the swivel."""
+    """Return d(dz/dt)/dT of the reference at straight running, swivel Coulomb friction off.
+
+    The friction is left out of the linearisation (docs/model.md), and at rest it would hold
+    the swivel.
+    """
     z = np.zeros(4)
     p = dict(p, mu_theta=0.0)
     return (rm.rhs(p, v, z, T=h) - rm.rhs(p, v, z, T=-h)) / (2.0 * h)
@@ -169,8 +172,11 @@ def test_command_saturates_at_the_limit():
 
 
 def _continuous_mean(times_u, wb, tau, t0, t1, n=1000):
-    """Mean over [t0, t1] of T(t), the lag's response to u(t - tau) (a sum of delayed
-    steps), by the midpoint rule on n cells whose edges fall on the delayed switches."""
+    """Return the mean over [t0, t1] of T(t), the lag's response to u(t - tau).
+
+    u is a sum of delayed steps; the midpoint rule on n cells whose edges fall on the delayed
+    switches.
+    """
     t = t0 + (np.arange(n) + 0.5) * (t1 - t0) / n
     T = np.zeros_like(t)
     prev = 0.0

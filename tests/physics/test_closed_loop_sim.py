@@ -101,9 +101,9 @@ def test_lagged_saturated_pd_damper_against_the_reference():
 
 
 def _linear_delayed(case, gains, tau, bandwidth_hz, v, z0, t_end, n_per_delay=40):
-    """theta(t) of dz/dt = A z + b T, T = lag(K z(t - tau)), the reference's A and b
-    (hand-derived matrix, finite-difference torque column), history held at z0.
+    """Return theta(t) of dz/dt = A z + b T, T = lag(K z(t - tau)), history held at z0.
 
+    The reference's A and b (hand-derived matrix, finite-difference torque column).
     Exponential integrator: exact for the linear part, the delayed command linear over
     each step of tau / n_per_delay.
     """

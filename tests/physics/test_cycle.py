@@ -41,9 +41,11 @@ def test_no_cycle_where_a_long_run_from_a_developed_shimmy_decays():
 
 
 def test_unstable_cycle_is_the_basin_boundary_of_straight_running():
-    """Case 7 at 6.6 m/s (Table III): a stable cycle and stable straight running; the
-    unstable cycle between them. simulate() from just inside it decays, from just outside
-    it grows to the stable cycle."""
+    """Case 7 at 6.6 m/s (Table III): the unstable cycle bounds the basin of straight running.
+
+    A stable cycle and stable straight running, the unstable cycle between them.
+    simulate() from just inside it decays, from just outside it grows to the stable cycle.
+    """
     params = CasterParams.from_case(7)
     stable = cycle.find_cycle(params, 6.6)
     assert stable.kind == cycle.STABLE
@@ -62,9 +64,12 @@ def test_unstable_cycle_is_the_basin_boundary_of_straight_running():
 @pytest.mark.parametrize('case', [1, 7])
 @pytest.mark.parametrize('speed', [0.05, 0.1, 0.3])
 def test_no_persistent_shimmy_at_low_speeds_and_a_run_from_its_start_confirms_it(case, speed):
-    """Far below the critical speed no shimmy persists; simulate() from the verdict's own
-    start (an independent path: no section, no Newton) decays to rest, or leaves the
-    neighbourhood of straight running where the verdict says 'departed'."""
+    """Far below the critical speed no shimmy persists, and a run from the verdict's start agrees.
+
+    simulate() from the verdict's own start (an independent path: no section, no Newton)
+    decays to rest, or leaves the neighbourhood of straight running where the verdict says
+    'departed'.
+    """
     params = CasterParams.from_case(case)
     c = cycle.find_cycle(params, speed)
     assert c.kind in cycle.NOT_PERSISTENT
@@ -82,9 +87,12 @@ def test_no_persistent_shimmy_at_low_speeds_and_a_run_from_its_start_confirms_it
 
 
 def test_an_orbit_that_leaves_straight_running_is_departed_not_persistent():
-    """Case 1 at 0.1 m/s from the old start (y_A_dot = 1.03 m/s, ten times the roller
-    speed): the caster swings out towards -pi/2 and vibrates there; that is no shimmy about
-    straight running. simulate() from the same start stays out beyond the bound."""
+    """Case 1 at 0.1 m/s from the old start (y_A_dot = 1.03 m/s): departed, not persistent.
+
+    From ten times the roller speed, the caster swings out towards -pi/2 and vibrates there;
+    that is no shimmy about straight running. simulate() from the same start stays out
+    beyond the bound.
+    """
     params = CasterParams.from_case(1)
     z0 = np.array([0.0, 0.0, 1.0314, 0.0])
     c = cycle.find_cycle(params, 0.1, z0=z0)

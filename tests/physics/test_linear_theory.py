@@ -40,8 +40,10 @@ def stability():
 
 
 def _assert_matrix_close(A, B, rtol):
-    """Entry by entry, relative to the entry (plus 1e-12 of the row's largest entry, for
-    the exact zeros)."""
+    """Assert two matrices agree entry by entry, relative to the entry.
+
+    Plus 1e-12 of the row's largest entry, for the exact zeros.
+    """
     A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
     assert A.shape == B.shape == (4, 4)
     scale = np.abs(B).max(axis=1, keepdims=True)
@@ -85,8 +87,11 @@ def test_linear_matrix_default_friction(stability, case):
 
 @pytest.mark.parametrize('case', [1, 7])
 def test_linear_matrix_rolling_friction_term(stability, case):
-    """The x rolling friction's share, -r_a mu_R W / I_C in d(theta_ddot)/d(theta), is 1e-5
-    of that entry: check it by difference, where it is not drowned by the cornering term."""
+    """The x rolling friction's share, -r_a mu_R W / I_C in d(theta_ddot)/d(theta).
+
+    It is 1e-5 of that entry: check it by difference, where it is not drowned by the
+    cornering term.
+    """
     p = CasterParams.from_case(case)
     d = stability.linear_matrix(p, 2.0) - stability.linear_matrix(p.replace(mu_R=0.0), 2.0)
     share = -p.r_a * p.mu_R * p.W / p.I_C

@@ -19,8 +19,10 @@ from tests.physics import reference_model as rm
 
 
 def _raises(fn, *needles):
-    """fn() raises ParameterError and its message contains every needle (a string, or a
-    tuple of alternatives); returns the message."""
+    """Assert fn() raises ParameterError whose message contains every needle; return it.
+
+    A needle is a string, or a tuple of alternatives.
+    """
     with pytest.raises(ParameterError) as info:
         fn()
     msg = str(info.value)

@@ -1,6 +1,8 @@
-"""The swivel pendulum rig (docs/model.md, "The swivel pendulum rig") against an
-independent event-driven reference (tests/physics/reference_rig.py): the motion, the
-exact stop inside the friction band, the accelerometer reading, convergence in h_max."""
+"""The swivel pendulum rig (docs/model.md) against an independent event-driven reference.
+
+"The swivel pendulum rig" against tests/physics/reference_rig.py: the motion, the exact
+stop inside the friction band, the accelerometer reading, convergence in h_max.
+"""
 
 from __future__ import annotations
 
