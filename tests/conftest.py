@@ -14,5 +14,5 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 
 @pytest.fixture(scope='session')
 def repo_root():
-    """The checkout's top-level directory (where README.md and config/ are)."""
+    """Return the checkout's top-level directory (where README.md and config/ are)."""
     return REPO_ROOT

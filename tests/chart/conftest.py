@@ -29,11 +29,11 @@ def _chart(eccentric_lengths):
 
 @pytest.fixture(scope='session')
 def chart_all():
-    """The chart of the seven Table II cases (local processes, no cache)."""
+    """Return the chart of the seven Table II cases (local processes, no cache)."""
     return _chart([TABLE_II[c][0] for c in sorted(TABLE_II)])
 
 
 @pytest.fixture(scope='session')
 def chart_1_7():
-    """The chart of Table II cases 1 and 7 (local processes, no cache)."""
+    """Return the chart of Table II cases 1 and 7 (local processes, no cache)."""
     return _chart([E_CASE1, E_CASE7])

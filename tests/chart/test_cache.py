@@ -24,7 +24,7 @@ SPEEDS = [0.4, 0.6, 0.8, 1.0, 1.3, 1.7, 2.2, 2.9]
 
 @pytest.fixture
 def count_simulate(monkeypatch):
-    """Counts the simulate() calls of the sweep (serial executor: in this process)."""
+    """Count the simulate() calls of the sweep (serial executor: in this process)."""
     calls = []
     real = sweep_mod.simulate
 

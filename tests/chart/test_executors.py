@@ -54,9 +54,11 @@ def test_dask_by_address(reference):
 
 
 def test_dask_sweep_bench_small_agrees_with_the_plain_loop():
-    """A small version of `chart --bench-dask` (the long one is a benchmark, not a test):
-    its LocalCluster's verdicts equal the plain loop's point by point, and the simulated
-    seconds it reports are the runs' own."""
+    """A small version of `chart --bench-dask` (the long one is a benchmark, not a test).
+
+    Its LocalCluster's verdicts equal the plain loop's point by point, and the simulated
+    seconds it reports are the runs' own.
+    """
     pytest.importorskip('distributed')
     from caster_bench.perf.dask_sweep import RUN_S, benchmark_dask
     f = benchmark_dask(240.0, workers=2)

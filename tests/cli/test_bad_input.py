@@ -222,7 +222,7 @@ def _unwritable(folder: Path) -> bool:
 
 @pytest.fixture(scope='module')
 def scratch(tmp_path_factory):
-    """A folder with the files the rows point at, and what stands for each placeholder."""
+    """Return a folder with the files the rows point at, and what stands for each placeholder."""
     root = tmp_path_factory.mktemp('bad_input')
     (root / 'a_file').write_text('a user file, not a folder\n')
     (root / 'plot.png').write_bytes(b'\x89PNG a plot the user keeps')

@@ -1,5 +1,7 @@
-"""The design commands cache their simulated points like the chart: in a test, under the
-test's own directory, never in the user's cache."""
+"""In a test, the design commands cache their simulated points under the test's directory.
+
+Like the chart's: never in the user's cache.
+"""
 
 import pytest
 
