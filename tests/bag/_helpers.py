@@ -122,8 +122,10 @@ def run_cli(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
 
 
 def assert_matches_typestore(text: str, type_name: str, typestore=None) -> None:
-    """Every type defined in the ros2msg ``text`` has the Jazzy typestore's fields and
-    constants (parsed with rosbags' own .msg parser)."""
+    """Assert every type defined in the ros2msg ``text`` has the Jazzy typestore's definition.
+
+    The same fields and constants, parsed with rosbags' own .msg parser.
+    """
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
     ts = typestore or get_typestore(Stores.ROS2_JAZZY)
     parsed = get_types_from_msg(text, type_name)
@@ -148,7 +150,7 @@ def paced(n: int, rate_hz: float):
 
 
 def make_imu(index: int, period_s: float = 1e-3, ay: float = 0.0):
-    """An Imu sample of the bench's kind with stamp ``index * period_s``."""
+    """Return an Imu sample of the bench's kind with stamp ``index * period_s``."""
     from sensor_msgs.msg import Imu
     m = Imu()
     ns = int(round(index * period_s * 1e9))
@@ -189,7 +191,7 @@ QOS = {'history': 'keep_last', 'depth': 1000, 'reliability': 'reliable',
 
 
 def imu(i):
-    """The i-th Imu sample of write_bag (1 kHz stamps)."""
+    """Return the i-th Imu sample of write_bag (1 kHz stamps)."""
     from sensor_msgs.msg import Imu
     m = Imu()
     m.header.stamp.sec, m.header.stamp.nanosec = i // 1000, (i % 1000) * 1_000_000
@@ -201,7 +203,10 @@ def imu(i):
 
 
 def write_bag(path, n_imu=3000, **kw):
-    """A finished bag of Imu, hits and verdicts with the project's writer; counts per topic."""
+    """Write a finished bag of Imu, hits and verdicts with the project's writer; return counts.
+
+    The counts are per topic.
+    """
     from std_msgs.msg import Bool, Float64MultiArray
 
     from caster_bench.bag.writer import BagWriter

@@ -27,7 +27,7 @@ def start_recorder():
 
 @pytest.fixture(scope='module')
 def ros_node(ros_domain_id):
-    """An rclpy node of the test process (own context), spun in a thread."""
+    """Yield an rclpy node of the test process (own context), spun in a thread."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     ctx = rclpy.Context()

@@ -84,9 +84,11 @@ def test_missing_verdict_and_short_record(tmp_path):
 
 
 def acked_bag(path, acks, clock_at=None, skip=()):
-    """1 kHz Imu with sequence numbers (a sample index i has sequence i + 1), announced
-    hits at t=1 s and t=5 s, the simulator's acknowledgements ``acks`` (status per hit,
-    None: no ack topic) and /clock up to ``clock_at`` [s]."""
+    """Write a bag of 1 kHz Imu with sequence numbers and announced hits at t=1 s and t=5 s.
+
+    A sample index i has sequence i + 1; the simulator's acknowledgements ``acks`` (status
+    per hit, None: no ack topic) and /clock up to ``clock_at`` [s].
+    """
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64MultiArray
     w = BagWriter(str(path))

@@ -1,6 +1,8 @@
-"""`analyze` never turns a hit nobody could judge into a verdict: the detector's
-not-judged record is reported as such, and the recomputed criterion refuses a window the
-bag's own samples do not cover (a bag written without DDS)."""
+"""`analyze` never turns a hit nobody could judge into a verdict.
+
+The detector's not-judged record is reported as such, and the recomputed criterion
+refuses a window the bag's own samples do not cover (a bag written without DDS).
+"""
 
 from __future__ import annotations
 
@@ -19,8 +21,10 @@ T_HIT = 1.0
 
 
 def _bag(path, imu_from: float, unjudged_record: bool, n: int = 4000) -> None:
-    """1 kHz Imu from ``imu_from`` s (flat: a caster at rest), a hit at 1 s announced at
-    0.9 s; optionally the detector's not-judged record of that hit."""
+    """Write a bag of 1 kHz Imu from ``imu_from`` s and a hit at 1 s announced at 0.9 s.
+
+    Flat Imu: a caster at rest; optionally the detector's not-judged record of that hit.
+    """
     from std_msgs.msg import Float64, Float64MultiArray
     w = BagWriter(str(path))
     ti = w.add_topic('/caster/imu', 'sensor_msgs/msg/Imu')

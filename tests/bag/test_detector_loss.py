@@ -1,7 +1,10 @@
-"""The detector's lost-sample count on real DDS: a run-time change of the simulator's
-imu_rate_hz (1000 -> 10 Hz) is no loss (the stamp spacing changes, the sequence numbers
-go on), and a detector started after the simulator says how many samples came before
-its first one without counting them as lost (it was not watching yet)."""
+"""The detector's lost-sample count on real DDS.
+
+A run-time change of the simulator's imu_rate_hz (1000 -> 10 Hz) is no loss (the stamp
+spacing changes, the sequence numbers go on), and a detector started after the simulator
+says how many samples came before its first one without counting them as lost (it was
+not watching yet).
+"""
 
 from __future__ import annotations
 

@@ -80,7 +80,7 @@ def detector_status(state, t_hit, t_verdict):
 
 
 def verdict_record(shimmy, t_hit, t_verdict):
-    """The detector's machine verdict (caster_sim.ros.contract layout), what analyze reads."""
+    """Return the detector's machine verdict (caster_sim.ros.contract layout) analyze reads."""
     from caster_sim.ros.contract import Verdict, encode_verdict
     return encode_verdict(Verdict(hit_id=0.0, t_hit=t_hit, t_verdict=t_verdict,
                                   outcome=int(shimmy), amplitude=1.0, frequency=20.0,

@@ -1,10 +1,10 @@
-"""A recorder started after the simulator (real sim_node, real DDS): the loss it reports is
-every sample missing from the bag, counted independently with rosbags.
+"""A recorder started after the simulator (real sim_node, real DDS) reports every loss.
 
-The simulator publishes sample k at the stamp k * dt (k = 1, 2, ...) and, after each chunk,
-/clock = the stamp of its last published sample. So the samples it published up to its
-last /clock are k = 1 .. last_clock / dt, and those not in the bag are missing -- before
-the recorder started, in gaps, and after the last one received.
+The loss it reports is every sample missing from the bag, counted independently with
+rosbags. The simulator publishes sample k at the stamp k * dt (k = 1, 2, ...) and, after
+each chunk, /clock = the stamp of its last published sample. So the samples it published
+up to its last /clock are k = 1 .. last_clock / dt, and those not in the bag are missing
+-- before the recorder started, in gaps, and after the last one received.
 """
 
 from __future__ import annotations

@@ -54,7 +54,7 @@ def chunk_counts(path) -> list[tuple[int, int, dict[str, int]]]:
 
 
 def streamed_counts(path) -> dict[str, int]:
-    """What a streaming reader reads out of a damaged file before it gives up."""
+    """Return what a streaming reader reads out of a damaged file before it gives up."""
     out: dict[str, int] = {}
     with open(path, 'rb') as f:
         try:
@@ -96,7 +96,7 @@ def original(tmp_path_factory):
 
 
 def damaged(kind, original, tmp_path):
-    """A damaged copy of the original; the per-topic counts readable from it."""
+    """Make a damaged copy of the original; return it and the per-topic counts readable from it."""
     src, written, chunks = original
     bag = tmp_path / 'work' / 'bag'
     shutil.copytree(src, bag)

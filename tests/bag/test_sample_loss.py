@@ -11,7 +11,7 @@ MS = 1_000_000
 
 
 def stream(rate_hz, n, t0_ns=0, seq0=1):
-    """n samples of one publisher: (sequence numbers, stamps ns)."""
+    """Return n samples of one publisher: (sequence numbers, stamps [ns])."""
     seq = np.arange(seq0, seq0 + n)
     st = t0_ns + np.rint(np.arange(1, n + 1) * 1e9 / rate_hz).astype(np.int64)
     return seq, st

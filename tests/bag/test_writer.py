@@ -125,8 +125,10 @@ FULL_DISK = textwrap.dedent('''
 
 
 def test_full_disk_keeps_what_was_recorded(tmp_path):
-    """A write that fails (file size limit standing in for a full disk) is a clear error,
-    and what was flushed before stays readable and recoverable."""
+    """A write that fails (file size limit standing in for a full disk) is a clear error.
+
+    What was flushed before stays readable and recoverable.
+    """
     bag = tmp_path / 'full_disk'
     code = FULL_DISK.format(paths=list(sys.path), bag=str(bag))
     r = subprocess.run([sys.executable, '-c', code], env=child_env(), capture_output=True,

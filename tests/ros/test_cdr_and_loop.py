@@ -1,5 +1,8 @@
-"""The CDR module against rclpy's own serialization, and the lockstep bookkeeping against
-the plain actuator line (no DDS: caster_sim.ros.cdr and caster_sim.ros.swivel_loop)."""
+"""The CDR module against rclpy's own serialization, the lockstep against the actuator line.
+
+No DDS: caster_sim.ros.cdr against rclpy, and the lockstep bookkeeping of
+caster_sim.ros.swivel_loop against the plain actuator line.
+"""
 
 from __future__ import annotations
 
@@ -55,8 +58,11 @@ def test_templates_encode_what_rclpy_decodes():
     (Actuator(), 0), (Actuator(delay_s=0.001), 1),
     (Actuator(delay_s=0.0037, bandwidth_hz=80.0, torque_limit_nm=0.5), 3)))
 def test_lockstep_with_a_lead_applies_the_torques_of_the_plain_line(actuator, lead):
-    """Period j of lockstep applies what ActuatorLine(actuator) gives for the commands
-    c_0 = 0, c_j = command of sample j; the loop runs `lead` periods ahead of them."""
+    """Period j of lockstep applies what ActuatorLine(actuator) gives for the commands.
+
+    The commands are c_0 = 0, c_j = command of sample j; the loop runs `lead` periods ahead
+    of them.
+    """
     rng = np.random.default_rng(3)
     commands = [0.0] + list(rng.uniform(-1.0, 1.0, 60))
     line = ActuatorLine(actuator, 1e-3)
