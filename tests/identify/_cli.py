@@ -1,5 +1,7 @@
-"""Running `caster-bench` as a user does (on PATH from the colcon install), for the
-identification and calibration tests; and the rig bags the tests share."""
+"""Run `caster-bench` as a user does (on PATH from the colcon install).
+
+For the identification and calibration tests; and the rig bags the tests share.
+"""
 
 from __future__ import annotations
 
@@ -18,8 +20,11 @@ def caster_bench(*args: str, env=None, timeout: float = 180.0) -> subprocess.Com
 
 
 def in_process(*args: str) -> subprocess.CompletedProcess:
-    """`caster-bench ARGS` run in this process (same code, no start-up cost): for the
-    commands that do not start nodes."""
+    """Run `caster-bench ARGS` in this process (same code, no start-up cost).
+
+    For the commands that do not start nodes; return the exit code and output as a
+    CompletedProcess.
+    """
     import contextlib
     import io
 
@@ -51,7 +56,7 @@ def bad_input(res: subprocess.CompletedProcess, *words: str) -> str:
 
 
 def record_swing(bag_dir, *sets: str) -> str:
-    """A free swing recorded on DDS by `caster-bench rig` (real rig node and recorder)."""
+    """Record a free swing on DDS with `caster-bench rig` (real rig node, recorder); return it."""
     args = ['rig', '--bag-dir', str(bag_dir), '--json', '--real-time-factor', '5']
     for s in sets:
         args += ['--set', s]

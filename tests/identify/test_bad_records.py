@@ -1,6 +1,8 @@
-"""Bad records and files for identify and calibrate: one line naming what is wrong, exit 2,
-no traceback, nothing overwritten. The commands run in-process (the same main() as the
-installed `caster-bench`); the recording without a swing is made on DDS."""
+"""Bad records and files for identify and calibrate: one line naming what is wrong, exit 2.
+
+No traceback, nothing overwritten. The commands run in-process (the same main() as the
+installed `caster-bench`); the recording without a swing is made on DDS.
+"""
 
 from __future__ import annotations
 
@@ -13,7 +15,7 @@ from tests.identify._cli import bad_input, in_process as caster_bench, record_sw
 
 @pytest.fixture(scope='module')
 def no_swing_bag(tmp_path_factory):
-    """A real rig recording whose pendulum was released inside the friction band."""
+    """Return a real rig recording whose pendulum was released inside the friction band."""
     return record_swing(tmp_path_factory.mktemp('still'), 'release_angle=0.001')
 
 

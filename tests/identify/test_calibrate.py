@@ -1,5 +1,8 @@
-"""Calibration round trip: a shimmy simulated with K_Ay and mu_S off Table III, written
-by `caster-bench simulate --csv`, calibrated by `caster-bench calibrate` from Table III."""
+"""Calibration round trip: K_Ay and mu_S recovered from a simulated shimmy.
+
+A shimmy simulated with K_Ay and mu_S off Table III, written by `caster-bench simulate
+--csv`, calibrated by `caster-bench calibrate` from Table III.
+"""
 
 from __future__ import annotations
 

@@ -1,6 +1,9 @@
-"""c_A and mu_theta recovered from free swings: recorded on DDS by the real rig node and
-recorder (`caster-bench rig`), identified by `caster-bench identify`; and offline on the
-rig model, for the warnings and the paper's integration step."""
+"""c_A and mu_theta recovered from free swings, on DDS and offline.
+
+Recorded on DDS by the real rig node and recorder (`caster-bench rig`), identified by
+`caster-bench identify`; and offline on the rig model, for the warnings and the paper's
+integration step.
+"""
 
 from __future__ import annotations
 
@@ -94,8 +97,11 @@ def test_an_estimate_changes_with_the_friction_it_measures():
 
 
 def test_the_intervals_cover_the_truth_as_often_as_they_say():
-    """Twelve noise draws of 0.05 m/s^2 (fixed seeds): a 95 % interval may miss once in
-    twenty; missing more than twice in twelve (probability 2 %) means the intervals lie."""
+    """Twelve noise draws of 0.05 m/s^2 (fixed seeds): the intervals do not lie.
+
+    A 95 % interval may miss once in twenty; missing more than twice in twelve (probability
+    2 %) means the intervals lie.
+    """
     true = RigParams(c_A=C_A, mu_theta=MU_THETA)
     tr = simulate_rig(true, 9.0, t_release=1.0)
     hits = {'c_A': 0, 'mu_theta': 0}

@@ -1,6 +1,9 @@
-"""The calibration's intervals against residuals whose slopes are known: a parameter the
-residual follows smoothly keeps its interval and raises no warning however weakly it is
-determined; one that moves the residual only by rough numerical noise is named."""
+"""The calibration's intervals against residuals whose slopes are known.
+
+A parameter the residual follows smoothly keeps its interval and raises no warning
+however weakly it is determined; one that moves the residual only by rough numerical
+noise is named.
+"""
 
 from __future__ import annotations
 

@@ -1,5 +1,7 @@
-"""The rig node and the simulator declare their pacing and noise parameters from one place,
-and `caster-bench rig --set` checks the very ranges the rig node declares."""
+"""The rig node and the simulator declare their pacing and noise parameters from one place.
+
+And `caster-bench rig --set` checks the very ranges the rig node declares.
+"""
 
 from __future__ import annotations
 

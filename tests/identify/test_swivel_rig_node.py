@@ -1,5 +1,8 @@
-"""`ros2 run caster_sim swivel_rig_node` on real DDS: REP-145 Imu in its own frame, every
-sample, the release service, the recorded geometry, validated parameters."""
+"""`ros2 run caster_sim swivel_rig_node` on real DDS.
+
+REP-145 Imu in its own frame, every sample, the release service, the recorded geometry,
+validated parameters.
+"""
 
 from __future__ import annotations
 
