@@ -71,7 +71,7 @@ def executable(package: str, name: str) -> str:
 
 
 def ros_value(value: Any) -> str:
-    """A Python value written for ``-p name:=value`` (parsed as YAML by rcl)."""
+    """Return a Python value written for ``-p name:=value`` (parsed as YAML by rcl)."""
     if isinstance(value, bool):
         return 'true' if value else 'false'
     if isinstance(value, float):
@@ -231,7 +231,7 @@ _RCLPY_TASK_DEL = re.compile(
 
 
 def tracebacks(output: str) -> bool:
-    """True if ``output`` holds a traceback other than rclpy's benign Task.__del__ one."""
+    """Return True if ``output`` holds a traceback other than rclpy's benign Task.__del__ one."""
     return 'Traceback' in _RCLPY_TASK_DEL.sub('', output)
 
 
@@ -289,8 +289,10 @@ class TopicRecorder:
         return deserialize_message(m, self.msg_type) if self.raw else m
 
     def wait_for_publishers(self, n: int = 1, timeout: float = STARTUP_TIMEOUT_S) -> None:
-        """Wait until ``n`` publishers are matched to this subscription (messages sent
-        before discovery matched them are not received)."""
+        """Wait until ``n`` publishers are matched to this subscription.
+
+        Messages sent before discovery matched them are not received.
+        """
         wait_until(lambda: self._sub.get_publisher_count() >= n, timeout,
                    f'{n} publisher(s) matched on {self.topic}')
 
@@ -300,8 +302,10 @@ class TopicRecorder:
 
     def wait_for_last(self, predicate: Callable[[Any], bool], timeout: float = 10.0,
                       what: str = '') -> Any:
-        """Wait until the latest message satisfies ``predicate`` (deserializes only that
-        one: the cheap way to wait on a kHz stream, e.g. for a stamp)."""
+        """Wait until the latest message satisfies ``predicate``.
+
+        Deserializes only that one: the cheap way to wait on a kHz stream, e.g. for a stamp.
+        """
         def check():
             m = self.last()
             return (m,) if m is not None and predicate(m) else None
@@ -312,7 +316,8 @@ class TopicRecorder:
         """Wait for a message (received from now on or already) satisfying ``predicate``.
 
         Every message is tested (and deserialized) once: for kHz streams prefer
-        :meth:`wait_for_count` or :meth:`wait_for_last`."""
+        :meth:`wait_for_count` or :meth:`wait_for_last`.
+        """
         checked = [0]
 
         def find():
@@ -368,8 +373,10 @@ class RosHelper:
 
     def publish(self, topic: str, msg, qos=10, matched: int = 1,
                 timeout: float = 10.0) -> None:
-        """Publish ``msg`` once at least ``matched`` subscriptions are matched to the
-        publisher (a message from a publisher that discovery has not yet matched is lost)."""
+        """Publish ``msg`` once at least ``matched`` subscriptions are matched to the publisher.
+
+        A message from a publisher that discovery has not yet matched is lost.
+        """
         pub = self.publisher(topic, type(msg), qos)
         wait_until(lambda: pub.get_subscription_count() >= matched, timeout,
                    f'{matched} subscription(s) matched on {topic}')

@@ -1,5 +1,7 @@
-"""Benchmark (prints its figures): memory of the /caster/imu publisher, transient local
-against volatile, and whether a volatile and a late transient-local reader match.
+"""Benchmark (prints its figures): memory of the /caster/imu publisher, QoS variants.
+
+Transient local against volatile, and whether a volatile and a late transient-local
+reader match.
 
     python tests/integration/imu_qos_memory.py      # in a sourced workspace, own domain
 

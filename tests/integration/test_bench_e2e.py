@@ -49,7 +49,7 @@ READY_S = 120.0                  # wall seconds for four processes to come up on
 
 
 def children(pid: int) -> dict[int, list[str]]:
-    """pid -> argv of the direct children of ``pid`` (from /proc)."""
+    """Return pid -> argv of the direct children of ``pid`` (from /proc)."""
     out = {}
     for entry in Path('/proc').iterdir():
         if not entry.name.isdigit():

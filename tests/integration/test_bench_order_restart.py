@@ -1,5 +1,8 @@
-"""The bench's nodes come up in any order, and the detector and the treadmill can be
-restarted while the simulator runs (real executables on real DDS)."""
+"""The bench's nodes come up in any order, and the detector and treadmill restart.
+
+The detector and the treadmill can be restarted while the simulator runs (real
+executables on real DDS).
+"""
 
 from __future__ import annotations
 

@@ -1,6 +1,8 @@
-"""BenchClient's readiness and waits against a real detector on real DDS: it reads the
-detector's machine state (/shimmy_detector/state), not /diagnostics text, and a wait that
-runs out says what it waited for."""
+"""BenchClient's readiness and waits against a real detector on real DDS.
+
+It reads the detector's machine state (/shimmy_detector/state), not /diagnostics text,
+and a wait that runs out says what it waited for.
+"""
 
 from __future__ import annotations
 

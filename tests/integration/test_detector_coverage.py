@@ -1,8 +1,10 @@
-"""/shimmy_detector never judges a window its Imu samples do not cover (real executable,
-real DDS): a hit before its first sample, a gap inside the window, an Imu stream that stops
-while /clock runs. Each ends as a distinct ``not judged`` outcome on /shimmy/verdict, no
-/shimmy/detected, WARN or ERROR on /diagnostics. And /shimmy_detector/state tells programs
-whether a hit applied now would be judged (the client's readiness).
+"""/shimmy_detector never judges a window its Imu samples do not cover.
+
+Real executable, real DDS: a hit before its first sample, a gap inside the window, an
+Imu stream that stops while /clock runs. Each ends as a distinct ``not judged`` outcome
+on /shimmy/verdict, no /shimmy/detected, WARN or ERROR on /diagnostics. And
+/shimmy_detector/state tells programs whether a hit applied now would be judged (the
+client's readiness).
 
 The test plays the simulator with real publishers (helpers of test_pendulum_detector).
 """

@@ -71,9 +71,11 @@ def assert_rejected(ros: RosHelper, node: str, name: str, value, *fragments: str
 # --- /pendulum -------------------------------------------------------------------------------
 
 class FakeSimulator:
-    """The simulator's side of a hit, played by the test on real DDS: /clock at 20 Hz wall
-    (a thread), and an acknowledgement for each hit (``status``: applied by default;
-    None: no answer)."""
+    """The simulator's side of a hit, played by the test on real DDS.
+
+    /clock at 20 Hz wall (a thread), and an acknowledgement for each hit (``status``:
+    applied by default; None: no answer).
+    """
 
     def __init__(self, ros: RosHelper):
         self.ros = ros
@@ -100,7 +102,7 @@ class FakeSimulator:
                         else math.nan, hit.duration, hit.peak, hit.t_start)))
 
     def set_time(self, t: float) -> None:
-        """Simulated time t from now on (the pendulum takes it within a few ticks)."""
+        """Set simulated time t [s] from now on (the pendulum takes it within a few ticks)."""
         self.t = t
         time.sleep(0.3)
 
@@ -126,10 +128,13 @@ def pendulum(ros_env):
 
 
 def _first_exchange(ros: RosHelper, attempts: int = 3) -> None:
-    """One answered call before the test's own: right after discovery the server's reply
-    writer may not have matched our reply reader yet, and DDS then drops the answer (a
-    known race of ROS 2 services, seen once in CI under load). Before any /clock the
-    pendulum refuses to fire, so asking again changes nothing."""
+    """Make one answered call before the test's own.
+
+    Right after discovery the server's reply writer may not have matched our reply reader
+    yet, and DDS then drops the answer (a known race of ROS 2 services, seen once in CI
+    under load). Before any /clock the pendulum refuses to fire, so asking again changes
+    nothing.
+    """
     for _ in range(attempts):
         try:
             ros.call(Trigger, '/pendulum/fire', timeout=5.0)
@@ -286,16 +291,18 @@ def synthetic_stream(t_end: float, hits, gap: tuple[float, int] | None = None):
 
 
 def ack_msg(t_start: float, status: int = ACK_APPLIED) -> Float64MultiArray:
-    """The simulator's acknowledgement of a hit at t_start (its id: t_start in ms)."""
+    """Return the simulator's acknowledgement of a hit at t_start (its id: t_start in ms)."""
     applied = t_start if status == ACK_APPLIED else math.nan
     return encode_ack(HitAck(round(t_start * 1e3), status, applied, 0.010, 20.0, t_start))
 
 
 def play(ros: RosHelper, t, a, keep, hits, rate: float = 2000.0, lead: float = 0.1,
          rejected=()):
-    """Publish the stream like the bench does: Imu per sample, /clock every 10 samples,
-    each hit's acknowledgement ``lead`` seconds ahead (``rejected``: acknowledged as
-    rejected), /treadmill/speed every 100 samples; ``rate`` msgs/s."""
+    """Publish the stream like the bench does, at ``rate`` msgs/s.
+
+    Imu per sample, /clock every 10 samples, each hit's acknowledgement ``lead`` seconds
+    ahead (``rejected``: acknowledged as rejected), /treadmill/speed every 100 samples.
+    """
     imu_pub = ros.publisher('/caster/imu', Imu, IMU_QOS)
     hit_pub = ros.publisher(HIT_ACK_TOPIC, Float64MultiArray, HIT_ACK_QOS)
     speed_pub = ros.publisher('/treadmill/speed', Float64, 10)

@@ -64,8 +64,10 @@ def contiguous(stamps: list[int]) -> None:
 
 
 def test_process_is_the_ament_index_executable(ros_env):
-    """The started process is <prefix of caster_sim>/lib/caster_sim/sim_node (`ros2 run`),
-    and it is the real node: /caster_sim appears in the ROS graph."""
+    """The started process is <prefix of caster_sim>/lib/caster_sim/sim_node (`ros2 run`).
+
+    And it is the real node: /caster_sim appears in the ROS graph.
+    """
     expected = os.path.join(get_package_prefix('caster_sim'), 'lib', 'caster_sim', 'sim_node')
     with start_sim(ros_env) as sim, RosHelper('test_resolve') as ros:
         assert sim.path == expected
@@ -145,8 +147,11 @@ def test_imu_stream_rate_frame_rep145_and_no_loss(ros_env):
 
 
 def test_parameters_validated_and_applied(ros_env):
-    """Startup: a case file plus an explicit r_a (explicit wins); run time: bad values
-    rejected with a reason naming the value, nothing changed; good values applied."""
+    """Startup: a case file plus an explicit r_a (explicit wins); run time: checked values.
+
+    Bad values are rejected with a reason naming the value, nothing changed; good values
+    applied.
+    """
     case4 = os.path.join(get_package_share_directory('caster_sim'), 'config', 'case4.yaml')
     e4, r4, i4 = TABLE_II[4]
     with NodeProcess('caster_sim', 'sim_node', env=ros_env, params_files=[case4],
@@ -204,10 +209,12 @@ def hit_message(t_start: float, duration: float, peak: float,
 
 
 def test_hit_response_starts_exactly_at_t_start_and_matches_offline_physics(ros_env):
-    """A hit on /pendulum/hit acts from its exact t_start (off the sample grid here), and
-    the published response is the physics core's: the offline Simulator advanced in the
-    same chunks (the chunk ends are the /clock values), and close to a
-    one-shot simulate() with the same pulse."""
+    """A hit on /pendulum/hit acts from its exact t_start, and the response is the physics core's.
+
+    t_start is off the sample grid here; the published response is the offline Simulator
+    advanced in the same chunks (the chunk ends are the /clock values), and close to a
+    one-shot simulate() with the same pulse.
+    """
     speed, peak, duration = 1.0, 20.0, 0.010
     with start_sim(ros_env) as sim, RosHelper('test_hit') as ros:
         imu, clock, state, diag = _record_outputs(ros, clock_depth=100)
@@ -298,9 +305,11 @@ def test_hit_response_starts_exactly_at_t_start_and_matches_offline_physics(ros_
 
 
 def test_noise_is_seeded_and_reported_in_the_covariances(ros_env):
-    """accel/gyro noise std > 0: covariance diagonals = std^2, the noise has that std, and
-    two nodes with the same seed publish the same noise on the same samples (two nodes at
-    once, the second one remapped)."""
+    """accel/gyro noise std > 0: covariance diagonals = std^2, and the noise has that std.
+
+    Two nodes with the same seed publish the same noise on the same samples (two nodes at
+    once, the second one remapped).
+    """
     noise = {'accel_noise_std': 0.1, 'gyro_noise_std': 0.01, 'noise_seed': 42,
              'real_time_factor': 1.0}
     other = ['-r', '__node:=caster_sim_b', '-r', '/caster/imu:=/b/imu', '-r', '/clock:=/b/clock',
@@ -337,9 +346,11 @@ def test_noise_is_seeded_and_reported_in_the_covariances(ros_env):
 
 
 def test_state_history_spans_the_imu_history():
-    """/caster/state keeps (and its readers take) at least as many simulated seconds as the
-    Imu history, at every state_rate_hz <= imu_rate_hz the node accepts: a catch-up burst
-    that the Imu history absorbs loses no state either."""
+    """/caster/state keeps (and its readers take) at least the Imu history's simulated seconds.
+
+    At every state_rate_hz <= imu_rate_hz the node accepts: a catch-up burst that the Imu
+    history absorbs loses no state either.
+    """
     from caster_sim.ros.sim_params import declarations as _declarations
     from caster_sim.ros.contract import IMU_QOS, STATE_QOS
     ranges = {d.name: d.descriptor.integer_range[0] for d in _declarations()

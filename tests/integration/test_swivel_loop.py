@@ -57,7 +57,7 @@ def command(t_ns: int, torque: float) -> WrenchStamped:
 
 
 def offline_loop(params, actuator, gains, limit, speed, pulse, n):
-    """The closed loop one 1 ms period at a time, as lockstep runs it; (theta_dot, T)."""
+    """Run the closed loop one 1 ms period at a time, as lockstep does; return (theta_dot, T)."""
     sim = Simulator(params, dt_out=1e-3)
     sim.schedule_pulse(pulse)
     line = ActuatorLine(actuator, 1e-3)
@@ -81,8 +81,11 @@ def offline_loop(params, actuator, gains, limit, speed, pulse, n):
     Actuator(bandwidth_hz=100.0, delay_s=0.0025),   # two periods in flight, and a lag
 ), ids=('ideal', 'lag-and-delay'))
 def test_lockstep_loop_is_the_offline_closed_loop(ros_env, actuator):
-    """The published response is the offline closed loop, sample for sample, whether each
-    period waits for the command of its own start or (delay >= 1 period) an older one."""
+    """The published response is the offline closed loop, sample for sample.
+
+    Whether each period waits for the command of its own start or (delay >= 1 period) an
+    older one.
+    """
     speed, n = 1.5, 1200
     gains = DamperGains(gain=0.004, yaw_gain=0.02)
     limit = 0.012                                   # the damper saturates on the hit
@@ -168,8 +171,11 @@ def test_lockstep_holds_and_counts_bad_commands(ros_env):
 
 
 def test_a_new_controller_picks_the_lockstep_loop_up_after_a_reset(ros_env):
-    """A controller that goes away leaves lockstep holding; after /caster_sim/reset a new
-    controller closes the loop again, from straight running at the last sample."""
+    """A controller that goes away leaves lockstep holding; a new one picks the loop up.
+
+    After /caster_sim/reset a new controller closes the loop again, from straight running at
+    the last sample.
+    """
     sim_params = {'loop_mode': 'lockstep', 'wait_for_subscribers': 2,
                   'command_timeout_s': 0.2}
     damper = {'gain': 0.01}
@@ -229,8 +235,7 @@ def test_bad_loop_parameters_stop_the_node_with_value_and_limit(ros_env, package
 
 
 def test_readme_controller_example_closes_the_lockstep_loop(ros_env, tmp_path):
-    """The own-controller example of docs/swivel-loop.md, run as a user would, drives
-    lockstep."""
+    """The own-controller example of docs/swivel-loop.md, run as a user would, drives lockstep."""
     import os
     import re
     import subprocess

@@ -43,7 +43,7 @@ class SimClock:
         self.samples: list[tuple[float, float]] = []
 
     def restart(self, t0_s: float = 0.0, roller: float = 0.0) -> None:
-        """A new simulator: /clock goes back to t0_s, the roller at ``roller``."""
+        """Play a new simulator: /clock goes back to t0_s [s], the roller at ``roller`` [m/s]."""
         self.t_ns = int(t0_s * 1e9)
         self.roller = roller
 
@@ -151,9 +151,11 @@ def test_bad_startup_speed_stops_the_node(ros_env):
 
 
 def test_restarts_keep_the_roller_where_it_is(ros_env):
-    """A treadmill started without `speed` takes the simulator's roller speed as set point
-    (no step); after a simulator restart (clock back, new simulator at rest) it ramps from
-    the new simulator's speed, not from its own."""
+    """A treadmill started without `speed` takes the simulator's roller speed as set point.
+
+    No step; after a simulator restart (clock back, new simulator at rest) it ramps from
+    the new simulator's speed, not from its own.
+    """
     with start_treadmill(ros_env) as tm, RosHelper('test_tm_restart') as ros:
         ros.wait_for_service(DescribeParameters, f'{NODE}/describe_parameters')
         clock = SimClock(ros, t0_s=50.0, roller=2.0)     # a simulator already at 2 m/s
