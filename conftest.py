@@ -20,6 +20,7 @@ _reservation = None  # the entered domain_id() context manager, released at sess
 
 
 def pytest_configure(config):
+    """Reserve a free ROS_DOMAIN_ID and keep discovery on localhost, before any test imports."""
     global _reservation
     if _reservation is not None:  # configured twice (e.g. pytester): keep the first id
         return
@@ -34,6 +35,7 @@ def pytest_configure(config):
 
 
 def pytest_unconfigure(config):
+    """Release the ROS_DOMAIN_ID reserved at session start."""
     global _reservation
     if _reservation is not None:
         _reservation.__exit__(None, None, None)
@@ -41,13 +43,14 @@ def pytest_unconfigure(config):
 
 
 def pytest_report_header(config):
+    """Return the header line of the run: its ROS_DOMAIN_ID and discovery range."""
     return (f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')} "
             f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')}")
 
 
 @pytest.fixture(scope='session')
 def ros_domain_id():
-    """The ROS_DOMAIN_ID reserved for this test run (int)."""
+    """Return the ROS_DOMAIN_ID reserved for this test run (int)."""
     return int(os.environ['ROS_DOMAIN_ID'])
 
 

@@ -3,8 +3,7 @@
 flake8 (ament_flake8's settings, 99 columns, single quotes; ``.flake8``) must pass on all of
 src/, tests/ and scripts/ (``scripts/single_quotes.py`` converts the quotes of merged code).
 pydocstyle (ament_pep257's checks plus docstrings on public classes, methods and functions;
-``.pydocstyle``, ``tests/.pydocstyle``) must pass on the modules listed in
-DOCSTRINGS_CLEAN; the list only grows, until it is the whole tree.
+``.pydocstyle``, ``tests/.pydocstyle``) must pass on the same tree (DOCSTRINGS_CLEAN).
 """
 
 from __future__ import annotations
@@ -14,13 +13,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-DOCSTRINGS_CLEAN = [
-    'src',
-    'scripts/single_quotes.py',
-    'tests/bag/test_recorder_engine.py',
-    'tests/docs',
-    'tests/test_lint.py',
-]
+DOCSTRINGS_CLEAN = ['src', 'tests', 'scripts', 'conftest.py']
 
 
 def _run(*args: str) -> subprocess.CompletedProcess:
