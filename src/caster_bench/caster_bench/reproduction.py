@@ -49,7 +49,7 @@ READINGS = {'l_N = 15 mm': {}, 'N_W = W': {'l_N': 1.0}}
 
 @dataclass
 class Report:
-    """The reproduction report's data: readings, sensitivity, bench speeds, small hits, figures."""
+    """The report's data: readings, sensitivity, bench speeds, small hits, step checks, figures."""
 
     readings: dict[str, list[dict]] = field(default_factory=dict)   # reading: case rows
     sensitivity: dict[str, list[dict]] = field(default_factory=dict)

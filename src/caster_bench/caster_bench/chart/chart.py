@@ -36,7 +36,7 @@ EXPECT_DECAY_BELOW = 0.95     # of the linear critical speed: try the short run 
 
 @dataclass
 class ChartResult:
-    """The chart's data: the grid, per-point records, per-design summaries, the run's figures."""
+    """The chart's data: grid, point records, design summaries, hit bands, inputs, timing."""
 
     grid: DesignGrid
     points: list[list[dict]]              # [design][speed] result records

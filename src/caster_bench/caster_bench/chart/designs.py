@@ -298,5 +298,5 @@ _RES = ParamSpec('m/s', 'resolution of the occurrence speed', 1.0e-4, 1.0)
 
 
 def check_resolution(res: float) -> float:
-    """Return the search resolution [m/s] if in range (else ParameterError)."""
+    """Return the occurrence speed's resolution [m/s] if in range (else ParameterError)."""
     return _RES.check('resolution', res)
