@@ -36,7 +36,7 @@ _BREAKAWAY_MARGIN = 1e-9
 
 @dataclass(frozen=True)
 class Model:
-    """Hold the equations of motion as functions of time t [s] and state z.
+    """The equations of motion as functions of time t [s] and state z.
 
     z = [y_A, theta, y_A_dot, theta_dot] (docs/model.md), possibly followed by states of the
     caller's own (e.g. an actuator's lag), which the switching carries along untouched.
@@ -58,7 +58,7 @@ class Model:
 
 @dataclass(frozen=True)
 class Solution:
-    """Hold the samples of :func:`solve_switched`.
+    """The samples of :func:`solve_switched`.
 
     Times t (n,) [s], states z (n, m), and the branches sat and fric (object arrays, n) each
     sample was computed on.

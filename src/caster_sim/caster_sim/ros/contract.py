@@ -294,7 +294,7 @@ PENDULUM_STATE_FIELDS = ('armed', 't_ready_s', 'hits', 'last_hit_id', 'last_t_hi
 
 @dataclass(frozen=True)
 class PendulumState:
-    """Hold the pendulum's state as it sees itself.
+    """The pendulum's state as it sees itself.
 
     Armed, when it re-arms, its last applied hit, and how many subscriptions its
     /pendulum/hit writer has matched (a hit published before a reader is matched is lost for
@@ -424,7 +424,7 @@ DETECTOR_STATE_FIELDS = ('ready', 'roller_speed_mps', 'imu_interval_s', 'last_im
 
 @dataclass(frozen=True)
 class DetectorState:
-    """Hold what the detector hears.
+    """What the detector hears, as /shimmy_detector/state carries it.
 
     ``ready`` while a hit applied now would be judged (Imu samples arriving, their interval
     [s] known, the window fits), the roller speed [m/s] it would report (nan before any), the

@@ -59,7 +59,7 @@ class DirectTake:
 
 
 class TorquePort:
-    """Hold the ``/caster/swivel_torque`` subscription of ``node``.
+    """The ``/caster/swivel_torque`` subscription of ``node``.
 
     ``on_command(raw)`` gets every command's CDR bytes, from the executor or from
     :meth:`take`.

@@ -123,7 +123,7 @@ def stamps(t: np.ndarray) -> list[np.ndarray]:
 
 
 class SensorNoise:
-    """Add Gaussian noise to the accelerometer and gyro, one stream per sensor in sample order.
+    """Gaussian noise on the accelerometer and gyro, one stream per sensor in sample order.
 
     The noise of a sample depends on the seed and the sample's index only, not on how the
     pacing chunked them.
