@@ -245,7 +245,7 @@ def test_bad_inputs_are_never_judged(ros_env):
 def test_the_rule_of_coverage_and_of_old_acknowledgements():
     """The two pure rules behind the outcomes above, at their edges."""
     from caster_bench.coverage import MAX_SPACING_SAMPLES, first_uncovered
-    from caster_bench.nodes.detector_node import ACK_OLD, ACK_RESTART, ACK_WATCH, ack_kind
+    from caster_bench.detection.watch import ACK_OLD, ACK_RESTART, ACK_WATCH, ack_kind
     t = np.round(np.arange(1, 101) * DT, 9)
     assert first_uncovered(t, 0.05, DT) is None                      # begins before the hit
     assert first_uncovered(t[60:], 0.05, DT) == 0                     # begins 11 ms after it

@@ -1,0 +1,1 @@
+"""The shimmy detector's engine: the watch of applied hits on the Imu stream, without ROS."""

@@ -1,0 +1,272 @@
+"""The detector's engine (caster_bench.detection.watch) in this process, without ROS.
+
+Samples, acknowledgements and a clock are fed by hand to a ShimmyWatch; its verdicts,
+outcomes, log lines and status are checked against the rules it owns: the coverage of a
+watch (a late start, a gap, a silent stream), a superseded or abandoned watch, the measured
+interval, a window that cannot fit, and the verdicts of the criterion it feeds.
+"""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from caster_bench.detection.watch import (ERROR, IMU_SILENT_S, OK, UNJUDGED, WARN,
+                                          ShimmyWatch)
+from caster_sim.physics.params import ParameterError
+from caster_sim.ros.contract import (
+    OUTCOME_ABANDONED, OUTCOME_DECAYED, OUTCOME_SHIMMY, OUTCOME_SUPERSEDED, OUTCOMES,
+    OUTCOME_UNJUDGED_GAP, OUTCOME_UNJUDGED_SILENT, OUTCOME_UNJUDGED_START,
+    OUTCOME_UNJUDGED_STOPPED)
+
+DT = 1.0e-3
+
+
+class Log:
+    """Records the engine's log lines as (level, text)."""
+
+    def __init__(self):
+        self.lines: list[tuple[str, str]] = []
+
+    def info(self, msg, **kw):
+        self.lines.append(('info', msg))
+
+    def warning(self, msg, **kw):
+        self.lines.append(('warning', msg))
+
+    def error(self, msg, **kw):
+        self.lines.append(('error', msg))
+
+    def text(self) -> str:
+        return '\n'.join(m for _, m in self.lines)
+
+
+class Bench:
+    """A ShimmyWatch with recorded outputs, a hand-driven steady clock and simulator."""
+
+    def __init__(self, threshold=1.0, duration=0.5, window=0.05):
+        self.params = dict(threshold=threshold, duration=duration, window=window)
+        self.log = Log()
+        self.verdicts, self.detected = [], []
+        self.statuses = 0
+        self.now = 100.0
+        self.sim = SimpleNamespace(alive=True, sim_time=None, describe=lambda: 'sim gone')
+        self.w = ShimmyWatch(self.params.__getitem__, self.log, self.verdicts.append,
+                             self.detected.append, self._status, clock=lambda: self.now)
+        self.seq = 0
+
+    def _status(self):
+        self.statuses += 1
+
+    def feed(self, t, a=None, skip_seq=0):
+        """Feed samples at times ``t`` (accelerations ``a``, shimmy by default) and flush."""
+        t = np.round(np.asarray(t, dtype=float), 9)
+        a = _shimmy(t) if a is None else np.asarray(a, dtype=float)
+        self.seq += skip_seq
+        seq = list(range(self.seq + 1, self.seq + 1 + t.size))
+        self.seq += t.size
+        self.w.t_buf.extend(t.tolist())
+        self.w.a_buf.extend(a.tolist())
+        self.w.seq_buf.extend(seq)
+        self.w.ns_buf.extend((t * 1e9).round().astype(np.int64).tolist())
+        self.w.heard()
+        self.w.flush()
+        self.sim.sim_time = float(t[-1])
+
+    def outcomes(self):
+        return [v.outcome for v in self.verdicts]
+
+
+def _shimmy(t):
+    """A vibration that stays above the threshold: 5 m/s^2 at 20 Hz."""
+    return 5.0 * np.sin(2 * np.pi * 20.0 * t)
+
+
+def _times(t0, t1):
+    return np.arange(round(t0 / DT), round(t1 / DT)) * DT
+
+
+def test_a_late_start_is_not_judged_no_sample_at_the_hit():
+    b = Bench()
+    b.w.on_ack(0.5, 7.0, 0.0)                     # the ack before any sample: a watch
+    assert b.w.state() == 'watching'
+    b.feed(_times(0.6, 0.7))                      # the first sample 100 ms after the hit
+    assert b.outcomes() == [OUTCOME_UNJUDGED_START]
+    assert OUTCOMES[b.verdicts[0].outcome] == 'not judged: no Imu samples at the hit'
+    v = b.verdicts[0]
+    assert (v.hit_id, v.t_hit, v.t_verdict) == (7.0, 0.5, 0.6)
+    assert math.isnan(v.amplitude)
+    assert b.detected == []                       # no Bool for a watch not judged
+    assert b.w.state() == UNJUDGED
+    level, message, values = b.w.status(b.sim)
+    assert level == WARN and 'was not judged' in message and 'started late' in message
+    assert values['state'] == UNJUDGED and values['hits'] == '1'
+
+
+def test_a_gap_in_the_window_is_not_judged_samples_missing():
+    b = Bench()
+    b.feed(_times(0.0, 0.5))
+    b.w.on_ack(0.3, 1.0, 0.0)                     # inside the kept samples: covered
+    assert b.outcomes() == [] and b.w.watching()
+    b.feed(_times(0.5, 0.55))
+    b.feed(_times(0.555, 0.6), skip_seq=5)        # 4 samples missing, 5 by the numbers
+    assert b.outcomes() == [OUTCOME_UNJUDGED_GAP]
+    assert OUTCOMES[OUTCOME_UNJUDGED_GAP] == 'not judged: Imu samples missing in the window'
+    assert b.verdicts[0].t_verdict == pytest.approx(0.555)
+    assert b.w.lost == 5 and b.verdicts[0].imu_lost == 5
+    text = b.log.text()
+    assert 'no /caster/imu sample between t=0.549000 s and t=0.555000 s' in text
+    assert 'none lost by sequence numbers' not in text
+    assert '5 Imu samples lost (5 in all' in text
+
+
+def test_a_sparser_stream_is_a_gap_none_lost_by_sequence_numbers():
+    b = Bench()
+    b.feed(_times(0.0, 0.5))
+    b.w.on_ack(0.45, 1.0, 0.0)
+    b.feed(_times(0.5, 0.6)[::5])                 # every fifth sample, numbers unbroken
+    assert b.outcomes() == [OUTCOME_UNJUDGED_GAP]
+    assert b.w.lost == 0
+    assert 'none lost by sequence numbers: the stream came sparser' in b.log.text()
+
+
+def test_two_missing_samples_are_tolerated_and_the_vibration_is_shimmy():
+    b = Bench(duration=0.5, window=0.05)
+    t = _times(0.0, 1.2)
+    a = _shimmy(t)
+    b.feed(t[:200], a[:200])
+    b.w.on_ack(0.1, 3.0, 0.0)
+    keep = np.ones(t.size, bool)
+    keep[300:302] = False                         # two in a row: still covered
+    b.feed(t[200:][keep[200:]], a[200:][keep[200:]])
+    assert b.outcomes() == [OUTCOME_SHIMMY]
+    assert b.detected == [True]
+    v = b.verdicts[0]
+    assert v.t_verdict - v.t_hit == pytest.approx(0.5, abs=2 * DT)
+    assert v.amplitude == pytest.approx(5.0, rel=0.05)
+    assert v.frequency == pytest.approx(20.0, rel=0.1)
+    level, message, values = b.w.status(b.sim)
+    assert level == WARN and message.startswith('shimmy: the vibration continued')
+    assert values['verdicts'] == '1' and values['state'] == 'shimmy'
+
+
+def test_a_vibration_that_dies_out_decays_and_the_status_is_ok():
+    b = Bench()
+    t = _times(0.0, 0.6)
+    a = np.where(t < 0.2, _shimmy(t), 0.0)
+    b.feed(t[:50], a[:50])
+    b.w.on_ack(0.04, 2.0, 0.0)
+    b.feed(t[50:], a[50:])
+    assert b.outcomes() == [OUTCOME_DECAYED]
+    assert b.detected == [False]
+    assert 0.2 < b.verdicts[0].t_verdict < 0.3
+    level, message, _ = b.w.status(b.sim)
+    assert level == OK and message.startswith('decayed: the vibration fell below 1 m/s^2')
+
+
+def test_a_hit_before_the_verdict_supersedes_the_watch():
+    b = Bench()
+    b.feed(_times(0.0, 0.2), np.full(200, 3.0))
+    b.w.on_ack(0.1, 1.0, 0.0)
+    b.w.on_ack(0.19, 2.0, 0.0)
+    assert b.outcomes() == [OUTCOME_SUPERSEDED]
+    assert b.verdicts[0].hit_id == 1.0 and b.verdicts[0].t_hit == 0.1
+    assert b.w.t_hit == 0.19 and b.w.hits == 2 and b.w.watching()
+    assert 'watching the new hit (the old one gets no verdict)' in b.log.text()
+
+
+def test_an_old_acknowledgement_is_history_and_a_stale_one_is_ignored():
+    b = Bench()
+    b.feed(_times(1.0, 1.5))
+    b.w.on_ack(0.5, 1.0, 2.0)                     # before the kept samples, 2 s old
+    b.w.on_ack(1.4, 2.0, 6.0)                     # sent 6 s before it arrived
+    assert b.w.hits == 0 and b.outcomes() == []
+    assert 'the history of the acknowledgements' in b.log.text()
+    assert 'before this detector ran' in b.log.text()
+
+
+def test_a_stream_that_stops_while_the_clock_runs_ends_the_watch_unjudged():
+    b = Bench()
+    b.feed(_times(0.0, 0.2))
+    b.w.on_ack(0.15, 1.0, 0.0)
+    b.sim.sim_time = 0.5                          # the clock runs on, no sample comes
+    b.now += IMU_SILENT_S / 2
+    b.w.check_silence(b.sim)
+    assert b.outcomes() == []                     # not silent long enough
+    b.now += IMU_SILENT_S
+    level, message, _ = b.w.status(b.sim)
+    assert level == ERROR and message.startswith('no /caster/imu sample for 3.0 s')
+    b.w.check_silence(b.sim)
+    assert b.outcomes() == [OUTCOME_UNJUDGED_SILENT]
+    assert b.verdicts[0].t_verdict == pytest.approx(0.199)
+
+
+def test_a_held_simulator_is_no_silence():
+    b = Bench()
+    b.feed(_times(0.0, 0.2))
+    b.w.on_ack(0.15, 1.0, 0.0)
+    b.now += 10.0                                 # /clock stays at the last sample
+    b.w.check_silence(b.sim)
+    assert b.outcomes() == [] and b.w.watching()
+
+
+def test_the_clock_going_back_abandons_the_watch():
+    b = Bench()
+    b.feed(_times(5.0, 5.2))
+    b.w.on_ack(5.1, 1.0, 0.0)
+    b.feed(_times(0.0, 0.05))                     # a restarted simulator
+    assert b.outcomes() == [OUTCOME_ABANDONED]
+    assert b.w.t_hit is None and b.w.t_first == 0.0
+    assert 'the simulator restarted): Imu history cleared, the watch' in b.log.text()
+
+
+def test_a_stopped_detector_ends_the_watch_unjudged():
+    b = Bench()
+    b.feed(_times(0.0, 0.2))
+    b.w.on_ack(0.15, 1.0, 0.0)
+    b.w.stop()
+    assert b.outcomes() == [OUTCOME_UNJUDGED_STOPPED]
+    b.w.stop()                                    # once only
+    assert len(b.verdicts) == 1
+
+
+def test_the_interval_is_measured_and_a_change_rebuilds_the_criterion():
+    b = Bench()
+    b.feed(_times(0.0, 0.01))                     # 10 samples: too few to measure
+    assert b.w.dt is None and b.w.received == 0
+    b.feed(_times(0.01, 0.03))
+    assert b.w.dt == pytest.approx(DT) and b.w.received == 30
+    b.feed(np.arange(1, 101) * 2 * DT + 0.03)
+    assert b.w.dt == pytest.approx(2 * DT)
+    assert 'Imu interval changed: 0.001 s -> 0.002 s' in b.log.text()
+
+
+def test_a_window_below_two_samples_gives_no_criterion_and_an_error():
+    b = Bench(window=0.02)
+    b.feed(np.arange(30) * 0.02)                  # 50 Hz: one sample per window
+    assert b.w.crit is None and 'holds fewer than 2 samples' in b.w.unfit
+    level, message, _ = b.w.status(b.sim)
+    assert level == ERROR and message == b.w.unfit
+    assert not b.w.ready(True, 2.0)
+    with pytest.raises(ParameterError, match='window=0.03 s holds fewer than 2 samples'):
+        b.w.validate(dict(window=0.03, duration=0.5))
+    with pytest.raises(ParameterError, match='must be shorter than duration=0.5 s'):
+        b.w.validate(dict(window=0.5, duration=0.5))
+    b.w.validate(dict(window=0.05, duration=0.5))
+    b.params['window'] = 0.05
+    b.w.applied({'window': 0.05})
+    assert b.w.crit is not None and b.w.unfit is None and b.w.ready(True, 2.0)
+
+
+def test_a_loss_warns_once_in_the_status():
+    b = Bench()
+    b.feed(_times(0.0, 0.1))
+    assert b.w.status(b.sim)[0] == OK
+    b.feed(_times(0.103, 0.2), skip_seq=3)
+    level, message, values = b.w.status(b.sim)
+    assert level == WARN and message.endswith('; 3 Imu samples lost so far')
+    assert values['imu_lost'] == '3'
+    assert b.w.status(b.sim)[0] == OK
