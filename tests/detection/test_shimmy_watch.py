@@ -270,3 +270,18 @@ def test_a_loss_warns_once_in_the_status():
     assert level == WARN and message.endswith('; 3 Imu samples lost so far')
     assert values['imu_lost'] == '3'
     assert b.w.status(b.sim)[0] == OK
+
+
+def test_non_finite_and_repeated_samples_are_dropped_and_count_as_missing():
+    b = Bench()
+    b.feed(_times(0.0, 0.2))
+    b.w.on_ack(0.15, 1.0, 0.0)
+    t = _times(0.2, 0.3)
+    a = _shimmy(t)
+    a[10:13] = np.nan                             # three in a row: a gap of four intervals
+    b.feed(np.concatenate([t[:5], t[3:5], t[5:]]), np.concatenate([a[:5], a[3:5], a[5:]]))
+    assert b.w.received == 200 + 97               # the repeats and the NaNs not counted
+    assert '3 /caster/imu samples with a non-finite linear_acceleration.y dropped' in (
+        b.log.text())
+    assert b.outcomes() == [OUTCOME_UNJUDGED_GAP]
+    assert b.verdicts[0].t_verdict == pytest.approx(0.213)
