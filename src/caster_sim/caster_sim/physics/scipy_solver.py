@@ -72,4 +72,5 @@ def solve_with_scipy(params: CasterParams, speed: float, duration: float = 12.0,
     for i in range(n):
         outputs(sol.z[i], speed, pulse_force(pt, pd, pp, sol.t[i]), 0.0, p, o[i],
                 _SAT[sol.sat[i]], True, _FRIC[sol.fric[i]])
-    return Trajectory._from_raw(sol.t, sol.z, o, Profile.constant(speed)(sol.t))
+    # no external torque and no damper here: the torque about the swivel axis is 0
+    return Trajectory._from_raw(sol.t, sol.z, o, Profile.constant(speed)(sol.t), np.zeros(n))
