@@ -265,3 +265,20 @@ def test_readme_controller_example_closes_the_lockstep_loop(ros_env, tmp_path):
         out = user.communicate(timeout=15)[0]
     assert values['commands_ignored'] == '0' and values['commands_missed'] == '0', values
     assert user.returncode == 0 and 'Traceback' not in out, out
+
+
+def test_loop_benchmark_runs_all_three_loops_without_loss(ros_env):
+    """The loop benchmark, as a user starts it, closes all three loops with every sample."""
+    import json
+    import subprocess
+    import sys
+    r = subprocess.run([sys.executable, '-m', 'caster_bench.perf.loop_bench', '--duration',
+                        '0.5', '--json'], env=ros_env, capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    runs = json.loads(r.stdout)['runs']
+    assert [(x['loop_mode'], x['delay_s']) for x in runs] == [
+        ('lockstep', 0.0), ('lockstep', 1e-3), ('free_running', 0.0)]
+    for x in runs:
+        assert x['samples_received'] == x['samples_expected'] > 0, x
+        assert x['samples_lost'] == 0 and x['commands_missed'] == 0, x

@@ -36,8 +36,8 @@ def _run(mode: str, delay_s: float, duration: float, rtf: float, gain: float) ->
     from caster_sim.ros.cdr import header_stamp_ns
     from caster_sim.ros.contract import SPEED_QOS, SPEED_TOPIC
     from caster_sim.ros.loop_port import DirectTake
-    from .bench.definition import NodeProcess
-    from .bench.processes import Bench
+    from ..bench.definition import NodeProcess
+    from ..bench.processes import Bench
 
     nodes = [NodeProcess('caster_sim', 'sim_node', NODE_SIM, (), {
                  'loop_mode': mode, 'real_time_factor': rtf, 'wait_for_subscribers': 2,
@@ -127,7 +127,7 @@ def _run(mode: str, delay_s: float, duration: float, rtf: float, gain: float) ->
 
 def main(argv=None) -> int:
     """Run the three loops and print the figures; 1 unless lockstep lost or missed."""
-    from .cli._common import Parser
+    from ..cli._common import Parser
     p = Parser(prog='python3 -m caster_bench.perf.loop_bench',
                description=__doc__.split('\n\n')[0])
     p.add_argument('--duration', type=float, default=10.0, metavar='S',
