@@ -34,6 +34,9 @@ ROWS = [
     ('case', ['simulate', '--case', '8', '--speed', '1'], 'case=8'),
     ('case', ['run', '--case', '-1'], 'case=-1'),
     ('case', ['perf', '--cases', '1,9'], 'case=9'),
+    ('case', ['damper', '--case', '9', '--gains', '0.01', '--offline'], 'case=9'),
+    ('number', ['damper', '--gains', '-1', '--offline'], 'gain=-1'),
+    ('number', ['damper', '--gains', '0.01', '--delay', '0.5', '--offline'], 'delay_s=0.5'),
     # --- numbers: NaN, inf, negative, zero, out of range, not a number, not whole
     ('number', ['simulate', '--case', '1', '--speed', 'nan'], 'speed=nan'),
     ('number', ['simulate', '--case', '1', '--speed', '-inf'], 'speed=-inf'),

@@ -73,7 +73,8 @@ def register(sub) -> None:
     """Add ``caster-bench damper`` to the sub-command parsers."""
     p = sub.add_parser('damper', help='swivel damper: occurrence and critical speed per gain',
                        description=__doc__.split('\n\n')[1].replace('\n', ' '))
-    p.add_argument('--case', type=case_arg, default=1, help='Table II case, 1 to 7 (1)')
+    p.add_argument('--case', type=argument_type(case_arg), default=1,
+                   help='Table II case, 1 to 7 (1)')
     p.add_argument('--gains', type=argument_type(gain_list), default=None,
                    metavar='G1,G2,...',
                    help='velocity-feedback gains [N m s/rad], 0 to 100 (0,0.005,0.01; '
