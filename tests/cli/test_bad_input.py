@@ -37,6 +37,8 @@ ROWS = [
     ('case', ['damper', '--case', '9', '--gains', '0.01', '--offline'], 'case=9'),
     ('number', ['damper', '--gains', '-1', '--offline'], 'gain=-1'),
     ('number', ['damper', '--gains', '0.01', '--delay', '0.5', '--offline'], 'delay_s=0.5'),
+    ('conflict', ['chart', '--damper-delay', '0.01', '--eccentric-lengths', '0.02', '--speeds',
+                  '0.5', '--out', 'chart'], '--damper-delay given without a damper'),
     # --- numbers: NaN, inf, negative, zero, out of range, not a number, not whole
     ('number', ['simulate', '--case', '1', '--speed', 'nan'], 'speed=nan'),
     ('number', ['simulate', '--case', '1', '--speed', '-inf'], 'speed=-inf'),

@@ -14,6 +14,7 @@ is instant and an interrupted one resumes.
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 
@@ -172,6 +173,18 @@ def run(args) -> int:
         figures = benchmark_dask(args.benchmark_dask, args.workers or 2, args.scheduler)
         print_json(figures) if args.json else print_dask_benchmark(figures)
         return 0
+    loop = {}     # the damper, checked before anything is written
+    if args.damper_gain > 0.0 or args.damper_yaw_gain > 0.0:
+        from .damper import damper_of
+        loop['gains'], loop['actuator'] = damper_of(args, args.damper_gain, prefix='damper-')
+    else:
+        # an actuator without a controller gains nothing: say so rather than chart without it
+        defaults = (('limit', math.inf), ('bandwidth', math.inf), ('delay', 0.0))
+        given = [f'--damper-{name}' for name, off in defaults
+                 if getattr(args, f'damper_{name}') != off]
+        if given:
+            raise ParameterError(f'{", ".join(given)} given without a damper: '
+                                 '--damper-gain or --damper-yaw-gain must be > 0')
     duration, resolution = args.duration, args.resolution
     threshold = THRESHOLD_MPS2 if args.threshold is None else args.threshold
     grid = _grid(args)
@@ -180,10 +193,7 @@ def run(args) -> int:
     progress = Progress(enabled=not args.quiet)
     engine = SweepEngine(executor, cache=cache, progress=progress)
     kw = dict(duration=duration, threshold=threshold, resolution=resolution,
-              persistence=not args.no_persistence)
-    if args.damper_gain > 0.0 or args.damper_yaw_gain > 0.0:
-        from .damper import damper_of
-        kw['gains'], kw['actuator'] = damper_of(args, args.damper_gain, prefix='damper-')
+              persistence=not args.no_persistence, **loop)
     if not args.quiet:
         print(f'chart: {len(grid.designs)} designs x {len(grid.speeds)} speeds = '
               f'{grid.n_points} points on {executor.workers} {executor.name} worker(s)'
