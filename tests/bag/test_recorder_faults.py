@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import resource
 import signal
+import subprocess
 import time
 from pathlib import Path
 
@@ -128,13 +129,19 @@ def test_full_disk_stops_with_a_clear_error_and_keeps_the_data(ros_node, start_r
     pub = imu_publisher(ros_node)
     try:
         assert wait_until(lambda: pub.get_subscription_count() >= 1, 20), rec.output
-        for i in paced(8000, 2000.0):
+        # until the recorder stops (about 1.3 s of data fill the limit), at most 30 s: a
+        # loaded machine delays the failing write, it does not prevent it
+        for i in paced(60000, 2000.0):
             pub.publish(make_imu(i))
             if rec.proc.poll() is not None:
                 break
     finally:
         ros_node.destroy_publisher(pub)
-    assert rec.wait(20) == 1, rec.output
+    try:
+        rc = rec.wait(30)
+    except subprocess.TimeoutExpired:
+        rc = None
+    assert rc == 1, rec.output
     assert 'File too large' in rec.output and 'caster-bench recover' in rec.output, rec.output
     bag = tmp_path / 'full'
     meta = md.read(str(bag))
