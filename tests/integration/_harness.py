@@ -49,7 +49,7 @@ from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 
-STARTUP_TIMEOUT_S = 60.0    # a first start after a fresh build compiles the numba code
+STARTUP_TIMEOUT_S = 180.0   # a first start after a fresh build compiles the numba code (~90 s)
 STOP_TIMEOUT_S = 15.0
 
 # Reliable, and deep: a KEEP_LAST reader silently drops the oldest samples when it lags
