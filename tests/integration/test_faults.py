@@ -161,7 +161,12 @@ def test_rejected_hits_are_acknowledged_as_such_and_never_watched(ros_env):
             assert not any(a.applied or not math.isnan(a.t_applied) for a in got), got
             assert all(a.reason.startswith(f'hit {a.hit_id:.0f} rejected') for a in got[:-1])
 
-            # a hit in the simulated past: applied at once, and so acknowledged
+            # a hit in the simulated past: applied at once, and so acknowledged; fired once
+            # the detector is fed (a hit before its first sample is, rightly, not judged)
+            detector = ros.record(DETECTOR_STATE_TOPIC, Float64MultiArray,
+                                  qos=DETECTOR_STATE_QOS, raw=False)
+            detector.wait_for_last(lambda m: decode_detector_state(m.data).ready, timeout=60,
+                                   what=f'{DETECTOR_STATE_TOPIC} ready')
             ros.publish(HIT_TOPIC, encode_hit(Hit(-100.0, 0.01, 20.0, 8.0)), qos=HIT_QOS)
             acks.wait_for_count(len(bad) + 1, timeout=10)
             late = decode_ack(acks.messages()[-1].data)
