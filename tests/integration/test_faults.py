@@ -59,6 +59,7 @@ def statuses(diags, since: float):
 @pytest.mark.flaky(reruns=1, reruns_delay=2)
 def test_a_killed_simulator_is_noticed_and_a_restarted_one_works_again(ros_env, tmp_path):
     sim = start_sim(ros_env)
+    sims = [sim]
     procs = [start(ros_env, exe, tmp_path) for exe in (TREADMILL, PENDULUM, DETECTOR, RECORDER)]
     try:
         with RosHelper('fault_user') as ros:
@@ -98,6 +99,7 @@ def test_a_killed_simulator_is_noticed_and_a_restarted_one_works_again(ros_env, 
             # the new simulator's rest (0 m/s) without a step, the detector judges
             n_speeds = speeds.count
             sim = start_sim(ros_env)
+            sims.append(sim)
             r = ros.set_parameter(f'/{TREADMILL_NODE}', 'speed', 2.5)
             assert r.successful, r.reason
             speeds.wait_for_last(lambda m: m.data == 2.5, timeout=60,
@@ -117,10 +119,17 @@ def test_a_killed_simulator_is_noticed_and_a_restarted_one_works_again(ros_env, 
             assert ramp[0] == 0.0 and ramp[-1] == 2.5, ramp[:5]
             assert np.count_nonzero((ramp > 0.0) & (ramp < 2.5)) >= 5, ramp[:20]
             assert np.diff(ramp).max() <= 2.0 * 1.5 * 0.2 + 1e-9, ramp[:20]
+    except BaseException:
+        failed = True
+        raise
+    else:
+        failed = False
     finally:
-        for p in [sim, *procs]:
+        for p in [*sims, *procs]:
             if p.running:
                 p.stop()
+            if failed:      # what the nodes said, shown by pytest with the failure
+                print(f'--- output of {p.name} (exit code {p.returncode}) ---\n{p.output}')
     for p in procs:
         assert p.returncode == 0 and not tracebacks(p.output), p.output
 
