@@ -14,8 +14,11 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from caster_bench.detection.watch import (ERROR, IMU_SILENT_S, OK, UNJUDGED, WARN,
-                                          ShimmyWatch)
+from caster_bench.detection.history import SampleHistory
+from caster_bench.detection.watch import (
+    ACK_OLD, ACK_RESTART, ACK_WATCH, ERROR, IMU_SILENT_S, OK, SAME_STREAM_S, UNJUDGED, WARN,
+    ShimmyWatch, ack_kind)
+from caster_sim.physics import shimmy
 from caster_sim.physics.params import ParameterError
 from caster_sim.ros.contract import (
     OUTCOME_ABANDONED, OUTCOME_DECAYED, OUTCOME_SHIMMY, OUTCOME_SUPERSEDED, OUTCOMES,
@@ -23,6 +26,7 @@ from caster_sim.ros.contract import (
     OUTCOME_UNJUDGED_STOPPED)
 
 DT = 1.0e-3
+BASE = 1.0e6   # the simulator's clock [s] when it published the sample stamped 0
 
 
 class Log:
@@ -61,20 +65,30 @@ class Bench:
     def _status(self):
         self.statuses += 1
 
-    def feed(self, t, a=None, skip_seq=0):
-        """Feed samples at times ``t`` (accelerations ``a``, shimmy by default) and flush."""
+    def feed(self, t, a=None, skip_seq=0, sent=None):
+        """Feed samples at times ``t`` and flush.
+
+        ``a``: accelerations (shimmy by default); ``sent``: publication times (default:
+        published in real time from BASE on).
+        """
         t = np.round(np.asarray(t, dtype=float), 9)
         a = _shimmy(t) if a is None else np.asarray(a, dtype=float)
+        sent = BASE + t if sent is None else np.asarray(sent, dtype=float)
         self.seq += skip_seq
         seq = list(range(self.seq + 1, self.seq + 1 + t.size))
         self.seq += t.size
         self.w.t_buf.extend(t.tolist())
         self.w.a_buf.extend(a.tolist())
+        self.w.sent_buf.extend(sent.tolist())
         self.w.seq_buf.extend(seq)
         self.w.ns_buf.extend((t * 1e9).round().astype(np.int64).tolist())
         self.w.heard()
         self.w.flush()
         self.sim.sim_time = float(t[-1])
+
+    def ack(self, t_applied, hit_id, age=0.0, sent=None):
+        """Acknowledge an applied hit, ``age`` s old; sent (default) as the stream reached it."""
+        self.w.on_ack(t_applied, hit_id, BASE + t_applied if sent is None else sent, age)
 
     def outcomes(self):
         return [v.outcome for v in self.verdicts]
@@ -91,7 +105,7 @@ def _times(t0, t1):
 
 def test_a_late_start_is_not_judged_no_sample_at_the_hit():
     b = Bench()
-    b.w.on_ack(0.5, 7.0, 0.0)                     # the ack before any sample: a watch
+    b.ack(0.5, 7.0, 0.0)                         # the ack before any sample: a watch
     assert b.w.state() == 'watching'
     b.feed(_times(0.6, 0.7))                      # the first sample 100 ms after the hit
     assert b.outcomes() == [OUTCOME_UNJUDGED_START]
@@ -109,7 +123,7 @@ def test_a_late_start_is_not_judged_no_sample_at_the_hit():
 def test_a_gap_in_the_window_is_not_judged_samples_missing():
     b = Bench()
     b.feed(_times(0.0, 0.5))
-    b.w.on_ack(0.3, 1.0, 0.0)                     # inside the kept samples: covered
+    b.ack(0.3, 1.0, 0.0)                         # inside the kept samples: covered
     assert b.outcomes() == [] and b.w.watching()
     b.feed(_times(0.5, 0.55))
     b.feed(_times(0.555, 0.6), skip_seq=5)        # 4 samples missing, 5 by the numbers
@@ -126,7 +140,7 @@ def test_a_gap_in_the_window_is_not_judged_samples_missing():
 def test_a_sparser_stream_is_a_gap_none_lost_by_sequence_numbers():
     b = Bench()
     b.feed(_times(0.0, 0.5))
-    b.w.on_ack(0.45, 1.0, 0.0)
+    b.ack(0.45, 1.0, 0.0)
     b.feed(_times(0.5, 0.6)[::5])                 # every fifth sample, numbers unbroken
     assert b.outcomes() == [OUTCOME_UNJUDGED_GAP]
     assert b.w.lost == 0
@@ -138,7 +152,7 @@ def test_two_missing_samples_are_tolerated_and_the_vibration_is_shimmy():
     t = _times(0.0, 1.2)
     a = _shimmy(t)
     b.feed(t[:200], a[:200])
-    b.w.on_ack(0.1, 3.0, 0.0)
+    b.ack(0.1, 3.0, 0.0)
     keep = np.ones(t.size, bool)
     keep[300:302] = False                         # two in a row: still covered
     b.feed(t[200:][keep[200:]], a[200:][keep[200:]])
@@ -158,7 +172,7 @@ def test_a_vibration_that_dies_out_decays_and_the_status_is_ok():
     t = _times(0.0, 0.6)
     a = np.where(t < 0.2, _shimmy(t), 0.0)
     b.feed(t[:50], a[:50])
-    b.w.on_ack(0.04, 2.0, 0.0)
+    b.ack(0.04, 2.0, 0.0)
     b.feed(t[50:], a[50:])
     assert b.outcomes() == [OUTCOME_DECAYED]
     assert b.detected == [False]
@@ -169,9 +183,9 @@ def test_a_vibration_that_dies_out_decays_and_the_status_is_ok():
 
 def test_a_hit_before_the_verdict_supersedes_the_watch():
     b = Bench()
-    b.feed(_times(0.0, 0.2), np.full(200, 3.0))
-    b.w.on_ack(0.1, 1.0, 0.0)
-    b.w.on_ack(0.19, 2.0, 0.0)
+    b.feed(_times(0.0, 0.2))
+    b.ack(0.1, 1.0, 0.0)
+    b.ack(0.19, 2.0, 0.0)
     assert b.outcomes() == [OUTCOME_SUPERSEDED]
     assert b.verdicts[0].hit_id == 1.0 and b.verdicts[0].t_hit == 0.1
     assert b.w.t_hit == 0.19 and b.w.hits == 2 and b.w.watching()
@@ -181,17 +195,119 @@ def test_a_hit_before_the_verdict_supersedes_the_watch():
 def test_an_old_acknowledgement_is_history_and_a_stale_one_is_ignored():
     b = Bench()
     b.feed(_times(1.0, 1.5))
-    b.w.on_ack(0.5, 1.0, 2.0)                     # before the kept samples, 2 s old
-    b.w.on_ack(1.4, 2.0, 6.0)                     # sent 6 s before it arrived
+    b.ack(0.5, 1.0, 2.0)                         # before the kept samples, 2 s old
+    b.ack(1.4, 2.0, 6.0)                         # sent 6 s before it arrived
     assert b.w.hits == 0 and b.outcomes() == []
     assert 'the history of the acknowledgements' in b.log.text()
     assert 'before this detector ran' in b.log.text()
 
 
+def _dies_at(t, t_end):
+    """Return the shimmy vibration, cut to 0 m/s^2 from ``t_end`` on."""
+    return np.where(t < t_end, _shimmy(t), 0.0)
+
+
+@pytest.mark.parametrize('rtf, t_hit, age', [(1.0, 0.2, 1.5), (1.0, 0.2, 0.5),
+                                             (10.0, 5.0, 2.5)])
+def test_an_ack_delivered_after_later_samples_is_judged_from_the_kept_samples(
+        rtf, t_hit, age):
+    # A reliable writer repairs a lost ack on its next heartbeat (seconds later), a late
+    # matched reader gets it from the history: the hit is still judged, as the whole
+    # record would judge it (shimmy.judge, the offline reference).
+    b = Bench()
+    t = _times(0.0, t_hit + 1.5)
+    a = _dies_at(t, t_hit + 0.3)
+    b.feed(t, a, sent=BASE + t / rtf)
+    b.ack(t_hit, 4.0, age, sent=BASE + t_hit / rtf)
+    ref = shimmy.judge(t, a, t_hit, **b.params)
+    assert not ref.shimmy
+    assert b.outcomes() == [OUTCOME_DECAYED] and b.verdicts[0].hit_id == 4.0
+    assert b.verdicts[0].t_verdict == ref.t_verdict
+    assert t_hit + 0.3 < ref.t_verdict <= t_hit + 0.3 + 0.05    # within a window of the end
+    assert b.detected == [False]
+
+
+def test_a_late_ack_of_a_sustained_vibration_is_shimmy_at_once_and_then_idle():
+    b = Bench()
+    t = _times(0.0, 2.0)
+    b.feed(t)
+    b.ack(0.2, 1.0, 1.8)
+    assert b.outcomes() == [OUTCOME_SHIMMY]
+    assert b.verdicts[0].t_verdict == pytest.approx(0.2 + 0.5)
+    assert b.detected == [True] and not b.w.watching()
+
+
+def test_a_late_ack_over_a_gap_in_the_kept_samples_is_not_judged():
+    b = Bench()
+    t = _times(0.0, 1.0)
+    b.feed(t[(t < 0.4) | (t >= 0.45)])
+    b.ack(0.2, 1.0, 0.8)
+    assert b.outcomes() == [OUTCOME_UNJUDGED_GAP]
+    assert b.verdicts[0].t_verdict == pytest.approx(0.45)
+
+
+def test_an_ack_sent_after_the_stream_passed_its_hit_is_a_restarted_simulator():
+    # The old simulator published up to 30 s and died; a new one, whose samples have not
+    # arrived, applied a hit at its t = 5 s: sent after the old stream's sample at 5 s
+    # (25 s later), however old the ack is when it arrives.
+    b = Bench()
+    b.feed(_times(0.0, 30.0))
+    b.ack(5.0, 9.0, 1.5, sent=BASE + 32.0)
+    assert b.w.watching() and b.w.t_hit == 5.0 and b.w.t_last is None
+    assert 'the simulator restarted' in b.log.text()
+    b.feed(_times(4.0, 6.0), sent=BASE + 33.0 + _times(0.0, 2.0))
+    assert b.outcomes() == [OUTCOME_SHIMMY] and b.verdicts[0].hit_id == 9.0
+
+
+def test_a_clock_going_back_after_the_new_simulators_samples_keeps_their_watch():
+    # The new simulator's Imu reached the detector before its /clock: the restart is
+    # already taken from the stamps, its watch must survive the clock's late news.
+    b = Bench()
+    b.feed(_times(20.0, 30.0))
+    b.feed(_times(0.0, 0.3), sent=BASE + 40.0 + _times(0.0, 0.3))
+    b.ack(0.35, 2.0, sent=BASE + 40.3)
+    b.w.on_sim_restart(30.0, 0.31)
+    assert b.w.watching() and b.w.t_first == 0.0
+    b.feed(_times(0.3, 1.0), sent=BASE + 40.0 + _times(0.3, 1.0))
+    assert b.outcomes() == [OUTCOME_SHIMMY] and b.verdicts[0].hit_id == 2.0
+
+
+def test_the_rule_of_acknowledgements_at_its_edges():
+    h = SampleHistory(10.0, 1.0)
+    t = np.round(np.arange(3900, 4901) * DT, 9)          # kept: 3.9 to 4.9 s
+    h.append(t, np.zeros(t.size), BASE + t)
+    assert ack_kind(5.0, BASE + 4.9, h, None) == ACK_WATCH             # ahead of the stream
+    assert ack_kind(4.9, BASE + 99.0, h, 4.0) == ACK_WATCH             # at its last sample
+    assert ack_kind(4.5, BASE + 4.5, h, None) == ACK_WATCH             # delivered late
+    assert ack_kind(4.5, BASE + 4.2, h, None) == ACK_WATCH             # sent as it was taken
+    assert ack_kind(4.5, BASE + 4.5 + SAME_STREAM_S, h, None) == ACK_WATCH
+    assert ack_kind(4.5, BASE + 4.51 + SAME_STREAM_S, h, None) == ACK_RESTART
+    assert ack_kind(0.5, BASE + 3.9 + 0.51, h, None) == ACK_RESTART    # a new simulator
+    assert ack_kind(0.5, BASE + 0.5, h, None) == ACK_OLD               # before the samples
+    assert ack_kind(4.5, BASE + 4.5, h, 4.6) == ACK_OLD                # before the watched
+    assert ack_kind(4.5, BASE + 4.5, h, 4.5) == ACK_OLD
+    assert ack_kind(0.5, BASE, SampleHistory(10.0, 1.0), 4.0) == ACK_WATCH   # no samples
+
+
+def test_the_history_keeps_the_publication_span_and_the_simulated_span():
+    h = SampleHistory(2.0, 1.0)
+    for k in range(100):                                  # RTF 10: 0.1 s published each
+        t = np.round((np.arange(1000) + 1000 * k) * DT, 9)
+        h.append(t, t, BASE + t / 10.0)
+    assert h.t[-1] == 99.999 and abs(h.t[0] - 80.0) <= 1.5 * DT       # 2 s of publication
+    assert h.published_at(90.0) == BASE + 9.0 and h.published_at(100.0) is None
+    assert np.array_equal(h.a, h.t)
+    h.keep_published_s = 0.0                              # then 1 simulated s
+    h.append(np.array([100.0]), np.array([1.0]), np.array([BASE + 10.0]))
+    assert abs(h.t[0] - 99.0) <= 1.5 * DT and h.t[-1] == 100.0
+    h.clear()
+    assert len(h) == 0 and h.published_at(0.0) is None
+
+
 def test_a_stream_that_stops_while_the_clock_runs_ends_the_watch_unjudged():
     b = Bench()
     b.feed(_times(0.0, 0.2))
-    b.w.on_ack(0.15, 1.0, 0.0)
+    b.ack(0.15, 1.0, 0.0)
     b.sim.sim_time = 0.5                          # the clock runs on, no sample comes
     b.now += IMU_SILENT_S / 2
     b.w.check_silence(b.sim)
@@ -207,7 +323,7 @@ def test_a_stream_that_stops_while_the_clock_runs_ends_the_watch_unjudged():
 def test_a_held_simulator_is_no_silence():
     b = Bench()
     b.feed(_times(0.0, 0.2))
-    b.w.on_ack(0.15, 1.0, 0.0)
+    b.ack(0.15, 1.0, 0.0)
     b.now += 10.0                                 # /clock stays at the last sample
     b.w.check_silence(b.sim)
     assert b.outcomes() == [] and b.w.watching()
@@ -216,7 +332,7 @@ def test_a_held_simulator_is_no_silence():
 def test_the_clock_going_back_abandons_the_watch():
     b = Bench()
     b.feed(_times(5.0, 5.2))
-    b.w.on_ack(5.1, 1.0, 0.0)
+    b.ack(5.1, 1.0, 0.0)
     b.feed(_times(0.0, 0.05))                     # a restarted simulator
     assert b.outcomes() == [OUTCOME_ABANDONED]
     assert b.w.t_hit is None and b.w.t_first == 0.0
@@ -226,7 +342,7 @@ def test_the_clock_going_back_abandons_the_watch():
 def test_a_stopped_detector_ends_the_watch_unjudged():
     b = Bench()
     b.feed(_times(0.0, 0.2))
-    b.w.on_ack(0.15, 1.0, 0.0)
+    b.ack(0.15, 1.0, 0.0)
     b.w.stop()
     assert b.outcomes() == [OUTCOME_UNJUDGED_STOPPED]
     b.w.stop()                                    # once only
@@ -275,7 +391,7 @@ def test_a_loss_warns_once_in_the_status():
 def test_non_finite_and_repeated_samples_are_dropped_and_count_as_missing():
     b = Bench()
     b.feed(_times(0.0, 0.2))
-    b.w.on_ack(0.15, 1.0, 0.0)
+    b.ack(0.15, 1.0, 0.0)
     t = _times(0.2, 0.3)
     a = _shimmy(t)
     a[10:13] = np.nan                             # three in a row: a gap of four intervals

@@ -244,10 +244,9 @@ def test_bad_inputs_are_never_judged(ros_env):
         _stop(node, ros)
 
 
-def test_the_rule_of_coverage_and_of_old_acknowledgements():
-    """The two pure rules behind the outcomes above, at their edges."""
+def test_the_rule_of_coverage():
+    """The pure rule behind the outcomes above, at its edges."""
     from caster_bench.coverage import MAX_SPACING_SAMPLES, first_uncovered
-    from caster_bench.detection.watch import ACK_OLD, ACK_RESTART, ACK_WATCH, ack_kind
     t = np.round(np.arange(1, 101) * DT, 9)
     assert first_uncovered(t, 0.05, DT) is None                      # begins before the hit
     assert first_uncovered(t[60:], 0.05, DT) == 0                     # begins 11 ms after it
@@ -259,20 +258,6 @@ def test_the_rule_of_coverage_and_of_old_acknowledgements():
     assert first_uncovered(g, 0.08, DT) is None                        # the gap before the hit
     assert first_uncovered(np.concatenate([t[:70], t[72:]]), 0.05, DT) is None  # 2 missing
     assert MAX_SPACING_SAMPLES == 3.5
-    # an ack of a hit ahead of the stream starts a watch; one before the kept samples is
-    # a new simulator when fresh, history when late; one inside them is watched (seen by
-    # hand: a detector that just started got the fresh ack of a hit at 4.964 s after its
-    # samples up to 4.980 s and took it for a restarted simulator), unless older than the
-    # watched hit
-    assert ack_kind(5.0, 0.01, 3.9, 4.9, None) == ACK_WATCH
-    assert ack_kind(5.0, 9.0, 3.9, 4.9, 4.0) == ACK_WATCH
-    assert ack_kind(0.5, 0.01, 3.9, 4.9, None) == ACK_RESTART
-    assert ack_kind(0.5, 0.01, 3.9, 4.9, 4.5) == ACK_RESTART
-    assert ack_kind(0.5, 4.5, 3.9, 4.9, None) == ACK_OLD
-    assert ack_kind(4.5, 0.5, 3.9, 4.9, None) == ACK_WATCH
-    assert ack_kind(4.5, 4.5, 3.9, 4.9, None) == ACK_WATCH
-    assert ack_kind(4.5, 0.5, 3.9, 4.9, 4.6) == ACK_OLD
-    assert ack_kind(0.5, 4.5, None, None, None) == ACK_WATCH
 
 
 def test_a_detector_stopped_during_a_watch_says_so(ros_env):

@@ -193,3 +193,54 @@ def test_rejected_hits_are_acknowledged_as_such_and_never_watched(ros_env):
             if p.running:
                 p.stop()
     assert det.returncode == 0 and not tracebacks(det.output), det.output
+
+
+def test_two_simulators_in_one_domain_are_named_and_no_hit_is_fired_until_one_stops(
+        ros_env, tmp_path):
+    # A second sim_node by mistake: /clock jumps between two times. The pendulum must not
+    # fire on either clock, the watchers say why; once one stops, the bench works again.
+    sims = [start_sim(ros_env)]
+    procs = [start(ros_env, exe, tmp_path) for exe in (TREADMILL, PENDULUM, DETECTOR)]
+    try:
+        with RosHelper('two_sims_user') as ros:
+            diags = ros.record(DIAGNOSTICS_TOPIC, DiagnosticArray, qos=QoSProfile(
+                depth=1000, reliability=ReliabilityPolicy.RELIABLE), raw=False)
+            acks = ros.record(HIT_ACK_TOPIC, Float64MultiArray, qos=HIT_ACK_QOS, raw=False)
+            verdicts = ros.record(VERDICT_TOPIC, Float64MultiArray, qos=VERDICT_QOS,
+                                  raw=False)
+            detector = ros.record(DETECTOR_STATE_TOPIC, Float64MultiArray,
+                                  qos=DETECTOR_STATE_QOS, raw=False)
+            fire_until_applied(ros, acks)            # one simulator: the bench works
+            sims.append(start_sim(ros_env))
+            t_second = time.monotonic()
+
+            wait_until(lambda: 'two simulators' in ros.call(Trigger, FIRE_SERVICE).message,
+                       STARTUP_S, 'the pendulum refusing: two simulators', interval=0.5)
+            for name in (PENDULUM_NODE, DETECTOR_NODE, TREADMILL_NODE):
+                wait_until(lambda: any(s[1] == name and s[2] == ERROR and 'two simulators'
+                                       in s[3] for s in statuses(diags, t_second)), 10,
+                           f'{name} reporting two simulators on {DIAGNOSTICS_TOPIC}')
+            detector.wait_for_last(lambda m: not decode_detector_state(m.data).ready,
+                                   timeout=5, what=f'{DETECTOR_STATE_TOPIC} not ready')
+            n_acks = acks.count
+            for _ in range(3):                       # and it stays so
+                r = ros.call(Trigger, FIRE_SERVICE)
+                assert not r.success and 'two simulators' in r.message, r.message
+                time.sleep(0.5)
+            assert acks.count == n_acks, [decode_ack(m.data) for m in acks.messages(n_acks)]
+
+            sims.pop().stop()                        # one left: it works again
+            ack = fire_until_applied(ros, acks, timeout=30)
+            v = verdict_for(verdicts, ack, 60)
+            assert v.judged, v
+    except BaseException:
+        for p in [*sims, *procs]:
+            p.stop()
+            print(f'--- output of {p.name} (exit code {p.returncode}) ---\n{p.output}')
+        raise
+    finally:
+        for p in [*sims, *procs]:
+            if p.running:
+                p.stop()
+    for p in procs:
+        assert p.returncode == 0 and not tracebacks(p.output), p.output

@@ -9,7 +9,8 @@ owns the rules between the stream and the paper's criterion
 - the sample interval, measured from the stamps (median of N_DT_ESTIMATE spacings, again
   over the last N_DT_RECENT stamps: a changed interval rebuilds the criterion);
 - the watch: an applied hit starts one (:func:`ack_kind` says which acks are history or a
-  restarted simulator), a hit before the verdict supersedes it, a clock that goes back
+  restarted simulator; one that arrives after samples that follow its hit is judged from
+  the kept samples), a hit before the verdict supersedes it, a clock that goes back
   abandons it;
 - the coverage (caster_bench.coverage): a watch the samples do not cover (a late start, a
   gap, a stream that stops while ``/clock`` runs, a detector stopped) ends ``unjudged``;
@@ -26,6 +27,7 @@ from typing import Callable
 import numpy as np
 
 from caster_bench.coverage import MAX_SPACING_SAMPLES, first_uncovered
+from caster_bench.detection.history import SampleHistory
 from caster_bench.sample_loss import SequenceCounter
 from caster_sim.physics.params import ParameterError
 from caster_sim.physics.shimmy import DECAYED, IDLE, SHIMMY, WATCHING, ShimmyCriterion
@@ -35,10 +37,18 @@ from caster_sim.ros.contract import (
     OUTCOME_UNJUDGED_START, OUTCOME_UNJUDGED_STOPPED, SIM_NODE, UNJUDGED_OUTCOMES, Verdict)
 
 MIN_WINDOW_SAMPLES = 2   # a peak-to-peak needs two samples in the window
-HISTORY_S = 1.0          # samples kept for the frequency estimate (and a criterion rebuild)
+HISTORY_S = 1.0          # simulated s fed to a new criterion (the frequency estimate)
 N_DT_ESTIMATE = 20       # samples used to measure the Imu interval
 N_DT_RECENT = 51         # stamps whose spacings tell a changed interval
 STALE_ACK_S = 5.0        # an ack sent this many wall seconds before it arrives is history
+# Samples are kept for this many seconds of publication time: any ack that is not stale
+# finds the samples from its hit on (at any real-time factor).
+KEEP_PUBLISHED_S = STALE_ACK_S + 1.0
+# The simulator acknowledges a hit when it takes it, before it publishes the sample at
+# the hit: an ack sent later than that sample (plus this, for a loaded machine) comes from
+# another simulator (a new one started in less time than that is not possible: a process
+# start alone takes longer).
+SAME_STREAM_S = 0.5
 # No Imu sample for this many wall seconds while /clock runs past the last one: the stream
 # stopped for this detector (a loaded machine delivers within a fraction of it).
 IMU_SILENT_S = 2.0
@@ -46,28 +56,27 @@ UNJUDGED = 'unjudged'    # the state after a watch the samples did not cover
 OK, WARN, ERROR = 'ok', 'warn', 'error'   # levels of the status
 
 ACK_WATCH, ACK_RESTART, ACK_OLD = 'watch', 'restart', 'old'
-FRESH_ACK_S = 1.0        # an ack older than this (wall s) is history, not a new simulator
 
 
-def ack_kind(t_applied: float, age_s: float, t_kept: float | None, t_last: float | None,
+def ack_kind(t_applied: float, sent_s: float, history: SampleHistory,
              t_watched: float | None) -> str:
     """Say what an applied hit's acknowledgement means to the detector.
 
-    ``t_kept``: the oldest sample it keeps, ``t_last`` its last, ``t_watched`` the hit it
-    watches (None: none). A hit ahead of the stream starts a watch (ACK_WATCH). Before
-    the kept samples: a simulator applies a hit at or after its own time, which is at or
-    after every stamp it published, so a fresh ack (``age_s`` <= FRESH_ACK_S wall
-    seconds) comes from a restarted simulator whose samples have not arrived yet
-    (ACK_RESTART); a late one is history (ACK_OLD). Inside the kept samples (an ack
-    delivered after samples that follow it: a detector that just started gets the acks
-    as history after its first samples) it starts a watch, which the coverage of the
-    window then decides, unless it is older than the watched hit (ACK_OLD).
+    ``sent_s``: when the ack was published, ``history``: the kept samples (publication
+    times on the same simulator's clock), ``t_watched``: the hit it watches (None: none).
+    A hit at or ahead of the last sample starts a watch (ACK_WATCH). A hit behind it: a
+    simulator acknowledges a hit when it takes it, before it publishes the sample at the
+    hit, so an ack sent more than SAME_STREAM_S after the kept sample at the hit comes
+    from a restarted simulator whose samples have not arrived yet (ACK_RESTART). Else it
+    belongs to the kept stream (it was delivered late): a hit before the oldest kept
+    sample, or not after the watched hit, is history (ACK_OLD); any other starts a watch
+    that is judged from the kept samples (ACK_WATCH).
     """
-    if t_last is None or t_applied >= t_last:
+    if not len(history) or t_applied >= history.t[-1]:
         return ACK_WATCH
-    if t_kept is None or t_applied < t_kept:
-        return ACK_RESTART if age_s <= FRESH_ACK_S else ACK_OLD
-    if t_watched is not None and t_applied <= t_watched:
+    if sent_s > history.published_at(t_applied) + SAME_STREAM_S:
+        return ACK_RESTART
+    if t_applied < history.t[0] or (t_watched is not None and t_applied <= t_watched):
         return ACK_OLD
     return ACK_WATCH
 
@@ -103,15 +112,16 @@ class ShimmyWatch:
         self.crit: ShimmyCriterion | None = None
         self.dt: float | None = None
         self.unfit: str | None = None      # why the window cannot judge this stream
-        # drained, not yet fed: stamps [s], accelerations [m/s^2], publication sequence
-        # numbers and stamps [ns] (the node appends to these lists in place)
+        # drained, not yet fed: stamps [s], accelerations [m/s^2], publication times [s]
+        # (DDS source_timestamp), publication sequence numbers and stamps [ns] (the node
+        # appends to these lists in place)
         self.t_buf: list[float] = []
         self.a_buf: list[float] = []
+        self.sent_buf: list[float] = []
         self.seq_buf: list[int] = []
         self.ns_buf: list[int] = []
         self._loss = SequenceCounter()
-        self._hist_t = np.empty(0)          # last HISTORY_S of fed samples
-        self._hist_a = np.empty(0)
+        self._hist = SampleHistory(KEEP_PUBLISHED_S, HISTORY_S)   # fed samples
         self._recent_t = np.empty(0)        # last N_DT_RECENT stamps (the interval)
         self._batch_lost = 0                # lost by sequence numbers in the last batch
         self.t_last: float | None = None
@@ -128,6 +138,7 @@ class ShimmyWatch:
         self.hits = 0
         self.verdicts = 0
         self.speed = math.nan
+        self.ignoring: str | None = None    # why samples are not fed (two simulators)
 
     # ---- parameters -----------------------------------------------------------------------
     def validate(self, candidate) -> None:
@@ -148,11 +159,13 @@ class ShimmyWatch:
         if self.dt is not None:
             self._rebuild(self.dt)
 
-    def _rebuild(self, dt: float) -> None:
+    def _rebuild(self, dt: float, before: int | None = None) -> None:
         """Make a new criterion (new parameters or Imu interval), keeping history and watch.
 
-        A window that cannot hold two samples at this interval leaves no criterion: the
-        status says why (ERROR) and there is no verdict until it fits.
+        It is fed the last HISTORY_S of the kept samples (``before``: of those before this
+        index), then told of the watched hit. A window that cannot hold two samples at this
+        interval leaves no criterion: the status says why (ERROR) and there is no verdict
+        until it fits.
         """
         self.dt = dt
         window = self._p('window')
@@ -167,17 +180,20 @@ class ShimmyWatch:
         self.unfit = None
         self.crit = ShimmyCriterion(self._p('threshold'), self._p('duration'), window, dt,
                                     HISTORY_S)
-        if self._hist_t.size:
-            self.crit.update(self._hist_t, self._hist_a)
+        t, a = self._hist.t[:before], self._hist.a[:before]
+        if t.size:
+            i = int(np.searchsorted(t, t[-1] - HISTORY_S))
+            self.crit.update(t[i:].copy(), a[i:].copy())
         if self.watching():
             self.crit.hit(self.t_hit)
 
     # ---- inputs ---------------------------------------------------------------------------
-    def on_ack(self, t_applied: float, hit_id: float, age_s: float) -> None:
+    def on_ack(self, t_applied: float, hit_id: float, sent_s: float, age_s: float) -> None:
         """Watch a hit the simulator applied, unless its acknowledgement is history.
 
-        ``t_applied`` [s]: when it was applied; ``age_s``: how many wall seconds ago it was
-        acknowledged; ``hit_id``: its id.
+        ``t_applied`` [s]: when it was applied; ``hit_id``: its id; ``sent_s``: when the
+        ack was published [s] (its source_timestamp, the simulator's clock); ``age_s``: how
+        many wall seconds ago that was.
         """
         if age_s > STALE_ACK_S:
             self._log.info(
@@ -185,9 +201,7 @@ class ShimmyWatch:
                 f'acknowledged {age_s:.1f} s ago, before this detector ran')
             return
         self.flush()
-        kind = ack_kind(t_applied, age_s,
-                        float(self._hist_t[0]) if self._hist_t.size else None, self.t_last,
-                        self.t_hit if self.watching() else None)
+        kind = ack_kind(t_applied, sent_s, self._hist, self.t_hit if self.watching() else None)
         if kind == ACK_OLD:
             self._log.info(
                 f'not watched: hit {hit_id:.0f} at t={t_applied:.6f} s, acknowledged '
@@ -207,28 +221,29 @@ class ShimmyWatch:
         self._unjudged = None
         self._watch_wall = self._clock()
         self.hits += 1
-        if self.crit is not None:
-            self.crit.hit(self.t_hit)
         if not superseded:
             self._log.info(f'hit at t={self.t_hit:.6f} s: watching')
-        self._check_history()
+        self._judge_kept()
         self._emit_status()
 
     def watching(self) -> bool:
         """Say whether a hit is watched: no verdict yet, not ended unjudged or abandoned."""
         return self.t_hit is not None and self._verdict is None and self._unjudged is None
 
-    def _check_history(self) -> None:
-        """End a new watch unjudged if the samples already fed do not cover it from the hit."""
-        if self.dt is None or not self.watching():
+    def _judge_kept(self) -> None:
+        """Judge a new watch on the kept samples after its hit (an ack that came late).
+
+        A new criterion gets the samples before the hit, the hit, then the samples after
+        it, as far as they cover the watch: a verdict, an unjudged end, or a watch that
+        goes on with the next samples.
+        """
+        if self.dt is None:
             return
-        t = self._hist_t
-        after = t > self.t_hit
-        prev = t[~after][-1] if np.any(~after) else None
-        i = first_uncovered(t[after], self.t_hit, self.dt, prev)
-        if i is not None:
-            self._end_unjudged(float(t[after][i]), prev is None and i == 0,
-                               float(t[after][i - 1]) if i else prev)
+        t, a = self._hist.t, self._hist.a
+        i = int(np.searchsorted(t, self.t_hit, side='right'))    # the first after the hit
+        self._rebuild(self.dt, before=i)
+        if self.crit is not None:
+            self._judge(t[i:].copy(), a[i:].copy(), float(t[i - 1]) if i else None)
 
     def heard(self) -> None:
         """Imu samples were just taken (the steady time of the last one)."""
@@ -255,36 +270,40 @@ class ShimmyWatch:
                     f'{self._loss.in_gaps} in gaps, the rest at the start of a restarted '
                     'simulator): the detector fell behind or the stream was cut',
                     throttle_duration_sec=1.0)
+        if self.ignoring is not None:
+            for b in (self.t_buf, self.a_buf, self.sent_buf):
+                b.clear()
         if not self.t_buf:
             return
-        t = np.asarray(self.t_buf)
-        a = np.asarray(self.a_buf)
-        self.t_buf.clear()
-        self.a_buf.clear()
+        bufs = (self.t_buf, self.a_buf, self.sent_buf)
+        t, a, sent = (np.asarray(b, dtype=float) for b in bufs)
+        for b in bufs:
+            b.clear()
         if self.t_last is not None and t[0] < self.t_last - 1.0:
             self._restart(float(t[0]))
         # Only strictly increasing stamps count (repeats and stragglers are dropped).
         ref = -math.inf if self.t_last is None else self.t_last
         keep = t > np.maximum.accumulate(np.concatenate([[ref], t[:-1]]))
-        t, a = t[keep], a[keep]
         bad = ~np.isfinite(a)
-        if bad.any():     # never from the simulator; a NaN would never fall below threshold
+        if (keep & bad).any():   # never from the simulator; a NaN never falls below threshold
             self._log.warning(
-                f'{int(bad.sum())} {IMU_TOPIC} samples with a non-finite '
+                f'{int((keep & bad).sum())} {IMU_TOPIC} samples with a non-finite '
                 'linear_acceleration.y dropped (they count as missing in a window)',
                 throttle_duration_sec=1.0)
-            t, a = t[~bad], a[~bad]
+        keep &= ~bad
+        t, a, sent = t[keep], a[keep], sent[keep]
         if not t.size:
             return
         if self.dt is None:
             if t.size < N_DT_ESTIMATE:        # too few to measure the interval: wait
                 self.t_buf.extend(t.tolist())
                 self.a_buf.extend(a.tolist())
+                self.sent_buf.extend(sent.tolist())
                 return
             self._rebuild(float(np.median(np.diff(t))))
-        self._feed(t, a)
+        self._feed(t, a, sent)
 
-    def _feed(self, t: np.ndarray, a: np.ndarray) -> None:
+    def _feed(self, t: np.ndarray, a: np.ndarray, sent: np.ndarray) -> None:
         # The interval from the last N_DT_RECENT stamps, whatever the chunks: at a low rate
         # every chunk holds one sample.
         self._recent_t = np.concatenate([self._recent_t, t])[-N_DT_RECENT:]
@@ -293,24 +312,28 @@ class ShimmyWatch:
             if abs(dt - self.dt) > 0.05 * self.dt:
                 self._log.info(f'Imu interval changed: {self.dt:g} s -> {dt:g} s')
                 self._rebuild(dt)
-        # The samples must cover the watch: judge only up to where they stop covering it.
-        fail = (first_uncovered(t, self.t_hit, self.dt, self.t_last)
-                if self.watching() else None)
-        n = t.size if fail is None else fail
         prev_t = self.t_last
         self.received += t.size
         if self.t_first is None:
             self.t_first = float(t[0])
         self.t_last = float(t[-1])
+        self._hist.append(t, a, sent)
+        self._judge(t, a, prev_t)
+
+    def _judge(self, t: np.ndarray, a: np.ndarray, prev_t: float | None) -> None:
+        """Feed the criterion samples that follow ``prev_t`` (None: none before them).
+
+        The samples must cover the watch: it is judged only up to where they stop covering
+        it, and ends unjudged there.
+        """
+        fail = first_uncovered(t, self.t_hit, self.dt, prev_t) if self.watching() else None
+        n = t.size if fail is None else fail
         if self.crit is not None:
             for verdict in self.crit.update(t[:n], a[:n]):
                 self._on_verdict(verdict)
-        n_keep = int(round(HISTORY_S / self.dt)) + 1
-        self._hist_t = np.concatenate([self._hist_t, t])[-n_keep:]
-        self._hist_a = np.concatenate([self._hist_a, a])[-n_keep:]
         if fail is None:
             return
-        if self.watching():
+        if self.watching():       # its new criterion is fed the kept samples
             self._end_unjudged(float(t[fail]), prev_t is None and fail == 0,
                                float(t[fail - 1]) if fail else prev_t)
         elif self.crit is not None:          # the verdict came before the gap
@@ -375,24 +398,49 @@ class ShimmyWatch:
         A clock that only comes again after silence is judged by the stamps, in flush.
         """
         self.flush()
-        if t_new < t_old and self.t_last is not None:
+        # back behind the samples (those of a new simulator may have come first)
+        if t_new < t_old and self.t_last is not None and t_new < self.t_last - 1.0:
             self._restart(t_new)
 
+    def ignore(self, reason: str | None) -> None:
+        """Stop feeding samples while ``reason`` holds (None: feed again, a new stream).
+
+        Two simulators publish into one domain: their samples are no stream to judge. The
+        watch is abandoned and the history forgotten; the sequence numbers are still
+        counted (every sample received).
+        """
+        if (reason is None) == (self.ignoring is None):
+            return
+        self.ignoring = reason
+        if reason is None:
+            self._log.info(f'one simulator again: {IMU_TOPIC} samples are judged again')
+            return
+        self.flush()
+        self._log.error(f'{reason}: {IMU_TOPIC} samples ignored until one stops' + (
+            f', the watch of the hit at t={self.t_hit:.6f} s abandoned'
+            if self.watching() else ''))
+        self._forget()
+        self._emit_status()
+
     def _restart(self, t0: float) -> None:
+        """Start a new stream: the simulator restarted (its time went back to ``t0`` [s])."""
         watching = self.watching()
         self._log.warning(
             f'simulated time went back from t={self.t_last:.6f} s to t={t0:.6f} s (the '
             'simulator restarted): Imu history cleared' + (
                 f', the watch of the hit at t={self.t_hit:.6f} s abandoned'
                 if watching else ''))
-        if watching:
+        self._forget()
+
+    def _forget(self) -> None:
+        """Abandon the watch and forget the stream (a new one begins)."""
+        if self.watching():
             self._publish_verdict(OUTCOME_ABANDONED)
             self.t_hit = None
         self._unjudged = None
         self.t_last = None
         self.t_first = None
-        self._hist_t = np.empty(0)
-        self._hist_a = np.empty(0)
+        self._hist.clear()
         self._recent_t = np.empty(0)
         if self.dt is not None:
             self._rebuild(self.dt)

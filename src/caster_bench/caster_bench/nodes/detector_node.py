@@ -128,7 +128,7 @@ class DetectorNode(Node):
         self._speed_sub = self.create_subscription(Float64, SPEED_TOPIC, self._on_speed,
                                                    SPEED_READER_QOS)
         self._watch = SimulatorWatch(self, on_restart=self._on_sim_restart,
-                                     on_alive=lambda alive: self._publish_status())
+                                     on_alive=self._on_alive)
         self._timer = self.create_timer(PERIODIC_S, self._periodic, clock=steady_clock())
         self.get_logger().info(
             f'watching {IMU_TOPIC}: shimmy when the amplitude stays >= '
@@ -158,8 +158,9 @@ class DetectorNode(Node):
                 'ignored an acknowledgement of an applied hit without a finite time >= 0: '
                 f't_applied_s={ack.t_applied!r}')
             return
-        age_s = (info['received_timestamp'] - info['source_timestamp']) * 1e-9
-        self._eng.on_ack(ack.t_applied, ack.hit_id, age_s)
+        sent_ns = info['source_timestamp']
+        self._eng.on_ack(ack.t_applied, ack.hit_id, sent_ns * 1e-9,
+                         (info['received_timestamp'] - sent_ns) * 1e-9)
 
     def _on_imu(self, raw: bytes, info) -> None:
         # One executor round trip per message cannot keep up with several thousand per
@@ -175,6 +176,7 @@ class DetectorNode(Node):
         t, a = imu_stamp_accel(raw)
         eng.t_buf.append(t)
         eng.a_buf.append(a)
+        eng.sent_buf.append(info['source_timestamp'] * 1e-9)
         eng.seq_buf.append(info['publication_sequence_number'] or 0)
         eng.ns_buf.append(stamp_ns(raw))
         eng.heard()
@@ -182,7 +184,7 @@ class DetectorNode(Node):
     def _drain(self) -> None:
         """Take every Imu sample already queued (also before judging a silence)."""
         eng = self._eng
-        tb, ab, sb, nb = eng.t_buf, eng.a_buf, eng.seq_buf, eng.ns_buf
+        tb, ab, pb, sb, nb = eng.t_buf, eng.a_buf, eng.sent_buf, eng.seq_buf, eng.ns_buf
         n0 = len(tb)
         handle = self._imu_sub.handle
         with handle:
@@ -190,16 +192,23 @@ class DetectorNode(Node):
                 taken = handle.take_message(Imu, True)
                 if taken is None:
                     break
-                t, a = imu_stamp_accel(taken[0])
+                raw, info = taken
+                t, a = imu_stamp_accel(raw)
                 tb.append(t)
                 ab.append(a)
-                sb.append(taken[1]['publication_sequence_number'] or 0)
-                nb.append(stamp_ns(taken[0]))
+                pb.append(info['source_timestamp'] * 1e-9)
+                sb.append(info['publication_sequence_number'] or 0)
+                nb.append(stamp_ns(raw))
         if len(tb) > n0:
             eng.heard()
 
     def _on_sim_restart(self, t_old: float, t_new: float) -> None:
         self._eng.on_sim_restart(t_old, t_new)
+
+    def _on_alive(self, alive: bool) -> None:
+        self._drain()
+        self._eng.ignore(self._watch.describe() if self._watch.conflict else None)
+        self._publish_status()
 
     # ---- outputs --------------------------------------------------------------------------
     def _publish_status(self) -> None:
@@ -224,6 +233,7 @@ class DetectorNode(Node):
 
     def _periodic(self) -> None:
         self._drain()
+        self._eng.ignore(self._watch.describe() if self._watch.conflict else None)
         self._eng.flush()
         self._eng.check_silence(self._watch)
         self._publish_status()

@@ -144,7 +144,8 @@ class PendulumNode(Node):
     # -- the service --------------------------------------------------------------------
     def _refusal(self) -> str | None:
         if not self._watch.alive:
-            return f'refused: {self._watch.describe()}: is the simulator running?'
+            return f'refused: {self._watch.describe()}' + (
+                '' if self._watch.conflict else ': is the simulator running?')
         if self._firing:
             return 'refused: a fire is waiting for its acknowledgement'
         now = self._watch.sim_time

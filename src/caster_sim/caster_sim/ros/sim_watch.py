@@ -10,12 +10,21 @@ by the time its first ``/clock`` gets through discovery; one that only stalled f
 than the timeout is treated the same, which costs nothing but a re-arm). A steady timer
 notices the simulator falling silent without any message (``on_alive``).
 
+Two simulators in one domain (a second ``sim_node`` started by mistake, or another user's
+bench on the same ``ROS_DOMAIN_ID``) make ``/clock`` jump between two times. Each writer
+numbers its messages (the DDS publication sequence number), and a restart makes that
+number go back once; going back again and again (:data:`CONFLICT_DROPS` times within
+:data:`CONFLICT_WINDOW_S`) is two writers. While it lasts, :attr:`alive` is False and
+:meth:`describe` says so: no node takes either clock for the simulator's, and the
+pendulum refuses to fire.
+
 :func:`default_to_sim_time` makes a node run on the simulator's clock unless the user gave
 ``use_sim_time`` explicitly (``-p use_sim_time:=false`` keeps the wall clock).
 """
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Callable, Optional
 
@@ -27,6 +36,8 @@ from .contract import CLOCK_READER_QOS, CLOCK_TOPIC, SIM_NODE
 
 ALIVE_TIMEOUT_S = 1.0      # wall seconds without /clock after which the simulator is gone
 CHECK_PERIOD_S = 0.1       # wall period of the silence check
+CONFLICT_DROPS = 3         # /clock sequence numbers going back this often ...
+CONFLICT_WINDOW_S = 2.0    # ... within this many wall seconds: two simulators publish
 
 
 def steady_clock() -> Clock:
@@ -70,13 +81,24 @@ class SimulatorWatch:
         self._wall: Optional[float] = None      # steady time of the last /clock
         self.restarts = 0
         self._alive = False
+        self._seq: Optional[int] = None         # publication sequence number of the last
+        self._drops: list[float] = []           # steady times it went back
+        self._span = (math.inf, -math.inf)      # the clocks seen while it went back [s]
+        self._was_conflict = False
         node.create_subscription(ClockMsg, CLOCK_TOPIC, self._on_msg, CLOCK_READER_QOS)
         node.create_timer(CHECK_PERIOD_S, self._check, clock=steady_clock())
 
     @property
     def alive(self) -> bool:
-        """A /clock arrived within ``timeout_s`` wall seconds."""
-        return self._wall is not None and time.monotonic() - self._wall <= self.timeout_s
+        """A /clock arrived within ``timeout_s`` wall seconds, from one simulator."""
+        return (self._wall is not None and time.monotonic() - self._wall <= self.timeout_s
+                and not self.conflict)
+
+    @property
+    def conflict(self) -> bool:
+        """More than one simulator publishes /clock (see the module doc)."""
+        now = time.monotonic()
+        return sum(now - d <= CONFLICT_WINDOW_S for d in self._drops) >= CONFLICT_DROPS
 
     @property
     def silent_s(self) -> float:
@@ -87,18 +109,38 @@ class SimulatorWatch:
         """'' while alive, else why not (names the simulator)."""
         if self.alive:
             return ''
+        if self.conflict:
+            lo, hi = self._span
+            return (f'two simulators: {CLOCK_TOPIC} comes from more than one publisher '
+                    f'(its time jumps between t={lo:.3f} s and t={hi:.3f} s); stop one, or '
+                    'give each bench its own ROS_DOMAIN_ID')
         if self._wall is None:
             return f'no simulator: no {CLOCK_TOPIC} from /{SIM_NODE} yet'
         return (f'simulator silent: no {CLOCK_TOPIC} from /{SIM_NODE} for '
                 f'{self.silent_s:.1f} s (last t={self.sim_time:.3f} s)')
 
-    def _on_msg(self, msg: ClockMsg) -> None:
+    def _on_msg(self, msg: ClockMsg, info) -> None:
         ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
         old = self.sim_time_ns
-        silent = old is not None and not self.alive
+        now = time.monotonic()
+        silent = old is not None and (self._wall is None or now - self._wall > self.timeout_s)
+        seq = info['publication_sequence_number']
+        if seq is not None and self._seq is not None and seq <= self._seq:
+            self._drops = [d for d in self._drops if now - d <= CONFLICT_WINDOW_S] + [now]
+            if len(self._drops) == 1:
+                self._span = (math.inf, -math.inf)
+            self._span = (min(self._span[0], ns * 1e-9, old * 1e-9),
+                          max(self._span[1], ns * 1e-9, old * 1e-9))
+        self._seq = seq
         self.sim_time_ns, self.sim_time = ns, ns * 1e-9
-        self._wall = time.monotonic()
-        if old is not None and (ns < old or silent):
+        self._wall = now
+        if self.conflict:           # neither clock is the simulator's: no restarts
+            self._was_conflict = True
+            self._check()
+            return
+        # the one left after a conflict is a new simulator to every node
+        if old is not None and (ns < old or silent or self._was_conflict):
+            self._was_conflict = False
             self.restarts += 1
             if self._on_restart is not None:
                 self._on_restart(old * 1e-9, ns * 1e-9)
