@@ -234,6 +234,39 @@ def write_bag(path, n_imu=3000, **kw):
     return counts
 
 
+def one_hit_bag(path, n: int, log_step_ns: int, record_topic: tuple[str, str],
+                records: dict, ay=lambda t: 0.0, with_speed: bool = True) -> None:
+    """Write a bag (the project's writer, no DDS) of 1 kHz Imu and a hit at 1 s.
+
+    The hit is announced at 0.9 s on /pendulum/hit; ``ay(t)`` is the Imu's
+    linear_acceleration.y at ``t`` s (None: no sample then); /treadmill/speed says 2.5 m/s
+    every 0.1 s if ``with_speed``; ``record_topic`` (name, type) is the detector's record,
+    there even when ``records`` ({sample index: message}) is empty. Log times advance
+    ``log_step_ns`` a sample.
+    """
+    from std_msgs.msg import Float64, Float64MultiArray
+
+    from caster_bench.bag.writer import BagWriter
+    w = BagWriter(str(path))
+    ti = w.add_topic('/caster/imu', 'sensor_msgs/msg/Imu')
+    th = w.add_topic('/pendulum/hit', 'std_msgs/msg/Float64MultiArray')
+    ts = w.add_topic('/treadmill/speed', 'std_msgs/msg/Float64')
+    tv = w.add_topic(*record_topic)
+    t0 = 1_800_000_000_000_000_000
+    for i in range(n):
+        log = t0 + i * log_step_ns
+        a = ay(i * 1e-3)
+        if a is not None:
+            w.write(ti, log, _ser(make_imu(i, ay=a)), log)
+        if i == 900:
+            w.write(th, log, _ser(Float64MultiArray(data=[1.0, 0.01, 20.0])), log)
+        if with_speed and i % 100 == 0:
+            w.write(ts, log, _ser(Float64(data=2.5)), log)
+        if i in records:
+            w.write(tv, log, _ser(records[i]), log)
+    w.close()
+
+
 def _ser(msg) -> bytes:
     from rclpy.serialization import serialize_message
     return serialize_message(msg)

@@ -11,7 +11,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from caster_bench.analysis.hits import analyze_bag, imu_stamp_accel
 from caster_bench.bag.writer import BagWriter
-from tests.bag._helpers import make_imu, run_cli
+from tests.bag._helpers import make_imu, one_hit_bag, run_cli
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 
@@ -29,25 +29,14 @@ def test_imu_fast_path_matches_typestore(frame):
 
 def synthetic_bag(path, verdict: bool | None, n=12500, with_speed=True):
     """1 kHz Imu, a sustained 20 Hz 1.5 m/s^2 sine after a hit at t=1 s."""
-    from std_msgs.msg import Bool, Float64, Float64MultiArray
-    w = BagWriter(str(path))
-    ti = w.add_topic('/caster/imu', 'sensor_msgs/msg/Imu')
-    th = w.add_topic('/pendulum/hit', 'std_msgs/msg/Float64MultiArray')
-    ts = w.add_topic('/treadmill/speed', 'std_msgs/msg/Float64')
-    tv = w.add_topic('/shimmy/detected', 'std_msgs/msg/Bool')
-    t0 = 1_800_000_000_000_000_000
-    for i in range(n):
-        t = i * 1e-3
-        log = t0 + i * 500_000                   # recorded at a real-time factor of 2
-        ay = 1.5 * math.sin(2 * math.pi * 20.0 * (t - 1.0)) if t >= 1.0 else 0.0
-        w.write(ti, log, serialize_message(make_imu(i, ay=ay)), log)
-        if i == 900:
-            w.write(th, log, serialize_message(Float64MultiArray(data=[1.0, 0.01, 20.0])), log)
-        if with_speed and i % 100 == 0:
-            w.write(ts, log, serialize_message(Float64(data=2.5)), log)
-        if verdict is not None and i == 11100:
-            w.write(tv, log, serialize_message(Bool(data=verdict)), log)
-    w.close()
+    from std_msgs.msg import Bool
+
+    def ay(t):
+        return 1.5 * math.sin(2 * math.pi * 20.0 * (t - 1.0)) if t >= 1.0 else 0.0
+    one_hit_bag(path, n, 500_000,                # recorded at a real-time factor of 2
+                ('/shimmy/detected', 'std_msgs/msg/Bool'),
+                {} if verdict is None else {11100: Bool(data=verdict)}, ay=ay,
+                with_speed=with_speed)
 
 
 def test_agreement_and_values(tmp_path):

@@ -9,15 +9,12 @@ from __future__ import annotations
 import json
 import math
 
-from rclpy.serialization import serialize_message
-
 from caster_bench.analysis.hits import analyze_bag
-from caster_bench.bag.writer import BagWriter
 from caster_sim.ros.contract import (OUTCOME_UNJUDGED_START, OUTCOMES, Verdict,
                                      encode_verdict)
-from tests.bag._helpers import make_imu, run_cli
+from tests.bag._helpers import one_hit_bag, run_cli
 
-T_HIT = 1.0
+T_HIT = 1.0         # the hit of one_hit_bag
 
 
 def _bag(path, imu_from: float, unjudged_record: bool, n: int = 4000) -> None:
@@ -25,28 +22,10 @@ def _bag(path, imu_from: float, unjudged_record: bool, n: int = 4000) -> None:
 
     Flat Imu: a caster at rest; optionally the detector's not-judged record of that hit.
     """
-    from std_msgs.msg import Float64, Float64MultiArray
-    w = BagWriter(str(path))
-    ti = w.add_topic('/caster/imu', 'sensor_msgs/msg/Imu')
-    th = w.add_topic('/pendulum/hit', 'std_msgs/msg/Float64MultiArray')
-    ts = w.add_topic('/treadmill/speed', 'std_msgs/msg/Float64')
-    tv = w.add_topic('/shimmy/verdict', 'std_msgs/msg/Float64MultiArray')
-    t0 = 1_800_000_000_000_000_000
-    for i in range(n):
-        t = i * 1e-3
-        log = t0 + i * 1_000_000
-        if i == 900:
-            w.write(th, log, serialize_message(Float64MultiArray(data=[T_HIT, 0.01, 20.0])),
-                    log)
-        if i % 100 == 0:
-            w.write(ts, log, serialize_message(Float64(data=2.5)), log)
-        if t >= imu_from - 1e-9:
-            w.write(ti, log, serialize_message(make_imu(i)), log)
-        if unjudged_record and i == 1600:
-            v = Verdict(1.0, T_HIT, imu_from, OUTCOME_UNJUDGED_START, math.nan, math.nan,
-                        2.5, 0)
-            w.write(tv, log, serialize_message(encode_verdict(v)), log)
-    w.close()
+    v = Verdict(1.0, T_HIT, imu_from, OUTCOME_UNJUDGED_START, math.nan, math.nan, 2.5, 0)
+    one_hit_bag(path, n, 1_000_000, ('/shimmy/verdict', 'std_msgs/msg/Float64MultiArray'),
+                {1600: encode_verdict(v)} if unjudged_record else {},
+                ay=lambda t: 0.0 if t >= imu_from - 1e-9 else None)
 
 
 def test_a_bag_that_begins_after_the_hit_is_not_recomputed_as_decayed(tmp_path):

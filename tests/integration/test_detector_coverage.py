@@ -11,53 +11,52 @@ The test plays the simulator with real publishers (helpers of test_pendulum_dete
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 import math
 import threading
 import time
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import Imu
-from std_msgs.msg import Bool, Float64, Float64MultiArray
+from diagnostic_msgs.msg import DiagnosticStatus
+from std_msgs.msg import Float64MultiArray
 
 from caster_sim.ros.contract import (
     ACK_APPLIED, DETECTOR_STATE_QOS, DETECTOR_STATE_TOPIC, HIT_ACK_QOS, HIT_ACK_TOPIC,
     OUTCOME_SHIMMY, OUTCOME_UNJUDGED_GAP, OUTCOME_UNJUDGED_SILENT, OUTCOME_UNJUDGED_START,
     OUTCOME_UNJUDGED_STOPPED, VERDICT_QOS, VERDICT_TOPIC, HitAck, decode_detector_state,
     decode_verdict, encode_ack)
-from tests.integration._harness import NodeProcess, RosHelper, wait_until, tracebacks
+from tests.integration._harness import NodeProcess, RosHelper, tracebacks
 from tests.integration.test_pendulum_detector import (
-    DT, IMU_QOS, LATCHED, detector_values, play, publish_clock, synthetic_stream)
+    DT, detector_values, link_detector, play, publish_clock, synthetic_stream)
 
 SUSTAINED = (0.5, 1.0)   # synthetic_stream: a decaying sine after 0.5 s, sustained after 1 s
 HIT = 1.0
 
 
-def _start(ros_env, state: bool = False):
+@contextmanager
+def _detector(ros_env, state: bool = False):
+    """Start the detector node and link the test to it; stop it cleanly (exit 0) at the end.
+
+    Yields ``(node, ros, diags, detected, verdicts, states)``.
+    """
     node = NodeProcess('caster_bench', 'detector_node', env=ros_env).start()
     try:
-        return (node, *_connect(state))
+        ros, *recorders = _connect(state)
     except BaseException:
         node.stop()
         raise
+    try:
+        yield (node, ros, *recorders)
+    finally:
+        _stop(node, ros)
 
 
 def _connect(state: bool):
     ros = RosHelper('test_detector_coverage').__enter__()
-    diags = ros.record('/diagnostics', DiagnosticArray, qos=QoSProfile(
-        depth=1000, reliability=ReliabilityPolicy.RELIABLE), raw=False)
-    detected = ros.record('/shimmy/detected', Bool, qos=LATCHED, raw=False)
     verdicts = ros.record(VERDICT_TOPIC, Float64MultiArray, qos=VERDICT_QOS, raw=False)
     states = ros.record(DETECTOR_STATE_TOPIC, Float64MultiArray, qos=DETECTOR_STATE_QOS,
                         raw=False)
-    pubs = [ros.publisher('/caster/imu', Imu, IMU_QOS),
-            ros.publisher(HIT_ACK_TOPIC, Float64MultiArray, HIT_ACK_QOS),
-            ros.publisher('/treadmill/speed', Float64, 10),
-            ros.publisher('/clock', Clock, 10)]
-    wait_until(lambda: all(p.get_subscription_count() >= 1 for p in pubs), 30,
-               'the detector to match the test publishers')
+    diags, detected = link_detector(ros)
     ros.wait_for_publishers(VERDICT_TOPIC, timeout=30)
     if state:
         ros.wait_for_publishers(DETECTOR_STATE_TOPIC, timeout=30)
@@ -87,8 +86,7 @@ def _unjudged_status(diags):
 def test_a_hit_before_the_detectors_first_sample_is_not_judged(ros_env):
     # The detector hears of the hit (its acknowledgement) before any Imu sample, and the
     # samples begin 0.5 s after the hit: a flat start it must not call "decayed".
-    node, ros, diags, detected, verdicts, _ = _start(ros_env)
-    try:
+    with _detector(ros_env) as (node, ros, diags, detected, verdicts, _):
         t, a, keep = synthetic_stream(2.5, SUSTAINED)
         keep &= t >= HIT + 0.5
         a[:] = 0.0                    # what a decayed caster looks like: flat
@@ -103,15 +101,12 @@ def test_a_hit_before_the_detectors_first_sample_is_not_judged(ros_env):
         time.sleep(0.5)
         assert detected.count == 0, [m.data for m in detected.messages()]
         assert verdicts.count == 1, [decode_verdict(m.data) for m in verdicts.messages()]
-    finally:
-        _stop(node, ros)
 
 
 def test_a_gap_in_the_window_is_not_judged_and_two_missing_samples_are_tolerated(ros_env):
     # A sustained vibration after the hit: without the gap it is shimmy at t = 11 s. Two
     # samples missing at 1.5 s are tolerated, 50 missing at 2.0 s end the watch unjudged.
-    node, ros, diags, detected, verdicts, _ = _start(ros_env)
-    try:
+    with _detector(ros_env) as (node, ros, diags, detected, verdicts, _):
         t, a, keep = synthetic_stream(2.5, SUSTAINED)
         for t_gap, n in ((1.5, 2), (2.0, 50)):
             i = int(np.searchsorted(t, t_gap))
@@ -124,13 +119,10 @@ def test_a_gap_in_the_window_is_not_judged_and_two_missing_samples_are_tolerated
         st = detector_values(_unjudged_status(diags))
         assert 'no /caster/imu sample between' in st['_message'], st
         assert detected.count == 0
-    finally:
-        _stop(node, ros)
 
 
 def test_an_imu_stream_that_stops_while_the_clock_runs_is_not_judged(ros_env):
-    node, ros, diags, detected, verdicts, _ = _start(ros_env)
-    try:
+    with _detector(ros_env) as (node, ros, diags, detected, verdicts, _):
         t, a, keep = synthetic_stream(1.6, SUSTAINED)
         play(ros, t, a, keep, (HIT,))
         t0 = time.monotonic()
@@ -150,8 +142,6 @@ def test_an_imu_stream_that_stops_while_the_clock_runs_is_not_judged(ros_env):
                     and 'no /caster/imu sample for' in s['_message'])
         diags.wait_for(silent_error, timeout=5, what='an ERROR status naming the silent Imu')
         assert detected.count == 0
-    finally:
-        _stop(node, ros)
 
 
 def _play_until_stopped(ros, t, a, keep):
@@ -162,8 +152,7 @@ def _play_until_stopped(ros, t, a, keep):
 
 
 def test_the_detector_state_says_when_a_hit_would_be_judged(ros_env):
-    node, ros, diags, detected, verdicts, states = _start(ros_env, state=True)
-    try:
+    with _detector(ros_env, state=True) as (node, ros, diags, detected, verdicts, states):
         first = decode_detector_state(states.wait_for(lambda m: True, timeout=10,
                                                       what='a detector state').data)
         assert not first.ready and math.isnan(first.roller_speed), first
@@ -184,16 +173,13 @@ def test_the_detector_state_says_when_a_hit_would_be_judged(ros_env):
         after = [decode_detector_state(m.data) for m in states.messages(n)]
         assert after and not after[-1].ready, after
         player.join(15.0)
-    finally:
-        _stop(node, ros)
 
 
 def test_a_lowered_imu_rate_is_measured_and_a_window_across_it_is_not_judged(ros_env):
     # 1 kHz up to 1 s, then 10 Hz (imu_rate_hz lowered at run time): each 10 Hz sample
     # arrives alone, and the detector must still measure the new interval. The watch of
     # the hit at 0.5 s spans the change: not judged, and no sample is called lost.
-    node, ros, diags, detected, verdicts, _ = _start(ros_env)
-    try:
+    with _detector(ros_env) as (node, ros, diags, detected, verdicts, _):
         fast = np.round(np.arange(1, 1001) * DT, 9)
         slow = np.round(1.0 + np.arange(1, 81) * 0.1, 9)
         t = np.concatenate([fast, slow])
@@ -212,16 +198,13 @@ def test_a_lowered_imu_rate_is_measured_and_a_window_across_it_is_not_judged(ros
         values = detector_values(last)
         assert abs(float(values['imu_interval_s']) - 0.1) < 1e-9, values
         assert values['imu_lost'] == '0', values
-    finally:
-        _stop(node, ros)
 
 
 def test_bad_inputs_are_never_judged(ros_env):
     # An "applied" acknowledgement without a finite time is not watched; ten samples with
     # a NaN acceleration inside a real hit's window are missing samples, not a vibration
     # that never falls below the threshold.
-    node, ros, diags, detected, verdicts, states = _start(ros_env, state=True)
-    try:
+    with _detector(ros_env, state=True) as (node, ros, diags, detected, verdicts, states):
         for t_applied in (math.nan, -48.0):    # -48: it passed for a restarted simulator
             ros.publish(HIT_ACK_TOPIC, encode_ack(HitAck(7.0, ACK_APPLIED, t_applied, 0.01,
                                                          20.0, 0.5)), HIT_ACK_QOS)
@@ -240,8 +223,6 @@ def test_bad_inputs_are_never_judged(ros_env):
         assert abs(v.t_verdict - t[i + 10]) <= 1e-9, v
         assert verdicts.count == 1 and detected.count == 0
         assert 'non-finite linear_acceleration.y dropped' in node.output, node.output
-    finally:
-        _stop(node, ros)
 
 
 def test_the_rule_of_coverage_and_of_old_acknowledgements():
@@ -278,13 +259,10 @@ def test_the_rule_of_coverage_and_of_old_acknowledgements():
 def test_a_detector_stopped_during_a_watch_says_so(ros_env):
     # Ctrl-C 0.5 simulated s into a watch: a new detector would not take the hit up, so a
     # client waiting for its verdict hears that it will not come.
-    node, ros, diags, detected, verdicts, _ = _start(ros_env)
-    try:
+    with _detector(ros_env) as (node, ros, diags, detected, verdicts, _):
         t, a, keep = synthetic_stream(1.5, SUSTAINED)
         play(ros, t, a, keep, (HIT,))
         assert node.stop() == 0, node.output
         v = _one_verdict(verdicts, node, diags, timeout=5)
         assert v.outcome == OUTCOME_UNJUDGED_STOPPED and v.t_hit == HIT, v
         assert abs(v.t_verdict - 1.5) <= 1e-9, v
-    finally:
-        _stop(node, ros)

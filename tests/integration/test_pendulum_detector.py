@@ -329,20 +329,30 @@ def play(ros: RosHelper, t, a, keep, hits, rate: float = 2000.0, lead: float = 0
                 time.sleep(ahead)
 
 
+def link_detector(ros: RosHelper):
+    """Record the detector's /diagnostics and /shimmy/detected; publish what it reads.
+
+    Returns the two recorders once the detector has matched every test publisher
+    (/caster/imu, the hit acknowledgements, /treadmill/speed, /clock).
+    """
+    diags = ros.record('/diagnostics', DiagnosticArray, qos=QoSProfile(
+        depth=1000, reliability=ReliabilityPolicy.RELIABLE), raw=False)
+    detected = ros.record('/shimmy/detected', Bool, qos=LATCHED, raw=False)
+    pubs = [ros.publisher('/caster/imu', Imu, IMU_QOS),
+            ros.publisher(HIT_ACK_TOPIC, Float64MultiArray, HIT_ACK_QOS),
+            ros.publisher('/treadmill/speed', Float64, 10),
+            ros.publisher('/clock', Clock, 10)]
+    # matched on the writers' side: what a message needs to reach the detector
+    wait_until(lambda: all(p.get_subscription_count() >= 1 for p in pubs), 30,
+               'the detector to match the test publishers')
+    return diags, detected
+
+
 @pytest.fixture
 def detector(ros_env):
     with NodeProcess('caster_bench', 'detector_node', env=ros_env) as node, \
             RosHelper('test_detector') as ros:
-        diags = ros.record('/diagnostics', DiagnosticArray, qos=QoSProfile(
-            depth=1000, reliability=ReliabilityPolicy.RELIABLE), raw=False)
-        detected = ros.record('/shimmy/detected', Bool, qos=LATCHED, raw=False)
-        pubs = [ros.publisher('/caster/imu', Imu, IMU_QOS),
-                ros.publisher(HIT_ACK_TOPIC, Float64MultiArray, HIT_ACK_QOS),
-                ros.publisher('/treadmill/speed', Float64, 10),
-                ros.publisher('/clock', Clock, 10)]
-        # matched on the writers' side: what a message needs to reach the detector
-        wait_until(lambda: all(p.get_subscription_count() >= 1 for p in pubs), 30,
-                   'the detector to match the test publishers')
+        diags, detected = link_detector(ros)
         ros.wait_for_publishers('/shimmy/detected', timeout=30)
         ros.wait_for_publishers('/diagnostics', timeout=30)
         yield node, ros, diags, detected

@@ -21,7 +21,6 @@ the swivel slipping or sticking), each ending on a terminal event
 from __future__ import annotations
 
 import statistics
-import time
 
 import numba
 import numpy as np
@@ -34,6 +33,7 @@ from caster_sim.physics.simulate import H_MAX_DEFAULT, simulate
 from caster_sim.physics.stability import critical_speed
 
 from ..perf.machine import machine
+from ..perf.timing import best_of
 from ._common import argument_type, case_list, number, print_json
 
 DURATION_S = 12.0
@@ -70,23 +70,13 @@ def _metrics(traj) -> tuple[float, float]:
     return shimmy.amplitude(a), shimmy.dominant_frequency(traj.t[last], a)
 
 
-def _timed(fn, repeats: int):
-    """Best wall time of ``repeats`` calls (the least disturbed by the rest of the machine)."""
-    best, result = float('inf'), None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        result = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, result
-
-
 def _strong_friction(speed_factor: float, repeats: int) -> dict:
     """Measure the rtf of one run with the strongest swivel friction and its error vs scipy."""
     f = STRONG_FRICTION
     v = min(speed_factor * critical_speed(CasterParams.from_case(f['case'])).speed,
             SPEED_MAX_MPS)
     params = CasterParams.from_case(f['case'], l_N=f['l_N'], mu_theta=f['mu_theta'])
-    wall, traj = _timed(lambda: simulate(params, v, DURATION_S), repeats)
+    wall, traj = best_of(lambda: simulate(params, v, DURATION_S), repeats)
     ref = solve_with_scipy(params, v, DURATION_S, **REFERENCE)
     hit = (ref.t > 0.5) & (ref.t <= 1.5)
     peak = float(abs(ref.a_lateral[hit]).max())
@@ -106,12 +96,12 @@ def run(args) -> int:
     for case in sorted(set(cases) | set(base_cases)):
         params = CasterParams.from_case(case)
         v = min(args.speed_factor * critical_speed(params).speed, SPEED_MAX_MPS)
-        wall, traj = _timed(lambda: simulate(params, v, DURATION_S), args.repeats)
+        wall, traj = best_of(lambda: simulate(params, v, DURATION_S), args.repeats)
         amp, freq = _metrics(traj)
         rows[case] = {'case': case, 'speed_mps': v, 'wall_s': wall, 'rtf': DURATION_S / wall,
                       'amplitude_mps2': amp, 'frequency_hz': freq}
         if case in base_cases:
-            wall_b, _ = _timed(lambda: solve_with_scipy(params, v, DURATION_S, **BASELINE), 1)
+            wall_b, _ = best_of(lambda: solve_with_scipy(params, v, DURATION_S, **BASELINE), 1)
             ref = solve_with_scipy(params, v, DURATION_S, **REFERENCE)
             amp_r, freq_r = _metrics(ref)
             rows[case].update({

@@ -21,6 +21,7 @@ from caster_sim.physics import hopf
 from caster_sim.physics.stability import critical_speed
 
 from .machine import machine
+from .timing import best_of
 from ..chart.inverse import (_crit, _none, find_intervals, hit_task, persistence_verdicts,
                              safe_linear, vary)
 from ..chart.map2d import linear_map
@@ -29,13 +30,8 @@ from ..chart.sweep import warm_up
 BRUTE_POINTS = 20   # per axis
 
 
-def _best(fn, repeat: int = 3):
-    best, out = float('inf'), None
-    for _ in range(repeat):
-        t = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t)
-    return best, out
+def _best(fn):
+    return best_of(fn, 3)
 
 
 def _brute(design, names_values):

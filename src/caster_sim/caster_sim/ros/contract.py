@@ -5,7 +5,8 @@ bench definition, the launch file and the tests take their names from here; READ
 "ROS interfaces", documents the same. Custom .msg packages do not build from the PyPI
 wheels, so the machine messages are ``std_msgs/Float64MultiArray`` with a fixed layout
 (``layout.dim[0].label`` names the fields, ``size`` = ``stride`` = their number). Each
-layout has one encoder and one decoder here; no program reads data out of human text.
+layout has one encoder and one decoder here, over the fields of its dataclass (in the
+layout's order); no program reads data out of human text.
 
 Machine messages (all times simulated seconds, forces N):
 
@@ -42,9 +43,10 @@ Machine messages (all times simulated seconds, forces N):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
+import functools
 import math
-from typing import Sequence
+from typing import Sequence, get_type_hints
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
@@ -138,6 +140,27 @@ def _values(data, n: int, what: str) -> list[float]:
     return values
 
 
+# How a double of a layout becomes its dataclass field, by the field's type.
+_FROM_DOUBLE = {bool: lambda x: x != 0.0, int: int, float: float}
+
+
+@functools.cache
+def _converters(cls) -> tuple:
+    hints = get_type_hints(cls)
+    return tuple(_FROM_DOUBLE[hints[f.name]] for f in fields(cls))
+
+
+def _encode(obj, labels: Sequence[str]) -> Float64MultiArray:
+    """Return the message of a layout dataclass: its fields in order, labelled ``labels``."""
+    return _array(','.join(labels), [getattr(obj, f.name) for f in fields(obj)])
+
+
+def _decode(cls, data, labels: Sequence[str], what: str):
+    """Return the ``cls`` of a message's ``data`` (ValueError unless ``len(labels)`` values)."""
+    values = _values(data, len(labels), what)
+    return cls(*(convert(x) for convert, x in zip(_converters(cls), values)))
+
+
 def roller_speed(state_msg) -> float:
     """Return the roller speed [m/s] of a /caster/state JointState (nan if it has none)."""
     v = state_msg.velocity
@@ -166,12 +189,12 @@ class Hit:
 
 def encode_hit(hit: Hit) -> Float64MultiArray:
     """Encode a Hit as its /pendulum/hit message."""
-    return _array(','.join(HIT_FIELDS), [hit.t_start, hit.duration, hit.peak, hit.hit_id])
+    return _encode(hit, HIT_FIELDS)
 
 
 def decode_hit(data) -> Hit:
     """Decode the Hit of a message's ``data`` (ValueError if it does not have 4 values)."""
-    return Hit(*_values(data, len(HIT_FIELDS), HIT_TOPIC))
+    return _decode(Hit, data, HIT_FIELDS, HIT_TOPIC)
 
 
 # --- /caster_sim/hit_ack -------------------------------------------------------------------
@@ -215,14 +238,12 @@ class HitAck:
 
 def encode_ack(ack: HitAck) -> Float64MultiArray:
     """Encode a HitAck as its /caster_sim/hit_ack message."""
-    return _array(','.join(ACK_FIELDS), [ack.hit_id, ack.status, ack.t_applied,
-                                         ack.duration, ack.peak, ack.t_requested])
+    return _encode(ack, ACK_FIELDS)
 
 
 def decode_ack(data) -> HitAck:
     """Decode the HitAck of a message's ``data`` (ValueError if the count is wrong)."""
-    v = _values(data, len(ACK_FIELDS), HIT_ACK_TOPIC)
-    return HitAck(v[0], int(v[1]), *v[2:])
+    return _decode(HitAck, data, ACK_FIELDS, HIT_ACK_TOPIC)
 
 
 def _spec_text(name: str) -> str:
@@ -313,16 +334,12 @@ class PendulumState:
 
 def encode_pendulum_state(s: PendulumState) -> Float64MultiArray:
     """Encode a PendulumState as its /pendulum/state message."""
-    return _array(','.join(PENDULUM_STATE_FIELDS),
-                  [s.armed, s.t_ready, s.hits, s.last_hit_id, s.last_t_hit,
-                   s.simulator_alive, s.sim_time, s.hit_subscribers])
+    return _encode(s, PENDULUM_STATE_FIELDS)
 
 
 def decode_pendulum_state(data) -> PendulumState:
     """Decode the PendulumState of a message's ``data`` (ValueError if the count is wrong)."""
-    v = _values(data, len(PENDULUM_STATE_FIELDS), PENDULUM_STATE_TOPIC)
-    return PendulumState(v[0] != 0.0, v[1], int(v[2]), v[3], v[4], v[5] != 0.0, v[6],
-                         int(v[7]))
+    return _decode(PendulumState, data, PENDULUM_STATE_FIELDS, PENDULUM_STATE_TOPIC)
 
 
 # --- /shimmy/verdict -----------------------------------------------------------------------
@@ -406,15 +423,12 @@ class Verdict:
 
 def encode_verdict(v: Verdict) -> Float64MultiArray:
     """Encode a Verdict as its /shimmy/verdict message."""
-    return _array(','.join(VERDICT_FIELDS),
-                  [v.hit_id, v.t_hit, v.t_verdict, v.outcome, v.amplitude, v.frequency,
-                   v.roller_speed, v.imu_lost])
+    return _encode(v, VERDICT_FIELDS)
 
 
 def decode_verdict(data) -> Verdict:
     """Decode the Verdict of a message's ``data`` (ValueError if the count is wrong)."""
-    v = _values(data, len(VERDICT_FIELDS), VERDICT_TOPIC)
-    return Verdict(v[0], v[1], v[2], int(v[3]), v[4], v[5], v[6], int(v[7]))
+    return _decode(Verdict, data, VERDICT_FIELDS, VERDICT_TOPIC)
 
 
 # --- /shimmy_detector/state --------------------------------------------------------------
@@ -445,13 +459,9 @@ class DetectorState:
 
 def encode_detector_state(s: DetectorState) -> Float64MultiArray:
     """Encode a DetectorState as its /shimmy_detector/state message."""
-    return _array(','.join(DETECTOR_STATE_FIELDS),
-                  [s.ready, s.roller_speed, s.imu_interval, s.last_imu_stamp, s.imu_received,
-                   s.imu_lost, s.hits, s.verdicts, s.simulator_alive])
+    return _encode(s, DETECTOR_STATE_FIELDS)
 
 
 def decode_detector_state(data) -> DetectorState:
     """Decode the DetectorState of a message's ``data`` (ValueError if the count is wrong)."""
-    v = _values(data, len(DETECTOR_STATE_FIELDS), DETECTOR_STATE_TOPIC)
-    return DetectorState(v[0] != 0.0, v[1], v[2], v[3], int(v[4]), int(v[5]), int(v[6]),
-                         int(v[7]), v[8] != 0.0)
+    return _decode(DetectorState, data, DETECTOR_STATE_FIELDS, DETECTOR_STATE_TOPIC)
