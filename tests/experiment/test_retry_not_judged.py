@@ -1,13 +1,12 @@
 """The occurrence experiment's trial fires again when the detector could not judge a hit.
 
 On the real bench (the node executables on DDS, started as `caster-bench run` starts
-them), with a real fault: right after a hit's acknowledgement on /caster_sim/hit_ack (once
-its 10 ms pulse is over) the simulator's ``imu_rate_hz`` is lowered from 1000 to 10 Hz, so
-the next Imu sample comes 0.1 s later, far beyond the detector's 1 ms interval, and it
-ends the watch "not judged: Imu samples missing in the window" (outcome 5 on
-/shimmy/verdict). Case 1 at 0.5 m/s decays 0.79 simulated seconds after a hit (the
-physics core), so the lowered rate must come within that: the real-time factor of 0.5
-leaves twice that in wall time.
+them), with a real fault: right after a hit's acknowledgement on /caster_sim/hit_ack the
+simulator's ``imu_rate_hz`` is lowered from 1000 to 10 Hz, so the next Imu sample comes
+0.1 s later, far beyond the detector's 1 ms interval, and it ends the watch "not judged:
+Imu samples missing in the window" (outcome 5 on /shimmy/verdict). Case 1 at 0.5 m/s
+decays 0.79 simulated seconds after a hit (the physics core), so the lowered rate must
+come within that: the real-time factor of 0.5 leaves twice that in wall time.
 """
 
 from __future__ import annotations
@@ -27,7 +26,6 @@ CASE, SPEED = 1, 0.5       # m/s, case 1: decays well below its occurrence speed
 RTF = 0.5                  # slower than real time: the fault thread has 1.4 wall s to act
 RATE_HZ, LOW_HZ = 1000, 10
 READY_S = 180.0            # a first start after a fresh build compiles the numba code
-PULSE_MARGIN_S = 0.005     # simulated s after the hit's pulse before the rate is lowered
 NOT_JUDGED = 'not judged: Imu samples missing in the window'
 
 
@@ -91,11 +89,6 @@ class RateFault:
     def _run(self):
         try:
             self.ack = self._poll(lambda: next(iter(applied(self.client, self.start)), None))
-            # Not during the pulse: a rate change while a pulse that began before the
-            # simulator's time is still on fails half-way in sim_node and stops its
-            # clock, a defect of its own that this test is not about.
-            over = self.ack.t_applied + self.ack.duration + PULSE_MARGIN_S
-            self._poll(lambda: True if self.client.now() >= over else None)
             self.client.set_parameters(SIM_NODE, imu_rate_hz=LOW_HZ)
             if self.restore:
                 self.outcome = self._poll(lambda: next(

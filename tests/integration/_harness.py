@@ -137,10 +137,21 @@ class NodeProcess:
         return self
 
     def _read(self) -> None:
-        for line in self.proc.stdout:
-            with self._cond:
-                self._lines.append(line.rstrip('\n'))
-                self._cond.notify_all()
+        # CASTER_BENCH_TEST_LOGS=DIR keeps every node's output (of passing tests too)
+        log_dir = os.environ.get('CASTER_BENCH_TEST_LOGS')
+        log = (open(os.path.join(log_dir, f'{self.name}-{self.proc.pid}.log'), 'w')
+               if log_dir else None)
+        try:
+            for line in self.proc.stdout:
+                if log is not None:
+                    log.write(line)
+                    log.flush()
+                with self._cond:
+                    self._lines.append(line.rstrip('\n'))
+                    self._cond.notify_all()
+        finally:
+            if log is not None:
+                log.close()
         with self._cond:
             self._cond.notify_all()
 

@@ -210,6 +210,10 @@ class ShimmyWatch:
             return
         if kind == ACK_RESTART:
             self._restart(t_applied)
+        elif self.t_last is not None and t_applied < self.t_last:
+            self._log.info(
+                f'hit {hit_id:.0f} at t={t_applied:.6f} s acknowledged {age_s:.3f} s ago, '
+                f'after samples up to t={self.t_last:.6f} s: judged from the kept samples')
         superseded = self.watching()
         if superseded:
             self._log.warning(

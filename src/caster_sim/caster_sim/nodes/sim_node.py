@@ -106,11 +106,7 @@ class CasterSimNode(Node):
         if set(changed) & {'imu_rate_hz', 'state_rate_hz'}:
             self._out.set_rates(int(v['imu_rate_hz']), int(v['state_rate_hz']))
         if 'imu_rate_hz' in changed:
-            old = self._sim
-            self._sim = Simulator(old.params, dt_out=1.0 / v['imu_rate_hz'], t0=old.t,
-                                  z0=old.state)
-            for pulse in old.pending_pulses:
-                self._sim.schedule_pulse(pulse)
+            self._sim.dt_out = 1.0 / v['imu_rate_hz']    # a pulse in progress goes on
             self._pacer.restart(v['imu_rate_hz'])
             self._loop.set_imu_rate(v['imu_rate_hz'])
         self._pacer.rtf = float(v['real_time_factor'])

@@ -120,12 +120,26 @@ class Simulator:
 
     def __init__(self, params: CasterParams, dt_out: float = DT_OUT_DEFAULT,
                  h_max: float = H_MAX_DEFAULT, t0: float = 0.0, z0=None):
-        self.dt_out = _DT.check('dt_out', dt_out)
+        self.dt_out = dt_out
         self.h_max = _H.check('h_max', h_max)
         self.params = params
         self.torque = 0.0
         self._pulses: list[HalfSinePulse] = []
         self.reset(t0, z0)
+
+    @property
+    def dt_out(self) -> float:
+        """Return the output interval [s]."""
+        return self._dt_out
+
+    @dt_out.setter
+    def dt_out(self, dt_out: float) -> None:
+        """Set the output interval [s]; the next samples come from the current time on.
+
+        The state, the scheduled pulses (one in progress too), the torque and a failure
+        are kept.
+        """
+        self._dt_out = _DT.check('dt_out', dt_out)
 
     @property
     def params(self) -> CasterParams:
