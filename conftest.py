@@ -42,6 +42,41 @@ def pytest_unconfigure(config):
         _reservation = None
 
 
+def pytest_addoption(parser):
+    """Add --bench-part: run the tests that use DDS, or those that do not, or all."""
+    parser.addoption(
+        '--bench-part', choices=('all', 'local', 'dds'), default='all',
+        help='dds: only the tests that use DDS (ros_env, rclpy, the node harness); local: '
+             'only the others (scripts/test.sh spreads them over the cores); all (default)')
+
+
+# what a test module imports from these starts nodes or DDS participants
+DDS_MODULES = ('rclpy', 'tests.integration._harness', 'caster_bench.bench.')
+
+
+def uses_dds(item) -> bool:
+    """Say whether a test starts DDS participants (nodes, rclpy contexts, the harness)."""
+    if 'ros_env' in item.fixturenames or 'ros_domain_id' in item.fixturenames:
+        return True
+    module = getattr(item, 'module', None)
+    for value in vars(module).values() if module is not None else ():
+        name = getattr(value, '__module__', None) or getattr(value, '__name__', '')
+        if isinstance(name, str) and name.startswith(DDS_MODULES):
+            return True
+    return False
+
+
+def pytest_collection_modifyitems(config, items):
+    """Keep the tests of --bench-part only (DDS under load loses discovery races)."""
+    part = config.getoption('--bench-part')
+    if part == 'all':
+        return
+    keep = [item for item in items if uses_dds(item) == (part == 'dds')]
+    if len(keep) < len(items):
+        config.hook.pytest_deselected(items=[i for i in items if i not in keep])
+        items[:] = keep
+
+
 def pytest_report_header(config):
     """Return the header line of the run: its ROS_DOMAIN_ID and discovery range."""
     return (f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')} "

@@ -6,6 +6,7 @@
 #   ./scripts/test.sh -k workspace -x      a subset
 #   ./scripts/test.sh tests/test_workspace.py
 # Exits non-zero when a test fails and also when pytest collected no test (its exit code 5).
+# Extra arguments go to both parts below.
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -14,9 +15,22 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 source "$ROOT/scripts/env.sh" --with-workspace
 cd "$ROOT"   # pytest.ini's testpaths only apply when pytest starts in the rootdir
 
-rc=0
-python -m pytest "$@" || rc=$?
-if [[ $rc -eq 5 ]]; then
+# Two parts (conftest.py --bench-part): the tests that start no DDS participant spread over
+# the cores (pytest-xdist, one worker per core, a module's tests on one worker); then those
+# that do, one at a time (nodes under load lose discovery races and real-time pacing).
+# Exit code 5 of a part means all its tests were deselected.
+rc_local=0
+python -m pytest -n auto --dist loadscope --bench-part local "$@" || rc_local=$?
+rc_dds=0
+python -m pytest --bench-part dds "$@" || rc_dds=$?
+for rc in "$rc_local" "$rc_dds"; do
+    if [[ $rc -ne 0 && $rc -ne 5 ]]; then
+        echo "scripts/test.sh: FAILED (local tests: exit $rc_local, DDS tests: exit $rc_dds)" >&2
+        exit "$rc"
+    fi
+done
+if [[ $rc_local -eq 5 && $rc_dds -eq 5 ]]; then
     echo "scripts/test.sh: FAILED: pytest collected no tests (exit code 5)" >&2
+    exit 5
 fi
-exit "$rc"
+exit 0

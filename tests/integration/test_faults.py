@@ -12,7 +12,6 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
-import pytest
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64, Float64MultiArray
@@ -53,10 +52,6 @@ def statuses(diags, since: float):
     return out
 
 
-# Known open defect, kept visible: about one run in eight on a fresh clone, the first hit on
-# the restarted simulator got no /shimmy/verdict within 30 s (cause not found yet); a
-# second failure in a row still fails the suite.
-@pytest.mark.flaky(reruns=1, reruns_delay=2)
 def test_a_killed_simulator_is_noticed_and_a_restarted_one_works_again(ros_env, tmp_path):
     sim = start_sim(ros_env)
     sims = [sim]

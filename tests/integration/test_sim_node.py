@@ -364,19 +364,21 @@ def test_state_history_spans_the_imu_history():
 
 
 def test_a_rate_change_during_a_pulse_keeps_the_pulse_and_the_simulation_going(ros_env):
-    """imu_rate_hz 1000 -> 100 while a 0.5 s pulse acts: it acts on, /clock goes on.
+    """imu_rate_hz 1000 -> 100 while a 1 s pulse acts: it acts on, /clock goes on.
 
     The response after the change is the offline physics with the whole pulse, read at the
     new 10 ms samples (before the hit the caster runs exactly straight, so an offline run
     from any earlier time is the same).
     """
-    speed, peak, duration = 1.0, 20.0, 0.5
-    with start_sim(ros_env) as sim, RosHelper('test_rate_change') as ros:
+    # at real time, so that the parameter call surely lands inside the pulse under load
+    speed, peak, duration = 1.0, 20.0, 1.0
+    with start_sim(ros_env, real_time_factor=1.0) as sim, \
+            RosHelper('test_rate_change') as ros:
         imu, clock, state, diag = _record_outputs(ros, clock_depth=100)
         ros.publish('/treadmill/speed', Float64(data=speed))
         s = state.wait_for(lambda m: m.velocity[3] == speed, timeout=10.0,
                            what='the roller speed reaching the simulator')
-        t_start = math.ceil(stamp_ns(s) * 1e-6 + 300.0) * 1e-3
+        t_start = math.ceil(stamp_ns(s) * 1e-6 + 1000.0) * 1e-3
         acks = ros.record(HIT_ACK_TOPIC, Float64MultiArray, qos=HIT_ACK_QOS, raw=False)
         acks.wait_for_publishers()
         ros.publish('/pendulum/hit', hit_message(t_start, duration, peak))
@@ -386,7 +388,7 @@ def test_a_rate_change_during_a_pulse_keeps_the_pulse_and_the_simulation_going(r
                           what='Imu samples inside the pulse')
         r = ros.set_parameters(NODE, {'imu_rate_hz': 100})
         assert r[0].successful, r[0].reason
-        t_end = t_start + duration + 0.5
+        t_end = t_start + duration + 0.3
         imu.wait_for_last(lambda m: stamp_ns(m) * 1e-9 >= t_end, timeout=20.0,
                           what=f'Imu samples up to t={t_end:.3f} s after the change')
         msgs = imu.messages()
@@ -394,7 +396,7 @@ def test_a_rate_change_during_a_pulse_keeps_the_pulse_and_the_simulation_going(r
         a_y = np.array([m.linear_acceleration.y for m in msgs])
         steps = np.round(np.diff(t) * 1e3, 6)
         coarse = np.nonzero(steps == 10.0)[0]
-        assert coarse.size > 50 and set(steps[coarse[0]:]) == {10.0}, set(steps)
+        assert coarse.size > 20 and set(steps[coarse[0]:]) == {10.0}, set(steps)
         t_change = t[coarse[0]]
         assert t_start + 0.1 <= t_change < t_start + duration, t_change
         late = (t > t_change) & (t <= t_end)
@@ -403,7 +405,10 @@ def test_a_rate_change_during_a_pulse_keeps_the_pulse_and_the_simulation_going(r
         off = ref.advance(int(round((t_end - t_start + 0.1) / 1e-3)), speed)
         want = np.interp(t[late], off.t, off.y_A_ddot)
         assert np.abs(a_y[late] - want).max() <= 1e-3 * np.abs(off.y_A_ddot).max()
-        st = diag_values(diag.last())[0]
+        # its status after the pulse: not ERROR (a stuck or failed simulator)
+        st = diag_values(diag.wait_for_last(
+            lambda m: float(diag_values(m)[1].get('sim_time_s', '-inf')) >= t_end,
+            timeout=10.0, what='a /diagnostics status after the pulse'))[0]
         level = st.level if isinstance(st.level, int) else int.from_bytes(st.level, 'little')
-        assert level < 2, st                      # not ERROR (a stuck or failed simulator)
+        assert level < 2, st
     assert 'Traceback' not in sim.output and 'lies before' not in sim.output, sim.output
