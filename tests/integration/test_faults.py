@@ -5,6 +5,7 @@ Real executables with their defaults (resolved as ``ros2 run`` does) on real DDS
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import signal
@@ -40,6 +41,32 @@ def start_sim(ros_env) -> NodeProcess:
                        check_exit=False).start()
 
 
+@contextlib.contextmanager
+def running(nodes: list):
+    """Stop every node in ``nodes`` (it may grow) at the end; show their output on failure."""
+    try:
+        yield nodes
+    except BaseException:
+        for p in nodes:
+            p.stop()
+            print(f'--- output of {p.name} (exit code {p.returncode}) ---\n{p.output}')
+        raise
+    finally:
+        for p in nodes:
+            if p.running:
+                p.stop()
+
+
+def record_bench(ros):
+    """Record /diagnostics, the acks, the verdicts and the detector's state."""
+    reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    return (ros.record(DIAGNOSTICS_TOPIC, DiagnosticArray, qos=reliable, raw=False),
+            ros.record(HIT_ACK_TOPIC, Float64MultiArray, qos=HIT_ACK_QOS, raw=False),
+            ros.record(VERDICT_TOPIC, Float64MultiArray, qos=VERDICT_QOS, raw=False),
+            ros.record(DETECTOR_STATE_TOPIC, Float64MultiArray, qos=DETECTOR_STATE_QOS,
+                       raw=False))
+
+
 def statuses(diags, since: float):
     """(arrival, node name, level, message) of every status received after ``since``."""
     out = []
@@ -54,77 +81,58 @@ def statuses(diags, since: float):
 
 def test_a_killed_simulator_is_noticed_and_a_restarted_one_works_again(ros_env, tmp_path):
     sim = start_sim(ros_env)
-    sims = [sim]
     procs = [start(ros_env, exe, tmp_path) for exe in (TREADMILL, PENDULUM, DETECTOR, RECORDER)]
-    try:
-        with RosHelper('fault_user') as ros:
-            diags = ros.record(DIAGNOSTICS_TOPIC, DiagnosticArray, qos=QoSProfile(
-                depth=1000, reliability=ReliabilityPolicy.RELIABLE), raw=False)
-            acks = ros.record(HIT_ACK_TOPIC, Float64MultiArray, qos=HIT_ACK_QOS, raw=False)
-            verdicts = ros.record(VERDICT_TOPIC, Float64MultiArray, qos=VERDICT_QOS,
-                                  raw=False)
-            detector = ros.record(DETECTOR_STATE_TOPIC, Float64MultiArray,
-                                  qos=DETECTOR_STATE_QOS, raw=False)
-            speeds = ros.record(SPEED_TOPIC, Float64, qos=QoSProfile(
-                depth=1000, reliability=ReliabilityPolicy.RELIABLE), raw=False)
-            wait_until(lambda: {PENDULUM_NODE, DETECTOR_NODE} <= {
-                i.node_name for i in ros.node.get_subscriptions_info_by_topic(HIT_ACK_TOPIC)},
-                STARTUP_S, 'the pendulum and the detector subscribing the acks')
-            r = ros.set_parameter(f'/{TREADMILL_NODE}', 'speed', 0.3)
-            assert r.successful, r.reason
-            verdict_for(verdicts, fire_until_applied(ros, acks), 30)
+    with running([sim, *procs]) as nodes, RosHelper('fault_user') as ros:
+        diags, acks, verdicts, detector = record_bench(ros)
+        speeds = ros.record(SPEED_TOPIC, Float64, qos=QoSProfile(
+            depth=1000, reliability=ReliabilityPolicy.RELIABLE), raw=False)
+        wait_until(lambda: {PENDULUM_NODE, DETECTOR_NODE} <= {
+            i.node_name for i in ros.node.get_subscriptions_info_by_topic(HIT_ACK_TOPIC)},
+            STARTUP_S, 'the pendulum and the detector subscribing the acks')
+        r = ros.set_parameter(f'/{TREADMILL_NODE}', 'speed', 0.3)
+        assert r.successful, r.reason
+        verdict_for(verdicts, fire_until_applied(ros, acks), 30)
 
-            # SIGKILL: no goodbye, /clock just stops
-            os.killpg(sim.proc.pid, signal.SIGKILL)
-            t_kill = time.monotonic()
-            sim.proc.wait(10)
-            time.sleep(NOTICE_S - (time.monotonic() - t_kill))
-            refused = ros.call(Trigger, FIRE_SERVICE)
-            t_refused = time.monotonic()
-            assert not refused.success and SIM_NODE in refused.message, refused.message
-            assert t_refused - t_kill < NOTICE_S + 1.0, 'the refusal came too late'
-            for name in WATCHERS:
-                seen = [s for s in statuses(diags, t_kill) if s[1] == name
-                        and s[2] in (ERROR, STALE)
-                        and SIM_NODE in s[3]]
-                assert seen and seen[0][0] - t_kill <= NOTICE_S, \
-                    (name, [s for s in statuses(diags, 0) if s[1] == name][-5:], t_kill)
+        # SIGKILL: no goodbye, /clock just stops
+        os.killpg(sim.proc.pid, signal.SIGKILL)
+        t_kill = time.monotonic()
+        sim.proc.wait(10)
+        time.sleep(NOTICE_S - (time.monotonic() - t_kill))
+        refused = ros.call(Trigger, FIRE_SERVICE)
+        t_refused = time.monotonic()
+        assert not refused.success and SIM_NODE in refused.message, refused.message
+        assert t_refused - t_kill < NOTICE_S + 1.0, 'the refusal came too late'
+        for name in WATCHERS:
+            seen = [s for s in statuses(diags, t_kill) if s[1] == name
+                    and s[2] in (ERROR, STALE)
+                    and SIM_NODE in s[3]]
+            assert seen and seen[0][0] - t_kill <= NOTICE_S, \
+                (name, [s for s in statuses(diags, 0) if s[1] == name][-5:], t_kill)
 
-            # a new simulator: the pendulum fires on its clock, the treadmill ramps from
-            # the new simulator's rest (0 m/s) without a step, the detector judges
-            n_speeds = speeds.count
-            sim = start_sim(ros_env)
-            sims.append(sim)
-            r = ros.set_parameter(f'/{TREADMILL_NODE}', 'speed', 2.5)
-            assert r.successful, r.reason
-            speeds.wait_for_last(lambda m: m.data == 2.5, timeout=60,
-                                 what='the roller at 2.5 m/s on the new simulator')
-            # the detector says it is fed by the new simulator (a hit before its first new
-            # sample is not judged: under load its reader can match seconds late)
-            detector.wait_for_last(lambda m: decode_detector_state(m.data).ready, timeout=60,
-                                   what=f'{DETECTOR_STATE_TOPIC} ready again')
-            ack = fire_until_applied(ros, acks)
-            assert ack.t_applied < 60.0, f'hit at {ack.t_applied} s: not the new clock'
-            v = verdict_for(verdicts, ack, 30)
-            assert v.outcome == 1 and v.roller_speed == 2.5, v
-            # the treadmill's speed since the restart (what the new simulator gets): from
-            # 0 (not its own 0.3 m/s), in steps of one /clock step at 2 m/s^2 (x 1.5 at
-            # most); the simulator's first ticks catch up in chunks of up to 0.2 s
-            ramp = np.array([m.data for m in speeds.messages(n_speeds)])
-            assert ramp[0] == 0.0 and ramp[-1] == 2.5, ramp[:5]
-            assert np.count_nonzero((ramp > 0.0) & (ramp < 2.5)) >= 5, ramp[:20]
-            assert np.diff(ramp).max() <= 2.0 * 1.5 * 0.2 + 1e-9, ramp[:20]
-    except BaseException:
-        failed = True
-        raise
-    else:
-        failed = False
-    finally:
-        for p in [*sims, *procs]:
-            if p.running:
-                p.stop()
-            if failed:      # what the nodes said, shown by pytest with the failure
-                print(f'--- output of {p.name} (exit code {p.returncode}) ---\n{p.output}')
+        # a new simulator: the pendulum fires on its clock, the treadmill ramps from
+        # the new simulator's rest (0 m/s) without a step, the detector judges
+        n_speeds = speeds.count
+        sim = start_sim(ros_env)
+        nodes.append(sim)
+        r = ros.set_parameter(f'/{TREADMILL_NODE}', 'speed', 2.5)
+        assert r.successful, r.reason
+        speeds.wait_for_last(lambda m: m.data == 2.5, timeout=60,
+                             what='the roller at 2.5 m/s on the new simulator')
+        # the detector says it is fed by the new simulator (a hit before its first new
+        # sample is not judged: under load its reader can match seconds late)
+        detector.wait_for_last(lambda m: decode_detector_state(m.data).ready, timeout=60,
+                               what=f'{DETECTOR_STATE_TOPIC} ready again')
+        ack = fire_until_applied(ros, acks)
+        assert ack.t_applied < 60.0, f'hit at {ack.t_applied} s: not the new clock'
+        v = verdict_for(verdicts, ack, 30)
+        assert v.outcome == 1 and v.roller_speed == 2.5, v
+        # the treadmill's speed since the restart (what the new simulator gets): from
+        # 0 (not its own 0.3 m/s), in steps of one /clock step at 2 m/s^2 (x 1.5 at
+        # most); the simulator's first ticks catch up in chunks of up to 0.2 s
+        ramp = np.array([m.data for m in speeds.messages(n_speeds)])
+        assert ramp[0] == 0.0 and ramp[-1] == 2.5, ramp[:5]
+        assert np.count_nonzero((ramp > 0.0) & (ramp < 2.5)) >= 5, ramp[:20]
+        assert np.diff(ramp).max() <= 2.0 * 1.5 * 0.2 + 1e-9, ramp[:20]
     for p in procs:
         assert p.returncode == 0 and not tracebacks(p.output), p.output
 
@@ -194,48 +202,31 @@ def test_two_simulators_in_one_domain_are_named_and_no_hit_is_fired_until_one_st
         ros_env, tmp_path):
     # A second sim_node by mistake: /clock jumps between two times. The pendulum must not
     # fire on either clock, the watchers say why; once one stops, the bench works again.
-    sims = [start_sim(ros_env)]
     procs = [start(ros_env, exe, tmp_path) for exe in (TREADMILL, PENDULUM, DETECTOR)]
-    try:
-        with RosHelper('two_sims_user') as ros:
-            diags = ros.record(DIAGNOSTICS_TOPIC, DiagnosticArray, qos=QoSProfile(
-                depth=1000, reliability=ReliabilityPolicy.RELIABLE), raw=False)
-            acks = ros.record(HIT_ACK_TOPIC, Float64MultiArray, qos=HIT_ACK_QOS, raw=False)
-            verdicts = ros.record(VERDICT_TOPIC, Float64MultiArray, qos=VERDICT_QOS,
-                                  raw=False)
-            detector = ros.record(DETECTOR_STATE_TOPIC, Float64MultiArray,
-                                  qos=DETECTOR_STATE_QOS, raw=False)
-            fire_until_applied(ros, acks)            # one simulator: the bench works
-            sims.append(start_sim(ros_env))
-            t_second = time.monotonic()
+    with running([start_sim(ros_env), *procs]) as nodes, RosHelper('two_sims_user') as ros:
+        diags, acks, verdicts, detector = record_bench(ros)
+        fire_until_applied(ros, acks)            # one simulator: the bench works
+        nodes.append(start_sim(ros_env))
+        t_second = time.monotonic()
 
-            wait_until(lambda: 'two simulators' in ros.call(Trigger, FIRE_SERVICE).message,
-                       STARTUP_S, 'the pendulum refusing: two simulators', interval=0.5)
-            for name in (PENDULUM_NODE, DETECTOR_NODE, TREADMILL_NODE):
-                wait_until(lambda: any(s[1] == name and s[2] == ERROR and 'two simulators'
-                                       in s[3] for s in statuses(diags, t_second)), 10,
-                           f'{name} reporting two simulators on {DIAGNOSTICS_TOPIC}')
-            detector.wait_for_last(lambda m: not decode_detector_state(m.data).ready,
-                                   timeout=5, what=f'{DETECTOR_STATE_TOPIC} not ready')
-            n_acks = acks.count
-            for _ in range(3):                       # and it stays so
-                r = ros.call(Trigger, FIRE_SERVICE)
-                assert not r.success and 'two simulators' in r.message, r.message
-                time.sleep(0.5)
-            assert acks.count == n_acks, [decode_ack(m.data) for m in acks.messages(n_acks)]
+        wait_until(lambda: 'two simulators' in ros.call(Trigger, FIRE_SERVICE).message,
+                   STARTUP_S, 'the pendulum refusing: two simulators', interval=0.5)
+        for name in (PENDULUM_NODE, DETECTOR_NODE, TREADMILL_NODE):
+            wait_until(lambda: any(s[1] == name and s[2] == ERROR and 'two simulators'
+                                   in s[3] for s in statuses(diags, t_second)), 10,
+                       f'{name} reporting two simulators on {DIAGNOSTICS_TOPIC}')
+        detector.wait_for_last(lambda m: not decode_detector_state(m.data).ready,
+                               timeout=5, what=f'{DETECTOR_STATE_TOPIC} not ready')
+        n_acks = acks.count
+        for _ in range(3):                       # and it stays so
+            r = ros.call(Trigger, FIRE_SERVICE)
+            assert not r.success and 'two simulators' in r.message, r.message
+            time.sleep(0.5)
+        assert acks.count == n_acks, [decode_ack(m.data) for m in acks.messages(n_acks)]
 
-            sims.pop().stop()                        # one left: it works again
-            ack = fire_until_applied(ros, acks, timeout=30)
-            v = verdict_for(verdicts, ack, 60)
-            assert v.judged, v
-    except BaseException:
-        for p in [*sims, *procs]:
-            p.stop()
-            print(f'--- output of {p.name} (exit code {p.returncode}) ---\n{p.output}')
-        raise
-    finally:
-        for p in [*sims, *procs]:
-            if p.running:
-                p.stop()
+        nodes[-1].stop()                         # one left: it works again
+        ack = fire_until_applied(ros, acks, timeout=30)
+        v = verdict_for(verdicts, ack, 60)
+        assert v.judged, v
     for p in procs:
         assert p.returncode == 0 and not tracebacks(p.output), p.output
