@@ -304,6 +304,24 @@ def test_the_history_keeps_the_publication_span_and_the_simulated_span():
     assert len(h) == 0 and h.published_at(0.0) is None
 
 
+def test_two_simulators_abandon_the_watch_and_no_sample_or_ack_is_taken_until_one_stops():
+    b = Bench()
+    b.feed(_times(0.0, 0.2))
+    b.ack(0.15, 1.0)
+    b.w.ignore('two simulators: test')
+    assert b.outcomes() == [OUTCOME_ABANDONED] and b.w.t_last is None
+    b.feed(_times(0.2, 0.4))
+    b.ack(0.45, 2.0)
+    assert b.w.t_last is None and b.w.received == 200 and not b.w.watching()
+    assert 'not watched: hit 2 at t=0.450000 s: two simulators: test' in b.log.text()
+    b.w.ignore(None)                              # one left: a new stream
+    b.feed(_times(0.4, 0.6))
+    b.ack(0.65, 3.0)
+    b.feed(_times(0.6, 1.2))
+    assert b.outcomes() == [OUTCOME_ABANDONED, OUTCOME_SHIMMY]
+    assert b.verdicts[1].hit_id == 3.0 and b.w.lost == 0
+
+
 def test_a_stream_that_stops_while_the_clock_runs_ends_the_watch_unjudged():
     b = Bench()
     b.feed(_times(0.0, 0.2))

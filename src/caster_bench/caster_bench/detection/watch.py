@@ -200,6 +200,10 @@ class ShimmyWatch:
                 f'not watched: hit {hit_id:.0f} at t={t_applied:.6f} s was '
                 f'acknowledged {age_s:.1f} s ago, before this detector ran')
             return
+        if self.ignoring is not None:
+            self._log.warning(f'not watched: hit {hit_id:.0f} at t={t_applied:.6f} s: '
+                              f'{self.ignoring}')
+            return
         self.flush()
         kind = ack_kind(t_applied, sent_s, self._hist, self.t_hit if self.watching() else None)
         if kind == ACK_OLD:
