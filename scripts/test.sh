@@ -19,10 +19,20 @@ cd "$ROOT"   # pytest.ini's testpaths only apply when pytest starts in the rootd
 # the cores (pytest-xdist, one worker per core, a module's tests on one worker); then those
 # that do, one at a time (nodes under load lose discovery races and real-time pacing).
 # Exit code 5 of a part means all its tests were deselected.
+# The part's own options come last, so that they win over the caller's (-n, --bench-part).
 rc_local=0
-python -m pytest -n auto --dist loadscope --bench-part local "$@" || rc_local=$?
+python -m pytest "$@" -n auto --dist loadscope --bench-part local || rc_local=$?
 rc_dds=0
-python -m pytest --bench-part dds "$@" || rc_dds=$?
+stop_first=false
+for arg in "$@"; do
+    [[ $arg == -x || $arg == --exitfirst || $arg == --maxfail* ]] && stop_first=true
+done
+if [[ $stop_first == true && $rc_local -ne 0 && $rc_local -ne 5 ]]; then
+    echo "scripts/test.sh: a local test failed and the arguments stop at the first failure: the DDS tests were not run" >&2
+    rc_dds=5
+else
+    python -m pytest "$@" -n 0 --bench-part dds || rc_dds=$?
+fi
 for rc in "$rc_local" "$rc_dds"; do
     if [[ $rc -ne 0 && $rc -ne 5 ]]; then
         echo "scripts/test.sh: FAILED (local tests: exit $rc_local, DDS tests: exit $rc_dds)" >&2

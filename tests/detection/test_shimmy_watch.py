@@ -192,14 +192,51 @@ def test_a_hit_before_the_verdict_supersedes_the_watch():
     assert 'watching the new hit (the old one gets no verdict)' in b.log.text()
 
 
-def test_an_old_acknowledgement_is_history_and_a_stale_one_is_ignored():
+def test_an_ack_of_a_hit_before_the_first_sample_is_not_judged_and_a_stale_one_ignored():
+    # A detector started after a hit gets its ack from the history: it answers "not
+    # judged" (a client waiting for that hit hears why); one sent over 5 s ago was before
+    # this detector ran and is left alone.
     b = Bench()
     b.feed(_times(1.0, 1.5))
-    b.ack(0.5, 1.0, 2.0)                         # before the kept samples, 2 s old
-    b.ack(1.4, 2.0, 6.0)                         # sent 6 s before it arrived
-    assert b.w.hits == 0 and b.outcomes() == []
-    assert 'the history of the acknowledgements' in b.log.text()
+    b.ack(0.5, 1.0, 2.0)                          # before the kept samples, 2 s old
+    assert b.outcomes() == [OUTCOME_UNJUDGED_START] and b.verdicts[0].hit_id == 1.0
+    assert 'started late' in b.log.text()
+    b.ack(1.4, 2.0, 6.0)                          # sent 6 s before it arrived
+    assert b.w.hits == 1 and len(b.verdicts) == 1
     assert 'before this detector ran' in b.log.text()
+    b.ack(0.4, 3.0, 0.5)                          # not after the hit it answered: history
+    assert b.w.hits == 1 and 'the history of the acknowledgements' in b.log.text()
+
+
+def test_a_hit_that_ended_not_judged_gets_no_more_outcomes_after_a_restart():
+    # Seen by hand: after "not judged" the stream restarted and the old hit was watched
+    # again, with outcomes 4, 5, 3 from a later second simulator, or "superseded".
+    b = Bench()
+    b.feed(_times(1.0, 1.5))
+    b.ack(0.5, 1.0, 0.2)
+    assert b.outcomes() == [OUTCOME_UNJUDGED_START]
+    b.feed(_times(0.0, 0.2), sent=BASE + 10.0 + _times(0.0, 0.2))     # a new simulator
+    b.feed(_times(0.2, 0.3), sent=BASE + 10.2 + _times(0.0, 0.1))
+    assert b.outcomes() == [OUTCOME_UNJUDGED_START] and not b.w.watching()
+    assert b.w.state() == 'idle'
+    b.w.ignore('two simulators: test')
+    b.w.ignore(None)
+    b.ack(0.35, 2.0, sent=BASE + 10.35)
+    b.feed(_times(0.3, 1.0), sent=BASE + 10.3 + _times(0.0, 0.7))
+    assert b.outcomes() == [OUTCOME_UNJUDGED_START, OUTCOME_SHIMMY]
+    assert b.verdicts[1].hit_id == 2.0
+
+
+def test_the_silence_of_a_new_stream_counts_from_the_restart():
+    b = Bench()
+    b.feed(_times(5.0, 5.2))
+    b.now += 3 * IMU_SILENT_S                     # the old simulator died long ago
+    b.w.on_sim_restart(5.199, 0.0)                # the new one's /clock, no Imu yet
+    b.sim.sim_time = 0.01
+    assert b.w.status(b.sim)[0] != ERROR
+    b.now += 2 * IMU_SILENT_S
+    level, message, _ = b.w.status(b.sim)
+    assert level == ERROR and 'none received yet' in message
 
 
 def _dies_at(t, t_end):
@@ -283,7 +320,7 @@ def test_the_rule_of_acknowledgements_at_its_edges():
     assert ack_kind(4.5, BASE + 4.5 + SAME_STREAM_S, h, None) == ACK_WATCH
     assert ack_kind(4.5, BASE + 4.51 + SAME_STREAM_S, h, None) == ACK_RESTART
     assert ack_kind(0.5, BASE + 3.9 + 0.51, h, None) == ACK_RESTART    # a new simulator
-    assert ack_kind(0.5, BASE + 0.5, h, None) == ACK_OLD               # before the samples
+    assert ack_kind(0.5, BASE + 0.5, h, None) == ACK_WATCH             # before the samples
     assert ack_kind(4.5, BASE + 4.5, h, 4.6) == ACK_OLD                # before the watched
     assert ack_kind(4.5, BASE + 4.5, h, 4.5) == ACK_OLD
     assert ack_kind(0.5, BASE, SampleHistory(10.0, 1.0), 4.0) == ACK_WATCH   # no samples

@@ -63,20 +63,22 @@ def ack_kind(t_applied: float, sent_s: float, history: SampleHistory,
     """Say what an applied hit's acknowledgement means to the detector.
 
     ``sent_s``: when the ack was published, ``history``: the kept samples (publication
-    times on the same simulator's clock), ``t_watched``: the hit it watches (None: none).
+    times on the same simulator's clock), ``t_watched``: the last hit it watched on this
+    stream, answered or not (None: none).
     A hit at or ahead of the last sample starts a watch (ACK_WATCH). A hit behind it: a
     simulator acknowledges a hit when it takes it, before it publishes the sample at the
     hit, so an ack sent more than SAME_STREAM_S after the kept sample at the hit comes
     from a restarted simulator whose samples have not arrived yet (ACK_RESTART). Else it
-    belongs to the kept stream (it was delivered late): a hit before the oldest kept
-    sample, or not after the watched hit, is history (ACK_OLD); any other starts a watch
-    that is judged from the kept samples (ACK_WATCH).
+    belongs to the kept stream (it was delivered late): a hit not after the last watched
+    one is history (ACK_OLD); any other starts a watch that is judged from the kept samples
+    (ACK_WATCH), and one before the oldest kept sample (a detector started after the hit:
+    samples are kept for longer than an ack stays fresh) ends not judged at once.
     """
     if not len(history) or t_applied >= history.t[-1]:
         return ACK_WATCH
     if sent_s > history.published_at(t_applied) + SAME_STREAM_S:
         return ACK_RESTART
-    if t_applied < history.t[0] or (t_watched is not None and t_applied <= t_watched):
+    if t_watched is not None and t_applied <= t_watched:
         return ACK_OLD
     return ACK_WATCH
 
@@ -131,6 +133,7 @@ class ShimmyWatch:
         self._lost_reported = 0
         self.t_hit: float | None = None
         self._hit_id = math.nan
+        self._t_taken: float | None = None  # the last hit watched on this stream
         self._verdict = None
         self._unjudged: tuple[int, float, str] | None = None   # outcome, stamp, reason
         self.imu_wall = clock()             # steady time of the last Imu (or of the start)
@@ -205,12 +208,12 @@ class ShimmyWatch:
                               f'{self.ignoring}')
             return
         self.flush()
-        kind = ack_kind(t_applied, sent_s, self._hist, self.t_hit if self.watching() else None)
+        kind = ack_kind(t_applied, sent_s, self._hist, self._t_taken)
         if kind == ACK_OLD:
             self._log.info(
                 f'not watched: hit {hit_id:.0f} at t={t_applied:.6f} s, acknowledged '
-                f'{age_s:.1f} s ago, lies before the Imu samples this detector keeps or the '
-                'hit it watches (the history of the acknowledgements)')
+                f'{age_s:.1f} s ago, is not after the hit it watches (the history of the '
+                'acknowledgements)')
             return
         if kind == ACK_RESTART:
             self._restart(t_applied)
@@ -225,6 +228,7 @@ class ShimmyWatch:
                 f't={self.t_hit:.6f} s: watching the new hit (the old one gets no verdict)')
             self._publish_verdict(OUTCOME_SUPERSEDED)
         self.t_hit, self._hit_id = t_applied, hit_id
+        self._t_taken = t_applied
         self._verdict = None
         self._unjudged = None
         self._watch_wall = self._clock()
@@ -444,8 +448,9 @@ class ShimmyWatch:
         """Abandon the watch and forget the stream (a new one begins)."""
         if self.watching():
             self._publish_verdict(OUTCOME_ABANDONED)
-            self.t_hit = None
+        self.t_hit = self._t_taken = None    # also after a verdict or an unjudged end
         self._unjudged = None
+        self.imu_wall = self._clock()   # the new stream's silence counts from now
         self.t_last = None
         self.t_first = None
         self._hist.clear()
