@@ -52,7 +52,14 @@ def fire_until_applied(ros: RosHelper, acks, timeout: float = STARTUP_S):
     deadline = time.monotonic() + timeout
     while True:
         n = acks.count
-        r = ros.call(Trigger, FIRE_SERVICE, timeout=30)
+        try:
+            r = ros.call(Trigger, FIRE_SERVICE, timeout=10)
+        except AssertionError as exc:
+            # A reply sent before the service's reply writer matched this client is lost
+            # (Fast DDS: "failed to send response"); seen on a first call at start-up.
+            if 'no response' not in str(exc):
+                raise
+            r = Trigger.Response(success=False, message=str(exc))
         if r.success:
             acks.wait_for_count(n + 1, timeout=10)
             applied = [a for a in map(lambda m: decode_ack(m.data), acks.messages())
