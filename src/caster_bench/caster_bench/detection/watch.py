@@ -133,7 +133,6 @@ class ShimmyWatch:
         self._lost_reported = 0
         self.t_hit: float | None = None
         self._hit_id = math.nan
-        self._t_taken: float | None = None  # the last hit watched on this stream
         self._verdict = None
         self._unjudged: tuple[int, float, str] | None = None   # outcome, stamp, reason
         self.imu_wall = clock()             # steady time of the last Imu (or of the start)
@@ -208,7 +207,8 @@ class ShimmyWatch:
                               f'{self.ignoring}')
             return
         self.flush()
-        kind = ack_kind(t_applied, sent_s, self._hist, self._t_taken)
+        # t_hit: the last hit watched on this stream, answered or not (a restart forgets it)
+        kind = ack_kind(t_applied, sent_s, self._hist, self.t_hit)
         if kind == ACK_OLD:
             self._log.info(
                 f'not watched: hit {hit_id:.0f} at t={t_applied:.6f} s, acknowledged '
@@ -228,7 +228,6 @@ class ShimmyWatch:
                 f't={self.t_hit:.6f} s: watching the new hit (the old one gets no verdict)')
             self._publish_verdict(OUTCOME_SUPERSEDED)
         self.t_hit, self._hit_id = t_applied, hit_id
-        self._t_taken = t_applied
         self._verdict = None
         self._unjudged = None
         self._watch_wall = self._clock()
@@ -448,7 +447,7 @@ class ShimmyWatch:
         """Abandon the watch and forget the stream (a new one begins)."""
         if self.watching():
             self._publish_verdict(OUTCOME_ABANDONED)
-        self.t_hit = self._t_taken = None    # also after a verdict or an unjudged end
+        self.t_hit = None            # also after a verdict or an unjudged end
         self._unjudged = None
         self.imu_wall = self._clock()   # the new stream's silence counts from now
         self.t_last = None

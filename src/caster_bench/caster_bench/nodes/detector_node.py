@@ -166,12 +166,14 @@ class DetectorNode(Node):
         # One executor round trip per message cannot keep up with several thousand per
         # second in Python: take everything already queued right here.
         self._take(raw, info)
+        self._eng.heard()
         self._drain()
         self._eng.flush()
         if not self._ready_sent and self._ready():    # a client waits for this at once
             self._publish_state()
 
     def _take(self, raw: bytes, info) -> None:
+        """Buffer one Imu sample for the engine (stamp, acceleration, message info)."""
         eng = self._eng
         t, a = imu_stamp_accel(raw)
         eng.t_buf.append(t)
@@ -179,12 +181,10 @@ class DetectorNode(Node):
         eng.sent_buf.append(info['source_timestamp'] * 1e-9)
         eng.seq_buf.append(info['publication_sequence_number'] or 0)
         eng.ns_buf.append(stamp_ns(raw))
-        eng.heard()
 
     def _drain(self) -> None:
         """Take every Imu sample already queued (also before judging a silence)."""
-        eng = self._eng
-        tb, ab, pb, sb, nb = eng.t_buf, eng.a_buf, eng.sent_buf, eng.seq_buf, eng.ns_buf
+        tb = self._eng.t_buf
         n0 = len(tb)
         handle = self._imu_sub.handle
         with handle:
@@ -192,23 +192,21 @@ class DetectorNode(Node):
                 taken = handle.take_message(Imu, True)
                 if taken is None:
                     break
-                raw, info = taken
-                t, a = imu_stamp_accel(raw)
-                tb.append(t)
-                ab.append(a)
-                pb.append(info['source_timestamp'] * 1e-9)
-                sb.append(info['publication_sequence_number'] or 0)
-                nb.append(stamp_ns(raw))
+                self._take(*taken)
         if len(tb) > n0:
-            eng.heard()
+            self._eng.heard()
 
     def _on_sim_restart(self, t_old: float, t_new: float) -> None:
         self._eng.on_sim_restart(t_old, t_new)
 
     def _on_alive(self, alive: bool) -> None:
         self._drain()
-        self._eng.ignore(self._watch.describe() if self._watch.conflict else None)
+        self._follow_conflict()
         self._publish_status()
+
+    def _follow_conflict(self) -> None:
+        """Ignore the Imu while two simulators publish (SimulatorWatch.conflict)."""
+        self._eng.ignore(self._watch.describe() if self._watch.conflict else None)
 
     # ---- outputs --------------------------------------------------------------------------
     def _publish_status(self) -> None:
@@ -233,7 +231,7 @@ class DetectorNode(Node):
 
     def _periodic(self) -> None:
         self._drain()
-        self._eng.ignore(self._watch.describe() if self._watch.conflict else None)
+        self._follow_conflict()
         self._eng.flush()
         self._eng.check_silence(self._watch)
         self._publish_status()

@@ -123,7 +123,7 @@ class SimulatorWatch:
         ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
         old = self.sim_time_ns
         now = time.monotonic()
-        silent = old is not None and (self._wall is None or now - self._wall > self.timeout_s)
+        silent = old is not None and self.silent_s > self.timeout_s
         seq = info['publication_sequence_number']
         if seq is not None and self._seq is not None and seq <= self._seq:
             self._drops = [d for d in self._drops if now - d <= CONFLICT_WINDOW_S] + [now]
