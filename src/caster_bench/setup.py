@@ -20,6 +20,9 @@ data_files = [
     # when that directory holds a file (colcon_core.environment.path). bin/caster-bench is a
     # tiny wrapper that execs the real console script in <prefix>/lib/caster_bench/.
     ('bin', ['bin/caster-bench']),
+    # `ros2` on PATH the same way (bin/ros2 -> lib/caster_bench/ros2): ros2cli's verbs on
+    # rclpy where no ROS 2 installation is sourced (caster_bench.ros2cli).
+    ('bin', ['bin/ros2']),
 ]
 launch_files = sorted(f for f in glob('launch/*') if os.path.isfile(f))
 if launch_files:
@@ -44,6 +47,7 @@ setup(
             'recorder_node = caster_bench.nodes.recorder_node:main',
             'swivel_damper_node = caster_bench.nodes.swivel_damper_node:main',
             'caster-bench = caster_bench.cli.main:main',
+            'ros2 = caster_bench.ros2cli.main:main',
         ],
     },
 )

@@ -104,7 +104,18 @@ def format_value(value: Any) -> str:
         return 'true' if value else 'false'
     if isinstance(value, float):
         return repr(value)   # '3.0', never '3' (an integer would not fit a double parameter)
+    if isinstance(value, str) and _needs_quotes(value):
+        # rcl reads `-p name:=` (empty) as no value at all and '1.0' or 'true' as numbers
+        return "'" + value.replace("'", "''") + "'"
     return str(value)
+
+
+def _needs_quotes(text: str) -> bool:
+    import yaml
+    try:
+        return text == '' or yaml.safe_load(text) != text
+    except yaml.YAMLError:
+        return True
 
 
 def check_scenario(case: int, real_time_factor: float) -> None:

@@ -1,8 +1,8 @@
 """Starting the bench's nodes as separate processes and stopping them cleanly.
 
 Each node is started the way ``ros2 run PACKAGE EXECUTABLE --ros-args ...`` starts it: the
-executable is ``<get_package_prefix(PACKAGE)>/lib/PACKAGE/EXECUTABLE`` from the ament index
-(there is no ros2cli here, :func:`resolve_executable` does what it does).
+executable below ``<get_package_prefix(PACKAGE)>/lib/PACKAGE/`` from the ament index, found
+by the lookup of this install's ``ros2 run`` (:func:`resolve_executable`).
 
 Stopping (:meth:`Bench.stop`) is what ``ros2 launch`` does on Ctrl-C: SIGINT to every node
 (rclpy shuts down and the node's ``main`` returns), SIGTERM to those still running after a
@@ -26,7 +26,7 @@ import subprocess
 import sys
 import threading
 import time
-from typing import IO, Mapping, Sequence
+from typing import Callable, IO, Mapping, Sequence
 
 from .definition import CONFIG_PACKAGE, NodeProcess
 
@@ -36,20 +36,22 @@ class BenchError(RuntimeError):
 
 
 def resolve_executable(package: str, executable: str) -> Path:
-    """Return the file ``ros2 run package executable`` runs (BenchError if there is none)."""
-    from ament_index_python.packages import get_package_prefix, PackageNotFoundError
+    """Return the file ``ros2 run package executable`` runs (BenchError if there is none).
+
+    The same lookup as the ``ros2 run`` of this install (:mod:`caster_bench.ros2cli.run`).
+    """
+    from ..ros2cli.common import CommandError
+    from ..ros2cli.run import executable_path
     try:
-        prefix = get_package_prefix(package)
-    except PackageNotFoundError:
-        raise BenchError(
-            f'package {package!r} is not in the ament index (AMENT_PREFIX_PATH='
-            f'{os.environ.get("AMENT_PREFIX_PATH", "")!r}): source ros2_ws/install/setup.bash'
-        ) from None
-    path = Path(prefix) / 'lib' / package / executable
-    if not (path.is_file() and os.access(path, os.X_OK)):
-        raise BenchError(f'no executable {executable!r} in package {package!r} '
-                         f'(looked for {path}); rebuild the workspace (colcon build)')
-    return path
+        return Path(executable_path(package, executable))
+    except CommandError as exc:
+        if str(exc).startswith('Package'):
+            raise BenchError(
+                f'package {package!r} is not in the ament index (AMENT_PREFIX_PATH='
+                f'{os.environ.get("AMENT_PREFIX_PATH", "")!r}): source '
+                'ros2_ws/install/setup.bash') from None
+        raise BenchError(f'no executable {executable!r} in package {package!r} ({exc}); '
+                         'rebuild the workspace (colcon build)') from None
 
 
 def config_dir() -> str:
@@ -120,12 +122,15 @@ class Bench:
         env: environment of the nodes (default: this process's; ROS_DOMAIN_ID and
             ROS_AUTOMATIC_DISCOVERY_RANGE come from it).
         log_dir: if given, each node's stdout and stderr go to ``<log_dir>/<name>.log``;
-            otherwise to ``output`` (default: this process's stdout/stderr).
+            otherwise to ``output`` (default: this process's stdout/stderr), which may also
+            be a callable giving each node's stream from its NodeProcess (ros2 launch's
+            prefixed output reads one pipe per node).
         kill_with_parent: SIGTERM the nodes if the starting thread dies (Linux).
     """
 
     def __init__(self, nodes: Sequence[NodeProcess], *, env: Mapping[str, str] | None = None,
-                 log_dir: str | os.PathLike | None = None, output: IO | None = None,
+                 log_dir: str | os.PathLike | None = None,
+                 output: IO | Callable[[NodeProcess], IO] | None = None,
                  kill_with_parent: bool = True):
         names = [n.name for n in nodes]
         if len(set(names)) != len(names):
@@ -166,7 +171,7 @@ class Bench:
             log_path = self.log_dir / f'{node.name}.log'
             out = open(log_path, 'wb')
         else:
-            out = self.output
+            out = self.output(node) if callable(self.output) else self.output
         try:
             popen = subprocess.Popen(
                 cmd, env=self.env, stdin=subprocess.DEVNULL, stdout=out,

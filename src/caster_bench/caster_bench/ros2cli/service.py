@@ -1,0 +1,142 @@
+"""``ros2 service list|type|find|call``: the services of the graph, and calling one.
+
+As ros2service: ``list`` prints the names (``-t`` `` [type]``, ``-c`` the count);
+``call NAME TYPE [VALUES]`` fills the request from a YAML mapping (``--stdin`` reads it),
+prints ``waiting for service to become available...`` while there is no server,
+``requester: making request: <request>`` and ``response:`` with the response, and repeats
+at ``-r`` Hz if given. A type that is no service: ``The passed service type is invalid``;
+a bad field: ``Failed to populate field: ...``; malformed YAML: one line naming the error;
+all exit 1. ``echo`` and ``info`` are not provided.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from .common import add_node_arguments, CliNode, CommandError, get_service, add_refused_verbs, \
+    NODE_NAME_PREFIX
+from .convert import set_message_fields
+from .topic_pub import load_values
+
+
+def _list(args) -> int:
+    with CliNode(args, discover=True) as cli:
+        services = cli.services(args.include_hidden_services)
+    if args.count_services:
+        print(len(services))
+    else:
+        for name, types in services:
+            print(f'{name} [{", ".join(types)}]' if args.show_types else name)
+    return 0
+
+
+def _type(args) -> int:
+    with CliNode(args) as cli:
+        cli.wait_for(lambda: any(n == args.service_name for n, _ in cli.services(True)), 5.0)
+        services = cli.services(True)
+    for name, types in services:
+        if name == args.service_name:
+            for t in types:
+                print(t)
+            return 0
+    return 1
+
+
+def _find(args) -> int:
+    with CliNode(args, discover=True) as cli:
+        services = cli.services(args.include_hidden_services)
+    names = [n for n, types in services if args.service_type in types]
+    if args.count_services:
+        print(len(names))
+    else:
+        for n in names:
+            print(n)
+    return 0
+
+
+def call(args) -> int:
+    """Call the service (once, or at ``--rate`` until Ctrl-C)."""
+    if args.rate is not None and args.rate <= 0:
+        raise CommandError('rate must be greater than zero')
+    period = 1.0 / args.rate if args.rate else None
+    try:
+        srv = get_service(args.service_type)
+    except ValueError:
+        raise CommandError('The passed service type is invalid') from None
+    values = load_values(sys.stdin.read() if args.stdin else args.values, 'request')
+    package, name = args.service_type.split('/')[0], args.service_type.split('/')[-1]
+    with CliNode(node_name=f'{NODE_NAME_PREFIX}_requester_{package}_{name}',
+                 spin=False) as cli:
+        client = cli.node.create_client(srv, args.service_name)
+        request = srv.Request()
+        try:
+            set_message_fields(request, values if values is not None else {})
+        except Exception as exc:  # noqa: B902 - any bad value is the user's: say which
+            raise CommandError(f'Failed to populate field: {exc}') from None
+        if not client.service_is_ready():
+            print('waiting for service to become available...')
+            while cli.ok() and not client.wait_for_service(timeout_sec=1.0):
+                pass
+        while cli.ok():
+            print(f'requester: making request: {request!r}\n')
+            last = time.monotonic()
+            future = client.call_async(request)
+            while cli.ok() and not future.done():
+                cli.executor.spin_once(timeout_sec=0.1)
+            if not future.done():
+                break
+            if future.result() is None:
+                raise CommandError(f'Exception while calling service: {future.exception()!r}')
+            print(f'response:\n{future.result()!r}\n')
+            if period is None:
+                break
+            time.sleep(max(0.0, last + period - time.monotonic()))
+    return 0
+
+
+def register(commands) -> None:
+    """Add ``service`` and its verbs to the command parsers."""
+    p = commands.add_parser('service', help='Various service related sub-commands',
+                            description='Various service related sub-commands')
+    p.add_argument('--include-hidden-services', action='store_true',
+                   help='Consider hidden services as well')
+    verbs = p.add_subparsers(title='Commands', metavar='Call `ros2 service <command> -h` for '
+                             'more detailed usage.')
+    v = verbs.add_parser('list', help='Output a list of available services')
+    add_node_arguments(v)
+    v.add_argument('-t', '--show-types', action='store_true',
+                   help='Additionally show the service type')
+    v.add_argument('-c', '--count-services', action='store_true',
+                   help='Only display the number of services discovered')
+    v.add_argument('--include-hidden-services', action='store_true',
+                   help='Consider hidden services as well')
+    v.set_defaults(func=_list)
+    v = verbs.add_parser('type', help="Output a service's type")
+    add_node_arguments(v)
+    v.add_argument('service_name', help='Name of the ROS service to get type '
+                   "(e.g. '/talker/list_parameters')")
+    v.set_defaults(func=_type)
+    v = verbs.add_parser('find', help='Output a list of available services of a given type')
+    add_node_arguments(v)
+    v.add_argument('service_type', help='Name of the ROS service type to filter for '
+                   "(e.g. 'rcl_interfaces/srv/ListParameters')")
+    v.add_argument('-c', '--count-services', action='store_true',
+                   help='Only display the number of services discovered')
+    v.set_defaults(func=_find)
+    v = verbs.add_parser('call', help='Call a service')
+    v.add_argument('service_name', help='Name of the ROS service to call to '
+                   "(e.g. '/add_two_ints')")
+    v.add_argument('service_type', help="Type of the ROS service (e.g. 'std_srvs/srv/Empty')")
+    group = v.add_mutually_exclusive_group()
+    group.add_argument('values', nargs='?', default='{}',
+                       help='Values to fill the service request with in YAML format (e.g. '
+                            "'{a: 1, b: 2}'), otherwise the service request will be published "
+                            'with default values')
+    group.add_argument('--stdin', action='store_true', help='Read values from standard input')
+    v.add_argument('-r', '--rate', metavar='N', type=float,
+                   help='Repeat the call at a specific rate in Hz')
+    v.set_defaults(func=call)
+    add_refused_verbs(verbs, 'ros2 service', ('echo', 'info'),
+                      ['list', 'type', 'find', 'call'])
+    p.set_defaults(func=lambda args: p.print_help() or 0)
