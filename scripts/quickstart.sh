@@ -16,9 +16,10 @@ main_job() {
     # The paper's occurrence-speed experiment for case 1 on the ROS bench (nodes on DDS):
     # prints the verdict of every hit and the occurrence speed; writes the bag, Fig. 13's
     # data and plot, and the lateral acceleration of the first shimmy read from the bag.
-    caster-bench occurrence --case 1 --out out/occurrence
+    # Extra arguments of quickstart.sh go to it (a later option wins: --out DIR, --speeds ...).
+    caster-bench occurrence --case 1 --out out/occurrence "$@"
 }
 # ------------------------------------------------------------------------------------------
 
 mkdir -p out
-main_job
+main_job "$@"

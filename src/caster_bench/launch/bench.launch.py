@@ -4,7 +4,8 @@ Starts exactly what ``caster-bench run`` starts, from the same definition
 (:func:`caster_bench.bench.definition.bench_nodes`): the simulator (publishing /clock at
 ``real_time_factor``), the treadmill, the pendulum and the shimmy detector, each with the
 parameter files defaults.yaml and case<N>.yaml of share/caster_sim/config and
-``use_sim_time`` for all but the simulator. Then drive it as usual::
+``use_sim_time`` for all but the simulator, and the recorder (bags in ./bags). Then drive
+it as usual (in the default install too: the workspace's ros2, caster_bench.ros2cli)::
 
     ros2 launch caster_bench bench.launch.py case:=1 real_time_factor:=1.0
     ros2 param set /treadmill speed 2.5
@@ -16,7 +17,7 @@ Launch arguments: ``case`` (1 to 7, default 1), ``real_time_factor`` (default 1.
 """
 
 from ament_index_python.packages import get_package_share_directory
-from caster_bench.bench.definition import bench_nodes, CONFIG_PACKAGE
+from caster_bench.bench.definition import bench_nodes, CONFIG_PACKAGE, DEFAULT_BAG_DIR
 from caster_sim.ros.contract import TREADMILL_NODE
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
@@ -30,6 +31,8 @@ def _bench(context):
     real_time_factor = float(LaunchConfiguration('real_time_factor').perform(context))
     speed = float(LaunchConfiguration('speed').perform(context))
     config_dir = os.path.join(get_package_share_directory(CONFIG_PACKAGE), 'config')
+    # the recorder writes below ./bags (as caster-bench run) and refuses a missing directory
+    os.makedirs(DEFAULT_BAG_DIR, exist_ok=True)
     actions = []
     for proc in bench_nodes(case, real_time_factor, config_dir=config_dir):
         overrides = dict(proc.parameters)

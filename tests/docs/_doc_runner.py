@@ -1,0 +1,72 @@
+"""Running the docs' command lines: a scratch directory that looks like the checkout.
+
+Commands run with ``bash -c`` in a scratch directory holding links to the checkout's
+``src``, ``tests``, ``config``, ``scripts``, ``.venv`` and ``ros2_ws`` (so ``grep ... src``,
+``source .venv/bin/activate`` and relative bag paths work) and a copy of ``docs/data``;
+what they write (``out/``, ``bags/``, parameter files) stays there. The scripts that set
+up or test the checkout itself (``./scripts/...``) run in the checkout: setup.sh stamps
+its own paths. Each command of a fenced block runs after the block's earlier shell set-up
+lines (``source``, ``cd``).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+from tests.docs.doc_commands import is_setup, ROOT  # noqa: F401 - is_setup: for the tests
+
+LINKED = ('src', 'tests', 'config', 'scripts', '.venv', 'ros2_ws', 'conftest.py',
+          'pytest.ini', 'requirements.txt')
+
+
+def make_scratch(path: Path) -> Path:
+    """Lay out the scratch directory at ``path``."""
+    path.mkdir(parents=True, exist_ok=True)
+    for name in LINKED:
+        if (ROOT / name).exists() and not (path / name).exists():
+            (path / name).symlink_to(ROOT / name)
+    (path / 'docs').mkdir(exist_ok=True)
+    if not (path / 'docs' / 'data').exists():
+        shutil.copytree(ROOT / 'docs' / 'data', path / 'docs' / 'data')
+    (path / 'out').mkdir(exist_ok=True)
+    return path
+
+
+def cwd_for(text: str, scratch: Path) -> Path:
+    """Where a command runs: the checkout for its own scripts, else the scratch dir."""
+    words = text.split()
+    first = words[1] if '=' in words[0] and len(words) > 1 else words[0]
+    return ROOT if first.startswith('./scripts/') else scratch
+
+
+def run(text: str, scratch: Path, env: dict, timeout: float, prelude: list[str] = (),
+        **kw) -> subprocess.CompletedProcess:
+    """Run one command line with bash (after the ``prelude`` lines); its CompletedProcess."""
+    script = '\n'.join([*prelude, text])
+    env = dict(env, CASTER_DOCS_SCRATCH=str(scratch))
+    return subprocess.run(['bash', '-c', script], cwd=cwd_for(text, scratch), env=env,
+                          capture_output=True, text=True, timeout=timeout,
+                          stdin=subprocess.DEVNULL, **kw)
+
+
+def start(text: str, scratch: Path, env: dict, prelude: list[str] = ()) -> subprocess.Popen:
+    """Start a long-running command (its own process group; stdout+stderr to a pipe)."""
+    script = '\n'.join([*prelude, f'exec {text}'])
+    env = dict(env, CASTER_DOCS_SCRATCH=str(scratch))
+    return subprocess.Popen(['bash', '-c', script], cwd=cwd_for(text, scratch), env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            stdin=subprocess.DEVNULL, start_new_session=True)
+
+
+def report(text: str, result: subprocess.CompletedProcess) -> str:
+    """Return what to show when a command failed."""
+    return (f'$ {text}\nexit {result.returncode}\n--- stdout ---\n{result.stdout[-4000:]}'
+            f'\n--- stderr ---\n{result.stderr[-4000:]}')
+
+
+def python_exe() -> str:
+    """Return the venv's python (the one the docs' snippets run with)."""
+    return os.path.join(str(ROOT), '.venv', 'bin', 'python')
