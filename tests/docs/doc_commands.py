@@ -23,6 +23,7 @@ command in the docs is looked at, not skipped.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import functools
 import re
 import shlex
 from pathlib import Path
@@ -57,9 +58,11 @@ PLACEHOLDERS = {
     'OUT': 'out/run1.recovered', 'OTHER_DIR': 'out/run1.other',
 }
 # Placeholders that mean something else for one command: (command prefix, {name: value}).
-PLACEHOLDERS_FOR = [('caster-bench identify', {'BAG': 'bags/swivel_rig_*'})]
+PLACEHOLDERS_FOR = [('caster-bench identify',
+                     {'BAG': '"$(ls -td bags/swivel_rig_*|head -1)"'})]
 # Parts of words replaced wherever they stand (the rig's bag name, any interpreter path).
-SUBSTITUTIONS = {'<time>': '*', '/path/to/python3.x': 'python3'}
+SUBSTITUTIONS = {'bags/swivel_rig_<time>': '"$(ls -td bags/swivel_rig_*|head -1)"',
+                 '/path/to/python3.x': 'python3'}
 
 
 @dataclass(frozen=True)
@@ -259,7 +262,6 @@ SHORTER = [
     (r'caster-bench occurrence .*', '--speeds 0.25', 'one speed (no shimmy: one hit)'),
     (r'caster-bench run .*--duration \d+.*', '--duration 3', 'three simulated seconds'),
     (r'caster-bench run --bench.*', '--duration 3', 'three simulated seconds'),
-    (r'caster-bench rig\b.*', '--real-time-factor 20', 'the rig at 20 x real time'),
     (r'\./scripts/quickstart\.sh.*', '--out "$CASTER_DOCS_SCRATCH/out/quickstart" --speeds 0.25',
      'the main job at one speed, into the scratch dir'),
     (r'\./scripts/test\.sh tests/physics .*', '-k test_params', 'one module of them'),
@@ -441,8 +443,7 @@ def _ros2_complete(text: str) -> bool:
     if words[0] != 'ros2' or any(re.search(r'[/|]', w) and not w.startswith('/')
                                  for w in words[1:3]):
         return False
-    from caster_bench.ros2cli.main import build_parser
-    parser = build_parser()
+    parser = _root_parser('ros2')
     try:
         import contextlib
         import io
@@ -463,15 +464,20 @@ def _subparsers(parser):
     return {}
 
 
+@functools.lru_cache(maxsize=None)
+def _root_parser(program: str):
+    if program == 'caster-bench':
+        from caster_bench.cli.main import build_parser
+    else:
+        from caster_bench.ros2cli.main import build_parser
+    return build_parser()
+
+
 def parser_for(words: list[str]):
     """Return the parser of a ``caster-bench``/``ros2`` (sub)command path, and the rest."""
-    if words[0] == 'caster-bench':
-        from caster_bench.cli.main import build_parser
-    elif words[0] == 'ros2':
-        from caster_bench.ros2cli.main import build_parser
-    else:
+    if words[0] not in ('caster-bench', 'ros2'):
         return None, words
-    parser, rest = build_parser(), words[1:]
+    parser, rest = _root_parser(words[0]), words[1:]
     while rest and rest[0] in _subparsers(parser):
         parser, rest = _subparsers(parser)[rest[0]], rest[1:]
     return parser, rest
@@ -531,6 +537,31 @@ def is_setup(text: str) -> bool:
     return text.startswith(('source ', 'cd ', 'export '))
 
 
+def _text(c, kind) -> str:
+    return instantiate(c.text) if kind == 'synopsis' else c.text
+
+
+def covered_by(unit, all_units) -> str | None:
+    """Where a one-command unit is run as part of a longer command (its words a subset).
+
+    ``caster-bench occurrence --case all`` in prose is run by the block's
+    ``caster-bench occurrence --case all --json > out/occurrence_all.json``.
+    """
+    if len(unit) != 1 or unit[0][0].source == 'python':
+        return None
+    words = _words(_text(*unit[0]))
+    for other in all_units:
+        for c, kind in other:
+            if other is unit or c.source == 'python':
+                continue
+            ow = _words(_text(c, kind))
+            if ow[:len(words[:2])] != words[:2]:
+                continue
+            if set(words) < set(ow) or (set(words) == set(ow) and c.source == 'block'):
+                return c.where()
+    return None
+
+
 def units(placed, kind_wanted: str):
     """Return the runnable units: a fenced block (its lines) or one inline command."""
     blocks: dict[tuple[str, int], list[tuple[Command, str]]] = {}
@@ -549,7 +580,7 @@ def units(placed, kind_wanted: str):
         if key not in seen:
             seen.add(key)
             distinct.append(u)
-    units = distinct
+    units = [u for u in distinct if covered_by(u, distinct) is None]
 
     def unit_kind(unit):
         kinds = set()
