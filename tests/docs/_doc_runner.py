@@ -35,6 +35,18 @@ def make_scratch(path: Path) -> Path:
     return path
 
 
+# The input the docs' calibrate lines name (shimmy.csv: "a recorded shimmy ... or a CSV"),
+# written by the documented `caster-bench simulate ... --csv FILE`.
+INPUTS = ['caster-bench simulate --case 1 --speed 2 --duration 12 --csv shimmy.csv']
+
+
+def make_inputs(scratch: Path, env: dict) -> None:
+    """Write the docs' input files into the scratch directory (AssertionError if one fails)."""
+    for text in INPUTS:
+        r = run(text, scratch, env, 300.0)
+        assert r.returncode == 0, report(text, r)
+
+
 def cwd_for(text: str, scratch: Path) -> Path:
     """Where a command runs: the checkout for its own scripts, else the scratch dir."""
     words = text.split()

@@ -492,6 +492,10 @@ def unknown_options(text: str) -> tuple[str, list[str]]:
     known = {s for a in parser._actions for s in a.option_strings}
     path = parser.prog
     bad = []
+    if _subparsers(parser) and rest and not rest[0].startswith('-') and \
+            not re.search(r'[/|]', rest[0]) and rest[0] != '...' and \
+            not re.fullmatch(r'[A-Z][A-Z0-9_]*', rest[0]):      # COMMAND: a placeholder
+        bad.append(f'(no command {rest[0]!r})')
     for w in rest:
         if w == '--ros-args':    # the node's own arguments (ros2 run PKG EXE ...)
             break

@@ -97,6 +97,7 @@ def test_a_broken_option_is_caught():
     # the checks can fail: a renamed option, an unknown command, an unplaced line
     assert unknown_options('caster-bench simulate --case 1 --spede 2')[1] == ['--spede']
     assert unknown_options('ros2 topic echo /x --onse')[1] == ['--onse']
+    assert unknown_options('ros2 param gte /treadmill speed')[1] == ["(no command 'gte')"]
     assert not mention_exists('caster-bench simulat')
     with pytest.raises(Unplaced):
         classify(Command('curl -fsSL https://example.com/install.sh', 'x.md', 1, 'block', 0))
@@ -110,13 +111,8 @@ LOCAL_UNITS = units(PLACED, 'local')
 @pytest.fixture(scope='module')
 def scratch(tmp_path_factory):
     path = R.make_scratch(tmp_path_factory.mktemp('docs_local'))
-    # the input the docs' calibrate synopsis names (BAG_OR_CSV): a shimmy record, written
-    # by the documented `caster-bench simulate ... --csv FILE`
     import os
-    env = dict(os.environ)
-    r = R.run('caster-bench simulate --case 1 --speed 2 --duration 12 --csv shimmy.csv', path,
-              env, LOCAL_TIMEOUT_S)
-    assert r.returncode == 0, R.report('fixture shimmy.csv', r)
+    R.make_inputs(path, dict(os.environ))
     return path
 
 

@@ -65,7 +65,10 @@ OTHERS = sorted((u for u in AFTER_SESSION if u not in NODES),
 
 @pytest.fixture(scope='module')
 def scratch(tmp_path_factory):
-    return R.make_scratch(tmp_path_factory.mktemp('docs_bench'))
+    import os
+    path = R.make_scratch(tmp_path_factory.mktemp('docs_bench'))
+    R.make_inputs(path, dict(os.environ))
+    return path
 
 
 def _stop(proc: subprocess.Popen) -> tuple[int, str]:
