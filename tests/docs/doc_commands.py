@@ -169,6 +169,7 @@ def extract(files: list[str] | None = None) -> list[Command]:
                 block_lines.append((n, line))
             else:
                 prose.append((n, line))
+        found += _table_commands(name, prose)
         # inline spans may run over a line break: search the prose joined, map back lines
         joined, offsets = '', []
         for n, line in prose:
@@ -181,6 +182,24 @@ def extract(files: list[str] | None = None) -> list[Command]:
             line_no = max(n for off, n in offsets if off <= m.start())
             found.append(Command(span, name, line_no, 'inline'))
     return found
+
+
+def _table_commands(name: str, prose: list[tuple[int, str]]) -> list[Command]:
+    """``ros2 run <cell>`` for each cell of a table column headed `` `ros2 run` ``."""
+    out, column = [], None
+    for n, line in prose:
+        if not line.lstrip().startswith('|'):
+            column = None
+            continue
+        cells = [c.strip() for c in line.strip().strip('|').split('|')]
+        if column is None:
+            column = next((i for i, c in enumerate(cells) if c == '`ros2 run`'), None)
+            continue
+        if column < len(cells):
+            m = re.fullmatch(r'`([\w-]+ [\w-]+)`', cells[column])
+            if m:
+                out.append(Command(f'ros2 run {m.group(1)}', name, n, 'inline'))
+    return out
 
 
 def not_in_ci_reason(cmd: Command) -> str | None:
@@ -554,6 +573,8 @@ def covered_by(unit, all_units) -> str | None:
     if len(unit) != 1 or unit[0][0].source == 'python':
         return None
     words = _words(_text(*unit[0]))
+    if words[:2] == ['ros2', 'run']:
+        return None          # a node on its defaults is not the node with options: start both
     for other in all_units:
         for c, kind in other:
             if other is unit or c.source == 'python':
