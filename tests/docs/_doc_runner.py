@@ -82,3 +82,25 @@ def report(text: str, result: subprocess.CompletedProcess) -> str:
 def python_exe() -> str:
     """Return the venv's python (the one the docs' snippets run with)."""
     return os.path.join(str(ROOT), '.venv', 'bin', 'python')
+
+
+def run_unit(unit, scratch: Path, env: dict, timeout: float) -> None:
+    """Run a unit's lines in order, each after the unit's earlier set-up lines (exit 0 each).
+
+    A python snippet runs as a file with the venv's python. AssertionError on a failure.
+    """
+    from tests.docs.doc_commands import is_long_running, runnable
+    prelude: list[str] = []
+    for c, kind in unit:
+        if c.source == 'python':
+            snippet = scratch / f'snippet_{c.line}.py'
+            snippet.write_text(c.text + '\n')
+            r = run(f'{python_exe()} {snippet}', scratch, env, timeout)
+            assert r.returncode == 0, report(f'{c.where()} python snippet', r)
+            continue
+        text = runnable(c, kind)
+        assert not is_long_running(text), f'{c.where()}: {text} runs until Ctrl-C'
+        r = run(text, scratch, env, timeout, prelude)
+        assert r.returncode == 0, f'{c.where()}\n' + report(text, r)
+        if is_setup(c.text):
+            prelude.append(c.text)

@@ -16,7 +16,7 @@ import re
 import pytest
 
 from tests.docs import _doc_runner as R
-from tests.docs.doc_commands import (classify, Command, extract, instantiate, is_long_running,
+from tests.docs.doc_commands import (classify, Command, extract, instantiate,
                                      mention_exists, NOT_IN_CI, parser_for, placeholders_left,
                                      runnable, SHORTER, unit_id, units, unknown_options,
                                      Unplaced)
@@ -126,17 +126,4 @@ def test_local_command_runs(unit, scratch):
         pytest.skip('inside the suite a docs line of scripts/test.sh started (no recursion)')
     env = dict(os.environ)
     env[NESTED] = '1'
-    prelude: list[str] = []
-    for c, kind in unit:
-        if c.source == 'python':
-            snippet = scratch / f'snippet_{c.line}.py'
-            snippet.write_text(c.text + '\n')
-            r = R.run(f'{R.python_exe()} {snippet}', scratch, env, LOCAL_TIMEOUT_S)
-            assert r.returncode == 0, R.report(f'{c.where()} python snippet', r)
-            continue
-        text = runnable(c, kind)
-        assert not is_long_running(text), f'{c.where()}: {text} runs until Ctrl-C'
-        r = R.run(text, scratch, env, LOCAL_TIMEOUT_S, prelude)
-        assert r.returncode == 0, f'{c.where()}\n' + R.report(text, r)
-        if R.is_setup(c.text):
-            prelude.append(c.text)
+    R.run_unit(unit, scratch, env, LOCAL_TIMEOUT_S)

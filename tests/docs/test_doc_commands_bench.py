@@ -210,11 +210,4 @@ def _default_name(executable: str) -> str:
 
 @pytest.mark.parametrize('unit', OTHERS, ids=[unit_id(u) for u in OTHERS])
 def test_documented_bench_command_runs(unit, scratch, ros_env):
-    prelude: list[str] = []
-    for c, kind in unit:
-        text = runnable(c, kind)
-        assert not is_long_running(text), f'{c.where()}: {text} runs until Ctrl-C'
-        r = R.run(text, scratch, ros_env, RUN_TIMEOUT_S, prelude)
-        assert r.returncode == 0, f'{c.where()}\n' + R.report(text, r)
-        if R.is_setup(c.text):
-            prelude.append(c.text)
+    R.run_unit(unit, scratch, ros_env, RUN_TIMEOUT_S)

@@ -333,3 +333,23 @@ def _refuser(what: str, provided: list[str]):
     def refuse(args):
         raise not_provided(what, provided)
     return refuse
+
+
+def print_of_type(names_and_types, wanted: str, count_only: bool) -> int:
+    """Print the names whose types include ``wanted`` (``find`` verbs), or their number."""
+    names = [n for n, types in names_and_types if wanted in types]
+    if count_only:
+        print(len(names))
+    else:
+        for n in names:
+            print(n)
+    return 0
+
+
+def add_values_arguments(parser, what: str, example: str) -> None:
+    """Add the YAML ``values`` positional and ``--stdin`` (pub, call), one or the other."""
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument('values', nargs='?', default='{}',
+                       help=f'Values to fill the {what} with in YAML format (e.g. {example}), '
+                            f'otherwise the {what} is sent with default values')
+    group.add_argument('--stdin', action='store_true', help='Read values from standard input')

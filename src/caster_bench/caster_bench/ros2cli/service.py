@@ -14,8 +14,8 @@ from __future__ import annotations
 import sys
 import time
 
-from .common import add_node_arguments, CliNode, CommandError, get_service, add_refused_verbs, \
-    NODE_NAME_PREFIX
+from .common import add_node_arguments, add_refused_verbs, add_values_arguments, CliNode, \
+    CommandError, get_service, NODE_NAME_PREFIX, print_of_type
 from .convert import set_message_fields
 from .topic_pub import load_values
 
@@ -46,13 +46,7 @@ def _type(args) -> int:
 def _find(args) -> int:
     with CliNode(args, discover=True) as cli:
         services = cli.services(args.include_hidden_services)
-    names = [n for n, types in services if args.service_type in types]
-    if args.count_services:
-        print(len(names))
-    else:
-        for n in names:
-            print(n)
-    return 0
+    return print_of_type(services, args.service_type, args.count_services)
 
 
 def call(args) -> int:
@@ -128,12 +122,7 @@ def register(commands) -> None:
     v.add_argument('service_name', help='Name of the ROS service to call to '
                    "(e.g. '/add_two_ints')")
     v.add_argument('service_type', help="Type of the ROS service (e.g. 'std_srvs/srv/Empty')")
-    group = v.add_mutually_exclusive_group()
-    group.add_argument('values', nargs='?', default='{}',
-                       help='Values to fill the service request with in YAML format (e.g. '
-                            "'{a: 1, b: 2}'), otherwise the service request will be published "
-                            'with default values')
-    group.add_argument('--stdin', action='store_true', help='Read values from standard input')
+    add_values_arguments(v, 'service request', "'{a: 1, b: 2}'")
     v.add_argument('-r', '--rate', metavar='N', type=float,
                    help='Repeat the call at a specific rate in Hz')
     v.set_defaults(func=call)

@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import rclpy.qos
 
-from .common import add_node_arguments, CliNode, CommandError, add_refused_verbs, TARGET_WAIT_S
+from .common import add_node_arguments, add_refused_verbs, CliNode, CommandError, \
+    print_of_type, TARGET_WAIT_S
 
 
 def _list(args) -> int:
@@ -76,13 +77,7 @@ def _type(args) -> int:
 def _find(args) -> int:
     with CliNode(args, discover=True) as cli:
         topics = cli.topics(args.include_hidden_topics)
-    names = [n for n, types in topics if args.topic_type in types]
-    if args.count_topics:
-        print(len(names))
-    else:
-        for n in names:
-            print(n)
-    return 0
+    return print_of_type(topics, args.topic_type, args.count_topics)
 
 
 def add_qos_arguments(parser, verb: str, default_profile: str) -> None:

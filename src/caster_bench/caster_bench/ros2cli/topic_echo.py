@@ -33,26 +33,18 @@ def choose_qos(cli: CliNode, args):
     publishers = cli.node.get_publishers_info_by_topic(args.topic_name)
     if not publishers:
         return profile
-    reliable = sum(p.qos_profile.reliability == QoSReliabilityPolicy.RELIABLE
-                   for p in publishers)
-    latched = sum(p.qos_profile.durability == QoSDurabilityPolicy.TRANSIENT_LOCAL
-                  for p in publishers)
-    if reliable == len(publishers):
-        profile.reliability = QoSReliabilityPolicy.RELIABLE
-    else:
-        if reliable:
-            print('Some, but not all, publishers are offering QoSReliabilityPolicy.RELIABLE. '
-                  'Falling back to QoSReliabilityPolicy.BEST_EFFORT as it will connect to '
-                  'all publishers')
-        profile.reliability = QoSReliabilityPolicy.BEST_EFFORT
-    if latched == len(publishers):
-        profile.durability = QoSDurabilityPolicy.TRANSIENT_LOCAL
-    else:
-        if latched:
-            print('Some, but not all, publishers are offering '
-                  'QoSDurabilityPolicy.TRANSIENT_LOCAL. Falling back to '
-                  'QoSDurabilityPolicy.VOLATILE as it will connect to all publishers')
-        profile.durability = QoSDurabilityPolicy.VOLATILE
+    for policy, value, fallback in (
+            ('reliability', QoSReliabilityPolicy.RELIABLE, QoSReliabilityPolicy.BEST_EFFORT),
+            ('durability', QoSDurabilityPolicy.TRANSIENT_LOCAL, QoSDurabilityPolicy.VOLATILE)):
+        offering = sum(getattr(p.qos_profile, policy) == value for p in publishers)
+        if offering == len(publishers):
+            setattr(profile, policy, value)
+            continue
+        if offering:
+            print(f'Some, but not all, publishers are offering QoS{type(value).__name__}.'
+                  f'{value.name}. Falling back to QoS{type(fallback).__name__}.'
+                  f'{fallback.name} as it will connect to all publishers')
+        setattr(profile, policy, fallback)
     return profile
 
 

@@ -15,7 +15,7 @@ import time
 
 import yaml
 
-from .common import add_node_arguments, CliNode, CommandError, get_message, \
+from .common import add_node_arguments, add_values_arguments, CliNode, CommandError, get_message, \
     nonnegative_int, positive_float
 from .convert import set_message_fields
 from .topic import add_qos_arguments, qos_from_args
@@ -100,12 +100,7 @@ def register(verbs) -> None:
     v = verbs.add_parser('pub', help='Publish a message to a topic')
     v.add_argument('topic_name', help="Name of the ROS topic to publish to (e.g. '/chatter')")
     v.add_argument('message_type', help="Type of the ROS message (e.g. 'std_msgs/String')")
-    group = v.add_mutually_exclusive_group()
-    group.add_argument('values', nargs='?', default='{}',
-                       help="Values to fill the message with in YAML format (e.g. 'data: "
-                            "Hello World'), otherwise the message will be published with "
-                            'default values')
-    group.add_argument('--stdin', action='store_true', help='Read values from standard input')
+    add_values_arguments(v, 'message', "'data: 2.5'")
     v.add_argument('-r', '--rate', metavar='N', type=positive_float, default=1.0,
                    help='Publishing rate in Hz (default: 1)')
     v.add_argument('-p', '--print', metavar='N', type=int, default=1,
