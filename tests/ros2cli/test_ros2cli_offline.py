@@ -88,8 +88,10 @@ def test_ros2cli_messages_for_bad_input():
     assert (r.returncode, r.stderr.strip()) == (1, 'The passed service type is invalid')
     r = _ros2('service', 'call', '/x', 'std_srvs/srv/Trigger', '{a: [1')
     assert r.returncode == 1 and 'not valid YAML' in r.stderr and 'Traceback' not in r.stderr
-    r = _ros2('topic', 'pub', '/x', 'std_msgs/msg/Float64', '{nope: 1}', '--once',
-              '-w', '0', '--spin-time', '0')
+    r = _ros2('service', 'call', '/x', 'std_srvs/srv/Trigger', '{nope: 1}')
+    assert r.returncode == 1 and r.stderr.startswith('Failed to populate field')
+    # refused before any DDS participant exists (this test is in the part without DDS)
+    r = _ros2('topic', 'pub', '/x', 'std_msgs/msg/Float64', '{nope: 1}', '--once')
     assert r.returncode == 1 and r.stderr.startswith('Failed to populate field')
 
 

@@ -60,14 +60,14 @@ def call(args) -> int:
         raise CommandError('The passed service type is invalid') from None
     values = load_values(sys.stdin.read() if args.stdin else args.values, 'request')
     package, name = args.service_type.split('/')[0], args.service_type.split('/')[-1]
+    request = srv.Request()
+    try:
+        set_message_fields(request, values if values is not None else {})
+    except Exception as exc:  # noqa: B902 - any bad value is the user's: say which
+        raise CommandError(f'Failed to populate field: {exc}') from None
     with CliNode(node_name=f'{NODE_NAME_PREFIX}_requester_{package}_{name}',
                  spin=False) as cli:
         client = cli.node.create_client(srv, args.service_name)
-        request = srv.Request()
-        try:
-            set_message_fields(request, values if values is not None else {})
-        except Exception as exc:  # noqa: B902 - any bad value is the user's: say which
-            raise CommandError(f'Failed to populate field: {exc}') from None
         if not client.service_is_ready():
             print('waiting for service to become available...')
             while cli.ok() and not client.wait_for_service(timeout_sec=1.0):

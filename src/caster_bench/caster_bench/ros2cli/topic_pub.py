@@ -41,20 +41,21 @@ def pub(args) -> int:
     wait_subs = args.wait_matching_subscriptions
     if wait_subs is None:
         wait_subs = int(times != 0)
+    try:
+        cls = get_message(args.message_type)
+    except ValueError:
+        raise CommandError('The passed message type is invalid') from None
+    mapping = load_values(values)
+    if mapping is None:
+        mapping = {}
+    if not isinstance(mapping, dict):
+        raise CommandError('The passed value needs to be a dictionary in YAML format')
+    _fill(cls(), mapping)       # bad values are refused before any node exists
+    if wait_subs == 0 and args.max_wait_time_secs is not None:
+        raise CommandError('--max-wait-time-secs option is only effective with '
+                           '--wait-matching-subscriptions, --once or --times')
     with CliNode(args, node_name=args.node_name, spin=True) as cli:
-        try:
-            cls = get_message(args.message_type)
-        except ValueError:
-            raise CommandError('The passed message type is invalid') from None
-        mapping = load_values(values)
-        if mapping is None:
-            mapping = {}
-        if not isinstance(mapping, dict):
-            raise CommandError('The passed value needs to be a dictionary in YAML format')
         publisher = cli.node.create_publisher(cls, args.topic_name, qos)
-        if wait_subs == 0 and args.max_wait_time_secs is not None:
-            raise CommandError('--max-wait-time-secs option is only effective with '
-                               '--wait-matching-subscriptions, --once or --times')
         waited, since_log = 0.0, 0
         while publisher.get_subscription_count() < wait_subs and cli.ok():
             if not since_log:
@@ -67,11 +68,7 @@ def pub(args) -> int:
             time.sleep(WAIT_PERIOD_S)
             waited += WAIT_PERIOD_S
         msg = cls()
-        try:
-            stamps = set_message_fields(msg, mapping, expand_header_auto=True,
-                                        expand_time_now=True)
-        except Exception as exc:  # noqa: B902 - any bad value is the user's: say which
-            raise CommandError(f'Failed to populate field: {exc}') from None
+        stamps = _fill(msg, mapping)
         print('publisher: beginning loop')
         count = 0
 
@@ -93,6 +90,13 @@ def pub(args) -> int:
             cli.node.destroy_timer(timer)
         time.sleep(args.keep_alive)   # let the last message reach the wire
     return 0
+
+
+def _fill(msg, mapping: dict) -> list:
+    try:
+        return set_message_fields(msg, mapping, expand_header_auto=True, expand_time_now=True)
+    except Exception as exc:  # noqa: B902 - any bad value is the user's: say which
+        raise CommandError(f'Failed to populate field: {exc}') from None
 
 
 def register(verbs) -> None:
