@@ -93,6 +93,17 @@ SCAN_BACK = 16        # stored steps searched linearly from the newest before bi
 # on which costs a hundred normal ones: below this torque [N m] it is zero.
 TINY_TORQUE = 1e-200
 
+# Compile time. numba inlines an ``inline='always'`` helper into its own IR at every call
+# site, before typing: the integration loop then held dozens of copies of the same code
+# and took about 48 s of CPU to compile, paid by the first process after every build. The
+# helpers below that run only with a damper or at a switch of branch (and the model's
+# ``outputs``) are compiled once each, as functions of their own without reference
+# counting like the loop; LLVM still inlines where it pays. Compiling takes about a third
+# of the time and a run some 3 % longer (docs/install.md); the arithmetic is unchanged
+# (every sample of the open and closed loop identical, bit for bit). The helpers of the
+# hot path (the collocation, the switch search, the right-hand side) stay inlined: as
+# calls they cost 30 to 50 % of the run time.
+
 
 @njit(cache=True, nogil=True, inline='always')
 def pwl(ts, vs, t):
@@ -145,7 +156,7 @@ def _rhs(z, v, F_d, T, p, ctl, dz, work, mode, fric):
     rhs(z, v, F_d, T + _direct(z, ctl), p, dz, work, mode, fric)
 
 
-@njit(cache=True, nogil=True, inline='always')
+@njit(cache=True, nogil=True, _nrt=False)
 def _lag_stages(T0, ub, h, wb, out):
     """Return the Radau IIA stages of T_dot = wb (ub(t) - T) from T0 over a step h.
 
@@ -172,7 +183,7 @@ def _lag_stages(T0, ub, h, wb, out):
             out[s] = 0.0
 
 
-@njit(cache=True, nogil=True, inline='always')
+@njit(cache=True, nogil=True, _nrt=False)
 def _history_command(td, t0, u_init, hist, n_hist):
     """Return u(td) [N m] from the stored steps, ``u_init`` up to t0; nan if overwritten.
 
@@ -201,7 +212,7 @@ def _history_command(td, t0, u_init, hist, n_hist):
     return row[2] + x * (row[3] + x * (row[4] + x * row[5]))
 
 
-@njit(cache=True, nogil=True, inline='always')
+@njit(cache=True, nogil=True, _nrt=False)
 def _loop_at(x, TL0, qt, ctl, t, h, t0, u_init, hist, n_hist):
     """Return the loop torque [N m] at t + x h in a step from t (LOOP_LAG, LOOP_DELAY).
 
@@ -363,7 +374,7 @@ def _load_branch(mode, fric, J_branch, have_branch, J):
     return False
 
 
-@njit(cache=True, nogil=True, inline='always')
+@njit(cache=True, nogil=True, _nrt=False)
 def _next_friction(z, v, F_d, T_ext, p, ctl, mode, fric, work):
     """Return the Coulomb branch after the swivel left branch ``fric`` at state z.
 

@@ -80,7 +80,10 @@ def contact_velocity(s, c, z, v, e):
     return c * xd_P + s * yd_P, -s * xd_P + c * yd_P
 
 
-@njit(cache=True, nogil=True, inline='always')
+# Not inlined: the integrator calls it at many places, and each inlined copy costs
+# seconds of compile time (integrator.py, 'Compile time'); no reference counting, as
+# in the integration loop that calls it.
+@njit(cache=True, nogil=True, _nrt=False)
 def outputs(z, v, F_d, T, p, out, mode=SAT_CLIP, full=True, fric=FRIC_AUTO):
     """Accelerations and forces at state ``z``.
 
