@@ -1,11 +1,14 @@
 #!/usr/bin/env bash
 # Idempotent setup of this checkout; safe to run from any directory, with no stdin, in CI.
 #   1. .venv/           Python 3.12 or 3.11 venv (override: PYTHON=/path/to/python)
-#   2. requirements.txt pip-installed into it, again only when the file changed
+#   2. requirements.txt installed into it (by uv, pinned there, else by pip), again only
+#                       when the file changed
 #   3. activate hook    .venv/bin/activate also exports AMENT_PREFIX_PATH=<venv>:...
 #                       (the ROS wheels lay out an ament prefix in the venv)
 #   4. ros2_ws/install  colcon build of src/, again only when src/, config/ or 2. changed
-# A second run with nothing changed does no pip and no colcon work (well under a second).
+#   5. numba's cache    the physics compiled once per build (python -m
+#                       caster_sim.physics.precompile), so no node start-up or test pays it
+# A second run with nothing changed does no pip, colcon or compile work (well under a second).
 # Fresh start: rm -rf .venv ros2_ws/build ros2_ws/install ros2_ws/log
 set -euo pipefail
 
@@ -14,6 +17,7 @@ cd "$ROOT"
 VENV="$ROOT/.venv"
 REQ_STAMP="$VENV/.caster-requirements.sha256"
 BUILD_STAMP="$ROOT/ros2_ws/install/.caster-build.sha256"
+COMPILE_STAMP="$ROOT/ros2_ws/install/.caster-compiled.sha256"
 # One place for the build command: it is part of the build stamp, so changing it rebuilds.
 COLCON_BUILD=(colcon build --base-paths src --event-handlers status-)
 
@@ -58,11 +62,24 @@ fi
 
 # --- 2. the pinned dependencies ------------------------------------------------------------
 req_hash="$(sha256sum requirements.txt | cut -d' ' -f1)"
+# uv (pinned in requirements.txt, installed by pip) installs the rest: it fetches the index
+# pages in parallel and links the files from its cache, where pip took about a minute for
+# the same pins. Without it (no wheel for this platform, no network for it), pip does it.
+install_with_uv() {
+    local pin
+    pin="$(grep -oE '^uv==[^[:space:]]+' requirements.txt)" || return 1
+    "$VENV/bin/python" -m pip install -q --no-deps "$pin" || return 1
+    # the platform's certificates, as pip uses them (a proxy's own CA among them)
+    "$VENV/bin/uv" pip install --python "$VENV/bin/python" --system-certs -r requirements.txt
+}
 if [[ "$(cat "$REQ_STAMP" 2>/dev/null || true)" != "$req_hash" ]]; then
-    log "installing requirements.txt into .venv (first time: about a minute)"
-    pip_args=(install -r requirements.txt)
-    [[ -n "${CI:-}" ]] && pip_args+=(--progress-bar off)
-    "$VENV/bin/python" -m pip "${pip_args[@]}"
+    log "installing requirements.txt into .venv (first time: under a minute)"
+    if ! install_with_uv; then
+        log "uv could not install requirements.txt: installing with pip (about a minute)"
+        pip_args=(install --no-compile -r requirements.txt)
+        [[ -n "${CI:-}" ]] && pip_args+=(--progress-bar off)
+        "$VENV/bin/python" -m pip "${pip_args[@]}"
+    fi
     echo "$req_hash" > "$REQ_STAMP"
 else
     log "requirements.txt unchanged since the last install: pip skipped"
@@ -116,6 +133,21 @@ if [[ "$(cat "$BUILD_STAMP" 2>/dev/null || true)" != "$src_hash" ]]; then
     echo "$src_hash" > "$BUILD_STAMP"
 else
     log "src/ and config/ unchanged since the last build: colcon skipped"
+fi
+
+# --- 5. the compiled physics ---------------------------------------------------------------
+# numba caches the compiled integrator beside the installed sources, so every build starts
+# cold; compiled here once (its groups in parallel), a first node or test loads it in 0.5 s.
+if [[ "$(cat "$COMPILE_STAMP" 2>/dev/null || true)" != "$src_hash" ]]; then
+    log "compiling the physics (numba, once per build: about 15 s of CPU)"
+    (
+        # shellcheck source=scripts/env.sh
+        source "$ROOT/scripts/env.sh" --with-workspace
+        python -m caster_sim.physics.precompile
+    )
+    echo "$src_hash" > "$COMPILE_STAMP"
+else
+    log "physics compiled for this build already: compile skipped"
 fi
 
 log "ready. In a shell: source .venv/bin/activate && source ros2_ws/install/setup.bash"
