@@ -12,6 +12,8 @@ subprocess started with its environment, only discover each other.
 """
 
 import os
+import resource
+import time
 
 from domain_coordinator import domain_id  # pure Python; does not import rclpy
 import pytest
@@ -22,6 +24,9 @@ _reservation = None  # the entered domain_id() context manager, released at sess
 def pytest_configure(config):
     """Reserve a free ROS_DOMAIN_ID and keep discovery on localhost, before any test imports."""
     global _reservation
+    config.addinivalue_line(
+        'markers', 'heavy: a test (or module) whose group costs a minute or more of a worker: '
+        'its group is scheduled first (conftest.py, docs/install.md)')
     if _reservation is not None:  # configured twice (e.g. pytester): keep the first id
         return
     reservation = domain_id()
@@ -66,15 +71,45 @@ def uses_dds(item) -> bool:
     return False
 
 
+def work_group(item) -> str:
+    """Return the group of tests that one xdist worker runs together (``--dist loadgroup``).
+
+    A test's own ``pytest.mark.xdist_group(name)``, else its module: the tests of a module
+    share its fixtures and caches (a bench, a reference solution), which another worker
+    would have to build again.
+    """
+    mark = item.get_closest_marker('xdist_group')
+    if mark is not None:
+        return str(mark.args[0] if mark.args else mark.kwargs.get('name', 'default'))
+    return item.nodeid.split('::', 1)[0]
+
+
+@pytest.hookimpl(tryfirst=True)   # before xdist's worker reads the groups
 def pytest_collection_modifyitems(config, items):
-    """Keep the tests of --bench-part only (DDS under load loses discovery races)."""
+    """Keep the tests of --bench-part only; group them for the workers, heavy groups first.
+
+    The DDS tests start nodes, the others must not (they run beside each other); see
+    docs/install.md for which part a test belongs to. Every test is put in its
+    :func:`work_group`, and the groups holding a ``heavy`` test come first, so that the
+    longest work starts at once and no long group is left for the end while the other
+    workers idle (scripts/test.sh runs ``--dist loadgroup --no-loadscope-reorder``).
+    """
     part = config.getoption('--bench-part')
-    if part == 'all':
-        return
-    keep = [item for item in items if uses_dds(item) == (part == 'dds')]
-    if len(keep) < len(items):
-        config.hook.pytest_deselected(items=[i for i in items if i not in keep])
-        items[:] = keep
+    if part != 'all':
+        keep = [item for item in items if uses_dds(item) == (part == 'dds')]
+        if len(keep) < len(items):
+            config.hook.pytest_deselected(items=[i for i in items if i not in keep])
+            items[:] = keep
+    groups = {}
+    for item in items:
+        group = work_group(item)
+        if item.get_closest_marker('xdist_group') is None:
+            item.add_marker(pytest.mark.xdist_group(group))
+        groups.setdefault(group, []).append(item)
+    heavy = [g for g, members in groups.items()
+             if any(i.get_closest_marker('heavy') for i in members)]
+    light = [g for g in groups if g not in heavy]
+    items[:] = [i for g in heavy + light for i in groups[g]]
 
 
 def pytest_report_header(config):
@@ -102,3 +137,30 @@ def ros_env():
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['PYTHONUNBUFFERED'] = '1'
     return env
+
+
+def _cpu_s() -> float:
+    """CPU seconds of this process and of the children it has waited for."""
+    own, children = (resource.getrusage(who)
+                     for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    """With CASTER_BENCH_TEST_CPU=FILE, append each test's CPU and wall seconds to FILE.
+
+    CPU counts the test process and every process it started and waited for (the nodes, the
+    command lines), setup and teardown included: what a test costs the machine, whatever
+    else runs beside it, where its wall time says little on a busy machine
+    (docs/install.md, "What a test may cost"). One tab-separated line per test: node id,
+    CPU s, wall s.
+    """
+    path = os.environ.get('CASTER_BENCH_TEST_CPU')
+    if not path:
+        yield
+        return
+    cpu, wall = _cpu_s(), time.monotonic()
+    yield
+    with open(path, 'a') as f:
+        f.write(f'{item.nodeid}\t{_cpu_s() - cpu:.2f}\t{time.monotonic() - wall:.2f}\n')
