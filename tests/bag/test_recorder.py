@@ -28,6 +28,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from caster_bench.bag import metadata as md
+from caster_sim.ros.contract import IMU_QOS
 from tests.bag._helpers import (Recorder, assert_matches_typestore, child_env, custom_loss,
                                 imu_stamps_ns, make_imu, paced, run_cli, wait_until)
 
@@ -38,10 +39,13 @@ HITS = (1.0, 13.0)       # t_start of the two hits [s, simulated]
 SPEED = 1.5
 
 # A topic that appears while the recording runs, from a node of its own whose participant
-# is there before the Imu stream starts. (A publisher created inside the process that
-# streams the kHz Imu, or a new participant discovered in the middle of the stream, made
-# Fast DDS drop a few samples of the stream now and then -- seen by the recorder and
-# reported as loss, but not what this test is about; the load test covers losses.)
+# is there before the Imu stream starts. Its start disturbs the delivery between the other
+# participants now and then, and Fast DDS repairs a reliable stream only from what the
+# writer still keeps, on the writer's heartbeat: piggy-backed once its history is full, else
+# every 3 s. The stream is therefore published with the simulator's own QoS (the contract's
+# IMU_QOS: 10,000 samples kept, 2.5 s at this rate); with a writer that kept 1000 samples
+# (0.25 s) the recorder lost 2 to 529 samples in about 1 run in 12, and said so. The load
+# test covers losses.
 LATE_PUBLISHER = '''
 import sys, time, rclpy
 from std_msgs.msg import String
@@ -103,8 +107,7 @@ def run(ros_node, tmp_path_factory):
     rec = Recorder(f'output_dir:={out}', 'bag_name:=run')
     try:
         assert rec.wait_for('recording to', 30), rec.output
-        imu_pub = node.create_publisher(Imu, '/caster/imu', QoSProfile(
-            depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+        imu_pub = node.create_publisher(Imu, '/caster/imu', IMU_QOS)   # as the simulator
         hit_pub = node.create_publisher(Float64MultiArray, '/pendulum/hit', 10)
         speed_pub = node.create_publisher(Float64, '/treadmill/speed', 10)
         diag_pub = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
@@ -187,10 +190,10 @@ def test_counts_match_what_was_published_and_metadata(run):
     counts, detector_statuses = rosbags_counts(run['bag'])
     sent = run['sent']
     loss = custom_loss(run['bag'])
-    # The Imu stream (publisher depth 1000, as the bench's) must be complete. A shallow
+    # The Imu stream (published with the simulator's QoS) must be complete. A shallow
     # writer (depth 10 here) can lose a sample for good when the middleware drops one
-    # (seen rarely, when other endpoints are discovered mid-stream): then the recorder
-    # must have said so (sequence numbers).
+    # (seen rarely, when a participant joins mid-stream): then the recorder must have said
+    # so (sequence numbers).
     assert counts.get('/caster/imu') == sent['/caster/imu'], loss['/caster/imu']
     for topic, n in sent.items():
         if topic in ('/diagnostics', '/caster/imu'):
@@ -242,7 +245,8 @@ def test_mcap_layout_schemas_qos_and_times(run):
         qos = yaml.safe_load(channels['/shimmy/detected'].metadata['offered_qos_profiles'])
         assert qos[0]['durability'] == 'transient_local' and qos[0]['reliability'] == 'reliable'
         qos = yaml.safe_load(channels['/caster/imu'].metadata['offered_qos_profiles'])
-        assert qos[0]['durability'] == 'volatile' and qos[0]['reliability'] == 'reliable'
+        assert qos[0]['durability'] == 'transient_local' and \
+            qos[0]['reliability'] == 'reliable'
         imu_id = channels['/caster/imu'].id
         lags = []
         for _s, ch, m in r.iter_messages(topics=['/caster/imu']):
