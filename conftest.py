@@ -74,14 +74,20 @@ def uses_dds(item) -> bool:
 def work_group(item) -> str:
     """Return the group of tests that one xdist worker runs together (``--dist loadgroup``).
 
-    A test's own ``pytest.mark.xdist_group(name)``, else its module: the tests of a module
-    share its fixtures and caches (a bench, a reference solution), which another worker
-    would have to build again.
+    A test's own ``pytest.mark.xdist_group(name)``; else, in a module that sets
+    ``xdist_group_by = ('param', ...)``, its module and the values of those parameters it
+    has (the tests of one case, say, which share that case's cached reference); else its
+    module: the tests of a module share its fixtures and caches (a bench, a reference
+    solution), which another worker would have to build again.
     """
     mark = item.get_closest_marker('xdist_group')
     if mark is not None:
         return str(mark.args[0] if mark.args else mark.kwargs.get('name', 'default'))
-    return item.nodeid.split('::', 1)[0]
+    module = item.nodeid.split('::', 1)[0]
+    params = getattr(getattr(item, 'callspec', None), 'params', {})
+    by = [f'{name}={params[name]}' for name in getattr(item.module, 'xdist_group_by', ())
+          if name in params] if getattr(item, 'module', None) is not None else []
+    return f'{module}[{",".join(by)}]' if by else module
 
 
 @pytest.hookimpl(tryfirst=True)   # before xdist's worker reads the groups
@@ -139,19 +145,49 @@ def ros_env():
     return env
 
 
+def _descendants_cpu_s() -> float:
+    """CPU seconds of the live descendants of this process, with what they have waited for.
+
+    Pool workers (multiprocessing's forkserver, dask) are children of a child: this
+    process waits for them only at the end, if at all.
+    """
+    parent, times = {}, {}
+    for entry in os.listdir('/proc'):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f'/proc/{entry}/stat') as f:
+                fields = f.read().rsplit(')', 1)[1].split()
+        except OSError:
+            continue
+        pid = int(entry)
+        parent[pid] = int(fields[1])
+        times[pid] = sum(int(x) for x in fields[11:15])   # utime stime cutime cstime
+    mine, todo = set(), [os.getpid()]
+    children = {}
+    for pid, ppid in parent.items():
+        children.setdefault(ppid, []).append(pid)
+    while todo:
+        for child in children.get(todo.pop(), ()):
+            mine.add(child)
+            todo.append(child)
+    return sum(times[p] for p in mine) / os.sysconf('SC_CLK_TCK')
+
+
 def _cpu_s() -> float:
-    """CPU seconds of this process and of the children it has waited for."""
+    """CPU seconds of this process, of the children it waited for and of its live tree."""
     own, children = (resource.getrusage(who)
                      for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
-    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+    return (own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+            + _descendants_cpu_s())
 
 
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_protocol(item, nextitem):
     """With CASTER_BENCH_TEST_CPU=FILE, append each test's CPU and wall seconds to FILE.
 
-    CPU counts the test process and every process it started and waited for (the nodes, the
-    command lines), setup and teardown included: what a test costs the machine, whatever
+    CPU counts the test process and every process it started (the nodes, the command lines,
+    pool workers), setup and teardown included: what a test costs the machine, whatever
     else runs beside it, where its wall time says little on a busy machine
     (docs/install.md, "What a test may cost"). One tab-separated line per test: node id,
     CPU s, wall s.

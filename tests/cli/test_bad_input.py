@@ -22,6 +22,9 @@ import pytest
 
 from tests.integration._harness import executable
 
+# scheduled first (conftest.py): a command line per row: 150 processes
+pytestmark = pytest.mark.heavy
+
 # (kind, arguments, text the error line must hold: the offending value)
 ROWS = [
     # --- Table II cases

@@ -13,6 +13,9 @@ from caster_sim.physics import shimmy
 from caster_sim.physics.params import CasterParams, ParameterError
 from caster_sim.physics.simulate import simulate
 
+# scheduled first (conftest.py): the occurrence experiment on the bench (about 60 s of CPU, 2 min)
+pytestmark = pytest.mark.heavy
+
 
 def offline_trial(case: int):
     """One hit at speed v with the physics core and the criterion: the bench's trial, offline."""

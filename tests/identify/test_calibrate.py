@@ -11,6 +11,9 @@ import yaml
 
 from tests.identify._cli import caster_bench, in_process, json_of
 
+# scheduled first (conftest.py): a calibration run of about 70 s of CPU
+pytestmark = pytest.mark.heavy
+
 K_AY, MU_S = 32400.0 * 0.82, 0.34 * 1.15      # -18 % and +15 % off Table III
 
 

@@ -34,6 +34,9 @@ from caster_bench.bench.definition import BENCH_NODES, RECORDER, bench_nodes
 from caster_bench.bench.processes import command_line, config_dir
 from tests.integration._harness import RosHelper, wait_until, tracebacks
 
+# scheduled first (conftest.py): a group of a minute or more
+pytestmark = pytest.mark.heavy
+
 # The real-time factor. On this 2-core machine the bench alone kept up to 10 with no lost
 # Imu sample while the load average was ~2.5, but with more work running (load ~4-6) 8 lost
 # a few samples and 4 lost a couple now and then; 3 keeps a margin. CASTER_BENCH_TEST_RTF

@@ -8,9 +8,14 @@ from __future__ import annotations
 
 import os
 
+import pytest
+
 from caster_bench.bench.client import BenchClient, FireRefused
 from caster_bench.bench.processes import config_dir
 from tests.integration._harness import NodeProcess, tracebacks
+
+# scheduled first (conftest.py): a group of a minute or more
+pytestmark = pytest.mark.heavy
 
 RTF = float(os.environ.get('CASTER_BENCH_TEST_RTF', '3.0'))
 READY_S = 120.0

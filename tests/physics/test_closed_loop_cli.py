@@ -13,6 +13,9 @@ import pytest
 
 from tests.physics import reference_model as rm
 
+# scheduled first (conftest.py): a group of a minute or more
+pytestmark = pytest.mark.heavy
+
 
 def _cli(*args, env=None):
     return subprocess.run(['caster-bench', *args], capture_output=True, text=True,

@@ -26,6 +26,9 @@ from caster_sim.physics.simulate import simulate
 
 from tests.physics import reference_model as rm
 
+# scheduled first (conftest.py): a group of a minute or more
+pytestmark = pytest.mark.heavy
+
 TRAJ_TOL = 1e-2     # sample by sample: 1 % of the record's peak (as test_reference)
 
 

@@ -30,6 +30,9 @@ from caster_sim.physics.simulate import H_MAX_DEFAULT, simulate
 
 from tests.physics import reference_model as rm
 
+# scheduled first (conftest.py): a group of a minute or more
+pytestmark = pytest.mark.heavy
+
 TOL = 1e-3
 FINE = H_MAX_DEFAULT / 16
 WINDOW_S = 3.0

@@ -16,9 +16,13 @@ import sys
 from pathlib import Path
 
 import caster_sim
+import pytest
 from caster_sim.physics import integrator
 from caster_sim.physics.params import CasterParams
 from caster_sim.physics.simulate import simulate
+
+# scheduled first (conftest.py): a cold compile of the integrator (16 s of CPU)
+pytestmark = pytest.mark.heavy
 
 K_AY = CasterParams().K_Ay
 PROBE = '''

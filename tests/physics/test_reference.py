@@ -46,6 +46,11 @@ from caster_sim.physics.simulate import simulate
 
 from tests.physics import reference_model as rm
 
+# A worker per case: the tests of a case share its cached reference solutions
+xdist_group_by = ('case',)
+# scheduled first (conftest.py): the reference solutions: about 150 s of CPU, grouped by case
+pytestmark = pytest.mark.heavy
+
 REL_TOL = 5e-3          # the target: amplitude and frequency within 0.5 %
 TRAJ_TOL = 1e-2         # sample by sample over a whole record: 1 % of its peak
 DEFAULT_PULSE = (0.5, 20.0, 0.010)
