@@ -130,19 +130,35 @@ def ros_domain_id():
     return int(os.environ['ROS_DOMAIN_ID'])
 
 
+def _child_env() -> dict:
+    env = os.environ.copy()
+    env['ROS_DOMAIN_ID'] = os.environ['ROS_DOMAIN_ID']
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
 @pytest.fixture
 def ros_env():
     """Environment for subprocesses (nodes, CLI runs): a fresh copy of os.environ per test.
 
     It carries this run's ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, and
     PYTHONUNBUFFERED=1 so a child's output arrives line by line (and is not lost if it is
-    killed). Use as ``subprocess.Popen(cmd, env=ros_env)``; mutating it is fine.
+    killed). Use as ``subprocess.Popen(cmd, env=ros_env)``; mutating it is fine. A test
+    that uses it is a DDS test (``--bench-part dds``).
     """
-    env = os.environ.copy()
-    env['ROS_DOMAIN_ID'] = os.environ['ROS_DOMAIN_ID']
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env['PYTHONUNBUFFERED'] = '1'
-    return env
+    return _child_env()
+
+
+@pytest.fixture
+def cli_env():
+    """Return the environment of ``ros_env``, for command lines that start no node.
+
+    A test that uses it (and no DDS fixture or import) runs in the local part, beside the
+    physics: a command refused before it starts anything (bad input) costs a process
+    start-up, not a bench.
+    """
+    return _child_env()
 
 
 def _descendants_cpu_s() -> float:

@@ -44,7 +44,7 @@ SPEED = 1.5
 # writer still keeps, on the writer's heartbeat: piggy-backed once its history is full, else
 # every 3 s. The stream is therefore published with the simulator's own QoS (the contract's
 # IMU_QOS: 10,000 samples kept, 2.5 s at this rate); with a writer that kept 1000 samples
-# (0.25 s) the recorder lost 2 to 529 samples in about 1 run in 12, and said so. The load
+# (0.25 s) the recorder lost 2 to 529 samples in 3 runs of 53, and said so. The load
 # test covers losses.
 LATE_PUBLISHER = '''
 import sys, time, rclpy

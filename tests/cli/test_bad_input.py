@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.integration._harness import executable
+from tests.integration._executables import executable
 
 # scheduled first (conftest.py): a command line per row: 150 processes
 pytestmark = pytest.mark.heavy
@@ -277,11 +277,11 @@ def _fill(text: str, places: dict) -> str:
 
 @pytest.mark.parametrize('kind, args, needle', ROWS,
                          ids=[f'{k}:{" ".join(a)}' for k, a, _ in ROWS])
-def test_bad_input_one_line_exit_2_nothing_lost(scratch, ros_env, kind, args, needle):
+def test_bad_input_one_line_exit_2_nothing_lost(scratch, cli_env, kind, args, needle):
     root, places = scratch
     args = [_fill(a, places) for a in args]
     needle = _fill(needle, places)
-    env = dict(ros_env, XDG_CACHE_HOME=str(root / 'cache'))   # a cache would show up too
+    env = dict(cli_env, XDG_CACHE_HOME=str(root / 'cache'))   # a cache would show up too
     before = _snapshot(root)
     r = subprocess.run(['caster-bench', *args], cwd=root, env=env, capture_output=True,
                        text=True, timeout=120)
@@ -294,10 +294,10 @@ def test_bad_input_one_line_exit_2_nothing_lost(scratch, ros_env, kind, args, ne
     assert _snapshot(root) == before      # nothing written, changed or removed
 
 
-def test_cache_folder_below_a_file_one_line_exit_2(scratch, ros_env):
+def test_cache_folder_below_a_file_one_line_exit_2(scratch, cli_env):
     """The cache folder from $XDG_CACHE_HOME is checked like a --cache-dir."""
     root, places = scratch
-    env = dict(ros_env, XDG_CACHE_HOME=str(root / places['file']))
+    env = dict(cli_env, XDG_CACHE_HOME=str(root / places['file']))
     before = _snapshot(root)
     r = subprocess.run(['caster-bench', 'chart', '--eccentric-lengths', '0.02', '--speeds',
                         '0.5,1', '--quiet', '--out', 'chart'], cwd=root, env=env,

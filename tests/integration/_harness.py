@@ -41,13 +41,14 @@ import time
 from typing import Any, Callable, Iterable, Mapping, Optional, Sequence
 
 import rclpy
-from ament_index_python.packages import get_package_prefix
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
+
+from tests.integration._executables import executable
 
 STARTUP_TIMEOUT_S = 180.0   # a first start after a fresh build compiles the numba code (~90 s)
 STOP_TIMEOUT_S = 15.0
@@ -61,14 +62,6 @@ SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
 
 
 # --- processes -----------------------------------------------------------------------------
-
-def executable(package: str, name: str) -> str:
-    """Path of ``name`` as ``ros2 run package name`` resolves it (ament index)."""
-    path = os.path.join(get_package_prefix(package), 'lib', package, name)
-    assert os.path.isfile(path) and os.access(path, os.X_OK), \
-        f'{package}/{name}: no executable at {path} (ament index prefix of {package})'
-    return path
-
 
 def ros_value(value: Any) -> str:
     """Return a Python value written for ``-p name:=value`` (parsed as YAML by rcl)."""
