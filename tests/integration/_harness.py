@@ -50,7 +50,7 @@ from rclpy.serialization import deserialize_message
 
 from tests.integration._executables import executable
 
-STARTUP_TIMEOUT_S = 180.0   # a first start after a fresh build compiles the numba code (~90 s)
+STARTUP_TIMEOUT_S = 180.0   # a bound for a loaded machine (setup.sh compiled the physics already)
 STOP_TIMEOUT_S = 15.0
 
 # Reliable, and deep: a KEEP_LAST reader silently drops the oldest samples when it lags

@@ -28,7 +28,7 @@ from caster_sim.ros.contract import (
     decode_pendulum_state, decode_verdict, roller_speed)
 from tests.integration._harness import NodeProcess, RosHelper, tracebacks, wait_until
 
-STARTUP_S = 120.0             # a loaded 2-core machine, first start compiles the numba code
+STARTUP_S = 120.0             # a loaded 2-core machine (setup.sh compiled the physics)
 SAMPLE_NS = 1_000_000         # imu_rate_hz 1000, the default
 
 SIM = ('caster_sim', 'sim_node')
