@@ -76,9 +76,10 @@ if [[ "$(cat "$REQ_STAMP" 2>/dev/null || true)" != "$req_hash" ]]; then
     log "installing requirements.txt into .venv (first time: under a minute)"
     if ! install_with_uv; then
         log "uv could not install requirements.txt: installing with pip (about a minute)"
-        pip_args=(install --no-compile -r requirements.txt)
+        pip_args=(install --no-compile)
         [[ -n "${CI:-}" ]] && pip_args+=(--progress-bar off)
-        "$VENV/bin/python" -m pip "${pip_args[@]}"
+        # every pin but uv's own (pip needs no uv, and uv may be what is missing)
+        "$VENV/bin/python" -m pip "${pip_args[@]}" -r <(grep -vE '^uv==' requirements.txt)
     fi
     echo "$req_hash" > "$REQ_STAMP"
 else
