@@ -17,14 +17,16 @@ from tests.physics import reference_model as rm
 pytestmark = pytest.mark.heavy
 
 
+# The offline commands take cli_env (local part, beside the physics); only the bench test
+# starts nodes (ros_env, DDS part).
 def _cli(*args, env=None):
     return subprocess.run(['caster-bench', *args], capture_output=True, text=True,
                           env=env, timeout=600)
 
 
-def test_damper_json_per_gain_offline(ros_env):
+def test_damper_json_per_gain_offline(cli_env):
     res = _cli('damper', '--case', '1', '--gains', '0,0.01', '--offline', '--json',
-               env=ros_env)
+               env=cli_env)
     assert res.returncode == 0, res.stderr
     rows = json.loads(res.stdout)
     assert [r['gain'] for r in rows] == [0.0, 0.01]
@@ -57,17 +59,17 @@ def test_damper_on_the_bench_in_lockstep(ros_env):
     assert 0.0 <= row['occurrence_speed_mps'] - ref[0] < 0.15
 
 
-def test_delay_study_plot_is_a_new_file(ros_env, tmp_path):
+def test_delay_study_plot_is_a_new_file(cli_env, tmp_path):
     plot = tmp_path / 'delay.png'
     res = _cli('damper', '--case', '1', '--gains', '0.01', '--delay-study', '--plot',
-               str(plot), '--json', env=ros_env)
+               str(plot), '--json', env=cli_env)
     assert res.returncode == 0, res.stderr
     out = json.loads(res.stdout)
     delays = [p['delay_s'] for p in out['points']]
     assert delays[0] == 0.0 and delays[-1] == pytest.approx(0.02) and len(delays) == 21
     assert plot.stat().st_size > 1000
     before = plot.read_bytes()
-    again = _cli('damper', '--delay-study', '--plot', str(plot), env=ros_env)
+    again = _cli('damper', '--delay-study', '--plot', str(plot), env=cli_env)
     assert again.returncode == 2 and plot.read_bytes() == before
     assert 'never overwritten' in again.stderr and len(again.stderr.splitlines()) == 1
 
@@ -80,18 +82,18 @@ def test_delay_study_plot_is_a_new_file(ros_env, tmp_path):
     (('--limit', 'nan'), ('torque_limit_nm=nan',)),
     (('--plot', 'x.png'), ('--plot', '--delay-study')),
 ))
-def test_damper_bad_input_is_one_line_exit_2(ros_env, args, words):
-    res = _cli('damper', *args, env=ros_env)
+def test_damper_bad_input_is_one_line_exit_2(cli_env, args, words):
+    res = _cli('damper', *args, env=cli_env)
     assert res.returncode == 2
     assert len(res.stderr.strip().splitlines()) == 1, res.stderr
     assert all(w in res.stderr for w in words), res.stderr
     assert 'Traceback' not in res.stderr
 
 
-def test_chart_with_the_damper_on(ros_env, tmp_path):
+def test_chart_with_the_damper_on(cli_env, tmp_path):
     res = _cli('chart', '--eccentric-lengths', '0.02', '--speeds', '0.5:2:8', '--workers',
                '1', '--no-cache', '--no-plot', '--quiet', '--damper-gain', '0.01',
-               '--out', str(tmp_path), '--json', env=ros_env)
+               '--out', str(tmp_path), '--json', env=cli_env)
     assert res.returncode == 0, res.stderr
     design = json.loads(res.stdout)['designs'][0]
     ref = rm.critical_speed(rm.case_params(1, c_A=rm.case_params(1)['c_A'] + 0.01))
