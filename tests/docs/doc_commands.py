@@ -47,6 +47,7 @@ NOT_IN_CI = [
     (r'rm -rf \.venv ros2_ws/build ros2_ws/install ros2_ws/log',
      'deletes the environment the suite itself runs in'),
     (r'\./scripts/test\.sh', 'the whole suite: CI runs exactly this (.ci/run)'),
+    (r'\./scripts/soak\.sh \d+', 'the whole DDS part N times (the subset line runs the soak)'),
     (r'python -m pytest', 'the whole suite in one process: what scripts/test.sh runs'),
 ]
 
@@ -284,6 +285,8 @@ SHORTER = [
     (r'\./scripts/quickstart\.sh.*', '--out "$CASTER_DOCS_SCRATCH/out/quickstart" --speeds 0.25',
      'the main job at one speed, into the scratch dir'),
     (r'\./scripts/test\.sh tests/physics .*', '-k test_params', 'one module of them'),
+    (r'\./scripts/test\.sh --bench-part \w+', 'tests/test_workspace.py',
+     'the part on one file (its options are what the line shows)'),
     (r'python3 -m caster_bench\.perf\.loop_bench\b.*', '--duration 1', 'one simulated second'),
     (r'ros2 launch caster_bench bench\.launch\.py .*', 'real_time_factor:=3.0',
      'the bench at 3 x real time (the verdict 10 s after a hit comes sooner)'),
@@ -384,6 +387,8 @@ def command_kind(text: str) -> str:
         return 'dds'
     if first == './scripts/test.sh':
         return 'local'
+    if first == './scripts/soak.sh':
+        return 'local'           # it runs the DDS part, each worker on a domain of its own
     if first == 'caster-bench':
         sub = w[1] if len(w) > 1 else ''
         if sub in ('run', 'occurrence', 'fire', 'rig'):
@@ -401,6 +406,8 @@ def command_kind(text: str) -> str:
     if first.startswith('ros2_ws/install/'):
         return 'dds'
     if first in ('python', 'python3'):
+        if w[1:3] == ['-m', 'caster_sim.physics.precompile']:
+            return 'local'
         if w[1:3] == ['-m', 'caster_bench.perf.loop_bench'] or \
                 (len(w) > 1 and w[1] == 'tests/integration/imu_qos_memory.py'):
             return 'dds'
