@@ -22,12 +22,26 @@ import numpy as np
 
 from .params import ParameterError, ParamSpec
 
+# The torques about A the model takes, external or commanded [N m]: far beyond what turns a
+# hand-cart caster's swivel (its c_A and N_W are hundredths of a N m), so no real controller
+# is refused. Within it the integrator follows the swivel up to some 1e4 to 1e5 rad/s; a
+# torque that spins it faster ends the run as diverged, with the reason (integrator.py,
+# WORK_DEBT). A command beyond is refused: it is a fault (units, a corrupt message), not
+# an actuator's saturation.
+TORQUE_SPEC = ParamSpec('N*m', 'torque about the swivel axis A', -1.0e3, 1.0e3, '(1)')
+
+# The shortest pure delay [s] other than none: the integrator's steps are no longer than the
+# delay (the delayed command is then always in the past), so 1e-9 s would take 1e9 steps per
+# simulated second; 10 us is far below any digital loop's (a period of a 10 kHz loop).
+DELAY_MIN_S = 1.0e-5
+
 SPECS: dict[str, ParamSpec] = {
     'torque_limit_nm': ParamSpec('N*m', 'largest torque the actuator applies (inf: none)',
                                  0.0, math.inf, '(1)', True),
     'bandwidth_hz': ParamSpec('Hz', 'first-order bandwidth of the actuator (inf: no lag)',
                               0.0, math.inf, '(1)', True),
-    'delay_s': ParamSpec('s', 'pure delay from command to torque', 0.0, 0.1, '(1)'),
+    'delay_s': ParamSpec('s', 'pure delay from command to torque (0, or at least 1e-05)', 0.0,
+                         0.1, '(1)'),
     'gain': ParamSpec('N*m*s/rad', 'velocity feedback gain g on theta_dot', 0.0, 100.0,
                       '(1)'),
     'yaw_gain': ParamSpec('N*m/rad', 'proportional gain k_theta on theta', 0.0, 1000.0,
@@ -36,7 +50,10 @@ SPECS: dict[str, ParamSpec] = {
 
 
 def check_value(name: str, value) -> float:
-    """SPECS[name].check, letting inf through where the range is unbounded ('none')."""
+    """SPECS[name].check, letting inf through where the range is unbounded ('none').
+
+    A delay_s above 0 must be at least DELAY_MIN_S.
+    """
     spec = SPECS[name]
     try:
         x = float(value)
@@ -44,7 +61,11 @@ def check_value(name: str, value) -> float:
         raise ParameterError(f'{name}={value!r} is not a number') from None
     if x == math.inf and spec.high == math.inf:
         return x
-    return spec.check(name, x)
+    x = spec.check(name, x)
+    if name == 'delay_s' and 0.0 < x < DELAY_MIN_S:
+        raise ParameterError(f'delay_s={x!r} s is shorter than the shortest delay modelled, '
+                             f'{DELAY_MIN_S:g} s (0 for none)')
+    return x
 
 
 @dataclass(frozen=True)

@@ -77,6 +77,20 @@ STEP_GROWTH = 3.0       # growth of the step after a switch into rolling, back t
 JUMP_FRACTION = 0.005   # that jump / |y_A_ddot| (or / 2 |F_C|) above which it is resolved
 MAX_GRAZES = 4
 MAX_HALVINGS = 30
+# Work budget: every pass of the step loop (a step tried, cut back, halved or a branch
+# changed) costs one unit, and each h_max of simulated time reached or breakpoint passed
+# earns WORK_PER_STEP; the integration stops once it is WORK_DEBT units behind. Bounded
+# work per call, whatever the input: a motion too fast to follow (a swivel spun up to
+# 1e7 rad/s by a huge torque) or steps too short to move t ends in a few milliseconds of
+# CPU, not in a loop that never returns (compiled code without the GIL cannot be
+# interrupted). The hardest runs the model is validated for stay far below it (the tests
+# show their peak debt).
+WORK_PER_STEP = 1000
+WORK_DEBT = 20000
+# Why an integration stopped (``stats[S_STOP]``); ``stats[S_DEBT]`` the peak work debt.
+STOP_DONE, STOP_NONFINITE, STOP_SINGULAR, STOP_NEWTON, STOP_BUDGET = range(5)
+S_STOP, S_DEBT = 6, 7
+N_STATS = 8
 
 # The swivel damper in the loop (physics/actuator.py): ``ctl`` = [LOOP_*, g, k_theta,
 # torque limit, omega_b, tau]. The loop torque T_L joins the external torque; the command is
@@ -462,8 +476,10 @@ def integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torqu
     command is held at the initial state's, the lag settled on it. ``breaks`` are the
     sorted input breakpoints where a step must end. Returns the number of samples
     written; fewer than n_out means the state stopped being finite or a step failed.
-    ``stats`` (int64, 6) accumulates steps, Newton iterations, Jacobians,
-    factorisations, rejected steps and branch switches (rolling/sliding, slipping/sticking).
+    ``stats`` (int64, N_STATS) accumulates steps, Newton iterations, Jacobians,
+    factorisations, rejected steps and branch switches (rolling/sliding, slipping/sticking);
+    ``stats[S_STOP]`` gets why it stopped (STOP_*), ``stats[S_DEBT]`` the peak work debt
+    (see WORK_DEBT: the work is bounded whatever the input).
 
     The cornering force is integrated on one smooth branch at a time (rolling or
     sliding, see :data:`caster_sim.physics.model.SAT_ROLL`), and so is the swivel's
@@ -518,6 +534,7 @@ def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torq
     u_init = _command(z0, ctl) if loop != LOOP_OFF else 0.0
     TL = _sat(u_init, ctl[C_LIM]) if (loop == LOOP_LAG or loop == LOOP_DELAY) else 0.0
     n_hist = 0
+    h_budget = h_max   # the work budget's unit: a delay shorter than h_max costs from it
     if loop == LOOP_DELAY:
         h_max = min(h_max, ctl[C_TAU])   # every delayed command then lies in the past
     ub = lag[4:7]
@@ -548,7 +565,18 @@ def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torq
     cut = False       # this step was cut back to a switch of branch
     sw_sat = False    # ... of the cornering force's branch
     sw_fric = False   # ... of the swivel friction's branch
+    while ib < nb and breaks[ib] <= t0 + tiny:
+        ib += 1
+    ib0 = ib
+    spent = 0         # passes of the loop, against the work budget (WORK_DEBT)
     while k < n_out:
+        spent += 1
+        debt = spent - WORK_PER_STEP * ((t - t0) / h_budget + (ib - ib0))
+        if debt > stats[S_DEBT]:
+            stats[S_DEBT] = int(debt)
+        if debt > WORK_DEBT:
+            stats[S_STOP] = STOP_BUDGET
+            return k
         if not cut:
             while ib < nb and breaks[ib] <= t + tiny:
                 ib += 1
@@ -586,6 +614,7 @@ def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torq
             h_factored = -1.0
         if h != h_factored:
             if not (_factor(J, MU_REAL / h, Mr) and _factor(J, MU_COMPLEX / h, Mc)):
+                stats[S_STOP] = STOP_SINGULAR
                 return k
             stats[3] += 1
             h_factored = h
@@ -616,6 +645,7 @@ def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torq
             if jac_current:
                 halvings += 1
                 if halvings > MAX_HALVINGS:
+                    stats[S_STOP] = STOP_NEWTON
                     return k
                 h_cur = 0.5 * h
             need_jac = True
@@ -680,6 +710,7 @@ def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torq
                 _poly(z, Q, (t_k - t) / h, zi)
             for i in range(4):
                 if not math.isfinite(zi[i]):
+                    stats[S_STOP] = STOP_NONFINITE
                     return k
             v, F_d, T_ext = _inputs_at(t_k, speed_t, speed_v, torque_t, torque_v,
                                        pulse_t0, pulse_dur, pulse_peak)
@@ -753,6 +784,7 @@ def _integrate(z0, t0, dt_out, n_out, h_max, p, speed_t, speed_v, torque_t, torq
                                        work)
             need_jac = True
             grazes = 0
+    stats[S_STOP] = STOP_DONE
     return k
 
 
@@ -770,6 +802,8 @@ def _drop_cache_of_changed_model() -> None:
     caches = [d._cache for d in globals().values()
               if isinstance(d, Dispatcher) and d.py_func.__module__ == __name__
               and isinstance(d._cache, Cache)]
+    if not caches:
+        return   # NUMBA_DISABLE_JIT: nothing is compiled, nothing cached
     try:
         stamp = Path(caches[0].cache_path) / 'integrator.sources.sha256'
         if stamp.is_file() and stamp.read_text() == digest:

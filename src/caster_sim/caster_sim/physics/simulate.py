@@ -14,7 +14,7 @@ from typing import Iterable
 import numpy as np
 
 from . import integrator
-from .actuator import Actuator, DamperGains
+from .actuator import TORQUE_SPEC, Actuator, DamperGains
 from .inputs import HalfSinePulse, Profile
 from .model import N_OUT, O_BETA, O_FAX, O_FAY, O_FC, O_THDD, O_YDD, pack
 from .params import CasterParams, ParameterError, ParamSpec, SPEED_MAX_MPS
@@ -25,11 +25,10 @@ H_MAX_DEFAULT = 2.0e-3    # largest internal step; convergence is shown in the t
 _SPEED = ParamSpec('m/s', 'roller speed', 0.0, SPEED_MAX_MPS)
 _DT = ParamSpec('s', 'output interval', 1.0e-5, 1.0, low_open=True)
 _H = ParamSpec('s', 'largest internal step', 1.0e-6, 1.0e-2, low_open=True)
-_TORQUE = ParamSpec('N*m', 'external torque about the swivel axis', -1.0e3, 1.0e3)
 
 
 class SimulationDiverged(RuntimeError):
-    """The state stopped being finite or the Newton iteration failed; reset to go on."""
+    """The integration stopped (the message says why and where); reset to go on."""
 
 
 @dataclass
@@ -142,6 +141,16 @@ class Simulator:
         self._dt_out = _DT.check('dt_out', dt_out)
 
     @property
+    def torque(self) -> float:
+        """Return the external torque about A [N m] of the next :meth:`advance` calls."""
+        return self._torque
+
+    @torque.setter
+    def torque(self, torque: float) -> None:
+        """Set the external torque about A [N m], within TORQUE_SPEC (ParameterError if not)."""
+        self._torque = TORQUE_SPEC.check('torque', torque)
+
+    @property
     def params(self) -> CasterParams:
         """Return the parameters in use."""
         return self._params
@@ -192,10 +201,11 @@ class Simulator:
         speed = Profile((self.t, t_end), (float(v_start), float(v_end))) if n else \
             Profile.constant(v_start)
         active = [p for p in self._pulses if p.t_end > self.t and p.t_start < t_end]
-        traj, n_done = _run(self._p, self.z, self.t, self.dt_out, n, self.h_max, speed,
-                            Profile.constant(self.torque), active)
+        traj, n_done, stats = _run(self._p, self.z, self.t, self.dt_out, n, self.h_max,
+                                   speed, Profile.constant(self.torque), active)
         if n_done < n:
-            self.failure = _divergence_message(self.t + n_done * self.dt_out, traj)
+            self.failure = _divergence_message(self.t + n_done * self.dt_out, traj, stats,
+                                               self.z)
         else:
             self.t = t_end
             self.z = np.array([traj.y_A[-1], traj.theta[-1], traj.y_A_dot[-1],
@@ -204,10 +214,29 @@ class Simulator:
         return traj
 
 
-def _divergence_message(t: float, traj: Trajectory) -> str:
-    return (f'integration stopped at t={t:.6f} s: the state is no longer finite or the '
-            f'implicit step did not converge (last good sample: '
-            f"{'none' if not len(traj) else f't={traj.t[-1]:.6f} s'})")
+_STOPPED = {
+    integrator.STOP_NONFINITE: 'the state is no longer finite',
+    integrator.STOP_SINGULAR: "the implicit step's iteration matrix is singular or not finite",
+    integrator.STOP_NEWTON: (f'the implicit step did not converge, not even halved '
+                             f'{integrator.MAX_HALVINGS} times'),
+    integrator.STOP_BUDGET: (f'the steps became too short to go on (more than '
+                             f'{integrator.WORK_PER_STEP} per largest step h_max, '
+                             f'{integrator.WORK_DEBT} behind): the motion is faster than '
+                             'the model can follow'),
+}
+
+
+def _divergence_message(t: float, traj: Trajectory, stats, z_start) -> str:
+    """Say where and why the integration stopped, with the last good state."""
+    why = int(stats[integrator.S_STOP])
+    if len(traj):
+        last = (f't={traj.t[-1]:.6f} s, theta_dot={traj.theta_dot[-1]:.4g} rad/s, '
+                f'y_A_dot={traj.y_A_dot[-1]:.4g} m/s')
+    else:
+        last = (f'none in this call; at its start theta_dot={z_start[3]:.4g} rad/s, '
+                f'y_A_dot={z_start[2]:.4g} m/s')
+    return (f'integration stopped at t={t:.6f} s: {_STOPPED.get(why, f"stop code {why}")} '
+            f'(last good sample: {last})')
 
 
 def loop_vector(gains: DamperGains | None, actuator: Actuator | None) -> np.ndarray:
@@ -246,12 +275,12 @@ def _run(p, z0, t0, dt_out, n, h_max, speed: Profile, torque: Profile,
     out_z = np.empty((n, 4))
     out_o = np.empty((n, N_OUT))
     out_T = np.empty(n)
-    stats = np.zeros(6, dtype=np.int64)
+    stats = np.zeros(integrator.N_STATS, dtype=np.int64)
     k = integrator.integrate(np.asarray(z0, dtype=np.float64), float(t0), float(dt_out), n,
                              float(h_max), p, st, sv, tt, tv, pt, pd, pp, breaks, ctl,
                              out_t, out_z, out_o, out_T, stats)
     t = out_t[:k]
-    return Trajectory._from_raw(t, out_z[:k], out_o[:k], speed(t), out_T[:k]), k
+    return Trajectory._from_raw(t, out_z[:k], out_o[:k], speed(t), out_T[:k]), k, stats
 
 
 def simulate(params: CasterParams, speed, duration: float = 12.0,
@@ -279,15 +308,15 @@ def simulate(params: CasterParams, speed, duration: float = 12.0,
         SimulationDiverged: the integration failed; the samples before are lost.
     """
     speed_p = Profile.of(speed, 'speed', _SPEED)
-    torque_p = Profile.of(torque, 'torque', _TORQUE)
+    torque_p = Profile.of(torque, 'torque', TORQUE_SPEC)
     duration = ParamSpec('s', 'duration', 0.0, 1.0e6, low_open=True).check('duration', duration)
     dt_out = _DT.check('dt_out', dt_out)
     h_max = _H.check('h_max', h_max)
     n = int(math.floor(duration / dt_out + 1e-9))
     pulses = [HalfSinePulse()] if pulses is None else list(pulses)
     z = _initial_state(z0)
-    traj, k = _run(pack(params), z, 0.0, dt_out, n, h_max, speed_p, torque_p, pulses,
-                   loop_vector(gains, actuator))
+    traj, k, stats = _run(pack(params), z, 0.0, dt_out, n, h_max, speed_p, torque_p, pulses,
+                          loop_vector(gains, actuator))
     if k < n:
-        raise SimulationDiverged(_divergence_message(k * dt_out, traj))
+        raise SimulationDiverged(_divergence_message(k * dt_out, traj, stats, z))
     return traj

@@ -19,7 +19,9 @@ over each control period into the torque applied about A. Two loop modes:
   come within ``command_timeout_s`` of wall time is counted as missed (once per period)
   and the simulator keeps holding: it never skips a period.
 
-Non-finite commands and commands while more than one publisher is matched are ignored
+Non-finite commands, commands outside the model's torque range (``TORQUE_SPEC``, +-1e3 N m:
+a fault such as wrong units, not a saturation to apply) and commands while more than one
+publisher is matched are ignored
 (rclpy's message info carries no publisher id in Jazzy, so the commands of two
 publishers cannot be told apart: none applies until one remains). Every ignored command
 is counted by reason. The loop latency is the wall time from publishing a sample to
@@ -38,7 +40,7 @@ from collections import Counter, deque
 
 import numpy as np
 
-from caster_sim.physics.actuator import Actuator, ActuatorLine
+from caster_sim.physics.actuator import TORQUE_SPEC, Actuator, ActuatorLine
 from caster_sim.physics.simulate import Simulator, Trajectory
 
 FREE_RUNNING = 'free_running'
@@ -135,6 +137,9 @@ class SwivelLoop:
         s = stamp_ns * 1e-9
         if not math.isfinite(torque):
             return f'non-finite: torque {torque} N m at stamp {s:.6f} s'
+        if not TORQUE_SPEC.low <= torque <= TORQUE_SPEC.high:
+            return (f'out of range: torque {torque!r} N m at stamp {s:.6f} s outside '
+                    f'{TORQUE_SPEC.range_text()}')
         if publishers > 1:
             return (f'publishers: {publishers} publishers on the torque topic, '
                     'commands ignored until one remains')
