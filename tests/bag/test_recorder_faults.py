@@ -1,12 +1,20 @@
-"""The recorder process when things go wrong: SIGKILL, bad output paths, a full disk."""
+"""The recorder process when things go wrong: SIGKILL, bad output paths, a full disk.
+
+Every fault while recording (a full disk, the bag directory made read-only or deleted)
+is an ERROR on /diagnostics with the reason within 2 s, metadata.yaml (where it can still
+be written) says what is true, and no message promises what will not happen.
+"""
 
 from __future__ import annotations
 
 import os
 import resource
+import shutil
 import signal
 import subprocess
+import threading
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -113,6 +121,161 @@ def test_bad_output_is_a_clear_error(case, start_recorder, tmp_path):
         assert not (tmp_path / 'b').exists()
 
 
+class Statuses:
+    """The recorder's /diagnostics statuses as (wall time, level, message), in a list."""
+
+    def __init__(self, node):
+        from diagnostic_msgs.msg import DiagnosticArray
+        self.items: list[tuple[float, int, str]] = []
+        self._sub = node.create_subscription(DiagnosticArray, '/diagnostics', self._on, 100)
+        self._node = node
+
+    def _on(self, arr) -> None:
+        for st in arr.status:
+            if st.name == 'mcap_recorder':
+                self.items.append((time.monotonic(), int.from_bytes(st.level, 'little')
+                                   if isinstance(st.level, bytes) else int(st.level),
+                                   st.message))
+
+    def first(self, since: float, text: str, timeout: float = 10.0, level=None):
+        """Return the first status after ``since`` whose message holds ``text``, or None."""
+        def find():
+            return next((it for it in self.items if it[0] >= since and text in it[2]
+                         and (level is None or it[1] == level)), None)
+        wait_until(find, timeout)
+        return find()
+
+    def close(self) -> None:
+        self._node.destroy_subscription(self._sub)
+
+
+class ImuStream:
+    """Publishes the bench's Imu at 1 kHz in a thread until stopped."""
+
+    def __init__(self, node):
+        self.pub = imu_publisher(node)
+        self.node = node
+        self.sent = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        for i in paced(10**7, 1000.0):
+            if self._stop.is_set():
+                return
+            self.pub.publish(make_imu(i))
+            self.sent = i + 1
+
+    def start(self) -> 'ImuStream':
+        assert wait_until(lambda: self.pub.get_subscription_count() >= 1, 20)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        if not self._stop.is_set():
+            self._stop.set()
+            self._thread.join(5.0)
+            self.node.destroy_publisher(self.pub)
+
+
+def _attr(path, flag: str) -> None:
+    r = subprocess.run(['chattr', flag, str(path)], capture_output=True, text=True)
+    if r.returncode:
+        pytest.skip(f'cannot make a directory read-only for root here: {r.stderr.strip()}')
+
+
+@contextmanager
+def read_only(path):
+    """Make directory ``path`` read-only for the recorder (root: immutable, else mode 555)."""
+    root = os.geteuid() == 0
+    if root:
+        _attr(path, '+i')
+    else:
+        os.chmod(path, 0o555)
+    try:
+        yield
+    finally:
+        if root:
+            _attr(path, '-i')
+        else:
+            os.chmod(path, 0o755)
+
+
+def _recording(ros_node, start_recorder, tmp_path, name):
+    """Start a recorder fed the Imu; it, its statuses, the stream and the bag (checkpointed)."""
+    rec = start_recorder(f'output_dir:={tmp_path}', f'bag_name:={name}',
+                         'topics:=[/caster/imu]', 'diagnostics_period:=600.0')
+    assert rec.wait_for('recording to', 30), rec.output
+    statuses = Statuses(ros_node)
+    stream = ImuStream(ros_node).start()
+    bag = tmp_path / name
+    assert wait_until(lambda: md.read(str(bag))['message_count'] > 0, 20), rec.output
+    return rec, statuses, stream, bag
+
+
+def test_a_read_only_bag_directory_is_an_error_on_diagnostics_and_loses_nothing(
+        ros_node, start_recorder, tmp_path):
+    """Read-only while recording: ERROR at once, the data goes on; at the end, exit 1.
+
+    Writable again, the status clears and metadata.yaml is current; read-only at the stop,
+    the data file is finished and the message says metadata.yaml is stale and how to
+    recover, which then works.
+    """
+    rec, statuses, stream, bag = _recording(ros_node, start_recorder, tmp_path, 'ro')
+    try:
+        data = bag / 'ro_0.mcap'
+        t0 = time.monotonic()
+        with read_only(bag):
+            err = statuses.first(t0, 'recording, but ')
+            assert err is not None and err[1] == 2, (statuses.items, rec.output)
+            assert err[0] - t0 < 2.0, f'reported {err[0] - t0:.2f} s after the fault'
+            assert 'not writable' in err[2] or 'cannot be written' in err[2], err
+            size = os.path.getsize(data)
+            assert wait_until(lambda: os.path.getsize(data) > size, 10), 'recording stopped'
+            assert rec.proc.poll() is None
+        t1 = time.monotonic()
+        back = statuses.first(t1, 'recording')   # the next status: the fault is gone
+        assert back is not None and 'recording, but' not in back[2], statuses.items
+        assert wait_until(lambda: md.read(str(bag))['message_count'] > stream.sent // 2, 10)
+        with read_only(bag):
+            assert statuses.first(time.monotonic(), 'recording, but ') is not None
+            rc = rec.stop()
+            stream.stop()
+            assert md.read(str(bag))['custom_data']['caster_bench.status'] == 'recording'
+    finally:
+        statuses.close()
+        stream.stop()
+    assert rc == 1, rec.output
+    assert 'data files of' in rec.output and 'are complete, but its metadata.yaml cannot ' \
+        'be written' in rec.output and 'recover' in rec.output, rec.output
+    assert 'Traceback' not in rec.output
+    assert Bag(str(bag)).scan().health[str(bag / 'ro_0.mcap')].finished, 'data file unfinished'
+    out = tmp_path / 'saved'
+    r = run_cli('recover', str(bag), '-o', str(out))
+    assert r.returncode == 0, r.stdout + r.stderr
+    stamps = imu_stamps_ns(out)
+    assert len(stamps) == len(set(stamps)) and len(stamps) >= stream.sent - 1000
+
+
+def test_a_deleted_bag_directory_is_an_error_on_diagnostics_promising_nothing(
+        ros_node, start_recorder, tmp_path):
+    rec, statuses, stream, bag = _recording(ros_node, start_recorder, tmp_path, 'gone')
+    try:
+        t0 = time.monotonic()
+        shutil.rmtree(bag)
+        err = statuses.first(t0, 'not recording: ')
+        assert err is not None and err[1] == 2, (statuses.items, rec.output)
+        assert err[0] - t0 < 2.0, f'reported {err[0] - t0:.2f} s after the fault'
+        assert 'was deleted or replaced while recording' in err[2], err
+        assert 'nothing to recover' in err[2] and 'recover`' not in err[2], err
+        assert rec.wait(10) == 1, rec.output
+    finally:
+        statuses.close()
+        stream.stop()
+    assert 'Traceback' not in rec.output and 'makes them complete' not in rec.output
+    assert not bag.exists(), 'the recorder made a new bag directory'
+
+
 LIMIT = 1_000_000   # bytes per file: about 1.3 s of this uncompressed 2 kHz Imu stream
 
 
@@ -126,6 +289,7 @@ def test_full_disk_stops_with_a_clear_error_and_keeps_the_data(ros_node, start_r
     rec = start_recorder(f'output_dir:={tmp_path}', 'bag_name:=full', 'compression:=none',
                          'topics:=[/caster/imu]', preexec_fn=_small_file_limit)
     assert rec.wait_for('recording to', 30), rec.output
+    statuses = Statuses(ros_node)
     pub = imu_publisher(ros_node)
     try:
         assert wait_until(lambda: pub.get_subscription_count() >= 1, 20), rec.output
@@ -141,11 +305,21 @@ def test_full_disk_stops_with_a_clear_error_and_keeps_the_data(ros_node, start_r
         rc = rec.wait(30)
     except subprocess.TimeoutExpired:
         rc = None
+    statuses.close()
     assert rc == 1, rec.output
     assert 'File too large' in rec.output and 'caster-bench recover' in rec.output, rec.output
+    # the ERROR is delivered before the recorder leaves (it waits for the acknowledgement)
+    err = statuses.first(0.0, 'not recording: ', timeout=0.0)
+    assert err is not None and err[1] == 2 and 'File too large' in err[2], statuses.items
     bag = tmp_path / 'full'
     meta = md.read(str(bag))
     assert meta['custom_data']['caster_bench.status'] == 'failed'
+    # no total claimed for a bag cut at its last flush (the issue saw a stale '0 lost')
+    said = meta['custom_data']
+    assert said['caster_bench.imu_loss'].startswith('not counted to the end: the recording '
+                                                    'failed'), said
+    assert said['caster_bench.imu_missing'] == said['caster_bench.lost_by_sequence'] == 'unknown'
+    assert 'File too large' in said['caster_bench.error']
     assert os.path.getsize(bag / 'full_0.mcap') <= LIMIT
     kept = meta['message_count']   # what was flushed before the failing write
     assert kept > 0

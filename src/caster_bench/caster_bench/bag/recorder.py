@@ -214,7 +214,11 @@ class LossTotals:
         return all(loss.total == 0 for loss in self.imu.values())
 
     def custom_data(self, recorder: str, error: str | None) -> dict[str, str]:
-        """Return the ``custom_data`` of ``metadata.yaml``."""
+        """Return the ``custom_data`` of ``metadata.yaml``.
+
+        After a failed write (``error``) the bag ends at its last flush before the failure:
+        the counts are of what was received until then, and no total is claimed.
+        """
         detail = {n: dict(loss.as_dict(), publishers_seen=self.publishers.get(n, 0))
                   for n, loss in self.per_topic.items()}
         data = {
@@ -228,6 +232,11 @@ class LossTotals:
         }
         if error:
             data['caster_bench.error'] = error
+            data['caster_bench.imu_loss'] = (
+                'not counted to the end: the recording failed, the bag ends at its last '
+                f'flush before the failure (as received until the failure: {self.imu_text})')
+            data['caster_bench.imu_missing'] = 'unknown'
+            data['caster_bench.lost_by_sequence'] = 'unknown'
         return data
 
     def finish_message(self, bag_dir: str) -> str:
@@ -268,7 +277,7 @@ class Recorder:
                 chunk_size=config.chunk_size, compression=config.compression,
                 max_duration_ns=int(config.max_bag_duration * 1e9),
                 max_size=config.max_bag_size, definitions=self._defs,
-                custom_data=lambda: self.totals.custom_data(self._name, self.write_error))
+                custom_data=self._custom_data)
         except (BagError, OSError) as exc:
             raise ConfigError(str(exc)) from None
         self.bag_dir = self.writer.bag_dir
@@ -276,12 +285,23 @@ class Recorder:
         self._stop = False
         self._thread = threading.Thread(target=self._record_loop, name=name, daemon=True)
 
+    def _custom_data(self) -> dict[str, str]:
+        # the writer's own error is set before it writes the metadata of its failure
+        writer = getattr(self, 'writer', None)   # None in the writer's first checkpoint
+        return self.totals.custom_data(self._name, self.write_error or (
+            writer.error if writer is not None else None))
+
     @property
     def error(self) -> str | None:
         """Why the recording stopped, or None while it runs."""
         if self.failed.is_set() or self.writer.failed:
             return self.write_error or self.writer.error
         return None
+
+    @property
+    def fault(self) -> str | None:
+        """Why the recording stopped, or why its metadata.yaml is stale; None if all is well."""
+        return self.error or self.writer.metadata_error
 
     def start(self) -> None:
         """Start the recording thread."""
@@ -461,10 +481,16 @@ class Recorder:
 
     def _periodic(self, checkpoint: bool):
         self._count_losses()
+        stale = self.writer.metadata_error
         if self.writer.flush():
             self._log.info(f'split: now writing {self.writer.current_file}')
-        if checkpoint:
+        if checkpoint or self.writer.metadata_error:
             self.writer.checkpoint()
+        now = self.writer.metadata_error
+        if now and not stale:
+            self._log.error(now)
+        elif stale and not now:
+            self._log.info(f'metadata.yaml in {self.bag_dir} written again')
 
     def _count_losses(self):
         """Feed what was taken since the last count to each topic's counter, then the totals.

@@ -21,7 +21,12 @@ the directory always has a complete (if not up to date) one, with
 Errors: an existing bag directory is never reused (:class:`BagExistsError`); a parent
 that cannot be written or a failing write (full disk, quota, file size limit) raise
 :class:`BagWriteError`. After a failed write the current file is cut back to the end of
-its last complete flush, so what was recorded before stays readable.
+its last complete flush, so what was recorded before stays readable. A bag directory
+deleted or replaced while recording (checked at every flush) raises :class:`BagGoneError`:
+what was written into it is gone. A ``metadata.yaml`` that cannot be rewritten (the
+directory made read-only) stops nothing: the data still goes into the open file,
+:attr:`BagWriter.metadata_error` says why the one on disk is stale, and every checkpoint
+tries again.
 """
 
 from __future__ import annotations
@@ -52,6 +57,10 @@ class BagExistsError(BagError, FileExistsError):
 
 class BagWriteError(BagError, OSError):
     """A write to the bag failed."""
+
+
+class BagGoneError(BagWriteError):
+    """The bag directory was deleted or replaced while recording."""
 
 
 def _library() -> str:
@@ -123,9 +132,13 @@ class BagWriter:
         self._flushed = (0, 0, 0)   # (offset, start, end) at the last flush
         self.status = 'recording'
         self.error: str | None = None
+        self.metadata_error: str | None = None   # why metadata.yaml on disk is stale
+        self._checkpoint_time = ''               # of the last metadata.yaml written
         self._create_directory()
+        self._dir_id = _identity(self.bag_dir)
         self._open_file(0)
-        self.checkpoint()
+        if not self.checkpoint():
+            raise BagWriteError(errno.EACCES, self.metadata_error)
 
     # -- setup ---------------------------------------------------------------------------
     def _create_directory(self) -> None:
@@ -155,7 +168,7 @@ class BagWriter:
                 self._register(i, topic)
             self._mcap.flush()
         except OSError as exc:
-            raise BagWriteError(exc.errno, f'cannot write {path!r}: {exc.strerror}') from None
+            raise self._open_failed(path, index, exc) from None
         self._index = index
         self._start = self._end = 0
         self._n_file = 0
@@ -222,7 +235,12 @@ class BagWriter:
 
     # -- periodic ------------------------------------------------------------------------
     def flush(self) -> bool:
-        """Close the open chunk and hand the data to the OS; split if due. True if split."""
+        """Close the open chunk and hand the data to the OS; split if due. True if split.
+
+        Raises BagGoneError when the bag directory is no longer there, BagWriteError when a
+        write fails.
+        """
+        self._check_directory()
         try:
             self._mcap.flush()
         except OSError as exc:
@@ -243,7 +261,12 @@ class BagWriter:
     @property
     def bytes_written(self) -> int:
         """Count the bytes written so far (flushed ones of the open file included)."""
-        done = sum(os.path.getsize(os.path.join(self.bag_dir, f['path'])) for f in self._files)
+        done = 0
+        for f in self._files:
+            try:
+                done += os.path.getsize(os.path.join(self.bag_dir, f['path']))
+            except OSError:
+                pass   # the bag directory was deleted: those bytes are gone
         return done + (self._flushed[0] if self._stream else 0)
 
     @property
@@ -276,12 +299,51 @@ class BagWriter:
             custom['caster_bench.error'] = self.error
         return md.bag_metadata(files, topics, custom)
 
-    def checkpoint(self) -> None:
-        """Rewrite metadata.yaml (atomically) with what is flushed so far."""
+    def checkpoint(self) -> bool:
+        """Rewrite metadata.yaml (atomically) with what is flushed so far; False if it failed.
+
+        A failure stops nothing (the data goes on into the open file): it is kept in
+        :attr:`metadata_error` until a later checkpoint succeeds.
+        """
+        since = self._checkpoint_time
         try:
             md.write(self.bag_dir, self.document(flushed_only=True), fsync=False)
         except OSError as exc:
-            raise self._failed(exc) from None
+            stale = f'as of {since}' if since else 'none written'
+            self.metadata_error = (
+                f'metadata.yaml in {self.bag_dir} cannot be written '
+                f'({os.strerror(exc.errno) if exc.errno else exc}): the one on disk is stale '
+                f'({stale}); the data still goes into {self.current_file}')
+            _remove_quietly(os.path.join(self.bag_dir, md.METADATA_FILE + '.tmp'))
+            return False
+        self.metadata_error = None
+        self._checkpoint_time = time.strftime('%Y-%m-%dT%H:%M:%S')
+        return True
+
+    def _check_directory(self) -> None:
+        """Raise BagGoneError if the bag directory was deleted or replaced.
+
+        A directory that can no longer be written is noted in :attr:`metadata_error` at once
+        (the data still goes into the open file).
+        """
+        if _identity(self.bag_dir) == self._dir_id:
+            if self.metadata_error is None and not os.access(self.bag_dir, os.W_OK | os.X_OK):
+                self.metadata_error = (
+                    f'bag directory {self.bag_dir} is not writable: metadata.yaml cannot be '
+                    f'updated (the one on disk is as of {self._checkpoint_time}); the data '
+                    f'still goes into {self.current_file}')
+            return
+        self.status = 'failed'
+        self.error = (f'bag directory {self.bag_dir} was deleted or replaced while recording '
+                      f"(noticed at {time.strftime('%Y-%m-%dT%H:%M:%S')}): what was recorded "
+                      'into it is gone, there is nothing to recover; recording stopped')
+        stream, self._stream, self._mcap = self._stream, None, None
+        if stream is not None:
+            try:
+                stream.close()
+            except OSError:
+                pass
+        raise BagGoneError(errno.ENOENT, self.error)
 
     # -- end -----------------------------------------------------------------------------
     def _finish_file(self) -> None:
@@ -314,23 +376,59 @@ class BagWriter:
         """Finish the current file (summary) and write the final metadata.yaml."""
         if self._stream is None:
             return self.bag_dir
+        self._check_directory()
         self._finish_file()
         self.status = 'finished'
         try:
             md.write(self.bag_dir, self.document())
         except OSError as exc:
-            raise BagWriteError(exc.errno, f'cannot write metadata.yaml: {exc.strerror}') \
-                from None
+            _remove_quietly(os.path.join(self.bag_dir, md.METADATA_FILE + '.tmp'))
+            stale = self._checkpoint_time or 'never written'
+            raise BagWriteError(exc.errno, (
+                f'the data files of {self.bag_dir} are complete, but its metadata.yaml cannot '
+                f'be written ({exc.strerror}): the one there is stale (as of {stale}, status '
+                'recording); once the directory is writable, `caster-bench recover '
+                f'{self.bag_dir}` writes a complete bag from the files')) from None
         return self.bag_dir
+
+    def _open_failed(self, path: str, index: int, exc: OSError) -> BagWriteError:
+        """Remove what there is of a new file that could not be started; say so."""
+        stream, self._stream, self._mcap = self._stream, None, None
+        if stream is not None:
+            try:
+                stream.close()
+            except OSError:
+                pass
+            _remove_quietly(path)
+        if index == 0:   # at the start: nothing recorded yet
+            return BagWriteError(exc.errno, f'cannot write {path!r}: {exc.strerror}')
+        self.status = 'failed'
+        self.error = (f'cannot start the next file {path} ({exc.strerror}) at '
+                      f"{time.strftime('%Y-%m-%dT%H:%M:%S')}: recording stopped; the files "
+                      'before it are complete')
+        try:
+            md.write(self.bag_dir, self.document())
+        except OSError as md_exc:
+            _remove_quietly(os.path.join(self.bag_dir, md.METADATA_FILE + '.tmp'))
+            self.error += (f'; metadata.yaml could not be updated ({os.strerror(md_exc.errno)}'
+                           '): it still says recording, as of its last checkpoint')
+        return BagWriteError(exc.errno, self.error)
 
     def _failed(self, exc: OSError) -> BagWriteError:
         """Cut the current file back to its last flush after a failed write (readable)."""
         reason = os.strerror(exc.errno) if exc.errno else str(exc)
         path = self.current_file
         self.status = 'failed'
+        if _identity(self.bag_dir) != self._dir_id:
+            try:
+                self._check_directory()
+            except BagGoneError as gone:
+                return gone
         self.error = (f'writing {path} failed ({reason}) at '
-                      f"{time.strftime('%Y-%m-%dT%H:%M:%S')}; the files hold what was flushed "
-                      'before, `caster-bench recover` makes them complete')
+                      f"{time.strftime('%Y-%m-%dT%H:%M:%S')}: recording stopped; the files "
+                      'hold what was flushed before, `caster-bench recover '
+                      f'{self.bag_dir} -o DIR` (on a disk with room) writes them as a '
+                      'complete bag')
         stream, self._stream, self._mcap = self._stream, None, None
         if stream is not None:
             try:
@@ -350,8 +448,10 @@ class BagWriter:
             self._files.append(md.file_entry(file_name(self.name, self._index), start, end, n))
         try:
             md.write(self.bag_dir, self.document())
-        except OSError:
-            pass
+        except OSError as md_exc:
+            _remove_quietly(os.path.join(self.bag_dir, md.METADATA_FILE + '.tmp'))
+            self.error += (f'; metadata.yaml could not be updated ({os.strerror(md_exc.errno)}'
+                           '): it still says recording, as of its last checkpoint')
         return BagWriteError(exc.errno, self.error)
 
     @property
@@ -360,5 +460,21 @@ class BagWriter:
         return self.status == 'failed'
 
 
-__all__ = ['BagWriter', 'BagError', 'BagExistsError', 'BagWriteError', 'SchemaError',
-           'file_name', 'STATUS_KEY']
+def _identity(path: str) -> tuple[int, int] | None:
+    """(device, inode) of ``path``, None if it is not there."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return st.st_dev, st.st_ino
+
+
+def _remove_quietly(path: str) -> None:
+    try:
+        os.unlink(path)
+    except OSError:
+        pass
+
+
+__all__ = ['BagWriter', 'BagError', 'BagExistsError', 'BagGoneError', 'BagWriteError',
+           'SchemaError', 'file_name', 'STATUS_KEY']

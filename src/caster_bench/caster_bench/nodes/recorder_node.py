@@ -15,7 +15,10 @@ topics are found and reported at once, also before any ``/clock`` and after the
 simulator stopped.
 Exit status 2: bad parameter (one line naming the value and the limit) or output path
 (existing bag, unwritable directory); 1: a write failed while recording (the bag keeps
-what was flushed before).
+what was flushed before; the ERROR status is on ``/diagnostics`` first), the bag directory
+was deleted, or the final ``metadata.yaml`` could not be written. A ``metadata.yaml`` that
+cannot be updated while recording (the directory made read-only) is an ERROR status too,
+but the recording goes on into the open file.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -44,6 +48,7 @@ from caster_sim.ros.spin import init
 from caster_bench.bag.recorder import ConfigError, Recorder, RecorderConfig
 
 NODE_NAME = 'mcap_recorder'
+FAULT_ACK_TIMEOUT_S = 1.0   # wall time a failed recorder waits for its ERROR to be delivered
 
 
 def _fd(desc, unit, low, high):
@@ -116,6 +121,7 @@ class RecorderNode(Node):
             raise
         self.failed = self.recorder.failed
         self.bag_dir = self.recorder.bag_dir
+        self._fault: str | None = None   # the fault last published
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.recorder.start()
         self.recorder.discover()
@@ -132,12 +138,22 @@ class RecorderNode(Node):
             + ('all topics' if not topics else ', '.join(sorted(topics))) + ')')
         print(f'{NODE_NAME}: recording to {self.bag_dir}', flush=True)
 
+    def check_fault(self) -> None:
+        """Publish the status at once when a fault comes or goes (called every spin)."""
+        fault = self.recorder.fault
+        if fault != self._fault:
+            self._fault = fault
+            self._publish_diagnostics()
+
     def _publish_diagnostics(self):
         t = self.recorder.totals
         writer = self.recorder.writer
         error = self.recorder.error
+        stale = writer.metadata_error
         if error is not None:
             level, message = DiagnosticStatus.ERROR, f'not recording: {error}'
+        elif stale is not None:
+            level, message = DiagnosticStatus.ERROR, f'recording, but {stale}'
         elif self._sim_watch.sim_time is not None and not self._sim_watch.alive:
             # only once a simulator was seen: the recorder also records without one
             level = DiagnosticStatus.ERROR
@@ -161,7 +177,14 @@ class RecorderNode(Node):
                                             self.get_fully_qualified_name()))
 
     def finish(self) -> int:
-        """Finish the bag; the exit status."""
+        """Finish the bag; the exit status.
+
+        After a failure the ERROR status goes out first, delivered (at most a second's
+        wait) before the node leaves the graph.
+        """
+        if self.failed.is_set():
+            self.check_fault()
+            self._diag_pub.wait_for_all_acked(Duration(seconds=FAULT_ACK_TIMEOUT_S))
         return self.recorder.finish()
 
 
@@ -187,6 +210,7 @@ def main(argv=None):
     try:
         while not stop.is_set() and not node.failed.is_set():
             executor.spin_once(timeout_sec=0.1)
+            node.check_fault()
     finally:
         status = node.finish()
         executor.remove_node(node)
