@@ -193,6 +193,42 @@ NODE_ROWS = [
      ('{dir}', 'never overwritten')),
 ]
 
+# Parameter files and -p values that rcl would take without a word: a later value of another
+# type is dropped for the earlier one, a misspelt name kept undeclared.
+# `run` checks its --params-file before it starts anything; a node checks its own.
+ROWS += [
+    ('params', ['run', '--params-file', '{heavy}'],
+     "m_C='heavy' (a string): m_C of /caster_sim takes a double in (0, 100] kg"),
+    ('params', ['run', '--params-file', '{null}'], "m_C='null' (a string)"),
+    ('params', ['run', '--params-file', '{list}'], 'm_C=[1, 2] (an int[])'),
+    ('params', ['run', '--params-file', '{misspelt}'],
+     "m_c=1.0 is not a parameter of any node of the bench; did you mean 'm_C'?"),
+    ('params', ['run', '--params-file', '{badsection}'], 'section [treadmil] is for no node'),
+    ('params', ['run', '--params-file', '{badparams}'],
+     '/caster_sim refuses m_C=-1.0: m_C=-1 kg is outside the allowed range (0, 100] kg'),
+    ('params', ['run', '--params-file', '{ownsection}'],
+     "spead=1.0 is not a parameter of /treadmill; did you mean 'speed'?"),
+    ('params', ['run', '--params-file', '{defaults}', '--params-file', '{flag}'],
+     "publish_clock='maybe' (a string): publish_clock of /caster_sim takes a bool"),
+]
+NODE_ROWS += [
+    ('caster_sim', 'sim_node', ['--params-file', '{defaults}', '--params-file', '{heavy}'],
+     ("m_C='heavy'", 'double in (0, 100] kg')),
+    ('caster_sim', 'sim_node', ['--params-file', '{defaults}', '--params-file', '{null}'],
+     ("m_C='null'", 'double')),
+    ('caster_sim', 'sim_node', ['--params-file', '{defaults}', '--params-file', '{list}'],
+     ('m_C=[1, 2]', 'double')),
+    ('caster_sim', 'sim_node', ['--params-file', '{defaults}', '--params-file',
+                                '{misspelt}'], ('m_c=1.0', "did you mean 'm_C'")),
+    ('caster_sim', 'sim_node', ['--params-file', '{defaults}', '-p', 'm_C:=heavy'],
+     ("-p: m_C='heavy'", 'double')),
+    ('caster_sim', 'sim_node', ['-p', 'case:=1.5'], ('case=1.5', 'int in [1, 7]')),
+    ('caster_bench', 'treadmill_node', ['--params-file', '{ownsection}'],
+     ('spead=1.0', "not a parameter of /treadmill; did you mean 'speed'")),
+    ('caster_bench', 'pendulum_node', ['-p', 'direction:=up'], ("direction='up'", 'int')),
+    ('caster_bench', 'recorder_node', ['-p', 'topics:=7'], ('topics=7', 'string[]')),
+]
+
 
 @pytest.mark.parametrize('package,name', [('caster_sim', 'sim_node'),
                                           ('caster_bench', 'recorder_node')])
@@ -241,13 +277,25 @@ def scratch(tmp_path_factory):
     (root / 'notlist.json').write_text('{"case": 1}')
     (root / 'ints.json').write_text('[1, 2]')
     (root / 'bad_params.yaml').write_text('/**:\n  ros__parameters:\n    m_C: -1.0\n')
+    files = {'heavy': '/**:\n  ros__parameters:\n    m_C: "heavy"\n',
+             'null': '/**:\n  ros__parameters:\n    m_C: null\n',
+             'list': 'caster_sim:\n  ros__parameters:\n    m_C: [1, 2]\n',
+             'misspelt': '/**:\n  ros__parameters:\n    m_c: 1.0\n',
+             'badsection': 'treadmil:\n  ros__parameters:\n    speed: 1.0\n',
+             'ownsection': '/treadmill:\n  ros__parameters:\n    spead: 1.0\n',
+             'flag': '/**:\n  ros__parameters:\n    publish_clock: maybe\n'}
+    for key, text in files.items():
+        (root / f'{key}.yaml').write_text(text)
+    from ament_index_python.packages import get_package_share_directory
+    defaults = os.path.join(get_package_share_directory('caster_sim'), 'config', 'defaults.yaml')
     ro = root / 'read_only'
     ro.mkdir()
     places = {'file': 'a_file', 'plot': 'plot.png', 'notes': 'notes.md', 'own': 'report.md',
               'logs': 'logs',
               'dir': 'empty_dir', 'garbage': 'garbage.json', 'notlist': 'notlist.json',
               'ints': 'ints.json', 'missing': 'no_such.json', 'badparams': 'bad_params.yaml',
-              'ro': 'read_only' if _unwritable(ro) else None}
+              'ro': 'read_only' if _unwritable(ro) else None, 'defaults': defaults,
+              **{key: f'{key}.yaml' for key in files}}
     yield root, places
     if os.geteuid() == 0:
         subprocess.run(['chattr', '-i', str(ro)], check=False)

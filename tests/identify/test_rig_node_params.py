@@ -9,7 +9,7 @@ import math
 
 from caster_bench.cli.rig import _NODE, _RTF
 from caster_sim.ros.sim_params import declarations as sim_declarations
-from caster_sim.nodes.swivel_rig_node import _declarations as rig_declarations
+from caster_sim.nodes.swivel_rig_node import declarations as rig_declarations
 
 
 def _ranges(decls):

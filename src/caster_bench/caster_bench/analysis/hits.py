@@ -38,7 +38,7 @@ from ..coverage import first_uncovered
 from .. import sample_loss
 from caster_sim.ros.contract import (ACK_STATUS, CLOCK_TOPIC, DETECTED_TOPIC, HIT_ACK_TOPIC,
                                      HIT_TOPIC, IMU_TOPIC, SPEED_TOPIC, VERDICT_TOPIC,
-                                     decode_ack, decode_verdict)
+                                     decode_ack, decode_verdict, speed_problem)
 from caster_sim.physics.shimmy import (DURATION_S, THRESHOLD_MPS2, WINDOW_S, amplitude,
                                        dominant_frequency, envelope_rate, judge)
 
@@ -154,7 +154,9 @@ def load(bag_path: str, imu_topic: str = IMU_TOPIC, hit_topic: str = HIT_TOPIC,
             if len(d) >= 3:
                 announced.append(Hit(float(d[0]), float(d[1]), float(d[2]), m.log_time))
         elif m.topic == speed_topic:
-            speed.append((m.log_time, float(ts.deserialize_cdr(m.data, m.type).data)))
+            v = float(ts.deserialize_cdr(m.data, m.type).data)
+            if speed_problem(v) is None:     # as the nodes: a rogue value is no speed
+                speed.append((m.log_time, v))
         elif m.topic == detected_topic:
             verdicts.append((m.log_time, bool(ts.deserialize_cdr(m.data, m.type).data)))
         elif m.topic == verdict_topic:

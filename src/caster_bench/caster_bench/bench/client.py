@@ -53,10 +53,10 @@ from caster_sim.ros.contract import (
     CLOCK_TOPIC, DETECTED_QOS, DETECTED_TOPIC, DETECTOR_NODE, DETECTOR_STATE_QOS,
     DETECTOR_STATE_TOPIC, FIRE_SERVICE, HIT_ACK_QOS, HIT_ACK_TOPIC, HIT_TOPIC, IMU_TOPIC,
     OUTCOME_SUPERSEDED, PENDULUM_NODE, PENDULUM_STATE_QOS, PENDULUM_STATE_TOPIC,
-    RESET_SERVICE, SIM_NODE, SPEED_READER_QOS, SPEED_TOPIC, STATE_QOS, STATE_TOPIC,
+    RESET_SERVICE, SERVICE_QOS, SIM_NODE, SPEED_READER_QOS, SPEED_TOPIC, STATE_QOS, STATE_TOPIC,
     TREADMILL_NODE, VERDICT_QOS, VERDICT_TOPIC, DetectorState, HitAck, PendulumState,
     Verdict, decode_ack, decode_detector_state, decode_pendulum_state, decode_verdict,
-    roller_speed)
+    roller_speed, speed_problem)
 
 from .processes import BenchError
 
@@ -175,8 +175,9 @@ class BenchClient:
                                   self._on_pendulum_state, PENDULUM_STATE_QOS)
             n.create_subscription(Float64, SPEED_TOPIC, self._on_speed, SPEED_READER_QOS)
             n.create_subscription(JointState, STATE_TOPIC, self._on_state, STATE_QOS)
-            self._fire_client = n.create_client(Trigger, FIRE_SERVICE)
-            self._reset_client = n.create_client(Trigger, RESET_SERVICE)
+            self._fire_client = n.create_client(Trigger, FIRE_SERVICE, qos_profile=SERVICE_QOS)
+            self._reset_client = n.create_client(Trigger, RESET_SERVICE,
+                                                 qos_profile=SERVICE_QOS)
             self._executor = SingleThreadedExecutor(context=self._context)
             self._executor.add_node(n)
         except BaseException:
@@ -270,6 +271,8 @@ class BenchClient:
             self._cond.notify_all()
 
     def _on_speed(self, msg: Float64) -> None:
+        if speed_problem(msg.data) is not None:
+            return                     # as every reader: a rogue value is no roller speed
         with self._cond:
             self._speed = float(msg.data)
             self._cond.notify_all()

@@ -4,15 +4,17 @@ Each node is started the way ``ros2 run PACKAGE EXECUTABLE --ros-args ...`` star
 executable below ``<get_package_prefix(PACKAGE)>/lib/PACKAGE/`` from the ament index, found
 by the lookup of this install's ``ros2 run`` (:func:`resolve_executable`).
 
-Stopping (:meth:`Bench.stop`) is what ``ros2 launch`` does on Ctrl-C: SIGINT to every node
-(rclpy shuts down and the node's ``main`` returns), SIGTERM to those still running after a
-grace period, SIGKILL after a second one. Every node runs in its own process group, so a
-terminal's Ctrl-C reaches only the caller, which then stops the nodes in order; the signal
-goes to the whole group, so a process a node forked gets it too. Orphans are prevented also
-when the caller dies without stopping: on Linux every node gets SIGTERM when the thread
-that started it ends (``PR_SET_PDEATHSIG``; start the bench from a thread that lives as
-long as the bench, e.g. the main thread), and an ``atexit`` hook stops a bench that is
-still running when the interpreter exits.
+Stopping (:meth:`Bench.stop`): SIGTERM to every node, SIGKILL to those still running after
+a grace period. Every node takes SIGTERM as it takes Ctrl-C (rclpy's handlers or the node's
+own: the node's ``main`` returns after its last words), and unlike SIGINT it cannot end a
+node that is still importing its modules with a KeyboardInterrupt traceback (that one just
+ends, silently: a node refusing its parameters stopped the others that way). Every node
+runs in its own process group, so a terminal's Ctrl-C reaches only the caller, which then
+stops the nodes in order; the signal goes to the whole group, so a process a node forked
+gets it too. Orphans are prevented also when the caller dies without stopping: on Linux
+every node gets SIGTERM when the thread that started it ends (``PR_SET_PDEATHSIG``; start
+the bench from a thread that lives as long as the bench, e.g. the main thread), and an
+``atexit`` hook stops a bench that is still running when the interpreter exits.
 """
 
 from __future__ import annotations
@@ -205,16 +207,15 @@ class Bench:
             raise BenchError('bench node(s) stopped: ' + '; '.join(parts))
 
     def stop(self, timeout: float = 10.0, term_timeout: float = 5.0) -> dict[str, int]:
-        """Stop all nodes: SIGINT, then SIGTERM after ``timeout``, SIGKILL later.
+        """Stop all nodes: SIGTERM, then SIGKILL after ``timeout`` (module doc).
 
-        SIGKILL comes ``term_timeout`` after SIGTERM. Returns name -> exit code (negative:
-        killed by that signal). Idempotent.
+        Waits ``term_timeout`` after SIGKILL. Returns name -> exit code (negative: killed by
+        that signal). Idempotent.
         """
         with self._lock:
             running = list(self.running)
         alive = [r for r in running if r.poll() is None]
-        for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, term_timeout),
-                          (signal.SIGKILL, 5.0)):
+        for sig, wait in ((signal.SIGTERM, timeout), (signal.SIGKILL, term_timeout)):
             if not alive:
                 break
             for r in alive:

@@ -8,8 +8,10 @@ node runs on that simulated time. Once every node answers and hears the others (
 scenario's time zero), the speed is set on /treadmill (a parameter call), the pendulum fires
 at the given simulated times after that, and each verdict of /shimmy_detector is printed.
 At the end of --duration (simulated seconds after time zero), on Ctrl-C (SIGINT) or
-SIGTERM, all nodes are stopped (SIGINT, then SIGTERM/SIGKILL after a timeout) and the exit
-code is 0; it is 1 if a node died or the bench did not come up.
+SIGTERM, all nodes are stopped (SIGTERM, SIGKILL after a timeout) and the exit
+code is 0; it is 1 if a node died or the bench did not come up, 2 if a node refused its
+parameters at its start (a parameter file given with --params-file is checked before
+anything starts: a wrong type or a name no node declares is one line, exit 2).
 """
 
 from __future__ import annotations
@@ -118,8 +120,14 @@ def run(args) -> int:
     if late:
         raise ParameterError(f'fire_at={late[0]:g} s is not inside the scenario: it must be '
                              f'below duration={args.duration:g} s')
+    from caster_sim.ros.param_files import ParamFileError, check_files
+
     from ..bench.definition import RECORDER, bench_nodes
     from ..bench.processes import Bench, BenchError, config_dir
+    try:   # as each node would at its start (rcl drops a value of another type silently)
+        check_files(args.params_file)
+    except ParamFileError as exc:
+        raise ParameterError(str(exc)) from None
 
     stop = threading.Event()
     received = []
@@ -179,6 +187,8 @@ def run(args) -> int:
         _say('stopped ' + ', '.join(f'/{k} ({c})' for k, c in codes.items()))
         if bad and code == 0 and not received:
             code = 1
+        if code == 1 and 2 in codes.values():
+            code = 2     # a node refused its parameters: bad input, said in its one line
         for s, h in old.items():
             signal.signal(s, h)
         if bag:

@@ -59,7 +59,7 @@ from caster_sim.ros.contract import (
     DETECTED_QOS, DETECTED_TOPIC, DETECTOR_NODE, DETECTOR_STATE_QOS, DETECTOR_STATE_TOPIC,
     DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC, HIT_ACK_QOS, HIT_ACK_TOPIC, IMU_LIVE_QOS, IMU_TOPIC,
     SPEED_READER_QOS, SPEED_TOPIC, VERDICT_QOS, VERDICT_TOPIC, DetectorState, decode_ack,
-    encode_detector_state, encode_verdict)
+    encode_detector_state, encode_verdict, speed_problem)
 from caster_sim.ros.diagnostics import status_array
 from caster_sim.ros.ros_params import Decl, spec_descriptor, ValidatedParameters
 from caster_sim.ros.sim_watch import SimulatorWatch, default_to_sim_time, steady_clock
@@ -86,6 +86,14 @@ PARAMS: dict[str, tuple[float, ParamSpec]] = {
         'samples, at least one period of a 50 Hz vibration', WINDOW_MIN_S, 10.0)),
 }
 PERIODIC_S = 1.0         # periodic diagnostics, steady (wall) clock
+
+
+def declarations() -> list[Decl]:
+    """Return every parameter of the detector, in declaration order."""
+    return [Decl(name, default, spec_descriptor(spec), check=spec.check)
+            for name, (default, spec) in PARAMS.items()]
+
+
 FINISH_ACK_TIMEOUT_S = 1.0
 MAX_DRAIN = 20000        # samples taken at most in one drain
 
@@ -104,8 +112,7 @@ class DetectorNode(Node):
         # Declared with validation registered first (ros_params): params-file and
         # command-line values are checked too, and a bad one stops the node.
         self._params = ValidatedParameters(
-            self, [Decl(name, default, spec_descriptor(spec), check=spec.check)
-                   for name, (default, spec) in PARAMS.items()],
+            self, declarations(),
             validate=lambda candidate, changed: self._eng.validate(candidate),
             on_change=self._eng.applied)
         self._params.validate_all()
@@ -137,6 +144,10 @@ class DetectorNode(Node):
 
     # ---- inputs ---------------------------------------------------------------------------
     def _on_speed(self, msg: Float64) -> None:
+        problem = speed_problem(msg.data)     # as the simulator: a rogue value is no speed
+        if problem is not None:
+            self.get_logger().warning(problem, throttle_duration_sec=5.0)
+            return
         self._eng.speed = msg.data
         if not self._speed_sent:         # a client waits for the first speed heard
             self._speed_sent = True

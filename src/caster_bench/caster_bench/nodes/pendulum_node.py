@@ -22,7 +22,7 @@ import math
 import random
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.task import Future
 from std_msgs.msg import Float64MultiArray
@@ -32,8 +32,9 @@ from caster_sim.physics.inputs import PULSE_SPECS, HalfSinePulse
 from caster_sim.physics.params import ParameterError, ParamSpec
 from caster_sim.ros.contract import (
     CLOCK_TOPIC, DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC, FIRE_SERVICE, HIT_ACK_QOS, HIT_ACK_TOPIC,
-    HIT_QOS, HIT_TOPIC, PENDULUM_NODE, PENDULUM_STATE_QOS, PENDULUM_STATE_TOPIC, SIM_NODE,
-    Hit, PendulumState, decode_ack, encode_hit, encode_pendulum_state, hit_id)
+    HIT_QOS, HIT_TOPIC, PENDULUM_NODE, PENDULUM_STATE_QOS, PENDULUM_STATE_TOPIC,
+    SERVICE_QOS, SIM_NODE, Hit, PendulumState, decode_ack, encode_hit, encode_pendulum_state,
+    hit_id)
 from caster_sim.ros.diagnostics import status_array
 from caster_sim.ros.ros_params import (Decl, ValidatedParameters, int_descriptor,
                                        spec_descriptor)
@@ -74,6 +75,11 @@ DECLS = [Decl(name, default, spec_descriptor(spec), check=spec.check)
                                         '-1 = along -y', '1', -1, 1), check=check_direction)]
 
 
+def declarations() -> list[Decl]:
+    """Return every parameter of the pendulum, in declaration order."""
+    return list(DECLS)
+
+
 class PendulumNode(Node):
     """Node /pendulum: fires the same force pulse on request, refusing while it re-arms."""
 
@@ -82,12 +88,13 @@ class PendulumNode(Node):
         default_to_sim_time(self)
         # Declared with validation registered first (ros_params): values from a params
         # file or the command line are checked too, and a bad one stops the node.
-        self._params = ValidatedParameters(self, DECLS)
+        self._params = ValidatedParameters(self, declarations())
         self._source = random.SystemRandom().randrange(1, 2**32)
         self._counter = 0
         self._last_hit: float | None = None     # simulated time of the last applied hit
         self._last_hit_id = math.nan
         self._hits = 0
+        self._refused = 0                        # fire calls refused (every one is answered)
         self._firing = False
         self._pending: dict[float, Future] = {}
         self._hit_pub = self.create_publisher(Float64MultiArray, HIT_TOPIC, HIT_QOS)
@@ -99,10 +106,13 @@ class PendulumNode(Node):
         self.create_subscription(Float64MultiArray, HIT_ACK_TOPIC, self._on_ack, HIT_ACK_QOS)
         self._watch = SimulatorWatch(self, on_restart=self._on_restart,
                                      on_alive=lambda alive: self._publish_status())
-        # Its own group: while a fire awaits its acknowledgement, the task holds the group,
-        # and the ack subscription and the timers (default group) must still run.
+        # Reentrant: while a fire awaits its acknowledgement, the calls that come meanwhile
+        # are taken and answered at once (refused: a fire is waiting), and the ack
+        # subscription and the timers (default group) still run; every request is queued
+        # until taken (SERVICE_QOS), so a burst of calls all get their answer.
         self._fire_srv = self.create_service(Trigger, FIRE_SERVICE, self._on_fire,
-                                             callback_group=MutuallyExclusiveCallbackGroup())
+                                             qos_profile=SERVICE_QOS,
+                                             callback_group=ReentrantCallbackGroup())
         self._timer = self.create_timer(STATUS_PERIOD_S, self._publish_status,
                                         clock=steady_clock())
         self.get_logger().info(
@@ -164,7 +174,9 @@ class PendulumNode(Node):
         refusal = self._refusal()
         if refusal is not None:
             response.success, response.message = False, refusal
-            self.get_logger().info(refusal)
+            self._refused += 1
+            # a burst of calls is answered one by one: the log says it once a second
+            self.get_logger().info(refusal, throttle_duration_sec=1.0)
             return response
         # in whole nanoseconds, like the stamps: t_hit is the double nearest to its decimal
         t_hit = (self._watch.sim_time_ns + round(self._params['lead_time'] * 1e9)) / 1e9
@@ -217,6 +229,7 @@ class PendulumNode(Node):
             't_ready_s': repr(state.t_ready),
             'last_hit_s': repr(state.last_t_hit),
             'hits': str(self._hits),
+            'fires_refused': str(self._refused),
             'hit_subscribers': str(state.hit_subscribers),
             'simulator_alive': 'true' if state.simulator_alive else 'false',
             'sim_time_s': repr(state.sim_time),

@@ -38,6 +38,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
+from caster_sim.ros import param_files
 from caster_sim.ros.contract import IMU_QOS
 from caster_sim.ros.diagnostics import status_array
 from caster_sim.ros.ros_params import (Decl, ValidatedParameters, bool_descriptor,
@@ -104,11 +105,20 @@ TOPICS_DESCRIPTOR = _sd('topics to record (fully qualified); empty: every topic,
 _NOT_CONFIG = ('discovery_period', 'diagnostics_period')
 
 
+def declarations() -> list[Decl]:
+    """Return every parameter of the recorder (``topics`` first, declared by type)."""
+    return [Decl('topics', None, TOPICS_DESCRIPTOR)] + DECLS
+
+
 class RecorderNode(Node):
     """``/mcap_recorder``: the parameters, graph poll and status of a :class:`Recorder`."""
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
+        # before 'topics' is declared (by type, outside ValidatedParameters): its given
+        # value is checked with the others' (a wrong type named with its file and key)
+        param_files.check_node(self.get_name(), self.get_fully_qualified_name(),
+                               {d.name: d.descriptor for d in declarations()})
         topics = self.declare_parameter('topics', Parameter.Type.STRING_ARRAY,
                                         TOPICS_DESCRIPTOR).value
         v = ValidatedParameters(self, DECLS).values

@@ -11,7 +11,10 @@ on ``/caster/swivel_torque`` (``geometry_msgs/WrenchStamped``, torque.z, frame
 simulator's lockstep loop awaits it. theta is integrated from the yaw rate (trapezoidal
 rule over the Imu stamps; the Imu measures no orientation, REP-145); with the default
 ``yaw_gain`` 0 the node is the pure velocity-feedback damper. A sample that goes back in
-time (a simulator restart) restarts the yaw integral at zero.
+time (a simulator restart) restarts the yaw integral at zero. A sample whose yaw rate is
+not finite gets no command (a throttled warning; it would make theta NaN for good), and
+the command never leaves the simulator's torque range (TORQUE_SPEC, +-1000 N m), which
+it would refuse.
 
 Each command is the round trip of a lockstep period, so the Imu is taken as CDR bytes
 straight from its subscription most of the time (caster_sim.ros.loop_port.DirectTake)
@@ -29,7 +32,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import Imu
 
-from caster_sim.physics.actuator import SPECS, DamperGains
+from caster_sim.physics.actuator import SPECS, TORQUE_SPEC, DamperGains
 from caster_sim.ros.cdr import imu_yaw_rate, torque_template
 from caster_sim.ros.contract import IMU_LIVE_QOS, IMU_TOPIC, SWIVEL_TORQUE_QOS, \
     SWIVEL_TORQUE_TOPIC
@@ -53,12 +56,14 @@ def _limit_check(name: str, value: Any) -> None:
         raise ValueError(f'{name}={value} N m must be > 0 (inf: no limit)')
 
 
-def _declarations() -> list[Decl]:
+def declarations() -> list[Decl]:
+    """Return every parameter of the damper, in declaration order."""
     decls = [Decl(name, 0.0, float_descriptor(SPECS[name].description, SPECS[name].unit,
                                               SPECS[name].low, SPECS[name].high),
                   _spec_check) for name in ('gain', 'yaw_gain')]
     return decls + [Decl('torque_limit_nm', math.inf, float_descriptor(
-        'saturation of the command, the actuator limit (inf: none)', 'N*m'), _limit_check)]
+        'saturation of the command, the actuator limit (inf: none; never beyond the '
+        "simulator's +-1000 N m)", 'N*m'), _limit_check)]
 
 
 class SwivelDamperNode(Node):
@@ -66,7 +71,7 @@ class SwivelDamperNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        self._params = ValidatedParameters(self, _declarations(), on_change=self._on_params)
+        self._params = ValidatedParameters(self, declarations(), on_change=self._on_params)
         self._params.validate_all()
         self._on_params(self._params.values)
         self._yaw = 0.0
@@ -85,10 +90,15 @@ class SwivelDamperNode(Node):
     def _on_params(self, changed: Mapping[str, Any]) -> None:
         v = self._params.values
         self._gains = DamperGains(gain=v['gain'], yaw_gain=v['yaw_gain'])
-        self._limit = float(v['torque_limit_nm'])
+        self._limit = min(float(v['torque_limit_nm']), TORQUE_SPEC.high)
 
     def _on_imu(self, raw: bytes) -> None:
         t_ns, rate = imu_yaw_rate(raw)
+        if not math.isfinite(rate):
+            self.get_logger().warning(
+                f'no command for the Imu sample stamped {t_ns * 1e-9:.6f} s: its yaw rate '
+                f'{rate!r} rad/s is not finite', throttle_duration_sec=5.0)
+            return
         if self._last is None or t_ns <= self._last[0]:
             self._yaw = 0.0                              # first sample, or a restart
         else:

@@ -45,7 +45,8 @@ NODE_NAME = TREADMILL_NODE
 STATUS_PERIOD_S = 1.0      # steady clock
 
 
-def _declarations() -> list[Decl]:
+def declarations() -> list[Decl]:
+    """Return every parameter of the treadmill, in declaration order."""
     return [
         Decl('max_speed', SPEED_MAX_MPS, float_descriptor(
             'highest roller speed the machine accepts as set point', 'm/s', 0.0,
@@ -81,7 +82,7 @@ class TreadmillNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         default_to_sim_time(self)
         given = 'speed' in (getattr(self, '_parameter_overrides', {}) or {})
-        self._params = ValidatedParameters(self, _declarations(), validate=_validate,
+        self._params = ValidatedParameters(self, declarations(), validate=_validate,
                                            on_change=self._on_params)
         self._params.validate_all()
         v = self._params.values

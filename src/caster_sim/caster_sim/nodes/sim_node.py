@@ -16,7 +16,6 @@ state is never published: integration stops until ``/caster_sim/reset``.
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Any, Mapping
 
@@ -29,14 +28,13 @@ from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from caster_sim.physics.inputs import HalfSinePulse
-from caster_sim.physics.params import SPEED_MAX_MPS
 from caster_sim.physics.simulate import SimulationDiverged, Simulator
 from caster_sim.ros import sim_params as sp
 from caster_sim.ros.cdr import torque_command
 from caster_sim.ros.contract import (
     DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC, HIT_ACK_QOS, HIT_ACK_TOPIC, HIT_QOS,
-    HIT_TOPIC, IMU_QOS, IMU_TOPIC, RESET_SERVICE, SIM_NODE, SPEED_QOS, SPEED_TOPIC,
-    STATE_QOS, STATE_TOPIC, encode_ack, judge_hit)
+    HIT_TOPIC, IMU_QOS, IMU_TOPIC, RESET_SERVICE, SERVICE_QOS, SIM_NODE, SPEED_QOS,
+    SPEED_TOPIC, STATE_QOS, STATE_TOPIC, encode_ack, judge_hit, speed_problem)
 from caster_sim.ros.loop_port import TorquePort
 from caster_sim.ros.pacing import TICK_S, ClockPublisher, Pacer, StartHold
 from caster_sim.ros.ros_params import ValidatedParameters
@@ -84,7 +82,7 @@ class CasterSimNode(Node):
         self.create_subscription(Float64MultiArray, HIT_TOPIC, self._on_hit, HIT_QOS)
         self._port = TorquePort(self, self._on_torque)
         # RESET_SERVICE under the default node name; '~/' follows a remapped one
-        self.create_service(Trigger, '~/reset', self._on_reset)
+        self.create_service(Trigger, '~/reset', self._on_reset, qos_profile=SERVICE_QOS)
         self._hold = StartHold(self, self._imu_pub, IMU_TOPIC, v['wait_for_subscribers'])
         if self._publish_clock:
             self._sim_clock.publish(self._sim.t)
@@ -119,13 +117,11 @@ class CasterSimNode(Node):
 
     # -- inputs -------------------------------------------------------------------------
     def _on_speed(self, msg: Float64) -> None:
-        v = msg.data
-        if not (math.isfinite(v) and 0.0 <= v <= SPEED_MAX_MPS):
-            self.get_logger().warning(
-                f'ignored roller speed {v} m/s on {SPEED_TOPIC}: allowed [0, '
-                f'{SPEED_MAX_MPS:g}] m/s', throttle_duration_sec=5.0)
+        problem = speed_problem(msg.data)
+        if problem is not None:
+            self.get_logger().warning(problem, throttle_duration_sec=5.0)
             return
-        self._speed_target = float(v)
+        self._speed_target = float(msg.data)
 
     def _on_hit(self, msg: Float64MultiArray) -> None:
         """Schedule the pulse of a hit, or reject it; answer on /caster_sim/hit_ack."""

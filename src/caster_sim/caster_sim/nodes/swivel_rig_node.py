@@ -44,7 +44,7 @@ from caster_sim.physics.swivel_rig import (ALL_SPECS, FRAME_ID, GEOMETRY, RigPar
                                            RigSimulator)
 from caster_sim.ros.contract import (DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC, IMU_QOS,
                                      RIG_GEOMETRY_QOS, RIG_GEOMETRY_TOPIC, RIG_IMU_TOPIC,
-                                     RIG_NODE)
+                                     RIG_NODE, SERVICE_QOS)
 from caster_sim.ros.cdr import imu_template
 from caster_sim.ros.pacing import (TICK_S, ClockPublisher, Pacer, SensorNoise, StartHold,
                                    pacing_declarations, stamps)
@@ -57,7 +57,8 @@ IMU_TOPIC = RIG_IMU_TOPIC
 DIAG_PERIOD_S = 1.0
 
 
-def _declarations() -> list[Decl]:
+def declarations() -> list[Decl]:
+    """Return every parameter of the rig node, in declaration order."""
     defaults = RigParams().as_dict()
     decls = [Decl(name, defaults[name], spec_descriptor(spec), spec.check)
              for name, spec in ALL_SPECS.items()]
@@ -86,7 +87,7 @@ class SwivelRigNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        self._params = ValidatedParameters(self, _declarations(), validate=_validate,
+        self._params = ValidatedParameters(self, declarations(), validate=_validate,
                                            on_change=self._on_params)
         self._params.validate_all()
         v = self._params.values
@@ -109,7 +110,7 @@ class SwivelRigNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
                                                DIAGNOSTICS_QOS)
         self._geo_pub = self.create_publisher(String, RIG_GEOMETRY_TOPIC, RIG_GEOMETRY_QOS)
-        self.create_service(Trigger, '~/release', self._on_release)
+        self.create_service(Trigger, '~/release', self._on_release, qos_profile=SERVICE_QOS)
         self._publish_geometry()
 
         steady = Clock(clock_type=ClockType.STEADY_TIME)

@@ -20,6 +20,22 @@ class ParameterError(ValueError):
     """A parameter value outside its physical range (message names value and limit)."""
 
 
+def show(x) -> str:
+    """Return ``x`` as short as ``:g`` where that is exact, else with every digit (repr).
+
+    A message naming a value beside its limit must not round one onto the other:
+    100.0001 is not '100', 2147483648 not '2.14748e+09'.
+    """
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        return repr(x)
+    if isinstance(x, int):
+        return str(x)
+    short = f'{x:g}'
+    if not math.isfinite(x) or float(short) == x:
+        return short
+    return str(int(x)) if x.is_integer() and abs(x) < 2.0**53 else repr(x)
+
+
 @dataclass(frozen=True)
 class ParamSpec:
     """What a parameter is: unit, meaning, equation and allowed closed range."""
@@ -42,14 +58,14 @@ class ParamSpec:
         too_low = x <= self.low if self.low_open else x < self.low
         if too_low or x > self.high:
             raise ParameterError(
-                f'{name}={x:g}{self._unit_suffix} is outside the allowed range '
+                f'{name}={show(x)}{self._unit_suffix} is outside the allowed range '
                 f'{self.range_text()}')
         return x
 
     def range_text(self) -> str:
         """Return the range as text, e.g. ``(0, 100] kg``."""
         left = '(' if self.low_open else '['
-        return f'{left}{self.low:g}, {self.high:g}]{self._unit_suffix}'
+        return f'{left}{show(self.low)}, {show(self.high)}]{self._unit_suffix}'
 
     @property
     def _unit_suffix(self) -> str:

@@ -52,6 +52,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from caster_sim.physics.inputs import PULSE_SPECS
+from caster_sim.physics.params import SPEED_MAX_MPS, show
 
 # --- node names ------------------------------------------------------------------------------
 SIM_NODE = 'caster_sim'
@@ -123,6 +124,11 @@ DIAGNOSTICS_QOS = _qos(100)
 CLOCK_QOS = _qos(10)
 SWIVEL_TORQUE_QOS = _qos(100)                 # a command per Imu sample; none dropped
 CLOCK_READER_QOS = _qos(1, reliable=False)    # as rclpy's TimeSource subscribes
+# The bench's services (fire, reset, release): every request is kept until the node takes
+# it, so a burst of calls all get their answer (rclpy's default, keep-last 10, dropped the
+# requests beyond ten unanswered: 14 of 200 answered).
+SERVICE_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
 
 
 # --- helpers ---------------------------------------------------------------------------------
@@ -159,6 +165,22 @@ def _decode(cls, data, labels: Sequence[str], what: str):
     """Return the ``cls`` of a message's ``data`` (ValueError unless ``len(labels)`` values)."""
     values = _values(data, len(labels), what)
     return cls(*(convert(x) for convert, x in zip(_converters(cls), values)))
+
+
+def speed_problem(v) -> str | None:
+    """Why a ``/treadmill/speed`` value is not a roller speed (every reader ignores it).
+
+    None for a speed in [0, SPEED_MAX_MPS] m/s; else the warning its readers log
+    (throttled): a rogue NaN, -inf or 16 m/s is never taken for the roller's.
+    """
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        x = math.nan
+    if math.isfinite(x) and 0.0 <= x <= SPEED_MAX_MPS:
+        return None
+    return (f'ignored roller speed {v!r} m/s on {SPEED_TOPIC}: allowed [0, '
+            f'{SPEED_MAX_MPS:g}] m/s')
 
 
 def roller_speed(state_msg) -> float:
@@ -247,8 +269,7 @@ def decode_ack(data) -> HitAck:
 
 
 def _spec_text(name: str) -> str:
-    spec = PULSE_SPECS[name]
-    return f'{"(" if spec.low_open else "["}{spec.low:g}, {spec.high:g}] {spec.unit}'
+    return PULSE_SPECS[name].range_text()
 
 
 def judge_hit(data, t_now: float, running: bool) -> HitAck:
@@ -299,11 +320,11 @@ def ack_reason(ack: HitAck) -> str:
     if s == ACK_NOT_RUNNING:
         return head + 'the simulator has diverged and waits for /caster_sim/reset'
     if s == ACK_DURATION:
-        return head + f'duration={ack.duration:g} s is outside {_spec_text("duration")}'
+        return head + f'duration={show(ack.duration)} s is outside {_spec_text("duration")}'
     if s == ACK_PEAK:
-        return head + f'peak={ack.peak:g} N is outside {_spec_text("peak")}'
+        return head + f'peak={show(ack.peak)} N is outside {_spec_text("peak")}'
     if s == ACK_HORIZON:
-        return head + (f't_start={ack.t_requested:g} s is more than {HIT_HORIZON_S:g} s '
+        return head + (f't_start={show(ack.t_requested)} s is more than {HIT_HORIZON_S:g} s '
                        'ahead of the simulated time')
     return head + f'unknown status {s}'
 

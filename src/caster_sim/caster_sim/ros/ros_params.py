@@ -53,13 +53,18 @@ Example::
 
 from __future__ import annotations
 
+import difflib
 import math
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Mapping, Optional, Sequence
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType, SetParametersResult)
+from rclpy.exceptions import ParameterNotDeclaredException
 from rclpy.parameter import Parameter
+
+from caster_sim.physics.params import show
+from caster_sim.ros import param_files
 
 # rclpy's FloatingPointRange is closed; open limits ((0, x]) are checked by Decl.check.
 Check = Callable[[str, Any], Any]
@@ -132,10 +137,10 @@ def finite_check(low: Optional[float] = None, high: Optional[float] = None, *,
         if not math.isfinite(x):
             raise ValueError(f'{name}={x} is not a finite number')
         if low is not None and (x <= low if low_open else x < low):
-            raise ValueError(f'{name}={x:g}{u} must be {">" if low_open else ">="} '
-                             f'{low:g}{u}')
+            raise ValueError(f'{name}={show(x)}{u} must be {">" if low_open else ">="} '
+                             f'{show(low)}{u}')
         if high is not None and x > high:
-            raise ValueError(f'{name}={x:g}{u} must be <= {high:g}{u}')
+            raise ValueError(f'{name}={show(x)}{u} must be <= {show(high)}{u}')
         return x
     return check
 
@@ -170,12 +175,18 @@ class ValidatedParameters:
             for the declarations themselves).
         expand: ``expand(changed, current) -> dict`` of further parameters to set in the same
             atomic change (explicitly given ones are never overwritten).
+        argv: the node's command line, whose ``--params-file`` and ``-p`` values are
+            checked (caster_sim.ros.param_files; default ``sys.argv``).
+
+    A change of a parameter the node does not declare is refused naming it (rclpy 7.1.6
+    says ``undeclared parameter(s): []``).
     """
 
     def __init__(self, node, decls: Sequence[Decl], validate: Optional[Validate] = None,
                  on_change: Optional[Callable[[Mapping[str, Any]], None]] = None,
                  expand: Optional[Callable[[Mapping[str, Any], Mapping[str, Any]],
-                                           Mapping[str, Any]]] = None):
+                                           Mapping[str, Any]]] = None,
+                 argv: Optional[Sequence[str]] = None):
         self._node = node
         self._decls = {d.name: d for d in decls}
         self._validate = validate
@@ -187,6 +198,12 @@ class ValidatedParameters:
         node.add_on_set_parameters_callback(self._on_set)
         node.add_post_set_parameters_callback(self._post_set)
         declared: dict[str, Any] = {}
+        # rcl drops a later value of another type and keeps misspelt names silently: the
+        # node's own command line is checked first (param_files), ParamFileError if bad
+        given = {name: node.describe_parameter(name) for name in node._parameters}
+        param_files.check_node(node.get_name(), node.get_fully_qualified_name(),
+                               {**given, **{d.name: d.descriptor for d in decls}}, argv)
+        node._check_undeclared_parameters = self._check_undeclared
         self._coerce_overrides(node)
         for d in decls:
             default = d.default(dict(declared)) if callable(d.default) else d.default
@@ -219,6 +236,17 @@ class ValidatedParameters:
             extra = self._expand(given, self.values) or {}
             out += [Parameter(k, value=v) for k, v in extra.items() if k not in given]
         return out
+
+    def _check_undeclared(self, parameters: list[Parameter]) -> None:
+        # replaces rclpy's Node._check_undeclared_parameters, whose generator is used up
+        # by any() before the names are listed: its reason named none
+        node = self._node
+        unknown = [p.name for p in parameters if p.name not in node._parameters]
+        if unknown and not node._allow_undeclared_parameters:
+            close = difflib.get_close_matches(unknown[0], list(node._parameters), n=1)
+            raise ParameterNotDeclaredException(
+                ', '.join(unknown) + f' (not a parameter of {node.get_fully_qualified_name()}'
+                + (f"; did you mean '{close[0]}'?" if close else '') + ')')
 
     def _coerce_overrides(self, node) -> None:
         # rclpy keeps the --ros-args / params-file values in Node._parameter_overrides (a

@@ -8,7 +8,10 @@ seconds; a ``/clock`` that goes back, or that comes after the simulator fell sil
 restarted simulator (``on_restart``: a new simulator can be well past the old one's time
 by the time its first ``/clock`` gets through discovery; one that only stalled for longer
 than the timeout is treated the same, which costs nothing but a re-arm). A steady timer
-notices the simulator falling silent without any message (``on_alive``).
+notices the simulator falling silent without any message (``on_alive``). Silence is
+counted in the watching node's own running time: a node that was itself stopped
+(SIGSTOP, a stall of more than :data:`SELF_STALL_S`) does not take the time it missed for
+the simulator's silence, nor the /clock that follows for a restart.
 
 Two simulators in one domain (a second ``sim_node`` started by mistake, or another user's
 bench on the same ``ROS_DOMAIN_ID``) make ``/clock`` jump between two times. Each writer
@@ -36,6 +39,7 @@ from .contract import CLOCK_READER_QOS, CLOCK_TOPIC, SIM_NODE
 
 ALIVE_TIMEOUT_S = 1.0      # wall seconds without /clock after which the simulator is gone
 CHECK_PERIOD_S = 0.1       # wall period of the silence check
+SELF_STALL_S = 0.5         # no callback of the watch for this long: this node was stopped
 CONFLICT_DROPS = 3         # /clock sequence numbers going back this often ...
 CONFLICT_WINDOW_S = 2.0    # ... within this many wall seconds: two simulators publish
 
@@ -85,6 +89,7 @@ class SimulatorWatch:
         self._drops: list[float] = []           # steady times it went back
         self._span = (math.inf, -math.inf)      # the clocks seen while it went back [s]
         self._was_conflict = False
+        self._awake = time.monotonic()           # steady time of the last callback
         node.create_subscription(ClockMsg, CLOCK_TOPIC, self._on_msg, CLOCK_READER_QOS)
         node.create_timer(CHECK_PERIOD_S, self._check, clock=steady_clock())
 
@@ -119,10 +124,18 @@ class SimulatorWatch:
         return (f'simulator silent: no {CLOCK_TOPIC} from /{SIM_NODE} for '
                 f'{self.silent_s:.1f} s (last t={self.sim_time:.3f} s)')
 
+    def _woke(self, now: float) -> None:
+        """Leave out of the silence the time this node itself did not run (module doc)."""
+        gap = now - self._awake
+        self._awake = now
+        if gap > SELF_STALL_S and self._wall is not None:
+            self._wall = min(now, self._wall + gap - CHECK_PERIOD_S)
+
     def _on_msg(self, msg: ClockMsg, info) -> None:
         ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
         old = self.sim_time_ns
         now = time.monotonic()
+        self._woke(now)
         silent = old is not None and self.silent_s > self.timeout_s
         seq = info['publication_sequence_number']
         if seq is not None and self._seq is not None and seq <= self._seq:
@@ -149,6 +162,7 @@ class SimulatorWatch:
             self._on_clock(self.sim_time)
 
     def _check(self) -> None:
+        self._woke(time.monotonic())
         alive = self.alive
         if alive != self._alive:
             self._alive = alive
