@@ -145,6 +145,9 @@ def test_an_undeclared_parameter_is_refused_by_its_name():
         with pytest.raises(ParameterNotDeclaredException,
                            match=r'other \(not a parameter of /caster_sim\)'):
             node.set_parameters_atomically([Parameter('other', value=1.0)])
+        # a value of another type: rclpy's reason named neither the parameter nor the value
+        (r,) = node.set_parameters([Parameter('m_C', value='heavy')])
+        assert not r.successful and r.reason.endswith(" for m_C='heavy'"), r.reason
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)

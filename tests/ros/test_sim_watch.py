@@ -56,15 +56,16 @@ def watch(monkeypatch):
     return w, wall, events, clock, run
 
 
-@pytest.mark.parametrize('first', ('check', 'clock'))
+@pytest.mark.parametrize('first', ('check', 'clock', 'another callback'))
 def test_a_watcher_that_was_stopped_takes_no_silence_and_no_restart(watch, first):
     w, wall, events, clock, run = watch
     t = run(2.0, 0.0)
-    assert w.alive and events == [('alive', True)]
+    assert events == [('alive', True)]
     wall.t += 5.0                       # SIGSTOP for 5 s; the simulator ran on meanwhile
     if first == 'check':
         w._check()
-        assert w.alive, w.describe()
+    if first != 'clock':                # e.g. the node's status timer runs first
+        assert w.alive and w.silent_s < 1.0, w.describe()
     clock(t + 5.0)                      # the next /clock, 5 s on: no restart
     w._check()
     run(1.0, t + 5.0)

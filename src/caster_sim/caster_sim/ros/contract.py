@@ -113,7 +113,10 @@ IMU_LIVE_QOS = _qos(10000)
 STATE_QOS = _qos(10000)
 SPEED_QOS = _qos(10)
 SPEED_READER_QOS = _qos(10, reliable=False)   # matches any publisher; the latest counts
-HIT_QOS = _qos(10)
+# Every hit is answered: none dropped by a queue (keep-last 10 lost the oldest of a burst of
+# 13 hits without an acknowledgement).
+HIT_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.VOLATILE)
 HIT_ACK_QOS = _qos(100, latched=True)         # a late recorder still gets the acks
 RIG_GEOMETRY_QOS = _qos(1, latched=True)
 PENDULUM_STATE_QOS = _qos(1, latched=True)

@@ -220,11 +220,19 @@ def _allowed(descriptor) -> str:
     return text + (f' in {extra}' if extra else '')
 
 
-def _suggest(name: str, names: Iterable[str]) -> str:
+def closest(name: str, names: Iterable[str]) -> str | None:
+    """Return the name of ``names`` that ``name`` most likely misspells, or None."""
     names = sorted(names)
-    close = [n for n in names if n.lower() == name.lower()] or difflib.get_close_matches(
-        name, names, n=1, cutoff=0.6)
-    return f"; did you mean '{close[0]}'?" if close else ''
+    low = name.lower()
+    close = ([n for n in names if n.lower() == low]
+             or [n for n in names if len(low) >= 3 and n.lower().startswith(low)]
+             or difflib.get_close_matches(name, names, n=1, cutoff=0.6))
+    return close[0] if close else None
+
+
+def _suggest(name: str, names: Iterable[str]) -> str:
+    close = closest(name, names)
+    return f"; did you mean '{close}'?" if close else ''
 
 
 def _a(kind: str) -> str:
@@ -319,5 +327,5 @@ def check_files(files: Sequence[str], nodes: Mapping[str, Mapping[str, Any]] | N
 
 
 __all__ = ['BENCH_NODES', 'Given', 'ParamFileError', 'applies', 'bench_declarations',
-           'check_files', 'check_node', 'cli_values', 'file_values', 'ros_arguments',
+           'check_files', 'check_node', 'cli_values', 'closest', 'file_values', 'ros_arguments',
            'type_name']

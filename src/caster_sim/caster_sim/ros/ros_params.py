@@ -53,7 +53,6 @@ Example::
 
 from __future__ import annotations
 
-import difflib
 import math
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Mapping, Optional, Sequence
@@ -204,6 +203,8 @@ class ValidatedParameters:
         param_files.check_node(node.get_name(), node.get_fully_qualified_name(),
                                {**given, **{d.name: d.descriptor for d in decls}}, argv)
         node._check_undeclared_parameters = self._check_undeclared
+        self._apply_descriptor = node._apply_descriptor
+        node._apply_descriptor = self._apply_descriptor_naming
         self._coerce_overrides(node)
         for d in decls:
             default = d.default(dict(declared)) if callable(d.default) else d.default
@@ -243,10 +244,27 @@ class ValidatedParameters:
         node = self._node
         unknown = [p.name for p in parameters if p.name not in node._parameters]
         if unknown and not node._allow_undeclared_parameters:
-            close = difflib.get_close_matches(unknown[0], list(node._parameters), n=1)
+            close = param_files.closest(unknown[0], node._parameters)
             raise ParameterNotDeclaredException(
                 ', '.join(unknown) + f' (not a parameter of {node.get_fully_qualified_name()}'
-                + (f"; did you mean '{close[0]}'?" if close else '') + ')')
+                + (f"; did you mean '{close}'?" if close else '') + ')')
+
+    def _apply_descriptor_naming(self, parameter: Parameter, descriptor=None,
+                                 check_read_only: bool = True) -> SetParametersResult:
+        # wraps rclpy's Node._apply_descriptor, whose type refusal names neither the
+        # parameter nor the value; the reason keeps its start (rclpy tests for it)
+        result = self._apply_descriptor(parameter, descriptor, check_read_only)
+        if not result.successful and result.reason.startswith(('Wrong parameter type',
+                                                               'Static parameter')):
+            d = self._node.describe_parameter(parameter.name) if descriptor is None \
+                else descriptor
+            allowed = d.additional_constraints
+            value = parameter.value
+            value = list(value) if hasattr(value, '__len__') and not isinstance(value, str) \
+                else value        # rclpy holds arrays as array('d', ...)
+            result.reason += (f' for {parameter.name}={value!r}'
+                              + (f' (allowed: {allowed})' if allowed else ''))
+        return result
 
     def _coerce_overrides(self, node) -> None:
         # rclpy keeps the --ros-args / params-file values in Node._parameter_overrides (a

@@ -95,8 +95,14 @@ class SimulatorWatch:
 
     @property
     def alive(self) -> bool:
-        """A /clock arrived within ``timeout_s`` wall seconds, from one simulator."""
-        return (self._wall is not None and time.monotonic() - self._wall <= self.timeout_s
+        """A /clock arrived within ``timeout_s`` wall seconds, from one simulator.
+
+        Asked from another callback of the node right after it was stopped, the time it
+        missed is left out first (as in the watch's own callbacks).
+        """
+        now = time.monotonic()
+        self._woke(now)
+        return (self._wall is not None and now - self._wall <= self.timeout_s
                 and not self.conflict)
 
     @property
@@ -107,8 +113,10 @@ class SimulatorWatch:
 
     @property
     def silent_s(self) -> float:
-        """Wall seconds since the last /clock (inf before any)."""
-        return float('inf') if self._wall is None else time.monotonic() - self._wall
+        """Wall seconds since the last /clock (inf before any), this node's stops left out."""
+        now = time.monotonic()
+        self._woke(now)
+        return float('inf') if self._wall is None else now - self._wall
 
     def describe(self) -> str:
         """'' while alive, else why not (names the simulator)."""
