@@ -1,5 +1,6 @@
-"""Each node against a hostile user: bad parameters at run time, bad messages, service abuse,
-SIGSTOP/SIGCONT, a peer restarted. One start of each node per table, many cases per start.
+"""Each node against a hostile user, one start of each node per table, many cases per start.
+
+Bad parameters at run time, bad messages, service abuse, SIGSTOP/SIGCONT, a peer restarted.
 
 Every case must end as the project promises: a parameter refused with the reason naming the
 value (or the name), a bad message ignored with a warning or answered as rejected, every
@@ -136,8 +137,11 @@ def stop_clean(proc: NodeProcess) -> float:
 
 
 def pause(*procs: NodeProcess, seconds: float = 1.5) -> int:
-    """SIGSTOP the nodes for ``seconds`` (the fault itself: longer than the 1 s after which
-    a silent simulator counts as gone), then SIGCONT; the cases tried (one per node)."""
+    """SIGSTOP the nodes for ``seconds``, then SIGCONT; return the cases tried (one per node).
+
+    The stop is the fault itself, longer than the 1 s after which a silent simulator counts
+    as gone.
+    """
     for proc in procs:
         os.kill(proc.proc.pid, signal.SIGSTOP)
     time.sleep(seconds)
