@@ -131,7 +131,7 @@ def test_the_bench_check_covers_every_node_and_its_ranges(tmp_path):
 
 
 def test_an_undeclared_parameter_is_refused_by_its_name():
-    """rclpy 7.1.6 said 'undeclared parameter(s): []' (its generator was used up)."""
+    """A name rclpy 7.1.6 gave as 'undeclared parameter(s): []' (its generator was used up)."""
     from caster_sim.ros.ros_params import Decl, ValidatedParameters, float_descriptor
     ctx = rclpy.Context()
     rclpy.init(context=ctx, args=['test'])

@@ -46,7 +46,7 @@ def watch(monkeypatch):
         w._on_msg(msg, {'publication_sequence_number': seq[0]})
 
     def run(seconds: float, t_sim: float) -> float:
-        """The simulator and the watch both run: /clock and checks every 10 ms."""
+        """Run the simulator and the watch both: /clock and checks every 10 ms."""
         for _ in range(round(seconds / 0.01)):
             wall.t += 0.01
             t_sim += 0.01
