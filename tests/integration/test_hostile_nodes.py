@@ -422,3 +422,24 @@ def test_damper_and_rig_survive_hostile_input(ros_env):
         print(f'\ndamper and rig: {tried} hostile cases handled')
         stop_clean(rig)
         stop_clean(damper)
+
+
+def test_run_with_a_value_a_node_refuses_at_start_exits_2_without_tracebacks(
+        ros_env, tmp_path):
+    """A value only the node can judge (r_a beyond the eccentric length, two parameters).
+
+    The simulator refuses it with one line, exit 2; `run` stops the other nodes (SIGTERM:
+    also one still importing its modules ends without a KeyboardInterrupt traceback) and
+    exits 2.
+    """
+    import subprocess
+    bad = tmp_path / 'cross.yaml'
+    bad.write_text('/**:\n  ros__parameters:\n    r_a: 0.03\n')
+    r = subprocess.run(['caster-bench', 'run', '--params-file', str(bad), '--no-record',
+                        '--duration', '1'], env=ros_env, capture_output=True, text=True,
+                       timeout=STARTUP_TIMEOUT_S, cwd=tmp_path)
+    out = r.stdout + r.stderr
+    assert r.returncode == 2, out
+    assert 'caster_sim: invalid parameter: r_a=0.03 m must lie inside the eccentric length' \
+        in out, out
+    assert not tracebacks(out), out

@@ -173,3 +173,23 @@ def test_the_module_imports_with_numba_switched_off():
     r = subprocess.run([sys.executable, '-c', 'import caster_sim.physics.simulate'],
                        env=env, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
+
+
+def _rig_extremes():
+    from caster_sim.physics.swivel_rig import ALL_SPECS
+    rows = [(name, 1e-9 if spec.low_open else spec.low) for name, spec in ALL_SPECS.items()]
+    rows += [(name, spec.high) for name, spec in ALL_SPECS.items()]
+    return rows + [('all at once', None)]
+
+
+@pytest.mark.parametrize('name, value', _rig_extremes())
+def test_the_swivel_rig_runs_at_every_extreme_parameter(name, value):
+    """The rig's own integrator (event location at each reversal) ends every call."""
+    from caster_sim.physics.swivel_rig import RigParams, RigSimulator
+    params = RigParams().replace(**({name: value} if value is not None else dict(
+        m_P=1e-9, I_P=0.0, l_P=5.0, mu_theta=1.0, l_N=10.0, W=5000.0, c_A=0.0)))
+    sim = RigSimulator(params)
+    sim.release()
+    for _ in range(20):
+        traj = returns(sim.advance, sim.t + np.arange(1, 501) * 1e-3)
+        assert np.all(np.isfinite(traj.accel)), (name, value)

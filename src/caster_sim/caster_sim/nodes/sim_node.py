@@ -45,7 +45,7 @@ from caster_sim.ros.swivel_loop import SwivelLoop
 
 NODE_NAME = SIM_NODE
 DIAG_PERIOD_S = 1.0    # wall time between routine /diagnostics
-FINISH_ACK_TIMEOUT_S = 2.0   # wall time the exit waits for readers to acknowledge
+FINISH_ACK_TIMEOUT_S = 2.0   # wall time the exit waits for readers to acknowledge (all)
 # Lockstep waits for commands for a whole tick, then the executor serves what came
 # meanwhile (parameters, speed, hits, services) and starts the next tick at once.
 LOCKSTEP_SLICE_S = TICK_S
@@ -232,8 +232,10 @@ class CasterSimNode(Node):
         """
         if self._publish_clock:
             self._sim_clock.publish(self._t_pub)
+        deadline = time.monotonic() + FINISH_ACK_TIMEOUT_S   # for all of them together
         for pub in (self._imu_pub, self._state_pub, self._sim_clock.publisher):
-            pub.wait_for_all_acked(Duration(seconds=FINISH_ACK_TIMEOUT_S))
+            left = max(0.0, deadline - time.monotonic())
+            pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
 
     def _diverged(self, reason: str) -> None:
         self._failure = reason

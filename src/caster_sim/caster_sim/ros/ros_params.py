@@ -27,6 +27,12 @@ Validation happens in three layers, in this order (rclpy's order):
    :meth:`ValidatedParameters.validate_all` afterwards to check the startup values as a
    whole.
 
+Before any of that, the node's own start values are read again from its command line
+(:mod:`caster_sim.ros.param_files`): rcl keeps an earlier value where a later file or
+``-p`` gives another type, and keeps misspelt names, both without a word; such a value or
+name stops the node with one line. At run time a parameter the node does not declare is
+refused naming it, and a value of the wrong type names itself.
+
 A rejected change leaves every parameter at its old value (rclpy stores nothing when the
 callback fails). Accepted changes are handed to ``on_change(changed)`` after rclpy stored
 them, so the node can apply them at once (no restart).
