@@ -23,7 +23,7 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
-from caster_sim.physics.params import show
+from caster_sim.physics.params import value_text
 from caster_sim.ros.contract import (
     CLOCK_TOPIC, DETECTOR_STATE_QOS, DETECTOR_STATE_TOPIC, FIRE_SERVICE, HIT_ACK_QOS,
     HIT_ACK_TOPIC, HIT_QOS, HIT_TOPIC, IMU_TOPIC, PENDULUM_STATE_QOS, PENDULUM_STATE_TOPIC,
@@ -31,6 +31,7 @@ from caster_sim.ros.contract import (
     SWIVEL_TORQUE_TOPIC, decode_ack, decode_detector_state, decode_pendulum_state)
 from tests.integration._harness import (NodeProcess, RosHelper, STARTUP_TIMEOUT_S,
                                         tracebacks, wait_until)
+from tests.integration.test_swivel_loop import command
 
 DIAG_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 NOTICE_S = 2.0        # a fault is on /diagnostics within this many wall seconds
@@ -119,8 +120,8 @@ def refused(ros: RosHelper, node: str, rows, proc: NodeProcess) -> int:
     for name, value, text in rows:
         r = ros.set_parameter(node, name, value)
         assert not r.successful, f'{node}: {name}={value!r} was accepted'
-        # the value must be named exactly (as repr or as params.show gives it), or the text
-        said = [text] if text else [repr(value), show(value), str(value)]
+        # the value must be named exactly (as repr or as params.value_text gives it), or the text
+        said = [text] if text else [repr(value), value_text(value), str(value)]
         assert any(t in r.reason for t in said), f'{node}: {name}={value!r}: {r.reason!r}'
     assert proc.running, proc.output
     return len(rows)
@@ -148,14 +149,6 @@ def pause(*procs: NodeProcess, seconds: float = 1.5) -> int:
     for proc in procs:
         os.kill(proc.proc.pid, signal.SIGCONT)
     return len(procs)
-
-
-def command(stamp: int, torque: float) -> WrenchStamped:
-    msg = WrenchStamped()
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
-    msg.header.frame_id = 'swivel_link'
-    msg.wrench.torque.z = torque
-    return msg
 
 
 def test_sim_node_survives_every_hostile_input_and_a_torque_it_cannot_follow(ros_env):

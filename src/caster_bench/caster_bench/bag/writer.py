@@ -337,12 +337,7 @@ class BagWriter:
         self.error = (f'bag directory {self.bag_dir} was deleted or replaced while recording '
                       f"(noticed at {time.strftime('%Y-%m-%dT%H:%M:%S')}): what was recorded "
                       'into it is gone, there is nothing to recover; recording stopped')
-        stream, self._stream, self._mcap = self._stream, None, None
-        if stream is not None:
-            try:
-                stream.close()
-            except OSError:
-                pass
+        self._drop_stream()
         raise BagGoneError(errno.ENOENT, self.error)
 
     # -- end -----------------------------------------------------------------------------
@@ -391,14 +386,30 @@ class BagWriter:
                 f'{self.bag_dir}` writes a complete bag from the files')) from None
         return self.bag_dir
 
+    def _drop_stream(self) -> bool:
+        """Close the open file (errors ignored) and forget it; True if one was open."""
+        stream, self._stream, self._mcap = self._stream, None, None
+        if stream is None:
+            return False
+        try:
+            stream.close()
+        except OSError:
+            pass
+        return True
+
+    def _stopped(self, errno_: int) -> BagWriteError:
+        """Write the metadata of a recording that stopped (if it can); the error to raise."""
+        try:
+            md.write(self.bag_dir, self.document())
+        except OSError as md_exc:
+            _remove_quietly(os.path.join(self.bag_dir, md.METADATA_FILE + '.tmp'))
+            self.error += (f'; metadata.yaml could not be updated ({os.strerror(md_exc.errno)}'
+                           '): it still says recording, as of its last checkpoint')
+        return BagWriteError(errno_, self.error)
+
     def _open_failed(self, path: str, index: int, exc: OSError) -> BagWriteError:
         """Remove what there is of a new file that could not be started; say so."""
-        stream, self._stream, self._mcap = self._stream, None, None
-        if stream is not None:
-            try:
-                stream.close()
-            except OSError:
-                pass
+        if self._drop_stream():
             _remove_quietly(path)
         if index == 0:   # at the start: nothing recorded yet
             return BagWriteError(exc.errno, f'cannot write {path!r}: {exc.strerror}')
@@ -406,13 +417,7 @@ class BagWriter:
         self.error = (f'cannot start the next file {path} ({exc.strerror}) at '
                       f"{time.strftime('%Y-%m-%dT%H:%M:%S')}: recording stopped; the files "
                       'before it are complete')
-        try:
-            md.write(self.bag_dir, self.document())
-        except OSError as md_exc:
-            _remove_quietly(os.path.join(self.bag_dir, md.METADATA_FILE + '.tmp'))
-            self.error += (f'; metadata.yaml could not be updated ({os.strerror(md_exc.errno)}'
-                           '): it still says recording, as of its last checkpoint')
-        return BagWriteError(exc.errno, self.error)
+        return self._stopped(exc.errno)
 
     def _failed(self, exc: OSError) -> BagWriteError:
         """Cut the current file back to its last flush after a failed write (readable)."""
@@ -429,12 +434,7 @@ class BagWriter:
                       'hold what was flushed before, `caster-bench recover '
                       f'{self.bag_dir} -o DIR` (on a disk with room) writes them as a '
                       'complete bag')
-        stream, self._stream, self._mcap = self._stream, None, None
-        if stream is not None:
-            try:
-                stream.close()
-            except OSError:
-                pass
+        if self._drop_stream():
             try:
                 os.truncate(path, self._flushed[0])
             except OSError:
@@ -446,13 +446,7 @@ class BagWriter:
                 t.count += t.flushed_file_count
                 t.file_count = t.flushed_file_count = 0
             self._files.append(md.file_entry(file_name(self.name, self._index), start, end, n))
-        try:
-            md.write(self.bag_dir, self.document())
-        except OSError as md_exc:
-            _remove_quietly(os.path.join(self.bag_dir, md.METADATA_FILE + '.tmp'))
-            self.error += (f'; metadata.yaml could not be updated ({os.strerror(md_exc.errno)}'
-                           '): it still says recording, as of its last checkpoint')
-        return BagWriteError(exc.errno, self.error)
+        return self._stopped(exc.errno)
 
     @property
     def failed(self) -> bool:

@@ -52,7 +52,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from caster_sim.physics.inputs import PULSE_SPECS
-from caster_sim.physics.params import SPEED_MAX_MPS, show
+from caster_sim.physics.params import SPEED_MAX_MPS, value_text
 
 # --- node names ------------------------------------------------------------------------------
 SIM_NODE = 'caster_sim'
@@ -323,11 +323,11 @@ def ack_reason(ack: HitAck) -> str:
     if s == ACK_NOT_RUNNING:
         return head + 'the simulator has diverged and waits for /caster_sim/reset'
     if s == ACK_DURATION:
-        return head + f'duration={show(ack.duration)} s is outside {_spec_text("duration")}'
+        return head + f'duration={value_text(ack.duration)} s is outside {_spec_text("duration")}'
     if s == ACK_PEAK:
-        return head + f'peak={show(ack.peak)} N is outside {_spec_text("peak")}'
+        return head + f'peak={value_text(ack.peak)} N is outside {_spec_text("peak")}'
     if s == ACK_HORIZON:
-        return head + (f't_start={show(ack.t_requested)} s is more than {HIT_HORIZON_S:g} s '
+        return head + (f't_start={value_text(ack.t_requested)} s is more than {HIT_HORIZON_S:g} s '
                        'ahead of the simulated time')
     return head + f'unknown status {s}'
 

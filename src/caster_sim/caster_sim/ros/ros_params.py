@@ -68,7 +68,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.exceptions import ParameterNotDeclaredException
 from rclpy.parameter import Parameter
 
-from caster_sim.physics.params import show
+from caster_sim.physics.params import value_text
 from caster_sim.ros import param_files
 
 # rclpy's FloatingPointRange is closed; open limits ((0, x]) are checked by Decl.check.
@@ -142,10 +142,10 @@ def finite_check(low: Optional[float] = None, high: Optional[float] = None, *,
         if not math.isfinite(x):
             raise ValueError(f'{name}={x} is not a finite number')
         if low is not None and (x <= low if low_open else x < low):
-            raise ValueError(f'{name}={show(x)}{u} must be {">" if low_open else ">="} '
-                             f'{show(low)}{u}')
+            raise ValueError(f'{name}={value_text(x)}{u} must be {">" if low_open else ">="} '
+                             f'{value_text(low)}{u}')
         if high is not None and x > high:
-            raise ValueError(f'{name}={show(x)}{u} must be <= {show(high)}{u}')
+            raise ValueError(f'{name}={value_text(x)}{u} must be <= {value_text(high)}{u}')
         return x
     return check
 
