@@ -8,7 +8,9 @@ half-sine pulse of ``peak_force`` [N] lasting ``duration`` [s] along ``direction
   the simulated time on ``/pendulum/hit`` and answers ``success: true`` only once the
   simulator acknowledged it as applied on ``/caster_sim/hit_ack`` (within ``ack_timeout``
   wall seconds). Refused while the pendulum still swings (``rearm_time`` simulated seconds
-  after the last applied hit) and while no simulator runs. The simulated time is always
+  after the last applied hit), while no simulator runs, and while a fire awaits its
+  acknowledgement (answered at once). Every call is answered, also in a burst: the
+  service keeps every request (contract.SERVICE_QOS). The simulated time is always
   the pendulum's own watch of ``/clock`` (caster_sim.ros.sim_watch), whatever
   ``use_sim_time``; a restarted simulator (its clock goes back) re-arms the pendulum.
 - ``/pendulum/state`` (machine-readable, caster_sim.ros.contract.PendulumState) and
