@@ -151,3 +151,17 @@ def test_an_undeclared_parameter_is_refused_by_its_name():
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
+
+
+def test_a_file_rcl_would_refuse_or_that_would_never_end_is_one_line(tmp_path):
+    import os
+    fifo = tmp_path / 'fifo.yaml'
+    os.mkfifo(fifo)
+    bomb = tmp_path / 'bomb.yaml'
+    lines = ['/**:', '  ros__parameters:', '    a0: &a0 [1, 1, 1, 1, 1, 1, 1, 1, 1, 1]']
+    lines += [f'    a{i}: &a{i} [' + ', '.join([f'*a{i - 1}'] * 10) + ']' for i in range(1, 9)]
+    bomb.write_text('\n'.join(lines) + '\n')
+    for path, said in ((fifo, 'not a regular file'), (bomb, 'YAML aliases'),
+                       (tmp_path / 'none.yaml', 'cannot be read as parameters')):
+        with pytest.raises(pf.ParamFileError, match=said):
+            pf.file_values(str(path))

@@ -22,7 +22,9 @@ from __future__ import annotations
 
 import difflib
 import importlib
+import os
 import re
+import stat
 import sys
 from dataclasses import dataclass
 from typing import Any, Iterable, Mapping, Sequence
@@ -41,6 +43,7 @@ BENCH_NODES = (
     ('swivel_damper', 'caster_bench.nodes.swivel_damper_node', 'declarations'),
     ('mcap_recorder', 'caster_bench.nodes.recorder_node', 'declarations'),
 )
+MAX_FILE_BYTES = 10 * 2**20    # a parameter file holds numbers and names, not data
 # declared by rclpy itself on every node
 BUILT_IN = {'use_sim_time': 'bool', 'start_type_description_service': 'bool'}
 _BUILT_IN_PREFIXES = ('qos_overrides.',)
@@ -136,8 +139,19 @@ def file_values(path: str) -> list[Given]:
     refuses those too, with less to say).
     """
     try:
+        st = os.stat(path)
+        if not stat.S_ISREG(st.st_mode):     # a FIFO would block the read for good
+            raise ParamFileError(f'{path}: not a regular file')
+        if st.st_size > MAX_FILE_BYTES:
+            raise ParamFileError(f'{path}: {st.st_size} bytes is too large for a parameter '
+                                 f'file (at most {MAX_FILE_BYTES})')
         with open(path, encoding='utf-8') as f:
-            root = yaml.compose(f)
+            text = f.read(MAX_FILE_BYTES + 1)
+        if any(isinstance(e, yaml.AliasEvent) for e in yaml.parse(text)):
+            # an alias bomb would expand without end; rcl refuses aliases too
+            raise ParamFileError(f'{path}: YAML aliases (*name) are not supported in a '
+                                 'parameter file (rcl refuses them)')
+        root = yaml.compose(text)
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise ParamFileError(f'{path}: cannot be read as parameters ({first})') from None
