@@ -411,7 +411,13 @@ def test_damper_and_rig_survive_hostile_input(ros_env):
         cli = ros.node.create_client(Trigger, '/swivel_rig/release', qos_profile=SERVICE_QOS)
         futures = [cli.call_async(Trigger.Request()) for _ in range(50)]
         wait_until(lambda: all(f.done() for f in futures), 20, '50 release answers')
-        tried += 50 + pause(rig)
+        tried += 50 + pause(rig, damper)
+        m = Imu()
+        m.header.stamp.nanosec = 100_000_000
+        m.angular_velocity.z = 0.5
+        k = commands.count
+        pub.publish(m)                        # after the resume: commanding again
+        commands.wait_for_count(k + 1, timeout=10)
         print(f'\ndamper and rig: {tried} hostile cases handled')
         stop_clean(rig)
         stop_clean(damper)
