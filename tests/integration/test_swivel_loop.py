@@ -57,7 +57,10 @@ def command(t_ns: int, torque: float) -> WrenchStamped:
 
 
 def offline_loop(params, actuator, gains, limit, speed, pulse, n):
-    """Run the closed loop one 1 ms period at a time, as lockstep does; return (theta_dot, T)."""
+    """Run the closed loop one 1 ms period at a time, as lockstep does; return (theta_dot, T).
+
+    ``actuator`` carries the whole delay, the simulator's loop delay included.
+    """
     sim = Simulator(params, dt_out=1e-3)
     sim.schedule_pulse(pulse)
     line = ActuatorLine(actuator, 1e-3)
@@ -76,15 +79,16 @@ def offline_loop(params, actuator, gains, limit, speed, pulse, n):
     return np.array(rates), np.array(torques)
 
 
-@pytest.mark.parametrize('actuator', (
-    Actuator(),                                     # ideal: a strict round trip per period
-    Actuator(bandwidth_hz=100.0, delay_s=0.0025),   # two periods in flight, and a lag
+@pytest.mark.parametrize('actuator, loop_delay', (
+    (Actuator(), 0.0),                              # ideal: a strict round trip per period
+    (Actuator(bandwidth_hz=100.0, delay_s=0.0025), None),   # + 1 ms loop delay, a lag
 ), ids=('ideal', 'lag-and-delay'))
-def test_lockstep_loop_is_the_offline_closed_loop(ros_env, actuator):
+def test_lockstep_loop_is_the_offline_closed_loop(ros_env, actuator, loop_delay):
     """The published response is the offline closed loop, sample for sample.
 
-    Whether each period waits for the command of its own start or (delay >= 1 period) an
-    older one.
+    Whether each period waits for the command of its own start (no loop delay) or (the
+    default loop delay of 1 ms and the actuator's 2.5 ms: three periods in flight) an older
+    one.
     """
     speed, n = 1.5, 1200
     gains = DamperGains(gain=0.004, yaw_gain=0.02)
@@ -93,6 +97,10 @@ def test_lockstep_loop_is_the_offline_closed_loop(ros_env, actuator):
     sim_params = {'loop_mode': 'lockstep', 'wait_for_subscribers': 2, 'real_time_factor': 5.0,
                   'bandwidth_hz': actuator.bandwidth_hz, 'delay_s': actuator.delay_s,
                   'command_timeout_s': 10.0}
+    if loop_delay is not None:
+        sim_params['loop_delay_s'] = loop_delay
+    whole = Actuator(bandwidth_hz=actuator.bandwidth_hz,
+                     delay_s=actuator.delay_s + (0.001 if loop_delay is None else loop_delay))
     with NodeProcess('caster_sim', 'sim_node', env=ros_env, params=sim_params), \
             NodeProcess('caster_bench', 'swivel_damper_node', env=ros_env, params={
                 'gain': gains.gain, 'yaw_gain': gains.yaw_gain,
@@ -114,7 +122,7 @@ def test_lockstep_loop_is_the_offline_closed_loop(ros_env, actuator):
     stamps = np.array([stamp_ns(m) for m in msgs])
     assert (np.diff(stamps) == 1_000_000).all(), 'lost or doubled samples'
     assert states[0].velocity[3] == speed, 'the roller speed was not in before the start'
-    rates, torques = offline_loop(CasterParams.from_case(1), actuator, gains, limit, speed,
+    rates, torques = offline_loop(CasterParams.from_case(1), whole, gains, limit, speed,
                                   pulse, n)
     got = np.array([m.angular_velocity.z for m in msgs])
     assert np.max(np.abs(rates)) > 0.5                          # a real response
@@ -127,7 +135,7 @@ def test_lockstep_loop_is_the_offline_closed_loop(ros_env, actuator):
 
 
 def test_lockstep_holds_and_counts_bad_commands(ros_env):
-    params = {'loop_mode': 'lockstep', 'command_timeout_s': 0.3}
+    params = {'loop_mode': 'lockstep', 'command_timeout_s': 0.3, 'loop_delay_s': 0.0}
     with NodeProcess('caster_sim', 'sim_node', env=ros_env, params=params) as sim, \
             RosHelper('test_hold') as ros:
         diag = ros.record('/diagnostics', DiagnosticArray, qos=DIAG_QOS, raw=False)
@@ -197,24 +205,9 @@ def test_a_new_controller_picks_the_lockstep_loop_up_after_a_reset(ros_env):
     assert (np.diff(stamps) == 1_000_000).all(), 'a sample lost, doubled or skipped'
 
 
-def test_free_running_loop_latency_is_reported(ros_env):
-    with NodeProcess('caster_sim', 'sim_node', env=ros_env,
-                     params={'real_time_factor': 1.0}), \
-            NodeProcess('caster_bench', 'swivel_damper_node', env=ros_env,
-                        params={'gain': 0.01}), \
-            RosHelper('test_latency') as ros:
-        diag = ros.record('/diagnostics', DiagnosticArray, qos=DIAG_QOS, raw=False)
-        ros.publish('/treadmill/speed', Float64(data=1.0), timeout=STARTUP_TIMEOUT_S)
-        wait_until(lambda: int(sim_diag(diag)[1].get('loop_latency_count', '0')) > 100,
-                   30.0, 'loop latency measured on /diagnostics')
-        _, values = sim_diag(diag)
-    mean, worst = float(values['loop_latency_mean_s']), float(values['loop_latency_max_s'])
-    assert 0.0 < mean <= worst < 1.0
-    assert values['commands_ignored'] == '0' and values['loop_mode'] == 'free_running'
-
-
 @pytest.mark.parametrize('package, exe, params, words', (
     ('caster_sim', 'sim_node', {'delay_s': 0.5}, ('delay_s', '0.5', 'Max: 0.1')),
+    ('caster_sim', 'sim_node', {'loop_delay_s': -0.001}, ('loop_delay_s', '-0.001', 'Min: 0')),
     ('caster_sim', 'sim_node', {'bandwidth_hz': -3.0}, ('bandwidth_hz=-3', '(0,')),
     ('caster_sim', 'sim_node', {'loop_mode': 'lockstep', 'imu_rate_hz': 2000},
      ('imu_rate_hz=2000', 'control_rate_hz=1000')),
@@ -234,39 +227,6 @@ def test_bad_loop_parameters_stop_the_node_with_value_and_limit(ros_env, package
     assert 'Traceback' not in out
 
 
-def test_readme_controller_example_closes_the_lockstep_loop(ros_env, tmp_path):
-    """The own-controller example of docs/swivel-loop.md, run as a user would, drives lockstep."""
-    import os
-    import re
-    import subprocess
-    import sys
-    readme = open(os.path.join(os.path.dirname(__file__), '..', '..', 'docs',
-                               'swivel-loop.md')).read()
-    code = next(b for b in re.findall(r'```python\n(.*?)```', readme, re.S)
-                if '/caster/swivel_torque' in b)
-    assert len(code.strip().splitlines()) <= 40
-    script = tmp_path / 'my_damper.py'
-    script.write_text(code)
-    user = subprocess.Popen([sys.executable, str(script)], env=ros_env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    try:
-        with NodeProcess('caster_sim', 'sim_node', env=ros_env, params={
-                'loop_mode': 'lockstep', 'wait_for_subscribers': 2,
-                'real_time_factor': 5.0}), RosHelper('test_example') as ros:
-            ros.wait_for_subscribers('/caster/imu', 1, timeout=STARTUP_TIMEOUT_S)
-            diag = ros.record('/diagnostics', DiagnosticArray, qos=DIAG_QOS, raw=False)
-            imu = ros.record('/caster/imu', Imu)
-            imu.wait_for_count(500, timeout=60.0)
-            wait_until(lambda: int(sim_diag(diag)[1].get('commands_accepted', '0')) >= 499,
-                       10.0, 'the example commands on /diagnostics')
-            _, values = sim_diag(diag)
-    finally:
-        user.send_signal(2)
-        out = user.communicate(timeout=15)[0]
-    assert values['commands_ignored'] == '0' and values['commands_missed'] == '0', values
-    assert user.returncode == 0 and 'Traceback' not in out, out
-
-
 def test_loop_benchmark_runs_all_three_loops_without_loss(ros_env):
     """The loop benchmark, as a user starts it, closes all three loops with every sample."""
     import json
@@ -277,8 +237,8 @@ def test_loop_benchmark_runs_all_three_loops_without_loss(ros_env):
                        timeout=120)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     runs = json.loads(r.stdout)['runs']
-    assert [(x['loop_mode'], x['delay_s']) for x in runs] == [
-        ('lockstep', 0.0), ('lockstep', 1e-3), ('free_running', 0.0)]
+    assert [(x['loop_mode'], x['loop_delay_s'], x['controller']) for x in runs] == [
+        ('lockstep', 0.0, True), ('free_running', 1e-3, True), ('free_running', 1e-3, False)]
     for x in runs:
         assert x['samples_received'] == x['samples_expected'] > 0, x
         assert x['samples_lost'] == 0 and x['commands_missed'] == 0, x

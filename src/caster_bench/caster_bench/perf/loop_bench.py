@@ -2,16 +2,16 @@
 
 Starts sim_node (case 1, 2 m/s) and swivel_damper_node as separate processes (as ``ros2
 run`` does) and records ``/caster/imu`` here, for ``--duration`` simulated seconds, in
-three runs side by side: ``lockstep`` at 1 kHz control with the ideal actuator (each
-period waits for the command of its own start: one DDS round trip per period), lockstep
-with an actuator delay of one control period (the command of a sample acts one period
-later, as a digital controller's output does: one round trip in flight), and the
-baseline ``free_running`` at the same requested pace (the simulator does not wait).
-Prints, per run, the real-time factor reached (simulated span / wall span of the received
-samples), the samples received against every stamp from the first to the last
-(lost = missing or doubled), the missed and ignored commands, the loop latency and the
-machine's load average. Exit code 1 unless both lockstep runs lost no sample and missed
-no command.
+three runs side by side: ``lockstep`` at 1 kHz control with no loop delay (each period
+waits for the command of its own start: one DDS round trip per period), ``free_running``
+with the default loop delay of one control period (a command acts one period after its
+sample, as a digital controller's output does: one round trip in flight; what users run),
+and the baseline, free running with no controller at all (the simulator never waits), at
+the same requested pace. Prints, per run, the real-time factor reached (simulated span /
+wall span of the received samples), the samples received against every stamp from the
+first to the last (lost = missing or doubled), the missed and late commands, the loop
+latency and the machine's load average. Exit code 1 unless both runs with the damper lost
+no sample and missed no command.
 """
 
 from __future__ import annotations
@@ -25,7 +25,8 @@ import time
 NODE_SIM = 'caster_sim'
 
 
-def _run(mode: str, delay_s: float, duration: float, rtf: float, gain: float) -> dict:
+def _run(mode: str, loop_delay_s: float, damper: bool, duration: float, rtf: float,
+         gain: float) -> dict:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import SingleThreadedExecutor
@@ -40,11 +41,13 @@ def _run(mode: str, delay_s: float, duration: float, rtf: float, gain: float) ->
     from ..bench.processes import Bench
 
     nodes = [NodeProcess('caster_sim', 'sim_node', NODE_SIM, (), {
-                 'loop_mode': mode, 'real_time_factor': rtf, 'wait_for_subscribers': 2,
-                 'control_rate_hz': 1000, 'imu_rate_hz': 1000, 'command_timeout_s': 1.0,
-                 'delay_s': delay_s}),
-             NodeProcess('caster_bench', 'swivel_damper_node', 'swivel_damper', (),
-                         {'gain': gain})]
+                 'loop_mode': mode, 'real_time_factor': rtf,
+                 'wait_for_subscribers': 1 + damper, 'control_rate_hz': 1000,
+                 'imu_rate_hz': 1000, 'command_timeout_s': 1.0,
+                 'loop_delay_s': loop_delay_s})]
+    if damper:
+        nodes.append(NodeProcess('caster_bench', 'swivel_damper_node', 'swivel_damper', (),
+                                 {'gain': gain}))
     n_want = int(round(duration * 1000))
     stamps: list[tuple[int, float]] = []
     diag: dict[str, str] = {}
@@ -113,13 +116,15 @@ def _run(mode: str, delay_s: float, duration: float, rtf: float, gain: float) ->
     got = sorted({t for t, _ in window})
     lost = len(set(want) - set(got)) + (len(window) - len(got))
     return {
-        'loop_mode': mode, 'delay_s': delay_s, 'load_average_1min': os.getloadavg()[0],
+        'loop_mode': mode, 'loop_delay_s': loop_delay_s, 'controller': damper,
+        'load_average_1min': os.getloadavg()[0],
         'requested_real_time_factor': rtf,
         'real_time_factor': (window[-1][0] - window[0][0]) * 1e-9 / wall,
         'samples_received': len(window), 'samples_expected': len(want),
         'samples_lost': lost,
         'commands_missed': int(diag.get('commands_missed', '-1')),
         'commands_ignored': int(diag.get('commands_ignored', '-1')),
+        'commands_late': int(diag.get('commands_late', '-1')),
         'loop_latency_mean_s': float(diag.get('loop_latency_mean_s', 'nan')),
         'loop_latency_max_s': float(diag.get('loop_latency_max_s', 'nan')),
     }
@@ -145,24 +150,27 @@ def main(argv=None) -> int:
         p.error(f'--real-time-factor {a.real_time_factor:g} is outside (0, 100]')
     if not 0.0 <= a.gain <= 100.0:
         p.error(f'--gain {a.gain:g} N m s/rad is outside [0, 100]')
-    runs = [_run(m, d, a.duration, a.real_time_factor, a.gain)
-            for m, d in (('lockstep', 0.0), ('lockstep', 1e-3), ('free_running', 0.0))]
+    runs = [_run(m, d, c, a.duration, a.real_time_factor, a.gain)
+            for m, d, c in (('lockstep', 0.0, True), ('free_running', 1e-3, True),
+                            ('free_running', 1e-3, False))]
     lock, piped, free = runs
     ratio = lock['real_time_factor'] / free['real_time_factor']
     if a.json:
         print(json.dumps({'runs': runs, 'lockstep_over_free_running': ratio}, indent=2))
     else:
         for r in runs:
-            print(f"{r['loop_mode']:>12} (delay {r['delay_s'] * 1e3:g} ms, load "
+            who = (f"loop delay {r['loop_delay_s'] * 1e3:g} ms" if r['controller']
+                   else 'no controller')
+            print(f"{r['loop_mode']:>12} ({who}, load "
                   f"{r['load_average_1min']:.1f}): real_time_factor "
                   f"{r['real_time_factor']:.2f} "
                   f"(requested {r['requested_real_time_factor']:g}), samples "
                   f"{r['samples_received']} of {r['samples_expected']} "
                   f"({r['samples_lost']} lost), commands missed {r['commands_missed']}, "
-                  f"ignored {r['commands_ignored']}, loop latency mean "
-                  f"{r['loop_latency_mean_s'] * 1e3:.2f} ms, max "
+                  f"late {r['commands_late']}, ignored {r['commands_ignored']}, loop "
+                  f"latency mean {r['loop_latency_mean_s'] * 1e3:.2f} ms, max "
                   f"{r['loop_latency_max_s'] * 1e3:.2f} ms")
-        print(f'lockstep / free-running real-time factor: {ratio:.2f}; target lockstep '
+        print(f'lockstep / no controller real-time factor: {ratio:.2f}; target lockstep '
               f">= 1: {'met' if lock['real_time_factor'] >= 1.0 else 'NOT met'}")
     good = all(r['samples_lost'] == 0 and r['commands_missed'] == 0 for r in (lock, piped))
     return 0 if good else 1

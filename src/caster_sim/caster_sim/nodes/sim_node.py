@@ -48,9 +48,10 @@ from caster_sim.ros.swivel_loop import SwivelLoop
 NODE_NAME = SIM_NODE
 DIAG_PERIOD_S = 1.0    # wall time between routine /diagnostics
 FINISH_ACK_TIMEOUT_S = 2.0   # wall time the exit waits for readers to acknowledge
-# Lockstep waits for commands for a whole tick, then the executor serves what came
-# meanwhile (parameters, speed, hits, services) and starts the next tick at once.
-LOCKSTEP_SLICE_S = TICK_S
+# A loop that waits for commands does so for at most a tick, then the executor serves what
+# came meanwhile (parameters, speed, hits, services) and starts the next tick at once.
+LOOP_SLICE_S = TICK_S
+CONTROLLER_CHECK_S = 0.1   # wall time between graph queries for a controller (free running)
 
 
 class CasterSimNode(Node):
@@ -67,7 +68,8 @@ class CasterSimNode(Node):
         self._sim.advance(0, 0.0)                  # load/compile the JIT code before pacing
         self._pacer = Pacer(v['real_time_factor'], v['imu_rate_hz'])
         self._loop = SwivelLoop(sp.actuator_from(v), v['loop_mode'], v['control_rate_hz'],
-                                v['imu_rate_hz'], v['command_timeout_s'])
+                                v['imu_rate_hz'], v['command_timeout_s'], v['loop_delay_s'])
+        self._next_controller_check = 0.0
         self._speed_target = 0.0                   # latest /treadmill/speed
         self._speed_now = 0.0                      # speed at the end of the last chunk
         self._t_pub = self._sim.t                  # time of the last published sample
@@ -94,7 +96,7 @@ class CasterSimNode(Node):
         self.get_logger().info(
             f'caster_sim: case {v["case"]}, {self._pacer.rate} Hz Imu on {IMU_TOPIC}, '
             f'real_time_factor {self._pacer.rtf:g}, publish_clock {self._publish_clock}, '
-            f'loop_mode {self._loop.mode}')
+            f'loop_mode {self._loop.mode}, loop_delay_s {self._loop.loop_delay_s:g}')
 
     # -- parameters ---------------------------------------------------------------------
     def _on_params(self, changed: Mapping[str, Any]) -> None:
@@ -115,6 +117,8 @@ class CasterSimNode(Node):
             self._out.set_noise(v, reseed='noise_seed' in changed)
         if set(changed) & set(sp.ACTUATOR_NAMES):
             self._loop.set_actuator(sp.actuator_from(v))
+        if 'loop_delay_s' in changed:
+            self._loop.set_loop_delay(v['loop_delay_s'])
         self._loop.timeout_s = float(v['command_timeout_s'])
 
     # -- inputs -------------------------------------------------------------------------
@@ -141,7 +145,7 @@ class CasterSimNode(Node):
         stamp_ns, torque = torque_command(raw)
         reason = self._loop.offer(stamp_ns, torque, _ns(self._t_pub), self._port.publishers(),
                                   time.monotonic())
-        if reason is not None:
+        if reason is not None and not reason.startswith('reset'):   # those are expected
             self._status.command_ignored()
             self.get_logger().warning(f'ignored swivel torque command ({reason})',
                                       throttle_duration_sec=5.0)
@@ -149,7 +153,7 @@ class CasterSimNode(Node):
     def _on_reset(self, request, response):
         was = self._failure
         self._sim.reset(t0=self._t_pub)   # straight running, from the last published sample
-        self._loop.reset()                # zero command, fresh actuator, as at the start
+        self._loop.reset(_ns(self._t_pub))   # zero command, fresh actuator, as at the start
         self._port.rearm()                # (lockstep) and a controller matched first
         self._failure = None
         self._pacer.restart()
@@ -165,13 +169,8 @@ class CasterSimNode(Node):
     def _tick(self) -> None:
         if self._failure is not None or self._holding():
             self._pacer.hold()
-        elif self._loop.lockstep:
-            self._lockstep_slice()
         else:
-            n = self._pacer.chunk()
-            n -= n % self._loop.samples_per_period        # whole control periods
-            if n > 0:
-                self._run(lambda v0, v1: self._loop.advance_free(self._sim, n, v0, v1), n)
+            self._loop_slice()
         # On every tick, also while holding or diverged: silence means no simulator.
         if self._publish_clock:
             self._sim_clock.publish(self._t_pub)
@@ -180,26 +179,56 @@ class CasterSimNode(Node):
         return self._hold.holding() or (self._loop.lockstep
                                         and self._port.awaiting_controller(self._imu_pub))
 
-    def _lockstep_slice(self) -> None:
-        """Run control periods as their commands come, for most of a tick (module doc)."""
+    def _watch_controller(self) -> None:
+        """Free running: note the torque publishers, and engage a controller that is there."""
+        loop, pubs = self._loop, self._port.publishers()
+        loop.sources(pubs, _ns(self._t_pub))
+        wall = time.monotonic()
+        if not (loop.wants_controller and pubs == 1 and wall >= self._next_controller_check):
+            return
+        self._next_controller_check = wall + CONTROLLER_CHECK_S
+        if self._port.controller_present(self._imu_pub):
+            loop.engage(_ns(self._t_pub))
+            self.get_logger().info(
+                f'a controller is on the loop at t={self._t_pub:.6f} s: each torque command '
+                f'acts loop_delay_s={loop.loop_delay_s:g} s after its stamp; the simulation '
+                f'holds for a due command (at most command_timeout_s={loop.timeout_s:g} s)')
+
+    def _loop_slice(self) -> None:
+        """Run the control periods owed, holding for due commands, for at most a tick.
+
+        Without a controller on the loop (free running) that is one chunk, as the pacing
+        owes it; with one, the periods run as their commands come (module doc of
+        caster_sim.ros.swivel_loop).
+        """
         loop, m = self._loop, self._loop.samples_per_period
-        end = time.monotonic() + LOCKSTEP_SLICE_S
+        self._watch_controller()
+        end = time.monotonic() + LOOP_SLICE_S
+        held = False
         while self._failure is None:
-            if loop.ready() and self._pacer.owed() >= m:
-                self._run(lambda v0, v1: loop.advance_period(self._sim, v0, v1), m)
-                if self._failure is None:
-                    loop.await_stamp(_ns(self._t_pub), time.monotonic())
-                continue
-            left = end - time.monotonic()
-            if left <= 0.0 or loop.ready():     # out of time, or the pacing holds it back
+            owed = self._pacer.chunk() // m                 # whole control periods
+            torques = loop.plan(owed, time.monotonic()) if owed else []
+            if torques:
+                self._run(lambda v0, v1: loop.advance(self._sim, torques, v0, v1),
+                          len(torques) * m)
+                if loop.waits_for_commands and time.monotonic() < end:
+                    continue
                 break
-            self._port.take(left)
-        # a held loop accumulates no backlog: it would be run in one burst afterwards
-        self._pacer.cap(self._pacer.rtf * self._pacer.rate * TICK_S + m)
-        missed = loop.check_timeout(time.monotonic())
-        if missed is not None:
-            self.get_logger().warning(missed)
-            self._publish_diagnostics()
+            if not owed:                                   # the pacing holds it back
+                break
+            wall = time.monotonic()
+            missed = loop.check_timeout(wall)
+            if missed is not None:
+                self.get_logger().warning(missed)
+                self._publish_diagnostics()
+                continue                                   # free running goes on now
+            if wall >= end:
+                break
+            self._port.take(end - wall)
+            loop.held_s += time.monotonic() - wall
+            held = True
+        if held:    # a held loop accumulates no backlog: it would be run in one burst
+            self._pacer.cap(self._pacer.rtf * self._pacer.rate * TICK_S + m)
 
     def _run(self, advance, n: int) -> None:
         """``advance(v0, v1)`` -> (trajectory, torque) of ``n`` samples, published."""
@@ -214,7 +243,8 @@ class CasterSimNode(Node):
         k = len(traj)
         good = self._out.publish(traj, torque, self._t_pub) if k else 0
         if good:
-            self._loop.published(_ns(traj.t[0]), _ns(traj.t[good - 1]), time.monotonic())
+            m = self._loop.samples_per_period
+            self._loop.ran([_ns(t) for t in traj.t[m - 1:good:m]], time.monotonic())
             self._t_pub = float(traj.t[good - 1])
         if good < k:
             self._diverged(f'non-finite output at t={traj.t[good]:.6f} s')
@@ -223,8 +253,9 @@ class CasterSimNode(Node):
             self._diverged(self._sim.failure or f'integration stopped after {k} of {n} samples')
             return
         self._speed_now = v1
-        # lockstep goes at most at real_time_factor: slower is no lag, it waits for commands
-        lag = 0.0 if self._loop.lockstep else self._pacer.lag_s + (time.monotonic() - wall)
+        # a loop goes at most at real_time_factor: slower is no lag, it waits for commands
+        lag = 0.0 if self._loop.waits_for_commands else \
+            self._pacer.lag_s + (time.monotonic() - wall)
         if self._status.lag(lag, self._pacer.rtf):
             self._publish_diagnostics()
 
@@ -247,6 +278,7 @@ class CasterSimNode(Node):
 
     def _publish_diagnostics(self) -> None:
         case, rate = self._sim.params.case, self._pacer.rate
+        self._status.pace(self._t_pub, self._pacer.rtf)
         self._diag_pub.publish(self._status.array(self._failure, self._loop, {
             'sim_time_s': f'{self._t_pub:.6f}', 'speed_mps': f'{self._speed_now:.6g}',
             'speed_target_mps': f'{self._speed_target:.6g}',

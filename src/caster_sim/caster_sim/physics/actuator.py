@@ -11,6 +11,13 @@ torque limit [N m] and a first-order lag of bandwidth f_b [Hz]. ``inf`` bandwidt
 
 The controller is the damper proposed at the end of the paper: velocity feedback on the
 yaw rate, optionally PD on the yaw angle, ``u = -g theta_dot - k_theta theta``.
+
+On the ROS bench the controller is digital: the simulator applies the command computed from
+the sample at t from t + ``loop_delay_s`` on, held for one control period P (the swivel
+loop of caster_sim.ros.swivel_loop). Its continuous-time equivalent
+(:func:`digital_loop_equivalent`) is the pure delay ``loop_delay_s + P/2`` before the
+actuator: a zero-order hold acts, at the frequencies of shimmy, as half a period of delay
+(its gain sinc(omega P / 2) differs from 1 by (omega P)^2 / 24, 0.09 % at 23 Hz and 1 kHz).
 """
 
 from __future__ import annotations
@@ -28,11 +35,16 @@ SPECS: dict[str, ParamSpec] = {
     'bandwidth_hz': ParamSpec('Hz', 'first-order bandwidth of the actuator (inf: no lag)',
                               0.0, math.inf, '(1)', True),
     'delay_s': ParamSpec('s', 'pure delay from command to torque', 0.0, 0.1, '(1)'),
+    'loop_delay_s': ParamSpec('s', 'declared loop delay: a torque command acts this long '
+                              'after the stamp of the Imu sample it answers', 0.0, 0.05, '(1)'),
     'gain': ParamSpec('N*m*s/rad', 'velocity feedback gain g on theta_dot', 0.0, 100.0,
                       '(1)'),
     'yaw_gain': ParamSpec('N*m/rad', 'proportional gain k_theta on theta', 0.0, 1000.0,
                           '(1)'),
 }
+
+
+LOOP_DELAY_DEFAULT_S = 1.0e-3   # one Imu sample at the default 1 kHz
 
 
 def check_value(name: str, value) -> float:
@@ -143,3 +155,25 @@ class ActuatorLine:
             impulse += x * h + (self.torque - x) * (1.0 - a) / wb
             self.torque = x + (self.torque - x) * a
         return impulse / self.period
+
+
+def digital_loop_equivalent(actuator: Actuator, loop_delay_s: float,
+                            period_s: float) -> Actuator:
+    """Return the actuator of the continuous loop equivalent to the digital one (module doc).
+
+    ``actuator`` with ``loop_delay_s`` [s] and half the control period ``period_s`` [s]
+    added to its delay: the offline model (``simulate(..., actuator=...)``, the linear
+    theory of caster_sim.physics.closed_loop) of a controller in the simulator's loop.
+    Raises ParameterError when the sum exceeds the delay the offline model takes.
+    """
+    loop_delay_s = check_value('loop_delay_s', loop_delay_s)
+    if not (math.isfinite(period_s) and period_s > 0.0):
+        raise ParameterError(f'control period={period_s!r} s must be finite and > 0')
+    delay = actuator.delay_s + loop_delay_s + 0.5 * period_s
+    high = SPECS['delay_s'].high
+    if delay > high:
+        raise ParameterError(
+            f'delay_s={actuator.delay_s:g} s + loop_delay_s={loop_delay_s:g} s + half the '
+            f'control period {0.5 * period_s:g} s = {delay:g} s exceeds the {high:g} s the '
+            'offline model takes')
+    return Actuator(actuator.torque_limit_nm, actuator.bandwidth_hz, delay)

@@ -9,10 +9,11 @@ wait set of this one subscription and takes the message itself, as rclpy's own
 (the same callback). Commands arrive as CDR bytes and are decoded by
 caster_sim.ros.cdr.torque_command (no deserialization).
 
-:meth:`TorquePort.awaiting_controller` holds a lockstep start until a controller is there: a
-node that publishes on the torque topic and subscribes the Imu, with every discovered Imu
-reader matched by the simulator's Imu writer (a volatile reader misses samples published
-before it matched, and lockstep would wait for their commands for ever).
+:meth:`TorquePort.controller_present` tells whether a controller is there: a node that
+publishes on the torque topic and subscribes the Imu, with every discovered Imu reader
+matched by the simulator's Imu writer (a volatile reader misses samples published before it
+matched, and the loop would wait for their commands in vain). Free running starts holding
+for commands then; :meth:`TorquePort.awaiting_controller` holds a lockstep start until then.
 """
 
 from __future__ import annotations
@@ -80,20 +81,26 @@ class TorquePort:
         """Return the number of publishers matched on the torque topic."""
         return self._sub.get_publisher_count()
 
-    def awaiting_controller(self, imu_pub) -> bool:
-        """Return True until the controller is there, then False until :meth:`rearm`.
+    def controller_present(self, imu_pub) -> bool:
+        """Return True when a controller is there (module doc).
 
-        The controller is there when a node publishes commands and subscribes the Imu, with every
-        Imu reader in the graph matched by ``imu_pub`` (module doc).
+        That is a node that publishes commands and subscribes the Imu, with every Imu reader
+        in the graph matched by ``imu_pub``.
         """
-        if self._controller:
-            return False
         node = self._node
         writers = {(i.node_namespace, i.node_name)
                    for i in node.get_publishers_info_by_topic(SWIVEL_TORQUE_TOPIC)}
+        if not writers:
+            return False
         readers = node.get_subscriptions_info_by_topic(IMU_TOPIC)
-        self._controller = (bool(writers & {(i.node_namespace, i.node_name) for i in readers})
-                            and imu_pub.get_subscription_count() >= len(readers))
+        return (bool(writers & {(i.node_namespace, i.node_name) for i in readers})
+                and imu_pub.get_subscription_count() >= len(readers))
+
+    def awaiting_controller(self, imu_pub) -> bool:
+        """Return True until the controller is there, then False until :meth:`rearm`."""
         if self._controller:
-            node.get_logger().info('a controller is on the loop: lockstep starts')
+            return False
+        self._controller = self.controller_present(imu_pub)
+        if self._controller:
+            self._node.get_logger().info('a controller is on the loop: lockstep starts')
         return not self._controller

@@ -13,7 +13,7 @@ import math
 from typing import Any, Mapping
 
 from caster_sim.physics.actuator import SPECS as ACTUATOR_SPECS
-from caster_sim.physics.actuator import Actuator
+from caster_sim.physics.actuator import LOOP_DELAY_DEFAULT_S, Actuator
 from caster_sim.physics.params import SPECS, TABLE_II, CasterParams, ParameterError
 from caster_sim.ros.pacing import pacing_declarations
 from caster_sim.ros.ros_params import (Decl, finite_check, float_descriptor, int_descriptor,
@@ -82,19 +82,28 @@ def _loop_declarations() -> list[Decl]:
         decls.append(Decl(name, getattr(Actuator(), name), float_descriptor(
             spec.description, spec.unit, spec.low if high is not None else None, high),
             _actuator_check))
+    delay = ACTUATOR_SPECS['loop_delay_s']
     return decls + [
+        Decl('loop_delay_s', LOOP_DELAY_DEFAULT_S, float_descriptor(
+            'declared loop delay: a swivel torque command acts this long (simulated) after '
+            'the stamp of the Imu sample it answers, then through the actuator; the '
+            'simulation holds for a command that is due and has not come (default: one Imu '
+            'sample at the default 1 kHz)', delay.unit, delay.low, delay.high),
+            _spec_check(delay)),
         Decl('loop_mode', FREE_RUNNING, string_descriptor(
-            'how the swivel torque command closes the loop: free_running applies the latest '
-            'command from the next chunk; lockstep advances one control period only once '
-            'its command has come', LOOP_MODES, read_only=True), _mode_check),
+            'how long the simulation holds for a due torque command: free_running holds '
+            'while a controller is on the loop, at most command_timeout_s, then goes on '
+            'without it; lockstep starts once a controller is there and always holds',
+            LOOP_MODES, read_only=True), _mode_check),
         Decl('control_rate_hz', 1000, int_descriptor(
             'control periods per simulated second (the torque is held over each); a period '
             'is a whole number of Imu samples (rounded down, at least one); lockstep: '
             'imu_rate_hz must equal it', 'Hz', 1, 10000,
             read_only=True)),
         Decl('command_timeout_s', 1.0, float_descriptor(
-            'wall time a lockstep period waits for its command before /diagnostics reports '
-            'it missed (the simulation keeps holding)', 's', 0.001, 3600.0),
+            'wall time the simulation holds for a due torque command before /diagnostics '
+            'reports it missed (free running then goes on without the controller until it '
+            'answers again; lockstep keeps holding)', 's', 0.001, 3600.0),
             finite_check(0.001, 3600.0, unit='s')),
     ]
 
