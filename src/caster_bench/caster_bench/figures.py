@@ -43,16 +43,17 @@ def plot_lateral_acceleration(t, a, path, title: str, t_hit: float | None = None
     return save_figure(fig, path)
 
 
-def plot_occurrence_speeds(eccentric_lengths_m, critical_mps, series, path) -> Path:
+def plot_occurrence_speeds(eccentric_lengths_m, critical_mps, series, path,
+                           critical_label: str = 'linear critical speed') -> Path:
     """Plot the paper's Fig. 13: occurrence speed against eccentric length.
 
-    With the linear critical speed; ``series``: (label, speeds [m/s] or None, matplotlib
-    format) each.
+    With the linear critical speed (labelled ``critical_label``); ``series``: (label, speeds
+    [m/s] or None, matplotlib format) each.
     """
     e = [1000.0 * x for x in eccentric_lengths_m]
     fig, ax = plt.subplots(figsize=(6, 4), dpi=120)
     ax.plot(e, [float('nan') if v is None else v for v in critical_mps], 'k--',
-            label='linear critical speed')
+            label=critical_label)
     for label, speeds, fmt in series:
         ax.plot(e, [float('nan') if v is None else v for v in speeds], fmt, ms=7,
                 mfc='none' if fmt.startswith('s') else None, label=label)

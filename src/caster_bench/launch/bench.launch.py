@@ -12,7 +12,9 @@ parameter files defaults.yaml and case<N>.yaml of share/caster_sim/config and
     ros2 topic echo /shimmy/verdict
 
 Launch arguments: ``case`` (1 to 7, default 1), ``real_time_factor`` (default 1.0),
-``speed`` (roller speed set point at start, m/s, default 0.0).
+``speed`` (roller speed set point at start, m/s, default 0.0), ``damper_gain`` (N m s/rad,
+0 to 100; above 0 the swivel damper joins the bench with that velocity feedback gain, as
+``caster-bench run --damper G``; default 0.0: no damper).
 """
 
 from ament_index_python.packages import get_package_share_directory
@@ -29,9 +31,11 @@ def _bench(context):
     case = int(LaunchConfiguration('case').perform(context))
     real_time_factor = float(LaunchConfiguration('real_time_factor').perform(context))
     speed = float(LaunchConfiguration('speed').perform(context))
+    damper_gain = float(LaunchConfiguration('damper_gain').perform(context))
+    damper = {'gain': damper_gain} if damper_gain != 0.0 else None
     config_dir = os.path.join(get_package_share_directory(CONFIG_PACKAGE), 'config')
     actions = []
-    for proc in bench_nodes(case, real_time_factor, config_dir=config_dir):
+    for proc in bench_nodes(case, real_time_factor, config_dir=config_dir, damper=damper):
         overrides = dict(proc.parameters)
         if proc.name == TREADMILL_NODE:
             overrides['speed'] = speed
@@ -49,5 +53,8 @@ def generate_launch_description():
                               description='simulated seconds per wall second'),
         DeclareLaunchArgument('speed', default_value='0.0',
                               description='roller speed set point at start [m/s]'),
+        DeclareLaunchArgument('damper_gain', default_value='0.0',
+                              description='swivel damper velocity feedback gain [N m s/rad] '
+                              '(0: no damper)'),
         OpaqueFunction(function=_bench),
     ])

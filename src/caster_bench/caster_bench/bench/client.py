@@ -54,10 +54,11 @@ from caster_sim.ros.contract import (
     DETECTOR_STATE_TOPIC, FIRE_SERVICE, HIT_ACK_QOS, HIT_ACK_TOPIC, HIT_TOPIC, IMU_TOPIC,
     OUTCOME_SUPERSEDED, PENDULUM_NODE, PENDULUM_STATE_QOS, PENDULUM_STATE_TOPIC,
     RESET_SERVICE, SIM_NODE, SPEED_READER_QOS, SPEED_TOPIC, STATE_QOS, STATE_TOPIC,
-    TREADMILL_NODE, VERDICT_QOS, VERDICT_TOPIC, DetectorState, HitAck, PendulumState,
-    Verdict, decode_ack, decode_detector_state, decode_pendulum_state, decode_verdict,
-    roller_speed)
+    SWIVEL_TORQUE_TOPIC, TREADMILL_NODE, VERDICT_QOS, VERDICT_TOPIC, DetectorState, HitAck,
+    PendulumState, Verdict, decode_ack, decode_detector_state, decode_pendulum_state,
+    decode_verdict, roller_speed)
 
+from .definition import DAMPER_NODE
 from .processes import BenchError
 
 SAME_HIT_S = 1e-9        # the same double: t_hit comes from the ack, the verdict repeats it
@@ -77,6 +78,13 @@ REQUIRED_ENDPOINTS: tuple[tuple[str, str, str], ...] = (
     (SPEED_TOPIC, 'sub', DETECTOR_NODE),
     (VERDICT_TOPIC, 'pub', DETECTOR_NODE),
     (DETECTOR_STATE_TOPIC, 'pub', DETECTOR_NODE),
+)
+# ... and with the swivel damper on the bench (caster_bench.bench.definition.DAMPER): the
+# loop closed, so that a hit finds the controller on it.
+DAMPER_ENDPOINTS: tuple[tuple[str, str, str], ...] = (
+    (SWIVEL_TORQUE_TOPIC, 'pub', DAMPER_NODE),
+    (SWIVEL_TORQUE_TOPIC, 'sub', SIM_NODE),
+    (IMU_TOPIC, 'sub', DAMPER_NODE),
 )
 
 _POLL_S = 0.01

@@ -9,6 +9,9 @@ parameter files it reads. :func:`bench_nodes` turns them into concrete
 
 Adding a process to the bench (e.g. the recorder) is one more :class:`BenchNode` in
 :data:`BENCH_NODES`; ``optional=True`` lets ``bench_nodes(without=...)`` leave it out.
+The swivel damper (:data:`DAMPER`) joins only when asked for: ``bench_nodes(damper=...)``
+with its parameters, and ``loop=...`` gives the simulator's side of the loop (its
+``loop_delay_s`` and actuator).
 The node names come from the contract (caster_sim.ros.contract, a light import: QoS and
 message types only), so the launch file and the CLI still import this module cheaply.
 """
@@ -22,6 +25,10 @@ from typing import Any, Iterable, Mapping
 
 from caster_sim.ros.contract import (DETECTOR_NODE, PENDULUM_NODE, RECORDER_NODE, SIM_NODE,
                                      TREADMILL_NODE)
+
+DAMPER_NODE = 'swivel_damper'
+DAMPER_PARAMETERS = ('gain', 'yaw_gain', 'torque_limit_nm')     # swivel_damper_node's
+LOOP_PARAMETERS = ('loop_delay_s', 'torque_limit_nm', 'bandwidth_hz', 'delay_s')  # sim_node's
 
 # Parameter files, installed in share/caster_sim/config (from the repository's config/).
 CONFIG_PACKAGE = 'caster_sim'
@@ -77,6 +84,11 @@ BENCH_NODES: list[BenchNode] = [
     BenchNode('caster_bench', 'detector_node', DETECTOR_NODE, imu_subscriber=True),
 ]
 
+# The controller of the swivel loop: with the bench's parameter files (a user's file may set
+# its gain), on no clock (it answers each Imu sample at the sample's stamp).
+DAMPER = BenchNode('caster_bench', 'swivel_damper_node', DAMPER_NODE, use_sim_time=False,
+                   imu_subscriber=True)
+
 
 @dataclass(frozen=True)
 class NodeProcess:
@@ -119,8 +131,9 @@ def check_scenario(case: int, real_time_factor: float) -> None:
 
 def bench_nodes(case: int = 1, real_time_factor: float = 1.0, *, config_dir: str,
                 without: Iterable[str] = (), nodes: Iterable[BenchNode] | None = None,
-                output_dir: str = DEFAULT_BAG_DIR, bag_name: str = ''
-                ) -> list[NodeProcess]:
+                output_dir: str = DEFAULT_BAG_DIR, bag_name: str = '',
+                damper: Mapping[str, Any] | None = None,
+                loop: Mapping[str, Any] | None = None) -> list[NodeProcess]:
     """Return the bench's processes for one scenario, in start order.
 
     Args:
@@ -130,10 +143,14 @@ def bench_nodes(case: int = 1, real_time_factor: float = 1.0, *, config_dir: str
         without: names of optional nodes to leave out.
         nodes: the bench definition (default :data:`BENCH_NODES`).
         output_dir, bag_name: where the recorder writes its bag (empty name: timestamped).
+        damper: add :data:`DAMPER`, last, with these parameters (of DAMPER_PARAMETERS).
+        loop: the simulator's loop parameters (of LOOP_PARAMETERS), e.g. ``loop_delay_s``.
     """
     check_scenario(case, float(real_time_factor))
+    _check_names('damper', damper, DAMPER_PARAMETERS)
+    _check_names('loop', loop, LOOP_PARAMETERS)
     without = set(without)
-    nodes = list(BENCH_NODES if nodes is None else nodes)
+    nodes = list(BENCH_NODES if nodes is None else nodes) + ([DAMPER] if damper else [])
     unknown = without - {n.name for n in nodes if n.optional}
     if unknown:
         raise ValueError(f'cannot leave out {", ".join(sorted(unknown))}: optional nodes are '
@@ -149,6 +166,17 @@ def bench_nodes(case: int = 1, real_time_factor: float = 1.0, *, config_dir: str
             continue
         parameters: dict[str, Any] = {k: scenario[k] for k in node.scenario_parameters}
         parameters['use_sim_time'] = node.use_sim_time
+        if node.name == SIM_NODE:
+            parameters.update(loop or {})
+        if node is DAMPER:
+            parameters.update(damper)
         out.append(NodeProcess(node.package, node.executable, node.name,
                                files if node.params_files else (), parameters))
     return out
+
+
+def _check_names(what: str, values: Mapping[str, Any] | None, allowed: tuple[str, ...]) -> None:
+    unknown = set(values or {}) - set(allowed)
+    if unknown:
+        raise ValueError(f'{what} parameters {", ".join(sorted(unknown))} are not among '
+                         f'{", ".join(allowed)}')

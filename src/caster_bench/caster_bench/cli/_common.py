@@ -77,6 +77,18 @@ def number(name: str, spec: ParamSpec, whole: bool = False):
     return argument_type(check)
 
 
+def actuator_value(name: str):
+    """Make an argparse type of a damper, actuator or loop value, checked as physics checks it.
+
+    ``name`` is one of caster_sim.physics.actuator.SPECS (gain, yaw_gain, delay_s,
+    loop_delay_s, ...).
+    """
+    def check(text: str):
+        from caster_sim.physics.actuator import check_value
+        return check_value(name, text)
+    return argument_type(check)
+
+
 def case_arg(text) -> int:
     """Check a Table II case number, 1 to 7 (argparse type)."""
     try:

@@ -80,7 +80,8 @@ def register(sub) -> None:
                         'cases) on a Dask LocalCluster of --workers processes (default 2; or '
                         'on --scheduler) against a plain loop: throughput per core')
     p.add_argument('--quiet', action='store_true', help='no progress bar on stderr')
-    from .damper import add_damper_arguments, actuator_value
+    from ._common import actuator_value
+    from .damper import add_damper_arguments
     p.add_argument('--damper-gain', type=actuator_value('gain'), default=0.0, metavar='G',
                    help='chart the design with the swivel damper on: velocity-feedback gain '
                         '[N m s/rad] (0: off), with the --damper-* actuator below; the '

@@ -17,25 +17,19 @@ import time
 from caster_sim.physics.actuator import check_value
 from caster_sim.physics.params import ParameterError, ParamSpec
 
-from ._common import (PLOT_SUFFIXES, argument_type, case_arg, number, output_file,
-                      print_json)
+from ._common import (PLOT_SUFFIXES, actuator_value, argument_type, case_arg, number,
+                      output_file, print_json)
 from .run import real_time_factor
 
-# Where the occurrence speed comes from: the ROS bench with sim_node in lockstep and
-# swivel_damper_node in the loop, or the offline closed-loop physics (OCCURRENCE_SOURCES).
+# Where the occurrence speed comes from: the ROS bench with swivel_damper_node in the
+# simulator's loop, or the offline closed-loop physics (OCCURRENCE_SOURCES).
 SOURCE_BENCH, SOURCE_OFFLINE = 'bench', 'offline'
-CONTROL_RATE_HZ = 1000           # the bench's control periods (= its Imu rate)
 DEFAULT_GAINS = [0.0, 0.005, 0.01]   # N m s/rad
 SPEEDS = (0.05, 15.0, 40)        # geometric grid of the occurrence search [m/s]
 _RESOLUTION = ParamSpec('m/s', 'resolution of the occurrence speed', 0.001, 1.0)
 _WORKERS = ParamSpec('', 'worker processes', 1, 1024)
 _BENCH_S = ParamSpec('s', 'simulated time per benchmark run', 1.0, 600.0)
 ROUNDS = 7                       # rounds of the benchmark; the median wall time is shown
-
-
-def actuator_value(name: str):
-    """Parse an argparse damper or actuator value, checked as physics/actuator.py checks it."""
-    return argument_type(lambda text: check_value(name, text))
 
 
 def gain_list(text: str) -> list[float]:
@@ -123,7 +117,7 @@ def run(args) -> int:
     rows = []
     for g in args.gains:
         log(f'gain {g:g} N m s/rad: occurrence speed from the '
-            + ('offline closed-loop physics' if args.offline else 'bench (lockstep)'))
+            + ('offline closed-loop physics' if args.offline else 'bench'))
         rows.append(damper_row(args.case, *damper_of(args, g), resolution=args.resolution,
                                workers=args.workers, source=source,
                                real_time_factor=args.real_time_factor, log=log))
@@ -142,8 +136,8 @@ def run(args) -> int:
               f"{_fmt(r['mean_power_w'], 8, '.4f')}  {_fmt(r['torque_at_speed_mps'], 0)}"
               + (' (shimmies offline)' if r['torque_run_shimmies'] else ''))
     where = ('the OFFLINE closed-loop physics (continuous controller)' if args.offline else
-             f'the bench: sim_node in lockstep at {CONTROL_RATE_HZ} Hz with swivel_damper_node '
-             "in the loop, the detector's verdict")
+             'the bench: swivel_damper_node in the loop of sim_node at 1 kHz control, each '
+             "period waiting for its command (no loop delay), the detector's verdict")
     print('gain [N m s/rad]; speeds [m/s]; v_occ: lowest speed at which the vibration after '
           f'the 20 N hit continues > 10 s, measured on {where}; v_crit: linear critical speed '
           'of the closed loop (continuous controller); T_peak [N m], P_peak and P_mean [W] '
@@ -192,37 +186,23 @@ def occurrence_bench(case: int, gains, actuator, resolution: float = 0.01,
                      real_time_factor: float = 3.0, log=print, **_):
     """(occurrence speed, highest speed found not to shimmy) [m/s] measured on the bench.
 
-    The experiment of `caster-bench occurrence` (the roller stepped up, the pendulum's hit,
-    the detector's verdict, bisection) on the ROS bench with sim_node in lockstep at
-    CONTROL_RATE_HZ and the actuator given, and swivel_damper_node in the loop; no bag.
+    The experiment of `caster-bench occurrence --damper` (the roller stepped up, the
+    pendulum's hit, the detector's verdict, bisection) with the actuator given and no loop
+    delay of the simulator's own (``loop_delay_s`` 0: each 1 ms control period waits for the
+    command of its own start), so that the loop is the offline one's with the actuator's
+    delay, plus the half period of the zero-order hold; no bag.
     """
-    from caster_bench.bench.client import BenchClient
-    from caster_bench.bench.definition import RECORDER, NodeProcess, bench_nodes
-    from caster_bench.bench.processes import Bench, config_dir
-    from caster_bench.experiment.occurrence_speed import (DEFAULT_SPEEDS, bench_trial,
-                                                          search_occurrence)
+    from caster_bench.experiment.occurrence_speed import DEFAULT_SPEEDS, run_case
     import tempfile
-    nodes = []
-    for n in bench_nodes(case, real_time_factor, config_dir=config_dir(),
-                         without=(RECORDER,)):
-        if n.executable == 'sim_node':
-            loop = {'loop_mode': 'lockstep', 'control_rate_hz': CONTROL_RATE_HZ,
-                    'imu_rate_hz': CONTROL_RATE_HZ,
-                    'wait_for_subscribers': n.parameters['wait_for_subscribers'] + 1,
-                    'torque_limit_nm': actuator.torque_limit_nm,
-                    'bandwidth_hz': actuator.bandwidth_hz, 'delay_s': actuator.delay_s}
-            n = NodeProcess(n.package, n.executable, n.name, n.params_files,
-                            {**n.parameters, **loop})
-        nodes.append(n)
-    nodes.append(NodeProcess('caster_bench', 'swivel_damper_node', 'swivel_damper', (),
-                             {'gain': gains.gain, 'yaw_gain': gains.yaw_gain,
-                              'torque_limit_nm': actuator.torque_limit_nm}))
+    from pathlib import Path
+    damper = {'gain': gains.gain, 'yaw_gain': gains.yaw_gain,
+              'torque_limit_nm': actuator.torque_limit_nm}
+    loop = {'loop_delay_s': 0.0, 'torque_limit_nm': actuator.torque_limit_nm,
+            'bandwidth_hz': actuator.bandwidth_hz, 'delay_s': actuator.delay_s}
     with tempfile.TemporaryDirectory(prefix='caster-damper-') as logs:
-        with Bench(nodes, log_dir=logs), BenchClient() as client:
-            client.wait_ready(timeout=120.0)
-            occ, below, _ = search_occurrence(bench_trial(client), DEFAULT_SPEEDS,
-                                              resolution, log)
-    return occ, below
+        r = run_case(case, DEFAULT_SPEEDS, resolution, Path(logs), real_time_factor,
+                     record=False, log=log, damper=damper, loop=loop)
+    return r.occurrence_speed_mps, r.no_shimmy_below_mps
 
 
 # Where the occurrence speed comes from: a callable (case, gains, actuator, resolution,

@@ -6,7 +6,8 @@ import sys
 
 from caster_sim.physics.params import SPEED_SPEC
 
-from ._common import add_case, argument_type, cases_arg, number, output_dir, print_json, to_float
+from ._common import (actuator_value, add_case, argument_type, cases_arg, number, output_dir,
+                      print_json, to_float)
 
 
 def register(sub) -> None:
@@ -31,9 +32,17 @@ def register(sub) -> None:
                    help='directory of bags, data and plots (occurrence.json, .csv and the '
                         'plots of an earlier run there are replaced; bags get new names)')
     p.add_argument('--no-record', action='store_true', help='do not record bags')
+    p.add_argument('--damper', type=actuator_value('gain'), default=None, metavar='G',
+                   help='the swivel damper on the bench (swivel_damper_node, gain G [N m s/rad], '
+                        '0 to 100): the occurrence speed of the closed loop')
+    p.add_argument('--yaw-gain', type=actuator_value('yaw_gain'), default=None, metavar='K',
+                   help="with --damper: the damper's gain on the yaw angle [N m/rad] (0)")
+    p.add_argument('--loop-delay', type=actuator_value('loop_delay_s'), default=None,
+                   metavar='S', help="with --damper: the simulator's declared loop delay "
+                   '[s], 0 to 0.05 (0.001: one Imu sample)')
     p.add_argument('--json', action='store_true',
                    help='print one JSON object per case (case, eccentric_length_m, '
-                        'occurrence_speed_mps, critical_speed_mps, bag)')
+                        'occurrence_speed_mps, critical_speed_mps, bag, damper)')
     p.set_defaults(func=run)
 
 
@@ -47,20 +56,31 @@ def run(args) -> int:
     """Run ``caster-bench occurrence``; return the exit status."""
     from caster_bench.experiment.occurrence_speed import run_case, write_outputs
 
+    from caster_sim.physics.params import ParameterError
     cases = cases_arg(args.case)
     speeds, resolution, out = args.speeds, args.resolution, args.out
+    for name in ('yaw_gain', 'loop_delay'):
+        value = getattr(args, name)
+        if value is not None and args.damper is None:
+            raise ParameterError(f"--{name.replace('_', '-')} {value:g} belongs to the damper's "
+                                 'loop: give --damper G too')
+    damper = None if args.damper is None else {
+        'gain': args.damper, 'yaw_gain': args.yaw_gain or 0.0}
+    loop = None if args.loop_delay is None else {'loop_delay_s': args.loop_delay}
     log = (lambda s: print(s, file=sys.stderr, flush=True)) if args.json else print
     results = []
     for case in cases:
         r = run_case(case, speeds, resolution, out, args.real_time_factor,
-                     record=not args.no_record, log=log)
+                     record=not args.no_record, log=log, damper=damper, loop=loop)
         occ = r.occurrence_speed_mps
         log(f'case {case}: occurrence speed '
             + (f'{occ:.3f} m/s (no shimmy at {r.no_shimmy_below_mps:.3f} m/s)'
                if occ is not None and r.no_shimmy_below_mps is not None else
                f'{occ:.3f} m/s (the lowest speed tried)' if occ is not None else
                f'none up to {speeds[-1]:g} m/s')
-            + f'; linear critical speed {r.critical_speed_mps:.3f} m/s'
+            + ('; linear critical speed' + (' of the closed loop' if damper else '')
+               + (f' {r.critical_speed_mps:.3f} m/s' if r.critical_speed_mps is not None
+                  else ': none up to 15 m/s'))
             + (f'; bag {r.bag}' if r.bag else ''))
         results.append(r)
     files = write_outputs(results, out)

@@ -41,6 +41,10 @@ def _bench_json(text: str) -> tuple[str, list]:
                                               for b in bench):
         raise ParameterError(f'{text!r} is not the JSON list of `caster-bench occurrence '
                              '--json`')
+    damped = [b['case'] for b in bench if b.get('damper')]
+    if damped:
+        raise ParameterError(f'{text!r} holds occurrence speeds measured with the swivel damper '
+                             f'(case {damped[0]}): the report reproduces the paper, without one')
     return text, bench
 
 

@@ -1,12 +1,14 @@
 """`caster-bench run`: start the whole bench, run a scenario, stop everything cleanly.
 
-The nodes of the bench (caster_bench.bench.definition.BENCH_NODES: the simulator, the
-treadmill, the pendulum and the detector) start as separate processes, resolved from the
-ament index as `ros2 run` does, each with --params-file defaults.yaml and the case file from
-share/caster_sim/config. The simulator publishes /clock at the real-time factor; every other
-node runs on that simulated time. Once every node answers and hears the others (the
-scenario's time zero), the speed is set on /treadmill (a parameter call), the pendulum fires
-at the given simulated times after that, and each verdict of /shimmy_detector is printed.
+The nodes of the bench (caster_bench.bench.definition.BENCH_NODES: the recorder, the
+simulator, the treadmill, the pendulum and the detector; with --damper the swivel damper
+too) start as separate processes, resolved from the ament index as `ros2 run` does, each with
+--params-file defaults.yaml and the case file from share/caster_sim/config (and the files of
+--params-file; which files applied is printed). The simulator publishes /clock at the
+real-time factor; every other node runs on that simulated time. Once every node answers and
+hears the others (the scenario's time zero), the speed is set on /treadmill (a parameter
+call), the pendulum fires at the given simulated times after that, and each verdict of
+/shimmy_detector is printed.
 At the end of --duration (simulated seconds after time zero), on Ctrl-C (SIGINT) or
 SIGTERM, all nodes are stopped (SIGINT, then SIGTERM/SIGKILL after a timeout) and the exit
 code is 0; it is 1 if a node died or the bench did not come up.
@@ -25,8 +27,8 @@ import time
 
 from caster_sim.physics.params import ParameterError, ParamSpec, SPEED_MAX_MPS
 
-from ._common import (add_case, argument_type, input_file, number, output_dir,
-                      refuse_existing)
+from ._common import (actuator_value, add_case, argument_type, input_file, number,
+                      output_dir, refuse_existing)
 
 _DURATION = ParamSpec('s', 'scenario duration (simulated)', 0.0, 1.0e6, low_open=True)
 _FIRE_AT = ParamSpec('s', 'simulated time of a fire', 0.0, 1.0e6)
@@ -80,6 +82,16 @@ def register(subparsers) -> None:
                    'and the case file (e.g. from caster-bench identify or calibrate)')
     p.add_argument('--no-record', action='store_true',
                    help='do not record (same as --without mcap_recorder)')
+    p.add_argument('--damper', type=actuator_value('gain'), default=None, metavar='G',
+                   help='add the swivel damper (swivel_damper_node) to the bench: velocity '
+                   'feedback gain G [N m s/rad], 0 to 100')
+    p.add_argument('--yaw-gain', type=actuator_value('yaw_gain'), default=None, metavar='K',
+                   help="with --damper: the damper's proportional gain on the yaw angle "
+                   '[N m/rad], 0 to 1000 (default 0)')
+    p.add_argument('--loop-delay', type=actuator_value('loop_delay_s'), default=None,
+                   metavar='S', help="the simulator's declared loop delay loop_delay_s [s], 0 "
+                   'to 0.05: a torque command acts S after the stamp of the Imu sample it '
+                   "answers (default: the simulator's, 0.001, one Imu sample)")
     p.add_argument('--log-dir', default=None, metavar='DIR', type=output_dir,
                    help="write each node's output to DIR/<node>.log (default: this terminal); "
                    'refused if one of these logs exists already')
@@ -120,6 +132,12 @@ def run(args) -> int:
                              f'below duration={args.duration:g} s')
     from ..bench.definition import RECORDER, bench_nodes
     from ..bench.processes import Bench, BenchError, config_dir
+    if args.yaw_gain is not None and args.damper is None:
+        raise ParameterError(f'--yaw-gain {args.yaw_gain:g} is a gain of the damper: give '
+                             '--damper G too')
+    damper = None if args.damper is None else {
+        'gain': args.damper, 'yaw_gain': 0.0 if args.yaw_gain is None else args.yaw_gain}
+    loop = {} if args.loop_delay is None else {'loop_delay_s': args.loop_delay}
 
     stop = threading.Event()
     received = []
@@ -140,7 +158,7 @@ def run(args) -> int:
         refuse_existing('--bag-dir', [bag])
     nodes = bench_nodes(args.case, args.real_time_factor, config_dir=config_dir(),
                         without=without, output_dir=os.path.dirname(bag or '.'),
-                        bag_name=os.path.basename(bag or ''))
+                        bag_name=os.path.basename(bag or ''), damper=damper, loop=loop)
     # the user's files after the bench's (later files win); each node takes what it declares
     extra = tuple(os.path.abspath(f) for f in args.params_file)
     nodes = [dataclasses.replace(n, params_files=n.params_files + extra) if n.params_files
@@ -157,11 +175,14 @@ def run(args) -> int:
     try:
         _say(f'case {args.case}, real-time factor {args.real_time_factor:g}: starting '
              + ', '.join(f'{n.package}/{n.executable} (/{n.name})' for n in nodes))
+        _say_parameters(nodes, damper, loop)
         bench.start()
         if bag:
             _say(f'recording to {bag}')
-        from ..bench.client import BenchClient
-        client = BenchClient(on_verdict=lambda v: _say('verdict: ' + v.describe()))
+        from ..bench.client import DAMPER_ENDPOINTS, REQUIRED_ENDPOINTS, BenchClient
+        client = BenchClient(on_verdict=lambda v: _say('verdict: ' + v.describe()),
+                             required_endpoints=REQUIRED_ENDPOINTS
+                             + (DAMPER_ENDPOINTS if damper else ()))
         code = _scenario(args, bench, client, stop, timing)
         verdicts = client.verdicts      # each says how many Imu the detector missed so far
         if verdicts:
@@ -186,6 +207,22 @@ def run(args) -> int:
     if args.benchmark and code == 0:
         return _report_benchmark(args, timing, bag)
     return code
+
+
+def _say_parameters(nodes, damper, loop) -> None:
+    """Say which parameter files each node reads (later ones win) and the -p values given."""
+    groups: dict[tuple, list[str]] = {}
+    for n in nodes:
+        groups.setdefault(n.params_files, []).append(f'/{n.name}')
+    for files, names in groups.items():
+        if files:
+            _say(f'parameter files of {", ".join(names)} (later ones win): '
+                 + ', '.join(files))
+    if damper:
+        _say(f"swivel damper: gain {damper['gain']:g} N m s/rad, yaw gain "
+             f"{damper['yaw_gain']:g} N m/rad")
+    if loop:
+        _say(f"loop delay of /caster_sim: {loop['loop_delay_s']:g} s")
 
 
 def _report_benchmark(args, timing: dict, bag: str | None) -> int:

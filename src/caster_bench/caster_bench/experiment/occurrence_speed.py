@@ -9,7 +9,10 @@ speed, ``/caster_sim/reset`` puts the caster back to straight running before eac
 ``/shimmy_detector`` gives the verdict. The speeds are tried upwards until the first
 shimmy; the bracket [last speed without, first with] is then narrowed by bisection with
 the same search the design chart uses (:class:`caster_bench.chart.speed_search.
-OccurrenceSearch`). Everything is recorded, one bag per case.
+OccurrenceSearch`). Everything is recorded, one bag per case. With a swivel damper on the
+bench (``damper=``, caster_bench.bench.definition.DAMPER) it is the occurrence speed of the
+closed loop, beside the closed loop's linear critical speed (the continuous equivalent of
+the simulator's digital loop, caster_sim.physics.actuator.digital_loop_equivalent).
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from typing import Callable
 from caster_sim.physics.params import CasterParams, ParameterError, ParamSpec
 
 RESOLUTION_MPS = 0.02       # default resolution of the refined occurrence speed
+CONTROL_RATE_HZ = 1000      # the simulator's control periods (its default Imu rate)
 SETTLE_S = 0.3              # simulated time between the reset and the hit
 DEFAULT_SPEEDS = [round(0.25 * k, 2) for k in range(1, 33)]   # 0.25 to 8 m/s
 # A hit the detector could not judge (e.g. its Imu reader fell behind) is fired again.
@@ -55,6 +59,8 @@ class CaseResult:
     resolution_mps: float
     bag: str | None
     trials: list[Trial] = field(default_factory=list)
+    # the swivel damper on the bench: gain, yaw_gain [N m s/rad, N m/rad], loop_delay_s [s]
+    damper: dict | None = None
 
     def as_dict(self) -> dict:
         """As JSON can hold it: a frequency that could not be measured is null."""
@@ -156,32 +162,69 @@ def bench_trial(client, settle_tol: float = 0.005, verdict_timeout: float = 120.
 
 def run_case(case: int, speeds: list[float], resolution: float, out_dir: Path,
              real_time_factor: float, record: bool = True,
-             log: Callable[[str], None] = print) -> CaseResult:
-    """Start the bench for ``case``, search its occurrence speed, stop the bench."""
-    from caster_sim.physics.stability import critical_speed
+             log: Callable[[str], None] = print, damper: dict | None = None,
+             loop: dict | None = None) -> CaseResult:
+    """Start the bench for ``case``, search its occurrence speed, stop the bench.
 
-    from ..bench.client import BenchClient
+    ``damper``: the swivel damper's parameters (gain, yaw_gain, torque_limit_nm) to add it;
+    ``loop``: the simulator's loop parameters (loop_delay_s and the actuator's).
+    """
+    from ..bench.client import DAMPER_ENDPOINTS, REQUIRED_ENDPOINTS, BenchClient
     from ..bench.definition import RECORDER, bench_nodes
     from ..bench.processes import Bench, config_dir
 
     params = CasterParams.from_case(case)
-    hopf = critical_speed(params)
+    hopf = bench_critical_speed(params, damper, loop)
     stamp = time.strftime('%Y%m%d_%H%M%S')
     bag_name = f'occurrence_case{case}_{stamp}'
     out_dir.mkdir(parents=True, exist_ok=True)
     nodes = bench_nodes(case, real_time_factor, config_dir=config_dir(),
                         without=() if record else (RECORDER,), output_dir=str(out_dir),
-                        bag_name=bag_name)
+                        bag_name=bag_name, damper=damper, loop=loop)
     log(f'case {case} (eccentric length {1000 * params.eccentric_length:.0f} mm): '
         f'bench at real-time factor {real_time_factor:g}'
+        + (f', swivel damper gain {damper["gain"]:g} N m s/rad, yaw gain '
+           f'{damper.get("yaw_gain", 0.0):g} N m/rad, loop delay '
+           f'{_loop_delay(loop):g} s' if damper else '')
         + (f', recording {out_dir / bag_name}' if record else ''))
-    with Bench(nodes, log_dir=out_dir / f'{bag_name}_logs'), BenchClient() as client:
+    endpoints = REQUIRED_ENDPOINTS + (DAMPER_ENDPOINTS if damper else ())
+    with Bench(nodes, log_dir=out_dir / f'{bag_name}_logs'), \
+            BenchClient(required_endpoints=endpoints) as client:
         client.wait_ready(timeout=120.0)
         occ, below, trials = search_occurrence(bench_trial(client, log=log), speeds,
                                                resolution, log)
     return CaseResult(case, params.eccentric_length, occ, below,
                       None if hopf is None else hopf.speed, resolution,
-                      str(out_dir / bag_name) if record else None, trials)
+                      str(out_dir / bag_name) if record else None, trials,
+                      None if not damper else {
+                          'gain': float(damper['gain']),
+                          'yaw_gain': float(damper.get('yaw_gain', 0.0)),
+                          'loop_delay_s': _loop_delay(loop)})
+
+
+def _loop_delay(loop: dict | None) -> float:
+    from caster_sim.physics.actuator import LOOP_DELAY_DEFAULT_S
+    return float((loop or {}).get('loop_delay_s', LOOP_DELAY_DEFAULT_S))
+
+
+def bench_critical_speed(params: CasterParams, damper: dict | None = None,
+                         loop: dict | None = None):
+    """Return the linear critical speed (HopfPoint or None) of the bench's caster.
+
+    With the damper: the closed loop's, the simulator's digital loop at CONTROL_RATE_HZ
+    taken as its continuous equivalent (loop delay plus half a control period).
+    """
+    from caster_sim.physics.stability import critical_speed
+    if not damper:
+        return critical_speed(params)
+    from caster_sim.physics.actuator import Actuator, DamperGains, digital_loop_equivalent
+    from caster_sim.physics.closed_loop import loop_critical_speed
+    loop = loop or {}
+    actuator = Actuator(**{k: float(loop[k])
+                           for k in ('torque_limit_nm', 'bandwidth_hz', 'delay_s') if k in loop})
+    gains = DamperGains(gain=float(damper['gain']), yaw_gain=float(damper.get('yaw_gain', 0)))
+    return loop_critical_speed(params, gains, digital_loop_equivalent(
+        actuator, _loop_delay(loop), 1.0 / CONTROL_RATE_HZ))
 
 
 def write_outputs(results: list[CaseResult], out_dir: Path) -> dict[str, str]:
@@ -217,10 +260,13 @@ def _cell(x):
 
 def _plot_occurrence_on_rig(results: list[CaseResult], path: Path) -> None:
     from ..figures import plot_occurrence_speeds
+    damper = results[0].damper if results else None
+    with_damper = (f", swivel damper g={damper['gain']:g} N m s/rad" if damper else '')
     plot_occurrence_speeds([r.eccentric_length_m for r in results],
                            [r.critical_speed_mps for r in results],
-                           [('occurrence speed on the ROS bench',
-                             [r.occurrence_speed_mps for r in results], 'o-b')], path)
+                           [('occurrence speed on the ROS bench' + with_damper,
+                             [r.occurrence_speed_mps for r in results], 'o-b')], path,
+                           'linear critical speed' + (' of the closed loop' if damper else ''))
 
 
 def _plot_from_bag(r: CaseResult, out_dir: Path) -> str | None:
