@@ -16,6 +16,7 @@ definition (checked on its syntax tree: launch is not installable here).
 from __future__ import annotations
 
 import ast
+import dataclasses
 import json
 import math
 import os
@@ -260,12 +261,13 @@ def test_launch_file_starts_what_caster_bench_run_starts():
     var = loop.target.id
     call = loop.iter
     assert [ast.unparse(a) for a in call.args] == ['case', 'real_time_factor']
-    assert {k.arg for k in call.keywords} == {'config_dir'}
+    assert {k.arg: ast.unparse(k.value) for k in call.keywords} == {
+        'config_dir': 'config_dir', 'damper': 'damper'}
     assert not {k.arg for k in call.keywords} & {'without', 'nodes'}, 'the whole bench'
 
     # ... with the same arguments as `caster-bench run` gives them
     declared = {c.args[0].value for c in _calls(tree, 'DeclareLaunchArgument')}
-    assert {'case', 'real_time_factor'} <= declared
+    assert {'case', 'real_time_factor', 'damper_gain'} <= declared
     assigns = {t.id: ast.unparse(n.value) for n in ast.walk(tree) if isinstance(n, ast.Assign)
                for t in n.targets if isinstance(t, ast.Name)}
     assert assigns['case'] == "int(LaunchConfiguration('case').perform(context))"
@@ -274,6 +276,10 @@ def test_launch_file_starts_what_caster_bench_run_starts():
     assert assigns['config_dir'] == \
         "os.path.join(get_package_share_directory(CONFIG_PACKAGE), 'config')"
     assert assigns['overrides'] == f'dict({var}.parameters)'
+    # damper_gain:=G is caster-bench run --damper G: the damper's gain, none at 0
+    assert assigns['damper_gain'] == \
+        "float(LaunchConfiguration('damper_gain').perform(context))"
+    assert assigns['damper'] == "{'gain': damper_gain} if damper_gain != 0.0 else None"
 
     # one Node per entry: its executable, node name, parameter files and -p values
     nodes = _calls(tree, 'Node')
@@ -313,6 +319,17 @@ def test_bench_definition_is_the_four_nodes_with_their_parameter_files():
                                    'wait_for_subscribers': 1, 'use_sim_time': False}
     with pytest.raises(ValueError, match='case=8'):
         bench_nodes(8, 1.0, config_dir=str(share))
+    # the damper joins last, the simulator waits for its Imu reader too and gets the loop's
+    damped = bench_nodes(3, 2.5, config_dir=config_dir(), without=[RECORDER],
+                         damper={'gain': 0.01}, loop={'loop_delay_s': 0.002})
+    assert damped[:-1] == [dataclasses.replace(p, parameters=dict(
+        p.parameters, **({'wait_for_subscribers': 2, 'loop_delay_s': 0.002}
+                         if p.name == 'caster_sim' else {}))) for p in procs]
+    assert (damped[-1].executable, damped[-1].name) == ('swivel_damper_node', 'swivel_damper')
+    assert damped[-1].parameters == {'use_sim_time': False, 'gain': 0.01}
+    assert damped[-1].params_files == procs[0].params_files
+    with pytest.raises(ValueError, match='gains'):
+        bench_nodes(1, 1.0, config_dir=str(share), damper={'gains': 0.01})
     cmd = command_line(procs[2])
     assert cmd[0].endswith('/lib/caster_bench/pendulum_node') and os.access(cmd[0], os.X_OK)
     assert cmd[1:4] == ['--ros-args', '-r', '__node:=pendulum']
