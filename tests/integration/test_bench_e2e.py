@@ -222,13 +222,22 @@ def test_run_rejects_bad_arguments_with_the_limit(ros_env):
 def test_run_bench_proves_every_sample_in_the_bag(ros_env, tmp_path):
     # The bag's end is proved by the simulator's final /clock; the detector's losses come
     # with its verdict (/shimmy/verdict), not from /diagnostics text.
+    mine = tmp_path / 'mine.yaml'          # a user's file: run says it applied it, last
+    mine.write_text('/**:\n  ros__parameters:\n    noise_seed: 0\n')
     r = subprocess.run(['caster-bench', 'run', '--bench', '--json', '--speed', '0.3',
-                        '--duration', '4', '--fire-at', '1', '--bag-dir', str(tmp_path)],
+                        '--duration', '4', '--fire-at', '1', '--bag-dir', str(tmp_path),
+                        '--params-file', str(mine)],
                        env=ros_env, capture_output=True, text=True, timeout=240)
     assert r.returncode == 0, r.stdout + r.stderr
     out = json.loads(r.stdout)
     assert out['imu_lost'] == 0 and out['imu_loss'].startswith('0 lost'), out
     assert out['detector_imu_lost'] == 0 and out['imu_in_bag'] > 3000, out
+    share = Path(config_dir())
+    said = [ln for ln in r.stderr.splitlines() if 'parameter files of' in ln]
+    assert said == [
+        'caster-bench run: parameter files of /caster_sim, /treadmill, /pendulum, '
+        '/shimmy_detector (later ones win): '
+        f"{share / 'defaults.yaml'}, {share / 'case1.yaml'}, {mine}"], r.stderr
 
 
 # --- launch/bench.launch.py ------------------------------------------------------------------

@@ -321,6 +321,9 @@ def write_outputs(result: ChartResult, out_dir, plot: bool = True) -> dict[str, 
     return {k: str(v) for k, v in files.items()}
 
 
+COLUMN_MM = 1.0     # largest width of a design's column of verdicts on the chart [mm]
+
+
 def plot_chart(result: ChartResult, path) -> Path:
     """Plot eccentric length [mm] x speed [m/s] to ``path``; return the path.
 
@@ -334,7 +337,7 @@ def plot_chart(result: ChartResult, path) -> Path:
 
     from caster_sim.physics.params import CasterParams
 
-    from ..figures import plt, save_figure  # selects the Agg backend
+    from ..figures import plain_log_ticks, plt, save_figure  # selects the Agg backend
     from .designs import E_MAX, E_MIN, mass_properties
 
     path = Path(path)
@@ -345,7 +348,7 @@ def plot_chart(result: ChartResult, path) -> Path:
     n = len(groups)
     cols = min(n, 3)
     rows = int(math.ceil(n / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 4.2 * rows), dpi=110,
+    fig, axes = plt.subplots(rows, cols, figsize=(5.6 * cols, 5.2 * rows), dpi=110,
                              squeeze=False)
     speeds = np.asarray(grid.speeds)
     # Speed cell edges: midway between grid speeds (geometric midpoints).
@@ -356,15 +359,15 @@ def plot_chart(result: ChartResult, path) -> Path:
         v_edges = np.array([speeds[0] * 0.95, speeds[0] * 1.05])
     for ax, (group, idx) in zip(axes.flat, groups.items()):
         e = np.array([grid.designs[d].eccentric_length for d in idx]) * 1000
-        if len(e) > 1:
-            em = 0.5 * (e[:-1] + e[1:])
-            e_edges = np.concatenate([[e[0] - (em[0] - e[0])], em, [e[-1] + (e[-1] - em[-1])]])
-        else:
-            e_edges = np.array([e[0] - 2.5, e[0] + 2.5])
-        shim = np.array([[1.0 if r.get('shimmy') is True else 0.0 for r in result.points[d]]
-                         for d in idx])
-        ax.pcolormesh(e_edges, v_edges, shim.T, cmap=ListedColormap(
-            ['#ffffff', '#f4a582']), vmin=0, vmax=1, shading='flat')
+        # Each design's verdicts in a column at most COLUMN_MM wide: the chart knows the
+        # verdicts at the designs, not between them.
+        half = 0.5 * min(COLUMN_MM, float(np.min(np.diff(e))) if len(e) > 1 else COLUMN_MM)
+        pad = max(2.5, half)
+        for ee, d in zip(e, idx):
+            shim = np.array([[1.0 if r.get('shimmy') is True else 0.0
+                              for r in result.points[d]]])
+            ax.pcolormesh([ee - half, ee + half], v_edges, shim.T, cmap=ListedColormap(
+                ['#ffffff', '#f4a582']), vmin=0, vmax=1, shading='flat')
         rws = [result.designs[d] for d in idx]
         # Linear critical speed: a smooth curve through Table II (interpolated) when the
         # designs are pure Table II designs, else at the designs only.
@@ -378,6 +381,7 @@ def plot_chart(result: ChartResult, path) -> Path:
                 h = critical_speed(CasterParams(**pp, case=None))
                 vc_fine.append(np.nan if h is None else h.speed)
             ax.plot(e_fine * 1000, vc_fine, color='tab:blue', lw=1.4,
+                    marker='D' if len(e) == 1 else None, ms=4,
                     label='linear critical speed')
         else:
             ax.plot(e, [np.nan if r['critical_speed_mps'] is None else r['critical_speed_mps']
@@ -407,9 +411,10 @@ def plot_chart(result: ChartResult, path) -> Path:
                 ax.plot([ee, ee], b, color='tab:purple', lw=6, alpha=0.7,
                         solid_capstyle='butt')
                 ax.plot([ee], [b[0]], marker='_', ms=10, mew=2, color='tab:purple')
-        ax.set_xlim(e_edges[0], e_edges[-1])
+        ax.set_xlim(e[0] - pad, e[-1] + pad)
         ax.set_yscale('log')
         ax.set_ylim(v_edges[0], v_edges[-1])
+        plain_log_ticks(ax.yaxis)
         ax.set_xlabel('eccentric length r_a + r_p [mm]')
         ax.set_ylabel('roller speed [m/s]')
         fixed = [f'{nm}={v:g}' for nm, v in grid.base.items()]
@@ -417,11 +422,14 @@ def plot_chart(result: ChartResult, path) -> Path:
         ax.set_title(title, fontsize=9)
         ax.grid(alpha=0.3, which='both')
         handles, _ = ax.get_legend_handles_labels()
-        handles += [Patch(color='#f4a582', label='shimmy (vibration > 10 s after the hit)'),
+        handles += [Patch(color='#f4a582', label='shimmy (vibration > 10 s after the hit), '
+                          'at each design'),
                     Patch(color='tab:purple', alpha=0.7,
                           label='bistable: a stable limit cycle, and straight\n'
                                 'running survives the hit (empty: no bar)')]
-        ax.legend(handles=handles, fontsize=6.5, loc='lower right', framealpha=0.9)
+        # below the panel, never on the data
+        ax.legend(handles=handles, fontsize=6.5, loc='upper center', ncol=2,
+                  bbox_to_anchor=(0.5, -0.16), frameon=False)
     for ax in list(axes.flat)[n:]:
         ax.set_visible(False)
     fig.suptitle('Design chart: shimmy of the caster (Ioi et al. model)', fontsize=10)

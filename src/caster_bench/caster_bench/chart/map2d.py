@@ -66,6 +66,8 @@ class MapResult:
     bistable: list | None = None                     # (x, v_lo, v_hi) bands
     notes: list = field(default_factory=list)
     stats: dict = field(default_factory=dict)
+    # the speed axis's sample columns: x, critical, occurrence, persistence speed [m/s]
+    columns: list | None = None
 
     def as_json(self) -> dict:
         """Return the map as a JSON-ready dict (nan critical speeds as null)."""
@@ -73,7 +75,40 @@ class MapResult:
         return {'x': self.x.as_json(), 'y': self.y.as_json(), 'speed_axis': self.speed_axis,
                 'speed_mps': self.level, 'critical_speed_mps': vc,
                 'hit_boundary': self.hit, 'persistence_boundary': self.persistent,
-                'bistable': self.bistable, 'notes': self.notes, 'stats': self.stats}
+                'bistable': self.bistable, 'notes': self.notes, 'stats': self.stats,
+                'summary': self.summary()}
+
+    def _design(self, flat_index: int) -> dict:
+        """Return the variables' values of the design at ``flat_index`` of the map."""
+        if self.speed_axis:
+            return {self.x.name: float(self.x.values[flat_index])}
+        i, j = np.unravel_index(flat_index, self.critical_speed.shape)
+        return {self.x.name: float(self.x.values[i]), self.y.name: float(self.y.values[j])}
+
+    def summary(self) -> dict:
+        """Return the map's answer: the range of the critical speed and where it lies.
+
+        ``designs``; ``no_critical_speed`` (designs stable up to 15 m/s); the lowest and
+        highest critical speed [m/s] and their designs; with a speed V (no speed axis) the
+        designs that run straight stably at V (critical speed above V or none); with the
+        speed axis the sample columns: critical, occurrence and persistence speed [m/s].
+        """
+        vc = self.critical_speed
+        finite = np.isfinite(vc)
+        out: dict = {'designs': int(vc.size), 'no_critical_speed': int(np.sum(~finite))}
+        if finite.any():
+            lo, hi = int(np.nanargmin(vc)), int(np.nanargmax(vc))
+            out.update(critical_speed_min_mps=float(vc.flat[lo]), at_min=self._design(lo),
+                       critical_speed_max_mps=float(vc.flat[hi]), at_max=self._design(hi))
+        if self.level is not None:
+            out['stable_at_speed'] = int(np.sum(~finite | (vc > self.level)))
+        if self.columns is not None:
+            out['columns'] = self.columns
+        return out
+
+
+def _finite_or_none(v):
+    return None if v is None or not math.isfinite(v) else float(v)
 
 
 def linear_map(design: Design, x: Axis, y: Axis) -> tuple[np.ndarray, dict]:
@@ -109,6 +144,9 @@ def compute_map(design: Design, x: Axis, y: Axis, engine=None, speed: float | No
         res.bistable = [[float(a), s, None if math.isnan(c) else float(c)]
                         for a, s, c in zip(xs, per, crit)
                         if s is not None and (math.isnan(c) or s < c)]
+        res.columns = [{x.name: float(a), 'critical_speed_mps': _finite_or_none(c),
+                        'occurrence_speed_mps': o.speed, 'persistence_speed_mps': s}
+                       for a, c, o, s in zip(xs, crit, occ, per)]
         return res
     for a in xs:
         col = design.with_values(**{x.name: float(a)})
@@ -165,10 +203,12 @@ def write_map(res: MapResult, out_dir, plot: bool = True) -> dict[str, str]:
 def plot_map(res: MapResult, path) -> Path:
     """Contours of the critical speed (two variables) or the Hopf curve (with speed)."""
     from matplotlib.colors import LogNorm
+    from matplotlib.patches import Patch
 
     from ..figures import plt, save_figure
-    fig, ax = plt.subplots(figsize=(6.6, 4.8), dpi=110)
+    fig, ax = plt.subplots(figsize=(6.6, 5.6), dpi=110)
     xs = res.x.values
+    extra = []                  # legend entries of the filled areas
     if res.speed_axis:
         vc = res.critical_speed
         ax.fill_between(xs, np.where(np.isnan(vc), res.y.hi, vc), res.y.hi,
@@ -202,11 +242,18 @@ def plot_map(res: MapResult, path) -> Path:
         if np.isnan(res.critical_speed).any():
             ax.contourf(xs, ys, np.isnan(res.critical_speed.T).astype(float), levels=[0.5, 2],
                         colors=['#dddddd'])
+            extra.append(Patch(color='#dddddd', label='no critical speed up to 15 m/s '
+                               '(stable at every speed)'))
         if res.level is not None:
             ax.contour(xs, ys, vc, levels=[res.level], colors='tab:red', linewidths=1.8)
+            # the side that shimmies at that speed: critical speed below it
+            ax.contourf(xs, ys, vc.filled(np.inf), levels=[0.0, res.level], colors='none',
+                        hatches=['///'])
+            extra.append(Patch(facecolor='none', edgecolor='k', hatch='///',
+                               label=f'linearly unstable at {res.level:g} m/s: shimmy'))
             ax.plot([], [], color='tab:red', label=f'linear boundary at {res.level:g} m/s')
             if res.hit:
-                ax.plot(*zip(*res.hit), 'o', color='tab:orange', ms=4,
+                ax.plot(*zip(*res.hit), 'o', color='tab:orange', ms=7, mfc='none', mew=1.5,
                         label=f"paper's criterion boundary at {res.level:g} m/s")
             if res.persistent:
                 ax.plot(*zip(*res.persistent), 's', color='tab:purple', ms=3,
@@ -215,7 +262,10 @@ def plot_map(res: MapResult, path) -> Path:
                 ax.plot([a, a], [lo, hi], color='tab:purple', lw=4, alpha=0.6)
         ax.set_ylabel(f'{res.y.name} [{res.y.unit}]')
     ax.set_xlabel(f'{res.x.name} [{res.x.unit}]')
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=7, loc='best', framealpha=0.9)
-    ax.set_title('critical speed map (linear: Hopf continuation)', fontsize=9)
+    handles = ax.get_legend_handles_labels()[0] + extra
+    if handles:     # below the axes, never on the data
+        ax.legend(handles=handles, fontsize=7, loc='upper center',
+                  bbox_to_anchor=(0.5, -0.14), ncol=2, frameon=False)
+    ax.set_title('shimmy boundaries over the design and the speed' if res.speed_axis else
+                 'critical speed map (linear: Hopf continuation)', fontsize=9)
     return save_figure(fig, path)

@@ -245,6 +245,21 @@ class SweepInterrupted(RuntimeError):
 
 # ---------------------------------------------------------------------------- executors
 
+def workers_text(workers: int, kind: str) -> str:
+    """Say where the work runs: ``kind`` an executor's ``name``, ``workers`` its count.
+
+    ``2 local worker processes``, ``this process (serial)``, ``3 Dask workers``.
+    """
+    n = int(workers)
+    if kind == 'serial':
+        return 'this process (serial)'
+    if kind == 'processes':
+        return f'{n} local worker process' + ('es' if n != 1 else '')
+    if kind == 'dask':
+        return f'{n} Dask worker' + ('s' if n != 1 else '')
+    return f'{n} {kind} worker' + ('s' if n != 1 else '')
+
+
 class SerialExecutor:
     """Every chunk in this process, one after the other (for one worker and for tests)."""
 

@@ -6,8 +6,6 @@ of them); the design is a case, a parameter file and --set as for ``caster-bench
 
 from __future__ import annotations
 
-import sys
-
 from caster_sim.physics.params import ParameterError, ParamSpec, check_speed
 
 from ._common import print_json
@@ -68,17 +66,61 @@ def run_map(args) -> int:
         if engine is not None:
             engine.close()
     files = write_map(res, args.out, plot=not args.no_plot)
-    summary = {'x': x.as_json(), 'y': y.as_json(), 'speed_mps': speed,
-               'hit_boundary': res.hit, 'persistence_boundary': res.persistent,
-               'bistable': res.bistable, 'notes': res.notes, 'stats': res.stats,
-               'files': files}
     if args.json:
-        print_json(summary)
+        print_json({'x': x.as_json(), 'y': y.as_json(), 'speed_mps': speed,
+                    'summary': res.summary(), 'hit_boundary': res.hit,
+                    'persistence_boundary': res.persistent, 'bistable': res.bistable,
+                    'notes': res.notes, 'stats': res.stats, 'files': files})
         return 0
-    print(f'map: {x.name} x {y.name}, {n} points per axis; linear map: {res.stats}',
-          file=sys.stderr)
+    for line in describe(res):
+        print(line)
     for k, v in files.items():
         print(f'  {k}: {v}')
     for note in res.notes:
         print(f'  note: {note}')
     return 0
+
+
+def _at(values: dict, units: dict) -> str:
+    return ', '.join(f'{k}={v:.4g}{units.get(k, "")}' for k, v in values.items())
+
+
+def describe(res) -> list[str]:
+    """Return the map's answer in words (:meth:`MapResult.summary`), one line each."""
+    s, x, y = res.summary(), res.x, res.y
+    units = {x.name: f' {x.unit}', y.name: f' {y.unit}'}
+    axes = (f'{x.name} {x.lo:g} to {x.hi:g} {x.unit}' + (
+        f' x speed {y.lo:g} to {y.hi:g} m/s' if res.speed_axis else
+        f' x {y.name} {y.lo:g} to {y.hi:g} {y.unit}'))
+    out = [f'map {axes}: {s["designs"]} designs']
+    if 'critical_speed_min_mps' in s:
+        out.append(f'  linear critical speed from {s["critical_speed_min_mps"]:.3f} m/s ('
+                   f'{_at(s["at_min"], units)}) to {s["critical_speed_max_mps"]:.3f} m/s ('
+                   f'{_at(s["at_max"], units)})')
+    if s['no_critical_speed']:
+        out.append(f'  {s["no_critical_speed"]} of {s["designs"]} designs '
+                   f'({100 * s["no_critical_speed"] / s["designs"]:.1f} %) have no critical '
+                   'speed up to 15 m/s: straight running stays stable at every speed')
+    if 'stable_at_speed' in s:
+        n = s['stable_at_speed']
+        out.append(f'  at {res.level:g} m/s: {n} of {s["designs"]} designs '
+                   f'({100 * n / s["designs"]:.1f} %) run straight stably (linear), the '
+                   'others are linearly unstable: they shimmy')
+        for name, points in (("paper's criterion (20 N hit, 10 s)", res.hit),
+                             ('persistence (a stable limit cycle)', res.persistent)):
+            if points:
+                out.append(f'  {name} boundary at {res.level:g} m/s: '
+                           + '; '.join(f'{y.name}={b:.4g} at {x.name}={a:.4g}'
+                                       for a, b in points))
+    for c in s.get('columns', []):
+        def v(key):
+            return 'none up to 15' if c[key] is None else f'{c[key]:.3f}'
+        out.append(f'  {x.name}={c[x.name]:.4g} {x.unit}: critical speed '
+                   f'{v("critical_speed_mps")} m/s, occurrence speed '
+                   f'{v("occurrence_speed_mps")} m/s, lowest stable limit cycle '
+                   f'{v("persistence_speed_mps")} m/s')
+    st = res.stats
+    if 'scanned' in st:
+        out.append(f'  (linear map: {st["scanned"]} designs scanned over the speed, '
+                   f'{st["continued"]} continued from a neighbour)')
+    return out

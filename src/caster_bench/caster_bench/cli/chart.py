@@ -163,7 +163,7 @@ def make_cache(args, use: bool = True):
 def run(args) -> int:
     """Run ``caster-bench chart``; return the exit status."""
     from caster_bench.chart.chart import compute_chart, write_outputs
-    from caster_bench.chart.sweep import Progress, SweepEngine, SweepInterrupted
+    from caster_bench.chart.sweep import Progress, SweepEngine, SweepInterrupted, workers_text
     from caster_sim.physics.shimmy import THRESHOLD_MPS2
 
     if args.x or args.y:
@@ -197,7 +197,7 @@ def run(args) -> int:
               persistence=not args.no_persistence, **loop)
     if not args.quiet:
         print(f'chart: {len(grid.designs)} designs x {len(grid.speeds)} speeds = '
-              f'{grid.n_points} points on {executor.workers} {executor.name} worker(s)'
+              f'{grid.n_points} points on {workers_text(executor.workers, executor.name)}'
               + (f', cache {cache.directory} ({len(cache)} points stored)' if cache else ''),
               file=sys.stderr)
     try:
@@ -283,8 +283,9 @@ def _print_table(result) -> None:
 
 
 def _print_benchmark(f: dict) -> None:
+    from caster_bench.chart.sweep import workers_text
     print(f"bench: {f['points']} points ({f['grid_points']} on the grid) x {f['run_s']:g} s = "
           f"{f['simulated_s']:g} simulated s ({f['integrated_s']:.0f} s integrated)")
-    print(f"  chart {f['wall_s']:.2f} s on {f['workers']} {f['executor']} worker(s); "
+    print(f"  chart {f['wall_s']:.2f} s on {workers_text(f['workers'], f['executor'])}; "
           f"plain simulate() loop {f['baseline_wall_s']:.2f} s; ratio {f['speedup']:.2f}; "
           f"verdicts agree: {f['verdicts_agree']}")

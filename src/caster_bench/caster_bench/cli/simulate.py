@@ -65,7 +65,11 @@ def run(args) -> int:
         'shimmy': None if verdict is None else verdict.shimmy,
         'amplitude_mps2': shimmy.amplitude(a[last]),
         'frequency_hz': finite_or_none(shimmy.dominant_frequency(traj.t[last], a[last])),
+        # the verdict on the run's clock, as every command gives it, and after the hit
+        't_hit_s': pulse.t_start,
         'verdict_time_s': None if verdict is None else verdict.t_verdict,
+        'verdict_after_hit_s': None if verdict is None else round(
+            verdict.t_verdict - pulse.t_start, 9),
     }
     if args.plot:
         state = {None: 'no verdict (run too short)', True: 'shimmy', False: 'decayed'}
@@ -73,7 +77,8 @@ def run(args) -> int:
         plot_lateral_acceleration(traj.t, a, args.plot,
                                   f'Case {args.case}, v = {speed:g} m/s (simulation)',
                                   t_hit=pulse.t_start, threshold=threshold,
-                                  note=state[result['shimmy']])
+                                  note=state[result['shimmy']],
+                                  t_verdict=result['verdict_time_s'])
     if args.csv:
         from ..identify.records import write_csv
         write_csv(str(args.csv), traj.t, a)
@@ -81,10 +86,12 @@ def run(args) -> int:
     if args.json:
         print_json(result)
     else:
+        after = ('' if verdict is None else f"t = {result['verdict_time_s']:.3f} s, "
+                 f"{result['verdict_after_hit_s']:.3f} s after the hit at "
+                 f't = {pulse.t_start:g} s')
         verdict_text = {None: 'no verdict: the run ends before ten seconds after the hit',
-                        True: 'SHIMMY (vibration continued ten seconds after the hit)',
-                        False: f"no shimmy (decayed at t = {result['verdict_time_s']:.3f} s)"
-                        if verdict else ''}[result['shimmy']]
+                        True: f'SHIMMY (vibration continued ten seconds after the hit: {after})',
+                        False: f'no shimmy (decayed at {after})'}[result['shimmy']]
         print(f'case {args.case}, v = {speed:g} m/s: {verdict_text}')
         f = result['frequency_hz']
         print(f"  amplitude over the last second: {result['amplitude_mps2']:.3f} m/s^2, "

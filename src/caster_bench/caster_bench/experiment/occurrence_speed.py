@@ -39,9 +39,9 @@ class Trial:
     """One hit at one speed: the detector's verdict and what it measured."""
 
     speed_mps: float
-    t_hit_s: float
+    t_hit_s: float                  # simulated time of the hit [s]
     shimmy: bool
-    verdict_time_s: float
+    verdict_time_s: float           # simulated time of the verdict [s], as every command
     amplitude_mps2: float
     frequency_hz: float
     imu_lost: int
@@ -63,8 +63,14 @@ class CaseResult:
     damper: dict | None = None
 
     def as_dict(self) -> dict:
-        """As JSON can hold it: a frequency that could not be measured is null."""
-        return _finite(asdict(self))
+        """As JSON can hold it: a frequency that could not be measured is null.
+
+        Each trial also says its verdict's time after the hit (``verdict_after_hit_s``).
+        """
+        out = _finite(asdict(self))
+        for t in out['trials']:
+            t['verdict_after_hit_s'] = round(t['verdict_time_s'] - t['t_hit_s'], 9)
+        return out
 
 
 def _finite(x):
@@ -283,8 +289,11 @@ def _plot_from_bag(r: CaseResult, out_dir: Path) -> str | None:
         if abs(hit.t_hit_s - target.t_hit_s) < 1e-3:
             t, a = response(rec, hit, before=0.5)
             path = out_dir / f'fig_case{r.case}_{target.speed_mps:.3f}mps.png'
+            verdict = hit.recomputed_verdict_time_s
             plot_lateral_acceleration(t, a, path, f'Case {r.case}, v = {target.speed_mps:.3f} '
                                       'm/s (ROS bench, read from the bag)', t_hit=0.0,
-                                      threshold=hit.threshold_mps2)
+                                      threshold=hit.threshold_mps2, note='shimmy',
+                                      t_verdict=None if verdict is None
+                                      else verdict - hit.t_hit_s)
             return str(path)
     return None

@@ -25,13 +25,13 @@ from .timing import best_of
 from ..chart.inverse import (_crit, _none, find_intervals, hit_task, persistence_verdicts,
                              safe_linear, vary)
 from ..chart.map2d import linear_map
-from ..chart.sweep import warm_up
+from ..chart.sweep import warm_up, workers_text
 
 BRUTE_POINTS = 20   # per axis
 
 
-def _best(fn):
-    return best_of(fn, 3)
+def _best(fn, repeats: int = 3):
+    return best_of(fn, repeats)
 
 
 def _brute(design, names_values):
@@ -60,7 +60,7 @@ def benchmark_map(design, x, y) -> dict:
         fig['continuation'] = stats
         stride_y = max(1, y.n // BRUTE_POINTS)
         t_scan, vs = _best(lambda: hopf.critical_speeds(design.arrays(
-            **{x.name: xs[:, None], y.name: ys[None, :]})), repeat=1)
+            **{x.name: xs[:, None], y.name: ys[None, :]})), repeats=1)
         fig['scan_wall_s'] = t_scan
         fig['scan_ratio'] = t_scan / t_map
         fig['scan_max_rel_diff'] = float(np.nanmax(np.abs(vc / vs - 1)))
@@ -170,7 +170,7 @@ def print_vary_benchmark(f: dict) -> None:
     """Print the figures of :func:`benchmark_vary`."""
     a = f['answer']
     print(f"design --vary {a['parameter']} up to {a['max_speed_mps']:g} m/s, all criteria: "
-          f"{f['wall_s']:.2f} s on {f['workers']} {f['executor']} worker(s) "
+          f"{f['wall_s']:.2f} s on {workers_text(f['workers'], f['executor'])} "
           f"({a['work']})")
     print('  its phases: ' + ', '.join(f'{k} {v:.2f} s' for k, v in f['phase_wall_s'].items()))
     print(f"  brute-force grid ({f['brute_values']} values): hit {f['brute_hit_wall_s']:.2f} s"
