@@ -23,6 +23,21 @@ def _verdict_text(h: HitAnalysis) -> str:
     return s
 
 
+def _mark_verdict(ax, h: HitAnalysis) -> None:
+    """Draw the end of the ten seconds and the verdict, told apart where they coincide."""
+    verdict = (None if h.recomputed_verdict_time_s is None
+               else h.recomputed_verdict_time_s - h.t_hit_s)
+    if verdict is not None and abs(verdict - h.duration_s) < 1e-6:     # shimmy: the same
+        ax.axvline(h.duration_s, color='tab:red', ls='--', lw=1.2,
+                   label=f'{h.duration_s:g} s after the hit: the verdict (shimmy)')
+        return
+    ax.axvline(h.duration_s, color='tab:red', ls='--', lw=1.0,
+               label=f'{h.duration_s:g} s after the hit')
+    if verdict is not None:
+        ax.axvline(verdict, color='k', ls='-.', lw=1.0,
+                   label=f'verdict (decayed) at {verdict:.3f} s')
+
+
 def plot_hits(rec: Recording, hits: list[HitAnalysis], out_dir: str) -> list[str]:
     """Write ``hit_NN.png`` per hit and ``spectrum.png``; returns the paths."""
     # matplotlib (slow to import) only when plotting; ..figures selects the Agg backend
@@ -35,22 +50,21 @@ def plot_hits(rec: Recording, hits: list[HitAnalysis], out_dir: str) -> list[str
         fig, (ax, zoom) = plt.subplots(2, 1, figsize=(8, 5.6),
                                        gridspec_kw={'height_ratios': [3, 2]})
         ax.plot(t, a, lw=0.5, color='tab:blue', label='lateral acceleration')
+        ax.axvline(0.0, color='tab:green', lw=0.8, zorder=1, label='the hit')   # under it
         ax.axhline(h.threshold_mps2, color='gray', ls=':', lw=0.8)
         ax.axhline(-h.threshold_mps2, color='gray', ls=':', lw=0.8,
                    label=f'±{h.threshold_mps2:g} m/s² (threshold)')
-        ax.axvline(h.duration_s, color='tab:red', ls='--', lw=0.8,
-                   label=f'{h.duration_s:g} s after the hit')
-        if h.recomputed_verdict_time_s is not None:
-            ax.axvline(h.recomputed_verdict_time_s - h.t_hit_s, color='k', lw=0.8,
-                       label='verdict')
+        _mark_verdict(ax, h)
         speed = 'n/a' if h.roller_speed_mps is None else f'{h.roller_speed_mps:.2f} m/s'
         freq = 'n/a' if not math.isfinite(h.frequency_hz) else f'{h.frequency_hz:.1f} Hz'
-        ax.set_title(f'hit {h.index} at t={h.t_hit_s:.3f} s, roller {speed}, {freq}\n'
+        fig.suptitle(f'hit {h.index} at t={h.t_hit_s:.3f} s, roller {speed}, {freq}\n'
                      + _verdict_text(h), fontsize=9)
         ax.set_xlabel('time after the hit [s]')
         ax.set_ylabel('lateral acceleration [m/s²]')
         ax.grid(True, lw=0.3)
-        ax.legend(fontsize=7, loc='upper right')
+        # above the axes, never on the data
+        ax.legend(fontsize=7, loc='lower left', bbox_to_anchor=(0.0, 1.0), ncol=3,
+                  frameon=False, borderaxespad=0.2)
         sel = t <= 0.5
         zoom.plot(t[sel], a[sel], lw=0.8, color='tab:blue', marker='.', ms=1.5)
         zoom.set_xlabel('time after the hit [s] (first 0.5 s)')
@@ -77,7 +91,8 @@ def plot_hits(rec: Recording, hits: list[HitAnalysis], out_dir: str) -> list[str
     ax.set_ylabel('amplitude [m/s²]')
     ax.set_title("lateral acceleration spectrum of each hit's response (Hann window)",
                  fontsize=9)
-    ax.grid(True, which='both', lw=0.3)
+    ax.grid(True, which='major', lw=0.3)
+    ax.grid(True, which='minor', lw=0.2, alpha=0.3)
     if hits:
         ax.legend(fontsize=7)
     paths.append(str(save_figure(fig, os.path.join(out_dir, 'spectrum.png'), dpi=110)))

@@ -260,12 +260,12 @@ def _plot_vary(design, res, out_dir: Path) -> Path:
 
     from caster_sim.physics import hopf
 
-    from ..figures import plt, save_figure
+    from ..figures import plain_log_ticks, plt, save_figure
     name = res.parameter
     lo, hi = res.range
     xs = np.linspace(lo, hi, 400)
     vc = hopf.critical_speeds(design.arrays(**{name: xs}))
-    fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=110)
+    fig, ax = plt.subplots(figsize=(6.4, 4.8), dpi=110)
     ax.plot(xs, vc, color='tab:blue', lw=1.5, label='linear critical speed')
     ax.axhline(res.max_speed_mps, color='k', lw=1, ls='--', label='required speed')
     for k, (label, iv, y) in enumerate((('linear', res.safe_linear, 0.06),
@@ -276,8 +276,10 @@ def _plot_vary(design, res, out_dir: Path) -> Path:
                        label=f'safe: {label}')
     handles, labels = ax.get_legend_handles_labels()
     uniq = dict(zip(labels, handles))
-    ax.legend(uniq.values(), uniq.keys(), fontsize=7)
+    ax.legend(uniq.values(), uniq.keys(), fontsize=7, loc='upper center',
+              bbox_to_anchor=(0.5, -0.14), ncol=3, frameon=False)    # never on the data
     ax.set_yscale('log')
+    plain_log_ticks(ax.yaxis)
     ax.set_xlabel(f'{name} [{res.unit}]')
     ax.set_ylabel('speed [m/s]')
     ax.grid(alpha=0.3, which='both')
