@@ -17,18 +17,14 @@ from types import SimpleNamespace
 import pytest
 
 from caster_bench.chart.sweep import workers_text
-from caster_bench.cli.main import main
+from tests.design.test_design_cli import run_main
 from tests.physics import reference_model as rm
 
 
 def _cli(capsys, *args):
     """Run `caster-bench ARGS` in this process: returncode, stdout, stderr."""
-    try:
-        code = main(list(args))
-    except SystemExit as exc:
-        code = exc.code
-    out, err = capsys.readouterr()
-    return SimpleNamespace(returncode=code, stdout=out, stderr=err)
+    return SimpleNamespace(**dict(zip(('returncode', 'stdout', 'stderr'),
+                                      run_main(capsys, *args))))
 
 
 MAP = ('chart', '--x', 'e=0.02:0.05', '--y', 'c_A=0.005:0.05', '--points', '12')
