@@ -118,6 +118,23 @@ def pytest_collection_modifyitems(config, items):
     items[:] = [i for g in heavy + light for i in groups[g]]
 
 
+def pytest_collection_finish(session):
+    """Refuse to run when ``--dist loadgroup`` did not group the tests (an xdist worker).
+
+    xdist marks each test's node id with its group (``...@group``); a pytest that keeps node
+    ids elsewhere (9.2) leaves them unmarked, and the groups' tests then run on any worker,
+    apart from their module's fixtures and the earlier tests whose output they read.
+    """
+    config = session.config
+    if not hasattr(config, 'workerinput') or not getattr(config.option, 'loadgroup', False):
+        return
+    ungrouped = [i.nodeid for i in session.items if '@' not in i.nodeid]
+    if ungrouped:
+        raise pytest.UsageError(
+            f'--dist loadgroup did not group {len(ungrouped)} tests (first: {ungrouped[0]}): '
+            f'pytest {pytest.__version__} with this pytest-xdist; see requirements.txt')
+
+
 def pytest_report_header(config):
     """Return the header line of the run: its ROS_DOMAIN_ID and discovery range."""
     return (f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')} "

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import subprocess
 from pathlib import Path
 
@@ -59,9 +60,20 @@ def run(text: str, scratch: Path, env: dict, timeout: float, prelude: list[str] 
     """Run one command line with bash (after the ``prelude`` lines); its CompletedProcess."""
     script = '\n'.join([*prelude, text])
     env = dict(env, CASTER_DOCS_SCRATCH=str(scratch))
-    return subprocess.run(['bash', '-c', script], cwd=cwd_for(text, scratch), env=env,
-                          capture_output=True, text=True, timeout=timeout,
-                          stdin=subprocess.DEVNULL, **kw)
+    # A group of its own, killed whole on a timeout: subprocess.run would kill bash alone and
+    # then wait for ever on the pipes its children (nodes, a nested pytest) still hold.
+    with subprocess.Popen(['bash', '-c', script], cwd=cwd_for(text, scratch), env=env,
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                          stdin=subprocess.DEVNULL, start_new_session=True, **kw) as proc:
+        try:
+            out, err = proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            out, err = proc.communicate()
+            raise AssertionError(f'$ {text}\nstill running after {timeout:g} s (killed)\n'
+                                 f'--- stdout ---\n{out[-4000:]}\n--- stderr ---\n'
+                                 f'{err[-4000:]}') from None
+    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
 
 
 def start(text: str, scratch: Path, env: dict, prelude: list[str] = ()) -> subprocess.Popen:

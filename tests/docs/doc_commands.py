@@ -435,6 +435,9 @@ def classify(cmd: Command) -> str:
             return 'mention'       # the word, not the shell command (a field named source)
         if len(words) == 1 and words[0].startswith('ros2_ws/install/'):
             return 'path'
+        if len(words) == 2 and words[0] in ('python', 'python3') and \
+                words[1].endswith('.py') and not (ROOT / words[1]).exists():
+            return 'mention'       # a docs snippet saved under that name: run as its block
         if is_mention(text) and not _ros2_complete(text):
             return 'mention'
         probe = instantiate(text) if is_synopsis(text) else text
