@@ -186,9 +186,11 @@ def _safe_speed(args, design) -> int:
         variable(n)
     if args.sensitivity == _DEFAULT_SET:
         # e follows the mass fit: only where the design is on it, and not beside its own
-        # parameters when e itself was set
-        drop = ({'r_a', 'I_C', 'eccentric_length'} if 'e' in design.given else set()) | (
-            set() if design.on_mass_fit() else {'e'})
+        # parameters when e itself was set, nor when one of them is set (e would set it
+        # a second time)
+        fit = {'r_a', 'I_C', 'eccentric_length'}
+        drop = (fit if 'e' in design.given else set()) | (
+            set() if design.on_mass_fit() and not fit & set(design.given) else {'e'})
         names = [n for n in names if n not in drop]
     params = design.caster()
     vc = critical_speed(design)
