@@ -79,7 +79,8 @@ def run(args) -> int:
     t, a = load_lateral(args.record, args.topic)
     tgt = target(t, a, args.record, window)
     cal = calibrate(tgt, start, speed, names)
-    out = {'fitted': cal.fitted, 'ci95': cal.ci95, 'mismatch_before': cal.mismatch_before,
+    out = {'fitted': cal.fitted, 'ci95': cal.ci95, 'covariance': cal.covariance,
+           'mismatch_before': cal.mismatch_before,
            'mismatch_after': cal.mismatch_after, 'warnings': cal.warnings,
            'start': cal.start, 'case': args.case,
            'speed_mps': speed, 'window_s': window, 'model_runs': cal.evaluations,

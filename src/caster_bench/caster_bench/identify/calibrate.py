@@ -161,6 +161,7 @@ class Calibration:
     start: dict[str, float]
     evaluations: int
     warnings: list[str]
+    covariance: dict | None = None    # of the log parameters (:func:`log_covariance`)
 
 
 def mismatch(m: Features | None, d: Features) -> dict[str, float | None]:
@@ -221,6 +222,24 @@ def intervals(jac: np.ndarray, jac_wide: np.ndarray, s2: float, names: list[str]
     return np.maximum(fine[0], wide[0]), warnings
 
 
+def log_covariance(jac: np.ndarray, s2: float, sd: np.ndarray, names: list[str]
+                   ) -> dict | None:
+    """Covariance of the fitted log parameters, as JSON (None where it is singular).
+
+    The correlations of the fine Jacobian (the fit's own), scaled by the standard
+    deviations ``sd`` the intervals are made of: ``diag(sd) R diag(sd)``, positive
+    semi-definite, and its diagonal is the intervals' (ci95 = value exp(+-1.96 sd)).
+    ``{'names': [...], 'space': 'log', 'matrix': [[...]]}``; ``design --uncertain-from``
+    reads it.
+    """
+    fine = _log_sd(jac, s2)
+    if fine is None or not np.all(np.isfinite(sd)) or not np.all(np.isfinite(fine[1])):
+        return None
+    cov = np.outer(sd, sd) * fine[1]
+    return {'names': list(names), 'space': 'log',
+            'matrix': [[float(x) for x in row] for row in cov]}
+
+
 def calibrate(tgt: Target, start: CasterParams, speed: float, names: list[str]
               ) -> Calibration:
     """Fit ``names`` of ``start`` so that the model's shimmy at ``speed`` matches ``tgt``."""
@@ -268,6 +287,7 @@ def calibrate(tgt: Target, start: CasterParams, speed: float, names: list[str]
     sd, more = intervals(sol.jac, jacobian(sol.x, STEP_CHECK * DIFF_STEP), max(1.0, chi2),
                          names)
     warnings += more
+    cov = log_covariance(sol.jac, max(1.0, chi2), sd, names)
     values = p0 * np.exp(sol.x)
     fitted = dict(zip(names, (float(v) for v in values)))
     ci = {n: [float(v * math.exp(-Z95 * s)), float(v * math.exp(Z95 * s))]
@@ -275,4 +295,4 @@ def calibrate(tgt: Target, start: CasterParams, speed: float, names: list[str]
     after = _model_features(start.replace(**fitted), speed, tgt)
     return Calibration(fitted, ci, mismatch(first, tgt.features),
                        mismatch(after, tgt.features),
-                       dict(zip(names, (float(v) for v in p0))), count[0], warnings)
+                       dict(zip(names, (float(v) for v in p0))), count[0], warnings, cov)

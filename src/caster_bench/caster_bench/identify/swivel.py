@@ -59,6 +59,20 @@ class Estimate:
     correlation: float
     warnings: list[str] = field(default_factory=list)
     extra: dict = field(default_factory=dict)
+    covariance: np.ndarray | None = None   # of (c_A, mu_theta), the intervals' variances
+
+    def covariance_json(self) -> dict | None:
+        """Return the covariance of (c_A, mu_theta) as JSON, or None where it is not finite.
+
+        ``{'names': ['c_A', 'mu_theta'], 'space': 'linear', 'matrix': [[...], [...]]}``;
+        its diagonal is the squared standard errors the 95 % intervals are made of
+        (interval = value +- 1.96 sd). ``design --uncertain-from`` reads it.
+        """
+        c = self.covariance
+        if c is None or not np.all(np.isfinite(c)):
+            return None
+        return {'names': ['c_A', 'mu_theta'], 'space': 'linear',
+                'matrix': [[float(c[0, 0]), float(c[0, 1])], [float(c[1, 0]), float(c[1, 1])]]}
 
     def as_dict(self) -> dict:
         """JSON-ready: a value that could not be estimated is None."""
@@ -68,7 +82,8 @@ class Estimate:
              'c_A_ci95': [num(x) for x in self.c_A_ci95],
              'mu_theta_ci95': [num(x) for x in self.mu_theta_ci95],
              'samples_used': self.samples_used, 'residual_rms': num(self.residual_rms),
-             'correlation': num(self.correlation), 'warnings': list(self.warnings)}
+             'correlation': num(self.correlation), 'covariance': self.covariance_json(),
+             'warnings': list(self.warnings)}
         d.update(self.extra)
         return d
 
@@ -217,7 +232,7 @@ def paper_method(swing: Swing, rig: RigParams, rel: Release,
     est = Estimate('paper: least squares near the vertical on integrated acceleration',
                    float(x[0]), float(x[1]), _interval(x[0], sd[0]), _interval(x[1], sd[1]),
                    n, float(math.sqrt(np.mean(res ** 2))), float(cov[0, 1] / (sd[0] * sd[1])),
-                   extra={'window_rad': window, 'residual_unit': 'N m'})
+                   extra={'window_rad': window, 'residual_unit': 'N m'}, covariance=cov)
     _judge(est, turns)
     return est
 
@@ -344,7 +359,8 @@ def free_decay_fit(swing: Swing, rig: RigParams, rel: Release,
                    float(math.sqrt(np.mean(res ** 2))), corr,
                    extra={'release_angle_rad': phi0, 'release_time_s': t_rel,
                           'turns': sim.turns, 'rest_time_s': sim.t_rest,
-                          'residual_unit': 'm/s^2'})
+                          'residual_unit': 'm/s^2'},
+                   covariance=cov[:2, :2].copy())
     if sim.t_rest is None:
         est.warnings.append('the fitted swing has not died out by the end of the record')
     _judge(est, sim.turns)
