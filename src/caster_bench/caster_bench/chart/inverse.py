@@ -244,8 +244,12 @@ def persistence_limits(p: Persistence) -> tuple:
 
 
 def vary(design: Design, name: str, lo: float, hi: float, V: float, engine: SweepEngine,
-         resolution: float = 0.01, linear_only: bool = False) -> VaryResult:
-    """``design --vary``: the safe values of ``name`` up to speed V by the three criteria."""
+         resolution: float = 0.01, linear_only: bool = False,
+         persistence: bool = True) -> VaryResult:
+    """``design --vary``: the safe values of ``name`` up to speed V by the three criteria.
+
+    ``persistence`` False: no limit-cycle search (``safe_persistent`` None).
+    """
     from caster_sim.physics.design import variable
     lin = safe_linear(design, name, lo, hi, V)
     res = VaryResult(parameter=name, unit=variable(name).spec.unit, range=(lo, hi),
@@ -261,17 +265,21 @@ def vary(design: Design, name: str, lo: float, hi: float, V: float, engine: Swee
     hit = safe_hit(design, name, lo, hi, V, engine, resolution)
     res.safe_hit = hit.safe
     res.work['hit_runs'] = hit.evaluations
-    per = safe_persistent(design, name, lo, hi, V, resolution, engine)
-    res.safe_persistent = per.safe
-    res.work['persistence_tests'] = per.evaluations
-    if per.undecided:
-        res.notes.append(f'persistence undecided (taken as unsafe) at {name} = '
-                         + ', '.join(f'{x:g}' for x in per.undecided))
+    if persistence:
+        per = safe_persistent(design, name, lo, hi, V, resolution, engine)
+        res.safe_persistent = per.safe
+        res.work['persistence_tests'] = per.evaluations
+        if per.undecided:
+            res.notes.append(f'persistence undecided (taken as unsafe) at {name} = '
+                             + ', '.join(f'{x:g}' for x in per.undecided))
     occ, pers = speed_limits([design.caster(**{name: lo}), design.caster(**{name: hi})],
-                             engine)
-    for (k, x), o, p in zip((('lo', lo), ('hi', hi)), occ, pers):
+                             engine, persistence=persistence)
+    for (k, x), o, p in zip((('lo', lo), ('hi', hi)), occ, pers or [None, None]):
+        res.limits[k]['hit'] = o.speed
+        if p is None:
+            continue
         v, _, open_ = persistence_limits(p)
-        res.limits[k].update(hit=o.speed, persistent=v)
+        res.limits[k]['persistent'] = v
         if open_:
             res.notes.append(f'persistence at {name}={x:g} undecided at speeds '
                              + ', '.join(f'{u:.3g}' for u in open_) + ' m/s')

@@ -5,6 +5,8 @@ caster does not shimmy up to V, by linear stability, by the paper's criterion (2
 seconds) and by persistence (no stable limit cycle). `--safe-speed`: the highest safe speed
 by each criterion and the parameter changes that raise the linear one most (sensitivities).
 A design is a Table II case (--case), a sim_node parameter file (--params), plus --set.
+With uncertain variables (--uncertain, --uncertain-from) each answer holds with at least
+the probability --confidence (docs/commands.md, "Design under uncertainty").
 """
 
 from __future__ import annotations
@@ -21,6 +23,8 @@ _RESOLUTION = ParamSpec('1', 'resolution as a fraction of the range', 1e-4, 0.2)
 DEFAULT_SENSITIVITY = ('e', 'H', 'm_C', 'I_C', 'r_a', 'eccentric_length', 'W', 'K_Ay', 'c_A',
                        'mu_R', 'K')
 _DEFAULT_SET = ','.join(DEFAULT_SENSITIVITY)
+SAFE_SPEED_SAMPLES = 100_000    # linear Monte Carlo of --safe-speed (--vary: VARY_SAMPLES)
+VARY_SAMPLES = 4_000
 
 
 def register(sub) -> None:
@@ -46,6 +50,8 @@ def register(sub) -> None:
                         'range (0.01)')
     p.add_argument('--linear-only', action='store_true',
                    help='the linear criterion only (no simulation)')
+    p.add_argument('--no-persistence', action='store_true',
+                   help="the linear and the paper's criterion only (no limit-cycle search)")
     p.add_argument('--workers', type=number('workers', _WORKERS, whole=True), default=None,
                    help='local worker processes for the simulations (default one per core)')
     p.add_argument('--scheduler', default=None, metavar='ADDRESS',
@@ -53,9 +59,12 @@ def register(sub) -> None:
     add_cache_arguments(p)
     p.add_argument('--benchmark', '--bench', dest='benchmark', action='store_true',
                    help='with --vary: time the answer (cache off) against the brute-force '
-                        'grid')
+                        'grid; with --safe-speed and uncertain variables: against the plain '
+                        'Monte Carlo loop')
     p.add_argument('--json', action='store_true', help='print the answer as JSON')
     p.add_argument('--plot', default=None, metavar='DIR', help='write a plot into DIR')
+    from ._uncertain import add_uncertain_arguments
+    add_uncertain_arguments(p, linear_default=SAFE_SPEED_SAMPLES)
     p.set_defaults(func=run)
 
 
@@ -132,6 +141,10 @@ def run(args) -> int:
     var, lo, hi = parse_span(args.vary, '--vary')
     for x in (lo, hi):
         design.caster(**{var.name: x})   # both ends must make a valid caster
+    from ._uncertain import uncertain_given
+    if uncertain_given(args):
+        from ._design_uncertain import vary_uncertain
+        return vary_uncertain(args, design, var, lo, hi)
     from caster_bench.chart.inverse import vary
     engine = None if args.linear_only else _engine(args)
     if args.benchmark and engine is not None:
@@ -143,7 +156,8 @@ def run(args) -> int:
         print_json(figures) if args.json else print_vary_benchmark(figures)
         return 0
     try:
-        res = vary(design, var.name, lo, hi, V, engine, resolution, args.linear_only)
+        res = vary(design, var.name, lo, hi, V, engine, resolution, args.linear_only,
+                   not args.no_persistence)
     finally:
         if engine is not None:
             engine.close()
@@ -178,6 +192,30 @@ def _fmt(v):
 
 
 def _safe_speed(args, design) -> int:
+    from ._uncertain import uncertain_given
+    if uncertain_given(args):
+        from ._design_uncertain import safe_speed_uncertain
+        return safe_speed_uncertain(args, design)
+    if args.benchmark:
+        raise ParameterError('--benchmark with --safe-speed times the answer under '
+                             'uncertainty: add --uncertain or --uncertain-from')
+    engine = None if args.linear_only else _engine(args)
+    try:
+        out = safe_speed_answer(args, design, engine)
+    finally:
+        if engine is not None:
+            engine.close()
+    if args.plot and out['sensitivities']:
+        out['plot'] = str(_plot_sensitivity(out, Path(args.plot)))
+    if args.json:
+        print_json(out)
+        return 0
+    print_safe_speed(out, args.linear_only)
+    return 0
+
+
+def safe_speed_answer(args, design, engine) -> dict:
+    """Today's ``--safe-speed`` answer for one design (engine None: linear only)."""
     from caster_bench.chart.inverse import persistence_limits, speed_limits
     from caster_sim.physics import hopf
     from caster_sim.physics.design import critical_speed, sensitivities, variable
@@ -199,20 +237,18 @@ def _safe_speed(args, design) -> int:
            'frequency_hz': None if vc is None else float(hopf.frequencies(params.as_dict(),
                                                                           vc)),
            'notes': design.extrapolations()}
-    if not args.linear_only:
-        engine = _engine(args)
-        try:
-            (o,), (p,) = speed_limits([params], engine)
-        finally:
-            engine.close()
-        onset, below, open_ = persistence_limits(p)
+    if engine is not None:
+        persistence = not args.no_persistence
+        (o,), pers = speed_limits([params], engine, persistence=persistence)
         out['safe_speed_hit_mps'] = o.below
         out['occurrence_speed_mps'] = o.speed
-        out['safe_speed_persistent_mps'] = below
-        out['persistence_speed_mps'] = onset
-        if open_:
-            out['notes'].append('persistence undecided at speeds '
-                                + ', '.join(f'{u:.3g}' for u in open_) + ' m/s')
+        if persistence:
+            onset, below, open_ = persistence_limits(pers[0])
+            out['safe_speed_persistent_mps'] = below
+            out['persistence_speed_mps'] = onset
+            if open_:
+                out['notes'].append('persistence undecided at speeds '
+                                    + ', '.join(f'{u:.3g}' for u in open_) + ' m/s')
     if vc is None or vc <= 0.05:
         out['sensitivities'] = []
         out['notes'].append('no Hopf crossing inside 0.05 to 15 m/s: no sensitivity')
@@ -228,17 +264,20 @@ def _safe_speed(args, design) -> int:
         if best is not None:
             out['best'] = {'name': best.name, 'direction': 'raise' if best.dv_dx > 0
                            else 'lower', 'percent_v_crit_per_percent': abs(best.elasticity)}
-    if args.plot and out['sensitivities']:
-        out['plot'] = str(_plot_sensitivity(out, Path(args.plot)))
-    if args.json:
-        print_json(out)
-        return 0
-    print(f'safe speed: linear {_fmt(vc)}' + (
-        '' if args.linear_only else
-        f", paper's criterion {_fmt(out['safe_speed_hit_mps'])} (shimmy from "
-        f"{_fmt(out['occurrence_speed_mps'])}), persistence "
-        f"{_fmt(out['safe_speed_persistent_mps'])} (stable limit cycle from "
-        f"{_fmt(out.get('persistence_speed_mps'))})"))
+    return out
+
+
+def print_safe_speed(out: dict, linear_only: bool) -> None:
+    """Print today's ``--safe-speed`` answer in words."""
+    vc = out['safe_speed_linear_mps']
+    line = f'safe speed: linear {_fmt(vc)}'
+    if not linear_only:
+        line += (f", paper's criterion {_fmt(out['safe_speed_hit_mps'])} (shimmy from "
+                 f"{_fmt(out['occurrence_speed_mps'])})")
+        if 'safe_speed_persistent_mps' in out:
+            line += (f", persistence {_fmt(out['safe_speed_persistent_mps'])} (stable limit "
+                     f"cycle from {_fmt(out.get('persistence_speed_mps'))})")
+    print(line)
     if out['sensitivities']:
         print(f"{'variable':>18} {'value':>12} {'d v_crit / dx':>14} {'unit':<20} "
               f"{'% per %':>8}")
@@ -254,7 +293,6 @@ def _safe_speed(args, design) -> int:
         print(f'note: {n}')
     if 'plot' in out:
         print(f"plot: {out['plot']}")
-    return 0
 
 
 def _plot_vary(design, res, out_dir: Path) -> Path:
