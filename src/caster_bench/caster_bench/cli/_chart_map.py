@@ -23,13 +23,18 @@ def add_arguments(p) -> None:
                    help='map mode: the x axis, a design variable (see caster-bench design)')
     p.add_argument('--y', default=None, metavar='NAME=LO:HI',
                    help="map mode: the y axis, a design variable or 'speed' [m/s]")
-    p.add_argument('--points', type=int, default=200, help='map mode: grid points per axis')
+    p.add_argument('--points', type=int, default=None,
+                   help='map mode: grid points per axis (200; 41 for a probability map over two '
+                        'design variables)')
     p.add_argument('--speed', type=float, default=None, metavar='V',
                    help='map mode without a speed axis: the speed of the boundaries [m/s]')
     p.add_argument('--samples', type=int, default=7,
                    help='map mode: columns where the nonlinear boundaries are bisected (7; 0 '
                         'for the linear map only)')
     add_design_arguments(p)
+    from ._chart_uncertain import MAP_SAMPLES
+    from ._uncertain import add_uncertain_arguments
+    add_uncertain_arguments(p, linear_default=MAP_SAMPLES)
 
 
 def run_map(args) -> int:
@@ -39,9 +44,15 @@ def run_map(args) -> int:
 
     from .chart import _executor, make_cache
     from .design import load_design, parse_span
+    from ._uncertain import uncertain_given
+    uncertain = uncertain_given(args)
     if not (args.x and args.y):
+        if uncertain:
+            raise ParameterError('chart with uncertain variables draws a probability map: '
+                                 'give --x NAME=LO:HI and --y NAME=LO:HI (--x e=0.02:0.05 '
+                                 '--y speed=0.2:10 is the eccentric length x speed chart)')
         raise ParameterError('a map needs both --x NAME=LO:HI and --y NAME=LO:HI')
-    n = int(_POINTS.check('points', args.points))
+    n = int(_POINTS.check('points', 200 if args.points is None else args.points))
     samples = int(_SAMPLES.check('samples', args.samples))
     design = load_design(args)
     xv, xlo, xhi = parse_span(args.x, '--x', allow_speed=True)
@@ -55,6 +66,9 @@ def run_map(args) -> int:
             design.caster(**{xv.name: v, **({yv.name: w} if w is not None else {})})
     speed = None if args.speed is None else check_speed(args.speed, 'speed')
     x, y = Axis(xv.name, xv.spec.unit, xlo, xhi, n), Axis(yv.name, yv.spec.unit, ylo, yhi, n)
+    if uncertain:
+        from ._chart_uncertain import run_uncertain_map
+        return run_uncertain_map(args, design, x, y, speed, samples)
     if args.benchmark:
         from caster_bench.perf.map_baseline import benchmark_map, print_map_benchmark
         figures = benchmark_map(design, x, y)

@@ -165,7 +165,7 @@ def run(args) -> int:
     from caster_bench.chart.sweep import Progress, SweepEngine, SweepInterrupted
     from caster_sim.physics.shimmy import THRESHOLD_MPS2
 
-    if args.x or args.y:
+    if args.x or args.y or args.uncertain or args.uncertain_from:
         from ._chart_map import run_map
         return run_map(args)
     if args.benchmark_dask is not None:
