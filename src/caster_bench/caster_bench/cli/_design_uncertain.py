@@ -16,6 +16,7 @@ def _engine(args):
 def safe_speed_uncertain(args, design) -> int:
     """``design --safe-speed`` with --uncertain / --uncertain-from (docs/commands.md)."""
     from caster_bench.chart.uncertain_design import safe_speeds
+    from caster_bench.chart.uncertain_linear import SPREAD
 
     from ._uncertain import budget, load_uncertainty
     from .design import safe_speed_answer
@@ -23,6 +24,10 @@ def safe_speed_uncertain(args, design) -> int:
     b = budget(args)
     persistence = not args.no_persistence
     engine = None if args.linear_only else _engine(args)
+    executor = engine.executor if engine is not None else None
+    if executor is None and unc.single is None and b.n_linear >= SPREAD:
+        from .chart import _executor
+        executor = _executor(args)       # the linear Monte Carlo's blocks alone
     try:
         if args.benchmark:
             from caster_bench.perf.uncertain_baseline import (benchmark_safe_speed,
@@ -31,11 +36,13 @@ def safe_speed_uncertain(args, design) -> int:
             print_json(figures) if args.json else print_safe_speed_benchmark(figures)
             return 0
         answers, drawn = safe_speeds(unc, b, engine, args.linear_only, persistence,
-                                     None if engine is None else engine.executor)
+                                     executor)
         nominal = safe_speed_answer(args, unc.nominal, engine)
     finally:
         if engine is not None:
             engine.close()
+        elif executor is not None:
+            executor.close()
     speeds = drawn.pop('linear_speeds')
     out = uncertain_json(unc, answers, drawn)
     out['nominal'] = nominal
@@ -97,7 +104,9 @@ def _speed_text(a) -> str:
         return f'{head}  (exact)'
     top = 'above the range' if hi is None else f'{hi:.{digits}g} m/s'
     span = ('-' if lo is None else f'{lo:.{digits}g}') + ' to ' + top
-    return f'{head}  ({a.samples} samples; 95 % sampling interval {span})'
+    res = a.work.get('resolution_mps')
+    each = '' if res is None else f'; each sample searched to {res:g} m/s'
+    return f'{head}  ({a.samples} samples; 95 % sampling interval {span}{each})'
 
 
 def vary_uncertain(args, design, var, lo: float, hi: float) -> int:
