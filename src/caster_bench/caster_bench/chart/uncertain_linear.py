@@ -133,26 +133,29 @@ def _bisect_speed(unc: Uncertainty, confidence: float, work: dict) -> SafeSpeed:
     return SafeSpeed('linear', lo, method, work=work)
 
 
+def _part(p: dict, start: int, size: int) -> dict:
+    """Return designs start to start + size of ``p`` (scalars are every design's)."""
+    return {k: a if np.ndim(a) == 0 else a[start:start + size] for k, a in p.items()}
+
+
 def _block(args) -> np.ndarray:
     """Hopf speeds of one block of sampled designs (a worker's job): continuation from a guess."""
-    p, guess = args
-    n = len(next(iter(p.values())))
-    return np.concatenate([
-        hopf.continue_speeds({k: a[s:s + BLOCK] for k, a in p.items()}, guess)[0]
-        for s in range(0, n, BLOCK)]) if n else np.zeros(0)
+    p, guess, n = args
+    return np.concatenate([hopf.continue_speeds(_part(p, s, BLOCK), guess)[0]
+                           for s in range(0, n, BLOCK)]) if n else np.zeros(0)
 
 
 def sample_critical_speeds(unc: Uncertainty, samples: Samples, executor=None) -> np.ndarray:
     """Return the Hopf speed [m/s] of every sample (nan: none up to 15 m/s), by continuation."""
     guess = float(hopf.critical_speeds(unc.nominal.arrays()))
-    p = unc.design.arrays(**samples.values)
+    # the sampled variables as arrays, the fixed ones as scalars (no copy per sample)
+    p = {k: a if np.ndim(a) == 0 else np.ascontiguousarray(a)
+         for k, a in unc.design.arrays(**samples.values).items()}
     n = samples.n
-    flat = {k: np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=float), (n,)))
-            for k, a in p.items()}
     if executor is None or n < SPREAD:
-        return _block((flat, guess))
-    blocks = [({k: a[s:s + SPREAD_BLOCK] for k, a in flat.items()}, guess)
-              for s in range(0, n, SPREAD_BLOCK)]
+        return _block((p, guess, n))
+    starts = range(0, n, SPREAD_BLOCK)
+    blocks = [(_part(p, s, SPREAD_BLOCK), guess, min(SPREAD_BLOCK, n - s)) for s in starts]
     out = [None] * len(blocks)
     for i, v in executor.run(_block, blocks):
         out[i] = v
