@@ -29,8 +29,11 @@ def _confidence(text: str) -> float:
     return check_confidence(text)
 
 
-def add_uncertain_arguments(p, linear_default: int) -> None:
-    """Add the uncertainty options (``linear_default``: the linear criterion's samples)."""
+def add_uncertain_arguments(p, linear_default: int, default_text: str | None = None) -> None:
+    """Add the uncertainty options (``linear_default``: the linear criterion's samples).
+
+    ``default_text`` says the default of --mc-samples where it depends on the question.
+    """
     g = p.add_argument_group('uncertainty (measured parameters are never exact)')
     g.add_argument('--uncertain', action='append', default=[], metavar='NAME=MEAN:STD',
                    type=argument_type(_uncertain),
@@ -49,7 +52,8 @@ def add_uncertain_arguments(p, linear_default: int) -> None:
     g.add_argument('--mc-samples', type=number('mc-samples', _SAMPLES, whole=True),
                    default=None, metavar='N',
                    help='Monte Carlo samples of the linear criterion with two or more uncertain '
-                        f'variables (default {linear_default:,}; one variable is exact)')
+                        f'variables (default {default_text or f"{linear_default:,}"}; one '
+                        'variable is exact)')
     g.add_argument('--mc-sim-samples', type=number('mc-sim-samples', _SAMPLES, whole=True),
                    default=None, metavar='M',
                    help='Monte Carlo samples of the simulated criteria, the first M of the same '

@@ -64,7 +64,9 @@ def register(sub) -> None:
     p.add_argument('--json', action='store_true', help='print the answer as JSON')
     p.add_argument('--plot', default=None, metavar='DIR', help='write a plot into DIR')
     from ._uncertain import add_uncertain_arguments
-    add_uncertain_arguments(p, linear_default=SAFE_SPEED_SAMPLES)
+    add_uncertain_arguments(p, linear_default=SAFE_SPEED_SAMPLES,
+                            default_text=f'{SAFE_SPEED_SAMPLES:,} with --safe-speed, '
+                                         f'{VARY_SAMPLES:,} with --vary')
     p.set_defaults(func=run)
 
 
