@@ -14,6 +14,12 @@ set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
+# One setup at a time per checkout: a second one (another terminal, a test running the docs'
+# setup line) waits for the first, then finds everything done instead of building over it.
+if command -v flock >/dev/null; then
+    exec 9>"$ROOT/.setup.lock"
+    flock 9
+fi
 VENV="$ROOT/.venv"
 REQ_STAMP="$VENV/.caster-requirements.sha256"
 BUILD_STAMP="$ROOT/ros2_ws/install/.caster-build.sha256"

@@ -61,6 +61,20 @@ NODES = [u for u in AFTER_SESSION if len(u) == 1 and u[0][0].source != 'python'
 # identify reads the swivel-rig bag that the docs' rig line records: after it
 OTHERS = sorted((u for u in AFTER_SESSION if u not in NODES),
                 key=lambda u: u[0][0].text.startswith('caster-bench identify'))
+# The xdist groups (conftest.py): a worker takes a group at a time, with a scratch dir of its
+# own. The session's bench, its nodes and the lines that read its bag (out/run1) share one;
+# the rig line and identify (which reads the rig's bag) another; every other line is a group
+# of its own, so that the long ones (quickstart, occurrence) run beside each other.
+SESSION_GROUP = 'docs-bench-session'
+
+
+def _group(unit) -> str:
+    texts = [runnable(c, k) if c.source != 'python' else c.text for c, k in unit]
+    if any('out/run1' in t for t in texts):
+        return SESSION_GROUP
+    if any(re.match(r'caster-bench (rig|identify)\b', t) for t in texts):
+        return 'docs-bench-rig'
+    return 'docs-bench-' + re.sub(r'\W+', '-', unit_id(unit)).strip('-')
 
 
 @pytest.fixture(scope='module')
@@ -105,6 +119,8 @@ def _run_snippet(c, scratch, env, long: bool):
     return R.run(cmd, scratch, env, RUN_TIMEOUT_S)
 
 
+@pytest.mark.heavy
+@pytest.mark.xdist_group(SESSION_GROUP)
 def test_a_bench_is_driven_with_the_documented_commands(scratch, ros_env):
     assert LAUNCH_UNIT is not None, 'no `ros2 launch caster_bench bench.launch.py` line'
     launch_text = runnable(*LAUNCH_UNIT[0])
@@ -178,6 +194,7 @@ def _wait_recording(c, text: str, scratch) -> None:
     raise AssertionError(f'{c.where()}: no Imu in {meta} after 60 s')
 
 
+@pytest.mark.xdist_group(SESSION_GROUP)
 def test_the_documented_nodes_start_and_stop_cleanly(scratch, ros_env):
     procs = []
     try:
@@ -208,6 +225,7 @@ def _default_name(executable: str) -> str:
     return names[os.path.basename(executable)]
 
 
-@pytest.mark.parametrize('unit', OTHERS, ids=[unit_id(u) for u in OTHERS])
+@pytest.mark.parametrize('unit', [pytest.param(u, marks=pytest.mark.xdist_group(_group(u)))
+                                  for u in OTHERS], ids=[unit_id(u) for u in OTHERS])
 def test_documented_bench_command_runs(unit, scratch, ros_env):
     R.run_unit(unit, scratch, ros_env, RUN_TIMEOUT_S)
