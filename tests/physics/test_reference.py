@@ -90,7 +90,11 @@ def _cycle_is_developed(case, speed, duration):
 
 @functools.lru_cache(maxsize=None)
 def _pair(case, speed, duration=12.0, pulse=DEFAULT_PULSE, torque=0.0):
-    """Return (reference dict, implementation Trajectory) for one scenario, computed once."""
+    """Return (reference dict, implementation Trajectory) for one scenario, computed once.
+
+    Once for the same arguments given the same way: lru_cache keys ``_pair(4, v)`` and
+    ``_pair(4, v, 12.0)`` apart, so the tests of a scenario pass it alike.
+    """
     ref = rm.simulate_reference(rm.case_params(case), speed, duration=duration, pulse=pulse,
                                 torque=torque)
     imp = simulate(CasterParams.from_case(case), speed, duration=duration,
@@ -155,7 +159,7 @@ def test_shimmy_amplitude_and_frequency(case):
 
 @pytest.mark.parametrize('case', [1, 4, 7])
 def test_decay(case):
-    ref, imp = _pair(case, _speed(case, BELOW))
+    ref, imp = _pair(case, _speed(case, BELOW), _duration(BELOW))  # as the grid's tests
     t = ref['t']
     a_ref, a_imp = ref['a_lateral'], imp.a_lateral
     win = (t > 0.6) & (t <= 1.6)

@@ -35,3 +35,43 @@ def test_agrees_with_reference(case, friction, phases):
     a_ref, th_ref = ref['a_lateral'], ref['z'][:, 1]
     assert np.abs(sol.a_lateral - a_ref).max() <= 1e-4 * np.abs(a_ref).max()
     assert np.abs(sol.theta - th_ref).max() <= 1e-4 * np.abs(th_ref).max() + 1e-12
+
+
+def _swivel_model(moment, theta_ddot):
+    """A model of the swivel alone: M_0 = moment(t), theta_dot_dot = theta_ddot(t, fric)."""
+    from caster_sim.physics.switched_ivp import Model
+
+    def rhs(t, z, sat, fric):
+        return np.array([0.0, z[3], 0.0, 0.0 if fric == STICK else theta_ddot(t, fric)])
+
+    return Model(rhs=rhs, slip_ratio=lambda t, z: 0.0,
+                 moment_0=lambda t, z, sat: moment(t), coulomb=1.0)
+
+
+def test_a_caster_at_rest_a_rounding_error_above_the_limit_sticks():
+    """|M_0| a rounding error above mu_theta N_W at rest: it sticks (it slipped and rested for ever).
+
+    M_0 falls from 1 + 1e-12 of the limit, so a slip would end at once; the next branch must
+    be the stick, which then holds (M_0 stays below the breakaway limit) to the end.
+    """
+    from caster_sim.physics.switched_ivp import solve_switched
+    model = _swivel_model(lambda t: 1.0 + 1e-12 - 1e-3 * t,
+                          lambda t, fric: (1.0 + 1e-12 - 1e-3 * t) - (1.0 if fric == SLIP_POS
+                                                                      else -1.0))
+    t = np.linspace(0.01, 1.0, 100)
+    sol = solve_switched(model, np.zeros(4), t, [0.0, 1.0], method='BDF', rtol=1e-10,
+                         atol=1e-12)
+    assert set(sol.fric) == {STICK}
+    assert np.all(sol.z[:, 3] == 0.0)
+
+
+def test_branches_that_switch_without_advancing_end_with_an_error():
+    """A model whose slip runs against its own direction switches at one instant for ever.
+
+    The solver must say so (RuntimeError naming the time), never loop.
+    """
+    from caster_sim.physics.switched_ivp import solve_switched
+    model = _swivel_model(lambda t: 2.0, lambda t, fric: -1.0 if fric == SLIP_POS else 1.0)
+    with pytest.raises(RuntimeError, match=r'switch at t=0\.0 s without advancing'):
+        solve_switched(model, np.zeros(4), np.linspace(0.01, 1.0, 100), [0.0, 1.0],
+                       method='BDF', atol=1e-9)

@@ -32,6 +32,9 @@ SLIP_POS, SLIP_NEG, STICK = 'slip+', 'slip-', 'stick'
 # A sticking caster breaks loose only once |M_0| exceeds the limit by this fraction, so one
 # that came to rest exactly at the limit is not released by rounding errors.
 _BREAKAWAY_MARGIN = 1e-9
+# Switches in a row at one instant that end the integration with an error: the rules above
+# never need more than three (roll/slide, slip/stick, and back), so more is a cycle.
+_STALL_LIMIT = 20
 
 
 @dataclass(frozen=True)
@@ -82,8 +85,12 @@ def _cornering_at(model: Model, t, z) -> str:
 
 
 def _friction_at_rest(model: Model, t, z, sat) -> str:
+    # The breakaway limit of a sticking caster, margin included: a caster that comes to rest
+    # with |M_0| above mu_theta N_W by a rounding error would slip on with a vanishing
+    # acceleration, come to rest again at once, and so on for ever (case 4 at 0.8 x its
+    # critical speed did: |M_0| = 1.000000000001 mu_theta N_W).
     m0 = model.moment_0(t, z, sat)
-    if abs(m0) <= model.coulomb:
+    if abs(m0) <= model.coulomb * (1.0 + _BREAKAWAY_MARGIN):
         return STICK
     return SLIP_POS if m0 > 0.0 else SLIP_NEG
 
@@ -154,6 +161,7 @@ def solve_switched(model: Model, z0, t_out, breaks, method: str = 'Radau',
         z[3] = 0.0
     for a, b in zip(breaks[:-1], breaks[1:]):
         ta = a
+        stalled = 0   # branches in a row that ended where they began
         while ta < b:
             switches = _switches(model, sat, fric)
             sol = solve_ivp(lambda t, y, s=sat, f=fric: model.rhs(t, y, s, f), (ta, b), z,
@@ -171,5 +179,9 @@ def solve_switched(model: Model, z0, t_out, breaks, method: str = 'Radau',
             if sol.status == 1:   # a switch ended the branch
                 fired = next(i for i, te in enumerate(sol.t_events) if te.size)
                 sat, fric, z = switches[fired][1](tb, z)
+            stalled = stalled + 1 if tb <= ta else 0
+            if stalled > _STALL_LIMIT:
+                raise RuntimeError(f'the branches switch at t={float(tb)!r} s without advancing '
+                                   f'({_STALL_LIMIT} switches, now {sat}, {fric})')
             ta = tb
     return Solution(t_out, zs, sats, frics)
