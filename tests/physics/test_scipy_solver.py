@@ -38,7 +38,7 @@ def test_agrees_with_reference(case, friction, phases):
 
 
 def _swivel_model(moment, theta_ddot):
-    """A model of the swivel alone: M_0 = moment(t), theta_dot_dot = theta_ddot(t, fric)."""
+    """Return a model of the swivel alone: M_0 = moment(t), theta_dot_dot = theta_ddot(t, fric)."""
     from caster_sim.physics.switched_ivp import Model
 
     def rhs(t, z, sat, fric):
@@ -49,7 +49,7 @@ def _swivel_model(moment, theta_ddot):
 
 
 def test_a_caster_at_rest_a_rounding_error_above_the_limit_sticks():
-    """|M_0| a rounding error above mu_theta N_W at rest: it sticks (it slipped and rested for ever).
+    """|M_0| a rounding error above mu_theta N_W at rest: it sticks (it slipped, rested, ...).
 
     M_0 falls from 1 + 1e-12 of the limit, so a slip would end at once; the next branch must
     be the stick, which then holds (M_0 stays below the breakaway limit) to the end.
