@@ -88,6 +88,19 @@ def test_warns_when_the_record_cannot_separate_the_two():
     assert not clean.warnings, clean.warnings
 
 
+def test_the_warnings_say_what_is_true_of_the_record():
+    # A noise-free record: the paper method's interval is wide from its own misfit (the
+    # gravity moment it neglects), never from noise; a noisy one: from the noise.
+    _, paper = identify(_swing(RigParams(), 10.0), RigParams())
+    wide = [w for w in paper.warnings if '95 % interval' in w]
+    assert wide and all("the method's own misfit on this record, not noise" in w
+                        for w in wide), paper.warnings
+    assert not any('too much noise' in w for w in paper.warnings)
+    best, _ = identify(_swing(RigParams(c_A=C_A, mu_theta=MU_THETA), 10.0, noise=1.0),
+                       RigParams())
+    assert any('too much noise for this record' in w for w in best.warnings), best.warnings
+
+
 def test_an_estimate_changes_with_the_friction_it_measures():
     a, _ = identify(_swing(RigParams(c_A=0.02, mu_theta=0.001), 12.0), RigParams())
     b, _ = identify(_swing(RigParams(c_A=0.005, mu_theta=0.004), 12.0), RigParams())

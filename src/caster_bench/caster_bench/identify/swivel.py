@@ -35,6 +35,7 @@ Z95 = 1.959963984540054
 NEAR_VERTICAL_RAD = 0.02     # window of the paper's method: |phi| below it
 CORRELATION_LIMIT = 0.98     # |correlation| of the two estimates beyond which they blur
 RELATIVE_CI_LIMIT = 0.5      # half-width of an interval beyond which it says little
+MISFIT_FACTOR = 3.0          # a residual this far above the noise's is the method's misfit
 MIN_TURNS = 3
 TAIL_AFTER_REST_S = 1.0      # rest samples kept after the pendulum stopped [s]
 HEAD = 50                    # samples that give the held level and the noise
@@ -154,19 +155,32 @@ def _interval(x: float, sd: float) -> tuple[float, float]:
     return (x - Z95 * sd, x + Z95 * sd)
 
 
-def _judge(est: Estimate, turns: int) -> None:
-    """Warnings when the record cannot tell c_A and mu_theta apart."""
+def _judge(est: Estimate, turns: int, noise_residual: float) -> None:
+    """Warnings when the record cannot tell c_A and mu_theta apart.
+
+    ``noise_residual``: the residual rms [in the method's unit] that the record's own noise
+    (measured on the held reading) accounts for. A wide interval with a larger residual is
+    the method's misfit on this record, not noise, and the warning says so.
+    """
     if turns < MIN_TURNS:
         est.warnings.append(f'only {turns} swing reversals: too few to separate c_A and '
                             'mu_theta')
     if abs(est.correlation) > CORRELATION_LIMIT:
         est.warnings.append(f'c_A and mu_theta correlate at {est.correlation:+.3f}: the '
                             'data cannot separate viscous and Coulomb friction')
+    unit = est.extra.get('residual_unit', '')
+    if est.residual_rms <= MISFIT_FACTOR * noise_residual:
+        why = (f'too much noise for this record (residual rms {est.residual_rms:.3g} {unit}, '
+               f'as the noise of the held reading gives)')
+    else:
+        why = (f"the method's own misfit on this record, not noise (residual rms "
+               f'{est.residual_rms:.3g} {unit}; the noise of the held reading accounts for '
+               f'{noise_residual:.3g})')
     for name, x, (lo, hi) in (('c_A', est.c_A, est.c_A_ci95),
                               ('mu_theta', est.mu_theta, est.mu_theta_ci95)):
         if not (x > 0 and (hi - lo) / 2 <= RELATIVE_CI_LIMIT * x):
             est.warnings.append(f'{name} = {x:.4g} with 95 % interval [{lo:.4g}, {hi:.4g}]: '
-                                'too much noise for this record')
+                                + why)
 
 
 def integrate_swing(swing: Swing, rig: RigParams, rel: Release):
@@ -219,8 +233,10 @@ def paper_method(swing: Swing, rig: RigParams, rel: Release,
         return Estimate('paper: least squares near the vertical on integrated acceleration',
                         nan, nan, (nan, nan), (nan, nan), n, nan, nan,
                         [f'only {n} samples within {window:g} rad of the vertical on the '
-                         'integrated angle: the paper method has nothing to fit (too much '
-                         'noise, or no swing through the vertical)'],
+                         'integrated angle: the paper method has nothing to fit ('
+                         + ('too much noise, or no swing through the vertical' if rel.noise
+                            > 0.0 else 'the swing does not pass through the vertical '
+                            'there; the reading holds no noise') + ')'],
                         {'window_rad': window, 'residual_unit': 'N m'})
     A = np.column_stack([-om[near], -np.sign(om[near]) * rig.N_W])
     b = rig.J * al[near]
@@ -233,7 +249,8 @@ def paper_method(swing: Swing, rig: RigParams, rel: Release,
                    float(x[0]), float(x[1]), _interval(x[0], sd[0]), _interval(x[1], sd[1]),
                    n, float(math.sqrt(np.mean(res ** 2))), float(cov[0, 1] / (sd[0] * sd[1])),
                    extra={'window_rad': window, 'residual_unit': 'N m'}, covariance=cov)
-    _judge(est, turns)
+    # the reading's noise, through phi_ddot = -(f + g sin phi) / r_s, in J phi_ddot
+    _judge(est, turns, rig.J * rel.noise / rig.r_s)
     return est
 
 
@@ -363,7 +380,7 @@ def free_decay_fit(swing: Swing, rig: RigParams, rel: Release,
                    covariance=cov[:2, :2].copy())
     if sim.t_rest is None:
         est.warnings.append('the fitted swing has not died out by the end of the record')
-    _judge(est, sim.turns)
+    _judge(est, sim.turns, rel.noise)
     return est
 
 
