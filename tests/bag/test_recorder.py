@@ -84,9 +84,13 @@ def detector_status(state, t_hit, t_verdict):
 
 
 def verdict_record(shimmy, t_hit, t_verdict):
-    """Return the detector's machine verdict (caster_sim.ros.contract layout) analyze reads."""
+    """Return the detector's machine verdict (caster_sim.ros.contract layout) analyze reads.
+
+    Of a detector that does not say where its view began (t_fed nan): analyze compares
+    the outcome only.
+    """
     from caster_sim.ros.contract import Verdict, encode_verdict
-    return encode_verdict(Verdict(hit_id=0.0, t_hit=t_hit, t_verdict=t_verdict,
+    return encode_verdict(Verdict(hit_id=HITS.index(t_hit), t_hit=t_hit, t_verdict=t_verdict,
                                   outcome=int(shimmy), amplitude=1.0, frequency=20.0,
                                   roller_speed=SPEED, imu_lost=0))
 
@@ -95,8 +99,8 @@ def verdict_record(shimmy, t_hit, t_verdict):
 def run(ros_node, tmp_path_factory):
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    from sensor_msgs.msg import Imu
-    from std_msgs.msg import Bool, Float64, Float64MultiArray
+    from sensor_msgs.msg import Imu, JointState
+    from std_msgs.msg import Bool, Float64MultiArray
 
     out = tmp_path_factory.mktemp('rec')
     node = ros_node
@@ -109,13 +113,13 @@ def run(ros_node, tmp_path_factory):
         assert rec.wait_for('recording to', 30), rec.output
         imu_pub = node.create_publisher(Imu, '/caster/imu', IMU_QOS)   # as the simulator
         hit_pub = node.create_publisher(Float64MultiArray, '/pendulum/hit', 10)
-        speed_pub = node.create_publisher(Float64, '/treadmill/speed', 10)
+        speed_pub = node.create_publisher(JointState, '/caster/state', 10)
         diag_pub = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
         record_pub = node.create_publisher(Float64MultiArray, '/shimmy/verdict', latched)
         for p in (imu_pub, hit_pub, speed_pub, diag_pub, verdict_pub, record_pub):
             assert wait_until(lambda p=p: p.get_subscription_count() >= 1, 20), \
                 f'recorder did not subscribe {p.topic_name}\n{rec.output}'
-        sent = {'/caster/imu': 0, '/pendulum/hit': 0, '/treadmill/speed': 0,
+        sent = {'/caster/imu': 0, '/pendulum/hit': 0, '/caster/state': 0,
                 '/shimmy/detected': 1, '/diagnostics': 0, '/shimmy/verdict': 0,
                 '/late/topic': 0}
         late = subprocess.Popen([sys.executable, '-c', LATE_PUBLISHER], env=child_env(),
@@ -128,11 +132,15 @@ def run(ros_node, tmp_path_factory):
             imu_pub.publish(make_imu(i, ay=lateral(t)))
             sent['/caster/imu'] += 1
             if i % 50 == 0:
-                speed_pub.publish(Float64(data=SPEED))
-                sent['/treadmill/speed'] += 1
+                state = JointState(name=['theta', 'y_A', 'beta', 'x_A'], position=[0.0] * 4,
+                                   velocity=[0.0, 0.0, 0.0, SPEED], effort=[0.0] * 4)
+                state.header.stamp = make_imu(i).header.stamp
+                speed_pub.publish(state)
+                sent['/caster/state'] += 1
             for t_hit in HITS:
                 if i == int(round((t_hit - 0.1) * 1000)):   # announced lead_time before
-                    hit_pub.publish(Float64MultiArray(data=[t_hit, 0.01, 20.0]))
+                    hit_pub.publish(Float64MultiArray(
+                        data=[t_hit, 0.01, 20.0, float(HITS.index(t_hit))]))
                     sent['/pendulum/hit'] += 1
             if i == 11050:
                 verdict_pub.publish(Bool(data=True))
@@ -213,7 +221,8 @@ def test_counts_match_what_was_published_and_metadata(run):
     imu = loss['/caster/imu']
     assert (imu['at_start'], imu['in_gaps'], imu['at_end'], imu['lost']) == (0, 0, None, None)
     assert meta['custom_data']['caster_bench.imu_missing'] == '0'
-    assert 'completeness unknown' in meta['custom_data']['caster_bench.imu_loss']
+    assert 'no sample missing seen, end unknown' in meta['custom_data'][
+        'caster_bench.imu_loss']
     # topics with several publishers at once (/diagnostics: the test's and the recorder's
     # own) are not in the exact total
     assert loss['/diagnostics']['publishers_seen'] >= 2
@@ -269,8 +278,8 @@ def test_info_lists_topics_and_counts(run):
     assert 'Topic: /caster/imu' in r.stdout and f'Count: {N_IMU} ' in r.stdout
     assert 'Type: sensor_msgs/msg/Imu' in r.stdout
     assert 'Storage id:        mcap' in r.stdout
-    assert 'Imu in the bag:    /caster/imu: no gap seen' in r.stdout
-    assert 'Recorder said:     /caster/imu: no gap seen' in r.stdout
+    assert 'Imu in the bag:    /caster/imu: no sample missing seen, end unknown' in r.stdout
+    assert 'Recorder said:     /caster/imu: no sample missing seen, end unknown' in r.stdout
     js = json.loads(run_cli('info', str(run['bag']), '--json').stdout)
     assert {t['name']: t['count'] for t in js['topics']}['/late/topic'] == 20
     assert not js['damage']

@@ -65,10 +65,10 @@ def test_totals_of_a_gap_are_told_the_same_in_every_report():
     imu = RecordedTopic('/caster/imu', IMU_TYPE, None, 0, None)
     # samples 1..10 and 16..20 of one publisher: 5 missing in a gap, stamps 1 ms apart
     seqs = list(range(1, 11)) + list(range(16, 21))
-    imu.counter.feed(seqs, [s * 1_000_000 for s in seqs])
+    imu.runs.feed(seqs, [s * 1_000_000 for s in seqs], [s * 1_000_000 for s in seqs])
     other = RecordedTopic('/x', 'std_msgs/msg/String', None, 1, None)
-    other.counter.feed([3, 4], None)           # two published before the first taken
-    t = LossTotals.of([imu, other], None)
+    other.runs.feed([3, 4], [0, 0], [1, 2])    # two published before the first taken
+    t = LossTotals.of([imu, other])
     assert t.received == 17
     assert t.imu_so_far == 5
     assert t.other_missing == 2
@@ -80,7 +80,7 @@ def test_totals_of_a_gap_are_told_the_same_in_every_report():
     assert 'caster_bench.error' not in data
     assert t.imu_text in t.finish_message('/bag')
     assert '17 messages on 2 topics' in t.finish_message('/bag')
-    assert LossTotals.of([], None).imu_text == 'no Imu topic recorded'
+    assert LossTotals.of([]).imu_text == 'no Imu topic recorded'
 
 
 @pytest.fixture

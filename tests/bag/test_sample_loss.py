@@ -1,4 +1,4 @@
-"""sample_loss: the one count of lost samples, on streams whose losses the test makes."""
+"""sample_loss: the one definition of a lost sample, per run, on streams the test makes."""
 
 from __future__ import annotations
 
@@ -6,91 +6,123 @@ import numpy as np
 import pytest
 
 from caster_bench import sample_loss as sl
+from caster_sim.ros.runs import RunSplitter
 
 MS = 1_000_000
+BASE = 1_700_000_000 * 10**9     # publication times [ns]
 
 
-def stream(rate_hz, n, t0_ns=0, seq0=1):
-    """Return n samples of one publisher: (sequence numbers, stamps [ns])."""
+def stream(rate_hz, n, t0_ns=0, seq0=1, rtf=1.0, pub0=BASE):
+    """Return n samples of one publisher: (sequence numbers, stamps [ns], publications)."""
     seq = np.arange(seq0, seq0 + n)
     st = t0_ns + np.rint(np.arange(1, n + 1) * 1e9 / rate_hz).astype(np.int64)
-    return seq, st
+    return seq, st, pub0 + ((st - t0_ns) / rtf).astype(np.int64)
+
+
+def clocks(st, pub, every=10):
+    """Return the /clock of a stream: the stamp of its last sample, every ``every``."""
+    idx = np.arange(every - 1, st.size, every).tolist()
+    if idx[-1] != st.size - 1:
+        idx.append(st.size - 1)
+    idx = np.asarray(idx)
+    return np.arange(1, idx.size + 1), st[idx], pub[idx] + 1000
 
 
 def test_complete_stream_is_0_lost_only_with_the_clock():
-    seq, st = stream(1000, 5000)
-    loss = sl.count(seq, st, last_clock_ns=int(st[-1]))
+    seq, st, pub = stream(1000, 5000)
+    loss = sl.count(seq, st, pub, clocks(st, pub))
     assert loss.total == 0 and loss.method == sl.SEQUENCE
     assert loss.describe().startswith('0 lost')
-    no_clock = sl.count(seq, st, clock_known=False)
-    assert no_clock.total is None and no_clock.at_end is None
-    assert '0 lost' not in no_clock.describe() and 'completeness unknown' in no_clock.describe()
+    no_clock = sl.count(seq, st, pub)
+    assert no_clock.total is None and no_clock.runs[0].at_end is None
+    assert '0 lost' not in no_clock.describe()
+    assert no_clock.describe().startswith('no sample missing seen, end unknown')
+
+
+def test_a_record_that_did_not_end_cleanly_says_end_unknown_never_0_lost():
+    # a killed recorder: the samples after its last flush are gone, the bag's last /clock
+    # is the one of its last sample (both were written), and still the end is not known
+    seq, st, pub = stream(1000, 5000)
+    keep = np.ones(seq.size, bool)
+    keep[:30] = False
+    loss = sl.count(seq[keep], st[keep], pub[keep], clocks(st[keep], pub[keep]),
+                    end_clean=False)
+    assert loss.total is None and loss.known == 30
+    assert loss.describe().startswith('at least 30 lost, end unknown')
+    assert 'did not end cleanly' in loss.describe()
 
 
 def test_start_inner_gaps_and_tail():
-    seq, st = stream(1000, 10000)
+    seq, st, pub = stream(1000, 10000)
     keep = np.ones(seq.size, bool)
     keep[:250] = False            # recorder started late: 250 before the first
     keep[4000:4007] = False       # a gap of 7
     keep[6000] = False            # and of 1
     keep[-30:] = False            # 30 after the last received, before the last /clock
-    loss = sl.count(seq[keep], st[keep], last_clock_ns=int(st[-1]))
+    (loss,) = sl.count(seq[keep], st[keep], pub[keep], clocks(st, pub)).runs
     assert (loss.at_start, loss.in_gaps, loss.gaps, loss.at_end) == (250, 8, 2, 30)
     assert loss.total == int((~keep).sum()) == 288
     assert loss.first_gaps == [(4000, 7), (6000, 1)]
 
 
 def test_streaming_in_batches_equals_one_batch():
-    seq, st = stream(1000, 20000)
+    seq, st, pub = stream(1000, 20000)
     rng = np.random.default_rng(3)
     keep = rng.random(seq.size) > 0.01
-    one = sl.count(seq[keep], st[keep], int(st[-1]))
-    c = sl.SequenceCounter()
-    idx = np.flatnonzero(keep)
-    for part in np.array_split(idx, 37):
-        c.feed(seq[part], st[part])
-    assert c.report(int(st[-1])).as_dict() == one.as_dict()
+    c = clocks(st, pub)
+    one = sl.count(seq[keep], st[keep], pub[keep], c)
+    runs, clock = RunSplitter(), RunSplitter(strict=False)
+    clock.feed(*c)
+    for part in np.array_split(np.flatnonzero(keep), 37):
+        runs.feed(seq[part], st[part], pub[part])
+    assert sl.losses(runs, clock).as_dict() == one.as_dict()
     assert one.total == int((~keep).sum())
 
 
-def test_restart_counts_the_new_publishers_start():
-    a_seq, a_st = stream(1000, 3000)                 # simulator 1: 3 s
-    b_seq, b_st = stream(1000, 2000)                 # restarted: from seq 1, t = 0 again
-    seq = np.concatenate([a_seq, b_seq[120:]])       # its first 120 not received
-    st = np.concatenate([a_st, b_st[120:]])
-    loss = sl.count(seq, st, last_clock_ns=int(b_st[-1]))
-    assert loss.publishers == 2 and loss.at_start == 120 and loss.in_gaps == 0
+def test_each_simulator_run_is_counted_on_its_own_with_its_own_clock():
+    a = stream(1000, 3000)                               # simulator 1: 3 s, complete
+    b = stream(1000, 2000, pub0=BASE + 5 * 10**9)        # restarted: from seq 1, t = 0
+    seq = np.concatenate([a[0], b[0][120:]])             # its first 120 not received
+    st = np.concatenate([a[1], b[1][120:]])
+    pub = np.concatenate([a[2], b[2][120:]])
+    ca, cb = clocks(a[1], a[2]), clocks(b[1], b[2])
+    c = tuple(np.concatenate([x, y]) for x, y in zip(ca, cb))
+    loss = sl.count(seq, st, pub, c)
+    assert [r.run for r in loss.runs] == [1, 2]
+    assert loss.runs[0].total == 0 and loss.runs[1].total == 120
     assert loss.total == 120
-    late = sl.SequenceCounter()                        # a reader that started at seq 501
-    late.feed(seq[500:], st[500:])
-    assert (late.before_first, late.lost_since_first, late.lost) == (500, 120, 620)
+    text = loss.describe()
+    assert text.startswith('120 lost in 2 simulator runs: run 1: 0 lost'), text
+    # run 1 ended (run 2 began after it): its end is proven by its own /clock even when
+    # the record did not end cleanly; run 2's is not
+    open_end = sl.count(seq, st, pub, c, end_clean=False)
+    assert open_end.runs[0].total == 0 and open_end.runs[1].total is None
 
 
 def test_rate_change_1000_to_10_hz_is_no_loss():
     """The simulator's imu_rate_hz changed at run time: same writer, numbers go on."""
-    s1, t1 = stream(1000, 4000)
-    s2, t2 = stream(10, 100, t0_ns=int(t1[-1]), seq0=int(s1[-1]) + 1)
-    seq, st = np.concatenate([s1, s2]), np.concatenate([t1, t2])
-    loss = sl.count(seq, st, last_clock_ns=int(st[-1]))
+    s1, t1, p1 = stream(1000, 4000)
+    s2, t2, p2 = stream(10, 100, t0_ns=int(t1[-1]), seq0=int(s1[-1]) + 1, pub0=int(p1[-1]))
+    seq, st, pub = (np.concatenate(x) for x in ((s1, s2), (t1, t2), (p1, p2)))
+    loss = sl.count(seq, st, pub, clocks(st, pub))
     assert loss.total == 0, loss.describe()
     # the tail is counted at the new rate: 3 samples at 10 Hz after the last received
-    late = sl.count(seq[:-3], st[:-3], last_clock_ns=int(st[-1]))
-    assert late.at_end == 3 and late.total == 3
+    late = sl.count(seq[:-3], st[:-3], pub[:-3], clocks(st, pub))
+    assert late.runs[0].at_end == 3 and late.total == 3
     # and the stamp fallback does not mistake the rate change for a gap either
-    assert sl.count(np.zeros(seq.size), st, int(st[-1])).in_gaps == 0
+    assert sl.count(np.zeros(seq.size), st, pub, clocks(st, pub)).runs[0].in_gaps == 0
 
 
 def test_interleaved_publishers_are_told_apart():
-    a_seq, a_st = stream(1000, 2000, seq0=5001)
-    b_seq, b_st = stream(1000, 2000)
-    order = np.argsort(np.concatenate([a_st, b_st]), kind='stable')
-    seq = np.concatenate([a_seq, b_seq])[order]
-    st = np.concatenate([a_st, b_st])[order]
+    a = stream(1000, 2000, seq0=5001)
+    b = stream(1000, 2000)
+    order = np.argsort(np.concatenate([a[1], b[1]]), kind='stable')
+    seq, st, pub = (np.concatenate([x, y])[order] for x, y in zip(a, b))
     keep = np.ones(seq.size, bool)
     keep[1001] = False
-    loss = sl.count(seq[keep], st[keep], int(st[-1]))
-    assert loss.publishers == 2 and loss.in_gaps == 1
-    assert loss.at_start == 5000       # the first publisher's first 5000 were before
+    loss = sl.count(seq[keep], st[keep], pub[keep])
+    assert len(loss.runs) == 2 and sum(r.in_gaps for r in loss.runs) == 1
+    assert loss.runs[0].at_start == 5000   # the first publisher's first 5000 were before
 
 
 def test_tail_cases():
@@ -103,28 +135,31 @@ def test_tail_cases():
 
 
 def test_stamp_fallback_counts_gaps_but_never_claims_0_lost():
-    seq, st = stream(1000, 3000)
+    seq, st, pub = stream(1000, 3000)
     keep = np.ones(st.size, bool)
     keep[100:110] = False
     keep[2000] = False
-    loss = sl.count(np.zeros(int(keep.sum())), st[keep], last_clock_ns=int(st[-1]))
-    assert loss.method == sl.STAMPS and loss.in_gaps == 11 and loss.gaps == 2
-    assert loss.at_start is None and loss.total is None
-    assert 'header stamps' in loss.describe() and loss.describe().startswith('at least 11')
-
-
-def test_no_sequence_numbers_live_is_unavailable():
-    c = sl.SequenceCounter()
-    c.feed([0, 0, 0], [1, 2, 3])
-    assert c.unavailable and c.report(3).total is None
+    loss = sl.count(np.zeros(int(keep.sum())), st[keep], pub[keep], clocks(st, pub))
+    (run,) = loss.runs
+    assert loss.method == sl.STAMPS and run.in_gaps == 11 and run.gaps == 2
+    assert run.at_start is None and loss.total is None
+    assert 'header stamps' in loss.describe()
+    assert loss.describe().startswith('at least 11 lost, start unknown')
 
 
 def test_duplicates_are_not_losses():
-    seq, st = stream(1000, 100)
-    seq = np.concatenate([seq[:50], seq[49:]])
-    st = np.concatenate([st[:50], st[49:]])
-    loss = sl.count(seq, st, int(st[-1]))
-    assert loss.total == 0 and loss.duplicates == 1
+    seq, st, pub = stream(1000, 100)
+    seq, st, pub = (np.concatenate([x[:50], x[49:]]) for x in (seq, st, pub))
+    loss = sl.count(seq, st, pub, clocks(st, pub))
+    assert loss.total == 0 and loss.runs[0].duplicates == 1
+
+
+def test_the_window_of_a_hit_counts_only_its_own_samples():
+    seq = np.array([1, 2, 3, 6, 7, 9, 10], dtype=float)
+    t = np.arange(seq.size) * 1e-3
+    assert sl.window_missing(seq, t, 0, 6) == 3
+    assert sl.window_missing(seq, t, 3, 4) == 0
+    assert sl.window_missing(seq, t, 2, 3) == 2
 
 
 def test_stamp_ns_decodes_clock_and_imu():
@@ -139,8 +174,8 @@ def test_stamp_ns_decodes_clock_and_imu():
 
 @pytest.mark.parametrize('rate', [10, 1000, 10000])
 def test_exact_at_every_rate(rate):
-    seq, st = stream(rate, 3 * rate)
+    seq, st, pub = stream(rate, 3 * rate)
     keep = np.ones(seq.size, bool)
     keep[rate // 2: rate // 2 + 3] = False
-    loss = sl.count(seq[keep], st[keep], int(st[-1]))
+    loss = sl.count(seq[keep], st[keep], pub[keep], clocks(st, pub))
     assert loss.total == 3

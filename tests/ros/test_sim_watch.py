@@ -43,7 +43,8 @@ def watch(monkeypatch):
         seq[0] += 1
         msg = ClockMsg()
         msg.clock.sec, msg.clock.nanosec = divmod(round(t_s * 1e9), 1_000_000_000)
-        w._on_msg(msg, {'publication_sequence_number': seq[0]})
+        w._on_msg(msg, {'publication_sequence_number': seq[0],
+                        'source_timestamp': round(wall.t * 1e9)})
 
     def run(seconds: float, t_sim: float) -> float:
         """Run the simulator and the watch both: /clock and checks every 10 ms."""
@@ -83,5 +84,9 @@ def test_a_simulator_that_stops_is_still_noticed_after_a_stall(watch):
         w._check()
     assert not w.alive and 'simulator silent' in w.describe()
     assert events == [('alive', True), ('alive', False)]
-    clock(t + 10.0)                     # comes back after a silence: a restart
-    assert ('restart', pytest.approx(t), pytest.approx(t + 10.0)) in events
+    clock(t + 10.0)                     # comes back with its very next number: the same
+    assert w.alive and not [e for e in events if e[0] == 'restart'], events
+    msg = ClockMsg()                    # a new simulator numbers from 1 again: a restart
+    msg.clock.nanosec = 500_000_000
+    w._on_msg(msg, {'publication_sequence_number': 1, 'source_timestamp': round(wall.t * 1e9)})
+    assert ('restart', pytest.approx(t + 10.0), pytest.approx(0.5)) in events

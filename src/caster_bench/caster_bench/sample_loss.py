@@ -1,25 +1,29 @@
-"""Lost samples of a stream, counted one way for every user (detector, recorder, analyze, run).
+"""Lost samples: one definition, per simulator run, for every receiver of a stream.
 
-Primary method: the DDS publication sequence number of each message (rclpy's
-``take_message(..., raw)`` returns it in the message info; the recorder stores it as the
-MCAP message ``sequence``). A writer numbers its samples 1, 2, 3, ... so, per publisher:
+A simulator run (:mod:`caster_sim.ros.runs`) numbers its samples 1, 2, 3, ... (the DDS
+publication sequence number; the recorder stores it as the MCAP ``sequence``). For one
+receiver (the detector, the recorder, a bag read back) and one run, the samples lost are
+those the run published and the receiver does not have:
 
-- missing at the start = first sequence received - 1 (published before the reader was
-  there, or lost in between);
-- missing inside = the jumps of the sequence (exact at any rate, also across run-time
+- at the start: the first sequence number received - 1 (published before the receiver
+  was there, or lost on the way);
+- in gaps: the jumps of the sequence numbers (exact at any rate, also across run-time
   changes of the simulator's ``imu_rate_hz``);
-- a sequence (or, when given, a stamp) going back = a new publisher (the simulator
-  restarted): its start is counted the same way. The message info carries no publisher
-  id (rclpy 7.1.6), so publishers are told apart by their numbers: a message continues
-  the publisher whose last number is closest below its own (exact for one publisher at a
-  time, the bench's contract; a fair estimate for several at once);
-- missing at the end = samples after the last one received up to the simulator's last
-  ``/clock``, which by contract is the stamp of its last published sample. Without a
-  ``/clock`` after the last sample the end cannot be known.
+- at the end: the samples stamped after the last one received up to the run's last
+  ``/clock`` (by contract the stamp of its last published sample), counted at the run's
+  last sample interval. It is known for a run that ended (a newer run began) once a
+  ``/clock`` of it at or after its last sample was seen, and for the run still going at
+  the end of a recording only when that recording ended cleanly (the recorder waits for
+  the ``/clock`` of its last samples); a killed recorder's bag says "at least N lost, end
+  unknown", never "0 lost".
+
+The same numbers serve the detector's verdicts (the samples missing in a hit's window:
+:func:`window_missing`), its state and ``/diagnostics`` (its run's total), the recorder's
+``metadata.yaml``, ``caster-bench info`` and ``run --benchmark``.
 
 Fallback, for recordings without sequence numbers (0: other recorders): gaps in the
 header stamps, each spacing compared with the spacings around it (so a change of the
-sample rate is not a gap). The start and the end cannot be known that way.
+sample rate is not a gap); the start and the end cannot be known that way.
 
 Stamps and clock values are integers in nanoseconds.
 """
@@ -31,23 +35,24 @@ import struct
 
 import numpy as np
 
+from caster_sim.ros.runs import MAX_EVENTS, Run, RunSplitter, pair
+
 SEQUENCE = 'sequence numbers'
 STAMPS = 'header stamps'
-MAX_EVENTS = 20         # gaps kept for the report (all are counted)
-_MAX_PUBLISHERS = 64    # publishers tracked at once (the oldest idle one is dropped)
 _NEIGHBOURS = 5         # spacings on each side that give the local sample period (stamps)
+END_OPEN = 'unknown (the recording did not end cleanly: samples may have come after it)'
 
 
 @dataclass
 class Loss:
-    """What a stream lost, and how that was counted."""
+    """What one simulator run lost for one receiver, and how that was counted."""
 
     method: str                  # SEQUENCE or STAMPS
     received: int
     at_start: int | None         # None: cannot be known
     in_gaps: int
     at_end: int | None           # None: cannot be known
-    publishers: int = 0          # publisher runs seen (1 + restarts)
+    run: int = 1                 # the run's number in its stream (1, 2, ...)
     gaps: int = 0                # number of gaps inside
     duplicates: int = 0
     first_gaps: list = field(default_factory=list)   # (after, missing): seq or stamp ns
@@ -65,164 +70,118 @@ class Loss:
         """The samples known to be missing (a lower bound when ``total`` is None)."""
         return (self.at_start or 0) + self.in_gaps + (self.at_end or 0)
 
-    def describe(self) -> str:
-        """One line: the count, its parts and the method ('0 lost' only if all is there)."""
+    def headline(self) -> str:
+        """Say the count alone: 'N lost', or 'at least N lost, end unknown'."""
         if self.received == 0:
             return 'no samples received: losses cannot be counted'
+        if self.total is not None:
+            return f'{self.total} lost'
+        unknown = [w for w, x in (('start', self.at_start), ('end', self.at_end)) if x is None]
+        # never "0 lost" when not every sample is known to be there
+        head = f'at least {self.known} lost' if self.known else 'no sample missing seen'
+        return f"{head}, {' and '.join(unknown)} unknown"
+
+    def describe(self) -> str:
+        """One line: the count, its parts and the method ('0 lost' only if all is there)."""
+        head = self.headline()
+        if self.received == 0:
+            return head
+        how = f'counted by {self.method}'
+        end = f'; end: {self.end_reason}' if self.end_reason else ''
+        if self.total == 0:
+            return f'{head} ({how}){end}'
         parts = [f"{'?' if self.at_start is None else self.at_start} before the first "
                  'received', f'{self.in_gaps} in {self.gaps} gap(s)',
                  f"{'?' if self.at_end is None else self.at_end} after the last received"]
-        restarts = f', {self.publishers} publisher runs' if self.publishers > 1 else ''
-        how = f'counted by {self.method}{restarts}'
-        end = f'; end: {self.end_reason}' if self.end_reason else ''
-        total = self.total
-        if total is None and self.known == 0:
-            return (f'no gap seen, completeness unknown ({", ".join(parts)}; {how}){end}')
-        if total is None:
-            return f'at least {self.known} lost ({", ".join(parts)}; {how}){end}'
-        if total == 0:
-            return f'0 lost ({how}){end}'
-        return f'{total} lost ({", ".join(parts)}; {how}){end}'
+        return f'{head} ({", ".join(parts)}; {how}){end}'
 
     def as_dict(self) -> dict:
         """Return the counts as a dict (JSON, metadata.yaml)."""
-        return {'method': self.method, 'received': self.received, 'lost': self.total,
-                'lost_at_least': self.known, 'at_start': self.at_start,
+        return {'run': self.run, 'method': self.method, 'received': self.received,
+                'lost': self.total, 'lost_at_least': self.known, 'at_start': self.at_start,
                 'in_gaps': self.in_gaps, 'at_end': self.at_end, 'gaps': self.gaps,
-                'publishers': self.publishers, 'duplicates': self.duplicates,
-                'first_gaps': [list(g) for g in self.first_gaps],
-                'end': self.end_reason}
+                'duplicates': self.duplicates,
+                'first_gaps': [list(g) for g in self.first_gaps], 'end': self.end_reason}
 
 
-class _Run:
-    """One publisher's numbers as seen so far."""
+@dataclass
+class StreamLoss:
+    """The losses of a stream, one :class:`Loss` per simulator run."""
 
-    __slots__ = ('last_seq', 'last_stamp', 'period')
+    runs: list[Loss]
 
-    def __init__(self, seq: int, stamp: int | None):
-        self.last_seq = seq
-        self.last_stamp = stamp
-        self.period: int | None = None    # ns between its last two consecutive samples
+    @property
+    def received(self) -> int:
+        """Count the samples received in all runs."""
+        return sum(r.received for r in self.runs)
+
+    @property
+    def total(self) -> int | None:
+        """Every sample missing in all runs, or None when some run's count is not known."""
+        totals = [r.total for r in self.runs]
+        return None if any(t is None for t in totals) or not totals else sum(totals)
+
+    @property
+    def known(self) -> int:
+        """The samples known to be missing in all runs (a lower bound)."""
+        return sum(r.known for r in self.runs)
+
+    @property
+    def method(self) -> str:
+        """Return how the runs were counted (that of the first)."""
+        return self.runs[0].method if self.runs else SEQUENCE
+
+    def describe(self) -> str:
+        """One line: the whole, then each run when there are several."""
+        if not self.runs:
+            return 'no samples received: losses cannot be counted'
+        if len(self.runs) == 1:
+            return self.runs[0].describe()
+        total = self.total
+        head = (f'{total} lost' if total is not None else
+                f"{f'at least {self.known} lost' if self.known else 'no sample missing seen'}"
+                ', end unknown')
+        return (f'{head} in {len(self.runs)} simulator runs: '
+                + '; '.join(f'run {r.run}: {r.describe()}' for r in self.runs))
+
+    def as_dict(self) -> dict:
+        """Return the totals and each run's counts (JSON, metadata.yaml)."""
+        def whole(name):
+            parts = [getattr(r, name) for r in self.runs]
+            return None if any(p is None for p in parts) else sum(parts)
+        return {'received': self.received, 'lost': self.total, 'lost_at_least': self.known,
+                'at_start': whole('at_start'), 'in_gaps': whole('in_gaps'),
+                'at_end': whole('at_end'), 'method': self.method,
+                'runs': [r.as_dict() for r in self.runs]}
 
 
-class SequenceCounter:
-    """Streaming count by publication sequence numbers (see the module docstring).
+def run_loss(run: Run, last_clock_ns: int | None, clock_known: bool = True,
+             ended: bool = True, end_clean: bool = True) -> Loss:
+    """Return the loss of one run (:class:`caster_sim.ros.runs.Run`) for its receiver.
 
-    Feed the numbers (and, for stamped messages, the stamps [ns]) batch by batch in
-    receive order; :meth:`report` gives the :class:`Loss` at any time. A sequence number
-    of 0 means the middleware gives none: :attr:`unavailable` is then True and nothing is
-    counted by this counter.
+    ``last_clock_ns``: the run's last ``/clock`` (None: none seen); ``clock_known``
+    False: no ``/clock`` was taken at all. ``ended``: a newer run began after it;
+    ``end_clean``: the receiver's record ended cleanly. A run neither ended nor cleanly
+    recorded to its end has an unknown end.
     """
+    if not ended and not end_clean:
+        at_end, why = None, END_OPEN
+    else:
+        at_end, why = tail(run.last_stamp, run.period, last_clock_ns, clock_known)
+    return Loss(SEQUENCE, run.received, run.at_start, run.in_gaps, at_end, run.index,
+                run.gaps, run.duplicates, list(run.first_gaps), why)
 
-    def __init__(self):
-        self._runs: list[_Run] = []
-        self._last: _Run | None = None      # the run of the last sample received
-        self.received = 0
-        self.at_start = 0
-        self.in_gaps = 0
-        self.gaps = 0
-        self.duplicates = 0
-        self.publishers = 0
-        self.unavailable = False
-        self.first_gaps: list[tuple[int, int]] = []
-        self._before_first = 0
 
-    @property
-    def last_stamp(self) -> int | None:
-        """Stamp [ns] of the last sample received (None: none, or fed without stamps)."""
-        return None if self._last is None else self._last.last_stamp
-
-    @property
-    def lost(self) -> int:
-        """Samples known missing so far (start of every publisher + gaps)."""
-        return self.at_start + self.in_gaps
-
-    @property
-    def before_first(self) -> int:
-        """Count what the first publisher sent before the first sample received.
-
-        A reader that starts late never saw them: part of :attr:`lost`, apart from the
-        later losses.
-        """
-        return self._before_first
-
-    @property
-    def lost_since_first(self) -> int:
-        """Samples missing after the first one received (gaps, later publishers' starts)."""
-        return self.lost - self._before_first
-
-    def feed(self, seq, stamps=None) -> int:
-        """Count one batch; returns the samples newly found missing."""
-        s = np.asarray(seq, dtype=np.int64)
-        if not s.size:
-            return 0
-        st = None if stamps is None else np.asarray(stamps, dtype=np.int64)
-        before = self.lost
-        self.received += int(s.size)
-        if self.unavailable or np.any(s <= 0):
-            self.unavailable = True
-            return 0
-        # A new segment wherever the numbers do not go on by one (or the stamp goes back).
-        step = np.diff(s) != 1
-        if st is not None:
-            step |= np.diff(st) <= 0
-        starts = np.concatenate([[0], np.flatnonzero(step) + 1])
-        ends = np.concatenate([starts[1:], [s.size]])
-        for a, b in zip(starts.tolist(), ends.tolist()):
-            run = self._take(int(s[a]), None if st is None else int(st[a]))
-            run.last_seq = int(s[b - 1])
-            if st is not None:
-                run.last_stamp = int(st[b - 1])
-                if b - a >= 2:
-                    run.period = int(st[b - 1] - st[b - 2])
-            self._last = run
-        return self.lost - before
-
-    def _take(self, seq: int, stamp: int | None) -> _Run:
-        """Find the run that ``seq`` continues (counting its gap), or start a new one."""
-        best = None
-        for run in self._runs:
-            if run.last_seq == seq and (stamp is None or run.last_stamp == stamp):
-                self.duplicates += 1     # the segment goes on from there
-                return run
-            if seq > run.last_seq and (stamp is None or run.last_stamp is None
-                                       or stamp > run.last_stamp):
-                if best is None or run.last_seq > best.last_seq:
-                    best = run
-        if best is not None:
-            missing = seq - best.last_seq - 1
-            if missing:
-                self.in_gaps += missing
-                self.gaps += 1
-                if len(self.first_gaps) < MAX_EVENTS:
-                    self.first_gaps.append((best.last_seq, missing))
-            if stamp is not None and best.last_stamp is not None and missing == 0:
-                best.period = stamp - best.last_stamp
-            best.last_seq, best.last_stamp = seq, stamp
-            return best
-        run = _Run(seq, stamp)
-        self.at_start += seq - 1
-        if not self.publishers:
-            self._before_first = seq - 1
-        self.publishers += 1
-        if len(self._runs) >= _MAX_PUBLISHERS:
-            self._runs.pop(0)
-        self._runs.append(run)
-        return run
-
-    def report(self, last_clock_ns: int | None = None, clock_known: bool = True) -> Loss:
-        """Report the loss so far; the end is checked against the simulator's last /clock.
-
-        ``clock_known`` False: no clock could be seen at all (say so rather than guess).
-        """
-        if self.unavailable:
-            return Loss(SEQUENCE, self.received, None, 0, None,
-                        end_reason='no sequence numbers (0) from the middleware')
-        last = self._last
-        at_end, why = tail(None if last is None else last.last_stamp,
-                           None if last is None else last.period, last_clock_ns, clock_known)
-        return Loss(SEQUENCE, self.received, self.at_start, self.in_gaps, at_end,
-                    self.publishers, self.gaps, self.duplicates, list(self.first_gaps), why)
+def losses(samples: RunSplitter, clocks: RunSplitter | None,
+           end_clean: bool = True) -> StreamLoss:
+    """Return the loss of every run of a sample stream (``clocks``: None, no /clock taken)."""
+    paired = pair(samples, clocks) if clocks is not None else {}
+    out = []
+    for r in samples.runs:
+        c = paired.get(r.index)
+        out.append(run_loss(r, c.last_stamp if c is not None else None,
+                            clocks is not None, samples.ended(r), end_clean))
+    return StreamLoss(out)
 
 
 def tail(last_stamp_ns: int | None, period_ns: int | None, last_clock_ns: int | None,
@@ -248,58 +207,75 @@ def tail(last_stamp_ns: int | None, period_ns: int | None, last_clock_ns: int | 
     return n, f'{n} sample(s) up to the last /clock'
 
 
-def count_by_stamps(stamps_ns, last_clock_ns: int | None = None,
-                    clock_known: bool = True) -> Loss:
-    """Fallback without sequence numbers: gaps in the stamps (receive order).
+def _stamp_gaps(loss: Loss, st: np.ndarray) -> int | None:
+    """Count the gaps of one run's stamps (increasing) into ``loss``; its last period."""
+    seg = np.diff(st)
+    if not seg.size:
+        return None
+    k = _NEIGHBOURS
+    # candidates first (cheap): longer than 1.5x a neighbour
+    left = np.concatenate([[seg[0]], seg[:-1]])
+    right = np.concatenate([seg[1:], [seg[-1]]])
+    for i in np.flatnonzero((seg > 1.5 * left) | (seg > 1.5 * right)).tolist():
+        lo, hi = seg[max(0, i - k):i], seg[i + 1:i + 1 + k]
+        ref = max(int(lo.min()) if lo.size else 0, int(hi.min()) if hi.size else 0)
+        if ref <= 0 or seg[i] <= 1.5 * ref:
+            continue
+        n = int(round(seg[i] / ref)) - 1
+        loss.in_gaps += n
+        loss.gaps += 1
+        if len(loss.first_gaps) < MAX_EVENTS:
+            loss.first_gaps.append((int(st[i]), n))
+    return int(seg[-1])
 
-    A spacing is a gap when it exceeds 1.5 times the local sample period, the larger of
-    the shortest spacings just before and just after it: a change of the sample rate
-    moves both sides, a gap only itself. A stamp going back starts a new publisher run.
+
+def count(seq, stamps_ns, pub_ns, clocks=None, end_clean: bool = True) -> StreamLoss:
+    """Count a whole recorded stream, per simulator run.
+
+    ``seq``, ``stamps_ns``, ``pub_ns``: the samples in receive order (publication times
+    [ns]); ``clocks``: the ``/clock`` messages (sequence numbers, stamps, publication
+    times), None when no ``/clock`` was recorded; ``end_clean``: the record ended cleanly.
+    By sequence numbers, or by stamps when the stream has none.
     """
     st = np.asarray(stamps_ns, dtype=np.int64)
-    loss = Loss(STAMPS, int(st.size), None, 0, None)
-    if not st.size:
-        loss.end_reason = 'no samples'
-        return loss
-    d = np.diff(st)
-    back = np.flatnonzero(d <= 0)
-    loss.publishers = 1 + int(np.count_nonzero(d < 0))
-    loss.duplicates = int(np.count_nonzero(d == 0))
-    bounds = np.concatenate([[0], back + 1, [st.size]])
-    period = None
-    for a, b in zip(bounds[:-1].tolist(), bounds[1:].tolist()):
-        seg = np.diff(st[a:b])
-        if not seg.size:
-            continue
-        k = _NEIGHBOURS
-        # candidates first (cheap): longer than 1.5x a neighbour
-        left = np.concatenate([[seg[0]], seg[:-1]])
-        right = np.concatenate([seg[1:], [seg[-1]]])
-        cand = np.flatnonzero((seg > 1.5 * left) | (seg > 1.5 * right))
-        for i in cand.tolist():
-            lo = seg[max(0, i - k):i]
-            hi = seg[i + 1:i + 1 + k]
-            ref = max(int(lo.min()) if lo.size else 0, int(hi.min()) if hi.size else 0)
-            if ref <= 0 or seg[i] <= 1.5 * ref:
-                continue
-            n = int(round(seg[i] / ref)) - 1
-            loss.in_gaps += n
-            loss.gaps += 1
-            if len(loss.first_gaps) < MAX_EVENTS:
-                loss.first_gaps.append((int(st[a + i]), n))
-        period = int(seg[-1])
-    loss.at_end, loss.end_reason = tail(int(st[-1]), period, last_clock_ns, clock_known)
-    return loss
+    split = RunSplitter()
+    runs_of = split.feed(seq, st, pub_ns)
+    clock_split = None
+    if clocks is not None:
+        clock_split = RunSplitter(strict=False)
+        clock_split.feed(*clocks)
+    if not split.no_sequence:
+        return losses(split, clock_split, end_clean)
+    paired = pair(split, clock_split) if clock_split is not None else {}
+    out = []
+    for r in split.runs:            # stamps only: gaps from the spacings, start unknown
+        loss = Loss(STAMPS, r.received, None, 0, None, r.index, duplicates=r.duplicates)
+        sel = st[runs_of == r.index]
+        period = _stamp_gaps(loss, sel)
+        c = paired.get(r.index)
+        if not split.ended(r) and not end_clean:
+            loss.end_reason = END_OPEN
+        else:
+            loss.at_end, loss.end_reason = tail(int(sel[-1]), period,
+                                                c.last_stamp if c is not None else None,
+                                                clock_split is not None)
+        out.append(loss)
+    return StreamLoss(out)
 
 
-def count(seq, stamps_ns, last_clock_ns: int | None = None, clock_known: bool = True) -> Loss:
-    """Count a whole recorded stream: by sequence numbers, or by stamps when it has none."""
-    s = np.asarray(seq, dtype=np.int64)
-    if s.size and np.all(s > 0):
-        c = SequenceCounter()
-        c.feed(s, stamps_ns)
-        return c.report(last_clock_ns, clock_known)
-    return count_by_stamps(stamps_ns, last_clock_ns, clock_known)
+def window_missing(seq: np.ndarray, t: np.ndarray, i0: int, i1: int) -> int:
+    """Count the samples missing by sequence number from sample ``i0`` to ``i1`` (inclusive).
+
+    ``seq``, ``t``: one run's received samples in stamp order. A hit's window runs from
+    the last sample at or before the hit (or the first after it) to the sample of the
+    verdict; the detector (its kept samples) and a bag read back count it here.
+    """
+    if i1 < i0 or i0 < 0:
+        return 0
+    s = seq[i0:i1 + 1]
+    if not s.size or s[0] <= 0:
+        return 0
+    return int(s[-1] - s[0] + 1 - s.size)
 
 
 def stamp_ns(data: bytes) -> int:

@@ -22,6 +22,9 @@ from mcap.records import Message
 
 from . import metadata as md
 from .scan import MAGIC, FileHealth, Scanner
+from .writer import STATUS_KEY
+
+END_CLEAN_KEY = 'caster_bench.end_clean'   # recover: whether the source ended cleanly
 
 
 class BagInputError(ValueError):
@@ -184,6 +187,31 @@ class Bag:
         """No file holds a readable MCAP structure (empty, garbage)."""
         self.scan()
         return all(h.messages == 0 and h.damaged for h in self.health.values())
+
+    def end_clean(self) -> tuple[bool, str]:
+        """Tell whether the recording ended cleanly (its last samples provably all there).
+
+        Our recorder says so in ``metadata.yaml`` (status ``finished``, or ``recovered``
+        with the source's verdict); a bag of another recorder must have every file
+        finished. An unfinished file (cut off, killed) leaves the end open; damage inside
+        does not (the sequence numbers show what it took).
+        """
+        self.scan()
+        custom = (self.metadata or {}).get('custom_data')
+        custom = custom if isinstance(custom, dict) else {}
+        status = custom.get(STATUS_KEY)
+        unfinished = [os.path.basename(p) for p, h in self.health.items() if not h.finished]
+        if unfinished:
+            return False, f'{unfinished[0]} is unfinished'
+        if status == 'recovered':
+            ok = custom.get(END_CLEAN_KEY) == 'true'
+            return ok, 'recovered from a bag that ' + ('ended' if ok else 'did not end') \
+                + ' cleanly'
+        if status not in (None, 'finished'):
+            return False, f'the recorder left its status {status!r} (it did not finish)'
+        if self.metadata is None and os.path.isdir(self.path):
+            return False, f'no readable {md.METADATA_FILE}'
+        return True, 'finished'
 
     def problems(self) -> list[str]:
         """Everything wrong with the bag, one line each (empty: nothing found)."""

@@ -26,12 +26,15 @@ receive time, system clock, ns); publish time = ``source_timestamp`` (the sender
 time); MCAP sequence = the publisher's ``publication_sequence_number``.
 
 Losses are counted, never silent, by :mod:`caster_bench.sample_loss` (the bench's one
-count): per topic from the publication sequence numbers -- what each publisher sent
-before the recorder subscribed, the gaps, a publisher that restarts -- and for every
-``sensor_msgs/msg/Imu`` topic also the samples after the last one received, up to the
-simulator's last ``/clock`` (when ``/clock`` is recorded; otherwise the end is said to be
-unknown). The totals (:class:`LossTotals`) are computed once per flush and serve the log,
-the node's ``/diagnostics`` status and ``custom_data`` of ``metadata.yaml``.
+definition), per simulator run (:mod:`caster_sim.ros.runs` splits each topic by its
+writers' sequence numbers): what each run sent before the recorder subscribed, the
+gaps, and for every ``sensor_msgs/msg/Imu`` topic also the samples after the last one
+received up to the run's last ``/clock`` (when ``/clock`` is recorded; otherwise the end
+is said to be unknown). Until the bag is finished the end of the runs still going is
+open ("at least N lost, end unknown": a checkpoint's ``metadata.yaml`` of a recorder
+that is killed later must not claim more). The totals (:class:`LossTotals`) are
+computed once per flush and serve the log, the node's ``/diagnostics`` status and
+``custom_data`` of ``metadata.yaml``.
 
 Durability: the open chunk is closed and handed to the OS every ``flush_period`` (and
 whenever it reaches ``chunk_size``), ``metadata.yaml`` is rewritten every
@@ -54,6 +57,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.type_support import check_for_type_support
 
 from caster_bench import sample_loss
+from caster_sim.ros.runs import RunSplitter
 from caster_bench.bag import metadata as md
 from caster_bench.bag.schema import MessageDefinitions, SchemaError, split_type
 from caster_bench.bag.writer import BagError, BagWriter
@@ -149,7 +153,7 @@ class RecordedTopic:
     """One recorded topic (owned by the recording thread)."""
 
     __slots__ = ('name', 'type', 'msg_class', 'handle', 'topic_id', 'count', 'qos',
-                 'publishers', 'max_publishers', 'counter', 'seqs', 'stamps')
+                 'publishers', 'max_publishers', 'runs', 'seqs', 'stamps', 'pubs')
 
     def __init__(self, name, type_name, msg_class, topic_id, qos):
         self.name = name
@@ -160,8 +164,11 @@ class RecordedTopic:
         self.count = 0
         self.publishers: tuple = ()  # endpoint GIDs at the last graph poll
         self.max_publishers = 0
-        self.counter = sample_loss.SequenceCounter()
+        # its writers' runs (runs.RunSplitter): samples' stamps strictly increase, a clock
+        # may repeat its time, other topics are told by their numbers alone
+        self.runs = RunSplitter(strict=type_name == IMU_TYPE)
         self.seqs: list[int] = []    # since the last count (hot path appends)
+        self.pubs: list[int] = []    # publication times [ns], as seqs
         # header stamps [ns] (Imu: samples; Clock: the simulator's time), else None
         self.stamps: list[int] | None = [] if type_name in (IMU_TYPE, CLOCK_TYPE) else None
         self.qos = qos
@@ -171,26 +178,30 @@ class RecordedTopic:
 class LossTotals:
     """The loss totals of a recording, computed once (:meth:`of`) for every report."""
 
-    per_topic: dict          # name -> sample_loss report
+    per_topic: dict          # name -> sample_loss.StreamLoss
     imu: dict                # the Imu topics of per_topic
     approximate: list        # topics seen with several publishers at once
     publishers: dict         # name -> most publishers seen at once
     imu_text: str
-    imu_missing: int         # Imu samples known missing, end included
+    imu_missing: int         # Imu samples known missing, ends included
     imu_so_far: int          # Imu samples missing at the start and in gaps (live)
     other_missing: int       # messages missing on the other topics (exact counts only)
     received: int            # messages received on all topics
 
     @classmethod
-    def of(cls, topics: list[RecordedTopic], last_clock: int | None) -> LossTotals:
-        """Compute the totals of ``topics`` up to the simulator's last ``/clock`` [ns]."""
-        clock_known = any(s.name == CLOCK_TOPIC for s in topics)
+    def of(cls, topics: list[RecordedTopic], final: bool = False) -> LossTotals:
+        """Compute the totals of ``topics``; ``final``: the bag is finished cleanly.
+
+        Before that the end of every run still going is open.
+        """
+        clock = next((s.runs for s in topics if s.name == CLOCK_TOPIC), None)
         per = {}
         for s in topics:
             if s.type == IMU_TYPE:
-                per[s.name] = s.counter.report(last_clock, clock_known)
-            else:
-                per[s.name] = s.counter.report(None, False)
+                per[s.name] = sample_loss.losses(s.runs, clock, end_clean=final)
+            else:     # no end to check: at least what the numbers show
+                per[s.name] = sample_loss.StreamLoss([sample_loss.run_loss(r, None, False)
+                                                      for r in s.runs.runs])
         imu = {s.name: per[s.name] for s in topics if s.type == IMU_TYPE}
         # Several publishers at once: their numbers are told apart only approximately
         # (the message info carries no publisher id).
@@ -203,7 +214,8 @@ class LossTotals:
                 + (' (several publishers seen at once: approximate)' if n in multi else '')
                 for n, loss in imu.items()) or 'no Imu topic recorded',
             imu_missing=sum(loss.known for loss in imu.values()),
-            imu_so_far=sum((loss.at_start or 0) + loss.in_gaps for loss in imu.values()),
+            imu_so_far=sum(r.lost_so_far for s in topics if s.type == IMU_TYPE
+                           for r in s.runs.runs),
             other_missing=sum(loss.known for n, loss in per.items()
                               if n not in imu and n not in multi),
             received=sum(loss.received for loss in per.values()))
@@ -269,8 +281,7 @@ class Recorder:
         self._pending: list[tuple] = []
         self._pending_lock = threading.Lock()
         self.write_error: str | None = None
-        self._last_clock: int | None = None   # ns, the last /clock recorded
-        self.totals = LossTotals.of([], None)
+        self.totals = LossTotals.of([])
         try:
             self.writer = BagWriter(
                 os.path.join(config.output_dir, config.bag_name),
@@ -406,7 +417,7 @@ class Recorder:
         cls = sub.msg_class
         write = self.writer.write
         tid = sub.topic_id
-        seqs = sub.seqs
+        seqs, pubs = sub.seqs, sub.pubs
         stamps = sub.stamps
         unpack = struct.unpack_from
         n = 0
@@ -417,8 +428,10 @@ class Recorder:
             data, info = r
             seq = info['publication_sequence_number'] or 0
             log_time = info['received_timestamp'] or time.time_ns()
-            write(tid, log_time, data, info['source_timestamp'] or log_time, seq)
+            pub = info['source_timestamp'] or log_time
+            write(tid, log_time, data, pub, seq)
             seqs.append(seq)
+            pubs.append(pub)
             if stamps is not None:   # the leading Time (sample_loss.stamp_ns), inlined
                 s, ns = unpack('<iI' if data[1] == 1 else '>iI', data, 4)
                 stamps.append(s * 1_000_000_000 + ns)
@@ -492,8 +505,8 @@ class Recorder:
         elif stale and not now:
             self._log.info(f'metadata.yaml in {self.bag_dir} written again')
 
-    def _count_losses(self):
-        """Feed what was taken since the last count to each topic's counter, then the totals.
+    def _count_losses(self, final: bool = False):
+        """Feed what was taken since the last count to each topic's runs, then the totals.
 
         Runs in the recording thread; the totals are computed here once for every report.
         """
@@ -501,28 +514,28 @@ class Recorder:
             if not s.seqs:
                 continue
             seqs, s.seqs = s.seqs, []
-            stamps = None
+            pubs, s.pubs = s.pubs, []
+            stamps = [0] * len(seqs)
             if s.stamps is not None:
                 stamps, s.stamps = s.stamps, []
-            if s.type == CLOCK_TYPE:
-                if s.name == CLOCK_TOPIC:
-                    self._last_clock = stamps[-1]
-                stamps = None      # a clock may repeat a time: not a sample stream
-            new = s.counter.feed(seqs, stamps)
+            before = sum(r.lost_so_far for r in s.runs.runs)
+            s.runs.feed(seqs, stamps, pubs)
+            new = sum(r.lost_so_far for r in s.runs.runs) - before
             if new and (s.max_publishers <= 1 or s.type == IMU_TYPE):
                 self._log.warn(
-                    f'{s.name}: {new} messages missing (sequence numbers: '
-                    f'{s.counter.at_start} before the first of each publisher, '
-                    f'{s.counter.in_gaps} in gaps so far)')
-        self.totals = LossTotals.of(list(self._subs), self._last_clock)
+                    f'{s.name}: {new} messages missing (sequence numbers, per run: '
+                    + ', '.join(f'run {r.index}: {r.at_start} before the first, '
+                                f'{r.in_gaps} in gaps' for r in s.runs.runs) + ')')
+        self.totals = LossTotals.of(list(self._subs), final)
 
     def _clock_covers(self) -> bool:
         """Tell whether /clock is not recorded or has reached every Imu sample."""
-        if not any(s.name == CLOCK_TOPIC for s in self._subs):
+        clock = next((s.runs for s in self._subs if s.name == CLOCK_TOPIC), None)
+        if clock is None:
             return True
-        last = [s.counter.last_stamp for s in self._subs if s.type == IMU_TYPE]
-        return self._last_clock is not None and all(
-            t is None or t <= self._last_clock for t in last)
+        last = [s.runs.newest.last_stamp for s in self._subs
+                if s.type == IMU_TYPE and s.runs.newest is not None]
+        return clock.newest is not None and all(t <= clock.newest.last_stamp for t in last)
 
     # -- end ------------------------------------------------------------------------------
     def finish(self) -> int:
@@ -534,7 +547,8 @@ class Recorder:
             pass
         if self._thread.is_alive():
             self._thread.join(timeout=30.0)
-        self.totals = LossTotals.of(list(self._subs), self._last_clock)
+        # the end is proven only here: the thread waited for the /clock of the last samples
+        self._count_losses(final=not self._thread.is_alive() and not self.failed.is_set())
         if self.writer.failed:
             self._log.error(f'bag {self.bag_dir} is incomplete: {self.writer.error}')
             print(f'{self._name}: error: {self.writer.error}', file=sys.stderr, flush=True)

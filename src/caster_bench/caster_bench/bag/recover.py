@@ -8,8 +8,11 @@ file without damage is copied byte for byte; any other is rewritten with
 sequence numbers) with summary and index. The new bag goes to ``<bag>.recovered/`` next
 to the old one (or ``output``), which must not exist; it is assembled in
 ``<output>.partial/`` and renamed when complete. Its ``metadata.yaml`` is rebuilt from
-the data, keeping the ``custom_data`` of the old one when that is readable (the
-recorder's loss counts) and saying where the bag came from.
+the data, keeping the ``custom_data`` of the old one when that is readable and saying
+where the bag came from; its Imu loss counts are counted again from the saved data
+(:mod:`caster_bench.sample_loss`, per simulator run: a killed recorder's last checkpoint
+said less than the data shows, and its end is open), the recorder's own words kept next
+to them.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ from mcap.records import Channel, Message, Schema
 from mcap.writer import CompressionType, Writer
 
 from . import metadata as md
-from .reader import Bag, BagInputError
+from .reader import END_CLEAN_KEY, Bag, BagInputError
 from .scan import FileHealth, Scanner
 from .writer import STATUS_KEY, _library, file_name
 
@@ -153,6 +156,7 @@ def recover(bag_dir: str, output: str | None = None) -> RecoverReport:
     name = os.path.basename(target)
     report = RecoverReport(src_dir, target)
     topics: dict[str, tuple] = {}
+    streams = _Streams()
     os.mkdir(partial)
     try:
         for src in bag.files:
@@ -164,7 +168,9 @@ def recover(bag_dir: str, output: str | None = None) -> RecoverReport:
             s = Scanner(src)
             for rec in s.records():
                 if isinstance(rec, Message):
-                    _count(rf, s.channels[rec.channel_id].topic, rec.log_time)
+                    ch = s.channels[rec.channel_id]
+                    _count(rf, ch.topic, rec.log_time)
+                    streams.add(rec, ch, s.schemas.get(ch.schema_id))
                 elif isinstance(rec, Channel):
                     _topic(topics, rec, s.schemas.get(rec.schema_id))
             rf.health = s.health
@@ -182,7 +188,7 @@ def recover(bag_dir: str, output: str | None = None) -> RecoverReport:
             raise RecoverError(f'{bag_dir}: nothing readable ('
                                + '; '.join(f'{os.path.basename(h.path)}: {h.summary()}'
                                            for h in report.unreadable) + '); nothing written')
-        _write_metadata(bag, report, topics, partial)
+        _write_metadata(bag, report, topics, partial, streams)
         os.rename(partial, target)
     except BaseException:
         shutil.rmtree(partial, ignore_errors=True)   # ours, never complete: the input stays
@@ -190,7 +196,43 @@ def recover(bag_dir: str, output: str | None = None) -> RecoverReport:
     return report
 
 
-def _write_metadata(bag: Bag, report: RecoverReport, topics: dict, out_dir: str) -> None:
+class _Streams:
+    """The Imu and /clock numbers of the saved messages, for their loss counts."""
+
+    def __init__(self):
+        self.imu: dict[str, tuple[list, list, list]] = {}
+        self.clock: tuple[list, list, list] = ([], [], [])
+
+    def add(self, rec: Message, ch: Channel, sc: Schema | None) -> None:
+        from .. import sample_loss
+        if sc is not None and sc.name == 'sensor_msgs/msg/Imu':
+            seq, st, pub = self.imu.setdefault(ch.topic, ([], [], []))
+        elif ch.topic == '/clock':
+            seq, st, pub = self.clock
+        else:
+            return
+        seq.append(rec.sequence)
+        st.append(sample_loss.stamp_ns(rec.data))
+        pub.append(rec.publish_time)
+
+    def custom_data(self, end_clean: bool) -> dict[str, str]:
+        """Return the loss keys of ``custom_data`` (as the recorder names them)."""
+        import json
+
+        from .. import sample_loss
+        losses = {t: sample_loss.count(*v, clocks=self.clock if self.clock[0] else None,
+                                       end_clean=end_clean) for t, v in self.imu.items()}
+        return {'caster_bench.imu_loss': '; '.join(
+                    f'{t}: {loss.describe()}' for t, loss in losses.items())
+                or 'no Imu topic recorded',
+                'caster_bench.imu_missing': str(sum(x.known for x in losses.values())),
+                'caster_bench.loss': json.dumps({t: x.as_dict() for t, x in losses.items()},
+                                                sort_keys=True),
+                END_CLEAN_KEY: 'true' if end_clean else 'false'}
+
+
+def _write_metadata(bag: Bag, report: RecoverReport, topics: dict, out_dir: str,
+                    streams: _Streams) -> None:
     old = bag.metadata
     if old is None:
         report.metadata_note = (f'{md.METADATA_FILE} rebuilt from the data (the original: '
@@ -217,6 +259,10 @@ def _write_metadata(bag: Bag, report: RecoverReport, topics: dict, out_dir: str)
              for f in report.files]
     custom = old.get('custom_data') if isinstance(old, dict) else None
     custom = dict(custom) if isinstance(custom, dict) else {}
+    for key in ('caster_bench.imu_loss', 'caster_bench.loss'):   # what the recorder said
+        if key in custom:
+            custom[key + '_recorded'] = custom[key]
+    custom.update(streams.custom_data(bag.end_clean()[0]))
     custom[STATUS_KEY] = 'recovered'
     custom['caster_bench.recovered_from'] = report.source
     custom['caster_bench.recovery'] = '; '.join(

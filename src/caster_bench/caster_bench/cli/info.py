@@ -3,8 +3,9 @@
 Prints the files, size, duration, start and end, message count and, per topic, type,
 count and serialization format. Every file is read whole with every CRC checked: counts
 come from the data itself, and so do the Imu samples missing from the bag
-(caster_bench.sample_loss: sequence numbers, the end against the last /clock); what the
-recorder said about its losses is shown next to it. Damage is listed one line each (bad
+(caster_bench.sample_loss, per simulator run: sequence numbers, the end against the run's
+last /clock, "end unknown" for a recording that did not end cleanly); what the recorder
+said about its losses is shown next to it. Damage is listed one line each (bad
 magic, damaged chunks, a cut-off or unfinished file, an empty file, metadata.yaml missing,
 unreadable or disagreeing with the files), with a hint to run `caster-bench recover` when
 that would save a cleaner bag. ``--json`` prints the same as one object.
@@ -53,20 +54,25 @@ CLOCK_TOPIC = '/clock'
 def describe(bag) -> dict:
     """Everything `info` prints, from an opened :class:`caster_bench.bag.reader.Bag`."""
     from .. import sample_loss
-    imu: dict[str, tuple[list, list]] = {}
-    clock: list[int] = []
+    imu: dict[str, tuple[list, list, list]] = {}
+    clock: tuple[list, list, list] = ([], [], [])
 
     def collect(m, ch, sc):
         if sc is not None and sc.name == IMU_TYPE:
-            seq, st = imu.setdefault(ch.topic, ([], []))
-            seq.append(m.sequence)
-            st.append(sample_loss.stamp_ns(m.data))
+            seq, st, pub = imu.setdefault(ch.topic, ([], [], []))
         elif ch.topic == CLOCK_TOPIC:
-            clock.append(sample_loss.stamp_ns(m.data))
+            seq, st, pub = clock
+        else:
+            return
+        seq.append(m.sequence)
+        st.append(sample_loss.stamp_ns(m.data))
+        pub.append(m.publish_time)
 
     bag.scan(collect)
-    losses = {t: sample_loss.count(seq, st, clock[-1] if clock else None, bool(clock))
-              for t, (seq, st) in imu.items()}
+    clean, _ = bag.end_clean()
+    # the bench's one definition: per simulator run, the end against each run's /clock
+    losses = {t: sample_loss.count(*v, clocks=clock if clock[0] else None, end_clean=clean)
+              for t, v in imu.items()}
     topics = bag.topics()
     start, end = bag.time_range()
     meta = bag.metadata or {}
@@ -133,7 +139,8 @@ def info(args) -> int:
         lines.append(f'Imu in the bag:    {topic}: {text}')
     said = d['custom_data'].get('caster_bench.imu_loss')
     if said:
-        lines.append(f'Recorder said:     {said}')
+        lines.append(('Recovery counted:  ' if d['status'] == 'recovered'
+                      else 'Recorder said:     ') + said)
     for p in d['damage']:
         lines.append(f'DAMAGE: {p}')
     if d['recover_would_help']:

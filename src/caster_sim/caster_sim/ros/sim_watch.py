@@ -6,20 +6,24 @@ it holds for subscribers or has diverged, so silence on ``/clock`` means no simu
 (wall) time it arrived: :attr:`alive` is a ``/clock`` within :data:`ALIVE_TIMEOUT_S` wall
 seconds; a ``/clock`` that goes back, or that comes after the simulator fell silent, is a
 restarted simulator (``on_restart``: a new simulator can be well past the old one's time
-by the time its first ``/clock`` gets through discovery; one that only stalled for longer
-than the timeout is treated the same, which costs nothing but a re-arm). A steady timer
-notices the simulator falling silent without any message (``on_alive``). Silence is
-counted in the watching node's own running time: a node that was itself stopped
-(SIGSTOP, a stall of more than :data:`SELF_STALL_S`) does not take the time it missed for
-the simulator's silence, nor the /clock that follows for a restart.
+by the time its first ``/clock`` gets through discovery, so the sequence numbers decide;
+one that only stalled goes on as the same simulator). A steady timer notices the
+simulator falling silent without any message (``on_alive``). Silence is counted in the
+watching node's own running time: a node that was itself stopped (SIGSTOP, a stall of
+more than :data:`SELF_STALL_S`) does not take the time it missed for the simulator's
+silence.
 
-Two simulators in one domain (a second ``sim_node`` started by mistake, or another user's
-bench on the same ``ROS_DOMAIN_ID``) make ``/clock`` jump between two times. Each writer
-numbers its messages (the DDS publication sequence number), and a restart makes that
-number go back once; going back again and again (:data:`CONFLICT_DROPS` times within
-:data:`CONFLICT_WINDOW_S`) is two writers. While it lasts, :attr:`alive` is False and
-:meth:`describe` says so: no node takes either clock for the simulator's, and the
-pendulum refuses to fire.
+Which simulator a ``/clock`` comes from is the bench's one rule
+(:class:`caster_sim.ros.runs.RunSplitter`, the same the detector, the recorder and the
+analysis of a bag split their streams with): each writer numbers its messages (the DDS
+publication sequence number) and its time never goes back, so a message that continues
+no run seen so far is a new simulator (a restart), and a run that publishes after a newer
+one began, while that one still publishes, is a second simulator at once (a second
+``sim_node`` started by mistake, or another user's bench on the same ``ROS_DOMAIN_ID``).
+While that lasts (:data:`caster_sim.ros.runs.CONFLICT_S` after the last interleaving
+message), :attr:`alive` is False and :meth:`describe` says so: no node takes either clock
+for the simulator's, and the pendulum refuses to fire. :attr:`runs` holds the runs (the
+detector counts the end of each run's samples against its last ``/clock``).
 
 :func:`default_to_sim_time` makes a node run on the simulator's clock unless the user gave
 ``use_sim_time`` explicitly (``-p use_sim_time:=false`` keeps the wall clock).
@@ -27,7 +31,6 @@ pendulum refuses to fire.
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Callable, Optional
 
@@ -36,12 +39,11 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from .contract import CLOCK_READER_QOS, CLOCK_TOPIC, SIM_NODE
+from .runs import RunSplitter
 
 ALIVE_TIMEOUT_S = 1.0      # wall seconds without /clock after which the simulator is gone
 CHECK_PERIOD_S = 0.1       # wall period of the silence check
 SELF_STALL_S = 0.5         # no callback of the watch for this long: this node was stopped
-CONFLICT_DROPS = 3         # /clock sequence numbers going back this often ...
-CONFLICT_WINDOW_S = 2.0    # ... within this many wall seconds: two simulators publish
 
 
 def steady_clock() -> Clock:
@@ -69,8 +71,8 @@ class SimulatorWatch:
     Args:
         node: the node to subscribe on.
         on_clock: ``on_clock(t_s)`` for every /clock message, after any restart callback.
-        on_restart: ``on_restart(t_old_s, t_new_s)`` when /clock goes back or comes again
-            after silence.
+        on_restart: ``on_restart(t_old_s, t_new_s)`` when /clock comes from a new simulator
+            (or from the one left after two published at once).
         on_alive: ``on_alive(alive)`` when the simulator starts or stops answering.
     """
 
@@ -85,9 +87,7 @@ class SimulatorWatch:
         self._wall: Optional[float] = None      # steady time of the last /clock
         self.restarts = 0
         self._alive = False
-        self._seq: Optional[int] = None         # publication sequence number of the last
-        self._drops: list[float] = []           # steady times it went back
-        self._span = (math.inf, -math.inf)      # the clocks seen while it went back [s]
+        self.runs = RunSplitter(strict=False)   # a /clock may repeat its time
         self._was_conflict = False
         self._awake = time.monotonic()           # steady time of the last callback
         node.create_subscription(ClockMsg, CLOCK_TOPIC, self._on_msg, CLOCK_READER_QOS)
@@ -108,8 +108,7 @@ class SimulatorWatch:
     @property
     def conflict(self) -> bool:
         """More than one simulator publishes /clock (see the module doc)."""
-        now = time.monotonic()
-        return sum(now - d <= CONFLICT_WINDOW_S for d in self._drops) >= CONFLICT_DROPS
+        return self.runs.conflict(time.time_ns())
 
     @property
     def silent_s(self) -> float:
@@ -123,7 +122,8 @@ class SimulatorWatch:
         if self.alive:
             return ''
         if self.conflict:
-            lo, hi = self._span
+            a, b = (self.runs.get(i).last_stamp * 1e-9 for i in self.runs.interleaved_runs)
+            lo, hi = min(a, b), max(a, b)
             return (f'two simulators: {CLOCK_TOPIC} comes from more than one publisher '
                     f'(its time jumps between t={lo:.3f} s and t={hi:.3f} s); stop one, or '
                     'give each bench its own ROS_DOMAIN_ID')
@@ -144,23 +144,19 @@ class SimulatorWatch:
         old = self.sim_time_ns
         now = time.monotonic()
         self._woke(now)
-        silent = old is not None and self.silent_s > self.timeout_s
-        seq = info['publication_sequence_number']
-        if seq is not None and self._seq is not None and seq <= self._seq:
-            self._drops = [d for d in self._drops if now - d <= CONFLICT_WINDOW_S] + [now]
-            if len(self._drops) == 1:
-                self._span = (math.inf, -math.inf)
-            self._span = (min(self._span[0], ns * 1e-9, old * 1e-9),
-                          max(self._span[1], ns * 1e-9, old * 1e-9))
-        self._seq = seq
+        before = self.runs.newest
+        run = int(self.runs.feed([info['publication_sequence_number'] or 0], [ns],
+                                 [info.get('source_timestamp') or time.time_ns()])[0])
         self.sim_time_ns, self.sim_time = ns, ns * 1e-9
         self._wall = now
         if self.conflict:           # neither clock is the simulator's: no restarts
             self._was_conflict = True
             self._check()
             return
-        # the one left after a conflict is a new simulator to every node
-        if old is not None and (ns < old or silent or self._was_conflict):
+        # a new run, or the one left after a conflict: a new simulator to every node
+        new = before is not None and run == self.runs.newest.index and self.runs.newest \
+            is not before
+        if old is not None and (new or self._was_conflict):
             self._was_conflict = False
             self.restarts += 1
             if self._on_restart is not None:
