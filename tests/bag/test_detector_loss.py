@@ -2,8 +2,8 @@
 
 A run-time change of the simulator's imu_rate_hz (1000 -> 10 Hz) is no loss (the stamp
 spacing changes, the sequence numbers go on), and a detector started after the simulator
-says how many samples came before its first one without counting them as lost (it was
-not watching yet).
+counts what came before its first sample in its run's total (published minus received:
+the bench's one definition), and nothing more.
 """
 
 from __future__ import annotations
@@ -36,15 +36,14 @@ def test_rate_change_is_no_loss_and_a_late_start_is(ros_env):
                          env=ros_env) as sim:
             sim.wait_for_output(r'caster_sim: case')
             time.sleep(1.0)          # the detector comes later: it misses the first samples
-            with NodeProcess('caster_bench', 'detector_node', env=ros_env) as det:
+            with NodeProcess('caster_bench', 'detector_node', env=ros_env):
                 v = latest(diag, lambda v: int(v['imu_received']) > 3000, 60,
                            'the detector received 3000 samples')
                 first = round(float(v['first_imu_stamp_s']) * 1000)
-                assert v['imu_lost'] == '0', v
-                # what came before its first sample (1 kHz: sample k at k ms), logged
+                # what came before its first sample (1 kHz: sample k at k ms): the run's
+                # start, its samples missing for this detector
                 late = first - 1
-                assert late > 0
-                det.wait_for_output(rf'{late} Imu samples were published before the first')
+                assert late > 0 and v['imu_lost'] == str(late), v
                 res = ros.set_parameter('/caster_sim', 'imu_rate_hz', 10)
                 assert res.successful, res.reason
                 v0 = latest(diag, lambda x: int(x['imu_received']) > int(v['imu_received']),
@@ -58,4 +57,4 @@ def test_rate_change_is_no_loss_and_a_late_start_is(ros_env):
                 print(f'\ndetector: started late, {late} samples before its first (first '
                       f'stamp {first} ms); after imu_rate_hz 1000 -> 10: imu_lost '
                       f"{v['imu_lost']}, {at_10_hz} samples received in 6 simulated s")
-                assert v['imu_lost'] == '0', v
+                assert v['imu_lost'] == str(late), v

@@ -139,7 +139,7 @@ def test_an_imu_stream_that_stops_while_the_clock_runs_is_not_judged(ros_env):
         def silent_error(m):
             s = detector_values(m)
             return (s is not None and s['_level'] == DiagnosticStatus.ERROR
-                    and 'no /caster/imu sample for' in s['_message'])
+                    and 'no /caster/imu sample of run' in s['_message'])
         diags.wait_for(silent_error, timeout=5, what='an ERROR status naming the silent Imu')
         assert detected.count == 0
 

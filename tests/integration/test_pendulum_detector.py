@@ -19,13 +19,13 @@ import numpy as np
 import pytest
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import Imu
-from std_msgs.msg import Bool, Float64, Float64MultiArray
+from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Bool, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from caster_sim.ros.contract import (
     ACK_APPLIED, ACK_PEAK, HIT_ACK_QOS, HIT_ACK_TOPIC, HIT_QOS, HIT_TOPIC, OUTCOME_DECAYED,
-    OUTCOME_SHIMMY, PENDULUM_STATE_QOS, PENDULUM_STATE_TOPIC,
+    OUTCOME_SHIMMY, PENDULUM_STATE_QOS, PENDULUM_STATE_TOPIC, STATE_QOS,
     VERDICT_QOS, VERDICT_TOPIC, HitAck, PendulumState, decode_hit, decode_pendulum_state,
     decode_verdict, encode_ack)
 from caster_sim.physics.shimmy import judge
@@ -301,11 +301,14 @@ def play(ros: RosHelper, t, a, keep, hits, rate: float = 2000.0, lead: float = 0
     """Publish the stream like the bench does, at ``rate`` msgs/s.
 
     Imu per sample, /clock every 10 samples, each hit's acknowledgement ``lead`` seconds
-    ahead (``rejected``: acknowledged as rejected), /treadmill/speed every 100 samples.
+    ahead (``rejected``: acknowledged as rejected), /caster/state (roller 2.5 m/s) every 10
+    samples, before its /clock (as the simulator does).
     """
     imu_pub = ros.publisher('/caster/imu', Imu, IMU_QOS)
     hit_pub = ros.publisher(HIT_ACK_TOPIC, Float64MultiArray, HIT_ACK_QOS)
-    speed_pub = ros.publisher('/treadmill/speed', Float64, 10)
+    state_pub = ros.publisher('/caster/state', JointState, STATE_QOS)
+    state = JointState(name=['theta', 'y_A', 'beta', 'x_A'], position=[0.0] * 4,
+                       velocity=[0.0, 0.0, math.nan, 2.5], effort=[0.0] * 4)
     m = Imu()
     m.header.frame_id = 'swivel_link'
     m.orientation_covariance[0] = -1.0
@@ -321,9 +324,9 @@ def play(ros: RosHelper, t, a, keep, hits, rate: float = 2000.0, lead: float = 0
             m.linear_acceleration.y = float(a[k])
             imu_pub.publish(m)
         if k % 10 == 9:
+            state.header.stamp = stamp(float(t[k]))
+            state_pub.publish(state)
             publish_clock(ros, float(t[k]))
-            if k % 100 == 99:
-                speed_pub.publish(Float64(data=2.5))
             ahead = t0 + (k + 1) / rate - time.monotonic()
             if ahead > 0:
                 time.sleep(ahead)
@@ -333,14 +336,14 @@ def link_detector(ros: RosHelper):
     """Record the detector's /diagnostics and /shimmy/detected; publish what it reads.
 
     Returns the two recorders once the detector has matched every test publisher
-    (/caster/imu, the hit acknowledgements, /treadmill/speed, /clock).
+    (/caster/imu, the hit acknowledgements, /caster/state, /clock).
     """
     diags = ros.record('/diagnostics', DiagnosticArray, qos=QoSProfile(
         depth=1000, reliability=ReliabilityPolicy.RELIABLE), raw=False)
     detected = ros.record('/shimmy/detected', Bool, qos=LATCHED, raw=False)
     pubs = [ros.publisher('/caster/imu', Imu, IMU_QOS),
             ros.publisher(HIT_ACK_TOPIC, Float64MultiArray, HIT_ACK_QOS),
-            ros.publisher('/treadmill/speed', Float64, 10),
+            ros.publisher('/caster/state', JointState, STATE_QOS),
             ros.publisher('/clock', Clock, 10)]
     # matched on the writers' side: what a message needs to reach the detector
     wait_until(lambda: all(p.get_subscription_count() >= 1 for p in pubs), 30,

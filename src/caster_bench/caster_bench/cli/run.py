@@ -192,9 +192,9 @@ def run(args) -> int:
                              required_endpoints=REQUIRED_ENDPOINTS
                              + (DAMPER_ENDPOINTS if damper else ()))
         code = _scenario(args, bench, client, stop, timing)
-        verdicts = client.verdicts      # each says how many Imu the detector missed so far
-        if verdicts:
-            timing['detector_imu_lost'] = verdicts[-1].imu_lost
+        det = client.detector_state()  # its current run's total (sample_loss, per run)
+        if det is not None:
+            timing['detector_imu_lost'] = det.imu_lost
     except BenchError as exc:      # also the client's errors (same class)
         _say(f'error: {exc}')
         code = 1
@@ -251,7 +251,8 @@ def _report_benchmark(args, timing: dict, bag: str | None) -> int:
            'simulated_s': sim, 'wall_s': wall,
            'detector_imu_lost': timing.get('detector_imu_lost')}
     if bag and os.path.isdir(bag):
-        # The bench's one count (sample_loss): sequence numbers, the end against /clock.
+        # The bench's one definition (sample_loss): per simulator run, sequence numbers,
+        # each run's end against its last /clock.
         loss = load(bag).imu_loss
         out.update({'bag': bag, 'imu_in_bag': loss.received if loss else 0,
                     'imu_lost': loss.total if loss else None,
@@ -265,9 +266,9 @@ def _report_benchmark(args, timing: dict, bag: str | None) -> int:
     else:
         _say(f"benchmark: real-time factor {out['real_time_factor']:.2f} "
              f"(target {args.real_time_factor:g}); Imu in the bag: {out['imu_loss']}; "
-             + (f"{out['detector_imu_lost']} lost by the detector at its last verdict"
+             + (f"{out['detector_imu_lost']} lost by the detector in its current run"
                 if out['detector_imu_lost'] is not None
-                else 'the detector gave no verdict (its losses come with one)'))
+                else 'the detector said nothing of its losses'))
     return 0 if out['imu_lost'] == 0 else 1
 
 

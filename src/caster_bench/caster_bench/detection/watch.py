@@ -1,25 +1,36 @@
-"""The shimmy detector's engine: applied hits watched on the Imu stream, a verdict for each.
+"""The shimmy detector's engine: applied hits watched on their runs, exactly one verdict each.
 
 A plain class (:class:`ShimmyWatch`, no rclpy) that the node /shimmy_detector
-(:mod:`caster_bench.nodes.detector_node`) feeds with the drained Imu samples, the applied
-hits and the simulator's clock, and whose verdicts, log lines and status it publishes. It
-owns the rules between the stream and the paper's criterion
-(:class:`caster_sim.physics.shimmy.ShimmyCriterion`, which stays the one judge):
+(:mod:`caster_bench.nodes.detector_node`) feeds with the drained Imu samples, the
+simulator's acknowledgements, its ``/caster/state`` and ``/clock``, and whose verdicts,
+log lines and status it publishes; ``caster-bench analyze`` replays it over a bag
+(:mod:`caster_bench.detection.replay`). It owns the rules between the streams and the
+paper's criterion (:class:`caster_sim.physics.shimmy.ShimmyCriterion`, the one judge):
 
-- the sample interval, measured from the stamps (median of N_DT_ESTIMATE spacings, again
-  over the last N_DT_RECENT stamps: a changed interval rebuilds the criterion);
-- the watch: an applied hit starts one (:func:`ack_kind` says which acks are history or a
-  restarted simulator; one that arrives after samples that follow its hit is judged from
-  the kept samples), a hit before the verdict supersedes it, a clock that goes back
+- the runs: every sample belongs to one simulator run (caster_sim.ros.runs, the bench's
+  one rule), each with its own kept samples, interval and roller speed
+  (:class:`caster_bench.detection.views.RunView`);
+- the acknowledgements: each applied hit is answered exactly once, on the run that
+  applied it (:func:`caster_sim.ros.runs.ack_fit`), also one that comes late (judged from
+  the kept samples, as if it had come first), one sent before this detector ran (its
+  journal says whether a predecessor answered it, :mod:`.journal`) and one applied by two
+  simulators at once (not judged);
+- the watch: a hit on the same run before the verdict supersedes it, a run that ended
   abandons it;
-- the coverage (caster_bench.coverage): a watch the samples do not cover (a late start, a
-  gap, a stream that stops while ``/clock`` runs, a detector stopped) ends ``unjudged``;
-- the losses, counted from the publication sequence numbers (caster_bench.sample_loss);
+- the coverage (caster_bench.coverage): a watch the samples do not cover ends not
+  judged, with the reason;
+- the losses (caster_bench.sample_loss): a verdict counts the samples missing in its
+  hit's window, the status the run's total;
 - the state record: the text, the level and the values of the ``/diagnostics`` status.
+
+What a verdict depends on is a function of the run's samples in stamp order, the place
+of its acknowledgement among them (``t_acked``) and where this detector's view of the run
+begins (``t_fed``); both go out with the verdict, so the replay of a bag gives the same.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import math
 import time
 from typing import Callable
@@ -27,60 +38,31 @@ from typing import Callable
 import numpy as np
 
 from caster_bench.coverage import MAX_SPACING_SAMPLES, first_uncovered
+from caster_bench.detection.journal import Journal, key as journal_key
 from caster_bench.detection.history import SampleHistory
-from caster_bench.sample_loss import SequenceCounter
+from caster_bench.detection.views import HISTORY_S, KEEP_PUBLISHED_S, RunView, speed_at
+from caster_sim.ros.runs import (ACK_LATE_S, STALE_ACK_S, RunSplitter, ack_fit,
+                                 ack_late_start, pair)
+from caster_bench.sample_loss import tail, window_missing
 from caster_sim.physics.params import ParameterError
 from caster_sim.physics.shimmy import DECAYED, IDLE, SHIMMY, WATCHING, ShimmyCriterion
 from caster_sim.ros.contract import (
     CLOCK_TOPIC, HIT_ACK_TOPIC, IMU_TOPIC, OUTCOME_ABANDONED, OUTCOME_DECAYED,
-    OUTCOME_SHIMMY, OUTCOME_SUPERSEDED, OUTCOME_UNJUDGED_GAP, OUTCOME_UNJUDGED_SILENT,
-    OUTCOME_UNJUDGED_START, OUTCOME_UNJUDGED_STOPPED, SIM_NODE, UNJUDGED_OUTCOMES, Verdict)
+    OUTCOME_SHIMMY, OUTCOME_SUPERSEDED, OUTCOME_UNJUDGED_GAP, OUTCOME_UNJUDGED_KILLED,
+    OUTCOME_UNJUDGED_SILENT, OUTCOME_UNJUDGED_START, OUTCOME_UNJUDGED_STOPPED,
+    OUTCOME_UNJUDGED_TWO_SIMS, SIM_NODE, Verdict)
 
 MIN_WINDOW_SAMPLES = 2   # a peak-to-peak needs two samples in the window
-HISTORY_S = 1.0          # simulated s fed to a new criterion (the frequency estimate)
-N_DT_ESTIMATE = 20       # samples used to measure the Imu interval
-N_DT_RECENT = 51         # stamps whose spacings tell a changed interval
-STALE_ACK_S = 5.0        # an ack sent this many wall seconds before it arrives is history
-# Samples are kept for this many seconds of publication time: any ack that is not stale
-# finds the samples from its hit on (at any real-time factor).
-KEEP_PUBLISHED_S = STALE_ACK_S + 1.0
-# The simulator acknowledges a hit when it takes it, before it publishes the sample at
-# the hit: an ack sent later than that sample (plus this, for a loaded machine) comes from
-# another simulator (a new one started in less time than that is not possible: a process
-# start alone takes longer).
-SAME_STREAM_S = 0.5
-# No Imu sample for this many wall seconds while /clock runs past the last one: the stream
-# stopped for this detector (a loaded machine delivers within a fraction of it).
+# No Imu sample of the watched run for this many seconds of publication time while its
+# /clock runs past the last one: the stream stopped for this detector.
 IMU_SILENT_S = 2.0
+# Nothing of the watched run (samples, /clock) for this many seconds: its simulator is
+# gone (killed, or stopped for that long), the watch is abandoned.
+SIM_GONE_S = 5.0
 UNJUDGED = 'unjudged'    # the state after a watch the samples did not cover
 OK, WARN, ERROR = 'ok', 'warn', 'error'   # levels of the status
-
-ACK_WATCH, ACK_RESTART, ACK_OLD = 'watch', 'restart', 'old'
-
-
-def ack_kind(t_applied: float, sent_s: float, history: SampleHistory,
-             t_watched: float | None) -> str:
-    """Say what an applied hit's acknowledgement means to the detector.
-
-    ``sent_s``: when the ack was published, ``history``: the kept samples (publication
-    times on the same simulator's clock), ``t_watched``: the last hit it watched on this
-    stream, answered or not (None: none).
-    A hit at or ahead of the last sample starts a watch (ACK_WATCH). A hit behind it: a
-    simulator acknowledges a hit when it takes it, before it publishes the sample at the
-    hit, so an ack sent more than SAME_STREAM_S after the kept sample at the hit comes
-    from a restarted simulator whose samples have not arrived yet (ACK_RESTART). Else it
-    belongs to the kept stream (it was delivered late): a hit not after the last watched
-    one is history (ACK_OLD); any other starts a watch that is judged from the kept samples
-    (ACK_WATCH), and one before the oldest kept sample (a detector started after the hit:
-    samples are kept for longer than an ack stays fresh) ends not judged at once.
-    """
-    if not len(history) or t_applied >= history.t[-1]:
-        return ACK_WATCH
-    if sent_s > history.published_at(t_applied) + SAME_STREAM_S:
-        return ACK_RESTART
-    if t_watched is not None and t_applied <= t_watched:
-        return ACK_OLD
-    return ACK_WATCH
+LOST_UNKNOWN = -1        # imu_lost of a verdict whose window this detector never had
+_NS = 1e9
 
 
 def _fmt(x: float) -> str:
@@ -89,6 +71,32 @@ def _fmt(x: float) -> str:
 
 def _nan(x: float | None) -> float:
     return x if x is not None else math.nan
+
+
+@dataclass
+class Watch:
+    """The watched hit: its acknowledgement, its run and where it was taken."""
+
+    key: str
+    hit_id: float
+    t_hit: float
+    sent: float                  # when the ack was published [s]
+    view: RunView
+    t_acked: float               # the view's last sample when the ack was taken [s]
+    prev: float | None = None    # the last sample fed to the criterion for it [s]
+    fed: bool = False            # its criterion was made (the run's interval is known)
+
+
+@dataclass
+class Ack:
+    """An acknowledgement not placed on a run yet."""
+
+    key: str
+    hit_id: float
+    t_hit: float
+    sent: float
+    history: bool                # sent before this detector ran
+    inherited: dict | None       # a predecessor watched it (its journal entry)
 
 
 class ShimmyWatch:
@@ -102,45 +110,105 @@ class ShimmyWatch:
         on_detected: ``on_detected(shimmy)`` for /shimmy/detected, after a verdict.
         on_status: ``on_status()`` when the status changed and must be published.
         clock: the steady (wall) clock [s] of the silences.
+        now_pub: the system clock [s] that publication times are taken on.
+        journal: which hits were answered (None: in memory, nothing inherited).
+        started: when this detector began [s, system clock]: acks sent before are history.
     """
 
     def __init__(self, param: Callable[[str], float], log, on_verdict: Callable,
                  on_detected: Callable[[bool], None], on_status: Callable[[], None],
-                 clock: Callable[[], float] = time.monotonic):
+                 clock: Callable[[], float] = time.monotonic,
+                 now_pub: Callable[[], float] = time.time, journal: Journal | None = None,
+                 started: float | None = None):
         self._p, self._log = param, log
         self._emit_verdict, self._emit_detected, self._emit_status = (
             on_verdict, on_detected, on_status)
-        self._clock = clock
+        self._clock, self._now_pub = clock, now_pub
+        self.journal = journal if journal is not None else Journal(None)
+        self.started = now_pub() if started is None else started
         self.crit: ShimmyCriterion | None = None
-        self.dt: float | None = None
         self.unfit: str | None = None      # why the window cannot judge this stream
-        # drained, not yet fed: stamps [s], accelerations [m/s^2], publication times [s]
+        # drained, not yet fed: stamps [s], accelerations [m/s^2], publication times [ns]
         # (DDS source_timestamp), publication sequence numbers and stamps [ns] (the node
         # appends to these lists in place)
         self.t_buf: list[float] = []
         self.a_buf: list[float] = []
-        self.sent_buf: list[float] = []
+        self.pub_buf: list[int] = []
         self.seq_buf: list[int] = []
         self.ns_buf: list[int] = []
-        self._loss = SequenceCounter()
-        self._hist = SampleHistory(KEEP_PUBLISHED_S, HISTORY_S)   # fed samples
-        self._recent_t = np.empty(0)        # last N_DT_RECENT stamps (the interval)
-        self._batch_lost = 0                # lost by sequence numbers in the last batch
-        self.t_last: float | None = None
-        self.t_first: float | None = None
-        self.received = 0
-        self.lost = 0
-        self._lost_reported = 0
-        self.t_hit: float | None = None
-        self._hit_id = math.nan
+        self.runs = RunSplitter()           # the Imu stream's runs
+        self.clock_runs: RunSplitter | None = None   # /clock's (the node's SimulatorWatch)
+        self.state_runs = RunSplitter()     # /caster/state's, and their roller speeds
+        self._speeds: dict[int, SampleHistory] = {}
+        self.views: dict[int, RunView] = {}
+        self.watch: Watch | None = None
+        self._queue: list[Watch] = []       # hits of the watched run after it, by time
+        self._pending: list[Ack] = []
+        self._seen: set[str] = set()        # acks taken (each key once)
+        self._answered_ids: dict[float, int] = {}   # hit id -> the run it was answered on
         self._verdict = None
         self._unjudged: tuple[int, float, str] | None = None   # outcome, stamp, reason
+        self._t_last_hit: float | None = None
+        self._lost_reported = 0
         self.imu_wall = clock()             # steady time of the last Imu (or of the start)
-        self._watch_wall = -math.inf        # steady time the watch began
         self.hits = 0
         self.verdicts = 0
-        self.speed = math.nan
-        self.ignoring: str | None = None    # why samples are not fed (two simulators)
+        self.speed = math.nan               # the current run's last roller speed [m/s]
+        if self.journal.error:
+            self._log.warning(self.journal.error)
+
+    def use_journal(self, journal: Journal) -> None:
+        """Keep the answered hits in ``journal`` (and learn what a predecessor answered)."""
+        self.journal = journal
+        if journal.error:
+            self._log.warning(journal.error)
+
+    # ---- the current run ------------------------------------------------------------------
+    @property
+    def view(self) -> RunView | None:
+        """Return the run the criterion follows: the watched one, else the newest."""
+        if self.watch is not None:
+            return self.watch.view
+        newest = self.runs.newest
+        return self.views.get(newest.index) if newest is not None else None
+
+    @property
+    def dt(self) -> float | None:
+        """Return the current run's sample interval [s] (None: not known yet)."""
+        v = self.view
+        return v.dt if v is not None else None
+
+    @property
+    def t_last(self) -> float | None:
+        """Return the current run's last sample [s]."""
+        v = self.view
+        return v.t_last if v is not None else None
+
+    @property
+    def t_first(self) -> float | None:
+        """Return the first sample of the current run this detector had [s]."""
+        v = self.view
+        return v.t_fed if v is not None else None
+
+    @property
+    def received(self) -> int:
+        """Count the samples of the current run this detector has."""
+        v = self.view
+        return v.run.received if v is not None else 0
+
+    @property
+    def lost(self) -> int:
+        """Count the current run's samples missing so far (start, gaps; the end once it ended)."""
+        v = self.view
+        if v is None:
+            return 0
+        end = self._end_gap(v) if self.runs.ended(v.run) else 0
+        return v.run.lost_so_far + (end or 0)
+
+    @property
+    def t_hit(self) -> float | None:
+        """Return the last hit watched (None: none)."""
+        return self._t_last_hit
 
     # ---- parameters -----------------------------------------------------------------------
     def validate(self, candidate) -> None:
@@ -158,18 +226,19 @@ class ShimmyWatch:
         """Take new parameter values: a new criterion (once the interval is known)."""
         self._log.info('parameters changed: ' + ', '.join(
             f'{k}={v:g}' for k, v in changed.items()))
-        if self.dt is not None:
-            self._rebuild(self.dt)
+        v = self.view
+        if v is not None and v.dt is not None:
+            self._rebuild(v, math.inf)
 
-    def _rebuild(self, dt: float, before: int | None = None) -> None:
-        """Make a new criterion (new parameters or Imu interval), keeping history and watch.
+    def _rebuild(self, view: RunView, before_t: float, dt: float | None = None) -> None:
+        """Make a new criterion for ``view`` (new parameters, interval or watch).
 
-        It is fed the last HISTORY_S of the kept samples (``before``: of those before this
-        index), then told of the watched hit. A window that cannot hold two samples at this
-        interval leaves no criterion: the status says why (ERROR) and there is no verdict
-        until it fits.
+        It is fed the last HISTORY_S of the kept samples stamped before ``before_t``, then
+        told of the watched hit. A window that cannot hold two samples at this interval
+        leaves no criterion: the status says why (ERROR) and there is no verdict until it
+        fits.
         """
-        self.dt = dt
+        dt = view.dt if dt is None else dt
         window = self._p('window')
         if window < MIN_WINDOW_SAMPLES * dt:
             self.crit = None
@@ -182,343 +251,570 @@ class ShimmyWatch:
         self.unfit = None
         self.crit = ShimmyCriterion(self._p('threshold'), self._p('duration'), window, dt,
                                     HISTORY_S)
-        t, a = self._hist.t[:before], self._hist.a[:before]
-        if t.size:
-            i = int(np.searchsorted(t, t[-1] - HISTORY_S))
-            self.crit.update(t[i:].copy(), a[i:].copy())
-        if self.watching():
-            self.crit.hit(self.t_hit)
+        h = view.hist
+        n = int(np.searchsorted(h.t, before_t))
+        if n:
+            i = int(np.searchsorted(h.t[:n], h.t[n - 1] - HISTORY_S))
+            self.crit.update(h.t[i:n].copy(), h.a[i:n].copy())
+        if self.watching() and self.watch.view is view:
+            self.crit.hit(self.watch.t_hit)
 
     # ---- inputs ---------------------------------------------------------------------------
-    def on_ack(self, t_applied: float, hit_id: float, sent_s: float, age_s: float) -> None:
-        """Watch a hit the simulator applied, unless its acknowledgement is history.
-
-        ``t_applied`` [s]: when it was applied; ``hit_id``: its id; ``sent_s``: when the
-        ack was published [s] (its source_timestamp, the simulator's clock); ``age_s``: how
-        many wall seconds ago that was.
-        """
-        if age_s > STALE_ACK_S:
-            self._log.info(
-                f'not watched: hit {hit_id:.0f} at t={t_applied:.6f} s was '
-                f'acknowledged {age_s:.1f} s ago, before this detector ran')
-            return
-        if self.ignoring is not None:
-            self._log.warning(f'not watched: hit {hit_id:.0f} at t={t_applied:.6f} s: '
-                              f'{self.ignoring}')
-            return
-        self.flush()
-        # t_hit: the last hit watched on this stream, answered or not (a restart forgets it)
-        kind = ack_kind(t_applied, sent_s, self._hist, self.t_hit)
-        if kind == ACK_OLD:
-            self._log.info(
-                f'not watched: hit {hit_id:.0f} at t={t_applied:.6f} s, acknowledged '
-                f'{age_s:.1f} s ago, is not after the hit it watches (the history of the '
-                'acknowledgements)')
-            return
-        if kind == ACK_RESTART:
-            self._restart(t_applied)
-        elif self.t_last is not None and t_applied < self.t_last:
-            self._log.info(
-                f'hit {hit_id:.0f} at t={t_applied:.6f} s acknowledged {age_s:.3f} s ago, '
-                f'after samples up to t={self.t_last:.6f} s: judged from the kept samples')
-        superseded = self.watching()
-        if superseded:
-            self._log.warning(
-                f'hit at t={t_applied:.6f} s came before the verdict of the hit at '
-                f't={self.t_hit:.6f} s: watching the new hit (the old one gets no verdict)')
-            self._publish_verdict(OUTCOME_SUPERSEDED)
-        self.t_hit, self._hit_id = t_applied, hit_id
-        self._verdict = None
-        self._unjudged = None
-        self._watch_wall = self._clock()
-        self.hits += 1
-        if not superseded:
-            self._log.info(f'hit at t={self.t_hit:.6f} s: watching')
-        self._judge_kept()
-        self._emit_status()
-
-    def watching(self) -> bool:
-        """Say whether a hit is watched: no verdict yet, not ended unjudged or abandoned."""
-        return self.t_hit is not None and self._verdict is None and self._unjudged is None
-
-    def _judge_kept(self) -> None:
-        """Judge a new watch on the kept samples after its hit (an ack that came late).
-
-        A new criterion gets the samples before the hit, the hit, then the samples after
-        it, as far as they cover the watch: a verdict, an unjudged end, or a watch that
-        goes on with the next samples.
-        """
-        if self.dt is None:
-            return
-        t, a = self._hist.t, self._hist.a
-        i = int(np.searchsorted(t, self.t_hit, side='right'))    # the first after the hit
-        self._rebuild(self.dt, before=i)
-        if self.crit is not None:
-            self._judge(t[i:].copy(), a[i:].copy(), float(t[i - 1]) if i else None)
-
     def heard(self) -> None:
         """Imu samples were just taken (the steady time of the last one)."""
         self.imu_wall = self._clock()
 
+    def on_states(self, stamp_ns, speed, seq, pub_ns) -> None:
+        """Take /caster/state samples: stamps, roller speeds [m/s], numbers, publications."""
+        stamp_ns = np.asarray(stamp_ns, dtype=np.int64)
+        runs = self.state_runs.feed(seq, stamp_ns, pub_ns)
+        speed = np.asarray(speed, dtype=float)
+        pub = np.asarray(pub_ns, dtype=np.int64) / _NS
+        for r in np.unique(runs[runs > 0]).tolist():
+            sel = runs == r
+            h = self._speeds.setdefault(r, SampleHistory(KEEP_PUBLISHED_S, HISTORY_S))
+            h.append(stamp_ns[sel] / _NS, speed[sel], pub[sel], np.asarray(seq)[sel])
+        self.speed = float(speed[-1])
+
+    def _speed_at(self, view: RunView, t: float) -> float:
+        """Return the roller speed of ``view``'s run at ``t`` [s] (its /caster/state)."""
+        s = pair(self.runs, self.state_runs).get(view.index)
+        return speed_at(self._speeds.get(s.index) if s is not None else None, t)
+
+    def on_ack(self, t_applied: float, hit_id: float, sent: float) -> None:
+        """Take an applied hit's acknowledgement (``sent``: its publication time [s]).
+
+        Every applied hit gets exactly one verdict: one a predecessor answered (the
+        journal) or this detector took already is left alone; the others are placed on
+        the run that applied them, now or once that run's samples are there.
+        """
+        k = journal_key(hit_id, round(sent * _NS))
+        if k in self._seen:
+            return
+        self._seen.add(k)
+        history = sent < self.started
+        if history and self.journal.was_answered(k):
+            self._log.info(f'hit {hit_id:.0f} at t={t_applied:.6f} s was answered by the '
+                           'detector before this one')
+            return
+        self.flush()
+        inherited = self.journal.inherited(k) if history else None
+        # held from now on: a successor must know this detector had it, placed or not
+        self.journal.watch(k, inherited or {'t_fed': math.nan, 't_acked': math.nan})
+        self._pending.append(Ack(k, hit_id, t_applied, sent, history, inherited))
+        self._place_pending()
+        self._emit_status()
+
     def flush(self) -> None:
-        """Feed the drained samples to the criterion; publish any verdict."""
-        if self.seq_buf:
-            first = self._loss.received == 0
-            self._loss.feed(self.seq_buf, self.ns_buf)
-            self.seq_buf.clear()
-            self.ns_buf.clear()
-            if first and self._loss.before_first:
-                self._log.info(
-                    f'{self._loss.before_first} Imu samples were published before the first '
-                    'one this detector received (it started late; not counted as lost)')
-            # lost while watching: gaps, and the start of a restarted simulator
-            lost = self._loss.lost_since_first - self.lost
-            self.lost = self._loss.lost_since_first
-            self._batch_lost = lost
-            if lost:
-                self._log.warning(
-                    f'{lost} Imu samples lost ({self.lost} in all, by sequence numbers: '
-                    f'{self._loss.in_gaps} in gaps, the rest at the start of a restarted '
-                    'simulator): the detector fell behind or the stream was cut',
-                    throttle_duration_sec=1.0)
-        if self.ignoring is not None:
-            for b in (self.t_buf, self.a_buf, self.sent_buf):
-                b.clear()
+        """Feed the drained samples to their runs; publish what they decide."""
         if not self.t_buf:
             return
-        bufs = (self.t_buf, self.a_buf, self.sent_buf)
-        t, a, sent = (np.asarray(b, dtype=float) for b in bufs)
+        bufs = (self.t_buf, self.a_buf, self.pub_buf, self.seq_buf, self.ns_buf)
+        t, a = (np.asarray(b, dtype=float) for b in bufs[:2])
+        pub_ns, seq, ns = (np.asarray(b, dtype=np.int64) for b in bufs[2:])
         for b in bufs:
             b.clear()
-        if self.t_last is not None and t[0] < self.t_last - 1.0:
-            self._restart(float(t[0]))
-        # Only strictly increasing stamps count (repeats and stragglers are dropped).
-        ref = -math.inf if self.t_last is None else self.t_last
-        keep = t > np.maximum.accumulate(np.concatenate([[ref], t[:-1]]))
+        runs = self.runs.feed(seq, ns, pub_ns)
         bad = ~np.isfinite(a)
-        if (keep & bad).any():   # never from the simulator; a NaN never falls below threshold
+        if bad.any():            # never from the simulator; a NaN never falls below threshold
             self._log.warning(
-                f'{int((keep & bad).sum())} {IMU_TOPIC} samples with a non-finite '
+                f'{int(bad.sum())} {IMU_TOPIC} samples with a non-finite '
                 'linear_acceleration.y dropped (they count as missing in a window)',
                 throttle_duration_sec=1.0)
-        keep &= ~bad
-        t, a, sent = t[keep], a[keep], sent[keep]
-        if not t.size:
+        for r in dict.fromkeys(runs[runs > 0].tolist()):
+            sel = (runs == r) & ~bad
+            if not sel.any():
+                continue
+            view = self.views.get(r)
+            if view is None:
+                view = self.views[r] = RunView(self.runs.get(r))
+                self._new_run(view)
+            for rows, dt, new in view.take(t[sel], a[sel], pub_ns[sel] / _NS, seq[sel]):
+                self._feed(view, rows, dt, new)
+        self._place_pending()
+        self._check_ended()
+
+    def _new_run(self, view: RunView) -> None:
+        if self.watch is None:
+            self.crit = None             # the new run's criterion, once its interval is known
+        if view.index > 1:
+            self._log.warning(
+                f'a new simulator run (run {view.index}): the sequence numbers or the '
+                f'stamps of {IMU_TOPIC} went back (the simulator restarted, or a second '
+                f'one publishes); its first sample here at t={view.t_fed or 0:.6f} s')
+        self.imu_wall = self._clock()    # the new stream's silence counts from now
+
+    def _feed(self, view: RunView, rows: np.ndarray, dt: float, new: bool) -> None:
+        """Feed one stretch of samples of ``view`` at interval ``dt`` (``new``: from here on).
+
+        The samples are in the view's history already.
+        """
+        if view is not self.view:
             return
-        if self.dt is None:
-            if t.size < N_DT_ESTIMATE:        # too few to measure the interval: wait
-                self.t_buf.extend(t.tolist())
-                self.a_buf.extend(a.tolist())
-                self.sent_buf.extend(sent.tolist())
+        w = self.watch
+        watched = w is not None and w.view is view and self.watching()
+        if new and view.received > rows.shape[1]:
+            self._log.info(f'Imu interval of run {view.index} is now {dt:g} s')
+        if watched and not w.fed:
+            self._catch_up(view, float(rows[0, -1]), dt)
+            return
+        if new:
+            self._rebuild(view, float(rows[0, 0]), dt)
+        if watched:
+            self._judge(rows[0], rows[1], dt)
+        elif self.crit is not None:
+            self.crit.update(rows[0].copy(), rows[1].copy())
+
+    def _catch_up(self, view: RunView, upto: float, dt: float) -> None:
+        """Make the watch's criterion: the samples before the hit, then those after it.
+
+        The kept samples up to ``upto`` [s] (where the feeding is), at the interval ``dt``
+        of the last of them, as far as they cover it: an ack that came late is judged from
+        the kept samples as if it had come first, one ahead of the samples from them on.
+        """
+        w = self.watch
+        h = view.hist
+        lim = min(w.t_hit, upto)
+        i = int(np.searchsorted(h.t, lim, side='right'))
+        self._rebuild(view, float(h.t[i - 1]) + 0.5 * dt if i else -math.inf, dt)
+        j = int(np.searchsorted(h.t, upto, side='right'))
+        w.prev, w.fed = (float(h.t[i - 1]) if i else None), True
+        self._judge(h.t[i:j].copy(), h.a[i:j].copy(), dt)
+
+    def _judge(self, t: np.ndarray, a: np.ndarray, dt: float) -> None:
+        """Feed samples of the watched run (interval ``dt``) to the watched hit's criterion.
+
+        The watched hit is judged on the samples before the next hit of its run (a next
+        hit that comes before the verdict supersedes it, by their times: the criterion's
+        rule); the next hit takes the samples from where the watched one ended.
+        """
+        while t.size:
+            if not self.watching():
+                if self.crit is not None:
+                    self.crit.update(t.copy(), a.copy())
                 return
-            self._rebuild(float(np.median(np.diff(t))))
-        self._feed(t, a, sent)
+            w = self.watch
+            keep = t > (w.t_hit if w.prev is None else w.prev)
+            t, a = t[keep], a[keep]
+            if not t.size:
+                return
+            q = min((x for x in w.view.hits if x > w.t_hit), default=math.inf)
+            n = int(np.searchsorted(t, q))              # the samples before the next hit
+            used = self._judge_until(t[:n], a[:n], dt)
+            if self.watching() and n < t.size:
+                self._superseded(q)
+                used = n
+            if self.watching():
+                return
+            self._start_next(float(t[used - 1]) if used else -math.inf, dt)
+            t, a = t[used:], a[used:]
 
-    def _feed(self, t: np.ndarray, a: np.ndarray, sent: np.ndarray) -> None:
-        # The interval from the last N_DT_RECENT stamps, whatever the chunks: at a low rate
-        # every chunk holds one sample.
-        self._recent_t = np.concatenate([self._recent_t, t])[-N_DT_RECENT:]
-        if self._recent_t.size == N_DT_RECENT:
-            dt = float(np.median(np.diff(self._recent_t)))
-            if abs(dt - self.dt) > 0.05 * self.dt:
-                self._log.info(f'Imu interval changed: {self.dt:g} s -> {dt:g} s')
-                self._rebuild(dt)
-        prev_t = self.t_last
-        self.received += t.size
-        if self.t_first is None:
-            self.t_first = float(t[0])
-        self.t_last = float(t[-1])
-        self._hist.append(t, a, sent)
-        self._judge(t, a, prev_t)
-
-    def _judge(self, t: np.ndarray, a: np.ndarray, prev_t: float | None) -> None:
-        """Feed the criterion samples that follow ``prev_t`` (None: none before them).
+    def _judge_until(self, t: np.ndarray, a: np.ndarray, dt: float) -> int:
+        """Judge the watched hit on ``t``; return how many samples it used.
 
         The samples must cover the watch: it is judged only up to where they stop covering
         it, and ends unjudged there.
         """
-        fail = first_uncovered(t, self.t_hit, self.dt, prev_t) if self.watching() else None
+        w = self.watch
+        if not t.size or self.crit is None:
+            return t.size
+        fail = first_uncovered(t, w.t_hit, dt, w.prev)
         n = t.size if fail is None else fail
-        if self.crit is not None:
-            for verdict in self.crit.update(t[:n], a[:n]):
-                self._on_verdict(verdict)
-        if fail is None:
-            return
-        if self.watching():       # its new criterion is fed the kept samples
-            self._end_unjudged(float(t[fail]), prev_t is None and fail == 0,
-                               float(t[fail - 1]) if fail else prev_t)
-        elif self.crit is not None:          # the verdict came before the gap
-            self.crit.update(t[n:], a[n:])
+        for verdict in self.crit.update(t[:n], a[:n]):
+            i = int(np.searchsorted(t, verdict.t_verdict))
+            w.prev = float(t[i])
+            self._on_verdict(verdict, float(verdict.t_verdict))
+            return i + 1
+        if n:
+            w.prev = float(t[n - 1])
+        if fail is not None:
+            self._end_unjudged(float(t[fail]), w.prev is None and fail == 0,
+                               float(t[fail - 1]) if fail else w.prev, dt=dt)
+            return fail
+        return n
 
-    def _end_unjudged(self, t_at: float, at_start: bool, t_before: float | None) -> None:
+    def _superseded(self, t_next: float) -> None:
+        w = self.watch
+        self._log.warning(
+            f'hit at t={t_next:.6f} s came before the verdict of the hit at '
+            f't={w.t_hit:.6f} s: watching the new hit (the old one gets no verdict)')
+        self._publish_verdict(OUTCOME_SUPERSEDED)
+
+    def _start_next(self, upto: float, dt: float | None) -> None:
+        """Watch the next queued hit (judged on the kept samples up to ``upto`` [s])."""
+        if not self._queue:
+            return
+        w = self._queue.pop(0)
+        self.watch, self._verdict, self._unjudged = w, None, None
+        self._t_last_hit = w.t_hit
+        self._log.info(f'hit at t={w.t_hit:.6f} s (run {w.view.index}): watching')
+        if dt is not None:
+            self._catch_up(w.view, upto, dt)
+
+    # ---- placing the acknowledgements -----------------------------------------------------
+    def _place_pending(self) -> None:
+        """Place each pending ack on its run; answer those no run will take."""
+        for ack in list(self._pending):
+            view = self._run_of(ack)
+            if view is not None:
+                self._pending.remove(ack)
+                self._take_ack(ack, view)
+            elif self._now_pub() - ack.sent > STALE_ACK_S or (self.views and all(
+                    v.run.last_pub / _NS > ack.sent + ACK_LATE_S for v in self.views.values())):
+                # no sample of any run can fit it any more (caster_sim.ros.runs.ack_fit)
+                self._pending.remove(ack)
+                self._unplaced(ack)
+
+    def _run_of(self, ack: Ack) -> RunView | None:
+        """Return the run that applied ``ack`` (caster_sim.ros.runs.ack_fit), if here."""
+        best, where = None, -math.inf
+        for view in self.views.values():
+            h = view.hist
+            fit = ack_fit(h.t, h.published, ack.t_hit, ack.sent)
+            if fit is not None and fit > where:
+                best, where = view, fit
+        if best is None:                # the earliest run joined only after the hit
+            late = [v for v in self.views.values() if v.t_fed is not None
+                    and ack_late_start(v.t_fed, v.pub_fed, ack.t_hit, ack.sent)]
+            best = min(late, key=lambda v: v.pub_fed) if late else None
+        return best
+
+    def _unplaced(self, ack: Ack) -> None:
+        """Answer an ack whose run this detector has no samples of, around its sending."""
+        if ack.inherited is not None:
+            self._answer_inherited(ack)
+            return
+        why = ('it was acknowledged before this detector ran' if ack.history else
+               f'no {IMU_TOPIC} sample of the simulator that applied it came within '
+               f'{STALE_ACK_S:g} s (the detector was not fed)')
+        self._answer_alone(ack, OUTCOME_UNJUDGED_START, why)
+
+    def _answer_alone(self, ack: Ack, outcome: int, reason: str,
+                      t_fed: float = math.nan, t_acked: float = math.nan) -> None:
+        """Publish the one verdict of a hit this detector never watched."""
+        self._log.warning(f'hit {ack.hit_id:.0f} at t={ack.t_hit:.6f} s not judged: {reason}')
+        self.hits += 1
+        self._emit(Verdict(ack.hit_id, ack.t_hit, math.nan, outcome, math.nan, math.nan,
+                           math.nan, LOST_UNKNOWN, t_fed, t_acked), ack.key)
+
+    def _answer_inherited(self, ack: Ack) -> None:
+        e = ack.inherited
+        self._answer_alone(ack, OUTCOME_UNJUDGED_KILLED,
+                           'the detector that watched it stopped without a verdict (killed); '
+                           'this one was not fed at the hit',
+                           float(e.get('t_fed', math.nan)), float(e.get('t_acked', math.nan)))
+
+    def _take_ack(self, ack: Ack, view: RunView) -> None:
+        """Watch a placed hit: a second simulator's ack of one, a late ack, a new watch."""
+        other = self._answered_ids.get(ack.hit_id)
+        w = self.watch
+        held = [x for x in ([w] if self.watching() else []) + self._queue
+                if x.hit_id == ack.hit_id and x.view is not view]
+        if (other is not None and other != view.index) or held:
+            # both simulators took the hit: its responses are two, its verdict none
+            for x in held:
+                self._answer_held(x, OUTCOME_UNJUDGED_TWO_SIMS,
+                                  f'two simulators applied it (runs {x.view.index} and '
+                                  f'{view.index}): its response is not one stream')
+            self._log.warning(f'hit {ack.hit_id:.0f} was applied by a second simulator '
+                              f'too (run {view.index}, at t={ack.t_hit:.6f} s): answered once')
+            self.journal.answer(ack.key)
+            return
+        if ack.inherited is not None and view.t_fed is not None and view.t_fed > ack.t_hit:
+            self._answer_inherited(ack)
+            return
+        new = Watch(ack.key, ack.hit_id, ack.t_hit, ack.sent, view, _nan(view.t_last))
+        self.hits += 1
+        self.journal.watch(ack.key, {'t_fed': _nan(view.t_fed), 't_acked': new.t_acked})
+        later = [t for t in view.hits if t > ack.t_hit]
+        view.hits.append(ack.t_hit)
+        passed = view.t_last is not None and later and view.t_last >= min(later)
+        if passed:                       # a late ack of a hit before one already judged on
+            self._judge_span(new, min(later))
+            return
+        if view.t_last is not None and ack.t_hit < view.t_last:
+            self._log.info(
+                f'hit {ack.hit_id:.0f} at t={ack.t_hit:.6f} s acknowledged after samples up '
+                f'to t={view.t_last:.6f} s: judged from the kept samples')
+        if self.watching() and w.view is view:
+            if w.t_hit > ack.t_hit:      # the watched one comes after it: it waits
+                self._queue.insert(0, w)
+                self.watch = None
+            elif w.prev is not None and w.prev >= ack.t_hit:   # it passed the new hit
+                self._log.warning(
+                    f'hit at t={ack.t_hit:.6f} s came before the verdict of the hit at '
+                    f't={w.t_hit:.6f} s: watching the new hit (the old one gets no verdict)')
+                held_crit = self.crit
+                self.watch = None
+                self._judge_span(w, ack.t_hit)
+                self.crit = held_crit
+            else:
+                self._queue.append(new)                 # its time is still to come
+                self._queue.sort(key=lambda x: x.t_hit)
+                return
+        elif self.watching():            # another run took over from the watched one
+            self._log.warning(
+                f'hit at t={ack.t_hit:.6f} s (run {view.index}) came before the verdict '
+                f'of the hit at t={w.t_hit:.6f} s (run {w.view.index}): watching the new '
+                'hit (the old one gets no verdict)')
+            self._end_run_watches(OUTCOME_ABANDONED if self.runs.ended(w.view.run)
+                                  else OUTCOME_SUPERSEDED)
+        self._queue.insert(0, new)
+        self._start_next(_nan(view.t_last), view.dt)
+
+    def _judge_span(self, w: Watch, upto: float) -> None:
+        """Answer hit ``w`` from the kept samples before ``upto`` [s] (the next hit's time).
+
+        Its verdict is the criterion's before the next hit came; none by then: superseded.
+        The watch in progress (if any) is left as it was.
+        """
+        view = w.view
+        saved = self.watch, self.crit, self._verdict, self._unjudged
+        self.watch, self._verdict, self._unjudged = w, None, None
+        h = view.hist
+        i = int(np.searchsorted(h.t, w.t_hit, side='right'))
+        j = int(np.searchsorted(h.t, upto))
+        if view.dt is not None:
+            self._rebuild(view, w.t_hit + 0.5 * view.dt)
+            w.prev, w.fed = (float(h.t[i - 1]) if i else None), True
+            self._judge_until(h.t[i:j].copy(), h.a[i:j].copy(), view.dt)
+        if self.watching():
+            self._publish_verdict(OUTCOME_SUPERSEDED)
+        self.watch, self.crit, self._verdict, self._unjudged = saved
+
+    # ---- ends of a watch ------------------------------------------------------------------
+    def watching(self) -> bool:
+        """Say whether a hit is watched: no verdict yet, not ended unjudged or abandoned."""
+        return self.watch is not None and self._verdict is None and self._unjudged is None
+
+    def _end_unjudged(self, t_at: float, at_start: bool, t_before: float | None,
+                      quiet: bool = False, dt: float | None = None) -> None:
         """End the watch without a verdict: the samples do not cover it at ``t_at``."""
+        w = self.watch
+        dt = w.view.dt if dt is None else dt
         if at_start:
             outcome = OUTCOME_UNJUDGED_START
-            reason = (f'the first {IMU_TOPIC} sample after the hit at t={self.t_hit:.6f} s '
+            reason = (f'the first {IMU_TOPIC} sample after the hit at t={w.t_hit:.6f} s '
                       f'is at t={t_at:.6f} s: the detector was not fed at the hit (it '
                       'started late, or its reader was not matched yet)')
         else:
             outcome = OUTCOME_UNJUDGED_GAP
             reason = (f'no {IMU_TOPIC} sample between t={t_before:.6f} s and '
-                      f't={t_at:.6f} s ({(t_at - max(t_before, self.t_hit)) / self.dt:.0f} '
-                      f'intervals of {self.dt:g} s, more than {MAX_SPACING_SAMPLES:g}) in '
-                      f'the window of the hit at t={self.t_hit:.6f} s')
-            if not self._batch_lost and not self._loss.unavailable:
+                      f't={t_at:.6f} s ({(t_at - max(t_before, w.t_hit)) / dt:.0f} '
+                      f'intervals of {dt:g} s, more than {MAX_SPACING_SAMPLES:g}) in '
+                      f'the window of the hit at t={w.t_hit:.6f} s')
+            if not self._missing(w, t_at):
                 reason += (' (none lost by sequence numbers: the stream came sparser, '
                            'e.g. imu_rate_hz lowered)')
-        self._unjudge(outcome, t_at, reason)
+        self._unjudge(outcome, t_at, reason, quiet)
 
-    def _unjudge(self, outcome: int, t_at: float, reason: str) -> None:
+    def _unjudge(self, outcome: int, t_at: float, reason: str, quiet: bool = False) -> None:
         self._unjudged = (outcome, t_at, reason)
-        self._log.warning(f'hit at t={self.t_hit:.6f} s not judged: {reason}')
+        self._log.warning(f'hit at t={self.watch.t_hit:.6f} s not judged: {reason}')
         self._publish_verdict(outcome, t_at=t_at)
-        if self.dt is not None:       # a criterion without the watch, with the history
-            self._rebuild(self.dt)
+        if not quiet:
+            self._done()
+
+    def _done(self) -> None:
+        """After a watch's end: a criterion without the watch, with the history up to it."""
+        v, w = self.view, self.watch
+        if v is not None and v.dt is not None and not self._queue:
+            self._rebuild(v, w.prev + 0.5 * v.dt if w is not None and w.prev is not None
+                          else math.inf)
         self._emit_status()
 
-    def silence(self, sim, since_wall: float = -math.inf,
-                since_t: float = -math.inf) -> str | None:
-        """Say why the Imu stream is silent while the simulator's clock runs on (None: not).
+    def _check_ended(self) -> None:
+        """Abandon the watch of a run that ended (a newer run published on without it)."""
+        w = self.watch
+        if w is not None and (self.watching() or self._queue) and self.runs.ended(w.view.run):
+            self._log.warning(
+                f'run {w.view.index} ended (the simulator restarted: run '
+                f'{self.runs.newest.index} published for 1 s after its last sample at '
+                f't={_nan(w.view.t_last):.6f} s): the watch of the hit at '
+                f't={w.t_hit:.6f} s abandoned')
+            self._end_run_watches(OUTCOME_ABANDONED)
+            self.watch = None
+            self._done()
 
-        Silent: no sample for IMU_SILENT_S wall seconds (and since ``since_wall``, steady
-        time) while ``sim.sim_time`` [s] (``sim``: the SimulatorWatch) is past the last
-        one (and past ``since_t``, simulated).
-        """
-        silent_s = self._clock() - max(self.imu_wall, since_wall)
-        if not sim.alive or sim.sim_time is None or silent_s <= IMU_SILENT_S:
-            return None
-        last = max(self.t_last if self.t_last is not None else -math.inf, since_t)
-        slack = MAX_SPACING_SAMPLES * (self.dt if self.dt is not None else 0.0)
-        if sim.sim_time <= last + slack:
-            return None                # the simulator holds: nothing was published
-        since = ('none received yet' if self.t_last is None
-                 else f'the last at t={self.t_last:.6f} s')
-        return (f'no {IMU_TOPIC} sample for {silent_s:.1f} s while {CLOCK_TOPIC} of '
-                f'/{SIM_NODE} runs (t={sim.sim_time:.3f} s; {since})')
-
-    def check_silence(self, sim) -> None:
-        """End the watch unjudged if the stream stopped since it began (periodic)."""
-        silence = (self.silence(sim, self._watch_wall, self.t_hit) if self.watching()
-                   else None)
-        if silence is not None:
-            self._unjudge(OUTCOME_UNJUDGED_SILENT, _nan(self.t_last), silence)
-
-    def on_sim_restart(self, t_old: float, t_new: float) -> None:
-        """Start a new history: /clock went back, a new simulator.
-
-        A clock that only comes again after silence is judged by the stamps, in flush.
-        """
-        self.flush()
-        # back behind the samples (those of a new simulator may have come first)
-        if t_new < t_old and self.t_last is not None and t_new < self.t_last - 1.0:
-            self._restart(t_new)
-
-    def ignore(self, reason: str | None) -> None:
-        """Stop feeding samples while ``reason`` holds (None: feed again, a new stream).
-
-        Two simulators publish into one domain: their samples are no stream to judge. The
-        watch is abandoned and the history forgotten; the sequence numbers are still
-        counted (every sample received).
-        """
-        if (reason is None) == (self.ignoring is None):
-            return
-        self.ignoring = reason
-        if reason is None:
-            self._log.info(f'one simulator again: {IMU_TOPIC} samples are judged again')
-            return
-        self.flush()
-        self._log.error(f'{reason}: {IMU_TOPIC} samples ignored until one stops' + (
-            f', the watch of the hit at t={self.t_hit:.6f} s abandoned'
-            if self.watching() else ''))
-        self._forget()
-        self._emit_status()
-
-    def _restart(self, t0: float) -> None:
-        """Start a new stream: the simulator restarted (its time went back to ``t0`` [s])."""
-        watching = self.watching()
-        self._log.warning(
-            f'simulated time went back from t={self.t_last:.6f} s to t={t0:.6f} s (the '
-            'simulator restarted): Imu history cleared' + (
-                f', the watch of the hit at t={self.t_hit:.6f} s abandoned'
-                if watching else ''))
-        self._forget()
-
-    def _forget(self) -> None:
-        """Abandon the watch and forget the stream (a new one begins)."""
+    def _end_run_watches(self, outcome: int) -> None:
+        """End the watch and the queued hits of its run (its simulator is gone)."""
         if self.watching():
-            self._publish_verdict(OUTCOME_ABANDONED)
-        self.t_hit = None            # also after a verdict or an unjudged end
-        self._unjudged = None
-        self.imu_wall = self._clock()   # the new stream's silence counts from now
-        self.t_last = None
-        self.t_first = None
-        self._hist.clear()
-        self._recent_t = np.empty(0)
-        if self.dt is not None:
-            self._rebuild(self.dt)
+            self._publish_verdict(outcome, end=outcome == OUTCOME_ABANDONED)
+        for x in list(self._queue):
+            self._answer_held(x, outcome, '')
+
+    def _answer_held(self, x: Watch, outcome: int, reason: str) -> None:
+        """Give a watched or queued hit its one verdict (``outcome``) now."""
+        saved = self.watch, self._verdict, self._unjudged
+        if x in self._queue:
+            self._queue.remove(x)
+        self.watch, self._verdict, self._unjudged = x, None, None
+        if reason:
+            self._unjudge(outcome, _nan(x.view.t_last), reason, quiet=True)
+        else:
+            self._publish_verdict(outcome, end=outcome == OUTCOME_ABANDONED)
+        if saved[0] is not x:
+            self.watch, self._verdict, self._unjudged = saved
+
+    def check_silence(self, sim=None) -> None:
+        """End the watch if its run's /clock ran on without its samples, or all went silent.
+
+        Called periodically (and by the replay at the end of a bag).
+        """
+        self._place_pending()
+        self._check_ended()
+        w = self.watch
+        if w is None or not self.watching():
+            return
+        c = self._clock_of(w.view)
+        last = max(w.view.run.last_pub, c.last_pub if c is not None else 0) / _NS
+        if self._now_pub() - last > SIM_GONE_S:
+            self._log.warning(
+                f'nothing of run {w.view.index} for {self._now_pub() - last:.1f} s (its '
+                f'simulator stopped): the watch of the hit at t={w.t_hit:.6f} s abandoned')
+            self._end_run_watches(OUTCOME_ABANDONED)
+            self.watch = None
+            self._done()
+            return
+        if self.clock_runs is None:
+            return
+        silence = self._silence(w.view)
+        if silence is not None:
+            self._unjudge(OUTCOME_UNJUDGED_SILENT, _nan(w.view.t_last), silence)
+
+    def _clock_of(self, view: RunView):
+        if self.clock_runs is None:
+            return None
+        return pair(self.runs, self.clock_runs).get(view.index)
+
+    def _silence(self, view: RunView) -> str | None:
+        """Say why ``view``'s samples stopped while its simulator's /clock runs (None: not).
+
+        Its /clock was published IMU_SILENT_S after its last sample, with a time past it.
+        """
+        c = self._clock_of(view)
+        if c is None or view.t_last is None:
+            return None
+        slack = MAX_SPACING_SAMPLES * (view.dt or 0.0)
+        if (c.last_pub - view.run.last_pub) / _NS <= IMU_SILENT_S or \
+                c.last_stamp / _NS <= view.t_last + slack:
+            return None
+        return (f'no {IMU_TOPIC} sample of run {view.index} for '
+                f'{(c.last_pub - view.run.last_pub) / _NS:.1f} s while {CLOCK_TOPIC} of '
+                f'/{SIM_NODE} ran on (to t={c.last_stamp / _NS:.3f} s; the last sample at '
+                f't={view.t_last:.6f} s)')
+
+    def silence(self, sim, since_wall: float = -math.inf, since_t: float = -math.inf):
+        """Say why the Imu stream is silent while the simulator's clock runs on (None: not)."""
+        v = self.view
+        return self._silence(v) if v is not None else None
 
     def stop(self) -> None:
-        """End the watch in progress not judged: the detector stops."""
+        """End every hit this detector holds not judged: the detector stops."""
         if self.watching():
-            self._unjudge(OUTCOME_UNJUDGED_STOPPED, _nan(self.t_last),
-                          'the detector was stopped before the verdict')
+            self._unjudge(OUTCOME_UNJUDGED_STOPPED, _nan(self.watch.view.t_last),
+                          'the detector was stopped before the verdict', quiet=True)
+        for x in list(self._queue):
+            self._answer_held(x, OUTCOME_UNJUDGED_STOPPED,
+                              'the detector was stopped before the verdict')
+        for ack in list(self._pending):
+            self._pending.remove(ack)
+            self._answer_alone(ack, OUTCOME_UNJUDGED_STOPPED,
+                               'the detector was stopped before it could place it')
 
     # ---- outputs --------------------------------------------------------------------------
-    def _publish_verdict(self, outcome: int, verdict=None, t_at: float = math.nan) -> None:
+    def _end_gap(self, view: RunView) -> int | None:
+        c = self._clock_of(view)
+        return tail(view.run.last_stamp, view.run.period,
+                    c.last_stamp if c is not None else None, c is not None)[0]
+
+    def _missing(self, w: Watch, t_to: float, end: bool = False) -> int:
+        """Count the samples of ``w``'s run missing in its window up to ``t_to`` [s]."""
+        h = w.view.hist
+        i0 = max(int(np.searchsorted(h.t, w.t_hit, side='right')) - 1, 0)
+        i1 = int(np.searchsorted(h.t, t_to, side='right')) - 1
+        n = window_missing(h.seq, h.t, i0, i1)
+        if end:
+            gap = self._end_gap(w.view)
+            n += gap or 0
+        return n
+
+    def _publish_verdict(self, outcome: int, verdict=None, t_at: float = math.nan,
+                         end: bool = False) -> None:
         """Send /shimmy/verdict for the watched hit: a verdict, or why it gets none.
 
-        ``t_at``: where an unjudged watch ended, with no amplitude.
+        ``t_at``: where an unjudged watch ended, with no amplitude; ``end``: the run
+        ended (its end gap is in the window).
         """
-        crit = self.crit
+        w, crit = self.watch, self.crit
+        v = w.view
         if verdict is not None:
             t_verdict, amplitude, frequency = (verdict.t_verdict, verdict.amplitude,
                                                verdict.frequency)
-        elif outcome in UNJUDGED_OUTCOMES:
+            t_to = t_verdict
+        elif math.isfinite(t_at):
             t_verdict, amplitude, frequency = t_at, math.nan, math.nan
+            t_to = t_at
         else:
-            t_verdict = math.nan
-            amplitude = crit.amplitude if crit is not None else math.nan
-            frequency = math.nan
-        self._emit_verdict(Verdict(self._hit_id, self.t_hit, t_verdict, outcome, amplitude,
-                                   frequency, self.speed, self.lost))
+            t_verdict, frequency = math.nan, math.nan
+            amplitude = crit.amplitude if crit is not None and w.prev is not None \
+                else math.nan
+            t_to = _nan(w.prev)
+        lost = self._missing(w, t_to, end) if math.isfinite(t_to) else 0
+        speed = self._speed_at(v, max(w.t_hit, _nan(v.t_fed)))
+        self._emit(Verdict(w.hit_id, w.t_hit, t_verdict, outcome, amplitude, frequency,
+                           speed, lost, _nan(v.t_fed), w.t_acked), w.key, v.index)
+        if outcome in (OUTCOME_SUPERSEDED, OUTCOME_ABANDONED):
+            self._verdict = None
+            self._unjudged = (outcome, math.nan, '')
 
-    def _on_verdict(self, verdict) -> None:
+    def _emit(self, v: Verdict, k: str, run: int = 0) -> None:
+        self._answered_ids[v.hit_id] = run
+        self.journal.answer(k)
+        self._emit_verdict(v)
+
+    def _on_verdict(self, verdict, t_v: float, quiet: bool = False) -> None:
         self._verdict = verdict
         self.verdicts += 1
         self._publish_verdict(OUTCOME_SHIMMY if verdict.shimmy else OUTCOME_DECAYED, verdict)
         self._emit_detected(bool(verdict.shimmy))
-        self._log.info(self.status_text())
-        self._emit_status()
+        if not quiet:
+            self._log.info(self.status_text())
+            self._done()
 
     def state(self) -> str:
         """Return idle (no hit yet), watching (a hit without verdict), or the last verdict."""
+        if self.watch is None:
+            return IDLE
         if self._verdict is not None:
             return SHIMMY if self._verdict.shimmy else DECAYED
         if self._unjudged is not None:
             return UNJUDGED
-        return WATCHING if self.t_hit is not None else IDLE
+        return WATCHING
 
     def status_text(self) -> str:
         """Say in one line what the detector does or found."""
         state = self.state()
         v = self._verdict
+        w = self.watch
+        speed = self._speed_at(w.view, w.t_hit) if w is not None else self.speed
         if state == SHIMMY and v is not None:
             text = (f'shimmy: the vibration continued {v.t_verdict - v.t_hit:.3f} s after the '
                     f'hit at t={v.t_hit:.6f} s (amplitude {v.amplitude:.3g} m/s^2, '
-                    f'{v.frequency:.3g} Hz, roller {self.speed:.3g} m/s)')
+                    f'{v.frequency:.3g} Hz, roller {speed:.3g} m/s)')
         elif state == DECAYED and v is not None:
             text = (f'decayed: the vibration fell below {self._p("threshold"):g} m/s^2 '
                     f'{v.t_verdict - v.t_hit:.3f} s after the hit at t={v.t_hit:.6f} s')
-        elif state == UNJUDGED:
-            text = f'the hit at t={self.t_hit:.6f} s was not judged: {self._unjudged[2]}'
+        elif state == UNJUDGED and self._unjudged[2]:
+            text = f'the hit at t={self._t_last_hit:.6f} s was not judged: {self._unjudged[2]}'
         elif state == WATCHING:
-            text = f'watching the hit at t={self.t_hit:.6f} s'
+            text = f'watching the hit at t={w.t_hit:.6f} s (run {w.view.index})'
         elif self.dt is None:
             text = f'idle: no {IMU_TOPIC} samples yet'
         else:
             text = 'idle: waiting for a hit the simulator applies on ' + HIT_ACK_TOPIC
         if self.lost:
-            text += f'; {self.lost} Imu samples lost so far'
+            text += f'; {self.lost} Imu samples of this run lost so far'
         return text
 
     def status(self, sim) -> tuple[str, str, dict[str, str]]:
@@ -536,13 +832,15 @@ class ShimmyWatch:
             amplitude = crit.amplitude if crit is not None else math.nan
             frequency = crit.frequency if crit is not None else math.nan
             t_verdict = math.nan
+        view = self.view
         values = {
             'state': state,
             'amplitude_mps2': _fmt(amplitude),
             'frequency_hz': _fmt(frequency),
             'roller_speed_mps': _fmt(self.speed),
-            't_hit_s': _fmt(_nan(self.t_hit)),
+            't_hit_s': _fmt(_nan(self._t_last_hit)),
             'verdict_time_s': _fmt(t_verdict),
+            'run': str(view.index if view is not None else 0),
             'imu_lost': str(self.lost),
             'imu_received': str(self.received),
             'imu_interval_s': _fmt(_nan(self.dt)),
@@ -552,6 +850,7 @@ class ShimmyWatch:
             'verdicts': str(self.verdicts),
             'threshold_mps2': _fmt(self._p('threshold')),
             'duration_s': _fmt(self._p('duration')),
+            'window_s': _fmt(self._p('window')),
             'simulator_alive': 'true' if sim.alive else 'false',
         }
         lost_now = self.lost > self._lost_reported
@@ -568,6 +867,8 @@ class ShimmyWatch:
             level = WARN
         else:
             level = OK
+        if self.journal.error:
+            message += f'; {self.journal.error}'
         return level, message, values
 
     def ready(self, alive: bool, within_s: float) -> bool:

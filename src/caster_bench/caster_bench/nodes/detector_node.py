@@ -8,14 +8,19 @@ simulation and the analysis of recordings use); this node only feeds it:
 - ``/caster/imu`` (sensor_msgs/msg/Imu): ``linear_acceleration.y`` stamped with
   ``header.stamp`` (simulated time), so the ten seconds are simulated seconds at any
   real-time factor. Received raw (CDR bytes) and drained in a tight loop: at a real-time
-  factor of 5 this is 5,000 messages per second. Lost samples are counted from the
-  publication sequence numbers by :mod:`caster_bench.sample_loss` (the bench's one count)
-  and reported (``imu_lost``): the gaps after the first sample received and the start of a
-  restarted simulator; what was published before the first sample this node received is
-  logged, not counted (it was not watching yet).
+  factor of 5 this is 5,000 messages per second. The samples are split into simulator
+  runs (caster_sim.ros.runs, the bench's one rule: a restarted simulator, or a second
+  one, is a new run) and their losses counted per run by :mod:`caster_bench.sample_loss`
+  (the bench's one definition: published by sequence number minus received, the start
+  included): each verdict says how many samples of its window are missing, the status
+  the current run's total (``imu_lost``).
 - ``/caster_sim/hit_ack`` (caster_sim.ros.contract.HitAck): a hit the simulator applied
-  starts the watch at its ``t_applied``; rejected hits are never watched.
-- ``/treadmill/speed`` (std_msgs/msg/Float64): the roller speed, reported with the verdicts.
+  starts the watch at its ``t_applied`` on the run that applied it; rejected hits are
+  never watched. Every applied hit gets exactly one verdict, also one acknowledged before
+  this node started (the simulator keeps the last 100): the node's journal (parameter
+  ``journal``) says whether a detector before it answered it.
+- ``/caster/state`` (sensor_msgs/msg/JointState): the simulator's roller speed, reported
+  with the verdict of a hit (its value at the hit, on the hit's run).
 
 Every hit gets a verdict (``decayed`` as soon as the amplitude drops below ``threshold``,
 ``shimmy`` once it has stayed above until ``duration`` after the hit), published on
@@ -47,21 +52,23 @@ import math
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.duration import Duration
 from rclpy.node import Node
-from sensor_msgs.msg import Imu
-from std_msgs.msg import Bool, Float64, Float64MultiArray
+from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Bool, Float64MultiArray
 
+from caster_bench.detection.journal import Journal, default_path
 from caster_bench.detection.watch import ERROR, OK, ShimmyWatch, WARN
 from caster_bench.sample_loss import stamp_ns
 from caster_sim.physics.params import ParamSpec
 from caster_sim.physics.shimmy import DURATION_S, THRESHOLD_MPS2, WINDOW_S
-from caster_sim.ros.cdr import imu_stamp_accel
+from caster_sim.ros.cdr import imu_stamp_accel, state_roller_speed
 from caster_sim.ros.contract import (
     DETECTED_QOS, DETECTED_TOPIC, DETECTOR_NODE, DETECTOR_STATE_QOS, DETECTOR_STATE_TOPIC,
     DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC, HIT_ACK_QOS, HIT_ACK_TOPIC, IMU_LIVE_QOS, IMU_TOPIC,
-    SPEED_READER_QOS, SPEED_TOPIC, VERDICT_QOS, VERDICT_TOPIC, DetectorState, decode_ack,
-    encode_detector_state, encode_verdict, speed_problem)
+    STATE_QOS, STATE_TOPIC, VERDICT_QOS, VERDICT_TOPIC, DetectorState, decode_ack,
+    encode_detector_state, encode_verdict)
 from caster_sim.ros.diagnostics import status_array
-from caster_sim.ros.ros_params import Decl, spec_descriptor, ValidatedParameters
+from caster_sim.ros.ros_params import (Decl, spec_descriptor, string_descriptor,
+                                       ValidatedParameters)
 from caster_sim.ros.sim_watch import SimulatorWatch, default_to_sim_time, steady_clock
 from caster_sim.ros.spin import run_node
 
@@ -85,13 +92,17 @@ PARAMS: dict[str, tuple[float, ParamSpec]] = {
         's', 'sliding window of the amplitude; shorter than duration, at least two Imu '
         'samples, at least one period of a 50 Hz vibration', WINDOW_MIN_S, 10.0)),
 }
+JOURNAL = Decl('journal', '', string_descriptor(
+    'file in which the detector notes the hits it answered and watches, so that a '
+    'restarted detector answers each applied hit exactly once; empty: '
+    '$XDG_STATE_HOME/caster_bench/<node>-domain<ROS_DOMAIN_ID>.json', read_only=True))
 PERIODIC_S = 1.0         # periodic diagnostics, steady (wall) clock
 
 
 def declarations() -> list[Decl]:
     """Return every parameter of the detector, in declaration order."""
     return [Decl(name, default, spec_descriptor(spec), check=spec.check)
-            for name, (default, spec) in PARAMS.items()]
+            for name, (default, spec) in PARAMS.items()] + [JOURNAL]
 
 
 FINISH_ACK_TIMEOUT_S = 1.0
@@ -108,13 +119,15 @@ class DetectorNode(Node):
             lambda name: self._params[name], self.get_logger(),
             on_verdict=lambda v: self._verdict_pub.publish(encode_verdict(v)),
             on_detected=lambda shimmy: self._detected_pub.publish(Bool(data=shimmy)),
-            on_status=lambda: self._publish_status())
+            on_status=lambda: self._publish_status())   # acks sent before: history
         # Declared with validation registered first (ros_params): params-file and
         # command-line values are checked too, and a bad one stops the node.
         self._params = ValidatedParameters(
             self, declarations(),
             validate=lambda candidate, changed: self._eng.validate(candidate),
             on_change=self._eng.applied)
+        self._eng.use_journal(Journal(self._params['journal'] or default_path(
+            self.get_fully_qualified_name())))
         self._params.validate_all()
         self._detected_pub = self.create_publisher(Bool, DETECTED_TOPIC, DETECTED_QOS)
         self._verdict_pub = self.create_publisher(Float64MultiArray, VERDICT_TOPIC,
@@ -132,10 +145,10 @@ class DetectorNode(Node):
         # sent long before they arrive (the history) are left alone by the engine.
         self._ack_sub = self.create_subscription(Float64MultiArray, HIT_ACK_TOPIC,
                                                  self._on_ack, HIT_ACK_QOS)
-        self._speed_sub = self.create_subscription(Float64, SPEED_TOPIC, self._on_speed,
-                                                   SPEED_READER_QOS)
-        self._watch = SimulatorWatch(self, on_restart=self._on_sim_restart,
-                                     on_alive=self._on_alive)
+        self._state_sub = self.create_subscription(JointState, STATE_TOPIC, self._on_state,
+                                                   STATE_QOS, raw=True)
+        self._watch = SimulatorWatch(self, on_alive=self._on_alive)
+        self._eng.clock_runs = self._watch.runs     # each run's end against its /clock
         self._timer = self.create_timer(PERIODIC_S, self._periodic, clock=steady_clock())
         self.get_logger().info(
             f'watching {IMU_TOPIC}: shimmy when the amplitude stays >= '
@@ -143,12 +156,16 @@ class DetectorNode(Node):
             'a hit')
 
     # ---- inputs ---------------------------------------------------------------------------
-    def _on_speed(self, msg: Float64) -> None:
-        problem = speed_problem(msg.data)     # as the simulator: a rogue value is no speed
-        if problem is not None:
-            self.get_logger().warning(problem, throttle_duration_sec=5.0)
+    def _on_state(self, raw: bytes, info) -> None:
+        self._take_states([(raw, info)])
+
+    def _take_states(self, taken) -> None:
+        """Hand /caster/state samples (raw, message info) to the engine (the roller speed)."""
+        if not taken:
             return
-        self._eng.speed = msg.data
+        rows = [(*state_roller_speed(raw), info['publication_sequence_number'] or 0,
+                 info['source_timestamp']) for raw, info in taken]
+        self._eng.on_states(*zip(*rows))
         if not self._speed_sent:         # a client waits for the first speed heard
             self._speed_sent = True
             self._publish_state()
@@ -169,9 +186,8 @@ class DetectorNode(Node):
                 'ignored an acknowledgement of an applied hit without a finite time >= 0: '
                 f't_applied_s={ack.t_applied!r}')
             return
-        sent_ns = info['source_timestamp']
-        self._eng.on_ack(ack.t_applied, ack.hit_id, sent_ns * 1e-9,
-                         (info['received_timestamp'] - sent_ns) * 1e-9)
+        self._drain()                    # its run's samples up to now first
+        self._eng.on_ack(ack.t_applied, ack.hit_id, info['source_timestamp'] * 1e-9)
 
     def _on_imu(self, raw: bytes, info) -> None:
         # One executor round trip per message cannot keep up with several thousand per
@@ -189,12 +205,25 @@ class DetectorNode(Node):
         t, a = imu_stamp_accel(raw)
         eng.t_buf.append(t)
         eng.a_buf.append(a)
-        eng.sent_buf.append(info['source_timestamp'] * 1e-9)
+        eng.pub_buf.append(info['source_timestamp'])
         eng.seq_buf.append(info['publication_sequence_number'] or 0)
         eng.ns_buf.append(stamp_ns(raw))
 
     def _drain(self) -> None:
-        """Take every Imu sample already queued (also before judging a silence)."""
+        """Take every Imu sample already queued (also before judging a silence).
+
+        The states queued first: a verdict's roller speed is that of the states published
+        before its samples.
+        """
+        states = []
+        h = self._state_sub.handle
+        with h:
+            while len(states) < MAX_DRAIN:
+                taken = h.take_message(JointState, True)
+                if taken is None:
+                    break
+                states.append(taken)
+        self._take_states(states)
         tb = self._eng.t_buf
         n0 = len(tb)
         handle = self._imu_sub.handle
@@ -207,17 +236,10 @@ class DetectorNode(Node):
         if len(tb) > n0:
             self._eng.heard()
 
-    def _on_sim_restart(self, t_old: float, t_new: float) -> None:
-        self._eng.on_sim_restart(t_old, t_new)
-
     def _on_alive(self, alive: bool) -> None:
         self._drain()
-        self._follow_conflict()
+        self._eng.flush()
         self._publish_status()
-
-    def _follow_conflict(self) -> None:
-        """Ignore the Imu while two simulators publish (SimulatorWatch.conflict)."""
-        self._eng.ignore(self._watch.describe() if self._watch.conflict else None)
 
     # ---- outputs --------------------------------------------------------------------------
     def _publish_status(self) -> None:
@@ -242,7 +264,6 @@ class DetectorNode(Node):
 
     def _periodic(self) -> None:
         self._drain()
-        self._follow_conflict()
         self._eng.flush()
         self._eng.check_silence(self._watch)
         self._publish_status()
@@ -250,9 +271,9 @@ class DetectorNode(Node):
     def finish(self) -> None:
         """End the watch unjudged and say not ready, on SIGINT/SIGTERM.
 
-        The watch in progress ends not judged (a restarted detector would not take it up),
-        and a last state says not ready (a client must not take a stopped detector's last
-        state for a live one); both delivered before the node goes.
+        The watch in progress ends not judged (its journal tells a restarted detector that
+        it was answered), and a last state says not ready (a client must not take a stopped
+        detector's last state for a live one); both delivered before the node goes.
         """
         self._eng.stop()
         self._publish_state(ready=False)

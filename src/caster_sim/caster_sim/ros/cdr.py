@@ -9,7 +9,8 @@ The one place where the serialized form of ``sensor_msgs/Imu`` (and of the simul
   array, published row by row as serialized bytes (3,000 Imu/s at real_time_factor 3 on
   two cores), a single command one patched copy of the template;
 * decoding: :func:`imu_stamp_accel`, :func:`imu_stamp_vectors`, :func:`header_stamp_ns`,
-  :func:`torque_command` read the fields straight from the bytes of any publisher (any
+  :func:`torque_command`, :func:`state_roller_speed` read the fields straight from the
+  bytes of any publisher (any
   frame_id length, either byte order). The detector (live) and the analysis (from a bag)
   decode with the same functions, so a recording judged again offline sees what the
   detector saw.
@@ -248,3 +249,34 @@ def torque_command(data: bytes) -> tuple[int, float]:
     e, sec, nsec, at = _layout(data)
     return (sec * 1_000_000_000 + nsec,
             struct.unpack_from(e + 'd', data, at + 8 * (_WRENCH_TORQUE + 2))[0])
+
+
+def _align(p: int, n: int) -> int:
+    """Return offset ``p`` aligned to ``n`` bytes of the CDR stream (after the 4-byte header)."""
+    return 4 + -(-(p - 4) // n) * n
+
+
+def state_roller_speed(data: bytes) -> tuple[int, float]:
+    """(header.stamp [ns], roller speed [m/s]) of a CDR-encoded /caster/state JointState.
+
+    The roller speed is ``velocity[ROLLER_SPEED_INDEX]`` (contract.roller_speed); nan when
+    the message has no such entry.
+    """
+    from caster_sim.ros.contract import ROLLER_SPEED_INDEX
+    e = '<' if data[1] == 1 else '>'
+    sec, nsec, flen = struct.unpack_from(e + 'iII', data, 4)
+
+    def count(p: int) -> tuple[int, int]:       # a sequence's length, and where it begins
+        p = _align(p, 4)
+        return struct.unpack_from(e + 'I', data, p)[0], p + 4
+    n, p = count(16 + flen)                     # name: strings
+    for _ in range(n):
+        p = _align(p, 4)
+        p += 4 + struct.unpack_from(e + 'I', data, p)[0]
+    n, p = count(p)                             # position: doubles
+    if n:
+        p = _align(p, 8) + 8 * n
+    n, p = count(p)                             # velocity
+    speed = struct.unpack_from(e + 'd', data, _align(p, 8) + 8 * ROLLER_SPEED_INDEX)[0] \
+        if n > ROLLER_SPEED_INDEX else float('nan')
+    return sec * 1_000_000_000 + nsec, speed

@@ -21,10 +21,14 @@ Machine messages (all times simulated seconds, forces N):
   last_t_hit_s, simulator_alive, sim_time_s, hit_subscribers]`` (armed, simulator_alive:
   0 or 1; hit_subscribers: subscriptions matched by the pendulum's /pendulum/hit writer).
 * ``/shimmy/verdict`` :class:`Verdict` ``[hit_id, t_hit_s, t_verdict_s, outcome,
-  amplitude_mps2, frequency_hz, roller_speed_mps, imu_lost]``; ``outcome`` 0 decayed,
-  1 shimmy, 2 superseded (a later hit restarted the watch: no verdict), 3 abandoned (the
-  simulator restarted before the verdict), 4 to 7 not judged: the detector's Imu samples
-  do not cover the window, or it was stopped first (:data:`UNJUDGED_OUTCOMES`).
+  amplitude_mps2, frequency_hz, roller_speed_mps, imu_lost, t_fed_s, t_acked_s]``;
+  exactly one per applied hit; ``outcome`` 0 decayed, 1 shimmy, 2 superseded (a later hit
+  restarted the watch: no verdict), 3 abandoned (the simulator restarted before the
+  verdict), 4 to 9 not judged: the detector's Imu samples do not cover the window, it was
+  stopped or killed first, or two simulators applied the hit (:data:`UNJUDGED_OUTCOMES`).
+  ``t_fed_s`` and ``t_acked_s`` say what the detector had of the hit's simulator run (its
+  first sample of it, its last when the acknowledgement came): what a replay of a bag
+  needs to judge as it did.
 * ``/shimmy_detector/state`` :class:`DetectorState` ``[ready, roller_speed_mps,
   imu_interval_s, last_imu_stamp_s, imu_received, imu_lost, hits, verdicts,
   simulator_alive]``: what the detector hears (``ready`` 1 while a hit applied now would
@@ -368,7 +372,7 @@ def decode_pendulum_state(data) -> PendulumState:
 
 # --- /shimmy/verdict -----------------------------------------------------------------------
 VERDICT_FIELDS = ('hit_id', 't_hit_s', 't_verdict_s', 'outcome', 'amplitude_mps2',
-                  'frequency_hz', 'roller_speed_mps', 'imu_lost')
+                  'frequency_hz', 'roller_speed_mps', 'imu_lost', 't_fed_s', 't_acked_s')
 OUTCOME_DECAYED = 0
 OUTCOME_SHIMMY = 1
 OUTCOME_SUPERSEDED = 2      # a later hit restarted the watch: this hit gets no verdict
@@ -379,14 +383,19 @@ OUTCOME_UNJUDGED_START = 4  # its first sample after the hit comes too late (it 
 OUTCOME_UNJUDGED_GAP = 5    # samples missing in the window (gap, or a new simulator)
 OUTCOME_UNJUDGED_SILENT = 6  # no Imu sample came while the simulator's clock ran on
 OUTCOME_UNJUDGED_STOPPED = 7  # the detector was stopped (Ctrl-C) before the verdict
+OUTCOME_UNJUDGED_TWO_SIMS = 8  # two simulators applied the hit: two responses, no stream
+OUTCOME_UNJUDGED_KILLED = 9  # the detector watching it was killed; told by its successor
 UNJUDGED_OUTCOMES = (OUTCOME_UNJUDGED_START, OUTCOME_UNJUDGED_GAP, OUTCOME_UNJUDGED_SILENT,
-                     OUTCOME_UNJUDGED_STOPPED)
+                     OUTCOME_UNJUDGED_STOPPED, OUTCOME_UNJUDGED_TWO_SIMS,
+                     OUTCOME_UNJUDGED_KILLED)
 OUTCOMES = {OUTCOME_DECAYED: 'decayed', OUTCOME_SHIMMY: 'shimmy',
             OUTCOME_SUPERSEDED: 'superseded', OUTCOME_ABANDONED: 'abandoned',
             OUTCOME_UNJUDGED_START: 'not judged: no Imu samples at the hit',
             OUTCOME_UNJUDGED_GAP: 'not judged: Imu samples missing in the window',
             OUTCOME_UNJUDGED_SILENT: 'not judged: the Imu stream stopped',
-            OUTCOME_UNJUDGED_STOPPED: 'not judged: the detector was stopped'}
+            OUTCOME_UNJUDGED_STOPPED: 'not judged: the detector was stopped',
+            OUTCOME_UNJUDGED_TWO_SIMS: 'not judged: two simulators applied the hit',
+            OUTCOME_UNJUDGED_KILLED: 'not judged: the detector watching it was killed'}
 
 
 @dataclass(frozen=True)
@@ -395,7 +404,11 @@ class Verdict:
 
     shimmy: the vibration continued for the whole duration (outcome 1); amplitude
     [m/s^2] and frequency [Hz] over the last window before the verdict; roller_speed
-    [m/s] at the verdict; imu_lost: Imu samples the detector missed so far.
+    [m/s]: the simulator's at the hit (its /caster/state); imu_lost: the Imu samples of
+    the hit's run missing (by sequence number) in its window, from the detector's last
+    sample at or before the hit to the verdict's (-1: the detector never had that
+    window); t_fed: the detector's first sample of the hit's run, t_acked: its last when
+    the acknowledgement came (nan: none).
     """
 
     hit_id: float
@@ -406,6 +419,8 @@ class Verdict:
     frequency: float
     roller_speed: float
     imu_lost: int
+    t_fed: float = math.nan
+    t_acked: float = math.nan
 
     @property
     def shimmy(self) -> bool:
@@ -435,14 +450,18 @@ class Verdict:
     def describe(self) -> str:
         """Return one line for a person: the hit, the outcome and its figures."""
         if self.unjudged:
-            return (f'hit at t={self.t_hit:.3f} s: NOT JUDGED ({self.state}, found at '
-                    f't={self.t_verdict:.3f} s; {self.imu_lost} Imu samples lost)')
+            where = (f', found at t={self.t_verdict:.3f} s' if math.isfinite(self.t_verdict)
+                     else '')
+            lost = (f'; {self.imu_lost} Imu samples missing in the part of the window the '
+                    'detector had' if self.imu_lost >= 0 else '')
+            return f'hit at t={self.t_hit:.3f} s: NOT JUDGED ({self.state}{where}{lost})'
         if not self.judged:
             return f'hit at t={self.t_hit:.3f} s: no verdict ({self.state})'
         return (f'hit at t={self.t_hit:.3f} s: {"SHIMMY" if self.shimmy else "no shimmy"} '
                 f'({self.state} at t={self.t_verdict:.3f} s, {self.delay:.3f} s after the hit; '
                 f'amplitude {self.amplitude:.3g} m/s^2, frequency {self.frequency:.3g} Hz, '
-                f'roller {self.roller_speed:.3g} m/s, {self.imu_lost} Imu samples lost)')
+                f'roller {self.roller_speed:.3g} m/s, {self.imu_lost} Imu samples missing in '
+                'its window)')
 
 
 def encode_verdict(v: Verdict) -> Float64MultiArray:
@@ -451,8 +470,14 @@ def encode_verdict(v: Verdict) -> Float64MultiArray:
 
 
 def decode_verdict(data) -> Verdict:
-    """Decode the Verdict of a message's ``data`` (ValueError if the count is wrong)."""
-    return _decode(Verdict, data, VERDICT_FIELDS, VERDICT_TOPIC)
+    """Decode the Verdict of a message's ``data`` (ValueError if the count is wrong).
+
+    The older layout without ``t_fed_s``, ``t_acked_s`` (recorded bags) is read with nan.
+    """
+    values = list(data)
+    if len(values) == len(VERDICT_FIELDS) - 2:
+        values += [math.nan, math.nan]
+    return _decode(Verdict, values, VERDICT_FIELDS, VERDICT_TOPIC)
 
 
 # --- /shimmy_detector/state --------------------------------------------------------------
