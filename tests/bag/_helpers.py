@@ -17,6 +17,8 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
+
 SRC = Path(__file__).resolve().parents[2] / 'src'
 _SRC_PATHS = [str(SRC / 'caster_sim'), str(SRC / 'caster_bench')]
 
@@ -270,3 +272,64 @@ def one_hit_bag(path, n: int, log_step_ns: int, record_topic: tuple[str, str],
 def _ser(msg) -> bytes:
     from rclpy.serialization import serialize_message
     return serialize_message(msg)
+
+
+def session_bag(path, bench, params=(1.0, 0.5, 0.05), verdicts=None, drop_imu=()) -> None:
+    """Write what a recorder beside ``bench`` (tests.detection._bench.Bench) would hold.
+
+    Its Imu, /caster/state, /clock and acknowledgements as fed, its verdicts (``verdicts``:
+    others instead) and the detector's criterion ``params`` on /diagnostics; log time =
+    publication time. ``drop_imu``: stamps [ns] of Imu samples to leave out.
+    """
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    from caster_bench.bag.writer import BagWriter
+    from caster_sim.ros.contract import encode_verdict
+    w = BagWriter(str(path))
+    ti = w.add_topic('/caster/imu', 'sensor_msgs/msg/Imu')
+    ts = w.add_topic('/caster/state', 'sensor_msgs/msg/JointState')
+    tc = w.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
+    ta = w.add_topic('/caster_sim/hit_ack', 'std_msgs/msg/Float64MultiArray')
+    tv = w.add_topic('/shimmy/verdict', 'std_msgs/msg/Float64MultiArray')
+    td = w.add_topic('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray')
+    first_pub = min(p if isinstance(p, int) else int(np.asarray(p).min())
+                    for _, _, p in bench.log_msgs)
+    diag = DiagnosticArray(status=[DiagnosticStatus(name='shimmy_detector', values=[
+        KeyValue(key=k, value=repr(float(v))) for k, v in
+        zip(('threshold_mps2', 'duration_s', 'window_s'), params)])])
+    w.write(td, first_pub - 1, _ser(diag), first_pub - 1)
+    drop = set(drop_imu)
+    for kind, data, pub in bench.log_msgs:
+        if kind == 'imu':
+            seq, ns, a, pubs = data
+            for s, n, ay, p in zip(np.asarray(seq).tolist(), np.asarray(ns).tolist(),
+                                   np.asarray(a).tolist(), np.asarray(pubs).tolist()):
+                if n in drop:
+                    continue
+                w.write(ti, p, _ser(make_imu(n / 1e6, ay=ay)), p, s)
+        elif kind == 'state':
+            seq, ns, speed, pubs = data
+            for s, n, v, p in zip(seq.tolist(), ns.tolist(), np.asarray(speed).tolist(),
+                                  pubs.tolist()):
+                m = JointState()
+                m.header.stamp.sec, m.header.stamp.nanosec = n // 10**9, n % 10**9
+                m.name = ['theta', 'y_A', 'beta', 'x_A']
+                m.position = [0.0] * 4
+                m.velocity = [0.0, 0.0, float('nan'), v]
+                m.effort = [0.0] * 4
+                w.write(ts, p, _ser(m), p, s)
+        elif kind == 'clock':
+            seq, ns, pubs = data
+            c = Clock()
+            c.clock.sec, c.clock.nanosec = ns[0] // 10**9, ns[0] % 10**9
+            w.write(tc, pubs[0], _ser(c), pubs[0], int(np.asarray(seq)[0]))
+        else:
+            hid, t = data
+            w.write(ta, pub, _ser(Float64MultiArray(data=[hid, 0.0, t, 0.01, 20.0, t])), pub)
+    for i, v in enumerate(bench.verdicts if verdicts is None else verdicts):
+        p = first_pub + 10**12 + i          # after everything: their order is what counts
+        w.write(tv, p, _ser(encode_verdict(v)), p, i + 1)
+    w.close()

@@ -1,20 +1,27 @@
-"""`caster-bench analyze BAG`: every pendulum hit of a recorded run, analysed.
+"""`caster-bench analyze BAG`: every pendulum hit of a recorded run, judged again.
 
-Per hit (/pendulum/hit): roller speed (/treadmill/speed), the detector's verdict
-(/shimmy/verdict, else /shimmy/detected), and from the raw Imu samples
-(/caster/imu, linear_acceleration.y): amplitude, dominant frequency, envelope growth (+) or
-decay (-) rate, and the paper's ten-second criterion recomputed with caster_sim.physics.shimmy.
-The recomputed verdict must agree with the detector's: a disagreement is printed on
-stderr and the exit code is 1. ``--json`` prints one JSON object per hit, one per line;
-``--plot DIR`` writes hit_NN.png (lateral acceleration against time, one per hit) and
-spectrum.png. The hits are those the simulator acknowledged as applied
-(/caster_sim/hit_ack); a bag without acknowledgements falls back to the announced hits
-(/pendulum/hit) and says so. The Imu samples missing from the bag are counted by
-sequence number and checked at the end against the last /clock ("0 lost" only when every
-sample the simulator published is there). Damage in the files (bad magic, damaged chunks,
-a cut-off end, metadata.yaml) is printed on stderr as DAMAGED: the analysis covers what
-is readable. Exit code 0; 1 on a disagreement; 3 when the bag is damaged; 2 on bad
-input (not a bag, nothing readable, no Imu samples).
+The samples are split into simulator runs (a restarted simulator is a new run, as the
+detector splits them live), and every hit the simulator acknowledged as applied
+(/caster_sim/hit_ack) is judged again by the detector's own engine, fed what the detector
+had (its recorded /shimmy/verdict says where its view began and where the
+acknowledgement came): the replayed verdict must equal the recorded one field by field
+(outcome, verdict time, amplitude, frequency, roller speed, Imu samples missing in the
+window). Each row names its run. A true disagreement is printed on stderr and the exit
+code is 1; where the inputs differ (the bag lacks samples the detector had, or the other
+way round) the row says so instead. Per hit also: the roller speed at the hit
+(/caster/state of its run), the peak amplitude, dominant frequency and envelope growth (+)
+or decay (-) rate of the response. The criterion's parameters are the detector's own as
+recorded on /diagnostics (--threshold, --duration, --window judge with others, and then
+nothing is compared). ``--json`` prints one JSON object per hit, one per line; ``--plot
+DIR`` writes hit_NN.png (lateral acceleration against time, one per hit) and
+spectrum.png. A bag without acknowledgements falls back to the announced hits
+(/pendulum/hit) and says so. The Imu samples missing from the bag are counted per run by
+sequence number, each run's end against its last /clock ("0 lost" only when every sample
+the simulator published is there; "end unknown" when the recording did not end cleanly).
+Damage in the files (bad magic, damaged chunks, a cut-off end, metadata.yaml) is printed
+on stderr as DAMAGED: the analysis covers what is readable. Exit code 0; 1 on a
+disagreement; 3 when the bag is damaged; 2 on bad input (not a bag, nothing readable, no
+Imu samples).
 """
 
 from __future__ import annotations
@@ -45,13 +52,13 @@ def register(subparsers) -> None:
     p.add_argument('bag', metavar='BAG', help='bag directory (or one .mcap file)')
     p.add_argument('--json', action='store_true', help='one JSON object per hit, per line')
     p.add_argument('--plot', metavar='DIR', default=None, help='write the plots to DIR')
-    p.add_argument('--threshold', type=float, default=THRESHOLD_MPS2, metavar='M/S2',
-                   help=f'criterion amplitude threshold (default {THRESHOLD_MPS2}, as the '
-                   "detector's parameter)")
-    p.add_argument('--duration', type=float, default=DURATION_S, metavar='S',
-                   help=f'criterion duration (default {DURATION_S})')
-    p.add_argument('--window', type=float, default=WINDOW_S, metavar='S',
-                   help=f'criterion amplitude window (default {WINDOW_S})')
+    p.add_argument('--threshold', type=float, default=None, metavar='M/S2',
+                   help="criterion amplitude threshold (default: the detector's as recorded, "
+                   f'else {THRESHOLD_MPS2})')
+    p.add_argument('--duration', type=float, default=None, metavar='S',
+                   help=f"criterion duration (default: the detector's, else {DURATION_S})")
+    p.add_argument('--window', type=float, default=None, metavar='S',
+                   help=f"criterion amplitude window (default: the detector's, else {WINDOW_S})")
     p.add_argument('--imu-topic', default='/caster/imu', help='default /caster/imu')
     p.set_defaults(func=analyze)
 
@@ -67,7 +74,8 @@ def _fmt(v, spec='{:.3f}'):
 def analyze(args) -> int:
     """Run ``caster-bench analyze``; return the exit status."""
     for name, spec in _POSITIVE.items():
-        spec.check(name, getattr(args, name))
+        if getattr(args, name) is not None:
+            spec.check(name, getattr(args, name))
     from caster_sim.ros.contract import HIT_ACK_TOPIC
 
     from ..analysis.hits import analyze_bag
@@ -78,47 +86,60 @@ def analyze(args) -> int:
     except BagInputError as exc:
         print(f'caster-bench analyze: error: {exc}', file=sys.stderr, flush=True)
         return 2
-    if not rec.imu_t.size:
+    if not rec.samples:
         print(f'caster-bench analyze: error: {args.bag}: no {args.imu_topic} samples in the '
               'bag, nothing to analyze', file=sys.stderr, flush=True)
         return 2
+    explicit = any(getattr(args, n) is not None for n in _POSITIVE)
     out = sys.stderr if args.json else sys.stdout
     print(f'Imu samples: {rec.imu_loss.describe()}', file=out, flush=True)
     if rec.hit_source != HIT_ACK_TOPIC:
         print(f'note: no {HIT_ACK_TOPIC} in the bag: the hits are the announced ones on '
               f'{rec.hit_source} (whether the simulator applied them is not recorded)',
               file=out, flush=True)
+    if explicit and rec.has_detector:
+        print("note: judged with the given criterion's parameters, not the detector's: "
+              'the recorded verdicts are not compared', file=out, flush=True)
     for why in rec.rejected:
         print(f'note: not analysed: {why}', file=out, flush=True)
     if args.json:
         for h in hits:
             print(json.dumps(h.to_dict()), flush=True)
     else:
-        print(f'{args.bag}: {len(hits)} hit(s), {rec.imu_t.size} Imu samples'
-              + (f' from t={rec.imu_t[0]:.3f} to {rec.imu_t[-1]:.3f} s' if rec.imu_t.size
-                 else ''), flush=True)
+        print(f'{args.bag}: {len(hits)} hit(s), {rec.samples} Imu samples in '
+              f'{len(rec.runs)} simulator run(s)', flush=True)
+        for r in rec.runs:
+            print(f'  run {r.index}: {r.t.size} samples from t={r.t[0]:.3f} to '
+                  f'{r.t[-1]:.3f} s', flush=True)
         for h in hits:
-            print(f'hit {h.index}: t={h.t_hit_s:.4f} s, pulse {h.pulse_peak_N:g} N for '
-                  f'{h.pulse_duration_s * 1e3:g} ms, roller {_fmt(h.roller_speed_mps)} m/s\n'
-                  f"  detector: {h.detector_outcome or 'n/a'} ({h.detector_source or 'none'}), "
-                  f'recomputed: {_fmt(h.recomputed_shimmy)} at '
-                  f't={_fmt(h.recomputed_verdict_time_s)} s'
-                  f" -> {'agree' if h.agree else ('DISAGREE' if h.agree is False else 'n/a')}\n"
+            verdict = ('agree' if h.agree else ('DISAGREE' if h.agree is False else 'n/a'))
+            print(f'hit {h.index} (run {h.run or "?"}): t={h.t_hit_s:.4f} s, pulse '
+                  f'{h.pulse_peak_N:g} N for {h.pulse_duration_s * 1e3:g} ms, roller '
+                  f'{_fmt(h.roller_speed_mps)} m/s\n'
+                  f"  detector: {h.detector_outcome or 'n/a'} ({h.detector_source or 'none'}"
+                  f'), replayed: {h.recomputed_outcome or "n/a"} at '
+                  f't={_fmt(h.recomputed_verdict_time_s)} s -> {verdict}\n'
                   f'  amplitude {_fmt(h.amplitude_mps2)} m/s^2 (peak '
                   f"{_fmt(h.peak_amplitude_mps2)}), frequency {_fmt(h.frequency_hz, '{:.2f}')}"
                   f" Hz, envelope rate {_fmt(h.envelope_rate_per_s, '{:+.3f}')} 1/s, "
                   f'{h.samples} samples', flush=True)
             for n in h.notes:
                 print(f'  note: {n}', flush=True)
+            for d in h.differences:
+                print(f'  differs: {d}', flush=True)
     if args.plot:
         from ..analysis.hit_plots import plot_hits
         for path in plot_hits(rec, hits, args.plot):
             print(f'wrote {path}', file=sys.stderr if args.json else sys.stdout, flush=True)
-    bad = [h for h in hits if h.agree is False]
+    bad = [] if explicit else [h for h in hits if h.agree is False or h.detector_verdicts > 1]
     for h in bad:
-        print(f'caster-bench analyze: DISAGREEMENT at hit {h.index} (t={h.t_hit_s:.4f} s): '
-              f'detector says {_fmt(h.detector_shimmy)}, the criterion recomputed from the '
-              f'raw Imu samples says {_fmt(h.recomputed_shimmy)}', file=sys.stderr, flush=True)
+        what = (f'{h.detector_verdicts} verdicts recorded for one hit'
+                if h.detector_verdicts > 1 else
+                f'the detector said {h.detector_outcome}, its engine replayed over the bag '
+                f'says {h.recomputed_outcome}' + (f' ({"; ".join(h.differences)})'
+                                                  if h.differences else ''))
+        print(f'caster-bench analyze: DISAGREEMENT at hit {h.index} (run {h.run}, '
+              f't={h.t_hit_s:.4f} s): {what}', file=sys.stderr, flush=True)
     for p in rec.damage:
         print(f'caster-bench analyze: DAMAGED: {p}', file=sys.stderr, flush=True)
     if rec.damage:
