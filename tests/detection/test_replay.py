@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from caster_bench.detection.replay import diff, replay
-from caster_sim.ros.contract import OUTCOMES
+from caster_sim.ros.contract import OUTCOME_UNJUDGED_SILENT, OUTCOMES
 from tests.detection._bench import BASE, Bench
 
 SEEDS = range(40)
@@ -78,7 +78,9 @@ def scenario(seed: int):
             sent = base + max(h - rng.uniform(0.0, 0.5) * rtf, 0.0) / rtf
             late = float(rng.choice([0.0, 0.0, 0.01, 0.5, 2.0]))
             events.append((sent + late, 'ack', (sim, float(h), 100.0 * sim + k, sent)))
-        base = float(pub[-1]) + float(rng.uniform(1.5, 4.0))
+        # the next simulator after this one, or (a second one) while it runs
+        base = float(pub[-1]) + float(rng.uniform(1.5, 4.0)) if rng.random() < 0.7 else \
+            float(pub[0]) + float(rng.uniform(1.0, 2.0))
     events.sort(key=lambda e: e[0])
     return events
 
@@ -129,7 +131,10 @@ def test_the_replay_of_a_recording_gives_every_verdict_the_engine_gave_live(seed
     assert len(results) == len(acks)
     for res in results:
         assert res.replayed is not None, (seed, res.ack, res.recorded)
-        assert res.agree, (seed, res.ack, diff(res.recorded[0], res.replayed))
+        # a stream that reached the detector late (it said "stopped") is the one input
+        # the bag has and the detector did not: said, not replayed
+        late = res.recorded[0].outcome == OUTCOME_UNJUDGED_SILENT and res.explained
+        assert res.agree or late, (seed, res.ack, diff(res.recorded[0], res.replayed))
     # and other chunks give the same verdicts
     again = run_live(events, chunk_seed=seed)
     assert [v for v in again.verdicts] == [v for v in live.verdicts] or all(
@@ -141,6 +146,7 @@ def test_the_scenarios_cover_every_kind_of_outcome():
     for seed in SEEDS:
         seen |= {v.outcome for v in run_live(scenario(seed)).verdicts}
     names = {OUTCOMES[o] for o in seen}
-    assert {'shimmy', 'decayed', 'superseded', 'abandoned'} <= names, names
+    assert {'shimmy', 'decayed', 'superseded', 'abandoned',
+            'not judged: two simulators applied the hit'} <= names, names
     assert any(n.startswith('not judged') for n in names), names
     assert math.isfinite(len(seen))

@@ -258,14 +258,19 @@ def test_a_hit_two_simulators_applied_is_answered_once_not_judged():
     b.ack(10.6, 5.0, sent=BASE + 10.55)
     b.ack(0.6, 5.0, sim=2, sent=BASE + 10.551)   # the same hit, the second simulator
     assert b.outcomes() == [OUTCOME_UNJUDGED_TWO_SIMS]
+    b.ack(10.6, 5.0, sim=2, sent=BASE + 10.552)  # ... applied at the first one's time
+    assert b.outcomes() == [OUTCOME_UNJUDGED_TWO_SIMS]
     assert 'two simulators applied it' in b.log.text()
     b.feed(times(10.5, 11.5))
     b.feed(times(0.5, 1.5), sim=2)
     assert len(b.verdicts) == 1
-    # a hit only one of them applied is judged on its run, the other's samples apart
-    b.ack(11.6, 6.0, sent=BASE + 11.55)
-    b.feed(times(11.5, 12.5))
-    b.feed(times(1.5, 2.5), sim=2)
+    # while both publish, a hit either applied is not judged either (the other took it)
+    b.ack(1.6, 6.0, sim=2, sent=BASE + 11.55)
+    assert b.outcomes() == [OUTCOME_UNJUDGED_TWO_SIMS] * 2
+    # the second one stopped: a hit of the first is judged on its run, the other's apart
+    b.feed(times(11.5, 13.0))
+    b.ack(13.1, 7.0, sent=BASE + 13.05)
+    b.feed(times(13.0, 14.0))
     assert b.outcomes()[-1] == OUTCOME_SHIMMY and b.verdicts[-1].t_fed == 10.0
 
 
@@ -373,7 +378,9 @@ def test_the_journal_survives_its_process_and_an_unwritable_one_is_said(tmp_path
     again = Journal(str(tmp_path / 'a' / 'j.json'))
     assert again.was_answered(key(2.0, 6)) and not again.was_answered(key(1.0, 5))
     assert again.inherited(key(1.0, 5))['t_acked'] == 1.0
-    assert not again.was_answered(key(2.0, 7))    # the same id, another ack: another hit
+    # the same id sent 1 ms later: the same hit from a second simulator; 7 s later another
+    assert again.was_answered(key(2.0, 6 + 10**6))
+    assert not again.was_answered(key(2.0, 6 + 7 * 10**9))
     (tmp_path / 'a_file').write_text('')         # its folder cannot be made
     bad = Journal(str(tmp_path / 'a_file' / 'sub' / 'j.json'))
     bad.answer(key(1.0, 1))

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from caster_sim.ros.runs import (CONFLICT_S, RunSplitter, ack_fit, ack_late_start, pair)
+from caster_sim.ros.runs import (CONFLICT_S, RunSplitter, ack_fit, ack_late_start, pair,
+                                 publishing_at)
 
 S = 10**9
 
@@ -27,6 +28,27 @@ def test_a_restart_begins_a_new_run_by_the_numbers_or_the_stamps():
     assert set(r.feed(seq, st, pub).tolist()) == {3}
     assert [x.received for x in r.runs] == [100, 50, 10]
     assert not r.conflict(int(21 * S))            # a restart never interleaves
+
+
+def test_a_new_writer_above_a_short_lived_one_is_told_by_the_silence_before_it():
+    # a receiver matched the new writer late, after a predecessor that lived briefly:
+    # its numbers and stamps are above the old one's, but it comes after a silence
+    r = RunSplitter()
+    r.feed(*writer(100))                               # 0.1 s of messages
+    seq, st, pub = writer(100, seq0=600, t0=0.6, pub0=5.0)
+    assert set(r.feed(seq, st, pub).tolist()) == {2}
+    # a third one repeats the second one's numbers and stamps: one message at a time, each
+    # goes on with the one that published last
+    third = writer(100, pub0=9.0)
+    for one in zip(*third):
+        r.feed(*([x] for x in one))
+    seq, st, pub = writer(100, seq0=101, t0=0.1, pub0=9.1)
+    assert set(r.feed(seq, st, pub).tolist()) == {3} and r.get(1).received == 100
+    # a writer that held (nothing lost) goes on after any silence
+    held = RunSplitter()
+    held.feed(*writer(100))
+    seq, st, pub = writer(100, seq0=101, t0=0.1, pub0=30.0)
+    assert set(held.feed(seq, st, pub).tolist()) == {1}
 
 
 def test_gaps_duplicates_and_a_late_start_are_counted_per_run():
@@ -83,6 +105,9 @@ def test_an_ack_belongs_to_the_run_publishing_not_past_the_hit_when_it_was_sent(
     # of two runs publishing at once, the one nearer the hit took it
     other = np.arange(0, 10, 1e-3) + 30.0
     assert ack_fit(other, pub, 35.5, 105.0) > ack_fit(t, pub, 35.5, 105.0)
+    # publishing when it was sent: it took the hit too
+    assert publishing_at(pub, 105.0) and publishing_at(pub, 110.4)
+    assert not publishing_at(pub, 111.1) and not publishing_at(pub, 99.4)
     # a run this receiver joined only after the hit
     assert ack_late_start(6.0, 106.0, 5.5, 105.2)
     assert not ack_late_start(6.0, 130.0, 5.5, 105.2)

@@ -22,6 +22,8 @@ import re
 import tempfile
 import time
 
+from caster_sim.ros.runs import SAME_HIT_S
+
 KEEP_S = 3600.0          # wall seconds an entry is kept
 MAX_ANSWERED = 1000      # answered hits kept (the simulator keeps 100 acknowledgements)
 
@@ -74,8 +76,16 @@ class Journal:
             self.error = f'journal {self.path} unreadable ({exc}): starting a new one'
 
     def was_answered(self, k: str) -> bool:
-        """Say whether a detector answered the hit ``k``."""
-        return k in self.answered
+        """Say whether a detector answered the hit ``k``.
+
+        Also when it answered the same hit acknowledged by another simulator: the same id,
+        sent within SAME_HIT_S (caster_sim.ros.runs).
+        """
+        if k in self.answered:
+            return True
+        hit, sent = k.split('@')
+        return any(a.split('@')[0] == hit and abs(int(a.split('@')[1]) - int(sent))
+                   < SAME_HIT_S * 1e9 for a in self.answered)
 
     def inherited(self, k: str) -> dict | None:
         """Return what a detector that stopped without answering hit ``k`` left (or None)."""

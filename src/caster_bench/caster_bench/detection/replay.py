@@ -26,15 +26,16 @@ import math
 
 import numpy as np
 
+from caster_bench.detection.views import KEEP_PUBLISHED_S
 from caster_bench.detection.watch import ShimmyWatch
 from caster_sim.physics.shimmy import DURATION_S, THRESHOLD_MPS2, WINDOW_S
-from caster_sim.ros.contract import (OUTCOME_UNJUDGED_KILLED, OUTCOME_UNJUDGED_STOPPED,
-                                     OUTCOME_UNJUDGED_TWO_SIMS, Verdict)
-from caster_sim.ros.runs import RunSplitter, ack_fit, ack_late_start
+from caster_sim.ros.contract import (OUTCOME_UNJUDGED_KILLED, OUTCOME_UNJUDGED_SILENT,
+                                     OUTCOME_UNJUDGED_STOPPED, OUTCOME_UNJUDGED_TWO_SIMS,
+                                     Verdict)
+from caster_sim.ros.runs import SAME_HIT_S, RunSplitter, ack_fit, ack_late_start
 
 _NS = 1e9
 CHUNK = 1000              # samples fed at a time (the engine's verdicts do not depend on it)
-TWIN_S = 2.0              # acks of one hit id by two runs this close: one hit, two simulators
 FIELDS = ('outcome', 't_verdict', 'amplitude', 'frequency', 'roller_speed', 'imu_lost')
 
 
@@ -191,13 +192,19 @@ class _Group:
                           lambda: None, clock=lambda: 0.0, now_pub=lambda: now[0],
                           started=-math.inf)
         eng.clock_runs = RunSplitter(strict=False)
-        # everything published from the detector's first sample of the run on
+        # the run from the detector's first sample of it on, the others (whether they
+        # published alongside) from a kept span before
         lo = self.pub_fed * _NS
-        imu = np.flatnonzero(s.imu_pub >= lo)
+        imu = np.flatnonzero((s.imu_pub >= lo) | ((self.run_of != self.run.index) & (
+            s.imu_pub >= lo - KEEP_PUBLISHED_S * _NS)))
         cq, cns, cpub = (np.asarray(x) for x in s.clock)
         sq, sns, sv, spub = (np.asarray(x) for x in s.state)
+        # in publication order (two simulators' messages come interleaved)
         c_i = np.flatnonzero(cpub >= lo)
+        c_i = c_i[np.argsort(cpub[c_i], kind='stable')]
         s_i = np.flatnonzero(spub >= lo)
+        s_i = s_i[np.argsort(spub[s_i], kind='stable')]
+        c_pub, s_pub = cpub[c_i], spub[s_i]
         events = sorted(self.events)
         # the run's samples at which an event comes: its stamp's position in the stream
         mine = imu[self.run_of[imu] == self.run.index]
@@ -215,16 +222,16 @@ class _Group:
             if end > pos:
                 idx = imu[pos:end]
                 p_end = s.imu_pub[idx[-1]]
-                j = s_i[si:]                 # the states and clocks published before
-                j = j[spub[j] <= p_end]
-                if j.size:
+                k = int(np.searchsorted(s_pub, p_end, side='right'))
+                if k > si:                   # the states and clocks published before
+                    j = s_i[si:k]
                     eng.on_states(sns[j], sv[j], sq[j], spub[j])
-                    si += j.size
-                j = c_i[ci:]
-                j = j[cpub[j] <= p_end]
-                if j.size:
+                    si = k
+                k = int(np.searchsorted(c_pub, p_end, side='right'))
+                if k > ci:
+                    j = c_i[ci:k]
                     eng.clock_runs.feed(cq[j], cns[j], cpub[j])
-                    ci += j.size
+                    ci = k
                 eng.t_buf.extend((s.imu_ns[idx] / _NS).tolist())
                 eng.a_buf.extend(s.imu_a[idx].tolist())
                 eng.pub_buf.extend(s.imu_pub[idx].tolist())
@@ -344,8 +351,8 @@ def replay(s: Streams, threshold: float | None = None, duration: float | None = 
 def _twin(ack: AckRecord, acks: list[AckRecord], recorded) -> AckRecord | None:
     """Return the ack of the same hit by another simulator that has a verdict, if any."""
     for other in acks:
-        if (other is not ack and other.hit_id == ack.hit_id and other.run != ack.run
-                and abs(other.sent_ns - ack.sent_ns) < TWIN_S * _NS
+        if (other is not ack and other.hit_id == ack.hit_id
+                and abs(other.sent_ns - ack.sent_ns) < SAME_HIT_S * _NS
                 and (other.hit_id, other.t_applied) in recorded):
             return other
     return None
@@ -361,6 +368,13 @@ def explain(res: Replayed, run: Run | None) -> str:
                 f'(t={rec.t_verdict:.6f} s)')
     if math.isfinite(rec.t_fed) and not np.any(run.t == rec.t_fed):
         return f"the bag lacks the detector's first sample of the run (t={rec.t_fed:.6f} s)"
+    if rec.outcome == OUTCOME_UNJUDGED_SILENT and np.any(run.t > rec.t_verdict):
+        return ("the detector's samples of the run stopped at t="
+                f'{rec.t_verdict:.6f} s while its /clock ran on; the bag has later ones (they '
+                'reached the detector late, or never)')
+    if res.diffs and all(d.startswith('roller_speed') for d in res.diffs) and not math.isfinite(
+            rep.roller_speed):
+        return "the bag holds no /caster/state of the run at the hit (the detector's had one)"
     if rec.imu_lost >= 0 and rep.imu_lost >= 0 and rec.imu_lost != rep.imu_lost:
         who = 'the detector' if rec.imu_lost > rep.imu_lost else 'the bag'
         return (f'{who} misses samples of the window the other has (detector: '

@@ -41,8 +41,8 @@ from caster_bench.coverage import MAX_SPACING_SAMPLES, first_uncovered
 from caster_bench.detection.journal import Journal, key as journal_key
 from caster_bench.detection.history import SampleHistory
 from caster_bench.detection.views import HISTORY_S, KEEP_PUBLISHED_S, RunView, speed_at
-from caster_sim.ros.runs import (ACK_LATE_S, STALE_ACK_S, RunSplitter, ack_fit,
-                                 ack_late_start, pair)
+from caster_sim.ros.runs import (ACK_LATE_S, SAME_HIT_S, STALE_ACK_S, RunSplitter,
+                                 ack_fit, ack_late_start, pair, publishing_at)
 from caster_bench.sample_loss import tail, window_missing
 from caster_sim.physics.params import ParameterError
 from caster_sim.physics.shimmy import DECAYED, IDLE, SHIMMY, WATCHING, ShimmyCriterion
@@ -145,7 +145,7 @@ class ShimmyWatch:
         self._queue: list[Watch] = []       # hits of the watched run after it, by time
         self._pending: list[Ack] = []
         self._seen: set[str] = set()        # acks taken (each key once)
-        self._answered_ids: dict[float, int] = {}   # hit id -> the run it was answered on
+        self._answered_ids: dict[float, float] = {}   # hit id -> its answered ack's sending
         self._verdict = None
         self._unjudged: tuple[int, float, str] | None = None   # outcome, stamp, reason
         self._t_last_hit: float | None = None
@@ -167,7 +167,7 @@ class ShimmyWatch:
     @property
     def view(self) -> RunView | None:
         """Return the run the criterion follows: the watched one, else the newest."""
-        if self.watch is not None:
+        if self.watch is not None and (self.watching() or self._queue):
             return self.watch.view
         newest = self.runs.newest
         return self.views.get(newest.index) if newest is not None else None
@@ -326,22 +326,25 @@ class ShimmyWatch:
             if not sel.any():
                 continue
             view = self.views.get(r)
-            if view is None:
+            fresh = view is None
+            if fresh:
                 view = self.views[r] = RunView(self.runs.get(r))
+            stretches = view.take(t[sel], a[sel], pub_ns[sel] / _NS, seq[sel])
+            if fresh:
                 self._new_run(view)
-            for rows, dt, new in view.take(t[sel], a[sel], pub_ns[sel] / _NS, seq[sel]):
+            for rows, dt, new in stretches:
                 self._feed(view, rows, dt, new)
         self._place_pending()
         self._check_ended()
 
     def _new_run(self, view: RunView) -> None:
-        if self.watch is None:
+        if not (self.watching() or self._queue):
             self.crit = None             # the new run's criterion, once its interval is known
         if view.index > 1:
             self._log.warning(
-                f'a new simulator run (run {view.index}): the sequence numbers or the '
-                f'stamps of {IMU_TOPIC} went back (the simulator restarted, or a second '
-                f'one publishes); its first sample here at t={view.t_fed or 0:.6f} s')
+                f'a new simulator run (run {view.index}): {IMU_TOPIC} samples that go on '
+                'from no run seen so far (the simulator restarted, or a second one '
+                f'publishes); its first sample here at t={view.t_fed:.6f} s')
         self.imu_wall = self._clock()    # the new stream's silence counts from now
 
     def _feed(self, view: RunView, rows: np.ndarray, dt: float, new: bool) -> None:
@@ -495,7 +498,7 @@ class ShimmyWatch:
         self._log.warning(f'hit {ack.hit_id:.0f} at t={ack.t_hit:.6f} s not judged: {reason}')
         self.hits += 1
         self._emit(Verdict(ack.hit_id, ack.t_hit, math.nan, outcome, math.nan, math.nan,
-                           math.nan, LOST_UNKNOWN, t_fed, t_acked), ack.key)
+                           math.nan, LOST_UNKNOWN, t_fed, t_acked), ack.key, ack.sent)
 
     def _answer_inherited(self, ack: Ack) -> None:
         e = ack.inherited
@@ -509,8 +512,8 @@ class ShimmyWatch:
         other = self._answered_ids.get(ack.hit_id)
         w = self.watch
         held = [x for x in ([w] if self.watching() else []) + self._queue
-                if x.hit_id == ack.hit_id and x.view is not view]
-        if (other is not None and other != view.index) or held:
+                if x.hit_id == ack.hit_id and abs(x.sent - ack.sent) < SAME_HIT_S]
+        if (other is not None and abs(other - ack.sent) < SAME_HIT_S) or held:
             # both simulators took the hit: its responses are two, its verdict none
             for x in held:
                 self._answer_held(x, OUTCOME_UNJUDGED_TWO_SIMS,
@@ -522,6 +525,15 @@ class ShimmyWatch:
             return
         if ack.inherited is not None and view.t_fed is not None and view.t_fed > ack.t_hit:
             self._answer_inherited(ack)
+            return
+        others = [v.index for v in self.views.values()
+                  if v is not view and publishing_at(v.hist.published, ack.sent)]
+        if others:                       # another simulator was publishing: it took it too
+            self._answer_alone(ack, OUTCOME_UNJUDGED_TWO_SIMS,
+                               f'two simulators applied it (runs {view.index} and '
+                               f'{others[0]} published when it was acknowledged): its '
+                               'response is not one stream', _nan(view.t_fed),
+                               _nan(view.t_last))
             return
         new = Watch(ack.key, ack.hit_id, ack.t_hit, ack.sent, view, _nan(view.t_last))
         self.hits += 1
@@ -763,13 +775,13 @@ class ShimmyWatch:
         lost = self._missing(w, t_to, end) if math.isfinite(t_to) else 0
         speed = self._speed_at(v, max(w.t_hit, _nan(v.t_fed)))
         self._emit(Verdict(w.hit_id, w.t_hit, t_verdict, outcome, amplitude, frequency,
-                           speed, lost, _nan(v.t_fed), w.t_acked), w.key, v.index)
+                           speed, lost, _nan(v.t_fed), w.t_acked), w.key, w.sent)
         if outcome in (OUTCOME_SUPERSEDED, OUTCOME_ABANDONED):
             self._verdict = None
             self._unjudged = (outcome, math.nan, '')
 
-    def _emit(self, v: Verdict, k: str, run: int = 0) -> None:
-        self._answered_ids[v.hit_id] = run
+    def _emit(self, v: Verdict, k: str, sent: float) -> None:
+        self._answered_ids[v.hit_id] = sent
         self.journal.answer(k)
         self._emit_verdict(v)
 

@@ -215,25 +215,11 @@ class DetectorNode(Node):
         The states queued first: a verdict's roller speed is that of the states published
         before its samples.
         """
-        states = []
-        h = self._state_sub.handle
-        with h:
-            while len(states) < MAX_DRAIN:
-                taken = h.take_message(JointState, True)
-                if taken is None:
-                    break
-                states.append(taken)
-        self._take_states(states)
-        tb = self._eng.t_buf
-        n0 = len(tb)
-        handle = self._imu_sub.handle
-        with handle:
-            while len(tb) < MAX_DRAIN:
-                taken = handle.take_message(Imu, True)
-                if taken is None:
-                    break
-                self._take(*taken)
-        if len(tb) > n0:
+        self._take_states(_queued(self._state_sub, JointState))
+        taken = _queued(self._imu_sub, Imu)
+        for raw, info in taken:
+            self._take(raw, info)
+        if taken:
             self._eng.heard()
 
     def _on_alive(self, alive: bool) -> None:
@@ -279,6 +265,19 @@ class DetectorNode(Node):
         self._publish_state(ready=False)
         for pub in (self._verdict_pub, self._state_pub):
             pub.wait_for_all_acked(Duration(seconds=FINISH_ACK_TIMEOUT_S))
+
+
+def _queued(sub, msg_type) -> list:
+    """Take what ``sub`` has queued (raw bytes, message info), at most MAX_DRAIN."""
+    out = []
+    handle = sub.handle
+    with handle:
+        while len(out) < MAX_DRAIN:
+            taken = handle.take_message(msg_type, True)
+            if taken is None:
+                break
+            out.append(taken)
+    return out
 
 
 def main(args=None) -> int:

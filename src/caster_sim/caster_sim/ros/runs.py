@@ -15,9 +15,13 @@ its runs with :func:`pair` and :func:`ack_fit`; nothing else decides where a run
 The rules:
 
 - continuation: a message continues the run whose last number is the closest below its
-  own and whose last stamp is below its own (at or below, for ``/clock``). The same
-  number and stamp again is a duplicate. Without sequence numbers (0: another recorder)
-  the stamps alone decide.
+  own and whose last stamp is below its own (at or below, for ``/clock``), and either
+  follows it by one or was published at most :data:`SILENT_S` after it: a new writer
+  whose numbers and stamps happen to be above the old one's (a receiver that matched it
+  late, after a short-lived predecessor) comes after the old one fell silent, and has
+  missed messages. The same number, stamp and publication time again is a duplicate
+  (a restarted simulator repeats its predecessor's numbers and stamps). Without sequence
+  numbers (0: another recorder) the stamps and that silence alone decide.
 - two simulators at once: a message that continues a run, published after a newer run's
   first message while that one still publishes (its last within :data:`CONFLICT_S`):
   their messages interleave (:meth:`RunSplitter.conflict`). A restart never interleaves:
@@ -25,7 +29,8 @@ The rules:
 - the run of another topic's run (``/clock``, ``/caster/state``): the one whose
   publication times overlap most (:func:`pair`); the run of an acknowledgement: the one
   that was publishing, not yet past the hit, when it was sent (:func:`ack_fit`), or the
-  one this receiver joined only after the hit (:func:`ack_late_start`).
+  one this receiver joined only after the hit (:func:`ack_late_start`); another run
+  publishing then (:func:`publishing_at`) took the same hit: two simulators applied it.
 - a run has ended once a newer run has published for :data:`ENDED_S` after its last
   message (:meth:`RunSplitter.ended`).
 
@@ -42,12 +47,16 @@ import numpy as np
 MAX_EVENTS = 20           # gaps kept per run for the report (all are counted)
 MAX_RUNS = 64             # runs kept open for continuation (the oldest idle one is closed)
 CONFLICT_S = 1.0          # two runs' messages interleaving this recently: two simulators
+SILENT_S = 1.0            # a run silent this long is continued only by its very next number
 ENDED_S = 1.0             # a newer run published this long after a run's last: it ended
 # An ack is sent while its simulator publishes: a sample of its run lies within this span
 # around the ack (publication times; a loaded machine delays a publication a little).
 ACK_ALIVE_S = 1.0         # s before the ack
 ACK_LATE_S = 0.5          # s after it
 STALE_ACK_S = 5.0         # an ack no run took within this many seconds gets no run
+# Two acknowledgements of one hit id sent this close: one hit, two simulators applied it
+# (a pendulum's ids never repeat; hand-made ones are not reused this fast).
+SAME_HIT_S = 2.0
 _NS = 1_000_000_000
 
 
@@ -159,15 +168,20 @@ class RunSplitter:
         self._dup = None
         for run in self._open:
             same = stamp == run.last_stamp
-            if same and (seq == run.last_seq or self.no_sequence) and (
-                    self.strict or seq == run.last_seq):
+            # the same message again (a restarted simulator repeats numbers and stamps,
+            # but not the time it publishes them)
+            if same and pub == run.last_pub and (seq == run.last_seq or self.no_sequence):
                 run.duplicates += 1
                 self._dup = run
                 return None
             later = stamp > run.last_stamp or (same and not self.strict)
-            if later and (self.no_sequence or seq > run.last_seq) and (
-                    best is None or (run.last_seq, run.last_stamp)
-                    > (best.last_seq, best.last_stamp)):
+            follows = self.no_sequence or seq > run.last_seq
+            near = seq == run.last_seq + 1 or pub - run.last_pub <= SILENT_S * _NS
+            # the closest below; of two alike (a restarted simulator repeats its
+            # predecessor's numbers and stamps), the one that published last
+            if later and follows and near and (
+                    best is None or (run.last_seq, run.last_stamp, run.last_pub)
+                    > (best.last_seq, best.last_stamp, best.last_pub)):
                 best = run
         if best is None:
             run = Run(len(self.runs) + 1, seq, stamp, pub)
@@ -202,22 +216,33 @@ class RunSplitter:
         return self.runs[index - 1]
 
 
+def _stamp_at(run: Run, pub: int) -> float:
+    """Return ``run``'s stamp [ns] when it published at ``pub`` (straight between its ends)."""
+    if pub >= run.last_pub or run.last_pub == run.first_pub:
+        return float(run.last_stamp)
+    if pub <= run.first_pub:
+        return float(run.first_stamp)
+    f = (pub - run.first_pub) / (run.last_pub - run.first_pub)
+    return run.first_stamp + f * (run.last_stamp - run.first_stamp)
+
+
 def pair(samples: RunSplitter, other: RunSplitter) -> dict[int, Run]:
     """Return, per run of ``samples``, the run of ``other`` from the same simulator.
 
-    The one whose publication times overlap the sample run's most (a simulator publishes
-    its topics from one loop: a ``/clock``, a ``/caster/state`` run and its Imu run);
-    none overlapping within ENDED_S: none for that run.
+    A simulator publishes its topics from one loop (its ``/clock``, its
+    ``/caster/state``, its Imu), at one simulated time: of the runs of ``other`` that
+    published alongside (within ENDED_S), the one whose time was nearest the sample run's
+    when that one last published (two simulators at once run at other times). None
+    alongside: none for that run.
     """
     out: dict[int, Run] = {}
+    tol = ENDED_S * _NS
     for r in samples.runs:
-        best, overlap = None, -ENDED_S * _NS
-        for c in other.runs:
-            o = min(r.last_pub, c.last_pub) - max(r.first_pub, c.first_pub)
-            if o > overlap:
-                best, overlap = c, o
-        if best is not None:
-            out[r.index] = best
+        near = [c for c in other.runs
+                if c.first_pub <= r.last_pub + tol and c.last_pub >= r.first_pub - tol]
+        if near:
+            out[r.index] = min(near, key=lambda c: abs(_stamp_at(c, r.last_pub)
+                                                       - r.last_stamp))
     return out
 
 
@@ -239,6 +264,17 @@ def ack_fit(t: np.ndarray, pub: np.ndarray, t_applied: float, sent: float) -> fl
     near = t[lo:hi]
     ok = near[near <= t_applied]
     return float(ok[-1]) if ok.size else None
+
+
+def publishing_at(pub: np.ndarray, sent: float) -> bool:
+    """Say whether a run published around ``sent`` [s], as an acknowledgement's run does.
+
+    ``pub``: the run's publication times as a receiver keeps them [s], increasing: one
+    within [sent - ACK_ALIVE_S, sent + ACK_LATE_S]. Two runs publishing when a hit was
+    acknowledged both took it (two simulators in one domain get every hit).
+    """
+    lo = int(np.searchsorted(pub, sent - ACK_ALIVE_S))
+    return lo < pub.size and pub[lo] <= sent + ACK_LATE_S
 
 
 def ack_late_start(t_first: float, pub_first: float, t_applied: float, sent: float) -> bool:
