@@ -94,7 +94,8 @@ class Bench:
         ns = np.rint(t * 1e9).astype(np.int64)
         pub_ns = np.rint(pub * 1e9).astype(np.int64)
         w = self.w
-        w.t_buf.extend(t.tolist())
+        # the stamp as the node reads it of the bytes (sec + nsec 1e-9)
+        w.t_buf.extend((ns // 10**9 + (ns % 10**9) * 1e-9).tolist())
         w.a_buf.extend(a.tolist())
         w.pub_buf.extend(pub_ns.tolist())
         w.seq_buf.extend(seq.tolist())

@@ -33,8 +33,9 @@ def test_a_late_start_is_not_judged_no_sample_at_the_hit():
     assert b.outcomes() == [OUTCOME_UNJUDGED_START]
     assert OUTCOMES[b.verdicts[0].outcome] == 'not judged: no Imu samples at the hit'
     v = b.verdicts[0]
-    assert (v.hit_id, v.t_hit, v.t_verdict, v.t_fed) == (7.0, 0.5, 0.6, 0.6)
-    assert math.isnan(v.amplitude) and v.t_acked == 0.699   # placed once its run came
+    assert (v.hit_id, v.t_hit) == (7.0, 0.5)
+    assert v.t_verdict == v.t_fed == pytest.approx(0.6, abs=1e-12)
+    assert math.isnan(v.amplitude) and v.t_acked == pytest.approx(0.699, abs=1e-12)
     assert b.detected == []                       # no Bool for a watch not judged
     assert b.w.state() == UNJUDGED
     level, message, values = b.w.status(b.sim)
@@ -161,7 +162,7 @@ def test_an_ack_sent_before_this_detector_ran_is_answered_unless_a_predecessor_d
     assert sorted(later.outcomes()) == [OUTCOME_UNJUDGED_START, OUTCOME_UNJUDGED_KILLED]
     killed = [v for v in later.verdicts if v.outcome == OUTCOME_UNJUDGED_KILLED][0]
     assert killed.hit_id == 2.0 and killed.imu_lost == -1
-    assert (killed.t_fed, killed.t_acked) == (0.0, 0.999)   # where its predecessor was
+    assert (killed.t_fed, killed.t_acked) == pytest.approx((0.0, 0.999), abs=1e-12)
     assert 'answered by the detector before this one' in later.log.text()
     assert later.w.hits == 2
 

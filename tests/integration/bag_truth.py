@@ -41,7 +41,7 @@ class Writer:
         return self.seq[-1] - self.seq[0] + 1 - len(self.seq)
 
     def at_end(self) -> int | None:
-        """Samples after its last one up to its /clock (None: no clock for it)."""
+        """Count the samples after its last one up to its /clock (None: no clock for it)."""
         if self.clock is None or self.clock < self.stamp[-1]:
             return None
         step = self.stamp[-1] - self.stamp[-2] if len(self.stamp) > 1 else None
@@ -49,7 +49,7 @@ class Writer:
             (self.clock - self.stamp[-1]) / step)
 
     def window_missing(self, t_hit_ns: int, t_end_ns: int) -> int:
-        """Samples missing by number from the last one at or before the hit to t_end."""
+        """Count those missing by number from the last one at or before the hit to t_end."""
         i0 = max([i for i, s in enumerate(self.stamp) if s <= t_hit_ns], default=0)
         i1 = max(i for i, s in enumerate(self.stamp) if s <= t_end_ns)
         return self.seq[i1] - self.seq[i0] + 1 - (i1 - i0 + 1)
@@ -77,38 +77,41 @@ def read(bag_dir) -> tuple[list[Writer], list[tuple[float, float, int]]]:
     writers: list[Writer] = []
     clocks: list[tuple[int, int, int]] = []
     acks: list[tuple[float, float, int]] = []
-    files = sorted(Path(bag_dir).glob('*.mcap'))
-    for path in files:
+    imu = []
+    for path in sorted(Path(bag_dir).glob('*.mcap')):
         with open(path, 'rb') as f:
-            for schema, channel, msg in make_reader(f).iter_messages(
-                    topics=[IMU, CLOCK, ACK], log_time_order=False):
+            for schema, channel, msg in make_reader(f).iter_messages(topics=[IMU, CLOCK, ACK]):
                 m = TS.deserialize_cdr(msg.data, schema.name)
                 if channel.topic == ACK:
                     d = list(m.data)
                     if len(d) == 6 and d[1] in (0.0, 1.0):       # applied, on time or late
                         acks.append((d[0], d[2], msg.publish_time))
-                    continue
-                if channel.topic == CLOCK:
+                elif channel.topic == CLOCK:
                     clocks.append((msg.sequence, m.clock.sec * 10**9 + m.clock.nanosec,
                                    msg.publish_time))
-                    continue
-                stamp = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
-                w = _continue(writers, msg.sequence, stamp, msg.publish_time)
-                if w is None:
-                    if any(x.seq[-1] == msg.sequence and x.stamp[-1] == stamp
-                           and x.pub[-1] == msg.publish_time for x in writers):
-                        continue                 # the same sample again
-                    w = Writer(msg.sequence)
-                    writers.append(w)
-                w.seq.append(msg.sequence)
-                w.stamp.append(stamp)
-                w.pub.append(msg.publish_time)
+                else:
+                    imu.append((msg.sequence, m.header.stamp.sec * 10**9
+                                + m.header.stamp.nanosec, msg.publish_time))
+    # in the order they were published (each writer's own order)
+    imu.sort(key=lambda x: x[2])
+    clocks.sort(key=lambda x: x[2])
+    for seq, stamp, pub in imu:
+        w = _continue(writers, seq, stamp, pub)
+        if w is None:
+            if any(x.seq[-1] == seq and x.stamp[-1] == stamp and x.pub[-1] == pub
+                   for x in writers):
+                continue                 # the same sample again
+            w = Writer(seq)
+            writers.append(w)
+        w.seq.append(seq)
+        w.stamp.append(stamp)
+        w.pub.append(pub)
     # each writer's simulator's /clock: the clock writer publishing alongside it
     clock_writers: list[list[tuple[int, int, int]]] = []
     for c in clocks:
         cw = max((x for x in clock_writers if c[0] > x[-1][0] and c[1] >= x[-1][1]
                   and (c[0] == x[-1][0] + 1 or c[2] - x[-1][2] <= 10**9)),
-                 key=lambda x: x[-1][0], default=None)
+                 key=lambda x: (x[-1][0], x[-1][2]), default=None)   # alike: the later
         if cw is None:
             clock_writers.append([c])
         else:

@@ -97,26 +97,28 @@ class Scenario:
                                 qos=DETECTOR_STATE_QOS, raw=False)
         ros.wait_for_service(Trigger, FIRE_SERVICE, timeout=STARTUP_S)
         self.wait_detector()
-        self.say('bench up')
+        wait_until(lambda: ros.call(Trigger, FIRE_SERVICE, timeout=10).success, STARTUP_S,
+                   'a first fire applied', interval=0.5)
+        self.say('bench up: a first hit applied')
         second = None
         end = time.monotonic() + seconds
         while time.monotonic() < end:
             r = self.rng.random()
-            if r < 0.40:
+            if r < 0.45:
                 res = ros.call(Trigger, FIRE_SERVICE, timeout=10)
                 self.say(f'fire: {res.message}')
-            elif r < 0.52:
+            elif r < 0.55:
                 speed = self.rng.choice([0.3, 1.0, 2.5])
                 ros.set_parameter(f'/{TREADMILL_NODE}', 'speed', speed)
                 self.say(f'speed {speed}')
-            elif r < 0.62:
+            elif r < 0.63:
                 kill = self.rng.random() < 0.5
                 self.stop(self.sim, kill)
                 self.say(f'simulator {"killed" if kill else "stopped"}')
                 time.sleep(self.rng.uniform(0.0, 2.0))
                 self.sim = self.start_sim()
                 self.say('simulator started')
-            elif r < 0.72:
+            elif r < 0.71:
                 kill = self.rng.random() < 0.5
                 self.stop(self.det, kill)
                 self.say(f'detector {"killed" if kill else "stopped"}')
@@ -124,10 +126,10 @@ class Scenario:
                 self.det = self.start(DETECTOR)
                 self.wait_detector()
                 self.say('detector started')
-            elif r < 0.80 and second is None:
+            elif r < 0.77 and second is None:
                 second = self.start_sim()
                 self.say('a second simulator')
-            elif r < 0.86 and second is not None:
+            elif r < 0.84 and second is not None:
                 second.stop()
                 second = None
                 self.say('the second simulator stopped')
@@ -138,7 +140,7 @@ class Scenario:
             elif self.rec_b.running:
                 self.stop(self.rec_b, kill=True)
                 self.say('second recorder killed')
-            time.sleep(self.rng.uniform(0.2, 2.5))
+            time.sleep(self.rng.uniform(0.2, 1.5))
         if second is not None:
             second.stop()
         if self.rec_b.running:
@@ -200,7 +202,7 @@ def _compare_losses(where: str, counted: list[dict], truth: list[dict]) -> None:
 
 
 def check(sc: Scenario) -> dict:
-    """The scenario's invariants; returns its figures."""
+    """Check the scenario's invariants; return its figures."""
     applied, answered = sc.applied(), sc.answered()
     # every applied hit: exactly one verdict
     missing = sorted(set(applied) - set(answered))

@@ -232,7 +232,9 @@ class _Group:
                     j = c_i[ci:k]
                     eng.clock_runs.feed(cq[j], cns[j], cpub[j])
                     ci = k
-                eng.t_buf.extend((s.imu_ns[idx] / _NS).tolist())
+                # the stamps as the live detector makes them of the bytes (sec + nsec 1e-9)
+                ns = s.imu_ns[idx]
+                eng.t_buf.extend((ns // 10**9 + (ns % 10**9) * 1e-9).tolist())
                 eng.a_buf.extend(s.imu_a[idx].tolist())
                 eng.pub_buf.extend(s.imu_pub[idx].tolist())
                 eng.seq_buf.extend(s.imu_seq[idx].tolist())
