@@ -14,7 +14,9 @@ import math
 import numpy as np
 import pytest
 
+from caster_bench.detection.history import SampleHistory
 from caster_bench.detection.journal import Journal, key
+from caster_bench.detection.views import speed_at
 from caster_bench.detection.watch import ERROR, OK, UNJUDGED, WARN
 from caster_sim.physics import shimmy
 from caster_sim.physics.params import ParameterError
@@ -126,6 +128,41 @@ def test_the_roller_speed_is_the_simulators_at_the_hit_on_its_run():
     b.feed(times(0.2, 1.0))
     (v,) = b.verdicts
     assert v.outcome == OUTCOME_SHIMMY and v.roller_speed == pytest.approx(0.6)
+
+
+def test_the_roller_speed_at_the_hit_is_unknown_without_the_states_around_it():
+    # the detector's states of the run begin after the hit (it matched the writer late):
+    # the speed at the hit is not told, not taken from a later state
+    b = Bench()
+    b.feed(times(0.0, 0.2))
+    b.ack(0.1, 1.0)
+    b.states(times(0.15, 1.0, 0.01), 2.5)
+    b.feed(times(0.2, 1.0))
+    assert math.isnan(b.verdicts[0].roller_speed)
+    # states lost around the hit (a gap in their numbers): unknown too
+    b = Bench()
+    b.states(times(0.0, 0.09, 0.01), 0.5)
+    b._next('state', 1, 3)                        # three states lost
+    b.states(times(0.12, 1.0, 0.01), 2.5)
+    b.feed(times(0.0, 0.2))
+    b.ack(0.1, 1.0)
+    b.feed(times(0.2, 1.0))
+    assert math.isnan(b.verdicts[0].roller_speed)
+
+
+def test_speed_at_takes_the_last_state_once_the_next_one_came():
+    h = SampleHistory(10.0, 10.0)
+    assert speed_at(None, 1.0)[0] is False
+    h.append(np.array([0.0, 0.01]), np.array([0.5, 0.6]), np.zeros(2), np.array([1, 2]))
+    assert speed_at(h, 0.015)[0] is False                     # the next one is to come
+    assert speed_at(h, 0.01) == (True, 0.6)                   # a state at the time
+    assert speed_at(h, 0.005) == (True, 0.5)
+    assert speed_at(h, -0.1)[0] is True and math.isnan(speed_at(h, -0.1)[1])
+    h.append(np.array([0.05]), np.array([2.0]), np.zeros(1), np.array([6]))
+    assert speed_at(h, 0.02)[0] is True and math.isnan(speed_at(h, 0.02)[1])   # lost ones
+    g = SampleHistory(10.0, 10.0)                   # no numbers (0): the stamps decide
+    g.append(np.array([0.0, 0.05]), np.array([0.5, 2.0]), np.zeros(2), np.zeros(2))
+    assert speed_at(g, 0.02) == (True, 0.5)
 
 
 def test_every_ack_is_answered_once_a_repeated_delivery_is_not_a_second_hit():

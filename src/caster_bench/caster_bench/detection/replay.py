@@ -377,6 +377,10 @@ def explain(res: Replayed, run: Run | None) -> str:
     if res.diffs and all(d.startswith('roller_speed') for d in res.diffs) and not math.isfinite(
             rep.roller_speed):
         return "the bag holds no /caster/state of the run at the hit (the detector's had one)"
+    if res.diffs and all(d.startswith('roller_speed') for d in res.diffs) and not math.isfinite(
+            rec.roller_speed):
+        return ("the detector did not have the run's /caster/state at the hit (its roller speed "
+                'unknown); the bag has it')
     if rec.imu_lost >= 0 and rep.imu_lost >= 0 and rec.imu_lost != rep.imu_lost:
         who = 'the detector' if rec.imu_lost > rep.imu_lost else 'the bag'
         return (f'{who} misses samples of the window the other has (detector: '

@@ -108,14 +108,24 @@ class RunView:
         return pos + int(ends[bad[0]] - n_before), float(med[bad[0]])
 
 
-def speed_at(states: SampleHistory | None, t: float) -> float:
-    """Return a run's roller speed at ``t`` [s] from its /caster/state samples.
+def speed_at(states: SampleHistory | None, t: float) -> tuple[bool, float]:
+    """Return (known yet, roller speed [m/s]) of a run at ``t`` [s] from its /caster/state.
 
-    That of the last state at or before ``t`` once a state at or after ``t`` came (nan
-    before: the speed at ``t`` is not known yet); none before ``t``: the first after.
-    ``states``: (stamp, roller speed [m/s]) samples; None: none.
+    The speed at ``t`` is that of the last state at or before ``t``, known once the state
+    after it came: the very next one published (its number follows), so that none between
+    was lost. A state after ``t`` with none kept at or before it, or one after a gap in the
+    numbers: known, nan (the speed at ``t`` cannot be told). No state at or after ``t``
+    yet: not known yet. ``states``: (stamp, roller speed [m/s]) samples; None: none.
     """
     if states is None or not len(states) or states.t[-1] < t:
-        return math.nan
-    i = int(np.searchsorted(states.t, t, side='right'))
-    return float(states.a[i - 1] if i else states.a[0])
+        return False, math.nan
+    ts = states.t
+    i = int(np.searchsorted(ts, t, side='right'))
+    if i == 0:
+        return True, math.nan
+    if ts[i - 1] == t:
+        return True, float(states.a[i - 1])
+    seq = states.seq
+    if seq[i - 1] > 0 and seq[i] != seq[i - 1] + 1:
+        return True, math.nan
+    return True, float(states.a[i - 1])

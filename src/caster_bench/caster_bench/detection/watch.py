@@ -85,6 +85,8 @@ class Watch:
     t_acked: float               # the view's last sample when the ack was taken [s]
     prev: float | None = None    # the last sample fed to the criterion for it [s]
     fed: bool = False            # its criterion was made (the run's interval is known)
+    speed: float = math.nan      # the roller speed at the hit [m/s] (views.speed_at)
+    speed_known: bool = False    # decided: from the states around the hit, or nan for good
 
 
 @dataclass
@@ -275,11 +277,20 @@ class ShimmyWatch:
             h = self._speeds.setdefault(r, SampleHistory(KEEP_PUBLISHED_S, HISTORY_S))
             h.append(stamp_ns[sel] / _NS, speed[sel], pub[sel], np.asarray(seq)[sel])
         self.speed = float(speed[-1])
+        for w in ([self.watch] if self.watching() else []) + self._queue:
+            self._note_speed(w)
 
-    def _speed_at(self, view: RunView, t: float) -> float:
-        """Return the roller speed of ``view``'s run at ``t`` [s] (its /caster/state)."""
-        s = pair(self.runs, self.state_runs).get(view.index)
-        return speed_at(self._speeds.get(s.index) if s is not None else None, t)
+    def _note_speed(self, w: Watch) -> float:
+        """Decide hit ``w``'s roller speed once its run's states around the hit came.
+
+        Decided as soon as it can be (the states kept are those of the last seconds): at
+        the ack, at each /caster/state after it, last at the verdict; nan if it cannot.
+        """
+        if not w.speed_known:
+            s = pair(self.runs, self.state_runs).get(w.view.index)
+            w.speed_known, w.speed = speed_at(
+                self._speeds.get(s.index) if s is not None else None, w.t_hit)
+        return w.speed
 
     def on_ack(self, t_applied: float, hit_id: float, sent: float) -> None:
         """Take an applied hit's acknowledgement (``sent``: its publication time [s]).
@@ -536,6 +547,7 @@ class ShimmyWatch:
                                _nan(view.t_last))
             return
         new = Watch(ack.key, ack.hit_id, ack.t_hit, ack.sent, view, _nan(view.t_last))
+        self._note_speed(new)
         self.hits += 1
         self.journal.watch(ack.key, {'t_fed': _nan(view.t_fed), 't_acked': new.t_acked})
         later = [t for t in view.hits if t > ack.t_hit]
@@ -773,7 +785,7 @@ class ShimmyWatch:
                 else math.nan
             t_to = _nan(w.prev)
         lost = self._missing(w, t_to, end) if math.isfinite(t_to) else 0
-        speed = self._speed_at(v, max(w.t_hit, _nan(v.t_fed)))
+        speed = self._note_speed(w)
         self._emit(Verdict(w.hit_id, w.t_hit, t_verdict, outcome, amplitude, frequency,
                            speed, lost, _nan(v.t_fed), w.t_acked), w.key, w.sent)
         if outcome in (OUTCOME_SUPERSEDED, OUTCOME_ABANDONED):
@@ -809,7 +821,7 @@ class ShimmyWatch:
         state = self.state()
         v = self._verdict
         w = self.watch
-        speed = self._speed_at(w.view, w.t_hit) if w is not None else self.speed
+        speed = self._note_speed(w) if w is not None else self.speed
         if state == SHIMMY and v is not None:
             text = (f'shimmy: the vibration continued {v.t_verdict - v.t_hit:.3f} s after the '
                     f'hit at t={v.t_hit:.6f} s (amplitude {v.amplitude:.3g} m/s^2, '
