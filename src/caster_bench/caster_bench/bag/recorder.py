@@ -206,12 +206,16 @@ class LossTotals:
         # Several publishers at once: their numbers are told apart only approximately
         # (the message info carries no publisher id).
         multi = sorted(s.name for s in topics if s.max_publishers > 1)
+        # the Imu's runs are told apart by the run rule; said when the samples show two
+        # simulators publishing at once (not a killed one's endpoint still in the graph)
+        both = {s.name for s in topics if s.type == IMU_TYPE
+                and s.runs.interleaved_pub is not None}
         return cls(
             per_topic=per, imu=imu, approximate=multi,
             publishers={s.name: s.max_publishers for s in topics},
             imu_text='; '.join(
                 f'{n}: {loss.describe()}'
-                + (' (several publishers seen at once: approximate)' if n in multi else '')
+                + (' (two simulators published at once)' if n in both else '')
                 for n, loss in imu.items()) or 'no Imu topic recorded',
             imu_missing=sum(loss.known for loss in imu.values()),
             imu_so_far=sum(r.lost_so_far for s in topics if s.type == IMU_TYPE
