@@ -312,6 +312,29 @@ def test_a_hit_two_simulators_applied_is_answered_once_not_judged():
     assert b.outcomes()[-1] == OUTCOME_SHIMMY and b.verdicts[-1].t_fed == 10.0
 
 
+def test_a_hit_acknowledged_while_two_clocks_interleave_is_not_judged_once():
+    # the second simulator's /clock interleaves with the first's (what the pendulum
+    # refuses on), none of its samples came yet: the first one's ack is not judged
+    b = Bench()
+    b.base[2] = BASE + 10.0                      # started 10 s after the first
+    b.feed(times(5.0, 10.5))
+    for k in range(5):
+        b.clock(10.1 + 0.1 * k)
+        b.clock(0.1 + 0.1 * k, sim=2)
+    b.ack(10.6, 5.0, sent=BASE + 10.55)
+    assert b.outcomes() == [OUTCOME_UNJUDGED_TWO_SIMS]
+    assert '/clock runs 1 and 2 interleaved' in b.log.text()
+    # the second simulator's ack of the same hit, whose run never fed the detector
+    b.ack(0.6, 5.0, sim=2, sent=BASE + 10.56)
+    b.feed(times(10.5, 16.6))
+    assert b.outcomes() == [OUTCOME_UNJUDGED_TWO_SIMS], b.verdicts
+    assert 'applied by a second simulator too (no sample of it here' in b.log.text()
+    # a clock that interleaved before is no evidence at a later hit
+    b.ack(16.7, 6.0, sent=BASE + 16.65)
+    b.feed(times(16.6, 18.0))
+    assert b.outcomes()[-1] == OUTCOME_SHIMMY, b.verdicts
+
+
 def test_a_stream_that_stops_while_its_clock_runs_ends_the_watch_unjudged():
     b = Bench()
     b.feed(times(0.0, 0.2))

@@ -75,6 +75,10 @@ def test_two_writers_at_once_are_two_runs_and_a_conflict_while_they_interleave()
     assert np.array_equal(runs[order < 2000], np.full(2000, 1))
     assert r.conflict(int(101.9 * S)) and r.interleaved_runs == (1, 2)
     assert not r.conflict(int((102.5 + CONFLICT_S + 0.1) * S))   # both stopped since
+    # what was acknowledged while both published (not before the second, not after)
+    assert r.interleaved_at(int(101.0 * S)) == (1, 2)
+    assert r.interleaved_at(int(99.0 * S)) is None
+    assert r.interleaved_at(int(103.5 * S)) is None
 
 
 def test_a_clock_may_repeat_its_time_while_the_simulator_holds():

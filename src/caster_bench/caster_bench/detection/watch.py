@@ -494,7 +494,17 @@ class ShimmyWatch:
         return best
 
     def _unplaced(self, ack: Ack) -> None:
-        """Answer an ack whose run this detector has no samples of, around its sending."""
+        """Answer an ack whose run this detector has no samples of, around its sending.
+
+        The same hit answered already (a second simulator's ack of it, whose samples never
+        came): answered once.
+        """
+        other = self._answered_ids.get(ack.hit_id)
+        if other is not None and abs(other - ack.sent) < SAME_HIT_S:
+            self._log.warning(f'hit {ack.hit_id:.0f} was applied by a second simulator too '
+                              f'(no sample of it here, at t={ack.t_hit:.6f} s): answered once')
+            self.journal.answer(ack.key)
+            return
         if ack.inherited is not None:
             self._answer_inherited(ack)
             return
@@ -539,12 +549,17 @@ class ShimmyWatch:
             return
         others = [v.index for v in self.views.values()
                   if v is not view and publishing_at(v.hist.published, ack.sent)]
-        if others:                       # another simulator was publishing: it took it too
+        # the /clock evidence too (the pendulum's): a second simulator's samples may not
+        # have come yet when its clock interleaved with this one's
+        clocks = (self.clock_runs.interleaved_at(round(ack.sent * _NS))
+                  if self.clock_runs is not None else None)
+        if others or clocks:             # another simulator was publishing: it took it too
+            why = (f'runs {view.index} and {others[0]} published when it was acknowledged'
+                   if others else f'/clock runs {clocks[0]} and {clocks[1]} interleaved '
+                   'when it was acknowledged')
             self._answer_alone(ack, OUTCOME_UNJUDGED_TWO_SIMS,
-                               f'two simulators applied it (runs {view.index} and '
-                               f'{others[0]} published when it was acknowledged): its '
-                               'response is not one stream', _nan(view.t_fed),
-                               _nan(view.t_last))
+                               f'two simulators applied it ({why}): its response is not one '
+                               'stream', _nan(view.t_fed), _nan(view.t_last))
             return
         new = Watch(ack.key, ack.hit_id, ack.t_hit, ack.sent, view, _nan(view.t_last))
         self._note_speed(new)

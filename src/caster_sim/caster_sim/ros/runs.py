@@ -206,6 +206,22 @@ class RunSplitter:
         return (self.interleaved_pub is not None
                 and now_pub - self.interleaved_pub <= CONFLICT_S * _NS)
 
+    def interleaved_at(self, sent: int) -> tuple[int, int] | None:
+        """Return the two runs that interleaved while publishing at ``sent`` [ns], if any.
+
+        Both of the last two runs seen publishing at once (:meth:`conflict`) published
+        from before ``sent`` + ACK_LATE_S to after ``sent`` - ACK_ALIVE_S: two simulators
+        took what was acknowledged at ``sent`` (the /clock evidence of the pendulum's
+        refusal, for a receiver that has no samples of the second one yet).
+        """
+        if self.interleaved_runs is None:
+            return None
+        runs = [self.get(i) for i in self.interleaved_runs]
+        if all(r.first_pub <= sent + ACK_LATE_S * _NS and r.last_pub >= sent - ACK_ALIVE_S * _NS
+               for r in runs):
+            return self.interleaved_runs
+        return None
+
     def ended(self, run: Run) -> bool:
         """Say whether a newer run published ENDED_S after ``run``'s last message (it ended)."""
         newer = [r for r in self.runs if r.index > run.index]
