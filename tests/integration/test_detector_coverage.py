@@ -244,9 +244,14 @@ def test_the_rule_of_coverage():
 def test_a_detector_stopped_during_a_watch_says_so(ros_env):
     # Ctrl-C 0.5 simulated s into a watch: a new detector would not take the hit up, so a
     # client waiting for its verdict hears that it will not come.
-    with _detector(ros_env) as (node, ros, diags, detected, verdicts, _):
+    with _detector(ros_env, state=True) as (node, ros, diags, detected, verdicts, states):
         t, a, keep = synthetic_stream(1.5, SUSTAINED)
         play(ros, t, a, keep, (HIT,))
+        # stopped once it had every sample (those published but not yet delivered would
+        # end the watch earlier, where its samples did)
+        states.wait_for_last(lambda m: abs(decode_detector_state(m.data).last_imu_stamp
+                                           - t[-1]) <= 1e-9, timeout=10,
+                             what='the detector at the last sample')
         assert node.stop() == 0, node.output
         v = _one_verdict(verdicts, node, diags, timeout=5)
         assert v.outcome == OUTCOME_UNJUDGED_STOPPED and v.t_hit == HIT, v

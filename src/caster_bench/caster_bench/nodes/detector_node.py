@@ -259,8 +259,11 @@ class DetectorNode(Node):
 
         The watch in progress ends not judged (its journal tells a restarted detector that
         it was answered), and a last state says not ready (a client must not take a stopped
-        detector's last state for a live one); both delivered before the node goes.
+        detector's last state for a live one); both delivered before the node goes. The
+        samples queued already are taken first: the watch ends where its samples do.
         """
+        self._drain()
+        self._eng.flush()
         self._eng.stop()
         self._publish_state(ready=False)
         for pub in (self._verdict_pub, self._state_pub):
