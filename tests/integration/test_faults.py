@@ -205,12 +205,18 @@ def test_two_simulators_in_one_domain_are_named_and_no_hit_is_fired_until_one_st
     procs = [start(ros_env, exe, tmp_path) for exe in (TREADMILL, PENDULUM, DETECTOR)]
     with running([start_sim(ros_env), *procs]) as nodes, RosHelper('two_sims_user') as ros:
         diags, acks, verdicts, detector = record_bench(ros)
-        fire_until_applied(ros, acks)            # one simulator: the bench works
+        ack = fire_until_applied(ros, acks)      # one simulator: the bench works
         nodes.append(start_sim(ros_env))
         t_second = time.monotonic()
 
-        wait_until(lambda: 'two simulators' in ros.call(Trigger, FIRE_SERVICE).message,
-                   STARTUP_S, 'the pendulum refusing: two simulators', interval=0.5)
+        fired = [f'hit {ack.hit_id:.0f} ']     # what the pendulum said it fired
+
+        def refusing() -> bool:
+            r = ros.call(Trigger, FIRE_SERVICE)
+            if r.success:                        # before it saw the second simulator
+                fired.append(r.message.split('applied')[0])
+            return 'two simulators' in r.message
+        wait_until(refusing, STARTUP_S, 'the pendulum refusing: two simulators', interval=0.5)
         for name in (PENDULUM_NODE, DETECTOR_NODE, TREADMILL_NODE):
             wait_until(lambda: any(s[1] == name and s[2] == ERROR and 'two simulators'
                                    in s[3] for s in statuses(diags, t_second)), 10,
@@ -222,7 +228,11 @@ def test_two_simulators_in_one_domain_are_named_and_no_hit_is_fired_until_one_st
             r = ros.call(Trigger, FIRE_SERVICE)
             assert not r.success and 'two simulators' in r.message, r.message
             time.sleep(0.5)
-        assert acks.count == n_acks, [decode_ack(m.data) for m in acks.messages(n_acks)]
+        # acks that came since are those of hits fired before the refusals (the second
+        # simulator's writer may match this reader late), none of a new hit
+        late = [decode_ack(m.data) for m in acks.messages(n_acks)]
+        assert all(any(f'hit {a.hit_id:.0f} ' == f for f in fired) for a in late), (
+            late, fired)
 
         nodes[-1].stop()                         # one left: it works again
         ack = fire_until_applied(ros, acks, timeout=30)
