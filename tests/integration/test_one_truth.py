@@ -109,7 +109,9 @@ def ready(state) -> None:
 def three_runs(tmp_path_factory):
     """Record the simulator killed and restarted twice, one hit in each run.
 
-    A second recorder is killed in the second run. Returns the paths and the verdicts.
+    The detector starts after the first run began (it misses its first samples, as when
+    the nodes are started by hand); a second recorder is killed in the second run.
+    Returns the paths, the verdicts and the detector's count of run 1's lost samples.
     """
     tmp = tmp_path_factory.mktemp('three_runs')
     with Bench(dict(os.environ), tmp) as b:
@@ -117,8 +119,7 @@ def three_runs(tmp_path_factory):
         rec_b = b.recorder('killed')
         b.start(TREADMILL, speed=0.3)
         b.start(PENDULUM)
-        b.start(DETECTOR)
-        sim = b.sim(subscribers=3)             # the two recorders and the detector
+        sim = b.sim(subscribers=2)             # the two recorders
         with RosHelper('three_runs') as ros:
             acks, verdicts, state = records(ros)
             speeds = ros.record(STATE_TOPIC, JointState, qos=100)
@@ -126,9 +127,9 @@ def three_runs(tmp_path_factory):
                 depth=1000, reliability=ReliabilityPolicy.RELIABLE), raw=False)
             ros.wait_for_service(Trigger, FIRE_SERVICE, timeout=STARTUP_S)
             for rec in (rec_a, rec_b):            # both record the simulator's topics
-                for topic in (IMU_TOPIC, CLOCK_TOPIC, STATE_TOPIC, VERDICT_TOPIC):
+                for topic in (IMU_TOPIC, CLOCK_TOPIC, STATE_TOPIC):
                     rec.wait_for_output(f'recording {topic} ', timeout=STARTUP_S)
-            got = []
+            got, lost_run1 = [], None
             for run in (1, 2, 3):
                 n_s = speeds.count
                 if run > 1:
@@ -139,17 +140,24 @@ def three_runs(tmp_path_factory):
                 # the new run rolls at 0.3 m/s, and the detector is fed by it
                 wait_until(lambda: any(roller_speed(m) == 0.3 for m in speeds.messages(n_s)),
                            STARTUP_S, f'run {run} rolling at 0.3 m/s', interval=0.2)
+                if run == 1:
+                    b.start(DETECTOR)             # late: run 1's first samples are not its
+                    for rec in (rec_a, rec_b):
+                        rec.wait_for_output(f'recording {VERDICT_TOPIC} ', timeout=STARTUP_S)
                 diags.wait_for(lambda m: any(
                     s.name == DETECTOR_NODE and {kv.key: kv.value for kv in s.values}.get(
                         'run') == str(run) for s in m.status), timeout=STARTUP_S,
                     what=f'the detector fed by run {run}')
                 ready(state)
+                if run == 1:
+                    lost_run1 = decode_detector_state(state.last().data).imu_lost
                 ack = fire_until_applied(ros, acks)
                 got.append(verdict_for(verdicts, ack, 60))
                 if run == 2:
                     time.sleep(0.5)       # run 2 goes on a little in the killed recorder
         print(f'--- the full recorder ---\n{rec_a.output}')
-        return {'full': tmp / 'full', 'killed': tmp / 'killed', 'verdicts': got}
+        return {'full': tmp / 'full', 'killed': tmp / 'killed', 'verdicts': got,
+                'lost_run1': lost_run1}
 
 
 def _analyze(bag) -> list[dict]:
@@ -181,8 +189,8 @@ def test_analyze_judges_each_hit_on_its_own_run_and_agrees(three_runs):
 
 
 def test_each_verdict_counts_the_samples_missing_in_its_own_window(three_runs):
-    # (the detector's runs 2 and 3 begin with samples it missed: it said those in its
-    # totals, never in a later run's verdict)
+    # the detector missed the first samples of run 1 (it started late: its run total says
+    # so), and maybe of runs 2 and 3: never in a verdict whose window it had whole
     writers, hits = bag_truth.read(three_runs['full'])
     assert len(writers) == 3
     checked = 0
@@ -195,6 +203,7 @@ def test_each_verdict_counts_the_samples_missing_in_its_own_window(three_runs):
                                               round(v.t_verdict * 1e9)), v
         checked += 1
     assert checked >= 2, f'{checked} windows in the bag: {three_runs["verdicts"]}'
+    assert three_runs['lost_run1'] > 0, three_runs['lost_run1']
     assert all(v.imu_lost == 0 for v in three_runs['verdicts']), three_runs['verdicts']
 
 
@@ -217,6 +226,10 @@ def test_a_killed_recorders_bag_says_end_unknown_as_its_recovered_copy(three_run
         head = next(line for line in plain.splitlines() if line.startswith('Imu in the bag'))
         assert head.split(': ', 2)[2].startswith(('at least ', 'no sample missing seen')), head
         assert ', end unknown in 2 simulator runs: run 1: ' in head, head
+        for said in plain.splitlines():      # what the recorder or the recovery counted
+            if said.startswith(('Recorder said', 'Recovery counted')):
+                assert said.split(': ', 2)[2].startswith(
+                    ('at least ', 'no sample missing seen')), said
 
 
 def test_a_hit_two_simulators_applied_and_the_first_after_get_one_verdict_each(
@@ -230,6 +243,9 @@ def test_a_hit_two_simulators_applied_and_the_first_after_get_one_verdict_each(
         second = b.sim()
         wait_until(lambda: 'two simulators' in ros.call(Trigger, FIRE_SERVICE).message,
                    STARTUP_S, 'the pendulum refusing: two simulators', interval=0.5)
+        # the detector sees them too (its /clock, by the pendulum's rule)
+        state.wait_for_last(lambda m: not decode_detector_state(m.data).simulator_alive,
+                            timeout=STARTUP_S, what='the detector seeing two simulators')
         # a hit by hand: both simulators apply it
         clock = decode_detector_state(state.last().data).last_imu_stamp
         ros.publish(HIT_TOPIC, encode_hit(Hit(clock + 1.0, 0.01, 20.0, 77.0)), HIT_QOS)
