@@ -260,6 +260,21 @@ def test_a_late_ack_over_a_gap_in_the_kept_samples_is_not_judged():
     assert b.verdicts[0].t_verdict == pytest.approx(0.45) and b.verdicts[0].imu_lost == 50
 
 
+@pytest.mark.parametrize('chunk', [5, 1000])
+def test_two_hits_before_a_late_start_are_not_judged_whatever_the_chunks(chunk):
+    # both acks before the detector's first sample (it was started after them): the
+    # first hit is not judged for want of samples, not superseded by the second, whether
+    # the run's interval was known when they were placed (big chunks, the replay) or not
+    b = Bench()
+    b.ack(0.5, 7.0)
+    b.ack(0.55, 8.0)
+    t = times(0.6, 0.8)
+    for i in range(0, t.size, chunk):
+        b.feed(t[i:i + chunk])
+    assert b.outcomes() == [OUTCOME_UNJUDGED_START] * 2, b.verdicts
+    assert [v.t_verdict for v in b.verdicts] == pytest.approx([0.6, 0.6], abs=1e-12)
+
+
 def test_a_restarted_simulators_ack_before_its_samples_waits_for_them():
     # The old simulator published up to 30 s and died; a new one, whose samples have not
     # arrived, applied a hit at its t = 5 s: it is watched on the new run.

@@ -414,6 +414,13 @@ class ShimmyWatch:
                 return
             q = min((x for x in w.view.hits if x > w.t_hit), default=math.inf)
             n = int(np.searchsorted(t, q))              # the samples before the next hit
+            if n < t.size and first_uncovered(t[:n + 1], w.t_hit, dt, w.prev) == n:
+                # the samples stopped covering it before the next hit: that ends it, not
+                # the next hit (whether that one was placed yet or not: any chunks)
+                last = float(t[n - 1]) if n else (
+                    w.prev if w.prev is not None and w.prev > w.t_hit else w.t_hit)
+                if last + MAX_SPACING_SAMPLES * dt < q:
+                    n += 1
             used = self._judge_until(t[:n], a[:n], dt)
             if self.watching() and n < t.size:
                 self._superseded(q)
