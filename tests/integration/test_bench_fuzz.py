@@ -13,7 +13,8 @@ After each scenario:
   ``caster-bench info`` equal an independent count from the bag (tests.integration.
   bag_truth: the mcap and rosbags libraries), for the finished bag and the recovered one.
 
-Wall budget: ``CASTER_BENCH_FUZZ_S`` (default 90 s: scenarios are run while one fits);
+Wall budget: ``CASTER_BENCH_FUZZ_S`` (default 90 s: scenarios of up to
+``CASTER_BENCH_FUZZ_SCENARIO_S`` = 30 s of actions are run while one of 10 s or more fits);
 seed: ``CASTER_BENCH_FUZZ_SEED`` (default from the clock), printed on failure and in the
 summary; ``scripts/fuzz_bench.sh`` runs it longer.
 """
@@ -105,11 +106,11 @@ class Scenario:
         while time.monotonic() < end:
             r = self.rng.random()
             if r < 0.45:
-                res = ros.call(Trigger, FIRE_SERVICE, timeout=10)
-                self.say(f'fire: {res.message}')
+                res = self.ask(lambda: ros.call(Trigger, FIRE_SERVICE, timeout=5))
+                self.say(f'fire: {res.message if res else res}')
             elif r < 0.55:
                 speed = self.rng.choice([0.3, 1.0, 2.5])
-                ros.set_parameter(f'/{TREADMILL_NODE}', 'speed', speed)
+                self.ask(lambda: ros.set_parameter(f'/{TREADMILL_NODE}', 'speed', speed, 5))
                 self.say(f'speed {speed}')
             elif r < 0.63:
                 kill = self.rng.random() < 0.5
@@ -135,7 +136,8 @@ class Scenario:
                 self.say('the second simulator stopped')
             elif r < 0.94:
                 self.rate = self.rng.choice([250, 500, 1000])
-                res = ros.set_parameters('/caster_sim', {'imu_rate_hz': self.rate})
+                res = self.ask(lambda: ros.set_parameters('/caster_sim',
+                                                          {'imu_rate_hz': self.rate}, 5))
                 self.say(f'imu_rate_hz {self.rate}: {res[0].successful if res else None}')
             elif self.rec_b.running:
                 self.stop(self.rec_b, kill=True)
@@ -150,6 +152,14 @@ class Scenario:
         for p in (self.det, self.rec):
             p.stop()
         self.say('detector and recorder stopped')
+
+    def ask(self, call):
+        """Call a service; None when it does not answer (a node just restarted, say)."""
+        try:
+            return call()
+        except AssertionError as e:
+            self.say(f'no answer: {e}')
+            return None
 
     def wait_detector(self) -> None:
         self.state.wait_for_last(lambda m: decode_detector_state(m.data).ready,
@@ -266,12 +276,17 @@ def test_random_scenarios_on_the_real_bench_keep_one_truth(ros_env, tmp_path):
     deadline = time.monotonic() + BUDGET_S
     done = []
     k = 0
-    while not done or time.monotonic() + SCENARIO_S + 30.0 < deadline:
+    overhead = 20.0          # wall s of a scenario besides its actions (measured after one)
+    while True:
+        actions_s = min(SCENARIO_S, deadline - time.monotonic() - overhead)
+        if done and actions_s < 10.0:
+            break
         sc = Scenario(seed + k, ros_env, tmp_path / f'scenario{k}')
         sc.out.mkdir()
+        began = time.monotonic()
         try:
             with RosHelper(f'fuzz_{k}') as ros:
-                sc.run(ros, min(SCENARIO_S, max(deadline - time.monotonic() - 30.0, 10.0)))
+                sc.run(ros, max(actions_s, 10.0))
                 figures = check(sc)
         except BaseException:
             print(f'\nfuzzer seed {sc.seed} (CASTER_BENCH_FUZZ_SEED={sc.seed} to run it '
@@ -281,9 +296,10 @@ def test_random_scenarios_on_the_real_bench_keep_one_truth(ros_env, tmp_path):
             raise
         finally:
             sc.close()
+        overhead = time.monotonic() - began - max(actions_s, 10.0)
         figures['seed'] = sc.seed
         done.append(figures)
-        print(f'\nscenario seed {sc.seed}: {figures}')
+        print(f'\nscenario seed {sc.seed}: {figures}\n' + '\n'.join(sc.log))
         k += 1
     total = {'scenarios': len(done), 'hits': sum(f['hits'] for f in done),
              'verdicts': sum(f['verdicts'] for f in done),
