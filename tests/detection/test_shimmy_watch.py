@@ -150,6 +150,16 @@ def test_the_roller_speed_at_the_hit_is_unknown_without_the_states_around_it():
     assert math.isnan(b.verdicts[0].roller_speed)
 
 
+def test_a_rogue_roller_speed_on_caster_state_is_no_speed():
+    b = Bench()
+    for v in (math.nan, -math.inf, 16.0):
+        b.w.on_states([1], [v], [1], [1])              # another writer: one state each
+    assert math.isnan(b.w.speed) and not b.w.state_runs.runs
+    assert 'ignored roller speed nan m/s on /caster/state: allowed [0, ' in b.log.text()
+    b.states(times(0.0, 0.2, 0.01), 0.6)
+    assert b.w.speed == 0.6
+
+
 def test_speed_at_takes_the_last_state_once_the_next_one_came():
     h = SampleHistory(10.0, 10.0)
     assert speed_at(None, 1.0)[0] is False

@@ -306,7 +306,10 @@ def test_pendulum_answers_a_burst_of_fire_calls_and_survives_hostile_input(ros_e
 
 
 def test_readers_ignore_rogue_speeds_and_survive_hostile_input(ros_env, tmp_path):
-    """A rogue /treadmill/speed (NaN, -inf, 16 m/s) never reaches the detector's state.
+    """A rogue roller speed (NaN, -inf, 16 m/s) never reaches the detector's state.
+
+    On /treadmill/speed the simulator ignores it (the detector's speed is the simulator's,
+    from /caster/state), on /caster/state the detector does.
 
     Then the bad parameters of the detector, the treadmill and the recorder, malformed acks
     and roller states, SIGSTOP of each (the recorder then does not call the simulator
@@ -325,14 +328,14 @@ def test_readers_ignore_rogue_speeds_and_survive_hostile_input(ros_env, tmp_path
         speed = ros.publisher(SPEED_TOPIC, Float64, 10)
         state.wait_for_last(lambda m: decode_detector_state(m.data).ready,
                             timeout=STARTUP_TIMEOUT_S, what='the detector ready')
-        wait_until(lambda: speed.get_subscription_count() >= 2, 10, 'the speed readers')
+        wait_until(lambda: speed.get_subscription_count() >= 1, 10, 'the speed reader')
 
         def heard(v: float) -> bool:
             speed.publish(Float64(data=v))        # its readers are best effort: again
             return decode_detector_state(state.last().data).roller_speed == v
         for v in BAD_SPEEDS:
             speed.publish(Float64(data=v))
-        det.wait_for_output(r'ignored roller speed .* m/s on /treadmill/speed', 10)
+        sim.wait_for_output(r'ignored roller speed .* m/s on /treadmill/speed', 10)
         wait_until(lambda: heard(0.5), 10, 'the detector hearing 0.5 m/s', interval=0.2)
         for v in BAD_SPEEDS:
             speed.publish(Float64(data=v))
@@ -359,6 +362,7 @@ def test_readers_ignore_rogue_speeds_and_survive_hostile_input(ros_env, tmp_path
             for v in ([], [0.0], [0.0, 0.0, 0.0, math.nan], [0.0, 0.0, 0.0, 16.0]):
                 ros.publish(STATE_TOPIC, JointState(velocity=v))
             tried += 4
+            det.wait_for_output(r'ignored roller speed .* m/s on /caster/state', 10)
             k = len(statuses(diag, 'mcap_recorder'))
             tried += pause(tread, det, rec)
             wait_until(lambda: len(statuses(diag, 'mcap_recorder')) >= k + 3, 10,

@@ -50,7 +50,7 @@ from caster_sim.ros.contract import (
     CLOCK_TOPIC, HIT_ACK_TOPIC, IMU_TOPIC, OUTCOME_ABANDONED, OUTCOME_DECAYED,
     OUTCOME_SHIMMY, OUTCOME_SUPERSEDED, OUTCOME_UNJUDGED_GAP, OUTCOME_UNJUDGED_KILLED,
     OUTCOME_UNJUDGED_SILENT, OUTCOME_UNJUDGED_START, OUTCOME_UNJUDGED_STOPPED,
-    OUTCOME_UNJUDGED_TWO_SIMS, SIM_NODE, Verdict)
+    OUTCOME_UNJUDGED_TWO_SIMS, SIM_NODE, STATE_TOPIC, Verdict, speed_problem)
 
 MIN_WINDOW_SAMPLES = 2   # a peak-to-peak needs two samples in the window
 # No Imu sample of the watched run for this many seconds of publication time while its
@@ -267,15 +267,30 @@ class ShimmyWatch:
         self.imu_wall = self._clock()
 
     def on_states(self, stamp_ns, speed, seq, pub_ns) -> None:
-        """Take /caster/state samples: stamps, roller speeds [m/s], numbers, publications."""
-        stamp_ns = np.asarray(stamp_ns, dtype=np.int64)
-        runs = self.state_runs.feed(seq, stamp_ns, pub_ns)
+        """Take /caster/state samples: stamps, roller speeds [m/s], numbers, publications.
+
+        A state whose roller speed is none (contract.speed_problem: NaN, missing, beyond
+        the treadmill's range) is left out, as every reader of a speed does.
+        """
         speed = np.asarray(speed, dtype=float)
-        pub = np.asarray(pub_ns, dtype=np.int64) / _NS
+        ok = np.array([speed_problem(v) is None for v in speed.tolist()], dtype=bool)
+        if not ok.all():
+            bad = float(speed[~ok][0])
+            self._log.warning(f'ignored roller speed {bad!r} m/s on {STATE_TOPIC}: '
+                              + speed_problem(bad).split(': ', 1)[1],
+                              throttle_duration_sec=5.0)
+            if not ok.any():
+                return
+        stamp_ns = np.asarray(stamp_ns, dtype=np.int64)[ok]
+        seq = np.asarray(seq)[ok]
+        speed = speed[ok]
+        pub_ns = np.asarray(pub_ns, dtype=np.int64)[ok]
+        runs = self.state_runs.feed(seq, stamp_ns, pub_ns)
+        pub = pub_ns / _NS
         for r in np.unique(runs[runs > 0]).tolist():
             sel = runs == r
             h = self._speeds.setdefault(r, SampleHistory(KEEP_PUBLISHED_S, HISTORY_S))
-            h.append(stamp_ns[sel] / _NS, speed[sel], pub[sel], np.asarray(seq)[sel])
+            h.append(stamp_ns[sel] / _NS, speed[sel], pub[sel], seq[sel])
         self.speed = float(speed[-1])
         for w in ([self.watch] if self.watching() else []) + self._queue:
             self._note_speed(w)
