@@ -51,6 +51,19 @@ def test_a_new_writer_above_a_short_lived_one_is_told_by_the_silence_before_it()
     assert set(held.feed(seq, st, pub).tolist()) == {1}
 
 
+def test_a_receiver_that_slept_takes_the_silence_for_its_own_not_a_new_writer():
+    # SIGSTOP of the receiver for 5 s: the writer ran on, the receiver lost what its
+    # queue could not hold; the next message it gets is numbered and stamped above
+    seq, st, pub = writer(100, seq0=5000, t0=5.0, pub0=5.0)
+    for slept in (False, True):
+        r = RunSplitter()
+        r.feed(*writer(100))
+        if slept:
+            r.slept(int(0.2 * S), int(4.9 * S))
+        assert set(r.feed(seq, st, pub).tolist()) == ({1} if slept else {2})
+    assert r.get(1).in_gaps == 5000 - 101
+
+
 def test_gaps_duplicates_and_a_late_start_are_counted_per_run():
     r = RunSplitter()
     seq, st, pub = writer(100, seq0=41)           # 40 before the first received

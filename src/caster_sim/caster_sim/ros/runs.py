@@ -119,11 +119,26 @@ class RunSplitter:
         self.interleaved_pub: int | None = None   # last message proving two writers [ns]
         self.interleaved_runs: tuple[int, int] | None = None
         self._dup: Run | None = None
+        self._slept: list[tuple[int, int]] = []   # spans this receiver did not run [ns]
 
     @property
     def newest(self) -> Run | None:
         """Return the run that began last (None before any message)."""
         return self.runs[-1] if self.runs else None
+
+    def slept(self, start: int, end: int) -> None:
+        """Note that this receiver did not run from ``start`` to ``end`` [ns, system clock].
+
+        A writer's silence that this span explains is the receiver's (SIGSTOP, a stall),
+        not the writer's: a message after it, numbered and stamped above a run's last,
+        continues that run (it missed the messages between), not a new writer's.
+        """
+        self._slept = (self._slept + [(int(start), int(end))])[-MAX_EVENTS:]
+
+    def _asleep(self, last_pub: int, pub: int) -> bool:
+        """Say whether this receiver's sleep explains the silence from ``last_pub`` to ``pub``."""
+        tol = SILENT_S * _NS
+        return any(s0 - tol <= last_pub and pub <= s1 + tol for s0, s1 in self._slept)
 
     def feed(self, seq, stamp, pub) -> np.ndarray:
         """Assign a batch (arrays of sequence numbers, stamps [ns], publication times [ns])."""
@@ -176,7 +191,8 @@ class RunSplitter:
                 return None
             later = stamp > run.last_stamp or (same and not self.strict)
             follows = self.no_sequence or seq > run.last_seq
-            near = seq == run.last_seq + 1 or pub - run.last_pub <= SILENT_S * _NS
+            near = (seq == run.last_seq + 1 or pub - run.last_pub <= SILENT_S * _NS
+                    or self._asleep(run.last_pub, pub))
             # the closest below; of two alike (a restarted simulator repeats its
             # predecessor's numbers and stamps), the one that published last
             if later and follows and near and (

@@ -11,7 +11,7 @@ one that only stalled goes on as the same simulator). A steady timer notices the
 simulator falling silent without any message (``on_alive``). Silence is counted in the
 watching node's own running time: a node that was itself stopped (SIGSTOP, a stall of
 more than :data:`SELF_STALL_S`) does not take the time it missed for the simulator's
-silence.
+silence, nor the /clock that follows for a restart (:meth:`RunSplitter.slept`).
 
 Which simulator a ``/clock`` comes from is the bench's one rule
 (:class:`caster_sim.ros.runs.RunSplitter`, the same the detector, the recorder and the
@@ -136,8 +136,11 @@ class SimulatorWatch:
         """Leave out of the silence the time this node itself did not run (module doc)."""
         gap = now - self._awake
         self._awake = now
-        if gap > SELF_STALL_S and self._wall is not None:
-            self._wall = min(now, self._wall + gap - CHECK_PERIOD_S)
+        if gap > SELF_STALL_S:
+            wall_ns = time.time_ns()
+            self.runs.slept(wall_ns - round(gap * 1e9), wall_ns)   # nor a restart
+            if self._wall is not None:
+                self._wall = min(now, self._wall + gap - CHECK_PERIOD_S)
 
     def _on_msg(self, msg: ClockMsg, info) -> None:
         ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
