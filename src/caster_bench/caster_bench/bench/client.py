@@ -75,7 +75,8 @@ REQUIRED_ENDPOINTS: tuple[tuple[str, str, str], ...] = (
     (IMU_TOPIC, 'sub', DETECTOR_NODE),
     (SPEED_TOPIC, 'pub', TREADMILL_NODE),
     (SPEED_TOPIC, 'sub', SIM_NODE),
-    (SPEED_TOPIC, 'sub', DETECTOR_NODE),
+    (STATE_TOPIC, 'pub', SIM_NODE),
+    (STATE_TOPIC, 'sub', DETECTOR_NODE),       # the roller speed of its verdicts
     (VERDICT_TOPIC, 'pub', DETECTOR_NODE),
     (DETECTOR_STATE_TOPIC, 'pub', DETECTOR_NODE),
 )
@@ -395,7 +396,7 @@ class BenchClient:
             out.append(f'/{DETECTOR_NODE} ready to judge ({DETECTOR_STATE_TOPIC}: Imu '
                        'samples coming, the window fits the stream)')
         elif math.isnan(det.roller_speed):
-            out.append(f'/{DETECTOR_NODE} hearing {SPEED_TOPIC} ({DETECTOR_STATE_TOPIC})')
+            out.append(f'/{DETECTOR_NODE} hearing {STATE_TOPIC} ({DETECTOR_STATE_TOPIC})')
         if math.isnan(self.sim_speed):
             out.append(STATE_TOPIC)
         # The pendulum's own count of matched hit subscriptions (/pendulum/state): the
