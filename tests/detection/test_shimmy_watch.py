@@ -160,6 +160,26 @@ def test_a_rogue_roller_speed_on_caster_state_is_no_speed():
     assert b.w.speed == 0.6
 
 
+def test_a_verdict_waits_for_the_state_after_its_hit():
+    # the states lag behind the samples (a lost one repaired on the next heartbeat): the
+    # verdict goes once the state after the hit came, with the speed at the hit
+    b = Bench(duration=0.3)
+    b.states(times(0.0, 0.1, 0.01), 0.6)
+    b.feed(times(0.0, 0.2))
+    b.ack(0.095, 1.0)
+    b.feed(times(0.2, 0.6))
+    assert b.verdicts == [] and b.detected == [True]
+    b.states(times(0.1, 0.3, 0.01), 2.5)
+    assert b.outcomes() == [OUTCOME_SHIMMY] and b.verdicts[0].roller_speed == 0.6
+    # none comes: after SPEED_WAIT_S it goes with the speed unknown
+    b.ack(0.705, 2.0)
+    b.feed(times(0.6, 1.2))
+    assert len(b.verdicts) == 1
+    b.pub_now += 2.5
+    b.w.check_silence()
+    assert len(b.verdicts) == 2 and math.isnan(b.verdicts[1].roller_speed)
+
+
 def test_speed_at_takes_the_last_state_once_the_next_one_came():
     h = SampleHistory(10.0, 10.0)
     assert speed_at(None, 1.0)[0] is False

@@ -30,7 +30,7 @@ begins (``t_fed``); both go out with the verdict, so the replay of a bag gives t
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 import time
 from typing import Callable
@@ -56,6 +56,9 @@ MIN_WINDOW_SAMPLES = 2   # a peak-to-peak needs two samples in the window
 # No Imu sample of the watched run for this many seconds of publication time while its
 # /clock runs past the last one: the stream stopped for this detector.
 IMU_SILENT_S = 2.0
+# A verdict waits this many seconds of publication time for the /caster/state after its
+# hit (its roller speed); then it goes with what is known.
+SPEED_WAIT_S = 2.0
 # Nothing of the watched run (samples, /clock) for this many seconds: its simulator is
 # gone (killed, or stopped for that long), the watch is abandoned.
 SIM_GONE_S = 5.0
@@ -146,6 +149,7 @@ class ShimmyWatch:
         self.watch: Watch | None = None
         self._queue: list[Watch] = []       # hits of the watched run after it, by time
         self._pending: list[Ack] = []
+        self._held: list[tuple[Watch, Verdict, float]] = []   # waiting for their speed
         self._seen: set[str] = set()        # acks taken (each key once)
         self._answered_ids: dict[float, float] = {}   # hit id -> its answered ack's sending
         self._verdict = None
@@ -294,6 +298,7 @@ class ShimmyWatch:
         self.speed = float(speed[-1])
         for w in ([self.watch] if self.watching() else []) + self._queue:
             self._note_speed(w)
+        self._release()
 
     def _note_speed(self, w: Watch) -> float:
         """Decide hit ``w``'s roller speed once its run's states around the hit came.
@@ -306,6 +311,11 @@ class ShimmyWatch:
             w.speed_known, w.speed = speed_at(
                 self._speeds.get(s.index) if s is not None else None, w.t_hit)
         return w.speed
+
+    def _speed_due(self, w: Watch) -> bool:
+        """Say whether hit ``w``'s roller speed is still to come (its run has states)."""
+        return (not w.speed_known
+                and pair(self.runs, self.state_runs).get(w.view.index) is not None)
 
     def on_ack(self, t_applied: float, hit_id: float, sent: float) -> None:
         """Take an applied hit's acknowledgement (``sent``: its publication time [s]).
@@ -722,6 +732,7 @@ class ShimmyWatch:
 
         Called periodically (and by the replay at the end of a bag).
         """
+        self._release()
         self._place_pending()
         self._check_ended()
         w = self.watch
@@ -782,6 +793,7 @@ class ShimmyWatch:
             self._pending.remove(ack)
             self._answer_alone(ack, OUTCOME_UNJUDGED_STOPPED,
                                'the detector was stopped before it could place it')
+        self._release(force=True)      # the verdicts waiting for their speed
 
     # ---- outputs --------------------------------------------------------------------------
     def _end_gap(self, view: RunView) -> int | None:
@@ -822,12 +834,32 @@ class ShimmyWatch:
                 else math.nan
             t_to = _nan(w.prev)
         lost = self._missing(w, t_to, end) if math.isfinite(t_to) else 0
-        speed = self._note_speed(w)
-        self._emit(Verdict(w.hit_id, w.t_hit, t_verdict, outcome, amplitude, frequency,
-                           speed, lost, _nan(v.t_fed), w.t_acked), w.key, w.sent)
+        verdict = Verdict(w.hit_id, w.t_hit, t_verdict, outcome, amplitude, frequency,
+                          self._note_speed(w), lost, _nan(v.t_fed), w.t_acked)
+        if not (self._held or self._speed_due(w)):
+            self._emit(verdict, w.key, w.sent)
+        else:
+            # the state after the hit is still to come (a reliable writer repairs a lost
+            # state on its next heartbeat): the verdict waits for its roller speed
+            self._answered_ids[verdict.hit_id] = w.sent
+            self._held.append((w, verdict, self._now_pub()))
         if outcome in (OUTCOME_SUPERSEDED, OUTCOME_ABANDONED):
             self._verdict = None
             self._unjudged = (outcome, math.nan, '')
+
+    def _release(self, force: bool = False) -> None:
+        """Send the verdicts held for their roller speed, in order, once it is decided.
+
+        One held for SPEED_WAIT_S of publication time (or ``force``: the detector stops)
+        goes with what is known (nan: the state after the hit never came).
+        """
+        while self._held:
+            w, verdict, since = self._held[0]
+            self._note_speed(w)
+            if self._speed_due(w) and not (force or self._now_pub() - since > SPEED_WAIT_S):
+                return
+            self._held.pop(0)
+            self._emit(replace(verdict, roller_speed=w.speed), w.key, w.sent)
 
     def _emit(self, v: Verdict, k: str, sent: float) -> None:
         self._answered_ids[v.hit_id] = sent
