@@ -90,3 +90,14 @@ def test_a_simulator_that_stops_is_still_noticed_after_a_stall(watch):
     msg.clock.nanosec = 500_000_000
     w._on_msg(msg, {'publication_sequence_number': 1, 'source_timestamp': round(wall.t * 1e9)})
     assert ('restart', pytest.approx(t + 10.0), pytest.approx(0.5)) in events
+
+
+def test_a_busy_watcher_is_not_a_stopped_one(watch, monkeypatch):
+    # its executor waited behind its own threads (CPU used all along): the silence it
+    # sees is the simulator's, noticed as soon as the watch runs again
+    w, wall, events, clock, run = watch
+    run(1.0, 0.0)
+    cpu = sim_watch.time.process_time() + 2.0
+    monkeypatch.setattr(sim_watch.time, 'process_time', lambda: cpu)
+    wall.t += 3.0
+    assert not w.alive and 'simulator silent' in w.describe()

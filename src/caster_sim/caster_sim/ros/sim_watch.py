@@ -9,9 +9,10 @@ restarted simulator (``on_restart``: a new simulator can be well past the old on
 by the time its first ``/clock`` gets through discovery, so the sequence numbers decide;
 one that only stalled goes on as the same simulator). A steady timer notices the
 simulator falling silent without any message (``on_alive``). Silence is counted in the
-watching node's own running time: a node that was itself stopped (SIGSTOP, a stall of
-more than :data:`SELF_STALL_S`) does not take the time it missed for the simulator's
-silence, nor the /clock that follows for a restart (:meth:`RunSplitter.slept`).
+watching node's own running time: a node that was itself stopped (SIGSTOP: more than
+:data:`SELF_STALL_S` without a callback, its process using next to no CPU meanwhile) does
+not take the time it missed for the simulator's silence, nor the /clock that follows for
+a restart (:meth:`RunSplitter.slept`).
 
 Which simulator a ``/clock`` comes from is the bench's one rule
 (:class:`caster_sim.ros.runs.RunSplitter`, the same the detector, the recorder and the
@@ -44,6 +45,10 @@ from .runs import RunSplitter
 ALIVE_TIMEOUT_S = 1.0      # wall seconds without /clock after which the simulator is gone
 CHECK_PERIOD_S = 0.1       # wall period of the silence check
 SELF_STALL_S = 0.5         # no callback of the watch for this long: this node was stopped
+# ... if its process used less CPU than this share of that time meanwhile (stopped, not
+# busy: a node whose executor waits behind its own threads on a loaded machine still runs,
+# and the silence it sees is the simulator's)
+STOPPED_CPU_SHARE = 0.02
 
 
 def steady_clock() -> Clock:
@@ -90,6 +95,7 @@ class SimulatorWatch:
         self.runs = RunSplitter(strict=False)   # a /clock may repeat its time
         self._was_conflict = False
         self._awake = time.monotonic()           # steady time of the last callback
+        self._awake_cpu = time.process_time()    # and the process's CPU time then
         node.create_subscription(ClockMsg, CLOCK_TOPIC, self._on_msg, CLOCK_READER_QOS)
         node.create_timer(CHECK_PERIOD_S, self._check, clock=steady_clock())
 
@@ -135,8 +141,10 @@ class SimulatorWatch:
     def _woke(self, now: float) -> None:
         """Leave out of the silence the time this node itself did not run (module doc)."""
         gap = now - self._awake
-        self._awake = now
-        if gap > SELF_STALL_S:
+        cpu = time.process_time()
+        used = cpu - self._awake_cpu
+        self._awake, self._awake_cpu = now, cpu
+        if gap > SELF_STALL_S and used < STOPPED_CPU_SHARE * gap:
             wall_ns = time.time_ns()
             self.runs.slept(wall_ns - round(gap * 1e9), wall_ns)   # nor a restart
             if self._wall is not None:
