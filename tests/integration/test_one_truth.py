@@ -279,6 +279,9 @@ def test_a_detector_killed_during_a_watch_leaves_its_successor_the_verdict(
             stderr=subprocess.STDOUT, text=True)
         line = fire.stdout.readline()
         assert 'applied' in line, line + fire.communicate(timeout=60)[0]
+        # once it watches the hit (its ack may reach the detector after the pendulum's)
+        state.wait_for_last(lambda m: decode_detector_state(m.data).hits >= 1, timeout=10,
+                            what='the detector watching the hit')
         kill(det)                               # mid-watch: no goodbye
         b.start(DETECTOR)
         out, _ = fire.communicate(timeout=90)
