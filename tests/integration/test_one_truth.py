@@ -248,7 +248,9 @@ def test_a_hit_two_simulators_applied_and_the_first_after_get_one_verdict_each(
                             timeout=STARTUP_S, what='the detector seeing two simulators')
         # a hit by hand: both simulators apply it
         clock = decode_detector_state(state.last().data).last_imu_stamp
-        ros.publish(HIT_TOPIC, encode_hit(Hit(clock + 1.0, 0.01, 20.0, 77.0)), HIT_QOS)
+        # (volatile: once both simulators have matched this writer)
+        ros.publish(HIT_TOPIC, encode_hit(Hit(clock + 1.0, 0.01, 20.0, 77.0)), HIT_QOS,
+                    matched=2)
         wait_until(lambda: sum(decode_ack(m.data).hit_id == 77.0 for m in acks.messages())
                    >= 2, 20, 'both simulators acknowledging hit 77')
         v = verdict_for(verdicts, decode_ack(acks.messages()[-1].data), 30)
