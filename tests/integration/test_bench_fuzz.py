@@ -125,7 +125,7 @@ class Scenario:
                 self.say(f'detector {"killed" if kill else "stopped"}')
                 time.sleep(self.rng.uniform(0.0, 2.0))
                 self.det = self.start(DETECTOR)
-                self.wait_detector()
+                self.wait_detector(two=second is not None)
                 self.say('detector started')
             elif r < 0.77 and second is None:
                 second = self.start_sim()
@@ -161,7 +161,11 @@ class Scenario:
             self.say(f'no answer: {e}')
             return None
 
-    def wait_detector(self) -> None:
+    def wait_detector(self, two: bool = False) -> None:
+        """Wait for the detector ready; with two simulators (never ready then), up."""
+        if two:
+            self.det.wait_for_output('watching /caster/imu', timeout=STARTUP_S)
+            return
         self.state.wait_for_last(lambda m: decode_detector_state(m.data).ready,
                                  timeout=STARTUP_S, what='the detector ready')
 
