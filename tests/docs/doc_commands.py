@@ -48,6 +48,8 @@ NOT_IN_CI = [
      'deletes the environment the suite itself runs in'),
     (r'\./scripts/test\.sh', 'the whole suite: CI runs exactly this (.ci/run)'),
     (r'\./scripts/soak\.sh \d+', 'the whole DDS part N times (the subset line runs the soak)'),
+    (r'\./scripts/fuzz_bench\.sh .*',
+     'the bench fuzzer for SECONDS >= 60: the suite runs it (test_bench_fuzz.py)'),
     (r'python -m pytest', 'the whole suite in one process: what scripts/test.sh runs'),
 ]
 
