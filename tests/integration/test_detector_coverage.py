@@ -139,7 +139,7 @@ def test_an_imu_stream_that_stops_while_the_clock_runs_is_not_judged(ros_env):
         def silent_error(m):
             s = detector_values(m)
             return (s is not None and s['_level'] == DiagnosticStatus.ERROR
-                    and 'no /caster/imu sample for' in s['_message'])
+                    and 'no /caster/imu sample of run' in s['_message'])
         diags.wait_for(silent_error, timeout=5, what='an ERROR status naming the silent Imu')
         assert detected.count == 0
 
@@ -244,9 +244,14 @@ def test_the_rule_of_coverage():
 def test_a_detector_stopped_during_a_watch_says_so(ros_env):
     # Ctrl-C 0.5 simulated s into a watch: a new detector would not take the hit up, so a
     # client waiting for its verdict hears that it will not come.
-    with _detector(ros_env) as (node, ros, diags, detected, verdicts, _):
+    with _detector(ros_env, state=True) as (node, ros, diags, detected, verdicts, states):
         t, a, keep = synthetic_stream(1.5, SUSTAINED)
         play(ros, t, a, keep, (HIT,))
+        # stopped once it had every sample (those published but not yet delivered would
+        # end the watch earlier, where its samples did)
+        states.wait_for_last(lambda m: abs(decode_detector_state(m.data).last_imu_stamp
+                                           - t[-1]) <= 1e-9, timeout=10,
+                             what='the detector at the last sample')
         assert node.stop() == 0, node.output
         v = _one_verdict(verdicts, node, diags, timeout=5)
         assert v.outcome == OUTCOME_UNJUDGED_STOPPED and v.t_hit == HIT, v
