@@ -237,16 +237,21 @@ def test_a_free_running_control_period_is_whole_samples(imu_rate_hz, samples, pe
 
 @pytest.mark.parametrize('mode', ('free_running', 'lockstep'))
 def test_a_command_outside_the_torque_range_is_ignored_naming_value_and_range(mode):
-    """1e6 N m once hung the simulator: refused as a fault, the held command stays."""
+    """1e6 N m once hung the simulator: refused as a fault, the period still waits for it."""
     loop = SwivelLoop(Actuator(), mode, 1000, 1000, 1.0)
-    if mode == 'lockstep':
-        loop.take()                      # the first period, then sample 1 awaits its command
-    loop.await_stamp(1_000_000, 0.0)
+    loop.sources(1, 0)
+    if mode == 'free_running':
+        loop.engage(0)
+    first = loop.plan(5, 0.0)            # the periods before any command is due
+    loop.ran([(i + 1) * P_NS for i in range(len(first))], 0.0)
+    stamp = loop.awaited_ns
+    t_pub = len(first) * P_NS
+    assert stamp is not None and loop.plan(1, 0.0) == []
     for bad in (1e4, 1e6, 1e8, 1e300, -1000.0001, -1e6):
-        reason = loop.offer(1_000_000, bad, 1_000_000, 1, 0.0)
-        assert reason == (f'out of range: torque {bad!r} N m at stamp 0.001000 s outside '
-                          '[-1000, 1000] N*m')
+        reason = loop.offer(stamp, bad, t_pub, 1, 0.0)
+        assert reason == (f'out of range: torque {bad!r} N m at stamp {stamp * 1e-9:.6f} s '
+                          'outside [-1000, 1000] N*m')
     assert loop.ignored['out of range'] == 6 and loop.accepted == 0
-    assert loop.command == 0.0 and (mode == 'free_running' or not loop.ready())
-    assert loop.offer(1_000_000, -1000.0, 1_000_000, 1, 0.0) is None   # the limit itself
-    assert loop.ready() and loop.accepted == 1
+    assert loop.awaited_ns == stamp and loop.plan(1, 0.0) == []
+    assert loop.offer(stamp, -1000.0, t_pub, 1, 0.0) is None   # the limit itself
+    assert loop.plan(1, 0.0) == [-1000.0] and loop.accepted == 1
