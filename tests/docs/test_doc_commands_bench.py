@@ -57,7 +57,10 @@ def _session_units():
 LAUNCH_UNIT, SESSION = _session_units()
 AFTER_SESSION = [u for u in DDS_UNITS if u is not LAUNCH_UNIT and u not in SESSION]
 NODES = [u for u in AFTER_SESSION if len(u) == 1 and u[0][0].source != 'python'
-         and is_long_running(runnable(*u[0]))]
+         and is_long_running(runnable(*u[0])) and not LAUNCH.fullmatch(runnable(*u[0]))]
+# Further launch lines (the bench with the damper, ...): each a whole bench, one at a time
+LAUNCHES = [u for u in AFTER_SESSION if len(u) == 1 and u[0][0].source != 'python'
+            and LAUNCH.fullmatch(runnable(*u[0]))]
 # identify reads the swivel-rig bag that the docs' rig line records: after it
 OTHERS = sorted((u for u in AFTER_SESSION if u not in NODES),
                 key=lambda u: u[0][0].text.startswith('caster-bench identify'))
@@ -213,6 +216,24 @@ def test_the_documented_nodes_start_and_stop_cleanly(scratch, ros_env):
     bad = [f'{c.where()} $ {text}: exit {code}\n{out[-2000:]}' for c, text, code, out in results
            if code != 0]
     assert not bad, '\n'.join(bad)
+
+
+@pytest.mark.parametrize('unit', LAUNCHES, ids=[unit_id(u) for u in LAUNCHES])
+def test_a_documented_launch_starts_its_nodes_and_stops_cleanly(unit, scratch, ros_env):
+    text = runnable(*unit[0])
+    names = {'/caster_sim', '/treadmill', '/pendulum', '/shimmy_detector'}
+    if re.search(r'damper_gain:=(?!0(\.0*)?\b)', text):
+        names.add('/swivel_damper')
+    bench = R.start(text, scratch, ros_env)
+    try:
+        missing = _wait_nodes(names, ros_env, scratch, READY_TIMEOUT_S)
+    finally:
+        code, out = _stop(bench)
+    assert not missing, f'{unit[0][0].where()} $ {text}: nodes that did not come up: {missing}'
+    assert code == 0, f'{unit[0][0].where()} $ {text}\nexit {code}\n{out[-6000:]}'
+    started = re.findall(r'\[INFO\] \[(\S+)\]: process started', out)
+    finished = re.findall(r'\[INFO\] \[(\S+)\]: process has finished cleanly', out)
+    assert started and sorted(started) == sorted(finished), out[-6000:]
 
 
 def _default_name(executable: str) -> str:
