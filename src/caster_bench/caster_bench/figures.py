@@ -10,18 +10,22 @@ matplotlib.use('Agg')  # files only; no display on a bench machine
 import matplotlib.pyplot as plt  # noqa: E402
 
 
-def save_figure(fig, path, dpi=None) -> Path:
-    """Lay out ``fig``, write it to ``path`` (creating the folder) and close it."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
-    return path
+def save_figure(fig, path, dpi=None, folder=None) -> Path:
+    """Lay out ``fig``, write it whole to ``path`` and close it (caster_bench.outputs).
+
+    ``folder`` (an :class:`caster_bench.outputs.OutputFolder`, the folder of ``path``): the
+    command's output folder, where its own earlier figure of that name is replaced. Without
+    it ``path`` is a new file: an existing one is never overwritten.
+    """
+    from . import outputs
+    if folder is not None:
+        return folder.save_figure(fig, Path(path).name, dpi=dpi)
+    return outputs.save_figure(fig, path, dpi=dpi)
 
 
 def plot_lateral_acceleration(t, a, path, title: str, t_hit: float | None = None,
-                              threshold: float | None = None, note: str = '') -> Path:
+                              threshold: float | None = None, note: str = '',
+                              folder=None) -> Path:
     """Lateral acceleration at the swivel axis [m/s^2] against time [s], as a PNG."""
     fig, ax = plt.subplots(figsize=(8, 3.2), dpi=120)
     ax.plot(t, a, lw=0.6, color='tab:blue')
@@ -40,10 +44,11 @@ def plot_lateral_acceleration(t, a, path, title: str, t_hit: float | None = None
     if t_hit is not None:
         ax.legend(loc='upper right', fontsize=7)
     ax.grid(alpha=0.3)
-    return save_figure(fig, path)
+    return save_figure(fig, path, folder=folder)
 
 
-def plot_occurrence_speeds(eccentric_lengths_m, critical_mps, series, path) -> Path:
+def plot_occurrence_speeds(eccentric_lengths_m, critical_mps, series, path,
+                           folder=None) -> Path:
     """Plot the paper's Fig. 13: occurrence speed against eccentric length.
 
     With the linear critical speed; ``series``: (label, speeds [m/s] or None, matplotlib
@@ -61,4 +66,4 @@ def plot_occurrence_speeds(eccentric_lengths_m, critical_mps, series, path) -> P
     ax.set_title("Occurrence speed of shimmy (cf. the paper's Fig. 13)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    return save_figure(fig, path)
+    return save_figure(fig, path, folder=folder)

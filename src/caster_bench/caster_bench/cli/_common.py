@@ -16,10 +16,13 @@ import math
 import os
 import re
 import sys
-import tempfile
 from pathlib import Path
 
-from caster_sim.physics.params import SPECS, TABLE_II, CasterParams, ParameterError, ParamSpec
+from caster_sim.physics.params import (SPECS, TABLE_II, CasterParams, ParameterError, ParamSpec,
+                                       value_text)
+from caster_sim.user_files import open_regular
+
+from ..outputs import check_path
 
 # argparse takes only '-1' and '-.5' for negative numbers; '-1e3', '-inf' and '-nan' would
 # read as unknown options ("expected one argument") instead of being checked as values.
@@ -27,16 +30,65 @@ _NEGATIVE_NUMBER = re.compile(r'^-(\d+\.?\d*|\.\d+)(e[-+]?\d+)?$|^-(inf|infinity
                               re.IGNORECASE)
 
 
+_GIVEN = 'given_options'      # the namespace attribute: the dests of the options given
+
+
+class _Recorded:
+    """Mixin of every option's action: it notes that the option was given on the line."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        given = getattr(namespace, _GIVEN, None)
+        if given is None:
+            given = set()
+            setattr(namespace, _GIVEN, given)
+        given.add(self.dest)
+        super().__call__(parser, namespace, values, option_string)
+
+
+_RECORDED: dict[type, type] = {}
+
+
 class Parser(argparse.ArgumentParser):
-    """argparse with one-line errors: ``PROG: error: MESSAGE`` on stderr, exit code 2."""
+    """argparse with one-line errors: ``PROG: error: MESSAGE`` on stderr, exit code 2.
+
+    It also notes which options the command line gave (:func:`given`), so a command can
+    refuse an option that would be ignored instead of ignoring it.
+    """
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         self._negative_number_matcher = _NEGATIVE_NUMBER
 
+    def parse_known_args(self, args=None, namespace=None):
+        """Parse as argparse does, noting the options given (every group's too)."""
+        for action in self._actions:
+            if action.option_strings and not isinstance(action, _Recorded):
+                cls = type(action)
+                if cls not in _RECORDED:
+                    _RECORDED[cls] = type(f'Recorded{cls.__name__}', (_Recorded, cls), {})
+                action.__class__ = _RECORDED[cls]
+        return super().parse_known_args(args, namespace)
+
     def error(self, message: str):
         """Print one line naming the value and the limit, exit with status 2."""
         self.exit(2, f'{self.prog}: error: {one_line(message)}\n')
+
+
+def given(args, dest: str) -> bool:
+    """Tell whether the option of ``dest`` was given on the command line (not defaulted)."""
+    return dest in (getattr(args, _GIVEN, None) or ())
+
+
+def option(dest: str) -> str:
+    """Return the option of ``dest`` as the user writes it: ``--dest-name``."""
+    return '--' + dest.replace('_', '-')
+
+
+def refuse_unused(args, unused, why: str) -> None:
+    """Refuse (ParameterError) any option of ``unused`` (dests) given: it would be ignored."""
+    for dest in unused:
+        if given(args, dest):
+            raise ParameterError(f'{option(dest)} is not used {why}; leave it out')
 
 
 def one_line(message) -> str:
@@ -58,9 +110,14 @@ def argument_type(check):
 def to_float(name: str, text: str, limit: str) -> float:
     """``text`` as a float, or a ParameterError naming it and the allowed ``limit``."""
     try:
-        return float(text)
+        x = float(text)
     except ValueError:
-        raise ParameterError(f'{name}={text!r} is not a number; allowed {limit}') from None
+        raise ParameterError(f'{name}={value_text(text)} is not a number; allowed '
+                             f'{limit}') from None
+    if math.isinf(x) and 'inf' not in text.lower():
+        raise ParameterError(f'{name}={value_text(text)} is beyond the range of a number; '
+                             f'allowed {limit}')
+    return x
 
 
 def number(name: str, spec: ParamSpec, whole: bool = False):
@@ -144,8 +201,8 @@ def parse_set(items) -> dict[str, float]:
     out: dict[str, float] = {}
     for name, value in (override(i) if isinstance(i, str) else i for i in items):
         if name in out:
-            raise ParameterError(f'--set {name} given twice ({out[name]:g} and {value:g}); '
-                                 'give it once')
+            raise ParameterError(f'--set {name} given twice ({value_text(out[name])} and '
+                                 f'{value_text(value)}); give it once')
         out[name] = value
     return out
 
@@ -172,9 +229,7 @@ def _writable_place(text: str, path: Path) -> None:
 
 
 def _path(text: str) -> Path:
-    if not text or '\0' in text:
-        raise ParameterError(f'{text!r} is not a path')
-    return Path(text)
+    return check_path(text)
 
 
 @argument_type
@@ -212,41 +267,38 @@ def output_file(own_mark: str | None = None, suffixes: tuple[str, ...] = ()):
     return argument_type(check)
 
 
-def replace_whole(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` whole or not at all.
-
-    A new file in the same folder, renamed over ``path`` once complete: never a
-    half-written file, never another file touched.
-    """
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f'.{path.name}.', suffix='.tmp')
-    try:
-        with os.fdopen(fd, 'w') as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
-
-
 def _starts_with(path: Path, mark: str) -> bool:
     try:
-        with open(path, 'rb') as f:
-            return mark.encode() in f.read(4096)
+        fd = open_regular(path)      # a FIFO in its place is not read (it would block)
+    except ParameterError:
+        return False
+    try:
+        return mark.encode() in os.read(fd, 4096)
     except OSError:
         return False
+    finally:
+        os.close(fd)
 
 
 @argument_type
 def input_file(text: str) -> Path:
-    """Check a readable regular file (argparse type)."""
+    """Check a readable regular file (argparse type): no FIFO, device or folder."""
     path = _path(text)
-    if not path.exists():
-        raise ParameterError(f'{text!r}: no such file')
-    if not path.is_file():
-        raise ParameterError(f'{text!r} is not a file')
-    if not os.access(path, os.R_OK):
-        raise ParameterError(f'{text!r} is not readable')
+    os.close(open_regular(path))      # never blocks: a FIFO is refused unopened
     return path
+
+
+def distinct_outputs(**paths) -> None:
+    """Refuse two options that name the same output file (``--plot a --csv a``)."""
+    seen: dict[str, str] = {}
+    for option, path in paths.items():
+        if path is None:
+            continue
+        option, key = option.replace('_', '-'), os.path.realpath(path)
+        if key in seen:
+            raise ParameterError(f'--{seen[key]} and --{option} name the same file '
+                                 f'{str(path)!r}; give each its own')
+        seen[key] = option
 
 
 def refuse_existing(option: str, paths) -> None:

@@ -20,6 +20,29 @@ class ParameterError(ValueError):
     """A parameter value outside its physical range (message names value and limit)."""
 
 
+def value_text(value) -> str:
+    """Return ``value`` for a one-line message: exact (never rounded into a range), short.
+
+    A float as ``%g`` where that is exact, else in full (100.0001, 2147483648); a huge
+    integer by its number of digits; a long text clipped.
+    """
+    if isinstance(value, float):
+        short = f'{value:g}'
+        if not math.isfinite(value) or float(short) == value:
+            return short
+        if value.is_integer() and abs(value) < 1e16:
+            return str(int(value))
+        return repr(value)
+    if isinstance(value, bool):
+        return repr(value)
+    if isinstance(value, int):
+        if value.bit_length() > 100:
+            return f'<an integer of about {int(value.bit_length() * 0.30103) + 1} digits>'
+        return str(value)
+    text = repr(value)
+    return text if len(text) <= 60 else f'{text[:50]}... ({len(text)} characters)'
+
+
 @dataclass(frozen=True)
 class ParamSpec:
     """What a parameter is: unit, meaning, equation and allowed closed range."""
@@ -32,24 +55,32 @@ class ParamSpec:
     low_open: bool = False  # True: the low limit itself is not allowed
 
     def check(self, name: str, value: float) -> float:
-        """Return ``value`` as a float inside the range; ParameterError naming both if not."""
+        """Return ``value`` as a float inside the range; ParameterError naming both if not.
+
+        A boolean (YAML ``true``) is not a number; neither is a number beyond the float
+        range.
+        """
+        if isinstance(value, bool):
+            raise ParameterError(f'{name}={value_text(value)} is a boolean, not a number; '
+                                 f'allowed range {self.range_text()}')
         try:
             x = float(value)
-        except (TypeError, ValueError):
-            raise ParameterError(f'{name}={value!r} is not a number') from None
+        except (TypeError, ValueError, OverflowError):
+            raise ParameterError(f'{name}={value_text(value)} is not a number; allowed range '
+                                 f'{self.range_text()}') from None
         if not math.isfinite(x):
             raise ParameterError(f'{name}={x} is not finite; allowed range {self.range_text()}')
         too_low = x <= self.low if self.low_open else x < self.low
         if too_low or x > self.high:
             raise ParameterError(
-                f'{name}={x:g}{self._unit_suffix} is outside the allowed range '
+                f'{name}={value_text(x)}{self._unit_suffix} is outside the allowed range '
                 f'{self.range_text()}')
         return x
 
     def range_text(self) -> str:
         """Return the range as text, e.g. ``(0, 100] kg``."""
         left = '(' if self.low_open else '['
-        return f'{left}{self.low:g}, {self.high:g}]{self._unit_suffix}'
+        return f'{left}{value_text(self.low)}, {value_text(self.high)}]{self._unit_suffix}'
 
     @property
     def _unit_suffix(self) -> str:
