@@ -161,8 +161,8 @@ def test_recover_keeps_every_readable_message(kind, original, tmp_path):
     # the recovered bag is clean, and never overwritten
     assert run_cli('info', str(out)).returncode == 0
     again = run_cli('recover', str(bag))
-    assert again.returncode == 2 and 'never overwritten' in again.stdout
-    assert len(again.stdout.strip().splitlines()) == 1
+    assert again.returncode == 2 and 'never overwritten' in again.stderr
+    assert len(again.stderr.strip().splitlines()) == 1 and not again.stdout
     assert digest(bag) == before
 
 
@@ -233,4 +233,4 @@ def test_unusable_input_is_one_line_exit_2(command, make, tmp_path):
 def test_recover_refuses_an_output_inside_the_bag(original, tmp_path):
     bag, _ = damaged('magic', original, tmp_path)
     r = run_cli('recover', str(bag), '-o', str(bag / 'inside'))
-    assert r.returncode == 2 and 'inside the bag' in r.stdout
+    assert r.returncode == 2 and 'inside the bag' in r.stderr

@@ -31,6 +31,8 @@ import struct
 
 import numpy as np
 
+from caster_sim.ros.cdr import CdrError
+
 SEQUENCE = 'sequence numbers'
 STAMPS = 'header stamps'
 MAX_EVENTS = 20         # gaps kept for the report (all are counted)
@@ -308,5 +310,8 @@ def stamp_ns(data: bytes) -> int:
     That is ``header.stamp`` of a stamped message (sensor_msgs/Imu), ``clock`` of
     rosgraph_msgs/Clock (int32 sec, uint32 nanosec after the 4-byte encapsulation header).
     """
+    if len(data) < 12 or bytes(data[:2]) not in (b'\x00\x00', b'\x00\x01'):
+        raise CdrError(f'{len(data)} bytes starting 0x{bytes(data[:4]).hex()}: not the CDR of a '
+                       'stamped message or a clock')
     sec, nsec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
     return sec * 1_000_000_000 + nsec

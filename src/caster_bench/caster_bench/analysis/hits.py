@@ -120,11 +120,19 @@ def load(bag_path: str, imu_topic: str = IMU_TOPIC, hit_topic: str = HIT_TOPIC,
 
     from ..bag.reader import Bag, BagInputError
 
+    from ..bag.payloads import (BOOL, CLOCK_TYPE, FLOAT64, IMU_TYPE, MULTI_ARRAY, Undecodable,
+                                decodable)
+
     ts = get_typestore(Stores.ROS2_JAZZY)
     bag = Bag(bag_path)
     if bag.unusable:
         raise BagInputError(f'{bag_path}: nothing readable ('
                             + '; '.join(bag.problems()[:3]) + ')')
+    imu_type = getattr(bag.topics().get(imu_topic), 'type', IMU_TYPE)
+    if imu_type != IMU_TYPE:
+        raise BagInputError(f'{bag_path}: {imu_topic} is {imu_type or "of an unknown type"}, '
+                            f'not {IMU_TYPE}: give the Imu topic with --imu-topic')
+    undecodable = Undecodable()
     t_list, a_list, log_list, seq_list, ns_list = [], [], [], [], []
     announced: list[Hit] = []
     acked: list[Hit] = []
@@ -134,7 +142,9 @@ def load(bag_path: str, imu_topic: str = IMU_TOPIC, hit_topic: str = HIT_TOPIC,
     speed, verdicts, statuses = [], [], []
     topics = [imu_topic, hit_topic, HIT_ACK_TOPIC, CLOCK_TOPIC, speed_topic, detected_topic,
               verdict_topic]
-    for m in bag.messages(topics):
+    expected = dict(zip(topics, (IMU_TYPE, MULTI_ARRAY, MULTI_ARRAY, CLOCK_TYPE, FLOAT64, BOOL,
+                                 MULTI_ARRAY)))
+    for m in decodable(bag.messages(topics), expected, undecodable, ts):
         if m.topic == imu_topic:
             t, a = imu_stamp_accel(m.data)
             ns_list.append(sample_loss.stamp_ns(m.data))
@@ -151,7 +161,7 @@ def load(bag_path: str, imu_topic: str = IMU_TOPIC, hit_topic: str = HIT_TOPIC,
             (acked.append(hit) if hit is not None else rejected.append(why))
         elif m.topic == hit_topic:
             d = list(ts.deserialize_cdr(m.data, m.type).data)
-            if len(d) >= 3:
+            if len(d) >= 3 and all(math.isfinite(x) for x in d[:3]):
                 announced.append(Hit(float(d[0]), float(d[1]), float(d[2]), m.log_time))
         elif m.topic == speed_topic:
             speed.append((m.log_time, float(ts.deserialize_cdr(m.data, m.type).data)))
@@ -169,7 +179,7 @@ def load(bag_path: str, imu_topic: str = IMU_TOPIC, hit_topic: str = HIT_TOPIC,
     loss = sample_loss.count(seq_list, ns_list, last_clock, clock_known=has_clock) \
         if t.size else None
     a = np.asarray(a_list, dtype=float)
-    lg = np.asarray(log_list, dtype=np.int64)
+    lg = np.asarray(log_list, dtype=np.uint64)      # MCAP log times are u64
     sq = np.asarray(seq_list, dtype=np.int64)
     order = np.argsort(t, kind='stable')
     t, a, lg, sq = t[order], a[order], lg[order], sq[order]
@@ -186,7 +196,8 @@ def load(bag_path: str, imu_topic: str = IMU_TOPIC, hit_topic: str = HIT_TOPIC,
     verdicts.sort()
     statuses.sort(key=lambda s: s.log_time)
     return Recording(t, a, lg, uniq, speed, verdicts, statuses, imu_topic, sq, loss,
-                     HIT_ACK_TOPIC if has_ack else hit_topic, rejected, bag.problems())
+                     HIT_ACK_TOPIC if has_ack else hit_topic, rejected,
+                     bag.problems() + undecodable.problems())
 
 
 @dataclass

@@ -33,7 +33,10 @@ from typing import Any, Iterable, Mapping
 
 import yaml
 
+from caster_sim.user_files import MIB, InputFileError, load_yaml, read_text
+
 VERSION = 9
+METADATA_LIMIT = 4 * MIB    # a bag of thousands of files has some 100 kB
 ROS_DISTRO = 'jazzy'
 METADATA_FILE = 'metadata.yaml'
 INFINITE_SEC, INFINITE_NSEC = 9223372036, 854775807   # RMW_DURATION_INFINITE
@@ -88,11 +91,17 @@ def qos_yaml(profiles: Iterable[Mapping[str, Any]]) -> str:
 
 
 def parse_qos_yaml(text: str) -> list[dict[str, Any]]:
-    """Parse the channel metadata ``offered_qos_profiles`` (YAML list)."""
+    """Parse the channel metadata ``offered_qos_profiles`` (YAML list; [] if it is not one).
+
+    Bounded as every YAML a user's file holds (caster_sim.user_files: no alias bomb).
+    """
     if not text:
         return []
-    data = yaml.safe_load(text)
-    return list(data) if isinstance(data, list) else []
+    try:
+        data = load_yaml(text, 'offered_qos_profiles')
+    except InputFileError:
+        return []
+    return [q for q in data if isinstance(q, dict)] if isinstance(data, list) else []
 
 
 def topic_entry(name: str, type_name: str, qos_profiles: Iterable[Mapping[str, Any]],
@@ -175,19 +184,23 @@ def write(bag_dir: str, document: Mapping[str, Any], fsync: bool = True) -> str:
 
 
 def read(bag_dir: str) -> dict[str, Any]:
-    """Read the ``rosbag2_bagfile_information`` mapping of a bag directory."""
+    """Read the ``rosbag2_bagfile_information`` mapping of a bag directory.
+
+    Read bounded (caster_sim.user_files): a FIFO or a device in its place, a file beyond
+    METADATA_LIMIT, an alias bomb or deep nesting is a MetadataError, never a hang.
+    """
     path = os.path.join(bag_dir, METADATA_FILE)
-    try:
-        with open(path, encoding='utf-8') as f:
-            doc = yaml.safe_load(f)
-    except FileNotFoundError:
+    if not os.path.lexists(path):
         raise MetadataError(f'{bag_dir}: no {METADATA_FILE} (not a rosbag2 bag directory, or '
-                            'a recording that was killed: try `caster-bench recover`)') from None
-    except (yaml.YAMLError, UnicodeDecodeError, ValueError) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise MetadataError(f'{path}: not valid YAML ({first})') from None
-    except OSError as exc:
-        raise MetadataError(f'{path}: cannot be read ({exc.strerror})') from None
+                            'a recording that was killed: try `caster-bench recover`)')
+    try:
+        doc = load_yaml(read_text(path, '', METADATA_LIMIT), repr(path))
+    except InputFileError as exc:
+        text = str(exc)
+        if 'not valid YAML' in text or 'not a UTF-8' in text or 'not a text' in text:
+            raise MetadataError(f'{path}: not valid YAML ({text.split(": ", 1)[-1]})') \
+                from None
+        raise MetadataError(text) from None
     info = doc.get('rosbag2_bagfile_information') if isinstance(doc, dict) else None
     if not isinstance(info, dict):
         raise MetadataError(f'{path}: no rosbag2_bagfile_information')

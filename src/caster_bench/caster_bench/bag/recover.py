@@ -6,8 +6,10 @@ renamed and copied bags work) is scanned with the damage-tolerant scanner
 file without damage is copied byte for byte; any other is rewritten with
 ``mcap.writer.Writer`` (same schemas, channels, messages, log and publish times,
 sequence numbers) with summary and index. The new bag goes to ``<bag>.recovered/`` next
-to the old one (or ``output``), which must not exist; it is assembled in
-``<output>.partial/`` and renamed when complete. Its ``metadata.yaml`` is rebuilt from
+to the old one (or ``output``), which must not exist and must not lie inside the bag (the
+paths compared with every symbolic link resolved); it is assembled in a hidden temporary
+folder beside it and renamed when complete (caster_bench.outputs.new_dir: an interrupted
+recover leaves nothing, and the next one is not blocked). Its ``metadata.yaml`` is rebuilt from
 the data, keeping the ``custom_data`` of the old one when that is readable (the
 recorder's loss counts) and saying where the bag came from.
 """
@@ -21,7 +23,9 @@ from dataclasses import dataclass, field
 from mcap.records import Channel, Message, Schema
 from mcap.writer import CompressionType, Writer
 
+from ..outputs import new_dir
 from . import metadata as md
+from .payloads import DECODE_ERRORS, Undecodable, check
 from .reader import Bag, BagInputError
 from .scan import FileHealth, Scanner
 from .writer import STATUS_KEY, _library, file_name
@@ -40,6 +44,7 @@ class RecoveredFile:
     counts: dict[str, int] = field(default_factory=dict)   # messages kept per topic
     start: int = 0
     end: int = 0
+    undecodable: Undecodable = field(default_factory=Undecodable)   # kept as they are
 
     @property
     def messages(self) -> int:
@@ -139,13 +144,15 @@ def recover(bag_dir: str, output: str | None = None) -> RecoverReport:
         raise RecoverError(f'{bag_dir}: no such bag directory')
     bag = Bag(src_dir)             # BagInputError: no .mcap files
     target = os.path.abspath(output) if output else default_output(src_dir)
-    if target == src_dir or target.startswith(src_dir + os.sep):
-        raise RecoverError(f'output {target} lies inside the bag {src_dir}; choose another')
-    partial = target + '.partial'
-    for p in (target, partial):
-        if os.path.exists(p):
-            raise RecoverError(f'{p} exists already; it is never overwritten (remove it or '
-                               'give another output with -o)')
+    real_src, real_target = os.path.realpath(src_dir), os.path.realpath(target)
+    if real_target == real_src or real_target.startswith(real_src.rstrip(os.sep) + os.sep):
+        how = '' if real_target == target and real_src == src_dir else \
+            f' (following the symbolic links: {real_target})'
+        raise RecoverError(f'output {target} lies inside the bag {src_dir}{how}; choose '
+                           'another')
+    if os.path.lexists(target):
+        raise RecoverError(f'{target} exists already; it is never overwritten (remove it or '
+                           'give another output with -o)')
     parent = os.path.dirname(target)
     if not os.path.isdir(parent) or not os.access(parent, os.W_OK | os.X_OK):
         raise RecoverError(f'cannot write the recovered bag into {parent} (missing or not '
@@ -153,8 +160,7 @@ def recover(bag_dir: str, output: str | None = None) -> RecoverReport:
     name = os.path.basename(target)
     report = RecoverReport(src_dir, target)
     topics: dict[str, tuple] = {}
-    os.mkdir(partial)
-    try:
+    with new_dir(target) as partial:
         for src in bag.files:
             i = len(report.files)
             dst = os.path.join(partial, file_name(name, i))
@@ -164,7 +170,9 @@ def recover(bag_dir: str, output: str | None = None) -> RecoverReport:
             s = Scanner(src)
             for rec in s.records():
                 if isinstance(rec, Message):
-                    _count(rf, s.channels[rec.channel_id].topic, rec.log_time)
+                    ch = s.channels[rec.channel_id]
+                    _count(rf, ch.topic, rec.log_time)
+                    _check_payload(rf, ch, s.schemas.get(ch.schema_id), rec.data)
                 elif isinstance(rec, Channel):
                     _topic(topics, rec, s.schemas.get(rec.schema_id))
             rf.health = s.health
@@ -182,12 +190,17 @@ def recover(bag_dir: str, output: str | None = None) -> RecoverReport:
             raise RecoverError(f'{bag_dir}: nothing readable ('
                                + '; '.join(f'{os.path.basename(h.path)}: {h.summary()}'
                                            for h in report.unreadable) + '); nothing written')
-        _write_metadata(bag, report, topics, partial)
-        os.rename(partial, target)
-    except BaseException:
-        shutil.rmtree(partial, ignore_errors=True)   # ours, never complete: the input stays
-        raise
+        _write_metadata(bag, report, topics, str(partial))
     return report
+
+
+def _check_payload(rf: RecoveredFile, ch: Channel, sc: Schema | None, data: bytes) -> None:
+    """Count a message that does not decode as its type (kept as it is: recover cannot fix it)."""
+    type_name = sc.name if sc is not None else ''
+    try:
+        check(type_name, data)
+    except DECODE_ERRORS as exc:
+        rf.undecodable.add(ch.topic, type_name, exc)
 
 
 def _write_metadata(bag: Bag, report: RecoverReport, topics: dict, out_dir: str) -> None:

@@ -16,14 +16,16 @@ sequence u32, log_time u64, publish_time u64, data (the rest).
 
 from __future__ import annotations
 
-import mmap
 import os
+import re
 import struct
 import zlib
 from dataclasses import dataclass, field
 from typing import Iterator
 
 from mcap.records import Channel, Message, Schema
+
+from caster_sim.user_files import InputFileError, open_regular
 
 MAGIC = b'\x89MCAP0\r\n'
 HEADER, FOOTER, SCHEMA, CHANNEL, MESSAGE, CHUNK = 1, 2, 3, 4, 5, 6
@@ -197,11 +199,101 @@ def _inner(data: bytes) -> list:
     return out
 
 
+class _Shrunk(Exception):
+    """The file got shorter while it was read (truncated by someone else)."""
+
+    def __init__(self, size: int):
+        super().__init__(size)
+        self.size = size
+
+
+class _Source:
+    """The file read forward through a window, never mapped.
+
+    A file that shrinks meanwhile is an error (:class:`_Shrunk`), not a SIGBUS.
+
+    :meth:`read` returns the bytes at any offset at or after the window's start (reading
+    on from the file as needed); :meth:`release` drops what lies before an offset, and
+    the CRC-32 of every byte dropped is kept, so the data-section CRC costs no second
+    pass. Memory is one window plus the record being read.
+    """
+
+    BLOCK = 1 << 20
+
+    def __init__(self, f, size: int):
+        self.f, self.size = f, size
+        self.base = 0
+        self.buf = bytearray()
+        self.crc = 0
+
+    def _fill(self, end: int) -> None:
+        have = self.base + len(self.buf)
+        if end <= have:
+            return
+        want = min(self.size, max(end, have + self.BLOCK)) - have
+        while want > 0:
+            block = self.f.read(want)
+            if not block:
+                raise _Shrunk(self.base + len(self.buf))
+            self.buf += block
+            want -= len(block)
+
+    def read(self, p: int, n: int) -> bytes:
+        """Return the ``n`` bytes at offset ``p`` (fewer at the end of the file)."""
+        n = max(0, min(n, self.size - p))
+        self._fill(p + n)
+        i = p - self.base
+        return bytes(self.buf[i:i + n])
+
+    def byte(self, p: int) -> int:
+        """Return the byte at offset ``p``."""
+        self._fill(p + 1)
+        return self.buf[p - self.base]
+
+    def release(self, p: int, force: bool = False) -> None:
+        """Forget the bytes before ``p`` (after adding them to the running CRC)."""
+        k = p - self.base
+        if k <= 0 or (k < self.BLOCK and not force):
+            return
+        self._fill(p)
+        self.crc = zlib.crc32(memoryview(self.buf)[:k], self.crc)
+        del self.buf[:k]
+        self.base = p
+
+    def crc_before(self, p: int) -> int:
+        """Return the CRC-32 of the bytes before offset ``p``."""
+        self.release(p, force=True)
+        return self.crc
+
+    def crc_of(self, start: int, end: int) -> int:
+        """Return the CRC-32 of the bytes [start, end), read again in blocks if need be."""
+        if start >= self.base:
+            return zlib.crc32(self.read(start, end - start))
+        crc, p = 0, start
+        while p < end:
+            block = os.pread(self.f.fileno(), min(self.BLOCK, end - p), p)
+            if not block:
+                raise _Shrunk(p)
+            crc = zlib.crc32(block, crc)
+            p += len(block)
+        return crc
+
+    def window(self, p: int, n: int) -> bytes:
+        """Return a copy of up to ``n`` bytes at ``p`` and forget what lies before ``p``."""
+        self.release(p)
+        return self.read(p, n)
+
+
+_CANDIDATE = re.compile(bytes([ord('['), CHUNK, SCHEMA, CHANNEL, ord(']')]))
+
+
 class Scanner:
     """Scan one file: iterate :meth:`records` (Schema, Channel, Message); then :attr:`health`.
 
     Messages are yielded in file order once their channel is known; those whose channel
-    comes later (e.g. only in the summary) are yielded at the end of the file.
+    comes later (e.g. only in the summary) are yielded at the end of the file. The file is
+    read forward once (plus its summary again, for the summary CRC), in bounded memory;
+    the search for the next record after damage is linear in the bytes it skips.
     """
 
     def __init__(self, path: str):
@@ -214,27 +306,31 @@ class Scanner:
         """Yield the readable records, past damaged parts."""
         h = self.health
         try:
-            h.size = os.path.getsize(self.path)
-        except OSError as exc:
-            h.damage.append(Damage(0, f'cannot read: {exc.strerror}'))
+            fd = open_regular(self.path)
+        except InputFileError as exc:
+            h.damage.append(Damage(0, f'cannot read: {exc}'))
             return
-        if h.size == 0:
-            h.damage.append(Damage(0, 'empty file'))
-            return
-        with open(self.path, 'rb') as f:
-            buf = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+        with os.fdopen(fd, 'rb') as f:
+            h.size = os.fstat(f.fileno()).st_size
+            if h.size == 0:
+                h.damage.append(Damage(0, 'empty file'))
+                return
+            src = _Source(f, h.size)
             try:
-                yield from self._scan(buf)
-            finally:
-                buf.close()
+                yield from self._scan(src)
+            except _Shrunk as exc:
+                self._damage(exc.size, f'the file got shorter while it was read ({h.size} '
+                             f'bytes when it was opened, {exc.size} then): read up to there')
+            except OSError as exc:
+                self._damage(src.base, f'cannot read on: {exc.strerror}')
 
     def _damage(self, offset: int, what: str) -> None:
         self.health.damage.append(Damage(offset, what))
 
-    def _scan(self, buf) -> Iterator:
+    def _scan(self, src: _Source) -> Iterator:
         h = self.health
-        size = len(buf)
-        h.magic_ok = bytes(buf[:8]) == MAGIC
+        size = src.size
+        h.magic_ok = src.read(0, 8) == MAGIC
         if not h.magic_ok:
             self._damage(0, 'bad magic (not the MCAP start bytes)' if size >= 8
                          else 'file shorter than the MCAP magic')
@@ -242,13 +338,15 @@ class Scanner:
         p = 8
         data_end_seen = False
         while p < size:
+            src.release(p)
             if p + 9 > size:
                 self._damage(p, f'truncated: {size - p} bytes of a record header at the end')
                 h.skipped_bytes += size - p
                 break
-            op = buf[p]
-            n = _U64.unpack_from(buf, p + 1)[0]
-            a, b = p + 9, p + 9 + n
+            head = src.read(p, 9)
+            op = head[0]
+            n = _U64.unpack_from(head, 1)[0]
+            b = p + 9 + n
             if op == 0 or op > _MAX_OPCODE or b > size:
                 if b > size and 0 < op <= _MAX_OPCODE and op in (CHUNK, SCHEMA, CHANNEL,
                                                                  MESSAGE):
@@ -256,7 +354,7 @@ class Scanner:
                             'or its length is damaged)')
                 else:
                     what = f'unreadable record (opcode {op}, length {n})'
-                q = self._resync(buf, p + 1)
+                q = self._resync(src, p + 1)
                 self._damage(p, what + (f'; skipped {q - p} bytes to the next readable '
                                         'record' if q < size else ''))
                 h.skipped_bytes += q - p
@@ -265,8 +363,9 @@ class Scanner:
             try:
                 if op == CHUNK:
                     h.chunks += 1
+                    rec = src.read(p, 9 + n)
                     try:
-                        recs = _inner(_chunk_records(buf, a, b))
+                        recs = _inner(_chunk_records(rec, 9, len(rec)))
                     except _Bad as exc:
                         h.chunks_bad += 1
                         h.skipped_bytes += b - p
@@ -277,19 +376,21 @@ class Scanner:
                         yield from self._record(r, pending)
                 elif op in (SCHEMA, CHANNEL, MESSAGE):
                     parse = {SCHEMA: _schema, CHANNEL: _channel, MESSAGE: _message}[op]
-                    yield from self._record(parse(buf, a, b), pending)
+                    rec = src.read(p, 9 + n)
+                    yield from self._record(parse(rec, 9, len(rec)), pending)
                 elif op == DATA_END:
                     data_end_seen = True
-                    crc = _U32.unpack_from(buf, a)[0] if n >= 4 else 0
-                    if crc and zlib.crc32(buf[:p]) != crc:
+                    body = src.read(p + 9, min(n, 4))
+                    crc = _U32.unpack_from(body, 0)[0] if len(body) >= 4 else 0
+                    if crc and src.crc_before(p) != crc:
                         self._damage(p, 'data section CRC mismatch (the damage listed '
                                      'before, or bytes changed outside the chunks)')
                 elif op == FOOTER:
-                    self._footer(buf, p, a, b)
+                    self._footer(src, p, p + 9, b)
                     p = b
                     break
             except _Bad as exc:
-                q = self._resync(buf, p + 1)
+                q = self._resync(src, p + 1)
                 self._damage(p, f'unreadable record ({exc}); skipped {q - p} bytes')
                 h.skipped_bytes += q - p
                 p = q
@@ -324,51 +425,80 @@ class Scanner:
                 self.schemas[r.id] = r
                 yield r
 
-    def _footer(self, buf, p: int, a: int, b: int) -> None:
+    def _footer(self, src: _Source, p: int, a: int, b: int) -> None:
         h = self.health
         if b - a < 20:
             self._damage(p, 'footer too short')
             return
-        start, _offsets, crc = struct.unpack_from('<QQI', buf, a)
-        end_magic = bytes(buf[b:b + 8]) == MAGIC
+        start, _offsets, crc = struct.unpack_from('<QQI', src.read(a, 20))
+        end_magic = src.read(b, 8) == MAGIC
         if not end_magic:
             self._damage(b, 'bad magic at the end of the file')
-        if start and crc and zlib.crc32(buf[start:a + 16]) != crc:
+        if start and crc and (start > a or src.crc_of(start, a + 16) != crc):
             self._damage(start, 'summary CRC mismatch')
         h.has_summary = bool(start) and end_magic
 
-    def _resync(self, buf, p: int) -> int:
-        """Offset of the next record that checks out (a chunk, schema or channel)."""
-        size = len(buf)
-        while True:
-            cands = [i for i in (buf.find(bytes([op]), p) for op in (CHUNK, SCHEMA, CHANNEL))
-                     if i >= 0]
-            if not cands:
-                return size
-            q = min(cands)
-            if self._plausible(buf, q):
-                return q
-            p = q + 1
+    def _resync(self, src: _Source, p: int) -> int:
+        """Offset of the next record that checks out (a chunk, schema or channel).
+
+        Block by block: every byte that could start one is looked at once, with its
+        length first, so the search is linear in the bytes it skips.
+        """
+        size = src.size
+        while p < size:
+            block = src.window(p, _Source.BLOCK + 9)
+            for m in _CANDIDATE.finditer(block, 0, _Source.BLOCK):
+                i = m.start()
+                if i + 9 > len(block):
+                    break
+                q = p + i
+                n = _U64.unpack_from(block, i + 1)[0]
+                if n >= 4 and q + 9 + n <= size and self._plausible(src, q):
+                    return q
+            p += _Source.BLOCK
+        return size
 
     @staticmethod
-    def _plausible(buf, q: int) -> bool:
-        size = len(buf)
+    def _plausible(src: _Source, q: int) -> bool:
+        """Tell whether a record starts at ``q``: its fields first, its content only then.
+
+        The checks of the fixed fields cost a few bytes, so a file full of bytes that
+        look like opcodes is searched in linear time; a chunk's content (decompression,
+        CRC) is read only once its header is consistent with its length.
+        """
+        size = src.size
         if q + 9 > size:
             return False
-        op = buf[q]
-        n = _U64.unpack_from(buf, q + 1)[0]
-        a, b = q + 9, q + 9 + n
-        if b > size or n < 4:
+        head = src.read(q, 9)
+        op = head[0]
+        n = _U64.unpack_from(head, 1)[0]
+        if q + 9 + n > size or n < 4:
             return False
         try:
             if op == CHUNK:
-                _chunk_records(buf, a, b)
+                fixed = src.read(q, 9 + min(n, 28 + 4 + 16))
+                if len(fixed) < 9 + 32:
+                    return False
+                (clen,) = _U32.unpack_from(fixed, 9 + 28)
+                if clen > 16 or 9 + 32 + clen + 8 > 9 + n:
+                    return False
+                tail = src.read(q + 9 + 32 + clen, 8)
+                if len(tail) < 8 or 32 + clen + 8 + _U64.unpack_from(tail, 0)[0] != n:
+                    return False
+                rec = src.read(q, 9 + n)
+                _chunk_records(rec, 9, len(rec))
             elif op == SCHEMA:
-                s = _schema(buf, a, b)
+                rec = src.read(q, 9 + min(n, 1 << 16))
+                if len(rec) < 9 + n:
+                    return False
+                s = _schema(rec, 9, len(rec))
                 return bool(s.name) and s.encoding in ('ros2msg', 'ros2idl', 'jsonschema',
                                                        'protobuf', 'flatbuffer', '')
             else:
-                c = _channel(buf, a, b)
+                rec = src.read(q, 9 + min(n, 1 << 16))
+                if len(rec) < 9 + n:
+                    return False
+                c = _channel(rec, 9, len(rec))
                 return c.topic.startswith('/') and bool(c.message_encoding)
         except (_Bad, struct.error):
             return False

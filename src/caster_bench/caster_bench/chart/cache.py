@@ -77,7 +77,8 @@ class ResultCache:
             self._load(self._path)
 
     def _load(self, path: Path) -> None:
-        with open(path, 'rb') as f:
+        from caster_sim.user_files import open_regular
+        with os.fdopen(open_regular(path, 'the chart cache'), 'rb') as f:
             for line in f:
                 if not line.endswith(b'\n'):
                     self.torn_lines += 1   # a write cut off by a crash: that point is lost

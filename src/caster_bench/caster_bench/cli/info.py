@@ -18,6 +18,7 @@ import argparse
 import datetime as _dt
 import json
 import os
+import sys
 
 DAMAGED = 3
 
@@ -42,7 +43,10 @@ def _size(n: int) -> str:
 
 
 def _when(ns: int) -> str:
-    t = _dt.datetime.fromtimestamp(ns / 1e9)
+    try:
+        t = _dt.datetime.fromtimestamp(ns / 1e9)
+    except (OverflowError, OSError, ValueError):     # a log time no calendar holds
+        return f'{ns} ns (not a date)'
     return f'{t:%b %d %Y %H:%M:%S}.{int(ns % 10**9):09d} ({ns / 1e9:.9f})'
 
 
@@ -53,16 +57,24 @@ CLOCK_TOPIC = '/clock'
 def describe(bag) -> dict:
     """Everything `info` prints, from an opened :class:`caster_bench.bag.reader.Bag`."""
     from .. import sample_loss
+    from ..bag.payloads import CLOCK_TYPE, DECODE_ERRORS, Undecodable, check
     imu: dict[str, tuple[list, list]] = {}
     clock: list[int] = []
+    undecodable = Undecodable()
 
     def collect(m, ch, sc):
-        if sc is not None and sc.name == IMU_TYPE:
-            seq, st = imu.setdefault(ch.topic, ([], []))
-            seq.append(m.sequence)
-            st.append(sample_loss.stamp_ns(m.data))
-        elif ch.topic == CLOCK_TOPIC:
-            clock.append(sample_loss.stamp_ns(m.data))
+        type_name = sc.name if sc is not None else ''
+        try:
+            check(type_name, m.data)
+            if type_name == IMU_TYPE:
+                stamp = sample_loss.stamp_ns(m.data)
+                seq, st = imu.setdefault(ch.topic, ([], []))
+                seq.append(m.sequence)
+                st.append(stamp)
+            elif ch.topic == CLOCK_TOPIC and type_name == CLOCK_TYPE:
+                clock.append(sample_loss.stamp_ns(m.data))
+        except DECODE_ERRORS as exc:
+            undecodable.add(ch.topic, type_name, exc)
 
     bag.scan(collect)
     losses = {t: sample_loss.count(seq, st, clock[-1] if clock else None, bool(clock))
@@ -71,7 +83,7 @@ def describe(bag) -> dict:
     start, end = bag.time_range()
     meta = bag.metadata or {}
     custom = meta.get('custom_data') if isinstance(meta.get('custom_data'), dict) else {}
-    problems = bag.problems()
+    problems = bag.problems() + undecodable.problems()
     return {
         'bag': bag.path,
         'files': [os.path.basename(f) for f in bag.files],
@@ -87,7 +99,8 @@ def describe(bag) -> dict:
         'damage': problems,
         'chunks': sum(h.chunks for h in bag.health.values()),
         'chunks_damaged': sum(h.chunks_bad for h in bag.health.values()),
-        'recover_would_help': bool(problems) and not bag.unusable,
+        # recover saves what the files hold; it cannot make a message decode
+        'recover_would_help': bool(bag.problems()) and not bag.unusable,
         'imu_loss': {t: loss.as_dict() for t, loss in losses.items()},
         'imu_loss_text': {t: loss.describe() for t, loss in losses.items()},
         'custom_data': custom,
@@ -101,11 +114,11 @@ def info(args) -> int:
         bag = Bag(args.bag)
         d = describe(bag)
     except BagInputError as exc:
-        print(f'caster-bench info: error: {exc}', flush=True)
+        print(f'caster-bench info: error: {exc}', file=sys.stderr, flush=True)
         return 2
     if bag.unusable:
         print(f'caster-bench info: error: {args.bag}: nothing readable ('
-              + '; '.join(d['damage'][:3]) + ')', flush=True)
+              + '; '.join(d['damage'][:3]) + ')', file=sys.stderr, flush=True)
         return 2
     code = DAMAGED if d['damage'] else 0
     if args.json:

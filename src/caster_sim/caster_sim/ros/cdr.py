@@ -202,15 +202,36 @@ def torque_template(frame_id: str = SWIVEL_FRAME) -> CdrTemplate:
 
 # --- decoding --------------------------------------------------------------------------------
 
-def _layout(data: bytes) -> tuple[str, int, int, int]:
+class CdrError(ValueError):
+    """Bytes that are not the CDR of the message asked for (too short, another encoding)."""
+
+
+# CDR representation identifiers of the 4-byte encapsulation header: plain XCDR1, big or
+# little endian (what rmw_fastrtps sends); anything else has another layout.
+_ENCAPSULATION = {b'\x00\x00': '>', b'\x00\x01': '<'}
+_IMU_DOUBLES = 4 + 9 + 3 + 9 + 3 + 9
+
+
+def _layout(data: bytes, doubles: int = 0) -> tuple[str, int, int, int]:
     """Return the layout of a CDR-encoded message that starts with a std_msgs/Header.
 
     That is (byte order, header.stamp sec, nanosec, offset of the first 8-aligned double
     after the header); XCDR1, little or big endian after the 4-byte encapsulation header.
+    ``doubles``: the number of doubles that must follow the header. Anything else is a
+    CdrError saying why.
     """
-    e = '<' if data[1] == 1 else '>'
+    if len(data) < 16:
+        raise CdrError(f'{len(data)} bytes, too short for a message with a header')
+    e = _ENCAPSULATION.get(bytes(data[:2]))
+    if e is None:
+        raise CdrError(f'encapsulation 0x{bytes(data[:2]).hex()} is not plain CDR '
+                       '(0x0000 or 0x0001)')
     sec, nsec, flen = struct.unpack_from(e + 'iII', data, 4)
-    return e, sec, nsec, 4 + ((12 + flen + 7) & ~7)
+    at = 4 + ((12 + flen + 7) & ~7)
+    if flen > len(data) or at + 8 * doubles > len(data):
+        raise CdrError(f'{len(data)} bytes, too short for its header (frame_id of {flen} '
+                       f'bytes) and {doubles} numbers')
+    return e, sec, nsec, at
 
 
 def header_stamp_ns(data: bytes) -> int:
@@ -221,7 +242,7 @@ def header_stamp_ns(data: bytes) -> int:
 
 def imu_stamp_accel(data: bytes) -> tuple[float, float]:
     """(header.stamp [s], linear_acceleration.y [m/s^2]) of a CDR-encoded Imu."""
-    e, sec, nsec, at = _layout(data)
+    e, sec, nsec, at = _layout(data, _IMU_DOUBLES)
     return sec + nsec * 1e-9, struct.unpack_from(e + 'd', data, at + 8 * _IMU_ACCEL + 8)[0]
 
 
@@ -231,20 +252,20 @@ def imu_stamp_vectors(data: bytes) -> tuple[float, tuple, tuple]:
     That is (header.stamp [s], angular_velocity (x, y, z) [rad/s], linear_acceleration
     (x, y, z) [m/s^2]).
     """
-    e, sec, nsec, at = _layout(data)
+    e, sec, nsec, at = _layout(data, _IMU_DOUBLES)
     return (sec + nsec * 1e-9, struct.unpack_from(e + '3d', data, at + 8 * _IMU_GYRO),
             struct.unpack_from(e + '3d', data, at + 8 * _IMU_ACCEL))
 
 
 def imu_yaw_rate(data: bytes) -> tuple[int, float]:
     """(header.stamp [ns], angular_velocity.z [rad/s]) of a CDR-encoded Imu."""
-    e, sec, nsec, at = _layout(data)
+    e, sec, nsec, at = _layout(data, _IMU_DOUBLES)
     return (sec * 1_000_000_000 + nsec,
             struct.unpack_from(e + 'd', data, at + 8 * (_IMU_GYRO + 2))[0])
 
 
 def torque_command(data: bytes) -> tuple[int, float]:
     """(header.stamp [ns], wrench.torque.z [N m]) of a CDR-encoded WrenchStamped."""
-    e, sec, nsec, at = _layout(data)
+    e, sec, nsec, at = _layout(data, 6)
     return (sec * 1_000_000_000 + nsec,
             struct.unpack_from(e + 'd', data, at + 8 * (_WRENCH_TORQUE + 2))[0])
