@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -141,8 +140,12 @@ def _reading(engine: SweepEngine, overrides: dict) -> tuple[list[dict], dict]:
 
 
 def build_report(engine: SweepEngine, bench: list[dict] | None = None,
-                 figures_dir: Path | None = None) -> Report:
-    """Compute every figure of the report (see the module doc)."""
+                 figures=None) -> Report:
+    """Compute every figure of the report (see the module doc).
+
+    ``figures``: the :class:`caster_bench.outputs.OutputFolder` the figures go to (None:
+    no figures).
+    """
     rep = Report(bench=bench)
     for name, overrides in READINGS.items():
         rep.readings[name], rep.step_checks[name] = _reading(engine, overrides)
@@ -152,16 +155,16 @@ def build_report(engine: SweepEngine, bench: list[dict] | None = None,
                   SMALL_HIT_AT * c['hit_persistence_speed_mps']) for c in small], SMALL_HIT))]
     for c in rep.cases:
         case, occ = c['case'], c['occurrence_speed_mps']
-        if figures_dir is not None and case in FIG_CASES and occ:
+        if figures is not None and case in FIG_CASES and occ:
             params = CasterParams.from_case(case)
             run = _run_metrics(params, min(ABOVE * occ, SPEED_MAX_MPS))
             tr = run['traj']
             name = f'fig{9 + FIG_CASES.index(case) + 1}_case{case}.png'
             plot_lateral_acceleration(
-                tr.t, tr.a_lateral, figures_dir / name,
+                tr.t, tr.a_lateral, figures.path / name,
                 f'Case {case} (e = {1000 * params.eccentric_length:.0f} mm), '
                 f"v = {run['speed_mps']:.2f} m/s: simulation", t_hit=0.5,
-                threshold=shimmy.THRESHOLD_MPS2)
+                threshold=shimmy.THRESHOLD_MPS2, folder=figures)
             rep.figures[f'case{case}'] = name
     for name, values in SENSITIVITY.items():
         rows = _chart(engine, SENSITIVITY_CASES, [(name, values)]).designs
@@ -173,13 +176,13 @@ def build_report(engine: SweepEngine, bench: list[dict] | None = None,
                 'persistence_speed_mps', 'hit_persistence_speed_mps', 'bistable_band',
                 'occurrence_is_slow_decay')},
             'common': cyc} for r, cyc in zip(rows, common)]
-    if figures_dir is not None:
-        rep.figures['fig13'] = _plot_fig13(rep, figures_dir / 'fig13_occurrence_speed.png')
-        rep.figures['trends'] = _plot_trends(rep, figures_dir / 'trends_eccentric_length.png')
+    if figures is not None:
+        rep.figures['fig13'] = _plot_fig13(rep, figures, 'fig13_occurrence_speed.png')
+        rep.figures['trends'] = _plot_trends(rep, figures, 'trends_eccentric_length.png')
     return rep
 
 
-def _plot_fig13(rep: Report, path: Path) -> str:
+def _plot_fig13(rep: Report, figures, name: str) -> str:
     series = []
     styles = (('o-r', 'v--r'), ('o-g', 'v--g'))
     for (name, rows), (o_fmt, p_fmt) in zip(rep.readings.items(), styles):
@@ -195,8 +198,9 @@ def _plot_fig13(rep: Report, path: Path) -> str:
                        [(bench.get(c['case']) or {}).get('occurrence_speed_mps')
                         for c in rep.cases], 'sb'))
     plot_occurrence_speeds([c['eccentric_length_m'] for c in rep.cases],
-                           [c['critical_speed_mps'] for c in rep.cases], series, path)
-    return path.name
+                           [c['critical_speed_mps'] for c in rep.cases], series,
+                           figures.path / name, folder=figures)
+    return name
 
 
 def _along(c: dict, k: int, key: str):
@@ -204,7 +208,7 @@ def _along(c: dict, k: int, key: str):
     return c['along'][k].get(key) if len(c['along']) > k else None
 
 
-def _plot_trends(rep: Report, path: Path) -> str:
+def _plot_trends(rep: Report, figures, name: str) -> str:
     e = [1000 * c['eccentric_length_m'] for c in rep.cases]
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(9.5, 3.6), dpi=120)
     for name, rows in rep.readings.items():
@@ -221,7 +225,7 @@ def _plot_trends(rep: Report, path: Path) -> str:
         ax.set_xlabel('eccentric length [mm]')
         ax.grid(alpha=0.3)
         ax.legend(fontsize=6)
-    return save_figure(fig, path).name
+    return save_figure(fig, figures.path / name, folder=figures).name
 
 
 def _f(x, fmt='{:.2f}', none='-'):

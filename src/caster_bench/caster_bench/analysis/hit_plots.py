@@ -7,7 +7,8 @@ responses.
 from __future__ import annotations
 
 import math
-import os
+import re
+from pathlib import Path
 
 import numpy as np
 
@@ -23,12 +24,22 @@ def _verdict_text(h: HitAnalysis) -> str:
     return s
 
 
-def plot_hits(rec: Recording, hits: list[HitAnalysis], out_dir: str) -> list[str]:
-    """Write ``hit_NN.png`` per hit and ``spectrum.png``; returns the paths."""
+def plot_names(folder) -> list[str]:
+    """Return the names plot_hits may write that exist in ``folder`` (and spectrum.png)."""
+    return ['spectrum.png'] + sorted(p.name for p in Path(folder).glob('hit_*.png')
+                                     if re.fullmatch(r'hit_\d{2,}\.png', p.name))
+
+
+def plot_hits(rec: Recording, hits: list[HitAnalysis], folder) -> list[str]:
+    """Write ``hit_NN.png`` per hit and ``spectrum.png``; returns the paths.
+
+    ``folder``: the :class:`caster_bench.outputs.OutputFolder` of ``--plot`` (an earlier
+    analysis's plots there are replaced, no other file).
+    """
     # matplotlib (slow to import) only when plotting; ..figures selects the Agg backend
     from ..figures import plt, save_figure
 
-    os.makedirs(out_dir, exist_ok=True)
+    out_dir = folder.path
     paths = []
     for h in hits:
         t, a = response(rec, h)
@@ -56,8 +67,8 @@ def plot_hits(rec: Recording, hits: list[HitAnalysis], out_dir: str) -> list[str
         zoom.set_xlabel('time after the hit [s] (first 0.5 s)')
         zoom.set_ylabel('[m/s²]')
         zoom.grid(True, lw=0.3)
-        paths.append(str(save_figure(fig, os.path.join(out_dir, f'hit_{h.index:02d}.png'),
-                                     dpi=110)))
+        paths.append(str(save_figure(fig, out_dir / f'hit_{h.index:02d}.png', dpi=110,
+                                     folder=folder)))
 
     fig, ax = plt.subplots(figsize=(8, 3.6))
     for h in hits:
@@ -80,5 +91,5 @@ def plot_hits(rec: Recording, hits: list[HitAnalysis], out_dir: str) -> list[str
     ax.grid(True, which='both', lw=0.3)
     if hits:
         ax.legend(fontsize=7)
-    paths.append(str(save_figure(fig, os.path.join(out_dir, 'spectrum.png'), dpi=110)))
+    paths.append(str(save_figure(fig, out_dir / 'spectrum.png', dpi=110, folder=folder)))
     return paths

@@ -14,6 +14,7 @@ combination of the --param values).
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import time
@@ -25,6 +26,7 @@ from caster_sim.physics.closed_loop import loop_critical_speed
 from caster_sim.physics.cycle import H_MAX_CYCLE
 from caster_sim.physics.stability import critical_speed
 
+from ..outputs import OutputFolder
 from .designs import PEAK, Design, DesignGrid, Pulse
 from .speed_search import (HitPersistenceSearch, OccurrenceSearch, PersistenceSearch,
                            hit_size_bands, run_searches)
@@ -275,19 +277,18 @@ def point_rows(result: ChartResult) -> list[dict]:
     return out
 
 
-def _write_csv(path: Path, rows: list[dict]) -> None:
+def _csv_text(rows: list[dict]) -> str:
     cols: list[str] = []
     for r in rows:
         for k in r:
             if k not in cols:
                 cols.append(k)
-    tmp = path.with_suffix(path.suffix + '.tmp')
-    with open(tmp, 'w', newline='') as f:
-        w = csv.writer(f)
-        w.writerow(cols)
-        for r in rows:
-            w.writerow([_cell(r.get(c)) for c in cols])
-    tmp.replace(path)
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(cols)
+    for r in rows:
+        w.writerow([_cell(r.get(c)) for c in cols])
+    return buf.getvalue()
 
 
 def _json_safe(x):
@@ -300,28 +301,36 @@ def _json_safe(x):
     return x
 
 
+#: The files of a chart in its --out folder.
+CHART_FILES = ('chart_points.csv', 'chart_designs.csv', 'chart.json', 'chart.png')
+
+
+def output_folder(out_dir) -> OutputFolder:
+    """Return the chart's --out folder (its own earlier files are replaced, no other)."""
+    return OutputFolder(out_dir, '--out', 'chart')
+
+
 def write_outputs(result: ChartResult, out_dir, plot: bool = True) -> dict[str, str]:
     """Write chart_points.csv, chart_designs.csv, chart.json (and chart.png) into ``out_dir``.
 
-    Each file is written to a temporary name and then moved into place. Return the paths by
-    kind.
+    Each file is written whole (caster_bench.outputs); a file of the same name that is not
+    an earlier chart's is refused before any is written. Return the paths by kind.
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    folder = output_folder(out_dir)
+    folder.check(CHART_FILES if plot else CHART_FILES[:3])
+    out = folder.path
     files = {'points_csv': out / 'chart_points.csv', 'designs_csv': out / 'chart_designs.csv',
              'json': out / 'chart.json'}
-    _write_csv(files['points_csv'], point_rows(result))
-    _write_csv(files['designs_csv'], result.designs)
+    folder.write_text('chart_points.csv', _csv_text(point_rows(result)))
+    folder.write_text('chart_designs.csv', _csv_text(result.designs))
     doc = _json_safe({**result.summary(), 'points': point_rows(result)})
-    tmp = files['json'].with_suffix('.json.tmp')
-    tmp.write_text(json.dumps(doc, indent=1, allow_nan=False) + '\n')
-    tmp.replace(files['json'])
+    folder.write_text('chart.json', json.dumps(doc, indent=1, allow_nan=False) + '\n')
     if plot:
-        files['plot'] = plot_chart(result, out / 'chart.png')
+        files['plot'] = plot_chart(result, out / 'chart.png', folder)
     return {k: str(v) for k, v in files.items()}
 
 
-def plot_chart(result: ChartResult, path) -> Path:
+def plot_chart(result: ChartResult, path, folder: OutputFolder | None = None) -> Path:
     """Plot eccentric length [mm] x speed [m/s] to ``path``; return the path.
 
     Shimmy cells shaded (the ten-second criterion), the linear critical speed, the
@@ -425,4 +434,4 @@ def plot_chart(result: ChartResult, path) -> Path:
     for ax in list(axes.flat)[n:]:
         ax.set_visible(False)
     fig.suptitle('Design chart: shimmy of the caster (Ioi et al. model)', fontsize=10)
-    return save_figure(fig, path)
+    return save_figure(fig, path, folder=folder)

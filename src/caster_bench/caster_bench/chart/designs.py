@@ -21,7 +21,7 @@ import numpy as np
 
 from caster_sim.physics.inputs import PULSE_SPECS, HalfSinePulse
 from caster_sim.physics.params import (SPECS, TABLE_II, CasterParams, ParameterError,
-                                       ParamSpec, check_speed)
+                                       ParamSpec, check_speed, value_text)
 
 PEAK = 'peak'
 #: Names --param accepts: the physical parameters except the chart's own axis, plus peak.
@@ -38,6 +38,7 @@ E_MIN, E_MAX = float(_E_TABLE[0]), float(_E_TABLE[-1])
 # result records. 4 kB per point is the bound used to refuse a grid.
 BYTES_PER_POINT = 4096
 MAX_MEMORY_FRACTION = 0.5   # of the memory available when the chart starts
+MAX_RANGE_POINTS = 10_000   # values of one START:STOP:N range (before any grid is built)
 
 
 def table_ii_case(e: float) -> int | None:
@@ -118,6 +119,9 @@ def parse_values(text: str, what: str) -> list[float]:
     text = text.strip()
     if not text:
         raise ParameterError(f'{what}: the list is empty; give at least one value')
+    if text.count(',') >= MAX_RANGE_POINTS:
+        raise ParameterError(f'{what}: {text.count(",") + 1} values, more than '
+                             f'{MAX_RANGE_POINTS}')
     out = []
     for item in text.split(','):
         item = item.strip()
@@ -142,12 +146,17 @@ def parse_range(text: str, what: str, geometric: bool) -> list[float]:
         except ValueError:
             raise ParameterError(f'{what}={text!r}: a range is START:STOP:N with a whole N') \
                 from None
-        if n < 1:
-            raise ParameterError(f'{what}={text!r}: N={n} must be at least 1')
-        if not hi > lo and n > 1:
-            raise ParameterError(f'{what}={text!r}: STOP={hi:g} must be above START={lo:g}')
+        if not 2 <= n <= MAX_RANGE_POINTS:
+            raise ParameterError(f'{what}={text!r}: N={n} is outside [2, {MAX_RANGE_POINTS}] '
+                                 '(one value: give it alone, without START:STOP:N)')
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            raise ParameterError(f'{what}={text!r}: START and STOP must be finite')
+        if not hi > lo:
+            raise ParameterError(f'{what}={text!r}: STOP={value_text(hi)} must be above '
+                                 f'START={value_text(lo)}')
         if geometric and lo <= 0.0:
-            raise ParameterError(f'{what}={text!r}: START={lo:g} must be > 0 (geometric)')
+            raise ParameterError(f'{what}={text!r}: START={value_text(lo)} must be > 0 '
+                                 '(geometric)')
         values = np.geomspace(lo, hi, n) if geometric else np.linspace(lo, hi, n)
         return [float(v) for v in values]
     return parse_values(text, what)
@@ -159,9 +168,11 @@ def check_sorted(values: list[float], what: str) -> list[float]:
         raise ParameterError(f'{what}: the list is empty; give at least one value')
     for a, b in zip(values, values[1:]):
         if not b > a:
+            shown = ', '.join(value_text(v) for v in values[:20]) + (
+                ', ...' if len(values) > 20 else '')
             raise ParameterError(
-                f'{what} must increase strictly: {b:g} follows {a:g} '
-                f"(in {', '.join(f'{v:g}' for v in values)})")
+                f'{what} must increase strictly: {value_text(b)} follows {value_text(a)} '
+                f'(in {shown})')
     return values
 
 

@@ -28,6 +28,7 @@ import numpy as np
 from caster_sim.physics import hopf
 from caster_sim.physics.design import SPEED, Design
 
+from ..outputs import OutputFolder
 from . import inverse
 
 
@@ -146,23 +147,26 @@ def _edges(intervals, y: Axis) -> list[float]:
     return out
 
 
-def write_map(res: MapResult, out_dir, plot: bool = True) -> dict[str, str]:
-    """Write map.json (and map.png) into ``out_dir``, each through a temporary file.
+#: The files of a map in its --out folder.
+MAP_FILES = ('map.json', 'map.png')
 
+
+def write_map(res: MapResult, out_dir, plot: bool = True) -> dict[str, str]:
+    """Write map.json (and map.png) into ``out_dir``, each whole (caster_bench.outputs).
+
+    A file of the same name that is not an earlier map's is refused before any is written.
     Return the paths by kind.
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    files = {'json': out / 'map.json'}
-    tmp = files['json'].with_suffix('.json.tmp')
-    tmp.write_text(json.dumps(res.as_json(), allow_nan=False) + '\n')
-    tmp.replace(files['json'])
+    folder = OutputFolder(out_dir, '--out', 'chart')
+    folder.check(MAP_FILES if plot else MAP_FILES[:1])
+    files = {'json': folder.write_text('map.json',
+                                       json.dumps(res.as_json(), allow_nan=False) + '\n')}
     if plot:
-        files['plot'] = plot_map(res, out / 'map.png')
+        files['plot'] = plot_map(res, folder.path / 'map.png', folder)
     return {k: str(v) for k, v in files.items()}
 
 
-def plot_map(res: MapResult, path) -> Path:
+def plot_map(res: MapResult, path, folder: OutputFolder | None = None) -> Path:
     """Contours of the critical speed (two variables) or the Hopf curve (with speed)."""
     from matplotlib.colors import LogNorm
 
@@ -218,4 +222,4 @@ def plot_map(res: MapResult, path) -> Path:
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=7, loc='best', framealpha=0.9)
     ax.set_title('critical speed map (linear: Hopf continuation)', fontsize=9)
-    return save_figure(fig, path)
+    return save_figure(fig, path, folder=folder)

@@ -225,13 +225,30 @@ def warm_up() -> None:
     simulate(CasterParams(), 1.0, 0.01, pulses=[])
 
 
-def _ignore_sigint() -> None:
+def _ignore_sigint(parent: int | None = None) -> None:
+    """Set a worker's signals: Ctrl-C is the parent's to handle; the worker dies with it.
+
+    SIGTERM gets its default action again (the parent's handler, inherited through fork,
+    would raise in the worker), and on Linux the worker is killed when the parent dies,
+    however it dies (SIGKILL too): no worker is left blocked on its queue.
+    """
     import signal
-    signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C is the parent's to handle
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)
+    if sys.platform.startswith('linux'):
+        import ctypes
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, signal.SIGKILL, 0, 0, 0)     # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+        if parent is not None and os.getppid() != parent:   # it died before the prctl
+            os._exit(1)
 
 
-def _worker_init() -> None:
-    _ignore_sigint()
+def _worker_init(parent: int | None = None) -> None:
+    _ignore_sigint(parent)
     warm_up()
 
 
@@ -281,11 +298,12 @@ class ProcessExecutor:
             import multiprocessing as mp
             if sys.platform.startswith('linux') and threading.active_count() == 1:
                 warm_up()
-                ctx, init = mp.get_context('fork'), _ignore_sigint
-            else:
-                ctx, init = mp.get_context('forkserver' if sys.platform != 'win32'
-                                           else 'spawn'), _worker_init
-            self._pool = ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=init)
+                ctx, init, parent = mp.get_context('fork'), _ignore_sigint, os.getpid()
+            else:               # the workers' parent is the fork server
+                ctx, init, parent = mp.get_context('forkserver' if sys.platform != 'win32'
+                                                   else 'spawn'), _worker_init, None
+            self._pool = ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=init,
+                                             initargs=(parent,))
         return self._pool
 
     def run(self, fn, chunks):

@@ -8,11 +8,16 @@ from __future__ import annotations
 
 import sys
 
-from caster_sim.physics.params import ParameterError, ParamSpec, check_speed
+from caster_sim.physics.params import SPEED_SPEC, ParameterError, ParamSpec, check_speed
 
-from ._common import print_json
+from ._common import number, print_json
 
 _POINTS = ParamSpec('1', 'grid points per axis', 2, 2000)
+#: The options only the map uses, and the chart's own that the map does not use.
+MAP_ONLY = ('x', 'y', 'points', 'speed', 'samples', 'case', 'params', 'set', 'mass_table')
+CHART_ONLY = ('eccentric_lengths', 'param', 'speeds', 'resolution', 'duration', 'threshold',
+              'no_persistence', 'benchmark_dask', 'damper_gain', 'damper_yaw_gain',
+              'damper_limit', 'damper_bandwidth', 'damper_delay')
 _SAMPLES = ParamSpec('1', 'sample columns of the nonlinear boundaries', 0, 200)
 
 
@@ -23,10 +28,11 @@ def add_arguments(p) -> None:
                    help='map mode: the x axis, a design variable (see caster-bench design)')
     p.add_argument('--y', default=None, metavar='NAME=LO:HI',
                    help="map mode: the y axis, a design variable or 'speed' [m/s]")
-    p.add_argument('--points', type=int, default=200, help='map mode: grid points per axis')
-    p.add_argument('--speed', type=float, default=None, metavar='V',
+    p.add_argument('--points', type=number('points', _POINTS, whole=True), default=200,
+                   help='map mode: grid points per axis')
+    p.add_argument('--speed', type=number('speed', SPEED_SPEC), default=None, metavar='V',
                    help='map mode without a speed axis: the speed of the boundaries [m/s]')
-    p.add_argument('--samples', type=int, default=7,
+    p.add_argument('--samples', type=number('samples', _SAMPLES, whole=True), default=7,
                    help='map mode: columns where the nonlinear boundaries are bisected (7; 0 '
                         'for the linear map only)')
     add_design_arguments(p)
@@ -34,13 +40,17 @@ def add_arguments(p) -> None:
 
 def run_map(args) -> int:
     """Run the map mode of ``caster-bench chart``; return the exit status."""
-    from caster_bench.chart.map2d import Axis, compute_map, write_map
+    from caster_bench.chart.map2d import MAP_FILES, Axis, compute_map, write_map
     from caster_bench.chart.sweep import SweepEngine
 
+    from ..outputs import OutputFolder
+    from ._common import given, refuse_unused
     from .chart import _executor, make_cache
     from .design import load_design, parse_span
     if not (args.x and args.y):
         raise ParameterError('a map needs both --x NAME=LO:HI and --y NAME=LO:HI')
+    refuse_unused(args, CHART_ONLY, 'by the map (--x, --y): give the design with --case, '
+                  '--params, --set')
     n = int(_POINTS.check('points', args.points))
     samples = int(_SAMPLES.check('samples', args.samples))
     design = load_design(args)
@@ -60,7 +70,13 @@ def run_map(args) -> int:
         figures = benchmark_map(design, x, y)
         print_json(figures) if args.json else print_map_benchmark(figures)
         return 0
+    if yv.name == 'speed' and speed is not None:
+        raise ParameterError('--speed is not used when an axis is the speed; leave it out')
     nonlinear = samples and (speed or yv.name == 'speed')
+    if given(args, 'samples') and samples and not nonlinear:
+        raise ParameterError('--samples needs --speed V (or the speed on an axis): without '
+                             'it the map is the linear one only')
+    OutputFolder(args.out, '--out', 'chart').check(MAP_FILES[:1] if args.no_plot else MAP_FILES)
     engine = SweepEngine(_executor(args), cache=make_cache(args)) if nonlinear else None
     try:
         res = compute_map(design, x, y, engine, speed, samples)

@@ -24,8 +24,12 @@ import json
 import math
 import sys
 
-from caster_sim.physics.params import ParamSpec
+import numpy as np
 
+from caster_sim.physics.params import ParameterError, ParamSpec, value_text
+
+from ..outputs import OutputFolder
+from ._common import number, output_dir
 from .info import DAMAGED
 from caster_sim.physics.shimmy import DURATION_S, THRESHOLD_MPS2, WINDOW_S
 
@@ -44,14 +48,19 @@ def register(subparsers) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('bag', metavar='BAG', help='bag directory (or one .mcap file)')
     p.add_argument('--json', action='store_true', help='one JSON object per hit, per line')
-    p.add_argument('--plot', metavar='DIR', default=None, help='write the plots to DIR')
-    p.add_argument('--threshold', type=float, default=THRESHOLD_MPS2, metavar='M/S2',
+    p.add_argument('--plot', metavar='DIR', default=None, type=output_dir,
+                   help='write the plots to DIR (hit_NN.png, spectrum.png; its own earlier '
+                   'plots there are replaced, no other file)')
+    p.add_argument('--threshold', type=number('threshold', _POSITIVE['threshold']),
+                   default=THRESHOLD_MPS2, metavar='M/S2',
                    help=f'criterion amplitude threshold (default {THRESHOLD_MPS2}, as the '
                    "detector's parameter)")
-    p.add_argument('--duration', type=float, default=DURATION_S, metavar='S',
+    p.add_argument('--duration', type=number('duration', _POSITIVE['duration']),
+                   default=DURATION_S, metavar='S',
                    help=f'criterion duration (default {DURATION_S})')
-    p.add_argument('--window', type=float, default=WINDOW_S, metavar='S',
-                   help=f'criterion amplitude window (default {WINDOW_S})')
+    p.add_argument('--window', type=number('window', _POSITIVE['window']), default=WINDOW_S,
+                   metavar='S', help=f'criterion amplitude window (default {WINDOW_S}), shorter '
+                   'than the duration')
     p.add_argument('--imu-topic', default='/caster/imu', help='default /caster/imu')
     p.set_defaults(func=analyze)
 
@@ -66,18 +75,29 @@ def _fmt(v, spec='{:.3f}'):
 
 def analyze(args) -> int:
     """Run ``caster-bench analyze``; return the exit status."""
-    for name, spec in _POSITIVE.items():
-        spec.check(name, getattr(args, name))
+    if not args.window < args.duration:
+        raise ParameterError(f'window={value_text(args.window)} s must be shorter than '
+                             f'duration={value_text(args.duration)} s (the amplitude window '
+                             "lies inside the criterion's duration)")
     from caster_sim.ros.contract import HIT_ACK_TOPIC
 
-    from ..analysis.hits import analyze_bag
+    from ..analysis.hit_plots import plot_names
+    from ..analysis.hits import analyze, load
     from ..bag.reader import BagInputError
+    plots = None
+    if args.plot is not None:
+        plots = OutputFolder(args.plot, '--plot', 'analyze')
+        plots.check(plot_names(plots.path))        # before the work, not after it
     try:
-        rec, hits = analyze_bag(args.bag, args.threshold, args.duration, args.window,
-                                imu_topic=args.imu_topic)
+        rec = load(args.bag, imu_topic=args.imu_topic)
     except BagInputError as exc:
         print(f'caster-bench analyze: error: {exc}', file=sys.stderr, flush=True)
         return 2
+    if rec.imu_t.size > 1 and args.window < float(np.median(np.diff(rec.imu_t))):
+        raise ParameterError(f'window={value_text(args.window)} s is shorter than one Imu '
+                             f'sample interval of the bag ({np.median(np.diff(rec.imu_t)):.3g} '
+                             's)')
+    hits = analyze(rec, args.threshold, args.duration, args.window)
     if not rec.imu_t.size:
         print(f'caster-bench analyze: error: {args.bag}: no {args.imu_topic} samples in the '
               'bag, nothing to analyze', file=sys.stderr, flush=True)
@@ -110,9 +130,9 @@ def analyze(args) -> int:
                   f'{h.samples} samples', flush=True)
             for n in h.notes:
                 print(f'  note: {n}', flush=True)
-    if args.plot:
+    if plots is not None:
         from ..analysis.hit_plots import plot_hits
-        for path in plot_hits(rec, hits, args.plot):
+        for path in plot_hits(rec, hits, plots):
             print(f'wrote {path}', file=sys.stderr if args.json else sys.stdout, flush=True)
     bad = [h for h in hits if h.agree is False]
     for h in bad:

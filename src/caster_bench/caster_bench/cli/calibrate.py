@@ -16,7 +16,8 @@ import os
 
 from caster_sim.physics.params import SPECS, SPEED_SPEC, ParameterError, ParamSpec
 
-from ._common import add_case, add_set, number, params_for, parse_set, print_json
+from ._common import (add_case, add_set, argument_type, distinct_outputs, input_file, number,
+                      output_file, params_for, parse_set, print_json)
 
 _WINDOW = ParamSpec('s', 'fitted window at the end of the record', 0.5, 600.0)
 
@@ -31,8 +32,9 @@ def register(sub) -> None:
     p.add_argument('--speed', type=number('speed', SPEED_SPEC), required=True,
                    help='roller speed of the record [m/s]')
     p.add_argument('--fit', required=True, metavar='K_Ay,mu_S[,K,c_A]',
+                   type=argument_type(fit_names),
                    help='comma-separated parameters to fit (any physical parameter)')
-    p.add_argument('--params', metavar='FILE.yaml',
+    p.add_argument('--params', metavar='FILE.yaml', type=input_file,
                    help="start values from a /**: parameter file (e.g. identify's c_A and "
                    'mu_theta); --set wins over it')
     add_set(p)
@@ -40,27 +42,35 @@ def register(sub) -> None:
                    help='Imu topic of a bag (default /caster/imu)')
     p.add_argument('--window', type=number('window', _WINDOW), default=4.0, metavar='S',
                    help='seconds at the end of the record that are fitted (default 4)')
-    p.add_argument('--write-params', metavar='FILE.yaml',
+    p.add_argument('--write-params', metavar='FILE.yaml', type=output_file(),
                    help='write the fitted values as a /**: parameter file (never over an '
                    'existing file)')
     p.add_argument('--json', action='store_true', help='print the result as JSON')
     p.set_defaults(func=run)
 
 
-def _params_file(path: str | None) -> dict[str, float]:
+def fit_names(text: str) -> list[str]:
+    """'K_Ay,mu_S' -> the parameters to fit: known physical parameters, each once."""
+    names = [n.strip() for n in text.split(',')]
+    if not any(names) or not all(names):
+        raise ParameterError(f'--fit {text!r}: give the parameters to fit as NAME1,NAME2 '
+                             f'(known: {", ".join(SPECS)})')
+    unknown = [n for n in names if n not in SPECS]
+    if unknown:
+        raise ParameterError(f'--fit {text!r}: unknown parameter {unknown[0]!r}; known: '
+                             f'{", ".join(SPECS)}')
+    if len(set(names)) != len(names):
+        raise ParameterError(f'--fit {text!r}: a parameter is named twice')
+    return names
+
+
+def _params_file(path) -> dict[str, float]:
     """Read the physical parameters of a /**: parameter file, each checked."""
     if path is None:
         return {}
-    import yaml
-    try:
-        with open(path) as f:
-            doc = yaml.safe_load(f)
-        values = doc['/**']['ros__parameters']
-        items = dict(values).items()
-    except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError) as exc:
-        raise ParameterError(f'--params {path}: not a /**: ros__parameters file '
-                             f'({type(exc).__name__}: {exc})') from None
-    return {k: SPECS[k].check(k, v) for k, v in items if k in SPECS}
+    from caster_sim.physics.design import read_params_file
+    values = read_params_file(path)
+    return {k: SPECS[k].check(k, v) for k, v in values.items() if k in SPECS}
 
 
 def run(args) -> int:
@@ -68,24 +78,21 @@ def run(args) -> int:
     from ..identify.calibrate import calibrate, target
     from ..identify.records import load_lateral, write_params
 
-    if args.write_params and os.path.exists(args.write_params):
-        raise ParameterError(f'{args.write_params} exists already; it is never overwritten: '
-                             'choose another file')
-    speed, window = args.speed, args.window          # checked while parsing
-    names = [n.strip() for n in args.fit.split(',') if n.strip()]
-    if len(set(names)) != len(names):
-        raise ParameterError(f'--fit {args.fit}: a parameter is named twice')
+    speed, window, names = args.speed, args.window, args.fit      # checked while parsing
+    distinct_outputs(write_params=args.write_params, record=args.record)
     start = params_for(args.case, {**_params_file(args.params), **parse_set(args.set)})
-    t, a = load_lateral(args.record, args.topic)
+    notes: list[str] = []
+    t, a = load_lateral(args.record, args.topic, notes)
     tgt = target(t, a, args.record, window)
     cal = calibrate(tgt, start, speed, names)
+    cal.warnings[:0] = notes
     out = {'fitted': cal.fitted, 'ci95': cal.ci95, 'mismatch_before': cal.mismatch_before,
            'mismatch_after': cal.mismatch_after, 'warnings': cal.warnings,
            'start': cal.start, 'case': args.case,
            'speed_mps': speed, 'window_s': window, 'model_runs': cal.evaluations,
            'record': os.path.abspath(args.record)}
     if args.write_params:
-        write_params(args.write_params, cal.fitted,
+        write_params(str(args.write_params), cal.fitted,
                      f'{", ".join(names)} calibrated to {out["record"]}\n'
                      f'by caster-bench calibrate (case {args.case}, {speed:g} m/s)')
         out['params_file'] = os.path.abspath(args.write_params)

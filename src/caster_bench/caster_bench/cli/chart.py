@@ -165,10 +165,17 @@ def run(args) -> int:
     from caster_bench.chart.sweep import Progress, SweepEngine, SweepInterrupted
     from caster_sim.physics.shimmy import THRESHOLD_MPS2
 
+    from ._chart_map import MAP_ONLY, run_map
+    from ._common import refuse_unused
     if args.x or args.y:
-        from ._chart_map import run_map
         return run_map(args)
+    refuse_unused(args, MAP_ONLY, 'without a map (--x NAME=LO:HI --y NAME=LO:HI)')
     if args.benchmark_dask is not None:
+        refuse_unused(args, ('eccentric_lengths', 'param', 'speeds', 'resolution', 'duration',
+                             'threshold', 'no_persistence', 'out', 'no_plot', 'benchmark',
+                             'no_cache', 'cache_dir', 'damper_gain', 'damper_yaw_gain',
+                             'damper_limit', 'damper_bandwidth', 'damper_delay'),
+                      'by --benchmark-dask (its own sweep of the seven cases)')
         from caster_bench.perf.dask_sweep import benchmark_dask, print_dask_benchmark
         figures = benchmark_dask(args.benchmark_dask, args.workers or 2, args.scheduler)
         print_json(figures) if args.json else print_dask_benchmark(figures)
@@ -188,6 +195,8 @@ def run(args) -> int:
     duration, resolution = args.duration, args.resolution
     threshold = THRESHOLD_MPS2 if args.threshold is None else args.threshold
     grid = _grid(args)
+    from caster_bench.chart.chart import CHART_FILES, output_folder
+    output_folder(args.out).check(CHART_FILES[:3] if args.no_plot else CHART_FILES)
     executor = _executor(args)      # a bad --scheduler is refused before the cache is made
     cache = make_cache(args, use=not args.benchmark)
     progress = Progress(enabled=not args.quiet)

@@ -18,7 +18,7 @@ from caster_sim.physics.actuator import check_value
 from caster_sim.physics.params import ParameterError, ParamSpec
 
 from ._common import (PLOT_SUFFIXES, argument_type, case_arg, number, output_file,
-                      print_json)
+                      print_json, refuse_unused)
 from .run import real_time_factor
 
 # Where the occurrence speed comes from: the ROS bench with sim_node in lockstep and
@@ -40,9 +40,14 @@ def actuator_value(name: str):
 
 def gain_list(text: str) -> list[float]:
     """'0,0.01,0.05' -> the velocity-feedback gains [N m s/rad], at least one."""
-    gains = [check_value('gain', g.strip()) for g in text.split(',') if g.strip()]
-    if not gains:
+    items = [g.strip() for g in text.split(',')]
+    if not any(items):
         raise ParameterError(f'gains={text!r} names no gain; give G1,G2,... in N m s/rad')
+    if not all(items):
+        raise ParameterError(f'gains={text!r}: an empty entry in the list')
+    gains = [check_value('gain', g) for g in items]
+    if len(set(gains)) != len(gains):
+        raise ParameterError(f'gains={text!r}: a gain is given twice')
     return gains
 
 
@@ -106,12 +111,33 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+def _check_options(args) -> None:
+    """Refuse an option the chosen study does not use (it would be ignored)."""
+    if args.plot is not None and not args.delay_study:
+        raise ParameterError('--plot is the plot of --delay-study; give both or neither')
+    modes = [m for m, on in (('--delay-study', args.delay_study),
+                             ('--benchmark', args.bench is not None),
+                             ('--offline', args.offline)) if on]
+    if len(modes) > 1:
+        raise ParameterError(f'{" and ".join(modes)}: give one ({modes[0]} does not use '
+                             f'{modes[1]})')
+    if args.delay_study or args.bench is not None:
+        mode = '--delay-study' if args.delay_study else '--benchmark'
+        refuse_unused(args, ('resolution', 'workers', 'real_time_factor', 'quiet'),
+                      f'by {mode} (only by the occurrence search)')
+        if args.gains is not None and len(args.gains) > 1:
+            raise ParameterError(f'{mode} takes one gain, --gains gives {len(args.gains)}')
+    elif args.offline:
+        refuse_unused(args, ('real_time_factor',), 'by --offline (only on the bench)')
+    else:
+        refuse_unused(args, ('workers',), 'on the bench (only by --offline)')
+
+
 def run(args) -> int:
     """Run ``caster-bench damper``; return the exit status."""
     from caster_sim.physics.params import CasterParams
     params = CasterParams.from_case(args.case)
-    if args.plot is not None and not args.delay_study:
-        raise ParameterError('--plot is the plot of --delay-study; give both or neither')
+    _check_options(args)
     if args.gains is None:
         args.gains = DEFAULT_GAINS if args.bench is None and not args.delay_study else [0.01]
     if args.bench is not None:
@@ -297,9 +323,7 @@ def _run_delay_study(args, params) -> int:
 
 
 def _plot_delay_study(out: dict, path):
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
+    from ..figures import plt, save_figure
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     d = [1e3 * r['delay_s'] for r in out['points']]
     v = [math.nan if r['critical_speed_mps'] is None else r['critical_speed_mps']
@@ -313,10 +337,7 @@ def _plot_delay_study(out: dict, path):
     ax.set_title(f"case {out['case']}: critical speed against the loop delay")
     ax.grid(True, alpha=0.3)
     ax.legend()
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def _run_bench(args, params) -> int:
@@ -328,7 +349,10 @@ def _run_bench(args, params) -> int:
     from caster_sim.physics.actuator import Actuator
     from caster_sim.physics.simulate import simulate
     duration = args.bench
-    gain = next((g for g in args.gains if g > 0.0), 0.01)   # the open loop needs no bench
+    gain = args.gains[0]                # one gain, checked with the options
+    if not gain > 0.0:
+        raise ParameterError('--benchmark times the damper against the open loop: its gain '
+                             'must be > 0 (0 is the open loop itself)')
     gains, actuator = damper_of(args, gain)
     variants = [(f'open loop, c_A + {gain:g}', params.replace(c_A=params.c_A + gain), None,
                  None),

@@ -12,9 +12,11 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from caster_sim.physics.params import SPEED_SPEC, ParameterError, ParamSpec
+from caster_sim.physics.params import SPEED_SPEC, ParameterError, ParamSpec, value_text
 
-from ._common import add_case, number, print_json
+from ..outputs import OutputFolder
+from ._common import (add_case, argument_type, given, input_file, number, output_dir,
+                      print_json, refuse_unused)
 from .chart import _WORKERS
 
 _RESOLUTION = ParamSpec('1', 'resolution as a fraction of the range', 1e-4, 0.2)
@@ -40,6 +42,7 @@ def register(sub) -> None:
                    help='with --vary: the speed [m/s] the caster must be safe up to')
     add_design_arguments(p)
     p.add_argument('--sensitivity', default=_DEFAULT_SET, metavar='N1,N2',
+                   type=argument_type(sensitivity_names),
                    help='with --safe-speed: the variables to rank (default %(default)s)')
     p.add_argument('--resolution', type=number('resolution', _RESOLUTION), default=0.01,
                    help='safe-range edges of the nonlinear criteria to this fraction of the '
@@ -55,20 +58,36 @@ def register(sub) -> None:
                    help='with --vary: time the answer (cache off) against the brute-force '
                         'grid')
     p.add_argument('--json', action='store_true', help='print the answer as JSON')
-    p.add_argument('--plot', default=None, metavar='DIR', help='write a plot into DIR')
+    p.add_argument('--plot', default=None, metavar='DIR', type=output_dir,
+                   help='write a plot into DIR (design_vary.png or design_sensitivity.png; '
+                        'its own earlier plot there is replaced, no other file)')
     p.set_defaults(func=run)
 
 
 def add_design_arguments(p) -> None:
     """--case / --params, --set, --mass-table: the design (see :func:`load_design`)."""
     add_case(p, default=None)
-    p.add_argument('--params', default=None, metavar='FILE',
+    p.add_argument('--params', default=None, metavar='FILE', type=input_file,
                    help='a sim_node parameter file (/**: ros__parameters:, as config/*.yaml)')
     p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                    help='set a design variable (SI units): a CasterParams name, e or H')
-    p.add_argument('--mass-table', default=None, metavar='CSV',
+    p.add_argument('--mass-table', default=None, metavar='CSV', type=input_file,
                    help='your own mass properties for e: columns eccentric_length, r_a, I_C '
                         '(default: the fit of Table II)')
+
+
+def sensitivity_names(text: str) -> str:
+    """Check --sensitivity N1,N2: design variables, at least one, each once (argparse type)."""
+    from caster_sim.physics.design import variable
+    names = [n.strip() for n in text.split(',')]
+    if not all(names):
+        raise ParameterError(f'--sensitivity {text!r}: give the variables to rank as N1,N2 '
+                             '(an empty name in the list)')
+    for n in names:
+        variable(n)
+    if len(set(names)) != len(names):
+        raise ParameterError(f'--sensitivity {text!r}: a variable is named twice')
+    return text
 
 
 def parse_span(text: str, what: str, allow_speed: bool = False):
@@ -81,7 +100,8 @@ def parse_span(text: str, what: str, allow_speed: bool = False):
     var = variable(name.strip(), allow_speed=allow_speed)
     lo, hi = var.check(lo_s), var.check(hi_s)
     if not hi > lo:
-        raise ParameterError(f'{what} {text!r}: HI={hi:g} must be above LO={lo:g}')
+        raise ParameterError(f'{what} {text!r}: HI={value_text(hi)} must be above '
+                             f'LO={value_text(lo)}')
     return var, lo, hi
 
 
@@ -104,9 +124,14 @@ def load_design(args):
     values = {}
     for item in args.set:
         name, sep, value = item.partition('=')
+        name = name.strip()
         if not sep:
             raise ParameterError(f'--set {item!r} must be NAME=VALUE')
-        values[name.strip()] = variable(name.strip()).check(value)
+        x = variable(name).check(value)
+        if name in values:
+            raise ParameterError(f'--set {name} given twice ({value_text(values[name])} and '
+                                 f'{value_text(x)}); give it once')
+        values[name] = x
     design = Design(params, mass=mass)
     return design.with_values(**values) if values else design
 
@@ -118,20 +143,48 @@ def _engine(args):
     return SweepEngine(executor, cache=make_cache(args, use=not args.benchmark))
 
 
-def run(args) -> int:
-    """Run ``caster-bench design``; return the exit status."""
-    resolution = args.resolution                 # checked while parsing
-    design = load_design(args)
+def _check_options(args) -> None:
+    """Refuse an option the question asked does not use (it would be ignored)."""
     if args.safe_speed:
         if args.max_speed is not None:
             raise ParameterError('--max-speed goes with --vary, not with --safe-speed')
-        return _safe_speed(args, design)
+        refuse_unused(args, ('benchmark', 'resolution'), 'by --safe-speed (only by --vary)')
+    else:
+        refuse_unused(args, ('sensitivity',), 'by --vary (only by --safe-speed)')
+    if args.linear_only:
+        refuse_unused(args, ('benchmark', 'workers', 'scheduler', 'no_cache', 'cache_dir'),
+                      'with --linear-only (no simulation runs)')
+        if not args.safe_speed:
+            refuse_unused(args, ('resolution',), 'with --linear-only (no simulation runs)')
+    if given(args, 'workers') and given(args, 'scheduler'):
+        raise ParameterError('--workers and --scheduler: give one (the cluster has its own '
+                             'workers)')
+
+
+def _plots(args, name: str) -> OutputFolder | None:
+    if args.plot is None:
+        return None
+    folder = OutputFolder(args.plot, '--plot', 'design')
+    folder.check([name])              # before the work, not after it
+    return folder
+
+
+def run(args) -> int:
+    """Run ``caster-bench design``; return the exit status."""
+    resolution = args.resolution                 # checked while parsing
+    _check_options(args)
+    design = load_design(args)
+    if args.safe_speed:
+        return _safe_speed(args, design, _plots(args, 'design_sensitivity.png'))
     if args.max_speed is None:
         raise ParameterError('--vary needs --max-speed V [m/s]')
     V = args.max_speed
     var, lo, hi = parse_span(args.vary, '--vary')
     for x in (lo, hi):
         design.caster(**{var.name: x})   # both ends must make a valid caster
+    plots = None if args.benchmark else _plots(args, 'design_vary.png')
+    if args.benchmark and args.plot is not None:
+        raise ParameterError('--plot is not used by --benchmark; leave it out')
     from caster_bench.chart.inverse import vary
     engine = None if args.linear_only else _engine(args)
     if args.benchmark and engine is not None:
@@ -148,8 +201,8 @@ def run(args) -> int:
         if engine is not None:
             engine.close()
     out = res.as_json()
-    if args.plot:
-        out['plot'] = str(_plot_vary(design, res, Path(args.plot)))
+    if plots is not None:
+        out['plot'] = str(_plot_vary(design, res, plots))
     if args.json:
         print_json(out)
         return 0
@@ -177,13 +230,11 @@ def _fmt(v):
     return '-' if v is None else f'{v:.4g} m/s'
 
 
-def _safe_speed(args, design) -> int:
+def _safe_speed(args, design, plots: OutputFolder | None) -> int:
     from caster_bench.chart.inverse import persistence_limits, speed_limits
     from caster_sim.physics import hopf
-    from caster_sim.physics.design import critical_speed, sensitivities, variable
-    names = [n.strip() for n in args.sensitivity.split(',') if n.strip()]
-    for n in names:
-        variable(n)
+    from caster_sim.physics.design import critical_speed, sensitivities
+    names = [n.strip() for n in args.sensitivity.split(',')]      # checked while parsing
     if args.sensitivity == _DEFAULT_SET:
         # e follows the mass fit: only where the design is on it, and not beside its own
         # parameters when e itself was set
@@ -226,8 +277,8 @@ def _safe_speed(args, design) -> int:
         if best is not None:
             out['best'] = {'name': best.name, 'direction': 'raise' if best.dv_dx > 0
                            else 'lower', 'percent_v_crit_per_percent': abs(best.elasticity)}
-    if args.plot and out['sensitivities']:
-        out['plot'] = str(_plot_sensitivity(out, Path(args.plot)))
+    if plots is not None and out['sensitivities']:
+        out['plot'] = str(_plot_sensitivity(out, plots))
     if args.json:
         print_json(out)
         return 0
@@ -255,7 +306,7 @@ def _safe_speed(args, design) -> int:
     return 0
 
 
-def _plot_vary(design, res, out_dir: Path) -> Path:
+def _plot_vary(design, res, folder: OutputFolder) -> Path:
     import numpy as np
 
     from caster_sim.physics import hopf
@@ -282,10 +333,10 @@ def _plot_vary(design, res, out_dir: Path) -> Path:
     ax.set_ylabel('speed [m/s]')
     ax.grid(alpha=0.3, which='both')
     ax.set_title(f'safe values of {name} up to {res.max_speed_mps:g} m/s', fontsize=9)
-    return save_figure(fig, out_dir / 'design_vary.png')
+    return save_figure(fig, folder.path / 'design_vary.png', folder=folder)
 
 
-def _plot_sensitivity(out: dict, out_dir: Path) -> Path:
+def _plot_sensitivity(out: dict, folder: OutputFolder) -> Path:
     from ..figures import plt, save_figure
     rows = [s for s in out['sensitivities'] if s['elasticity'] is not None][::-1]
     fig, ax = plt.subplots(figsize=(6.0, 0.35 * len(rows) + 1.2), dpi=110)
@@ -295,4 +346,4 @@ def _plot_sensitivity(out: dict, out_dir: Path) -> Path:
     ax.set_xlabel('% change of the linear critical speed per % change of the variable')
     ax.set_title(f"sensitivities at v_crit = {out['safe_speed_linear_mps']:.3g} m/s",
                  fontsize=9)
-    return save_figure(fig, out_dir / 'design_sensitivity.png')
+    return save_figure(fig, folder.path / 'design_sensitivity.png', folder=folder)

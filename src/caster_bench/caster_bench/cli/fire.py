@@ -14,7 +14,7 @@ import argparse
 
 from caster_sim.physics.params import ParamSpec
 
-from ._common import number
+from ._common import number, refuse_unused
 
 EXIT_REFUSED = 1
 EXIT_NO_PENDULUM = 3
@@ -33,7 +33,8 @@ def register(subparsers) -> None:
                    help="then wait for /shimmy_detector's verdict on this hit and print it")
     p.add_argument('--verdict-timeout', type=number('verdict_timeout', _TIMEOUT), default=120.0,
                    metavar='S',
-                   help='wall seconds to wait for the verdict (default 120)')
+                   help='with --wait-verdict: wall seconds to wait for the verdict (default '
+                        '120)')
     p.set_defaults(func=fire)
 
 
@@ -41,6 +42,8 @@ def fire(args) -> int:
     """Run ``caster-bench fire``; return the exit status."""
     _TIMEOUT.check('timeout', args.timeout)
     _TIMEOUT.check('verdict_timeout', args.verdict_timeout)
+    if not args.wait_verdict:
+        refuse_unused(args, ('verdict_timeout',), 'without --wait-verdict')
     from ..bench.client import BenchClient, BenchError, BenchTimeout, FireRefused
     with BenchClient(use_sim_time=False) as client:
         try:

@@ -16,7 +16,10 @@ import os
 from caster_sim.physics.params import ParameterError, ParamSpec
 from caster_sim.physics.swivel_rig import ALL_SPECS, GEOMETRY, RigParams, RigSimulator
 
-from ._common import argument_type, number, print_json
+from ..outputs import OutputFolder
+from ._common import argument_type, number, output_dir, output_file, parse_set, print_json
+
+PLOTS = ('identify_free_decay.png', 'identify_paper.png')
 
 _WINDOW = ParamSpec('rad', 'near-vertical window of the paper method', 0.0, 0.5,
                     low_open=True)
@@ -37,8 +40,10 @@ def register(sub) -> None:
     p.add_argument('--window', type=number('window', _WINDOW), default=None, metavar='RAD',
                    help='near-vertical window of the paper method (default 0.02 rad)')
     p.add_argument('--json', action='store_true', help='print the result as JSON')
-    p.add_argument('--plot', metavar='DIR', help='write the fit and the paper method plots')
-    p.add_argument('--write-params', metavar='FILE.yaml',
+    p.add_argument('--plot', metavar='DIR', type=output_dir,
+                   help=f'write the fit and the paper method plots ({", ".join(PLOTS)}; '
+                   'its own earlier plots there are replaced, no other file)')
+    p.add_argument('--write-params', metavar='FILE.yaml', type=output_file(),
                    help='write c_A and mu_theta as a /**: parameter file for sim_node '
                    '(never over an existing file)')
     p.set_defaults(func=run)
@@ -66,11 +71,11 @@ def run(args) -> int:
     from ..identify.records import RIG_IMU_TOPIC, load_swing, write_params
     from ..identify.swivel import NEAR_VERTICAL_RAD, identify
 
-    if args.write_params and os.path.exists(args.write_params):
-        raise ParameterError(f'{args.write_params} exists already; it is never overwritten: '
-                             'choose another file')
     window = NEAR_VERTICAL_RAD if args.window is None else args.window
-    given = dict(args.set)                 # pairs checked while parsing
+    given = parse_set(args.set)            # pairs checked while parsing; each once
+    plots = OutputFolder(args.plot, '--plot', 'identify') if args.plot else None
+    if plots is not None:
+        plots.check(PLOTS)                 # before the work, not after it
     swing = load_swing(args.bag, args.topic or RIG_IMU_TOPIC)
     rig, source = _geometry(swing, given)
     best, paper = identify(swing, rig, window)
@@ -80,13 +85,13 @@ def run(args) -> int:
     out['rig_source'] = source
     out['bag'] = os.path.abspath(args.bag)
     if args.write_params:
-        write_params(args.write_params, {'c_A': best.c_A, 'mu_theta': best.mu_theta},
+        write_params(str(args.write_params), {'c_A': best.c_A, 'mu_theta': best.mu_theta},
                      f'c_A [N m s/rad] and mu_theta [-] identified from {out["bag"]}\n'
                      f'by caster-bench identify ({best.method});\n'
                      f'mu_theta reads N_W = W l_N with W = {rig.W:g} N, l_N = {rig.l_N:g} m')
         out['params_file'] = os.path.abspath(args.write_params)
-    if args.plot:
-        out['plots'] = _plots(args.plot, swing, rig, best, paper, window)
+    if plots is not None:
+        out['plots'] = _plots(plots, swing, rig, best, paper, window)
     if args.json:
         print_json(out)
         return 0
@@ -107,7 +112,7 @@ def run(args) -> int:
     return 0
 
 
-def _plots(folder: str, swing, rig, best, paper, window) -> list[str]:
+def _plots(folder: OutputFolder, swing, rig, best, paper, window) -> list[str]:
     import numpy as np
     from ..figures import plt, save_figure
     from ..identify.swivel import find_release, integrate_swing
@@ -126,7 +131,7 @@ def _plots(folder: str, swing, rig, best, paper, window) -> list[str]:
     ax.set_ylabel('tangential reading [m/s²]')
     ax.set_title(f'free decay: c_A = {best.c_A:.4g} N m s/rad, mu_theta = {best.mu_theta:.4g}')
     ax.legend(loc='upper right', fontsize=8)
-    paths = [str(save_figure(fig, os.path.join(folder, 'identify_free_decay.png')))]
+    paths = [str(save_figure(fig, folder.path / PLOTS[0], folder=folder))]
 
     rel = find_release(swing, rig)
     t, phi, om, al = integrate_swing(swing, rig, rel)
@@ -141,5 +146,5 @@ def _plots(folder: str, swing, rig, best, paper, window) -> list[str]:
     ax.set_ylabel('J phi_ddot [N m]')
     ax.set_title('paper method near the vertical')
     ax.legend(fontsize=8)
-    paths.append(str(save_figure(fig, os.path.join(folder, 'identify_paper.png'))))
+    paths.append(str(save_figure(fig, folder.path / PLOTS[1], folder=folder)))
     return paths

@@ -45,10 +45,11 @@ def _speeds(text: str) -> list[float]:
 
 def run(args) -> int:
     """Run ``caster-bench occurrence``; return the exit status."""
-    from caster_bench.experiment.occurrence_speed import run_case, write_outputs
+    from caster_bench.experiment.occurrence_speed import check_outputs, run_case, write_outputs
 
     cases = cases_arg(args.case)
     speeds, resolution, out = args.speeds, args.resolution, args.out
+    check_outputs(out)                  # a user's file there is refused before the bench runs
     log = (lambda s: print(s, file=sys.stderr, flush=True)) if args.json else print
     results = []
     for case in cases:

@@ -19,7 +19,7 @@ from caster_sim.physics.params import ParameterError, ParamSpec
 from caster_sim.physics.swivel_rig import ALL_SPECS
 from caster_sim.ros.pacing import NOISE_SEED_MAX, PACING_SPECS
 
-from ._common import argument_type, number, print_json
+from ._common import argument_type, number, output_dir, parse_set, print_json
 
 _RTF = PACING_SPECS['real_time_factor']
 # The rig node's other parameters a run may set (the noise as both simulator nodes
@@ -43,7 +43,7 @@ def register(sub) -> None:
     p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                    type=argument_type(rig_setting),
                    help=f'a parameter of the rig node (SI units); names: {names}')
-    p.add_argument('--bag-dir', default='bags', metavar='DIR',
+    p.add_argument('--bag-dir', default='bags', metavar='DIR', type=output_dir,
                    help='directory of the recording (default bags/; created if missing)')
     p.add_argument('--real-time-factor', type=number('real_time_factor', _RTF), default=5.0,
                    metavar='F',
@@ -66,14 +66,18 @@ def rig_setting(item: str) -> tuple[str, float]:
     x = spec.check(name, value)
     if name in _INTEGER:
         if x != int(x):
-            raise ParameterError(f'{name}={value} must be a whole number')
+            raise ParameterError(f'{name}={value} must be a whole number; allowed range '
+                                 f'{spec.range_text()}')
         x = int(x)
     return name, x
 
 
 def parse_rig_set(items) -> dict:
-    """--set items of the rig node (pairs from :func:`rig_setting`, or texts) by name."""
-    return dict(rig_setting(i) if isinstance(i, str) else i for i in items)
+    """--set items of the rig node (pairs from :func:`rig_setting`, or texts) by name.
+
+    A name given twice is refused, as by every command's --set.
+    """
+    return parse_set([rig_setting(i) if isinstance(i, str) else i for i in items])
 
 
 def run(args) -> int:

@@ -26,7 +26,7 @@ import time
 from caster_sim.physics.params import ParameterError, ParamSpec, SPEED_MAX_MPS
 
 from ._common import (add_case, argument_type, input_file, number, output_dir,
-                      refuse_existing)
+                      refuse_existing, refuse_unused)
 
 _DURATION = ParamSpec('s', 'scenario duration (simulated)', 0.0, 1.0e6, low_open=True)
 _FIRE_AT = ParamSpec('s', 'simulated time of a fire', 0.0, 1.0e6)
@@ -107,6 +107,12 @@ def _say(text: str) -> None:
 
 def run(args) -> int:
     """Run ``caster-bench run``; return the exit status."""
+    if args.json and not args.benchmark:
+        raise ParameterError('--json is the output of --benchmark; give both or neither')
+    from ..bench.definition import RECORDER
+    if args.no_record or RECORDER in getattr(args, 'without', []):
+        refuse_unused(args, ('bag_dir',), 'without the recorder (--no-record, --without '
+                      f'{RECORDER})')
     _SAY_STREAM[0] = sys.stderr if args.json else None
     if args.benchmark:
         args.speed = 2.0 if args.speed is None else args.speed
@@ -118,7 +124,7 @@ def run(args) -> int:
     if late:
         raise ParameterError(f'fire_at={late[0]:g} s is not inside the scenario: it must be '
                              f'below duration={args.duration:g} s')
-    from ..bench.definition import RECORDER, bench_nodes
+    from ..bench.definition import bench_nodes
     from ..bench.processes import Bench, BenchError, config_dir
 
     stop = threading.Event()

@@ -5,8 +5,8 @@ from __future__ import annotations
 from caster_sim.physics.inputs import PULSE_SPECS
 from caster_sim.physics.params import SPEED_SPEC, ParameterError, ParamSpec
 
-from ._common import (PLOT_SUFFIXES, add_case, add_set, finite_or_none, number, output_file,
-                      params_for, parse_set, print_json)
+from ._common import (PLOT_SUFFIXES, add_case, add_set, distinct_outputs, finite_or_none,
+                      number, output_file, params_for, parse_set, print_json)
 
 _DURATION = ParamSpec('s', 'simulated time', 0.0, 3600.0, low_open=True)
 _THRESHOLD = ParamSpec('m/s^2', 'amplitude threshold', 0.0, 1.0e4, low_open=True)
@@ -49,6 +49,7 @@ def run(args) -> int:
     from caster_sim.physics.simulate import simulate
 
     speed, duration = args.speed, args.duration
+    distinct_outputs(plot=args.plot, csv=args.csv)
     threshold = shimmy.THRESHOLD_MPS2 if args.threshold is None else args.threshold
     if not args.hit_time < duration:
         raise ParameterError(f'hit_time={args.hit_time:g} s is not inside the run: it must be '

@@ -22,6 +22,8 @@ from typing import Callable
 
 from caster_sim.physics.params import CasterParams, ParameterError, ParamSpec
 
+from ..outputs import OutputFolder
+
 RESOLUTION_MPS = 0.02       # default resolution of the refined occurrence speed
 SETTLE_S = 0.3              # simulated time between the reset and the hit
 DEFAULT_SPEEDS = [round(0.25 * k, 2) for k in range(1, 33)]   # 0.25 to 8 m/s
@@ -184,28 +186,48 @@ def run_case(case: int, speeds: list[float], resolution: float, out_dir: Path,
                       str(out_dir / bag_name) if record else None, trials)
 
 
+#: The files of the experiment in its --out folder (and fig_case<N>_<speed>mps.png).
+OUTPUT_FILES = ('occurrence.json', 'occurrence.csv', 'fig13_occurrence_speed.png')
+CASE_FIGURES = 'fig_case*_*mps.png'
+
+
+def output_folder(out_dir) -> OutputFolder:
+    """Return the experiment's --out folder (its own earlier files are replaced, no other)."""
+    return OutputFolder(out_dir, '--out', 'occurrence')
+
+
+def check_outputs(out_dir) -> None:
+    """Refuse an --out folder that holds a user's file of an output's name (before the run)."""
+    folder = output_folder(out_dir)
+    folder.check(OUTPUT_FILES)
+    folder.check(sorted(p.name for p in Path(out_dir).glob(CASE_FIGURES)))
+
+
 def write_outputs(results: list[CaseResult], out_dir: Path) -> dict[str, str]:
-    """Fig. 13 as data (JSON, CSV) and plot, and Figs. 10-12 from the bags."""
+    """Fig. 13 as data (JSON, CSV) and plot, and Figs. 10-12 from the bags, each whole."""
     import csv
+    import io
     import json
 
-    out_dir.mkdir(parents=True, exist_ok=True)
+    folder = output_folder(out_dir)
+    folder.check(OUTPUT_FILES)
     files = {'json': str(out_dir / 'occurrence.json'), 'csv': str(out_dir / 'occurrence.csv'),
              'plot': str(out_dir / 'fig13_occurrence_speed.png')}
-    Path(files['json']).write_text(json.dumps([r.as_dict() for r in results], indent=2,
-                                              allow_nan=False))
-    with open(files['csv'], 'w', newline='') as f:
-        w = csv.writer(f)
-        w.writerow(['case', 'eccentric_length_m', 'occurrence_speed_mps',
-                    'no_shimmy_below_mps', 'critical_speed_mps', 'resolution_mps', 'bag'])
-        for r in results:
-            w.writerow([r.case, r.eccentric_length_m, _cell(r.occurrence_speed_mps),
-                        _cell(r.no_shimmy_below_mps), _cell(r.critical_speed_mps),
-                        r.resolution_mps, r.bag or ''])
-    _plot_occurrence_on_rig(results, Path(files['plot']))
+    folder.write_text('occurrence.json', json.dumps([r.as_dict() for r in results], indent=2,
+                                                    allow_nan=False))
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(['case', 'eccentric_length_m', 'occurrence_speed_mps',
+                'no_shimmy_below_mps', 'critical_speed_mps', 'resolution_mps', 'bag'])
+    for r in results:
+        w.writerow([r.case, r.eccentric_length_m, _cell(r.occurrence_speed_mps),
+                    _cell(r.no_shimmy_below_mps), _cell(r.critical_speed_mps),
+                    r.resolution_mps, r.bag or ''])
+    folder.write_text('occurrence.csv', buf.getvalue())
+    _plot_occurrence_on_rig(results, Path(files['plot']), folder)
     for r in results:
         if r.case in (1, 4, 7) and r.bag and r.occurrence_speed_mps is not None:
-            path = _plot_from_bag(r, out_dir)
+            path = _plot_from_bag(r, folder)
             if path:
                 files[f'fig_case{r.case}'] = path
     return files
@@ -215,15 +237,16 @@ def _cell(x):
     return '' if x is None or (isinstance(x, float) and not math.isfinite(x)) else repr(x)
 
 
-def _plot_occurrence_on_rig(results: list[CaseResult], path: Path) -> None:
+def _plot_occurrence_on_rig(results: list[CaseResult], path: Path, folder) -> None:
     from ..figures import plot_occurrence_speeds
     plot_occurrence_speeds([r.eccentric_length_m for r in results],
                            [r.critical_speed_mps for r in results],
                            [('occurrence speed on the ROS bench',
-                             [r.occurrence_speed_mps for r in results], 'o-b')], path)
+                             [r.occurrence_speed_mps for r in results], 'o-b')], path,
+                           folder=folder)
 
 
-def _plot_from_bag(r: CaseResult, out_dir: Path) -> str | None:
+def _plot_from_bag(r: CaseResult, folder: OutputFolder) -> str | None:
     """Lateral acceleration of the lowest-speed shimmy hit, read back from the bag."""
     from ..analysis.hits import analyze_bag, response
     from ..figures import plot_lateral_acceleration
@@ -236,9 +259,9 @@ def _plot_from_bag(r: CaseResult, out_dir: Path) -> str | None:
     for hit in hits:
         if abs(hit.t_hit_s - target.t_hit_s) < 1e-3:
             t, a = response(rec, hit, before=0.5)
-            path = out_dir / f'fig_case{r.case}_{target.speed_mps:.3f}mps.png'
+            path = folder.path / f'fig_case{r.case}_{target.speed_mps:.3f}mps.png'
             plot_lateral_acceleration(t, a, path, f'Case {r.case}, v = {target.speed_mps:.3f} '
                                       'm/s (ROS bench, read from the bag)', t_hit=0.0,
-                                      threshold=hit.threshold_mps2)
+                                      threshold=hit.threshold_mps2, folder=folder)
             return str(path)
     return None

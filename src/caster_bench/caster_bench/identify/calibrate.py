@@ -20,6 +20,12 @@ nonlinear least squares (scipy ``least_squares``) in log space (they stay positi
 larger than the standard errors say, and measured with two difference steps: a parameter
 whose interval grows with the step is not determined by the record (the slope seen was the
 simulation's own numerical noise), and the command says so.
+
+The record must sample the fitted window evenly: a gap there (more than two samples
+missing in a row, the detector's rule: caster_bench.coverage), a step that shrinks below
+half the median step, or a rate too low for the harmonics is refused with the times. The
+model runs as long as the record, but at most ``window`` + MODEL_SETTLE_S seconds (its
+limit cycle has long settled by then): a record of an hour costs what one of a minute does.
 """
 
 from __future__ import annotations
@@ -43,6 +49,8 @@ FLOORS = {'frequency': 1e-4, 'amplitude': 1e-3, 'waveform': 1e-3}   # relative
 Z95 = 1.959963984540054
 DIFF_STEP = 3e-3
 MISFIT_LIMIT = 25.0        # chi^2 per degree of freedom (5 standard errors rms)
+MODEL_SETTLE_S = 56.0      # the model runs at most window + this [s]
+DT_RANGE = (1.0e-5, 1.0e-2)   # sample interval of a record [s]: 100 kHz to 100 Hz
 CORRELATION_LIMIT = 0.98   # |correlation| of two fitted values beyond which they blur
 STEP_CHECK = 10.0          # the Jacobian again with this many times DIFF_STEP ...
 STEP_SPREAD = 2.0          # ... an interval widening more than this with it is noise
@@ -107,6 +115,11 @@ class Target:
     duration: float
     dt: float
 
+    @property
+    def model_duration(self) -> float:
+        """How long the model runs [s]: the record's length, at most window + settling."""
+        return min(self.duration, float(self.t[-1] - self.t[0]) + MODEL_SETTLE_S)
+
 
 def target(t: np.ndarray, a: np.ndarray, source: str, window: float = WINDOW_S,
            threshold: float = shimmy.THRESHOLD_MPS2) -> Target:
@@ -116,13 +129,22 @@ def target(t: np.ndarray, a: np.ndarray, source: str, window: float = WINDOW_S,
         raise RecordError(f'{source}: the record lasts {duration:.3g} s, too short for a '
                           f'{window:g} s window after a second of settling')
     dt = float(np.median(np.diff(t)))
+    if not DT_RANGE[0] <= dt <= DT_RANGE[1]:
+        raise RecordError(f'{source}: the samples are {dt:.3g} s apart, outside '
+                          f'[{DT_RANGE[0]:g}, {DT_RANGE[1]:g}] s (100 Hz to 100 kHz)')
     w = t >= t[-1] - window
     tw, aw = t[w], a[w]
+    _check_even(tw, dt, source, window)
     halves = np.array_split(np.arange(tw.size), 2)
     amps = [shimmy.amplitude(aw[i]) for i in halves]
     if min(amps) < threshold:
         raise RecordError(f'{source}: no sustained shimmy in the last {window:g} s (amplitude '
                           f'{min(amps):.3g} m/s^2 < {threshold:g} m/s^2): nothing to calibrate')
+    f0 = shimmy.dominant_frequency(tw, aw)
+    if math.isfinite(f0) and 2.0 * HARMONICS * f0 * dt >= 1.0:
+        raise RecordError(f'{source}: sampled at {1.0 / dt:.4g} Hz, too slowly for '
+                          f'{HARMONICS} harmonics of its {f0:.3g} Hz shimmy (at least '
+                          f'{2.0 * HARMONICS * f0:.4g} Hz)')
     feat = features(tw, aw)
     if feat is None:
         raise RecordError(f'{source}: fewer than three periods in the last {window:g} s')
@@ -138,9 +160,25 @@ def target(t: np.ndarray, a: np.ndarray, source: str, window: float = WINDOW_S,
     return Target(tw, aw, feat, np.maximum(sigma, floors), duration, dt)
 
 
+def _check_even(tw: np.ndarray, dt: float, source: str, window: float) -> None:
+    """Refuse a fitted window with a gap or an uneven time step (module doc)."""
+    from ..coverage import first_uncovered
+    gap = first_uncovered(tw, float(tw[0]), dt)
+    if gap is not None:
+        raise RecordError(f'{source}: samples are missing in the fitted last {window:g} s: '
+                          f'none from t={tw[gap - 1]:.6g} to t={tw[gap]:.6g} s (the samples are '
+                          f'{dt:.3g} s apart); fit a window without the gap (--window)')
+    steps = np.diff(tw)
+    if steps.size and steps.min() < 0.5 * dt:
+        i = int(np.argmin(steps))
+        raise RecordError(f'{source}: the time step is not uniform in the fitted last '
+                          f'{window:g} s: {steps[i]:.3g} s from t={tw[i]:.6g} s, against '
+                          f'{dt:.3g} s elsewhere')
+
+
 def _model_features(params: CasterParams, speed: float, tgt: Target) -> Features | None:
     try:
-        traj = simulate(params, speed, tgt.duration, dt_out=tgt.dt)
+        traj = simulate(params, speed, tgt.model_duration, dt_out=tgt.dt)
     except (SimulationDiverged, ParameterError):
         return None
     w = traj.t >= traj.t[-1] - (tgt.t[-1] - tgt.t[0])

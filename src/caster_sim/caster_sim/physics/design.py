@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -100,21 +99,30 @@ TEST_CASTER = MassModel(tuple(TABLE_II[c] for c in sorted(TABLE_II)))
 
 
 def load_mass_table(path) -> MassModel:
-    """Load a user's mass properties: a CSV with columns eccentric_length, r_a, I_C (SI)."""
+    """Load a user's mass properties: a CSV with columns eccentric_length, r_a, I_C (SI).
+
+    Read bounded (caster_sim.user_files: a regular UTF-8 file of at most 1 MiB); every
+    defect is a ParameterError naming the file, the line and what is wrong.
+    """
     import csv
-    try:
-        with open(path, newline='') as f:
-            rows = list(csv.DictReader(f))
-    except OSError as exc:
-        raise ParameterError(f'--mass-table {path}: cannot read it ({exc.strerror})') from None
+
+    from caster_sim.user_files import iter_lines
     need = ('eccentric_length', 'r_a', 'I_C')
+    what = f'--mass-table {str(path)!r}'
+    reader = csv.DictReader(iter_lines(path, '--mass-table', 1 << 20))
     out = []
-    for i, row in enumerate(rows, start=2):
-        try:
-            out.append(tuple(float(row[k]) for k in need))
-        except (KeyError, TypeError, ValueError):
-            raise ParameterError(f'--mass-table {path}, line {i}: needs numbers in the columns '
-                                 f'{", ".join(need)}') from None
+    try:
+        for row in reader:
+            try:
+                values = tuple(SPECS[k].check(k, row[k]) for k in need)
+            except (KeyError, TypeError):
+                raise ParameterError(f'{what}, line {reader.line_num}: needs numbers in the '
+                                     f'columns {", ".join(need)}') from None
+            except ParameterError as exc:
+                raise ParameterError(f'{what}, line {reader.line_num}: {exc}') from None
+            out.append(values)
+    except csv.Error as exc:
+        raise ParameterError(f'{what}, line {reader.line_num}: not CSV ({exc})') from None
     return MassModel(tuple(out), source=f'mass table {path}')
 
 
@@ -274,23 +282,15 @@ class Design:
         return out
 
 
-def load_params_file(path) -> CasterParams:
-    """Load the caster of a sim_node parameter file.
+def read_params_file(path, what: str = '--params') -> dict:
+    """Return the ``ros__parameters`` of a sim_node parameter file, as written.
 
-    Its ``/**:`` or ``/caster_sim:`` sections (``ros__parameters``): the ``case`` preset,
-    then the physical values; other keys (other nodes' parameters) are ignored, as the
-    nodes ignore them.
+    Its ``/**:`` and ``/caster_sim:`` sections, merged in that order; read bounded
+    (caster_sim.user_files: no FIFO, no alias bomb, at most 1 MiB). A file without such a
+    section is a ParameterError naming it.
     """
-    import yaml
-    path = Path(path)
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ParameterError(f'--params {path}: cannot read it ({exc.strerror})') from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, 'problem_mark', None)
-        where = f' at line {mark.line + 1}' if mark is not None else ''
-        raise ParameterError(f'--params {path}: not valid YAML{where}') from None
+    from caster_sim.user_files import load_yaml_file
+    doc = load_yaml_file(path, what)
     found: dict = {}
     if isinstance(doc, dict):
         for section in ('/**', '/caster_sim', 'caster_sim'):
@@ -298,12 +298,24 @@ def load_params_file(path) -> CasterParams:
             if isinstance(body, dict) and isinstance(body.get('ros__parameters'), dict):
                 found.update(body['ros__parameters'])
     if not found:
-        raise ParameterError(f'--params {path}: no "/**:" or "/caster_sim:" section with '
+        raise ParameterError(f'{what} {str(path)!r}: no "/**:" or "/caster_sim:" section with '
                              'ros__parameters (the format of config/defaults.yaml)')
-    values = {k: v for k, v in found.items() if k in SPECS}
+    return found
+
+
+def load_params_file(path) -> CasterParams:
+    """Load the caster of a sim_node parameter file.
+
+    Its ``/**:`` or ``/caster_sim:`` sections (``ros__parameters``): the ``case`` preset,
+    then the physical values, each checked (a boolean, a text or a value out of range is a
+    ParameterError naming it); other keys (other nodes' parameters) are ignored, as the
+    nodes ignore them.
+    """
+    found = read_params_file(path)
+    values = {k: SPECS[k].check(k, v) for k, v in found.items() if k in SPECS}
     if 'case' in found:
         base = CasterParams.from_case(found['case'])
-        changed = {k: v for k, v in values.items() if SPECS[k].check(k, v) != getattr(base, k)}
+        changed = {k: v for k, v in values.items() if v != getattr(base, k)}
         return base.replace(**changed) if changed else base
     return CasterParams(**values, case=None)
 
