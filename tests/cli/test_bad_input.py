@@ -1,25 +1,26 @@
 """Every kind of bad input to `caster-bench` and to the nodes: one line, exit 2, nothing lost.
 
-Each row runs the installed `caster-bench` as a user does (a subprocess in a scratch folder,
-with the test run's DDS isolation) and checks: exit code 2, exactly one line on stderr and
-it names the offending value, no traceback, and no file of the folder created, changed or
-removed (hashes before and after). The node rows start each executable as `ros2 run` does
-with a bad `--ros-args -p` value: exit code 2, one line naming the value and the limit, and
-nothing written either.
+Each row runs `caster-bench ARGS` in a scratch folder of hostile files (tests/cli/_hostile.py)
+and checks: exit code 2, exactly one line on stderr that names the offending value, no
+traceback, no hang (every row has a timeout far above its cost), no process left behind,
+and no file of the folder created, changed or removed. The rows run in one preloaded process
+that forks a child per row (tests/cli/_forkrun.py: the child is what the console script
+would be, stdin/stdout/stderr and all); :func:`test_the_console_script_says_the_same`
+runs a sample of rows through the installed executable too. The node rows start each
+executable as `ros2 run` does with a bad `--ros-args -p` value: exit code 2, one line naming
+the value and the limit, and nothing written either.
 
-"Unwritable" as root: a folder made immutable with `chattr +i` (root may write into any
-folder whatever its mode, but not into an immutable one); as another user `chmod 555`.
+The kinds are those of the closing notes' tables; :data:`ROWS` is the table.
 """
 
 from __future__ import annotations
 
-import hashlib
 import os
 import subprocess
-from pathlib import Path
 
 import pytest
 
+from tests.cli._hostile import LONG, fill, make_scratch, release, snapshot
 from tests.integration._harness import executable
 
 # (kind, arguments, text the error line must hold: the offending value)
@@ -174,6 +175,223 @@ ROWS = [
     ('set', ['identify', '{missing}', '--set', 'c_A=1'], "'c_A=1'"),
 ]
 
+
+# Rows of the second round (issue 25 and the adversarial pass over every command).
+MAP = ['chart', '--x', 'c_A=0.01:0.02', '--y', 'K=20000:50000', '--no-plot', '--out', 'mapdir']
+DESIGN = ['design', '--safe-speed', '--linear-only']
+CAL = ['--case', '1', '--speed', '2', '--fit', 'K_Ay']
+ROWS += [
+    # --- input files: the same hostile files for every option that reads one
+    *[('input file', [*cmd, opt, '{' + f + '}'], needle)
+      for cmd, opt in ((DESIGN, '--params'), (['calibrate', '{missing}', *CAL], '--params'),
+                       (MAP, '--params'), (DESIGN, '--mass-table'),
+                       (['run', '--no-record'], '--params-file'), (['report'], '--bench-json'))
+      for f, needle in (('missing', 'no such file'), ('fifo', 'is a FIFO'),
+                        ('dir', 'is a folder'), ('zero', 'is a character device'))],
+    *[('params file', [*cmd, '--params', '{' + f + '}'], needle)
+      for cmd in (DESIGN, ['calibrate', '{missing}', *CAL], MAP)
+      for f, needle in (('p_binary', 'not a text file'), ('p_utf16', 'not a'),
+                        ('p_nul', 'a NUL byte'), ('p_empty', 'no "/**:"'),
+                        ('p_bomb', 'alias bomb'), ('p_deep', 'nested more than 64'),
+                        ('p_digits', 'more than 4300 digits'),
+                        ('p_int4000', 'is not a number'), ('p_huge', 'larger than the limit'),
+                        ('p_garbage', 'not valid YAML at line'), ('p_nosection', 'no "/**:"'),
+                        ('p_list', 'no "/**:"'), ('p_true', 'm_C=True is a boolean'),
+                        ('p_string', "m_C='heavy' is not a number"),
+                        ('p_seq', 'm_C=[1, 2] is not a number'),
+                        ('p_null', 'm_C=None is not a number'), ('p_nan', 'm_C=nan'),
+                        ('p_inf', 'K=inf'), ('p_negative', 'W=-57.7'),
+                        ('p_python', 'could not determine a constructor'),
+                        ('p_dupkey', 'not valid YAML at line'))],
+    *[('params file', [*cmd, '--params', '{' + f + '}'], needle)
+      for cmd in (DESIGN, MAP)
+      for f, needle in (('p_case9', 'case=9'), ('p_casetrue', 'case=True'),
+                        ('p_case15', 'case=1.5'))],
+    *[('mass table', [*DESIGN, '--mass-table', '{' + f + '}'], needle)
+      for f, needle in (('m_binary', 'not a text file'), ('m_empty', 'at least 3 rows'),
+                        ('m_header', 'at least 3 rows'), ('m_field', 'field larger'),
+                        ('m_text', "r_a='abc' is not a number"), ('m_nan', 'r_a=nan'),
+                        ('m_negative', 'I_C=-0.00045'), ('m_two', 'got 2'),
+                        ('m_order', 'must differ and increase'),
+                        ('m_columns', 'needs numbers in the columns'),
+                        ('m_huge', 'larger than the limit'))],
+    *[('record', ['calibrate', '{' + f + '}', *CAL], needle)
+      for f, needle in (('r_binary', 'not a text file'), ('r_empty', 'missing column'),
+                        ('r_header', '0 samples'), ('r_field', 'field larger'),
+                        ('r_gap', 'samples are missing in the fitted last 4 s'),
+                        ('r_uneven', 'the time step is not uniform'),
+                        ('r_header2', 'repeats the header'), ('r_dupcol', 'time_s twice'),
+                        ('r_nan', 'is not finite'), ('r_inf', 'is not finite'),
+                        ('r_back', 'does not increase'), ('r_text', "'0.0,fast'"),
+                        ('r_column', 'missing column'), ('r_short', '50 samples'),
+                        ('r_slow', 'outside [1e-05, 0.01] s'), ('r_fast', 'too short'),
+                        ('r_brief', 'too short'), ('r_lowrate', 'too slowly'),
+                        ('r_flat', 'no sustained shimmy'), ('fifo', 'not a bag'),
+                        ('dir', 'not a bag'), ('missing', 'no such bag'),
+                        ('zero', 'not a bag'), ('fifobag', 'no .mcap files'))],
+    *[('bench json', ['report', '--bench-json', '{' + f + '}'], needle)
+      for f, needle in (('b_negative', 'occurrence_speed_mps=-5'), ('b_case99', 'case=99'),
+                        ('b_casetrue', 'case=True'), ('b_casetext', "case='1'"),
+                        ('b_casefloat', 'case=1.0'), ('b_nan', 'NaN is not a JSON number'),
+                        ('b_infinity', 'Infinity is not a JSON number'),
+                        ('b_1e999', 'too large'), ('b_nocase', "has no 'case'"),
+                        ('b_nospeed', "has no 'occurrence_speed_mps'"),
+                        ('b_twice', 'case 1 is given twice'),
+                        ('b_text', "occurrence_speed_mps='fast'"),
+                        ('b_bool', 'occurrence_speed_mps=True'),
+                        ('b_fast', 'occurrence_speed_mps=99'), ('b_deep', 'nested too deeply'),
+                        ('b_empty', 'one object per case'), ('b_object', 'one object per case'),
+                        ('b_null', 'one object per case'), ('b_entry', 'entry 0 is int'),
+                        ('b_e', 'eccentric_length_m=0.05'), ('b_digits', '4300 digits'),
+                        ('b_huge', 'larger than the limit'), ('b_trailing', 'Extra data'))],
+    # --- output paths: checked before the work; the user's own files never replaced
+    *[('output', [*cmd, opt, path], needle)
+      for cmd, opt in ((['analyze', '{missing}'], '--plot'),
+                       (['identify', '{missing}'], '--plot'), (DESIGN, '--plot'),
+                       (['rig'], '--bag-dir'), (['chart'], '--out'), (['chart'], '--cache-dir'),
+                       (['occurrence'], '--out'), (['run'], '--bag-dir'))
+      for path, needle in (('{file}', 'is a file, not a folder'),
+                           ('{file}/sub', 'lies below the file'),
+                           ('{ro}/sub', 'is not writable'), ('', "'' is not a path"),
+                           (LONG, 'more than the limit 255'),
+                           ('{fifo}', 'is a file, not a folder'))],
+    *[('output', [*cmd, opt, path], needle)
+      for cmd, opt in ((['simulate', '--case', '1', '--speed', '1'], '--plot'),
+                       (['simulate', '--case', '1', '--speed', '1'], '--csv'),
+                       (['identify', '{missing}'], '--write-params'),
+                       (['calibrate', '{missing}', *CAL], '--write-params'),
+                       (['damper', '--delay-study'], '--plot'), (['report'], '--out'))
+      for path, needle in (('{plot}', 'exists already'), ('{dirpng}', 'is a folder'),
+                           ('{file}/x.png', 'lies below the file'),
+                           ('{ro}/x.png', 'is not writable'), ('', "'' is not a path"),
+                           (LONG + '.png', 'more than the limit 255'),
+                           ('{fifopng}', 'exists already'))],
+    ('output', ['simulate', '--case', '1', '--speed', '1', '--plot', '{file}'],
+     'must end in .png, .pdf, .svg'),
+    ('output', ['report', '--out', '{notes}'], 'exists already'),
+    ('output', ['recover', '{missing}', '-o', ''], "'' is not a path"),
+    ('output', ['recover', '{missing}', '-o', LONG], 'more than the limit 255'),
+    ('output', ['simulate', '--case', '1', '--speed', '1', '--plot', 'same.png', '--csv',
+                'same.png'], '--plot and --csv name the same file'),
+    ('output', ['simulate', '--case', '1', '--speed', '1', '--plot', 'a/../same.png', '--csv',
+                'same.png'], 'name the same file'),
+    ('output', ['calibrate', '{r_gap}', *CAL, '--write-params', '{r_gap}'], 'exists already'),
+    ('user file', ['analyze', '{missing}', '--plot', '{mine}'], 'hit_01.png'),
+    ('user file', ['identify', '{missing}', '--plot', '{mine}'], 'identify_free_decay.png'),
+    ('user file', [*DESIGN, '--plot', '{mine}'], 'design_sensitivity.png'),
+    ('user file', ['design', '--vary', 'c_A=0.01:0.02', '--max-speed', '2', '--linear-only',
+                   '--plot', '{mine}'], 'design_vary.png'),
+    ('user file', ['chart', '--eccentric-lengths', '0.02', '--speeds', '1', '--out', '{mine}'],
+     'chart.json'),
+    ('user file', ['chart', '--x', 'c_A=0.01:0.02', '--y', 'K=20000:50000', '--out', '{mine}',
+                   '--no-plot'], 'map.json'),
+    ('user file', ['occurrence', '--out', '{mine}'], 'occurrence.csv'),
+    ('user file', ['report', '--out', '{minefig}/report.md'], 'fig13_occurrence_speed.png'),
+    # --- options that would be dropped or ignored (item 13 and the pass over every command)
+    ('set twice', [*DESIGN, '--set', 'e=0.03', '--set', 'e=0.04'], 'e given twice'),
+    ('set twice', [*DESIGN, '--set', 'c_A=0.01', '--set', 'c_A=0.01'], 'c_A given twice'),
+    ('set twice', ['rig', '--set', 'm_P=1', '--set', 'm_P=2'], 'm_P given twice'),
+    ('set twice', ['identify', '{missing}', '--set', 'l_P=0.3', '--set', 'l_P=0.4'],
+     'l_P given twice'),
+    ('set twice', [*MAP, '--set', 'W=50', '--set', 'W=60'], 'W given twice'),
+    ('set twice', ['simulate', '--case', '1', '--speed', '1', '--set', 'K=1e4', '--set',
+                   'K=2e4'], 'K given twice'),
+    ('ignored', [*MAP, '--eccentric-lengths', '0.02'], '--eccentric-lengths is not used'),
+    ('ignored', [*MAP, '--param', 'mu_S=0.3,0.4'], '--param is not used'),
+    ('ignored', [*MAP, '--speeds', '1,2'], '--speeds is not used'),
+    ('ignored', [*MAP, '--resolution', '0.05'], '--resolution is not used'),
+    ('ignored', [*MAP, '--duration', '20'], '--duration is not used'),
+    ('ignored', [*MAP, '--no-persistence'], '--no-persistence is not used'),
+    ('ignored', [*MAP, '--damper-gain', '0.01'], '--damper-gain is not used'),
+    ('ignored', [*MAP, '--samples', '3'], '--samples needs --speed'),
+    ('ignored', ['chart', '--x', 'c_A=0.01:0.02', '--y', 'speed=0.5:5', '--speed', '2'],
+     '--speed is not used when an axis is the speed'),
+    ('ignored', ['chart', '--case', '2'], '--case is not used without a map'),
+    ('ignored', ['chart', '--points', '50'], '--points is not used without a map'),
+    ('ignored', ['chart', '--speed', '2'], '--speed is not used without a map'),
+    ('ignored', ['chart', '--set', 'c_A=0.01'], '--set is not used without a map'),
+    ('ignored', ['chart', '--mass-table', '{m_two}'], '--mass-table is not used'),
+    ('ignored', ['chart', '--benchmark-dask', '100', '--speeds', '1,2'],
+     '--speeds is not used by --benchmark-dask'),
+    ('ignored', ['design', '--safe-speed', '--benchmark'], '--benchmark is not used'),
+    ('ignored', ['design', '--safe-speed', '--resolution', '0.05'], '--resolution is not used'),
+    ('ignored', ['design', '--vary', 'c_A=0.01:0.02', '--max-speed', '2', '--sensitivity',
+                 'c_A'], '--sensitivity is not used'),
+    ('ignored', [*DESIGN, '--workers', '2'], '--workers is not used with --linear-only'),
+    ('ignored', [*DESIGN, '--no-cache'], '--no-cache is not used with --linear-only'),
+    ('ignored', ['design', '--vary', 'c_A=0.01:0.02', '--max-speed', '2', '--linear-only',
+                 '--benchmark'], '--benchmark is not used with --linear-only'),
+    ('ignored', ['design', '--safe-speed', '--workers', '2', '--scheduler', 'tcp://x:1'],
+     '--workers and --scheduler'),
+    ('ignored', ['design', '--vary', 'c_A=0.01:0.02', '--max-speed', '2', '--benchmark',
+                 '--plot', 'p'], '--plot is not used by --benchmark'),
+    ('ignored', ['damper', '--benchmark', '--delay-study'], '--delay-study and --benchmark'),
+    ('ignored', ['damper', '--delay-study', '--offline'], '--delay-study and --offline'),
+    ('ignored', ['damper', '--benchmark', '--offline'], '--benchmark and --offline'),
+    ('ignored', ['damper', '--delay-study', '--resolution', '0.05'],
+     '--resolution is not used by --delay-study'),
+    ('ignored', ['damper', '--benchmark', '--workers', '2'], '--workers is not used'),
+    ('ignored', ['damper', '--delay-study', '--gains', '0.01,0.02'], 'takes one gain'),
+    ('ignored', ['damper', '--benchmark', '--gains', '0'], 'its gain must be > 0'),
+    ('ignored', ['damper', '--offline', '--real-time-factor', '2'],
+     '--real-time-factor is not used by --offline'),
+    ('ignored', ['damper', '--workers', '2'], '--workers is not used on the bench'),
+    ('ignored', ['run', '--json'], '--json is the output of --benchmark'),
+    ('ignored', ['run', '--no-record', '--bag-dir', 'b'], '--bag-dir is not used'),
+    ('ignored', ['run', '--without', 'mcap_recorder', '--bag-dir', 'b'],
+     '--bag-dir is not used'),
+    ('ignored', ['fire', '--verdict-timeout', '5'], '--verdict-timeout is not used'),
+    ('list', ['chart', '--speeds', '0.5:1:1'], 'N=1 is outside [2, 10000]'),
+    ('list', ['chart', '--speeds', '0.5:1:1000000000'], 'N=1000000000 is outside'),
+    ('list', ['chart', '--speeds', '0.5:1:0'], 'N=0'),
+    ('list', ['chart', '--speeds', '0.5:0.5:3'], 'STOP=0.5 must be above START=0.5'),
+    ('list', ['chart', '--speeds', '1:inf:3'], 'must be finite'),
+    ('list', ['chart', '--speeds', 'nan:1:3'], 'must be finite'),
+    ('list', ['chart', '--eccentric-lengths', '0.02:0.03:1'], 'N=1'),
+    ('list', ['chart', '--speeds', ','.join(['1'] * 20000)], '20000 values'),
+    ('list', ['design', '--safe-speed', '--sensitivity', ''], '--sensitivity'),
+    ('list', ['design', '--safe-speed', '--sensitivity', 'c_A,c_A'], 'named twice'),
+    ('list', ['design', '--safe-speed', '--sensitivity', 'c_A,'], 'an empty name'),
+    ('list', ['design', '--safe-speed', '--sensitivity', 'foo'], "'foo'"),
+    ('list', ['damper', '--gains', '0.01,,0.02', '--offline'], 'an empty entry'),
+    ('list', ['damper', '--gains', '0.01,0.01', '--offline'], 'given twice'),
+    ('list', ['calibrate', '{missing}', '--case', '1', '--speed', '2', '--fit', ''],
+     '--fit'),
+    ('list', ['calibrate', '{missing}', '--case', '1', '--speed', '2', '--fit', 'K_Ay,K_Ay'],
+     'named twice'),
+    ('list', ['calibrate', '{missing}', '--case', '1', '--speed', '2', '--fit', 'K_Ay,,mu_S'],
+     '--fit'),
+    ('list', ['calibrate', '{missing}', '--case', '1', '--speed', '2', '--fit', 'foo'],
+     "unknown parameter 'foo'"),
+    # --- messages name the value exactly (never rounded into the range)
+    ('exact', ['damper', '--gains', '100.0001', '--offline'], 'gain=100.0001'),
+    ('exact', ['rig', '--set', 'noise_seed=2147483648'], 'noise_seed=2147483648 is outside'),
+    ('exact', ['rig', '--set', 'noise_seed=2147483648'], '2147483647]'),
+    ('exact', ['simulate', '--case', '1', '--speed', '15.0000001'], 'speed=15.0000001'),
+    ('exact', ['simulate', '--case', '1', '--speed', '0.0499999'], 'speed=0.0499999'),
+    ('exact', ['stability', '--set', 'K_Ay=1000000000.5'], 'K_Ay=1000000000.5'),
+    ('exact', ['stability', '--set', 'm_C=' + '9' * 400], "m_C='9999999999"),
+    ('exact', ['stability', '--set', 'm_C=True'], "m_C='True'"),
+    ('exact', ['rig', '--set', 'imu_rate_hz=9.99'], 'imu_rate_hz=9.99'),
+    ('exact', ['analyze', '{missing}', '--window', '20'], 'window=20 s must be shorter than'),
+    ('exact', ['analyze', '{missing}', '--window', '10'], 'must be shorter than duration=10'),
+    ('number', ['analyze', '{missing}', '--threshold', 'nan'], 'threshold=nan'),
+    ('number', ['analyze', '{missing}', '--duration', '0'], 'duration=0'),
+    ('number', ['analyze', '{missing}', '--window', '-1'], 'window=-1'),
+    ('number', ['chart', '--x', 'c_A=0.01:0.02', '--y', 'K=1:2', '--points', 'x'],
+     "points='x'"),
+    ('number', ['chart', '--x', 'c_A=0.01:0.02', '--y', 'K=1:2', '--samples', '-1'],
+     'samples=-1'),
+    ('number', ['chart', '--x', 'c_A=0.01:0.02', '--y', 'K=1:2', '--speed', 'nan'],
+     'speed=nan'),
+    ('number', ['design', '--vary', 'c_A=0.02:0.0199999999', '--max-speed', '2'],
+     'HI=0.0199999999 must be above LO=0.02'),
+    ('list', ['chart', '--speeds', '1:0.9999999:3'], 'STOP=0.9999999 must be above START=1'),
+    ('number', ['perf', '--speed-factor', '1e400'], "speed_factor='1e400' is beyond"),
+    ('number', ['fitperf', '--repeats', '99999999999999999999999'], 'repeats='),
+    ('number', ['cycle', '--case', '1', '--speed', '-0'], 'speed=-0'),
+]
+
 # (package, executable, --ros-args, what the one line must name: value and limit)
 NODE_ROWS = [
     ('caster_sim', 'sim_node', ['-p', 'm_C:=-1.0'], ('-1.0', '100.0')),
@@ -209,107 +427,74 @@ def test_node_garbage_params_file_one_line_exit_2(ros_env, tmp_path, package, na
     assert sorted(p.name for p in tmp_path.iterdir()) == ['garbage.yaml']
 
 
-def _unwritable(folder: Path) -> bool:
-    """Make ``folder`` unwritable (also for root); False if this system cannot."""
-    if os.geteuid() == 0:
-        if subprocess.run(['chattr', '+i', str(folder)], capture_output=True).returncode:
-            return False
-    else:
-        folder.chmod(0o555)
-    probe = folder / 'probe'
-    try:
-        probe.touch()
-    except OSError:
-        return True
-    probe.unlink()
-    return False
-
-
 @pytest.fixture(scope='module')
 def scratch(tmp_path_factory):
-    """Return a folder with the files the rows point at, and what stands for each placeholder."""
+    """Yield the folder of hostile files and its placeholders (tests/cli/_hostile.py)."""
     root = tmp_path_factory.mktemp('bad_input')
-    (root / 'a_file').write_text('a user file, not a folder\n')
-    (root / 'plot.png').write_bytes(b'\x89PNG a plot the user keeps')
-    (root / 'notes.md').write_text('# my own notes, not a generated report\n')
-    (root / 'report.md').write_text('# Reproduction\n\nGenerated by `caster-bench report`; '
-                                    'do not edit by hand.\n')
-    (root / 'logs').mkdir()
-    (root / 'logs' / 'caster_sim.log').write_text('the log of an earlier run\n')
-    (root / 'empty_dir').mkdir()
-    (root / 'garbage.json').write_bytes(bytes(range(256)))
-    (root / 'notlist.json').write_text('{"case": 1}')
-    (root / 'ints.json').write_text('[1, 2]')
-    (root / 'bad_params.yaml').write_text('/**:\n  ros__parameters:\n    m_C: -1.0\n')
-    ro = root / 'read_only'
-    ro.mkdir()
-    places = {'file': 'a_file', 'plot': 'plot.png', 'notes': 'notes.md', 'own': 'report.md',
-              'logs': 'logs',
-              'dir': 'empty_dir', 'garbage': 'garbage.json', 'notlist': 'notlist.json',
-              'ints': 'ints.json', 'missing': 'no_such.json', 'badparams': 'bad_params.yaml',
-              'ro': 'read_only' if _unwritable(ro) else None}
+    places = make_scratch(root)
     yield root, places
-    if os.geteuid() == 0:
-        subprocess.run(['chattr', '-i', str(ro)], check=False)
-    ro.chmod(0o755)
+    release(root)
 
 
-def _snapshot(root: Path) -> dict[str, str]:
-    """Every entry below ``root``: a file's sha256, 'dir' for a folder."""
-    out = {}
-    for path in sorted(root.rglob('*')):
-        rel = str(path.relative_to(root))
-        out[rel] = 'dir' if path.is_dir() else hashlib.sha256(path.read_bytes()).hexdigest()
-    return out
+def _row_ids(rows):
+    return [f'{k}:{" ".join(a)[:90]}' for k, a, _ in rows]
 
 
-def _fill(text: str, places: dict) -> str:
-    for key, value in places.items():
-        if '{' + key + '}' in text:
-            if value is None:
-                pytest.skip(f'cannot make an unwritable folder here for {{{key}}}')
-            text = text.replace('{' + key + '}', value)
-    return text
+def _one_line(r, needle):
+    assert not r.timed_out, f'hung: killed after {r.seconds:.0f} s'
+    assert not r.leftover, 'left processes behind'
+    assert r.returncode == 2, (r.returncode, r.stdout[-2000:], r.stderr[-4000:])
+    assert 'Traceback' not in r.stderr + r.stdout, r.stderr
+    assert len(r.lines) == 1, r.stderr
+    line = r.lines[0]
+    assert line.startswith('caster-bench') and 'error:' in line, line
+    assert needle in line, line
 
 
-@pytest.mark.parametrize('kind, args, needle', ROWS,
-                         ids=[f'{k}:{" ".join(a)}' for k, a, _ in ROWS])
-def test_bad_input_one_line_exit_2_nothing_lost(scratch, ros_env, kind, args, needle):
+@pytest.mark.parametrize('kind, args, needle', ROWS, ids=_row_ids(ROWS))
+def test_bad_input_one_line_exit_2_nothing_lost(scratch, cli_runner, kind, args, needle):
     root, places = scratch
-    args = [_fill(a, places) for a in args]
-    needle = _fill(needle, places)
-    env = dict(ros_env, XDG_CACHE_HOME=str(root / 'cache'))   # a cache would show up too
-    before = _snapshot(root)
+    args = [fill(a, places) for a in args]
+    needle = fill(needle, places)
+    env = dict(os.environ, XDG_CACHE_HOME=str(root / 'cache'))   # a cache would show up too
+    before = snapshot(root)
+    r = cli_runner.run(args, root, env=env, timeout=60)
+    _one_line(r, needle)
+    assert snapshot(root) == before      # nothing written, changed or removed
+
+
+SAMPLE = [ROWS[i] for i in (0, 14, len(ROWS) // 3, len(ROWS) // 2, -1)]
+
+
+@pytest.mark.parametrize('kind, args, needle', SAMPLE, ids=_row_ids(SAMPLE))
+def test_the_console_script_says_the_same(scratch, cli_runner, kind, args, needle):
+    """The installed `caster-bench` gives the fork runner's exit code and line."""
+    root, places = scratch
+    args = [fill(a, places) for a in args]
+    env = dict(os.environ, XDG_CACHE_HOME=str(root / 'cache'))
     r = subprocess.run(['caster-bench', *args], cwd=root, env=env, capture_output=True,
                        text=True, timeout=120)
-    lines = r.stderr.splitlines()
-    assert r.returncode == 2, (r.returncode, r.stdout, r.stderr)
-    assert 'Traceback' not in r.stderr + r.stdout, r.stderr
-    assert len(lines) == 1, r.stderr
-    assert lines[0].startswith('caster-bench') and 'error:' in lines[0], lines[0]
-    assert needle in lines[0], lines[0]
-    assert _snapshot(root) == before      # nothing written, changed or removed
+    forked = cli_runner.run(args, root, env=env)
+    assert (r.returncode, r.stderr) == (forked.returncode, forked.stderr)
 
 
-def test_cache_folder_below_a_file_one_line_exit_2(scratch, ros_env):
+def test_cache_folder_below_a_file_one_line_exit_2(scratch, cli_runner):
     """The cache folder from $XDG_CACHE_HOME is checked like a --cache-dir."""
     root, places = scratch
-    env = dict(ros_env, XDG_CACHE_HOME=str(root / places['file']))
-    before = _snapshot(root)
-    r = subprocess.run(['caster-bench', 'chart', '--eccentric-lengths', '0.02', '--speeds',
-                        '0.5,1', '--quiet', '--out', 'chart'], cwd=root, env=env,
-                       capture_output=True, text=True, timeout=120)
-    assert r.returncode == 2 and 'Traceback' not in r.stderr, r.stderr
-    assert r.stderr.count('\n') == 1 and places['file'] in r.stderr, r.stderr
-    assert _snapshot(root) == before
+    env = dict(os.environ, XDG_CACHE_HOME=str(root / places['file']))
+    before = snapshot(root)
+    r = cli_runner.run(['chart', '--eccentric-lengths', '0.02', '--speeds', '0.5,1', '--quiet',
+                        '--out', 'chart'], root, env=env)
+    _one_line(r, places['file'])
+    assert snapshot(root) == before
 
 
 @pytest.mark.parametrize('package, name, ros_args, named', NODE_ROWS,
                          ids=[f'{n}:{" ".join(a)}' for _, n, a, _ in NODE_ROWS])
 def test_node_bad_parameter_one_line_exit_2(scratch, ros_env, package, name, ros_args, named):
     root, places = scratch
-    args = [_fill(a, places) for a in ros_args]
-    before = _snapshot(root)
+    args = [fill(a, places) for a in ros_args]
+    before = snapshot(root)
     r = subprocess.run([executable(package, name), '--ros-args', *args], cwd=root,
                        env=ros_env, capture_output=True, text=True, timeout=60)
     out = r.stdout + r.stderr
@@ -318,5 +503,5 @@ def test_node_bad_parameter_one_line_exit_2(scratch, ros_env, package, name, ros
     assert 'Traceback' not in out, out
     assert len(lines) == 1, out
     for text in named:
-        assert _fill(text, places) in lines[0], lines[0]
-    assert _snapshot(root) == before
+        assert fill(text, places) in lines[0], lines[0]
+    assert snapshot(root) == before

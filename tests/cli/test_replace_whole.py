@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from caster_bench.cli._common import replace_whole
+from caster_bench.outputs import replace_whole
 
 
 def test_replaces_the_file_and_touches_no_other(tmp_path):

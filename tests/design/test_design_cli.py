@@ -119,7 +119,7 @@ def test_safe_speed_agrees_with_forward_runs(capsys):
     (['design', '--vary', 'c_A=0:0.1'], '--vary needs --max-speed'),
     (['design', '--vary', 'c_A', '--max-speed', '2'], 'must be NAME=LO:HI'),
     (['design', '--safe-speed', '--set', 'e=abc'], "e='abc' is not a number"),
-    (['design', '--safe-speed', '--params', '/nonexistent.yaml'], 'cannot read it'),
+    (['design', '--safe-speed', '--params', '/nonexistent.yaml'], 'no such file'),
     (['design', '--safe-speed', '--case', '9'], 'not a Table II case'),
     (['design', '--vary', 'r_a=0.001:0.03', '--max-speed', '2'], 'must lie inside'),
     (['design', '--set', 'e=0.03', '--vary', 'I_C=4e-4:5e-4', '--max-speed', '2'],
