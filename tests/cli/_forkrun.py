@@ -67,18 +67,21 @@ class ForkRunner:
 
     def run(self, argv, cwd, env: dict | None = None, stdin: str | None = None,
             stdout: str | None = None, timeout: float = 60.0, signal_name: str | None = None,
-            signal_when: str | None = None, signal_after: float = 0.0) -> Result:
+            signal_when: str | None = None, signal_after: float = 0.0,
+            file_size_limit: int | None = None) -> Result:
         """Run ``caster-bench ARGV`` in ``cwd``; see the module doc.
 
         ``stdout``: a path the command's stdout is opened on (``/dev/full``), or ``'pipe'``
         for a pipe whose reader has gone (EPIPE); default captured. ``signal_name`` is sent
         ``signal_after`` seconds after a file matching ``signal_when`` (a glob pattern)
-        exists, or after the start.
+        exists, or after the start. ``file_size_limit`` [bytes]: no file the command writes
+        may grow beyond it (RLIMIT_FSIZE; a write beyond fails with EFBIG, as on a full disk).
         """
         req = {'argv': [str(a) for a in argv], 'cwd': str(cwd),
                'env': dict(os.environ if env is None else env), 'stdin': stdin,
                'stdout': stdout, 'timeout': timeout, 'signal': signal_name,
-               'signal_when': signal_when, 'signal_after': signal_after}
+               'signal_when': signal_when, 'signal_after': signal_after,
+               'file_size_limit': file_size_limit}
         self.proc.stdin.write(json.dumps(req) + '\n')
         self.proc.stdin.flush()
         line = self.proc.stdout.readline()
@@ -134,6 +137,10 @@ def _child(req: dict, out_path: str, err_path: str) -> None:
             os.dup2(os.open(req['stdout'] or out_path, os.O_WRONLY | os.O_CREAT), 1)
         os.dup2(os.open(err_path, os.O_WRONLY | os.O_CREAT), 2)
         signal.signal(signal.SIGINT, signal.default_int_handler)
+        if req['file_size_limit'] is not None:
+            import resource
+            signal.signal(signal.SIGXFSZ, signal.SIG_IGN)      # EFBIG instead of a kill
+            resource.setrlimit(resource.RLIMIT_FSIZE, (req['file_size_limit'],) * 2)
         sys.argv = ['caster-bench', *req['argv']]
         from caster_bench.cli.main import main
         try:

@@ -259,13 +259,23 @@ class OutputFolder:
 
     @contextlib.contextmanager
     def open(self, name: str, mode: str = 'w', **open_kw):
-        """Write ``name`` in the folder whole (:func:`new_file`), recorded as this tool's."""
+        """Write ``name`` in the folder whole (:func:`new_file`), recorded as this tool's.
+
+        A folder this call created is removed again if the write fails and left it empty.
+        """
         self.check([name])
+        created = not self.path.exists()
         self.prepare()
         target = self.path / name
-        with new_file(target, mode, replace=os.path.lexists(target), **open_kw) as f:
-            yield f
-        self._record(name)
+        try:
+            with new_file(target, mode, replace=os.path.lexists(target), **open_kw) as f:
+                yield f
+            self._record(name)
+        except BaseException:
+            if created:
+                with contextlib.suppress(OSError):
+                    self.path.rmdir()            # only if empty
+            raise
 
     def write_text(self, name: str, text: str) -> Path:
         """Write the text file ``name`` (UTF-8) whole; return its path."""

@@ -253,11 +253,24 @@ def _worker_init(parent: int | None = None) -> None:
 
 
 class SweepInterrupted(RuntimeError):
-    """A sweep stopped before its end (Ctrl-C or a failing chunk); what finished is kept."""
+    """A sweep stopped before its end by a failing chunk; what finished is kept."""
 
     def __init__(self, message: str, done: int, total: int, cause: BaseException | None):
         super().__init__(message)
         self.done, self.total, self.cause = done, total, cause
+
+
+class SweepStopped(KeyboardInterrupt):
+    """A sweep stopped by Ctrl-C or SIGTERM; what finished is kept.
+
+    A KeyboardInterrupt, so every caller's cleanup runs as for Ctrl-C; ``signum`` is the
+    signal that stopped it (the exit status is 128 + signum).
+    """
+
+    def __init__(self, message: str, done: int, total: int, cause: BaseException):
+        super().__init__(message)
+        self.done, self.total, self.cause = done, total, cause
+        self.signum = getattr(cause, 'signum', 2)        # SIGINT unless told otherwise
 
 
 # ---------------------------------------------------------------------------- executors
@@ -576,8 +589,9 @@ class SweepEngine:
             kept = (f'; the {computed} points computed in it so far are in the cache '
                     f'({self.cache.directory}): run the same command again to resume'
                     if self.cache is not None else '; no cache (--no-cache): nothing kept')
-            raise SweepInterrupted(f'sweep {what} in phase {label!r} after {done} of '
-                                   f'{len(seen)} points{kept}', done, len(seen), exc) from exc
+            stop = SweepStopped if kill else SweepInterrupted
+            raise stop(f'sweep {what} in phase {label!r} after {done} of {len(seen)} points'
+                       f'{kept}', done, len(seen), exc) from exc
         finally:
             self.wall[label] = self.wall.get(label, 0.0) + time.perf_counter() - t0
         self.results_by_key.update(results)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import os
+import signal
 import sys
 
 from caster_sim.physics.params import TABLE_II, ParameterError, ParamSpec
@@ -162,7 +163,7 @@ def make_cache(args, use: bool = True):
 def run(args) -> int:
     """Run ``caster-bench chart``; return the exit status."""
     from caster_bench.chart.chart import compute_chart, write_outputs
-    from caster_bench.chart.sweep import Progress, SweepEngine, SweepInterrupted
+    from caster_bench.chart.sweep import Progress, SweepEngine, SweepInterrupted, SweepStopped
     from caster_sim.physics.shimmy import THRESHOLD_MPS2
 
     from ._chart_map import MAP_ONLY, run_map
@@ -217,14 +218,15 @@ def run(args) -> int:
             figures = None
     except SweepInterrupted as exc:
         print(f'caster-bench chart: {exc}', file=sys.stderr)
-        return 130 if isinstance(exc.cause, KeyboardInterrupt) else 1
-    except KeyboardInterrupt:   # between two batches of points
+        return 1
+    except KeyboardInterrupt as exc:   # Ctrl-C or SIGTERM, in a sweep or between two
         engine.executor.close(kill=True)
         kept = (f'the points computed so far are in the cache ({cache.directory}): run the '
                 'same command again to resume' if cache else 'no cache (--no-cache): nothing '
                 'kept')
-        print(f'caster-bench chart: interrupted; {kept}', file=sys.stderr)
-        return 130
+        text = str(exc) if isinstance(exc, SweepStopped) else f'interrupted; {kept}'
+        print(f'caster-bench chart: {text}', file=sys.stderr)
+        return _interrupted(exc)
     finally:
         engine.close()
     files = write_outputs(result, args.out, plot=not args.no_plot)
@@ -248,6 +250,11 @@ def run(args) -> int:
     for k, v in files.items():
         print(f'  {k}: {v}')
     return 0
+
+
+def _interrupted(exc: KeyboardInterrupt) -> int:
+    """Return the exit status of a stop by Ctrl-C (130) or SIGTERM (143, main.Terminated)."""
+    return 128 + getattr(exc, 'signum', signal.SIGINT)
 
 
 def _clean(x):

@@ -47,7 +47,7 @@ class Terminated(KeyboardInterrupt):
     """SIGTERM or SIGHUP: stop the command as Ctrl-C does (cleanup runs)."""
 
     def __init__(self, signum: int):
-        super().__init__(signal.Signals(signum).name)
+        super().__init__()
         self.signum = signum
 
 
@@ -181,7 +181,8 @@ def main(argv: list[str] | None = None) -> int:
                 return EXIT_FAILED
             except KeyboardInterrupt as exc:
                 signum = getattr(exc, 'signum', signal.SIGINT)
-                _say(prog, f'stopped by {signal.Signals(signum).name}')
+                why = f'; {exc}' if str(exc) else ''       # e.g. what a sweep kept
+                _say(prog, f'stopped by {signal.Signals(signum).name}{why}')
                 return 128 + signum
     finally:
         sys.stdout = stdout
