@@ -6,9 +6,8 @@ traceback, no hang (every row has a timeout far above its cost), no process left
 and no file of the folder created, changed or removed. The rows run in one preloaded process
 that forks a child per row (tests/cli/_forkrun.py: the child is what the console script
 would be, stdin/stdout/stderr and all); :func:`test_the_console_script_says_the_same`
-runs a sample of rows through the installed executable too. The node rows start each
-executable as `ros2 run` does with a bad `--ros-args -p` value: exit code 2, one line naming
-the value and the limit, and nothing written either.
+runs a sample of rows through the installed executable too. No row starts a node (the
+nodes' own rows are in test_bad_node_input.py).
 
 The kinds are those of the closing notes' tables; :data:`ROWS` is the table.
 """
@@ -21,7 +20,6 @@ import subprocess
 import pytest
 
 from tests.cli._hostile import LONG, fill, make_scratch, release, snapshot
-from tests.integration._harness import executable
 
 # (kind, arguments, text the error line must hold: the offending value)
 ROWS = [
@@ -176,7 +174,8 @@ ROWS = [
 ]
 
 
-# Rows of the second round (issue 25 and the adversarial pass over every command).
+# Rows of the second round: the hostile files, paths and options found since, and the
+# adversarial pass over every command.
 MAP = ['chart', '--x', 'c_A=0.01:0.02', '--y', 'K=20000:50000', '--no-plot', '--out', 'mapdir']
 DESIGN = ['design', '--safe-speed', '--linear-only']
 CAL = ['--case', '1', '--speed', '2', '--fit', 'K_Ay']
@@ -392,40 +391,6 @@ ROWS += [
     ('number', ['cycle', '--case', '1', '--speed', '-0'], 'speed=-0'),
 ]
 
-# (package, executable, --ros-args, what the one line must name: value and limit)
-NODE_ROWS = [
-    ('caster_sim', 'sim_node', ['-p', 'm_C:=-1.0'], ('-1.0', '100.0')),
-    ('caster_sim', 'sim_node', ['-p', 'real_time_factor:=.nan'], ('nan', '100.0')),
-    ('caster_sim', 'sim_node', ['--params-file', '{badparams}'], ('-1.0', '100.0')),
-    ('caster_bench', 'treadmill_node', ['-p', 'speed:=99.0'], ('99.0', '15.0')),
-    ('caster_bench', 'pendulum_node', ['-p', 'peak_force:=.nan'], ('nan', '10000.0')),
-    ('caster_bench', 'detector_node', ['-p', 'window:=-1.0'], ('-1.0', '10.0')),
-    ('caster_bench', 'detector_node', ['-p', 'threshold:=abc'], ('abc', 'DOUBLE')),
-    ('caster_bench', 'recorder_node', ['-p', 'flush_period:=0.0'], ('0.0', '0.01')),
-    ('caster_bench', 'recorder_node', ['-p', 'flush_period:=.nan'], ('nan', '0.01')),
-    ('caster_bench', 'recorder_node', ['-p', 'queue_depth:=0'], ('0', 'Min: 1')),
-    ('caster_bench', 'recorder_node', ['-p', 'output_dir:={file}'],
-     ("'{file}'", 'not a directory')),
-    ('caster_bench', 'recorder_node', ['-p', 'output_dir:={ro}'], ("'{ro}'", 'not writable')),
-    ('caster_bench', 'recorder_node', ['-p', 'output_dir:=.', '-p', 'bag_name:={dir}'],
-     ('{dir}', 'never overwritten')),
-]
-
-
-@pytest.mark.parametrize('package,name', [('caster_sim', 'sim_node'),
-                                          ('caster_bench', 'recorder_node')])
-def test_node_garbage_params_file_one_line_exit_2(ros_env, tmp_path, package, name):
-    garbage = tmp_path / 'garbage.yaml'
-    garbage.write_text('/**: [ros__parameters\n')
-    r = subprocess.run([executable(package, name), '--ros-args', '--params-file',
-                        str(garbage)], env=ros_env, capture_output=True, text=True, timeout=60,
-                       cwd=tmp_path)
-    out = r.stdout + r.stderr
-    assert r.returncode == 2 and 'Traceback' not in out, out
-    assert [line for line in out.splitlines() if line.strip()] == [out.strip()], out
-    assert ': invalid arguments: ' in out and str(garbage) in out, out
-    assert sorted(p.name for p in tmp_path.iterdir()) == ['garbage.yaml']
-
 
 @pytest.fixture(scope='module')
 def scratch(tmp_path_factory):
@@ -486,22 +451,4 @@ def test_cache_folder_below_a_file_one_line_exit_2(scratch, cli_runner):
     r = cli_runner.run(['chart', '--eccentric-lengths', '0.02', '--speeds', '0.5,1', '--quiet',
                         '--out', 'chart'], root, env=env)
     _one_line(r, places['file'])
-    assert snapshot(root) == before
-
-
-@pytest.mark.parametrize('package, name, ros_args, named', NODE_ROWS,
-                         ids=[f'{n}:{" ".join(a)}' for _, n, a, _ in NODE_ROWS])
-def test_node_bad_parameter_one_line_exit_2(scratch, ros_env, package, name, ros_args, named):
-    root, places = scratch
-    args = [fill(a, places) for a in ros_args]
-    before = snapshot(root)
-    r = subprocess.run([executable(package, name), '--ros-args', *args], cwd=root,
-                       env=ros_env, capture_output=True, text=True, timeout=60)
-    out = r.stdout + r.stderr
-    lines = [line for line in out.splitlines() if line.strip()]
-    assert r.returncode == 2, (r.returncode, out)
-    assert 'Traceback' not in out, out
-    assert len(lines) == 1, out
-    for text in named:
-        assert fill(text, places) in lines[0], lines[0]
     assert snapshot(root) == before
