@@ -389,6 +389,26 @@ ROWS += [
     ('number', ['perf', '--speed-factor', '1e400'], "speed_factor='1e400' is beyond"),
     ('number', ['fitperf', '--repeats', '99999999999999999999999'], 'repeats='),
     ('number', ['cycle', '--case', '1', '--speed', '-0'], 'speed=-0'),
+    ('number', ['chart', '--workers', '1000000'], 'workers=1e+06 is outside'),
+    ('number', ['design', '--safe-speed', '--workers', '100000'], 'workers=100000'),
+    ('number', ['damper', '--offline', '--workers', '100000'], 'workers=100000'),
+    ('usage', ['chart', '--scheduler', ''], "--scheduler ''"),
+    ('usage', ['design', '--safe-speed', '--scheduler', ' '], "--scheduler ''"),
+    ('list', ['perf', '--cases', '1,1'], 'case 1 is given twice'),
+    ('list', ['perf', '--baseline-cases', '4,7,4'], 'case 4 is given twice'),
+    ('list', ['perf', '--cases', ','], 'names no case'),
+    ('usage', [], 'COMMAND'),
+    *[('bag', [cmd, '{' + f + '}'], needle)
+      for cmd in ('info', 'analyze', 'recover')
+      for f, needle in (('missing', 'no such bag'),
+                        ('fifo', 'not a directory' if cmd == 'recover' else 'not a bag directory'),
+                        ('zero', 'not a directory' if cmd == 'recover' else 'not a bag directory'),
+                        ('dir', 'no .mcap files'), ('fifobag', 'no .mcap files'))],
+    *[('bag', [cmd, '{' + f + '}'], 'not an MCAP file')
+      for cmd in ('info', 'analyze') for f in ('file', 'p_binary')],
+    ('bag', ['recover', '{file}'], 'not a directory'),
+    ('bag', ['identify', '{fifo}'], 'not a readable bag'),
+    ('bag', ['identify', '{dir}'], 'not a readable bag'),
 ]
 
 

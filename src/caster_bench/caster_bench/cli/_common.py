@@ -152,12 +152,21 @@ def _case_or_all(text: str):
 
 
 def case_list(text: str) -> list[int]:
-    """'1,4,7' -> [1, 4, 7]: at least one Table II case."""
+    """'1,4,7' -> [1, 4, 7]: at least one Table II case, each once."""
     cases = [case_arg(c.strip()) for c in text.split(',') if c.strip()]
     if not cases:
         raise ParameterError(f'cases={text!r} names no case; give Table II cases '
                              f'{min(TABLE_II)} to {max(TABLE_II)} as 1,2,...')
+    twice = sorted({c for c in cases if cases.count(c) > 1})
+    if twice:
+        raise ParameterError(f'cases={text!r}: case {twice[0]} is given twice')
     return cases
+
+
+# Local worker processes: each is a copy of the command (about 100 MB); more than a few
+# per core only costs memory.
+WORKERS = ParamSpec('1', 'worker processes (at most 4 per core)', 1,
+                    4 * max(1, os.cpu_count() or 1))
 
 
 def add_case(parser: argparse.ArgumentParser, required: bool = False, allow_all: bool = False,

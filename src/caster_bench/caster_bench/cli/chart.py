@@ -21,12 +21,11 @@ import sys
 
 from caster_sim.physics.params import TABLE_II, ParameterError, ParamSpec
 
-from ._common import argument_type, finite_or_none, number, output_dir, print_json
+from ._common import WORKERS, argument_type, finite_or_none, number, output_dir, print_json
 
 DEFAULT_SPEEDS = '0.2:10:60'
 _DURATION = ParamSpec('s', 'simulated time per run', 0.0, 3600.0, low_open=True)
 _THRESHOLD = ParamSpec('m/s^2', 'amplitude threshold', 0.0, 1.0e4, low_open=True)
-_WORKERS = ParamSpec('', 'worker processes', 1, 1024)
 _SWEEP_S = ParamSpec('s', 'simulated time of the Dask sweep', 12.0, 1.0e7)
 
 
@@ -66,7 +65,7 @@ def register(sub) -> None:
     p.add_argument('--scheduler', default=None, metavar='ADDRESS',
                    help='run on this Dask cluster (e.g. tcp://host:8786) instead of local '
                         'processes')
-    p.add_argument('--workers', type=number('workers', _WORKERS, whole=True), default=None,
+    p.add_argument('--workers', type=number('workers', WORKERS, whole=True), default=None,
                    help=f'local worker processes (default: one per core, {os.cpu_count()}; '
                         "with --scheduler the cluster's workers are used)")
     add_cache_arguments(p)
@@ -134,6 +133,9 @@ def _grid(args):
 
 def _executor(args):
     from caster_bench.chart.sweep import DaskExecutor, ProcessExecutor, SerialExecutor
+    if args.scheduler is not None and not args.scheduler.strip():
+        raise ParameterError("--scheduler '': give the Dask scheduler's address "
+                             '(tcp://host:8786), or leave the option out for local processes')
     if args.scheduler:
         try:
             return DaskExecutor(args.scheduler)

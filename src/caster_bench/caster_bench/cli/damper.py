@@ -17,7 +17,7 @@ import time
 from caster_sim.physics.actuator import check_value
 from caster_sim.physics.params import ParameterError, ParamSpec
 
-from ._common import (PLOT_SUFFIXES, argument_type, case_arg, number, output_file,
+from ._common import (PLOT_SUFFIXES, WORKERS, argument_type, case_arg, number, output_file,
                       print_json, refuse_unused)
 from .run import real_time_factor
 
@@ -28,7 +28,6 @@ CONTROL_RATE_HZ = 1000           # the bench's control periods (= its Imu rate)
 DEFAULT_GAINS = [0.0, 0.005, 0.01]   # N m s/rad
 SPEEDS = (0.05, 15.0, 40)        # geometric grid of the occurrence search [m/s]
 _RESOLUTION = ParamSpec('m/s', 'resolution of the occurrence speed', 0.001, 1.0)
-_WORKERS = ParamSpec('', 'worker processes', 1, 1024)
 _BENCH_S = ParamSpec('s', 'simulated time per benchmark run', 1.0, 600.0)
 ROUNDS = 7                       # rounds of the benchmark; the median wall time is shown
 
@@ -93,7 +92,7 @@ def register(sub) -> None:
                         'of the bench')
     p.add_argument('--real-time-factor', type=real_time_factor, default=3.0,
                    help='pace of the bench (3)')
-    p.add_argument('--workers', type=number('workers', _WORKERS, whole=True), default=1,
+    p.add_argument('--workers', type=number('workers', WORKERS, whole=True), default=1,
                    help='--offline: local worker processes of the occurrence search (1)')
     p.add_argument('--quiet', action='store_true', help='no progress on stderr')
     p.add_argument('--delay-study', action='store_true',

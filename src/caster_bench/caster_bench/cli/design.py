@@ -15,9 +15,8 @@ from pathlib import Path
 from caster_sim.physics.params import SPEED_SPEC, ParameterError, ParamSpec, value_text
 
 from ..outputs import OutputFolder
-from ._common import (add_case, argument_type, given, input_file, number, output_dir,
-                      print_json, refuse_unused)
-from .chart import _WORKERS
+from ._common import (WORKERS, add_case, argument_type, given, input_file, number,
+                      output_dir, print_json, refuse_unused)
 
 _RESOLUTION = ParamSpec('1', 'resolution as a fraction of the range', 1e-4, 0.2)
 DEFAULT_SENSITIVITY = ('e', 'H', 'm_C', 'I_C', 'r_a', 'eccentric_length', 'W', 'K_Ay', 'c_A',
@@ -49,7 +48,7 @@ def register(sub) -> None:
                         'range (0.01)')
     p.add_argument('--linear-only', action='store_true',
                    help='the linear criterion only (no simulation)')
-    p.add_argument('--workers', type=number('workers', _WORKERS, whole=True), default=None,
+    p.add_argument('--workers', type=number('workers', WORKERS, whole=True), default=None,
                    help='local worker processes for the simulations (default one per core)')
     p.add_argument('--scheduler', default=None, metavar='ADDRESS',
                    help='run the simulations on this Dask cluster')
