@@ -266,3 +266,23 @@ def test_info_of_huge_log_times_in_json(cli_runner, tmp_path):
     assert r.returncode == 0 and '"start_ns": 18446744063709551616' in r.stdout, r.stdout
     assert time.monotonic() - t0 < 60
     shutil.rmtree(bag)
+
+
+def test_a_record_longer_than_any_recorder_writes_is_never_read_into_memory(tmp_path,
+                                                                            monkeypatch):
+    """A damaged length that still fits the file (here: every chunk, with the bound at 1 kB)."""
+    import caster_bench.bag.scan as scan
+    bag = tmp_path / 'bag'
+    write_bag(bag, n_imu=2000)
+    opened = []
+    real = scan._chunk_records
+
+    def spy(rec, a, b):
+        opened.append(b - a)
+        return real(rec, a, b)
+    monkeypatch.setattr(scan, 'MAX_RECORD', 1000)
+    monkeypatch.setattr(scan, '_chunk_records', spy)
+    s = scan.Scanner(str(bag / 'bag_0.mcap'))
+    list(s.records())
+    assert any('more than any recorder writes (1000 bytes)' in str(d) for d in s.health.damage)
+    assert opened and max(opened) <= 1000 + 9, 'a chunk longer than the bound was read'

@@ -31,6 +31,9 @@ MAGIC = b'\x89MCAP0\r\n'
 HEADER, FOOTER, SCHEMA, CHANNEL, MESSAGE, CHUNK = 1, 2, 3, 4, 5, 6
 METADATA, DATA_END = 0x0C, 0x0F
 _MAX_OPCODE = 0x0F
+# No recorder writes a record (or a chunk that decompresses to) more than this: a larger
+# length is damage, never read into memory.
+MAX_RECORD = 1 << 28
 _COMPRESSIONS = ('', 'zstd', 'lz4')
 _U16, _U32, _U64 = struct.Struct('<H'), struct.Struct('<I'), struct.Struct('<Q')
 
@@ -164,7 +167,7 @@ def _chunk_records(buf, p: int, end: int) -> bytes:
     n = _U64.unpack_from(buf, q)[0]
     if q + 8 + n != end:
         raise _Bad('chunk records do not fill the record')
-    if size > 1 << 34:
+    if size > MAX_RECORD:
         raise _Bad(f'chunk uncompressed size {size} is not plausible')
     try:
         data = _decompress(compression, buf[q + 8:end], size)
@@ -347,11 +350,14 @@ class Scanner:
             op = head[0]
             n = _U64.unpack_from(head, 1)[0]
             b = p + 9 + n
-            if op == 0 or op > _MAX_OPCODE or b > size:
+            if op == 0 or op > _MAX_OPCODE or b > size or n > MAX_RECORD:
                 if b > size and 0 < op <= _MAX_OPCODE and op in (CHUNK, SCHEMA, CHANNEL,
                                                                  MESSAGE):
                     what = (f'a record of {n} bytes would run past the end of the file (cut off, '
                             'or its length is damaged)')
+                elif n > MAX_RECORD and op in (CHUNK, SCHEMA, CHANNEL, MESSAGE):
+                    what = (f'a record of {n} bytes, more than any recorder writes '
+                            f'({MAX_RECORD} bytes): its length is damaged')
                 else:
                     what = f'unreadable record (opcode {op}, length {n})'
                 q = self._resync(src, p + 1)
@@ -472,7 +478,7 @@ class Scanner:
         head = src.read(q, 9)
         op = head[0]
         n = _U64.unpack_from(head, 1)[0]
-        if q + 9 + n > size or n < 4:
+        if q + 9 + n > size or n < 4 or n > MAX_RECORD:
             return False
         try:
             if op == CHUNK:
