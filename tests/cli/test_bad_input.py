@@ -19,7 +19,7 @@ import subprocess
 
 import pytest
 
-from tests.cli._hostile import LONG, fill, make_scratch, release, snapshot
+from tests.cli._hostile import LONG, fill, snapshot
 
 # (kind, arguments, text the error line must hold: the offending value)
 ROWS = [
@@ -410,15 +410,6 @@ ROWS += [
     ('bag', ['identify', '{fifo}'], 'not a readable bag'),
     ('bag', ['identify', '{dir}'], 'not a readable bag'),
 ]
-
-
-@pytest.fixture(scope='module')
-def scratch(tmp_path_factory):
-    """Yield the folder of hostile files and its placeholders (tests/cli/_hostile.py)."""
-    root = tmp_path_factory.mktemp('bad_input')
-    places = make_scratch(root)
-    yield root, places
-    release(root)
 
 
 def _row_ids(rows):

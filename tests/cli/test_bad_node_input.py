@@ -10,17 +10,8 @@ import subprocess
 
 import pytest
 
-from tests.cli._hostile import fill, make_scratch, release, snapshot
+from tests.cli._hostile import fill, snapshot
 from tests.integration._harness import executable
-
-
-@pytest.fixture(scope='module')
-def scratch(tmp_path_factory):
-    """Yield the folder of hostile files and its placeholders (tests/cli/_hostile.py)."""
-    root = tmp_path_factory.mktemp('bad_node_input')
-    places = make_scratch(root)
-    yield root, places
-    release(root)
 
 
 # (package, executable, --ros-args, what the one line must name: value and limit)

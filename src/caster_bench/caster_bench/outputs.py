@@ -106,6 +106,27 @@ def _publish(tmp: str, path: Path, replace: bool) -> None:
 
 
 @contextlib.contextmanager
+def _publishing(path, cleanup):
+    """Run the block: an OSError is an OutputError naming ``path``; unless done, ``cleanup()``."""
+    done = False
+    try:
+        yield
+        done = True
+    except OSError as exc:
+        if isinstance(exc, OutputError):
+            raise
+        raise _fail(path, exc) from None
+    finally:
+        if not done:
+            cleanup()
+
+
+def _unlink(path) -> None:
+    with contextlib.suppress(OSError):
+        os.unlink(path)
+
+
+@contextlib.contextmanager
 def new_file(path, mode: str = 'w', replace: bool = False, **open_kw):
     """Open a temporary file beside ``path``; when the block ends, move it to ``path``.
 
@@ -118,23 +139,13 @@ def new_file(path, mode: str = 'w', replace: bool = False, **open_kw):
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=_tmp_name(path), suffix=_TMP_SUFFIX)
     except OSError as exc:
         raise _fail(path, exc) from None
-    done = False
-    try:
+    with _publishing(path, lambda: _unlink(tmp)):
         os.fchmod(fd, _MODE_FILE)
         with os.fdopen(fd, mode, **open_kw) as f:
             yield f
             f.flush()
             os.fsync(f.fileno())
         _publish(tmp, path, replace)
-        done = True
-    except OSError as exc:
-        if isinstance(exc, OutputError):
-            raise
-        raise _fail(path, exc) from None
-    finally:
-        if not done:
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
 
 
 def write_text(path, text: str, replace: bool = False) -> Path:
@@ -175,21 +186,12 @@ def new_dir(path):
         os.chmod(tmp, _MODE_DIR)
     except OSError as exc:
         raise _fail(path, exc) from None
-    done = False
-    try:
+    with _publishing(path, lambda: shutil.rmtree(tmp, ignore_errors=True)):
         yield Path(tmp)
         if os.path.lexists(path):
             raise ParameterError(f'{str(path)!r} exists already (it appeared while the '
                                  'command ran) and is never overwritten')
         os.rename(tmp, path)
-        done = True
-    except OSError as exc:
-        if isinstance(exc, OutputError):
-            raise
-        raise _fail(path, exc) from None
-    finally:
-        if not done:
-            shutil.rmtree(tmp, ignore_errors=True)
 
 
 def sha256(path) -> str | None:

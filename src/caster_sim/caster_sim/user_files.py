@@ -89,15 +89,22 @@ def open_regular(path, what: str = '') -> int:
     return fd
 
 
+def _open_bounded(path, what: str, limit: int) -> int:
+    """Return the descriptor of the regular file ``path`` if it is at most ``limit`` bytes."""
+    fd = open_regular(path, what)
+    size = os.fstat(fd).st_size
+    if size > limit:
+        os.close(fd)
+        raise InputFileError(f'{_name(what, path)} is {size_text(size)}, larger than the limit '
+                             f'{size_text(limit)} for this file')
+    return fd
+
+
 def read_bytes(path, what: str = '', limit: int = YAML_LIMIT) -> bytes:
     """Return the bytes of the regular file ``path``, at most ``limit`` (else InputFileError)."""
     name = _name(what, path)
-    fd = open_regular(path, what)
+    fd = _open_bounded(path, what, limit)
     try:
-        size = os.fstat(fd).st_size
-        if size > limit:
-            raise InputFileError(f'{name} is {size_text(size)}, larger than the limit '
-                                 f'{size_text(limit)} for this file')
         parts, got = [], 0
         while True:
             block = os.read(fd, min(_CHUNK, limit + 1 - got))
@@ -138,12 +145,8 @@ def iter_lines(path, what: str = '', limit: int = 128 * MIB):
     limit. The last line lacks its line break when the file does not end with one.
     """
     name = _name(what, path)
-    fd = open_regular(path, what)
+    fd = _open_bounded(path, what, limit)
     try:
-        size = os.fstat(fd).st_size
-        if size > limit:
-            raise InputFileError(f'{name} is {size_text(size)}, larger than the limit '
-                                 f'{size_text(limit)} for this file')
         with os.fdopen(fd, 'rb', closefd=True) as f:
             fd = None
             got, offset = 0, 0
