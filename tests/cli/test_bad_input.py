@@ -202,6 +202,12 @@ ROWS += [
                         ('p_inf', 'K=inf'), ('p_negative', 'W=-57.7'),
                         ('p_python', 'could not determine a constructor'),
                         ('p_dupkey', 'not valid YAML at line'))],
+    *[('params file', ['run', '--no-record', '--params-file', '{' + f + '}'], needle)
+      for f, needle in (('p_binary', 'not a text file'), ('p_bomb', 'alias bomb'),
+                        ('p_deep', 'nested more than 64'), ('p_huge', 'larger than the limit'),
+                        ('p_garbage', 'not valid YAML at line'),
+                        ('p_list', 'not a parameter file'),
+                        ('p_empty', 'not a parameter file'), ('p_digits', '4300 digits'))],
     *[('params file', [*cmd, '--params', '{' + f + '}'], needle)
       for cmd in (DESIGN, MAP)
       for f, needle in (('p_case9', 'case=9'), ('p_casetrue', 'case=True'),

@@ -159,3 +159,12 @@ def test_report_stopped_by_ctrl_c_leaves_no_file_and_no_worker(cli_runner, tmp_p
     assert not r.leftover, 'a worker process outlived the report'
     assert sorted(p.name for p in out.parent.iterdir()) == [], 'report left a file'
     shutil.rmtree(tmp_path / 'cache', ignore_errors=True)
+
+
+def test_chart_workers_die_with_a_killed_chart(cli_runner, tmp_path):
+    """SIGKILL leaves no cleanup to the chart: its workers go by themselves (PDEATHSIG)."""
+    r = cli_runner.run(['chart', '--speeds', '0.5:8:60', '--workers', '2', '--no-cache',
+                        '--out', 'chart'], tmp_path, signal_name='SIGKILL', signal_after=3.0,
+                       timeout=120)
+    assert r.returncode == -9, (r.returncode, r.stderr)
+    assert not r.leftover, 'a worker process outlived the killed chart'

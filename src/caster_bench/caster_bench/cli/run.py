@@ -35,6 +35,23 @@ _READY_TIMEOUT = ParamSpec('s', 'ready timeout', 0.0, 3600.0, low_open=True)
 
 
 @argument_type
+def params_file(text: str):
+    """Check a --params-file (argparse type): a regular file of bounded YAML, a mapping.
+
+    What the nodes then take from it is theirs to check; a file no YAML parser should be
+    given (a FIFO, binary, an alias bomb, 100,000 nested brackets) stops here, before any
+    node starts.
+    """
+    from caster_sim.user_files import load_yaml_file
+    path = input_file(text)
+    doc = load_yaml_file(path, '--params-file')
+    if not isinstance(doc, dict):
+        raise ParameterError(f'--params-file {text!r} is not a parameter file (a YAML mapping '
+                             'of node names, as config/defaults.yaml)')
+    return path
+
+
+@argument_type
 def real_time_factor(text: str) -> float:
     """Check the pace of the bench's simulation against its own limit (argparse type)."""
     from ..bench.definition import check_scenario
@@ -75,7 +92,7 @@ def register(subparsers) -> None:
     p.add_argument('--bag-dir', default='bags', metavar='DIR', type=output_dir,
                    help='directory of the recording (default bags/; created if missing)')
     p.add_argument('--params-file', action='append', default=[], metavar='FILE.yaml',
-                   type=input_file,
+                   type=params_file,
                    help='a further /**: parameter file for the nodes, after defaults.yaml '
                    'and the case file (e.g. from caster-bench identify or calibrate)')
     p.add_argument('--no-record', action='store_true',
