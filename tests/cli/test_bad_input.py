@@ -404,6 +404,15 @@ ROWS += [
     ('list', ['perf', '--baseline-cases', '4,7,4'], 'case 4 is given twice'),
     ('list', ['perf', '--cases', ','], 'names no case'),
     ('usage', [], 'COMMAND'),
+    ('twice', ['simulate', '--case', '1', '--speed', '1', '--speed', '2'], '--speed given twice'),
+    ('twice', ['simulate', '--case', '1', '--case', '2', '--speed', '1'], '--case given twice'),
+    ('twice', ['run', '--fire-at', '1', '--fire-at', '2'], '--fire-at given twice'),
+    ('twice', ['chart', '--out', 'a', '--out', 'b'], '--out given twice'),
+    ('twice', ['recover', '{missing}', '-o', 'a', '--output', 'b'], '--output given twice'),
+    ('twice', ['design', '--vary', 'c_A=0:1', '--vary', 'K=1:2', '--max-speed', '2'],
+     '--vary given twice'),
+    ('twice', ['report', '--bench-json', '{missing}', '--bench-json', '{missing}'],
+     "'no_such.json'"),
     *[('bag', [cmd, '{' + f + '}'], needle)
       for cmd in ('info', 'analyze', 'recover')
       for f, needle in (('missing', 'no such bag'),

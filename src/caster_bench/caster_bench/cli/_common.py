@@ -33,14 +33,25 @@ _NEGATIVE_NUMBER = re.compile(r'^-(\d+\.?\d*|\.\d+)(e[-+]?\d+)?$|^-(inf|infinity
 _GIVEN = 'given_options'      # the namespace attribute: the dests of the options given
 
 
+# Actions meant to be given many times (--set, --param) or that only switch something on.
+_REPEATABLE = (argparse._AppendAction, argparse._ExtendAction, argparse._CountAction,
+               argparse._StoreConstAction, argparse._HelpAction, argparse._VersionAction)
+
+
 class _Recorded:
-    """Mixin of every option's action: it notes that the option was given on the line."""
+    """Mixin of every option's action: it notes that the option was given on the line.
+
+    A value option given twice (``--speed 1 --speed 2``) is refused: which one would count?
+    """
 
     def __call__(self, parser, namespace, values, option_string=None):
         given = getattr(namespace, _GIVEN, None)
         if given is None:
             given = set()
             setattr(namespace, _GIVEN, given)
+        if self.dest in given and not isinstance(self, _REPEATABLE):
+            parser.error(f'{option_string} given twice (also as {self.option_strings[0]}); '
+                         'give it once')
         given.add(self.dest)
         super().__call__(parser, namespace, values, option_string)
 
