@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.cli._forkrun import cli_runner  # noqa: F401  one command runner per session
+
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
 

@@ -8,7 +8,6 @@ import threading
 import pytest
 
 from tests.bag._helpers import Recorder
-from tests.cli._forkrun import cli_runner  # noqa: F401  the session's command runner
 
 
 @pytest.fixture

@@ -1,8 +1,7 @@
-"""Fixtures of the command-line tests: the fork runner, the folder of hostile files."""
+"""Fixtures of the command-line tests: the folder of hostile files (the runner: tests/)."""
 
 import pytest
 
-from tests.cli._forkrun import cli_runner  # noqa: F401  the session's runner
 from tests.cli._hostile import make_scratch, release
 
 
