@@ -147,6 +147,23 @@ FILES = {
     'b_digits.json': '[{"case": 1, "occurrence_speed_mps": ' + '9' * 5000 + '}]',
     'b_huge.json': '[' + ', '.join([json.dumps(_CASE1)] * 1) + ']' + ' ' * (17 << 20),
     'b_trailing.json': _bench([_CASE1]) + ' garbage',
+    'b_damper.json': _bench([{**_CASE1, 'damper': {'gain': 0.01, 'yaw_gain': 0.0}}]),
+    # run --params-file: values rcl would take without a word (checked before any node starts)
+    'heavy.yaml': '/**:\n  ros__parameters:\n    m_C: "heavy"\n',
+    'null.yaml': '/**:\n  ros__parameters:\n    m_C: null\n',
+    'list.yaml': 'caster_sim:\n  ros__parameters:\n    m_C: [1, 2]\n',
+    'misspelt.yaml': '/**:\n  ros__parameters:\n    m_c: 1.0\n',
+    'badsection.yaml': 'treadmil:\n  ros__parameters:\n    speed: 1.0\n',
+    'ownsection.yaml': '/treadmill:\n  ros__parameters:\n    spead: 1.0\n',
+    'flag.yaml': '/**:\n  ros__parameters:\n    publish_clock: maybe\n',
+    # --uncertain-from (the JSON of identify or calibrate --json)
+    'u_none.json': '{"c_A": 0.0139}',
+    'u_list.json': '[1, 2]',
+    'u_noci.json': '{"c_A": 0.0139, "c_A_ci95": null, "mu_theta": 0.1, "mu_theta_ci95": null}',
+    'u_outside.json': '{"fitted": {"c_A": 0.0139}, "ci95": {"c_A": [0.02, 0.03]}}',
+    'u_nan.json': '{"c_A": NaN, "c_A_ci95": [0.01, 0.02]}',
+    'u_deep.json': '[' * 100_000 + ']' * 100_000,
+    'u_huge.json': '{"c_A": 0.0139}' + ' ' * (2 << 20),
     # output folders holding the user's own files of an output's name
     'mine/hit_01.png': b'\x89PNG the user plotted this',
     'mine/identify_free_decay.png': b'\x89PNG mine',
@@ -154,6 +171,9 @@ FILES = {
     'mine/design_sensitivity.png': b'\x89PNG mine',
     'mine/chart.json': '{"mine": true}\n',
     'mine/map.json': '{"mine": true}\n',
+    'mine/probability_map.json': '{"mine": true}\n',
+    'mine/design_vary_uncertain.png': b'\x89PNG mine',
+    'mine/design_safe_speed_uncertain.png': b'\x89PNG mine',
     'mine/occurrence.csv': 'mine\n',
     'mine/fig_case1_0.719mps.png': b'\x89PNG mine',
     'mine/.caster-bench-outputs.json': '{"files": {"chart.json": {"sha256": "0000"}}}\n',
@@ -206,6 +226,9 @@ def make_scratch(root: Path) -> dict:
     bag.mkdir()
     os.mkfifo(bag / 'fifo_0.mcap')
     places['fifobag'] = 'fifo_bag'
+    from ament_index_python.packages import get_package_share_directory
+    places['defaults'] = os.path.join(get_package_share_directory('caster_sim'), 'config',
+                                      'defaults.yaml')
     ro = root / 'read_only'
     ro.mkdir()
     places['ro'] = 'read_only' if _unwritable(ro) else None

@@ -14,12 +14,14 @@ The kinds are those of the closing notes' tables; :data:`ROWS` is the table.
 
 from __future__ import annotations
 
-import os
 import subprocess
 
 import pytest
 
 from tests.cli._hostile import LONG, fill, snapshot
+
+# scheduled first (conftest.py): several hundred rows, a fork of one preloaded process each
+pytestmark = pytest.mark.heavy
 
 # (kind, arguments, text the error line must hold: the offending value)
 ROWS = [
@@ -318,7 +320,6 @@ ROWS += [
     ('ignored', ['chart', '--mass-table', '{m_two}'], '--mass-table is not used'),
     ('ignored', ['chart', '--benchmark-dask', '100', '--speeds', '1,2'],
      '--speeds is not used by --benchmark-dask'),
-    ('ignored', ['design', '--safe-speed', '--benchmark'], '--benchmark is not used'),
     ('ignored', ['design', '--safe-speed', '--resolution', '0.05'], '--resolution is not used'),
     ('ignored', ['design', '--vary', 'c_A=0.01:0.02', '--max-speed', '2', '--sensitivity',
                  'c_A'], '--sensitivity is not used'),
@@ -426,6 +427,104 @@ ROWS += [
     ('bag', ['identify', '{dir}'], 'not a readable bag'),
 ]
 
+# Parameter files and -p values that rcl would take without a word: a later value of another
+# type is dropped for the earlier one, a misspelt name kept undeclared.
+# `run` checks its --params-file before it starts anything; a node checks its own.
+ROWS += [
+    ('params', ['run', '--params-file', '{heavy}'],
+     "m_C='heavy' (a string): m_C of /caster_sim takes a double in (0, 100] kg"),
+    ('params', ['run', '--params-file', '{null}'], "m_C='null' (a string)"),
+    ('params', ['run', '--params-file', '{list}'], 'm_C=[1, 2] (an int[])'),
+    ('params', ['run', '--params-file', '{misspelt}'],
+     "m_c=1.0 is not a parameter of any node of the bench; did you mean 'm_C'?"),
+    ('params', ['run', '--params-file', '{badsection}'], 'section [treadmil] is for no node'),
+    ('params', ['run', '--params-file', '{badparams}'],
+     '/caster_sim refuses m_C=-1.0: m_C=-1 kg is outside the allowed range (0, 100] kg'),
+    ('params', ['run', '--params-file', '{ownsection}'],
+     "spead=1.0 is not a parameter of /treadmill; did you mean 'speed'?"),
+    ('params', ['run', '--params-file', '{defaults}', '--params-file', '{flag}'],
+     "publish_clock='maybe' (a string): publish_clock of /caster_sim takes a bool"),
+]
+
+# Rows of the options merged since: the damper on the bench (run, occurrence), the design
+# under uncertainty (design, chart maps), the damper-measured bench file of report.
+SAFE_U = ['design', '--safe-speed', '--linear-only', '--uncertain', 'c_A=0.0139:0.002']
+VARY_U = ['design', '--vary', 'e=0.02:0.05', '--max-speed', '1', '--linear-only',
+          '--uncertain', 'c_A=0.0139:0.002']
+MAP_U = ['chart', '--x', 'e=0.02:0.05', '--y', 'speed=0.2:3', '--uncertain',
+         'c_A=0.0139:0.002', '--samples', '0', '--no-plot', '--out', 'pmap']
+ROWS += [
+    ('damper', ['run', '--damper', 'nan'], 'gain=nan is not finite'),
+    ('damper', ['run', '--damper', '100.0001'], 'gain=100.0001'),
+    ('damper', ['run', '--yaw-gain', '1'], '--yaw-gain 1 is a gain of the damper'),
+    ('damper', ['run', '--loop-delay', '0.0500001'], 'loop_delay_s=0.0500001 s is outside'),
+    ('damper', ['run', '--loop-delay', '-1'], 'loop_delay_s=-1 s'),
+    ('damper', ['run', '--damper', '0.01', '--damper', '0.02'], '--damper given twice'),
+    ('damper', ['occurrence', '--damper', '-1'], 'gain=-1'),
+    ('damper', ['occurrence', '--yaw-gain', '2'], "--yaw-gain 2 belongs to the damper's loop"),
+    ('damper', ['occurrence', '--loop-delay', '0.0100001'], '--loop-delay 0.0100001 belongs'),
+    ('damper', ['occurrence', '--damper', '0.01', '--yaw-gain', 'inf'], 'yaw_gain=inf'),
+    ('damper', ['occurrence', '--damper', '0.01', '--out', '{mine}'], 'occurrence.csv'),
+    ('bench json', ['report', '--bench-json', '{b_damper}'], 'with the swivel damper'),
+    *[('uncertain', [*SAFE_U[:3], '--uncertain', text], needle)
+      for text, needle in (('c_A=0.0139', 'must be NAME=MEAN:STD'),
+                           ('c_A=0.0139:-1', 'STD=-1 must be > 0'),
+                           ('c_A=0.0139:0', 'STD=0 must be > 0'),
+                           ('c_A=foo:1', "MEAN='foo' is not a number"),
+                           ('c_A=nan:0.001', 'MEAN=nan is not finite'),
+                           ('foo=1:1', "unknown design variable 'foo'"),
+                           ('c_A=weird:1:2', "unknown distribution 'weird'"),
+                           ('c_A=uniform:0.02:0.01', 'HI=0.01 must be above LO=0.02'),
+                           ('c_A=lognormal:-1:0.1', 'MEDIAN: c_A=-1 N*m*s/rad is outside'),
+                           ('c_A=100.5:1', 'c_A=100.5 N*m*s/rad is outside'))],
+    ('uncertain', [*SAFE_U, '--confidence', '1'], '--confidence=1 must lie strictly'),
+    ('uncertain', [*SAFE_U, '--confidence', '1.0000000001'], '--confidence=1.0000000001 must'),
+    ('uncertain', [*SAFE_U, '--confidence', '0'], '--confidence=0 must lie'),
+    ('uncertain', [*SAFE_U, '--confidence', 'x'], "--confidence='x' is not a number"),
+    ('uncertain', [*SAFE_U, '--mc-samples', '0'], 'mc-samples=0 is outside'),
+    ('uncertain', [*SAFE_U, '--mc-samples', '10000001'], 'mc-samples=10000001'),
+    ('uncertain', [*SAFE_U, '--mc-sim-samples', '1.5'], "mc-sim-samples='1.5'"),
+    ('uncertain', [*SAFE_U, '--seed', '-1'], 'seed=-1 is outside'),
+    ('uncertain', [*SAFE_U, '--seed', '1', '--seed', '2'], '--seed given twice'),
+    *[('uncertain', [*DESIGN, opt, value], f'{opt} given without an uncertain variable')
+      for opt, value in (('--confidence', '0.9'), ('--mc-samples', '100'),
+                         ('--mc-sim-samples', '10'), ('--seed', '3'))],
+    *[('uncertain from', [*DESIGN, '--uncertain-from', '{' + f + '}'], needle)
+      for f, needle in (('missing', 'no such file'), ('fifo', 'is a FIFO'),
+                        ('dir', 'is a folder'), ('zero', 'is a character device'),
+                        ('p_binary', 'not a text file'), ('u_none', 'no 95 % intervals'),
+                        ('u_list', 'no 95 % intervals'),
+                        ('u_noci', 'the 95 % interval of c_A is None'),
+                        ('u_outside', 'does not contain its value 0.0139'),
+                        ('u_nan', 'NaN is not a JSON number'),
+                        ('u_deep', 'nested too deeply'),
+                        ('u_huge', 'larger than the limit 1 MiB'),
+                        ('b_trailing', 'Extra data'))],
+    ('uncertain', [*SAFE_U, '--benchmark', '--plot', 'p'], '--plot is not used by --benchmark'),
+    ('uncertain', [*VARY_U[:5], '--uncertain', 'c_A=0.0139:0.002', '--benchmark'],
+     '--benchmark with uncertain variables goes with --safe-speed'),
+    ('uncertain', [*VARY_U, '--plot', '{mine}'], 'design_vary_uncertain.png'),
+    ('uncertain', [*SAFE_U, '--plot', '{mine}'], 'design_safe_speed_uncertain.png'),
+    ('uncertain', [*SAFE_U, '--plot', '{file}'], 'is a file, not a folder'),
+    ('uncertain', [*SAFE_U, '--no-persistence'], '--no-persistence is not used with'),
+    ('uncertain', ['design', '--safe-speed', '--benchmark'], 'add --uncertain'),
+    ('uncertain', ['chart', '--uncertain', 'c_A=0.0139:0.002'], 'draws a probability map'),
+    ('uncertain', ['chart', '--confidence', '0.9'], '--confidence is not used without a map'),
+    ('uncertain', [*MAP_U, '--resolution', '0.05'],
+     '--resolution is not used by a linear probability map'),
+    ('uncertain', [*MAP_U, '--mc-sim-samples', '10'], '--mc-sim-samples is not used'),
+    ('uncertain', [*MAP_U, '--benchmark'], 'goes with design --safe-speed'),
+    ('uncertain', [*MAP_U, '--speeds', '1,2'], '--speeds is not used by the map'),
+    ('uncertain', [*MAP_U, '--points', '1'], 'points=1 is outside'),
+    ('uncertain', [*MAP_U[:-1], '{mine}'], 'probability_map.json'),
+    ('uncertain', [*MAP_U[:-1], '{file}'], 'is a file, not a folder'),
+    ('uncertain', [*MAP_U, '--uncertain-from', '{u_none}'], 'no 95 % intervals'),
+    ('ignored', [*MAP, '--workers', '2'], '--workers is not used by a linear map'),
+    ('ignored', [*MAP[:-3], '--benchmark', '--out', 'x'], '--out is not used by --benchmark'),
+    ('ignored', ['design', '--vary', 'c_A=0.01:0.02', '--max-speed', '2', '--benchmark',
+                 '--no-persistence'], '--no-persistence is not used by --vary --benchmark'),
+]
+
 
 def _row_ids(rows):
     return [f'{k}:{" ".join(a)[:90]}' for k, a, _ in rows]
@@ -443,11 +542,12 @@ def _one_line(r, needle):
 
 
 @pytest.mark.parametrize('kind, args, needle', ROWS, ids=_row_ids(ROWS))
-def test_bad_input_one_line_exit_2_nothing_lost(scratch, cli_runner, kind, args, needle):
+def test_bad_input_one_line_exit_2_nothing_lost(scratch, cli_env, cli_runner, kind, args,
+                                                needle):
     root, places = scratch
     args = [fill(a, places) for a in args]
     needle = fill(needle, places)
-    env = dict(os.environ, XDG_CACHE_HOME=str(root / 'cache'))   # a cache would show up too
+    env = dict(cli_env, XDG_CACHE_HOME=str(root / 'cache'))   # a cache would show up too
     before = snapshot(root)
     r = cli_runner.run(args, root, env=env, timeout=60)
     _one_line(r, needle)
@@ -458,21 +558,21 @@ SAMPLE = [ROWS[i] for i in (0, 14, len(ROWS) // 3, len(ROWS) // 2, -1)]
 
 
 @pytest.mark.parametrize('kind, args, needle', SAMPLE, ids=_row_ids(SAMPLE))
-def test_the_console_script_says_the_same(scratch, cli_runner, kind, args, needle):
+def test_the_console_script_says_the_same(scratch, cli_env, cli_runner, kind, args, needle):
     """The installed `caster-bench` gives the fork runner's exit code and line."""
     root, places = scratch
     args = [fill(a, places) for a in args]
-    env = dict(os.environ, XDG_CACHE_HOME=str(root / 'cache'))
+    env = dict(cli_env, XDG_CACHE_HOME=str(root / 'cache'))
     r = subprocess.run(['caster-bench', *args], cwd=root, env=env, capture_output=True,
                        text=True, timeout=120)
     forked = cli_runner.run(args, root, env=env)
     assert (r.returncode, r.stderr) == (forked.returncode, forked.stderr)
 
 
-def test_cache_folder_below_a_file_one_line_exit_2(scratch, cli_runner):
+def test_cache_folder_below_a_file_one_line_exit_2(scratch, cli_env, cli_runner):
     """The cache folder from $XDG_CACHE_HOME is checked like a --cache-dir."""
     root, places = scratch
-    env = dict(os.environ, XDG_CACHE_HOME=str(root / places['file']))
+    env = dict(cli_env, XDG_CACHE_HOME=str(root / places['file']))
     before = snapshot(root)
     r = cli_runner.run(['chart', '--eccentric-lengths', '0.02', '--speeds', '0.5,1', '--quiet',
                         '--out', 'chart'], root, env=env)

@@ -11,7 +11,7 @@ import subprocess
 import pytest
 
 from tests.cli._hostile import fill, snapshot
-from tests.integration._harness import executable
+from tests.integration._executables import executable
 
 
 # (package, executable, --ros-args, what the one line must name: value and limit)
@@ -31,6 +31,23 @@ NODE_ROWS = [
     ('caster_bench', 'recorder_node', ['-p', 'output_dir:={ro}'], ("'{ro}'", 'not writable')),
     ('caster_bench', 'recorder_node', ['-p', 'output_dir:=.', '-p', 'bag_name:={dir}'],
      ('{dir}', 'never overwritten')),
+]
+NODE_ROWS += [
+    ('caster_sim', 'sim_node', ['--params-file', '{defaults}', '--params-file', '{heavy}'],
+     ("m_C='heavy'", 'double in (0, 100] kg')),
+    ('caster_sim', 'sim_node', ['--params-file', '{defaults}', '--params-file', '{null}'],
+     ("m_C='null'", 'double')),
+    ('caster_sim', 'sim_node', ['--params-file', '{defaults}', '--params-file', '{list}'],
+     ('m_C=[1, 2]', 'double')),
+    ('caster_sim', 'sim_node', ['--params-file', '{defaults}', '--params-file',
+                                '{misspelt}'], ('m_c=1.0', "did you mean 'm_C'")),
+    ('caster_sim', 'sim_node', ['--params-file', '{defaults}', '-p', 'm_C:=heavy'],
+     ("-p: m_C='heavy'", 'double')),
+    ('caster_sim', 'sim_node', ['-p', 'case:=1.5'], ('case=1.5', 'int in [1, 7]')),
+    ('caster_bench', 'treadmill_node', ['--params-file', '{ownsection}'],
+     ('spead=1.0', "not a parameter of /treadmill; did you mean 'speed'")),
+    ('caster_bench', 'pendulum_node', ['-p', 'direction:=up'], ("direction='up'", 'int')),
+    ('caster_bench', 'recorder_node', ['-p', 'topics:=7'], ('topics=7', 'string[]')),
 ]
 
 

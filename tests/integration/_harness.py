@@ -41,7 +41,6 @@ import time
 from typing import Any, Callable, Iterable, Mapping, Optional, Sequence
 
 import rclpy
-from ament_index_python.packages import get_package_prefix
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.executors import SingleThreadedExecutor
@@ -49,7 +48,9 @@ from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 
-STARTUP_TIMEOUT_S = 180.0   # a first start after a fresh build compiles the numba code (~90 s)
+from tests.integration._executables import executable
+
+STARTUP_TIMEOUT_S = 180.0   # a bound for a loaded machine (setup.sh compiled the physics already)
 STOP_TIMEOUT_S = 15.0
 
 # Reliable, and deep: a KEEP_LAST reader silently drops the oldest samples when it lags
@@ -61,14 +62,6 @@ SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
 
 
 # --- processes -----------------------------------------------------------------------------
-
-def executable(package: str, name: str) -> str:
-    """Path of ``name`` as ``ros2 run package name`` resolves it (ament index)."""
-    path = os.path.join(get_package_prefix(package), 'lib', package, name)
-    assert os.path.isfile(path) and os.access(path, os.X_OK), \
-        f'{package}/{name}: no executable at {path} (ament index prefix of {package})'
-    return path
-
 
 def ros_value(value: Any) -> str:
     """Return a Python value written for ``-p name:=value`` (parsed as YAML by rcl)."""

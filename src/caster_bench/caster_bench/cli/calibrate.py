@@ -86,7 +86,8 @@ def run(args) -> int:
     tgt = target(t, a, args.record, window)
     cal = calibrate(tgt, start, speed, names)
     cal.warnings[:0] = notes
-    out = {'fitted': cal.fitted, 'ci95': cal.ci95, 'mismatch_before': cal.mismatch_before,
+    out = {'fitted': cal.fitted, 'ci95': cal.ci95, 'covariance': cal.covariance,
+           'mismatch_before': cal.mismatch_before,
            'mismatch_after': cal.mismatch_after, 'warnings': cal.warnings,
            'start': cal.start, 'case': args.case,
            'speed_mps': speed, 'window_s': window, 'model_runs': cal.evaluations,

@@ -80,7 +80,8 @@ def register(sub) -> None:
                         'cases) on a Dask LocalCluster of --workers processes (default 2; or '
                         'on --scheduler) against a plain loop: throughput per core')
     p.add_argument('--quiet', action='store_true', help='no progress bar on stderr')
-    from .damper import add_damper_arguments, actuator_value
+    from ._common import actuator_value
+    from .damper import add_damper_arguments
     p.add_argument('--damper-gain', type=actuator_value('gain'), default=0.0, metavar='G',
                    help='chart the design with the swivel damper on: velocity-feedback gain '
                         '[N m s/rad] (0: off), with the --damper-* actuator below; the '
@@ -165,12 +166,13 @@ def make_cache(args, use: bool = True):
 def run(args) -> int:
     """Run ``caster-bench chart``; return the exit status."""
     from caster_bench.chart.chart import compute_chart, write_outputs
-    from caster_bench.chart.sweep import Progress, SweepEngine, SweepInterrupted, SweepStopped
+    from caster_bench.chart.sweep import (Progress, SweepEngine, SweepInterrupted, SweepStopped,
+                                          workers_text)
     from caster_sim.physics.shimmy import THRESHOLD_MPS2
 
     from ._chart_map import MAP_ONLY, run_map
     from ._common import refuse_unused
-    if args.x or args.y:
+    if args.x or args.y or args.uncertain or args.uncertain_from:
         return run_map(args)
     refuse_unused(args, MAP_ONLY, 'without a map (--x NAME=LO:HI --y NAME=LO:HI)')
     if args.benchmark_dask is not None:
@@ -208,7 +210,7 @@ def run(args) -> int:
               persistence=not args.no_persistence, **loop)
     if not args.quiet:
         print(f'chart: {len(grid.designs)} designs x {len(grid.speeds)} speeds = '
-              f'{grid.n_points} points on {executor.workers} {executor.name} worker(s)'
+              f'{grid.n_points} points on {workers_text(executor.workers, executor.name)}'
               + (f', cache {cache.directory} ({len(cache)} points stored)' if cache else ''),
               file=sys.stderr)
     try:
@@ -300,8 +302,9 @@ def _print_table(result) -> None:
 
 
 def _print_benchmark(f: dict) -> None:
+    from caster_bench.chart.sweep import workers_text
     print(f"bench: {f['points']} points ({f['grid_points']} on the grid) x {f['run_s']:g} s = "
           f"{f['simulated_s']:g} simulated s ({f['integrated_s']:.0f} s integrated)")
-    print(f"  chart {f['wall_s']:.2f} s on {f['workers']} {f['executor']} worker(s); "
+    print(f"  chart {f['wall_s']:.2f} s on {workers_text(f['workers'], f['executor'])}; "
           f"plain simulate() loop {f['baseline_wall_s']:.2f} s; ratio {f['speedup']:.2f}; "
           f"verdicts agree: {f['verdicts_agree']}")

@@ -5,6 +5,8 @@ caster does not shimmy up to V, by linear stability, by the paper's criterion (2
 seconds) and by persistence (no stable limit cycle). `--safe-speed`: the highest safe speed
 by each criterion and the parameter changes that raise the linear one most (sensitivities).
 A design is a Table II case (--case), a sim_node parameter file (--params), plus --set.
+With uncertain variables (--uncertain, --uncertain-from) each answer holds with at least
+the probability --confidence (docs/commands.md, "Design under uncertainty").
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ _RESOLUTION = ParamSpec('1', 'resolution as a fraction of the range', 1e-4, 0.2)
 DEFAULT_SENSITIVITY = ('e', 'H', 'm_C', 'I_C', 'r_a', 'eccentric_length', 'W', 'K_Ay', 'c_A',
                        'mu_R', 'K')
 _DEFAULT_SET = ','.join(DEFAULT_SENSITIVITY)
+SAFE_SPEED_SAMPLES = 100_000    # linear Monte Carlo of --safe-speed (--vary: VARY_SAMPLES)
+VARY_SAMPLES = 4_000
 
 
 def register(sub) -> None:
@@ -48,6 +52,8 @@ def register(sub) -> None:
                         'range (0.01)')
     p.add_argument('--linear-only', action='store_true',
                    help='the linear criterion only (no simulation)')
+    p.add_argument('--no-persistence', action='store_true',
+                   help="the linear and the paper's criterion only (no limit-cycle search)")
     p.add_argument('--workers', type=number('workers', WORKERS, whole=True), default=None,
                    help='local worker processes for the simulations (default one per core)')
     p.add_argument('--scheduler', default=None, metavar='ADDRESS',
@@ -55,11 +61,18 @@ def register(sub) -> None:
     add_cache_arguments(p)
     p.add_argument('--benchmark', '--bench', dest='benchmark', action='store_true',
                    help='with --vary: time the answer (cache off) against the brute-force '
-                        'grid')
+                        'grid; with --safe-speed and uncertain variables: against the plain '
+                        'Monte Carlo loop')
     p.add_argument('--json', action='store_true', help='print the answer as JSON')
     p.add_argument('--plot', default=None, metavar='DIR', type=output_dir,
-                   help='write a plot into DIR (design_vary.png or design_sensitivity.png; '
-                        'its own earlier plot there is replaced, no other file)')
+                   help='write a plot into DIR (design_vary.png, design_sensitivity.png, or '
+                        'with uncertain variables design_vary_uncertain.png, '
+                        'design_safe_speed_uncertain.png; its own earlier plot there is '
+                        'replaced, no other file)')
+    from ._uncertain import add_uncertain_arguments
+    add_uncertain_arguments(p, linear_default=SAFE_SPEED_SAMPLES,
+                            default_text=f'{SAFE_SPEED_SAMPLES:,} with --safe-speed, '
+                                         f'{VARY_SAMPLES:,} with --vary')
     p.set_defaults(func=run)
 
 
@@ -142,16 +155,24 @@ def _engine(args):
     return SweepEngine(executor, cache=make_cache(args, use=not args.benchmark))
 
 
-def _check_options(args) -> None:
+def _check_options(args, uncertain: bool) -> None:
     """Refuse an option the question asked does not use (it would be ignored)."""
     if args.safe_speed:
         if args.max_speed is not None:
             raise ParameterError('--max-speed goes with --vary, not with --safe-speed')
-        refuse_unused(args, ('benchmark', 'resolution'), 'by --safe-speed (only by --vary)')
+        refuse_unused(args, ('resolution',), 'by --safe-speed (only by --vary)')
     else:
         refuse_unused(args, ('sensitivity',), 'by --vary (only by --safe-speed)')
+    if args.benchmark:
+        refuse_unused(args, ('plot',), 'by --benchmark (it times the answer, draws nothing)')
+        if not args.safe_speed:
+            refuse_unused(args, ('no_persistence',), 'by --vary --benchmark (it times all '
+                          'three criteria)')
     if args.linear_only:
-        refuse_unused(args, ('benchmark', 'workers', 'scheduler', 'no_cache', 'cache_dir'),
+        # the uncertain --safe-speed benchmark times the linear Monte Carlo too
+        timed = args.safe_speed and uncertain
+        refuse_unused(args, ('workers', 'scheduler', 'no_cache', 'cache_dir', 'no_persistence')
+                      + (() if timed else ('benchmark',)),
                       'with --linear-only (no simulation runs)')
         if not args.safe_speed:
             refuse_unused(args, ('resolution',), 'with --linear-only (no simulation runs)')
@@ -170,20 +191,24 @@ def _plots(args, name: str) -> OutputFolder | None:
 
 def run(args) -> int:
     """Run ``caster-bench design``; return the exit status."""
+    from ._uncertain import uncertain_given
     resolution = args.resolution                 # checked while parsing
-    _check_options(args)
+    uncertain = uncertain_given(args)
+    _check_options(args, uncertain)
     design = load_design(args)
     if args.safe_speed:
-        return _safe_speed(args, design, _plots(args, 'design_sensitivity.png'))
+        return _safe_speed(args, design, uncertain)
     if args.max_speed is None:
         raise ParameterError('--vary needs --max-speed V [m/s]')
     V = args.max_speed
     var, lo, hi = parse_span(args.vary, '--vary')
     for x in (lo, hi):
         design.caster(**{var.name: x})   # both ends must make a valid caster
+    if uncertain:
+        from ._design_uncertain import vary_uncertain
+        return vary_uncertain(args, design, var, lo, hi,
+                              _plots(args, 'design_vary_uncertain.png'))
     plots = None if args.benchmark else _plots(args, 'design_vary.png')
-    if args.benchmark and args.plot is not None:
-        raise ParameterError('--plot is not used by --benchmark; leave it out')
     from caster_bench.chart.inverse import vary
     engine = None if args.linear_only else _engine(args)
     if args.benchmark and engine is not None:
@@ -195,7 +220,8 @@ def run(args) -> int:
         print_json(figures) if args.json else print_vary_benchmark(figures)
         return 0
     try:
-        res = vary(design, var.name, lo, hi, V, engine, resolution, args.linear_only)
+        res = vary(design, var.name, lo, hi, V, engine, resolution, args.linear_only,
+                   not args.no_persistence)
     finally:
         if engine is not None:
             engine.close()
@@ -229,16 +255,43 @@ def _fmt(v):
     return '-' if v is None else f'{v:.4g} m/s'
 
 
-def _safe_speed(args, design, plots: OutputFolder | None) -> int:
+def _safe_speed(args, design, uncertain: bool) -> int:
+    if uncertain:
+        from ._design_uncertain import safe_speed_uncertain
+        return safe_speed_uncertain(args, design,
+                                    _plots(args, 'design_safe_speed_uncertain.png'))
+    if args.benchmark:
+        raise ParameterError('--benchmark with --safe-speed times the answer under '
+                             'uncertainty: add --uncertain or --uncertain-from')
+    plots = _plots(args, 'design_sensitivity.png')
+    engine = None if args.linear_only else _engine(args)
+    try:
+        out = safe_speed_answer(args, design, engine)
+    finally:
+        if engine is not None:
+            engine.close()
+    if plots is not None and out['sensitivities']:
+        out['plot'] = str(_plot_sensitivity(out, plots))
+    if args.json:
+        print_json(out)
+        return 0
+    print_safe_speed(out, args.linear_only)
+    return 0
+
+
+def safe_speed_answer(args, design, engine) -> dict:
+    """Today's ``--safe-speed`` answer for one design (engine None: linear only)."""
     from caster_bench.chart.inverse import persistence_limits, speed_limits
     from caster_sim.physics import hopf
     from caster_sim.physics.design import critical_speed, sensitivities
     names = [n.strip() for n in args.sensitivity.split(',')]      # checked while parsing
     if args.sensitivity == _DEFAULT_SET:
         # e follows the mass fit: only where the design is on it, and not beside its own
-        # parameters when e itself was set
-        drop = ({'r_a', 'I_C', 'eccentric_length'} if 'e' in design.given else set()) | (
-            set() if design.on_mass_fit() else {'e'})
+        # parameters when e itself was set, nor when one of them is set (e would set it
+        # a second time)
+        fit = {'r_a', 'I_C', 'eccentric_length'}
+        drop = (fit if 'e' in design.given else set()) | (
+            set() if design.on_mass_fit() and not fit & set(design.given) else {'e'})
         names = [n for n in names if n not in drop]
     params = design.caster()
     vc = critical_speed(design)
@@ -247,20 +300,18 @@ def _safe_speed(args, design, plots: OutputFolder | None) -> int:
            'frequency_hz': None if vc is None else float(hopf.frequencies(params.as_dict(),
                                                                           vc)),
            'notes': design.extrapolations()}
-    if not args.linear_only:
-        engine = _engine(args)
-        try:
-            (o,), (p,) = speed_limits([params], engine)
-        finally:
-            engine.close()
-        onset, below, open_ = persistence_limits(p)
+    if engine is not None:
+        persistence = not args.no_persistence
+        (o,), pers = speed_limits([params], engine, persistence=persistence)
         out['safe_speed_hit_mps'] = o.below
         out['occurrence_speed_mps'] = o.speed
-        out['safe_speed_persistent_mps'] = below
-        out['persistence_speed_mps'] = onset
-        if open_:
-            out['notes'].append('persistence undecided at speeds '
-                                + ', '.join(f'{u:.3g}' for u in open_) + ' m/s')
+        if persistence:
+            onset, below, open_ = persistence_limits(pers[0])
+            out['safe_speed_persistent_mps'] = below
+            out['persistence_speed_mps'] = onset
+            if open_:
+                out['notes'].append('persistence undecided at speeds '
+                                    + ', '.join(f'{u:.3g}' for u in open_) + ' m/s')
     if vc is None or vc <= 0.05:
         out['sensitivities'] = []
         out['notes'].append('no Hopf crossing inside 0.05 to 15 m/s: no sensitivity')
@@ -276,17 +327,20 @@ def _safe_speed(args, design, plots: OutputFolder | None) -> int:
         if best is not None:
             out['best'] = {'name': best.name, 'direction': 'raise' if best.dv_dx > 0
                            else 'lower', 'percent_v_crit_per_percent': abs(best.elasticity)}
-    if plots is not None and out['sensitivities']:
-        out['plot'] = str(_plot_sensitivity(out, plots))
-    if args.json:
-        print_json(out)
-        return 0
-    print(f'safe speed: linear {_fmt(vc)}' + (
-        '' if args.linear_only else
-        f", paper's criterion {_fmt(out['safe_speed_hit_mps'])} (shimmy from "
-        f"{_fmt(out['occurrence_speed_mps'])}), persistence "
-        f"{_fmt(out['safe_speed_persistent_mps'])} (stable limit cycle from "
-        f"{_fmt(out.get('persistence_speed_mps'))})"))
+    return out
+
+
+def print_safe_speed(out: dict, linear_only: bool) -> None:
+    """Print today's ``--safe-speed`` answer in words."""
+    vc = out['safe_speed_linear_mps']
+    line = f'safe speed: linear {_fmt(vc)}'
+    if not linear_only:
+        line += (f", paper's criterion {_fmt(out['safe_speed_hit_mps'])} (shimmy from "
+                 f"{_fmt(out['occurrence_speed_mps'])})")
+        if 'safe_speed_persistent_mps' in out:
+            line += (f", persistence {_fmt(out['safe_speed_persistent_mps'])} (stable limit "
+                     f"cycle from {_fmt(out.get('persistence_speed_mps'))})")
+    print(line)
     if out['sensitivities']:
         print(f"{'variable':>18} {'value':>12} {'d v_crit / dx':>14} {'unit':<20} "
               f"{'% per %':>8}")
@@ -302,7 +356,6 @@ def _safe_speed(args, design, plots: OutputFolder | None) -> int:
         print(f'note: {n}')
     if 'plot' in out:
         print(f"plot: {out['plot']}")
-    return 0
 
 
 def _plot_vary(design, res, folder: OutputFolder) -> Path:
@@ -310,12 +363,12 @@ def _plot_vary(design, res, folder: OutputFolder) -> Path:
 
     from caster_sim.physics import hopf
 
-    from ..figures import plt, save_figure
+    from ..figures import plain_log_ticks, plt, save_figure
     name = res.parameter
     lo, hi = res.range
     xs = np.linspace(lo, hi, 400)
     vc = hopf.critical_speeds(design.arrays(**{name: xs}))
-    fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=110)
+    fig, ax = plt.subplots(figsize=(6.4, 4.8), dpi=110)
     ax.plot(xs, vc, color='tab:blue', lw=1.5, label='linear critical speed')
     ax.axhline(res.max_speed_mps, color='k', lw=1, ls='--', label='required speed')
     for k, (label, iv, y) in enumerate((('linear', res.safe_linear, 0.06),
@@ -326,8 +379,10 @@ def _plot_vary(design, res, folder: OutputFolder) -> Path:
                        label=f'safe: {label}')
     handles, labels = ax.get_legend_handles_labels()
     uniq = dict(zip(labels, handles))
-    ax.legend(uniq.values(), uniq.keys(), fontsize=7)
+    ax.legend(uniq.values(), uniq.keys(), fontsize=7, loc='upper center',
+              bbox_to_anchor=(0.5, -0.14), ncol=3, frameon=False)    # never on the data
     ax.set_yscale('log')
+    plain_log_ticks(ax.yaxis)
     ax.set_xlabel(f'{name} [{res.unit}]')
     ax.set_ylabel('speed [m/s]')
     ax.grid(alpha=0.3, which='both')

@@ -73,6 +73,10 @@ def _bench_json(text: str) -> tuple[str, list]:
                               or abs(e - TABLE_II[case][0]) > 1e-9):
             raise ParameterError(f'{what}: entry {i}: eccentric_length_m={value_text(e)} is not '
                                  f'that of case {case} ({TABLE_II[case][0]:g} m)')
+    damped = [b['case'] for b in bench if b.get('damper')]
+    if damped:
+        raise ParameterError(f'{what} holds occurrence speeds measured with the swivel damper '
+                             f'(case {damped[0]}): the report reproduces the paper, without one')
     return text, bench
 
 
