@@ -57,7 +57,7 @@ from collections import Counter, deque
 import numpy as np
 
 from caster_sim.physics.actuator import (DELAY_MIN_S, LOOP_DELAY_DEFAULT_S, TORQUE_SPEC,
-                                        Actuator, ActuatorLine)
+                                         Actuator, ActuatorLine)
 from caster_sim.physics.simulate import Simulator, Trajectory
 
 FREE_RUNNING = 'free_running'
