@@ -261,7 +261,8 @@ def placeholders_left(text: str) -> list[str]:
 
 
 # What makes a long command cheap: (pattern on the command, options appended, why). Only
-# documented options of that command; a later option wins over the one in the docs.
+# documented options of that command; one the docs' line gives already is replaced (a value
+# option given twice is refused).
 SHORTER = [
     (r'caster-bench perf\b.*', '--repeats 1 --cases 1 --baseline-cases 1 --speed-factor 0.5',
      'one timed repeat of one case below its critical speed (the tight reference is quick)'),
@@ -277,7 +278,7 @@ SHORTER = [
     (r'caster-bench damper (?!.*--delay-study)(?!.*--bench).*', '--offline --gains 0.01',
      'one gain, the occurrence speed offline (about two minutes per gain on the bench)'),
     (r'caster-bench damper .*--bench(mark)?\b.*', '--benchmark 1', 'one simulated second'),
-    (r'caster-bench design .*', '--resolution 0.2', 'the speeds to 0.2 m/s'),
+    (r'caster-bench design .*--vary.*', '--resolution 0.2', 'the edges to 0.2 of the range'),
     (r'caster-bench report\b.*', '--out out/reproduction.md', 'the report in the scratch dir'),
     (r'caster-bench occurrence .*', '--speeds 0.25', 'one speed (no shimmy: one hit)'),
     (r'caster-bench run .*--duration \d+.*', '--duration 3', 'three simulated seconds'),
@@ -293,11 +294,37 @@ SHORTER = [
 ]
 
 
+# spellings of one option (the second is the one SHORTER appends)
+_ALIASES = {'--bench': '--benchmark', '--benchmark-dask': '--bench-dask'}
+
+
+def _without(words: list[str], option: str, valued: bool) -> list[str]:
+    """Return ``words`` without ``option`` (any spelling) and, if ``valued``, its value."""
+    out, skip = [], False
+    for w in words:
+        if skip:
+            skip = False
+            if not w.startswith('-'):
+                continue
+        if _ALIASES.get(w, w) == option:
+            skip = valued
+            continue
+        out.append(w)
+    return out
+
+
 def shorten(text: str) -> str:
     """Return the command with :data:`SHORTER`'s options for it (before any redirection)."""
     for pattern, extra, _why in SHORTER:
         if re.fullmatch(pattern, text):
             head, sep, tail = _split_redirect(text)
+            words, add = head.split(), extra.split()
+            if words[0] == 'caster-bench':
+                for i, w in enumerate(add):
+                    if w.startswith('--'):
+                        valued = i + 1 < len(add) and not add[i + 1].startswith('-')
+                        words = _without(words, w, valued)
+                head = ' '.join(words)
             return f'{head} {extra}{sep}{tail}'
     return text
 
