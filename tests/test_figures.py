@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 import caster_bench.figures as figures
+from caster_bench.outputs import OutputFolder
 from tests.bag._helpers import one_hit_bag
 
 
@@ -24,12 +25,12 @@ def caught_figures():
     """Collect the figures saved inside the block (laid out and drawn, then saved)."""
     real, caught = figures.save_figure, []
 
-    def save(fig, path, dpi=None):
+    def save(fig, path, dpi=None, folder=None):
         fig.tight_layout()
         fig.canvas.draw()
         caught.append({'legends': [ax.get_legend() for ax in fig.axes],
                        'axes': list(fig.axes), 'fig': fig})
-        return real(fig, path, dpi)
+        return real(fig, path, dpi, folder=folder)
     figures.save_figure = save
     try:
         yield caught
@@ -81,7 +82,7 @@ def test_the_hit_plot_keeps_its_legend_off_the_data_and_shows_the_ten_seconds(
     rec, hits = analyze_bag(str(bag))
     assert hits[0].recomputed_shimmy is shimmy
     with caught_figures() as caught:
-        plot_hits(rec, hits, str(tmp_path / 'plots'))
+        plot_hits(rec, hits, OutputFolder(tmp_path / 'plots', '--plot', 'analyze'))
     ax = caught[0]['axes'][0]
     assert_legend_off_the_data(ax)
     lines = vlines(ax)

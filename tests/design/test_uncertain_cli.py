@@ -156,7 +156,7 @@ def _file(tmp_path, doc) -> str:
       'covariance': {'names': ['c_A', 'mu_theta'], 'space': 'linear',
                      'matrix': [[1, 2], [2, 1]]}},
      ['not positive semi-definite']),
-    ('{"c_A": ', ['not JSON']),
+    ('{"c_A": ', ['not valid JSON']),
 ])
 def test_bad_files_are_one_line_exit_2(capsys, tmp_path, doc, words):
     code, out, err = run_main(capsys, 'design', '--safe-speed', '--case', '1',
@@ -170,7 +170,7 @@ def test_bad_files_are_one_line_exit_2(capsys, tmp_path, doc, words):
 def test_a_missing_file_is_named(capsys, tmp_path):
     code, out, err = run_main(capsys, 'design', '--safe-speed', '--uncertain-from',
                               str(tmp_path / 'none.json'))
-    assert code == 2 and 'none.json: cannot read it' in err and out == ''
+    assert code == 2 and "none.json': no such file" in err and out == ''
 
 
 @pytest.mark.parametrize('args, words', [
