@@ -161,7 +161,12 @@ def test_a_file_rcl_would_refuse_or_that_would_never_end_is_one_line(tmp_path):
     lines = ['/**:', '  ros__parameters:', '    a0: &a0 [1, 1, 1, 1, 1, 1, 1, 1, 1, 1]']
     lines += [f'    a{i}: &a{i} [' + ', '.join([f'*a{i - 1}'] * 10) + ']' for i in range(1, 9)]
     bomb.write_text('\n'.join(lines) + '\n')
+    deep = tmp_path / 'deep.yaml'
+    deep.write_text('/**:\n  ros__parameters:\n    x: ' + '[' * 100_000 + ']' * 100_000 + '\n')
+    binary = tmp_path / 'binary.yaml'
+    binary.write_bytes(bytes(range(256)))
     for path, said in ((fifo, 'not a regular file'), (bomb, 'YAML aliases'),
-                       (tmp_path / 'none.yaml', 'cannot be read as parameters')):
+                       (tmp_path / 'none.yaml', 'cannot be read as parameters'),
+                       (deep, 'nested too deeply'), (binary, 'not a text file')):
         with pytest.raises(pf.ParamFileError, match=said):
             pf.file_values(str(path))

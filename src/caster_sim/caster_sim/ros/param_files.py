@@ -22,14 +22,14 @@ from __future__ import annotations
 
 import difflib
 import importlib
-import os
 import re
-import stat
 import sys
 from dataclasses import dataclass
 from typing import Any, Iterable, Mapping, Sequence
 
 import yaml
+
+from caster_sim.user_files import InputFileError, read_text
 
 # Every node of the bench (its default name) and where its declarations are: a list of
 # ros_params.Decl from ``module.function()``. Read only when a file names a parameter the
@@ -139,20 +139,20 @@ def file_values(path: str) -> list[Given]:
     refuses those too, with less to say).
     """
     try:
-        st = os.stat(path)
-        if not stat.S_ISREG(st.st_mode):     # a FIFO would block the read for good
-            raise ParamFileError(f'{path}: not a regular file')
-        if st.st_size > MAX_FILE_BYTES:
-            raise ParamFileError(f'{path}: {st.st_size} bytes is too large for a parameter '
-                                 f'file (at most {MAX_FILE_BYTES})')
-        with open(path, encoding='utf-8') as f:
-            text = f.read(MAX_FILE_BYTES + 1)
+        # the one bounded reader of users' files: a FIFO, a device, binary or over the limit
+        # is refused before a byte is parsed
+        text = read_text(path, '', MAX_FILE_BYTES)
         if any(isinstance(e, yaml.AliasEvent) for e in yaml.parse(text)):
             # an alias bomb would expand without end; rcl refuses aliases too
             raise ParamFileError(f'{path}: YAML aliases (*name) are not supported in a '
                                  'parameter file (rcl refuses them)')
         root = yaml.compose(text)
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+    except InputFileError as exc:
+        raise ParamFileError(f'{path}: cannot be read as parameters ({exc})') from None
+    except RecursionError:          # 100,000 nested brackets: compose recurses per level
+        raise ParamFileError(f'{path}: cannot be read as parameters (nested too '
+                             'deeply)') from None
+    except yaml.YAMLError as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise ParamFileError(f'{path}: cannot be read as parameters ({first})') from None
     out: list[Given] = []
