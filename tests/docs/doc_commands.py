@@ -323,7 +323,7 @@ def shorten(text: str) -> str:
         if re.fullmatch(pattern, text):
             head, sep, tail = _split_redirect(text)
             words, add = head.split(), extra.split()
-            if words[0] == 'caster-bench':
+            if words[0] in ('caster-bench', './scripts/quickstart.sh'):   # forwards them
                 for i, w in enumerate(add):
                     if w.startswith('--'):
                         valued = i + 1 < len(add) and not add[i + 1].startswith('-')
