@@ -10,14 +10,17 @@ matplotlib.use('Agg')  # files only; no display on a bench machine
 import matplotlib.pyplot as plt  # noqa: E402
 
 
-def save_figure(fig, path, dpi=None) -> Path:
-    """Lay out ``fig``, write it to ``path`` (creating the folder) and close it."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
-    return path
+def save_figure(fig, path, dpi=None, folder=None) -> Path:
+    """Lay out ``fig``, write it whole to ``path`` and close it (caster_bench.outputs).
+
+    ``folder`` (an :class:`caster_bench.outputs.OutputFolder`, the folder of ``path``): the
+    command's output folder, where its own earlier figure of that name is replaced. Without
+    it ``path`` is a new file: an existing one is never overwritten.
+    """
+    from . import outputs
+    if folder is not None:
+        return folder.save_figure(fig, Path(path).name, dpi=dpi)
+    return outputs.save_figure(fig, path, dpi=dpi)
 
 
 def plain_log_ticks(axis) -> None:
@@ -30,11 +33,12 @@ def plain_log_ticks(axis) -> None:
 
 def plot_lateral_acceleration(t, a, path, title: str, t_hit: float | None = None,
                               threshold: float | None = None, note: str = '',
-                              t_verdict: float | None = None) -> Path:
+                              t_verdict: float | None = None, folder=None) -> Path:
     """Lateral acceleration at the swivel axis [m/s^2] against time [s], as a PNG.
 
     With the hit, the ten seconds after it, the threshold and the verdict at ``t_verdict``
     (``note`` says which), each in the legend below the axes (never on the data).
+    ``folder``: see :func:`save_figure`.
     """
     fig, ax = plt.subplots(figsize=(8, 3.6), dpi=120)
     ax.plot(t, a, lw=0.6, color='tab:blue')
@@ -56,11 +60,12 @@ def plot_lateral_acceleration(t, a, path, title: str, t_hit: float | None = None
         ax.legend(loc='upper center', bbox_to_anchor=(0.5, -0.2), ncol=4, fontsize=7,
                   frameon=False)
     ax.grid(alpha=0.3)
-    return save_figure(fig, path)
+    return save_figure(fig, path, folder=folder)
 
 
 def plot_occurrence_speeds(eccentric_lengths_m, critical_mps, series, path,
-                           critical_label: str = 'linear critical speed') -> Path:
+                           critical_label: str = 'linear critical speed',
+                           folder=None) -> Path:
     """Plot the paper's Fig. 13: occurrence speed against eccentric length.
 
     With the linear critical speed (labelled ``critical_label``); ``series``: (label, speeds
@@ -78,4 +83,4 @@ def plot_occurrence_speeds(eccentric_lengths_m, critical_mps, series, path,
     ax.set_title("Occurrence speed of shimmy (cf. the paper's Fig. 13)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc='upper center', bbox_to_anchor=(0.5, -0.16), frameon=False)
-    return save_figure(fig, path)
+    return save_figure(fig, path, folder=folder)

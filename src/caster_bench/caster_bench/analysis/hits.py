@@ -34,6 +34,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from caster_sim.ros.cdr import imu_stamp_accel, state_roller_speed
+from caster_sim.ros.runs import ns_array
 from .. import sample_loss
 from ..detection.replay import AckRecord, Replayed, Run, Streams, replay
 from caster_sim.ros.contract import (ACK_STATUS, CLOCK_TOPIC, DETECTED_TOPIC, DETECTOR_NODE,
@@ -96,11 +97,18 @@ def load(bag_path: str, imu_topic: str = IMU_TOPIC, hit_topic: str = HIT_TOPIC) 
 
     from ..bag.reader import Bag, BagInputError
 
+    from ..bag.payloads import BOOL, CLOCK_TYPE, IMU_TYPE, MULTI_ARRAY, Undecodable, decodable
+
     ts = get_typestore(Stores.ROS2_JAZZY)
     bag = Bag(bag_path)
     if bag.unusable:
         raise BagInputError(f'{bag_path}: nothing readable ('
                             + '; '.join(bag.problems()[:3]) + ')')
+    imu_type = getattr(bag.topics().get(imu_topic), 'type', IMU_TYPE)
+    if imu_type != IMU_TYPE:
+        raise BagInputError(f'{bag_path}: {imu_topic} is {imu_type or "of an unknown type"}, '
+                            f'not {IMU_TYPE}: give the Imu topic with --imu-topic')
+    undecodable = Undecodable()
     imu = ([], [], [], [])                  # seq, stamp ns, a, pub ns
     state = ([], [], [], [])                # seq, stamp ns, speed, pub ns
     clock = ([], [], [])
@@ -111,7 +119,10 @@ def load(bag_path: str, imu_topic: str = IMU_TOPIC, hit_topic: str = HIT_TOPIC) 
     has_ack = has_clock = has_verdict = False
     topics = [imu_topic, hit_topic, HIT_ACK_TOPIC, CLOCK_TOPIC, STATE_TOPIC, DETECTED_TOPIC,
               VERDICT_TOPIC, DIAGNOSTICS_TOPIC]
-    for m in bag.messages(topics):
+    expected = dict(zip(topics, (IMU_TYPE, MULTI_ARRAY, MULTI_ARRAY, CLOCK_TYPE,
+                                 'sensor_msgs/msg/JointState', BOOL, MULTI_ARRAY,
+                                 'diagnostic_msgs/msg/DiagnosticArray')))
+    for m in decodable(bag.messages(topics), expected, undecodable, ts):
         if m.topic == imu_topic:
             t, a = imu_stamp_accel(m.data)
             for lst, x in zip(imu, (m.sequence, sample_loss.stamp_ns(m.data), a,
@@ -133,7 +144,7 @@ def load(bag_path: str, imu_topic: str = IMU_TOPIC, hit_topic: str = HIT_TOPIC) 
             (acked.append(hit) if hit is not None else rejected.append(why))
         elif m.topic == hit_topic:
             d = list(ts.deserialize_cdr(m.data, m.type).data)
-            if len(d) >= 3:
+            if len(d) >= 3 and all(math.isfinite(x) for x in d[:3]):
                 announced.append(AckRecord(d[3] if len(d) > 3 else float(len(announced)),
                                            float(d[0]), m.publish_time, m.log_time,
                                            float(d[1]), float(d[2])))
@@ -152,7 +163,7 @@ def load(bag_path: str, imu_topic: str = IMU_TOPIC, hit_topic: str = HIT_TOPIC) 
                     p = _detector_params({kv.key: kv.value for kv in st.values})
                     if p is not None:
                         params.append((m.publish_time, *p))
-    imu_a = [np.asarray(x, dtype=float if i == 2 else np.int64) for i, x in enumerate(imu)]
+    imu_a = [np.asarray(x, dtype=float) if i == 2 else ns_array(x) for i, x in enumerate(imu)]
     hits = acked if has_ack else announced
     seen, uniq = set(), []
     for h in hits:                          # one record per ack (a recorder may repeat it)
@@ -169,7 +180,7 @@ def load(bag_path: str, imu_topic: str = IMU_TOPIC, hit_topic: str = HIT_TOPIC) 
                                  clocks=tuple(np.asarray(x) for x in clock) if has_clock
                                  else None, end_clean=bag.end_clean()[0])
     return Recording(s, [], detected, imu_topic, loss, HIT_ACK_TOPIC if has_ack else hit_topic,
-                     rejected, bag.problems(), has_verdict)
+                     rejected, bag.problems() + undecodable.problems(), has_verdict)
 
 
 @dataclass

@@ -6,9 +6,11 @@ renamed and copied bags work) is scanned with the damage-tolerant scanner
 file without damage is copied byte for byte; any other is rewritten with
 ``mcap.writer.Writer`` (same schemas, channels, messages, log and publish times,
 sequence numbers) with summary and index. The new bag goes to ``<bag>.recovered/`` next
-to the old one (or ``output``), which must not exist; it is assembled in
-``<output>.partial/`` and renamed when complete. Its ``metadata.yaml`` is rebuilt from
-the data, keeping the ``custom_data`` of the old one when that is readable and saying
+to the old one (or ``output``), which must not exist and must not lie inside the bag (the
+paths compared with every symbolic link resolved); it is assembled in a hidden temporary
+folder beside it and renamed when complete (caster_bench.outputs.new_dir: an interrupted
+recover leaves nothing, and the next one is not blocked). Its ``metadata.yaml`` is rebuilt
+from the data, keeping the ``custom_data`` of the old one when that is readable and saying
 where the bag came from; its Imu loss counts are counted again from the saved data
 (:mod:`caster_bench.sample_loss`, per simulator run: a killed recorder's last checkpoint
 said less than the data shows, and its end is open), the recorder's own words kept next
@@ -24,7 +26,9 @@ from dataclasses import dataclass, field
 from mcap.records import Channel, Message, Schema
 from mcap.writer import CompressionType, Writer
 
+from ..outputs import new_dir
 from . import metadata as md
+from .payloads import CLOCK_TYPE, DECODE_ERRORS, Undecodable, check
 from .reader import END_CLEAN_KEY, Bag, BagInputError
 from .scan import FileHealth, Scanner
 from .writer import STATUS_KEY, _library, file_name
@@ -43,6 +47,7 @@ class RecoveredFile:
     counts: dict[str, int] = field(default_factory=dict)   # messages kept per topic
     start: int = 0
     end: int = 0
+    undecodable: Undecodable = field(default_factory=Undecodable)   # kept as they are
 
     @property
     def messages(self) -> int:
@@ -142,13 +147,15 @@ def recover(bag_dir: str, output: str | None = None) -> RecoverReport:
         raise RecoverError(f'{bag_dir}: no such bag directory')
     bag = Bag(src_dir)             # BagInputError: no .mcap files
     target = os.path.abspath(output) if output else default_output(src_dir)
-    if target == src_dir or target.startswith(src_dir + os.sep):
-        raise RecoverError(f'output {target} lies inside the bag {src_dir}; choose another')
-    partial = target + '.partial'
-    for p in (target, partial):
-        if os.path.exists(p):
-            raise RecoverError(f'{p} exists already; it is never overwritten (remove it or '
-                               'give another output with -o)')
+    real_src, real_target = os.path.realpath(src_dir), os.path.realpath(target)
+    if real_target == real_src or real_target.startswith(real_src.rstrip(os.sep) + os.sep):
+        how = '' if real_target == target and real_src == src_dir else \
+            f' (following the symbolic links: {real_target})'
+        raise RecoverError(f'output {target} lies inside the bag {src_dir}{how}; choose '
+                           'another')
+    if os.path.lexists(target):
+        raise RecoverError(f'{target} exists already; it is never overwritten (remove it or '
+                           'give another output with -o)')
     parent = os.path.dirname(target)
     if not os.path.isdir(parent) or not os.access(parent, os.W_OK | os.X_OK):
         raise RecoverError(f'cannot write the recovered bag into {parent} (missing or not '
@@ -157,8 +164,7 @@ def recover(bag_dir: str, output: str | None = None) -> RecoverReport:
     report = RecoverReport(src_dir, target)
     topics: dict[str, tuple] = {}
     streams = _Streams()
-    os.mkdir(partial)
-    try:
+    with new_dir(target) as partial:
         for src in bag.files:
             i = len(report.files)
             dst = os.path.join(partial, file_name(name, i))
@@ -170,7 +176,8 @@ def recover(bag_dir: str, output: str | None = None) -> RecoverReport:
                 if isinstance(rec, Message):
                     ch = s.channels[rec.channel_id]
                     _count(rf, ch.topic, rec.log_time)
-                    streams.add(rec, ch, s.schemas.get(ch.schema_id))
+                    if _check_payload(rf, ch, s.schemas.get(ch.schema_id), rec.data):
+                        streams.add(rec, ch, s.schemas.get(ch.schema_id))
                 elif isinstance(rec, Channel):
                     _topic(topics, rec, s.schemas.get(rec.schema_id))
             rf.health = s.health
@@ -188,12 +195,19 @@ def recover(bag_dir: str, output: str | None = None) -> RecoverReport:
             raise RecoverError(f'{bag_dir}: nothing readable ('
                                + '; '.join(f'{os.path.basename(h.path)}: {h.summary()}'
                                            for h in report.unreadable) + '); nothing written')
-        _write_metadata(bag, report, topics, partial, streams)
-        os.rename(partial, target)
-    except BaseException:
-        shutil.rmtree(partial, ignore_errors=True)   # ours, never complete: the input stays
-        raise
+        _write_metadata(bag, report, topics, str(partial), streams)
     return report
+
+
+def _check_payload(rf: RecoveredFile, ch: Channel, sc: Schema | None, data: bytes) -> bool:
+    """Tell whether a message decodes as its type; count it if not (kept as it is)."""
+    type_name = sc.name if sc is not None else ''
+    try:
+        check(type_name, data)
+    except DECODE_ERRORS as exc:
+        rf.undecodable.add(ch.topic, type_name, exc)
+        return False
+    return True
 
 
 class _Streams:
@@ -207,7 +221,7 @@ class _Streams:
         from .. import sample_loss
         if sc is not None and sc.name == 'sensor_msgs/msg/Imu':
             seq, st, pub = self.imu.setdefault(ch.topic, ([], [], []))
-        elif ch.topic == '/clock':
+        elif ch.topic == '/clock' and sc is not None and sc.name == CLOCK_TYPE:
             seq, st, pub = self.clock
         else:
             return

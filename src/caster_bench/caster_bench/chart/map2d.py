@@ -28,6 +28,7 @@ import numpy as np
 from caster_sim.physics import hopf
 from caster_sim.physics.design import SPEED, Design
 
+from ..outputs import OutputFolder
 from . import inverse
 
 
@@ -184,23 +185,26 @@ def _edges(intervals, y: Axis) -> list[float]:
     return out
 
 
-def write_map(res: MapResult, out_dir, plot: bool = True) -> dict[str, str]:
-    """Write map.json (and map.png) into ``out_dir``, each through a temporary file.
+#: The files of a map in its --out folder.
+MAP_FILES = ('map.json', 'map.png')
 
+
+def write_map(res: MapResult, out_dir, plot: bool = True) -> dict[str, str]:
+    """Write map.json (and map.png) into ``out_dir``, each whole (caster_bench.outputs).
+
+    A file of the same name that is not an earlier map's is refused before any is written.
     Return the paths by kind.
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    files = {'json': out / 'map.json'}
-    tmp = files['json'].with_suffix('.json.tmp')
-    tmp.write_text(json.dumps(res.as_json(), allow_nan=False) + '\n')
-    tmp.replace(files['json'])
+    folder = OutputFolder(out_dir, '--out', 'chart')
+    folder.check(MAP_FILES if plot else MAP_FILES[:1])
+    files = {'json': folder.write_text('map.json',
+                                       json.dumps(res.as_json(), allow_nan=False) + '\n')}
     if plot:
-        files['plot'] = plot_map(res, out / 'map.png')
+        files['plot'] = plot_map(res, folder.path / 'map.png', folder)
     return {k: str(v) for k, v in files.items()}
 
 
-def plot_map(res: MapResult, path) -> Path:
+def plot_map(res: MapResult, path, folder: OutputFolder | None = None) -> Path:
     """Contours of the critical speed (two variables) or the Hopf curve (with speed)."""
     from matplotlib.colors import LogNorm
     from matplotlib.patches import Patch
@@ -268,4 +272,4 @@ def plot_map(res: MapResult, path) -> Path:
                   bbox_to_anchor=(0.5, -0.14), ncol=2, frameon=False)
     ax.set_title('shimmy boundaries over the design and the speed' if res.speed_axis else
                  'critical speed map (linear: Hopf continuation)', fontsize=9)
-    return save_figure(fig, path)
+    return save_figure(fig, path, folder=folder)

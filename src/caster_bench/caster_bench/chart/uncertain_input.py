@@ -13,16 +13,17 @@ ParameterError naming it and its limit.
 
 from __future__ import annotations
 
-import json
 import math
 
 import numpy as np
 
 from caster_sim.physics.design import variable
-from caster_sim.physics.params import ParameterError
+from caster_sim.physics.params import ParameterError, value_text
+from caster_sim.user_files import MIB, load_json_file
 
 from .uncertainty import Z95, Normal, Uniform
 
+UNCERTAIN_LIMIT = 1 * MIB     # an identify or calibrate JSON: a few kB
 FORMS = 'NAME=MEAN:STD, NAME=normal:MEAN:STD, NAME=lognormal:MEDIAN:SD_LOG or NAME=uniform:LO:HI'
 
 
@@ -34,7 +35,7 @@ def check_confidence(text) -> float:
         raise ParameterError(f'--confidence={text!r} is not a number; allowed: strictly '
                              'between 0 and 1') from None
     if not (0.0 < p < 1.0):
-        raise ParameterError(f'--confidence={p:g} must lie strictly between 0 and 1 '
+        raise ParameterError(f'--confidence={value_text(p)} must lie strictly between 0 and 1 '
                              '(0.95: safe with 95 % probability)')
     return p
 
@@ -72,10 +73,10 @@ def parse_uncertain(text: str):
         for x, lab in ((a, 'LO'), (b, 'HI')):
             _inside(what, var, x, lab)
         if not b > a:
-            raise ParameterError(f'{what}: HI={b:g} must be above LO={a:g}')
+            raise ParameterError(f'{what}: HI={value_text(b)} must be above LO={value_text(a)}')
         return Uniform(name, a, b, source)
     if not b > 0.0:
-        raise ParameterError(f'{what}: {labels[1]}={b:g} must be > 0 (a variable known '
+        raise ParameterError(f'{what}: {labels[1]}={value_text(b)} must be > 0 (a variable known '
                              'exactly is --set NAME=VALUE)')
     _inside(what, var, a, labels[0])
     if kind == 'lognormal':
@@ -92,14 +93,8 @@ def _inside(what: str, var, x: float, label: str) -> None:
 
 def load_uncertain_file(path: str) -> tuple[Normal, list[str]]:
     """Return the distribution of an identify or calibrate JSON file, and notes (module doc)."""
-    try:
-        with open(path) as f:
-            doc = json.load(f)
-    except OSError as exc:
-        raise ParameterError(f'--uncertain-from {path}: cannot read it ({exc.strerror})') \
-            from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ParameterError(f'--uncertain-from {path}: not JSON ({exc})') from None
+    # bounded: a FIFO, a device, a huge or binary file, NaN or deep nesting is one line
+    doc = load_json_file(path, '--uncertain-from', UNCERTAIN_LIMIT)
     if not isinstance(doc, dict):
         doc = {}
     if isinstance(doc.get('fitted'), dict) and isinstance(doc.get('ci95'), dict):
@@ -134,8 +129,9 @@ def load_uncertain_file(path: str) -> tuple[Normal, list[str]]:
                                  'numbers (the fit gave no interval)')
         lo, hi = (float(v) for v in iv)
         if not lo < float(x) < hi or (log and lo <= 0.0):
-            raise ParameterError(f'{what}: the 95 % interval [{lo:g}, {hi:g}] of {n} does not '
-                                 f'contain its value {float(x):g}'
+            raise ParameterError(f'{what}: the 95 % interval [{value_text(lo)}, '
+                                 f'{value_text(hi)}] of {n} does not contain its value '
+                                 f'{value_text(float(x))}'
                                  + (' with both ends > 0' if log else ''))
         if log:
             mean.append(math.log(float(x)))
@@ -184,7 +180,7 @@ def _correlation(doc: dict, names: list[str], log: bool, what: str, notes: list[
     if kind == 'identify' and _finite(doc.get('correlation')):
         rho = float(doc['correlation'])
         if abs(rho) > 1.0:
-            raise ParameterError(f'{what}: correlation={rho:g} must lie in [-1, 1]')
+            raise ParameterError(f'{what}: correlation={value_text(rho)} must lie in [-1, 1]')
         r[0, 1] = r[1, 0] = rho
     elif k > 1:
         notes.append(f'{what}: no covariance in the file: {", ".join(names)} taken as '

@@ -32,6 +32,7 @@ import numpy as np
 from caster_sim.physics import hopf
 from caster_sim.physics.params import ParameterError
 
+from ..outputs import OutputFolder
 from .map2d import Axis
 from .order_stats import order_statistics, ranks
 from .uncertain_linear import speeds_along
@@ -169,19 +170,21 @@ def _columns(res: ProbabilityMap, unc: Uncertainty, budget, engine, columns: int
 
 
 def write_probability_map(res: ProbabilityMap, out_dir, plot: bool = True) -> dict[str, str]:
-    """Write probability_map.json (and .png) into ``out_dir``, each through a temporary file."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    files = {'json': out / FILES[0]}
-    tmp = files['json'].with_suffix('.json.tmp')
-    tmp.write_text(json.dumps(res.as_json(), allow_nan=False) + '\n')
-    tmp.replace(files['json'])
+    """Write probability_map.json (and .png) into ``out_dir``, each whole (caster_bench.outputs).
+
+    A file of the same name that is not an earlier map's is refused before any is written.
+    """
+    folder = OutputFolder(out_dir, '--out', 'chart')
+    folder.check(FILES if plot else FILES[:1])
+    files = {'json': folder.write_text(FILES[0], json.dumps(res.as_json(), allow_nan=False)
+                                       + '\n')}
     if plot:
-        files['plot'] = plot_probability_map(res, out / FILES[1])
+        files['plot'] = plot_probability_map(res, folder.path / FILES[1], folder)
     return {k: str(v) for k, v in files.items()}
 
 
-def plot_probability_map(res: ProbabilityMap, path) -> Path:
+def plot_probability_map(res: ProbabilityMap, path,
+                         folder: OutputFolder | None = None) -> Path:
     """Draw the probability of shimmy with its contour at 1 - P; return the path."""
     from ..figures import plt, save_figure
     fig, ax = plt.subplots(figsize=(6.8, 4.9), dpi=110)
@@ -234,4 +237,4 @@ def plot_probability_map(res: ProbabilityMap, path) -> Path:
     names = ', '.join(n for g in res.uncertain for n in g['names'])
     ax.set_title(f'probability of shimmy, {names} uncertain (linear: {res.samples} samples)',
                  fontsize=9)
-    return save_figure(fig, path)
+    return save_figure(fig, path, folder=folder)

@@ -23,8 +23,11 @@ def _linear_cdf(unc, speeds):
     return v, np.arange(1, v.size + 1) / v.size
 
 
-def plot_safe_speed(unc, answers: dict, nominal: dict, speeds, out_dir) -> Path:
-    """Draw the distribution of the Hopf speed and each safe speed at P; return the path."""
+def plot_safe_speed(unc, answers: dict, nominal: dict, speeds, folder) -> Path:
+    """Draw the distribution of the Hopf speed and each safe speed at P; return the path.
+
+    ``folder``: the :class:`caster_bench.outputs.OutputFolder` of ``--plot``.
+    """
     from ..figures import plt, save_figure
     P = unc.confidence
     fig, ax = plt.subplots(figsize=(6.6, 4.4), dpi=110)
@@ -55,12 +58,15 @@ def plot_safe_speed(unc, answers: dict, nominal: dict, speeds, out_dir) -> Path:
     ax.legend(fontsize=7, loc='lower right', framealpha=0.9)
     ax.set_title(f'safe speed with probability {P:g}: {", ".join(unc.names)} uncertain '
                  '(shaded: 95 % sampling interval)', fontsize=9)
-    return save_figure(fig, Path(out_dir) / 'design_safe_speed_uncertain.png')
+    return save_figure(fig, folder.path / 'design_safe_speed_uncertain.png', folder=folder)
 
 
 def plot_vary(name: str, unit: str, span, V: float, unc, answers: dict, nominal: dict,
-              out_dir) -> Path:
-    """Draw the probability of being safe up to V over ``name``; return the path."""
+              folder) -> Path:
+    """Draw the probability of being safe up to V over ``name``; return the path.
+
+    ``folder``: the :class:`caster_bench.outputs.OutputFolder` of ``--plot``.
+    """
     from ..figures import plt, save_figure
     P = unc.confidence
     fig, ax = plt.subplots(figsize=(6.6, 4.4), dpi=110)
@@ -87,4 +93,4 @@ def plot_vary(name: str, unit: str, span, V: float, unc, answers: dict, nominal:
     ax.legend(fontsize=7, loc='best', framealpha=0.9)
     ax.set_title(f'values of {name} safe up to {V:g} m/s with probability {P:g} (bars; '
                  f'shaded: 95 % interval), {", ".join(unc.names)} uncertain', fontsize=8)
-    return save_figure(fig, Path(out_dir) / 'design_vary_uncertain.png')
+    return save_figure(fig, folder.path / 'design_vary_uncertain.png', folder=folder)

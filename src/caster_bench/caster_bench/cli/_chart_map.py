@@ -6,11 +6,17 @@ of them); the design is a case, a parameter file and --set as for ``caster-bench
 
 from __future__ import annotations
 
-from caster_sim.physics.params import ParameterError, ParamSpec, check_speed
+from caster_sim.physics.params import SPEED_SPEC, ParameterError, ParamSpec, check_speed
 
-from ._common import print_json
+from ._common import number, print_json
 
 _POINTS = ParamSpec('1', 'grid points per axis', 2, 2000)
+#: The options only the map uses, and the chart's own that the map does not use.
+MAP_ONLY = ('x', 'y', 'points', 'speed', 'samples', 'case', 'params', 'set', 'mass_table',
+            'confidence', 'mc_samples', 'mc_sim_samples', 'seed')
+CHART_ONLY = ('eccentric_lengths', 'param', 'speeds', 'resolution', 'duration', 'threshold',
+              'no_persistence', 'benchmark_dask', 'damper_gain', 'damper_yaw_gain',
+              'damper_limit', 'damper_bandwidth', 'damper_delay')
 _SAMPLES = ParamSpec('1', 'sample columns of the nonlinear boundaries', 0, 200)
 
 
@@ -21,12 +27,12 @@ def add_arguments(p) -> None:
                    help='map mode: the x axis, a design variable (see caster-bench design)')
     p.add_argument('--y', default=None, metavar='NAME=LO:HI',
                    help="map mode: the y axis, a design variable or 'speed' [m/s]")
-    p.add_argument('--points', type=int, default=None,
+    p.add_argument('--points', type=number('points', _POINTS, whole=True), default=None,
                    help='map mode: grid points per axis (200; 41 for a probability map over two '
                         'design variables)')
-    p.add_argument('--speed', type=float, default=None, metavar='V',
+    p.add_argument('--speed', type=number('speed', SPEED_SPEC), default=None, metavar='V',
                    help='map mode without a speed axis: the speed of the boundaries [m/s]')
-    p.add_argument('--samples', type=int, default=7,
+    p.add_argument('--samples', type=number('samples', _SAMPLES, whole=True), default=7,
                    help='map mode: columns where the nonlinear boundaries are bisected (7; 0 '
                         'for the linear map only)')
     add_design_arguments(p)
@@ -37,9 +43,11 @@ def add_arguments(p) -> None:
 
 def run_map(args) -> int:
     """Run the map mode of ``caster-bench chart``; return the exit status."""
-    from caster_bench.chart.map2d import Axis, compute_map, write_map
+    from caster_bench.chart.map2d import MAP_FILES, Axis, compute_map, write_map
     from caster_bench.chart.sweep import SweepEngine
 
+    from ..outputs import OutputFolder
+    from ._common import given, refuse_unused
     from .chart import _executor, make_cache
     from .design import load_design, parse_span
     from ._uncertain import uncertain_given
@@ -50,6 +58,10 @@ def run_map(args) -> int:
                                  'give --x NAME=LO:HI and --y NAME=LO:HI (--x e=0.02:0.05 '
                                  '--y speed=0.2:10 is the eccentric length x speed chart)')
         raise ParameterError('a map needs both --x NAME=LO:HI and --y NAME=LO:HI')
+    # the probability map uses the chart's --resolution and --no-persistence (its columns)
+    refuse_unused(args, [k for k in CHART_ONLY if not (
+        uncertain and k in ('resolution', 'no_persistence'))],
+        'by the map (--x, --y): give the design with --case, --params, --set')
     n = int(_POINTS.check('points', 200 if args.points is None else args.points))
     samples = int(_SAMPLES.check('samples', args.samples))
     design = load_design(args)
@@ -64,15 +76,27 @@ def run_map(args) -> int:
             design.caster(**{xv.name: v, **({yv.name: w} if w is not None else {})})
     speed = None if args.speed is None else check_speed(args.speed, 'speed')
     x, y = Axis(xv.name, xv.spec.unit, xlo, xhi, n), Axis(yv.name, yv.spec.unit, ylo, yhi, n)
+    if yv.name == 'speed' and speed is not None:
+        raise ParameterError('--speed is not used when an axis is the speed; leave it out')
+    nonlinear = samples > 0 and (speed is not None or yv.name == 'speed')
+    if given(args, 'samples') and samples and not nonlinear:
+        raise ParameterError('--samples needs --speed V (or the speed on an axis): without '
+                             'it the map is the linear one only')
+    if not nonlinear:
+        refuse_unused(args, ('workers', 'scheduler', 'no_cache', 'cache_dir'),
+                      'by a linear map (no simulation runs: give --speed V or the speed on '
+                      'an axis, and --samples above 0)')
     if uncertain:
         from ._chart_uncertain import run_uncertain_map
-        return run_uncertain_map(args, design, x, y, speed, samples)
+        return run_uncertain_map(args, design, x, y, speed, samples if nonlinear else 0)
     if args.benchmark:
+        refuse_unused(args, ('out', 'no_plot', 'samples', 'speed'),
+                      'by --benchmark (it times the linear map, writes nothing)')
         from caster_bench.perf.map_baseline import benchmark_map, print_map_benchmark
         figures = benchmark_map(design, x, y)
         print_json(figures) if args.json else print_map_benchmark(figures)
         return 0
-    nonlinear = samples and (speed or yv.name == 'speed')
+    OutputFolder(args.out, '--out', 'chart').check(MAP_FILES[:1] if args.no_plot else MAP_FILES)
     engine = SweepEngine(_executor(args), cache=make_cache(args)) if nonlinear else None
     try:
         res = compute_map(design, x, y, engine, speed, samples)

@@ -13,15 +13,22 @@ def run_uncertain_map(args, design, x, y, speed, columns: int) -> int:
     from caster_bench.chart.map2d import Axis
     from caster_bench.chart.sweep import SweepEngine
     from caster_bench.chart.uncertain_design import check_samples
-    from caster_bench.chart.uncertain_map import probability_map, write_probability_map
+    from caster_bench.chart.uncertain_map import FILES, probability_map, write_probability_map
 
     from caster_sim.physics.params import ParameterError
 
+    from ..outputs import OutputFolder
     from .chart import _executor, make_cache
     from ._uncertain import budget, load_uncertainty
     if args.benchmark:
         raise ParameterError('--benchmark with uncertain variables goes with design '
                              '--safe-speed')
+    if not columns:
+        from ._common import refuse_unused
+        refuse_unused(args, ('resolution', 'no_persistence', 'mc_sim_samples'),
+                      'by a linear probability map (no simulation runs: give --speed V or '
+                      'the speed on an axis, and --samples above 0)')
+    OutputFolder(args.out, '--out', 'chart').check(FILES[:1] if args.no_plot else FILES)
     unc = load_uncertainty(args, design)
     if args.points is None and y.name != 'speed':
         x, y = (Axis(a.name, a.unit, a.lo, a.hi, UNCERTAIN_POINTS) for a in (x, y))

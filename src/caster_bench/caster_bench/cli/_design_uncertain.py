@@ -13,8 +13,11 @@ def _engine(args):
     return engine(args)
 
 
-def safe_speed_uncertain(args, design) -> int:
-    """``design --safe-speed`` with --uncertain / --uncertain-from (docs/commands.md)."""
+def safe_speed_uncertain(args, design, plots=None) -> int:
+    """``design --safe-speed`` with --uncertain / --uncertain-from (docs/commands.md).
+
+    ``plots``: the checked OutputFolder of --plot (None: no plot).
+    """
     from caster_bench.chart.uncertain_design import safe_speeds
     from caster_bench.chart.uncertain_linear import SPREAD
 
@@ -46,9 +49,9 @@ def safe_speed_uncertain(args, design) -> int:
     speeds = drawn.pop('linear_speeds')
     out = uncertain_json(unc, answers, drawn)
     out['nominal'] = nominal
-    if args.plot:
+    if plots is not None:
         from caster_bench.chart.uncertain_plots import plot_safe_speed
-        out['plot'] = str(plot_safe_speed(unc, answers, nominal, speeds, args.plot))
+        out['plot'] = str(plot_safe_speed(unc, answers, nominal, speeds, plots))
     if args.json:
         print_json(out)
         return 0
@@ -109,8 +112,11 @@ def _speed_text(a) -> str:
     return f'{head}  ({a.samples} samples; 95 % sampling interval {span}{each})'
 
 
-def vary_uncertain(args, design, var, lo: float, hi: float) -> int:
-    """``design --vary`` with --uncertain / --uncertain-from (docs/commands.md)."""
+def vary_uncertain(args, design, var, lo: float, hi: float, plots=None) -> int:
+    """``design --vary`` with --uncertain / --uncertain-from (docs/commands.md).
+
+    ``plots``: the checked OutputFolder of --plot (None: no plot).
+    """
     from caster_bench.chart.inverse import vary
     from caster_bench.chart.uncertain_vary import vary_uncertain as ranges_of
 
@@ -146,10 +152,10 @@ def vary_uncertain(args, design, var, lo: float, hi: float) -> int:
     out['uncertain'] = unc.as_json()
     out['nominal'] = nominal
     out['notes'] = list(unc.notes) + [n for a in answers.values() for n in a.notes]
-    if args.plot:
+    if plots is not None:
         from caster_bench.chart.uncertain_plots import plot_vary
         out['plot'] = str(plot_vary(var.name, var.spec.unit, (lo, hi), V, unc, answers,
-                                    nominal, args.plot))
+                                    nominal, plots))
     if args.json:
         print_json(out)
         return 0

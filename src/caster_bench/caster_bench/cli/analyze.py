@@ -31,8 +31,12 @@ import json
 import math
 import sys
 
-from caster_sim.physics.params import ParamSpec
+import numpy as np
 
+from caster_sim.physics.params import ParameterError, ParamSpec, value_text
+
+from ..outputs import OutputFolder
+from ._common import number, output_dir
 from .info import DAMAGED
 from caster_sim.physics.shimmy import DURATION_S, THRESHOLD_MPS2, WINDOW_S
 
@@ -51,14 +55,19 @@ def register(subparsers) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('bag', metavar='BAG', help='bag directory (or one .mcap file)')
     p.add_argument('--json', action='store_true', help='one JSON object per hit, per line')
-    p.add_argument('--plot', metavar='DIR', default=None, help='write the plots to DIR')
-    p.add_argument('--threshold', type=float, default=None, metavar='M/S2',
+    p.add_argument('--plot', metavar='DIR', default=None, type=output_dir,
+                   help='write the plots to DIR (hit_NN.png, spectrum.png; its own earlier '
+                   'plots there are replaced, no other file)')
+    p.add_argument('--threshold', type=number('threshold', _POSITIVE['threshold']),
+                   default=None, metavar='M/S2',
                    help="criterion amplitude threshold (default: the detector's as recorded, "
                    f'else {THRESHOLD_MPS2})')
-    p.add_argument('--duration', type=float, default=None, metavar='S',
+    p.add_argument('--duration', type=number('duration', _POSITIVE['duration']), default=None,
+                   metavar='S',
                    help=f"criterion duration (default: the detector's, else {DURATION_S})")
-    p.add_argument('--window', type=float, default=None, metavar='S',
-                   help=f"criterion amplitude window (default: the detector's, else {WINDOW_S})")
+    p.add_argument('--window', type=number('window', _POSITIVE['window']), default=None,
+                   metavar='S', help='criterion amplitude window, shorter than the duration '
+                   f"(default: the detector's, else {WINDOW_S})")
     p.add_argument('--imu-topic', default='/caster/imu', help='default /caster/imu')
     p.set_defaults(func=analyze)
 
@@ -73,19 +82,32 @@ def _fmt(v, spec='{:.3f}'):
 
 def analyze(args) -> int:
     """Run ``caster-bench analyze``; return the exit status."""
-    for name, spec in _POSITIVE.items():
-        if getattr(args, name) is not None:
-            spec.check(name, getattr(args, name))
+    window = WINDOW_S if args.window is None else args.window
+    duration = DURATION_S if args.duration is None else args.duration
+    if not window < duration:
+        raise ParameterError(f'window={value_text(window)} s must be shorter than '
+                             f'duration={value_text(duration)} s (the amplitude window '
+                             "lies inside the criterion's duration)")
     from caster_sim.ros.contract import HIT_ACK_TOPIC
 
-    from ..analysis.hits import analyze_bag
+    from ..analysis.hit_plots import plot_names
+    from ..analysis.hits import analyze, load
     from ..bag.reader import BagInputError
+    plots = None
+    if args.plot is not None:
+        plots = OutputFolder(args.plot, '--plot', 'analyze')
+        plots.check(plot_names(plots.path))        # before the work, not after it
     try:
-        rec, hits = analyze_bag(args.bag, args.threshold, args.duration, args.window,
-                                imu_topic=args.imu_topic)
+        rec = load(args.bag, imu_topic=args.imu_topic)
     except BagInputError as exc:
         print(f'caster-bench analyze: error: {exc}', file=sys.stderr, flush=True)
         return 2
+    ns = np.sort(rec.streams.imu_ns)
+    step = float(np.median(np.diff(ns))) * 1e-9 if ns.size > 1 else 0.0
+    if args.window is not None and step > 0.0 and args.window < step:
+        raise ParameterError(f'window={value_text(args.window)} s is shorter than one Imu '
+                             f'sample interval of the bag ({step:.3g} s)')
+    hits = analyze(rec, args.threshold, args.duration, args.window)
     if not rec.samples:
         print(f'caster-bench analyze: error: {args.bag}: no {args.imu_topic} samples in the '
               'bag, nothing to analyze', file=sys.stderr, flush=True)
@@ -127,9 +149,9 @@ def analyze(args) -> int:
                 print(f'  note: {n}', flush=True)
             for d in h.differences:
                 print(f'  differs: {d}', flush=True)
-    if args.plot:
+    if plots is not None:
         from ..analysis.hit_plots import plot_hits
-        for path in plot_hits(rec, hits, args.plot):
+        for path in plot_hits(rec, hits, plots):
             print(f'wrote {path}', file=sys.stderr if args.json else sys.stdout, flush=True)
     bad = [] if explicit else [h for h in hits if h.agree is False or h.detector_verdicts > 1]
     for h in bad:

@@ -16,16 +16,16 @@ from __future__ import annotations
 
 import math
 import os
+import signal
 import sys
 
 from caster_sim.physics.params import TABLE_II, ParameterError, ParamSpec
 
-from ._common import argument_type, finite_or_none, number, output_dir, print_json
+from ._common import WORKERS, argument_type, finite_or_none, number, output_dir, print_json
 
 DEFAULT_SPEEDS = '0.2:10:60'
 _DURATION = ParamSpec('s', 'simulated time per run', 0.0, 3600.0, low_open=True)
 _THRESHOLD = ParamSpec('m/s^2', 'amplitude threshold', 0.0, 1.0e4, low_open=True)
-_WORKERS = ParamSpec('', 'worker processes', 1, 1024)
 _SWEEP_S = ParamSpec('s', 'simulated time of the Dask sweep', 12.0, 1.0e7)
 
 
@@ -65,7 +65,7 @@ def register(sub) -> None:
     p.add_argument('--scheduler', default=None, metavar='ADDRESS',
                    help='run on this Dask cluster (e.g. tcp://host:8786) instead of local '
                         'processes')
-    p.add_argument('--workers', type=number('workers', _WORKERS, whole=True), default=None,
+    p.add_argument('--workers', type=number('workers', WORKERS, whole=True), default=None,
                    help=f'local worker processes (default: one per core, {os.cpu_count()}; '
                         "with --scheduler the cluster's workers are used)")
     add_cache_arguments(p)
@@ -134,6 +134,9 @@ def _grid(args):
 
 def _executor(args):
     from caster_bench.chart.sweep import DaskExecutor, ProcessExecutor, SerialExecutor
+    if args.scheduler is not None and not args.scheduler.strip():
+        raise ParameterError("--scheduler '': give the Dask scheduler's address "
+                             '(tcp://host:8786), or leave the option out for local processes')
     if args.scheduler:
         try:
             return DaskExecutor(args.scheduler)
@@ -163,13 +166,21 @@ def make_cache(args, use: bool = True):
 def run(args) -> int:
     """Run ``caster-bench chart``; return the exit status."""
     from caster_bench.chart.chart import compute_chart, write_outputs
-    from caster_bench.chart.sweep import Progress, SweepEngine, SweepInterrupted, workers_text
+    from caster_bench.chart.sweep import (Progress, SweepEngine, SweepInterrupted, SweepStopped,
+                                          workers_text)
     from caster_sim.physics.shimmy import THRESHOLD_MPS2
 
+    from ._chart_map import MAP_ONLY, run_map
+    from ._common import refuse_unused
     if args.x or args.y or args.uncertain or args.uncertain_from:
-        from ._chart_map import run_map
         return run_map(args)
+    refuse_unused(args, MAP_ONLY, 'without a map (--x NAME=LO:HI --y NAME=LO:HI)')
     if args.benchmark_dask is not None:
+        refuse_unused(args, ('eccentric_lengths', 'param', 'speeds', 'resolution', 'duration',
+                             'threshold', 'no_persistence', 'out', 'no_plot', 'benchmark',
+                             'no_cache', 'cache_dir', 'damper_gain', 'damper_yaw_gain',
+                             'damper_limit', 'damper_bandwidth', 'damper_delay'),
+                      'by --benchmark-dask (its own sweep of the seven cases)')
         from caster_bench.perf.dask_sweep import benchmark_dask, print_dask_benchmark
         figures = benchmark_dask(args.benchmark_dask, args.workers or 2, args.scheduler)
         print_json(figures) if args.json else print_dask_benchmark(figures)
@@ -189,6 +200,8 @@ def run(args) -> int:
     duration, resolution = args.duration, args.resolution
     threshold = THRESHOLD_MPS2 if args.threshold is None else args.threshold
     grid = _grid(args)
+    from caster_bench.chart.chart import CHART_FILES, output_folder
+    output_folder(args.out).check(CHART_FILES[:3] if args.no_plot else CHART_FILES)
     executor = _executor(args)      # a bad --scheduler is refused before the cache is made
     cache = make_cache(args, use=not args.benchmark)
     progress = Progress(enabled=not args.quiet)
@@ -209,14 +222,15 @@ def run(args) -> int:
             figures = None
     except SweepInterrupted as exc:
         print(f'caster-bench chart: {exc}', file=sys.stderr)
-        return 130 if isinstance(exc.cause, KeyboardInterrupt) else 1
-    except KeyboardInterrupt:   # between two batches of points
+        return 1
+    except KeyboardInterrupt as exc:   # Ctrl-C or SIGTERM, in a sweep or between two
         engine.executor.close(kill=True)
         kept = (f'the points computed so far are in the cache ({cache.directory}): run the '
                 'same command again to resume' if cache else 'no cache (--no-cache): nothing '
                 'kept')
-        print(f'caster-bench chart: interrupted; {kept}', file=sys.stderr)
-        return 130
+        text = str(exc) if isinstance(exc, SweepStopped) else f'interrupted; {kept}'
+        print(f'caster-bench chart: {text}', file=sys.stderr)
+        return _interrupted(exc)
     finally:
         engine.close()
     files = write_outputs(result, args.out, plot=not args.no_plot)
@@ -240,6 +254,11 @@ def run(args) -> int:
     for k, v in files.items():
         print(f'  {k}: {v}')
     return 0
+
+
+def _interrupted(exc: KeyboardInterrupt) -> int:
+    """Return the exit status of a stop by Ctrl-C (130) or SIGTERM (143, main.Terminated)."""
+    return 128 + getattr(exc, 'signum', signal.SIGINT)
 
 
 def _clean(x):

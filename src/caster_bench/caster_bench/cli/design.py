@@ -14,10 +14,11 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from caster_sim.physics.params import SPEED_SPEC, ParameterError, ParamSpec
+from caster_sim.physics.params import SPEED_SPEC, ParameterError, ParamSpec, value_text
 
-from ._common import add_case, number, print_json
-from .chart import _WORKERS
+from ..outputs import OutputFolder
+from ._common import (WORKERS, add_case, argument_type, given, input_file, number,
+                      output_dir, print_json, refuse_unused)
 
 _RESOLUTION = ParamSpec('1', 'resolution as a fraction of the range', 1e-4, 0.2)
 DEFAULT_SENSITIVITY = ('e', 'H', 'm_C', 'I_C', 'r_a', 'eccentric_length', 'W', 'K_Ay', 'c_A',
@@ -44,6 +45,7 @@ def register(sub) -> None:
                    help='with --vary: the speed [m/s] the caster must be safe up to')
     add_design_arguments(p)
     p.add_argument('--sensitivity', default=_DEFAULT_SET, metavar='N1,N2',
+                   type=argument_type(sensitivity_names),
                    help='with --safe-speed: the variables to rank (default %(default)s)')
     p.add_argument('--resolution', type=number('resolution', _RESOLUTION), default=0.01,
                    help='safe-range edges of the nonlinear criteria to this fraction of the '
@@ -52,7 +54,7 @@ def register(sub) -> None:
                    help='the linear criterion only (no simulation)')
     p.add_argument('--no-persistence', action='store_true',
                    help="the linear and the paper's criterion only (no limit-cycle search)")
-    p.add_argument('--workers', type=number('workers', _WORKERS, whole=True), default=None,
+    p.add_argument('--workers', type=number('workers', WORKERS, whole=True), default=None,
                    help='local worker processes for the simulations (default one per core)')
     p.add_argument('--scheduler', default=None, metavar='ADDRESS',
                    help='run the simulations on this Dask cluster')
@@ -62,7 +64,11 @@ def register(sub) -> None:
                         'grid; with --safe-speed and uncertain variables: against the plain '
                         'Monte Carlo loop')
     p.add_argument('--json', action='store_true', help='print the answer as JSON')
-    p.add_argument('--plot', default=None, metavar='DIR', help='write a plot into DIR')
+    p.add_argument('--plot', default=None, metavar='DIR', type=output_dir,
+                   help='write a plot into DIR (design_vary.png, design_sensitivity.png, or '
+                        'with uncertain variables design_vary_uncertain.png, '
+                        'design_safe_speed_uncertain.png; its own earlier plot there is '
+                        'replaced, no other file)')
     from ._uncertain import add_uncertain_arguments
     add_uncertain_arguments(p, linear_default=SAFE_SPEED_SAMPLES,
                             default_text=f'{SAFE_SPEED_SAMPLES:,} with --safe-speed, '
@@ -73,13 +79,27 @@ def register(sub) -> None:
 def add_design_arguments(p) -> None:
     """--case / --params, --set, --mass-table: the design (see :func:`load_design`)."""
     add_case(p, default=None)
-    p.add_argument('--params', default=None, metavar='FILE',
+    p.add_argument('--params', default=None, metavar='FILE', type=input_file,
                    help='a sim_node parameter file (/**: ros__parameters:, as config/*.yaml)')
     p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                    help='set a design variable (SI units): a CasterParams name, e or H')
-    p.add_argument('--mass-table', default=None, metavar='CSV',
+    p.add_argument('--mass-table', default=None, metavar='CSV', type=input_file,
                    help='your own mass properties for e: columns eccentric_length, r_a, I_C '
                         '(default: the fit of Table II)')
+
+
+def sensitivity_names(text: str) -> str:
+    """Check --sensitivity N1,N2: design variables, at least one, each once (argparse type)."""
+    from caster_sim.physics.design import variable
+    names = [n.strip() for n in text.split(',')]
+    if not all(names):
+        raise ParameterError(f'--sensitivity {text!r}: give the variables to rank as N1,N2 '
+                             '(an empty name in the list)')
+    for n in names:
+        variable(n)
+    if len(set(names)) != len(names):
+        raise ParameterError(f'--sensitivity {text!r}: a variable is named twice')
+    return text
 
 
 def parse_span(text: str, what: str, allow_speed: bool = False):
@@ -92,7 +112,8 @@ def parse_span(text: str, what: str, allow_speed: bool = False):
     var = variable(name.strip(), allow_speed=allow_speed)
     lo, hi = var.check(lo_s), var.check(hi_s)
     if not hi > lo:
-        raise ParameterError(f'{what} {text!r}: HI={hi:g} must be above LO={lo:g}')
+        raise ParameterError(f'{what} {text!r}: HI={value_text(hi)} must be above '
+                             f'LO={value_text(lo)}')
     return var, lo, hi
 
 
@@ -115,9 +136,14 @@ def load_design(args):
     values = {}
     for item in args.set:
         name, sep, value = item.partition('=')
+        name = name.strip()
         if not sep:
             raise ParameterError(f'--set {item!r} must be NAME=VALUE')
-        values[name.strip()] = variable(name.strip()).check(value)
+        x = variable(name).check(value)
+        if name in values:
+            raise ParameterError(f'--set {name} given twice ({value_text(values[name])} and '
+                                 f'{value_text(x)}); give it once')
+        values[name] = x
     design = Design(params, mass=mass)
     return design.with_values(**values) if values else design
 
@@ -129,24 +155,60 @@ def _engine(args):
     return SweepEngine(executor, cache=make_cache(args, use=not args.benchmark))
 
 
-def run(args) -> int:
-    """Run ``caster-bench design``; return the exit status."""
-    resolution = args.resolution                 # checked while parsing
-    design = load_design(args)
+def _check_options(args, uncertain: bool) -> None:
+    """Refuse an option the question asked does not use (it would be ignored)."""
     if args.safe_speed:
         if args.max_speed is not None:
             raise ParameterError('--max-speed goes with --vary, not with --safe-speed')
-        return _safe_speed(args, design)
+        refuse_unused(args, ('resolution',), 'by --safe-speed (only by --vary)')
+    else:
+        refuse_unused(args, ('sensitivity',), 'by --vary (only by --safe-speed)')
+    if args.benchmark:
+        refuse_unused(args, ('plot',), 'by --benchmark (it times the answer, draws nothing)')
+        if not args.safe_speed:
+            refuse_unused(args, ('no_persistence',), 'by --vary --benchmark (it times all '
+                          'three criteria)')
+    if args.linear_only:
+        # the uncertain --safe-speed benchmark times the linear Monte Carlo too
+        timed = args.safe_speed and uncertain
+        refuse_unused(args, ('workers', 'scheduler', 'no_cache', 'cache_dir', 'no_persistence')
+                      + (() if timed else ('benchmark',)),
+                      'with --linear-only (no simulation runs)')
+        if not args.safe_speed:
+            refuse_unused(args, ('resolution',), 'with --linear-only (no simulation runs)')
+    if given(args, 'workers') and given(args, 'scheduler'):
+        raise ParameterError('--workers and --scheduler: give one (the cluster has its own '
+                             'workers)')
+
+
+def _plots(args, name: str) -> OutputFolder | None:
+    if args.plot is None:
+        return None
+    folder = OutputFolder(args.plot, '--plot', 'design')
+    folder.check([name])              # before the work, not after it
+    return folder
+
+
+def run(args) -> int:
+    """Run ``caster-bench design``; return the exit status."""
+    from ._uncertain import uncertain_given
+    resolution = args.resolution                 # checked while parsing
+    uncertain = uncertain_given(args)
+    _check_options(args, uncertain)
+    design = load_design(args)
+    if args.safe_speed:
+        return _safe_speed(args, design, uncertain)
     if args.max_speed is None:
         raise ParameterError('--vary needs --max-speed V [m/s]')
     V = args.max_speed
     var, lo, hi = parse_span(args.vary, '--vary')
     for x in (lo, hi):
         design.caster(**{var.name: x})   # both ends must make a valid caster
-    from ._uncertain import uncertain_given
-    if uncertain_given(args):
+    if uncertain:
         from ._design_uncertain import vary_uncertain
-        return vary_uncertain(args, design, var, lo, hi)
+        return vary_uncertain(args, design, var, lo, hi,
+                              _plots(args, 'design_vary_uncertain.png'))
+    plots = None if args.benchmark else _plots(args, 'design_vary.png')
     from caster_bench.chart.inverse import vary
     engine = None if args.linear_only else _engine(args)
     if args.benchmark and engine is not None:
@@ -164,8 +226,8 @@ def run(args) -> int:
         if engine is not None:
             engine.close()
     out = res.as_json()
-    if args.plot:
-        out['plot'] = str(_plot_vary(design, res, Path(args.plot)))
+    if plots is not None:
+        out['plot'] = str(_plot_vary(design, res, plots))
     if args.json:
         print_json(out)
         return 0
@@ -193,22 +255,23 @@ def _fmt(v):
     return '-' if v is None else f'{v:.4g} m/s'
 
 
-def _safe_speed(args, design) -> int:
-    from ._uncertain import uncertain_given
-    if uncertain_given(args):
+def _safe_speed(args, design, uncertain: bool) -> int:
+    if uncertain:
         from ._design_uncertain import safe_speed_uncertain
-        return safe_speed_uncertain(args, design)
+        return safe_speed_uncertain(args, design,
+                                    _plots(args, 'design_safe_speed_uncertain.png'))
     if args.benchmark:
         raise ParameterError('--benchmark with --safe-speed times the answer under '
                              'uncertainty: add --uncertain or --uncertain-from')
+    plots = _plots(args, 'design_sensitivity.png')
     engine = None if args.linear_only else _engine(args)
     try:
         out = safe_speed_answer(args, design, engine)
     finally:
         if engine is not None:
             engine.close()
-    if args.plot and out['sensitivities']:
-        out['plot'] = str(_plot_sensitivity(out, Path(args.plot)))
+    if plots is not None and out['sensitivities']:
+        out['plot'] = str(_plot_sensitivity(out, plots))
     if args.json:
         print_json(out)
         return 0
@@ -220,10 +283,8 @@ def safe_speed_answer(args, design, engine) -> dict:
     """Today's ``--safe-speed`` answer for one design (engine None: linear only)."""
     from caster_bench.chart.inverse import persistence_limits, speed_limits
     from caster_sim.physics import hopf
-    from caster_sim.physics.design import critical_speed, sensitivities, variable
-    names = [n.strip() for n in args.sensitivity.split(',') if n.strip()]
-    for n in names:
-        variable(n)
+    from caster_sim.physics.design import critical_speed, sensitivities
+    names = [n.strip() for n in args.sensitivity.split(',')]      # checked while parsing
     if args.sensitivity == _DEFAULT_SET:
         # e follows the mass fit: only where the design is on it, and not beside its own
         # parameters when e itself was set, nor when one of them is set (e would set it
@@ -297,7 +358,7 @@ def print_safe_speed(out: dict, linear_only: bool) -> None:
         print(f"plot: {out['plot']}")
 
 
-def _plot_vary(design, res, out_dir: Path) -> Path:
+def _plot_vary(design, res, folder: OutputFolder) -> Path:
     import numpy as np
 
     from caster_sim.physics import hopf
@@ -326,10 +387,10 @@ def _plot_vary(design, res, out_dir: Path) -> Path:
     ax.set_ylabel('speed [m/s]')
     ax.grid(alpha=0.3, which='both')
     ax.set_title(f'safe values of {name} up to {res.max_speed_mps:g} m/s', fontsize=9)
-    return save_figure(fig, out_dir / 'design_vary.png')
+    return save_figure(fig, folder.path / 'design_vary.png', folder=folder)
 
 
-def _plot_sensitivity(out: dict, out_dir: Path) -> Path:
+def _plot_sensitivity(out: dict, folder: OutputFolder) -> Path:
     from ..figures import plt, save_figure
     rows = [s for s in out['sensitivities'] if s['elasticity'] is not None][::-1]
     fig, ax = plt.subplots(figsize=(6.0, 0.35 * len(rows) + 1.2), dpi=110)
@@ -339,4 +400,4 @@ def _plot_sensitivity(out: dict, out_dir: Path) -> Path:
     ax.set_xlabel('% change of the linear critical speed per % change of the variable')
     ax.set_title(f"sensitivities at v_crit = {out['safe_speed_linear_mps']:.3g} m/s",
                  fontsize=9)
-    return save_figure(fig, out_dir / 'design_sensitivity.png')
+    return save_figure(fig, folder.path / 'design_sensitivity.png', folder=folder)

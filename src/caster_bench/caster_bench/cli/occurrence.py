@@ -54,19 +54,20 @@ def _speeds(text: str) -> list[float]:
 
 def run(args) -> int:
     """Run ``caster-bench occurrence``; return the exit status."""
-    from caster_bench.experiment.occurrence_speed import run_case, write_outputs
+    from caster_bench.experiment.occurrence_speed import check_outputs, run_case, write_outputs
 
-    from caster_sim.physics.params import ParameterError
+    from caster_sim.physics.params import ParameterError, value_text
     cases = cases_arg(args.case)
     speeds, resolution, out = args.speeds, args.resolution, args.out
     for name in ('yaw_gain', 'loop_delay'):
         value = getattr(args, name)
         if value is not None and args.damper is None:
-            raise ParameterError(f"--{name.replace('_', '-')} {value:g} belongs to the damper's "
-                                 'loop: give --damper G too')
+            raise ParameterError(f"--{name.replace('_', '-')} {value_text(value)} belongs to "
+                                 "the damper's loop: give --damper G too")
     damper = None if args.damper is None else {
         'gain': args.damper, 'yaw_gain': args.yaw_gain or 0.0}
     loop = None if args.loop_delay is None else {'loop_delay_s': args.loop_delay}
+    check_outputs(out)                  # a user's file there is refused before the bench runs
     log = (lambda s: print(s, file=sys.stderr, flush=True)) if args.json else print
     results = []
     for case in cases:

@@ -27,15 +27,32 @@ import sys
 import threading
 import time
 
-from caster_sim.physics.params import ParameterError, ParamSpec, SPEED_MAX_MPS
+from caster_sim.physics.params import ParameterError, ParamSpec, SPEED_MAX_MPS, value_text
 
 from ._common import (actuator_value, add_case, argument_type, input_file, number,
-                      output_dir, refuse_existing)
+                      output_dir, refuse_existing, refuse_unused)
 
 _DURATION = ParamSpec('s', 'scenario duration (simulated)', 0.0, 1.0e6, low_open=True)
 _FIRE_AT = ParamSpec('s', 'simulated time of a fire', 0.0, 1.0e6)
 _SPEED = ParamSpec('m/s', 'roller speed set point', 0.0, SPEED_MAX_MPS)
 _READY_TIMEOUT = ParamSpec('s', 'ready timeout', 0.0, 3600.0, low_open=True)
+
+
+@argument_type
+def params_file(text: str):
+    """Check a --params-file (argparse type): a regular file of bounded YAML, a mapping.
+
+    What the nodes then take from it is theirs to check; a file no YAML parser should be
+    given (a FIFO, binary, an alias bomb, 100,000 nested brackets) stops here, before any
+    node starts.
+    """
+    from caster_sim.user_files import load_yaml_file
+    path = input_file(text)
+    doc = load_yaml_file(path, '--params-file')
+    if not isinstance(doc, dict):
+        raise ParameterError(f'--params-file {text!r} is not a parameter file (a YAML mapping '
+                             'of node names, as config/defaults.yaml)')
+    return path
 
 
 @argument_type
@@ -79,7 +96,7 @@ def register(subparsers) -> None:
     p.add_argument('--bag-dir', default='bags', metavar='DIR', type=output_dir,
                    help='directory of the recording (default bags/; created if missing)')
     p.add_argument('--params-file', action='append', default=[], metavar='FILE.yaml',
-                   type=input_file,
+                   type=params_file,
                    help='a further /**: parameter file for the nodes, after defaults.yaml '
                    'and the case file (e.g. from caster-bench identify or calibrate)')
     p.add_argument('--no-record', action='store_true',
@@ -121,6 +138,12 @@ def _say(text: str) -> None:
 
 def run(args) -> int:
     """Run ``caster-bench run``; return the exit status."""
+    if args.json and not args.benchmark:
+        raise ParameterError('--json is the output of --benchmark; give both or neither')
+    from ..bench.definition import RECORDER
+    if args.no_record or RECORDER in getattr(args, 'without', []):
+        refuse_unused(args, ('bag_dir',), 'without the recorder (--no-record, --without '
+                      f'{RECORDER})')
     _SAY_STREAM[0] = sys.stderr if args.json else None
     if args.benchmark:
         args.speed = 2.0 if args.speed is None else args.speed
@@ -130,19 +153,19 @@ def run(args) -> int:
             args.real_time_factor = 4.0
     late = [t for t in args.fire_at if args.duration is not None and not t < args.duration]
     if late:
-        raise ParameterError(f'fire_at={late[0]:g} s is not inside the scenario: it must be '
-                             f'below duration={args.duration:g} s')
+        raise ParameterError(f'fire_at={value_text(late[0])} s is not inside the scenario: it '
+                             f'must be below duration={value_text(args.duration)} s')
     from caster_sim.ros.param_files import ParamFileError, check_files
 
-    from ..bench.definition import RECORDER, bench_nodes
+    from ..bench.definition import bench_nodes
     from ..bench.processes import Bench, BenchError, config_dir
     try:   # as each node would at its start (rcl drops a value of another type silently)
         check_files(args.params_file)
     except ParamFileError as exc:
         raise ParameterError(str(exc)) from None
     if args.yaw_gain is not None and args.damper is None:
-        raise ParameterError(f'--yaw-gain {args.yaw_gain:g} is a gain of the damper: give '
-                             '--damper G too')
+        raise ParameterError(f'--yaw-gain {value_text(args.yaw_gain)} is a gain of the '
+                             'damper: give --damper G too')
     damper = None if args.damper is None else {
         'gain': args.damper, 'yaw_gain': 0.0 if args.yaw_gain is None else args.yaw_gain}
     loop = {} if args.loop_delay is None else {'loop_delay_s': args.loop_delay}

@@ -102,6 +102,21 @@ class Run:
                 self.first_gaps.append((self.last_seq, missing))
 
 
+_INT64_MAX = (1 << 63) - 1
+
+
+def ns_array(values) -> np.ndarray:
+    """Return times [ns] as int64; those past int64's end (April 2262) clipped to it.
+
+    MCAP's log and publication times are unsigned 64-bit, so a hostile bag holds times that
+    int64 cannot; clipped, they compare as "at the end" instead of ending the command.
+    """
+    try:
+        return np.asarray(values, dtype=np.int64)
+    except OverflowError:
+        return np.array([min(int(v), _INT64_MAX) for v in values], dtype=np.int64)
+
+
 class RunSplitter:
     """Messages of one topic, batch by batch in receive order, assigned to runs.
 
@@ -144,7 +159,7 @@ class RunSplitter:
         """Assign a batch (arrays of sequence numbers, stamps [ns], publication times [ns])."""
         s = np.asarray(seq, dtype=np.int64)
         st = np.asarray(stamp, dtype=np.int64)
-        pb = np.asarray(pub, dtype=np.int64)
+        pb = ns_array(pub)
         out = np.zeros(s.size, dtype=np.int64)
         if not s.size:
             return out
