@@ -16,8 +16,16 @@ main_job() {
     # The paper's occurrence-speed experiment for case 1 on the ROS bench (nodes on DDS):
     # prints the verdict of every hit and the occurrence speed; writes the bag, Fig. 13's
     # data and plot, and the lateral acceleration of the first shimmy read from the bag.
-    # Extra arguments of quickstart.sh go to it (a later option wins: --out DIR, --speeds ...).
-    caster-bench occurrence --case 1 --out out/occurrence "$@"
+    # Extra arguments of quickstart.sh go to it; a --case or --out among them replaces the
+    # default here (occurrence refuses an option given twice).
+    local case_opt=(--case 1) out_opt=(--out out/occurrence) arg
+    for arg in "$@"; do
+        case $arg in
+            --case | --case=*) case_opt=() ;;
+            --out | --out=*) out_opt=() ;;
+        esac
+    done
+    caster-bench occurrence "${case_opt[@]}" "${out_opt[@]}" "$@"
 }
 # ------------------------------------------------------------------------------------------
 

@@ -284,7 +284,7 @@ def test_info_lists_topics_and_counts(run):
     assert {t['name']: t['count'] for t in js['topics']}['/late/topic'] == 20
     assert not js['damage']
     bad = run_cli('info', str(run['out'] / 'nope'))
-    assert bad.returncode == 2 and 'no such bag' in bad.stdout
+    assert bad.returncode == 2 and 'no such bag' in bad.stderr
 
 
 def test_analyze_recovers_the_constructed_signal(run, tmp_path):
@@ -306,7 +306,10 @@ def test_analyze_recovers_the_constructed_signal(run, tmp_path):
     assert h2['frequency_hz'] == pytest.approx(18.0, rel=0.02)
     assert h2['envelope_rate_per_s'] == pytest.approx(-2.0, rel=0.1)
     assert h2['recomputed_verdict_time_s'] - HITS[1] == pytest.approx(0.65, abs=0.15)
-    assert sorted(os.listdir(tmp_path)) == ['hit_01.png', 'hit_02.png', 'spectrum.png']
-    assert all((tmp_path / f).stat().st_size > 10_000 for f in os.listdir(tmp_path))
+    from caster_bench.outputs import MANIFEST   # which files of the folder are its own
+    assert sorted(os.listdir(tmp_path)) == sorted([MANIFEST, 'hit_01.png', 'hit_02.png',
+                                                   'spectrum.png'])
+    assert all((tmp_path / f).stat().st_size > 10_000 for f in os.listdir(tmp_path)
+               if f.endswith('.png'))
     text = run_cli('analyze', str(run['bag']))
     assert text.returncode == 0 and 'agree' in text.stdout and 'DISAGREE' not in text.stdout

@@ -239,6 +239,7 @@ def test_a_read_only_bag_directory_is_an_error_on_diagnostics_and_loses_nothing(
         assert wait_until(lambda: md.read(str(bag))['message_count'] > stream.sent // 2, 10)
         with read_only(bag):
             assert statuses.first(time.monotonic(), 'recording, but ') is not None
+            sent = stream.sent         # what the recorder could have had when told to stop
             rc = rec.stop()
             stream.stop()
             assert md.read(str(bag))['custom_data']['caster_bench.status'] == 'recording'
@@ -254,7 +255,7 @@ def test_a_read_only_bag_directory_is_an_error_on_diagnostics_and_loses_nothing(
     r = run_cli('recover', str(bag), '-o', str(out))
     assert r.returncode == 0, r.stdout + r.stderr
     stamps = imu_stamps_ns(out)
-    assert len(stamps) == len(set(stamps)) and len(stamps) >= stream.sent - 1000
+    assert len(stamps) == len(set(stamps)) and len(stamps) >= sent - 1000, (len(stamps), sent)
 
 
 def test_a_deleted_bag_directory_is_an_error_on_diagnostics_promising_nothing(

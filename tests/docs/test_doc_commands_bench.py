@@ -62,7 +62,7 @@ NODES = [u for u in AFTER_SESSION if len(u) == 1 and u[0][0].source != 'python'
 LAUNCHES = [u for u in AFTER_SESSION if len(u) == 1 and u[0][0].source != 'python'
             and LAUNCH.fullmatch(runnable(*u[0]))]
 # identify reads the swivel-rig bag that the docs' rig line records: after it
-OTHERS = sorted((u for u in AFTER_SESSION if u not in NODES),
+OTHERS = sorted((u for u in AFTER_SESSION if u not in NODES and u not in LAUNCHES),
                 key=lambda u: u[0][0].text.startswith('caster-bench identify'))
 # The xdist groups (conftest.py): a worker takes a group at a time, with a scratch dir of its
 # own. The session's bench, its nodes and the lines that read its bag (out/run1) share one;

@@ -258,16 +258,21 @@ def check(sc: Scenario) -> dict:
         recovered = Path(str(killed) + '.recovered')
         kw, _ = bag_truth.read(recovered)
         ktruth = bag_truth.losses(kw, end_clean=False)
-        for b in (killed, recovered):
+        custom = yaml.safe_load((recovered / 'metadata.yaml').read_text())[
+            'rosbag2_bagfile_information']['custom_data']
+        if not kw:     # killed before its first Imu sample (under load it subscribes late)
+            for b in (killed, recovered):
+                assert '/caster/imu' not in _info(b)['imu_loss'], b
+            assert '/caster/imu' not in json.loads(custom['caster_bench.loss'])
+        for b in (killed, recovered) if kw else ():
             info = _info(b)
             _compare_losses(f'info {b.name}', info['imu_loss']['/caster/imu']['runs'],
                             ktruth)
             text = info['imu_loss_text']['/caster/imu']
             assert 'end unknown' in text and not text.startswith('0 lost'), text
-        custom = yaml.safe_load((recovered / 'metadata.yaml').read_text())[
-            'rosbag2_bagfile_information']['custom_data']
-        _compare_losses('recovered metadata.yaml', json.loads(custom['caster_bench.loss'])
-                        ['/caster/imu']['runs'], ktruth)
+        if kw:
+            _compare_losses('recovered metadata.yaml', json.loads(
+                custom['caster_bench.loss'])['/caster/imu']['runs'], ktruth)
     return {'hits': len(applied), 'verdicts': sum(map(len, answered.values())),
             'runs': len(writers), 'windows_checked': windows,
             'explained': len(explained),
