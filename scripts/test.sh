@@ -24,7 +24,7 @@ cd "$ROOT"   # pytest.ini's testpaths only apply when pytest starts in the rootd
 # (conftest.py), so that no long group is left for the end.
 # docs/install.md says which part a new test belongs to and what it may cost.
 # The part's own options come last, so that they win over the caller's (-n, --dist).
-SCHEDULE=(-n auto --dist loadgroup --no-loadscope-reorder)
+SCHEDULE=(-n auto --dist loadgroup --no-loadscope-reorder --durations=15)
 LOCAL=("${SCHEDULE[@]}" --bench-part local)
 DDS=("${SCHEDULE[@]}" --bench-part dds)
 

@@ -17,6 +17,7 @@ import pytest
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
+from caster_sim.ros.contract import IMU_QOS
 from caster_bench.bag import metadata as md
 from tests.bag._helpers import custom_loss
 from tests.integration._harness import NodeProcess
@@ -81,12 +82,19 @@ def test_recorder_8_s_late_gets_the_whole_kept_history(start_recorder, tmp_path,
         assert rec.wait_for('recording /caster/imu', 30), rec.output
         time.sleep(2.0)
         assert rec.stop(signal.SIGINT) == 0, rec.output
-    imu, _clock = stamps_and_clock(tmp_path / 'late8')
+    imu, clock = stamps_and_clock(tmp_path / 'late8')
     stamps = sorted(set(imu))
-    print(f'\n8 s late recorder: {len(stamps)} samples from k={stamps[0] // DT_NS} '
-          f'to k={stamps[-1] // DT_NS}')
-    assert stamps[0] == DT_NS, f'first sample in the bag: k={stamps[0] // DT_NS}'
-    assert len(stamps) == stamps[-1] // DT_NS > 9000
+    # What the simulator still kept when the recorder matched: its last IMU_QOS.depth
+    # samples. The match is when the first /clock came (volatile: only live ones); under load
+    # the recorder starts seconds after the 8 s, and the oldest samples are gone by then.
+    k_match = min(clock) // DT_NS
+    kept_from = max(1, k_match - IMU_QOS.depth + 1)
+    print(f'\nlate recorder: matched at k={k_match}, {len(stamps)} samples from '
+          f'k={stamps[0] // DT_NS} to k={stamps[-1] // DT_NS} (kept from k={kept_from})')
+    assert k_match >= 8000                      # 8,000 or more samples of history to take
+    # every kept sample (the Imu and /clock subscriptions match within half a second)
+    assert stamps[0] // DT_NS <= kept_from + 500, f'first sample: k={stamps[0] // DT_NS}'
+    assert len(stamps) == (stamps[-1] - stamps[0]) // DT_NS + 1 > 9000
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
