@@ -190,7 +190,7 @@ def test_the_damper_started_by_hand_keeps_its_loop_delay_at_any_pace_and_load(
     stamps, acc = imu_record(imu)
     for name in ('damper at 1', 'damper at 3'):
         _check_exact(name, trials[name], stamps, acc, offline_a, offline_verdict)
-    # An open defect (issue 21): the docs' controller (plain rclpy, one callback per sample)
+    # An open defect: the docs' controller (plain rclpy, one callback per sample)
     # beside two busy loops and another bench can stall past command_timeout_s inside its
     # trial (seen in 1 of 3 fresh-clone runs: one command missed, the response 21.5 m/s^2
     # off the digital loop). Said as an expected failure with its figures, not hidden; the
