@@ -30,10 +30,12 @@ TS = get_typestore(Stores.ROS2_JAZZY)
 
 
 def imu_publisher(node):
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    # The simulator's own QoS (10,000 kept, transient local): a writer keeping 1,000 volatile
+    # samples (0.25 s at 4 kHz) loses what a reader that falls behind for a moment misses,
+    # since DDS repairs a reliable stream only from what the writer still keeps.
+    from caster_sim.ros.contract import IMU_QOS
     from sensor_msgs.msg import Imu
-    return node.create_publisher(Imu, '/caster/imu', QoSProfile(
-        depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    return node.create_publisher(Imu, '/caster/imu', IMU_QOS)
 
 
 def test_sigkill_loses_at_most_the_last_flush_and_recover_repairs(ros_node, start_recorder,
@@ -257,9 +259,9 @@ def test_a_read_only_bag_directory_is_an_error_on_diagnostics_and_loses_nothing(
     stamps = imu_stamps_ns(out)
     assert len(stamps) == len(set(stamps))
     if len(stamps) < sent - 1000:
-        # An open defect: seen in 1 of 4 fresh-clone runs (4361 of 6085 sent before the
-        # stop saved), the other checks above held; said as an expected failure with its
-        # figures until its cause is found, not a random red.
+        # Seen in 1 of 4 fresh-clone runs with a stand-in writer keeping 1,000 volatile
+        # samples (4361 of 6085 saved); with the simulator's QoS above, any loss left is said
+        # as an expected failure with its figures until shown to be the recorder's.
         pytest.xfail(f'{sent - len(stamps)} of {sent} samples sent before the stop not saved')
 
 
