@@ -167,6 +167,6 @@ def test_a_file_rcl_would_refuse_or_that_would_never_end_is_one_line(tmp_path):
     binary.write_bytes(bytes(range(256)))
     for path, said in ((fifo, 'not a regular file'), (bomb, 'YAML aliases'),
                        (tmp_path / 'none.yaml', 'cannot be read as parameters'),
-                       (deep, 'nested too deeply'), (binary, 'not a text file')):
+                       (deep, 'nested more than 64 levels'), (binary, 'not a text file')):
         with pytest.raises(pf.ParamFileError, match=said):
             pf.file_values(str(path))

@@ -178,8 +178,8 @@ def iter_lines(path, what: str = '', limit: int = 128 * MIB):
 
 # --- YAML ------------------------------------------------------------------------------
 
-class _YamlLimit(yaml.YAMLError):
-    """A document beyond the loader's bounds (nesting, expanded size)."""
+class YamlLimit(yaml.YAMLError):
+    """A document beyond the loader's bounds (nesting, expanded size, a refused alias)."""
 
 
 class _BoundedLoader(yaml.SafeLoader):
@@ -193,18 +193,23 @@ class _BoundedLoader(yaml.SafeLoader):
     max_depth = YAML_MAX_DEPTH
     max_nodes = YAML_MAX_NODES
 
-    def __init__(self, stream):
+    def __init__(self, stream, aliases: bool = True):
         super().__init__(stream)
         self._depth = 0
         self._sizes: dict[int, int] = {}
+        self._aliases = aliases
 
     def compose_node(self, parent, index):
         self._depth += 1
         try:
             if self._depth > self.max_depth:
                 mark = self.peek_event().start_mark
-                raise _YamlLimit(f'nested more than {self.max_depth} levels deep (at line '
-                                 f'{mark.line + 1})')
+                raise YamlLimit(f'nested more than {self.max_depth} levels deep (at line '
+                                f'{mark.line + 1})')
+            if not self._aliases and self.check_event(yaml.AliasEvent):
+                mark = self.peek_event().start_mark
+                raise YamlLimit(f'YAML aliases (*name) are not supported here (at line '
+                                f'{mark.line + 1})')
             node = super().compose_node(parent, index)
         finally:
             self._depth -= 1
@@ -219,7 +224,7 @@ class _BoundedLoader(yaml.SafeLoader):
                 size = 1
             self._sizes[id(node)] = size
         if size > self.max_nodes:
-            raise _YamlLimit(f'more than {self.max_nodes:,} values once its aliases are '
+            raise YamlLimit(f'more than {self.max_nodes:,} values once its aliases are '
                              f'expanded (an alias bomb?) (at line {node.start_mark.line + 1})')
         return node
 
@@ -232,7 +237,7 @@ def load_yaml(text: str, name: str = 'the file'):
     loader = _BoundedLoader(text)
     try:
         return loader.get_single_data()
-    except _YamlLimit as exc:
+    except YamlLimit as exc:
         raise InputFileError(f'{name}: refused: {exc}') from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, 'problem_mark', None)
@@ -241,8 +246,19 @@ def load_yaml(text: str, name: str = 'the file'):
         raise InputFileError(f'{name}: not valid YAML{where} ({problem})') from None
     except ValueError as exc:       # an integer of more digits than int() converts
         raise InputFileError(f'{name}: not valid YAML ({_digits(exc)})') from None
-    except RecursionError:
-        raise InputFileError(f'{name}: refused: nested too deeply') from None
+    finally:
+        loader.dispose()
+
+
+def compose_yaml(text: str, aliases: bool = True):
+    """Compose the YAML document ``text`` to its node tree within the bounds of the module doc.
+
+    ``aliases=False`` refuses an alias where it stands. Raises YamlLimit past the bounds,
+    yaml.YAMLError for text that is not YAML.
+    """
+    loader = _BoundedLoader(text, aliases)
+    try:
+        return loader.get_single_node()
     finally:
         loader.dispose()
 

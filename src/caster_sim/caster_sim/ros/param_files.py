@@ -29,7 +29,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import yaml
 
-from caster_sim.user_files import InputFileError, read_text
+from caster_sim.user_files import InputFileError, YamlLimit, compose_yaml, read_text
 
 # Every node of the bench (its default name) and where its declarations are: a list of
 # ros_params.Decl from ``module.function()``. Read only when a file names a parameter the
@@ -142,16 +142,12 @@ def file_values(path: str) -> list[Given]:
         # the one bounded reader of users' files: a FIFO, a device, binary or over the limit
         # is refused before a byte is parsed
         text = read_text(path, '', MAX_FILE_BYTES)
-        if any(isinstance(e, yaml.AliasEvent) for e in yaml.parse(text)):
-            # an alias bomb would expand without end; rcl refuses aliases too
-            raise ParamFileError(f'{path}: YAML aliases (*name) are not supported in a '
-                                 'parameter file (rcl refuses them)')
-        root = yaml.compose(text)
+        # rcl refuses aliases (and an alias bomb would expand without end)
+        root = compose_yaml(text, aliases=False)
     except InputFileError as exc:
         raise ParamFileError(f'{path}: cannot be read as parameters ({exc})') from None
-    except RecursionError:          # 100,000 nested brackets: compose recurses per level
-        raise ParamFileError(f'{path}: cannot be read as parameters (nested too '
-                             'deeply)') from None
+    except YamlLimit as exc:
+        raise ParamFileError(f'{path}: cannot be read as parameters ({exc})') from None
     except yaml.YAMLError as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise ParamFileError(f'{path}: cannot be read as parameters ({first})') from None
@@ -187,8 +183,8 @@ def cli_values(assignments: Iterable[str]) -> list[Given]:
         if not sep:
             continue                  # rcl refuses it itself
         try:
-            node = yaml.compose(text) if text.strip() else yaml.ScalarNode('', '')
-        except yaml.YAMLError:
+            node = compose_yaml(text) if text.strip() else yaml.ScalarNode('', '')
+        except yaml.YAMLError:          # not YAML, or past the bounds: the string it is
             node = yaml.ScalarNode('', text)
         value, kind = _typed(node) if node is not None else ('', 'string')
         out.append(Given('-p', '', name, value, kind))
