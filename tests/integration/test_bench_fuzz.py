@@ -124,8 +124,9 @@ class Scenario:
                 self.stop(self.det, kill)
                 self.say(f'detector {"killed" if kill else "stopped"}')
                 time.sleep(self.rng.uniform(0.0, 2.0))
+                since = time.monotonic()
                 self.det = self.start(DETECTOR)
-                self.wait_detector(two=second is not None)
+                self.wait_detector(two=second is not None, since=since)
                 self.say('detector started')
             elif r < 0.77 and second is None:
                 second = self.start_sim()
@@ -148,10 +149,11 @@ class Scenario:
         if self.rec_b.running:
             self.stop(self.rec_b, kill=True)
             self.say('second recorder killed')
-        self.settle()
+        self.settle(SETTLE_S)
         for p in (self.det, self.rec):
             p.stop()
         self.say('detector and recorder stopped')
+        self.settle(5.0)        # the verdicts the detector sent as it stopped, on their way
 
     def ask(self, call):
         """Call a service; None when it does not answer (a node just restarted, say)."""
@@ -161,13 +163,21 @@ class Scenario:
             self.say(f'no answer: {e}')
             return None
 
-    def wait_detector(self, two: bool = False) -> None:
-        """Wait for the detector ready; with two simulators (never ready then), up."""
+    def wait_detector(self, two: bool = False, since: float = -1.0) -> None:
+        """Wait for the detector ready; with two simulators (never ready then), up.
+
+        ``since`` [s, monotonic]: its start. Ready is a state that arrived after it: the
+        state a killed detector left (transient local) says ready until discovery drops
+        it, and a hit fired then has no detector at all.
+        """
         if two:
             self.det.wait_for_output('watching /caster/imu', timeout=STARTUP_S)
             return
-        self.state.wait_for_last(lambda m: decode_detector_state(m.data).ready,
-                                 timeout=STARTUP_S, what='the detector ready')
+
+        def ready():
+            return any(t > since and decode_detector_state(m.data).ready
+                       for t, m in self.state.items(max(self.state.count - 50, 0)))
+        wait_until(ready, STARTUP_S, 'the detector ready', interval=0.1)
 
     def applied(self) -> dict:
         """Every applied hit the simulators acknowledged: {hit id: [acks]}."""
@@ -185,12 +195,12 @@ class Scenario:
             out.setdefault(v.hit_id, []).append(v)
         return out
 
-    def settle(self) -> None:
-        """Wait until every applied hit has its verdict (or SETTLE_S passed)."""
+    def settle(self, seconds: float) -> None:
+        """Wait until every applied hit has its verdict (or ``seconds`` passed)."""
         def done():
             return set(self.applied()) <= set(self.answered())
         try:
-            wait_until(done, SETTLE_S, 'a verdict for every applied hit', interval=0.2)
+            wait_until(done, seconds, 'a verdict for every applied hit', interval=0.2)
         except AssertionError:
             pass                                # stopping the detector answers the rest
 
@@ -300,8 +310,10 @@ def test_random_scenarios_on_the_real_bench_keep_one_truth(ros_env, tmp_path):
         except BaseException:
             print(f'\nfuzzer seed {sc.seed} (CASTER_BENCH_FUZZ_SEED={sc.seed} to run it '
                   'again):\n' + '\n'.join(sc.log))
-            for p in sc.nodes:
+            for i, p in enumerate(sc.nodes):
                 print(f'--- {p.name} (exit {p.returncode}) ---\n{p.output[-4000:]}')
+                # the whole log beside the bag (pytest --basetemp keeps it)
+                (sc.out / f'{i:02d}-{p.name}.log').write_text(p.output)
             raise
         finally:
             sc.close()
