@@ -225,7 +225,7 @@ class _BoundedLoader(yaml.SafeLoader):
             self._sizes[id(node)] = size
         if size > self.max_nodes:
             raise YamlLimit(f'more than {self.max_nodes:,} values once its aliases are '
-                             f'expanded (an alias bomb?) (at line {node.start_mark.line + 1})')
+                            f'expanded (an alias bomb?) (at line {node.start_mark.line + 1})')
         return node
 
 
