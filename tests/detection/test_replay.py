@@ -15,8 +15,9 @@ import math
 import numpy as np
 import pytest
 
-from caster_bench.detection.replay import diff, replay
-from caster_sim.ros.contract import OUTCOME_UNJUDGED_SILENT, OUTCOMES
+from caster_bench.detection.replay import AckRecord, Replayed, Run, diff, explain, replay
+from caster_sim.ros.contract import (OUTCOME_DECAYED, OUTCOME_SHIMMY, OUTCOME_UNJUDGED_SILENT,
+                                     OUTCOME_UNJUDGED_TWO_SIMS, OUTCOMES, Verdict)
 from tests.detection._bench import BASE, Bench
 
 SEEDS = range(40)
@@ -150,3 +151,24 @@ def test_the_scenarios_cover_every_kind_of_outcome():
             'not judged: two simulators applied the hit'} <= names, names
     assert any(n.startswith('not judged') for n in names), names
     assert math.isfinite(len(seen))
+
+
+def test_a_hit_acknowledged_while_another_run_published_differs_only_explained():
+    # live, whether the detector had the second run's samples when it placed the ack
+    # decides "two simulators" or a judgement; the bag has both runs: said, not disagreed
+    t = np.arange(0.0, 5.0, 1e-3)
+    first = Run(1, t, np.zeros(t.size), 100.0 + t, np.arange(t.size, dtype=float))
+    second = Run(2, t, np.zeros(t.size), 103.0 + t, np.arange(t.size, dtype=float))
+    late = Run(2, t, np.zeros(t.size), 110.0 + t, np.arange(t.size, dtype=float))
+    ack = AckRecord(7.0, 4.0, int(104.0e9), int(104.0e9), 0.01, 20.0, run=1)
+
+    def verdict(outcome):
+        return Verdict(7.0, 4.0, 4.5, outcome, 1.0, math.nan, 0.5, 0, 0.0, 3.9)
+    for rec, rep in ((OUTCOME_UNJUDGED_TWO_SIMS, OUTCOME_DECAYED),
+                     (OUTCOME_DECAYED, OUTCOME_UNJUDGED_TWO_SIMS),
+                     (OUTCOME_UNJUDGED_TWO_SIMS, OUTCOME_UNJUDGED_TWO_SIMS)):
+        res = Replayed(ack, [verdict(rec)], verdict(rep))
+        assert explain(res, first, [first, second]).startswith('run 2 published too'), rec
+        assert explain(res, first, [first, late]) == '', rec     # not publishing then
+    same = Replayed(ack, [verdict(OUTCOME_DECAYED)], verdict(OUTCOME_SHIMMY))
+    assert explain(same, first, [first, second]) == ''           # no two-simulator call

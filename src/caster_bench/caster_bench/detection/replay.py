@@ -32,7 +32,7 @@ from caster_sim.physics.shimmy import DURATION_S, THRESHOLD_MPS2, WINDOW_S
 from caster_sim.ros.contract import (OUTCOME_UNJUDGED_KILLED, OUTCOME_UNJUDGED_SILENT,
                                      OUTCOME_UNJUDGED_STOPPED, OUTCOME_UNJUDGED_TWO_SIMS,
                                      Verdict)
-from caster_sim.ros.runs import SAME_HIT_S, RunSplitter, ack_fit, ack_late_start
+from caster_sim.ros.runs import SAME_HIT_S, RunSplitter, ack_fit, ack_late_start, publishing_at
 
 _NS = 1e9
 CHUNK = 1000              # samples fed at a time (the engine's verdicts do not depend on it)
@@ -346,7 +346,7 @@ def replay(s: Streams, threshold: float | None = None, duration: float | None = 
             res.diffs = diff(res.recorded[0], res.replayed, FIELDS[:1] if res.legacy
                              else FIELDS)
             if res.diffs and not res.explained:
-                res.explained = explain(res, by_run.get(res.ack.run))
+                res.explained = explain(res, by_run.get(res.ack.run), by_run.values())
     return runs, sorted(results.values(), key=lambda r: (r.ack.sent_ns, r.ack.t_applied))
 
 
@@ -360,11 +360,26 @@ def _twin(ack: AckRecord, acks: list[AckRecord], recorded) -> AckRecord | None:
     return None
 
 
-def explain(res: Replayed, run: Run | None) -> str:
-    """Say why the detector's inputs and the bag's differ for this hit ('' if they do not)."""
+def explain(res: Replayed, run: Run | None, runs=()) -> str:
+    """Say why the detector's inputs and the bag's differ for this hit ('' if they do not).
+
+    ``runs``: every run of the bag (a second simulator's among them).
+    """
     rec, rep = res.recorded[0], res.replayed
     if run is None:
         return ''
+    two = OUTCOME_UNJUDGED_TWO_SIMS
+    if (rec.outcome == two) != (rep.outcome == two) or rec.outcome == two:
+        # a hit acknowledged while another run published is not judged (two streams);
+        # whether the detector had that run's samples or /clock by then is timing the
+        # bag does not hold: the bag has them all
+        sent = res.ack.sent_ns / _NS
+        other = next((r.index for r in runs if r.index != run.index
+                      and publishing_at(r.pub, sent)), None)
+        if other is not None:
+            return (f'run {other} published too when it was acknowledged: whether the '
+                    'detector had heard it by then decides between judging the hit and not '
+                    '(the bag has both runs)')
     if math.isfinite(rec.t_verdict) and run.t.size and run.t[-1] < rec.t_verdict:
         return (f"the bag ends (t={run.t[-1]:.6f} s) before the detector's verdict "
                 f'(t={rec.t_verdict:.6f} s)')
