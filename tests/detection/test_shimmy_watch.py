@@ -17,7 +17,7 @@ import pytest
 from caster_bench.detection.history import SampleHistory
 from caster_bench.detection.journal import Journal, key
 from caster_bench.detection.views import speed_at
-from caster_bench.detection.watch import ERROR, OK, UNJUDGED, WARN
+from caster_bench.detection.watch import ERROR, OK, ORPHAN_S, UNJUDGED, WARN
 from caster_sim.physics import shimmy
 from caster_sim.physics.params import ParameterError
 from caster_sim.ros.contract import (
@@ -232,6 +232,36 @@ def test_an_ack_sent_before_this_detector_ran_is_answered_unless_a_predecessor_d
     assert (killed.t_fed, killed.t_acked) == pytest.approx((0.0, 0.999), abs=1e-12)
     assert 'answered by the detector before this one' in later.log.text()
     assert later.w.hits == 2
+
+
+def test_a_killed_detectors_hit_whose_ack_died_with_its_simulator_is_answered(tmp_path):
+    # the detector was killed mid-watch, then its simulator: no ack of that hit will ever
+    # reach the next detector (transient local dies with its writer); the journal says
+    # it was watched, and the next detector answers it once, after ORPHAN_S or at its stop
+    for stop in (False, True):
+        path = str(tmp_path / f'journal-{stop}.json')
+        first = Bench(journal=Journal(path))
+        first.feed(times(0.0, 0.3))
+        first.ack(0.2, 4.0, sent=BASE + 0.25)
+        first.feed(times(0.3, 0.5))
+        assert first.w.watching()
+        later = Bench(started=BASE + 2.0, journal=Journal(path))
+        later.pub_now = BASE + 2.0
+        later.w.check_silence()
+        assert later.outcomes() == []               # its ack may still come
+        if stop:
+            later.w.stop()
+        else:
+            later.pub_now = BASE + 2.0 + ORPHAN_S + 0.1
+            later.w.check_silence()
+        assert later.outcomes() == [OUTCOME_UNJUDGED_KILLED], stop
+        v = later.verdicts[0]
+        assert (v.hit_id, v.t_hit, v.imu_lost) == (4.0, pytest.approx(0.2), -1)
+        assert 'acknowledgement never came' in later.log.text()
+        later.ack(0.2, 4.0, sent=BASE + 0.25)       # it came after all: answered already
+        later.w.check_silence()
+        assert later.outcomes() == [OUTCOME_UNJUDGED_KILLED]
+        assert Journal(path).inherited(key(4.0, round((BASE + 0.25) * 1e9))) is None
 
 
 def test_a_restart_abandons_the_watch_once_the_new_run_runs_and_counts_per_run():

@@ -62,6 +62,9 @@ SPEED_WAIT_S = 2.0
 # Nothing of the watched run (samples, /clock) for this many seconds: its simulator is
 # gone (killed, or stopped for that long), the watch is abandoned.
 SIM_GONE_S = 5.0
+# A predecessor's watched hit (the journal) whose ack has not come this many seconds after
+# the start: its simulator is gone with the ack (transient local dies with its writer).
+ORPHAN_S = 10.0
 UNJUDGED = 'unjudged'    # the state after a watch the samples did not cover
 OK, WARN, ERROR = 'ok', 'warn', 'error'   # levels of the status
 LOST_UNKNOWN = -1        # imu_lost of a verdict whose window this detector never had
@@ -336,7 +339,8 @@ class ShimmyWatch:
         self.flush()
         inherited = self.journal.inherited(k) if history else None
         # held from now on: a successor must know this detector had it, placed or not
-        self.journal.watch(k, inherited or {'t_fed': math.nan, 't_acked': math.nan})
+        self.journal.watch(k, inherited or {'t_fed': math.nan, 't_acked': math.nan,
+                                            't_hit': t_applied})
         self._pending.append(Ack(k, hit_id, t_applied, sent, history, inherited))
         self._place_pending()
         self._emit_status()
@@ -553,6 +557,30 @@ class ShimmyWatch:
         self._emit(Verdict(ack.hit_id, ack.t_hit, math.nan, outcome, math.nan, math.nan,
                            math.nan, LOST_UNKNOWN, t_fed, t_acked), ack.key, ack.sent)
 
+    def _answer_orphans(self, force: bool = False) -> None:
+        """Answer a predecessor's watched hits whose acks never came (``force``: now).
+
+        A detector killed mid-watch left them in the journal; when their simulator died
+        too before this detector matched it, no ack of them will ever come.
+        """
+        if not force and self._now_pub() - self.started <= ORPHAN_S:
+            return
+        for k, e in list(self.journal.watched.items()):
+            if k in self._seen:
+                continue
+            self._seen.add(k)
+            hit, _, sent_ns = k.partition('@')
+            try:
+                ack = Ack(k, float(hit), float(e.get('t_hit', math.nan)), int(sent_ns) / _NS,
+                          True, e)
+            except (TypeError, ValueError):      # not a key this detector writes
+                continue
+            self._answer_alone(ack, OUTCOME_UNJUDGED_KILLED,
+                               'the detector that watched it stopped without a verdict '
+                               '(killed) and its acknowledgement never came here (its '
+                               'simulator is gone too)',
+                               float(e.get('t_fed', math.nan)), float(e.get('t_acked', math.nan)))
+
     def _answer_inherited(self, ack: Ack) -> None:
         e = ack.inherited
         self._answer_alone(ack, OUTCOME_UNJUDGED_KILLED,
@@ -596,7 +624,8 @@ class ShimmyWatch:
         new = Watch(ack.key, ack.hit_id, ack.t_hit, ack.sent, view, _nan(view.t_last))
         self._note_speed(new)
         self.hits += 1
-        self.journal.watch(ack.key, {'t_fed': _nan(view.t_fed), 't_acked': new.t_acked})
+        self.journal.watch(ack.key, {'t_fed': _nan(view.t_fed), 't_acked': new.t_acked,
+                                     't_hit': ack.t_hit})
         later = [t for t in view.hits if t > ack.t_hit]
         view.hits.append(ack.t_hit)
         passed = view.t_last is not None and later and view.t_last >= min(later)
@@ -734,6 +763,7 @@ class ShimmyWatch:
         """
         self._release()
         self._place_pending()
+        self._answer_orphans()
         self._check_ended()
         w = self.watch
         if w is None or not self.watching():
@@ -793,6 +823,7 @@ class ShimmyWatch:
             self._pending.remove(ack)
             self._answer_alone(ack, OUTCOME_UNJUDGED_STOPPED,
                                'the detector was stopped before it could place it')
+        self._answer_orphans(force=True)
         self._release(force=True)      # the verdicts waiting for their speed
 
     # ---- outputs --------------------------------------------------------------------------
