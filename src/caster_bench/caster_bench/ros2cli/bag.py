@@ -20,7 +20,8 @@ import datetime as _dt
 import os
 import sys
 
-from .common import add_refused_verbs, CommandError, not_provided, refuse_options
+from .common import add_command, add_refused_verbs, CommandError, not_provided, \
+    refuse_options, unsigned_int
 
 DAMAGED = 3
 NOT_A_BAG = 2
@@ -145,17 +146,9 @@ def _record(args) -> int:
     return 1   # not reached
 
 
-def _nonneg_int(text: str) -> int:
-    from .common import unsigned_int
-    return unsigned_int(text)
-
-
 def register(commands) -> None:
     """Add ``bag`` and its verbs to the command parsers."""
-    p = commands.add_parser('bag', help='Various rosbag related sub-commands',
-                            description='Various rosbag related sub-commands')
-    verbs = p.add_subparsers(title='Commands',
-                             metavar='Call `ros2 bag <command> -h` for more detailed usage.')
+    _, verbs = add_command(commands, 'bag', 'Various rosbag related sub-commands')
     v = verbs.add_parser('info', help='Print information about a bag to the screen')
     v.add_argument('bag_path', help='Bag to open')
     v.add_argument('-s', '--storage', help='Storage implementation of bag (only mcap here)')
@@ -176,11 +169,11 @@ def register(commands) -> None:
     v.add_argument('-o', '--output', help='Destination of the bagfile to create, defaults to '
                    'a timestamped folder in the current directory.')
     v.add_argument('-s', '--storage', help="Storage identifier to be used (only 'mcap' here)")
-    v.add_argument('-d', '--max-bag-duration', type=_nonneg_int, default=0,
+    v.add_argument('-d', '--max-bag-duration', type=unsigned_int, default=0,
                    help='Maximum duration in seconds before the bagfile will be split.')
-    v.add_argument('-b', '--max-bag-size', type=_nonneg_int, default=0,
+    v.add_argument('-b', '--max-bag-size', type=unsigned_int, default=0,
                    help='Maximum size in bytes before the bagfile will be split.')
-    v.add_argument('-p', '--polling-interval', type=_nonneg_int, default=100,
+    v.add_argument('-p', '--polling-interval', type=unsigned_int, default=100,
                    help='Time in ms to wait between querying available topics for recording.')
     v.add_argument('--include-hidden-topics', action='store_true',
                    help='Discover and record hidden topics as well.')
@@ -203,4 +196,3 @@ def register(commands) -> None:
     v.set_defaults(func=_record)
     add_refused_verbs(verbs, 'ros2 bag', ('play', 'convert', 'reindex', 'burst', 'list'),
                       ['info', 'record'])
-    p.set_defaults(func=lambda args: p.print_help() or 0)

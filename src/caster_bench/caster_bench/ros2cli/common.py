@@ -1,4 +1,4 @@
-"""What the verbs share: the command-line node, discovery waits, argument types, errors.
+"""What the verbs share: the command-line node, discovery waits, parsers, argument types, errors.
 
 Errors follow ros2cli: a verb that cannot do its job raises :class:`CommandError`, whose
 text goes to stderr with exit status 1 (ros2cli's ``RuntimeError`` or returned string);
@@ -72,50 +72,54 @@ def refuse_options(parser: argparse.ArgumentParser, *specs: tuple[tuple[str, ...
         parser.add_argument(*names, action=NotProvidedOption, nargs=nargs)
 
 
+def add_command(commands, name: str, help_text: str | None = None):
+    """Add ``ros2 NAME`` and the subparsers of its verbs; (its parser, the subparsers).
+
+    ``help_text`` defaults to ros2cli's ``Various NAME related sub-commands``; the command
+    without a verb prints its help and exits 0, as ros2cli.
+    """
+    help_text = help_text or f'Various {name} related sub-commands'
+    parser = commands.add_parser(name, help=help_text, description=help_text)
+    verbs = parser.add_subparsers(
+        title='Commands', metavar=f'Call `ros2 {name} <command> -h` for more detailed usage.')
+    parser.set_defaults(func=lambda args: parser.print_help() or 0)
+    return parser, verbs
+
+
 # --- argument types (ros2cli's) ---------------------------------------------------------------
+
+def _number(text: str, cast: Callable, accept: Callable[[object], bool], out_of_range: str,
+            unparsable: str | None = None):
+    """Parse ``text`` with ``cast``; argparse's error ``out_of_range`` unless ``accept``."""
+    try:
+        value = cast(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(unparsable or out_of_range) from None
+    if not accept(value):
+        raise argparse.ArgumentTypeError(out_of_range)
+    return value
+
 
 def positive_int(text: str) -> int:
     """Parse a positive integer (ros2topic.api.positive_int)."""
-    try:
-        value = int(text)
-    except ValueError:
-        value = -1
-    if value <= 0:
-        raise argparse.ArgumentTypeError('value must be a positive integer')
-    return value
+    return _number(text, int, lambda v: v > 0, 'value must be a positive integer')
 
 
 def unsigned_int(text: str) -> int:
     """Parse a non-negative integer (ros2cli.helpers.unsigned_int)."""
-    try:
-        value = int(text)
-    except ValueError:
-        value = -1
-    if value < 0:
-        raise argparse.ArgumentTypeError('value must be non-negative integer')
-    return value
+    return _number(text, int, lambda v: v >= 0, 'value must be non-negative integer')
 
 
 def nonnegative_int(text: str) -> int:
     """Parse a non-negative integer (ros2topic pub's --times)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'invalid int value: {text!r}') from None
-    if value < 0:
-        raise argparse.ArgumentTypeError('Value must be positive or zero')
-    return value
+    return _number(text, int, lambda v: v >= 0, 'Value must be positive or zero',
+                   f'invalid int value: {text!r}')
 
 
 def positive_float(text: str) -> float:
     """Parse a positive float (ros2topic.api.positive_float)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError('Expects a floating point number') from None
-    if not value > 0.0:
-        raise argparse.ArgumentTypeError('Value must be positive')
-    return value
+    return _number(text, float, lambda v: v > 0.0, 'Value must be positive',
+                   'Expects a floating point number')
 
 
 def add_node_arguments(parser: argparse.ArgumentParser, *, daemon: bool = True) -> None:
@@ -333,6 +337,34 @@ def _refuser(what: str, provided: list[str]):
     def refuse(args):
         raise not_provided(what, provided)
     return refuse
+
+
+def add_list_verb(verbs, kind: str, func) -> argparse.ArgumentParser:
+    """Add ``list`` of the ``kind``s (topic, service): ``-t``, ``-c``, hidden ones; its parser."""
+    v = verbs.add_parser('list', help=f'Output a list of available {kind}s')
+    add_node_arguments(v)
+    v.add_argument('-t', '--show-types', action='store_true',
+                   help=f'Additionally show the {kind} type')
+    _add_count_argument(v, kind)
+    v.add_argument(f'--include-hidden-{kind}s', action='store_true',
+                   help=f'Consider hidden {kind}s as well')
+    v.set_defaults(func=func)
+    return v
+
+
+def add_find_verb(verbs, kind: str, example: str, func) -> None:
+    """Add ``find TYPE`` of the ``kind``s (topic, service); ``example`` names a type."""
+    v = verbs.add_parser('find', help=f'Output a list of available {kind}s of a given type')
+    add_node_arguments(v)
+    v.add_argument(f'{kind}_type', help=f'Name of the ROS {kind} type to filter for '
+                   f"(e.g. '{example}')")
+    _add_count_argument(v, kind)
+    v.set_defaults(func=func)
+
+
+def _add_count_argument(v, kind: str) -> None:
+    v.add_argument('-c', f'--count-{kind}s', action='store_true',
+                   help=f'Only display the number of {kind}s discovered')
 
 
 def print_of_type(names_and_types, wanted: str, count_only: bool) -> int:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 import sys
 
-from .common import CommandError, get_message, get_service
+from .common import add_command, CommandError, get_message, get_service
 from .convert import message_to_yaml
 
 SEPARATORS = ('---',)
@@ -180,10 +180,7 @@ def _proto(args) -> int:
 
 def register(commands) -> None:
     """Add ``interface`` and its verbs to the command parsers."""
-    p = commands.add_parser('interface', help='Show information about ROS interfaces',
-                            description='Show information about ROS interfaces')
-    verbs = p.add_subparsers(title='Commands', metavar='Call `ros2 interface <command> -h` '
-                             'for more detailed usage.')
+    _, verbs = add_command(commands, 'interface', 'Show information about ROS interfaces')
     v = verbs.add_parser('show', help='Output the interface definition')
     group = v.add_mutually_exclusive_group()
     group.add_argument('--all-comments', action='store_true',
@@ -211,4 +208,3 @@ def register(commands) -> None:
     v.add_argument('--no-quotes', action='store_true',
                    help='if true output has no outer quotes.')
     v.set_defaults(func=_proto)
-    p.set_defaults(func=lambda args: p.print_help() or 0)

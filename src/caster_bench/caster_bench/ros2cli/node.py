@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import sys
 
-from .common import add_node_arguments, CliNode, CommandError, is_hidden_name, \
+from .common import add_command, add_node_arguments, CliNode, CommandError, is_hidden_name, \
     split_node_name, TARGET_WAIT_S
 
 
@@ -67,10 +67,7 @@ def _info(args) -> int:
 
 def register(commands) -> None:
     """Add ``node`` and its verbs to the command parsers."""
-    p = commands.add_parser('node', help='Various node related sub-commands',
-                            description='Various node related sub-commands')
-    verbs = p.add_subparsers(title='Commands',
-                             metavar='Call `ros2 node <command> -h` for more detailed usage.')
+    _, verbs = add_command(commands, 'node')
     v = verbs.add_parser('list', help='Output a list of available nodes',
                          description='Output a list of available nodes')
     add_node_arguments(v)
@@ -85,4 +82,3 @@ def register(commands) -> None:
     v.add_argument('--include-hidden', action='store_true',
                    help='Display hidden topics, services, and actions as well')
     v.set_defaults(func=_info)
-    p.set_defaults(func=lambda args: p.print_help() or 0)

@@ -21,8 +21,8 @@ import sys
 
 import yaml
 
-from .common import absolute_node_name, add_node_arguments, CliNode, CommandError, \
-    TARGET_WAIT_S
+from .common import absolute_node_name, add_command, add_node_arguments, CliNode, \
+    CommandError, TARGET_WAIT_S
 
 SERVICE_WAIT_S = 5.0
 TYPE_NAMES = {0: 'not set', 1: 'boolean', 2: 'integer', 3: 'double', 4: 'string',
@@ -46,11 +46,11 @@ def _client(cli: CliNode, node_name: str):
     return client
 
 
-def _result(cli: CliNode, future, node_name: str):
+def _result(cli: CliNode, future, node_label: str):
     cli.spin_until_future(future)
     response = future.result()
     if response is None:
-        raise CommandError(f'Exception while calling service of node {node_name}: '
+        raise CommandError(f'Exception while calling service of node {node_label}: '
                            f'{future.exception()}')
     return response
 
@@ -82,13 +82,13 @@ def _list(args) -> int:
             except CommandError as exc:
                 print(exc)
                 continue
-            future = client.list_parameters(prefixes=args.param_prefixes)
-            cli.spin_until_future(future)
-            if future.result() is None:
-                print(f"Exception while calling service of node '{node_name}': "
-                      f'{future.exception()}', file=sys.stderr)
+            try:   # ros2param quotes the node here, and goes on with the next one
+                listed = _result(cli, client.list_parameters(prefixes=args.param_prefixes),
+                                 f"'{node_name}'")
+            except CommandError as exc:
+                print(exc, file=sys.stderr)
                 continue
-            params = sorted(future.result().result.names)
+            params = sorted(listed.result.names)
             if pattern is not None:
                 params = [p for p in params if pattern.match(p)]
             if not args.node_name and params:
@@ -138,26 +138,26 @@ def _set_results(results, names, ok_text: str, fail_text: str) -> int:
     return status
 
 
-def _set(args) -> int:
+def _set_one(args, value, ok_text: str, fail_text: str) -> int:
+    """Set ``args.parameter_name`` to ``value()`` (made once the node is found)."""
     from rcl_interfaces.msg import Parameter
-    from rclpy.parameter import get_parameter_value
     cli, name = _open(args)
     with cli:
-        parameter = Parameter(name=args.parameter_name,
-                              value=get_parameter_value(string_value=args.value))
+        parameter = Parameter(name=args.parameter_name, value=value())
         response = _result(cli, _client(cli, name).set_parameters([parameter]), name)
-        return _set_results(response.results, [args.parameter_name],
-                            'Set parameter successful', 'Setting parameter failed')
+        return _set_results(response.results, [args.parameter_name], ok_text, fail_text)
+
+
+def _set(args) -> int:
+    from rclpy.parameter import get_parameter_value
+    return _set_one(args, lambda: get_parameter_value(string_value=args.value),
+                    'Set parameter successful', 'Setting parameter failed')
 
 
 def _delete(args) -> int:
-    from rcl_interfaces.msg import Parameter, ParameterValue
-    cli, name = _open(args)
-    with cli:
-        parameter = Parameter(name=args.parameter_name, value=ParameterValue(type=0))
-        response = _result(cli, _client(cli, name).set_parameters([parameter]), name)
-        return _set_results(response.results, [args.parameter_name],
-                            'Deleted parameter successfully', 'Deleting parameter failed')
+    from rcl_interfaces.msg import ParameterValue
+    return _set_one(args, lambda: ParameterValue(type=0),
+                    'Deleted parameter successfully', 'Deleting parameter failed')
 
 
 def _describe(args) -> int:
@@ -236,10 +236,7 @@ def _timeout(v) -> None:
 
 def register(commands) -> None:
     """Add ``param`` and its verbs to the command parsers."""
-    p = commands.add_parser('param', help='Various param related sub-commands',
-                            description='Various param related sub-commands')
-    verbs = p.add_subparsers(title='Commands',
-                             metavar='Call `ros2 param <command> -h` for more detailed usage.')
+    _, verbs = add_command(commands, 'param')
     v = verbs.add_parser('list', help='Output a list of available parameters')
     _node_args(v, node_required=False)
     v.add_argument('--filter', nargs=1, help='Only parameters matching the regex expression '
@@ -284,4 +281,3 @@ def register(commands) -> None:
                    help="Do not load parameters in the '/**' namespace into the node")
     _timeout(v)
     v.set_defaults(func=_load)
-    p.set_defaults(func=lambda args: p.print_help() or 0)

@@ -14,7 +14,7 @@ import argparse
 import os
 import shlex
 
-from .common import CommandError
+from .common import add_command, CommandError
 
 
 def package_prefix(package: str) -> str | None:
@@ -76,10 +76,7 @@ def register(commands) -> None:
                    help='Pass arbitrary arguments to the executable')
     p.set_defaults(func=run)
 
-    pkg = commands.add_parser('pkg', help='Various package related sub-commands',
-                              description='Various package related sub-commands')
-    verbs = pkg.add_subparsers(title='Commands', metavar='Call `ros2 pkg <command> -h` for '
-                               'more detailed usage.')
+    _, verbs = add_command(commands, 'pkg', 'Various package related sub-commands')
     v = verbs.add_parser('prefix', help='Output the prefix path of a package')
     v.add_argument('package_name', help='The package name')
     v.add_argument('--share', action='store_true',
@@ -96,7 +93,6 @@ def register(commands) -> None:
     v.add_argument('package_name', help='The package name')
     v.add_argument('-t', '--tag', help='The XML tag to output (e.g. "version")')
     v.set_defaults(func=_xml)
-    pkg.set_defaults(func=lambda args: pkg.print_help() or 0)
 
 
 def _packages() -> dict[str, str]:

@@ -14,8 +14,9 @@ from __future__ import annotations
 import sys
 import time
 
-from .common import add_node_arguments, add_refused_verbs, add_values_arguments, CliNode, \
-    CommandError, get_service, NODE_NAME_PREFIX, print_of_type
+from .common import add_command, add_find_verb, add_list_verb, add_node_arguments, \
+    add_refused_verbs, add_values_arguments, CliNode, CommandError, get_service, \
+    NODE_NAME_PREFIX, print_of_type
 from .convert import set_message_fields
 from .topic_pub import load_values
 
@@ -91,33 +92,16 @@ def call(args) -> int:
 
 def register(commands) -> None:
     """Add ``service`` and its verbs to the command parsers."""
-    p = commands.add_parser('service', help='Various service related sub-commands',
-                            description='Various service related sub-commands')
+    p, verbs = add_command(commands, 'service')
     p.add_argument('--include-hidden-services', action='store_true',
                    help='Consider hidden services as well')
-    verbs = p.add_subparsers(title='Commands', metavar='Call `ros2 service <command> -h` for '
-                             'more detailed usage.')
-    v = verbs.add_parser('list', help='Output a list of available services')
-    add_node_arguments(v)
-    v.add_argument('-t', '--show-types', action='store_true',
-                   help='Additionally show the service type')
-    v.add_argument('-c', '--count-services', action='store_true',
-                   help='Only display the number of services discovered')
-    v.add_argument('--include-hidden-services', action='store_true',
-                   help='Consider hidden services as well')
-    v.set_defaults(func=_list)
+    add_list_verb(verbs, 'service', _list)
     v = verbs.add_parser('type', help="Output a service's type")
     add_node_arguments(v)
     v.add_argument('service_name', help='Name of the ROS service to get type '
                    "(e.g. '/talker/list_parameters')")
     v.set_defaults(func=_type)
-    v = verbs.add_parser('find', help='Output a list of available services of a given type')
-    add_node_arguments(v)
-    v.add_argument('service_type', help='Name of the ROS service type to filter for '
-                   "(e.g. 'rcl_interfaces/srv/ListParameters')")
-    v.add_argument('-c', '--count-services', action='store_true',
-                   help='Only display the number of services discovered')
-    v.set_defaults(func=_find)
+    add_find_verb(verbs, 'service', 'rcl_interfaces/srv/ListParameters', _find)
     v = verbs.add_parser('call', help='Call a service')
     v.add_argument('service_name', help='Name of the ROS service to call to '
                    "(e.g. '/add_two_ints')")
@@ -128,4 +112,3 @@ def register(commands) -> None:
     v.set_defaults(func=call)
     add_refused_verbs(verbs, 'ros2 service', ('echo', 'info'),
                       ['list', 'type', 'find', 'call'])
-    p.set_defaults(func=lambda args: p.print_help() or 0)

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import rclpy.qos
 
-from .common import add_node_arguments, add_refused_verbs, CliNode, CommandError, \
-    print_of_type, TARGET_WAIT_S
+from .common import add_command, add_find_verb, add_list_verb, add_node_arguments, \
+    add_refused_verbs, CliNode, CommandError, print_of_type, TARGET_WAIT_S
 
 
 def _list(args) -> int:
@@ -138,23 +138,12 @@ def qos_given(args) -> bool:
 def register(commands) -> None:
     """Add ``topic`` and its verbs to the command parsers."""
     from . import topic_echo, topic_hz, topic_pub
-    p = commands.add_parser('topic', help='Various topic related sub-commands',
-                            description='Various topic related sub-commands')
+    p, verbs = add_command(commands, 'topic')
     p.add_argument('--include-hidden-topics', action='store_true',
                    help='Consider hidden topics as well')
-    verbs = p.add_subparsers(title='Commands',
-                             metavar='Call `ros2 topic <command> -h` for more detailed usage.')
-    v = verbs.add_parser('list', help='Output a list of available topics')
-    add_node_arguments(v)
-    v.add_argument('-t', '--show-types', action='store_true',
-                   help='Additionally show the topic type')
-    v.add_argument('-c', '--count-topics', action='store_true',
-                   help='Only display the number of topics discovered')
-    v.add_argument('--include-hidden-topics', action='store_true',
-                   help='Consider hidden topics as well')
+    v = add_list_verb(verbs, 'topic', _list)
     v.add_argument('-v', '--verbose', action='store_true',
                    help='List full details about each topic')
-    v.set_defaults(func=_list)
     v = verbs.add_parser('info', help='Print information about a topic')
     add_node_arguments(v)
     v.add_argument('topic_name', help="Name of the ROS topic to get info (e.g. '/chatter')")
@@ -167,16 +156,9 @@ def register(commands) -> None:
     add_node_arguments(v)
     v.add_argument('topic_name', help="Name of the ROS topic to get type (e.g. '/chatter')")
     v.set_defaults(func=_type)
-    v = verbs.add_parser('find', help='Output a list of available topics of a given type')
-    add_node_arguments(v)
-    v.add_argument('topic_type', help='Name of the ROS topic type to filter for '
-                   "(e.g. 'std_msgs/msg/String')")
-    v.add_argument('-c', '--count-topics', action='store_true',
-                   help='Only display the number of topics discovered')
-    v.set_defaults(func=_find)
+    add_find_verb(verbs, 'topic', 'std_msgs/msg/String', _find)
     topic_echo.register(verbs)
     topic_pub.register(verbs)
     topic_hz.register(verbs)
     add_refused_verbs(verbs, 'ros2 topic', ('bw', 'delay'),
                       ['list', 'info', 'type', 'find', 'echo', 'pub', 'hz'])
-    p.set_defaults(func=lambda args: p.print_help() or 0)
