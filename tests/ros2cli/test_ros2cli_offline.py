@@ -23,6 +23,13 @@ def _ros2(*args, env=None, **kw) -> subprocess.CompletedProcess:
                           env=env or dict(os.environ), stdin=subprocess.DEVNULL, **kw)
 
 
+def _stdout_of(*args, **kw) -> str:
+    """Run ``ros2 ARGS``, which must exit 0; its standard output."""
+    r = _ros2(*args, **kw)
+    assert r.returncode == 0, (args, r.stderr)
+    return r.stdout
+
+
 def test_messages_print_as_ros2_topic_echo_prints_them():
     from sensor_msgs.msg import Imu
     from std_msgs.msg import Float64MultiArray, MultiArrayDimension
@@ -96,16 +103,14 @@ def test_ros2cli_messages_for_bad_input():
 
 
 def test_interface_show_expands_nested_types_with_tabs():
-    r = _ros2('interface', 'show', 'geometry_msgs/msg/WrenchStamped', '--no-comments')
-    assert r.returncode == 0
-    assert r.stdout.startswith('std_msgs/Header header\n\tbuiltin_interfaces/Time stamp\n'
-                               '\t\tint32 sec\n\t\tuint32 nanosec\n\tstring frame_id\n'
-                               'Wrench wrench\n\tVector3  force\n\t\tfloat64 x\n')
+    out = _stdout_of('interface', 'show', 'geometry_msgs/msg/WrenchStamped', '--no-comments')
+    assert out.startswith('std_msgs/Header header\n\tbuiltin_interfaces/Time stamp\n'
+                          '\t\tint32 sec\n\t\tuint32 nanosec\n\tstring frame_id\n'
+                          'Wrench wrench\n\tVector3  force\n\t\tfloat64 x\n')
 
 
 def test_ros2_run_replaces_itself_by_the_executable():
-    r = _ros2('run', 'caster_bench', 'caster-bench', '--help')
-    assert r.returncode == 0 and 'usage: caster-bench' in r.stdout
+    assert 'usage: caster-bench' in _stdout_of('run', 'caster_bench', 'caster-bench', '--help')
 
 
 def _fake_install(root, name: str) -> str:
@@ -125,23 +130,21 @@ def test_a_sourced_ros_installation_wins(tmp_path):
     env['PATH'] = os.pathsep.join([env['PATH'], os.path.join(stray, 'bin'),
                                    os.path.join(sourced, 'bin')])
     # a ros2 on PATH whose installation is not sourced: this one runs
-    r = _ros2('pkg', 'prefix', 'caster_sim', env=env)
-    assert r.returncode == 0 and 'native' not in r.stdout
+    assert 'native' not in _stdout_of('pkg', 'prefix', 'caster_sim', env=env)
     env['AMENT_PREFIX_PATH'] = os.pathsep.join([env['AMENT_PREFIX_PATH'], sourced])
     r = _ros2('topic', 'list', '-t', env=env)
     assert (r.returncode, r.stdout) == (0, 'native sourced: topic list -t\n')
-    r = _ros2('pkg', 'prefix', 'caster_sim', env=dict(env, CASTER_BENCH_ROS2='shim'))
-    assert r.returncode == 0 and 'native' not in r.stdout
+    assert 'native' not in _stdout_of('pkg', 'prefix', 'caster_sim',
+                                      env=dict(env, CASTER_BENCH_ROS2='shim'))
     assert native.choose({'PATH': '', 'CASTER_BENCH_ROS2': 'native'})[1]
     assert native.choose({'CASTER_BENCH_ROS2': 'bogus'})[1]
 
 
 def test_launch_shows_the_arguments_and_refuses_bad_ones():
-    r = _ros2('launch', 'caster_bench', 'bench.launch.py', '--show-args')
-    assert r.returncode == 0
-    assert r.stdout.startswith("Arguments (pass arguments as '<name>:=<value>'):\n\n"
-                               "    'case':\n        Table II case preset (1 to 7)\n"
-                               "        (default: '1')\n")
+    out = _stdout_of('launch', 'caster_bench', 'bench.launch.py', '--show-args')
+    assert out.startswith("Arguments (pass arguments as '<name>:=<value>'):\n\n"
+                          "    'case':\n        Table II case preset (1 to 7)\n"
+                          "        (default: '1')\n")
     r = _ros2('launch', 'caster_bench', 'bench.launch.py', 'case:=9')
     assert r.returncode == 1
     assert '[ERROR] [launch]: Caught exception in launch (see debug for traceback): case=9' \
