@@ -258,11 +258,9 @@ def test_a_read_only_bag_directory_is_an_error_on_diagnostics_and_loses_nothing(
     assert r.returncode == 0, r.stdout + r.stderr
     stamps = imu_stamps_ns(out)
     assert len(stamps) == len(set(stamps))
-    if len(stamps) < sent - 1000:
-        # Seen in 1 of 4 fresh-clone runs with a stand-in writer keeping 1,000 volatile
-        # samples (4361 of 6085 saved); with the simulator's QoS above, any loss left is said
-        # as an expected failure with its figures until shown to be the recorder's.
-        pytest.xfail(f'{sent - len(stamps)} of {sent} samples sent before the stop not saved')
+    # (a stand-in writer keeping 1,000 volatile samples lost 1724 of 6085 in one fresh-clone
+    # run when the recorder fell behind for a moment; the simulator's QoS keeps them)
+    assert len(stamps) >= sent - 1000, f'{sent - len(stamps)} of {sent} sent before the stop lost'
 
 
 def test_a_deleted_bag_directory_is_an_error_on_diagnostics_promising_nothing(
