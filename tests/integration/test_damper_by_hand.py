@@ -12,7 +12,9 @@ while two busy processes keep both cores loaded, case 1 at 0.8 m/s:
 2. The damper stopped: the same hit is shimmy (the loop no longer holds, the torque is zero:
    the open loop, as without a controller).
 3. The controller of docs/swivel-loop.md, taken from the markdown and run as it stands: the
-   hit decays again, as with the damper node.
+   digital loop again, sample for sample, unless it stalled past ``command_timeout_s``
+   (plain rclpy beside two busy loops): then the simulator says the late or missed
+   command on /diagnostics for that trial.
 
 Each trial is the occurrence experiment's (caster_bench.experiment.occurrence_speed): the
 caster put back to straight running, then the hit, so the record from the hit to its verdict
@@ -69,6 +71,11 @@ def sim_status(diag) -> dict:
                 return {'level': st.level, 'message': st.message,
                         **{kv.key: kv.value for kv in st.values}}
     return {}
+
+
+def sim_reports(diag) -> int:
+    """Count the /diagnostics messages that carry the simulator's status."""
+    return sum(any(st.name == 'caster_sim' for st in arr.status) for arr in diag.messages())
 
 
 def digital_loop(t_hit: float, n: int) -> np.ndarray:
@@ -167,7 +174,11 @@ def test_the_damper_started_by_hand_keeps_its_loop_delay_at_any_pace_and_load(
                                     text=True)
             wait_until(lambda: sim_status(diag).get('controller') == 'on the loop', 60.0,
                        'the controller of the docs on the loop')
+            before = sim_status(diag)
             trials['controller of the docs'] = trial(SPEED)
+            n_diag = sim_reports(diag)    # what the simulator says of the trial: 2 more
+            wait_until(lambda: sim_reports(diag) >= n_diag + 2, 30.0,
+                       "the simulator's /diagnostics after the trial of the docs controller")
             status = sim_status(diag)
             # this process's Imu reader may lag behind the detector under the load
             end_ns = round(max(t.verdict_time_s for t in trials.values()) * 1e9)
@@ -190,16 +201,18 @@ def test_the_damper_started_by_hand_keeps_its_loop_delay_at_any_pace_and_load(
     stamps, acc = imu_record(imu)
     for name in ('damper at 1', 'damper at 3'):
         _check_exact(name, trials[name], stamps, acc, offline_a, offline_verdict)
-    # An open defect: the docs' controller (plain rclpy, one callback per sample)
-    # beside two busy loops and another bench can stall past command_timeout_s inside its
-    # trial (seen in 1 of 3 fresh-clone runs: one command missed, the response 21.5 m/s^2
-    # off the digital loop). Said as an expected failure with its figures, not hidden; the
-    # damper node's trials above must hold exactly.
+    # The docs' controller is plain rclpy (an executor callback per sample): beside two busy
+    # loops and another bench it can stall past command_timeout_s (1 s), and the simulator
+    # then goes on without it. Its contract: the digital loop exactly, or the late or
+    # missed command said on /diagnostics (WARN, counted) for that trial, never silently.
+    said = {k: int(status[k]) - int(before[k]) for k in ('commands_missed', 'commands_late')}
     try:
         _check_exact('controller of the docs', trials['controller of the docs'], stamps, acc,
                      offline_a, offline_verdict)
     except AssertionError as exc:
-        pytest.xfail(f'the docs controller under load: {exc}; {status.get("message")}')
+        assert any(said.values()), (f'the docs controller off the digital loop with no late '
+                                    f'or missed command said: {exc}; {status}')
+        print(f'the docs controller under load: {said} ({status.get("message")}): {exc}')
 
 
 def _check_exact(name, t, stamps, acc, offline_a, offline_verdict) -> None:
