@@ -15,10 +15,10 @@ import math
 import numpy as np
 import pytest
 
-from caster_bench.detection.replay import AckRecord, Replayed, Run, diff, explain, replay
-from caster_sim.ros.contract import (OUTCOME_DECAYED, OUTCOME_SHIMMY, OUTCOME_UNJUDGED_SILENT,
-                                     OUTCOME_UNJUDGED_TWO_SIMS, OUTCOMES, Verdict)
-from tests.detection._bench import BASE, Bench
+from caster_bench.detection.replay import diff, replay
+from caster_sim.ros.contract import (OUTCOME_SHIMMY, OUTCOME_UNJUDGED_SILENT,
+                                     OUTCOME_UNJUDGED_TWO_SIMS, OUTCOMES)
+from tests.detection._bench import BASE, Bench, times
 
 SEEDS = range(40)
 
@@ -153,22 +153,25 @@ def test_the_scenarios_cover_every_kind_of_outcome():
     assert math.isfinite(len(seen))
 
 
-def test_a_hit_acknowledged_while_another_run_published_differs_only_explained():
-    # live, whether the detector had the second run's samples when it placed the ack
-    # decides "two simulators" or a judgement; the bag has both runs: said, not disagreed
-    t = np.arange(0.0, 5.0, 1e-3)
-    first = Run(1, t, np.zeros(t.size), 100.0 + t, np.arange(t.size, dtype=float))
-    second = Run(2, t, np.zeros(t.size), 103.0 + t, np.arange(t.size, dtype=float))
-    late = Run(2, t, np.zeros(t.size), 110.0 + t, np.arange(t.size, dtype=float))
-    ack = AckRecord(7.0, 4.0, int(104.0e9), int(104.0e9), 0.01, 20.0, run=1)
-
-    def verdict(outcome):
-        return Verdict(7.0, 4.0, 4.5, outcome, 1.0, math.nan, 0.5, 0, 0.0, 3.9)
-    for rec, rep in ((OUTCOME_UNJUDGED_TWO_SIMS, OUTCOME_DECAYED),
-                     (OUTCOME_DECAYED, OUTCOME_UNJUDGED_TWO_SIMS),
-                     (OUTCOME_UNJUDGED_TWO_SIMS, OUTCOME_UNJUDGED_TWO_SIMS)):
-        res = Replayed(ack, [verdict(rec)], verdict(rep))
-        assert explain(res, first, [first, second]).startswith('run 2 published too'), rec
-        assert explain(res, first, [first, late]) == '', rec     # not publishing then
-    same = Replayed(ack, [verdict(OUTCOME_DECAYED)], verdict(OUTCOME_SHIMMY))
-    assert explain(same, first, [first, second]) == ''           # no two-simulator call
+@pytest.mark.parametrize('heard_first', [False, True])
+def test_a_second_simulator_is_replayed_as_the_detector_knew_it_at_the_ack(heard_first):
+    # A second simulator publishes from 10.2 s (publication time) on; the ack at 10.55 s.
+    # Whether the detector had its samples when it took the ack decides "two simulators"
+    # or a judgement; the bag has them either way: the replay follows what the detector
+    # knew, and agrees field by field.
+    b = Bench(duration=0.5, window=0.05)
+    b.base[2] = BASE + 10.0
+    b.feed(times(10.0, 10.5))
+    if heard_first:
+        b.feed(times(0.2, 0.6), sim=2)
+    b.ack(10.6, 5.0, sent=BASE + 10.55)
+    if not heard_first:
+        b.feed(times(0.2, 0.6), sim=2)                # came after the ack
+    b.feed(times(10.5, 11.5))
+    b.feed(times(0.6, 1.5), sim=2)
+    b.pub_now = math.inf
+    b.w.check_silence()
+    want = OUTCOME_UNJUDGED_TWO_SIMS if heard_first else OUTCOME_SHIMMY
+    assert b.outcomes() == [want], b.log.text()
+    _, results = replay(b.streams(params=(1.0, 0.5, 0.05)))
+    assert len(results) == 1 and results[0].agree, (results[0].replayed, results[0].diffs)

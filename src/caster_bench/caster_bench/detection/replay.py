@@ -32,7 +32,7 @@ from caster_sim.physics.shimmy import DURATION_S, THRESHOLD_MPS2, WINDOW_S
 from caster_sim.ros.contract import (OUTCOME_UNJUDGED_KILLED, OUTCOME_UNJUDGED_SILENT,
                                      OUTCOME_UNJUDGED_STOPPED, OUTCOME_UNJUDGED_TWO_SIMS,
                                      Verdict)
-from caster_sim.ros.runs import SAME_HIT_S, RunSplitter, ack_fit, ack_late_start, publishing_at
+from caster_sim.ros.runs import SAME_HIT_S, RunSplitter, ack_fit, ack_late_start
 
 _NS = 1e9
 CHUNK = 1000              # samples fed at a time (the engine's verdicts do not depend on it)
@@ -168,6 +168,9 @@ class _Group:
         self.t_fed = float(run.t[i]) if i < run.t.size else math.nan
         self.out: list[Verdict] = []
         self.events: list[tuple[float, int, object]] = []   # (stamp in run, order, event)
+        # explicit: the hits whose detector found a second simulator publishing (the
+        # engine's known_two_sims); otherwise the bag's evidence decides
+        self.two_sims: set[tuple[float, float]] | None = set() if explicit else None
 
     def at(self, t_acked: float, event) -> None:
         """Insert ``event`` after the run's sample stamped ``t_acked`` (nan: before any)."""
@@ -192,6 +195,7 @@ class _Group:
                           lambda: None, clock=lambda: 0.0, now_pub=lambda: now[0],
                           started=-math.inf)
         eng.clock_runs = RunSplitter(strict=False)
+        eng.known_two_sims = self.two_sims
         # the run from the detector's first sample of it on, the others (whether they
         # published alongside) from a kept span before
         lo = self.pub_fed * _NS
@@ -320,7 +324,11 @@ def replay(s: Streams, threshold: float | None = None, duration: float | None = 
                 g.at(v.t_verdict, 'stop')
             elif v.outcome == OUTCOME_UNJUDGED_KILLED:
                 killed.add(v.hit_id)
-            elif v.outcome == OUTCOME_UNJUDGED_TWO_SIMS:
+            elif v.outcome == OUTCOME_UNJUDGED_TWO_SIMS and not math.isfinite(v.t_verdict):
+                # said when it took the ack: another run published then, as far as that
+                # detector knew (the bag knows more, or less): its knowledge is the input
+                g.two_sims.add((ack.hit_id, ack.t_applied))
+            elif v.outcome == OUTCOME_UNJUDGED_TWO_SIMS:     # the second ack came
                 for other in s.acks:
                     if other.hit_id == ack.hit_id and other is not ack:
                         g.at(v.t_verdict, other)
@@ -346,7 +354,7 @@ def replay(s: Streams, threshold: float | None = None, duration: float | None = 
             res.diffs = diff(res.recorded[0], res.replayed, FIELDS[:1] if res.legacy
                              else FIELDS)
             if res.diffs and not res.explained:
-                res.explained = explain(res, by_run.get(res.ack.run), by_run.values())
+                res.explained = explain(res, by_run.get(res.ack.run))
     return runs, sorted(results.values(), key=lambda r: (r.ack.sent_ns, r.ack.t_applied))
 
 
@@ -360,26 +368,11 @@ def _twin(ack: AckRecord, acks: list[AckRecord], recorded) -> AckRecord | None:
     return None
 
 
-def explain(res: Replayed, run: Run | None, runs=()) -> str:
-    """Say why the detector's inputs and the bag's differ for this hit ('' if they do not).
-
-    ``runs``: every run of the bag (a second simulator's among them).
-    """
+def explain(res: Replayed, run: Run | None) -> str:
+    """Say why the detector's inputs and the bag's differ for this hit ('' if they do not)."""
     rec, rep = res.recorded[0], res.replayed
     if run is None:
         return ''
-    two = OUTCOME_UNJUDGED_TWO_SIMS
-    if (rec.outcome == two) != (rep.outcome == two) or rec.outcome == two:
-        # a hit acknowledged while another run published is not judged (two streams);
-        # whether the detector had that run's samples or /clock by then is timing the
-        # bag does not hold: the bag has them all
-        sent = res.ack.sent_ns / _NS
-        other = next((r.index for r in runs if r.index != run.index
-                      and publishing_at(r.pub, sent)), None)
-        if other is not None:
-            return (f'run {other} published too when it was acknowledged: whether the '
-                    'detector had heard it by then decides between judging the hit and not '
-                    '(the bag has both runs)')
     if math.isfinite(rec.t_verdict) and run.t.size and run.t[-1] < rec.t_verdict:
         return (f"the bag ends (t={run.t[-1]:.6f} s) before the detector's verdict "
                 f'(t={rec.t_verdict:.6f} s)')

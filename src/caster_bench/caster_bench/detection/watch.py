@@ -154,6 +154,9 @@ class ShimmyWatch:
         self._pending: list[Ack] = []
         self._held: list[tuple[Watch, Verdict, float]] = []   # waiting for their speed
         self._seen: set[str] = set()        # acks taken (each key once)
+        # (hit id, t_hit) of the hits a second simulator's publishing made not judged, as
+        # recorded: the replay's input (None: this detector's own evidence decides)
+        self.known_two_sims: set[tuple[float, float]] | None = None
         self._answered_ids: dict[float, float] = {}   # hit id -> its answered ack's sending
         self._verdict = None
         self._unjudged: tuple[int, float, str] | None = None   # outcome, stamp, reason
@@ -607,16 +610,8 @@ class ShimmyWatch:
         if ack.inherited is not None and view.t_fed is not None and view.t_fed > ack.t_hit:
             self._answer_inherited(ack)
             return
-        others = [v.index for v in self.views.values()
-                  if v is not view and publishing_at(v.hist.published, ack.sent)]
-        # the /clock evidence too (the pendulum's): a second simulator's samples may not
-        # have come yet when its clock interleaved with this one's
-        clocks = (self.clock_runs.interleaved_at(round(ack.sent * _NS))
-                  if self.clock_runs is not None else None)
-        if others or clocks:             # another simulator was publishing: it took it too
-            why = (f'runs {view.index} and {others[0]} published when it was acknowledged'
-                   if others else f'/clock runs {clocks[0]} and {clocks[1]} interleaved '
-                   'when it was acknowledged')
+        why = self._second_publisher(ack, view)
+        if why is not None:              # another simulator was publishing: it took it too
             self._answer_alone(ack, OUTCOME_UNJUDGED_TWO_SIMS,
                                f'two simulators applied it ({why}): its response is not one '
                                'stream', _nan(view.t_fed), _nan(view.t_last))
@@ -661,6 +656,29 @@ class ShimmyWatch:
                                   else OUTCOME_SUPERSEDED)
         self._queue.insert(0, new)
         self._start_next(_nan(view.t_last), view.dt)
+
+    def _second_publisher(self, ack: Ack, view: RunView) -> str | None:
+        """Say which other simulator published when ``ack`` was sent, as known here now.
+
+        What this detector had of the other runs when it took the ack decides, so the
+        replay of a bag (which has them all) is given that decision instead
+        (:attr:`known_two_sims`: the recorded verdicts' keys).
+        """
+        if self.known_two_sims is not None:
+            return ('as the detector found when it took the ack'
+                    if (ack.hit_id, ack.t_hit) in self.known_two_sims else None)
+        others = [v.index for v in self.views.values()
+                  if v is not view and publishing_at(v.hist.published, ack.sent)]
+        if others:
+            return f'runs {view.index} and {others[0]} published when it was acknowledged'
+        # the /clock evidence too (the pendulum's): a second simulator's samples may not
+        # have come yet when its clock interleaved with this one's
+        clocks = (self.clock_runs.interleaved_at(round(ack.sent * _NS))
+                  if self.clock_runs is not None else None)
+        if clocks:
+            return (f'/clock runs {clocks[0]} and {clocks[1]} interleaved when it was '
+                    'acknowledged')
+        return None
 
     def _judge_span(self, w: Watch, upto: float) -> None:
         """Answer hit ``w`` from the kept samples before ``upto`` [s] (the next hit's time).
