@@ -79,6 +79,8 @@ ROWS = [
     # --- lists and ranges (V1,V2,... and START:STOP:N)
     ('list', ['occurrence', '--speeds', '0.5,x'], "speed='x'"),
     ('list', ['occurrence', '--speeds', '2,1'], '1 m/s follows 2 m/s'),
+    ('list', ['occurrence', '--speeds', '1,,2'], "speeds='1,,2': an empty entry"),
+    ('list', ['occurrence', '--speeds', '1,2,'], "speeds='1,2,': an empty entry"),
     ('list', ['occurrence', '--speeds', '0.5,20'], 'speed=20'),
     ('list', ['occurrence', '--speeds', ''], 'the speed list is empty'),
     ('list', ['chart', '--speeds', '2:1:5'], "'2:1:5'"),

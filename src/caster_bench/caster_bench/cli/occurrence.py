@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from caster_sim.physics.params import SPEED_SPEC
+from caster_sim.physics.params import SPEED_SPEC, ParameterError
 
 from ._common import (actuator_value, add_case, argument_type, cases_arg, number, output_dir,
                       print_json, to_float)
@@ -49,14 +49,17 @@ def register(sub) -> None:
 def _speeds(text: str) -> list[float]:
     from caster_bench.experiment.occurrence_speed import check_speeds
     limit = f'range {SPEED_SPEC.range_text()}'
-    return check_speeds([to_float('speed', x, limit) for x in text.split(',') if x.strip()])
+    items = [x.strip() for x in text.split(',')]
+    if len(items) > 1 and not all(items):
+        raise ParameterError(f'speeds={text!r}: an empty entry in the list')
+    return check_speeds([to_float('speed', x, limit) for x in items if x])
 
 
 def run(args) -> int:
     """Run ``caster-bench occurrence``; return the exit status."""
     from caster_bench.experiment.occurrence_speed import check_outputs, run_case, write_outputs
 
-    from caster_sim.physics.params import ParameterError, value_text
+    from caster_sim.physics.params import value_text
     cases = cases_arg(args.case)
     speeds, resolution, out = args.speeds, args.resolution, args.out
     for name in ('yaw_gain', 'loop_delay'):
