@@ -168,14 +168,32 @@ def _child(req: dict, out_path: str, err_path: str) -> None:
         os._exit(code & 0xFF if code >= 0 else 1)
 
 
+def _group_members(pgid: int) -> list[str]:
+    """Return 'pid state command' of the live processes of group ``pgid``.
+
+    A zombie is dead (killed, waiting for init to reap it: on a loaded machine that
+    takes a while), so it is not one.
+    """
+    out = []
+    for entry in os.listdir('/proc'):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f'/proc/{entry}/stat', 'rb') as f:
+                stat = f.read().decode('utf-8', 'replace')
+            with open(f'/proc/{entry}/cmdline', 'rb') as f:
+                cmd = f.read(300).replace(b'\0', b' ').decode('utf-8', 'replace').strip()
+        except OSError:
+            continue
+        # pid (comm) state ppid pgrp ...: comm may hold spaces and parentheses
+        fields = stat[stat.rindex(')') + 2:].split()
+        if int(fields[2]) == pgid and fields[0] not in ('Z', 'X'):
+            out.append(f'{entry} {fields[0]} {cmd}')
+    return out
+
+
 def _group_alive(pgid: int) -> bool:
-    try:
-        os.killpg(pgid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
+    return bool(_group_members(pgid))
 
 
 def _serve_one(req: dict, tmp: str) -> dict:
@@ -220,9 +238,12 @@ def _serve_one(req: dict, tmp: str) -> dict:
         end = time.monotonic() + 2.0
         while _group_alive(pid) and time.monotonic() < end:
             time.sleep(0.02)
-        leftover = _group_alive(pid)
+        left = _group_members(pid)
+        leftover = bool(left)
         if leftover:
             os.killpg(pid, signal.SIGKILL)
+            with open(err_path, 'a') as f:       # which, for the test's message
+                f.write('\n[forkrun] still alive 2 s after it exited: ' + '; '.join(left))
     code = os.waitstatus_to_exitcode(status)
 
     def read(path):

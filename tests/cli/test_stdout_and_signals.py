@@ -142,7 +142,7 @@ def test_chart_stopped_by_sigterm_leaves_no_worker(cli_runner, tmp_path):
                        timeout=120)
     assert r.returncode == 143, (r.returncode, r.stderr)
     assert r.lines[-1].startswith('caster-bench chart: sweep interrupted'), r.stderr
-    assert not r.leftover, 'a worker process outlived the chart'
+    assert not r.leftover, ('a worker process outlived the chart', r.stderr[-600:])
     assert 'Traceback' not in r.stderr, r.stderr
     assert not (tmp_path / 'chart').exists()
 
@@ -156,7 +156,7 @@ def test_report_stopped_by_ctrl_c_leaves_no_file_and_no_worker(cli_runner, tmp_p
     assert r.returncode == 130, (r.returncode, r.stderr)
     assert len(r.lines) == 1, r.stderr
     assert r.lines[0].startswith('caster-bench report: stopped by SIGINT; sweep interrupted')
-    assert not r.leftover, 'a worker process outlived the report'
+    assert not r.leftover, ('a worker process outlived the report', r.stderr[-600:])
     assert sorted(p.name for p in out.parent.iterdir()) == [], 'report left a file'
     shutil.rmtree(tmp_path / 'cache', ignore_errors=True)
 
@@ -167,4 +167,4 @@ def test_chart_workers_die_with_a_killed_chart(cli_runner, tmp_path):
                         '--out', 'chart'], tmp_path, signal_name='SIGKILL', signal_after=3.0,
                        timeout=120)
     assert r.returncode == -9, (r.returncode, r.stderr)
-    assert not r.leftover, 'a worker process outlived the killed chart'
+    assert not r.leftover, ('a worker process outlived the killed chart', r.stderr[-600:])
