@@ -123,8 +123,10 @@ def _installed() -> bool:
 
 def test_ctrl_c_keeps_finished_points_and_says_how_to_resume(tmp_path):
     cache = tmp_path / 'cache'
+    # 4200 points: the sweep cannot end between its fifth point and the signal (the 420 of
+    # the default chart did once on a quiet fresh clone: exit 0)
     cmd = [sys.executable, '-m', 'caster_bench.cli.main', 'chart', '--cache-dir', str(cache),
-           '--out', str(tmp_path / 'out'), '--no-plot', '--quiet']
+           '--speeds', '0.5:8:600', '--out', str(tmp_path / 'out'), '--no-plot', '--quiet']
     proc = subprocess.Popen(cmd, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     try:
@@ -143,4 +145,4 @@ def test_ctrl_c_keeps_finished_points_and_says_how_to_resume(tmp_path):
     assert proc.returncode == 130, err
     assert 'interrupted' in err and 'run the same command again to resume' in err
     kept = len(points.read_bytes().splitlines())
-    assert 5 <= kept < 420
+    assert 5 <= kept < 4200
