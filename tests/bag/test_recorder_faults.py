@@ -292,8 +292,11 @@ def _small_file_limit():
 def test_full_disk_stops_with_a_clear_error_and_keeps_the_data(ros_node, start_recorder,
                                                                tmp_path):
     """A file size limit stands in for a full disk: writes fail with EFBIG as with ENOSPC."""
+    # flushes every 50 ms: data is flushed long before the limit (with the default 0.5 s, a
+    # fast machine filled the 1 MB before the first flush once: nothing to keep, 0 > 0)
     rec = start_recorder(f'output_dir:={tmp_path}', 'bag_name:=full', 'compression:=none',
-                         'topics:=[/caster/imu]', preexec_fn=_small_file_limit)
+                         'topics:=[/caster/imu]', 'flush_period:=0.05',
+                         preexec_fn=_small_file_limit)
     assert rec.wait_for('recording to', 30), rec.output
     statuses = Statuses(ros_node)
     pub = imu_publisher(ros_node)

@@ -15,6 +15,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
@@ -22,8 +23,8 @@ from caster_sim.ros.contract import (
     ACK_APPLIED_LATE, ACK_DURATION, ACK_HORIZON, ACK_MALFORMED, ACK_PEAK, CLOCK_TOPIC,
     DETECTOR_NODE, DETECTOR_STATE_QOS, DETECTOR_STATE_TOPIC, DIAGNOSTICS_TOPIC, FIRE_SERVICE,
     HIT_ACK_QOS, HIT_ACK_TOPIC, HIT_QOS, HIT_TOPIC, PENDULUM_NODE, RECORDER_NODE, SIM_NODE,
-    SPEED_TOPIC, TREADMILL_NODE, VERDICT_QOS, VERDICT_TOPIC, Hit, decode_ack,
-    decode_detector_state, decode_verdict, encode_hit)
+    SPEED_TOPIC, STATE_QOS, STATE_TOPIC, TREADMILL_NODE, VERDICT_QOS, VERDICT_TOPIC, Hit,
+    decode_ack, decode_detector_state, decode_verdict, encode_hit, roller_speed)
 from tests.integration._harness import NodeProcess, RosHelper, tracebacks, wait_until
 from tests.integration.test_plain_defaults import (DETECTOR, PENDULUM, RECORDER, SIM,
                                                    STARTUP_S, TREADMILL, fire_until_applied, start,
@@ -112,12 +113,17 @@ def test_a_killed_simulator_is_noticed_and_a_restarted_one_works_again(ros_env, 
         # a new simulator: the pendulum fires on its clock, the treadmill ramps from
         # the new simulator's rest (0 m/s) without a step, the detector judges
         n_speeds = speeds.count
+        states = ros.record(STATE_TOPIC, JointState, qos=STATE_QOS)
         sim = start_sim(ros_env)
         nodes.append(sim)
         r = ros.set_parameter(f'/{TREADMILL_NODE}', 'speed', 2.5)
         assert r.successful, r.reason
         speeds.wait_for_last(lambda m: m.data == 2.5, timeout=60,
                              what='the roller at 2.5 m/s on the new simulator')
+        # and the simulator has taken it: catching up after its start, it runs ahead of
+        # the treadmill's answers to its /clock (a hit then met 2.458 m/s)
+        states.wait_for_last(lambda m: roller_speed(m) == 2.5, timeout=60,
+                             what="the simulator's own roller at 2.5 m/s")
         # the detector says it is fed by the new simulator (a hit before its first new
         # sample is not judged: under load its reader can match seconds late)
         detector.wait_for_last(lambda m: decode_detector_state(m.data).ready, timeout=60,
