@@ -478,7 +478,9 @@ ROWS += [
                            ('c_A=weird:1:2', "unknown distribution 'weird'"),
                            ('c_A=uniform:0.02:0.01', 'HI=0.01 must be above LO=0.02'),
                            ('c_A=lognormal:-1:0.1', 'MEDIAN: c_A=-1 N*m*s/rad is outside'),
-                           ('c_A=100.5:1', 'c_A=100.5 N*m*s/rad is outside'))],
+                           ('c_A=100.5:1', 'c_A=100.5 N*m*s/rad is outside'),
+                           # its 40-sigma reach overflows a double: still the mass check
+                           ('c_A=lognormal:0.0139:30', '38.4 % of the distribution lies'))],
     ('uncertain', [*SAFE_U, '--confidence', '1'], '--confidence=1 must lie strictly'),
     ('uncertain', [*SAFE_U, '--confidence', '1.0000000001'], '--confidence=1.0000000001 must'),
     ('uncertain', [*SAFE_U, '--confidence', '0'], '--confidence=0 must lie'),

@@ -21,6 +21,7 @@ distribution must lie inside the valid designs (its ends are checked, nothing is
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -33,6 +34,7 @@ Z95 = 1.959963984540054
 TAIL_SD = 40.0          # beyond this many standard deviations a normal has no mass (double)
 _EDGE_GRID = 2001       # values scanned for the valid interval of one variable
 _EDGE_STEPS = 60        # bisection steps of each end of that interval
+_LN_MAX = math.log(sys.float_info.max)
 
 
 @dataclass(frozen=True)
@@ -95,7 +97,10 @@ class Normal:
         """Return the values beyond which the one variable has no mass in double precision."""
         m, s = self.mean[0], math.sqrt(self.cov[0][0])
         lo, hi = m - TAIL_SD * s, m + TAIL_SD * s
-        return (math.exp(lo), math.exp(hi)) if self.log else (lo, hi)
+        if not self.log:
+            return lo, hi
+        # a wide lognormal reaches past the largest double: its reach is then unbounded
+        return math.exp(lo), (math.exp(hi) if hi < _LN_MAX else math.inf)
 
     def as_json(self) -> dict:
         """Return the distribution as JSON: kind, names, centre, deviations, correlations."""
