@@ -87,6 +87,16 @@ def test_below_the_lowest_speed_is_said_so(capsys):
     assert reference_at(c_A=NormalDist(0.004, 0.0022).inv_cdf(0.06)) == 0.05
 
 
+@pytest.mark.filterwarnings('error::RuntimeWarning')
+def test_no_crossing_over_most_of_the_support_is_said_without_a_numpy_warning(capsys):
+    # c_A from 2.5 up is stable to 15 m/s (the test's own A(v)): the 5 % quantile has no
+    # crossing, and equal "no crossing" neighbours must not print numpy's inf - inf warning
+    res = safe_speed(capsys, '--uncertain', 'c_A=uniform:0.001:50')
+    assert reference_at(c_A=0.001 + 0.05 * (50 - 0.001)) == math.inf
+    assert res['safe_speed_linear_mps'] is None
+    assert res['criteria']['linear']['beyond_range'] == 'above'
+
+
 def test_two_variables_agree_with_a_monte_carlo_written_here(capsys):
     res = safe_speed(capsys, '--uncertain', 'c_A=0.0139:0.002',
                      '--uncertain', 'I_C=0.0004495:0.00003')

@@ -54,7 +54,8 @@ def unsafe_probability(design, single: Truncated, V: float) -> float:
 
 def _monotone(v: np.ndarray) -> int:
     """+1 (nondecreasing), -1 (nonincreasing) or 0; inf (no crossing) is the largest value."""
-    d = np.diff(np.where(np.isfinite(v), v, np.inf))
+    with np.errstate(invalid='ignore'):      # inf - inf: nan, said equal next (no warning)
+        d = np.diff(np.where(np.isfinite(v), v, np.inf))
     d = np.where(np.isnan(d), 0.0, d)        # inf - inf: equal
     if np.all(d >= 0):
         return 1
