@@ -7,6 +7,7 @@ Jazzy sources), not the output of the code under test.
 from __future__ import annotations
 
 import os
+import re
 import stat
 import subprocess
 import sys
@@ -100,6 +101,30 @@ def test_ros2cli_messages_for_bad_input():
     # refused before any DDS participant exists (this test is in the part without DDS)
     r = _ros2('topic', 'pub', '/x', 'std_msgs/msg/Float64', '{nope: 1}', '--once')
     assert r.returncode == 1 and r.stderr.startswith('Failed to populate field')
+
+
+def test_a_value_outside_its_field_or_parameter_type_is_refused_in_one_line():
+    # Jazzy's rosidl checks no range unless ROS_PYTHON_CHECK_FIELDS=1: 300 went out as an
+    # int8, 2**70 failed inside publish with a SystemError
+    env = {k: v for k, v in os.environ.items() if k != 'ROS_PYTHON_CHECK_FIELDS'}
+    for msg_type, values, limit in (
+            ('std_msgs/msg/Int8', '{data: 300}', '[-128, 127]'),
+            ('std_msgs/msg/UInt8', '{data: -1}', '[0, 255]'),
+            ('std_msgs/msg/Int64', '{data: 99999999999999999999999}',
+             '[-9223372036854775808, 9223372036854775807]'),
+            ('geometry_msgs/msg/WrenchStamped', '{header: {stamp: {sec: 4294967296}}}',
+             '[-2147483648, 2147483647]')):
+        r = _ros2('topic', 'pub', '/x', msg_type, values, '--once', env=env)
+        assert r.returncode == 1, (msg_type, r)
+        assert r.stderr.startswith('Failed to populate field') and limit in r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1
+    from caster_bench.ros2cli.common import CommandError
+    from caster_bench.ros2cli.param import parameter_value
+    assert parameter_value('noise_seed', str(2**63 - 1)).integer_value == 2**63 - 1
+    for text in (str(2**63), str(-2**63 - 1), f'[1, {2**70}]'):
+        with pytest.raises(CommandError, match=rf'noise_seed={re.escape(text)} does not fit '
+                                               'a 64-bit integer parameter'):
+            parameter_value('noise_seed', text)
 
 
 def test_interface_show_expands_nested_types_with_tabs():

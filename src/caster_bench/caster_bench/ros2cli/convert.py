@@ -165,6 +165,10 @@ def set_message_fields(msg, values, *, expand_header_auto: bool = False,
 
 
 def _fill(msg, values, setters, header_auto, time_now) -> None:
+    # Jazzy's rosidl checks a field's type and range only under ROS_PYTHON_CHECK_FIELDS=1;
+    # unchecked, 300 goes out as an int8 wrapped and 2**70 fails inside publish
+    if hasattr(msg, '_check_fields'):
+        msg._check_fields = True
     try:
         items = values.items()
     except AttributeError:

@@ -11,7 +11,9 @@ timed out waiting for parameter services for node /x``.
 Two differences from ros2cli, both so that a script sees a failure: a rejected ``set``,
 ``load`` or ``delete`` (``Setting parameter failed: <the node's reason>`` on stderr) exits
 1, where ros2cli exits 0; and the wait for the node (``--timeout``) is 5 s by default
-instead of 1 (discovery on a loaded machine).
+instead of 1 (discovery on a loaded machine). An integer no parameter can hold (outside
+64 bits) is refused before the call: ``Setting parameter failed: NAME=VALUE does not fit
+a 64-bit integer parameter [...]``, exit 1 (rclpy would fail inside the call).
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from .common import absolute_node_name, add_command, add_node_arguments, CliNode
     CommandError, TARGET_WAIT_S
 
 SERVICE_WAIT_S = 5.0
+INT64_MIN, INT64_MAX = -2**63, 2**63 - 1
 TYPE_NAMES = {0: 'not set', 1: 'boolean', 2: 'integer', 3: 'double', 4: 'string',
               5: 'byte array', 6: 'boolean array', 7: 'integer array', 8: 'double array',
               9: 'string array'}
@@ -148,9 +151,31 @@ def _set_one(args, value, ok_text: str, fail_text: str) -> int:
         return _set_results(response.results, [args.parameter_name], ok_text, fail_text)
 
 
-def _set(args) -> int:
+def _too_big(name: str, text: str) -> CommandError:
+    return CommandError(f'Setting parameter failed: {name}={text} does not fit a 64-bit '
+                        f'integer parameter [{INT64_MIN}, {INT64_MAX}]')
+
+
+def _checked(name: str, value):
+    """Return the ParameterValue ``value``, refused if an integer of it has more than 64 bits."""
+    ints = [value.integer_value] if value.type == 2 else []     # PARAMETER_INTEGER
+    for x in ints:
+        if not INT64_MIN <= x <= INT64_MAX:
+            raise _too_big(name, str(x))
+    return value
+
+
+def parameter_value(name: str, text: str):
+    """Return the ParameterValue ``ros2 param set NODE NAME TEXT`` sends (rclpy's guess)."""
     from rclpy.parameter import get_parameter_value
-    return _set_one(args, lambda: get_parameter_value(string_value=args.value),
+    try:
+        return _checked(name, get_parameter_value(string_value=text))
+    except OverflowError:                # an integer array's element: array('q') refuses it
+        raise _too_big(name, text) from None
+
+
+def _set(args) -> int:
+    return _set_one(args, lambda: parameter_value(args.parameter_name, args.value),
                     'Set parameter successful', 'Setting parameter failed')
 
 
@@ -215,6 +240,11 @@ def _load(args) -> int:
             raise CommandError(f'Parameter file {args.parameter_file} not found') from None
         except (RuntimeError, yaml.YAMLError) as exc:
             raise CommandError(str(exc).replace('\n', ' ')) from None
+        except OverflowError:            # an integer array's element beyond 64 bits
+            raise CommandError(f'Parameter file {args.parameter_file}: an integer array '
+                               f'holds a value outside [{INT64_MIN}, {INT64_MAX}]') from None
+        for p in params:
+            _checked(p.name, p.value)
         response = _result(cli, client.set_parameters(params), name)
         return _set_results(response.results, [p.name for p in params],
                             'Set parameter {name} successful', 'Set parameter {name} failed')
