@@ -174,6 +174,13 @@ def test_launch_shows_the_arguments_and_refuses_bad_ones():
     assert r.returncode == 1
     assert '[ERROR] [launch]: Caught exception in launch (see debug for traceback): case=9' \
         in r.stdout
+    # refused before any node starts: a damper refusing its gain at start left the bench
+    # running without it, its simulator waiting for the damper's torque (frozen)
+    for arg, needle in (('damper_gain:=-1', 'damper_gain:=-1: gain=-1 N*m*s/rad is outside'),
+                        ('speed:=x', 'speed:=x: not a number')):
+        r = _ros2('launch', 'caster_bench', 'bench.launch.py', arg)
+        assert r.returncode == 1 and needle in r.stdout, (arg, r)
+        assert 'process started' not in r.stdout
     r = _ros2('launch', 'caster_bench', 'bench.launch.py', 'case=1')
     assert r.returncode == 1 and "malformed launch argument 'case=1'" in r.stderr
     r = _ros2('launch', 'caster_bench', 'none.launch.py')

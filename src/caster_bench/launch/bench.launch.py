@@ -20,6 +20,8 @@ Launch arguments: ``case`` (1 to 7, default 1), ``real_time_factor`` (default 1.
 
 from ament_index_python.packages import get_package_share_directory
 from caster_bench.bench.definition import bench_nodes, CONFIG_PACKAGE, DEFAULT_BAG_DIR
+from caster_sim.physics.actuator import check_value
+from caster_sim.physics.params import ParamSpec, SPEED_MAX_MPS
 from caster_sim.ros.contract import TREADMILL_NODE
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
@@ -27,12 +29,41 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 import os
 
+SPEED = ParamSpec('m/s', 'roller speed set point', 0.0, SPEED_MAX_MPS)   # as caster-bench run
+
+
+def _argument(context, name, check):
+    """Return the launch argument ``name`` through ``check``; a bad one is one line naming it.
+
+    Checked here, before any node starts: a node refusing its value at start (exit 2) would
+    leave the others running without it (a bench without its damper, whose simulator
+    waits for the damper's torque, runs on frozen).
+    """
+    text = LaunchConfiguration(name).perform(context)
+    try:
+        return check(text)
+    except ValueError as exc:
+        raise ValueError(f'{name}:={text}: {exc}') from None
+
+
+def _whole(text):
+    if not text.strip().lstrip('+-').isdigit():
+        raise ValueError('not a whole number')
+    return int(text)
+
+
+def _number(text):
+    try:
+        return float(text)
+    except ValueError:
+        raise ValueError('not a number') from None
+
 
 def _bench(context):
-    case = int(LaunchConfiguration('case').perform(context))
-    real_time_factor = float(LaunchConfiguration('real_time_factor').perform(context))
-    speed = float(LaunchConfiguration('speed').perform(context))
-    damper_gain = float(LaunchConfiguration('damper_gain').perform(context))
+    case = _argument(context, 'case', _whole)
+    real_time_factor = _argument(context, 'real_time_factor', _number)
+    speed = _argument(context, 'speed', lambda t: SPEED.check('speed', _number(t)))
+    damper_gain = _argument(context, 'damper_gain', lambda t: check_value('gain', t))
     damper = {'gain': damper_gain} if damper_gain != 0.0 else None
     config_dir = os.path.join(get_package_share_directory(CONFIG_PACKAGE), 'config')
     # the recorder writes below ./bags (as caster-bench run) and refuses a missing directory
