@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 import os
 import signal
+import subprocess
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -288,6 +289,15 @@ def test_pendulum_answers_a_burst_of_fire_calls_and_survives_hostile_input(ros_e
             ros.publish(HIT_ACK_TOPIC, msg, qos=HIT_ACK_QOS)
         tried += 4
         assert ros.call(Trigger, FIRE_SERVICE).message
+
+        # a call of the wrong type: one line naming both types, not a wait for ever
+        r = subprocess.run(['ros2', 'service', 'call', FIRE_SERVICE, 'std_srvs/srv/SetBool'],
+                           env=ros_env, capture_output=True, text=True, timeout=60,
+                           stdin=subprocess.DEVNULL)
+        assert (r.returncode, r.stderr.strip()) == (1, f'The service {FIRE_SERVICE} is of '
+                                                    'type std_srvs/srv/Trigger, not '
+                                                    'std_srvs/srv/SetBool'), r
+        tried += 1
 
         # SIGSTOP: no false restart after it, still answering
         tried += pause(pend)

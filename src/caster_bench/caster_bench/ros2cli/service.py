@@ -6,7 +6,8 @@ prints ``waiting for service to become available...`` while there is no server,
 ``requester: making request: <request>`` and ``response:`` with the response, and repeats
 at ``-r`` Hz if given. A type that is no service: ``The passed service type is invalid``;
 a bad field: ``Failed to populate field: ...``; malformed YAML: one line naming the error;
-all exit 1. ``echo`` and ``info`` are not provided.
+a service served with another type only: ``The service NAME is of type T, not TYPE``
+(ros2cli waits for ever); all exit 1. ``echo`` and ``info`` are not provided.
 """
 
 from __future__ import annotations
@@ -72,7 +73,8 @@ def call(args) -> int:
         if not client.service_is_ready():
             print('waiting for service to become available...')
             while cli.ok() and not client.wait_for_service(timeout_sec=1.0):
-                pass
+                _refuse_other_type(cli, cli.node.resolve_service_name(args.service_name),
+                                   srv)
         while cli.ok():
             print(f'requester: making request: {request!r}\n')
             last = time.monotonic()
@@ -88,6 +90,19 @@ def call(args) -> int:
                 break
             time.sleep(max(0.0, last + period - time.monotonic()))
     return 0
+
+
+def _refuse_other_type(cli: CliNode, name: str, srv) -> None:
+    """Stop the wait for ``name`` when it is served with another type only (no hang)."""
+    wanted = f'{srv.__module__.split(".")[0]}/srv/{srv.__name__}'
+    served = set()      # the servers' types (the graph's own list has this client's too)
+    for node, namespace in cli.node.get_node_names_and_namespaces():
+        for found, types in cli.node.get_service_names_and_types_by_node(node, namespace):
+            if found == name:
+                served.update(types)
+    if served and wanted not in served:
+        raise CommandError(f'The service {name} is of type {", ".join(sorted(served))}, '
+                           f'not {wanted}')
 
 
 def register(commands) -> None:
