@@ -28,7 +28,8 @@ from typing import Callable
 NOT_PROVIDED_STATUS = 2
 DEFAULT_SPIN_TIME = 0.5           # ros2cli.node.direct.DEFAULT_TIMEOUT
 TARGET_WAIT_S = 5.0               # the longest extra wait for a named target
-SETTLE_S = 0.4                    # the graph unchanged this long: discovery is done
+SETTLE_S = 1.0                    # the graph unchanged this long: discovery is done (0.4 s
+#   missed nodes at load 6 to 10: a loaded participant's node names came later)
 EMPTY_WAIT_S = 2.0                # no peer found yet: keep looking at least this long
 DISCOVERY_CAP_S = 5.0             # the longest discovery at start
 HIDDEN_PREFIX = '_'
