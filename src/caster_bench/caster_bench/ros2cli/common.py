@@ -32,6 +32,11 @@ SETTLE_S = 1.0                    # the graph unchanged this long: discovery is 
 #   missed nodes at load 6 to 10: a loaded participant's node names came later)
 EMPTY_WAIT_S = 2.0                # no peer found yet: keep looking at least this long
 DISCOVERY_CAP_S = 5.0             # the longest discovery at start
+# A listing lasts at least this long: with discovery on localhost (no multicast) a peer
+# that missed this node's first announcements answers at its next periodic one (Fast DDS:
+# every 3 s); shorter, 'ros2 node list' missed running bench nodes in 5 of 12 runs at
+# load 4 to 6 (with --spin-time 3: 4 of 4 complete)
+LIST_MIN_S = 3.2
 HIDDEN_PREFIX = '_'
 NODE_NAME_PREFIX = '_ros2cli'
 SHIM = 'this ros2 (the caster-bench ros2 on rclpy; no ros2cli installed)'
@@ -220,7 +225,7 @@ class CliNode:
         self.executor.add_node(self.node)
         spin_time = float(getattr(args, 'spin_time', DEFAULT_SPIN_TIME))
         if discover:
-            self.discover(spin_time)
+            self.discover(spin_time, min_s=LIST_MIN_S)
         elif spin:
             self.spin_for(spin_time)
 
@@ -258,8 +263,9 @@ class CliNode:
         return (tuple(sorted(node.get_node_names_and_namespaces())), tuple(topics),
                 tuple(sorted((n, tuple(t)) for n, t in node.get_service_names_and_types())))
 
-    def discover(self, spin_time: float = 0.0, cap_s: float = DISCOVERY_CAP_S) -> None:
-        """Spin until the graph has settled (see the module docstring)."""
+    def discover(self, spin_time: float = 0.0, cap_s: float = DISCOVERY_CAP_S,
+                 min_s: float = 0.0) -> None:
+        """Spin until the graph has settled (see the module docstring), at least ``min_s``."""
         start = time.monotonic()
         self.spin_for(spin_time)
         cap = start + max(spin_time, cap_s)
@@ -271,7 +277,8 @@ class CliNode:
                 last, since = graph, now
                 continue
             peers = len(self.node_names(include_hidden=True)) > 1
-            if now - since >= SETTLE_S and (peers or now - start >= EMPTY_WAIT_S):
+            if now - since >= SETTLE_S and now - start >= min_s and (
+                    peers or now - start >= EMPTY_WAIT_S):
                 break
 
     def wait_for(self, predicate: Callable[[], bool], timeout: float,
