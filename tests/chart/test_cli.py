@@ -123,12 +123,15 @@ def _installed() -> bool:
 
 def test_ctrl_c_keeps_finished_points_and_says_how_to_resume(tmp_path):
     cache = tmp_path / 'cache'
-    # 4200 points: the sweep cannot end between its fifth point and the signal (the 420 of
-    # the default chart did once on a quiet fresh clone: exit 0)
+    # 4200 points: the sweep cannot end between its fifth point and the signal
     cmd = [sys.executable, '-m', 'caster_bench.cli.main', 'chart', '--cache-dir', str(cache),
            '--speeds', '0.5:8:600', '--out', str(tmp_path / 'out'), '--no-plot', '--quiet']
+    # SIGINT as a terminal's Ctrl-C finds it: a runner started in the background passes
+    # it on ignored (SIG_IGN), and Python then installs no KeyboardInterrupt for it (the
+    # fresh-clone runs: the sweep ran to its end, exit 0)
     proc = subprocess.Popen(cmd, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+                            text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         points = cache / 'points.jsonl'
         deadline = time.monotonic() + 60
@@ -136,13 +139,16 @@ def test_ctrl_c_keeps_finished_points_and_says_how_to_resume(tmp_path):
                 not points.exists() or len(points.read_bytes().splitlines()) < 5):
             assert proc.poll() is None, proc.communicate()
             time.sleep(0.05)
+        at = len(points.read_bytes().splitlines()) if points.exists() else 0
+        running = proc.poll() is None
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=30)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert proc.returncode == 130, err
+    assert proc.returncode == 130, (err, out[-500:], f'{at} points when signalled', running,
+                                    len(points.read_bytes().splitlines()))
     assert 'interrupted' in err and 'run the same command again to resume' in err
     kept = len(points.read_bytes().splitlines())
     assert 5 <= kept < 4200
