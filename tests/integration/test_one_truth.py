@@ -17,6 +17,7 @@ Real executables on real DDS, the cases of the issue "one truth per fact":
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -132,13 +133,18 @@ def three_runs(tmp_path_factory):
             got, lost_run1 = [], None
             for run in (1, 2, 3):
                 n_s = speeds.count
+                # the killed run's last states may still come in after it: a state of the
+                # new run is stamped before the old run's last (it starts again from 0)
+                old = speeds.last() if run > 1 else None
+                before = math.inf if old is None else _stamp(old)
                 if run > 1:
                     kill(sim)
                     if run == 3:
                         kill(rec_b)
                     sim = b.sim(subscribers=3 if run == 2 else 2)
                 # the new run rolls at 0.3 m/s, and the detector is fed by it
-                wait_until(lambda: any(roller_speed(m) == 0.3 for m in speeds.messages(n_s)),
+                wait_until(lambda: any(roller_speed(m) == 0.3 and _stamp(m) < before
+                                       for m in speeds.messages(n_s)),
                            STARTUP_S, f'run {run} rolling at 0.3 m/s', interval=0.2)
                 if run == 1:
                     b.start(DETECTOR)             # late: run 1's first samples are not its
@@ -158,6 +164,10 @@ def three_runs(tmp_path_factory):
         print(f'--- the full recorder ---\n{rec_a.output}')
         return {'full': tmp / 'full', 'killed': tmp / 'killed', 'verdicts': got,
                 'lost_run1': lost_run1}
+
+
+def _stamp(msg) -> float:
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
 
 def _analyze(bag) -> list[dict]:
