@@ -282,15 +282,16 @@ def test_launch_file_starts_what_caster_bench_run_starts():
     assert {'case', 'real_time_factor', 'damper_gain'} <= declared
     assigns = {t.id: ast.unparse(n.value) for n in ast.walk(tree) if isinstance(n, ast.Assign)
                for t in n.targets if isinstance(t, ast.Name)}
-    assert assigns['case'] == "int(LaunchConfiguration('case').perform(context))"
-    assert assigns['real_time_factor'] == \
-        "float(LaunchConfiguration('real_time_factor').perform(context))"
+    # each argument read through one checker, before any node starts
+    assert assigns['text'] == 'LaunchConfiguration(name).perform(context)'
+    assert assigns['case'] == "_argument(context, 'case', _whole)"
+    assert assigns['real_time_factor'] == "_argument(context, 'real_time_factor', _number)"
     assert assigns['config_dir'] == \
         "os.path.join(get_package_share_directory(CONFIG_PACKAGE), 'config')"
     assert assigns['overrides'] == f'dict({var}.parameters)'
     # damper_gain:=G is caster-bench run --damper G: the damper's gain, none at 0
     assert assigns['damper_gain'] == \
-        "float(LaunchConfiguration('damper_gain').perform(context))"
+        "_argument(context, 'damper_gain', lambda t: check_value('gain', t))"
     assert assigns['damper'] == "{'gain': damper_gain} if damper_gain != 0.0 else None"
 
     # one Node per entry: its executable, node name, parameter files and -p values

@@ -17,7 +17,6 @@ Real executables on real DDS, the cases of the issue "one truth per fact":
 from __future__ import annotations
 
 import json
-import math
 import os
 import signal
 import subprocess
@@ -133,18 +132,13 @@ def three_runs(tmp_path_factory):
             got, lost_run1 = [], None
             for run in (1, 2, 3):
                 n_s = speeds.count
-                # the killed run's last states may still come in after it: a state of the
-                # new run is stamped before the old run's last (it starts again from 0)
-                old = speeds.last() if run > 1 else None
-                before = math.inf if old is None else _stamp(old)
                 if run > 1:
                     kill(sim)
                     if run == 3:
                         kill(rec_b)
                     sim = b.sim(subscribers=3 if run == 2 else 2)
                 # the new run rolls at 0.3 m/s, and the detector is fed by it
-                wait_until(lambda: any(roller_speed(m) == 0.3 and _stamp(m) < before
-                                       for m in speeds.messages(n_s)),
+                wait_until(lambda: any(roller_speed(m) == 0.3 for m in speeds.messages(n_s)),
                            STARTUP_S, f'run {run} rolling at 0.3 m/s', interval=0.2)
                 if run == 1:
                     b.start(DETECTOR)             # late: run 1's first samples are not its
@@ -155,6 +149,12 @@ def three_runs(tmp_path_factory):
                         'run') == str(run) for s in m.status), timeout=STARTUP_S,
                     what=f'the detector fed by run {run}')
                 ready(state)
+                # the speed the detector would give a hit now is the new run's: a state of
+                # the killed run arriving after the kill can pass the wait above (a hit then
+                # met the new simulator at 0 m/s)
+                state.wait_for_last(
+                    lambda m: decode_detector_state(m.data).roller_speed == 0.3,
+                    timeout=STARTUP_S, what=f'the detector at 0.3 m/s on run {run}')
                 if run == 1:
                     lost_run1 = decode_detector_state(state.last().data).imu_lost
                 ack = fire_until_applied(ros, acks)
@@ -164,10 +164,6 @@ def three_runs(tmp_path_factory):
         print(f'--- the full recorder ---\n{rec_a.output}')
         return {'full': tmp / 'full', 'killed': tmp / 'killed', 'verdicts': got,
                 'lost_run1': lost_run1}
-
-
-def _stamp(msg) -> float:
-    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
 
 def _analyze(bag) -> list[dict]:
