@@ -578,17 +578,14 @@ class ShimmyWatch:
                           True, e)
             except (TypeError, ValueError):      # not a key this detector writes
                 continue
-            self._answer_alone(ack, OUTCOME_UNJUDGED_KILLED,
-                               'the detector that watched it stopped without a verdict '
-                               '(killed) and its acknowledgement never came here (its '
-                               'simulator is gone too)',
-                               float(e.get('t_fed', math.nan)), float(e.get('t_acked', math.nan)))
+            self._answer_inherited(ack, 'its acknowledgement never came here (its simulator '
+                                        'is gone too)')
 
-    def _answer_inherited(self, ack: Ack) -> None:
+    def _answer_inherited(self, ack: Ack, why: str = 'this one was not fed at the hit') -> None:
         e = ack.inherited
         self._answer_alone(ack, OUTCOME_UNJUDGED_KILLED,
-                           'the detector that watched it stopped without a verdict (killed); '
-                           'this one was not fed at the hit',
+                           f'the detector that watched it stopped without a verdict (killed); '
+                           f'{why}',
                            float(e.get('t_fed', math.nan)), float(e.get('t_acked', math.nan)))
 
     def _take_ack(self, ack: Ack, view: RunView) -> None:
