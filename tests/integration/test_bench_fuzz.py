@@ -30,12 +30,14 @@ from pathlib import Path
 
 import yaml
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from caster_sim.ros.contract import (
-    DETECTOR_STATE_QOS, DETECTOR_STATE_TOPIC, FIRE_SERVICE, HIT_ACK_TOPIC, OUTCOMES,
-    TREADMILL_NODE, VERDICT_TOPIC, decode_ack, decode_detector_state, decode_verdict)
+    CLOCK_READER_QOS, CLOCK_TOPIC, DETECTOR_STATE_QOS, DETECTOR_STATE_TOPIC, FIRE_SERVICE,
+    HIT_ACK_TOPIC, OUTCOMES, TREADMILL_NODE, VERDICT_TOPIC, decode_ack, decode_detector_state,
+    decode_verdict)
 from tests.bag._helpers import run_cli
 from tests.integration import bag_truth
 from tests.integration._harness import NodeProcess, RosHelper, wait_until
@@ -46,6 +48,7 @@ BUDGET_S = float(os.environ.get('CASTER_BENCH_FUZZ_S', '90'))
 SCENARIO_S = float(os.environ.get('CASTER_BENCH_FUZZ_SCENARIO_S', '30'))
 RTF = 3.0
 SETTLE_S = 20.0          # wall s the verdicts of the last hits may take after the actions
+DEAF_S = 30.0            # wall s a restarted detector may hear nothing (wait_detector)
 LATCHED = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 SUMMARY = Path(os.environ.get('CASTER_BENCH_FUZZ_SUMMARY', '')) if os.environ.get(
@@ -63,6 +66,7 @@ class Scenario:
         self.nodes: list[NodeProcess] = []
         self.log: list[str] = []
         self.rate = 1000
+        self.deaf_restarts = 0
 
     # -- processes ------------------------------------------------------------------------
     def start(self, exe, **params) -> NodeProcess:
@@ -96,6 +100,7 @@ class Scenario:
         self.verdicts = ros.record(VERDICT_TOPIC, Float64MultiArray, qos=LATCHED, raw=False)
         self.state = ros.record(DETECTOR_STATE_TOPIC, Float64MultiArray,
                                 qos=DETECTOR_STATE_QOS, raw=False)
+        self.clock = ros.record(CLOCK_TOPIC, Clock, qos=CLOCK_READER_QOS)
         ros.wait_for_service(Trigger, FIRE_SERVICE, timeout=STARTUP_S)
         self.wait_detector()
         wait_until(lambda: ros.call(Trigger, FIRE_SERVICE, timeout=10).success, STARTUP_S,
@@ -169,15 +174,44 @@ class Scenario:
         ``since`` [s, monotonic]: its start. Ready is a state that arrived after it: the
         state a killed detector left (transient local) says ready until discovery drops
         it, and a hit fired then has no detector at all.
+
+        A restarted detector that DDS delivers nothing of the simulator to (no /clock, no
+        sample, for DEAF_S, while this test hears its /clock) is restarted once more, as
+        docs/ros-interfaces.md tells a user, and counted (``deaf_restarts``): Fast DDS
+        does that now and then to a participant started after a peer of the same name
+        was SIGKILLed and its successor stopped (7 of 180 such restarts by hand).
         """
         if two:
             self.det.wait_for_output('watching /caster/imu', timeout=STARTUP_S)
             return
 
+        def states():
+            return [decode_detector_state(m.data)
+                    for t, m in self.state.items(max(self.state.count - 50, 0)) if t > since]
+
         def ready():
-            return any(t > since and decode_detector_state(m.data).ready
-                       for t, m in self.state.items(max(self.state.count - 50, 0)))
-        wait_until(ready, STARTUP_S, 'the detector ready', interval=0.1)
+            return any(s.ready for s in states())
+        if since < 0.0:
+            wait_until(ready, STARTUP_S, 'the detector ready', interval=0.1)
+            return
+        try:
+            wait_until(ready, DEAF_S, 'the restarted detector ready', interval=0.1)
+            return
+        except AssertionError:
+            heard = states()
+            deaf = heard and not any(s.simulator_alive or s.imu_received for s in heard)
+            clock = [t for t, _ in self.clock.items(max(self.clock.count - 10, 0))]
+            if not (deaf and self.sim.running and clock and clock[-1] > since + DEAF_S / 2):
+                wait_until(ready, STARTUP_S - DEAF_S, 'the detector ready', interval=0.1)
+                return
+        self.say(f'the restarted detector heard nothing of the simulator in {DEAF_S:g} s '
+                 '(no /clock, no sample; this test hears its /clock): restarted it')
+        self.deaf_restarts += 1
+        self.stop(self.det, kill=False)
+        since = time.monotonic()
+        self.det = self.start(DETECTOR)
+        wait_until(ready, STARTUP_S, 'the detector ready after a second restart',
+                   interval=0.1)
 
     def applied(self) -> dict:
         """Every applied hit the simulators acknowledged: {hit id: [acks]}."""
@@ -284,6 +318,7 @@ def check(sc: Scenario) -> dict:
             _compare_losses('recovered metadata.yaml', json.loads(
                 custom['caster_bench.loss'])['/caster/imu']['runs'], ktruth)
     return {'hits': len(applied), 'verdicts': sum(map(len, answered.values())),
+            'deaf_restarts': sc.deaf_restarts,
             'runs': len(writers), 'windows_checked': windows,
             'explained': len(explained),
             'outcomes': sorted({OUTCOMES.get(v.outcome) for vs in answered.values()
@@ -307,14 +342,23 @@ def test_random_scenarios_on_the_real_bench_keep_one_truth(ros_env, tmp_path):
             with RosHelper(f'fuzz_{k}') as ros:
                 sc.run(ros, max(actions_s, 10.0))
                 figures = check(sc)
-        except BaseException:
+        except BaseException as e:
             print(f'\nfuzzer seed {sc.seed} (CASTER_BENCH_FUZZ_SEED={sc.seed} to run it '
                   'again):\n' + '\n'.join(sc.log))
             for i, p in enumerate(sc.nodes):
                 print(f'--- {p.name} (exit {p.returncode}) ---\n{p.output[-4000:]}')
                 # the whole log beside the bag (pytest --basetemp keeps it)
                 (sc.out / f'{i:02d}-{p.name}.log').write_text(p.output)
-            raise
+            if not isinstance(e, Exception):
+                raise
+            # the seed and the last of what happened in the one line a CI summary keeps
+            det = getattr(sc, 'det', None)
+            tail = ' | '.join(det.output.strip().splitlines()[-6:]) if det else ''
+            ended = ', '.join([f'{p.name} {p.proc.poll()}' for p in sc.nodes
+                               if not p.running][-12:])
+            raise AssertionError(f'fuzzer seed {sc.seed}: {e} [the last actions: '
+                                 f"{' | '.join(sc.log[-8:])}] [exited: {ended or 'none'}] "
+                                 f'[the detector: {tail}]') from e
         finally:
             sc.close()
         overhead = time.monotonic() - began - max(actions_s, 10.0)
@@ -325,7 +369,8 @@ def test_random_scenarios_on_the_real_bench_keep_one_truth(ros_env, tmp_path):
     total = {'scenarios': len(done), 'hits': sum(f['hits'] for f in done),
              'verdicts': sum(f['verdicts'] for f in done),
              'windows_checked': sum(f['windows_checked'] for f in done),
-             'explained': sum(f['explained'] for f in done)}
+             'explained': sum(f['explained'] for f in done),
+             'deaf_restarts': sum(f['deaf_restarts'] for f in done)}
     print(f'fuzzer: {total}')
     if SUMMARY is not None:
         with open(SUMMARY, 'a') as f:

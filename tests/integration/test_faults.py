@@ -31,7 +31,14 @@ from tests.integration.test_plain_defaults import (DETECTOR, PENDULUM, RECORDER,
                                                    verdict_for)
 
 RTF = float(os.environ.get('CASTER_BENCH_TEST_RTF', '3.0'))
-NOTICE_S = 2.0        # a dead simulator is noticed within this many wall seconds
+# A SIGKILLed simulator is noticed within this many wall seconds: 1 s of /clock silence
+# (sim_watch.ALIVE_TIMEOUT_S) after the last /clock arrived, which can be up to about 1 s
+# after it was sent: Fast DDS holds the traffic of a participant that exchanged reliable
+# data with a peer that died without a goodbye until its shared-memory port fails a
+# health check (healthy_check_timeout_ms, 1000). Measured from the bag of such a run: the
+# detector's and the pendulum's messages of the 1.5 s after the kill arrived together,
+# the detector's last samples 1 s late, its ERROR 2.1 s after the kill.
+NOTICE_S = 3.0
 WATCHERS = (PENDULUM_NODE, DETECTOR_NODE, TREADMILL_NODE, RECORDER_NODE)
 ERROR, STALE = (int.from_bytes(x, 'little') for x in (DiagnosticStatus.ERROR,
                                                       DiagnosticStatus.STALE))
@@ -80,6 +87,13 @@ def statuses(diags, since: float):
     return out
 
 
+def watcher_saw_simulator(diags, name: str) -> bool:
+    """Say whether ``name`` said on /diagnostics that the simulator is alive."""
+    return any(st.name == name and any(kv.key == 'simulator_alive' and kv.value == 'true'
+                                       for kv in st.values)
+               for _, arr in diags.items() for st in arr.status)
+
+
 def test_a_killed_simulator_is_noticed_and_a_restarted_one_works_again(ros_env, tmp_path):
     sim = start_sim(ros_env)
     procs = [start(ros_env, exe, tmp_path) for exe in (TREADMILL, PENDULUM, DETECTOR, RECORDER)]
@@ -93,6 +107,10 @@ def test_a_killed_simulator_is_noticed_and_a_restarted_one_works_again(ros_env, 
         r = ros.set_parameter(f'/{TREADMILL_NODE}', 'speed', 0.3)
         assert r.successful, r.reason
         verdict_for(verdicts, fire_until_applied(ros, acks), 30)
+        # every watcher has heard the simulator (under load the recorder's discovery of it
+        # can take longer than the hit: nothing it could then notice)
+        wait_until(lambda: all(watcher_saw_simulator(diags, n) for n in WATCHERS), STARTUP_S,
+                   'every watcher saying the simulator is alive')
 
         # SIGKILL: no goodbye, /clock just stops
         os.killpg(sim.proc.pid, signal.SIGKILL)
