@@ -30,13 +30,61 @@ def pytest_configure(config):
     if _reservation is not None:  # configured twice (e.g. pytester): keep the first id
         return
     reservation = domain_id()
-    os.environ['ROS_DOMAIN_ID'] = str(reservation.__enter__())
+    domain = reservation.__enter__()
+    os.environ['ROS_DOMAIN_ID'] = str(domain)
     _reservation = reservation
+    _remove_stale_shm_ports(domain)
     # Jazzy's way to keep discovery on this host; ROS_LOCALHOST_ONLY is deprecated and
     # ROS_STATIC_PEERS would add remote peers, so neither may leak in from the shell.
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     os.environ.pop('ROS_LOCALHOST_ONLY', None)
     os.environ.pop('ROS_STATIC_PEERS', None)
+
+
+def _remove_stale_shm_ports(domain: int) -> None:
+    """Remove the Fast DDS shared-memory port files of ``domain`` that no process uses.
+
+    The tests SIGKILL nodes; a killed participant leaves its port files in /dev/shm
+    (``fastrtps_port<N>``, its ``_el`` lock and ``sem.fastrtps_port<N>_mutex``), and a
+    participant of a later run that gets the same port number (the same domain and
+    participant id) could then hear nothing of its peers: a fresh-clone run beside 314
+    such files failed 10 DDS tests that way, the same commit passed them once they were
+    gone. The ports of a domain are 7400 + 250 domain + 0..249 (Fast DDS's defaults); the
+    domain was free (domain_coordinator), so a file of it that no process maps or holds
+    open is a dead one's. What ``fastdds shm clean`` does, for this domain only.
+    """
+    shm = '/dev/shm'
+    if not os.path.isdir(shm):
+        return
+    low = 7400 + 250 * domain
+    mine = {}
+    for name in os.listdir(shm):
+        stem = name[4:] if name.startswith('sem.') else name
+        for suffix in ('_mutex', '_el'):
+            stem = stem[:-len(suffix)] if stem.endswith(suffix) else stem
+        if stem.startswith('fastrtps_port') and stem[13:].isdigit() and \
+                low <= int(stem[13:]) < low + 250:
+            mine[name] = stem
+    if not mine:
+        return
+    used = set()
+    for pid in filter(str.isdigit, os.listdir('/proc')):
+        try:
+            with open(f'/proc/{pid}/maps') as f:
+                used.update(line.rsplit('/', 1)[1].split()[0] for line in f if shm in line)
+            for fd in os.listdir(f'/proc/{pid}/fd'):
+                target = os.readlink(f'/proc/{pid}/fd/{fd}')
+                if target.startswith(shm + '/'):
+                    used.add(target[len(shm) + 1:])
+        except OSError:
+            continue
+    busy = {stem for name, stem in mine.items() if name in used}
+    for name, stem in mine.items():
+        if stem not in busy:
+            try:
+                os.unlink(os.path.join(shm, name))
+            except OSError:
+                pass
 
 
 def pytest_unconfigure(config):

@@ -93,3 +93,25 @@ def test_rclpy_context_uses_the_reserved_domain(ros_domain_id):
         assert context.get_domain_id() == ros_domain_id
     finally:
         rclpy.shutdown(context=context)
+
+
+def test_stale_shared_memory_ports_of_the_domain_are_removed_at_start():
+    # a dead participant's port files of a domain (here 230, which no run reserves: the
+    # coordinator gives 1 to 100) go; one a process holds open, and another domain's, stay
+    import conftest
+    low = 7400 + 250 * 230
+    dead = [f'fastrtps_port{low + 11}', f'fastrtps_port{low + 11}_el',
+            f'sem.fastrtps_port{low + 11}_mutex']
+    held, other = f'fastrtps_port{low + 13}', f'fastrtps_port{low - 1}'
+    for name in dead + [held, other]:
+        open(f'/dev/shm/{name}', 'w').close()
+    try:
+        with open(f'/dev/shm/{held}'):
+            conftest._remove_stale_shm_ports(230)
+            left = set(os.listdir('/dev/shm'))
+        assert not left & set(dead), left & set(dead)
+        assert {held, other} <= left
+    finally:
+        for name in dead + [held, other]:
+            if os.path.exists(f'/dev/shm/{name}'):
+                os.unlink(f'/dev/shm/{name}')
