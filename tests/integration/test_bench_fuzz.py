@@ -178,8 +178,8 @@ class Scenario:
         A restarted detector that DDS delivers nothing of the simulator to (no /clock, no
         sample, for DEAF_S, while this test hears its /clock) is restarted once more, as
         docs/ros-interfaces.md tells a user, and counted (``deaf_restarts``): Fast DDS
-        does that now and then to a participant started after a peer of the same name
-        was SIGKILLed and its successor stopped (7 of 180 such restarts by hand).
+        does that now and then to a participant started where one of the same node was
+        just stopped or killed (7 of 180 restarts by hand, 2 of 31 fuzzer runs).
         """
         if two:
             self.det.wait_for_output('watching /caster/imu', timeout=STARTUP_S)
