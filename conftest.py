@@ -281,3 +281,20 @@ def pytest_runtest_protocol(item, nextitem):
     yield
     with open(path, 'a') as f:
         f.write(f'{item.nodeid}\t{_cpu_s() - cpu:.2f}\t{time.monotonic() - wall:.2f}\n')
+
+
+_stale_checked_for: list = [None]   # the module whose start last removed stale ports
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item):
+    """Remove this domain's stale shared-memory ports before each module's first test.
+
+    A module that SIGKILLs nodes leaves their ports behind for the next module of this
+    worker (same domain): see _remove_stale_shm_ports. The modules before have stopped
+    their nodes by now; a process still holding a port keeps it.
+    """
+    module = item.nodeid.split('::', 1)[0]
+    if module != _stale_checked_for[0]:
+        _stale_checked_for[0] = module
+        _remove_stale_shm_ports(int(os.environ['ROS_DOMAIN_ID']))
