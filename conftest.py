@@ -12,6 +12,7 @@ subprocess started with its environment, only discover each other.
 """
 
 import os
+import re
 import resource
 import time
 
@@ -41,6 +42,10 @@ def pytest_configure(config):
     os.environ.pop('ROS_STATIC_PEERS', None)
 
 
+# a port's files: fastrtps_port<N>, its lock fastrtps_port<N>_el, sem.fastrtps_port<N>_mutex
+_SHM_PORT = re.compile(r'(?:sem\.)?(fastrtps_port(\d+))(?:_el|_mutex)?')
+
+
 def _remove_stale_shm_ports(domain: int) -> None:
     """Remove the Fast DDS shared-memory port files of ``domain`` that no process uses.
 
@@ -57,14 +62,11 @@ def _remove_stale_shm_ports(domain: int) -> None:
     if not os.path.isdir(shm):
         return
     low = 7400 + 250 * domain
-    mine = {}
+    mine = {}                    # file name -> its port's name
     for name in os.listdir(shm):
-        stem = name[4:] if name.startswith('sem.') else name
-        for suffix in ('_mutex', '_el'):
-            stem = stem[:-len(suffix)] if stem.endswith(suffix) else stem
-        if stem.startswith('fastrtps_port') and stem[13:].isdigit() and \
-                low <= int(stem[13:]) < low + 250:
-            mine[name] = stem
+        m = _SHM_PORT.fullmatch(name)
+        if m and low <= int(m.group(2)) < low + 250:
+            mine[name] = m.group(1)
     if not mine:
         return
     used = set()

@@ -366,11 +366,9 @@ def test_random_scenarios_on_the_real_bench_keep_one_truth(ros_env, tmp_path):
         done.append(figures)
         print(f'\nscenario seed {sc.seed}: {figures}\n' + '\n'.join(sc.log))
         k += 1
-    total = {'scenarios': len(done), 'hits': sum(f['hits'] for f in done),
-             'verdicts': sum(f['verdicts'] for f in done),
-             'windows_checked': sum(f['windows_checked'] for f in done),
-             'explained': sum(f['explained'] for f in done),
-             'deaf_restarts': sum(f['deaf_restarts'] for f in done)}
+    total = {'scenarios': len(done), **{
+        k: sum(f[k] for f in done)
+        for k in ('hits', 'verdicts', 'windows_checked', 'explained', 'deaf_restarts')}}
     print(f'fuzzer: {total}')
     if SUMMARY is not None:
         with open(SUMMARY, 'a') as f:
